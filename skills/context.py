@@ -1,0 +1,132 @@
+"""`RobotContext`: everything a skill touches, bundled once per run.
+
+The runner (from the simulation harness or from hardware config) or the test kit builds one and
+hands it to every skill. Skills never see where it came from: the base and arm are drivers that
+speak wire protocols, the cameras produce `RGBDFrame`s, the perception service is local or remote.
+
+Frames: the base's odometry frame is taken as `map` (the simulator's odometry is exact; on
+hardware a localiser would supply `T_map_odom`, see `RobotContext.T_map_odom`).
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+
+from drivers.camera import Camera
+from drivers.clock import Clock
+from perception.types import PerceptionService
+from skills.robot import ArmHandle, BaseHandle
+from skills.worker import Worker
+
+#: Run-log callback: `log(event, fields)`; the runner writes JSON lines, tests collect them.
+RunLog = Callable[[str, Mapping[str, Any]], None]
+
+
+def discard_log(event: str, fields: Mapping[str, Any]) -> None:
+    """A run log that keeps nothing."""
+
+
+@dataclass
+class SkillConfig:
+    """Tunables shared by the skills. SI units; angles in rad.
+
+    The defaults suit the B1 + Z1 and the built-in worlds; a mission's or robot's config may
+    override any of them by name (`SkillConfig.from_mapping`).
+    """
+
+    #: Tick period of the tree, s (the runner's rate; skills integrate time with it).
+    tick_period: float = 0.1
+    #: Base goal tolerances: position (m) and heading towards the target (rad).
+    goal_tolerance_xy: float = 0.25
+    goal_tolerance_yaw: float = 0.35
+    #: Standoff distance from a receptacle's edge for the base, m.
+    standoff: float = 0.55
+    #: Re-query perception and re-plan the base path every this many seconds while moving.
+    replan_period: float = 1.0
+    #: Capture and integrate a head frame every this many seconds while a skill runs.
+    head_frame_period: float = 0.5
+    #: A located cluster counts as "seen" at this score or higher.
+    min_cluster_score: float = 0.5
+    #: Search radius around the receptacle for its objects, m.
+    search_radius: float = 0.6
+    #: Turn angles tried when the object is not seen at first (rad, relative to current yaw).
+    look_around_yaws: tuple[float, ...] = (0.6, -1.2)
+    #: Wrist views: distance from the object, m, and elevation above it, rad.
+    view_distance: float = 0.35
+    view_elevation: float = 0.9
+    #: OMPL time budget per plan, s (wall).
+    arm_plan_budget: float = 2.0
+    #: Gripper: open and closed command, rad ([-pi/2, 0], negative is open).
+    gripper_open: float = -1.2
+    gripper_closed: float = 0.0
+    #: Held if, after closing, the gripper stops at least this far from fully closed (rad) ...
+    held_min_opening: float = 0.05
+    #: ... and its load is at least this (N m).
+    held_min_torque: float = 0.3
+    #: Lift after closing, m.
+    lift_height: float = 0.12
+    #: Battery state of charge below which the guard fails the mission, %.
+    battery_low_soc: float = 15.0
+    #: Settle time after a gripper command, s.
+    gripper_settle: float = 0.6
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any] | None, where: str = "skills") -> "SkillConfig":
+        """Build from a mapping; unknown keys are an error naming the key and `where`."""
+        config = cls()
+        for key, value in (values or {}).items():
+            if not hasattr(config, key):
+                raise ValueError(f"{where}: unknown skill setting {key!r}")
+            current = getattr(config, key)
+            if isinstance(current, tuple):
+                value = tuple(float(v) for v in value)
+            elif isinstance(current, float):
+                value = float(value)
+            setattr(config, key, value)
+        return config
+
+
+@dataclass
+class Health:
+    """Facts the guards check, set by drivers' wrappers and skills as they find them."""
+
+    estop: threading.Event = field(default_factory=threading.Event)
+    perception_error: str | None = None
+
+    def trigger_estop(self) -> None:
+        self.estop.set()
+
+
+@dataclass
+class RobotContext:
+    """What skills need. Built by the runner or the test kit; shared by all skills of a run."""
+
+    base: BaseHandle
+    arm: ArmHandle
+    head_camera: Camera
+    perception: PerceptionService
+    clock: Clock
+    wrist_camera: Camera | None = None
+    log: RunLog = discard_log
+    config: SkillConfig = field(default_factory=SkillConfig)
+    worker: Worker = field(default_factory=Worker)
+    health: Health = field(default_factory=Health)
+    #: Where the arm's base (link00) sits on the robot: 4x4 `T_base_arm`.
+    T_base_arm: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
+    #: Odometry to map (identity in simulation).
+    T_map_odom: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
+
+    def stop_motion(self, reason: str) -> None:
+        """Zero the base's velocity and hold the arm where it is, at once; log why."""
+        self.base.stop()
+        self.arm.hold()
+        self.log("stop_motion", {"reason": reason, "t": self.clock.now()})
+
+    def T_map_base(self) -> NDArray[np.float64]:
+        """The base's pose in `map`, 4x4."""
+        return self.T_map_odom @ self.base.T_odom_base()

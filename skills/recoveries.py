@@ -1,0 +1,183 @@
+"""Recoveries in the Nav2 manner: bounded and escalating.
+
+`RecoveryNode(main, recoveries)` ticks `main`; when it fails with a recoverable reason, it runs
+the next recovery in the list (each one more drastic than the last: replan, back up and retry,
+re-explore, ...), then retries `main` from scratch. It fails when `main` fails and no recovery is
+left, or when a failure is not recoverable (safety: e-stop, driver fault, perception down), so a
+mission never loops for ever and never "recovers" from a fault by moving again.
+
+Recovery actions are skills (they stop their motion on terminate like any other):
+`RefreshMap` (integrate fresh head frames, so the retry replans on a new grid), `BackUp`
+(reverse a set distance, checked from odometry), `LookAround` (turn in place, integrating frames:
+search again from another viewpoint), `Regrasp` (open the gripper, lift clear, back off).
+Re-exploring is an `Explore` skill with a short budget (built by the registry).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+import py_trees
+from py_trees.common import Status
+
+from drivers.transforms import yaw_of
+from skills.base import Skill
+from skills.context import RobotContext
+
+UNRECOVERABLE_PREFIXES = ("emergency stop", "base fault", "arm fault", "perception unreachable", "battery low")
+
+
+def is_recoverable(reason: str | None) -> bool:
+    """False for safety failures, which must stop the mission rather than be retried."""
+    return not (reason or "").startswith(UNRECOVERABLE_PREFIXES)
+
+
+class RecoveryNode(py_trees.composites.Composite):
+    """Tick `main`; on a recoverable failure, run the next recovery and retry `main`."""
+
+    def __init__(self, name: str, main: py_trees.behaviour.Behaviour, recoveries: Sequence[py_trees.behaviour.Behaviour]) -> None:
+        super().__init__(name, [main, *recoveries])
+        self.main = main
+        self.recoveries = list(recoveries)
+        self._next_recovery = 0
+        self._active: py_trees.behaviour.Behaviour = main
+        self.attempts: list[str] = []
+
+    def initialise(self) -> None:
+        self._next_recovery = 0
+        self._active = self.main
+        self.attempts = []
+
+    def tick(self):  # type: ignore[override]
+        if self.status != Status.RUNNING:
+            for child in self.children:
+                if child.status != Status.INVALID:
+                    child.stop(Status.INVALID)
+            self.initialise()
+        while True:
+            child = self._active
+            self.current_child = child
+            for node in child.tick():
+                yield node
+            if child.status == Status.RUNNING:
+                self.status = Status.RUNNING
+                yield self
+                return
+            if child is self.main:
+                if child.status == Status.SUCCESS:
+                    self.stop(Status.SUCCESS)
+                    yield self
+                    return
+                reason = getattr(child, "failure_reason", None) or child.feedback_message
+                if not is_recoverable(reason) or self._next_recovery >= len(self.recoveries):
+                    self.feedback_message = reason or "failed"
+                    self.stop(Status.FAILURE)
+                    yield self
+                    return
+                self._active = self.recoveries[self._next_recovery]
+                self._next_recovery += 1
+                self.attempts.append(self._active.name)
+                self.feedback_message = f"recovering from '{reason}' with {self._active.name}"
+                continue
+            # a recovery finished: retry main on success, escalate on failure
+            if child.status == Status.SUCCESS:
+                self._active = self.main  # retried from scratch on the next tick
+                self.status = Status.RUNNING
+                yield self
+                return
+            if self._next_recovery >= len(self.recoveries):
+                self.feedback_message = f"recoveries exhausted ({', '.join(self.attempts)})"
+                self.stop(Status.FAILURE)
+                yield self
+                return
+            self._active = self.recoveries[self._next_recovery]
+            self._next_recovery += 1
+            self.attempts.append(self._active.name)
+
+    def stop(self, new_status: Status = Status.INVALID) -> None:
+        super().stop(new_status)
+
+
+def with_recoveries(main: py_trees.behaviour.Behaviour, recoveries: Sequence[py_trees.behaviour.Behaviour]) -> py_trees.behaviour.Behaviour:
+    """`main` wrapped in a `RecoveryNode`, or `main` itself when there are no recoveries."""
+    if not recoveries:
+        return main
+    return RecoveryNode(f"{main.name}WithRecoveries", main, recoveries)
+
+
+class RefreshMap(Skill):
+    """Integrate a few fresh head frames so that the retried skill plans on a new grid."""
+
+    def __init__(self, ctx: RobotContext, frames: int = 2, name: str = "RefreshMap") -> None:
+        super().__init__(name, ctx)
+        self.frames = frames
+
+    def on_start(self) -> None:
+        self._count = 0
+
+    def step(self) -> Status:
+        self.ctx.perception.integrate(self.ctx.head_camera.capture())
+        self._count += 1
+        return Status.SUCCESS if self._count >= self.frames else Status.RUNNING
+
+
+class BackUp(Skill):
+    """Reverse `distance` m at `speed` m/s; success once odometry shows it, failure if blocked."""
+
+    uses_base = True
+
+    def __init__(self, ctx: RobotContext, distance: float = 0.3, speed: float = 0.15, name: str = "BackUp") -> None:
+        super().__init__(name, ctx)
+        if distance <= 0 or speed <= 0:
+            raise ValueError(f"{name}: distance and speed must be > 0, got {distance}, {speed}")
+        self.distance = distance
+        self.speed = speed
+
+    def on_start(self) -> None:
+        self._start_xy = self.ctx.T_map_base()[:2, 3].copy()
+
+    def step(self) -> Status:
+        moved = float(np.linalg.norm(self.ctx.T_map_base()[:2, 3] - self._start_xy))
+        if moved >= self.distance:
+            self.ctx.base.stop()
+            return Status.SUCCESS
+        if self.elapsed() > 3.0 * self.distance / self.speed + 1.0:
+            return self.fail(f"could not back up: moved {moved:.2f} of {self.distance:.2f} m")
+        self.ctx.base.set_velocity(-self.speed, 0.0, 0.0)
+        return Status.RUNNING
+
+
+class LookAround(Skill):
+    """Turn in place by `angle` rad (sign gives the direction), integrating head frames."""
+
+    uses_base = True
+
+    def __init__(self, ctx: RobotContext, angle: float = 1.0, rate: float = 0.5, name: str = "LookAround") -> None:
+        super().__init__(name, ctx)
+        if rate <= 0 or angle == 0:
+            raise ValueError(f"{name}: angle must be non-zero and rate > 0, got {angle}, {rate}")
+        self.angle = angle
+        self.rate = rate
+
+    def on_start(self) -> None:
+        self._turned = 0.0
+        self._last_yaw = yaw_of(self.ctx.T_map_base())
+        self._last_frame = -float("inf")
+
+    def step(self) -> Status:
+        yaw = yaw_of(self.ctx.T_map_base())
+        self._turned += math.remainder(yaw - self._last_yaw, math.tau)
+        self._last_yaw = yaw
+        now = self.ctx.clock.now()
+        if now - self._last_frame >= self.ctx.config.head_frame_period:
+            self._last_frame = now
+            self.ctx.perception.integrate(self.ctx.head_camera.capture())
+        if abs(self._turned) >= abs(self.angle):
+            self.ctx.base.stop()
+            return Status.SUCCESS
+        if self.elapsed() > 3.0 * abs(self.angle) / self.rate + 1.0:
+            return self.fail(f"could not turn: {self._turned:.2f} of {self.angle:.2f} rad")
+        self.ctx.base.set_velocity(0.0, 0.0, math.copysign(self.rate, self.angle))
+        return Status.RUNNING
