@@ -62,12 +62,12 @@
     </collision>
     <visual>
       <origin xyz="0 0 0.045" rpy="1.5707963267948966 0 0"/>
-      <geometry><cylinder radius="0.038" length="0.08"/></geometry>
+      <geometry><cylinder radius="0.032" length="0.08"/></geometry>
       <material name="dark"/>
     </visual>
     <collision>
       <origin xyz="0 0 0.045" rpy="1.5707963267948966 0 0"/>
-      <geometry><cylinder radius="0.038" length="0.08"/></geometry>
+      <geometry><cylinder radius="0.032" length="0.08"/></geometry>
     </collision>
   </link>
   <joint name="joint1" type="revolute">
@@ -85,12 +85,12 @@
     </inertial>
     <visual>
       <origin xyz="-0.175 0 0" rpy="0 1.5707963267948966 0"/>
-      <geometry><cylinder radius="0.03" length="0.29"/></geometry>
+      <geometry><cylinder radius="0.027" length="0.29"/></geometry>
       <material name="light"/>
     </visual>
     <collision>
       <origin xyz="-0.175 0 0" rpy="0 1.5707963267948966 0"/>
-      <geometry><cylinder radius="0.03" length="0.29"/></geometry>
+      <geometry><cylinder radius="0.027" length="0.29"/></geometry>
     </collision>
   </link>
   <joint name="joint2" type="revolute">
@@ -140,12 +140,12 @@
     </inertial>
     <visual>
       <origin xyz="0.03 0 0" rpy="1.5707963267948966 0 0"/>
-      <geometry><cylinder radius="0.03" length="0.06"/></geometry>
+      <geometry><cylinder radius="0.028" length="0.06"/></geometry>
       <material name="dark"/>
     </visual>
     <collision>
       <origin xyz="0.03 0 0" rpy="1.5707963267948966 0 0"/>
-      <geometry><cylinder radius="0.03" length="0.06"/></geometry>
+      <geometry><cylinder radius="0.028" length="0.06"/></geometry>
     </collision>
   </link>
   <joint name="joint4" type="revolute">
@@ -163,12 +163,12 @@
     </inertial>
     <visual>
       <origin xyz="0.025 0 0" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.03" length="0.05"/></geometry>
+      <geometry><cylinder radius="0.03" length="0.04"/></geometry>
       <material name="dark"/>
     </visual>
     <collision>
       <origin xyz="0.025 0 0" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.03" length="0.05"/></geometry>
+      <geometry><cylinder radius="0.03" length="0.04"/></geometry>
     </collision>
   </link>
   <joint name="joint5" type="revolute">
@@ -186,12 +186,12 @@
     </inertial>
     <visual>
       <origin xyz="0.025 0 0" rpy="0 1.5707963267948966 0"/>
-      <geometry><cylinder radius="0.03" length="0.04"/></geometry>
+      <geometry><cylinder radius="0.024" length="0.04"/></geometry>
       <material name="dark"/>
     </visual>
     <collision>
       <origin xyz="0.025 0 0" rpy="0 1.5707963267948966 0"/>
-      <geometry><cylinder radius="0.03" length="0.04"/></geometry>
+      <geometry><cylinder radius="0.024" length="0.04"/></geometry>
     </collision>
   </link>
   <joint name="joint6" type="revolute">

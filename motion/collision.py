@@ -1,0 +1,229 @@
+"""Collision checking of the Z1 links (coal through pinocchio) against themselves and the scene.
+
+Self-collision: every pair of link shapes from the URDF except those on the same or adjacent
+joints (their primitives touch at the joint by construction, like MoveIt's "adjacent" rule).
+
+Scene: a `CollisionScene` in `map` built from perception output, any of
+- boxes (size, pose), e.g. a table top or a cluster's bounding box;
+- points (N, 3), turned into a coal OcTree of `resolution` m;
+- a distance function (perception's `PerceptionService.distance`, (N, 3) -> (N,) m), checked
+  against spheres enclosing the link shapes (a function gives distances, not geometry).
+`ArmCollision.set_scene(scene, T_map_arm)` places it in the arm frame.
+
+Thread use: an `ArmCollision` owns pinocchio/coal data; one instance per thread (`copy()`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import coal
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from drivers.transforms import Matrix4, invert, transform_points
+from motion.z1_kinematics import Z1Kinematics
+
+DistanceFn = Callable[[NDArray[np.float64]], NDArray[np.float64]]
+
+
+class CollisionSceneError(ValueError):
+    """Bad scene geometry (shape, non-finite values, non-positive sizes)."""
+
+
+@dataclass(frozen=True)
+class Box:
+    """A solid box of `size` (3,) m centred at `T_map_box`."""
+
+    size: NDArray[np.float64]
+    T_map_box: Matrix4
+
+
+@dataclass
+class CollisionScene:
+    """Obstacles in `map`: boxes, points (octree of `resolution` m), a distance function."""
+
+    boxes: list[Box] = field(default_factory=list)
+    points: NDArray[np.float64] | None = None
+    resolution: float = 0.02
+    distance: DistanceFn | None = None
+
+    def __post_init__(self) -> None:
+        for n, b in enumerate(self.boxes):
+            size = np.asarray(b.size, dtype=np.float64)
+            if size.shape != (3,) or not np.all(size > 0) or not np.all(np.isfinite(size)):
+                raise CollisionSceneError(f"CollisionScene.boxes[{n}].size: need 3 positive m, got {b.size!r}")
+            if np.asarray(b.T_map_box).shape != (4, 4):
+                raise CollisionSceneError(f"CollisionScene.boxes[{n}].T_map_box: need a 4x4 pose")
+        if self.points is not None:
+            p = np.asarray(self.points, dtype=np.float64)
+            if p.ndim != 2 or p.shape[1] != 3 or not np.all(np.isfinite(p)):
+                raise CollisionSceneError(f"CollisionScene.points: need finite (N, 3), got shape {p.shape}")
+            self.points = p
+        if not self.resolution > 0:
+            raise CollisionSceneError(f"CollisionScene.resolution: need > 0 m, got {self.resolution}")
+
+    @staticmethod
+    def from_box_bounds(lower: NDArray[np.floating], upper: NDArray[np.floating]) -> Box:
+        """An axis-aligned box from its corners (e.g. a perception `Cluster`'s lower/upper)."""
+        lo, hi = np.asarray(lower, dtype=np.float64), np.asarray(upper, dtype=np.float64)
+        T = np.eye(4)
+        T[:3, 3] = (lo + hi) / 2
+        return Box(size=np.maximum(hi - lo, 1e-3), T_map_box=T)
+
+    def without_points_near(self, center: NDArray[np.floating], radius: float) -> "CollisionScene":
+        """A copy with the points within `radius` m of `center` removed (the object to grasp)."""
+        pts = None
+        if self.points is not None:
+            keep = np.linalg.norm(self.points - np.asarray(center), axis=1) > radius
+            pts = self.points[keep]
+        return CollisionScene(list(self.boxes), pts, self.resolution, self.distance)
+
+
+def _enclosing_spheres(shape: coal.CollisionGeometry) -> list[tuple[NDArray[np.float64], float]]:
+    """Spheres (centre in the shape frame, radius) covering a box or cylinder (or its bound)."""
+    if isinstance(shape, coal.Box):
+        half = np.asarray(shape.halfSide, dtype=np.float64)
+    elif isinstance(shape, coal.Cylinder):
+        half = np.array([shape.radius, shape.radius, shape.halfLength])
+    elif isinstance(shape, coal.Sphere):
+        return [(np.zeros(3), float(shape.radius))]
+    else:
+        shape.computeLocalAABB()
+        half = (np.asarray(shape.aabb_local.max_) - np.asarray(shape.aabb_local.min_)) / 2
+    axis = int(np.argmax(half))
+    others = np.delete(half, axis)
+    n = max(1, int(np.ceil(half[axis] / max(others.min(), 1e-3))))
+    step = 2 * half[axis] / n
+    radius = float(np.sqrt((step / 2) ** 2 + np.sum(others**2)))
+    centres = []
+    for k in range(n):
+        c = np.zeros(3)
+        c[axis] = -half[axis] + (k + 0.5) * step
+        centres.append((c, radius))
+    return centres
+
+
+class ArmCollision:
+    """Self- and scene-collision queries for the Z1 at joint configurations `q` (6,) rad."""
+
+    def __init__(self, kinematics: Z1Kinematics, scene_margin: float = 0.01) -> None:
+        self.kin = kinematics
+        self.scene_margin = float(scene_margin)
+        self._arm_geom = kinematics.collision_model
+        self.n_arm = len(self._arm_geom.geometryObjects)
+        self._self_pairs = [
+            (a, b)
+            for a in range(self.n_arm)
+            for b in range(a + 1, self.n_arm)
+            if abs(
+                self._arm_geom.geometryObjects[a].parentJoint
+                - self._arm_geom.geometryObjects[b].parentJoint
+            )
+            > 1
+        ]
+        self._spheres = [
+            (g.parentJoint, g.placement.homogeneous, c, r)
+            for g in self._arm_geom.geometryObjects
+            for c, r in _enclosing_spheres(g.geometry)
+        ]
+        self._distance: DistanceFn | None = None
+        self._build(n_scene_objects=0)
+        self.scene: CollisionScene = CollisionScene()
+        self.T_map_arm: Matrix4 = np.eye(4)
+
+    def copy(self) -> "ArmCollision":
+        """Same model and scene, fresh data (for another thread)."""
+        other = ArmCollision(self.kin.copy(), self.scene_margin)
+        other.set_scene(self.scene, self.T_map_arm)
+        return other
+
+    def _build(self, n_scene_objects: int, scene_objects: list[pin.GeometryObject] | None = None) -> None:
+        geom = pin.GeometryModel()
+        for g in self._arm_geom.geometryObjects:
+            geom.addGeometryObject(g.copy())
+        for obj in scene_objects or []:
+            geom.addGeometryObject(obj)
+        for a, b in self._self_pairs:
+            geom.addCollisionPair(pin.CollisionPair(a, b))
+        self.n_self_pairs = len(self._self_pairs)
+        for s in range(self.n_arm, self.n_arm + n_scene_objects):
+            for a in range(self.n_arm):
+                geom.addCollisionPair(pin.CollisionPair(a, s))
+        self.geom = geom
+        self.geom_data = pin.GeometryData(geom)
+        for req in self.geom_data.collisionRequests[self.n_self_pairs :]:
+            req.security_margin = self.scene_margin
+        self.data = self.kin.model.createData()
+
+    def set_scene(self, scene: CollisionScene, T_map_arm: Matrix4) -> None:
+        """Use `scene` (in `map`) with the arm's base at `T_map_arm` for scene checks."""
+        T_arm_map = invert(np.asarray(T_map_arm, dtype=np.float64))
+        objects: list[pin.GeometryObject] = []
+        for n, b in enumerate(scene.boxes):
+            T = T_arm_map @ np.asarray(b.T_map_box, dtype=np.float64)
+            shape = coal.Box(*np.asarray(b.size, dtype=np.float64))
+            objects.append(pin.GeometryObject(f"scene_box_{n}", 0, pin.SE3(T), shape))
+        if scene.points is not None and len(scene.points):
+            pts = transform_points(T_arm_map, scene.points)
+            octree = coal.makeOctree(pts, scene.resolution)
+            objects.append(pin.GeometryObject("scene_points", 0, pin.SE3.Identity(), octree))
+        self._build(len(objects), objects)
+        self._distance = scene.distance
+        self.scene = scene
+        self.T_map_arm = np.asarray(T_map_arm, dtype=np.float64).copy()
+
+    def _compute(self, q: NDArray[np.floating]) -> None:
+        pin.computeCollisions(
+            self.kin.model, self.data, self.geom, self.geom_data, self.kin.full_q(q), False
+        )
+
+    def colliding_pairs(self, q: NDArray[np.floating]) -> list[tuple[str, str]]:
+        """Names of every colliding (link, link) or (link, scene object) pair at `q`."""
+        self._compute(q)
+        out = []
+        for i, p in enumerate(self.geom.collisionPairs):
+            if self.geom_data.collisionResults[i].isCollision():
+                out.append((self.geom.geometryObjects[p.first].name, self.geom.geometryObjects[p.second].name))
+        if self._distance_collides(q):
+            out.append(("arm", "scene_distance"))
+        return out
+
+    def self_collision(self, q: NDArray[np.floating]) -> bool:
+        """True if two non-adjacent links intersect at `q`."""
+        self._compute(q)
+        return any(self.geom_data.collisionResults[i].isCollision() for i in range(self.n_self_pairs))
+
+    def scene_collision(self, q: NDArray[np.floating]) -> bool:
+        """True if a link comes within `scene_margin` of scene geometry at `q`."""
+        self._compute(q)
+        results = self.geom_data.collisionResults
+        if any(results[i].isCollision() for i in range(self.n_self_pairs, len(results))):
+            return True
+        return self._distance_collides(q)
+
+    def in_collision(self, q: NDArray[np.floating]) -> bool:
+        """Self- or scene-collision at `q` (one pass over all pairs)."""
+        self._compute(q)
+        if any(r.isCollision() for r in self.geom_data.collisionResults):
+            return True
+        return self._distance_collides(q)
+
+    def link_spheres(self, q: NDArray[np.floating]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Centres (M, 3) in `map` and radii (M,) of spheres enclosing the links at `q`."""
+        pin.forwardKinematics(self.kin.model, self.data, self.kin.full_q(q))
+        centres, radii = [], []
+        for joint, T_joint_geom, c, r in self._spheres:
+            T = self.data.oMi[joint].homogeneous @ T_joint_geom
+            centres.append(T[:3, :3] @ c + T[:3, 3])
+            radii.append(r)
+        return transform_points(self.T_map_arm, np.array(centres)), np.array(radii)
+
+    def _distance_collides(self, q: NDArray[np.floating]) -> bool:
+        if self._distance is None:
+            return False
+        centres, radii = self.link_spheres(q)
+        d = np.asarray(self._distance(centres), dtype=np.float64)
+        return bool(np.any(d < radii + self.scene_margin))
