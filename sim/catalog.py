@@ -1,0 +1,144 @@
+"""Where worlds come from: the built-in files, a user's file, or a procedural world from a seed.
+
+`load_world("kitchen")`, `load_world("path/to/world.yaml")`, `load_world("procedural:7")`.
+"""
+
+from __future__ import annotations
+
+import math
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from sim.object_library import TEMPLATES
+from sim.world_spec import (
+    Doorway,
+    ObjectSpec,
+    Person,
+    Receptacle,
+    Region,
+    Wall,
+    WorldSpec,
+    WorldSpecError,
+    check_world,
+    load_world_file,
+    parse_world,
+)
+
+DEFAULT_WORLD = "kitchen"
+BUILTIN_WORLDS = ("lab", "meeting_room", "kitchen", "office", "parking_lot")
+PROCEDURAL_PREFIX = "procedural:"
+
+
+def builtin_world_text(name: str) -> str:
+    """The YAML text of a built-in world."""
+    return resources.files("sim.worlds").joinpath(f"{name}.yaml").read_text()
+
+
+def load_world(name_or_path: str) -> WorldSpec:
+    """A built-in name, `procedural:SEED`, or a path to a YAML file."""
+    if name_or_path in BUILTIN_WORLDS:
+        return parse_world(builtin_world_text(name_or_path), source=f"sim/worlds/{name_or_path}.yaml")
+    if name_or_path.startswith(PROCEDURAL_PREFIX):
+        seed_text = name_or_path[len(PROCEDURAL_PREFIX):]
+        try:
+            seed = int(seed_text)
+        except ValueError:
+            raise WorldSpecError(name_or_path, [(None, "", f"procedural seed must be an integer, got '{seed_text}'")]) from None
+        return procedural_world(seed)
+    path = Path(name_or_path)
+    if path.suffix in (".yaml", ".yml") or path.exists():
+        return load_world_file(path)
+    raise WorldSpecError(
+        name_or_path,
+        [(None, "", f"unknown world (built-in: {', '.join(BUILTIN_WORLDS)}; or procedural:SEED, or a .yaml file)")],
+    )
+
+
+# --- procedural worlds ---------------------------------------------------------------------
+
+_RECEPTACLE_KINDS = (
+    # kind, label, (length, depth, height) ranges
+    ("table", "table", ((1.0, 1.6), (0.6, 0.9), (0.68, 0.78))),
+    ("counter", "counter", ((1.2, 2.4), (0.55, 0.65), (0.85, 0.92))),
+    ("shelf", "shelf", ((0.8, 1.2), (0.35, 0.45), (0.5, 0.7))),
+    ("desk", "desk", ((1.2, 1.6), (0.6, 0.75), (0.72, 0.76))),
+    ("cart", "cart", ((0.7, 0.9), (0.45, 0.55), (0.75, 0.85))),
+)
+_OBJECT_TEMPLATES = tuple(sorted(TEMPLATES))
+_BASE_CLEARANCE = 1.3  # m of free floor kept between furniture so the B1 (0.5 m wide) can pass
+
+
+def _rgba(rng: np.random.Generator) -> tuple[float, float, float, float]:
+    r, g, b = (float(v) for v in rng.uniform(0.1, 0.95, 3))
+    return (round(r, 3), round(g, 3), round(b, 3), 1.0)
+
+
+def procedural_world(seed: int, n_receptacles: int | None = None, n_objects: int | None = None) -> WorldSpec:
+    """A rectangular room with one door, receptacles along free floor, objects on them.
+
+    Placement is rejection sampling of receptacle footprints (with a clearance so the base can
+    move between them); everything draws from one `numpy.random.Generator(seed)`, so the same
+    seed gives the same world.
+    """
+    rng = np.random.default_rng(seed)
+    w = float(round(rng.uniform(5.0, 9.0), 2))
+    h = float(round(rng.uniform(4.0, 7.0), 2))
+    door_wall = int(rng.integers(4))
+    corners = [(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)]
+    walls = []
+    for i in range(4):
+        a, b = corners[i], corners[(i + 1) % 4]
+        length = math.dist(a, b)
+        doors = (Doorway(at=round(float(rng.uniform(1.0, length - 1.0)), 2), width=1.0),) if i == door_wall else ()
+        walls.append(Wall(start=a, end=b, doorways=doors))
+    regions = [Region(label="floor", min=(0.0, 0.0), max=(w, h))]
+    if rng.random() < 0.6:
+        cx, cy = rng.uniform(1, w - 1), rng.uniform(1, h - 1)
+        regions.append(Region(label="carpet", min=(round(cx - 0.9, 2), round(cy - 0.7, 2)), max=(round(cx + 0.9, 2), round(cy + 0.7, 2))))
+
+    robot = (round(w / 2, 2), round(h / 2, 2), 0.0)
+    placed: list[tuple[float, float, float]] = [(robot[0], robot[1], 0.8)]  # (x, y, radius) kept free
+    receptacles: list[Receptacle] = []
+    want = n_receptacles or int(rng.integers(2, 5))
+    for k in range(200):
+        if len(receptacles) >= want:
+            break
+        kind, label, (lr, dr, hr) = _RECEPTACLE_KINDS[int(rng.integers(len(_RECEPTACLE_KINDS)))]
+        size = tuple(round(float(rng.uniform(*r)), 2) for r in (lr, dr, hr))
+        radius = math.hypot(size[0], size[1]) / 2
+        x = float(rng.uniform(radius + 0.1, w - radius - 0.1)) if w > 2 * radius + 0.2 else w / 2
+        y = float(rng.uniform(radius + 0.1, h - radius - 0.1)) if h > 2 * radius + 0.2 else h / 2
+        if any(math.hypot(x - px, y - py) < radius + pr + _BASE_CLEARANCE * 0.5 for px, py, pr in placed):
+            continue
+        placed.append((x, y, radius))
+        yaw = float(rng.choice([0.0, 90.0, 180.0, -90.0]))
+        receptacles.append(Receptacle(
+            name=f"{kind}_r{len(receptacles)}", kind=kind, label=label,
+            pose=(round(x, 2), round(y, 2), yaw), size=size, rgba=_rgba(rng)))
+
+    objects: list[ObjectSpec] = []
+    want_obj = n_objects or int(rng.integers(3, 8))
+    for k in range(want_obj * 20):
+        if len(objects) >= want_obj or not receptacles:
+            break
+        r = receptacles[int(rng.integers(len(receptacles)))]
+        template = _OBJECT_TEMPLATES[int(rng.integers(len(_OBJECT_TEMPLATES)))]
+        at = (round(float(rng.uniform(-0.35, 0.35) * r.size[0]), 3), round(float(rng.uniform(-0.25, 0.25) * r.size[1]), 3))
+        if any(o.on == r.name and math.dist(o.at, at) < 0.2 for o in objects):
+            continue
+        objects.append(ObjectSpec(
+            name=f"{template}_{len(objects)}", template=template, on=r.name, at=at,
+            yaw=round(float(rng.uniform(-180, 180)), 1), rgba=_rgba(rng)))
+
+    people = ()
+    if rng.random() < 0.5:
+        people = (Person(name="walker", waypoints=((0.5, 0.5), (w - 0.5, h - 0.5)), speed=0.6, start_time=round(float(rng.uniform(2, 10)), 1), loop=True),)
+    return check_world(WorldSpec(
+        name=f"procedural_{seed}",
+        description=f"procedural room {w} x {h} m from seed {seed}",
+        bounds=((0.0, 0.0), (w, h)),
+        walls=tuple(walls), regions=tuple(regions), receptacles=tuple(receptacles),
+        objects=tuple(objects), people=people, robot_start=robot,
+    ), source=f"procedural:{seed}")
