@@ -1,0 +1,274 @@
+"""Unitree B1 high-level wire format (legged SDK v3.8.3, branch B1): HighCmd and HighState.
+
+Little-endian, packed. Both frames start with head ``FE EF`` and level flag ``0xEE`` and end with
+a Unitree CRC-32 (see :func:`drivers.codecs.crc.unitree_crc32`). On receive both the plain and
+the "encrypted" CRC form are accepted; :attr:`HighState.encrypted_crc` / :attr:`HighCmd.encrypted_crc`
+record which one a frame carried so that re-encoding reproduces it byte for byte.
+Field names are the SDK's, in snake_case.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import struct
+from dataclasses import dataclass, field, fields
+
+from drivers.codecs import B1CodecError
+from drivers.codecs.crc import unitree_crc32, unitree_crc32_encrypted
+
+HEAD = b"\xfe\xef"
+LEVEL_HIGH = 0xEE
+HIGH_CMD_SIZE = 145
+HIGH_STATE_SIZE = 1139
+BMS_OFF_BYTE = 0xA5  # switches the battery off: never encoded
+_CMD_CRC_COVER, _CMD_CRC_AT = 140, 141
+_STATE_CRC_COVER, _STATE_CRC_AT = 1132, 1135
+
+_CMD = struct.Struct("<2sBB2I2IHBBBff2f3f2ff2f2fB3s12s40sII")
+_STATE = struct.Struct("<2sBB2I2IH" + "4f3f3f3fb" + "B7fb2I" * 20 + "4BiH8b8b30H" + "4h4hBfBf3ff3ff4f12f12f40sII")
+assert _CMD.size == HIGH_CMD_SIZE and _STATE.size == HIGH_STATE_SIZE
+
+
+class B1Mode(enum.IntEnum):
+    """HighCmd.mode / HighState.mode. There is no mode 3 on the B1."""
+
+    IDLE = 0  # default stand
+    FORCE_STAND = 1  # body height + euler
+    WALK = 2  # velocity + yaw speed
+    PATH = 4  # reserved
+    STAND_DOWN = 5
+    STAND_UP = 6
+    DAMPING = 7
+    RECOVERY = 9
+
+
+class GaitType(enum.IntEnum):
+    IDLE = 0
+    TROT = 1
+    TROT_RUNNING = 2
+    CLIMB_STAIR = 3
+    TROT_OBSTACLE = 4
+
+
+class SpeedLevel(enum.IntEnum):
+    LOW = 0
+    MEDIUM = 1
+    HIGH = 2
+
+
+F2 = tuple[float, float]
+F3 = tuple[float, float, float]
+F4 = tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class HighCmd:
+    """One high-level command. Units: m, rad, m/s, rad/s. Deltas are from the B1's nominal
+    body height (0.58 m) and foot raise height (0.15 m)."""
+
+    mode: int = B1Mode.IDLE
+    gait_type: int = GaitType.IDLE
+    speed_level: int = SpeedLevel.LOW
+    foot_raise_height: float = 0.0
+    body_height: float = 0.0
+    position: F2 = (0.0, 0.0)
+    euler: F3 = (0.0, 0.0, 0.0)
+    velocity: F2 = (0.0, 0.0)
+    yaw_speed: float = 0.0
+    d_com_xy: F2 = (0.0, 0.0)
+    d_stand_foot_xy: F2 = (0.0, 0.0)
+    bms_off: int = 0
+    bms_reserve: bytes = bytes(3)
+    led: bytes = bytes(12)
+    wireless_remote: bytes = bytes(40)
+    reserve: int = 0
+    frame_reserve: int = 0
+    sn: tuple[int, int] = (0, 0)
+    version: tuple[int, int] = (0, 0)
+    band_width: int = 0
+    encrypted_crc: bool = field(default=False, compare=False)
+
+
+@dataclass(frozen=True)
+class ImuState:
+    """quaternion (w, x, y, z); gyroscope rad/s; accelerometer m/s^2; rpy rad; temperature degC."""
+
+    quaternion: F4 = (1.0, 0.0, 0.0, 0.0)
+    gyroscope: F3 = (0.0, 0.0, 0.0)
+    accelerometer: F3 = (0.0, 0.0, 0.0)
+    rpy: F3 = (0.0, 0.0, 0.0)
+    temperature: int = 0
+
+
+@dataclass(frozen=True)
+class MotorState:
+    """One leg motor as reported in HighState (rad, rad/s, rad/s^2, N m, degC)."""
+
+    mode: int = 0
+    q: float = 0.0
+    dq: float = 0.0
+    ddq: float = 0.0
+    tau_est: float = 0.0
+    q_raw: float = 0.0
+    dq_raw: float = 0.0
+    ddq_raw: float = 0.0
+    temperature: int = 0
+    reserve: tuple[int, int] = (0, 0)
+
+
+@dataclass(frozen=True)
+class BmsState:
+    """Battery: soc %, current mA, cycle count, NTC temperatures degC, cell voltages mV."""
+
+    version_h: int = 0
+    version_l: int = 0
+    bms_status: int = 0
+    soc: int = 0
+    current: int = 0
+    cycle: int = 0
+    bq_ntc: tuple[int, ...] = (0,) * 8
+    mcu_ntc: tuple[int, ...] = (0,) * 8
+    cell_vol: tuple[int, ...] = (0,) * 30
+
+
+@dataclass(frozen=True)
+class HighState:
+    """One high-level state frame. position: odometry (x, y, z) m in the robot's odom frame;
+    velocity: (forward, side, up) m/s; yaw_speed rad/s; foot forces raw sensor units."""
+
+    imu: ImuState = ImuState()
+    motor_state: tuple[MotorState, ...] = (MotorState(),) * 20
+    bms: BmsState = BmsState()
+    foot_force: F4 = (0, 0, 0, 0)  # type: ignore[assignment]
+    foot_force_est: F4 = (0, 0, 0, 0)  # type: ignore[assignment]
+    mode: int = B1Mode.IDLE
+    progress: float = 0.0
+    gait_type: int = GaitType.IDLE
+    foot_raise_height: float = 0.0
+    position: F3 = (0.0, 0.0, 0.0)
+    body_height: float = 0.0
+    velocity: F3 = (0.0, 0.0, 0.0)
+    yaw_speed: float = 0.0
+    range_obstacle: F4 = (0.0, 0.0, 0.0, 0.0)
+    foot_position_2_body: tuple[float, ...] = (0.0,) * 12
+    foot_speed_2_body: tuple[float, ...] = (0.0,) * 12
+    wireless_remote: bytes = bytes(40)
+    reserve: int = 0
+    frame_reserve: int = 0
+    sn: tuple[int, int] = (0, 0)
+    version: tuple[int, int] = (0, 0)
+    band_width: int = 0
+    encrypted_crc: bool = field(default=False, compare=False)
+
+
+def _check_frame(frame: bytes, size: int, what: str, cover: int, crc_at: int) -> bool:
+    """Validates length, head, level flag and CRC; returns True if the CRC was the encrypted form."""
+    if not isinstance(frame, (bytes, bytearray, memoryview)):
+        raise B1CodecError(f"{what}: expected bytes, got {type(frame).__name__}")
+    if len(frame) != size:
+        raise B1CodecError(f"{what}: length {len(frame)} bytes, expected {size}")
+    if frame[0:2] != HEAD:
+        raise B1CodecError(f"{what}: head {bytes(frame[0:2]).hex()} , expected feef")
+    if frame[2] != LEVEL_HIGH:
+        raise B1CodecError(f"{what}: levelFlag {frame[2]:#04x}, expected {LEVEL_HIGH:#04x} (high level)")
+    stored = int.from_bytes(frame[crc_at : crc_at + 4], "little")
+    plain = unitree_crc32(bytes(frame[:cover]))
+    if stored == plain:
+        return False
+    if stored == unitree_crc32_encrypted(plain):
+        return True
+    raise B1CodecError(f"{what}: CRC mismatch (frame {stored:#010x}, computed {plain:#010x})")
+
+
+def _pack(s: struct.Struct, values: list[object], what: str) -> bytearray:
+    try:
+        return bytearray(s.pack(*values))
+    except (struct.error, OverflowError, TypeError) as exc:
+        raise B1CodecError(f"{what}: cannot encode: {exc}") from exc
+
+
+def _finish(buf: bytearray, cover: int, crc_at: int, encrypted: bool) -> bytes:
+    crc = unitree_crc32(bytes(buf[:cover]))
+    if encrypted:
+        crc = unitree_crc32_encrypted(crc)
+    buf[crc_at : crc_at + 4] = crc.to_bytes(4, "little")
+    return bytes(buf)
+
+
+def encode_high_cmd(cmd: HighCmd) -> bytes:
+    """HighCmd -> 145-byte frame with the plain CRC (or encrypted if `cmd.encrypted_crc`)."""
+    if cmd.bms_off == BMS_OFF_BYTE:
+        raise B1CodecError("HighCmd.bms_off: 0xA5 switches the robot's battery off; refusing to encode it")
+    floats = (cmd.foot_raise_height, cmd.body_height, *cmd.position, *cmd.euler, *cmd.velocity, cmd.yaw_speed,
+              *cmd.d_com_xy, *cmd.d_stand_foot_xy)  # fmt: skip
+    if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in floats):
+        raise B1CodecError(f"HighCmd: every float field must be finite, got {floats}")
+    values = [HEAD, LEVEL_HIGH, cmd.frame_reserve, *cmd.sn, *cmd.version, cmd.band_width, int(cmd.mode),
+              int(cmd.gait_type), int(cmd.speed_level), *floats, cmd.bms_off, cmd.bms_reserve, cmd.led,
+              cmd.wireless_remote, cmd.reserve, 0]  # fmt: skip
+    for name, size in (("bms_reserve", 3), ("led", 12), ("wireless_remote", 40)):
+        if len(getattr(cmd, name)) != size:
+            raise B1CodecError(f"HighCmd.{name}: need {size} bytes, got {len(getattr(cmd, name))}")
+    return _finish(_pack(_CMD, values, "HighCmd"), _CMD_CRC_COVER, _CMD_CRC_AT, cmd.encrypted_crc)
+
+
+def decode_high_cmd(frame: bytes) -> HighCmd:
+    """145-byte frame -> HighCmd; raises B1CodecError on wrong length, head, level or CRC."""
+    encrypted = _check_frame(frame, HIGH_CMD_SIZE, "HighCmd", _CMD_CRC_COVER, _CMD_CRC_AT)
+    v = _CMD.unpack(bytes(frame))
+    return HighCmd(
+        frame_reserve=v[2], sn=(v[3], v[4]), version=(v[5], v[6]), band_width=v[7], mode=v[8], gait_type=v[9],
+        speed_level=v[10], foot_raise_height=v[11], body_height=v[12], position=(v[13], v[14]),
+        euler=(v[15], v[16], v[17]), velocity=(v[18], v[19]), yaw_speed=v[20], d_com_xy=(v[21], v[22]),
+        d_stand_foot_xy=(v[23], v[24]), bms_off=v[25], bms_reserve=v[26], led=v[27], wireless_remote=v[28],
+        reserve=v[29], encrypted_crc=encrypted,
+    )  # fmt: skip
+
+
+def encode_high_state(state: HighState) -> bytes:
+    """HighState -> 1139-byte frame (CRC form per `state.encrypted_crc`)."""
+    if len(state.motor_state) != 20:
+        raise B1CodecError(f"HighState.motor_state: need 20 motors, got {len(state.motor_state)}")
+    imu, bms = state.imu, state.bms
+    values: list[object] = [HEAD, LEVEL_HIGH, state.frame_reserve, *state.sn, *state.version, state.band_width,
+                            *imu.quaternion, *imu.gyroscope, *imu.accelerometer, *imu.rpy, imu.temperature]  # fmt: skip
+    for m in state.motor_state:
+        values += [m.mode, m.q, m.dq, m.ddq, m.tau_est, m.q_raw, m.dq_raw, m.ddq_raw, m.temperature, *m.reserve]
+    values += [bms.version_h, bms.version_l, bms.bms_status, bms.soc, bms.current, bms.cycle, *bms.bq_ntc,
+               *bms.mcu_ntc, *bms.cell_vol, *state.foot_force, *state.foot_force_est, int(state.mode),
+               state.progress, int(state.gait_type), state.foot_raise_height, *state.position, state.body_height,
+               *state.velocity, state.yaw_speed, *state.range_obstacle, *state.foot_position_2_body,
+               *state.foot_speed_2_body, state.wireless_remote, state.reserve, 0]  # fmt: skip
+    if len(state.wireless_remote) != 40:
+        raise B1CodecError(f"HighState.wireless_remote: need 40 bytes, got {len(state.wireless_remote)}")
+    return _finish(_pack(_STATE, values, "HighState"), _STATE_CRC_COVER, _STATE_CRC_AT, state.encrypted_crc)
+
+
+def decode_high_state(frame: bytes) -> HighState:
+    """1139-byte frame -> HighState; raises B1CodecError on wrong length, head, level or CRC."""
+    encrypted = _check_frame(frame, HIGH_STATE_SIZE, "HighState", _STATE_CRC_COVER, _STATE_CRC_AT)
+    v = _STATE.unpack(bytes(frame))
+    imu = ImuState(quaternion=v[8:12], gyroscope=v[12:15], accelerometer=v[15:18], rpy=v[18:21], temperature=v[21])
+    motors = []
+    i = 22
+    for _ in range(20):
+        m = v[i : i + 11]
+        motors.append(MotorState(m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8], (m[9], m[10])))
+        i += 11
+    b = v[i : i + 4 + 2 + 8 + 8 + 30]
+    bms = BmsState(b[0], b[1], b[2], b[3], b[4], b[5], b[6:14], b[14:22], b[22:52])
+    i += 52
+    r = v[i:]
+    return HighState(
+        frame_reserve=v[2], sn=(v[3], v[4]), version=(v[5], v[6]), band_width=v[7], imu=imu,
+        motor_state=tuple(motors), bms=bms, foot_force=r[0:4], foot_force_est=r[4:8], mode=r[8],
+        progress=r[9], gait_type=r[10], foot_raise_height=r[11], position=r[12:15], body_height=r[15],
+        velocity=r[16:19], yaw_speed=r[19], range_obstacle=r[20:24], foot_position_2_body=r[24:36],
+        foot_speed_2_body=r[36:48], wireless_remote=r[48], reserve=r[49], encrypted_crc=encrypted,
+    )  # fmt: skip
+
+
+def field_names(message_type: type) -> tuple[str, ...]:
+    """The snake_case field names of a message dataclass (for CLI/JSON output)."""
+    return tuple(f.name for f in fields(message_type))

@@ -1,0 +1,68 @@
+"""Checksums used by the Unitree wire formats.
+
+Hand-written (a few lines each) rather than a dependency: both are table-driven textbook CRCs,
+and their exact word order and bit order are the part that matters; the tests pin them to
+byte-exact frames checked against the vendor library.
+"""
+
+from __future__ import annotations
+
+import struct
+
+
+def _table_crc32_msb(poly: int) -> tuple[int, ...]:
+    table = []
+    for byte in range(256):
+        c = byte << 24
+        for _ in range(8):
+            c = ((c << 1) ^ poly) if c & 0x80000000 else (c << 1)
+        table.append(c & 0xFFFFFFFF)
+    return tuple(table)
+
+
+_CRC32_TABLE = _table_crc32_msb(0x04C11DB7)
+
+
+def unitree_crc32(data: bytes) -> int:
+    """Unitree legged-SDK CRC over `data` (length a multiple of 4).
+
+    The frame is read as little-endian 32-bit words, each fed most-significant bit first into
+    CRC-32 poly 0x04C11DB7, init 0xFFFFFFFF, no reflection, no final XOR; i.e. CRC-32/MPEG-2 over
+    the bytes with each 4-byte group reversed.
+    """
+    n = len(data) // 4
+    words = struct.unpack_from(f"<{n}I", data)
+    crc = 0xFFFFFFFF
+    table = _CRC32_TABLE
+    for w in words:
+        for shift in (24, 16, 8, 0):
+            crc = ((crc << 8) & 0xFFFFFFFF) ^ table[((crc >> 24) ^ (w >> shift)) & 0xFF]
+    return crc
+
+
+def unitree_crc32_encrypted(crc: int) -> int:
+    """The "encrypted" CRC form the vendor receiver also accepts: ROR32(crc ^ 0xEDCAB9DE, 8)."""
+    x = (crc ^ 0xEDCAB9DE) & 0xFFFFFFFF
+    return ((x >> 8) | (x << 24)) & 0xFFFFFFFF
+
+
+def _table_crc16_reflected(poly: int) -> tuple[int, ...]:
+    table = []
+    for byte in range(256):
+        c = byte
+        for _ in range(8):
+            c = (c >> 1) ^ poly if c & 1 else c >> 1
+        table.append(c)
+    return tuple(table)
+
+
+_KERMIT_TABLE = _table_crc16_reflected(0x8408)
+
+
+def crc16_kermit(data: bytes) -> int:
+    """CRC-16/KERMIT: reflected poly 0x8408 (0x1021), init 0, no final XOR. Check "123456789" -> 0x2189."""
+    crc = 0
+    table = _KERMIT_TABLE
+    for b in data:
+        crc = (crc >> 8) ^ table[(crc ^ b) & 0xFF]
+    return crc

@@ -1,0 +1,282 @@
+"""Unitree Z1 V2 SDK wire format between the user program and ``z1_controller``.
+
+Little-endian, packed, head ``FE FF``, no checksum; enums are i32.
+SendCmd (147 B): head, state i32, track u8, then a 140-byte union holding one of
+:class:`JointCmds` (7 x JointCmd; index 6 is the gripper), :class:`TrajCmd`, or
+:class:`StateName` (a label for SAVESTATE/TOSTATE). Which one a frame carries is not on the
+wire; :func:`union_form_for` derives it from the FSM state, as the controller does.
+RecvState (208 B): head, state i32, 7 x JointState (with two motor states each), cartesian
+state (roll, pitch, yaw, x, y, z).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import struct
+from dataclasses import dataclass
+from typing import Literal, Union
+
+from drivers.codecs import Z1CodecError
+
+HEAD = b"\xfe\xff"
+SEND_CMD_SIZE = 147
+RECV_STATE_SIZE = 208
+UNION_SIZE = 140
+NAME_SIZE = 10
+
+_SEND_HDR = struct.Struct("<2siB")
+_JOINT_CMDS = struct.Struct("<" + "5f" * 7)
+_TRAJ = struct.Struct("<i6d6ddddi")
+_RECV = struct.Struct("<2si" + "4fbBBbBB" * 7 + "6d")
+assert _SEND_HDR.size + UNION_SIZE == SEND_CMD_SIZE and _RECV.size == RECV_STATE_SIZE
+assert _JOINT_CMDS.size == UNION_SIZE and _TRAJ.size <= UNION_SIZE
+
+
+class ArmFSM(enum.IntEnum):
+    """Z1 controller states (ArmFSMState)."""
+
+    INVALID = 0
+    PASSIVE = 1
+    JOINTCTRL = 2
+    CARTESIAN = 3
+    MOVEJ = 4
+    MOVEL = 5
+    MOVEC = 6
+    TRAJECTORY = 7
+    TOSTATE = 8
+    SAVESTATE = 9
+    TEACH = 10
+    TEACHREPEAT = 11
+    CALIBRATION = 12
+    SETTRAJ = 13
+    BACKTOSTART = 14
+    NEXT = 15
+    LOWCMD = 16
+
+
+class TrajType(enum.IntEnum):
+    MOVEJ = 0
+    MOVEL = 1
+    MOVEC = 2
+    STOP = 3
+
+
+class MotorError(enum.IntFlag):
+    """Motor_State.error bits."""
+
+    PHASE_OVERCURRENT = 0x01
+    LEAKAGE = 0x02
+    OVERHEAT = 0x04
+    POSITION_JUMP = 0x20
+
+
+class Connection(enum.IntEnum):
+    """Motor_State.connection bits 6-7."""
+
+    OK = 0
+    DISCONNECTED = 1
+    CRC_ERROR = 2
+
+
+@dataclass(frozen=True)
+class JointCmd:
+    """One joint's command: feed-forward torque t (N m), velocity w (rad/s), position pos (rad),
+    gains kp, kw (controller units)."""
+
+    t: float = 0.0
+    w: float = 0.0
+    pos: float = 0.0
+    kp: float = 0.0
+    kw: float = 0.0
+
+
+@dataclass(frozen=True)
+class JointCmds:
+    """Union form 1: seven JointCmd, joints 1..6 then the gripper."""
+
+    joints: tuple[JointCmd, ...] = (JointCmd(),) * 7
+
+
+@dataclass(frozen=True)
+class TrajCmd:
+    """Union form 2. posture0/posture1: (roll, pitch, yaw, x, y, z) rad, m (posture1 only for MoveC;
+    in CARTESIAN posture0 carries a twist (wx, wy, wz, vx, vy, vz)). gripper_pos rad; max_speed
+    rad/s (MoveJ) or m/s; stop_time s."""
+
+    traj_type: int = TrajType.MOVEJ
+    posture0: tuple[float, ...] = (0.0,) * 6
+    posture1: tuple[float, ...] = (0.0,) * 6
+    gripper_pos: float = 0.0
+    max_speed: float = 0.0
+    stop_time: float = 0.0
+    traj_order: int = 0
+
+
+@dataclass(frozen=True)
+class StateName:
+    """Union form 3: an ASCII label of at most 10 bytes (SAVESTATE / TOSTATE)."""
+
+    name: str = ""
+
+
+Payload = Union[JointCmds, TrajCmd, StateName]
+UnionForm = Literal["joints", "traj", "name"]
+
+_TRAJ_STATES = frozenset({ArmFSM.CARTESIAN, ArmFSM.MOVEJ, ArmFSM.MOVEL, ArmFSM.MOVEC})
+_NAME_STATES = frozenset({ArmFSM.TOSTATE, ArmFSM.SAVESTATE})
+
+
+def union_form_for(state: int) -> UnionForm:
+    """Which union member the controller reads for FSM `state`."""
+    if state in _TRAJ_STATES:
+        return "traj"
+    if state in _NAME_STATES:
+        return "name"
+    return "joints"
+
+
+@dataclass(frozen=True)
+class SendCmd:
+    """User program -> controller. `track` = 1 streams targets (JOINTCTRL/CARTESIAN)."""
+
+    state: int = ArmFSM.PASSIVE
+    track: int = 0
+    payload: Payload = JointCmds()
+
+
+@dataclass(frozen=True)
+class MotorStatus:
+    """Motor_State: temperature degC, error bits (MotorError), connection (Connection)."""
+
+    temperature: int = 0
+    error: int = 0
+    connection_bits: int = 0
+
+    @property
+    def connection(self) -> int:
+        """Bits 6-7 of the connection byte: 0 ok, 1 disconnected, 2 CRC error."""
+        return (self.connection_bits >> 6) & 0x3
+
+
+@dataclass(frozen=True)
+class JointState:
+    """One joint: torque t (N m), velocity w (rad/s), acc (rad/s^2), pos (rad), two motor states."""
+
+    t: float = 0.0
+    w: float = 0.0
+    acc: float = 0.0
+    pos: float = 0.0
+    motors: tuple[MotorStatus, MotorStatus] = (MotorStatus(), MotorStatus())
+
+
+@dataclass(frozen=True)
+class RecvState:
+    """Controller -> user program. cartesian: (roll, pitch, yaw, x, y, z) of the end effector."""
+
+    state: int = ArmFSM.INVALID
+    joints: tuple[JointState, ...] = (JointState(),) * 7
+    cartesian: tuple[float, ...] = (0.0,) * 6
+
+
+def _check(frame: bytes, size: int, what: str) -> bytes:
+    if not isinstance(frame, (bytes, bytearray, memoryview)):
+        raise Z1CodecError(f"{what}: expected bytes, got {type(frame).__name__}")
+    frame = bytes(frame)
+    if len(frame) != size:
+        raise Z1CodecError(f"{what}: length {len(frame)} bytes, expected {size}")
+    if frame[:2] != HEAD:
+        raise Z1CodecError(f"{what}: head {frame[:2].hex()}, expected feff")
+    return frame
+
+
+def _pack(s: struct.Struct, values: list[object], what: str) -> bytes:
+    try:
+        return s.pack(*values)
+    except (struct.error, OverflowError, TypeError) as exc:
+        raise Z1CodecError(f"{what}: cannot encode: {exc}") from exc
+
+
+def _encode_payload(payload: Payload) -> bytes:
+    if isinstance(payload, JointCmds):
+        if len(payload.joints) != 7:
+            raise Z1CodecError(f"SendCmd.payload.joints: need 7 JointCmd (6 joints + gripper), got {len(payload.joints)}")
+        values: list[object] = []
+        for j in payload.joints:
+            values += [j.t, j.w, j.pos, j.kp, j.kw]
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
+            raise Z1CodecError("SendCmd.payload.joints: every value must be finite")
+        return _pack(_JOINT_CMDS, values, "SendCmd.joints")
+    if isinstance(payload, TrajCmd):
+        if len(payload.posture0) != 6 or len(payload.posture1) != 6:
+            raise Z1CodecError("SendCmd.payload: posture0 and posture1 need 6 values (roll, pitch, yaw, x, y, z)")
+        floats = (*payload.posture0, *payload.posture1, payload.gripper_pos, payload.max_speed, payload.stop_time)
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in floats):
+            raise Z1CodecError("SendCmd.payload: every TrajCmd float must be finite")
+        body = _pack(_TRAJ, [int(payload.traj_type), *floats, payload.traj_order], "SendCmd.traj")
+        return body + bytes(UNION_SIZE - len(body))
+    if isinstance(payload, StateName):
+        try:
+            raw = payload.name.encode("ascii")
+        except UnicodeEncodeError:
+            raise Z1CodecError(f"SendCmd.payload.name: {payload.name!r} is not ASCII") from None
+        if len(raw) > NAME_SIZE or b"\0" in raw:
+            raise Z1CodecError(f"SendCmd.payload.name: {payload.name!r} must be <= {NAME_SIZE} bytes without NUL")
+        return raw + bytes(UNION_SIZE - len(raw))
+    raise Z1CodecError(f"SendCmd.payload: unknown payload type {type(payload).__name__}")
+
+
+def encode_send_cmd(cmd: SendCmd) -> bytes:
+    """SendCmd -> 147-byte frame."""
+    header = _pack(_SEND_HDR, [HEAD, int(cmd.state), int(cmd.track)], "SendCmd")
+    return header + _encode_payload(cmd.payload)
+
+
+def decode_send_cmd(frame: bytes, form: UnionForm | None = None) -> SendCmd:
+    """147-byte frame -> SendCmd; the union is read as `form` (default: per the FSM state)."""
+    frame = _check(frame, SEND_CMD_SIZE, "SendCmd")
+    _, state, track = _SEND_HDR.unpack_from(frame)
+    body = frame[_SEND_HDR.size :]
+    form = form or union_form_for(state)
+    payload: Payload
+    if form == "joints":
+        v = _JOINT_CMDS.unpack(body)
+        payload = JointCmds(tuple(JointCmd(*v[5 * i : 5 * i + 5]) for i in range(7)))
+    elif form == "traj":
+        v = _TRAJ.unpack_from(body)
+        payload = TrajCmd(v[0], v[1:7], v[7:13], v[13], v[14], v[15], v[16])
+    elif form == "name":
+        raw = body[:NAME_SIZE].split(b"\0", 1)[0]
+        try:
+            payload = StateName(raw.decode("ascii"))
+        except UnicodeDecodeError:
+            raise Z1CodecError(f"SendCmd.name: label bytes {raw.hex()} are not ASCII") from None
+    else:
+        raise Z1CodecError(f"decode_send_cmd: unknown union form {form!r}")
+    return SendCmd(state=state, track=track, payload=payload)
+
+
+def encode_recv_state(state: RecvState) -> bytes:
+    """RecvState -> 208-byte frame."""
+    if len(state.joints) != 7 or len(state.cartesian) != 6:
+        raise Z1CodecError(f"RecvState: need 7 joints and 6 cartesian values, got {len(state.joints)}, {len(state.cartesian)}")
+    values: list[object] = [HEAD, int(state.state)]
+    for j in state.joints:
+        if len(j.motors) != 2:
+            raise Z1CodecError(f"RecvState.joints[].motors: need 2 motor states, got {len(j.motors)}")
+        values += [j.t, j.w, j.acc, j.pos]
+        for m in j.motors:
+            values += [m.temperature, m.error, m.connection_bits]
+    values += list(state.cartesian)
+    return _pack(_RECV, values, "RecvState")
+
+
+def decode_recv_state(frame: bytes) -> RecvState:
+    """208-byte frame -> RecvState; raises Z1CodecError on wrong length or head."""
+    frame = _check(frame, RECV_STATE_SIZE, "RecvState")
+    v = _RECV.unpack(frame)
+    joints = []
+    for i in range(7):
+        j = v[2 + 10 * i : 12 + 10 * i]
+        joints.append(JointState(j[0], j[1], j[2], j[3], (MotorStatus(j[4], j[5], j[6]), MotorStatus(j[7], j[8], j[9]))))
+    return RecvState(state=v[1], joints=tuple(joints), cartesian=v[72:78])
