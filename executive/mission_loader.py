@@ -1,0 +1,217 @@
+"""Loading and validating mission files: every problem as `file:line: field: message`.
+
+Validation has three stages, each reporting all the problems it finds:
+1. safe YAML (size, binary, nesting, alias bombs, syntax) -> plain data with line numbers;
+2. the pydantic model (types, ranges, unknown keys, one-key steps);
+3. step order: a sequence that cannot work (a part query with no object located before it,
+   a grasp with nothing located) is an error, not a runtime surprise.
+A `task` text is parsed into steps here, so a file with an unparseable task fails validation.
+"""
+
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass
+from pathlib import Path as FsPath
+from typing import Any, Iterable, Sequence
+
+from pydantic import BaseModel, ValidationError
+
+from executive.mission import STEP_NAMES, Mission, step_name
+from executive.safe_yaml import MAX_BYTES, LocatedData, YamlInputError, load_located
+
+
+@dataclass(frozen=True)
+class MissionIssue:
+    """One problem in a mission file. `line` is 1-based; `field` a dotted path ('' for the file)."""
+
+    source: str
+    line: int
+    field: str
+    message: str
+
+    def __str__(self) -> str:
+        where = f"{self.source}:{self.line}"
+        return f"{where}: {self.field}: {self.message}" if self.field else f"{where}: {self.message}"
+
+
+class MissionError(ValueError):
+    """A mission file failed validation; `issues` holds every problem found."""
+
+    def __init__(self, issues: Sequence[MissionIssue]) -> None:
+        self.issues = list(issues)
+        super().__init__("\n".join(str(i) for i in self.issues))
+
+
+def format_field(loc: Iterable[str | int]) -> str:
+    """('steps', 2, 'navigate_to', 'target') -> 'steps[2].navigate_to.target'."""
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += f".{part}" if out else str(part)
+    return out
+
+
+def _normalise_loc(loc: tuple[Any, ...]) -> tuple[Any, ...]:
+    # A tagged union repeats the tag: ('steps', 0, 'explore', 'explore', 'until').
+    if len(loc) >= 4 and loc[0] == "steps" and loc[2] in STEP_NAMES and loc[3] == loc[2]:
+        return loc[:3] + loc[4:]
+    return loc
+
+
+def _allowed_keys(model: type[BaseModel] | None) -> list[str]:
+    return sorted(model.model_fields) if model is not None else []
+
+
+def _model_at(loc: tuple[Any, ...]) -> type[BaseModel] | None:
+    """The pydantic model that owns the mapping at `loc` (for unknown-key hints)."""
+    from executive import mission as m
+
+    if not loc:
+        return m.Mission
+    if loc[0] == "perception" and len(loc) == 1:
+        return m.PerceptionConfig
+    if loc[0] == "timeouts" and len(loc) == 1:
+        return m.Timeouts
+    if loc[0] == "start" and len(loc) == 1:
+        return m.StartPose
+    if loc[0] == "steps" and len(loc) == 3 and loc[2] in STEP_NAMES:
+        return {
+            "explore": m.ExploreParams,
+            "navigate_to": m.NavigateToParams,
+            "search_object": m.SearchObjectParams,
+            "wrist_multiview": m.WristMultiviewParams,
+            "part_query": m.PartQueryParams,
+            "grasp": m.GraspParams,
+        }[loc[2]]
+    return None
+
+
+def _message(error: dict[str, Any], loc: tuple[Any, ...]) -> str:
+    kind = error["type"]
+    if kind == "extra_forbidden":
+        key = str(loc[-1])
+        allowed = _allowed_keys(_model_at(loc[:-1]))
+        hint = difflib.get_close_matches(key, allowed, n=1)
+        suffix = f"; did you mean '{hint[0]}'?" if hint else ""
+        return f"unknown key (allowed: {', '.join(allowed)}){suffix}"
+    if kind == "missing":
+        return "required key is missing"
+    if kind == "unknown_step":
+        value = error.get("input")
+        if isinstance(value, dict) and len(value) == 1:
+            key = str(next(iter(value)))
+            hint = difflib.get_close_matches(key, STEP_NAMES, n=1)
+            suffix = f"; did you mean '{hint[0]}'?" if hint else ""
+            return f"unknown step '{key}' (steps: {', '.join(STEP_NAMES)}){suffix}"
+        if isinstance(value, dict):
+            return f"a step must have exactly one key (the step name), found {len(value)}"
+        return f"a step must be a mapping like '- explore: {{...}}', found {type(value).__name__}"
+    msg = str(error["msg"])
+    return msg[len("Value error, "):] if msg.startswith("Value error, ") else msg
+
+
+def check_step_order(mission: Mission) -> list[tuple[tuple[Any, ...], str]]:
+    """Problems with the order of steps, as (loc, message). Empty when the order can work."""
+    problems: list[tuple[tuple[Any, ...], str]] = []
+    object_located = False  # a search_object since the robot last moved away
+    part_located = False
+    for index, step in enumerate(mission.steps):
+        name = step_name(step)
+        loc = ("steps", index, name)
+        if name == "navigate_to":
+            # Moving the base invalidates the arm's view of a located object.
+            object_located = part_located = False
+        elif name == "explore":
+            object_located = part_located = False
+        elif name == "search_object":
+            object_located, part_located = True, False
+        elif name in ("wrist_multiview", "part_query"):
+            if not object_located:
+                problems.append((loc, f"{name} needs an object located before it "
+                                      "(add a search_object step after the last navigate_to/explore)"))
+            if name == "part_query":
+                part_located = True
+        elif name == "grasp":
+            if not (object_located or part_located):
+                problems.append((loc, "grasp has nothing located to grasp (add search_object, and "
+                                      "part_query for a part, after the last navigate_to/explore)"))
+            object_located = part_located = False
+    return problems
+
+
+def validate_data(located: LocatedData, source: str) -> Mission:
+    """Validate plain data (with lines) into a Mission with its steps resolved; MissionError."""
+    if not isinstance(located.data, dict):
+        raise MissionError([MissionIssue(source, 1, "", "a mission file must be a mapping of keys "
+                                         "(name, world, perception, task or steps)")])
+    try:
+        mission = Mission.model_validate(located.data)
+    except ValidationError as exc:
+        issues = []
+        for error in exc.errors():
+            loc = _normalise_loc(tuple(error["loc"]))
+            issues.append(MissionIssue(source, located.line_of(loc), format_field(loc), _message(error, loc)))
+        raise MissionError(issues) from None
+    if mission.task is not None:
+        from executive.language import TaskParseError, parse_task
+
+        try:
+            parsed = parse_task(mission.task, name=mission.name, world=mission.world)
+        except TaskParseError as exc:
+            raise MissionError([MissionIssue(source, located.line_of(("task",)), "task", str(exc))]) from None
+        mission = mission.model_copy(update={"steps": parsed.steps})
+    problems = check_step_order(mission)
+    if problems:
+        line_loc = (lambda loc: loc) if mission.task is None else (lambda loc: ("task",))
+        raise MissionError([
+            MissionIssue(source, located.line_of(line_loc(loc)), format_field(loc), msg) for loc, msg in problems
+        ])
+    return mission
+
+
+def parse_mission(raw: bytes | str, source: str = "<mission>") -> Mission:
+    """Parse and validate mission YAML text; MissionError lists every problem."""
+    try:
+        located = load_located(raw)
+    except YamlInputError as exc:
+        raise MissionError([MissionIssue(source, exc.line or 1, "", exc.message)]) from None
+    return validate_data(located, source)
+
+
+def load_mission(path: str | FsPath) -> Mission:
+    """Read and validate a mission file; MissionError (with file:line) on any problem."""
+    path = FsPath(path)
+    source = str(path)
+    try:
+        size = path.stat().st_size
+        if size > MAX_BYTES:  # refuse before reading a huge file into memory
+            raise MissionError([MissionIssue(source, 1, "", f"file is {size} bytes; mission files are "
+                                                            f"limited to {MAX_BYTES} bytes")])
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise MissionError([MissionIssue(source, 0, "", f"cannot read: {exc.strerror or exc}")]) from None
+    return parse_mission(raw, source)
+
+
+def mission_to_yaml(mission: Mission) -> str:
+    """The mission as the YAML a user would write (steps spelled out, defaults left out)."""
+    import yaml
+
+    data = mission.model_dump(mode="json", exclude_defaults=True, exclude={"steps"})
+    data.pop("task", None)
+    data["name"] = mission.name
+    data["world"] = mission.world
+    steps = []
+    for step in mission.steps:
+        name = step_name(step)
+        params = getattr(step, name).model_dump(mode="json", exclude_defaults=True)
+        steps.append({name: params})
+    ordered = {k: data[k] for k in ("name", "description", "world", "perception") if k in data}
+    if mission.task is not None:
+        ordered["description"] = mission.task
+    ordered.update({k: v for k, v in data.items() if k not in ordered})
+    ordered["steps"] = steps
+    return yaml.safe_dump(ordered, sort_keys=False, default_flow_style=None, width=100)
