@@ -125,6 +125,11 @@ class Skill(py_trees.behaviour.Behaviour):
     def write(self, key: str, value: Any) -> None:
         self.bb.set(key, value, overwrite=True)
 
+    def write_path(self, path: Any) -> None:
+        """Publish the base path being followed, if this skill declares `keys.BASE_PATH`."""
+        if keys.BASE_PATH in self.writes:
+            self.write(keys.BASE_PATH, path)
+
     def start_job(self, name: str, work: Work[Any]) -> Job[Any]:
         """Run `work(cancel_event)` on the context's worker; poll with `job_result`."""
         job = self.ctx.worker.submit(f"{self.name}.{name}", work)

@@ -120,6 +120,8 @@ class RobotContext:
     T_base_arm: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
     #: Odometry to map (identity in simulation).
     T_map_odom: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
+    #: The motion planners (skills.planning.Planners), built on first use if left None.
+    planners: Any = None
 
     def stop_motion(self, reason: str) -> None:
         """Zero the base's velocity and hold the arm where it is, at once; log why."""

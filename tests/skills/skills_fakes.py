@@ -106,7 +106,8 @@ class FakeCamera:
             intrinsics=self.intrinsics,
             T_world_cam=np.eye(4),
             stamp=self.clock.now(),
-            frame_id=f"head-{self.count}",
+            frame_id=f"{self.name}-{self.count}",
+            camera=self.name,
         )
 
 
@@ -149,6 +150,189 @@ def run(behaviour, ctx: RobotContext, clock: SimClock, seconds: float, dt: float
     for _ in range(int(round(seconds / dt))):
         behaviour.tick_once()
         ctx.base.advance(dt)  # type: ignore[attr-defined]
+        clock.advance(dt)
+        if behaviour.status != Status.RUNNING:
+            break
+    return behaviour.status
+
+
+# -- planners, perception with content, an arm that moves ---------------------------------------
+
+from dataclasses import dataclass as _dataclass  # noqa: E402
+
+from perception.types import Cluster, SemanticGrid  # noqa: E402
+from skills.planning import GraspPlan  # noqa: E402
+
+
+def cluster_at(x: float, y: float, z: float, size: float = 0.4, label: str = "thing", score: float = 0.9) -> Cluster:
+    c = np.array([x, y, z])
+    h = np.full(3, size / 2)
+    pts = c + np.random.default_rng(0).uniform(-h, h, (50, 3))
+    return Cluster(c, 2 * h, c - h, c + h, 50, score, label, pts)
+
+
+@_dataclass
+class FakeTrajectory:
+    t: np.ndarray
+    q: np.ndarray
+
+
+def line_trajectory(q0: np.ndarray, q1: np.ndarray, duration: float = 1.0) -> FakeTrajectory:
+    t = np.linspace(0.0, duration, 11)
+    return FakeTrajectory(t, q0[None, :] + (q1 - q0)[None, :] * (t / duration)[:, None])
+
+
+class MovingArm(FakeArm):
+    """Follows a trajectory in time; the gripper closes onto an object of `object_width` rad."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._t = 0.0
+        self.object_q: float | None = None  # where the jaws stop on the object (rad), None: nothing
+        self.slips = False
+
+    def follow(self, trajectory) -> None:
+        self.trajectory = trajectory
+        self._t = 0.0
+
+    def set_gripper(self, q: float) -> None:
+        self.gripper_q = q
+        if q > -0.05 and self.object_q is not None and not self.slips:
+            self.gripper_q, self.gripper_tau = self.object_q, 1.0
+        else:
+            self.gripper_tau = 0.0
+
+    def advance(self, dt: float) -> None:
+        if self.trajectory is None:
+            return
+        self._t += dt
+        t, q = np.asarray(self.trajectory.t), np.asarray(self.trajectory.q)
+        if self._t >= t[-1]:
+            self._q = q[-1].copy()
+            self.trajectory = None
+        else:
+            self._q = np.array([np.interp(self._t, t, q[:, k]) for k in range(6)])
+
+
+class ProportionalFollower:
+    def __init__(self, path: np.ndarray) -> None:
+        self.path = path
+        self.i = 0
+
+    def command(self, x: float, y: float, yaw: float):
+        while self.i < len(self.path) - 1 and np.hypot(*(self.path[self.i] - (x, y))) < 0.15:
+            self.i += 1
+        tx, ty = self.path[self.i]
+        if self.i == len(self.path) - 1 and np.hypot(tx - x, ty - y) < 0.1:
+            return 0.0, 0.0, 0.0, True
+        heading = math.atan2(ty - y, tx - x)
+        err = math.remainder(heading - yaw, math.tau)
+        return (0.5 if abs(err) < 0.5 else 0.0), 0.0, float(np.clip(2 * err, -0.75, 0.75)), False
+
+
+class FakePlanners:
+    """Straight-line base paths through a grid check; linear joint-space arm moves."""
+
+    def __init__(self, frontiers: list[tuple[float, float]] | None = None) -> None:
+        self.frontiers = list(frontiers or [])
+        self.calls: list[str] = []
+        self.reachable = True
+
+    def base_path(self, grid, start, goal, cancel):
+        self.calls.append("base_path")
+        path = np.linspace(start, goal, 20)
+        for x, y in path:
+            i, j = grid.cell_of(x, y)
+            if 0 <= i < grid.shape[0] and 0 <= j < grid.shape[1] and not np.isfinite(grid.cost[i, j]):
+                return None
+        return path
+
+    def path_follower(self, path):
+        return ProportionalFollower(path)
+
+    def standoff_pose(self, grid, cluster, robot_xy, standoff, cancel):
+        c = cluster.centroid[:2]
+        d = np.asarray(robot_xy) - c
+        d = d / (np.linalg.norm(d) or 1.0)
+        p = c + d * (standoff + cluster.extent[0] / 2)
+        return float(p[0]), float(p[1]), float(math.atan2(-d[1], -d[0]))
+
+    def next_frontier(self, grid, robot_xy, cancel):
+        return self.frontiers.pop(0) if self.frontiers else None
+
+    def _move(self, q0, seed: float):
+        self.calls.append("arm")
+        if not self.reachable:
+            return None
+        return line_trajectory(np.asarray(q0), np.full(6, seed))
+
+    def arm_to_pose(self, T_map_base, q0, T, gripper, cancel):
+        return self._move(q0, 0.3)
+
+    def arm_line(self, T_map_base, q0, T, gripper, cancel):
+        return self._move(q0, float(T[2, 3]))
+
+    def arm_look_at(self, T_map_base, q0, point, distance, elevation, azimuth, cancel):
+        return self._move(q0, azimuth)
+
+    def grasp_plan(self, part, obj, T_map_base, q0, cancel):
+        if not self.reachable:
+            return None
+        T = np.eye(4)
+        T[:3, 3] = part.centroid
+        pre, lift = T.copy(), T.copy()
+        pre[0, 3] -= 0.1
+        lift[2, 3] += 0.1
+        return GraspPlan(pre, T, lift, np.array([1.0, 0, 0]), 0.1, 0.1)
+
+
+class ScenePerception(FakePerception):
+    """Clusters by text that become visible after `visible_after` integrated frames."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.clusters: dict[str, tuple[Cluster, int]] = {}
+        self.parts: dict[str, Cluster] = {}
+        self.lethal_cells: set[tuple[int, int]] = set()
+
+    def add(self, text: str, cluster: Cluster, visible_after: int = 0) -> None:
+        self.clusters[text] = (cluster, visible_after)
+
+    def locate(self, text, negatives=None, eps=None, min_samples=None):
+        if self.down:
+            raise PerceptionUnavailable("fake service down")
+        if text in self.clusters and len(self.frames) > self.clusters[text][1]:
+            return [self.clusters[text][0]]
+        return []
+
+    def query_part(self, cluster, part, negatives=None, eps=0.01, min_samples=None):
+        return [self.parts[part]] if part in self.parts else []
+
+    def grid(self, affordances=None):
+        shape = (100, 100)
+        cost = np.ones(shape, np.float32)
+        for i, j in self.lethal_cells:
+            cost[i, j] = np.inf
+        return SemanticGrid(-5.0, -5.0, 0.1, cost == np.inf, np.ones(shape, bool), np.zeros((*shape, 1), np.float32), cost)
+
+
+def scene_context(frontiers=None):
+    ctx, clock, events = fake_context()
+    ctx.perception = ScenePerception()  # type: ignore[assignment]
+    ctx.planners = FakePlanners(frontiers)
+    ctx.arm = MovingArm()  # type: ignore[assignment]
+    ctx.wrist_camera = FakeCamera(clock)
+    ctx.wrist_camera.name = "wrist"
+    return ctx, clock, events
+
+
+def run_scene(behaviour, ctx, clock, seconds: float, dt: float = 0.1):
+    from py_trees.common import Status
+
+    for _ in range(int(round(seconds / dt))):
+        behaviour.tick_once()
+        ctx.base.advance(dt)
+        ctx.arm.advance(dt)
         clock.advance(dt)
         if behaviour.status != Status.RUNNING:
             break

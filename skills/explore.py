@@ -1,0 +1,114 @@
+"""Explore: frontier exploration until the mission's targets are seen, or the area is covered.
+
+Each `head_frame_period` the head frame is integrated and every target not yet seen is located;
+a target counts as seen when its best cluster scores at least `min_cluster_score`. Meanwhile the
+base drives to the next-best frontier of the grid (motion's frontier exploration), replanning as
+the map grows. SUCCESS when all targets are seen (or, with no targets, when no frontier is left);
+FAILURE when the time budget runs out or no frontier is left with targets still unseen.
+
+Reads: –. Writes: SEEN_TARGETS (text -> Cluster), BASE_PATH.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Sequence
+
+from py_trees.common import Status
+
+from perception.types import Cluster
+from skills import keys
+from skills.base import Skill
+from skills.base_moves import BaseMove, ctx_planners
+from skills.context import RobotContext
+
+
+class Explore(Skill):
+    """Frontier exploration with a simulated-time budget, s."""
+
+    writes = (keys.SEEN_TARGETS, keys.BASE_PATH)
+    uses_base = True
+
+    def __init__(
+        self,
+        ctx: RobotContext,
+        until: Sequence[str] = (),
+        timeout: float = 120.0,
+        negatives: Sequence[str] = (),
+        name: str = "Explore",
+    ) -> None:
+        super().__init__(name, ctx)
+        if timeout <= 0:
+            raise ValueError(f"{name}: timeout must be > 0 s, got {timeout}")
+        self.until = list(until)
+        self.timeout = timeout
+        self.negatives = list(negatives) or None
+        self.seen: dict[str, Cluster] = {}
+
+    def on_start(self) -> None:
+        self.seen = {}
+        self._move: BaseMove | None = None
+        self._frontier_job = None
+        self._last_look = -float("inf")
+        self._goals_tried = 0
+
+    def step(self) -> Status:
+        now = self.ctx.clock.now()
+        if now - self._last_look >= self.ctx.config.head_frame_period:
+            self._last_look = now
+            self.ctx.perception.integrate(self.ctx.head_camera.capture())
+            self._look_for_targets()
+            if self.until and len(self.seen) == len(self.until):
+                self.ctx.base.stop()
+                self.write(keys.SEEN_TARGETS, dict(self.seen))
+                self.log("explore_done", seen=sorted(self.seen))
+                return Status.SUCCESS
+        if self.elapsed() > self.timeout:
+            return self.fail(f"explore timed out after {self.timeout:g} s; not seen: {', '.join(self._unseen()) or '-'}")
+        if self._move is not None:
+            try:
+                reached = self._move.poll()
+            except Exception as error:  # an unreachable frontier: pick another
+                self.log("frontier_abandoned", reason=str(error))
+                reached = True
+            if reached:
+                self._move = None
+            return Status.RUNNING
+        return self._next_frontier()
+
+    def _next_frontier(self) -> Status:
+        if self._frontier_job is None:
+            grid = self.ctx.perception.grid(None)
+            xy = self.ctx.T_map_base()[:2, 3]
+            planners = ctx_planners(self.ctx)
+
+            def pick(cancel: threading.Event):
+                return planners.next_frontier(grid, (float(xy[0]), float(xy[1])), cancel)
+
+            self._frontier_job = self.start_job("frontier", pick)
+        outcome = self.job_result(self._frontier_job)
+        if outcome is None:
+            return Status.RUNNING
+        self._frontier_job = None
+        goal = outcome.value
+        if goal is None:
+            self.ctx.base.stop()
+            if self.until:
+                return self.fail(f"explored everything reachable; not seen: {', '.join(self._unseen())}")
+            self.write(keys.SEEN_TARGETS, dict(self.seen))
+            self.log("explore_done", seen=[], covered=True)
+            return Status.SUCCESS
+        self._goals_tried += 1
+        self.log("frontier", goal=[float(goal[0]), float(goal[1])])
+        self._move = BaseMove(self, goal, {}, tolerance=0.4)
+        return Status.RUNNING
+
+    def _look_for_targets(self) -> None:
+        for text in self._unseen():
+            clusters = self.ctx.perception.locate(text, self.negatives)
+            if clusters and clusters[0].score >= self.ctx.config.min_cluster_score:
+                self.seen[text] = clusters[0]
+                self.log("target_seen", text=text, centroid=[float(v) for v in clusters[0].centroid])
+
+    def _unseen(self) -> list[str]:
+        return [t for t in self.until if t not in self.seen]

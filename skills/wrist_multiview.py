@@ -1,0 +1,101 @@
+"""WristMultiview: look at the object with the wrist camera from several poses.
+
+For each of `views` azimuths spread over the side facing the robot, the gripper is placed
+`view_distance` m from the object's centroid at `view_elevation` above it, its approach axis (and
+so the wrist camera) pointing at the centroid: IK, an OMPL plan and a ruckig trajectory (motion's
+`arm_look_at`), streamed with `Z1Arm.follow`. At each pose the wrist frame is integrated; the
+perception service keeps wrist frames at its fine resolution. A view that cannot be reached is
+skipped; success needs at least half of the views.
+
+Reads: OBJECT_CLUSTER. Writes: VIEWS_DONE.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+
+import numpy as np
+from py_trees.common import Status
+
+from skills import keys
+from skills.arm_moves import ArmMove
+from skills.base import Skill, SkillFailure
+from skills.base_moves import ctx_planners
+from skills.context import RobotContext
+
+
+def view_azimuths(views: int, spread: float = 1.2) -> list[float]:
+    """`views` azimuths (rad, relative to the robot-to-object direction) over [-spread/2, spread/2]."""
+    if views == 1:
+        return [0.0]
+    return [float(a) for a in np.linspace(-spread / 2.0, spread / 2.0, views)]
+
+
+class WristMultiview(Skill):
+    """Gather `views` wrist-camera frames of the object."""
+
+    reads = (keys.OBJECT_CLUSTER,)
+    writes = (keys.VIEWS_DONE,)
+    uses_arm = True
+
+    def __init__(self, ctx: RobotContext, views: int = 3, name: str = "WristMultiview") -> None:
+        super().__init__(name, ctx)
+        if views < 1:
+            raise ValueError(f"{name}: views must be >= 1, got {views}")
+        self.views = views
+
+    def on_start(self) -> None:
+        self.azimuths = view_azimuths(self.views)
+        self.done_views = 0
+        self.skipped: list[str] = []
+        self._move: ArmMove | None = None
+        self._settle_until: float | None = None
+
+    def step(self) -> Status:
+        if self.ctx.wrist_camera is None:
+            return self.fail("no wrist camera on this robot")
+        cluster = self.read(keys.OBJECT_CLUSTER)
+        if cluster is None:
+            return self.fail("no object cluster on the blackboard: run search_object first")
+        if self._move is None:
+            if not self.azimuths:
+                return self._finish()
+            self._start_view(np.asarray(cluster.centroid, dtype=np.float64), self.azimuths.pop(0))
+        try:
+            arrived = self._move.poll()  # type: ignore[union-attr]
+        except SkillFailure as error:
+            self.skipped.append(str(error))
+            self.log("view_skipped", reason=str(error))
+            self._move = None
+            return Status.RUNNING
+        if not arrived:
+            return Status.RUNNING
+        now = self.ctx.clock.now()
+        if self._settle_until is None:
+            self._settle_until = now + 0.2  # let the arm stop swinging before the exposure
+        if now < self._settle_until:
+            return Status.RUNNING
+        self.ctx.perception.integrate(self.ctx.wrist_camera.capture())
+        self.done_views += 1
+        self.log("wrist_view", index=self.done_views)
+        self._move, self._settle_until = None, None
+        return Status.RUNNING
+
+    def _start_view(self, centroid: np.ndarray, azimuth: float) -> None:
+        planners = ctx_planners(self.ctx)
+        T_map_base, q0 = self.ctx.T_map_base(), self.ctx.arm.q()
+        distance, elevation = self.ctx.config.view_distance, self.ctx.config.view_elevation
+
+        def plan(cancel: threading.Event):
+            return planners.arm_look_at(T_map_base, q0, centroid, distance, elevation, azimuth, cancel)
+
+        self._move = ArmMove(self, f"view {math.degrees(azimuth):+.0f} deg", plan)
+
+    def _finish(self) -> Status:
+        self.write(keys.VIEWS_DONE, self.done_views)
+        needed = math.ceil(self.views / 2)
+        if self.done_views < needed:
+            return self.fail(f"only {self.done_views} of {self.views} wrist views reachable ({'; '.join(self.skipped)})")
+        self.log("multiview_done", views=self.done_views)
+        return Status.SUCCESS

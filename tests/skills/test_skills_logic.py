@@ -1,0 +1,294 @@
+"""Each skill's decisions, on small doubles of the robot, perception and planners.
+
+The same skills run on the simulated robot in test_skills_sim.py; here every branch is cheap to
+reach: target not found, blocked path, slipped grasp, faults, pre-emption.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import py_trees
+import pytest
+from py_trees.common import Status
+
+from skills import keys
+from skills.explore import Explore
+from skills.grasp import OpenPushCloseGrasp, Regrasp
+from skills.navigate_to import NavigateTo, facing_error
+from skills.part_query import PartQuery
+from skills.recoveries import RecoveryNode
+from skills.search_object import SearchObject
+from skills.wrist_multiview import WristMultiview
+from skills_fakes import cluster_at, run_scene, scene_context
+
+
+@pytest.fixture(autouse=True)
+def clean_blackboard():
+    py_trees.blackboard.Blackboard.clear()
+    yield
+    py_trees.blackboard.Blackboard.clear()
+
+
+def bb(key):
+    return py_trees.blackboard.Blackboard.get(key) if py_trees.blackboard.Blackboard.exists(key) else None
+
+
+def set_bb(key, value):
+    py_trees.blackboard.Blackboard.set(key, value)
+
+
+def test_navigate_to_arrives_facing_the_receptacle():
+    ctx, clock, events = scene_context()
+    ctx.perception.add("table", cluster_at(3.0, 1.0, 0.4, label="table"))
+    nav = NavigateTo(ctx, "table")
+    assert run_scene(nav, ctx, clock, 60.0) == Status.SUCCESS
+    T = ctx.T_map_base()
+    goal = bb(keys.BASE_GOAL)
+    assert np.hypot(*(T[:2, 3] - goal[:2, 3])) <= ctx.config.goal_tolerance_xy
+    assert abs(facing_error(T, (3.0, 1.0))) <= ctx.config.goal_tolerance_yaw
+    assert bb(keys.RECEPTACLE_CLUSTER).label == "table"
+    assert ctx.base.commanded_velocity() == (0.0, 0.0, 0.0)
+
+
+def test_navigate_to_fails_when_the_target_is_not_found():
+    ctx, clock, _ = scene_context()
+    nav = NavigateTo(ctx, "piano")
+    assert run_scene(nav, ctx, clock, 5.0) == Status.FAILURE
+    assert nav.failure_reason == "target not found: 'piano'"
+    assert bb(keys.FAILURE) == {"skill": "NavigateTo", "reason": "target not found: 'piano'"}
+
+
+def test_navigate_to_uses_what_explore_saw():
+    ctx, clock, _ = scene_context()
+    set_bb(keys.SEEN_TARGETS, {"table": cluster_at(2.0, 0.0, 0.4)})
+    assert run_scene(NavigateTo(ctx, "table"), ctx, clock, 60.0) == Status.SUCCESS
+
+
+def test_navigate_to_stops_and_replans_when_a_person_blocks_the_path():
+    ctx, clock, events = scene_context()
+    ctx.perception.add("table", cluster_at(4.0, 0.0, 0.4))
+    nav = NavigateTo(ctx, "table")
+    run_scene(nav, ctx, clock, 3.0)
+    assert nav.status == Status.RUNNING and ctx.base.x > 0.2
+    grid = ctx.perception.grid()
+    for x in np.arange(ctx.base.x + 0.3, 3.6, 0.1):  # a person steps onto the path ahead
+        ctx.perception.lethal_cells.add(grid.cell_of(x, 0.0))
+    assert run_scene(nav, ctx, clock, 5.0) == Status.FAILURE
+    assert any(e == "base_replan" for e, _ in events)
+    assert nav.failure_reason.startswith("no path")
+    assert ctx.base.commanded_velocity() == (0.0, 0.0, 0.0)
+
+
+def test_driver_fault_mid_navigation_stops_the_base_and_is_the_reason():
+    ctx, clock, _ = scene_context()
+    ctx.perception.add("table", cluster_at(4.0, 0.0, 0.4))
+    nav = NavigateTo(ctx, "table")
+    run_scene(nav, ctx, clock, 3.0)
+    assert ctx.base.commanded_velocity() != (0.0, 0.0, 0.0)
+    ctx.base.fault_reason = "state stale for 0.12 s"
+    nav.tick_once()
+    assert nav.status == Status.FAILURE
+    assert nav.failure_reason == "base fault: state stale for 0.12 s"
+    assert ctx.base.commanded_velocity() == (0.0, 0.0, 0.0)
+
+
+def test_perception_unreachable_fails_and_marks_health():
+    ctx, clock, _ = scene_context()
+    ctx.perception.down = True
+    nav = NavigateTo(ctx, "table")
+    assert run_scene(nav, ctx, clock, 1.0) == Status.FAILURE
+    assert nav.failure_reason.startswith("perception unreachable")
+    assert ctx.health.perception_error
+
+
+def test_explore_drives_to_frontiers_until_the_targets_are_seen():
+    ctx, clock, events = scene_context(frontiers=[(1.0, 0.0), (1.0, 1.0), (0.0, 1.0)])
+    ctx.perception.add("table", cluster_at(3.0, 1.0, 0.4), visible_after=8)
+    explore = Explore(ctx, until=["table"], timeout=60.0)
+    assert run_scene(explore, ctx, clock, 60.0) == Status.SUCCESS
+    assert "table" in bb(keys.SEEN_TARGETS)
+    assert any(e == "frontier" for e, _ in events)
+    assert ctx.base.commanded_velocity() == (0.0, 0.0, 0.0)
+
+
+def test_explore_fails_when_frontiers_run_out_before_the_target_is_seen():
+    ctx, clock, _ = scene_context(frontiers=[(0.5, 0.0)])
+    explore = Explore(ctx, until=["piano"], timeout=60.0)
+    assert run_scene(explore, ctx, clock, 60.0) == Status.FAILURE
+    assert "not seen: piano" in explore.failure_reason
+
+
+def test_explore_times_out_on_the_run_clock():
+    ctx, clock, _ = scene_context(frontiers=[(40.0, 0.0)])
+    explore = Explore(ctx, until=["piano"], timeout=5.0)
+    assert run_scene(explore, ctx, clock, 60.0) == Status.FAILURE
+    assert "timed out after 5 s" in explore.failure_reason
+    assert clock.now() < 6.0
+
+
+def test_search_object_finds_the_object_on_the_receptacle():
+    ctx, clock, _ = scene_context()
+    set_bb(keys.RECEPTACLE_CLUSTER, cluster_at(1.0, 0.0, 0.4, size=0.8, label="table"))
+    ctx.perception.add("mug", cluster_at(1.1, 0.1, 0.85, size=0.1, label="mug"))
+    assert run_scene(SearchObject(ctx, "mug", within="table"), ctx, clock, 10.0) == Status.SUCCESS
+    assert bb(keys.OBJECT_CLUSTER).label == "mug"
+
+
+def test_search_object_ignores_matches_far_from_the_receptacle_and_looks_around_before_failing():
+    ctx, clock, events = scene_context()
+    set_bb(keys.RECEPTACLE_CLUSTER, cluster_at(1.0, 0.0, 0.4, size=0.8, label="table"))
+    ctx.perception.add("mug", cluster_at(-3.0, 2.0, 0.85, size=0.1, label="mug"))
+    search = SearchObject(ctx, "mug", within="table")
+    assert run_scene(search, ctx, clock, 60.0) == Status.FAILURE
+    assert search.failure_reason.startswith("object not found: 'mug' on/near 'table'")
+    assert search.looked_from == ["turn +0.60", "turn -1.20", "raise"]
+    assert ctx.base.yaw == pytest.approx(-0.6, abs=0.1)
+    assert ctx.wrist_camera.count == 1
+    assert ctx.base.commanded_velocity() == (0.0, 0.0, 0.0) and not ctx.arm.is_moving()
+
+
+def test_search_object_finds_an_object_seen_only_after_turning():
+    ctx, clock, _ = scene_context()
+    set_bb(keys.RECEPTACLE_CLUSTER, cluster_at(1.0, 0.0, 0.4, size=0.8))
+    ctx.perception.add("mug", cluster_at(1.0, 0.0, 0.85, size=0.1, label="mug"), visible_after=1)
+    search = SearchObject(ctx, "mug")
+    assert run_scene(search, ctx, clock, 30.0) == Status.SUCCESS
+    assert search.looked_from == ["turn +0.60"]
+
+
+def test_wrist_multiview_integrates_one_wrist_frame_per_view():
+    ctx, clock, _ = scene_context()
+    set_bb(keys.OBJECT_CLUSTER, cluster_at(1.0, 0.0, 0.85, size=0.1))
+    assert run_scene(WristMultiview(ctx, views=3), ctx, clock, 30.0) == Status.SUCCESS
+    assert bb(keys.VIEWS_DONE) == 3
+    assert [f.camera for f in ctx.perception.frames] == ["wrist"] * 3
+
+
+def test_wrist_multiview_fails_when_no_view_is_reachable():
+    ctx, clock, _ = scene_context()
+    ctx.planners.reachable = False
+    set_bb(keys.OBJECT_CLUSTER, cluster_at(1.0, 0.0, 0.85, size=0.1))
+    view = WristMultiview(ctx, views=2)
+    assert run_scene(view, ctx, clock, 10.0) == Status.FAILURE
+    assert view.failure_reason.startswith("only 0 of 2 wrist views reachable")
+
+
+def test_wrist_multiview_needs_an_object_first():
+    ctx, clock, _ = scene_context()
+    view = WristMultiview(ctx)
+    assert run_scene(view, ctx, clock, 1.0) == Status.FAILURE
+    assert "run search_object first" in view.failure_reason
+
+
+def test_part_query_writes_the_grasp_on_the_part():
+    ctx, clock, _ = scene_context()
+    set_bb(keys.OBJECT_CLUSTER, cluster_at(1.0, 0.0, 0.85, size=0.1, label="mug"))
+    ctx.perception.parts["handle"] = cluster_at(1.05, 0.05, 0.85, size=0.02, label="handle")
+    assert run_scene(PartQuery(ctx, "handle"), ctx, clock, 1.0) == Status.SUCCESS
+    assert np.allclose(bb(keys.GRASP_PLAN).T_map_grasp[:3, 3], [1.05, 0.05, 0.85])
+    assert bb(keys.PART_CLUSTER).label == "handle"
+
+
+def test_part_query_fails_when_the_part_is_not_found():
+    ctx, clock, _ = scene_context()
+    set_bb(keys.OBJECT_CLUSTER, cluster_at(1.0, 0.0, 0.85, size=0.1, label="mug"))
+    query = PartQuery(ctx, "spout")
+    assert run_scene(query, ctx, clock, 1.0) == Status.FAILURE
+    assert query.failure_reason == "part not found: 'spout' on 'mug'"
+
+
+def test_part_query_without_a_part_grasps_the_centroid():
+    ctx, clock, _ = scene_context()
+    set_bb(keys.OBJECT_CLUSTER, cluster_at(1.0, 0.0, 0.85, size=0.1, label="mug"))
+    assert run_scene(PartQuery(ctx, None), ctx, clock, 1.0) == Status.SUCCESS
+    assert np.allclose(bb(keys.GRASP_PLAN).T_map_grasp[:3, 3], [1.0, 0.0, 0.85])
+
+
+def _grasp_ready(ctx):
+    set_bb(keys.OBJECT_CLUSTER, cluster_at(1.0, 0.0, 0.85, size=0.1, label="mug"))
+    ctx.perception.parts["handle"] = cluster_at(1.05, 0.05, 0.85, size=0.02)
+    query = PartQuery(ctx, "handle")
+    query.tick_once()
+    assert query.status == Status.SUCCESS
+
+
+def test_grasp_succeeds_only_when_the_gripper_holds_something():
+    ctx, clock, events = scene_context()
+    _grasp_ready(ctx)
+    ctx.arm.object_q = -0.4
+    grasp = OpenPushCloseGrasp(ctx)
+    assert run_scene(grasp, ctx, clock, 30.0) == Status.SUCCESS
+    assert bb(keys.GRASP_HELD) is True
+    checks = [f for e, f in events if e == "grasp_check"]
+    assert [c["when"] for c in checks] == ["after closing", "after lift"]
+
+
+def test_grasp_on_empty_air_fails_as_slipped():
+    ctx, clock, _ = scene_context()
+    _grasp_ready(ctx)
+    ctx.arm.object_q = None
+    grasp = OpenPushCloseGrasp(ctx)
+    assert run_scene(grasp, ctx, clock, 30.0) == Status.FAILURE
+    assert grasp.failure_reason.startswith("grasp slipped after closing")
+    assert bb(keys.GRASP_HELD) is False
+
+
+def test_grasp_that_slips_during_the_lift_fails_and_regrasp_recovers():
+    ctx, clock, events = scene_context()
+    _grasp_ready(ctx)
+    ctx.arm.object_q = -0.4
+    grasp = OpenPushCloseGrasp(ctx)
+    node = RecoveryNode("grasp", grasp, [Regrasp(ctx)])
+    slipped = {"done": False}
+
+    def slip_once():  # the object drops out when the lift starts, the first time only
+        if grasp.phase == "lift" and not slipped["done"]:
+            slipped["done"] = True
+            ctx.arm.gripper_q, ctx.arm.gripper_tau = 0.0, 0.0
+
+    for _ in range(600):
+        node.tick_once()
+        slip_once()
+        ctx.base.advance(0.1)
+        ctx.arm.advance(0.1)
+        clock.advance(0.1)
+        if node.status != Status.RUNNING:
+            break
+    assert node.status == Status.SUCCESS
+    assert node.attempts == ["Regrasp"]
+    assert any(e == "skill_failure" and f["reason"].startswith("grasp slipped after lift") for e, f in events)
+
+
+def test_grasp_preempted_mid_motion_holds_the_arm():
+    ctx, clock, _ = scene_context()
+    _grasp_ready(ctx)
+    grasp = OpenPushCloseGrasp(ctx)
+    for _ in range(200):
+        grasp.tick_once()
+        ctx.arm.advance(0.1)
+        clock.advance(0.1)
+        if ctx.arm.is_moving():
+            break
+    assert ctx.arm.is_moving()
+    grasp.stop(Status.INVALID)
+    assert not ctx.arm.is_moving()
+
+
+def test_arm_fault_mid_grasp_fails_with_the_fault():
+    ctx, clock, _ = scene_context()
+    _grasp_ready(ctx)
+    grasp = OpenPushCloseGrasp(ctx)
+    run_scene(grasp, ctx, clock, 1.0)
+    ctx.arm.fault_reason = "joint 2 over-current"
+    grasp.tick_once()
+    assert grasp.status == Status.FAILURE and grasp.failure_reason == "arm fault: joint 2 over-current"
+    assert not ctx.arm.is_moving()
+
+
+def test_facing_error_is_signed_and_wrapped():
+    from drivers.transforms import se2
+
+    assert facing_error(se2(0, 0, 0), (1, 1)) == pytest.approx(math.pi / 4)
+    assert facing_error(se2(0, 0, 3.0), (-1, -1)) == pytest.approx(math.remainder(-3 * math.pi / 4 - 3.0, math.tau))
