@@ -16,9 +16,10 @@ from typing import Any, Callable
 
 import numpy as np
 
+from drivers.messages import JointTrajectory
 from skills.base import Skill, SkillFailure
 
-Plan = Callable[[threading.Event], Any]  # returns a drivers.messages.JointTrajectory
+Plan = Callable[[threading.Event], JointTrajectory | None]
 
 
 class ArmMove:
@@ -66,15 +67,11 @@ class ArmMove:
         return self.state == "done"
 
 
-def trajectory_duration(trajectory: Any) -> float:
+def trajectory_duration(trajectory: JointTrajectory) -> float:
     """Duration of a JointTrajectory, s."""
-    if hasattr(trajectory, "duration"):
-        d = trajectory.duration
-        return float(d() if callable(d) else d)
-    t = np.asarray(trajectory.t)
-    return float(t[-1] - t[0]) if len(t) else 0.0
+    return float(trajectory.duration)
 
 
-def final_q(trajectory: Any) -> np.ndarray:
+def final_q(trajectory: JointTrajectory) -> np.ndarray:
     """The last joint sample of a JointTrajectory, rad (6,)."""
     return np.asarray(trajectory.q)[-1, :6]

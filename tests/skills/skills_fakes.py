@@ -158,7 +158,7 @@ def run(behaviour, ctx: RobotContext, clock: SimClock, seconds: float, dt: float
 
 # -- planners, perception with content, an arm that moves ---------------------------------------
 
-from dataclasses import dataclass as _dataclass  # noqa: E402
+from drivers.messages import JointTrajectory  # noqa: E402
 
 from perception.types import Cluster, SemanticGrid  # noqa: E402
 from skills.planning import GraspPlan  # noqa: E402
@@ -171,15 +171,10 @@ def cluster_at(x: float, y: float, z: float, size: float = 0.4, label: str = "th
     return Cluster(c, 2 * h, c - h, c + h, 50, score, label, pts)
 
 
-@_dataclass
-class FakeTrajectory:
-    t: np.ndarray
-    q: np.ndarray
-
-
-def line_trajectory(q0: np.ndarray, q1: np.ndarray, duration: float = 1.0) -> FakeTrajectory:
+def line_trajectory(q0: np.ndarray, q1: np.ndarray, duration: float = 1.0) -> JointTrajectory:
     t = np.linspace(0.0, duration, 11)
-    return FakeTrajectory(t, q0[None, :] + (q1 - q0)[None, :] * (t / duration)[:, None])
+    q = q0[None, :] + (q1 - q0)[None, :] * (t / duration)[:, None]
+    return JointTrajectory(t, q, np.tile((q1 - q0) / duration, (11, 1)))
 
 
 class MovingArm(FakeArm):
@@ -206,7 +201,7 @@ class MovingArm(FakeArm):
         if self.trajectory is None:
             return
         self._t += dt
-        t, q = np.asarray(self.trajectory.t), np.asarray(self.trajectory.q)
+        t, q = self.trajectory.times, self.trajectory.q
         if self._t >= t[-1]:
             self._q = q[-1].copy()
             self.trajectory = None
