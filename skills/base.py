@@ -20,6 +20,7 @@ from typing import Any, ClassVar
 import py_trees
 from py_trees.common import Access, Status
 
+from drivers.messages import DriverError, DriverFaultError
 from perception.types import PerceptionError, PerceptionUnavailable
 from skills import keys
 from skills.context import RobotContext
@@ -81,7 +82,9 @@ class Skill(py_trees.behaviour.Behaviour):
         except PerceptionUnavailable as error:
             self.ctx.health.perception_error = str(error)
             return self.fail(f"perception unreachable: {error}")
-        except (SkillFailure, PerceptionError, Cancelled) as error:
+        except DriverFaultError as error:
+            return self.fail(f"driver fault: {error}")
+        except (SkillFailure, PerceptionError, Cancelled, DriverError) as error:
             return self.fail(str(error))
         if status == Status.SUCCESS:
             self.log("skill_success")

@@ -26,7 +26,7 @@ from drivers.transforms import yaw_of
 from skills.base import Skill
 from skills.context import RobotContext
 
-UNRECOVERABLE_PREFIXES = ("emergency stop", "base fault", "arm fault", "perception unreachable", "battery low")
+UNRECOVERABLE_PREFIXES = ("emergency stop", "base fault", "arm fault", "driver fault", "perception unreachable", "battery low")
 
 
 def is_recoverable(reason: str | None) -> bool:

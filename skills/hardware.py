@@ -1,0 +1,91 @@
+"""Adapters from the project's drivers (`B1Base`, `Z1Arm`) to the skills' handles.
+
+The drivers run their own control cycles (a thread on hardware, the lock-step stepper in
+simulation); these adapters only read their latest state and call their command methods.
+A command refused because the driver holds a fault is not an error here: the driver is already
+sending its stop/hold frame, and `fault()` reports why, which the skill or guard turns into a
+failure with that reason.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from drivers.messages import DriverFaultError, JointTrajectory
+from drivers.transforms import se2
+
+
+class B1Handle:
+    """`skills.robot.BaseHandle` over a `drivers.b1.B1Base`."""
+
+    def __init__(self, base: Any) -> None:
+        self.driver = base
+
+    def set_velocity(self, vx: float, vy: float, wz: float) -> None:
+        try:
+            self.driver.set_velocity(vx, vy, wz)
+        except DriverFaultError:
+            pass  # the driver stops itself; fault() says why
+
+    def stop(self) -> None:
+        if self.driver.fault is None:
+            self.set_velocity(0.0, 0.0, 0.0)
+
+    def commanded_velocity(self) -> tuple[float, float, float]:
+        cmd = self.driver.last_command
+        if cmd is None:
+            return (0.0, 0.0, 0.0)
+        return (float(cmd.velocity[0]), float(cmd.velocity[1]), float(cmd.yaw_speed))
+
+    def T_odom_base(self) -> NDArray[np.float64]:
+        state = self.driver.state
+        if state is None:
+            return np.eye(4)
+        return se2(state.x, state.y, state.yaw)
+
+    def fault(self) -> str | None:
+        fault = self.driver.fault
+        return None if fault is None else str(fault)
+
+    def battery_soc(self) -> float | None:
+        state = self.driver.state
+        return None if state is None else float(state.soc)
+
+
+class Z1Handle:
+    """`skills.robot.ArmHandle` over a `drivers.z1.Z1Arm`."""
+
+    def __init__(self, arm: Any) -> None:
+        self.driver = arm
+
+    def q(self) -> NDArray[np.float64]:
+        state = self.driver.state
+        return np.zeros(6) if state is None else np.asarray(state.q, dtype=np.float64).copy()
+
+    def follow(self, trajectory: JointTrajectory) -> None:
+        self.driver.follow(trajectory)
+
+    def is_moving(self) -> bool:
+        return bool(self.driver.following)
+
+    def hold(self) -> None:
+        try:
+            self.driver.stop()
+        except DriverFaultError:
+            pass  # already holding on the fault
+
+    def set_gripper(self, q: float) -> None:
+        self.driver.set_gripper(q)
+
+    def gripper(self) -> tuple[float, float]:
+        state = self.driver.state
+        if state is None:
+            return (0.0, 0.0)
+        return (float(state.gripper_q), float(state.gripper_tau))
+
+    def fault(self) -> str | None:
+        fault = self.driver.fault
+        return None if fault is None else str(fault)
