@@ -1,0 +1,132 @@
+"""The runner's tick loop, run log, safe stop and report, against a kinematic fake robot."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+from pathlib import Path
+
+from executive.mission_loader import parse_mission
+from executive.runlog import read_log
+from executive.runner import RunConfig, run_mission
+from executive_fakes import DriveSteps, FakeSession
+
+MISSION = """\
+name: runner-test
+rate_hz: 10
+steps:
+  - navigate_to: {target: table}
+  - search_object: {object: mug, within: table}
+  - grasp:
+"""
+
+
+def mission(text: str = MISSION):  # type: ignore[no-untyped-def]
+    return parse_mission(text, "m.yaml")
+
+
+def test_a_mission_runs_to_success_and_writes_its_report(tmp_path: Path) -> None:
+    session = FakeSession()
+    result = run_mission(mission(), RunConfig(report_dir=tmp_path, progress=False), session=session,
+                         make_step=DriveSteps(distance=1.0))
+    assert result.success and result.outcome == "success"
+    assert [p.status for p in result.phases] == ["success"] * 3
+    assert abs(session.base.pose[0] - 3.0) < 0.2  # three steps of 1 m each, checked from the fake's state
+    assert 5.5 <= result.elapsed <= 7.0  # 3 m at 0.5 m/s on the run clock
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["success"] is True and report["failed_phase"] is None
+    assert report["phase_success"] == {"1_navigate_to": True, "2_search_object": True, "3_grasp": True}
+    for name in ("run.jsonl", "tree.dot", "tree.svg", "map.png"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    assert session.closed
+
+
+def test_a_failing_phase_is_named_with_its_reason_in_the_report(tmp_path: Path) -> None:
+    result = run_mission(mission(), RunConfig(report_dir=tmp_path, progress=False), session=FakeSession(),
+                         make_step=DriveSteps(failing={"search_object": "mug not found near table"}))
+    assert not result.success
+    assert result.reason == "2 search_object: mug not found near table"
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["failed_phase"] == "2 search_object"
+    assert report["phases"][1]["attempts"] == 2  # retries: 1 by default
+    assert report["phases"][2]["status"] == "not_run"
+
+
+def test_the_log_has_one_event_per_status_change_and_ends_with_the_safe_stop(tmp_path: Path) -> None:
+    run_mission(mission(), RunConfig(report_dir=tmp_path, progress=False), session=FakeSession(),
+                make_step=DriveSteps())
+    events = read_log(tmp_path / "run.jsonl")
+    assert events[0]["event"] == "run_start" and events[-1]["event"] == "run_end"
+    assert [e["seq"] for e in events] == list(range(len(events)))
+    changes = [(e["node"], e["to"]) for e in events if e["event"] == "status"]
+    assert ("1 navigate_to", "RUNNING") in changes and ("1 navigate_to", "SUCCESS") in changes
+    assert changes.count(("1 navigate_to", "RUNNING")) == 1  # changes only, not every tick
+    assert [e["event"] for e in events[-2:]] == ["safe_stop", "run_end"]
+    assert all("wall" not in key for e in events for key in e)
+
+
+def test_one_seed_twice_writes_the_same_log(tmp_path: Path) -> None:
+    for name in ("a", "b"):
+        run_mission(mission(), RunConfig(report_dir=tmp_path / name, progress=False, write_pictures=False),
+                    session=FakeSession(), make_step=DriveSteps())
+    assert (tmp_path / "a" / "run.jsonl").read_bytes() == (tmp_path / "b" / "run.jsonl").read_bytes()
+
+
+def test_ctrl_c_mid_mission_stops_the_robot_and_leaves_the_log_whole(tmp_path: Path) -> None:
+    session = FakeSession()
+    seen_moving: list[bool] = []
+
+    def interrupt(tick: int, s: FakeSession) -> None:
+        if tick == 8:
+            seen_moving.append(s.base.cmd[0] > 0)
+            os.kill(os.getpid(), signal.SIGINT)
+
+    result = run_mission(mission(), RunConfig(report_dir=tmp_path, progress=False), session=session,
+                         make_step=DriveSteps(distance=5.0), on_tick=interrupt)
+    assert seen_moving == [True]
+    assert result.outcome == "preempted" and not result.success
+    assert session.base.cmd == (0.0, 0.0, 0.0)  # stopped
+    assert result.phases[0].status == "preempted"
+    events = read_log(tmp_path / "run.jsonl")
+    kinds = [e["event"] for e in events]
+    assert "preempted" in kinds and kinds[-2:] == ["safe_stop", "run_end"]
+    assert events[-2]["base_velocity"] == [0.0, 0.0, 0.0]
+    assert json.loads((tmp_path / "report.json").read_text())["outcome"] == "preempted"
+
+
+def test_an_exception_anywhere_stops_the_robot_and_is_reported(tmp_path: Path) -> None:
+    session = FakeSession()
+
+    def explode(tick: int, s: FakeSession) -> None:
+        if tick == 5:
+            raise RuntimeError("driver thread died")
+
+    result = run_mission(mission(), RunConfig(report_dir=tmp_path, progress=False), session=session,
+                         make_step=DriveSteps(distance=5.0), on_tick=explode)
+    assert result.outcome == "exception" and "driver thread died" in (result.reason or "")
+    assert session.base.cmd == (0.0, 0.0, 0.0)
+    kinds = [e["event"] for e in read_log(tmp_path / "run.jsonl")]
+    assert "exception" in kinds and kinds[-1] == "run_end"
+
+
+def test_a_driver_fault_is_logged_and_the_guard_ends_the_mission(tmp_path: Path) -> None:
+    session = FakeSession()
+
+    def fault(tick: int, s: FakeSession) -> None:
+        if tick == 4:
+            s.base.fault_text = "state stale for 0.3 s"
+
+    result = run_mission(mission(), RunConfig(report_dir=tmp_path, progress=False), session=session,
+                         make_step=DriveSteps(distance=5.0), on_tick=fault)
+    assert not result.success
+    assert "base fault: state stale" in (result.reason or "")
+    faults = [e for e in read_log(tmp_path / "run.jsonl") if e["event"] == "driver_fault"]
+    assert faults and faults[0]["device"] == "base" and "stale" in faults[0]["fault"]
+    assert session.base.cmd == (0.0, 0.0, 0.0)
+
+
+def test_max_time_ends_a_run_that_would_go_on(tmp_path: Path) -> None:
+    result = run_mission(mission(), RunConfig(report_dir=tmp_path, progress=False, max_time=2.0),
+                         session=FakeSession(), make_step=DriveSteps(distance=50.0))
+    assert result.outcome == "timeout" and 2.0 <= result.elapsed <= 2.2
