@@ -1,0 +1,92 @@
+"""The GeFF model's configuration: one frozen dataclass, stored in every checkpoint."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+from typing import Any, Mapping
+
+
+@dataclass(frozen=True)
+class LossWeights:
+    """The paper's lambda_1..lambda_5 (colour, depth, SDF, Eikonal, feature)."""
+
+    color: float = 1.0
+    depth: float = 1.0
+    sdf: float = 10.0
+    eikonal: float = 0.1
+    feature: float = 1.0
+
+
+@dataclass(frozen=True)
+class GeffConfig:
+    """Architecture and rendering settings. Distances in metres, image sizes in pixels.
+
+    image_height/width: working resolution frames are resized to before encoding and rendering.
+    max_latents: at most this many latent points per frame (paper: 512).
+    cnn_channels: output channels of the trainable encoder f_hat_enc.
+    feature_dim: dimension of the teacher's / text encoder's embedding space (MiniLM: 384).
+    aux_input: concatenate the teacher's 2D features to the latents (paper eq. 4).
+    hidden: width of the decoders' per-neighbour MLPs.
+    k_neighbours: latent points each decoder aggregates per query point.
+    near/far: ray bounds for rendering (z-depth, m).
+    coarse_samples/fine_samples: samples per ray (uniform, then importance) at inference.
+    init_sharpness: initial NeuS sharpness s (1/m) of the sigmoid in eq. 5.
+    merge_voxel: voxel size (m) for merging the scene latent; 0 keeps every latent point.
+    """
+
+    image_height: int = 72
+    image_width: int = 96
+    max_latents: int = 512
+    cnn_channels: int = 32
+    feature_dim: int = 384
+    aux_input: bool = True
+    hidden: int = 64
+    k_neighbours: int = 8
+    near: float = 0.05
+    far: float = 8.0
+    coarse_samples: int = 48
+    fine_samples: int = 24
+    init_sharpness: float = 40.0
+    merge_voxel: float = 0.04
+    loss: LossWeights = LossWeights()
+
+    def __post_init__(self) -> None:
+        for name in ("image_height", "image_width", "max_latents", "cnn_channels", "feature_dim",
+                     "hidden", "k_neighbours", "coarse_samples", "fine_samples"):
+            if int(getattr(self, name)) <= 0:
+                raise ValueError(f"GeffConfig.{name} must be a positive integer, got {getattr(self, name)!r}")
+        if not 0.0 < self.near < self.far:
+            raise ValueError(f"GeffConfig: need 0 < near < far, got near={self.near}, far={self.far}")
+        if self.merge_voxel < 0:
+            raise ValueError(f"GeffConfig.merge_voxel must be >= 0, got {self.merge_voxel}")
+
+    @property
+    def latent_dim(self) -> int:
+        """Channels of one latent point: CNN features, plus the teacher's when aux_input."""
+        return self.cnn_channels + (self.feature_dim if self.aux_input else 0)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], where: str = "config") -> "GeffConfig":
+        """Build from a mapping; unknown keys are an error naming `where` and the key."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"{where}: unknown GeffConfig key(s) {unknown}; known: {sorted(known)}")
+        values = dict(data)
+        if "loss" in values and not isinstance(values["loss"], LossWeights):
+            loss = dict(values["loss"])
+            lknown = {f.name for f in fields(LossWeights)}
+            bad = sorted(set(loss) - lknown)
+            if bad:
+                raise ValueError(f"{where}: unknown loss weight(s) {bad}; known: {sorted(lknown)}")
+            values["loss"] = LossWeights(**loss)
+        return cls(**values)
+
+    def architecture_mismatch(self, other: "GeffConfig") -> list[str]:
+        """Fields that change parameter shapes or meaning, and differ between self and other."""
+        keys = ("cnn_channels", "feature_dim", "aux_input", "hidden", "k_neighbours")
+        return [f"{k}: {getattr(self, k)!r} != {getattr(other, k)!r}" for k in keys
+                if getattr(self, k) != getattr(other, k)]

@@ -1,0 +1,147 @@
+"""Decoders conditioned only on the latent points: g_geo (SDF) and g_sem (+ colour).
+
+Each query point x aggregates its k nearest latent points j. The offset x - p_j is expressed in
+the frame of the camera that produced j (pose-equivariant), embedded together with j's latent
+by a small MLP, and the neighbours are combined with softmax attention whose logits are learned
+minus a learned multiple of the distance (so far latents fade out).
+
+g_geo predicts, per neighbour, a local plane (a unit normal from the latent) plus a learned
+correction: a strong prior that lets a few minutes of CPU training reach centimetre geometry.
+g_sem is view-independent (no ray direction) and, with the auxiliary input, blends the
+neighbours' teacher features through a learned linear map plus a learned residual; this form is
+linear in the per-neighbour terms, so rendered features (eq. 3) are computed by first rendering
+the small hidden vector and the neighbour weights, then mapping to the D-dim space once per ray.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from scipy.spatial import cKDTree
+from torch import nn
+
+from perception.geff.config import GeffConfig
+from perception.geff.latents import LatentCloud
+
+
+class NeighbourIndex:
+    """k-nearest latent points by KD-tree (scipy); indices only, gradients flow through offsets.
+
+    A KD-tree rather than torch.cdist: the scene latent grows to tens of thousands of points in
+    the backend, where a dense Q x N distance matrix would not fit.
+    """
+
+    def __init__(self, positions: torch.Tensor, k: int) -> None:
+        if positions.shape[0] == 0:
+            raise ValueError("NeighbourIndex: the latent cloud is empty")
+        self.k = min(k, int(positions.shape[0]))
+        self.tree = cKDTree(positions.detach().cpu().numpy().astype(np.float64))
+        self.device = positions.device
+
+    def query(self, x: torch.Tensor) -> torch.Tensor:
+        _, idx = self.tree.query(x.detach().cpu().numpy().astype(np.float64), k=self.k)
+        idx = np.asarray(idx, dtype=np.int64).reshape(x.shape[0], self.k)
+        return torch.as_tensor(idx, device=self.device)
+
+
+@dataclass
+class FieldCache:
+    """Per-cloud precomputation shared by all queries against one scene latent."""
+
+    cloud: LatentCloud
+    index: NeighbourIndex
+    geo_z: torch.Tensor       # (N, H) geometry latent projection
+    geo_normal: torch.Tensor  # (N, 3) unit normals, camera frame of each latent
+    app_z: torch.Tensor       # (N, H) appearance latent projection
+    sem_aux: torch.Tensor | None  # (N, D) mapped teacher features, or None without aux input
+
+
+class _NeighbourMLP(nn.Module):
+    """Embeds (latent projection, camera-frame offset) per neighbour; returns hidden and weights."""
+
+    def __init__(self, hidden: int, outputs: int) -> None:
+        super().__init__()
+        self.offset = nn.Linear(3, hidden)
+        self.body = nn.Sequential(nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU())
+        self.logit = nn.Linear(hidden, 1)
+        self.out = nn.Linear(hidden, outputs)
+        self.log_range = nn.Parameter(torch.tensor(float(np.log(0.05))))  # m
+
+    def forward(self, z: torch.Tensor, rel: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        h = self.body(z + self.offset(rel / 0.1))
+        dist = rel.norm(dim=-1)
+        logits = self.logit(h)[..., 0] - dist / self.log_range.exp()
+        return h, torch.softmax(logits, dim=-1), self.out(h)
+
+
+def relative_offsets(cloud: LatentCloud, idx: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """(Q, k, 3) offsets x - p_j in the camera frame of latent j."""
+    d = x[:, None, :] - cloud.positions[idx]
+    return torch.einsum("qkji,qkj->qki", cloud.rotations[idx], d)
+
+
+class GeometryDecoder(nn.Module):
+    """g_geo: signed distance (m), positive in free space."""
+
+    def __init__(self, config: GeffConfig) -> None:
+        super().__init__()
+        self.z = nn.Linear(config.latent_dim, config.hidden)
+        self.normal = nn.Linear(config.latent_dim, 3)
+        self.mlp = _NeighbourMLP(config.hidden, 1)
+        nn.init.zeros_(self.mlp.out.weight)
+        nn.init.zeros_(self.mlp.out.bias)
+        with torch.no_grad():  # start with normals facing the camera (-z optical)
+            self.normal.weight.mul_(0.01)
+            self.normal.bias.copy_(torch.tensor([0.0, 0.0, -1.0]))
+
+    def prepare(self, latents: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.z(latents), F.normalize(self.normal(latents), dim=-1)
+
+    def forward(self, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        rel = relative_offsets(cache.cloud, idx, x)
+        _, w, corr = self.mlp(cache.geo_z[idx], rel)
+        plane = (cache.geo_normal[idx] * rel).sum(-1)
+        return (w * (plane + 0.1 * corr[..., 0])).sum(-1)
+
+
+class AppearanceDecoder(nn.Module):
+    """g_sem and the colour head (one trunk): view-independent feature and RGB in [0, 1]."""
+
+    def __init__(self, config: GeffConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.z = nn.Linear(config.latent_dim, config.hidden)
+        self.mlp = _NeighbourMLP(config.hidden, 3)
+        self.sem_out = nn.Linear(config.hidden, config.feature_dim)
+        self.aux_map: nn.Linear | None = None
+        if config.aux_input:
+            self.aux_map = nn.Linear(config.feature_dim, config.feature_dim)
+            with torch.no_grad():
+                self.aux_map.weight.copy_(torch.eye(config.feature_dim))
+                self.aux_map.bias.zero_()
+            with torch.no_grad():
+                self.sem_out.weight.mul_(0.1)
+
+    def prepare(self, latents: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        aux = None
+        if self.aux_map is not None:
+            aux = self.aux_map(latents[:, self.config.cnn_channels:])
+        return self.z(latents), aux
+
+    def forward(self, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(colour (Q, 3), semantic hidden (Q, H), neighbour weights (Q, k))."""
+        rel = relative_offsets(cache.cloud, idx, x)
+        h, w, rgb = self.mlp(cache.app_z[idx], rel)
+        colour = (w[..., None] * torch.sigmoid(rgb)).sum(1)
+        hidden = (w[..., None] * h).sum(1)
+        return colour, hidden, w
+
+    def semantics(self, cache: FieldCache, hidden: torch.Tensor, w: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        """g_sem at the query points from `forward`'s hidden and weights, (Q, D)."""
+        out = self.sem_out(hidden)
+        if cache.sem_aux is not None:
+            out = out + (w[..., None] * cache.sem_aux[idx]).sum(1)
+        return out

@@ -1,0 +1,147 @@
+"""f_enc: one posed RGB-D frame (plus the teacher's 2D features) -> at most M latent points.
+
+The trainable part (f_hat_enc) is a small two-scale CNN over RGB, depth, a validity mask and the
+per-pixel ray direction (so it can read surface orientation off the depth). Latents are its
+features at a grid of pixels with valid depth, concatenated with the teacher's features there
+(paper eq. 4, `aux_input`), and placed in the world by back-projecting the depth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from drivers.camera import RGBDFrame
+from perception.geff.config import GeffConfig
+from perception.geff.latents import LatentCloud
+
+DEPTH_SCALE = 4.0  # m; depth is divided by this before entering the CNN
+
+
+@dataclass(frozen=True)
+class FrameTensors:
+    """A frame at the model's working resolution, as tensors.
+
+    rgb (3, H, W) in [0, 1]; depth (H, W) m, 0 where invalid; features (D, H, W) teacher
+    features or None; K (3, 3) intrinsics at this resolution; T_world_cam (4, 4).
+    """
+
+    rgb: torch.Tensor
+    depth: torch.Tensor
+    features: torch.Tensor | None
+    K: torch.Tensor
+    T_world_cam: torch.Tensor
+
+    @property
+    def hw(self) -> tuple[int, int]:
+        return int(self.depth.shape[0]), int(self.depth.shape[1])
+
+    def to(self, device: torch.device | str) -> "FrameTensors":
+        return FrameTensors(self.rgb.to(device), self.depth.to(device),
+                            None if self.features is None else self.features.to(device),
+                            self.K.to(device), self.T_world_cam.to(device))
+
+
+def prepare_frame(frame: RGBDFrame, config: GeffConfig,
+                  features: np.ndarray | None = None) -> FrameTensors:
+    """Resize a frame (and optional H' x W' x D teacher features) to the working resolution.
+
+    Colour is area-averaged; depth takes the nearest pixel so edges do not blend into
+    phantom surfaces; NaN / non-positive depth becomes 0 (invalid).
+    """
+    H, W = config.image_height, config.image_width
+    h, w = frame.depth.shape
+    if frame.rgb.shape[:2] != (h, w):
+        raise ValueError(f"frame {frame.frame_id}: rgb {frame.rgb.shape} and depth {frame.depth.shape} differ in size")
+    rgb = torch.as_tensor(np.ascontiguousarray(frame.rgb), dtype=torch.float32).permute(2, 0, 1) / 255.0
+    rgb = F.interpolate(rgb[None], size=(H, W), mode="area")[0]
+    depth = np.nan_to_num(np.asarray(frame.depth, dtype=np.float32), nan=0.0, posinf=0.0, neginf=0.0)
+    depth[depth < 0] = 0.0
+    rows = np.minimum(((np.arange(H) + 0.5) * h / H).astype(np.int64), h - 1)
+    cols = np.minimum(((np.arange(W) + 0.5) * w / W).astype(np.int64), w - 1)
+    depth_t = torch.as_tensor(depth[np.ix_(rows, cols)])
+    feats = None
+    if features is not None:
+        f = np.asarray(features, dtype=np.float32)
+        if f.ndim != 3 or f.shape[2] != config.feature_dim:
+            raise ValueError(f"frame {frame.frame_id}: teacher features {f.shape} must be H x W x {config.feature_dim}")
+        ft = torch.as_tensor(f).permute(2, 0, 1)[None]
+        feats = F.interpolate(ft, size=(H, W), mode="bilinear", align_corners=False)[0]
+    intr = frame.intrinsics
+    sx, sy = W / w, H / h
+    K = torch.tensor([[intr.fx * sx, 0.0, (intr.cx + 0.5) * sx - 0.5],
+                      [0.0, intr.fy * sy, (intr.cy + 0.5) * sy - 0.5],
+                      [0.0, 0.0, 1.0]], dtype=torch.float32)
+    T = torch.as_tensor(np.asarray(frame.T_world_cam, dtype=np.float64), dtype=torch.float32)
+    return FrameTensors(rgb, depth_t, feats, K, T)
+
+
+def pixel_rays(K: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor) -> torch.Tensor:
+    """Camera-frame ray directions with z = 1 (so the ray parameter is z-depth), (N, 3)."""
+    x = (cols.float() - K[0, 2]) / K[0, 0]
+    y = (rows.float() - K[1, 2]) / K[1, 1]
+    return torch.stack([x, y, torch.ones_like(x)], dim=-1)
+
+
+def grid_pixels(hw: tuple[int, int], count: int, jitter: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """A regular grid of at most `count` pixels covering the image with its aspect ratio.
+
+    With a generator, the grid is shifted by a random sub-cell offset (training augmentation).
+    """
+    H, W = hw
+    gw = max(1, int(np.floor(np.sqrt(count * W / H))))
+    gh = max(1, min(H, count // gw))
+    gw = min(gw, W)
+    off = torch.rand(2, generator=jitter) if jitter is not None else torch.full((2,), 0.5)
+    r = ((torch.arange(gh) + off[0]) * H / gh).long().clamp(0, H - 1)
+    c = ((torch.arange(gw) + off[1]) * W / gw).long().clamp(0, W - 1)
+    rr, cc = torch.meshgrid(r, c, indexing="ij")
+    return rr.reshape(-1), cc.reshape(-1)
+
+
+class FrameEncoder(nn.Module):
+    """f_enc. `forward(frame_tensors) -> LatentCloud` with at most config.max_latents points."""
+
+    def __init__(self, config: GeffConfig) -> None:
+        super().__init__()
+        self.config = config
+        c = config.cnn_channels
+        self.stem = nn.Sequential(nn.Conv2d(7, 32, 3, padding=1), nn.ReLU(), nn.Conv2d(32, 32, 3, padding=1), nn.ReLU())
+        self.down = nn.Sequential(nn.Conv2d(32, 64, 3, stride=2, padding=1), nn.ReLU(),
+                                  nn.Conv2d(64, 64, 3, padding=2, dilation=2), nn.ReLU(),
+                                  nn.Conv2d(64, 64, 3, padding=1), nn.ReLU())
+        self.head = nn.Sequential(nn.Conv2d(96, 64, 3, padding=1), nn.ReLU(), nn.Conv2d(64, c, 1))
+
+    def feature_map(self, ft: FrameTensors) -> torch.Tensor:
+        """f_hat_enc: (C, H, W) trainable features."""
+        H, W = ft.hw
+        rows, cols = torch.meshgrid(torch.arange(H, device=ft.depth.device), torch.arange(W, device=ft.depth.device), indexing="ij")
+        d = pixel_rays(ft.K, rows.reshape(-1), cols.reshape(-1)).reshape(H, W, 3).permute(2, 0, 1)[:2]
+        valid = (ft.depth > 0).float()
+        x = torch.cat([ft.rgb, (ft.depth / DEPTH_SCALE)[None], valid[None], d], dim=0)[None]
+        s = self.stem(x)
+        u = F.interpolate(self.down(s), size=(H, W), mode="bilinear", align_corners=False)
+        return self.head(torch.cat([s, u], dim=1))[0]
+
+    def forward(self, ft: FrameTensors, jitter: torch.Generator | None = None) -> LatentCloud:
+        rows, cols = grid_pixels(ft.hw, self.config.max_latents, jitter)
+        rows, cols = rows.to(ft.depth.device), cols.to(ft.depth.device)
+        z = ft.depth[rows, cols]
+        ok = z > 0
+        rows, cols, z = rows[ok], cols[ok], z[ok]
+        fmap = self.feature_map(ft)
+        latent = fmap[:, rows, cols].T
+        if self.config.aux_input:
+            if ft.features is None:
+                raise ValueError("FrameEncoder: aux_input is on but the frame has no teacher features")
+            latent = torch.cat([latent, ft.features[:, rows, cols].T], dim=1)
+        p_cam = pixel_rays(ft.K, rows, cols) * z[:, None]
+        R, t = ft.T_world_cam[:3, :3], ft.T_world_cam[:3, 3]
+        positions = p_cam @ R.T + t
+        n = positions.shape[0]
+        return LatentCloud(positions, latent, R.expand(n, 3, 3).contiguous(),
+                           torch.zeros(n, dtype=torch.int64, device=positions.device))

@@ -1,0 +1,69 @@
+"""Rays and NeuS-style volume rendering (paper eqs. 1, 3, 5, 6).
+
+Ray directions have camera z = 1, so the ray parameter t is z-depth (m) and rendered depth
+compares directly with depth images. Opacity per interval [t_i, t_{i+1}] follows eq. 5:
+alpha_i = max((Phi_s(s_i) - Phi_s(s_{i+1})) / Phi_s(s_i), 0), Phi_s a sigmoid with learnable
+sharpness s; weights w_i = T_i alpha_i with T_i = prod_{j<i} (1 - alpha_j). Whatever opacity is
+left at the end of the ray is assigned to `far`, so an empty ray reads as far away.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from perception.geff.encoder import FrameTensors, pixel_rays
+
+
+def frame_rays(ft: FrameTensors, rows: torch.Tensor, cols: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """World-frame ray origins (R, 3) and z = 1 directions (R, 3) for pixels (rows, cols)."""
+    d_cam = pixel_rays(ft.K, rows, cols)
+    R, t = ft.T_world_cam[:3, :3], ft.T_world_cam[:3, 3]
+    return t.expand(d_cam.shape[0], 3), d_cam @ R.T
+
+
+def neus_alpha(sdf: torch.Tensor, sharpness: torch.Tensor) -> torch.Tensor:
+    """(R, S) signed distances at sorted samples -> (R, S-1) interval opacities (eq. 5)."""
+    phi = torch.sigmoid(sdf * sharpness)
+    prev, nxt = phi[:, :-1], phi[:, 1:]
+    return ((prev - nxt) / prev.clamp_min(1e-5)).clamp(0.0, 1.0)
+
+
+def composite_weights(alpha: torch.Tensor) -> torch.Tensor:
+    """w_i = T_i alpha_i with T_i = prod_{j<i}(1 - alpha_j), (R, S-1)."""
+    ones = torch.ones_like(alpha[:, :1])
+    trans = torch.cumprod(torch.cat([ones, 1.0 - alpha + 1e-7], dim=1), dim=1)[:, :-1]
+    return trans * alpha
+
+
+def render_depth(weights: torch.Tensor, t: torch.Tensor, far: float) -> torch.Tensor:
+    """Eq. 6: expected z-depth over interval midpoints, leftover opacity at `far`, (R,)."""
+    mids = 0.5 * (t[:, 1:] + t[:, :-1])
+    acc = weights.sum(1)
+    return (weights * mids).sum(1) + (1.0 - acc).clamp_min(0.0) * far
+
+
+def uniform_samples(n_rays: int, near: float, far: float, count: int, device: torch.device | str,
+                    generator: torch.Generator | None = None) -> torch.Tensor:
+    """(R, count) sorted samples in [near, far]; stratified-random with a generator."""
+    edges = torch.linspace(near, far, count + 1, device=device)
+    lo, width = edges[:-1], edges[1:] - edges[:-1]
+    if generator is None:
+        u = torch.full((n_rays, count), 0.5, device=device)
+    else:
+        u = torch.rand(n_rays, count, generator=generator).to(device)
+    return lo + width * u
+
+
+def sample_pdf(t: torch.Tensor, weights: torch.Tensor, count: int) -> torch.Tensor:
+    """Importance samples (R, count) from piecewise-constant weights over intervals of t.
+
+    Deterministic (evenly spaced quantiles): used at inference, where repeatability matters.
+    """
+    pdf = (weights + 1e-5) / (weights + 1e-5).sum(1, keepdim=True)
+    cdf = torch.cat([torch.zeros_like(pdf[:, :1]), torch.cumsum(pdf, 1)], dim=1)
+    u = ((torch.arange(count, device=t.device) + 0.5) / count).expand(t.shape[0], count).contiguous()
+    idx = torch.searchsorted(cdf, u, right=True).clamp(1, t.shape[1] - 1)
+    c0, c1 = cdf.gather(1, idx - 1), cdf.gather(1, idx)
+    t0, t1 = t.gather(1, idx - 1), t.gather(1, idx)
+    frac = (u - c0) / (c1 - c0).clamp_min(1e-8)
+    return t0 + frac * (t1 - t0)
