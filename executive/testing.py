@@ -1,1 +1,162 @@
-"""pytest plugin for testing skills against mocked hardware (fixtures added by the skills layer)."""
+"""pytest plugin: test skills (ours and users') against a mocked robot on simulated time.
+
+Registered as the `geff` pytest plugin of the package (entry point `pytest11`), so any project
+that installs geff-mm gets these fixtures:
+
+- `geff_world` – the world name the robot is built in (default "lab"; override the fixture, or
+  mark a test `@pytest.mark.geff_world("kitchen")`).
+- `geff_robot` – a `MockRobot`: the MuJoCo world with the B1 and Z1 controller stand-ins talking
+  to the real `B1Base` / `Z1Arm` drivers over in-memory transports, simulated head and wrist
+  cameras (small images), a perception service on that world, and a `RobotContext` (`.ctx`)
+  for skills, all in lock-step on one `SimClock`.
+- `geff_faults` – a `FaultInjector` for that robot: e-stop, stale base state, arm motor error,
+  arm disconnection, low battery, perception down.
+- `tick_until(behaviour, robot, timeout=..., until=None)` – tick a behaviour (or tree) at the
+  context's tick period, stepping the simulation between ticks, until it stops RUNNING (or
+  `until(robot)` is true, or `timeout` simulated seconds pass); returns the final status.
+
+Ground truth (`robot.truth`) is for assertions only; skills never see it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import pytest
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line("markers", "geff_world(name): build the geff_robot fixture in this world")
+
+
+@dataclass
+class MockRobot:
+    """A simulated robot for skill tests. `ctx` goes to skills; the rest is for the test."""
+
+    ctx: Any  # skills.context.RobotContext
+    harness: Any  # sim.harness.SimHarness
+    events: list[tuple[str, dict]] = field(default_factory=list)
+
+    @property
+    def clock(self) -> Any:
+        return self.harness.clock
+
+    @property
+    def truth(self) -> Any:
+        """The simulator's ground truth (object poses, held part, base pose)."""
+        return self.harness.world
+
+    def step(self, seconds: float) -> None:
+        """Advance the simulation (physics, stand-ins, driver cycles) by `seconds`."""
+        self.harness.step(seconds)
+
+    def event_names(self) -> list[str]:
+        return [name for name, _ in self.events]
+
+
+def build_mock_robot(world: str = "lab", seed: int = 0, image_size: tuple[int, int] = (80, 60), perception: dict | None = None) -> MockRobot:
+    """Build a `MockRobot` in `world` (see `geff sim worlds`) with small camera images."""
+    from perception.service import make_perception
+    from sim.harness import SimHarness
+    from skills.context import RobotContext, SkillConfig
+    from skills.hardware import B1Handle, Z1Handle
+    from skills.worker import Worker
+
+    harness = SimHarness(world, seed=seed, image_size=image_size)
+    events: list[tuple[str, dict]] = []
+    ctx = RobotContext(
+        base=B1Handle(harness.base),
+        arm=Z1Handle(harness.arm),
+        head_camera=harness.head_camera,
+        wrist_camera=harness.wrist_camera,
+        perception=make_perception(perception or {"backend": "projection"}),
+        clock=harness.clock,
+        log=lambda name, fields: events.append((name, dict(fields))),
+        config=SkillConfig(),
+        worker=Worker(deterministic=True),
+        T_base_arm=harness.T_base_arm,
+    )
+    return MockRobot(ctx=ctx, harness=harness, events=events)
+
+
+class FaultInjector:
+    """Faults a test can switch on, each reaching the skills the way the real one would."""
+
+    def __init__(self, robot: MockRobot) -> None:
+        self.robot = robot
+
+    def estop(self) -> None:
+        """The emergency stop button."""
+        self.robot.ctx.health.trigger_estop()
+
+    def base_state_stale(self) -> None:
+        """The B1 controller stops answering: the driver's state watchdog faults."""
+        self.robot.harness.b1_controller.faults.silent = True
+
+    def arm_motor_error(self, joint: int = 2, bits: int = 1) -> None:
+        """A Z1 motor reports error bits (1 phase over-current, 4 over-heat)."""
+        self.robot.harness.z1_controller.faults.motor_error[joint] = bits
+
+    def arm_disconnected(self, joint: int = 2) -> None:
+        self.robot.harness.z1_controller.faults.connection[joint] = 1
+
+    def battery(self, soc: float) -> None:
+        """The B1 reports this state of charge, %."""
+        self.robot.harness.b1_controller.config.soc = int(soc)
+
+    def perception_down(self) -> None:
+        """Every perception call raises PerceptionUnavailable from now on."""
+        from perception.types import PerceptionUnavailable
+
+        def down(*_args: Any, **_kwargs: Any) -> Any:
+            raise PerceptionUnavailable("perception service: no reply (injected)")
+
+        for name in ("integrate", "query", "locate", "query_part", "grid", "distance"):
+            setattr(self.robot.ctx.perception, name, down)
+
+
+def tick_until(behaviour: Any, robot: MockRobot, timeout: float = 60.0, until: Callable[[MockRobot], bool] | None = None) -> Any:
+    """Tick `behaviour` every `tick_period` s of simulated time, stepping the robot in between,
+    until it is no longer RUNNING, `until(robot)` holds, or `timeout` s pass. Returns the status."""
+    from py_trees.common import Status
+
+    dt = robot.ctx.config.tick_period
+    deadline = robot.clock.now() + timeout
+    while True:
+        behaviour.tick_once()
+        if behaviour.status != Status.RUNNING or (until is not None and until(robot)):
+            return behaviour.status
+        if robot.clock.now() >= deadline:
+            return behaviour.status
+        robot.step(dt)
+
+
+@pytest.fixture
+def geff_world(request: pytest.FixtureRequest) -> str:
+    marker = request.node.get_closest_marker("geff_world")
+    return str(marker.args[0]) if marker else "lab"
+
+
+@pytest.fixture
+def geff_robot(geff_world: str):
+    import py_trees
+
+    py_trees.blackboard.Blackboard.clear()
+    robot = build_mock_robot(geff_world)
+    yield robot
+    robot.ctx.worker.shutdown()
+    close = getattr(robot.harness, "close", None)
+    if callable(close):
+        close()
+    py_trees.blackboard.Blackboard.clear()
+
+
+@pytest.fixture
+def geff_faults(geff_robot: MockRobot) -> FaultInjector:
+    return FaultInjector(geff_robot)
+
+
+@pytest.fixture(name="tick_until")
+def tick_until_fixture() -> Callable[..., Any]:
+    return tick_until

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from drivers.camera import Camera
 from drivers.clock import Clock
+from motion.z1_kinematics import DEFAULT_T_BASE_ARM
 from perception.types import PerceptionService
 from skills.robot import ArmHandle, BaseHandle
 from skills.worker import Worker
@@ -117,7 +118,7 @@ class RobotContext:
     worker: Worker = field(default_factory=Worker)
     health: Health = field(default_factory=Health)
     #: Where the arm's base (link00) sits on the robot: 4x4 `T_base_arm`.
-    T_base_arm: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
+    T_base_arm: NDArray[np.float64] = field(default_factory=lambda: DEFAULT_T_BASE_ARM.copy())
     #: Odometry to map (identity in simulation).
     T_map_odom: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
     #: The motion planners (skills.planning.Planners), built on first use if left None.
