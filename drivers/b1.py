@@ -1,0 +1,263 @@
+"""`B1Base`: the Unitree B1 quadruped through its high-level UDP interface.
+
+One `step()` = one 2 ms control cycle: decode every waiting HighState, run the watchdogs, send
+the latest HighCmd. Velocities and poses are clamped to the B1's published ranges here, in the
+driver, so nothing above can exceed them. Frames: body frame `base_link` (x forward, y left),
+odometry in the robot's `odom` frame.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+from drivers.clock import Clock
+from drivers.codecs import CodecError
+from drivers.codecs.b1 import B1Mode, GaitType, HighCmd, HighState, SpeedLevel, decode_high_state, encode_high_cmd
+from drivers.control_loop import DriverCore
+from drivers.messages import B1State, FaultKind, LimitError, VelocityCommand
+from drivers.transport import Transport
+
+Range = tuple[float, float]
+
+HIGH_LEVEL_ADDRESS = ("192.168.123.220", 8082)
+"""Where the B1's high-level controller listens (UDP)."""
+LOCAL_PORT = 8090
+"""The local port the vendor examples bind."""
+
+
+@dataclass(frozen=True)
+class B1Limits:
+    """Command ranges from the B1 SDK: m/s, rad/s, m (height deltas from nominal), rad."""
+
+    vx: Range = (-0.8, 1.2)
+    vy: Range = (-0.25, 0.25)
+    wz: Range = (-0.75, 0.75)
+    body_height: Range = (-0.16, 0.16)
+    foot_raise_height: Range = (-0.10, 0.15)
+    roll: Range = (-0.3, 0.3)
+    pitch: Range = (-0.3, 0.3)
+    yaw: Range = (-0.6, 0.6)
+
+    def __post_init__(self) -> None:
+        for name in ("vx", "vy", "wz", "body_height", "foot_raise_height", "roll", "pitch", "yaw"):
+            lo, hi = getattr(self, name)
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo <= 0.0 <= hi):
+                raise ValueError(f"B1Limits.{name}: need finite lo <= 0 <= hi, got {(lo, hi)}")
+
+
+@dataclass(frozen=True)
+class B1Config:
+    """Driver settings. Timeouts in s; `stop_frames_on_close` stop frames are sent by close()."""
+
+    rate_hz: float = 500.0
+    command_timeout_s: float = 0.2
+    state_timeout_s: float = 0.1
+    limits: B1Limits = field(default_factory=B1Limits)
+    gait_type: int = GaitType.TROT
+    speed_level: int = SpeedLevel.LOW
+    stop_frames_on_close: int = 5
+    name: str = "b1"
+
+
+def _clamp(value: float, bounds: Range) -> float:
+    return min(max(value, bounds[0]), bounds[1])
+
+
+def _finite(what: str, **values: float) -> None:
+    for name, v in values.items():
+        if not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise LimitError(f"B1Base.{what}: {name} must be a finite number, got {v!r}")
+
+
+def state_from_high_state(msg: HighState, stamp: float) -> B1State:
+    """The driver-level view of a HighState frame."""
+    imu = msg.imu
+    return B1State(
+        stamp=stamp, mode=int(msg.mode), x=float(msg.position[0]), y=float(msg.position[1]),
+        yaw=float(imu.rpy[2]), vx=float(msg.velocity[0]), vy=float(msg.velocity[1]), wz=float(msg.yaw_speed),
+        body_height=float(msg.body_height), soc=int(msg.bms.soc), rpy=tuple(imu.rpy),  # type: ignore[arg-type]
+        imu_quaternion=tuple(imu.quaternion), imu_gyroscope=tuple(imu.gyroscope),  # type: ignore[arg-type]
+        imu_accelerometer=tuple(imu.accelerometer), foot_force=tuple(msg.foot_force),  # type: ignore[arg-type]
+        gait_type=int(msg.gait_type), progress=float(msg.progress),
+    )  # fmt: skip
+
+
+class B1Base(DriverCore):
+    """The B1 base. Construct with a transport (UDP to 192.168.123.220:8082 on the robot), a clock
+    and a `B1Config`; call `step()` in lock-step or `start()` for the 500 Hz thread.
+
+    Command methods raise `DriverFaultError` while a fault is latched, `LimitError` on non-finite
+    input. Velocity and pose requests outside the B1 ranges are clamped (see `VelocityCommand`).
+    """
+
+    def __init__(self, transport: Transport, clock: Clock, config: B1Config | None = None) -> None:
+        self.config = config or B1Config()
+        super().__init__(transport, clock, self.config.rate_hz, self.config.name)
+        self._cmd = HighCmd(mode=B1Mode.IDLE, gait_type=self.config.gait_type, speed_level=self.config.speed_level)
+        self._velocity_stamp: float | None = None
+        self._velocity_stale = False
+        self._state: B1State | None = None
+        self._raw_state: HighState | None = None
+        self._state_time: float | None = None
+        self._first_step_time: float | None = None
+        self.last_command: HighCmd | None = None
+
+    # ------------------------------------------------------------------ commands
+    def set_velocity(self, vx: float, vy: float, wz: float) -> VelocityCommand:
+        """Walk with body-frame velocity (m/s, m/s, rad/s), clamped to the B1 ranges.
+
+        Switches to WALK mode. Must be repeated faster than `command_timeout_s`, or the watchdog
+        zeroes it. Returns what is actually commanded.
+        """
+        _finite("set_velocity", vx=vx, vy=vy, wz=wz)
+        lim = self.config.limits
+        out = VelocityCommand(_clamp(vx, lim.vx), _clamp(vy, lim.vy), _clamp(wz, lim.wz), (vx, vy, wz))
+        with self._lock:
+            self._check_fault()
+            if out.clamped:
+                self.stats.clamped += 1
+            self._cmd = replace(self._cmd, mode=B1Mode.WALK, gait_type=self.config.gait_type,
+                                velocity=(out.vx, out.vy), yaw_speed=out.wz)  # fmt: skip
+            self._velocity_stamp = self.clock.now()
+            self._velocity_stale = False
+        return out
+
+    def set_body_pose(self, body_height: float = 0.0, roll: float = 0.0, pitch: float = 0.0, yaw: float = 0.0) -> tuple[float, float, float, float]:
+        """Force-stand with a body height delta (m from 0.58 m) and euler angles (rad), clamped.
+        Returns the commanded (body_height, roll, pitch, yaw)."""
+        _finite("set_body_pose", body_height=body_height, roll=roll, pitch=pitch, yaw=yaw)
+        lim = self.config.limits
+        out = (_clamp(body_height, lim.body_height), _clamp(roll, lim.roll), _clamp(pitch, lim.pitch), _clamp(yaw, lim.yaw))
+        with self._lock:
+            self._check_fault()
+            if out != (body_height, roll, pitch, yaw):
+                self.stats.clamped += 1
+            self._cmd = replace(self._cmd, mode=B1Mode.FORCE_STAND, body_height=out[0], euler=out[1:],
+                                velocity=(0.0, 0.0), yaw_speed=0.0)  # fmt: skip
+        return out
+
+    def set_mode(self, mode: B1Mode) -> None:
+        """Switch mode with zero velocity (use the named helpers below)."""
+        mode = B1Mode(mode)
+        with self._lock:
+            self._check_fault()
+            self._cmd = replace(self._cmd, mode=mode, velocity=(0.0, 0.0), yaw_speed=0.0,
+                                euler=(0.0, 0.0, 0.0) if mode != B1Mode.FORCE_STAND else self._cmd.euler)  # fmt: skip
+            self._velocity_stamp = None
+
+    def idle(self) -> None:
+        """Default stand (mode 0)."""
+        self.set_mode(B1Mode.IDLE)
+
+    def walk(self) -> None:
+        """Walk mode, standing still until `set_velocity`."""
+        self.set_mode(B1Mode.WALK)
+
+    def stand_up(self) -> None:
+        self.set_mode(B1Mode.STAND_UP)
+
+    def stand_down(self) -> None:
+        self.set_mode(B1Mode.STAND_DOWN)
+
+    def damping(self) -> None:
+        """All joints damped: the robot sinks down. Only when lying or in an emergency."""
+        self.set_mode(B1Mode.DAMPING)
+
+    def recovery(self) -> None:
+        """Recovery stand (get up after a fall)."""
+        self.set_mode(B1Mode.RECOVERY)
+
+    # ------------------------------------------------------------------ state
+    @property
+    def commanded_mode(self) -> B1Mode:
+        return B1Mode(self._cmd.mode)
+
+    @property
+    def mode_reached(self) -> bool:
+        """True once the reported mode equals the commanded one."""
+        state = self._state
+        return state is not None and state.mode == int(self._cmd.mode)
+
+    @property
+    def state(self) -> B1State | None:
+        return self._state
+
+    @property
+    def raw_state(self) -> HighState | None:
+        """The latest HighState exactly as decoded (every wire field)."""
+        return self._raw_state
+
+    def state_age(self) -> float:
+        """Seconds since the latest valid state frame (inf before the first)."""
+        if self._state_time is None:
+            return math.inf
+        return self.clock.now() - self._state_time
+
+    @property
+    def velocity_stale(self) -> bool:
+        """True while the command watchdog holds the velocity at zero."""
+        return self._velocity_stale
+
+    # ------------------------------------------------------------------ cycle
+    def _read_states(self, now: float) -> None:
+        while (frame := self.transport.receive(0.0)) is not None:
+            try:
+                msg = decode_high_state(frame)
+            except CodecError:
+                self.stats.frames_rejected += 1
+                continue
+            self.stats.states_received += 1
+            self._raw_state = msg
+            self._state = state_from_high_state(msg, now)
+            self._state_time = now
+
+    def _watchdogs(self, now: float) -> None:
+        cfg = self.config
+        # Measured from the latest state, or from the first step / the last clear_fault() if later.
+        candidates = [t for t in (self._state_time, self._first_step_time) if t is not None]
+        reference = max(candidates) if candidates else None
+        if reference is not None and now - reference > cfg.state_timeout_s and self._fault is None:
+            self.stats.state_timeouts += 1
+            age = "never received" if self._state_time is None else f"{(now - reference) * 1000:.0f} ms old"
+            self._raise_fault(FaultKind.STATE_TIMEOUT, f"B1 state {age} (limit {cfg.state_timeout_s * 1000:.0f} ms)")
+        if (
+            self._velocity_stamp is not None
+            and not self._velocity_stale
+            and now - self._velocity_stamp > cfg.command_timeout_s
+        ):
+            self.stats.command_timeouts += 1
+            self._velocity_stale = True
+            self._cmd = replace(self._cmd, velocity=(0.0, 0.0), yaw_speed=0.0)
+
+    def _stop_command(self) -> HighCmd:
+        mode = B1Mode.IDLE if self._cmd.mode == B1Mode.WALK else self._cmd.mode
+        return replace(self._cmd, mode=mode, velocity=(0.0, 0.0), yaw_speed=0.0)
+
+    def _send(self, cmd: HighCmd) -> None:
+        self.transport.send(encode_high_cmd(cmd))
+        self.stats.frames_sent += 1
+        self.last_command = cmd
+
+    def _cycle(self) -> None:
+        now = self.clock.now()
+        if self._first_step_time is None:
+            self._first_step_time = now
+        self._read_states(now)
+        self._watchdogs(now)
+        if self._fault is not None:
+            self._cmd = self._stop_command()
+            self._velocity_stamp = None
+        self._send(self._cmd)
+
+    def _send_stop(self) -> None:
+        self._cmd = self._stop_command()
+        self._velocity_stamp = None
+        self._send(self._cmd)
+
+    def _on_fault_cleared(self) -> None:
+        # A cleared fault gets a fresh state timeout, measured from now.
+        self._first_step_time = self.clock.now()
+
+    def close(self, stop_frames: int | None = None) -> None:
+        super().close(self.config.stop_frames_on_close if stop_frames is None else stop_frames)

@@ -1,0 +1,407 @@
+"""Controller stand-ins: a simulated B1 high-level controller and a simulated `z1_controller`.
+
+They answer the drivers over any transport in the real wire formats, own the hardware limits
+and the controller's dynamics (the B1's first-order velocity lag, the Z1's velocity-limited
+joint tracking), and drive a plant (`sim.plant.BasePlant` / `ArmPlant`: the kinematic defaults
+in `sim.kinematic_plant`, or the MuJoCo robot).
+
+Stable contract for the lock-step harness::
+
+    controller = B1HighLevelController(transport, plant, clock, config)   # or Z1Controller
+    controller.step()    # one cycle: read commands, update targets, plant.command_*(), send state
+
+`step()` never advances the plant or the clock; the harness does, e.g. per 2 ms tick:
+``clock.advance(dt); driver.step(); controller.step(); plant.advance(dt)``.
+For `geff hw sim` the stand-in runs on its own thread over UDP: `start()` advances the plant
+itself. Faults are injected through `controller.faults` (see `B1Faults`, `Z1Faults`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from drivers.b1 import B1Limits
+from drivers.clock import Clock, WallClock
+from drivers.codecs import CodecError
+from drivers.codecs import b1 as b1c
+from drivers.codecs import z1 as z1c
+from drivers.control_loop import ControlLoop
+from drivers.transport import Address, Transport, UdpTransport
+from drivers.z1_model import ARM_LOWER, ARM_MAX_VELOCITY, ARM_UPPER, GRIPPER_LOWER, GRIPPER_UPPER
+from sim.kinematic_plant import KinematicArmPlant, KinematicBasePlant
+from sim.plant import ArmPlant, BasePlant
+
+NOMINAL_BODY_HEIGHT_M = 0.58
+
+
+class _Threaded:
+    """Own-thread mode shared by both stand-ins: step + plant.advance at a fixed period."""
+
+    plant: BasePlant | ArmPlant
+    clock: Clock
+    transport: Transport
+    _loop: ControlLoop | None = None
+    _last_advance: float | None = None
+
+    def step(self) -> None:  # pragma: no cover - implemented by subclasses
+        raise NotImplementedError
+
+    def _threaded_cycle(self) -> None:
+        now = self.clock.now()
+        self.step()
+        if self._last_advance is not None:
+            self.plant.advance(now - self._last_advance)
+        self._last_advance = now
+
+    def start(self, period_s: float = 0.002):  # type: ignore[no-untyped-def]
+        """Run on a thread (wall clock), advancing the plant itself. Returns self."""
+        if self._loop is None:
+            self._loop = ControlLoop(self._threaded_cycle, period_s, self.clock, name=type(self).__name__)
+        self._loop.start()
+        return self
+
+    def close(self) -> None:
+        if self._loop is not None:
+            self._loop.stop()
+            self._loop = None
+        self.transport.close()
+
+    def __enter__(self):  # type: ignore[no-untyped-def]
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# ============================================================================== B1
+
+
+@dataclass(frozen=True)
+class B1ControllerConfig:
+    """lag_s: first-order time constant of the velocity response (an assumption: the vendor
+    publishes none). command_timeout_s: the controller zeroes velocity when commands stop."""
+
+    limits: B1Limits = field(default_factory=B1Limits)
+    lag_s: float = 0.1
+    command_timeout_s: float = 0.25
+    soc: int = 80
+    foot_force_standing: int = 250
+    encrypted_crc: bool = False
+
+
+@dataclass
+class B1Faults:
+    """Injectable B1 faults. silent: no state frames (disconnection); frozen: state frames keep
+    their content from the moment it was set (stale); ignore_commands: commands are dropped."""
+
+    silent: bool = False
+    frozen: bool = False
+    ignore_commands: bool = False
+
+
+class B1HighLevelController(_Threaded):
+    """Answers HighCmd frames with HighState frames, one per `step()`."""
+
+    def __init__(self, transport: Transport, plant: BasePlant, clock: Clock, config: B1ControllerConfig | None = None) -> None:
+        self.transport = transport
+        self.plant = plant
+        self.clock = clock
+        self.config = config or B1ControllerConfig()
+        self.faults = B1Faults()
+        self.mode = b1c.B1Mode.IDLE
+        self.commands_received = 0
+        self.commands_rejected = 0
+        self.last_command: b1c.HighCmd | None = None
+        self._last_command_time: float | None = None
+        self._velocity = np.zeros(3)
+        self._body_height = 0.0
+        self._last_time: float | None = None
+        self._frozen_frame: bytes | None = None
+
+    @classmethod
+    def over_udp(cls, listen: Address, plant: BasePlant | None = None, clock: Clock | None = None,
+                 config: B1ControllerConfig | None = None) -> "B1HighLevelController":  # fmt: skip
+        """A stand-in listening on `listen` that replies to whoever commands it."""
+        transport = UdpTransport(listen, reply_to_sender=True, frame_sizes=(b1c.HIGH_CMD_SIZE,))
+        return cls(transport, plant or KinematicBasePlant(), clock or WallClock(), config)
+
+    @property
+    def velocity(self) -> tuple[float, float, float]:
+        """The lagged body-frame velocity currently commanded to the plant."""
+        return (float(self._velocity[0]), float(self._velocity[1]), float(self._velocity[2]))
+
+    def _receive(self, now: float) -> None:
+        while (frame := self.transport.receive(0.0)) is not None:
+            try:
+                cmd = b1c.decode_high_cmd(frame)
+            except CodecError:
+                self.commands_rejected += 1
+                continue
+            if self.faults.ignore_commands:
+                continue
+            self.commands_received += 1
+            self.last_command = cmd
+            self._last_command_time = now
+            if cmd.mode in b1c.B1Mode._value2member_map_:
+                self.mode = b1c.B1Mode(cmd.mode)
+
+    def _target_velocity(self, now: float) -> NDArray[np.float64]:
+        cmd, lim = self.last_command, self.config.limits
+        fresh = self._last_command_time is not None and now - self._last_command_time <= self.config.command_timeout_s
+        if cmd is None or not fresh or self.mode != b1c.B1Mode.WALK:
+            return np.zeros(3)
+        return np.array([
+            min(max(cmd.velocity[0], lim.vx[0]), lim.vx[1]),
+            min(max(cmd.velocity[1], lim.vy[0]), lim.vy[1]),
+            min(max(cmd.yaw_speed, lim.wz[0]), lim.wz[1]),
+        ])  # fmt: skip
+
+    def step(self) -> None:
+        now = self.clock.now()
+        dt = 0.0 if self._last_time is None else max(now - self._last_time, 0.0)
+        self._last_time = now
+        self._receive(now)
+        target = self._target_velocity(now)
+        alpha = 1.0 - math.exp(-dt / self.config.lag_s) if self.config.lag_s > 0 else 1.0
+        self._velocity += (target - self._velocity) * alpha
+        if self.mode == b1c.B1Mode.FORCE_STAND and self.last_command is not None:
+            lo, hi = self.config.limits.body_height
+            self._body_height = min(max(self.last_command.body_height, lo), hi)
+        elif self.mode in (b1c.B1Mode.IDLE, b1c.B1Mode.WALK, b1c.B1Mode.STAND_UP, b1c.B1Mode.RECOVERY):
+            self._body_height = 0.0
+        self.plant.command_velocity(*self._velocity)
+        self._send_state()
+
+    def state_message(self) -> b1c.HighState:
+        """The HighState this controller would report now."""
+        x, y, yaw = self.plant.pose()
+        vx, vy, wz = self.plant.velocity()
+        lying = self.mode in (b1c.B1Mode.STAND_DOWN, b1c.B1Mode.DAMPING)
+        height = 0.2 if lying else NOMINAL_BODY_HEIGHT_M + self._body_height
+        force = self.config.foot_force_standing
+        half = yaw / 2.0
+        cmd = self.last_command
+        return b1c.HighState(
+            imu=b1c.ImuState(quaternion=(math.cos(half), 0.0, 0.0, math.sin(half)), gyroscope=(0.0, 0.0, wz),
+                             accelerometer=(0.0, 0.0, 9.81), rpy=(0.0, 0.0, yaw), temperature=30),
+            motor_state=(b1c.MotorState(temperature=30),) * 20,
+            bms=b1c.BmsState(soc=self.config.soc, cell_vol=(3300,) * 30),
+            foot_force=(force,) * 4, foot_force_est=(force,) * 4, mode=int(self.mode), progress=0.0,
+            gait_type=cmd.gait_type if cmd is not None and self.mode == b1c.B1Mode.WALK else 0,
+            position=(x, y, 0.0), body_height=height, velocity=(vx, vy, 0.0), yaw_speed=wz,
+            encrypted_crc=self.config.encrypted_crc,
+        )  # fmt: skip
+
+    def _send_state(self) -> None:
+        if self.faults.silent:
+            return
+        if self.faults.frozen:
+            if self._frozen_frame is None:
+                self._frozen_frame = b1c.encode_high_state(self.state_message())
+            frame = self._frozen_frame
+        else:
+            self._frozen_frame = None
+            frame = b1c.encode_high_state(self.state_message())
+        self.transport.send(frame)
+
+
+# ============================================================================== Z1
+
+PostureToQ = Callable[[tuple[float, ...], NDArray[np.float64]], "NDArray[np.float64] | None"]
+QToPosture = Callable[[NDArray[np.float64]], tuple[float, ...]]
+
+
+@dataclass(frozen=True)
+class Z1ControllerConfig:
+    """Limits (rad, rad/s) default to `drivers.z1_model`. hold_after_s: with no command for
+    this long the controller holds position. posture_to_q(posture, q_now) -> q (6,) or None
+    enables MoveJ/MoveL (an IK); q_to_posture(q) fills the reported cartesian state (an FK)."""
+
+    lower: tuple[float, ...] = tuple(ARM_LOWER)
+    upper: tuple[float, ...] = tuple(ARM_UPPER)
+    max_velocity: tuple[float, ...] = tuple(ARM_MAX_VELOCITY)
+    gripper_range: tuple[float, float] = (GRIPPER_LOWER, GRIPPER_UPPER)
+    gripper_max_velocity: float = math.pi
+    hold_after_s: float = 0.1
+    temperature_c: int = 31
+    posture_to_q: PostureToQ | None = None
+    q_to_posture: QToPosture | None = None
+
+
+@dataclass
+class Z1Faults:
+    """Injectable Z1 faults. motor_error / connection / temperature: {joint index 0..6: value}
+    for the first motor of that joint (connection: Connection value, put in bits 6-7).
+    silent: no state frames; frozen: state content frozen; ignore_commands: commands dropped."""
+
+    silent: bool = False
+    frozen: bool = False
+    ignore_commands: bool = False
+    motor_error: dict[int, int] = field(default_factory=dict)
+    connection: dict[int, int] = field(default_factory=dict)
+    temperature: dict[int, int] = field(default_factory=dict)
+
+    def clear(self) -> None:
+        self.silent = self.frozen = self.ignore_commands = False
+        self.motor_error.clear()
+        self.connection.clear()
+        self.temperature.clear()
+
+
+_MOVES = (z1c.ArmFSM.MOVEJ, z1c.ArmFSM.MOVEL)
+
+
+class Z1Controller(_Threaded):
+    """Answers SendCmd frames with RecvState frames, one per `step()`. Starts in PASSIVE."""
+
+    def __init__(self, transport: Transport, plant: ArmPlant, clock: Clock, config: Z1ControllerConfig | None = None) -> None:
+        self.transport = transport
+        self.plant = plant
+        self.clock = clock
+        self.config = config or Z1ControllerConfig()
+        self.faults = Z1Faults()
+        self.fsm = z1c.ArmFSM.PASSIVE
+        self.commands_received = 0
+        self.last_command: z1c.SendCmd | None = None
+        self.refused_transitions = 0
+        self._last_command_time: float | None = None
+        self._last_time: float | None = None
+        self._lower = np.array(self.config.lower)
+        self._upper = np.array(self.config.upper)
+        self._vmax = np.array(self.config.max_velocity)
+        q = plant.joint_positions()
+        self._q_cmd = q.copy()  # 7: what the plant is told
+        self._target = q.copy()
+        self._target_dq = np.zeros(7)
+        self._move_goal: NDArray[np.float64] | None = None
+        self._move_speed = 0.0
+        self._frozen_frame: bytes | None = None
+
+    @classmethod
+    def over_udp(cls, listen: Address, plant: ArmPlant | None = None, clock: Clock | None = None,
+                 config: Z1ControllerConfig | None = None) -> "Z1Controller":  # fmt: skip
+        transport = UdpTransport(listen, reply_to_sender=True, frame_sizes=(z1c.SEND_CMD_SIZE,))
+        return cls(transport, plant or KinematicArmPlant(), clock or WallClock(), config)
+
+    # ------------------------------------------------------------------ FSM
+    def _allowed(self, new: int) -> bool:
+        cur = self.fsm
+        if new == cur:
+            return True
+        if cur in _MOVES:
+            return new == z1c.ArmFSM.PASSIVE  # a move runs to its end unless the arm goes passive
+        if new == z1c.ArmFSM.LOWCMD:
+            return cur == z1c.ArmFSM.PASSIVE
+        if new == z1c.ArmFSM.PASSIVE:
+            return True
+        if new == z1c.ArmFSM.JOINTCTRL:
+            return cur in (z1c.ArmFSM.PASSIVE, z1c.ArmFSM.LOWCMD, z1c.ArmFSM.CARTESIAN)
+        if new in _MOVES:
+            return cur == z1c.ArmFSM.JOINTCTRL and self.config.posture_to_q is not None
+        return False
+
+    def _enter(self, new: int, cmd: z1c.SendCmd) -> None:
+        q = self.plant.joint_positions()
+        if new in _MOVES:
+            payload = cmd.payload
+            goal = None
+            if isinstance(payload, z1c.TrajCmd) and self.config.posture_to_q is not None:
+                goal = self.config.posture_to_q(tuple(payload.posture0), q[:6])
+            if goal is None or not np.all(np.isfinite(goal)):
+                self.refused_transitions += 1
+                return
+            grip = min(max(payload.gripper_pos, self.config.gripper_range[0]), self.config.gripper_range[1])  # type: ignore[union-attr]
+            self._move_goal = np.append(np.clip(np.asarray(goal, dtype=np.float64), self._lower, self._upper), grip)
+            self._move_speed = float(min(max(payload.max_speed, 0.05), np.min(self._vmax)))  # type: ignore[union-attr]
+        self._q_cmd = q.copy()
+        self._target = q.copy()
+        self._target_dq = np.zeros(7)
+        self.fsm = z1c.ArmFSM(new)
+
+    def _receive(self, now: float) -> None:
+        while (frame := self.transport.receive(0.0)) is not None:
+            try:
+                cmd = z1c.decode_send_cmd(frame)
+            except CodecError:
+                continue
+            if self.faults.ignore_commands:
+                continue
+            self.commands_received += 1
+            self.last_command = cmd
+            self._last_command_time = now
+            if cmd.state != self.fsm:
+                if cmd.state in z1c.ArmFSM._value2member_map_ and self._allowed(cmd.state):
+                    self._enter(cmd.state, cmd)
+                else:
+                    self.refused_transitions += 1
+                    continue
+            self._apply(cmd)
+
+    def _apply(self, cmd: z1c.SendCmd) -> None:
+        if self.fsm in (z1c.ArmFSM.JOINTCTRL, z1c.ArmFSM.LOWCMD) and isinstance(cmd.payload, z1c.JointCmds):
+            if cmd.track or self.fsm == z1c.ArmFSM.LOWCMD:
+                pos = np.array([j.pos for j in cmd.payload.joints])
+                w = np.array([j.w for j in cmd.payload.joints])
+                if np.all(np.isfinite(pos)) and np.all(np.isfinite(w)):
+                    if self.fsm == z1c.ArmFSM.LOWCMD:
+                        pos[6] = -abs(pos[6])
+                    self._target, self._target_dq = pos, w
+
+    # ------------------------------------------------------------------ cycle
+    def step(self) -> None:
+        now = self.clock.now()
+        dt = 0.0 if self._last_time is None else max(now - self._last_time, 0.0)
+        self._last_time = now
+        self._receive(now)
+        stale = self._last_command_time is None or now - self._last_command_time > self.config.hold_after_s
+        if self.fsm in (z1c.ArmFSM.JOINTCTRL, z1c.ArmFSM.LOWCMD):
+            if stale:
+                self._target, self._target_dq = self._q_cmd.copy(), np.zeros(7)
+            self._track(self._target, dt, self._vmax)
+        elif self.fsm in _MOVES and self._move_goal is not None:
+            self._track(self._move_goal, dt, np.full(6, self._move_speed))
+            if np.allclose(self._q_cmd, self._move_goal, atol=1e-6):
+                self.fsm = z1c.ArmFSM.JOINTCTRL
+                self._target, self._move_goal = self._q_cmd.copy(), None
+        self._send_state()
+
+    def _track(self, target: NDArray[np.float64], dt: float, vmax: NDArray[np.float64]) -> None:
+        """Move the commanded position toward `target` at no more than the velocity limits."""
+        goal = np.empty(7)
+        goal[:6] = np.clip(target[:6], self._lower, self._upper)
+        goal[6] = min(max(target[6], self.config.gripper_range[0]), self.config.gripper_range[1])
+        limit = np.append(vmax, self.config.gripper_max_velocity) * dt
+        step = np.clip(goal - self._q_cmd, -limit, limit)
+        self._q_cmd = self._q_cmd + step
+        dq = step / dt if dt > 0 else np.zeros(7)
+        self.plant.command_joints(self._q_cmd[:6].copy(), dq[:6], float(self._q_cmd[6]))
+
+    def state_message(self) -> z1c.RecvState:
+        """The RecvState this controller would report now."""
+        q, dq, tau = self.plant.joint_positions(), self.plant.joint_velocities(), self.plant.joint_torques()
+        f = self.faults
+        joints = []
+        for i in range(7):
+            temp = f.temperature.get(i, self.config.temperature_c)
+            first = z1c.MotorStatus(temp, f.motor_error.get(i, 0), (f.connection.get(i, 0) & 0x3) << 6)
+            second = z1c.MotorStatus(self.config.temperature_c, 0, 0)
+            joints.append(z1c.JointState(float(tau[i]), float(dq[i]), 0.0, float(q[i]), (first, second)))
+        cart = tuple(self.config.q_to_posture(q[:6])) if self.config.q_to_posture else (0.0,) * 6
+        return z1c.RecvState(state=int(self.fsm), joints=tuple(joints), cartesian=cart)
+
+    def _send_state(self) -> None:
+        if self.faults.silent:
+            return
+        if self.faults.frozen:
+            if self._frozen_frame is None:
+                self._frozen_frame = z1c.encode_recv_state(self.state_message())
+            frame = self._frozen_frame
+        else:
+            self._frozen_frame = None
+            frame = z1c.encode_recv_state(self.state_message())
+        self.transport.send(frame)
