@@ -11,7 +11,9 @@ either `task` (text) or `steps`, a list of one-key mappings in order:
     grasp           method (open_push_close)
 
 Every step also takes `retries` and `timeout` (overriding the mission-wide `retries` and
-`timeouts`) and `negatives` where it queries perception. Times are seconds of the run's clock
+`timeouts`) and `negatives` where it queries perception. `perception` is the perception
+service's configuration (`perception.config.PerceptionConfig`; `perception: geff` is short
+for `{backend: geff}`). Times are seconds of the run's clock
 (simulated time in simulation).
 """
 
@@ -20,6 +22,9 @@ from __future__ import annotations
 from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator, model_validator
+
+# The mission's `perception:` mapping is the perception service's own configuration.
+from perception.config import PerceptionConfig
 
 STEP_NAMES = ("explore", "navigate_to", "search_object", "wrist_multiview", "part_query", "grasp")
 
@@ -151,17 +156,6 @@ def step_name(step: BaseModel) -> str:
 def step_params(step: BaseModel) -> StepParams:
     """The step's parameters model."""
     return getattr(step, step_name(step))
-
-
-class PerceptionConfig(_Strict):
-    """Which perception service the skills ask."""
-
-    backend: Literal["geff", "projection"] = "geff"
-    endpoint: str | None = Field(None, description="Zenoh locator of a remote service; local when absent")
-    negatives: list[Text] = Field(default_factory=lambda: ["object", "things", "stuff", "texture"],
-                                  description="default negative texts for queries")
-
-    _negatives = field_validator("negatives", mode="before")(_texts)
 
 
 class StartPose(_Strict):

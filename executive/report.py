@@ -134,7 +134,7 @@ def draw_map(path: Path, mission: Mission, result: Any, session: Any) -> None:
     text = _main_query(mission)
     if text is not None:
         try:
-            q = perception.query([text], list(mission.perception.negatives))
+            q = perception.query([text])
             pts, scores = np.asarray(q.points), np.asarray(q.scores)
             if len(pts):
                 keep = scores > 0.3

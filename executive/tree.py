@@ -84,8 +84,8 @@ class BoundedRetry(py_trees.decorators.Decorator):
 
 def skill_params(mission: Mission, step: Any) -> dict[str, Any]:
     """The keys handed to the skill factory: the step's own, minus the executive's wrappers
-    (`retries`; `timeout` except for explore, whose budget it is), plus the mission's default
-    negatives where the step takes negatives and gives none."""
+    (`retries`; `timeout` except for explore, whose budget it is). The perception service adds
+    its canonical negatives (perception.query.negatives) to every query itself."""
     name = step_name(step)
     params = step_params(step).model_dump(mode="json", exclude_none=True)
     params.pop("retries", None)
@@ -93,8 +93,6 @@ def skill_params(mission: Mission, step: Any) -> dict[str, Any]:
         params.pop("timeout", None)
     else:
         params["timeout"] = mission.timeout_for(step)
-    if "negatives" in params and not params["negatives"]:
-        params["negatives"] = list(mission.perception.negatives)
     return params
 
 

@@ -119,12 +119,12 @@ def test_steps_are_in_mission_order_under_the_guard_each_in_retry_and_timeout() 
         assert isinstance(child.children[0].children[0], Placeholder)
 
 
-def test_the_skills_get_their_own_keys_and_the_missions_default_negatives() -> None:
+def test_the_skills_get_their_own_keys_and_nothing_of_the_executives() -> None:
     script = Script()
     build(script)
     assert script.params["navigate_to"]["target"] == "table"
     assert script.params["navigate_to"]["avoid"] == ["lawn"]
-    assert script.params["navigate_to"]["negatives"]  # the perception defaults
+    assert script.params["navigate_to"]["negatives"] == []
     assert script.params["explore"]["timeout"] == 20  # explore's own budget
     assert "retries" not in script.params["grasp"] and "timeout" not in script.params["grasp"]
 
