@@ -1,0 +1,134 @@
+"""The perception service's configuration (the mission's `perception:` mapping).
+
+Every key has a default; unknown keys are errors that name the key, so a typo in a mission file
+does not silently fall back to a default.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from perception.types import PerceptionError
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class QueryConfig(_Strict):
+    """Language queries (paper: cosine similarity, temperature softmax, summed positives)."""
+
+    temperature: float = Field(0.05, gt=0)
+    # Canonical phrases every query competes with (LERF's set plus the paper's "ceiling").
+    negatives: tuple[str, ...] = ("object", "things", "stuff", "texture", "wall", "floor", "ceiling")
+    # locate: points scoring at least this take part in DBSCAN.
+    threshold: float = Field(0.5, ge=0, le=1)
+    eps: float = Field(0.06, gt=0)  # m, DBSCAN radius for objects and receptacles
+    min_samples: int = Field(5, ge=1)
+    max_cluster_points: int = Field(20000, ge=100)  # DBSCAN input cap (highest scores kept)
+    # query_part: region around the object cluster searched for the part, m.
+    part_margin: float = Field(0.03, ge=0)
+    part_threshold: float = Field(0.5, ge=0, le=1)
+    part_min_samples: int = Field(3, ge=1)
+    part_negatives: tuple[str, ...] = ("object", "things", "stuff", "texture")
+
+
+class GridConfig(_Strict):
+    """The 2D semantic grid over `map` xy."""
+
+    resolution: float = Field(0.05, gt=0)  # m per cell
+    floor_z: float = 0.0  # m, height of the floor in `map`
+    clearance: float = Field(0.08, ge=0)  # m above the floor that is still floor
+    robot_height: float = Field(1.2, gt=0)  # m; points above are overhead, not obstacles
+    min_points: int = Field(2, ge=1)  # occupied needs this many points in the cell
+    robot_radius: float = Field(0.3, ge=0)  # m, occupancy inflated to lethal by this
+    padding: float = Field(0.5, ge=0)  # m around the observed points
+    affordance_threshold: float = Field(0.5, ge=0, le=1)  # cell score that counts as "is X"
+    lethal_inflation: float = Field(0.5, ge=0)  # m, extra inflation around lethal affordances
+    # Default affordances (text -> extra cost; inf = lethal) used when grid() gets none.
+    affordances: dict[str, float] = Field(default_factory=lambda: {"person": math.inf, "lawn": 5.0})
+
+
+class ProjectionConfig(_Strict):
+    """The projection backend's voxel map."""
+
+    voxel_size: float = Field(0.03, gt=0)  # m, head (and any non-wrist) camera
+    wrist_voxel_size: float = Field(0.005, gt=0)  # m, wrist camera
+    wrist_cameras: tuple[str, ...] = ("wrist",)
+    max_voxels: int = Field(200_000, ge=1000)  # bound on memory; least recently seen evicted
+    max_depth: float = Field(6.0, gt=0)  # m, farther depth ignored
+    wrist_max_depth: float = Field(0.7, gt=0)  # m, wrist views only add close-up detail
+    min_depth: float = Field(0.05, ge=0)
+    max_weight: float = Field(400.0, ge=1)  # running-mean window, pixels
+    feature_dtype: Literal["float16", "float32"] = "float32"  # float16 halves memory, ~2x slower updates
+    # Free-space carving: hits add 1 (capped), seeing through a voxel subtracts `miss`.
+    carve: bool = True
+    evidence_cap: float = Field(3.0, ge=1)
+    miss: float = Field(1.0, gt=0)
+    carve_margin: float = Field(0.05, ge=0)  # m in front of the measured depth
+    carve_window: int = Field(5, ge=1)  # px, min-filter of depth: carve only if all see past
+
+
+class TeacherConfig(_Strict):
+    """`f_teacher`: simulated (from segmentation) or MaskCLIP (open_clip weights on disk)."""
+
+    kind: Literal["simulated", "maskclip"] = "simulated"
+    patch_px: int = Field(8, ge=1)  # simulated: patch size in pixels
+    object_weight: float = Field(0.65, ge=0)
+    part_weight: float = Field(0.35, ge=0)
+    noise: float = Field(0.25, ge=0)  # norm of per-patch noise relative to a unit feature
+    blur: float = Field(0.6, ge=0)  # Gaussian sigma in patches
+    seed: int = 0
+    # maskclip: open_clip model name and weights file.
+    model: str = "ViT-B-16"
+    weights: str | None = None
+    input_size: int = Field(448, ge=32)
+    device: str = "cpu"
+
+
+class TextConfig(_Strict):
+    kind: Literal["minilm", "sentence-transformers", "clip"] = "minilm"
+    model_path: str | None = None
+    model: str | None = None  # clip: open_clip model name
+    weights: str | None = None  # clip: weights file
+    device: str = "cpu"
+
+
+class PerceptionConfig(_Strict):
+    """Top level: `backend`, `connect` (remote), and one section per part."""
+
+    backend: Literal["projection", "geff"] = "projection"
+    connect: str | None = None  # "tcp/HOST:PORT": use a remote service over Zenoh
+    robot: str = "robot"  # namespace on a shared remote server
+    timeout: float = Field(10.0, gt=0)  # s, remote calls
+    tls: dict[str, Any] | None = None  # passed through to Zenoh's transport/link/tls
+    cameras: tuple[str, ...] = ("head", "wrist")
+    query: QueryConfig = QueryConfig()
+    grid: GridConfig = GridConfig()
+    projection: ProjectionConfig = ProjectionConfig()
+    teacher: TeacherConfig = TeacherConfig()
+    text: TextConfig = TextConfig()
+    geff: dict[str, Any] = Field(default_factory=dict)  # handed to the geff backend untouched
+
+    @field_validator("connect")
+    @classmethod
+    def _endpoint(cls, v: str | None) -> str | None:
+        if v is not None and not v.startswith(("tcp/", "tls/", "udp/", "quic/", "unixsock-stream/")):
+            raise ValueError(f"endpoint must look like tcp/HOST:PORT, got {v!r}")
+        return v
+
+
+def parse_config(config: dict | PerceptionConfig | None, where: str = "perception") -> PerceptionConfig:
+    """Validate a `perception:` mapping; errors name the offending key path."""
+    if isinstance(config, PerceptionConfig):
+        return config
+    try:
+        return PerceptionConfig.model_validate(config or {})
+    except ValidationError as exc:
+        problems = "; ".join(
+            f"{where}.{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors()
+        )
+        raise PerceptionError(problems) from None

@@ -1,0 +1,120 @@
+"""The 2D semantic grid (paper: "GeFF for Navigation"): map points projected onto `map` xy.
+
+Per cell: known (any point), occupancy (points between floor + clearance and robot height),
+the mean of its points' unit features, and a traversal cost: occupied cells inflated by the
+robot radius are lethal; affordance texts ("lawn": 5, "person": inf) add their cost where the
+cell's features answer the text, lethal ones inflated further.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+import scipy.sparse
+from numpy.typing import NDArray
+from scipy.ndimage import distance_transform_edt
+
+from perception.config import GridConfig
+from perception.pointmap import PointMap
+from perception.types import SemanticGrid
+
+_CHUNK = 32768
+
+
+@dataclass(frozen=True)
+class GridLayers:
+    """What the grid knows before affordances: geometry and per-cell mean features."""
+
+    origin_x: float
+    origin_y: float
+    resolution: float
+    occupancy: NDArray[np.bool_]
+    known: NDArray[np.bool_]
+    features: NDArray[np.float32]
+    stamp: float
+
+
+def grid_layers(pm: PointMap, config: GridConfig) -> GridLayers:
+    """Bin the point map into cells (bounds snap to multiples of the resolution, so cells keep
+    their place as the map grows)."""
+    res = config.resolution
+    if len(pm) == 0:
+        empty = np.zeros((1, 1), bool)
+        return GridLayers(0.0, 0.0, res, empty, empty.copy(), np.zeros((1, 1, pm.dim), np.float32), pm.stamp)
+    xy = np.asarray(pm.points[:, :2], dtype=np.float64)
+    lo = np.floor((xy.min(axis=0) - config.padding) / res) * res
+    hi = np.ceil((xy.max(axis=0) + config.padding) / res) * res
+    W = max(int(round((hi[0] - lo[0]) / res)), 1)
+    H = max(int(round((hi[1] - lo[1]) / res)), 1)
+    j = np.clip(((xy[:, 0] - lo[0]) / res).astype(np.int64), 0, W - 1)
+    i = np.clip(((xy[:, 1] - lo[1]) / res).astype(np.int64), 0, H - 1)
+    cell = i * W + j
+
+    z = np.asarray(pm.points[:, 2], dtype=np.float64)
+    obstacle = (z > config.floor_z + config.clearance) & (z < config.floor_z + config.robot_height)
+    n_all = np.bincount(cell, minlength=H * W)
+    n_obstacle = np.bincount(cell[obstacle], minlength=H * W)
+
+    # Mean of unit point features per cell: sparse (cells x points) @ features, in blocks.
+    sums = np.zeros((H * W, pm.dim), np.float32)
+    for start in range(0, len(pm), _CHUNK):
+        block = np.asarray(pm.features[start : start + _CHUNK], dtype=np.float32)
+        block = block / np.maximum(np.linalg.norm(block, axis=1, keepdims=True), 1e-12)
+        c = cell[start : start + _CHUNK]
+        S = scipy.sparse.csr_matrix((np.ones(len(c), np.float32), (c, np.arange(len(c)))), shape=(H * W, len(c)))
+        sums += S @ block
+    features = sums / np.maximum(n_all, 1)[:, None].astype(np.float32)
+    return GridLayers(
+        float(lo[0]),
+        float(lo[1]),
+        res,
+        (n_obstacle >= config.min_points).reshape(H, W),
+        (n_all > 0).reshape(H, W),
+        features.reshape(H, W, pm.dim),
+        pm.stamp,
+    )
+
+
+def inflate(mask: NDArray[np.bool_], radius: float, resolution: float) -> NDArray[np.bool_]:
+    """Cells within `radius` (m, centre to centre) of any True cell."""
+    if radius <= 0 or not mask.any():
+        return mask.copy()
+    return distance_transform_edt(~mask) * resolution <= radius + 1e-9
+
+
+def semantic_grid(
+    layers: GridLayers,
+    affordance_scores: Mapping[str, NDArray[np.float64]],
+    affordance_costs: Mapping[str, float],
+    config: GridConfig,
+) -> SemanticGrid:
+    """Combine geometry and affordances into the cost layer.
+
+    `affordance_scores[text]` is the per-cell relevance (H*W,) of that text; a cell "is" the text
+    where the score reaches `config.affordance_threshold` and it is known. Finite costs add
+    (scaled by the score); infinite ones are lethal and inflated by `lethal_inflation`.
+    """
+    H, W = layers.occupancy.shape
+    cost = np.zeros((H, W), np.float32)
+    lethal = inflate(layers.occupancy, config.robot_radius, layers.resolution)
+    for text, value in affordance_costs.items():
+        score = affordance_scores[text].reshape(H, W)
+        hit = (score >= config.affordance_threshold) & layers.known
+        if math.isinf(value) and value > 0:
+            lethal |= inflate(hit, config.robot_radius + config.lethal_inflation, layers.resolution)
+        else:
+            cost += np.where(hit, np.float32(value) * score.astype(np.float32), np.float32(0))
+    cost[lethal] = np.inf
+    return SemanticGrid(
+        origin_x=layers.origin_x,
+        origin_y=layers.origin_y,
+        resolution=layers.resolution,
+        occupancy=layers.occupancy,
+        known=layers.known,
+        features=layers.features,
+        cost=cost,
+        stamp=layers.stamp,
+    )

@@ -1,0 +1,72 @@
+"""The point map every backend produces and the backend interface.
+
+A backend (projection voxels, the GeFF field decoded to points) turns frames into a `PointMap`:
+points in `map` with features in the teacher's (= text encoder's) space. Queries, clustering,
+the grid and geometry (`perception.service`) work on the point map only, so they are shared by
+all backends.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from drivers.camera import RGBDFrame
+from perception.teachers import TeacherFeatures
+
+
+@dataclass(frozen=True)
+class PointMap:
+    """A snapshot of a backend's map.
+
+    points: (N, 3) float32/64, m in `map`. features: (N, D) float16/32, not necessarily unit
+    length (consumers normalise). resolution: (N,) float32, the size (m) each point stands for
+    (voxel edge; finer for wrist views). version: changes whenever the map changes. The arrays
+    may be views into the backend's storage: valid until the next `integrate`/`reset`.
+    """
+
+    points: NDArray[np.floating]
+    features: NDArray[np.floating]
+    resolution: NDArray[np.float32]
+    version: int
+    stamp: float = 0.0
+
+    def __len__(self) -> int:
+        return int(self.points.shape[0])
+
+    @property
+    def dim(self) -> int:
+        return int(self.features.shape[1])
+
+    @classmethod
+    def empty(cls, dim: int, version: int = 0) -> "PointMap":
+        return cls(
+            np.zeros((0, 3), np.float32), np.zeros((0, dim), np.float32), np.zeros(0, np.float32), version
+        )
+
+
+class MapBackend(Protocol):
+    """Turns validated posed frames (and their teacher features) into a `PointMap`.
+
+    The service validates frames before `integrate`, holds a lock around every call, and computes
+    the teacher features once per frame (a backend may ignore them, e.g. a field that embeds the
+    image itself, but GeFF uses them as its auxiliary input).
+    """
+
+    name: str
+
+    def integrate(self, frame: RGBDFrame, teacher: TeacherFeatures) -> None:
+        ...
+
+    def point_map(self) -> PointMap:
+        ...
+
+    def reset(self) -> None:
+        ...
+
+    def memory_bytes(self) -> int:
+        """Bytes held by the map (for the bench and for bounding memory)."""
+        ...

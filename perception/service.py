@@ -1,0 +1,260 @@
+"""The perception service: one implementation of `PerceptionService` over any map backend.
+
+`MapPerceptionService` owns a text encoder, a teacher and a `MapBackend` (projection voxels or
+the GeFF field decoded to points). Queries, clustering, the grid and distances run on the
+backend's `PointMap`, with per-version caches (KD-tree, grid layers, text embeddings). Every call
+validates its input and raises `PerceptionError` naming what was wrong; the map is untouched by
+a rejected call. `make_perception(config)` picks the backend, or a Zenoh client.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from typing import Mapping, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from drivers.camera import RGBDFrame
+from perception.clustering import cluster_points
+from perception.config import PerceptionConfig, parse_config
+from perception.grid import GridLayers, grid_layers, semantic_grid
+from perception.pointmap import MapBackend, PointMap
+from perception.scoring import cosine_similarity, merge_prompts, softmax_relevance
+from perception.teachers import Teacher, make_teacher
+from perception.text import TextEncoder, make_text_encoder
+from perception.types import Cluster, PerceptionError, PerceptionService, QueryResult, SemanticGrid
+from perception.validation import check_cluster, check_frame, check_points, check_positive, check_texts
+
+
+class MapPerceptionService:
+    """`PerceptionService` over a `MapBackend`; thread-safe (one lock around every call)."""
+
+    def __init__(
+        self,
+        backend: MapBackend,
+        text: TextEncoder,
+        teacher: Teacher,
+        config: PerceptionConfig | dict | None = None,
+    ) -> None:
+        self.config = parse_config(config)
+        if teacher.dim != text.dim:
+            raise PerceptionError(
+                f"perception: teacher {teacher.name} makes {teacher.dim}-d features but text encoder "
+                f"{text.name} embeds into {text.dim}-d"
+            )
+        self.backend = backend
+        self.text = text
+        self.teacher = teacher
+        self._lock = threading.RLock()
+        self._frame_ids: set[str] = set()
+        self._tree: tuple[int, cKDTree | None] | None = None
+        self._layers: tuple[int, GridLayers] | None = None
+
+    # -- mapping ---------------------------------------------------------------------------------
+    def integrate(self, frame: RGBDFrame) -> None:
+        with self._lock:
+            check_frame(frame, self.config.cameras)
+            if frame.frame_id in self._frame_ids:
+                raise PerceptionError(f"frame {frame.frame_id}: already integrated (frame ids must be unique)")
+            features = self.teacher.features(frame)
+            self.backend.integrate(frame, features)
+            self._frame_ids.add(frame.frame_id)
+
+    def reset(self) -> None:
+        with self._lock:
+            self.backend.reset()
+            self._frame_ids.clear()
+            self._tree = None
+            self._layers = None
+
+    def point_map(self) -> PointMap:
+        """The backend's current point map (views; valid until the next integrate)."""
+        with self._lock:
+            return self.backend.point_map()
+
+    @property
+    def frames_integrated(self) -> int:
+        return len(self._frame_ids)
+
+    # -- language --------------------------------------------------------------------------------
+    def _prompts(self, positives: Sequence[str], negatives: Sequence[str] | None, what: str) -> tuple[list[str], list[str]]:
+        pos = check_texts(positives, f"{what}: positives")
+        neg = self.config.query.negatives if negatives is None else check_texts(negatives, f"{what}: negatives", allow_empty=True)
+        return merge_prompts(pos, list(neg))
+
+    def _relevance(self, features: NDArray[np.floating], pos: list[str], neg: list[str]) -> NDArray[np.float64]:
+        text = self.text.encode(pos + neg)
+        sims = cosine_similarity(features, text)
+        return softmax_relevance(sims, len(pos), self.config.query.temperature)
+
+    def query(self, positives: Sequence[str], negatives: Sequence[str] | None = None) -> QueryResult:
+        with self._lock:
+            pos, neg = self._prompts(positives, negatives, "query")
+            pm = self.backend.point_map()
+            scores = self._relevance(pm.features, pos, neg)
+            return QueryResult(np.array(pm.points, dtype=np.float64), scores)
+
+    def locate(
+        self,
+        text: str,
+        negatives: Sequence[str] | None = None,
+        eps: float | None = None,
+        min_samples: int | None = None,
+    ) -> list[Cluster]:
+        q = self.config.query
+        if not isinstance(text, str) or not text.strip():
+            raise PerceptionError(f"locate: text must be a non-empty string, got {text!r}")
+        eps = q.eps if eps is None else check_positive(eps, "locate: eps")
+        min_samples = q.min_samples if min_samples is None else int(check_positive(min_samples, "locate: min_samples", True))
+        with self._lock:
+            pos, neg = self._prompts([text], negatives, "locate")
+            pm = self.backend.point_map()
+            scores = self._relevance(pm.features, pos, neg)
+            return cluster_points(
+                pm.points, scores, text.strip(), eps, min_samples, scores >= q.threshold, q.max_cluster_points
+            )
+
+    def query_part(
+        self,
+        cluster: Cluster,
+        part: str,
+        negatives: Sequence[str] | None = None,
+        eps: float = 0.01,
+        min_samples: int | None = None,
+    ) -> list[Cluster]:
+        """Conditional part query (LERF-TOGO): restricted to the object's points (map points in
+        its box grown by `part_margin` that answer `cluster.label` above the locate threshold),
+        and to the finest resolution present there (wrist views);
+        the part prompt competes with object-level negatives (`part_negatives`: "object",
+        "things", ...). Not the object's own label: inside the object it wins everywhere, and
+        the stray receptacle points left in the mask would then out-score the part. The score
+        is normalised to [0, 1] over the object's points (min to max) before thresholding with
+        `part_threshold`, so the part is found relative to the rest of the object."""
+        q = self.config.query
+        check_cluster(cluster)
+        if not isinstance(part, str) or not part.strip():
+            raise PerceptionError(f"query_part: part must be a non-empty string, got {part!r}")
+        eps = check_positive(eps, "query_part: eps")
+        min_samples = q.part_min_samples if min_samples is None else int(check_positive(min_samples, "query_part: min_samples", True))
+        if negatives is None:
+            negatives = list(q.part_negatives)
+        with self._lock:
+            pos, neg = self._prompts([part], negatives, "query_part")
+            pm = self.backend.point_map()
+            if len(pm) == 0:
+                return []
+            lower = np.asarray(cluster.lower) - q.part_margin
+            upper = np.asarray(cluster.upper) + q.part_margin
+            pts = pm.points
+            inside = np.nonzero(np.all((pts >= lower) & (pts <= upper), axis=1))[0]
+            if len(inside) < min_samples:
+                return []
+            if cluster.label.strip():
+                # The object's own points: its box also holds the receptacle under it, which
+                # would otherwise out-score the object for any part prompt.
+                obj_pos, obj_neg = merge_prompts([cluster.label.strip()], list(q.negatives))
+                is_object = self._relevance(pm.features[inside], obj_pos, obj_neg) >= q.threshold
+                if is_object.sum() >= min_samples:
+                    inside = inside[is_object]
+            res = pm.resolution[inside]
+            finest = inside[res <= res.min() * 1.5]
+            if len(finest) >= min_samples:
+                inside = finest
+            scores = self._relevance(pm.features[inside], pos, neg)
+            span = scores.max() - scores.min()
+            relative = (scores - scores.min()) / span if span > 0 else np.zeros_like(scores)
+            return cluster_points(
+                pts[inside], scores, part.strip(), eps, min_samples, relative >= q.part_threshold, q.max_cluster_points
+            )
+
+    # -- grid and geometry -----------------------------------------------------------------------
+    def _grid_layers(self) -> GridLayers:
+        pm = self.backend.point_map()
+        if self._layers is None or self._layers[0] != pm.version:
+            self._layers = (pm.version, grid_layers(pm, self.config.grid))
+        return self._layers[1]
+
+    def grid(self, affordances: Mapping[str, float] | None = None) -> SemanticGrid:
+        if affordances is None:
+            affordances = self.config.grid.affordances
+        if not isinstance(affordances, Mapping):
+            raise PerceptionError(f"grid: affordances must map text to cost, got {type(affordances).__name__}")
+        costs: dict[str, float] = {}
+        for text, value in affordances.items():
+            if not isinstance(text, str) or not text.strip():
+                raise PerceptionError(f"grid: affordance text must be a non-empty string, got {text!r}")
+            try:
+                v = float(value)
+            except (TypeError, ValueError):
+                raise PerceptionError(f"grid: affordances[{text!r}] must be a number, got {value!r}") from None
+            if math.isnan(v) or v < 0:
+                raise PerceptionError(f"grid: affordances[{text!r}] must be >= 0 (inf = lethal), got {value!r}")
+            costs[text.strip()] = v
+        with self._lock:
+            layers = self._grid_layers()
+            H, W = layers.occupancy.shape
+            flat = layers.features.reshape(H * W, -1)
+            scores = {}
+            for text in costs:
+                pos, neg = merge_prompts([text], list(self.config.query.negatives))
+                scores[text] = self._relevance(flat, pos, neg)
+            return semantic_grid(layers, scores, costs, self.config.grid)
+
+    def distance(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Euclidean distance (m) to the nearest map point (inf on an empty map)."""
+        q = check_points(points, "distance")
+        with self._lock:
+            pm = self.backend.point_map()
+            if self._tree is None or self._tree[0] != pm.version:
+                tree = cKDTree(np.asarray(pm.points, dtype=np.float64)) if len(pm) else None
+                self._tree = (pm.version, tree)
+            tree = self._tree[1]
+            if tree is None:
+                return np.full(len(q), np.inf)
+            d, _ = tree.query(q, k=1)
+            return np.asarray(d, dtype=np.float64)
+
+    def stats(self) -> dict:
+        """Map size and memory, for logs and the bench."""
+        with self._lock:
+            pm = self.backend.point_map()
+            return {
+                "backend": self.backend.name,
+                "points": len(pm),
+                "frames": len(self._frame_ids),
+                "memory_bytes": self.backend.memory_bytes(),
+                "version": pm.version,
+            }
+
+
+def make_backend(config: PerceptionConfig, dim: int, text: TextEncoder, teacher: Teacher) -> MapBackend:
+    if config.backend == "projection":
+        from perception.projection import ProjectionBackend
+
+        return ProjectionBackend(dim, config.projection)
+    if config.backend == "geff":
+        try:
+            from perception.geff import backend as geff_backend
+        except ImportError as exc:
+            raise PerceptionError(f"perception.backend: geff backend is not available ({exc})") from exc
+        return geff_backend.make_backend(dict(config.geff), dim=dim, text=text, teacher=teacher)
+    raise PerceptionError(f"perception.backend: unknown backend {config.backend!r}")
+
+
+def make_perception(config: dict | PerceptionConfig | None = None) -> PerceptionService:
+    """The configured service: a Zenoh client when `connect` is set, else in-process.
+
+    config: the mission's `perception:` mapping (see `perception.config.PerceptionConfig`).
+    """
+    cfg = parse_config(config)
+    if cfg.connect:
+        from perception.remote import RemotePerception
+
+        return RemotePerception(cfg.connect, robot=cfg.robot, timeout=cfg.timeout, tls=cfg.tls)
+    text = make_text_encoder(cfg.text.model_dump(exclude_none=True))
+    teacher = make_teacher(cfg.teacher, text)
+    backend = make_backend(cfg, text.dim, text, teacher)
+    return MapPerceptionService(backend, text, teacher, cfg)
