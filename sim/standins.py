@@ -334,6 +334,8 @@ class Z1Controller(_Threaded):
             self.commands_received += 1
             self.last_command = cmd
             self._last_command_time = now
+            if cmd.state == z1c.ArmFSM.INVALID:
+                continue  # "no change": what a client sends before it knows the arm's state
             if cmd.state != self.fsm:
                 if cmd.state in z1c.ArmFSM._value2member_map_ and self._allowed(cmd.state):
                     self._enter(cmd.state, cmd)
