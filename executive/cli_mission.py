@@ -18,6 +18,8 @@ def _add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--report", metavar="DIR", help="write the run log and report here")
     parser.add_argument("--robot", metavar="ROBOT.yaml",
                         help="hardware config: run on the real robot instead of the simulation")
+    parser.add_argument("--perception", choices=("projection", "geff"),
+                        help="perception backend (overrides the mission's perception.backend)")
     parser.add_argument("--rate", type=float, help="tree tick rate, Hz (overrides the mission's)")
     parser.add_argument("--max-time", type=float, help="give up after this many seconds of run time")
     parser.add_argument("--quiet", action="store_true", help="no live progress on the terminal")
@@ -115,6 +117,8 @@ def _overrides(mission, args: argparse.Namespace):  # type: ignore[no-untyped-de
         update["seed"] = args.seed
     if args.rate:
         update["rate_hz"] = args.rate
+    if getattr(args, "perception", None):
+        update["perception"] = mission.perception.model_copy(update={"backend": args.perception})
     return mission.model_copy(update=update) if update else mission
 
 

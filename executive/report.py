@@ -165,7 +165,9 @@ def draw_map(path: Path, mission: Mission, result: Any, session: Any) -> None:
     ax.set_xlabel("x (m, map)")
     ax.set_ylabel("y (m, map)")
     status = "succeeded" if result.success else f"failed: {result.reason}"
-    ax.set_title(f"{mission.name} in {mission.world}: {status}"[:110], fontsize=9)
+    import textwrap
+
+    ax.set_title("\n".join(textwrap.wrap(f"{mission.name} in {mission.world}: {status}", 90)[:3]), fontsize=8)
     handles, labels = ax.get_legend_handles_labels()
     if handles:
         ax.legend(loc="upper right", fontsize=7)

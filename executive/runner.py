@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
 import py_trees
 from py_trees.common import Status
 
@@ -29,6 +30,7 @@ from executive.mission import Mission
 from executive.runlog import RunLog
 from executive.session import Session
 from executive.tree import MakeStep, MissionTree, build_tree, failure_reason
+from perception.types import PerceptionError
 
 
 class RunError(RuntimeError):
@@ -44,6 +46,8 @@ class RunConfig:
     max_time: float | None = None  # s of run time
     progress: bool = True
     write_pictures: bool = True
+    #: Simulation only: camera image size (width, height); the harness's default when None.
+    image_size: tuple[int, int] | None = None
 
 
 @dataclass
@@ -163,6 +167,8 @@ class _Observer:
             T = self.session.ctx.T_map_base()
         except Exception:  # no pose (a driver without state yet): nothing to draw
             return
+        if not self.trajectory and np.array_equal(T, np.eye(4)):
+            return  # the first ticks can come before the driver's first state frame
         self.trajectory.append((float(T[0, 3]), float(T[1, 3]), math.atan2(float(T[1, 0]), float(T[0, 0]))))
 
     def _plans(self, now: float) -> None:
@@ -216,7 +222,7 @@ def open_session(mission: Mission, config: RunConfig, log: Callable[..., Any]) -
         return HardwareSession.open(mission, config.robot_config, log)
     from executive.sim_session import SimSession
 
-    return SimSession.open(mission, log)
+    return SimSession.open(mission, log, image_size=config.image_size)
 
 
 def _reason_of(tree: MissionTree) -> str | None:
@@ -254,8 +260,8 @@ def run_mission(
                 session = open_session(mission, config, log)
             except RunError:
                 raise
-            except (ValueError, FileNotFoundError, ImportError) as error:
-                raise RunError(str(error)) from error
+            except (ValueError, OSError, ImportError, PerceptionError) as error:
+                raise RunError(f"cannot start: {error}") from error
         clock_box.append(session.ctx.clock)
         session.ctx.log = log
         _log_perception(session, log)

@@ -128,8 +128,8 @@ class SimSession:
         xy = np.array([x, y])
         self._path_length += float(np.linalg.norm(xy - self._last_xy))
         self._last_xy = xy
-        for label in regions_at(self.spec, x, y):
-            self._region_time[label] = self._region_time.get(label, 0.0) + dt
+        label = self.harness.ground_truth.ground_under_robot()
+        self._region_time[label] = self._region_time.get(label, 0.0) + dt
 
     def safe_stop(self, reason: str) -> dict[str, Any]:
         """Zero the base, hold the arm, and let simulated time run until the base is at rest."""
@@ -154,7 +154,7 @@ class SimSession:
         x, y, yaw = self.world.base_pose()
         grasp = self.world.grasp
         facts = {"base": f"x {x:.2f} m  y {y:.2f} m  yaw {math.degrees(yaw):.0f}°",
-                 "under": ", ".join(regions_at(self.spec, x, y)) or "-"}
+                 "under": self.harness.ground_truth.ground_under_robot()}
         if grasp is not None:
             facts["gripper"] = f"holding {grasp.object_label} by {', '.join(grasp.parts)}"
         calls = getattr(self.ctx.perception, "calls", None)

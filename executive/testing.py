@@ -44,8 +44,9 @@ class MockRobot:
 
     @property
     def truth(self) -> Any:
-        """The simulator's ground truth (object poses, held part, base pose)."""
-        return self.harness.world
+        """The simulator's ground truth (`sim.ground_truth.GroundTruth`: object poses, held
+        object and part, base pose, contacts). For assertions only."""
+        return self.harness.ground_truth
 
     def step(self, seconds: float) -> None:
         """Advance the simulation (physics, stand-ins, driver cycles) by `seconds`."""
@@ -55,7 +56,7 @@ class MockRobot:
         return [name for name, _ in self.events]
 
 
-def build_mock_robot(world: str = "lab", seed: int = 0, image_size: tuple[int, int] = (80, 60), perception: dict | None = None) -> MockRobot:
+def build_mock_robot(world: str = "lab", seed: int = 0, image_size: tuple[int, int] = (160, 120), perception: dict | None = None) -> MockRobot:
     """Build a `MockRobot` in `world` (see `geff sim worlds`) with small camera images."""
     from perception.service import make_perception
     from sim.harness import SimHarness
@@ -103,7 +104,10 @@ class FaultInjector:
 
     def battery(self, soc: float) -> None:
         """The B1 reports this state of charge, %."""
-        self.robot.harness.b1_controller.config.soc = int(soc)
+        import dataclasses
+
+        controller = self.robot.harness.b1_controller
+        controller.config = dataclasses.replace(controller.config, soc=int(soc))
 
     def perception_down(self) -> None:
         """Every perception call raises PerceptionUnavailable from now on."""

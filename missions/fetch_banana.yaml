@@ -3,7 +3,6 @@
 name: fetch-banana
 description: object-level mobile manipulation in the community kitchen
 world: kitchen
-perception: geff
 steps:
   - explore: {until: [dining table], timeout: 240}
   - navigate_to: {target: dining table}

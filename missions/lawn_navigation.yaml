@@ -3,7 +3,6 @@
 name: lawn-navigation
 description: go to the car trunk and stay off the lawn
 world: parking_lot
-perception: geff
 steps:
   - explore: {until: [car trunk], timeout: 300}
   - navigate_to: {target: car trunk, avoid: [lawn]}

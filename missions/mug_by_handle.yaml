@@ -2,7 +2,6 @@
 name: mug-by-handle
 description: grasp the mug by its handle on the kitchen counter
 world: kitchen
-perception: geff
 retries: 1
 steps:
   - explore: {until: [kitchen counter], timeout: 240}

@@ -3,7 +3,6 @@
 name: person-walks-in
 description: go to the workbench while a person walks in, then fetch the hammer
 world: lab
-perception: geff
 steps:
   - explore: {until: [workbench], timeout: 240}
   - navigate_to: {target: workbench, avoid: [person]}

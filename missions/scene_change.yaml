@@ -3,7 +3,6 @@
 name: scene-change
 description: fetch the apple from the lab table (it appears after the initial scan)
 world: lab
-perception: geff
 steps:
   - explore: {until: [lab table], timeout: 120}
   - navigate_to: {target: lab table}

@@ -2,7 +2,6 @@
 name: tool-by-grip
 description: pick up the screwdriver by its grip from the workbench
 world: lab
-perception: geff
 steps:
   - explore: {until: [workbench], timeout: 240}
   - navigate_to: {target: workbench}
