@@ -45,7 +45,7 @@ class Wall(_Strict):
     start: Vec2
     end: Vec2
     thickness: float = Field(default=0.1, gt=0, le=1.0)
-    height: float = Field(default=1.5, gt=0, le=5.0)
+    height: float = Field(default=2.4, gt=0, le=5.0)
     doorways: tuple[Doorway, ...] = ()
     rgba: RGBA = (0.85, 0.85, 0.8, 1.0)
 

@@ -1,0 +1,304 @@
+"""The running simulation: MuJoCo physics of one world with the robot, people and scene changes.
+
+`SimWorld.step(dt)` advances physics in 2 ms steps. Before each step it turns the base's
+body-frame velocity command into the world-frame actuator targets, moves people along their
+waypoints, and brings in objects whose time has come; after it, it updates the grasp.
+
+Grasping (documented deviation from pure contact physics): MuJoCo's soft contacts let a
+friction-only pinch slowly slip, so when the gripper is closing and BOTH jaws touch the same
+object, a weld constraint between the gripper and that object is switched on at their current
+relative pose. The jaws still press on the object (the gripper stalls at the object's width and
+its torque shows the load). The weld is released when the gripper is commanded open past the
+position where it grasped. The parts the jaws touched at that moment are recorded.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from sim.model_builder import BuiltModel, RobotConfig, build_model
+from sim.world_spec import Person, WorldSpec
+
+CLOSING_MARGIN = 0.02  # rad: the gripper counts as closing while its target is this far beyond q
+RELEASE_MARGIN = 0.08  # rad: opening this far past the grasp position releases the weld
+CONTACT_LOG_EVERY = 5  # physics steps between looks at the robot's contacts (10 ms)
+
+
+@dataclass(frozen=True)
+class Grasp:
+    """What the gripper holds: the object's instance name and label, and the parts the jaws touch."""
+
+    instance: str
+    object_label: str
+    parts: tuple[str, ...]
+    time: float
+
+
+@dataclass(frozen=True)
+class Contact:
+    """The onset of a contact between a robot part and something in the world, at `time` s."""
+
+    time: float
+    robot_part: str  # "base" or "arm"
+    instance: str
+    object_label: str
+
+
+def _pose_matrix(pos: NDArray[np.float64], mat: NDArray[np.float64]) -> NDArray[np.float64]:
+    T = np.eye(4)
+    T[:3, :3] = np.asarray(mat).reshape(3, 3)
+    T[:3, 3] = pos
+    return T
+
+
+def person_position(p: Person, t: float) -> tuple[float, float, float]:
+    """(x, y, heading rad) of a person at time `t` s walking their waypoints at constant speed."""
+    pts = [np.asarray(w, dtype=np.float64) for w in p.waypoints]
+    if p.loop and len(pts) > 1:
+        pts = pts + [pts[0]]
+    segs = [(a, b, float(np.linalg.norm(b - a))) for a, b in zip(pts, pts[1:])]
+    total = sum(s[2] for s in segs)
+    heading = math.atan2(*(segs[0][1] - segs[0][0])[::-1]) if segs else 0.0
+    if not segs or total < 1e-9 or t <= p.start_time:
+        return float(pts[0][0]), float(pts[0][1]), heading
+    s = (t - p.start_time) * p.speed
+    if p.loop:
+        s = s % total
+    elif s >= total:
+        a, b, _ = segs[-1]
+        return float(b[0]), float(b[1]), math.atan2(b[1] - a[1], b[0] - a[0])
+    for a, b, length in segs:
+        if s <= length or length == 0:
+            f = s / length if length > 0 else 0.0
+            q = a + f * (b - a)
+            return float(q[0]), float(q[1]), math.atan2(b[1] - a[1], b[0] - a[0])
+        s -= length
+    a, b, _ = segs[-1]
+    return float(b[0]), float(b[1]), 0.0
+
+
+class SimWorld:
+    """Physics of one world with the robot. Time is `self.time` s, advanced only by `step`."""
+
+    def __init__(self, world: WorldSpec, robot: RobotConfig | None = None) -> None:
+        self.spec = world
+        self.built: BuiltModel = build_model(world, robot)
+        self.model = self.built.model
+        self.data = mujoco.MjData(self.model)
+        self.timestep = float(self.model.opt.timestep)
+        self._base_cmd = np.zeros(3)
+        self._arm_target = np.zeros(7)
+        self.reset()
+
+    # -- lifecycle -------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Back to the world's initial state: robot at its start, arm at rest, objects home."""
+        b, m, d = self.built, self.model, self.data
+        mujoco.mj_resetData(m, d)
+        x, y, yaw_deg = self.spec.robot_start
+        d.qpos[b.base_qpos] = [x, y, math.radians(yaw_deg)]
+        rest = np.array(list(b.robot.arm_rest) + [0.0])
+        d.qpos[b.arm_qpos] = rest
+        self._arm_target = rest.copy()
+        d.ctrl[b.arm_actuators] = rest
+        self._base_cmd[:] = 0
+        m.eq_active0[:] = 0
+        d.eq_active[:] = 0
+        self.time = 0.0
+        self._steps = 0
+        self.grasp: Grasp | None = None
+        self._grasp_q = 0.0
+        self._appeared = {name: False for name in b.hidden_objects}
+        self._next_appearance = min(b.hidden_objects.values(), default=math.inf)
+        self._touching: set[tuple[str, str]] = set()
+        self.contacts: list[Contact] = []
+        self._seg = b.geom_segment
+        self._is_base_geom = np.zeros(m.ngeom, dtype=bool)
+        self._is_base_geom[b.base_geoms] = True
+        self._is_arm_geom = np.zeros(m.ngeom, dtype=bool)
+        self._is_arm_geom[b.arm_geoms] = True
+        self._is_robot_geom = self._is_base_geom | self._is_arm_geom
+        self._geom_object = np.full(m.ngeom, "", dtype=object)
+        self._instance_label: dict[str, str] = {}
+        for gid, lab in enumerate(b.geom_labels):
+            if lab is not None and lab.kind in ("object", "receptacle", "wall", "person"):
+                self._geom_object[gid] = lab.instance
+                self._instance_label[lab.instance] = lab.object_label
+        self._move_people()
+        mujoco.mj_forward(m, d)
+
+    # -- commands (used by the plants) -----------------------------------------------------
+    def command_base(self, vx: float, vy: float, wz: float) -> None:
+        """Body-frame velocity target, m/s, m/s, rad/s."""
+        self._base_cmd[:] = (vx, vy, wz)
+
+    def command_arm(self, q: NDArray[np.float64]) -> None:
+        """Position targets: joints 1..6 then the gripper, rad (clipped to the joint ranges)."""
+        jnt = self.model.dof_jntid[self.built.arm_dof]
+        lo, hi = self.model.jnt_range[jnt, 0], self.model.jnt_range[jnt, 1]
+        self._arm_target = np.clip(np.asarray(q, dtype=np.float64), lo, hi)
+
+    # -- stepping --------------------------------------------------------------------------
+    def step(self, dt: float) -> None:
+        """Advance `dt` s (rounded to whole 2 ms physics steps; at least one)."""
+        n = max(1, int(round(dt / self.timestep)))
+        for _ in range(n):
+            self._physics_step()
+
+    def _physics_step(self) -> None:
+        b, m, d = self.built, self.model, self.data
+        yaw = d.qpos[b.base_qpos[2]]
+        c, s = math.cos(yaw), math.sin(yaw)
+        vx, vy, wz = self._base_cmd
+        d.ctrl[b.base_actuators] = (c * vx - s * vy, s * vx + c * vy, wz)
+        d.ctrl[b.arm_actuators] = self._arm_target
+        mujoco.mj_step(m, d)
+        self.time += self.timestep
+        self._move_people()
+        self._scene_changes()
+        self._update_grasp()
+        self._steps += 1
+        if self._steps % CONTACT_LOG_EVERY == 0:
+            self._record_contacts()
+
+    def _move_people(self) -> None:
+        for p in self.spec.people:
+            x, y, heading = person_position(p, self.time)
+            mid = self.built.people_mocap[p.name]
+            self.data.mocap_pos[mid] = (x, y, 0.0)
+            self.data.mocap_quat[mid] = (math.cos(heading / 2), 0.0, 0.0, math.sin(heading / 2))
+
+    def _scene_changes(self) -> None:
+        if self.time < self._next_appearance:
+            return
+        self._next_appearance = min((t for n, t in self.built.hidden_objects.items() if not self._appeared[n] and t > self.time), default=math.inf)
+        for name, t in self.built.hidden_objects.items():
+            if not self._appeared[name] and self.time >= t:
+                pos, quat = self.built.object_home[name]
+                adr = self.built.object_qpos[name]
+                self.data.qpos[adr:adr + 3] = pos
+                self.data.qpos[adr + 3:adr + 7] = quat
+                dof = self.model.jnt_dofadr[self.model.body_jntadr[self.built.object_body[name]]]
+                self.data.qvel[dof:dof + 6] = 0
+                self._appeared[name] = True
+                mujoco.mj_forward(self.model, self.data)
+
+    def _jaw_touches(self) -> dict[str, tuple[set[int], set[str]]]:
+        """Per object instance: which jaws (0 stator, 1 mover) touch it and the parts touched."""
+        d, b = self.data, self.built
+        out: dict[str, tuple[set[int], set[str]]] = {}
+        if d.ncon == 0:
+            return out
+        geoms = d.contact.geom[: d.ncon]
+        jaws = b.jaw_geoms
+        for g1, g2 in geoms:
+            for jaw_index, jaw in enumerate(jaws):
+                other = g2 if g1 == jaw else g1 if g2 == jaw else -1
+                if other < 0:
+                    continue
+                lab = b.geom_labels[other]
+                if lab is None or lab.kind != "object":
+                    continue
+                touched = out.setdefault(lab.instance, (set(), set()))
+                touched[0].add(jaw_index)
+                touched[1].add(lab.part_label)
+        return out
+
+    def _update_grasp(self) -> None:
+        b, d = self.built, self.data
+        q_grip = float(d.qpos[b.arm_qpos[6]])
+        target = float(self._arm_target[6])
+        if self.grasp is not None:
+            if target < self._grasp_q - RELEASE_MARGIN:
+                d.eq_active[b.object_weld[self.grasp.instance]] = 0
+                self.grasp = None
+            return
+        if target - q_grip < CLOSING_MARGIN:
+            return
+        for instance, (jaws, parts) in self._jaw_touches().items():
+            if jaws == {0, 1}:
+                self._weld(instance)
+                self.grasp = Grasp(instance, b.objects[instance].label, tuple(sorted(parts)), self.time)
+                self._grasp_q = q_grip
+                return
+
+    def _weld(self, instance: str) -> None:
+        b, m, d = self.built, self.model, self.data
+        T_g = _pose_matrix(d.xpos[b.gripper_body], d.xmat[b.gripper_body])
+        body = b.object_body[instance]
+        T_o = _pose_matrix(d.xpos[body], d.xmat[body])
+        rel = np.linalg.inv(T_g) @ T_o
+        x, y, z, w = Rotation.from_matrix(rel[:3, :3]).as_quat()
+        eq = b.object_weld[instance]
+        m.eq_data[eq, 0:3] = 0.0
+        m.eq_data[eq, 3:6] = rel[:3, 3]
+        m.eq_data[eq, 6:10] = (w, x, y, z)
+        d.eq_active[eq] = 1
+
+    def _record_contacts(self) -> None:
+        d = self.data
+        now: set[tuple[str, str]] = set()
+        if d.ncon:
+            geoms = d.contact.geom[: d.ncon]
+            # Most contacts are objects resting on furniture: filter in numpy, loop over the few left.
+            rows = np.nonzero(self._is_robot_geom[geoms].any(axis=1))[0]
+            for g1, g2 in geoms[rows]:
+                for mine, other in ((g1, g2), (g2, g1)):
+                    if self._is_base_geom[mine]:
+                        part = "base"
+                    elif self._is_arm_geom[mine]:
+                        part = "arm"
+                    else:
+                        continue
+                    inst = self._geom_object[other]
+                    if inst and not (part == "arm" and self.grasp is not None and inst == self.grasp.instance):
+                        now.add((part, inst))
+        if now != self._touching:
+            for part, inst in sorted(now - self._touching):
+                self.contacts.append(Contact(self.time, part, inst, self._instance_label[inst]))
+            self._touching = now
+
+    # -- state -----------------------------------------------------------------------------
+    def base_pose(self) -> tuple[float, float, float]:
+        x, y, yaw = self.data.qpos[self.built.base_qpos]
+        return float(x), float(y), float(math.atan2(math.sin(yaw), math.cos(yaw)))
+
+    def base_velocity(self) -> tuple[float, float, float]:
+        """Body-frame (vx, vy, wz) achieved, m/s, m/s, rad/s."""
+        vxw, vyw, wz = self.data.qvel[self.built.base_dof]
+        yaw = self.data.qpos[self.built.base_qpos[2]]
+        c, s = math.cos(yaw), math.sin(yaw)
+        return float(c * vxw + s * vyw), float(-s * vxw + c * vyw), float(wz)
+
+    def arm_q(self) -> NDArray[np.float64]:
+        return self.data.qpos[self.built.arm_qpos].copy()
+
+    def arm_dq(self) -> NDArray[np.float64]:
+        return self.data.qvel[self.built.arm_dof].copy()
+
+    def arm_tau(self) -> NDArray[np.float64]:
+        return self.data.actuator_force[self.built.arm_actuators].copy()
+
+    def body_pose(self, body: int) -> NDArray[np.float64]:
+        """T_world_body, 4x4."""
+        return _pose_matrix(self.data.xpos[body], self.data.xmat[body])
+
+    def object_pose(self, name: str) -> NDArray[np.float64]:
+        """T_world_object (origin at the object's bottom centre as placed)."""
+        if name not in self.built.object_body:
+            raise KeyError(f"no object named '{name}' (have: {', '.join(sorted(self.built.object_body))})")
+        return self.body_pose(self.built.object_body[name])
+
+    def object_present(self, name: str) -> bool:
+        """False for a scene-change object before its appear time."""
+        return self._appeared.get(name, True)
+
+    def state_digest(self) -> bytes:
+        """Bytes of the full physics state (for determinism checks)."""
+        return np.concatenate([[self.time], self.data.qpos, self.data.qvel, self.data.act]).tobytes()

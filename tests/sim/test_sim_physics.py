@@ -1,0 +1,155 @@
+"""The MuJoCo world: the base collides, the arm tracks, grasps come from contact, people walk."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+from conftest import move_arm, solve_ik
+from scipy.spatial.transform import Rotation
+
+from sim.catalog import load_world
+from sim.world import SimWorld, person_position
+
+
+def _place_base(world: SimWorld, x: float, y: float, yaw: float) -> None:
+    world.data.qpos[world.built.base_qpos] = (x, y, yaw)
+    mujoco.mj_forward(world.model, world.data)
+
+
+def test_the_base_follows_body_frame_velocity_commands():
+    w = SimWorld(load_world("kitchen"))  # starts at (5, 2) facing +y
+    w.command_base(0.5, 0.0, 0.0)
+    w.step(1.0)
+    x, y, yaw = w.base_pose()
+    assert x == pytest.approx(5.0, abs=0.01) and y == pytest.approx(2.5, abs=0.02)
+    assert w.base_velocity()[0] == pytest.approx(0.5, abs=0.01)
+    w.command_base(0.0, 0.0, 0.5)
+    w.step(1.0)
+    assert w.base_pose()[2] == pytest.approx(math.pi / 2 + 0.5, abs=0.02)
+
+
+def test_the_base_cannot_drive_through_furniture_and_the_contact_is_recorded():
+    w = SimWorld(load_world("kitchen"))
+    _place_base(w, 5.0, 3.0, math.pi)  # facing the island (x 2.2..3.8, y 2.6..3.4)
+    w.command_base(0.8, 0.0, 0.0)
+    w.step(4.0)
+    x, y, _ = w.base_pose()
+    half_length = w.built.robot.body_half_extents[0]
+    assert x == pytest.approx(3.8 + half_length, abs=0.03)  # stopped at the island's edge
+    assert abs(w.base_velocity()[0]) < 0.05
+    assert [c.instance for c in w.contacts if c.robot_part == "base"] == ["kitchen_island"]
+
+
+def test_the_base_cannot_drive_through_a_wall():
+    w = SimWorld(load_world("office"))  # the wall at x = 5
+    _place_base(w, 4.0, 1.9, 0.0)
+    w.command_base(1.0, 0.0, 0.0)
+    w.step(3.0)
+    assert w.base_pose()[0] < 5.0 - 0.05 - w.built.robot.body_half_extents[0] + 0.02
+    assert any(c.object_label == "wall" for c in w.contacts)
+
+
+def test_the_arm_tracks_position_targets_with_gravity_held():
+    w = SimWorld(load_world("lab"))
+    q = np.array([0.3, 1.2, -1.0, 0.2, -0.3, 0.5])
+    move_arm(w, q, -0.8, 1.0)
+    w.step(0.5)
+    assert np.allclose(w.arm_q()[:6], q, atol=0.01)
+    assert w.arm_q()[6] == pytest.approx(-0.8, abs=0.01)
+
+
+def _side_grasp(w: SimWorld, point: np.ndarray, stator_side_offset: float):
+    """Approach `point` 45 deg from above with the jaws closing along world y; close; lift."""
+    R = Rotation.from_euler("YX", [45, 90], degrees=True).as_matrix()
+    approach = R[:, 0]
+    target = point + np.array([0.0, stator_side_offset, 0.0])
+    q_pre = solve_ik(w, target - 0.12 * approach, R, np.array([0, 2.0, -1.2, -0.5, 0, 1.57]))
+    q_at = solve_ik(w, target, R, q_pre)
+    q_up = solve_ik(w, target + np.array([0, 0, 0.15]), R, q_at)
+    move_arm(w, q_pre, -1.3, 1.5)
+    move_arm(w, q_at, -1.3, 1.0)
+    move_arm(w, q_at, 0.0, 1.0)
+    grasp = w.grasp
+    move_arm(w, q_up, 0.0, 1.5)
+    w.step(0.5)
+    return grasp, q_up
+
+
+def test_closing_both_jaws_on_an_object_grasps_it_and_it_stays_while_lifted(table_world):
+    w = SimWorld(table_world)
+    w.step(0.3)
+    rest = w.object_pose("block")[:3, 3].copy()
+    grasp, q_up = _side_grasp(w, rest + [0, 0, 0.025], 0.028)
+    assert grasp is not None and grasp.instance == "block" and grasp.parts == ("block",)
+    assert w.object_pose("block")[2, 3] > rest[2] + 0.1  # lifted with the gripper
+    assert w.arm_q()[6] < -0.03  # the gripper stalls on the block, it does not close fully
+    assert w.arm_tau()[6] > 1.0  # and pushes on it
+    move_arm(w, q_up, -1.2, 0.3)  # open: the block drops back onto the table
+    w.step(1.0)
+    assert w.grasp is None
+    assert w.object_pose("block")[2, 3] < rest[2] + 0.05
+
+
+def test_a_mug_grasped_by_its_handle_records_the_handle(table_world):
+    w = SimWorld(table_world)
+    w.step(0.3)
+    T = w.object_pose("cup")
+    # The handle bar: 0.068 m along the mug's x axis, at mid height (see the mug template).
+    handle = T[:3, 3] + T[:3, :3] @ np.array([0.068, 0.0, 0.0475])
+    approach = Rotation.from_euler("YX", [45, 90], degrees=True).as_matrix()[:, 0]
+    # The jaws reach 3 cm past the TCP: hold back so their tips stay clear of the mug's body.
+    grasp, _ = _side_grasp(w, handle - 0.015 * approach, 0.002)
+    assert grasp is not None and grasp.instance == "cup"
+    assert grasp.parts == ("handle",)
+
+
+def test_closing_the_gripper_on_nothing_grasps_nothing():
+    w = SimWorld(load_world("lab"))
+    move_arm(w, np.array([0, 1.2, -1.0, 0, 0, 0]), -1.0, 0.5)
+    move_arm(w, np.array([0, 1.2, -1.0, 0, 0, 0]), 0.0, 0.5)
+    w.step(0.3)
+    assert w.grasp is None
+    assert w.arm_q()[6] == pytest.approx(0.0, abs=0.02)
+
+
+def test_scene_change_objects_appear_at_their_time():
+    w = SimWorld(load_world("lab"))  # the apple appears at t = 20 s
+    assert not w.object_present("apple")
+    assert np.linalg.norm(w.object_pose("apple")[:2, 3]) > 100  # parked out of the world
+    w.step(19.9)
+    assert not w.object_present("apple")
+    w.step(0.2)
+    assert w.object_present("apple")
+    table = load_world("lab").receptacle("lab_table")
+    assert w.object_pose("apple")[:2, 3] == pytest.approx([table.pose[0], table.pose[1] + 0.15], abs=0.01)
+
+
+def test_people_walk_their_waypoints_and_the_lab_visitor_comes_in():
+    lab = load_world("lab")
+    visitor = lab.people[0]
+    assert person_position(visitor, 0.0)[:2] == pytest.approx(visitor.waypoints[0])
+    end = person_position(visitor, 1000.0)[:2]
+    assert end == pytest.approx(visitor.waypoints[-1])
+    w = SimWorld(lab)
+    w.step(visitor.start_time + 3.0)
+    mid = w.data.mocap_pos[w.built.people_mocap["visitor"]]
+    walked = 3.0 * visitor.speed
+    assert np.linalg.norm(mid[:2] - np.array(visitor.waypoints[0])) == pytest.approx(walked, abs=0.02)
+
+
+def test_the_ground_under_the_robot_is_labelled():
+    lot = load_world("parking_lot")
+    assert lot.ground_label(2.0, 3.5) == "lawn"
+    assert lot.ground_label(2.0, 6.0) == "road"
+    assert lot.ground_label(2.0, 0.5) == "sidewalk"
+
+
+def test_every_geom_in_every_builtin_world_has_an_object_and_part_label():
+    for name in ("lab", "meeting_room", "kitchen", "office", "parking_lot"):
+        w = SimWorld(load_world(name))
+        labels = w.built.geom_labels
+        assert all(lab is not None and lab.object_label and lab.part_label for lab in labels), name
+        assert (w.built.geom_segment >= 0).all()
