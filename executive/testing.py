@@ -58,7 +58,6 @@ class MockRobot:
 
 def build_mock_robot(world: str = "lab", seed: int = 0, image_size: tuple[int, int] = (160, 120), perception: dict | None = None) -> MockRobot:
     """Build a `MockRobot` in `world` (see `geff sim worlds`) with small camera images."""
-    from perception.service import make_perception
     from sim.harness import SimHarness
     from skills.context import RobotContext, SkillConfig
     from skills.hardware import B1Handle, Z1Handle
@@ -71,7 +70,7 @@ def build_mock_robot(world: str = "lab", seed: int = 0, image_size: tuple[int, i
         arm=Z1Handle(harness.arm),
         head_camera=harness.head_camera,
         wrist_camera=harness.wrist_camera,
-        perception=make_perception(perception or {"backend": "projection"}),
+        perception=SwitchablePerception(_perception(perception)),
         clock=harness.clock,
         log=lambda name, fields: events.append((name, dict(fields))),
         config=SkillConfig(),
@@ -79,6 +78,24 @@ def build_mock_robot(world: str = "lab", seed: int = 0, image_size: tuple[int, i
         T_base_arm=harness.T_base_arm,
     )
     return MockRobot(ctx=ctx, harness=harness, events=events)
+
+
+_PERCEPTION_CACHE: dict[str, Any] = {}
+
+
+def _perception(config: dict | None) -> Any:
+    """A perception service for `config`, reused across tests (the text model loads once) and
+    reset to an empty map each time it is handed out."""
+    import json
+
+    from perception.service import make_perception
+
+    key = json.dumps(config or {}, sort_keys=True)
+    service = _PERCEPTION_CACHE.get(key)
+    if service is None:
+        service = _PERCEPTION_CACHE[key] = make_perception(config or {})
+    service.reset()
+    return service
 
 
 class FaultInjector:
@@ -111,13 +128,30 @@ class FaultInjector:
 
     def perception_down(self) -> None:
         """Every perception call raises PerceptionUnavailable from now on."""
-        from perception.types import PerceptionUnavailable
+        self.robot.ctx.perception.down = True
 
-        def down(*_args: Any, **_kwargs: Any) -> Any:
-            raise PerceptionUnavailable("perception service: no reply (injected)")
 
-        for name in ("integrate", "query", "locate", "query_part", "grid", "distance"):
-            setattr(self.robot.ctx.perception, name, down)
+class SwitchablePerception:
+    """Forwards to a perception service until `down` is set; then every call raises
+    `PerceptionUnavailable`, as a remote service that stopped answering would."""
+
+    def __init__(self, service: Any) -> None:
+        self.service = service
+        self.down = False
+
+    def __getattr__(self, name: str) -> Any:
+        target = getattr(self.service, name)
+        if not callable(target):
+            return target
+
+        def call(*args: Any, **kwargs: Any) -> Any:
+            if self.down:
+                from perception.types import PerceptionUnavailable
+
+                raise PerceptionUnavailable(f"perception service: no reply to {name} (injected)")
+            return target(*args, **kwargs)
+
+        return call
 
 
 def tick_until(behaviour: Any, robot: MockRobot, timeout: float = 60.0, until: Callable[[MockRobot], bool] | None = None) -> Any:
@@ -138,12 +172,14 @@ def tick_until(behaviour: Any, robot: MockRobot, timeout: float = 60.0, until: C
 
 @pytest.fixture
 def geff_world(request: pytest.FixtureRequest) -> str:
+    """The world `geff_robot` is built in: "lab", or the test's `geff_world` marker."""
     marker = request.node.get_closest_marker("geff_world")
     return str(marker.args[0]) if marker else "lab"
 
 
 @pytest.fixture
 def geff_robot(geff_world: str):
+    """A `MockRobot` in `geff_world`: sim, stand-ins, real drivers, cameras, perception, ctx."""
     import py_trees
 
     py_trees.blackboard.Blackboard.clear()
@@ -158,9 +194,11 @@ def geff_robot(geff_world: str):
 
 @pytest.fixture
 def geff_faults(geff_robot: MockRobot) -> FaultInjector:
+    """Fault injection for `geff_robot`."""
     return FaultInjector(geff_robot)
 
 
 @pytest.fixture(name="tick_until")
 def tick_until_fixture() -> Callable[..., Any]:
+    """`tick_until(behaviour, robot, timeout=60.0, until=None) -> Status` on simulated time."""
     return tick_until
