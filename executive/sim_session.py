@@ -90,7 +90,9 @@ class SimSession:
 
     @classmethod
     def open(cls, mission: Mission, log: Callable[[str, Mapping[str, Any]], None] | None = None,
-             image_size: tuple[int, int] | None = None) -> "SimSession":
+             image_size: tuple[int, int] | None = None, world: Any | None = None) -> "SimSession":
+        """`world` (a `sim.world_spec.WorldSpec`) replaces `mission.world` (benchmarks pass
+        randomised variants of a world this way)."""
         from perception.service import make_perception
         from sim.harness import SimHarness
         from skills.context import RobotContext, SkillConfig
@@ -100,7 +102,7 @@ class SimSession:
         kwargs: dict[str, Any] = {"seed": mission.seed or 0}
         if image_size is not None:
             kwargs["image_size"] = image_size
-        harness = SimHarness(mission.world, **kwargs)
+        harness = SimHarness(world if world is not None else mission.world, **kwargs)
         try:
             ctx = RobotContext(
                 base=B1Handle(harness.base),

@@ -1,0 +1,316 @@
+"""`geff bench missions`: the paper's evaluation protocol (Table I and the qualitative tasks) in simulation.
+
+    geff bench missions [--trials N] [--seed S] [--backend projection|geff] [--procedural K]
+                        [--suite default|quick] [--out results.json] [--reports DIR]
+
+Suites of trials, each a full mission run by the runner against the simulated robot, with the
+outcome checked from the simulator's ground truth (never from the tree's own status):
+
+- object-level (Table I, left): in each indoor world (lab, meeting room, kitchen, office), an
+  object on a receptacle chosen from the seed: explore -> navigate_to -> search_object -> grasp.
+  `nav_success`: the base ended within reach of the receptacle; `object_success`: that object is
+  held and lifted (the paper's mobile-manipulation success).
+- part-level (Table I, right): mug-handle, tool-grip, cart-bar, each on an object of that kind
+  chosen from the seed; `part_success`: held by that part.
+- `overall_success` = mean(object_success, part_success), as the paper averages them.
+- scene change (Table III): the lab's apple appears after the initial scan; `scene_change_success`.
+- semantic navigation near a lawn (Fig. 1(e)): `lawn_path_fraction`, the fraction of run time
+  spent on the lawn (lower is better).
+- a person walking in (Fig. 1(a)): `person_collisions`, contacts between robot and people.
+- `frame_to_answer_s`: median wall time from a head frame's arrival to the answer of a text
+  query (integrate + locate), the paper's latency column, measured on this machine.
+- `--procedural K` adds object-level trials in K procedural worlds (held out: never tuned on).
+
+Each trial randomises, from `--seed`: the robot's start pose (±0.25 m, ±25°), the objects'
+placements on their receptacles (±3 cm), and the camera noise seed. Rates are in [0, 1].
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+INDOOR_WORLDS = ("lab", "meeting_room", "kitchen", "office")
+PART_TASKS = {  # name -> (object label, part, worlds holding such objects)
+    "mug-handle": ("mug", "handle", ("kitchen", "meeting_room")),
+    "tool-grip": ("screwdriver", "grip", ("lab",)),
+    "cart-bar": ("cart", "bar", ("lab", "office", "meeting_room")),
+}
+SUITES = {
+    # trials per group; "default" runs within about 20 minutes on a 2-core machine
+    "default": {"object": INDOOR_WORLDS, "part": tuple(PART_TASKS), "scene_change": 1, "lawn": 1, "person": 1},
+    "quick": {"object": ("kitchen",), "part": ("mug-handle",), "scene_change": 0, "lawn": 1, "person": 0},
+}
+
+
+@dataclass
+class Trial:
+    """One benchmark run and what the simulator says happened."""
+
+    group: str  # object | part:<task> | scene_change | lawn | person | procedural
+    world: str
+    description: str
+    seed: int
+    success: bool = False
+    checks: dict[str, bool] = field(default_factory=dict)
+    failed_phase: str | None = None
+    reason: str | None = None
+    elapsed_s: float = 0.0
+    wall_s: float = 0.0
+    lawn_fraction: float | None = None
+    person_collisions: int = 0
+
+
+def _rng_for(seed: int, *words: str) -> np.random.Generator:
+    return np.random.default_rng([seed, *[sum(w.encode()) * 131 + len(w) for w in words]])
+
+
+def randomised_world(name: str, rng: np.random.Generator) -> Any:
+    """A copy of world `name` with the start pose and object placements jittered."""
+    from sim.catalog import load_world
+    from sim.world_spec import check_world
+
+    spec = load_world(name)
+    x, y, yaw = spec.robot_start
+    for _ in range(20):
+        start = (round(x + rng.uniform(-0.25, 0.25), 3), round(y + rng.uniform(-0.25, 0.25), 3),
+                 round(yaw + rng.uniform(-25, 25), 2))
+        objects = tuple(
+            o.model_copy(update={"at": (round(o.at[0] + rng.uniform(-0.03, 0.03), 3),
+                                        round(o.at[1] + rng.uniform(-0.03, 0.03), 3))}) if o.on else o
+            for o in spec.objects
+        )
+        candidate = spec.model_copy(update={"robot_start": start, "objects": objects})
+        try:
+            return check_world(candidate, source=f"{name} (randomised)")
+        except ValueError:
+            continue
+    return spec
+
+
+def _object_label(obj: Any) -> str:
+    from sim.object_library import TEMPLATES
+
+    return obj.label or (TEMPLATES[obj.template].label if obj.template else obj.name)
+
+
+def _receptacle_label(spec: Any, name: str) -> str:
+    return next(r.label for r in spec.receptacles if r.name == name)
+
+
+def _fetch_steps(target: str, obj: str, part: str | None, avoid: list[str] | None = None) -> list[dict[str, Any]]:
+    steps: list[dict[str, Any]] = [
+        {"explore": {"until": [target]}},
+        {"navigate_to": {"target": target, "avoid": avoid or []}},
+        {"search_object": {"object": obj, "within": target}},
+    ]
+    if part:
+        steps += [{"wrist_multiview": {"views": 3}}, {"part_query": {"part": part}}]
+    return steps + [{"grasp": {"method": "open_push_close"}}]
+
+
+def _mission(name: str, world: str, steps: list[dict[str, Any]], backend: str, seed: int) -> Any:
+    from executive.mission import Mission
+
+    return Mission.model_validate({"name": name, "world": world, "steps": steps, "seed": seed,
+                                   "perception": {"backend": backend}})
+
+
+def plan_trials(suite: str, trials: int, seed: int, procedural: int) -> list[tuple[str, str, Any, Any]]:
+    """(group, description, mission, world spec) for every trial, all drawn from `seed`."""
+    from sim.catalog import procedural_world
+
+    plan: list[tuple[str, str, Any, Any]] = []
+    groups = SUITES[suite]
+    for trial in range(trials):
+        for world in groups["object"]:
+            rng = _rng_for(seed, "object", world, str(trial))
+            spec = randomised_world(world, rng)
+            candidates = [o for o in spec.objects if o.on and o.appear_at is None]
+            obj = candidates[int(rng.integers(len(candidates)))]
+            target, label = _receptacle_label(spec, obj.on), _object_label(obj)
+            plan.append(("object", f"fetch the {label} from the {target} ({world})",
+                         ("object", world, _fetch_steps(target, label, None)), spec))
+        for task in groups["part"]:
+            label, part, worlds = PART_TASKS[task]
+            rng = _rng_for(seed, "part", task, str(trial))
+            world = worlds[int(rng.integers(len(worlds)))]
+            spec = randomised_world(world, rng)
+            candidates = [o for o in spec.objects if o.on and _object_label(o) == label and o.appear_at is None]
+            obj = candidates[int(rng.integers(len(candidates)))]
+            target = _receptacle_label(spec, obj.on)
+            plan.append((f"part:{task}", f"grasp the {label} by its {part} on the {target} ({world})",
+                         (f"part-{task}", world, _fetch_steps(target, label, part)), spec))
+        for _ in range(groups["scene_change"]):
+            spec = randomised_world("lab", _rng_for(seed, "scene", str(trial)))
+            plan.append(("scene_change", "fetch the apple put on the lab table after the scan (lab)",
+                         ("scene-change", "lab", _fetch_steps("lab table", "apple", None)), spec))
+        for _ in range(groups["lawn"]):
+            spec = randomised_world("parking_lot", _rng_for(seed, "lawn", str(trial)))
+            steps = [{"explore": {"until": ["car trunk"]}}, {"navigate_to": {"target": "car trunk", "avoid": ["lawn"]}}]
+            plan.append(("lawn", "go to the car trunk and stay off the lawn (parking lot)",
+                         ("lawn", "parking_lot", steps), spec))
+        for _ in range(groups["person"]):
+            spec = randomised_world("lab", _rng_for(seed, "person", str(trial)))
+            steps = [{"explore": {"until": ["workbench"]}}, {"navigate_to": {"target": "workbench", "avoid": ["person"]}}]
+            plan.append(("person", "go to the workbench while a person walks in (lab)",
+                         ("person", "lab", steps), spec))
+    for k in range(procedural):
+        spec = procedural_world(seed * 1000 + k)
+        rng = _rng_for(seed, "procedural", str(k))
+        candidates = [o for o in spec.objects if o.on and o.appear_at is None]
+        if not candidates:
+            continue
+        obj = candidates[int(rng.integers(len(candidates)))]
+        target, label = _receptacle_label(spec, obj.on), _object_label(obj)
+        plan.append(("procedural", f"fetch the {label} from the {target} (procedural:{seed * 1000 + k})",
+                     ("procedural", f"procedural:{seed * 1000 + k}", _fetch_steps(target, label, None)), spec))
+    return plan
+
+
+def run_trial(group: str, description: str, recipe: tuple[str, str, list[dict[str, Any]]], spec: Any,
+              seed: int, backend: str, image_size: tuple[int, int] | None, report_dir: Path | None,
+              max_time: float) -> Trial:
+    from executive.runner import RunConfig, run_mission
+    from executive.sim_session import SimSession
+
+    name, world, steps = recipe
+    mission = _mission(name, world, steps, backend, seed)
+    trial = Trial(group, world, description, seed)
+    session = SimSession.open(mission, image_size=image_size, world=spec)
+    config = RunConfig(report_dir=report_dir, progress=False, max_time=max_time,
+                       write_pictures=report_dir is not None, image_size=image_size)
+    result = run_mission(mission, config, session=session)
+    truth = result.ground_truth or {}
+    trial.checks = dict(truth.get("checks", {}))
+    trial.success = bool(truth.get("task_success"))
+    trial.failed_phase = next((f"{p.index + 1} {p.step}" for p in result.phases if p.status != "success"), None)
+    trial.reason = None if trial.success else (result.reason or "goal not met in the simulator")
+    trial.elapsed_s, trial.wall_s = result.elapsed, result.wall_s
+    trial.lawn_fraction = truth.get("avoid_time_fraction", {}).get("lawn")
+    trial.person_collisions = int(truth.get("person_collisions", 0))
+    return trial
+
+
+def frame_to_answer(backend: str, image_size: tuple[int, int] | None, repeats: int = 5) -> float | None:
+    """Median wall seconds from a head frame to the answer of a text query (integrate + locate)."""
+    from perception.service import make_perception
+    from sim.harness import SimHarness
+
+    kwargs = {"image_size": image_size} if image_size else {}
+    with SimHarness("kitchen", seed=0, **kwargs) as harness:
+        perception = make_perception({"backend": backend})
+        harness.step(0.1)
+        samples = []
+        for i in range(repeats):
+            frame = harness.head_camera.capture()
+            start = time.perf_counter()
+            perception.integrate(frame)
+            perception.locate("kitchen counter")
+            samples.append(time.perf_counter() - start)
+            harness.step(0.2)
+    return statistics.median(samples) if samples else None
+
+
+def _rate(values: list[bool]) -> float | None:
+    return round(sum(values) / len(values), 4) if values else None
+
+
+def summarise(trials: list[Trial]) -> dict[str, Any]:
+    obj = [t for t in trials if t.group in ("object", "procedural")]
+    part = [t for t in trials if t.group.startswith("part:")]
+    object_success = _rate([t.checks.get("object_held", False) for t in obj])
+    part_success = _rate([t.checks.get("part_held", False) for t in part])
+    rates = [r for r in (object_success, part_success) if r is not None]
+    lawn = [t.lawn_fraction for t in trials if t.group == "lawn" and t.lawn_fraction is not None]
+    reasons: dict[str, int] = {}
+    for t in trials:
+        if not t.success:
+            key = f"{t.failed_phase or 'goal'}: {(t.reason or '')[:80]}"
+            reasons[key] = reasons.get(key, 0) + 1
+    per_part = {task: _rate([t.checks.get("part_held", False) for t in part if t.group == f"part:{task}"])
+                for task in PART_TASKS if any(t.group == f"part:{task}" for t in part)}
+    return {
+        "nav_success": _rate([t.checks.get("reached_target", False) for t in obj + part]),
+        "object_success": object_success,
+        "part_success": part_success,
+        "part_success_by_task": per_part,
+        "overall_success": round(sum(rates) / len(rates), 4) if rates else None,
+        "scene_change_success": _rate([t.success for t in trials if t.group == "scene_change"]),
+        "lawn_path_fraction": round(statistics.mean(lawn), 4) if lawn else None,
+        "lawn_nav_success": _rate([t.checks.get("reached_target", False) for t in trials if t.group == "lawn"]),
+        "person_collisions": sum(t.person_collisions for t in trials if t.group == "person"),
+        "procedural_object_success": _rate([t.checks.get("object_held", False) for t in trials
+                                            if t.group == "procedural"]),
+        "failure_reasons": dict(sorted(reasons.items(), key=lambda kv: -kv[1])),
+        "trials": len(trials),
+    }
+
+
+def _table(trials: list[Trial], summary: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="geff bench missions")
+    for column in ("group", "task", "ok", "failed phase / reason", "sim s", "wall s"):
+        table.add_column(column)
+    for t in trials:
+        why = "" if t.success else f"{t.failed_phase or ''}: {(t.reason or '')[:60]}"
+        table.add_row(t.group, t.description, "[green]yes" if t.success else "[red]no", why,
+                      f"{t.elapsed_s:.0f}", f"{t.wall_s:.0f}")
+    console = Console(stderr=True)
+    console.print(table)
+    keys = ("nav_success", "object_success", "part_success", "overall_success", "scene_change_success",
+            "lawn_path_fraction", "person_collisions", "frame_to_answer_s")
+    console.print("  ".join(f"{k} {summary.get(k)}" for k in keys))
+
+
+def main(argv: list[str]) -> dict[str, Any]:
+    parser = argparse.ArgumentParser(prog="geff bench missions", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--trials", type=int, default=1, help="trials per task (default 1)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--backend", choices=("projection", "geff"), default="projection")
+    parser.add_argument("--procedural", type=int, default=0, metavar="K", help="add K procedural worlds")
+    parser.add_argument("--suite", choices=sorted(SUITES), default="default")
+    parser.add_argument("--image-size", default="160x120", help="camera images WxH (default 160x120)")
+    parser.add_argument("--max-time", type=float, default=240.0, help="simulated seconds per trial")
+    parser.add_argument("--out", default="runs/bench_missions/results.json", help="results file")
+    parser.add_argument("--reports", help="write each trial's full report under this folder")
+    args = parser.parse_args(argv)
+    if args.trials < 1 or args.procedural < 0:
+        parser.error("--trials must be >= 1 and --procedural >= 0")
+    width, _, height = args.image_size.partition("x")
+    image_size = (int(width), int(height))
+
+    wall0 = time.monotonic()
+    trials: list[Trial] = []
+    plan = plan_trials(args.suite, args.trials, args.seed, args.procedural)
+    for i, (group, description, recipe, spec) in enumerate(plan):
+        seed = args.seed * 10_000 + i
+        report_dir = Path(args.reports) / f"{i:03d}-{recipe[0]}" if args.reports else None
+        print(f"[{i + 1}/{len(plan)}] {description}", file=sys.stderr)
+        try:
+            trial = run_trial(group, description, recipe, spec, seed, args.backend, image_size, report_dir,
+                              args.max_time)
+        except Exception as error:  # one broken trial must not lose the others
+            trial = Trial(group, recipe[1], description, seed, reason=f"{type(error).__name__}: {error}")
+        trials.append(trial)
+    summary = summarise(trials)
+    summary["frame_to_answer_s"] = frame_to_answer(args.backend, image_size)
+    summary.update({"backend": args.backend, "seed": args.seed, "suite": args.suite,
+                    "wall_s": round(time.monotonic() - wall0, 1)})
+    _table(trials, summary)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"summary": summary, "trials": [t.__dict__ for t in trials]}, indent=2) + "\n")
+    summary["results_file"] = str(out)
+    return summary
+
