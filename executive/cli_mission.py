@@ -15,7 +15,8 @@ from pathlib import Path
 def _add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--world", help="world to run in (overrides the mission's `world`)")
     parser.add_argument("--seed", type=int, help="seed for the simulation (placements, noise)")
-    parser.add_argument("--report", metavar="DIR", help="write the run log and report here")
+    parser.add_argument("--report", metavar="DIR",
+                        help="write the run log and report here (default: runs/MISSION-NAME)")
     parser.add_argument("--robot", metavar="ROBOT.yaml",
                         help="hardware config: run on the real robot instead of the simulation")
     parser.add_argument("--perception", choices=("projection", "geff"),
@@ -149,7 +150,7 @@ def _execute(mission, args: argparse.Namespace) -> int:  # type: ignore[no-untyp
     from executive.runner import RunConfig, RunError, run_mission
 
     config = RunConfig(
-        report_dir=Path(args.report) if args.report else None,
+        report_dir=Path(args.report) if args.report else Path("runs") / mission.name,
         robot_config=Path(args.robot) if args.robot else None,
         max_time=args.max_time,
         progress=not args.quiet,

@@ -84,3 +84,21 @@ def test_run_refuses_an_invalid_mission_before_anything_moves(tmp_path, capsys, 
     bad = write(tmp_path, "bad.yaml", "name: x\nsteps:\n  - part_query: {part: handle}\n")
     assert main(["run", bad]) == 1
     assert "part_query needs an object located" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("fmt", ["ascii", "dot"])
+def test_tree_prints_the_mission_tree_with_every_step(tmp_path, capsys, fmt) -> None:  # type: ignore[no-untyped-def]
+    assert main(["tree", write(tmp_path, "m.yaml", GOOD), "--format", fmt]) == 0
+    out = capsys.readouterr().out
+    for label in ("1 explore", "2 navigate_to", "3 search_object", "4 grasp", "SafetyGuard"):
+        assert label in out
+    if fmt == "dot":
+        assert out.lstrip().startswith(("digraph", "strict digraph"))
+
+
+def test_tree_svg_writes_a_picture_and_its_dot(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    out = tmp_path / "tree.svg"
+    assert main(["tree", write(tmp_path, "m.yaml", GOOD), "--format", "svg", "--out", str(out)]) == 0
+    assert out.read_text().lstrip().startswith(("<?xml", "<svg"))
+    assert (tmp_path / "tree.dot").exists()
+    assert "wrote" in capsys.readouterr().err

@@ -130,3 +130,26 @@ def test_max_time_ends_a_run_that_would_go_on(tmp_path: Path) -> None:
     result = run_mission(mission(), RunConfig(report_dir=tmp_path, progress=False, max_time=2.0),
                          session=FakeSession(), make_step=DriveSteps(distance=50.0))
     assert result.outcome == "timeout" and 2.0 <= result.elapsed <= 2.2
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=25, deadline=None)
+@given(interrupt_at=st.integers(1, 80), distance=st.floats(0.2, 3.0), failing=st.sampled_from([None, "search_object"]))
+def test_whenever_ctrl_c_comes_the_robot_ends_stopped_and_the_log_whole(interrupt_at, distance, failing) -> None:  # type: ignore[no-untyped-def]
+    session = FakeSession()
+
+    def interrupt(tick: int, s: FakeSession) -> None:
+        if tick == interrupt_at:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    steps = DriveSteps(distance=distance, failing={failing: "not found"} if failing else {})
+    result = run_mission(mission(), RunConfig(progress=False), session=session, make_step=steps, on_tick=interrupt)
+    assert session.base.cmd == (0.0, 0.0, 0.0)
+    assert result.outcome in ("preempted", "success", "failure")
+    kinds = [e["event"] for e in result.events]
+    assert kinds[0] == "run_start" and kinds[-2:] == ["safe_stop", "run_end"]
+    assert [e["seq"] for e in result.events] == list(range(len(result.events)))
+    assert session.closed
