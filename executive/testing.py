@@ -28,6 +28,7 @@ import pytest
 
 def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line("markers", "geff_world(name): build the geff_robot fixture in this world")
+    config.addinivalue_line("markers", "geff_start(x, y, yaw_deg): start the geff_robot there instead")
 
 
 @dataclass
@@ -56,21 +57,34 @@ class MockRobot:
         return [name for name, _ in self.events]
 
 
-def build_mock_robot(world: str = "lab", seed: int = 0, image_size: tuple[int, int] = (160, 120), perception: dict | None = None) -> MockRobot:
-    """Build a `MockRobot` in `world` (see `geff sim worlds`) with small camera images."""
+def build_mock_robot(
+    world: str = "lab",
+    seed: int = 0,
+    image_size: tuple[int, int] = (160, 120),
+    perception: dict | None = None,
+    start: tuple[float, float, float] | None = None,
+) -> MockRobot:
+    """Build a `MockRobot` in `world` (see `geff sim worlds`) with small camera images.
+
+    start: (x m, y m, yaw deg) to start the robot somewhere other than the world's start.
+    """
+    from sim.catalog import load_world
     from sim.harness import SimHarness
     from skills.context import RobotContext, SkillConfig
     from skills.hardware import B1Handle, Z1Handle
     from skills.worker import Worker
 
-    harness = SimHarness(world, seed=seed, image_size=image_size)
+    spec = load_world(world)
+    if start is not None:
+        spec = spec.model_copy(update={"robot_start": tuple(float(v) for v in start)})
+    harness = SimHarness(spec, seed=seed, image_size=image_size)
     events: list[tuple[str, dict]] = []
     ctx = RobotContext(
         base=B1Handle(harness.base),
         arm=Z1Handle(harness.arm),
         head_camera=harness.head_camera,
         wrist_camera=harness.wrist_camera,
-        perception=SwitchablePerception(_perception(perception)),
+        perception=SwitchablePerception(_perception(perception if perception is not None else KIT_PERCEPTION)),
         clock=harness.clock,
         log=lambda name, fields: events.append((name, dict(fields))),
         config=SkillConfig(),
@@ -79,6 +93,10 @@ def build_mock_robot(world: str = "lab", seed: int = 0, image_size: tuple[int, i
     )
     return MockRobot(ctx=ctx, harness=harness, events=events)
 
+
+#: Perception for the kit's small images: 4 px teacher patches at 160x120 resolve about what
+#: the default 8 px patches resolve at 320x240.
+KIT_PERCEPTION: dict = {"teacher": {"patch_px": 4}}
 
 _PERCEPTION_CACHE: dict[str, Any] = {}
 
@@ -178,12 +196,13 @@ def geff_world(request: pytest.FixtureRequest) -> str:
 
 
 @pytest.fixture
-def geff_robot(geff_world: str):
+def geff_robot(geff_world: str, request: pytest.FixtureRequest):
     """A `MockRobot` in `geff_world`: sim, stand-ins, real drivers, cameras, perception, ctx."""
     import py_trees
 
     py_trees.blackboard.Blackboard.clear()
-    robot = build_mock_robot(geff_world)
+    start = request.node.get_closest_marker("geff_start")
+    robot = build_mock_robot(geff_world, start=tuple(start.args) if start else None)
     yield robot
     robot.ctx.worker.shutdown()
     close = getattr(robot.harness, "close", None)

@@ -82,11 +82,20 @@ class MotionPlanners:
 
     def arm_look_at(self, T_map_base, q0, point, distance, elevation, azimuth, cancel) -> JointTrajectory | None:
         T = look_at_pose(T_map_base, point, distance, elevation, azimuth)
+        return self._point(T_map_base, q0, T[:3, 3], T[:3, 0], cancel)
+
+    def arm_point_camera(self, T_map_base, q0, position, point, cancel) -> JointTrajectory | None:
+        direction = np.asarray(point, dtype=np.float64) - np.asarray(position, dtype=np.float64)
+        return self._point(T_map_base, q0, np.asarray(position, dtype=np.float64), direction / np.linalg.norm(direction), cancel)
+
+    def _point(self, T_map_base, q0, p_map, approach_map, cancel) -> JointTrajectory | None:
+        """Plan to the gripper at `p_map` with its approach (x) axis along `approach_map`."""
+        T_map_arm = T_map_base @ self.kinematics.T_base_arm
+        R_arm_map = T_map_arm[:3, :3].T
+        p_arm = R_arm_map @ (p_map - T_map_arm[:3, 3])
         with self._lock:
             self._scene(T_map_base)
-            p_arm = self.kinematics.T_arm_target(T_map_base, T)[:3, 3]
-            approach = self.kinematics.T_arm_target(T_map_base, T)[:3, 0]
-        plan, _ik = self.arm.plan_to_position(q0, p_arm, approach, self.config.arm_plan_budget, cancel)
+        plan, _ik = self.arm.plan_to_position(q0, p_arm, R_arm_map @ approach_map, self.config.arm_plan_budget, cancel)
         check_cancelled(cancel, "arm planning")
         return self._timed(plan.path, None) if plan.solved else None
 

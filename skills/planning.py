@@ -72,6 +72,10 @@ class Planners(Protocol):
         `elevation` rad above it, `azimuth` rad around it from the robot's side; or None."""
         ...
 
+    def arm_point_camera(self, T_map_base: NDArray[np.float64], q0: NDArray[np.float64], position: NDArray[np.float64], point: NDArray[np.float64], cancel: threading.Event) -> Any:
+        """A JointTrajectory putting the gripper at `position` (map), approach axis at `point`."""
+        ...
+
     def grasp_plan(self, part: Cluster, obj: Cluster, T_map_base: NDArray[np.float64], q0: NDArray[np.float64], cancel: threading.Event) -> GraspPlan | None:
         ...
 

@@ -22,9 +22,13 @@ from drivers.transforms import yaw_of
 from perception.types import Cluster
 from skills import keys
 from skills.arm_moves import ArmMove
-from skills.base import Skill
+from skills.base import Skill, SkillFailure
 from skills.base_moves import ctx_planners
 from skills.context import RobotContext
+
+
+#: Where the raised wrist camera goes, in `base_link` (m): above the front of the body.
+RAISED_CAMERA_IN_BASE = (0.45, 0.0, 0.85)
 
 
 def near_receptacle(cluster: Cluster, receptacle: Cluster | None, radius: float) -> bool:
@@ -133,16 +137,23 @@ class SearchObject(Skill):
         q0 = self.ctx.arm.q()
         center = self.receptacle.centroid if self.receptacle is not None else T_map_base[:3, 3] + T_map_base[:3, 0] * 0.8
         look_at = np.asarray(center, dtype=np.float64)
+        # the wrist camera held high above the front of the body, looking at the receptacle
+        camera_at = (T_map_base @ np.array([*RAISED_CAMERA_IN_BASE, 1.0]))[:3]
 
         def plan(cancel: threading.Event):
-            return planners.arm_look_at(T_map_base, q0, look_at, distance=0.6, elevation=1.2, azimuth=0.0, cancel=cancel)
+            return planners.arm_point_camera(T_map_base, q0, camera_at, look_at, cancel)
 
         self._arm = ArmMove(self, "raise_camera", plan)
 
     def _raise(self) -> Status:
         assert self._arm is not None
-        if not self._arm.poll():
-            return Status.RUNNING
+        try:
+            if not self._arm.poll():
+                return Status.RUNNING
+        except SkillFailure as error:  # this viewpoint is out of reach: try the next
+            self.log("viewpoint_skipped", reason=str(error))
+            self.phase = "look"
+            return self._next_viewpoint()
         found = self._look(self.ctx.wrist_camera)
         if found is not None:
             return self._found(found)

@@ -270,6 +270,9 @@ class FakePlanners:
     def arm_look_at(self, T_map_base, q0, point, distance, elevation, azimuth, cancel):
         return self._move(q0, azimuth)
 
+    def arm_point_camera(self, T_map_base, q0, position, point, cancel):
+        return self._move(q0, 0.5)
+
     def grasp_plan(self, part, obj, T_map_base, q0, cancel):
         if not self.reachable:
             return None
