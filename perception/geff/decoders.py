@@ -5,8 +5,13 @@ the frame of the camera that produced j (pose-equivariant), embedded together wi
 by a small MLP, and the neighbours are combined with softmax attention whose logits are learned
 minus a learned multiple of the distance (so far latents fade out).
 
-g_geo predicts, per neighbour, a local plane (a unit normal from the latent) plus a learned
-correction: a strong prior that lets a few minutes of CPU training reach centimetre geometry.
+Offsets are measured in units of the latent's footprint (the spacing of latent pixels at its
+depth), so near and far latents behave alike. g_geo predicts, per neighbour, a surface patch: a
+unit normal and a radius from the latent, plus a learned correction. The patch's signed distance
+is that of a solid column behind it, max(plane distance, tangential distance - radius): in front
+of the patch it is the plane distance, beside it positive, so a ray passing a silhouette is not
+stopped by the extension of a foreground plane. This strong prior is what lets a few minutes of
+CPU training reach centimetre geometry; the correction and the attention learn the rest.
 g_sem is view-independent (no ray direction) and, with the auxiliary input, blends the
 neighbours' teacher features through a learned linear map plus a learned residual; this form is
 linear in the per-neighbour terms, so rendered features (eq. 3) are computed by first rendering
@@ -55,6 +60,7 @@ class FieldCache:
     index: NeighbourIndex
     geo_z: torch.Tensor       # (N, H) geometry latent projection
     geo_normal: torch.Tensor  # (N, 3) unit normals, camera frame of each latent
+    geo_radius: torch.Tensor  # (N,) patch radius, m
     app_z: torch.Tensor       # (N, H) appearance latent projection
     sem_aux: torch.Tensor | None  # (N, D) mapped teacher features, or None without aux input
 
@@ -68,12 +74,13 @@ class _NeighbourMLP(nn.Module):
         self.body = nn.Sequential(nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU())
         self.logit = nn.Linear(hidden, 1)
         self.out = nn.Linear(hidden, outputs)
-        self.log_range = nn.Parameter(torch.tensor(float(np.log(0.05))))  # m
+        self.log_range = nn.Parameter(torch.tensor(0.0))  # footprints
 
-    def forward(self, z: torch.Tensor, rel: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        h = self.body(z + self.offset(rel / 0.1))
-        dist = rel.norm(dim=-1)
-        logits = self.logit(h)[..., 0] - dist / self.log_range.exp()
+    def forward(self, z: torch.Tensor, rel: torch.Tensor, footprint: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """z (Q, k, H), rel (Q, k, 3) m, footprint (Q, k) m -> hidden, weights (Q, k), outputs."""
+        relf = rel / footprint[..., None]
+        h = self.body(z + self.offset(relf.clamp(-8.0, 8.0)))
+        logits = self.logit(h)[..., 0] - relf.norm(dim=-1) / self.log_range.exp()
         return h, torch.softmax(logits, dim=-1), self.out(h)
 
 
@@ -90,21 +97,30 @@ class GeometryDecoder(nn.Module):
         super().__init__()
         self.z = nn.Linear(config.latent_dim, config.hidden)
         self.normal = nn.Linear(config.latent_dim, 3)
+        self.radius = nn.Linear(config.latent_dim, 1)
         self.mlp = _NeighbourMLP(config.hidden, 1)
         nn.init.zeros_(self.mlp.out.weight)
         nn.init.zeros_(self.mlp.out.bias)
         with torch.no_grad():  # start with normals facing the camera (-z optical)
             self.normal.weight.mul_(0.01)
             self.normal.bias.copy_(torch.tensor([0.0, 0.0, -1.0]))
+            self.radius.weight.mul_(0.01)
+            self.radius.bias.zero_()
 
-    def prepare(self, latents: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.z(latents), F.normalize(self.normal(latents), dim=-1)
+    def prepare(self, latents: torch.Tensor, footprint: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Per latent: projection (N, H), unit normal (N, 3) camera frame, patch radius (N,) m."""
+        radius = footprint * torch.exp(self.radius(latents)[:, 0].clamp(-2.0, 2.0))
+        return self.z(latents), F.normalize(self.normal(latents), dim=-1), radius
 
     def forward(self, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
         rel = relative_offsets(cache.cloud, idx, x)
-        _, w, corr = self.mlp(cache.geo_z[idx], rel)
-        plane = (cache.geo_normal[idx] * rel).sum(-1)
-        return (w * (plane + 0.1 * corr[..., 0])).sum(-1)
+        fp = cache.cloud.footprint[idx]
+        _, w, corr = self.mlp(cache.geo_z[idx], rel, fp)
+        n = cache.geo_normal[idx]
+        plane = (n * rel).sum(-1) + 0.3 * fp * corr[..., 0]
+        tangential = (rel - (n * rel).sum(-1, keepdim=True) * n).norm(dim=-1)
+        column = torch.maximum(plane, tangential - cache.geo_radius[idx])
+        return (w * column).sum(-1)
 
 
 class AppearanceDecoder(nn.Module):
@@ -134,7 +150,7 @@ class AppearanceDecoder(nn.Module):
     def forward(self, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(colour (Q, 3), semantic hidden (Q, H), neighbour weights (Q, k))."""
         rel = relative_offsets(cache.cloud, idx, x)
-        h, w, rgb = self.mlp(cache.app_z[idx], rel)
+        h, w, rgb = self.mlp(cache.app_z[idx], rel, cache.cloud.footprint[idx])
         colour = (w[..., None] * torch.sigmoid(rgb)).sum(1)
         hidden = (w[..., None] * h).sum(1)
         return colour, hidden, w

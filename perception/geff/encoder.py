@@ -87,15 +87,21 @@ def pixel_rays(K: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor) -> torch
     return torch.stack([x, y, torch.ones_like(x)], dim=-1)
 
 
+def grid_shape(hw: tuple[int, int], count: int) -> tuple[int, int]:
+    """(rows, cols) of the largest grid with the image's aspect ratio and at most `count` cells."""
+    H, W = hw
+    gw = max(1, int(np.floor(np.sqrt(count * W / H))))
+    gh = max(1, min(H, count // gw))
+    return gh, max(1, min(gw, W, count // gh))
+
+
 def grid_pixels(hw: tuple[int, int], count: int, jitter: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """A regular grid of at most `count` pixels covering the image with its aspect ratio.
 
     With a generator, the grid is shifted by a random sub-cell offset (training augmentation).
     """
     H, W = hw
-    gw = max(1, int(np.floor(np.sqrt(count * W / H))))
-    gh = max(1, min(H, count // gw))
-    gw = min(gw, W)
+    gh, gw = grid_shape(hw, count)
     off = torch.rand(2, generator=jitter) if jitter is not None else torch.full((2,), 0.5)
     r = ((torch.arange(gh) + off[0]) * H / gh).long().clamp(0, H - 1)
     c = ((torch.arange(gw) + off[1]) * W / gw).long().clamp(0, W - 1)
@@ -143,5 +149,7 @@ class FrameEncoder(nn.Module):
         R, t = ft.T_world_cam[:3, :3], ft.T_world_cam[:3, 3]
         positions = p_cam @ R.T + t
         n = positions.shape[0]
+        gh, gw = grid_shape(ft.hw, self.config.max_latents)
+        stride = 0.5 * (ft.hw[0] / gh / ft.K[1, 1] + ft.hw[1] / gw / ft.K[0, 0])  # m per m of depth
         return LatentCloud(positions, latent, R.expand(n, 3, 3).contiguous(),
-                           torch.zeros(n, dtype=torch.int64, device=positions.device))
+                           torch.zeros(n, dtype=torch.int64, device=positions.device), z * stride)

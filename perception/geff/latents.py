@@ -17,21 +17,23 @@ import torch
 @dataclass(frozen=True)
 class LatentCloud:
     """positions (N, 3) world m; latents (N, C); rotations (N, 3, 3) R_world_cam; order (N,) int64
-    insertion index (larger = newer)."""
+    insertion index (larger = newer); footprint (N,) m, the spacing between neighbouring latent
+    pixels at this point's depth (the scale decoders measure offsets in)."""
 
     positions: torch.Tensor
     latents: torch.Tensor
     rotations: torch.Tensor
     order: torch.Tensor
+    footprint: torch.Tensor
 
     def __post_init__(self) -> None:
         n = self.positions.shape[0]
         if self.positions.shape != (n, 3) or self.latents.shape[0] != n or self.latents.ndim != 2:
             raise ValueError(f"LatentCloud: positions {tuple(self.positions.shape)} and latents "
                              f"{tuple(self.latents.shape)} must be (N, 3) and (N, C)")
-        if self.rotations.shape != (n, 3, 3) or self.order.shape != (n,):
+        if self.rotations.shape != (n, 3, 3) or self.order.shape != (n,) or self.footprint.shape != (n,):
             raise ValueError(f"LatentCloud: rotations {tuple(self.rotations.shape)} / order "
-                             f"{tuple(self.order.shape)} must be (N, 3, 3) / (N,)")
+                             f"{tuple(self.order.shape)} / footprint {tuple(self.footprint.shape)} must be (N, 3, 3) / (N,) / (N,)")
 
     def __len__(self) -> int:
         return int(self.positions.shape[0])
@@ -43,7 +45,8 @@ class LatentCloud:
     @classmethod
     def empty(cls, dim: int, device: torch.device | str = "cpu") -> "LatentCloud":
         return cls(torch.zeros(0, 3, device=device), torch.zeros(0, dim, device=device),
-                   torch.zeros(0, 3, 3, device=device), torch.zeros(0, dtype=torch.int64, device=device))
+                   torch.zeros(0, 3, 3, device=device), torch.zeros(0, dtype=torch.int64, device=device),
+                   torch.zeros(0, device=device))
 
     def union(self, other: "LatentCloud") -> "LatentCloud":
         """The paper's (+): concatenate; `other`'s points count as newer."""
@@ -55,6 +58,7 @@ class LatentCloud:
             torch.cat([self.latents, other.latents]),
             torch.cat([self.rotations, other.rotations]),
             torch.cat([self.order, other.order - (other.order.min() if len(other) else 0) + base]),
+            torch.cat([self.footprint, other.footprint]),
         )
 
     def voxel_merge(self, voxel: float | np.ndarray) -> "LatentCloud":
@@ -86,11 +90,13 @@ class LatentCloud:
         return np.sort(newest_first[first])
 
     def select(self, index: torch.Tensor) -> "LatentCloud":
-        return LatentCloud(self.positions[index], self.latents[index], self.rotations[index], self.order[index])
+        return LatentCloud(self.positions[index], self.latents[index], self.rotations[index], self.order[index],
+                           self.footprint[index])
 
     def detach(self) -> "LatentCloud":
-        return LatentCloud(self.positions.detach(), self.latents.detach(), self.rotations.detach(), self.order)
+        return LatentCloud(self.positions.detach(), self.latents.detach(), self.rotations.detach(), self.order,
+                           self.footprint.detach())
 
     def to(self, device: torch.device | str) -> "LatentCloud":
         return LatentCloud(self.positions.to(device), self.latents.to(device),
-                           self.rotations.to(device), self.order.to(device))
+                           self.rotations.to(device), self.order.to(device), self.footprint.to(device))

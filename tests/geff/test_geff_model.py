@@ -62,7 +62,7 @@ def _cloud(points: np.ndarray, order: np.ndarray | None = None) -> LatentCloud:
     n = len(points)
     return LatentCloud(torch.as_tensor(points, dtype=torch.float32), torch.arange(n, dtype=torch.float32)[:, None],
                        torch.eye(3).expand(n, 3, 3).contiguous(),
-                       torch.as_tensor(np.arange(n) if order is None else order, dtype=torch.int64))
+                       torch.as_tensor(np.arange(n) if order is None else order, dtype=torch.int64), torch.full((n,), 0.05))
 
 
 def test_union_is_incremental_and_newer_points_win_a_voxel() -> None:
@@ -88,7 +88,7 @@ def test_voxel_merge_leaves_one_point_per_occupied_voxel(pts, voxel) -> None:  #
 @settings(max_examples=50, deadline=None)
 def test_grid_pixels_stay_inside_the_image_and_within_budget(h, w, count) -> None:  # type: ignore[no-untyped-def]
     rows, cols = grid_pixels((h, w), count)
-    assert len(rows) <= max(count, 1) or len(rows) == 1
+    assert 1 <= len(rows) <= count
     assert int(rows.min()) >= 0 and int(rows.max()) < h and int(cols.min()) >= 0 and int(cols.max()) < w
 
 

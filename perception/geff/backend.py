@@ -1,0 +1,243 @@
+"""The `geff` map backend: frames -> scene latent -> decoded surface points with g_sem features.
+
+`integrate` encodes the frame into latent points (f_enc, with the teacher's features as the
+auxiliary input), carves away older latents the new view sees through (moved or departed things),
+adds the new ones (the paper's incremental (+)) and merges them per voxel to bound memory. The
+map handed to queries, clustering, the grid and distances is *decoded* from the latents, as in the
+paper: around each new latent a 3 x 3 patch of seeds in its tangent plane is projected onto the
+zero level set of g_geo (two Newton steps along grad s), seeds that do not converge are dropped,
+and g_sem gives each surviving point its feature. Everything downstream is the same code as the
+projection backend (`perception.service.MapPerceptionService`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import torch
+from scipy.ndimage import minimum_filter
+
+from drivers.camera import RGBDFrame
+from perception.geff.checkpoint import CheckpointError, load_checkpoint
+from perception.geff.decoders import FieldCache
+from perception.geff.encoder import FrameTensors, prepare_frame
+from perception.geff.latents import LatentCloud
+from perception.geff.model import GeffModel
+from perception.pointmap import PointMap
+from perception.teachers import TeacherFeatures
+from perception.types import PerceptionError
+
+DEFAULT_CHECKPOINT = Path(__file__).with_name("data") / "geff_small.pt"
+
+
+@dataclass(frozen=True)
+class GeffBackendConfig:
+    """The `perception: {geff: {...}}` mapping.
+
+    checkpoint: model file (default: the shipped small checkpoint). device: "cpu", "cuda" or
+    "auto". merge_voxel / wrist_merge_voxel: latent merge cube (m) for head / wrist frames.
+    max_latents: bound on the scene latent (oldest evicted). carve: drop latents a new view sees
+    through by more than carve_margin (m). max_depth: farther depth is ignored (m).
+    surface_tol: decoded points must have |s| below this after projection (m).
+    """
+
+    checkpoint: str = str(DEFAULT_CHECKPOINT)
+    device: str = "auto"
+    merge_voxel: float = 0.04
+    wrist_merge_voxel: float = 0.008
+    wrist_cameras: tuple[str, ...] = ("wrist",)
+    max_latents: int = 60_000
+    carve: bool = True
+    carve_margin: float = 0.08
+    max_depth: float = 6.0
+    surface_tol: float = 0.02
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any] | None) -> "GeffBackendConfig":
+        data = dict(data or {})
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise PerceptionError(f"perception.geff: unknown key(s) {unknown}; known: {sorted(known)}")
+        if "wrist_cameras" in data:
+            data["wrist_cameras"] = tuple(data["wrist_cameras"])
+        try:
+            cfg = cls(**data)
+        except TypeError as exc:
+            raise PerceptionError(f"perception.geff: {exc}") from exc
+        for name in ("merge_voxel", "wrist_merge_voxel", "carve_margin", "max_depth", "surface_tol"):
+            if not float(getattr(cfg, name)) >= 0:
+                raise PerceptionError(f"perception.geff.{name}: must be >= 0, got {getattr(cfg, name)!r}")
+        if int(cfg.max_latents) < 512:
+            raise PerceptionError(f"perception.geff.max_latents: must be >= 512, got {cfg.max_latents}")
+        return cfg
+
+
+def _device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+def tangent_seeds(positions: torch.Tensor, normals: torch.Tensor, spacing: torch.Tensor) -> torch.Tensor:
+    """(M, 9, 3) seeds on a 3 x 3 lattice of pitch spacing/3 in each latent's tangent plane."""
+    helper = torch.where(normals[:, 2:3].abs() < 0.9, torch.tensor([0.0, 0.0, 1.0]), torch.tensor([1.0, 0.0, 0.0]))
+    u = torch.nn.functional.normalize(torch.cross(normals, helper, dim=-1), dim=-1)
+    v = torch.cross(normals, u, dim=-1)
+    a = torch.tensor([-1.0, 0.0, 1.0])
+    aa, bb = torch.meshgrid(a, a, indexing="ij")
+    off = aa.reshape(1, 9, 1) * u[:, None] + bb.reshape(1, 9, 1) * v[:, None]
+    return positions[:, None] + off * (spacing[:, None, None] / 3.0)
+
+
+def project_to_surface(model: GeffModel, cache: FieldCache, x: torch.Tensor, max_step: torch.Tensor,
+                       iterations: int = 2) -> tuple[torch.Tensor, torch.Tensor]:
+    """Newton steps x <- x - s grad s / |grad s|^2 (each clamped to max_step m); returns the
+    points and their final |s|."""
+    for _ in range(iterations):
+        with torch.enable_grad():
+            xg = x.detach().requires_grad_(True)
+            s = model.sdf(cache, xg)
+            (g,) = torch.autograd.grad(s.sum(), xg)
+        step = s.detach()[:, None] * g / g.pow(2).sum(-1, keepdim=True).clamp_min(1e-6)
+        norm = step.norm(dim=-1, keepdim=True)
+        x = x.detach() - step * torch.clamp(max_step[:, None] / norm.clamp_min(1e-9), max=1.0)
+    with torch.no_grad():
+        s = model.sdf(cache, x)
+    return x, s.abs()
+
+
+class GeffBackend:
+    """`perception.pointmap.MapBackend` over the GeFF field."""
+
+    name = "geff"
+
+    def __init__(self, config: GeffBackendConfig, dim: int, model: GeffModel | None = None) -> None:
+        self.config = config
+        self.device = _device(config.device)
+        if model is None:
+            try:
+                model, _ = load_checkpoint(config.checkpoint, device=self.device)
+            except CheckpointError as exc:
+                raise PerceptionError(f"perception.geff.checkpoint: {exc}") from exc
+        self.model = model.to(self.device).eval()
+        if self.model.config.feature_dim != dim:
+            raise PerceptionError(f"perception.geff: checkpoint {config.checkpoint} decodes "
+                                  f"{self.model.config.feature_dim}-d features but the text encoder embeds into {dim}-d")
+        self.dim = dim
+        self.reset()
+
+    # -- MapBackend -------------------------------------------------------------------------------
+    def reset(self) -> None:
+        self.cloud = LatentCloud.empty(self.model.config.latent_dim, self.device)
+        self._merge_size = np.zeros(0)
+        self._points = np.zeros((0, 3), np.float32)
+        self._features = np.zeros((0, self.dim), np.float16)
+        self._resolution = np.zeros(0, np.float32)
+        self._owner = np.zeros(0, np.int64)  # order id of the latent each point was decoded from
+        self._next_order = 0
+        self._version = 0
+        self._stamp = 0.0
+
+    def integrate(self, frame: RGBDFrame, teacher: TeacherFeatures) -> None:
+        cfg = self.config
+        depth = np.asarray(frame.depth, dtype=np.float32).copy()
+        depth[~(depth <= cfg.max_depth)] = 0.0
+        frame = RGBDFrame(frame.rgb, depth, frame.intrinsics, frame.T_world_cam, frame.stamp, frame.frame_id,
+                          frame.camera, frame.segmentation)
+        feats = teacher.features if self.model.config.aux_input else None
+        ft = prepare_frame(frame, self.model.config, feats).to(self.device)
+        with torch.no_grad():
+            new = self.model.encode(ft)
+        if len(self.cloud) and cfg.carve:
+            self._drop(self._carved(ft))
+        if len(new) == 0:
+            self._version += 1
+            return
+        n = len(new)
+        new = LatentCloud(new.positions, new.latents, new.rotations,
+                          torch.arange(self._next_order, self._next_order + n, device=self.device), new.footprint)
+        self._next_order += n
+        size = cfg.wrist_merge_voxel if frame.camera in cfg.wrist_cameras else cfg.merge_voxel
+        self.cloud = self.cloud.union(new) if len(self.cloud) else new
+        self._merge_size = np.concatenate([self._merge_size, np.full(n, size)])
+        self._keep(self.cloud.merge_index(self._merge_size))
+        if len(self.cloud) > cfg.max_latents:  # oldest first out
+            self._keep(np.sort(np.argsort(-self.cloud.order.cpu().numpy(), kind="stable")[: cfg.max_latents]))
+        self._decode_new(ft, new)
+        self._version += 1
+        self._stamp = float(frame.stamp)
+
+    def point_map(self) -> PointMap:
+        return PointMap(self._points, self._features, self._resolution, self._version, self._stamp)
+
+    def memory_bytes(self) -> int:
+        c = self.cloud
+        latent = sum(t.numel() * t.element_size() for t in (c.positions, c.latents, c.rotations, c.order))
+        return int(latent + self._points.nbytes + self._features.nbytes + self._resolution.nbytes + self._owner.nbytes)
+
+    # -- internals ---------------------------------------------------------------------------------
+    def _keep(self, index: np.ndarray) -> None:
+        if len(index) == len(self.cloud):
+            return
+        self.cloud = self.cloud.select(torch.as_tensor(index, device=self.device))
+        self._merge_size = self._merge_size[index]
+        live = np.isin(self._owner, self.cloud.order.cpu().numpy())
+        self._points, self._features = self._points[live], self._features[live]
+        self._resolution, self._owner = self._resolution[live], self._owner[live]
+
+    def _drop(self, mask: np.ndarray) -> None:
+        if mask.any():
+            self._keep(np.nonzero(~mask)[0])
+
+    def _carved(self, ft: FrameTensors) -> np.ndarray:
+        """Latents the new view sees through: in view, and in front of the measured depth by more
+        than carve_margin over a 5 x 5 pixel window (edges never carve)."""
+        T = ft.T_world_cam.cpu().numpy().astype(np.float64)
+        p = self.cloud.positions.cpu().numpy().astype(np.float64)
+        pc = (p - T[:3, 3]) @ T[:3, :3]
+        K = ft.K.cpu().numpy()
+        H, W = ft.hw
+        z = pc[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.round(K[0, 0] * pc[:, 0] / z + K[0, 2])
+            v = np.round(K[1, 1] * pc[:, 1] / z + K[1, 2])
+        inside = (z > self.model.config.near) & (u >= 0) & (u < W) & (v >= 0) & (v < H)
+        d = ft.depth.cpu().numpy()
+        window = minimum_filter(np.where(d > 0, d, 0.0), size=5)
+        measured = np.zeros_like(z)
+        measured[inside] = window[v[inside].astype(int), u[inside].astype(int)]
+        return inside & (measured > 0) & (z < measured - self.config.carve_margin)
+
+    def _decode_new(self, ft: FrameTensors, new: LatentCloud) -> None:
+        alive = torch.as_tensor(np.isin(new.order.cpu().numpy(), self.cloud.order.cpu().numpy()), device=self.device)
+        new = new.select(torch.nonzero(alive)[:, 0])
+        if len(new) == 0:
+            return
+        cache = self.model.prepare(self.cloud)
+        with torch.no_grad():
+            _, normal_cam, _ = self.model.geometry.prepare(new.latents, new.footprint)
+            normal = torch.einsum("nij,nj->ni", new.rotations, normal_cam)
+            spacing = new.footprint
+        seeds = tangent_seeds(new.positions, normal, spacing).reshape(-1, 3)
+        seed_spacing = spacing.repeat_interleave(9)
+        points, err = project_to_surface(self.model, cache, seeds, seed_spacing)
+        ok = err < self.config.surface_tol
+        points = points[ok]
+        owner = new.order.repeat_interleave(9)[ok]
+        res = (seed_spacing / 3.0)[ok]
+        with torch.no_grad():
+            feats = torch.cat([self.model.semantics(cache, points[i:i + 4096]) for i in range(0, points.shape[0], 4096)]) \
+                if points.shape[0] else torch.zeros(0, self.dim, device=self.device)
+        self._points = np.concatenate([self._points, points.cpu().numpy().astype(np.float32)])
+        self._features = np.concatenate([self._features, feats.cpu().numpy().astype(np.float16)])
+        self._resolution = np.concatenate([self._resolution, res.cpu().numpy().astype(np.float32)])
+        self._owner = np.concatenate([self._owner, owner.cpu().numpy()])
+
+
+def make_backend(config: Mapping[str, Any] | None, dim: int, text: Any = None, teacher: Any = None) -> GeffBackend:
+    """Entry point used by `perception.service.make_backend` for `backend: geff`."""
+    return GeffBackend(GeffBackendConfig.from_mapping(config), dim)

@@ -1,0 +1,238 @@
+"""Training: encode source views, render an adjacent novel view (or a source itself), supervise.
+
+`Trainer` runs seeded optimisation over an `ExamplePool` of frame sequences, shows a rich
+progress bar, writes resumable checkpoints and a loss-curve PNG. Data sources (simulated
+worlds, synthetic scenes) are the caller's: see `executive/cli_geff.py`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+import torch
+
+from perception.geff import losses, rendering
+from perception.geff.checkpoint import load_checkpoint, read_checkpoint, save_checkpoint
+from perception.geff.config import GeffConfig
+from perception.geff.encoder import FrameTensors
+from perception.geff.model import GeffModel
+
+
+@dataclass(frozen=True)
+class TrainingExample:
+    """Source views (encoded) and a target view (rendered and compared)."""
+
+    sources: tuple[FrameTensors, ...]
+    target: FrameTensors
+
+
+class ExamplePool:
+    """Examples from sequences of adjacent frames: sources i and i+2, target i+1 (novel view) or,
+    with probability `p_reconstruct`, one of the sources (what Table III measures)."""
+
+    def __init__(self, sequences: Sequence[Sequence[FrameTensors]], p_reconstruct: float = 0.3) -> None:
+        self.sequences = [list(s) for s in sequences if len(s) >= 1]
+        if not self.sequences:
+            raise ValueError("ExamplePool: no frame sequences given")
+        self.p_reconstruct = p_reconstruct
+
+    def sample(self, rng: np.random.Generator) -> TrainingExample:
+        seq = self.sequences[int(rng.integers(len(self.sequences)))]
+        if len(seq) < 3:
+            i = int(rng.integers(len(seq)))
+            return TrainingExample((seq[i],), seq[i])
+        i = int(rng.integers(len(seq) - 2))
+        sources = (seq[i], seq[i + 2])
+        if rng.random() < self.p_reconstruct:
+            return TrainingExample(sources, sources[int(rng.integers(2))])
+        return TrainingExample(sources, seq[i + 1])
+
+
+def sample_training_rays(ft: FrameTensors, n: int, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """Random pixels with valid depth, (rows, cols)."""
+    valid = torch.nonzero(ft.depth > 0)
+    if valid.shape[0] == 0:
+        raise ValueError("training target has no valid depth")
+    pick = torch.randint(valid.shape[0], (min(n, valid.shape[0]),), generator=gen)
+    return valid[pick, 0], valid[pick, 1]
+
+
+def training_samples(depth: torch.Tensor, config: GeffConfig, gen: torch.Generator,
+                     n_uniform: int = 24, n_surface: int = 16) -> torch.Tensor:
+    """Stratified samples in [near, 1.3 D + 0.3] plus Gaussian samples around the measured
+    depth D (iSDF): the surface band is where the SDF and opacity must be sharp."""
+    R = depth.shape[0]
+    far = torch.clamp(depth * 1.3 + 0.3, max=config.far)
+    u = (torch.arange(n_uniform) + torch.rand(R, n_uniform, generator=gen)) / n_uniform
+    t_u = config.near + u.to(depth.device) * (far[:, None] - config.near)
+    sig = torch.cat([torch.full((n_surface // 2,), 0.02), torch.full((n_surface - n_surface // 2,), 0.08)])
+    t_s = depth[:, None] + torch.randn(R, n_surface, generator=gen).to(depth.device) * sig.to(depth.device)
+    t = torch.cat([t_u, t_s.clamp(config.near, config.far)], dim=1)
+    return torch.sort(t, dim=1).values
+
+
+def example_loss(model: GeffModel, ex: TrainingExample, gen: torch.Generator, n_rays: int = 512,
+                 n_eikonal: int = 512) -> tuple[torch.Tensor, dict[str, float]]:
+    """The weighted objective for one example and its parts (floats, for logging)."""
+    cfg = model.config
+    dev = model.device
+    cloud = None
+    for src in ex.sources:
+        c = model.encode(src, jitter=gen)
+        cloud = c if cloud is None else cloud.union(c)
+    assert cloud is not None
+    cache = model.prepare(cloud)
+    tgt = ex.target.to(dev)
+    rows, cols = sample_training_rays(tgt, n_rays, gen)
+    rows, cols = rows.to(dev), cols.to(dev)
+    o, d = rendering.frame_rays(tgt, rows, cols)
+    gt_depth = tgt.depth[rows, cols]
+    t = training_samples(gt_depth, cfg, gen)
+    want_feat = tgt.features is not None
+    out = model.render(cache, o, d, t, appearance=True, features=want_feat)
+    normals = losses.depth_normals(tgt)[rows, cols]
+    d_cam_norm = torch.linalg.norm(d, dim=-1)
+    cos = (normals @ torch.tensor([0.0, 0.0, 1.0], device=dev)).abs()
+    # |d| cos(theta) with theta between the ray and the normal: (d_cam . n) / |d| * |d|.
+    d_cam = d @ tgt.T_world_cam[:3, :3]
+    cos = ((d_cam * normals).sum(-1).abs() / d_cam_norm).where(normals.norm(dim=-1) > 0.5, torch.ones_like(cos))
+    scale = d_cam_norm * cos.clamp_min(0.2)
+    parts = {
+        "color": torch.mean((out.colour - tgt.rgb[:, rows, cols].T) ** 2),
+        "depth": torch.mean((out.depth - gt_depth) ** 2),
+        "sdf": losses.sdf_loss(out.sdf, out.t, gt_depth, scale),
+    }
+    pts = out.points.reshape(-1, 3)
+    pick = torch.randint(pts.shape[0], (n_eikonal,), generator=gen).to(dev)
+    x = pts[pick].detach().requires_grad_(True)
+    s = model.sdf(cache, x)
+    (g,) = torch.autograd.grad(s.sum(), x, create_graph=True)
+    parts["eikonal"] = losses.eikonal_loss(g)
+    if want_feat:
+        parts["feature"] = losses.feature_loss(out.features, tgt.features[:, rows, cols].T)
+    w = cfg.loss
+    total = sum(getattr(w, k) * v for k, v in parts.items())
+    logged = {k: float(v.detach()) for k, v in parts.items()}
+    logged["total"] = float(total.detach())
+    return total, logged
+
+
+@dataclass
+class TrainOptions:
+    """steps: total optimiser steps (a resumed run continues up to this). lr: Adam learning rate.
+    rays: target rays per step. checkpoint_every: steps between checkpoints."""
+
+    steps: int = 2000
+    seed: int = 0
+    lr: float = 1e-3
+    rays: int = 512
+    checkpoint_every: int = 100
+    progress: bool = True
+    meta: dict = field(default_factory=dict)
+
+
+class Trainer:
+    """Owns the model, optimiser, RNGs and history; `run` trains and checkpoints to `out`."""
+
+    def __init__(self, model: GeffModel, pool: ExamplePool, options: TrainOptions, out: str | Path) -> None:
+        self.model, self.pool, self.options, self.out = model, pool, options, Path(out)
+        self.optimizer = torch.optim.Adam(model.parameters(), lr=options.lr)
+        self.step = 0
+        self.history: list[dict[str, float]] = []
+        self.elapsed_s = 0.0
+        self._seed_rngs(options.seed)
+
+    def _seed_rngs(self, seed: int) -> None:
+        torch.manual_seed(seed)
+        self.rng = np.random.default_rng(seed)
+        self.gen = torch.Generator().manual_seed(seed)
+
+    @classmethod
+    def resume(cls, path: str | Path, pool: ExamplePool, options: TrainOptions, device: str = "cpu") -> "Trainer":
+        """Continue from a checkpoint written by `run` (weights, optimiser, step, history)."""
+        model, payload = load_checkpoint(path, device=device)
+        model.train()
+        trainer = cls(model, pool, options, path)
+        if payload.get("optimizer"):
+            trainer.optimizer.load_state_dict(payload["optimizer"])
+        trainer.step = int(payload["step"])
+        trainer.history = list(payload["history"])
+        trainer.elapsed_s = float(payload["meta"].get("train_wall_s", 0.0))
+        trainer._seed_rngs(options.seed + trainer.step)  # fresh but reproducible stream after resume
+        return trainer
+
+    def _lr(self) -> float:
+        # Cosine decay to 10 %: a short CPU budget benefits from settling at the end.
+        frac = min(self.step / max(self.options.steps, 1), 1.0)
+        return self.options.lr * (0.1 + 0.45 * (1 + math.cos(math.pi * frac)))
+
+    def train_step(self) -> dict[str, float]:
+        self.model.train()
+        for g in self.optimizer.param_groups:
+            g["lr"] = self._lr()
+        loss, parts = example_loss(self.model, self.pool.sample(self.rng), self.gen, self.options.rays)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(self.model.parameters(), 1.0)
+        self.optimizer.step()
+        self.step += 1
+        parts["step"] = self.step
+        parts["sharpness"] = float(self.model.sharpness.detach())
+        self.history.append(parts)
+        return parts
+
+    def save(self, path: str | Path | None = None, half: bool = False, with_optimizer: bool = True) -> Path:
+        meta = dict(self.options.meta, train_wall_s=round(self.elapsed_s, 1), seed=self.options.seed)
+        return save_checkpoint(path or self.out, self.model, step=self.step, history=self.history,
+                               optimizer=self.optimizer if with_optimizer else None, meta=meta, half=half)
+
+    def run(self, on_step: Callable[[dict[str, float]], None] | None = None) -> list[dict[str, float]]:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+        with Progress(TextColumn("geff train"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                      TextColumn("{task.fields[info]}"), disable=not self.options.progress) as bar:
+            task = bar.add_task("train", total=self.options.steps, completed=self.step, info="")
+            while self.step < self.options.steps:
+                t0 = time.perf_counter()
+                parts = self.train_step()
+                self.elapsed_s += time.perf_counter() - t0
+                bar.update(task, completed=self.step, info=f"loss {parts['total']:.4f} depth {parts['depth']:.4f}")
+                if on_step:
+                    on_step(parts)
+                if self.step % self.options.checkpoint_every == 0 or self.step == self.options.steps:
+                    self.save()
+                    write_loss_curve(self.history, self.out.with_suffix(".png"))
+        return self.history
+
+
+def write_loss_curve(history: list[dict[str, float]], path: str | Path) -> Path:
+    """Loss parts against step (log scale, smoothed over 20 steps) as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    steps = np.array([h["step"] for h in history])
+    for key in ("total", "color", "depth", "sdf", "eikonal", "feature"):
+        vals = np.array([h.get(key, np.nan) for h in history], dtype=float)
+        if np.all(np.isnan(vals)):
+            continue
+        k = min(20, len(vals))
+        smooth = np.convolve(np.nan_to_num(vals), np.ones(k) / k, mode="valid")
+        ax.plot(steps[k - 1:], smooth, label=key)
+    ax.set_yscale("log")
+    ax.set_xlabel("step")
+    ax.set_ylabel("loss (20-step mean)")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path

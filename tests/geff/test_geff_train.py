@@ -1,0 +1,60 @@
+"""Training runs, reduces the loss, and teaches g_geo the right sign of space."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from perception.geff import rendering
+from perception.geff.model import GeffModel
+from perception.geff.train import ExamplePool, Trainer, TrainOptions, example_loss, write_loss_curve
+
+
+def _loss_on(model, ex) -> float:  # type: ignore[no-untyped-def]
+    gen = torch.Generator().manual_seed(123)  # the same rays and samples every time
+    model.eval()
+    return example_loss(model, ex, gen, n_rays=256)[1]["total"]
+
+
+def test_a_few_steps_on_one_scene_reduce_the_loss(small_config, tensors, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    model = GeffModel(small_config)
+    pool = ExamplePool([tensors])
+    trainer = Trainer(model, pool, TrainOptions(steps=25, seed=0, lr=3e-3, rays=256, progress=False, checkpoint_every=25), tmp_path / "c.pt")
+    ex = pool.sample(np.random.default_rng(5))
+    before = _loss_on(model, ex)
+    trainer.run()
+    after = _loss_on(model, ex)
+    assert after < 0.7 * before, (before, after)
+    assert (tmp_path / "c.pt").exists() and (tmp_path / "c.png").stat().st_size > 1000
+    # Trained a little, g_geo is positive in front of the measured surfaces and negative behind.
+    ft = tensors[1]
+    cache = model.prepare(model.encode(ft))
+    rows, cols = torch.nonzero(ft.depth > 0)[::7].T
+    o, d = rendering.frame_rays(ft, rows, cols)
+    z = ft.depth[rows, cols][:, None]
+    with torch.no_grad():
+        front = model.sdf(cache, (o + d * (z - 0.15)).reshape(-1, 3))
+        behind = model.sdf(cache, (o + d * (z + 0.04)).reshape(-1, 3))
+    assert float((front > 0).float().mean()) > 0.9
+    assert float((behind < 0).float().mean()) > 0.8
+
+
+def test_training_is_seeded_and_resumes_where_it_stopped(small_config, tensors, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    def run(steps: int, out):  # type: ignore[no-untyped-def]
+        torch.manual_seed(0)
+        t = Trainer(GeffModel(small_config), ExamplePool([tensors]), TrainOptions(steps=steps, seed=1, rays=64, progress=False), out)
+        t.run()
+        return t
+
+    a, b = run(3, tmp_path / "a.pt"), run(3, tmp_path / "b.pt")
+    assert [h["total"] for h in a.history] == [h["total"] for h in b.history]
+    resumed = Trainer.resume(tmp_path / "a.pt", ExamplePool([tensors]), TrainOptions(steps=5, seed=1, rays=64, progress=False))
+    assert resumed.step == 3
+    resumed.run()
+    assert resumed.step == 5 and len(resumed.history) == 5
+
+
+def test_loss_curve_png_is_written(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    hist = [{"step": i, "total": 1.0 / (i + 1), "depth": 0.5, "color": 0.1} for i in range(1, 40)]
+    path = write_loss_curve(hist, tmp_path / "curve.png")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
