@@ -7,6 +7,8 @@ byte-exact frames checked against the vendor library.
 
 from __future__ import annotations
 
+import array
+import binascii
 import struct
 
 
@@ -23,13 +25,33 @@ def _table_crc32_msb(poly: int) -> tuple[int, ...]:
 _CRC32_TABLE = _table_crc32_msb(0x04C11DB7)
 
 
+_BITREV_BYTE = bytes(int(f"{b:08b}"[::-1], 2) for b in range(256))
+
+
+def _bitrev32(x: int) -> int:
+    return int(f"{x:032b}"[::-1], 2)
+
+
 def unitree_crc32(data: bytes) -> int:
     """Unitree legged-SDK CRC over `data` (length a multiple of 4).
 
     The frame is read as little-endian 32-bit words, each fed most-significant bit first into
     CRC-32 poly 0x04C11DB7, init 0xFFFFFFFF, no reflection, no final XOR; i.e. CRC-32/MPEG-2 over
     the bytes with each 4-byte group reversed.
+
+    Computed with zlib's reflected CRC-32 (C speed): a non-reflected CRC equals the bit-reversed
+    reflected CRC of the bit-reversed input. `unitree_crc32_reference` is the plain definition.
     """
+    words = array.array("I", data[: len(data) // 4 * 4])
+    if words.itemsize != 4:  # pragma: no cover - exotic platforms
+        return unitree_crc32_reference(data)
+    words.byteswap()
+    reflected = binascii.crc32(words.tobytes().translate(_BITREV_BYTE), 0) ^ 0xFFFFFFFF
+    return _bitrev32(reflected)
+
+
+def unitree_crc32_reference(data: bytes) -> int:
+    """The textbook bitwise-table form of `unitree_crc32` (slow; the tests compare both)."""
     n = len(data) // 4
     words = struct.unpack_from(f"<{n}I", data)
     crc = 0xFFFFFFFF

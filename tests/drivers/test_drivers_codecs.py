@@ -373,3 +373,10 @@ def test_all_codec_errors_share_one_base() -> None:
 def test_unitree_crc32_covers_the_word_stream() -> None:
     frame = bytes.fromhex(VECTORS["b1_high_cmd"][0]["hex"])
     assert unitree_crc32(frame[:140]) == struct.unpack_from("<I", frame, 141)[0]
+
+
+@given(st.binary(max_size=1200).map(lambda b: b[: len(b) // 4 * 4]))
+def test_fast_unitree_crc32_equals_the_reference_definition(data: bytes) -> None:
+    from drivers.codecs.crc import unitree_crc32_reference
+
+    assert unitree_crc32(data) == unitree_crc32_reference(data)
