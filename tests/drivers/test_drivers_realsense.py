@@ -8,7 +8,6 @@ import types
 import numpy as np
 import pytest
 
-from drivers.camera import Camera
 from drivers.clock import SimClock
 from drivers.realsense import RealSenseCamera, RealSenseError
 
@@ -83,7 +82,7 @@ def test_frames_are_converted_to_metres_with_pose_and_intrinsics(monkeypatch: py
     T[:3, 3] = (1.0, 2.0, 0.5)
     clock = SimClock(3.0)
     with RealSenseCamera("wrist", pose=lambda: T, clock=clock) as camera:
-        assert isinstance(camera, Camera)
+        assert camera.name == "wrist" and callable(camera.capture)  # the Camera protocol
         frame = camera.capture()
         assert frame.camera == "wrist" and frame.frame_id == "wrist-0" and frame.stamp == 3.0
         assert frame.rgb.shape == (240, 320, 3) and frame.depth.dtype == np.float32
