@@ -77,6 +77,8 @@ class Skill(py_trees.behaviour.Behaviour):
         fault = self._device_fault()
         if fault is not None:
             return self.fail(fault)
+        if not self._devices_ready():
+            return Status.RUNNING  # no state yet; the drivers' state watchdogs bound the wait
         try:
             status = self.step()
         except PerceptionUnavailable as error:
@@ -156,6 +158,10 @@ class Skill(py_trees.behaviour.Behaviour):
         for job in self._jobs:
             job.cancel()
         self._jobs.clear()
+
+    def _devices_ready(self) -> bool:
+        """Every skill reads the base pose and most the arm's joints: wait for both states."""
+        return all(getattr(device, "ready", lambda: True)() for device in (self.ctx.base, self.ctx.arm))
 
     def _device_fault(self) -> str | None:
         if self.ctx.health.estop.is_set():

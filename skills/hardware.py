@@ -24,6 +24,10 @@ class B1Handle:
     def __init__(self, base: Any) -> None:
         self.driver = base
 
+    def ready(self) -> bool:
+        """True once the driver holds a decoded state (the first reply has arrived)."""
+        return self.driver.state is not None
+
     def set_velocity(self, vx: float, vy: float, wz: float) -> None:
         try:
             self.driver.set_velocity(vx, vy, wz)
@@ -60,6 +64,10 @@ class Z1Handle:
 
     def __init__(self, arm: Any) -> None:
         self.driver = arm
+
+    def ready(self) -> bool:
+        """True once the driver holds a decoded state (the first reply has arrived)."""
+        return self.driver.state is not None
 
     def q(self) -> NDArray[np.float64]:
         state = self.driver.state

@@ -16,6 +16,10 @@ from numpy.typing import NDArray
 class BaseHandle(Protocol):
     """The quadruped base as skills see it. Frame `odom`; velocities in `base_link`."""
 
+    def ready(self) -> bool:
+        """True once the driver has the robot's state (skills wait for it before acting)."""
+        ...
+
     def set_velocity(self, vx: float, vy: float, wz: float) -> None:
         """Walk at body velocity (m/s, m/s, rad/s); the driver clamps to the B1's ranges."""
         ...
@@ -43,6 +47,10 @@ class BaseHandle(Protocol):
 
 class ArmHandle(Protocol):
     """The Z1 arm and gripper as skills see them. Joint space, rad."""
+
+    def ready(self) -> bool:
+        """True once the driver has the arm's state."""
+        ...
 
     def q(self) -> NDArray[np.float64]:
         """Joints 1..6, rad."""

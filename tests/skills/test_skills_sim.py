@@ -1,0 +1,103 @@
+"""The skills on the simulated robot: real drivers over in-memory transports to the controller
+stand-ins, MuJoCo physics, ray-cast cameras and the perception service (the `geff` plugin's
+`geff_robot`). Success and stopping are checked from simulator and driver state."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import py_trees
+import pytest
+from py_trees.common import Status
+
+from skills import keys
+from skills.guards import guarded
+from skills.search_object import SearchObject
+
+NEAR_LAB_TABLE = pytest.mark.geff_start(2.8, 2.7, 90)  # 1.1 m in front of the lab table
+CYCLE = 0.002  # the drivers' control period, s
+
+
+def bb(key):
+    return py_trees.blackboard.Blackboard.get(key) if py_trees.blackboard.Blackboard.exists(key) else None
+
+
+def sent_velocity(robot) -> tuple[float, float, float]:
+    """The velocity in the HighCmd frame the B1 driver sent in its latest cycle."""
+    cmd = robot.harness.base.last_command
+    return (cmd.velocity[0], cmd.velocity[1], cmd.yaw_speed)
+
+
+def yaw_rate(robot) -> float:
+    state = robot.harness.base.state
+    return 0.0 if state is None else state.wz
+
+
+@NEAR_LAB_TABLE
+def test_search_object_finds_the_ball_on_the_table(geff_robot, tick_until):
+    search = SearchObject(geff_robot.ctx, "tennis ball", within="lab table")
+    assert tick_until(search, geff_robot, timeout=20.0) == Status.SUCCESS
+    found = bb(keys.OBJECT_CLUSTER).centroid
+    truth = geff_robot.truth.object_pose("tennis_ball")[:3, 3]
+    assert np.linalg.norm(found - truth) < 0.1
+
+
+@NEAR_LAB_TABLE
+def test_search_object_looks_around_then_fails_when_the_object_is_not_there(geff_robot, tick_until):
+    yaw0 = geff_robot.truth.base_pose()[2]
+    search = SearchObject(geff_robot.ctx, "teddy bear", within="lab table", raise_camera=False)
+    assert tick_until(search, geff_robot, timeout=40.0) == Status.FAILURE
+    assert search.failure_reason.startswith("object not found: 'teddy bear' on/near 'lab table'")
+    assert search.looked_from == ["turn +0.60", "turn -1.20"]
+    assert math.remainder(geff_robot.truth.base_pose()[2] - yaw0, math.tau) == pytest.approx(-0.6, abs=0.15)
+    assert sent_velocity(geff_robot) == (0.0, 0.0, 0.0)
+
+
+def _turning(robot, tick_until, skill):
+    """Tick until the base is visibly turning."""
+    tick_until(skill, robot, timeout=10.0, until=lambda r: abs(yaw_rate(r)) > 0.2)
+    assert skill.status == Status.RUNNING and abs(yaw_rate(robot)) > 0.2
+
+
+@NEAR_LAB_TABLE
+def test_preemption_mid_motion_stops_the_base_within_one_control_cycle(geff_robot, tick_until):
+    search = SearchObject(geff_robot.ctx, "teddy bear", within="lab table", raise_camera=False)
+    _turning(geff_robot, tick_until, search)
+    assert sent_velocity(geff_robot) != (0.0, 0.0, 0.0)
+    search.stop(Status.INVALID)
+    geff_robot.step(CYCLE)
+    assert sent_velocity(geff_robot) == (0.0, 0.0, 0.0)
+
+
+@NEAR_LAB_TABLE
+def test_driver_fault_mid_skill_fails_with_the_fault_and_the_base_is_stopped(geff_robot, geff_faults, tick_until):
+    search = SearchObject(geff_robot.ctx, "teddy bear", within="lab table", raise_camera=False)
+    _turning(geff_robot, tick_until, search)
+    geff_faults.base_state_stale()
+    assert tick_until(search, geff_robot, timeout=2.0) == Status.FAILURE
+    assert search.failure_reason.startswith("base fault: ") and "state_timeout" in search.failure_reason
+    assert sent_velocity(geff_robot) == (0.0, 0.0, 0.0)
+
+
+@NEAR_LAB_TABLE
+@pytest.mark.parametrize("fault, reason", [("estop", "emergency stop"), ("battery", "battery low"), ("perception", "perception unreachable")])
+def test_guard_stops_a_turning_robot_within_one_control_cycle(geff_robot, geff_faults, tick_until, fault, reason):
+    search = SearchObject(geff_robot.ctx, "teddy bear", within="lab table", raise_camera=False)
+    tree = guarded(search, geff_robot.ctx)
+    _turning(geff_robot, tick_until, tree)
+    if fault == "estop":
+        geff_faults.estop()
+    elif fault == "battery":
+        geff_faults.battery(5)
+        geff_robot.step(0.01)  # the next state frames carry the new charge
+    else:
+        geff_faults.perception_down()
+        # the skill finds the service gone at its next perception call, after this turn
+        assert tick_until(tree, geff_robot, timeout=10.0) == Status.FAILURE
+        assert geff_robot.ctx.health.perception_error
+    tree.tick_once()
+    assert tree.status == Status.FAILURE
+    assert bb(keys.FAILURE)["reason"].startswith(reason)
+    geff_robot.step(CYCLE)
+    assert sent_velocity(geff_robot) == (0.0, 0.0, 0.0)
