@@ -204,7 +204,7 @@ class HardwareSession:
         ctx = RobotContext(
             base=B1Handle(base.start()), arm=Z1Handle(arm.start()), head_camera=cameras["head"],
             wrist_camera=cameras.get("wrist"), perception=make_perception(perception_config), clock=clock,
-            log=log, config=SkillConfig(tick_period=1.0 / mission.rate_hz), worker=Worker(deterministic=False),
+            log=log, config=SkillConfig(tick_period=1.0 / mission.rate_hz, battery_low_soc=100.0 * mission.battery_min), worker=Worker(deterministic=False),
             T_base_arm=config.T_base_arm.matrix(),
         )
         return cls(config, ctx, [base, arm], list(cameras.values()))

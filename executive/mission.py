@@ -192,7 +192,8 @@ class Mission(_Strict):
     rate_hz: float = Field(10.0, gt=0, le=1000, description="tree tick rate on the run's clock")
     seed: int | None = Field(None, ge=0, le=2**32 - 1)
     start: StartPose | None = None
-    battery_min: float = Field(0.15, ge=0, le=1, description="stop when the battery fraction is below")
+    battery_min: float = Field(0.15, ge=0, le=1, description="the guard stops the mission when the "
+                               "battery's state of charge is below this fraction")
 
     @field_validator("perception", mode="before")
     @classmethod

@@ -102,6 +102,8 @@ class SimSession:
         kwargs: dict[str, Any] = {"seed": mission.seed or 0}
         if image_size is not None:
             kwargs["image_size"] = image_size
+        if world is None and mission.start is not None:
+            world = _with_start(mission)
         harness = SimHarness(world if world is not None else mission.world, **kwargs)
         try:
             ctx = RobotContext(
@@ -111,7 +113,8 @@ class SimSession:
                 wrist_camera=harness.wrist_camera,
                 perception=make_perception(mission.perception),
                 clock=harness.clock,
-                config=SkillConfig(tick_period=1.0 / mission.rate_hz),
+                config=SkillConfig(tick_period=1.0 / mission.rate_hz,
+                                   battery_low_soc=100.0 * mission.battery_min),
                 worker=Worker(deterministic=True),
                 T_base_arm=harness.T_base_arm,
             )
@@ -210,6 +213,17 @@ class SimSession:
             self.ctx.worker.shutdown()
         finally:
             _close(self.harness)
+
+
+def _with_start(mission: Mission) -> Any:
+    """The mission's world with the robot starting at `mission.start`."""
+    from sim.catalog import load_world
+    from sim.world_spec import check_world
+
+    assert mission.start is not None
+    spec = load_world(mission.world)
+    start = (mission.start.x, mission.start.y, math.degrees(mission.start.yaw))
+    return check_world(spec.model_copy(update={"robot_start": start}), source=f"{mission.world} (start from the mission)")
 
 
 def _close(harness: Any) -> None:

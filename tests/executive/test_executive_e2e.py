@@ -85,3 +85,14 @@ def test_ctrl_c_mid_mission_leaves_the_robot_stopped_and_the_log_whole(tmp_path:
     assert len(events) == len((tmp_path / "run.jsonl").read_text().splitlines())  # every line whole
     kinds = [e["event"] for e in events]
     assert "preempted" in kinds and kinds[-2:] == ["safe_stop", "run_end"]
+
+
+def test_the_missions_start_pose_places_the_robot_in_the_simulator(tmp_path: Path) -> None:
+    from executive.mission_loader import parse_mission
+
+    mission = parse_mission("name: start\nworld: kitchen\nstart: {x: 3.0, y: 1.5, yaw: 1.0}\n"
+                            "steps:\n  - explore: {until: dining table}\n", "start.yaml")
+    result = run_mission(mission, config(tmp_path, max_time=0.2, write_pictures=False))
+    assert result.outcome == "timeout"
+    x, y, yaw = result.trajectory[0]
+    assert abs(x - 3.0) < 0.02 and abs(y - 1.5) < 0.02 and abs(yaw - 1.0) < 0.05
