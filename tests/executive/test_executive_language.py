@@ -180,3 +180,12 @@ def test_word_salad_from_the_vocabulary_never_crashes_the_parser(tokens: list[st
         parse_task(" ".join(tokens))
     except TaskParseError:
         pass
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.one_of(grasp_sentences(), nav_sentences()))
+def test_every_parsed_task_prints_as_mission_yaml_that_validates_to_the_same_steps(case) -> None:  # type: ignore[no-untyped-def]
+    text, _ = case
+    mission = mission_from_task(text)
+    again = parse_mission(mission_to_yaml(mission), "dry-run.yaml")
+    assert again.steps == mission.steps
