@@ -93,7 +93,8 @@ class RayCastCamera:
         self._dist = np.empty(n, dtype=np.float64)
         self._normal = np.empty(3 * n, dtype=np.float64)
         m = world.model
-        self._geom_rgb = m.geom_rgba[:, :3].astype(np.float64)
+        # Colour per geom (0..255), plus a last row for rays that hit nothing (index -1).
+        self._colour_table = (np.vstack([m.geom_rgba[:, :3], _SKY]) * 255.0).astype(np.float32)
         self._segment = np.append(world.built.geom_segment, -1).astype(np.int32)  # index -1 -> -1
 
     def T_world_cam(self) -> NDArray[np.float64]:
@@ -103,7 +104,8 @@ class RayCastCamera:
     def cast(self, T_world_cam: NDArray[np.float64] | None = None) -> RayImage:
         """Cast every pixel's ray (noise-free)."""
         T = self.T_world_cam() if T_world_cam is None else T_world_cam
-        dirs = self._unit_rays_cam @ T[:3, :3].T
+        # einsum, not `@`: a threaded BLAS spends ~25 ms of CPU on this skinny product.
+        dirs = np.einsum("nj,kj->nk", self._unit_rays_cam, T[:3, :3])
         k = self.intrinsics
         mujoco.mj_multiRay(
             self.world.model, self.world.data, np.ascontiguousarray(T[:3, 3]), dirs.reshape(-1),
@@ -117,14 +119,16 @@ class RayCastCamera:
 
     def _shade(self, img: RayImage) -> NDArray[np.uint8]:
         hit = img.geom >= 0
-        base = np.where(hit[..., None], self._geom_rgb[np.where(hit, img.geom, 0)], _SKY)
-        sun = np.abs(img.normal @ _SUN)
+        base = self._colour_table[img.geom]  # geom -1 (no hit) indexes the sky row
+        sun = np.abs(np.einsum("hwc,c->hw", img.normal, _SUN))
         head = np.abs(np.einsum("hwc,hwc->hw", img.normal, img.dirs_world))
-        shade = np.where(hit, 0.35 + 0.4 * sun + 0.25 * head, 1.0)
-        rgb = base * shade[..., None] * 255.0
+        shade = (0.35 + 0.4 * sun + 0.25 * head).astype(np.float32)
+        shade[~hit] = 1.0
+        rgb = base * shade[..., None]
         if self.noise.rgb_sigma > 0:
-            rgb = rgb + self._rng.normal(0.0, self.noise.rgb_sigma, rgb.shape)
-        return np.clip(rgb, 0, 255).astype(np.uint8)
+            # Sensor noise on brightness (one draw per pixel, not per channel: a third of the cost).
+            rgb += (self._rng.standard_normal(shade.shape, dtype=np.float32) * np.float32(self.noise.rgb_sigma))[..., None]
+        return np.clip(rgb, 0, 255, out=rgb).astype(np.uint8)
 
     def _noisy_depth(self, depth: NDArray[np.float32]) -> NDArray[np.float32]:
         nz = self.noise

@@ -22,22 +22,22 @@ from typing import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from drivers.b1 import B1Base
+from drivers.b1 import B1Base, B1Config
 from drivers.camera import CameraIntrinsics
 from drivers.clock import SimClock
-from drivers.transforms import invert
 from drivers.transport import memory_pair
-from drivers.z1 import Z1Arm
+from drivers.z1 import Z1Arm, Z1Config
 from sim.cameras import DEFAULT_HFOV_DEG, DepthNoise, RayCastCamera, head_camera, wrist_camera
 from sim.catalog import DEFAULT_WORLD, load_world
 from sim.ground_truth import GroundTruth
-from sim.model_builder import RobotConfig
+from sim.model_builder import Z1_PREFIX, RobotConfig
 from sim.mujoco_plants import MujocoArmPlant, MujocoBasePlant
 from sim.standins import B1ControllerConfig, B1HighLevelController, Z1Controller, Z1ControllerConfig
 from sim.world import SimWorld
 from sim.world_spec import WorldSpec
 
-CYCLE_S = 0.002  # the drivers' control period and the physics step
+CYCLE_S = 0.002  # the drivers' control period (500 Hz, as on the robot)
+PHYSICS_STEP_S = 0.002
 
 
 class SimHarness:
@@ -47,6 +47,9 @@ class SimHarness:
     seed: seeds the camera noise (physics is deterministic by itself).
     image_size: (width, height) of both cameras, keeping the 87 deg horizontal field of view;
     or pass full `head_intrinsics` / `wrist_intrinsics`. `camera_noise=False` gives perfect depth.
+    control_period: the drivers' and stand-ins' cycle, s (default 2 ms = the robot's 500 Hz);
+    a multiple of the 2 ms physics step. Longer cycles trade fidelity of the control loop for
+    speed (the drivers' Python codecs dominate the cost at 500 Hz).
     """
 
     def __init__(
@@ -60,11 +63,17 @@ class SimHarness:
         robot: RobotConfig | None = None,
         b1_config: B1ControllerConfig | None = None,
         z1_config: Z1ControllerConfig | None = None,
+        control_period: float = CYCLE_S,
     ) -> None:
+        steps = round(control_period / PHYSICS_STEP_S)
+        if steps < 1 or abs(steps * PHYSICS_STEP_S - control_period) > 1e-9:
+            raise ValueError(f"SimHarness: control_period must be a multiple of {PHYSICS_STEP_S} s, got {control_period}")
+        self.control_period = float(control_period)
         spec = load_world(world) if isinstance(world, str) else world
         self.seed = int(seed)
         self.clock = SimClock()
         self.world = SimWorld(spec, robot)
+        self._link00 = self.world.model.body(Z1_PREFIX + "link00").id
         self.ground_truth = GroundTruth(self.world)
         self.base_plant = MujocoBasePlant(self.world)
         self.arm_plant = MujocoArmPlant(self.world)
@@ -74,8 +83,9 @@ class SimHarness:
         self.b1_controller = B1HighLevelController(b1_end, self.base_plant, self.clock, b1_config)
         z1_config = z1_config or Z1ControllerConfig(q_to_posture=self._tcp_posture)
         self.z1_controller = Z1Controller(z1_end, self.arm_plant, self.clock, z1_config)
-        self.base = B1Base(base_end, self.clock)
-        self.arm = Z1Arm(arm_end, self.clock)
+        rate = 1.0 / self.control_period
+        self.base = B1Base(base_end, self.clock, B1Config(rate_hz=rate))
+        self.arm = Z1Arm(arm_end, self.clock, Z1Config(rate_hz=rate))
 
         if image_size is not None:
             w, h = image_size
@@ -103,34 +113,35 @@ class SimHarness:
         """The cartesian state the Z1 reports: gripper_tcp in link00 as (roll, pitch, yaw, x, y, z).
 
         Read from the physics state (the plant's q is the current one); called every cycle, so
-        plain numpy rather than scipy Rotation.
+        3x3 products on MuJoCo's body poses rather than 4x4 inverses or scipy.
         """
-        b = self.world.built
-        T = invert(self.world.body_pose(b.base_body) @ b.robot.T_base_arm) @ self.world.body_pose(b.tcp_body)
-        R = T[:3, :3]
+        d, b = self.world.data, self.world.built
+        R0 = d.xmat[self._link00].reshape(3, 3)
+        R = R0.T @ d.xmat[b.tcp_body].reshape(3, 3)
+        p = R0.T @ (d.xpos[b.tcp_body] - d.xpos[self._link00])
         roll = math.atan2(R[2, 1], R[2, 2])
         pitch = -math.asin(max(-1.0, min(1.0, R[2, 0])))
         yaw = math.atan2(R[1, 0], R[0, 0])
-        return (roll, pitch, yaw, float(T[0, 3]), float(T[1, 3]), float(T[2, 3]))
+        return (roll, pitch, yaw, float(p[0]), float(p[1]), float(p[2]))
 
     # -- stepping --------------------------------------------------------------------------
     def _cycle(self) -> None:
-        self.clock.advance(CYCLE_S)
+        self.clock.advance(self.control_period)
         self.base.step()
         self.arm.step()
         self.b1_controller.step()
         self.z1_controller.step()
-        self.world.step(CYCLE_S)
+        self.world.step(self.control_period)
 
     def step(self, dt: float) -> None:
-        """Advance `dt` s of simulated time in whole 2 ms cycles (a remainder carries over)."""
+        """Advance `dt` s of simulated time in whole control cycles (a remainder carries over)."""
         if dt < 0:
             raise ValueError(f"SimHarness.step: dt must be >= 0, got {dt}")
         if self._closed:
             raise RuntimeError("SimHarness.step: the harness is closed")
         total = self._pending + dt
-        n = int(total / CYCLE_S + 1e-9)
-        self._pending = total - n * CYCLE_S
+        n = int(total / self.control_period + 1e-9)
+        self._pending = total - n * self.control_period
         for _ in range(n):
             self._cycle()
 
