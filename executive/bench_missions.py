@@ -285,6 +285,9 @@ def main(argv: list[str]) -> dict[str, Any]:
     parser.add_argument("--out", default="runs/bench_missions/results.json", help="results file")
     parser.add_argument("--reports", help="write each trial's full report under this folder")
     args = parser.parse_args(argv)
+    import os
+
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")
     if args.trials < 1 or args.procedural < 0:
         parser.error("--trials must be >= 1 and --procedural >= 0")
     width, _, height = args.image_size.partition("x")

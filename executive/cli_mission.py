@@ -147,7 +147,11 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _execute(mission, args: argparse.Namespace) -> int:  # type: ignore[no-untyped-def]
+    import os
+
     from executive.runner import RunConfig, RunError, run_mission
+
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")  # the packaged text model; never the network
 
     config = RunConfig(
         report_dir=Path(args.report) if args.report else Path("runs") / mission.name,
