@@ -265,7 +265,6 @@ def run_mission(
         clock_box.append(session.ctx.clock)
         session.ctx.log = log
         _log_perception(session, log)
-        py_trees.blackboard.Blackboard.enable_activity_stream(maximum_size=1)
         py_trees.blackboard.Blackboard.clear()
         tree = build_tree(mission, session.ctx, make_step=make_step, guard=guard)
         tree.root.setup_with_descendants()
