@@ -43,6 +43,14 @@ LOWCMD_KP = (20.0, 30.0, 30.0, 20.0, 15.0, 10.0, 20.0)
 LOWCMD_KD = (2000.0,) * 7
 
 
+def _q7(q: NDArray[np.floating], gripper: float) -> NDArray[np.float64]:
+    """Six joints plus the gripper as one (7,) array."""
+    out = np.empty(7)
+    out[:6] = q
+    out[6] = gripper
+    return out
+
+
 def _tuple(a: NDArray[np.floating]) -> tuple[float, ...]:
     return tuple(float(x) for x in a)
 
@@ -81,15 +89,12 @@ class Z1Config:
 
 def state_from_recv(msg: RecvState, stamp: float) -> Z1State:
     """The driver-level view of a RecvState frame."""
-    pos = np.array([j.pos for j in msg.joints], dtype=np.float64)
-    w = np.array([j.w for j in msg.joints], dtype=np.float64)
-    t = np.array([j.t for j in msg.joints], dtype=np.float64)
-    temps = np.array([[m.temperature for m in j.motors] for j in msg.joints], dtype=np.int64)
-    errors = np.array([[m.error for m in j.motors] for j in msg.joints], dtype=np.int64)
-    conn = np.array([[m.connection for m in j.motors] for j in msg.joints], dtype=np.int64)
+    joints = np.array([(j.t, j.w, j.acc, j.pos) for j in msg.joints], dtype=np.float64)  # (7, 4)
+    motors = np.array([[(m.temperature, m.error, m.connection) for m in j.motors] for j in msg.joints], dtype=np.int64)
+    t, w, pos = joints[:, 0], joints[:, 1], joints[:, 3]
     return Z1State(stamp=stamp, fsm=int(msg.state), q=pos[:6], dq=w[:6], tau=t[:6], gripper_q=float(pos[6]),
-                   gripper_dq=float(w[6]), gripper_tau=float(t[6]), temperatures=temps, motor_errors=errors,
-                   connection=conn, cartesian=tuple(msg.cartesian))  # fmt: skip
+                   gripper_dq=float(w[6]), gripper_tau=float(t[6]), temperatures=motors[:, :, 0],
+                   motor_errors=motors[:, :, 1], connection=motors[:, :, 2], cartesian=tuple(msg.cartesian))  # fmt: skip
 
 
 class Z1Arm(DriverCore):
@@ -108,6 +113,7 @@ class Z1Arm(DriverCore):
         self._lower = np.array(cfg.lower)
         self._upper = np.array(cfg.upper)
         self._vmax = np.array(cfg.max_velocity)
+        self._vmax7 = _q7(self._vmax, cfg.gripper_max_velocity)
         self._state: Z1State | None = None
         self._raw_state: RecvState | None = None
         self._state_time: float | None = None
@@ -129,6 +135,7 @@ class Z1Arm(DriverCore):
         self._low: tuple[NDArray[np.float64], ...] | None = None
         self._holding_for_fault = False
         self._suspect: dict[FaultKind, int] = {}
+        self._suspect_any = False
         self.last_command: SendCmd | None = None
 
     # ------------------------------------------------------------------ state
@@ -333,7 +340,7 @@ class Z1Arm(DriverCore):
         s = self._state
         if s is None:
             return None
-        return np.append(s.q, s.gripper_q)
+        return _q7(s.q, s.gripper_q)
 
     # ------------------------------------------------------------------ cycle
     def _read_states(self, now: float) -> None:
@@ -357,20 +364,21 @@ class Z1Arm(DriverCore):
 
     def _plausible(self, msg: RecvState) -> bool:
         """Sanity filter standing in for the checksum the Z1 protocol lacks: a frame with an unknown
-        FSM state, non-finite values or positions far outside the joint ranges is corrupt."""
+        FSM state, non-finite values or positions far outside the joint ranges is corrupt.
+        Plain Python on purpose: it runs every cycle on 7 joints, where numpy's overhead dominates."""
         if msg.state not in ArmFSM._value2member_map_:
             return False
-        values = [v for j in msg.joints for v in (j.t, j.w, j.acc, j.pos)]
-        if not all(math.isfinite(v) for v in values) or not all(math.isfinite(v) for v in msg.cartesian):
-            return False
-        margin = 0.5
-        pos = np.array([j.pos for j in msg.joints])
-        if np.any(pos[:6] < self._lower - margin) or np.any(pos[:6] > self._upper + margin):
-            return False
-        lo, hi = self.config.gripper_range
-        if not lo - margin <= pos[6] <= hi + margin:
-            return False
-        return all(abs(j.w) < 100.0 and abs(j.t) < 1000.0 for j in msg.joints)
+        isfinite, margin = math.isfinite, 0.5
+        lower, upper = self.config.lower, self.config.upper
+        for i, j in enumerate(msg.joints):
+            if not (isfinite(j.pos) and isfinite(j.w) and isfinite(j.t) and isfinite(j.acc)):
+                return False
+            if abs(j.w) >= 100.0 or abs(j.t) >= 1000.0:
+                return False
+            lo, hi = (lower[i], upper[i]) if i < 6 else self.config.gripper_range
+            if not lo - margin <= j.pos <= hi + margin:
+                return False
+        return all(isfinite(c) for c in msg.cartesian)
 
     def _check_health(self, now: float) -> None:
         cfg = self.config
@@ -380,9 +388,12 @@ class Z1Arm(DriverCore):
             self.stats.state_timeouts += 1 if self._fault is None else 0
             age = "never received" if self._state_time is None else f"{(now - self._state_time) * 1000:.0f} ms old"
             self._raise_fault(FaultKind.STATE_TIMEOUT, f"Z1 state {age} (limit {cfg.state_timeout_s * 1000:.0f} ms)")
-        s = self._state
-        if s is not None and self._state_time == now:
-            self._check_motors(s)
+        s, raw = self._state, self._raw_state
+        if s is not None and raw is not None and self._state_time == now:
+            limit = cfg.max_temperature_c
+            if self._suspect_any or any(m.error or m.connection_bits & 0xC0 or m.temperature > limit
+                                        for j in raw.joints for m in j.motors):  # fmt: skip
+                self._check_motors(s)
         if (
             self._requested_fsm is not None
             and not self.fsm_confirmed
@@ -418,6 +429,7 @@ class Z1Arm(DriverCore):
                     self._raise_fault(kind, found[kind])
             else:
                 self._suspect[kind] = 0
+        self._suspect_any = any(self._suspect.values())
 
     def _stream_target(self, now: float) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
         """(q7, qd7) to aim at this cycle in JOINTCTRL, before rate limiting; None = hold."""
@@ -431,14 +443,14 @@ class Z1Arm(DriverCore):
             q, qd, g = self._trajectory.sample(now - self._traj_t0)
             if now - self._traj_t0 >= self._trajectory.duration:
                 self._traj_done = True
-                self._hold_q = np.append(q, g if g is not None else (grip if grip is not None else measured[6]))  # type: ignore[index]
+                self._hold_q = _q7(q, g if g is not None else (grip if grip is not None else measured[6]))  # type: ignore[index]
             if g is not None:
                 self._gripper_target = grip = g
-            return np.append(q, grip if grip is not None else measured[6]), np.append(qd, 0.0)  # type: ignore[index]
+            return _q7(q, grip if grip is not None else measured[6]), _q7(qd, 0.0)  # type: ignore[index]
         if self._stream_q is not None and self._stream_time is not None:
             if now - self._stream_time <= self.config.command_timeout_s:
                 g = grip if grip is not None else measured[6]  # type: ignore[index]
-                return np.append(self._stream_q, g), np.append(self._stream_qd, 0.0)
+                return _q7(self._stream_q, g), _q7(self._stream_qd, 0.0)
             # Stale stream: hold where the arm was last sent to, and count it once.
             self.stats.command_timeouts += 1
             self._stream_q = self._stream_qd = self._stream_time = None
@@ -461,9 +473,10 @@ class Z1Arm(DriverCore):
         lo, hi = self.config.gripper_range
         q_goal[6] = min(max(q_goal[6], lo), hi)
         # Rate limit the streamed position: no source can make a joint jump.
-        limit = np.append(self._vmax, self.config.gripper_max_velocity) * self.period_s
+        vmax = self._vmax7
+        limit = vmax * self.period_s
         q_out = self._sent_q + np.clip(q_goal - self._sent_q, -limit, limit)  # type: ignore[operator]
-        qd_out = np.clip(qd, -np.append(self._vmax, self.config.gripper_max_velocity), np.append(self._vmax, self.config.gripper_max_velocity))
+        qd_out = np.clip(qd, -vmax, vmax)
         self._sent_q = q_out
         joints = tuple(JointCmd(w=float(qd_out[i]), pos=float(q_out[i])) for i in range(7))
         return SendCmd(state=ArmFSM.JOINTCTRL, track=1, payload=JointCmds(joints))

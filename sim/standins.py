@@ -18,6 +18,7 @@ itself. Faults are injected through `controller.faults` (see `B1Faults`, `Z1Faul
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Callable
@@ -37,6 +38,7 @@ from sim.kinematic_plant import KinematicArmPlant, KinematicBasePlant
 from sim.plant import ArmPlant, BasePlant
 
 NOMINAL_BODY_HEIGHT_M = 0.58
+_LEG_MOTORS = (b1c.MotorState(temperature=30),) * 20  # leg joints are not simulated by the stand-in
 
 
 class _Threaded:
@@ -122,6 +124,7 @@ class B1HighLevelController(_Threaded):
         self._body_height = 0.0
         self._last_time: float | None = None
         self._frozen_frame: bytes | None = None
+        self._bms = b1c.BmsState(soc=self.config.soc, cell_vol=(3300,) * 30)
 
     @classmethod
     def over_udp(cls, listen: Address, plant: BasePlant | None = None, clock: Clock | None = None,
@@ -189,8 +192,8 @@ class B1HighLevelController(_Threaded):
         return b1c.HighState(
             imu=b1c.ImuState(quaternion=(math.cos(half), 0.0, 0.0, math.sin(half)), gyroscope=(0.0, 0.0, wz),
                              accelerometer=(0.0, 0.0, 9.81), rpy=(0.0, 0.0, yaw), temperature=30),
-            motor_state=(b1c.MotorState(temperature=30),) * 20,
-            bms=b1c.BmsState(soc=self.config.soc, cell_vol=(3300,) * 30),
+            motor_state=_LEG_MOTORS,
+            bms=self._bms,
             foot_force=(force,) * 4, foot_force_est=(force,) * 4, mode=int(self.mode), progress=0.0,
             gait_type=cmd.gait_type if cmd is not None and self.mode == b1c.B1Mode.WALK else 0,
             position=(x, y, 0.0), body_height=height, velocity=(vx, vy, 0.0), yaw_speed=wz,
@@ -254,6 +257,11 @@ class Z1Faults:
 
 
 _MOVES = (z1c.ArmFSM.MOVEJ, z1c.ArmFSM.MOVEL)
+
+
+@functools.lru_cache(maxsize=64)
+def _motor_status(temperature: int, error: int, connection_bits: int) -> z1c.MotorStatus:
+    return z1c.MotorStatus(temperature, error, connection_bits)
 
 
 class Z1Controller(_Threaded):
@@ -388,11 +396,11 @@ class Z1Controller(_Threaded):
         q, dq, tau = self.plant.joint_positions(), self.plant.joint_velocities(), self.plant.joint_torques()
         f = self.faults
         joints = []
+        nominal = _motor_status(self.config.temperature_c, 0, 0)
         for i in range(7):
             temp = f.temperature.get(i, self.config.temperature_c)
-            first = z1c.MotorStatus(temp, f.motor_error.get(i, 0), (f.connection.get(i, 0) & 0x3) << 6)
-            second = z1c.MotorStatus(self.config.temperature_c, 0, 0)
-            joints.append(z1c.JointState(float(tau[i]), float(dq[i]), 0.0, float(q[i]), (first, second)))
+            first = _motor_status(temp, f.motor_error.get(i, 0), (f.connection.get(i, 0) & 0x3) << 6)
+            joints.append(z1c.JointState(float(tau[i]), float(dq[i]), 0.0, float(q[i]), (first, nominal)))
         cart = tuple(self.config.q_to_posture(q[:6])) if self.config.q_to_posture else (0.0,) * 6
         return z1c.RecvState(state=int(self.fsm), joints=tuple(joints), cartesian=cart)
 

@@ -10,6 +10,7 @@ Field names are the SDK's, in snake_case.
 from __future__ import annotations
 
 import enum
+import functools
 import math
 import struct
 from dataclasses import dataclass, field, fields
@@ -245,24 +246,41 @@ def encode_high_state(state: HighState) -> bytes:
     return _finish(_pack(_STATE, values, "HighState"), _STATE_CRC_COVER, _STATE_CRC_AT, state.encrypted_crc)
 
 
+_MOTORS_AT, _MOTORS_END = 75, 835
+_BMS_END = 921
+_MOTOR = struct.Struct("<" + "B7fb2I" * 20)
+_BMS = struct.Struct("<4BiH8b8b30H")
+
+
+@functools.lru_cache(maxsize=8)
+def _decode_motors(raw: bytes) -> tuple[MotorState, ...]:
+    # Memoised on the raw bytes: a standing robot (and the simulator) repeats them frame after
+    # frame, and building 20 frozen dataclasses is most of a HighState decode.
+    v = _MOTOR.unpack(raw)
+    return tuple(
+        MotorState(v[i], v[i + 1], v[i + 2], v[i + 3], v[i + 4], v[i + 5], v[i + 6], v[i + 7], v[i + 8], (v[i + 9], v[i + 10]))
+        for i in range(0, 220, 11)
+    )
+
+
+@functools.lru_cache(maxsize=8)
+def _decode_bms(raw: bytes) -> BmsState:
+    b = _BMS.unpack(raw)
+    return BmsState(b[0], b[1], b[2], b[3], b[4], b[5], b[6:14], b[14:22], b[22:52])
+
+
 def decode_high_state(frame: bytes) -> HighState:
     """1139-byte frame -> HighState; raises B1CodecError on wrong length, head, level or CRC."""
     encrypted = _check_frame(frame, HIGH_STATE_SIZE, "HighState", _STATE_CRC_COVER, _STATE_CRC_AT)
-    v = _STATE.unpack(bytes(frame))
+    frame = bytes(frame)
+    v = _STATE.unpack(frame)
     imu = ImuState(quaternion=v[8:12], gyroscope=v[12:15], accelerometer=v[15:18], rpy=v[18:21], temperature=v[21])
-    motors = []
-    i = 22
-    for _ in range(20):
-        m = v[i : i + 11]
-        motors.append(MotorState(m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8], (m[9], m[10])))
-        i += 11
-    b = v[i : i + 4 + 2 + 8 + 8 + 30]
-    bms = BmsState(b[0], b[1], b[2], b[3], b[4], b[5], b[6:14], b[14:22], b[22:52])
-    i += 52
-    r = v[i:]
+    motors = _decode_motors(frame[_MOTORS_AT:_MOTORS_END])
+    bms = _decode_bms(frame[_MOTORS_END:_BMS_END])
+    r = v[22 + 220 + 52 :]
     return HighState(
         frame_reserve=v[2], sn=(v[3], v[4]), version=(v[5], v[6]), band_width=v[7], imu=imu,
-        motor_state=tuple(motors), bms=bms, foot_force=r[0:4], foot_force_est=r[4:8], mode=r[8],
+        motor_state=motors, bms=bms, foot_force=r[0:4], foot_force_est=r[4:8], mode=r[8],
         progress=r[9], gait_type=r[10], foot_raise_height=r[11], position=r[12:15], body_height=r[15],
         velocity=r[16:19], yaw_speed=r[19], range_obstacle=r[20:24], foot_position_2_body=r[24:36],
         foot_speed_2_body=r[36:48], wireless_remote=r[48], reserve=r[49], encrypted_crc=encrypted,

@@ -197,6 +197,13 @@ def _pack(s: struct.Struct, values: list[object], what: str) -> bytes:
         raise Z1CodecError(f"{what}: cannot encode: {exc}") from exc
 
 
+def _all_finite(values: "list[object] | tuple[object, ...]") -> bool:
+    try:
+        return all(map(math.isfinite, values))  # type: ignore[arg-type]
+    except TypeError:
+        return False
+
+
 def _encode_payload(payload: Payload) -> bytes:
     if isinstance(payload, JointCmds):
         if len(payload.joints) != 7:
@@ -204,14 +211,14 @@ def _encode_payload(payload: Payload) -> bytes:
         values: list[object] = []
         for j in payload.joints:
             values += [j.t, j.w, j.pos, j.kp, j.kw]
-        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
+        if not _all_finite(values):
             raise Z1CodecError("SendCmd.payload.joints: every value must be finite")
         return _pack(_JOINT_CMDS, values, "SendCmd.joints")
     if isinstance(payload, TrajCmd):
         if len(payload.posture0) != 6 or len(payload.posture1) != 6:
             raise Z1CodecError("SendCmd.payload: posture0 and posture1 need 6 values (roll, pitch, yaw, x, y, z)")
         floats = (*payload.posture0, *payload.posture1, payload.gripper_pos, payload.max_speed, payload.stop_time)
-        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in floats):
+        if not _all_finite(floats):
             raise Z1CodecError("SendCmd.payload: every TrajCmd float must be finite")
         body = _pack(_TRAJ, [int(payload.traj_type), *floats, payload.traj_order], "SendCmd.traj")
         return body + bytes(UNION_SIZE - len(body))

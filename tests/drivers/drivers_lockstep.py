@@ -1,12 +1,12 @@
 """Lock-step wiring shared by the driver tests: a driver, a controller stand-in and a plant
-stepped together on a SimClock, with every frame the driver sends recorded."""
+stepped together on a SimClock, with every frame the driver sends recorded.
+
+A plain module with a unique name (not conftest.py): test modules import it directly."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import Any
-
-import pytest
 
 from drivers.clock import SimClock
 from drivers.transport import Transport
@@ -57,7 +57,3 @@ class LockStep:
     def run_for(self, seconds: float) -> None:
         self.tick(int(round(seconds / DT)))
 
-
-@pytest.fixture
-def sim_clock() -> SimClock:
-    return SimClock()

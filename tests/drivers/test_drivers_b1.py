@@ -7,7 +7,7 @@ import math
 import time
 
 import pytest
-from conftest import DT, LockStep, RecordingTransport
+from drivers_lockstep import DT, LockStep, RecordingTransport
 
 from drivers.b1 import B1Base, B1Config
 from drivers.clock import SimClock, WallClock
@@ -17,6 +17,12 @@ from drivers.transport import UdpTransport, memory_pair
 from drivers.transport_faults import FaultConfig, FaultyTransport
 from sim.kinematic_plant import KinematicBasePlant
 from sim.standins import B1ControllerConfig, B1HighLevelController
+
+
+
+@pytest.fixture
+def sim_clock() -> SimClock:
+    return SimClock()
 
 
 def make(clock: SimClock, *, faults: FaultConfig | None = None, seed: int = 0, config: B1Config | None = None,

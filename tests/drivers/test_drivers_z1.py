@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import DT, LockStep, RecordingTransport
+from drivers_lockstep import DT, LockStep, RecordingTransport
 
 from drivers.clock import SimClock, WallClock
 from drivers.codecs.z1 import ArmFSM, Connection, MotorError, decode_send_cmd
@@ -21,6 +21,12 @@ from sim.kinematic_plant import KinematicArmPlant
 from sim.standins import Z1Controller, Z1ControllerConfig
 
 Q0 = np.array([0.0, 1.0, -1.2, 0.3, 0.0, 0.0, -0.2])
+
+
+
+@pytest.fixture
+def sim_clock() -> SimClock:
+    return SimClock()
 
 
 def make(clock: SimClock, *, faults: FaultConfig | None = None, seed: int = 0, config: Z1Config | None = None,
