@@ -1,0 +1,222 @@
+"""Joint-space motion planning for the Z1 with OMPL.
+
+Validity of a configuration = inside the joint limits (the state space's bounds) + no
+self-collision + no scene collision (`motion.collision.ArmCollision`). Motions are checked
+at `motion_resolution` rad along each straight joint-space segment; with the default 0.015 rad a
+link point moves at most about 0.04 m between checks (lever arms sum to < 2.8 m), so every pose in
+between lies within about 0.02 m of a checked one: the 0.02 m `scene_margin` covers it. The planner (RRTConnect by
+default, any of `PLANNERS` by name) runs until it solves, until `time_budget` s pass, or until
+a `threading.Event` is set: the event is polled by OMPL's PlannerTerminationCondition, so a
+pre-empted skill that sets it stops the planner at once. Solutions are shortened by OMPL's
+PathSimplifier and then re-checked segment by segment before they are returned.
+
+An `ArmPlanner` owns its own kinematics and collision data, so it may be used from a worker
+thread; one `plan()` at a time per instance (a lock enforces it).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+from drivers.transforms import Matrix4
+from motion.collision import ArmCollision, CollisionScene
+from motion.ik import IKOptions, IKResult, solve_position
+from motion.z1_kinematics import Z1Kinematics
+
+ou.setLogLevel(ou.LOG_WARN)
+
+PLANNERS: dict[str, Callable[[ob.SpaceInformation], ob.Planner]] = {
+    "RRTConnect": og.RRTConnect,
+    "RRT": og.RRT,
+    "RRTstar": og.RRTstar,
+    "InformedRRTstar": og.InformedRRTstar,
+    "KPIECE1": og.KPIECE1,
+    "BKPIECE1": og.BKPIECE1,
+    "LBKPIECE1": og.LBKPIECE1,
+    "BITstar": og.BITstar,
+    "FMT": og.FMT,
+    "AORRTC": og.AORRTC,
+}
+"""OMPL geometric planners selectable by name. PRM and PRM* are left out on purpose: they grow
+their roadmap in a second C++ thread that calls the Python validity checker while `solve`
+holds the GIL, which deadlocks with these bindings."""
+
+
+def seed_ompl(seed: int) -> None:
+    """Seed OMPL's process-wide random numbers; only effective before the first plan."""
+    ou.RNG.setSeed(int(seed))
+
+
+class ArmPlanningError(ValueError):
+    """Bad planning request (shape, non-finite values, unknown planner)."""
+
+
+@dataclass(frozen=True)
+class ArmPlan:
+    """Outcome of a planning request.
+
+    status: "solved", "cancelled", "timeout", "invalid_start", "invalid_goal", "no_ik" or
+    "failed". path: (K, 6) joint waypoints (rad), start and goal included, only when solved.
+    """
+
+    status: str
+    path: NDArray[np.float64] | None
+    planning_time: float
+    planner: str
+    detail: str = ""
+
+    @property
+    def solved(self) -> bool:
+        return self.status == "solved"
+
+
+def _as_q(q: NDArray[np.floating], where: str) -> NDArray[np.float64]:
+    a = np.asarray(q, dtype=np.float64)
+    if a.shape != (6,) or not np.all(np.isfinite(a)):
+        raise ArmPlanningError(f"{where}: need 6 finite joint angles (rad), got {q!r}")
+    return a
+
+
+@dataclass
+class ArmPlanner:
+    """OMPL joint-space planner for the Z1 against a `CollisionScene`."""
+
+    kinematics: Z1Kinematics = field(default_factory=Z1Kinematics)
+    planner: str = "RRTConnect"
+    motion_resolution: float = 0.015
+    scene_margin: float = 0.02
+    simplify_time: float = 0.2
+
+    def __post_init__(self) -> None:
+        if self.planner not in PLANNERS:
+            raise ArmPlanningError(f"ArmPlanner.planner: unknown '{self.planner}', choose from {sorted(PLANNERS)}")
+        self.kinematics = self.kinematics.copy()
+        self.collision = ArmCollision(self.kinematics, scene_margin=self.scene_margin)
+        self._lock = threading.Lock()
+        self.space = ob.RealVectorStateSpace(6)
+        bounds = ob.RealVectorBounds(6)
+        for i in range(6):
+            bounds.setLow(i, float(self.kinematics.lower[i]))
+            bounds.setHigh(i, float(self.kinematics.upper[i]))
+        self.space.setBounds(bounds)
+        self.space.setup()
+        self.checks = 0
+
+    def set_scene(self, scene: CollisionScene, T_map_arm: Matrix4 | None = None) -> None:
+        """Plan against `scene` (in `map`) with the arm at `T_map_arm` (default: map = arm)."""
+        with self._lock:
+            self.collision.set_scene(scene, np.eye(4) if T_map_arm is None else T_map_arm)
+
+    def is_valid(self, q: NDArray[np.floating]) -> bool:
+        """Limits + self-collision + scene collision at `q` (rad)."""
+        self.checks += 1
+        return self.kinematics.within_limits(q) and not self.collision.in_collision(q)
+
+    def segment_valid(self, q0: NDArray[np.floating], q1: NDArray[np.floating]) -> bool:
+        """Every configuration along the straight segment q0 -> q1, at `motion_resolution`."""
+        n = max(1, int(np.ceil(np.max(np.abs(np.asarray(q1) - q0)) / self.motion_resolution)))
+        return all(self.is_valid(q0 + (q1 - q0) * (k / n)) for k in range(n + 1))
+
+    def _state(self, q: NDArray[np.float64]) -> ob.State:
+        s = self.space.allocState()
+        for i in range(6):
+            s[i] = float(q[i])
+        return s
+
+    def plan(
+        self,
+        q_start: NDArray[np.floating],
+        q_goal: NDArray[np.floating],
+        time_budget: float = 1.0,
+        cancel: threading.Event | None = None,
+    ) -> ArmPlan:
+        """A collision-free joint path from `q_start` to `q_goal` within `time_budget` s,
+        stopping early (status "cancelled") as soon as `cancel` is set."""
+        q0, q1 = _as_q(q_start, "ArmPlanner.plan.q_start"), _as_q(q_goal, "ArmPlanner.plan.q_goal")
+        if not time_budget > 0:
+            raise ArmPlanningError(f"ArmPlanner.plan.time_budget: need > 0 s, got {time_budget}")
+        cancel = cancel if cancel is not None else threading.Event()
+        with self._lock:
+            return self._plan(q0, q1, float(time_budget), cancel)
+
+    def _plan(self, q0: NDArray[np.float64], q1: NDArray[np.float64], budget: float, cancel: threading.Event) -> ArmPlan:
+        t0 = time.perf_counter()
+
+        def done(status: str, path: NDArray[np.float64] | None = None, detail: str = "") -> ArmPlan:
+            return ArmPlan(status, path, time.perf_counter() - t0, self.planner, detail)
+
+        if cancel.is_set():
+            return done("cancelled")
+        if not self.is_valid(q0):
+            return done("invalid_start", detail=self._why(q0))
+        if not self.is_valid(q1):
+            return done("invalid_goal", detail=self._why(q1))
+        if self.segment_valid(q0, q1):
+            return done("solved", np.stack([q0, q1]), "straight segment is free")
+
+        setup = og.SimpleSetup(self.space)
+        setup.setStateValidityChecker(lambda s: self.is_valid(np.array([s[i] for i in range(6)])))
+        si = setup.getSpaceInformation()
+        si.setStateValidityCheckingResolution(self.motion_resolution / self.space.getMaximumExtent())
+        setup.setStartAndGoalStates(self._state(q0), self._state(q1))
+        setup.setPlanner(PLANNERS[self.planner](si))
+        setup.setup()
+        ptc = ob.plannerOrTerminationCondition(
+            ob.timedPlannerTerminationCondition(budget),
+            ob.PlannerTerminationCondition(cancel.is_set),
+        )
+        status = setup.solve(ptc)
+        if cancel.is_set():
+            return done("cancelled")
+        if status.getStatus() != ob.PlannerStatus.EXACT_SOLUTION or not setup.haveExactSolutionPath():
+            elapsed = time.perf_counter() - t0
+            return done("timeout" if elapsed >= budget else "failed", detail=status.asString())
+        path = setup.getSolutionPath()
+        simplifier = og.PathSimplifier(si)
+        simplifier.simplify(
+            path,
+            ob.plannerOrTerminationCondition(
+                ob.timedPlannerTerminationCondition(self.simplify_time),
+                ob.PlannerTerminationCondition(cancel.is_set),
+            ),
+        )
+        if cancel.is_set():
+            return done("cancelled")
+        waypoints = np.array([[s[i] for i in range(6)] for s in path.getStates()])
+        waypoints[0], waypoints[-1] = q0, q1
+        for a, b in zip(waypoints[:-1], waypoints[1:]):
+            if not self.segment_valid(a, b):
+                return done("failed", detail="simplified path failed the re-check")
+        return done("solved", waypoints)
+
+    def _why(self, q: NDArray[np.float64]) -> str:
+        if not self.kinematics.within_limits(q):
+            return f"outside joint limits: {np.round(q, 3).tolist()}"
+        return f"in collision: {self.collision.colliding_pairs(q)}"
+
+    def plan_to_position(
+        self,
+        q_start: NDArray[np.floating],
+        p_arm: NDArray[np.floating],
+        approach: NDArray[np.floating] | None = None,
+        time_budget: float = 1.0,
+        cancel: threading.Event | None = None,
+        ik_options: IKOptions = IKOptions(),
+    ) -> tuple[ArmPlan, IKResult]:
+        """IK for a valid goal at TCP position `p_arm` (arm frame, approaching along
+        `approach`), then `plan` to it. The IK result tells what was aimed for."""
+        q0 = _as_q(q_start, "ArmPlanner.plan_to_position.q_start")
+        with self._lock:
+            ik = solve_position(self.kinematics, p_arm, approach, q0, ik_options, is_valid=self.is_valid)
+        if not ik.success or ik.q is None:
+            return ArmPlan("no_ik", None, 0.0, self.planner, ik.reason), ik
+        return self.plan(q0, ik.q, time_budget, cancel), ik

@@ -1,0 +1,143 @@
+"""OMPL arm planning: obstacle avoidance, validity, cancellation, planner choice."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from motion.arm_planner import PLANNERS, ArmPlanner, ArmPlanningError
+from motion.collision import ArmCollision, Box, CollisionScene
+from motion.z1_kinematics import Z1Kinematics
+
+LEFT = np.array([-1.0, 1.6, -1.2, -0.3, 0.0, 0.0])
+RIGHT = np.array([1.0, 1.6, -1.2, -0.3, 0.0, 0.0])
+
+
+def _box(centre, size) -> Box:
+    T = np.eye(4)
+    T[:3, 3] = centre
+    return Box(np.asarray(size, dtype=float), T)
+
+
+def _pillar_scene() -> CollisionScene:
+    """A pillar in front of the arm, between the LEFT and RIGHT poses."""
+    return CollisionScene(boxes=[_box([0.45, 0.0, 0.3], [0.2, 0.1, 0.6])])
+
+
+def _wall_scene() -> CollisionScene:
+    """A wall through the arm's base plane (y = 0) with only a slot at the base: no way across."""
+    return CollisionScene(
+        boxes=[
+            _box([1.06, 0, 0], [2.0, 0.02, 4.0]),
+            _box([-1.06, 0, 0], [2.0, 0.02, 4.0]),
+            _box([0, 0, 1.2], [0.2, 0.02, 2.0]),
+        ]
+    )
+
+
+def _dense_check(scene: CollisionScene, path: np.ndarray, step: float = 0.005) -> bool:
+    checker = ArmCollision(Z1Kinematics(), scene_margin=0.0)
+    checker.set_scene(scene, np.eye(4))
+    for a, b in zip(path[:-1], path[1:]):
+        n = int(np.ceil(np.max(np.abs(b - a)) / step))
+        for k in range(n + 1):
+            if checker.in_collision(a + (b - a) * k / n):
+                return False
+    return True
+
+
+@pytest.fixture(scope="module")
+def planner() -> ArmPlanner:
+    p = ArmPlanner()
+    p.set_scene(_pillar_scene())
+    return p
+
+
+def test_plan_goes_around_the_pillar(planner: ArmPlanner) -> None:
+    assert not planner.segment_valid(LEFT, RIGHT)  # the straight move hits the pillar
+    plan = planner.plan(LEFT, RIGHT, time_budget=5.0)
+    assert plan.solved, plan
+    assert np.allclose(plan.path[0], LEFT) and np.allclose(plan.path[-1], RIGHT)
+    assert len(plan.path) >= 3
+    assert all(planner.kinematics.within_limits(q) for q in plan.path)
+    assert _dense_check(_pillar_scene(), plan.path)
+
+
+def test_free_straight_move_needs_no_search() -> None:
+    plan = ArmPlanner().plan(LEFT, RIGHT, time_budget=1.0)
+    assert plan.solved and len(plan.path) == 2
+
+
+def test_invalid_start_and_goal_are_reported(planner: ArmPlanner) -> None:
+    inside = np.array([0.0, 1.5, -1.0, -0.5, 0.0, 0.0])  # TCP in the pillar
+    assert planner.plan(inside, RIGHT).status == "invalid_start"
+    assert "scene_box_0" in planner.plan(LEFT, inside).detail
+    beyond = LEFT.copy()
+    beyond[1] = -0.5
+    assert planner.plan(beyond, RIGHT).status == "invalid_start"
+    with pytest.raises(ArmPlanningError, match="6 finite"):
+        planner.plan(np.zeros(5), RIGHT)
+
+
+def test_impossible_problem_times_out() -> None:
+    planner = ArmPlanner()
+    planner.set_scene(_wall_scene())
+    start = np.array([-1.2, 2.5, -1.2, -0.3, 0.0, 0.0])
+    goal = start * [-1, 1, 1, 1, 1, 1]
+    assert planner.is_valid(start) and planner.is_valid(goal)
+    plan = planner.plan(start, goal, time_budget=0.3)
+    assert plan.status == "timeout" and plan.path is None
+
+
+def test_cancel_from_another_thread_stops_planning() -> None:
+    planner = ArmPlanner()
+    planner.set_scene(_wall_scene())
+    start = np.array([-1.2, 2.5, -1.2, -0.3, 0.0, 0.0])
+    goal = start * [-1, 1, 1, 1, 1, 1]
+    cancel = threading.Event()
+    checks_at_start = planner.checks
+
+    def cancel_once_planning() -> None:
+        while planner.checks < checks_at_start + 200:
+            time.sleep(0.001)
+        cancel.set()
+
+    threading.Thread(target=cancel_once_planning, daemon=True).start()
+    result: dict = {}
+    worker = threading.Thread(target=lambda: result.update(plan=planner.plan(start, goal, 120.0, cancel)))
+    worker.start()
+    worker.join(timeout=60.0)  # a generous guard against hanging, not a timing assertion
+    assert not worker.is_alive()
+    assert result["plan"].status == "cancelled" and result["plan"].path is None
+
+
+def test_pre_cancelled_request_does_not_plan(planner: ArmPlanner) -> None:
+    cancel = threading.Event()
+    cancel.set()
+    assert planner.plan(LEFT, RIGHT, 5.0, cancel).status == "cancelled"
+
+
+@pytest.mark.parametrize("name", ["RRT", "KPIECE1", "BKPIECE1"])
+def test_other_planners_by_name(name: str) -> None:
+    planner = ArmPlanner(planner=name)
+    planner.set_scene(_pillar_scene())
+    plan = planner.plan(LEFT, RIGHT, time_budget=5.0)
+    assert plan.solved and plan.planner == name
+    assert _dense_check(_pillar_scene(), plan.path)
+
+
+def test_unknown_planner_is_rejected() -> None:
+    with pytest.raises(ArmPlanningError, match="unknown 'Dijkstra'"):
+        ArmPlanner(planner="Dijkstra")
+    assert "RRTConnect" in PLANNERS
+
+
+def test_plan_to_position_reaches_the_point(planner: ArmPlanner) -> None:
+    target = np.array([0.35, -0.35, 0.35])
+    plan, ik = planner.plan_to_position(LEFT, target, approach=np.array([0.0, -1.0, 0.0]), time_budget=5.0)
+    assert plan.solved and ik.success
+    T = planner.kinematics.fk(plan.path[-1])
+    np.testing.assert_allclose(T[:3, 3], target, atol=1e-3)
