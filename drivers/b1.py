@@ -15,7 +15,7 @@ from drivers.clock import Clock
 from drivers.codecs import CodecError
 from drivers.codecs.b1 import B1Mode, GaitType, HighCmd, HighState, SpeedLevel, decode_high_state, encode_high_cmd
 from drivers.control_loop import DriverCore
-from drivers.messages import B1State, FaultKind, LimitError, VelocityCommand
+from drivers.messages import B1State, FaultKind, LimitError, ModeError, VelocityCommand
 from drivers.transport import Transport
 
 Range = tuple[float, float]
@@ -107,7 +107,8 @@ class B1Base(DriverCore):
     def set_velocity(self, vx: float, vy: float, wz: float) -> VelocityCommand:
         """Walk with body-frame velocity (m/s, m/s, rad/s), clamped to the B1 ranges.
 
-        Switches to WALK mode. Must be repeated faster than `command_timeout_s`, or the watchdog
+        Switches to WALK mode (refused with ModeError while commanded to lie down or damp: a
+        lying robot is made to stand explicitly). Must be repeated faster than `command_timeout_s`, or the watchdog
         zeroes it. Returns what is actually commanded.
         """
         _finite("set_velocity", vx=vx, vy=vy, wz=wz)
@@ -115,6 +116,9 @@ class B1Base(DriverCore):
         out = VelocityCommand(_clamp(vx, lim.vx), _clamp(vy, lim.vy), _clamp(wz, lim.wz), (vx, vy, wz))
         with self._lock:
             self._check_fault()
+            if self._cmd.mode in (B1Mode.STAND_DOWN, B1Mode.DAMPING):
+                raise ModeError(f"{self.name}.set_velocity: the base is commanded {B1Mode(self._cmd.mode).name}; "
+                                "stand_up() first")  # fmt: skip
             if out.clamped:
                 self.stats.clamped += 1
             self._cmd = replace(self._cmd, mode=B1Mode.WALK, gait_type=self.config.gait_type,

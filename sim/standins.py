@@ -222,7 +222,9 @@ QToPosture = Callable[[NDArray[np.float64]], tuple[float, ...]]
 @dataclass(frozen=True)
 class Z1ControllerConfig:
     """Limits (rad, rad/s) default to `drivers.z1_model`. hold_after_s: with no command for
-    this long the controller holds position. posture_to_q(posture, q_now) -> q (6,) or None
+    this long the controller holds position. A MoveJ/MoveL ends (state back to JOINTCTRL) when
+    the arm is within move_tolerance_rad of the goal, or move_settle_s after the command got
+    there. posture_to_q(posture, q_now) -> q (6,) or None
     enables MoveJ/MoveL (an IK); q_to_posture(q) fills the reported cartesian state (an FK)."""
 
     lower: tuple[float, ...] = tuple(ARM_LOWER)
@@ -231,6 +233,8 @@ class Z1ControllerConfig:
     gripper_range: tuple[float, float] = (GRIPPER_LOWER, GRIPPER_UPPER)
     gripper_max_velocity: float = math.pi
     hold_after_s: float = 0.1
+    move_tolerance_rad: float = 1e-3
+    move_settle_s: float = 0.5
     temperature_c: int = 31
     posture_to_q: PostureToQ | None = None
     q_to_posture: QToPosture | None = None
@@ -288,6 +292,7 @@ class Z1Controller(_Threaded):
         self._target_dq = np.zeros(7)
         self._move_goal: NDArray[np.float64] | None = None
         self._move_speed = 0.0
+        self._move_reached_at: float | None = None
         self._frozen_frame: bytes | None = None
 
     @classmethod
@@ -375,9 +380,15 @@ class Z1Controller(_Threaded):
             self._track(self._target, dt, self._vmax)
         elif self.fsm in _MOVES and self._move_goal is not None:
             self._track(self._move_goal, dt, np.full(6, self._move_speed))
-            if np.allclose(self._q_cmd, self._move_goal, atol=1e-6):
-                self.fsm = z1c.ArmFSM.JOINTCTRL
-                self._target, self._move_goal = self._q_cmd.copy(), None
+            # Done once the arm (not just the command) is there, so the state that says JOINTCTRL
+            # also shows the final position; a physical plant gets `move_settle_s` to settle.
+            if np.allclose(self._q_cmd, self._move_goal, atol=1e-9):
+                if self._move_reached_at is None:
+                    self._move_reached_at = now
+                settled = np.allclose(self.plant.joint_positions(), self._move_goal, atol=self.config.move_tolerance_rad)
+                if settled or now - self._move_reached_at >= self.config.move_settle_s:
+                    self.fsm = z1c.ArmFSM.JOINTCTRL
+                    self._target, self._move_goal, self._move_reached_at = self._q_cmd.copy(), None, None
         self._send_state()
 
     def _track(self, target: NDArray[np.float64], dt: float, vmax: NDArray[np.float64]) -> None:

@@ -12,7 +12,7 @@ from drivers_lockstep import DT, LockStep, RecordingTransport
 from drivers.b1 import B1Base, B1Config
 from drivers.clock import SimClock, WallClock
 from drivers.codecs.b1 import B1Mode, decode_high_cmd
-from drivers.messages import DriverError, DriverFaultError, FaultKind, LimitError
+from drivers.messages import DriverError, DriverFaultError, FaultKind, LimitError, ModeError
 from drivers.transport import UdpTransport, memory_pair
 from drivers.transport_faults import FaultConfig, FaultyTransport
 from sim.kinematic_plant import KinematicBasePlant
@@ -191,6 +191,16 @@ def test_safe_stop_sends_a_stop_frame_at_once(sim_clock: SimClock) -> None:
     stop = decode_high_cmd(rig.wire.sent[-1][1])
     assert stop.velocity == (0.0, 0.0) and stop.mode == B1Mode.IDLE
     assert rig.driver.fault.kind == FaultKind.SAFE_STOP and "operator" in rig.driver.fault.detail
+
+
+def test_a_lying_robot_must_stand_up_before_walking(sim_clock: SimClock) -> None:
+    rig = make(sim_clock)
+    rig.driver.stand_down()
+    with pytest.raises(ModeError, match="stand_up"):
+        rig.driver.set_velocity(0.3, 0.0, 0.0)
+    rig.driver.stand_up()
+    rig.tick(2)
+    assert rig.driver.set_velocity(0.3, 0.0, 0.0).vx == 0.3
 
 
 def test_stop_never_makes_a_lying_robot_stand(sim_clock: SimClock) -> None:

@@ -349,3 +349,27 @@ def test_joint_trajectory_validates_and_samples() -> None:
     assert traj.q.flags.writeable is False
     hold = JointTrajectory.hold(np.ones(6), gripper=-0.5)
     assert hold.duration == 0.0 and hold.sample(1.0)[2] == -0.5
+
+
+def test_move_j_runs_on_the_controller_and_reports_done(sim_clock: SimClock) -> None:
+    goal = np.array([0.3, 1.2, -1.0, 0.2, 0.1, 0.0])
+    config = Z1ControllerConfig(posture_to_q=lambda posture, q_now: goal if posture[3] > 0 else None)
+    rig = make(sim_clock, controller_config=config)
+    with pytest.raises(ModeError, match="JOINTCTRL first"):
+        rig.tick(2)
+        rig.driver.move_j((0.0, 0.3, 0.0, 0.4, 0.0, 0.3), gripper=-0.5, max_speed=1.0)
+    in_jointctrl(rig)
+    with pytest.raises(LimitError, match="max_speed"):
+        rig.driver.move_j((0.0, 0.3, 0.0, 0.4, 0.0, 0.3), max_speed=5.0)
+    rig.driver.move_j((0.0, 0.3, 0.0, 0.4, 0.0, 0.3), gripper=-0.5, max_speed=1.0)
+    rig.tick(3)
+    assert rig.driver.fsm == ArmFSM.MOVEJ and not rig.driver.move_done
+    frames = [c for _, c in sent(rig)[-3:]]
+    assert any(c.state == ArmFSM.MOVEJ and c.payload.max_speed == 1.0 for c in frames)
+    rig.run_for(2.0)
+    assert rig.driver.move_done and rig.driver.fsm == ArmFSM.JOINTCTRL and rig.driver.fault is None
+    np.testing.assert_allclose(rig.driver.state.q, goal, atol=1e-5)
+    assert rig.driver.state.gripper_q == pytest.approx(-0.5, abs=1e-5)
+    # Holding afterwards, in JOINTCTRL, at the goal.
+    rig.run_for(0.2)
+    np.testing.assert_allclose(rig.driver.state.q, goal, atol=1e-5)
