@@ -235,8 +235,9 @@ class VoxelStore:
         if len(ahead) == 0:
             return 0
         za = z[ahead]
-        u = np.rint(intrinsics.fx * pc[ahead, 0] / za + intrinsics.cx).astype(np.int64)
-        v = np.rint(intrinsics.fy * pc[ahead, 1] / za + intrinsics.cy).astype(np.int64)
+        fx, fy, cx, cy = (float(x) for x in (intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy))
+        u = np.rint(fx * pc[ahead, 0] / za + cx).astype(np.int64)
+        v = np.rint(fy * pc[ahead, 1] / za + cy).astype(np.int64)
         H, W = depth_floor.shape
         inside = (u >= 0) & (u < W) & (v >= 0) & (v < H)
         rows, za, u, v = ahead[inside], za[inside], u[inside], v[inside]
@@ -259,15 +260,17 @@ class ProjectionBackend:
         self.config = config or ProjectionConfig()
         c = self.config
         self.store = VoxelStore(dim, c.max_voxels, c.feature_dtype, c.max_weight, c.evidence_cap)
-        self._rays: dict[CameraIntrinsics, tuple[NDArray[np.float32], NDArray[np.float32]]] = {}
+        self._rays: dict[CameraIntrinsics, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
         self.frames = 0
         self.stamp = 0.0
 
-    def _ray_grid(self, K: CameraIntrinsics) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    def _ray_grid(self, K: CameraIntrinsics) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         grid = self._rays.get(K)
         if grid is None:
-            u = (np.arange(K.width, dtype=np.float32) - K.cx) / K.fx
-            v = (np.arange(K.height, dtype=np.float32) - K.cy) / K.fy
+            # float64 from plain floats: the same intrinsics must give the same rays whether
+            # they arrive as numpy or Python scalars (e.g. after a trip over the wire).
+            u = (np.arange(K.width, dtype=np.float64) - float(K.cx)) / float(K.fx)
+            v = (np.arange(K.height, dtype=np.float64) - float(K.cy)) / float(K.fy)
             grid = (np.broadcast_to(u[None, :], (K.height, K.width)), np.broadcast_to(v[:, None], (K.height, K.width)))
             self._rays[K] = grid
         return grid
@@ -299,9 +302,9 @@ class ProjectionBackend:
         rows, cols = np.nonzero(valid)
         if len(rows) == 0:
             return
-        d = depth[rows, cols].astype(np.float32)
+        d = depth[rows, cols].astype(np.float64)
         xr, yr = self._ray_grid(K)
-        pc = np.stack([xr[rows, cols] * d, yr[rows, cols] * d, d], axis=1).astype(np.float64)
+        pc = np.stack([xr[rows, cols] * d, yr[rows, cols] * d, d], axis=1)
         T = frame.T_world_cam
         pw = pc @ T[:3, :3].T + T[:3, 3]
 
