@@ -43,9 +43,14 @@ def codec_timings(samples: int) -> dict[str, float]:
     go_cmd = gom8010.GoCommand(1, 1, 0.5, 1.0, 2.0, 0.5, 0.1)
     go_reply = gom8010.encode_reply(gom8010.GoReply(1, 1, 0.2, 0.3, 0.4, 30, 0, 0))
     mit_cmd = mit.MitCommand(1.0, 2.0, 50.0, 1.0, 3.0)
+    # Frames whose leg-motor block differs every time: the decoder's memo never hits (a walking robot).
+    varied = [b1.encode_high_state(b1.HighState(motor_state=(b1.MotorState(q=i * 1e-3),) * 20)) for i in range(64)]
+    counter = iter(range(10**9))
     return {
         "b1_encode_us": _median_us(lambda: b1.encode_high_cmd(cmd), samples),
-        "b1_decode_us": _median_us(lambda: b1.decode_high_state(state_frame), samples),
+        # Headline: every frame new, as from a walking robot; `repeated`: the memoised case (sim).
+        "b1_decode_us": _median_us(lambda: b1.decode_high_state(varied[next(counter) % 64]), samples),
+        "b1_decode_repeated_us": _median_us(lambda: b1.decode_high_state(state_frame), samples),
         "b1_cmd_decode_us": _median_us(lambda: b1.decode_high_cmd(cmd_frame), samples),
         "b1_state_encode_us": _median_us(lambda: b1.encode_high_state(state), samples),
         "z1_encode_us": _median_us(lambda: z1.encode_send_cmd(z1_cmd), samples),
