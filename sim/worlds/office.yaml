@@ -18,7 +18,7 @@ objects:
   - {name: tape_roll, template: tape, on: desk, at: [-0.5, 0.1], rgba: [0.8, 0.8, 0.7, 1]}
   - {name: computer_mouse, template: computer_mouse, on: desk, at: [0.2, 0.15], rgba: [0.2, 0.2, 0.22, 1]}
   - {name: glue_stick, template: glue_stick, on: desk, at: [0.45, -0.1], rgba: [0.9, 0.8, 0.1, 1]}
-  - {name: espresso_cup, template: espresso_cup, on: desk, at: [-0.15, -0.15], yaw: 90, rgba: [0.95, 0.95, 0.9, 1]}
+  - {name: espresso_cup, template: espresso_cup, on: desk, at: [-0.15, 0.12], yaw: 90, rgba: [0.95, 0.95, 0.9, 1]}
   - {name: phone, template: phone, on: bookshelf, at: [-0.3, 0.0], yaw: 10, rgba: [0.05, 0.05, 0.05, 1]}
   - {name: wrench, template: wrench, on: service_cart, at: [-0.15, 0.0], yaw: 90, rgba: [0.6, 0.6, 0.65, 1]}
   - {name: brush, template: brush, on: service_cart, at: [0.2, 0.05], yaw: 90, rgba: [0.8, 0.3, 0.1, 1]}

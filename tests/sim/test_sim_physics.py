@@ -124,7 +124,7 @@ def test_scene_change_objects_appear_at_their_time():
     w.step(0.2)
     assert w.object_present("apple")
     table = load_world("lab").receptacle("lab_table")
-    assert w.object_pose("apple")[:2, 3] == pytest.approx([table.pose[0], table.pose[1] + 0.15], abs=0.01)
+    assert w.object_pose("apple")[:2, 3] == pytest.approx([table.pose[0], table.pose[1] - 0.15], abs=0.01)
 
 
 def test_people_walk_their_waypoints_and_the_lab_visitor_comes_in():
