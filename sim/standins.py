@@ -224,7 +224,8 @@ class Z1ControllerConfig:
     """Limits (rad, rad/s) default to `drivers.z1_model`. hold_after_s: with no command for
     this long the controller holds position. A MoveJ/MoveL ends (state back to JOINTCTRL) when
     the arm is within move_tolerance_rad of the goal, or move_settle_s after the command got
-    there. posture_to_q(posture, q_now) -> q (6,) or None
+    there (MoveL is approximated by the same joint-space move to the IK solution; the drivers
+    only see the FSM sequence and the end state). posture_to_q(posture, q_now) -> q (6,) or None
     enables MoveJ/MoveL (an IK); q_to_posture(q) fills the reported cartesian state (an FK)."""
 
     lower: tuple[float, ...] = tuple(ARM_LOWER)

@@ -313,3 +313,17 @@ def test_threaded_driver_and_threaded_stand_in_over_udp() -> None:
         assert time.monotonic() < deadline, "stop frames never reached the stand-in"
         time.sleep(0.01)
     controller.close()
+
+
+def test_fault_injected_lock_step_runs_are_reproducible() -> None:
+    def run(seed: int) -> list[bytes]:
+        clock = SimClock()
+        faults = FaultConfig(drop=0.1, delay=0.1, duplicate=0.1, corrupt=0.1)
+        rig = make(clock, faults=faults, seed=seed)
+        for i in range(300):
+            rig.driver.set_velocity(0.4, 0.0, 0.2 if i > 150 else 0.0)
+            rig.tick()
+        return [f for _, f in rig.wire.sent] + [repr(rig.driver.state).encode()]
+
+    assert run(11) == run(11)
+    assert run(11) != run(12)
