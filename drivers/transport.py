@@ -184,7 +184,7 @@ class UdpTransport:
         self._max_frame = max_frame
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
-            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            # No SO_REUSEADDR: for UDP it would let a second process share the port silently.
             self._sock.bind(bind)
         except OSError as exc:
             self._sock.close()

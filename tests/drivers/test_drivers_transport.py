@@ -76,15 +76,9 @@ def test_udp_loopback_with_reply_to_sender() -> None:
 def test_udp_bind_conflict_is_a_clear_error() -> None:
     first = UdpTransport(("127.0.0.1", 0), ("127.0.0.1", 9))
     try:
-        import socket
-
-        blocker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        blocker.bind(("127.0.0.1", 0))
-        port = blocker.getsockname()[1]
-        # SO_REUSEADDR does not let two UDP sockets share a port unless both set it.
+        port = first.local_address[1]
         with pytest.raises(TransportError, match=f"127.0.0.1:{port}"):
             UdpTransport(("127.0.0.1", port), ("127.0.0.1", 9))
-        blocker.close()
     finally:
         first.close()
 
