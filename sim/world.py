@@ -10,6 +10,10 @@ object, a weld constraint between the gripper and that object is switched on at 
 relative pose. The jaws still press on the object (the gripper stalls at the object's width and
 its torque shows the load). The weld is released when the gripper is commanded open past the
 position where it grasped. The parts the jaws touched at that moment are recorded.
+
+Faults for tests: with `slip_grasps = True` a closing grasp does not take: the object stops
+colliding with the arm until the gripper opens again, so it drops out of the jaws;
+`release_grasp()` does the same to whatever is held, now.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from sim.model_builder import BuiltModel, RobotConfig, build_model
+from sim.model_builder import ARM, BuiltModel, RobotConfig, build_model
 from sim.world_spec import Person, WorldSpec
 
 CLOSING_MARGIN = 0.02  # rad: the gripper counts as closing while its target is this far beyond q
@@ -111,6 +115,15 @@ class SimWorld:
         m.eq_active0[:] = 0
         d.eq_active[:] = 0
         self.time = 0.0
+        self.slip_grasps = False
+        if getattr(self, "_slipping", None) is not None:
+            self._end_slip()
+        self._slipping: str | None = None
+        self._slip_saved: tuple[NDArray[np.int32], NDArray[np.int32]] | None = None
+        self._object_geoms = {
+            name: np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] == body])
+            for name, body in b.object_body.items()
+        }
         self._steps = 0
         self.grasp: Grasp | None = None
         self._grasp_q = 0.0
@@ -219,14 +232,46 @@ class SimWorld:
                 d.eq_active[b.object_weld[self.grasp.instance]] = 0
                 self.grasp = None
             return
+        if self._slipping is not None:
+            if target < self._grasp_q - RELEASE_MARGIN:
+                self._end_slip()
+            return
         if target - q_grip < CLOSING_MARGIN:
             return
         for instance, (jaws, parts) in self._jaw_touches().items():
             if jaws == {0, 1}:
+                self._grasp_q = q_grip
+                if self.slip_grasps:
+                    self._start_slip(instance)
+                    return
                 self._weld(instance)
                 self.grasp = Grasp(instance, b.objects[instance].label, tuple(sorted(parts)), self.time)
-                self._grasp_q = q_grip
                 return
+
+    def _start_slip(self, instance: str) -> None:
+        # The object passes through the jaws until the gripper opens again, so it drops.
+        m = self.model
+        geoms = self._object_geoms[instance]
+        self._slip_saved = (m.geom_contype[geoms].copy(), m.geom_conaffinity[geoms].copy())
+        m.geom_contype[geoms] = 0
+        m.geom_conaffinity[geoms] = self._slip_saved[1] & ~ARM
+        self._slipping = instance
+
+    def _end_slip(self) -> None:
+        assert self._slipping is not None and self._slip_saved is not None
+        geoms = self._object_geoms[self._slipping]
+        self.model.geom_contype[geoms], self.model.geom_conaffinity[geoms] = self._slip_saved
+        self._slipping = None
+        self._slip_saved = None
+
+    def release_grasp(self) -> Grasp | None:
+        """Let go of the held object now (a fault: the object slips out). Returns what was held."""
+        held = self.grasp
+        if held is not None:
+            self.data.eq_active[self.built.object_weld[held.instance]] = 0
+            self.grasp = None
+            self._start_slip(held.instance)
+        return held
 
     def _weld(self, instance: str) -> None:
         b, m, d = self.built, self.model, self.data

@@ -153,3 +153,24 @@ def test_every_geom_in_every_builtin_world_has_an_object_and_part_label():
         labels = w.built.geom_labels
         assert all(lab is not None and lab.object_label and lab.part_label for lab in labels), name
         assert (w.built.geom_segment >= 0).all()
+
+
+def test_a_slipping_grasp_drops_the_object(table_world):
+    w = SimWorld(table_world)
+    w.step(0.3)
+    rest = w.object_pose("block")[:3, 3].copy()
+    w.slip_grasps = True
+    grasp, _ = _side_grasp(w, rest + [0, 0, 0.025], 0.028)
+    assert grasp is None and w.grasp is None
+    assert w.object_pose("block")[2, 3] < rest[2] + 0.05  # not carried up with the gripper
+
+
+def test_release_grasp_drops_a_held_object(table_world):
+    w = SimWorld(table_world)
+    w.step(0.3)
+    rest = w.object_pose("block")[:3, 3].copy()
+    grasp, _ = _side_grasp(w, rest + [0, 0, 0.025], 0.028)
+    assert grasp is not None
+    assert w.release_grasp() == grasp and w.grasp is None
+    w.step(1.0)
+    assert w.object_pose("block")[2, 3] < rest[2] + 0.05
