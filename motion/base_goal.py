@@ -1,0 +1,88 @@
+"""Where to stand to work at a receptacle: a standoff base pose facing it, on free cells,
+reachable by base path, from which the arm reaches the target.
+
+Candidates lie on rings around the target (radii `standoffs`, `n_headings` directions); each
+faces the target (base x axis towards it, so the forward-mounted arm points at it). A candidate
+is kept if its cell is not lethal in the traversal cost map, the base can drive there from the
+robot (one Dijkstra search from the robot serves all candidates), and IK reaches the target
+from it (`motion.ik.reach`). The cheapest by path cost + `standoff_weight` x |radius - preferred|
+wins.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from drivers.transforms import Matrix4, se2
+from motion.grid_planner import GridPath, GridPlanner
+from motion.ik import IKOptions, IKResult, reach
+from motion.z1_kinematics import Z1Kinematics
+from perception.types import SemanticGrid
+
+B1_STAND_HEIGHT = 0.58
+"""Height (m) of `base_link` above the floor when the B1 stands (HighCmd bodyHeight 0)."""
+
+
+@dataclass(frozen=True)
+class StandoffGoal:
+    """A base goal: pose `x, y, yaw` in `map` (m, rad), the path to it, the IK that reaches
+    the target from it, and the score it won with."""
+
+    x: float
+    y: float
+    yaw: float
+    path: GridPath
+    ik: IKResult
+    score: float
+
+    def T_map_base(self, height: float = B1_STAND_HEIGHT) -> Matrix4:
+        return se2(self.x, self.y, self.yaw, z=height)
+
+
+def select_standoff(
+    grid: SemanticGrid,
+    robot_xy: NDArray[np.floating],
+    target: NDArray[np.floating],
+    kinematics: Z1Kinematics,
+    planner: GridPlanner | None = None,
+    standoffs: tuple[float, ...] = (0.55, 0.7, 0.85, 1.0),
+    preferred: float = 0.7,
+    n_headings: int = 24,
+    approach: NDArray[np.floating] | None = None,
+    base_height: float = B1_STAND_HEIGHT,
+    standoff_weight: float = 2.0,
+    ik_options: IKOptions = IKOptions(max_seeds=4),
+) -> StandoffGoal | None:
+    """The best standoff pose for working at `target` (map xyz, m), or None if none fits.
+    `approach` (map, unit) is the TCP approach direction the arm must achieve, if any."""
+    planner = planner or GridPlanner()
+    p = np.asarray(target, dtype=np.float64)
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise ValueError(f"select_standoff.target: need a finite (x, y, z) m, got {target!r}")
+    cost = planner.cost_map(grid)
+    search = planner.search_from(grid, robot_xy, cost)
+    if search is None:
+        return None
+    H, W = grid.shape
+    candidates = []
+    for r in standoffs:
+        for k in range(n_headings):
+            theta = 2 * np.pi * k / n_headings
+            x, y = p[0] + r * np.cos(theta), p[1] + r * np.sin(theta)
+            i, j = grid.cell_of(x, y)
+            if not (0 <= i < H and 0 <= j < W) or not np.isfinite(cost[i, j]) or not search.reachable((i, j)):
+                continue
+            score = float(search.distance[i, j]) + standoff_weight * abs(r - preferred)
+            candidates.append((score, x, y, float(np.arctan2(p[1] - y, p[0] - x)), (i, j)))
+    for score, x, y, yaw, cell in sorted(candidates):
+        ik = reach(kinematics, se2(x, y, yaw, z=base_height), p, approach, options=ik_options)
+        if not ik.success:
+            continue
+        path = planner.path_from_search(grid, search, cell)
+        if path is None:
+            continue
+        return StandoffGoal(x, y, yaw, path, ik, score)
+    return None

@@ -1,0 +1,109 @@
+"""Frontier exploration on the `SemanticGrid`: where to look next.
+
+A frontier cell is a known, unoccupied cell with an unknown 8-neighbour. Frontier cells are
+grouped into 8-connected clusters (scipy.ndimage.label); clusters smaller than `min_cells` are
+noise. Each cluster's goal is its reachable cell nearest the cluster centroid; the next-best
+frontier maximises size / (path cost + `cost_offset`) (information per effort, the classic
+trade-off), with path costs from one Dijkstra search from the robot. The goal heading faces the
+cluster's unknown side, so the head camera looks into it.
+
+The exploring skill calls `next_frontier` until its targets are seen or it returns None
+(`coverage` tells how much of the area is observed).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage
+
+from motion.grid_planner import GridPath, GridPlanner
+from perception.types import SemanticGrid
+
+_EIGHT = np.ones((3, 3), dtype=bool)
+
+
+@dataclass(frozen=True)
+class FrontierGoal:
+    """Next place to look: pose (x, y, yaw) in `map` (m, rad), the frontier's size (cells),
+    the path there and the utility it won with."""
+
+    x: float
+    y: float
+    yaw: float
+    size: int
+    path: GridPath
+    utility: float
+
+
+def frontier_cells(grid: SemanticGrid) -> NDArray[np.bool_]:
+    """(H, W) mask of known free cells bordering unknown cells."""
+    known = np.asarray(grid.known, dtype=bool)
+    free = known & ~np.asarray(grid.occupancy, dtype=bool)
+    unknown_near = ndimage.binary_dilation(~known, structure=_EIGHT)
+    return free & unknown_near
+
+
+def coverage(grid: SemanticGrid, area: NDArray[np.bool_] | None = None) -> float:
+    """Fraction of `area` (default the whole grid) that has been observed, in [0, 1]."""
+    known = np.asarray(grid.known, dtype=bool)
+    mask = np.ones_like(known) if area is None else np.asarray(area, dtype=bool)
+    total = int(mask.sum())
+    return 1.0 if total == 0 else float((known & mask).sum()) / total
+
+
+def next_frontier(
+    grid: SemanticGrid,
+    robot_xy: NDArray[np.floating],
+    planner: GridPlanner | None = None,
+    min_cells: int = 5,
+    cost_offset: float = 1.0,
+    exclude: list[tuple[float, float]] | None = None,
+    exclude_radius: float = 0.5,
+) -> FrontierGoal | None:
+    """The next-best reachable frontier goal, or None if none is left (area covered or the
+    rest unreachable). `exclude`: map xy of goals already tried (e.g. failed), skipped within
+    `exclude_radius` m."""
+    planner = planner or GridPlanner()
+    front = frontier_cells(grid)
+    if not front.any():
+        return None
+    cost = planner.cost_map(grid)
+    search = planner.search_from(grid, robot_xy, cost)
+    if search is None:
+        return None
+    labels, n = ndimage.label(front, structure=_EIGHT)
+    known = np.asarray(grid.known, dtype=bool)
+    best: tuple[float, tuple[int, int], int, float] | None = None
+    for label in range(1, n + 1):
+        ii, jj = np.nonzero(labels == label)
+        if len(ii) < min_cells:
+            continue
+        ok = np.isfinite(search.distance[ii, jj]) & np.isfinite(cost[ii, jj])
+        if not ok.any():
+            continue
+        ci, cj = ii.mean(), jj.mean()
+        cand_i, cand_j = ii[ok], jj[ok]
+        k = int(np.argmin((cand_i - ci) ** 2 + (cand_j - cj) ** 2))
+        cell = (int(cand_i[k]), int(cand_j[k]))
+        x, y = grid.center_of(*cell)
+        if exclude and any(np.hypot(x - ex, y - ey) < exclude_radius for ex, ey in exclude):
+            continue
+        utility = len(ii) / (float(search.distance[cell]) + cost_offset)
+        # Face the unknown cells around the frontier.
+        i0, i1 = max(0, cell[0] - 5), cell[0] + 6
+        j0, j1 = max(0, cell[1] - 5), cell[1] + 6
+        ui, uj = np.nonzero(~known[i0:i1, j0:j1])
+        yaw = float(np.arctan2(ui.mean() + i0 - cell[0], uj.mean() + j0 - cell[1])) if len(ui) else 0.0
+        if best is None or utility > best[0]:
+            best = (utility, cell, len(ii), yaw)
+    if best is None:
+        return None
+    utility, cell, size, yaw = best
+    path = planner.path_from_search(grid, search, cell)
+    if path is None:
+        return None
+    x, y = grid.center_of(*cell)
+    return FrontierGoal(x, y, yaw, size, path, utility)

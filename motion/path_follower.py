@@ -1,0 +1,184 @@
+"""Turn a base path into B1 velocity commands, replanning when the world changes.
+
+`PathFollower.update(grid, pose)` is called once per tick with the latest perception grid and
+the base pose (x, y, yaw in `map`); it returns a `VelocityCommand` (body-frame vx, vy, wz) always
+inside the B1's high-level ranges (forward [-0.8, 1.2] m/s, side +-0.25 m/s, yaw +-0.75 rad/s;
+the driver clamps too, but a command it would clip is a planning bug).
+
+Control: pure pursuit on the path polyline (a lookahead point `lookahead` m ahead of the
+closest point), turning in place when the heading error is large, a small sideways correction,
+slowing towards the goal, then turning to the goal heading. The follower replans whenever there is no
+path or the grid is a new one (another object or another `stamp`): a new grid may block the path
+(a person walked in) or open a cheaper one, and one search costs tens of ms. If no path exists
+the command is zero with status "blocked" (and the next grid is tried again).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from motion.grid_planner import GridPath, GridPlanner
+from perception.types import SemanticGrid
+
+B1_FORWARD = (-0.8, 1.2)
+B1_SIDE = (-0.25, 0.25)
+B1_YAW = (-0.75, 0.75)
+
+
+def _wrap(a: float) -> float:
+    return float((a + np.pi) % (2 * np.pi) - np.pi)
+
+
+@dataclass(frozen=True)
+class FollowerConfig:
+    """Speeds m/s and rad/s, distances m, angles rad. Speeds must lie inside the B1 ranges."""
+
+    cruise_speed: float = 0.6
+    max_side: float = 0.2
+    max_yaw_rate: float = 0.6
+    lookahead: float = 0.6
+    goal_tolerance: float = 0.12
+    yaw_tolerance: float = 0.08
+    slow_radius: float = 0.8
+    min_speed: float = 0.08
+    turn_in_place: float = 0.8
+    k_yaw: float = 1.5
+    k_side: float = 0.8
+
+    def __post_init__(self) -> None:
+        if not (0 < self.cruise_speed <= B1_FORWARD[1]):
+            raise ValueError(f"FollowerConfig.cruise_speed: {self.cruise_speed} outside (0, {B1_FORWARD[1]}] m/s")
+        if not (0 <= self.max_side <= B1_SIDE[1]):
+            raise ValueError(f"FollowerConfig.max_side: {self.max_side} outside [0, {B1_SIDE[1]}] m/s")
+        if not (0 < self.max_yaw_rate <= B1_YAW[1]):
+            raise ValueError(f"FollowerConfig.max_yaw_rate: {self.max_yaw_rate} outside (0, {B1_YAW[1]}] rad/s")
+
+
+@dataclass(frozen=True)
+class VelocityCommand:
+    """Body-frame velocity for the B1 (m/s, m/s, rad/s) and what the follower is doing:
+    "following", "turning" (to the goal heading), "arrived", "blocked" (no path) or "idle"."""
+
+    vx: float
+    vy: float
+    wz: float
+    status: str
+    replanned: bool = False
+
+    @staticmethod
+    def stop(status: str, replanned: bool = False) -> "VelocityCommand":
+        return VelocityCommand(0.0, 0.0, 0.0, status, replanned)
+
+
+def clamp_to_b1(vx: float, vy: float, wz: float) -> tuple[float, float, float]:
+    """(vx, vy, wz) clipped into the B1 ranges; non-finite values become 0."""
+    vals = [0.0 if not np.isfinite(v) else float(v) for v in (vx, vy, wz)]
+    return (
+        float(np.clip(vals[0], *B1_FORWARD)),
+        float(np.clip(vals[1], *B1_SIDE)),
+        float(np.clip(vals[2], *B1_YAW)),
+    )
+
+
+def pursuit_command(
+    path_xy: NDArray[np.float64],
+    pose: tuple[float, float, float],
+    config: FollowerConfig,
+    goal_yaw: float | None = None,
+) -> VelocityCommand:
+    """One control step towards the end of the polyline `path_xy` (K, 2) from `pose`; pure."""
+    x, y, yaw = pose
+    goal = path_xy[-1]
+    to_goal = float(np.hypot(goal[0] - x, goal[1] - y))
+    if to_goal <= config.goal_tolerance:
+        if goal_yaw is None:
+            return VelocityCommand.stop("arrived")
+        err = _wrap(goal_yaw - yaw)
+        if abs(err) <= config.yaw_tolerance:
+            return VelocityCommand.stop("arrived")
+        wz = float(np.clip(config.k_yaw * err, -config.max_yaw_rate, config.max_yaw_rate))
+        return VelocityCommand(*clamp_to_b1(0.0, 0.0, wz), "turning")
+    target = _lookahead_point(path_xy, np.array([x, y]), config.lookahead)
+    dx, dy = target[0] - x, target[1] - y
+    c, s = np.cos(yaw), np.sin(yaw)
+    bx, by = c * dx + s * dy, -s * dx + c * dy  # target in base_link
+    err = float(np.arctan2(by, bx))
+    wz = float(np.clip(config.k_yaw * err, -config.max_yaw_rate, config.max_yaw_rate))
+    if abs(err) > config.turn_in_place:
+        return VelocityCommand(*clamp_to_b1(0.0, 0.0, wz), "following")
+    speed = config.cruise_speed * min(1.0, max(config.min_speed / config.cruise_speed, to_goal / config.slow_radius))
+    vx = speed * float(np.cos(err))
+    vy = float(np.clip(config.k_side * by * (speed / config.cruise_speed), -config.max_side, config.max_side))
+    return VelocityCommand(*clamp_to_b1(vx, vy, wz), "following")
+
+
+def _lookahead_point(path: NDArray[np.float64], p: NDArray[np.float64], lookahead: float) -> NDArray[np.float64]:
+    """The point `lookahead` m further along the polyline than the point closest to `p`."""
+    if len(path) == 1:
+        return path[0]
+    a, b = path[:-1], path[1:]
+    d = b - a
+    L2 = np.maximum(np.sum(d * d, axis=1), 1e-12)
+    t = np.clip(np.sum((p - a) * d, axis=1) / L2, 0.0, 1.0)
+    proj = a + t[:, None] * d
+    k = int(np.argmin(np.linalg.norm(proj - p, axis=1)))
+    remaining = lookahead
+    point = proj[k]
+    for seg in range(k, len(path) - 1):
+        end = path[seg + 1]
+        left = float(np.linalg.norm(end - point))
+        if left >= remaining:
+            return point + (end - point) * (remaining / max(left, 1e-12))
+        remaining -= left
+        point = end
+    return path[-1]
+
+
+@dataclass
+class PathFollower:
+    """Drives the base to a goal on the grid; one `update` per tick. State: goal and path."""
+
+    planner: GridPlanner = field(default_factory=GridPlanner)
+    config: FollowerConfig = field(default_factory=FollowerConfig)
+    goal_tolerance_plan: float = 0.5
+
+    def __post_init__(self) -> None:
+        self.goal: tuple[float, float] | None = None
+        self.goal_yaw: float | None = None
+        self.path: GridPath | None = None
+        self._stamp: float | None = None
+        self._grid: SemanticGrid | None = None
+        self.replans = 0
+
+    def set_goal(self, x: float, y: float, yaw: float | None = None) -> None:
+        """New goal (map, m, rad; yaw None = any heading); forgets the old path."""
+        if not (np.isfinite(x) and np.isfinite(y)) or (yaw is not None and not np.isfinite(yaw)):
+            raise ValueError(f"PathFollower.set_goal: need finite x, y (and yaw), got {(x, y, yaw)}")
+        self.goal, self.goal_yaw, self.path, self._grid = (float(x), float(y)), yaw, None, None
+
+    def update(self, grid: SemanticGrid, pose: tuple[float, float, float]) -> VelocityCommand:
+        """The velocity command for this tick."""
+        if len(pose) != 3 or not all(np.isfinite(v) for v in pose):
+            raise ValueError(f"PathFollower.update: pose must be finite (x, y, yaw), got {pose}")
+        if self.goal is None:
+            return VelocityCommand.stop("idle")
+        xy = np.array(pose[:2], dtype=np.float64)
+        if np.hypot(self.goal[0] - xy[0], self.goal[1] - xy[1]) <= self.config.goal_tolerance:
+            return pursuit_command(np.array([self.goal]), pose, self.config, self.goal_yaw)
+        replanned = False
+        if self.path is None or grid is not self._grid or grid.stamp != self._stamp:
+            # A new grid may block the path (a person walked in) or open a cheaper one.
+            self._grid, self._stamp = grid, grid.stamp
+            self.path = self.planner.plan(grid, xy, np.array(self.goal), self.goal_tolerance_plan)
+            self.replans += 1
+            replanned = True
+            if self.path is None:
+                return VelocityCommand.stop("blocked", replanned)
+        assert self.path is not None
+        points = self.path.points.copy()
+        points[-1] = self.goal  # the cell centre is within half a cell; end on the exact goal
+        cmd = pursuit_command(np.vstack([xy, points]) if len(points) == 1 else points, pose, self.config, self.goal_yaw)
+        return VelocityCommand(cmd.vx, cmd.vy, cmd.wz, cmd.status, replanned)
