@@ -56,6 +56,7 @@ def _harness_rtf(world_name: str, seconds: float, camera: bool, control_period: 
     h = SimHarness(world_name, seed=0, control_period=control_period)
     try:
         h.base.walk()
+        h.step(1.0)  # objects settle onto their receptacles and fall asleep, as in any run
         frames = 0
         period = 1.0 / CAMERA_HZ
         steps = int(round(seconds / period))

@@ -122,3 +122,14 @@ def test_scene_changes_and_people_happen_on_simulated_time():
         h.step(0.2)
         assert h.ground_truth.object_present("late_mug")
         assert h.ground_truth.object_pose("late_mug")[:3, 3] == pytest.approx((3, 3, 0.7), abs=0.01)
+
+
+def test_a_coarser_control_period_runs_the_same_robot():
+    with SimHarness("kitchen", image_size=(32, 24), control_period=0.01) as h:
+        assert h.control_period == 0.01
+        _drive(h, 1.0)
+        x, y, _ = h.ground_truth.base_pose()
+        assert 0.2 < np.hypot(x - 5.0, y - 2.0) < 0.55
+        assert h.base.fault is None and h.world.time == pytest.approx(h.clock.now())
+    with pytest.raises(ValueError, match="multiple of"):
+        SimHarness("kitchen", control_period=0.003)
