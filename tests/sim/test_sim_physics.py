@@ -174,3 +174,37 @@ def test_release_grasp_drops_a_held_object(table_world):
     assert w.release_grasp() == grasp and w.grasp is None
     w.step(1.0)
     assert w.object_pose("block")[2, 3] < rest[2] + 0.05
+
+
+def test_the_base_fits_through_the_meeting_rooms_narrow_entrance():
+    w = SimWorld(load_world("meeting_room"))  # entrance centred at x = 3.0 in the wall at y = 1.3
+    _place_base(w, 3.0, 0.6, math.pi / 2)
+    w.command_base(0.5, 0.0, 0.0)
+    w.step(3.0)
+    assert w.base_pose()[1] > 1.3 + 0.6  # through the door, into the room
+    assert not [c for c in w.contacts if c.robot_part == "base"]
+
+
+def test_the_base_does_not_fit_through_the_entrance_sideways():
+    w = SimWorld(load_world("meeting_room"))
+    _place_base(w, 3.0, 0.6, 0.0)  # 1 m long body across a 0.85 m gap
+    w.command_base(0.0, 0.25, 0.0)  # sideways walk (the B1's lateral range)
+    w.step(4.0)
+    assert w.base_pose()[1] < 1.3
+    assert any(c.object_label == "wall" for c in w.contacts)
+
+
+def test_a_person_walking_into_the_robot_is_a_recorded_contact():
+    from sim.world_spec import parse_world
+
+    spec = parse_world("""
+name: walk_in
+bounds: [[0, 0], [6, 4]]
+robot_start: [3, 2, 0]
+people: [{name: walker, waypoints: [[0.5, 2.0], [5.5, 2.0]], speed: 1.0}]
+""")
+    w = SimWorld(spec)
+    w.step(3.0)
+    hits = [c for c in w.contacts if c.object_label == "person"]
+    assert hits and hits[0].instance == "walker" and hits[0].robot_part == "base"
+    assert hits[0].time == pytest.approx((3.0 - 0.5 - 0.5 - 0.22) / 1.0, abs=0.1)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -155,3 +157,31 @@ def test_procedural_worlds_are_a_function_of_the_seed():
 def test_unknown_world_name_is_a_clear_error():
     with pytest.raises(WorldSpecError, match="unknown world"):
         load_world("moon_base")
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    st.lists(st.tuples(st.floats(-5, 5), st.floats(-5, 5)), min_size=1, max_size=5),
+    st.floats(0.1, 2.0), st.floats(0, 5), st.booleans(), st.floats(0, 30),
+)
+def test_people_stay_on_their_path_and_move_at_their_speed(points, speed, start, loop, t):
+    from sim.world import person_position
+    from sim.world_spec import Person
+
+    p = Person(name="p", waypoints=tuple(points), speed=speed, start_time=start, loop=loop)
+    x, y, _ = person_position(p, t)
+    pts = np.array(points + ([points[0]] if loop else []))
+
+    def dist_to_path(q):
+        if len(pts) == 1:
+            return float(np.linalg.norm(q - pts[0]))
+        best = np.inf
+        for a, b in zip(pts, pts[1:]):
+            ab = b - a
+            f = 0.0 if ab @ ab == 0 else np.clip((q - a) @ ab / (ab @ ab), 0, 1)
+            best = min(best, float(np.linalg.norm(q - (a + f * ab))))
+        return best
+
+    assert dist_to_path(np.array([x, y])) < 1e-6
+    x2, y2, _ = person_position(p, t + 0.1)
+    assert math.hypot(x2 - x, y2 - y) <= speed * 0.1 + 1e-6
