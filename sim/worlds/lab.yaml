@@ -24,4 +24,4 @@ objects:
   - {name: lab_cart, template: cart, on: lab_shelf, at: [-0.25, 0.0], yaw: 180, rgba: [0.2, 0.6, 0.3, 1]}
   - {name: apple, template: apple, on: lab_table, at: [0.0, -0.15], rgba: [0.8, 0.1, 0.1, 1], appear_at: 20.0}
 people:
-  - {name: visitor, waypoints: [[6.5, 3.8], [4.0, 3.0], [3.0, 2.2]], speed: 0.7, start_time: 8.0}
+  - {name: visitor, waypoints: [[6.5, 3.8], [4.3, 3.8], [3.0, 2.4]], speed: 0.7, start_time: 8.0}
