@@ -29,7 +29,7 @@ STATIC, GROUND, BASE, OBJECT, ARM, PERSON = 1, 2, 4, 8, 16, 32
 _AFFINITY = {
     STATIC: 0,
     GROUND: 0,
-    BASE: STATIC | OBJECT | PERSON,
+    BASE: STATIC | OBJECT | PERSON | ARM,
     OBJECT: STATIC | GROUND | OBJECT | ARM | BASE,
     ARM: STATIC | OBJECT | PERSON,
     PERSON: 0,
@@ -349,6 +349,10 @@ class _Builder:
             effort = rc.gripper_max_torque if jn == z1_model.GRIPPER_JOINT else z1_model.JOINT_LIMITS[jn].effort
             a.forcelimited = True
             a.forcerange = [-effort, effort]
+        # The arm's base links sit on the body; from link02 on, the arm can hit its own base.
+        for link in ("link00", "link01"):
+            ex = self.spec.add_exclude()
+            ex.bodyname1, ex.bodyname2 = "base_link", Z1_PREFIX + link
         for b in self.spec.bodies:
             if b.name.startswith(Z1_PREFIX):
                 b.gravcomp = 1.0  # the real Z1 controller compensates gravity; our servos are PD only

@@ -143,6 +143,9 @@ class SimWorld:
             if lab is not None and lab.kind in ("object", "receptacle", "wall", "person"):
                 self._geom_object[gid] = lab.instance
                 self._instance_label[lab.instance] = lab.object_label
+        # The arm hitting the B1's own body is a contact with "robot".
+        self._geom_object[b.base_geoms] = "robot"
+        self._instance_label["robot"] = "robot"
         self._move_people()
         mujoco.mj_forward(m, d)
 
