@@ -58,8 +58,10 @@ class SkillConfig:
     #: Turn angles tried when the object is not seen at first (rad, relative to current yaw).
     look_around_yaws: tuple[float, ...] = (0.6, -1.2)
     #: Wrist views: distance from the object, m, and elevation above it, rad.
-    view_distance: float = 0.35
-    view_elevation: float = 0.9
+    view_distance: float = 0.28
+    view_elevation: float = 0.8
+    #: Wrist-frame depth closer than this is the gripper's own jaws, m (dropped before integrating).
+    wrist_self_depth: float = 0.10
     #: OMPL time budget per plan, s (wall).
     arm_plan_budget: float = 2.0
     #: Gripper: open and closed command, rad ([-pi/2, 0], negative is open).

@@ -48,7 +48,9 @@ class B1Handle:
         state = self.driver.state
         if state is None:
             return np.eye(4)
-        return se2(state.x, state.y, state.yaw)
+        # base_link sits at the reported standing height (m above the floor), which puts the
+        # arm mount, and so every arm target computed in `map`, at the right height
+        return se2(state.x, state.y, state.yaw, z=state.body_height)
 
     def fault(self) -> str | None:
         fault = self.driver.fault

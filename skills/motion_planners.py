@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from drivers.messages import JointTrajectory
 from perception.types import Cluster, PerceptionService, SemanticGrid
+from skills.base import SkillFailure
 from skills.planning import GraspPlan
 from skills.worker import check_cancelled
 
@@ -74,11 +75,13 @@ class MotionPlanners:
             T_arm = self.kinematics.T_arm_target(T_map_base, T_map_target)
             ik = solve_pose(self.kinematics, T_arm, q0, is_valid=self.arm.is_valid)
             if not ik.success or ik.q is None:
-                return None
+                raise SkillFailure(f"no IK for the gripper at {np.round(T_map_target[:3, 3], 2).tolist()}: {ik.reason}")
             check_cancelled(cancel, "arm planning")
         plan = self.arm.plan(q0, ik.q, self.config.arm_plan_budget, cancel)
         check_cancelled(cancel, "arm planning")
-        return self._timed(plan.path, gripper) if plan.solved else None
+        if not plan.solved:
+            raise SkillFailure(f"no arm plan: {plan.status} {plan.detail}".strip())
+        return self._timed(plan.path, gripper)
 
     def arm_look_at(self, T_map_base, q0, point, distance, elevation, azimuth, cancel) -> JointTrajectory | None:
         T = look_at_pose(T_map_base, point, distance, elevation, azimuth)
@@ -95,9 +98,11 @@ class MotionPlanners:
         p_arm = R_arm_map @ (p_map - T_map_arm[:3, 3])
         with self._lock:
             self._scene(T_map_base)
-        plan, _ik = self.arm.plan_to_position(q0, p_arm, R_arm_map @ approach_map, self.config.arm_plan_budget, cancel)
+        plan, ik = self.arm.plan_to_position(q0, p_arm, R_arm_map @ approach_map, self.config.arm_plan_budget, cancel)
         check_cancelled(cancel, "arm planning")
-        return self._timed(plan.path, None) if plan.solved else None
+        if not plan.solved:
+            raise SkillFailure(f"no arm plan to ({p_map[0]:.2f}, {p_map[1]:.2f}, {p_map[2]:.2f}): {plan.status} {plan.detail or ik.reason}".strip())
+        return self._timed(plan.path, None)
 
     def arm_line(self, T_map_base, q0, T_map_target, gripper, cancel, step: float = 0.01) -> JointTrajectory | None:
         from motion.ik import IKOptions, solve_pose
@@ -142,9 +147,10 @@ class MotionPlanners:
     # -- base -----------------------------------------------------------------------------------
 
     def base_path(self, grid: SemanticGrid, start, goal, cancel) -> NDArray[np.float64] | None:
-        from motion.grid_planner import plan_path
+        from motion.grid_planner import GridPlanner
 
-        return plan_path(grid, start, goal, cancel=cancel)
+        path = GridPlanner().plan(grid, np.asarray(start), np.asarray(goal), goal_tolerance=0.3)
+        return None if path is None else path.points
 
     def path_follower(self, path: NDArray[np.float64]):
         from motion.path_follower import PathFollower

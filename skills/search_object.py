@@ -92,8 +92,13 @@ class SearchObject(Skill):
         clusters = self.ctx.perception.locate(self.within, None)  # type: ignore[arg-type]
         return clusters[0] if clusters else None
 
-    def _look(self, camera) -> Cluster | None:
-        self.ctx.perception.integrate(camera.capture())
+    def _look(self, camera, wrist: bool = False) -> Cluster | None:
+        frame = camera.capture()
+        if wrist:
+            from skills.wrist_multiview import without_gripper
+
+            frame = without_gripper(frame, self.ctx.config.wrist_self_depth)
+        self.ctx.perception.integrate(frame)
         clusters = self.ctx.perception.locate(self.object_text, self.negatives)
         radius = self.ctx.config.search_radius
         for cluster in clusters:
@@ -154,7 +159,7 @@ class SearchObject(Skill):
             self.log("viewpoint_skipped", reason=str(error))
             self.phase = "look"
             return self._next_viewpoint()
-        found = self._look(self.ctx.wrist_camera)
+        found = self._look(self.ctx.wrist_camera, wrist=True)
         if found is not None:
             return self._found(found)
         self.phase = "look"

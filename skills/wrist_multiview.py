@@ -1,6 +1,6 @@
 """WristMultiview: look at the object with the wrist camera from several poses.
 
-For each of `views` azimuths spread over the side facing the robot, the gripper is placed
+For each of `views` azimuths spread over 1 rad of the side facing the robot, the gripper is placed
 `view_distance` m from the object's centroid at `view_elevation` above it, its approach axis (and
 so the wrist camera) pointing at the centroid: IK, an OMPL plan and a ruckig trajectory (motion's
 `arm_look_at`), streamed with `Z1Arm.follow`. At each pose the wrist frame is integrated; the
@@ -12,12 +12,14 @@ Reads: OBJECT_CLUSTER. Writes: VIEWS_DONE.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 
 import numpy as np
 from py_trees.common import Status
 
+from drivers.camera import RGBDFrame
 from skills import keys
 from skills.arm_moves import ArmMove
 from skills.base import Skill, SkillFailure
@@ -25,7 +27,14 @@ from skills.base_moves import ctx_planners
 from skills.context import RobotContext
 
 
-def view_azimuths(views: int, spread: float = 1.2) -> list[float]:
+def without_gripper(frame: RGBDFrame, min_depth: float) -> RGBDFrame:
+    """The frame with depth nearer than `min_depth` m marked invalid: in the wrist camera that
+    is the gripper's own jaws, which must not enter the map (the arm would collide with them)."""
+    depth = np.where(frame.depth < min_depth, 0.0, frame.depth).astype(np.float32)
+    return dataclasses.replace(frame, depth=depth)
+
+
+def view_azimuths(views: int, spread: float = 1.0) -> list[float]:
     """`views` azimuths (rad, relative to the robot-to-object direction) over [-spread/2, spread/2]."""
     if views == 1:
         return [0.0]
@@ -76,7 +85,7 @@ class WristMultiview(Skill):
             self._settle_until = now + 0.2  # let the arm stop swinging before the exposure
         if now < self._settle_until:
             return Status.RUNNING
-        self.ctx.perception.integrate(self.ctx.wrist_camera.capture())
+        self.ctx.perception.integrate(without_gripper(self.ctx.wrist_camera.capture(), self.ctx.config.wrist_self_depth))
         self.done_views += 1
         self.log("wrist_view", index=self.done_views)
         self._move, self._settle_until = None, None

@@ -14,6 +14,7 @@ from py_trees.common import Status
 from skills import keys
 from skills.guards import guarded
 from skills.search_object import SearchObject
+from skills.wrist_multiview import WristMultiview
 
 NEAR_LAB_TABLE = pytest.mark.geff_start(2.8, 2.7, 90)  # 1.1 m in front of the lab table
 CYCLE = 0.002  # the drivers' control period, s
@@ -101,3 +102,62 @@ def test_guard_stops_a_turning_robot_within_one_control_cycle(geff_robot, geff_f
     assert bb(keys.FAILURE)["reason"].startswith(reason)
     geff_robot.step(CYCLE)
     assert sent_velocity(geff_robot) == (0.0, 0.0, 0.0)
+
+
+IN_FRONT_OF_BALL = pytest.mark.geff_start(3.2, 3.0, 90)  # the tennis ball 0.8 m ahead, on the table
+
+
+def _find_ball(robot, tick_until):
+    search = SearchObject(robot.ctx, "tennis ball", within="lab table", raise_camera=False)
+    assert tick_until(search, robot, timeout=20.0) == Status.SUCCESS
+
+
+def sent_joint_velocities(robot) -> list[float]:
+    """The joint velocities in the SendCmd frame the Z1 driver sent in its latest cycle."""
+    return [j.w for j in robot.harness.arm.last_command.payload.joints[:6]]
+
+
+@IN_FRONT_OF_BALL
+def test_wrist_multiview_streams_the_arm_to_each_view_and_integrates_wrist_frames(geff_robot, tick_until):
+    _find_ball(geff_robot, tick_until)
+    view = WristMultiview(geff_robot.ctx, views=3)
+    assert tick_until(view, geff_robot, timeout=30.0) == Status.SUCCESS
+    assert bb(keys.VIEWS_DONE) == 3 and view.skipped == []
+    follows = [f for e, f in geff_robot.events if e == "arm_follow"]
+    assert len(follows) == 3
+    # the wrist camera ended up close to the ball and looking at it
+    tcp = geff_robot.truth.tcp_pose()
+    ball = geff_robot.truth.object_pose("tennis_ball")[:3, 3]
+    to_ball = ball - tcp[:3, 3]
+    assert 0.15 < np.linalg.norm(to_ball) < 0.4
+    assert np.dot(tcp[:3, 0], to_ball / np.linalg.norm(to_ball)) > 0.9
+    assert not geff_robot.harness.arm.following
+
+
+@IN_FRONT_OF_BALL
+def test_preemption_mid_arm_motion_holds_the_arm_within_one_control_cycle(geff_robot, tick_until):
+    _find_ball(geff_robot, tick_until)
+    view = WristMultiview(geff_robot.ctx, views=3)
+    tick_until(view, geff_robot, timeout=10.0, until=lambda r: np.max(np.abs(r.harness.arm.state.dq)) > 0.2)
+    assert geff_robot.harness.arm.following
+    assert max(abs(w) for w in sent_joint_velocities(geff_robot)) > 0.05
+    view.stop(Status.INVALID)
+    geff_robot.step(CYCLE)
+    assert not geff_robot.harness.arm.following
+    assert sent_joint_velocities(geff_robot) == [0.0] * 6
+    q_stop = geff_robot.harness.arm.state.q.copy()
+    geff_robot.step(0.5)
+    state = geff_robot.harness.arm.state
+    assert np.max(np.abs(state.dq)) < 0.02  # at rest, near where it was stopped
+    assert np.max(np.abs(state.q - q_stop)) < 0.1
+
+
+@IN_FRONT_OF_BALL
+def test_arm_motor_error_mid_view_fails_with_the_fault(geff_robot, geff_faults, tick_until):
+    _find_ball(geff_robot, tick_until)
+    view = WristMultiview(geff_robot.ctx, views=3)
+    tick_until(view, geff_robot, timeout=10.0, until=lambda r: r.harness.arm.following)
+    geff_faults.arm_motor_error(joint=2, bits=1)
+    assert tick_until(view, geff_robot, timeout=2.0) == Status.FAILURE
+    assert view.failure_reason.startswith("arm fault: ") and "motor_error" in view.failure_reason
+    assert not geff_robot.harness.arm.following
