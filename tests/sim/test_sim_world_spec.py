@@ -185,3 +185,23 @@ def test_people_stay_on_their_path_and_move_at_their_speed(points, speed, start,
     assert dist_to_path(np.array([x, y])) < 1e-6
     x2, y2, _ = person_position(p, t + 0.1)
     assert math.hypot(x2 - x, y2 - y) <= speed * 0.1 + 1e-6
+
+
+def test_overlapping_furniture_and_a_robot_starting_inside_things_are_rejected():
+    text = """name: crowded
+bounds: [[0, 0], [5, 5]]
+robot_start: [1.0, 1.0, 0]
+walls:
+  - {start: [0, 1.1], end: [5, 1.1]}
+receptacles:
+  - {name: a, kind: table, label: table, pose: [3, 3, 0], size: [1.2, 0.8, 0.7]}
+  - {name: b, kind: desk, label: desk, pose: [3.5, 3.2, 45], size: [1.2, 0.6, 0.7]}
+  - {name: c, kind: shelf, label: shelf, pose: [1.2, 0.8, 90], size: [0.8, 0.4, 0.6]}
+"""
+    with pytest.raises(WorldSpecError) as exc:
+        parse_world(text, source="c.yaml")
+    lines = exc.value.lines()
+    assert "c.yaml:8: receptacles.1.pose: 'b' overlaps 'a'" in lines
+    assert "c.yaml:3: robot_start: the robot's body (1.0 x 0.5 m) starts inside 'c'" in lines
+    assert "c.yaml:3: robot_start: the robot's body (1.0 x 0.5 m) starts inside walls.0" in lines
+    assert len(lines) == 3
