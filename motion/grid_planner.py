@@ -121,7 +121,8 @@ class GridSearch:
 
 
 def _grid_graph(cell_cost: NDArray[np.float64], resolution: float) -> coo_matrix:
-    """Undirected 8-connected graph over non-lethal cells; edge = length x (1 + mean cost)."""
+    """Undirected 8-connected graph over non-lethal cells; edge = length x (1 + mean cost);
+    diagonal steps between two lethal side cells are not edges."""
     H, W = cell_cost.shape
     idx = np.arange(H * W).reshape(H, W)
     rows, cols, weights = [], [], []
@@ -132,6 +133,9 @@ def _grid_graph(cell_cost: NDArray[np.float64], resolution: float) -> coo_matrix
         b = idx[r0 + di : r1 + di, c0 + dj : c1 + dj]
         ca, cb = cell_cost[r0:r1, c0:c1], cell_cost[r0 + di : r1 + di, c0 + dj : c1 + dj]
         w = np.hypot(di, dj) * resolution * (1.0 + 0.5 * (ca + cb))
+        if di and dj:  # no corner cutting: a diagonal step needs both side cells passable
+            side = cell_cost[r0 + di : r1 + di, c0:c1] + cell_cost[r0:r1, c0 + dj : c1 + dj]
+            w = np.where(np.isfinite(side), w, np.inf)
         ok = np.isfinite(w)
         rows.append(a[ok])
         cols.append(b[ok])
@@ -143,26 +147,26 @@ def _grid_graph(cell_cost: NDArray[np.float64], resolution: float) -> coo_matrix
 
 def segment_cost(cell_cost: NDArray[np.float64], resolution: float, a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
     """Integrated cost of the straight segment between cell centres a, b ((row, col) floats),
-    sampled every quarter cell; `inf` if it touches a lethal cell."""
+    sampled every eighth of a cell; `inf` if it touches a lethal
+    cell."""
     d = b - a
-    n = max(1, int(np.ceil(np.max(np.abs(d)) * 4)))
-    t = (np.arange(n) + 0.5) / n
+    n = max(1, int(np.ceil(np.max(np.abs(d)) * 8)))
+    t = np.concatenate([[0.0], (np.arange(n) + 0.5) / n, [1.0]])
     pts = a + t[:, None] * d
     ij = np.floor(pts + 0.5).astype(np.int64)
-    # also the cells the segment grazes at corners
     c = cell_cost[ij[:, 0], ij[:, 1]]
-    if not np.all(np.isfinite(c)):
-        return float("inf")
-    lo = np.floor(pts).astype(np.int64)
-    hi = np.minimum(lo + 1, np.array(cell_cost.shape) - 1)
-    lo = np.maximum(lo, 0)
-    corner = np.maximum.reduce(
-        [cell_cost[lo[:, 0], lo[:, 1]], cell_cost[lo[:, 0], hi[:, 1]], cell_cost[hi[:, 0], lo[:, 1]], cell_cost[hi[:, 0], hi[:, 1]]]
-    )
-    if not np.all(np.isfinite(corner)):
-        return float("inf")
+    # Samples are 1/8 cell apart; nudging each by +-0.07 cell per axis reaches every cell the
+    # segment touches, including both side cells where it passes a corner (no cutting between
+    # two lethal cells), at the price of treating a 0.07-cell graze as a touch.
+    H, W = cell_cost.shape
+    for ei in (-0.07, 0.07):
+        for ej in (-0.07, 0.07):
+            q = np.floor(pts + np.array([ei, ej]) + 0.5).astype(np.int64)
+            q = np.clip(q, 0, [H - 1, W - 1])
+            if not np.all(np.isfinite(cell_cost[q[:, 0], q[:, 1]])):
+                return float("inf")
     step = np.linalg.norm(d) * resolution / n
-    return float(np.sum(step * (1.0 + c)))
+    return float(np.sum(step * (1.0 + c[1:-1])))
 
 
 def _path_cost(cell_cost: NDArray[np.float64], resolution: float, cells: NDArray[np.int64]) -> NDArray[np.float64]:
@@ -248,10 +252,12 @@ class GridPlanner:
         start_xy: NDArray[np.floating],
         goal_xy: NDArray[np.floating],
         goal_tolerance: float = 0.0,
+        cost: NDArray[np.float64] | None = None,
     ) -> GridPath | None:
         """Cheapest path start -> goal (map xy, m), or None if there is none. A lethal goal is
-        replaced by the nearest free cell within `goal_tolerance` m."""
-        cost = self.cost_map(grid)
+        replaced by the nearest free cell within `goal_tolerance` m. `cost`: a precomputed
+        `cost_map(grid)`."""
+        cost = self.cost_map(grid) if cost is None else cost
         goal = self.cell(grid, goal_xy, "GridPlanner.goal")
         goal_free = self.nearest_free(cost, goal, int(np.floor(goal_tolerance / grid.resolution)))
         if goal_free is None:

@@ -15,12 +15,12 @@ the command is zero with status "blocked" (and the next grid is tried again).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
-from motion.grid_planner import GridPath, GridPlanner
+from motion.grid_planner import GridPath, GridPlanner, segment_cost
 from perception.types import SemanticGrid
 
 B1_FORWARD = (-0.8, 1.2)
@@ -151,6 +151,7 @@ class PathFollower:
         self.path: GridPath | None = None
         self._stamp: float | None = None
         self._grid: SemanticGrid | None = None
+        self._cost: NDArray[np.float64] = np.zeros((1, 1))
         self.replans = 0
 
     def set_goal(self, x: float, y: float, yaw: float | None = None) -> None:
@@ -172,7 +173,8 @@ class PathFollower:
         if self.path is None or grid is not self._grid or grid.stamp != self._stamp:
             # A new grid may block the path (a person walked in) or open a cheaper one.
             self._grid, self._stamp = grid, grid.stamp
-            self.path = self.planner.plan(grid, xy, np.array(self.goal), self.goal_tolerance_plan)
+            self._cost = self.planner.cost_map(grid)
+            self.path = self.planner.plan(grid, xy, np.array(self.goal), self.goal_tolerance_plan, self._cost)
             self.replans += 1
             replanned = True
             if self.path is None:
@@ -180,5 +182,21 @@ class PathFollower:
         assert self.path is not None
         points = self.path.points.copy()
         points[-1] = self.goal  # the cell centre is within half a cell; end on the exact goal
-        cmd = pursuit_command(np.vstack([xy, points]) if len(points) == 1 else points, pose, self.config, self.goal_yaw)
+        if len(points) == 1:
+            points = np.vstack([xy, points])
+        config = replace(self.config, lookahead=self._visible_lookahead(grid, points, xy))
+        cmd = pursuit_command(points, pose, config, self.goal_yaw)
         return VelocityCommand(cmd.vx, cmd.vy, cmd.wz, cmd.status, replanned)
+
+    def _visible_lookahead(self, grid: SemanticGrid, points: NDArray[np.float64], xy: NDArray[np.float64]) -> float:
+        """The longest lookahead (up to the configured one) whose chord from the robot stays off
+        lethal cells, so pursuit does not cut a corner through an obstacle's footprint."""
+        to_cell = lambda p: np.array([(p[1] - grid.origin_y) / grid.resolution - 0.5, (p[0] - grid.origin_x) / grid.resolution - 0.5])  # noqa: E731
+        H, W = self._cost.shape
+        here = np.clip(to_cell(xy), 0, [H - 1, W - 1])
+        for fraction in (1.0, 0.7, 0.5, 0.35, 0.25, 0.15):
+            L = self.config.lookahead * fraction
+            there = np.clip(to_cell(_lookahead_point(points, xy, L)), 0, [H - 1, W - 1])
+            if np.isfinite(segment_cost(self._cost, grid.resolution, here, there)):
+                return L
+        return self.config.lookahead * 0.1

@@ -1,0 +1,253 @@
+"""Base navigation: grid search optimality, affordances, smoothing, follower, goals, frontiers."""
+
+from __future__ import annotations
+
+import heapq
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from motion.base_goal import select_standoff
+from motion.exploration import coverage, frontier_cells, next_frontier
+from motion.grid_planner import GridCosts, GridPlanner, GridPlanningError, segment_cost, traversal_cost
+from motion.path_follower import B1_FORWARD, B1_SIDE, B1_YAW, FollowerConfig, PathFollower, pursuit_command
+from motion.z1_kinematics import Z1Kinematics
+from perception.types import SemanticGrid
+
+NO_INFLATION = GridCosts(robot_radius=0.0, inflation_radius=0.0, unknown_cost=0.0)
+
+
+def make_grid(cost, occupancy=None, known=None, resolution=0.1, stamp=0.0) -> SemanticGrid:
+    cost = np.asarray(cost, dtype=np.float32)
+    H, W = cost.shape
+    return SemanticGrid(
+        origin_x=0.0,
+        origin_y=0.0,
+        resolution=resolution,
+        occupancy=np.zeros((H, W), bool) if occupancy is None else occupancy,
+        known=np.ones((H, W), bool) if known is None else known,
+        features=np.zeros((H, W, 1), np.float32),
+        cost=cost,
+        stamp=stamp,
+    )
+
+
+def brute_force_dijkstra(cost: np.ndarray, res: float, start, goal) -> float:
+    """Textbook heapq Dijkstra with the planner's edge rule (length x (1 + mean cell cost),
+    no corner cutting)."""
+    H, W = cost.shape
+    dist = {start: 0.0}
+    heap = [(0.0, start)]
+    done = set()
+    while heap:
+        d, (i, j) = heapq.heappop(heap)
+        if (i, j) in done:
+            continue
+        done.add((i, j))
+        if (i, j) == goal:
+            return d
+        for di in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                n = (i + di, j + dj)
+                if (di, dj) == (0, 0) or not (0 <= n[0] < H and 0 <= n[1] < W):
+                    continue
+                w = np.hypot(di, dj) * res * (1 + 0.5 * (cost[i, j] + cost[n]))
+                if di and dj and not (np.isfinite(cost[i + di, j]) and np.isfinite(cost[i, j + dj])):
+                    continue  # no squeezing diagonally between two lethal cells
+                if np.isfinite(w) and d + w < dist.get(n, np.inf):
+                    dist[n] = d + w
+                    heapq.heappush(heap, (d + w, n))
+    return np.inf
+
+
+def center(grid: SemanticGrid, cell) -> np.ndarray:
+    return np.array(grid.center_of(*cell))
+
+
+small_grids = st.integers(4, 12).flatmap(
+    lambda n: st.lists(
+        st.one_of(st.floats(0.0, 5.0), st.just(float("inf"))), min_size=n * n, max_size=n * n
+    ).map(lambda v: np.array(v, dtype=np.float64).reshape(n, n))
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(cost=small_grids)
+def test_search_is_optimal_against_brute_force(cost: np.ndarray) -> None:
+    n = cost.shape[0]
+    cost[0, 0] = cost[n - 1, n - 1] = 0.0
+    grid = make_grid(cost)
+    planner = GridPlanner(NO_INFLATION, smoothing=False)
+    path = planner.plan(grid, center(grid, (0, 0)), center(grid, (n - 1, n - 1)))
+    cost = grid.cost.astype(np.float64)  # the grid stores float32
+    expected = brute_force_dijkstra(cost, 0.1, (0, 0), (n - 1, n - 1))
+    if not np.isfinite(expected):
+        assert path is None
+    else:
+        assert path is not None and path.cost == pytest.approx(expected, rel=1e-9)
+        assert all(np.isfinite(cost[i, j]) for i, j in path.cells)
+
+
+@settings(max_examples=40, deadline=None)
+@given(cost=small_grids)
+def test_smoothed_paths_never_touch_lethal_cells(cost: np.ndarray) -> None:
+    n = cost.shape[0]
+    cost[0, 0] = cost[n - 1, n - 1] = 0.0
+    grid = make_grid(cost)
+    path = GridPlanner(NO_INFLATION).plan(grid, center(grid, (0, 0)), center(grid, (n - 1, n - 1)))
+    if path is None:
+        return
+    for a, b in zip(path.cells[:-1], path.cells[1:]):
+        assert np.isfinite(segment_cost(cost, 0.1, a.astype(float), b.astype(float)))
+
+
+def test_lawn_is_avoided_when_a_detour_exists() -> None:
+    cost = np.zeros((40, 40))
+    cost[15:25, 0:30] = 5.0  # a lawn band with a gap on the right
+    grid = make_grid(cost)
+    path = GridPlanner(NO_INFLATION).plan(grid, np.array([0.5, 0.5]), np.array([0.5, 3.5]))
+    assert path is not None
+    dense = _densify(path.points)
+    cells = np.array([grid.cell_of(x, y) for x, y in dense])
+    assert np.all(cost[cells[:, 0], cells[:, 1]] == 0.0)  # never on the lawn
+    assert path.length > 5.0  # it went round through the gap (straight would be 3 m)
+
+
+def test_lawn_is_crossed_when_the_detour_is_too_long_but_a_person_never() -> None:
+    cost = np.zeros((40, 40))
+    cost[15:25, :] = 0.5
+    grid = make_grid(cost)
+    path = GridPlanner(NO_INFLATION).plan(grid, np.array([0.5, 0.5]), np.array([0.5, 3.5]))
+    assert path is not None  # no way round: a cheap lawn is crossed
+    cost[15:25, :] = np.inf  # a person-wide lethal wall
+    assert GridPlanner(NO_INFLATION).plan(make_grid(cost), np.array([0.5, 0.5]), np.array([0.5, 3.5])) is None
+
+
+def test_occupancy_inflation_keeps_the_footprint_clear() -> None:
+    occ = np.zeros((60, 60), bool)
+    occ[20:40, 28:32] = True  # a wall in the middle
+    grid = make_grid(np.zeros((60, 60)), occupancy=occ)
+    costs = GridCosts(robot_radius=0.35, inflation_radius=0.6)
+    path = GridPlanner(costs).plan(grid, np.array([1.0, 3.0]), np.array([5.0, 3.0]))
+    assert path is not None
+    occ_pts = np.argwhere(occ)[:, ::-1] * 0.1 + 0.05
+    for p in _densify(path.points):
+        assert np.min(np.linalg.norm(occ_pts - p, axis=1)) > 0.35
+
+
+def test_bad_inputs_raise() -> None:
+    grid = make_grid(np.zeros((10, 10)))
+    with pytest.raises(GridPlanningError, match="outside the grid"):
+        GridPlanner().plan(grid, np.array([0.5, 0.5]), np.array([5.0, 0.5]))
+    with pytest.raises(GridPlanningError, match="finite"):
+        GridPlanner().plan(grid, np.array([np.nan, 0.5]), np.array([0.5, 0.5]))
+    with pytest.raises(GridPlanningError, match="NaN or negative"):
+        traversal_cost(make_grid(np.full((4, 4), -1.0)))
+
+
+def _densify(points: np.ndarray, step: float = 0.02) -> np.ndarray:
+    out = [points[0]]
+    for a, b in zip(points[:-1], points[1:]):
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / step)))
+        out.extend(a + (b - a) * (k / n) for k in range(1, n + 1))
+    return np.array(out)
+
+
+finite = st.floats(-20, 20, allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    path=st.lists(st.tuples(finite, finite), min_size=1, max_size=6).map(np.array),
+    pose=st.tuples(finite, finite, st.floats(-10, 10)),
+    goal_yaw=st.one_of(st.none(), st.floats(-4, 4)),
+    cruise=st.floats(0.05, 1.2),
+)
+def test_follower_commands_stay_within_b1_ranges(path, pose, goal_yaw, cruise) -> None:
+    cmd = pursuit_command(path.astype(float), pose, FollowerConfig(cruise_speed=cruise), goal_yaw)
+    assert B1_FORWARD[0] <= cmd.vx <= B1_FORWARD[1]
+    assert B1_SIDE[0] <= cmd.vy <= B1_SIDE[1]
+    assert B1_YAW[0] <= cmd.wz <= B1_YAW[1]
+
+
+def _drive(follower: PathFollower, grid_at, pose, steps=800, dt=0.05):
+    pose = np.array(pose, dtype=float)
+    trace = [pose.copy()]
+    cmd = None
+    for k in range(steps):
+        cmd = follower.update(grid_at(k), tuple(pose))
+        if cmd.status in ("arrived", "blocked"):
+            break
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        pose += np.array([c * cmd.vx - s * cmd.vy, s * cmd.vx + c * cmd.vy, cmd.wz]) * dt
+        trace.append(pose.copy())
+    return cmd, np.array(trace)
+
+
+def test_follower_reaches_the_goal_and_heading() -> None:
+    grid = make_grid(np.zeros((60, 60)))
+    follower = PathFollower(GridPlanner(NO_INFLATION))
+    follower.set_goal(5.0, 4.0, np.pi / 2)
+    cmd, trace = _drive(follower, lambda k: grid, (0.5, 0.5, 0.0))
+    assert cmd.status == "arrived"
+    assert np.hypot(trace[-1, 0] - 5.0, trace[-1, 1] - 4.0) <= 0.12
+    assert abs((trace[-1, 2] - np.pi / 2 + np.pi) % (2 * np.pi) - np.pi) <= 0.08
+
+
+def test_follower_replans_around_a_person_who_walks_in() -> None:
+    free = make_grid(np.zeros((60, 60)), stamp=1.0)
+    blocked_cost = np.zeros((60, 60))
+    blocked_cost[25:35, 0:45] = np.inf  # a person (lethal, inflated) across the straight line
+    blocked = make_grid(blocked_cost, stamp=2.0)
+    follower = PathFollower(GridPlanner(NO_INFLATION))
+    follower.set_goal(1.0, 5.0)
+    cmd, trace = _drive(follower, lambda k: free if k < 5 else blocked, (1.0, 1.0, np.pi / 2))
+    assert cmd.status == "arrived" and follower.replans == 2
+    for x, y, _ in trace:
+        i, j = blocked.cell_of(x, y)
+        assert np.isfinite(blocked_cost[i, j])
+
+
+def test_follower_stops_when_no_path() -> None:
+    cost = np.zeros((40, 40))
+    cost[20, :] = np.inf
+    follower = PathFollower(GridPlanner(NO_INFLATION))
+    follower.set_goal(1.0, 3.5)
+    cmd = follower.update(make_grid(cost), (1.0, 0.5, 0.0))
+    assert cmd.status == "blocked" and (cmd.vx, cmd.vy, cmd.wz) == (0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="finite"):
+        follower.update(make_grid(cost), (np.nan, 0.5, 0.0))
+
+
+def test_standoff_faces_the_receptacle_on_a_free_cell_and_the_arm_reaches() -> None:
+    occ = np.zeros((80, 80), bool)
+    occ[38:43, 38:43] = True  # a 0.5 m table at (4.05, 4.05)
+    cost = np.zeros((80, 80))
+    cost[:, :38] = 4.0  # a lawn on the left: the robot should come from the right
+    grid = make_grid(cost, occupancy=occ)
+    kin = Z1Kinematics()
+    target = np.array([4.05, 4.05, 0.85])
+    goal = select_standoff(grid, np.array([7.0, 4.0]), target, kin, GridPlanner(GridCosts(0.3, 0.5)))
+    assert goal is not None and goal.ik.success
+    assert goal.x > 4.05  # on the lawn-free side
+    assert abs(np.arctan2(target[1] - goal.y, target[0] - goal.x) - goal.yaw) < 1e-9
+    i, j = grid.cell_of(goal.x, goal.y)
+    assert np.isfinite(traversal_cost(grid, GridCosts(0.3, 0.5))[i, j])
+    T = goal.T_map_base() @ kin.T_base_arm @ kin.fk(goal.ik.q)
+    np.testing.assert_allclose(T[:3, 3], target, atol=1e-3)
+
+
+def test_frontier_exploration_picks_a_reachable_frontier_until_covered() -> None:
+    known = np.zeros((50, 50), bool)
+    known[:, :20] = True  # the left part is mapped
+    grid = make_grid(np.zeros((50, 50)), known=known)
+    front = frontier_cells(grid)
+    assert front[:, 19].all() and not front[:, :19].any()
+    goal = next_frontier(grid, np.array([0.5, 2.5]), GridPlanner(NO_INFLATION))
+    assert goal is not None and 1.8 <= goal.x <= 2.0
+    assert abs(goal.yaw) < 0.3  # facing the unknown side (+x)
+    assert coverage(grid) == pytest.approx(0.4)
+    done = make_grid(np.zeros((50, 50)))
+    assert next_frontier(done, np.array([0.5, 2.5])) is None and coverage(done) == 1.0
