@@ -143,6 +143,9 @@ class FaultInjector:
 
         controller = self.robot.harness.b1_controller
         controller.config = dataclasses.replace(controller.config, soc=int(soc))
+        bms = getattr(controller, "_bms", None)  # the stand-in builds its BMS state once
+        if bms is not None:
+            controller._bms = dataclasses.replace(bms, soc=int(soc))
 
     def perception_down(self) -> None:
         """Every perception call raises PerceptionUnavailable from now on."""
