@@ -133,3 +133,26 @@ def test_a_coarser_control_period_runs_the_same_robot():
         assert h.base.fault is None and h.world.time == pytest.approx(h.clock.now())
     with pytest.raises(ValueError, match="multiple of"):
         SimHarness("kitchen", control_period=0.003)
+
+
+def test_ground_truth_reports_the_world_state_for_tests_only():
+    with SimHarness("parking_lot", image_size=(48, 36), camera_noise=False) as h:
+        gt = h.ground_truth
+        assert set(gt.object_names()) == {"trunk_cart", "picnic_cart", "tv_remote", "toy_car"}
+        assert gt.object_label("trunk_cart") == "cart"
+        assert gt.ground_under_robot() == "road"  # start (2.0, 1.5): past the sidewalk
+        assert gt.held() is None and gt.contacts() == [] and gt.collided_with("base") == set()
+        tcp = gt.tcp_pose()
+        assert tcp.shape == (4, 4) and 0.6 < tcp[2, 3] < 1.2
+        frame = h.head_camera.capture()
+        ids = [int(i) for i in np.unique(frame.segmentation.ids) if i >= 0]
+        instances = {gt.segment_instance(i) for i in ids}
+        assert "region2" in instances or "region0" in instances  # lawn / road patches are labelled too
+        assert all(frame.segmentation.labels[i][0] for i in ids)
+
+
+def test_a_procedural_world_runs_in_the_harness():
+    with SimHarness("procedural:11", image_size=(32, 24)) as h:
+        h.step(0.2)
+        assert h.ground_truth.object_names()
+        assert h.head_camera.capture().depth.shape == (24, 32)
