@@ -175,9 +175,11 @@ class ArmCollision:
         self.scene = scene
         self.T_map_arm = np.asarray(T_map_arm, dtype=np.float64).copy()
 
-    def _compute(self, q: NDArray[np.floating]) -> None:
-        pin.computeCollisions(
-            self.kin.model, self.data, self.geom, self.geom_data, self.kin.full_q(q), False
+    def _compute(self, q: NDArray[np.floating], stop_at_first: bool = False) -> bool:
+        return bool(
+            pin.computeCollisions(
+                self.kin.model, self.data, self.geom, self.geom_data, self.kin.full_q(q), stop_at_first
+            )
         )
 
     def colliding_pairs(self, q: NDArray[np.floating]) -> list[tuple[str, str]]:
@@ -205,9 +207,8 @@ class ArmCollision:
         return self._distance_collides(q)
 
     def in_collision(self, q: NDArray[np.floating]) -> bool:
-        """Self- or scene-collision at `q` (one pass over all pairs)."""
-        self._compute(q)
-        if any(r.isCollision() for r in self.geom_data.collisionResults):
+        """Self- or scene-collision at `q` (one pass, stopping at the first hit)."""
+        if self._compute(q, stop_at_first=True):
             return True
         return self._distance_collides(q)
 
