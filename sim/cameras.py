@@ -88,10 +88,6 @@ class RayCastCamera:
         norm = np.linalg.norm(rays, axis=1)
         self._unit_rays_cam = rays / norm[:, None]
         self._cos = (1.0 / norm)  # depth = distance along the ray * cos(angle to the optical axis)
-        n = k.width * k.height
-        self._geom = np.empty(n, dtype=np.int32)
-        self._dist = np.empty(n, dtype=np.float64)
-        self._normal = np.empty(3 * n, dtype=np.float64)
         m = world.model
         # Colour per geom (0..255), plus a last row for rays that hit nothing (index -1).
         self._colour_table = (np.vstack([m.geom_rgba[:, :3], _SKY]) * 255.0).astype(np.float32)
@@ -107,15 +103,20 @@ class RayCastCamera:
         # einsum, not `@`: a threaded BLAS spends ~25 ms of CPU on this skinny product.
         dirs = np.einsum("nj,kj->nk", self._unit_rays_cam, T[:3, :3])
         k = self.intrinsics
+        n = k.width * k.height
+        geom = np.empty(n, dtype=np.int32)  # fresh buffers: the result owns them, no copies
+        dist = np.empty(n, dtype=np.float64)
+        normal = np.empty(3 * n, dtype=np.float64)
         mujoco.mj_multiRay(
             self.world.model, self.world.data, np.ascontiguousarray(T[:3, 3]), dirs.reshape(-1),
-            None, 1, self.exclude_body, self._geom, self._dist, self._normal, k.width * k.height,
-            self.noise.max_range * 2.0,
+            None, 1, self.exclude_body, geom, dist, normal, n, self.noise.max_range * 2.0,
         )
-        depth = np.where(self._geom >= 0, self._dist * self._cos, 0.0).astype(np.float32)
+        # A miss has dist -1; depth is distance along the ray times its cosine to the axis.
+        depth = np.multiply(dist, self._cos, dtype=np.float32)
+        depth[geom < 0] = 0.0
         shape = (k.height, k.width)
-        return RayImage(depth.reshape(shape), self._geom.reshape(shape).copy(),
-                        self._normal.reshape(k.height, k.width, 3).copy(), dirs.reshape(k.height, k.width, 3))
+        return RayImage(depth.reshape(shape), geom.reshape(shape), normal.reshape(k.height, k.width, 3),
+                        dirs.reshape(k.height, k.width, 3))
 
     def _shade(self, img: RayImage) -> NDArray[np.uint8]:
         hit = img.geom >= 0

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import mujoco
 import numpy as np
@@ -61,30 +62,33 @@ def _pose_matrix(pos: NDArray[np.float64], mat: NDArray[np.float64]) -> NDArray[
     return T
 
 
+@lru_cache(maxsize=256)
+def _walk(p: Person) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    """A person's path as points, cumulative lengths (m) and total length (looped if `loop`)."""
+    pts = np.array(p.waypoints, dtype=np.float64).reshape(-1, 2)
+    if p.loop and len(pts) > 1:
+        pts = np.vstack([pts, pts[:1]])
+    lengths = np.linalg.norm(np.diff(pts, axis=0), axis=1) if len(pts) > 1 else np.zeros(0)
+    cumulative = np.concatenate([[0.0], np.cumsum(lengths)])
+    return pts, cumulative, float(cumulative[-1])
+
+
 def person_position(p: Person, t: float) -> tuple[float, float, float]:
     """(x, y, heading rad) of a person at time `t` s walking their waypoints at constant speed."""
-    pts = [np.asarray(w, dtype=np.float64) for w in p.waypoints]
-    if p.loop and len(pts) > 1:
-        pts = pts + [pts[0]]
-    segs = [(a, b, float(np.linalg.norm(b - a))) for a, b in zip(pts, pts[1:])]
-    total = sum(s[2] for s in segs)
-    heading = math.atan2(*(segs[0][1] - segs[0][0])[::-1]) if segs else 0.0
-    if not segs or total < 1e-9 or t <= p.start_time:
-        return float(pts[0][0]), float(pts[0][1]), heading
-    s = (t - p.start_time) * p.speed
-    if p.loop:
-        s = s % total
-    elif s >= total:
-        a, b, _ = segs[-1]
-        return float(b[0]), float(b[1]), math.atan2(b[1] - a[1], b[0] - a[0])
-    for a, b, length in segs:
-        if s <= length or length == 0:
-            f = s / length if length > 0 else 0.0
-            q = a + f * (b - a)
-            return float(q[0]), float(q[1]), math.atan2(b[1] - a[1], b[0] - a[0])
-        s -= length
-    a, b, _ = segs[-1]
-    return float(b[0]), float(b[1]), 0.0
+    pts, cumulative, total = _walk(p)
+    if total < 1e-9:
+        return float(pts[0][0]), float(pts[0][1]), 0.0
+    s = max(0.0, t - p.start_time) * p.speed
+    s = s % total if p.loop else min(s, total)
+    # The segment holding arc length s (the last one at the very end of an open path).
+    i = min(int(np.searchsorted(cumulative, s, side="right")) - 1, len(pts) - 2)
+    while cumulative[i + 1] - cumulative[i] <= 0 and i > 0:  # skip zero-length segments
+        i -= 1
+    a, b = pts[i], pts[i + 1]
+    seg = cumulative[i + 1] - cumulative[i]
+    f = (s - cumulative[i]) / seg if seg > 0 else 0.0
+    x, y = a + min(max(f, 0.0), 1.0) * (b - a)
+    return float(x), float(y), math.atan2(b[1] - a[1], b[0] - a[0])
 
 
 class SimWorld:
