@@ -18,7 +18,7 @@ from py_trees.common import Status
 
 from perception.types import Cluster
 from skills import keys
-from skills.base import Skill
+from skills.base import Skill, SkillFailure
 from skills.base_moves import BaseMove, ctx_planners
 from skills.context import RobotContext
 
@@ -51,6 +51,7 @@ class Explore(Skill):
         self._frontier_job = None
         self._last_look = -float("inf")
         self._goals_tried = 0
+        self._abandoned: list[tuple[float, float]] = []
 
     def step(self) -> Status:
         now = self.ctx.clock.now()
@@ -68,8 +69,9 @@ class Explore(Skill):
         if self._move is not None:
             try:
                 reached = self._move.poll()
-            except Exception as error:  # an unreachable frontier: pick another
+            except SkillFailure as error:  # an unreachable frontier: pick another
                 self.log("frontier_abandoned", reason=str(error))
+                self._abandoned.append(self._move.goal_xy)
                 reached = True
             if reached:
                 self._move = None
@@ -82,8 +84,10 @@ class Explore(Skill):
             xy = self.ctx.T_map_base()[:2, 3]
             planners = ctx_planners(self.ctx)
 
+            exclude = list(self._abandoned)
+
             def pick(cancel: threading.Event):
-                return planners.next_frontier(grid, (float(xy[0]), float(xy[1])), cancel)
+                return planners.next_frontier(grid, (float(xy[0]), float(xy[1])), exclude, cancel)
 
             self._frontier_job = self.start_job("frontier", pick)
         outcome = self.job_result(self._frontier_job)
@@ -100,7 +104,7 @@ class Explore(Skill):
             return Status.SUCCESS
         self._goals_tried += 1
         self.log("frontier", goal=[float(goal[0]), float(goal[1])])
-        self._move = BaseMove(self, goal, {}, tolerance=0.4)
+        self._move = BaseMove(self, tuple(goal), None, tolerance=0.4)
         return Status.RUNNING
 
     def _look_for_targets(self) -> None:

@@ -52,8 +52,10 @@ class OpenPushCloseGrasp(Skill):
         if plan is None:
             return self.fail("no grasp plan on the blackboard: run part_query first")
         cfg = self.ctx.config
+        opened = plan.gripper_open if plan.gripper_open is not None else cfg.gripper_open
+        closed = plan.gripper_close if plan.gripper_close is not None else cfg.gripper_closed
         if self.phase == "open":
-            if self._gripper_wait(cfg.gripper_open):
+            if self._gripper_wait(opened):
                 self.phase = "pregrasp"
                 self._move = self._plan_to(plan.T_map_pregrasp, "pre-grasp", line=False)
             return Status.RUNNING
@@ -69,7 +71,7 @@ class OpenPushCloseGrasp(Skill):
                 return self._verify("after lift", final=True)
             return Status.RUNNING
         if self.phase == "close":
-            if self._gripper_wait(cfg.gripper_closed):
+            if self._gripper_wait(closed):
                 status = self._verify("after closing", final=False)
                 if status == Status.FAILURE:
                     return status

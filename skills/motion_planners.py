@@ -6,8 +6,9 @@ the arm frame computed from the base pose at planning time. Straight-line grippe
 push, the lift, backing off) are IK along interpolated poses, each seeded by the last, checked
 against limits and self-collision only: the push is meant to touch the object.
 
-Base: affordance-aware A*, standoff goal selection, path following and frontier exploration
-from motion (their modules are named where used).
+Base: motion's path follower (affordance-aware search on the grid + pure pursuit, replanning on
+each new grid), standoff goal selection (`motion.base_goal`) and frontier exploration
+(`motion.exploration`). Grasps: `motion.grasp.plan_grasp` and `linear_joint_path`.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from numpy.typing import NDArray
 from drivers.messages import JointTrajectory
 from perception.types import Cluster, PerceptionService, SemanticGrid
 from skills.base import SkillFailure
-from skills.planning import GraspPlan
+from skills.planning import BaseGoal, GraspPlan
 from skills.worker import check_cancelled
 
 
@@ -104,65 +105,89 @@ class MotionPlanners:
             raise SkillFailure(f"no arm plan to ({p_map[0]:.2f}, {p_map[1]:.2f}, {p_map[2]:.2f}): {plan.status} {plan.detail or ik.reason}".strip())
         return self._timed(plan.path, None)
 
-    def arm_line(self, T_map_base, q0, T_map_target, gripper, cancel, step: float = 0.01) -> JointTrajectory | None:
-        from motion.ik import IKOptions, solve_pose
+    def arm_line(self, T_map_base, q0, T_map_target, gripper, cancel) -> JointTrajectory | None:
+        from motion.grasp import linear_joint_path
 
-        start = self.kinematics.fk(q0)
-        goal = self.kinematics.T_arm_target(T_map_base, T_map_target)
-        n = max(2, int(np.ceil(np.linalg.norm(goal[:3, 3] - start[:3, 3]) / step)) + 1)
-        options = IKOptions(max_seeds=1)
-        path = [np.asarray(q0, dtype=np.float64)]
+        check_cancelled(cancel, "arm line")
         with self._lock:
-            for s in np.linspace(0.0, 1.0, n)[1:]:
-                check_cancelled(cancel, "arm line")
-                T = start.copy()
-                T[:3, 3] = start[:3, 3] + s * (goal[:3, 3] - start[:3, 3])
-                T[:3, :3] = goal[:3, :3] if s == 1.0 else start[:3, :3]
-                ik = solve_pose(self.kinematics, T, path[-1], options, is_valid=lambda q: not self.arm.collision.self_collision(q))
-                if not ik.success or ik.q is None or np.max(np.abs(ik.q - path[-1])) > 0.3:
-                    return None
-                path.append(ik.q)
-        return self._timed(np.asarray(path), gripper)
+            path = linear_joint_path(self.kinematics, q0, self.kinematics.T_arm_target(T_map_base, T_map_target))
+        if path is None:
+            raise SkillFailure(f"no straight gripper path to {np.round(T_map_target[:3, 3], 3).tolist()}")
+        return self._timed(path, gripper)
 
     def grasp_plan(self, part: Cluster, obj: Cluster, T_map_base, q0, cancel) -> GraspPlan | None:
-        from motion import grasp as grasp_geometry
+        from motion.grasp import GraspError, plan_grasp
 
-        plan = grasp_geometry.open_push_close(part.points, obj.points, T_map_base, lift=self.config.lift_height)
-        if plan is None:
-            return None
+        try:
+            plan = plan_grasp(part.points, obj.points, from_xy=T_map_base[:2, 3], lift_height=self.config.lift_height)
+        except GraspError as error:
+            raise SkillFailure(str(error)) from error
         result = GraspPlan(
             T_map_pregrasp=plan.T_map_pregrasp,
             T_map_grasp=plan.T_map_grasp,
             T_map_lift=plan.T_map_lift,
             approach=plan.approach,
-            push=plan.push,
-            lift=plan.lift,
+            push=plan.push_distance,
+            lift=self.config.lift_height,
+            gripper_open=plan.gripper_open,
+            gripper_close=plan.gripper_close,
             detail=plan,
         )
         check_cancelled(cancel, "grasp planning")
-        if self.arm_to_pose(T_map_base, q0, result.T_map_pregrasp, self.config.gripper_open, cancel) is None:
-            return None
+        self.arm_to_pose(T_map_base, q0, result.T_map_pregrasp, plan.gripper_open, cancel)  # reachable, or raises
         return result
 
     # -- base -----------------------------------------------------------------------------------
 
-    def base_path(self, grid: SemanticGrid, start, goal, cancel) -> NDArray[np.float64] | None:
-        from motion.grid_planner import GridPlanner
-
-        path = GridPlanner().plan(grid, np.asarray(start), np.asarray(goal), goal_tolerance=0.3)
-        return None if path is None else path.points
-
-    def path_follower(self, path: NDArray[np.float64]):
+    def follower(self, goal_xy, goal_yaw):
         from motion.path_follower import PathFollower
 
-        return PathFollower(path)
+        return _Follower(PathFollower(), goal_xy, goal_yaw)
 
-    def standoff_pose(self, grid: SemanticGrid, cluster: Cluster, robot_xy, standoff: float, cancel):
-        from motion.goals import standoff_pose
+    def standoff_pose(self, grid: SemanticGrid, cluster: Cluster, robot_xy, standoff: float, cancel) -> BaseGoal | None:
+        from motion.base_goal import select_standoff
 
-        return standoff_pose(grid, cluster, robot_xy, standoff)
+        target = reach_point(cluster, robot_xy)
+        goal = select_standoff(grid, np.asarray(robot_xy), target, self.kinematics, preferred=standoff)
+        if goal is None:
+            return None
+        return BaseGoal(goal.x, goal.y, goal.yaw, target)
 
-    def next_frontier(self, grid: SemanticGrid, robot_xy, cancel):
+    def next_frontier(self, grid: SemanticGrid, robot_xy, exclude, cancel):
         from motion.exploration import next_frontier
 
-        return next_frontier(grid, robot_xy)
+        goal = next_frontier(grid, np.asarray(robot_xy), exclude=list(exclude))
+        return None if goal is None else (goal.x, goal.y, goal.yaw)
+
+
+def reach_point(cluster: Cluster, robot_xy) -> NDArray[np.float64]:
+    """The point of a receptacle the arm should reach: on its top surface, at the median of the
+    top points nearest the robot (a table's near edge region), pulled 0.15 m inwards."""
+    pts = np.asarray(cluster.points, dtype=np.float64)
+    top = pts[pts[:, 2] >= cluster.upper[2] - 0.05]
+    if len(top) == 0:
+        return np.asarray(cluster.centroid, dtype=np.float64)
+    d = np.linalg.norm(top[:, :2] - np.asarray(robot_xy), axis=1)
+    near = top[d <= np.quantile(d, 0.1)]
+    p = np.median(near, axis=0)
+    inward = cluster.centroid[:2] - p[:2]
+    n = np.linalg.norm(inward)
+    if n > 1e-6:
+        p[:2] += inward / n * min(0.15, n)
+    return p
+
+
+class _Follower:
+    """motion.path_follower.PathFollower as the skills' `Follower`."""
+
+    def __init__(self, follower, goal_xy, goal_yaw) -> None:
+        self._f = follower
+        self._f.set_goal(float(goal_xy[0]), float(goal_xy[1]), goal_yaw)
+
+    @property
+    def path(self):
+        return self._f.path
+
+    def update(self, grid, pose):
+        cmd = self._f.update(grid, pose)
+        return cmd.vx, cmd.vy, cmd.wz, cmd.status, cmd.replanned

@@ -5,7 +5,8 @@ the receptacle, arm's reach) → affordance-aware A* on the grid (the mission's 
 people are lethal) → path follower, replanning when the grid changes → turn to face the target.
 
 Success is checked from the base's state: within `goal_tolerance_xy` of the goal and heading
-within `goal_tolerance_yaw` of the direction to the receptacle's centroid.
+within `goal_tolerance_yaw` of the direction to the receptacle's point the standoff was chosen
+for (on its top, on the robot's side: what the arm will reach).
 
 Reads: SEEN_TARGETS (a hint from Explore). Writes: RECEPTACLE_CLUSTER, BASE_GOAL, BASE_PATH.
 """
@@ -65,6 +66,7 @@ class NavigateTo(Skill):
         self.phase = "locate"
         self.cluster: Cluster | None = None
         self.goal: tuple[float, float, float] | None = None
+        self.face_xy: tuple[float, float] = (0.0, 0.0)
         self._job = None
         self._move: BaseMove | None = None
 
@@ -123,21 +125,23 @@ class NavigateTo(Skill):
         self._job = None
         if outcome.value is None:
             return self.fail(f"no free standoff pose near {self.target!r}")
-        x, y, yaw = (float(v) for v in outcome.value)
+        goal = outcome.value
+        x, y, yaw = float(goal.x), float(goal.y), float(goal.yaw)
         self.goal = (x, y, yaw)
+        self.face_xy = (float(goal.target[0]), float(goal.target[1]))
         self.write(keys.BASE_GOAL, se2(x, y, yaw))
-        self.log("base_goal", goal=[x, y, yaw])
-        self._move = BaseMove(self, (x, y), self.affordances, tolerance=0.6 * self.ctx.config.goal_tolerance_xy)
+        self.log("base_goal", goal=[x, y, yaw], faces=list(self.face_xy))
+        self._move = BaseMove(self, self.goal, self.affordances, tolerance=self.ctx.config.goal_tolerance_xy)
         self.phase = "drive"
         return Status.RUNNING
 
     def _face(self) -> Status:
         assert self.cluster is not None and self.goal is not None
         T = self.ctx.T_map_base()
-        error = facing_error(T, self.cluster.centroid[:2])
+        error = facing_error(T, self.face_xy)
         distance = float(np.hypot(T[0, 3] - self.goal[0], T[1, 3] - self.goal[1]))
         if distance > self.ctx.config.goal_tolerance_xy:
-            self._move = BaseMove(self, self.goal[:2], self.affordances, tolerance=0.6 * self.ctx.config.goal_tolerance_xy)
+            self._move = BaseMove(self, self.goal, self.affordances, tolerance=self.ctx.config.goal_tolerance_xy)
             self.phase = "drive"
             return Status.RUNNING
         if abs(error) <= 0.5 * self.ctx.config.goal_tolerance_yaw:

@@ -35,28 +35,40 @@ class GraspPlan:
     approach: NDArray[np.float64]
     push: float
     lift: float
+    gripper_open: float | None = None  # rad; None: SkillConfig.gripper_open
+    gripper_close: float | None = None  # rad; None: SkillConfig.gripper_closed
     detail: Any = None  # the motion layer's own grasp object, for reports
 
 
-class PathFollower(Protocol):
-    def command(self, x: float, y: float, yaw: float) -> tuple[float, float, float, bool]:
-        """Body velocity (vx, vy, wz) for the pose (map, m, rad); True when the path is done."""
+@dataclass(frozen=True)
+class BaseGoal:
+    """A standoff pose (x, y m, yaw rad in `map`) and the point (3,) of the receptacle it faces
+    and the arm reaches from it."""
+
+    x: float
+    y: float
+    yaw: float
+    target: NDArray[np.float64]
+
+
+class Follower(Protocol):
+    def update(self, grid: SemanticGrid, pose: tuple[float, float, float]) -> tuple[float, float, float, str, bool]:
+        """(vx, vy, wz, status, replanned) for this tick; status is "following", "turning",
+        "arrived" or "blocked" (no path on this grid). Replans itself on a new grid."""
         ...
 
 
 class Planners(Protocol):
-    def base_path(self, grid: SemanticGrid, start: tuple[float, float], goal: tuple[float, float], cancel: threading.Event) -> NDArray[np.float64] | None:
-        """(N, 2) map path from start to goal avoiding lethal cells, or None."""
+    def follower(self, goal_xy: tuple[float, float], goal_yaw: float | None) -> Follower:
+        """A path follower to the goal (map, m, rad; yaw None: any heading)."""
         ...
 
-    def path_follower(self, path: NDArray[np.float64]) -> PathFollower:
+    def standoff_pose(self, grid: SemanticGrid, cluster: Cluster, robot_xy: tuple[float, float], standoff: float, cancel: threading.Event) -> BaseGoal | None:
+        """A free, reachable pose about `standoff` m from the receptacle, facing it."""
         ...
 
-    def standoff_pose(self, grid: SemanticGrid, cluster: Cluster, robot_xy: tuple[float, float], standoff: float, cancel: threading.Event) -> tuple[float, float, float] | None:
-        """(x, y, yaw) facing `cluster` from a free cell about `standoff` m from its edge."""
-        ...
-
-    def next_frontier(self, grid: SemanticGrid, robot_xy: tuple[float, float], cancel: threading.Event) -> tuple[float, float] | None:
+    def next_frontier(self, grid: SemanticGrid, robot_xy: tuple[float, float], exclude: list[tuple[float, float]], cancel: threading.Event) -> tuple[float, float, float] | None:
+        """The next-best frontier goal (x, y, yaw), skipping goals near `exclude`; None when done."""
         ...
 
     def arm_to_pose(self, T_map_base: NDArray[np.float64], q0: NDArray[np.float64], T_map_target: NDArray[np.float64], gripper: float, cancel: threading.Event) -> Any:

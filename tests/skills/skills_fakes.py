@@ -161,7 +161,7 @@ def run(behaviour, ctx: RobotContext, clock: SimClock, seconds: float, dt: float
 from drivers.messages import JointTrajectory  # noqa: E402
 
 from perception.types import Cluster, SemanticGrid  # noqa: E402
-from skills.planning import GraspPlan  # noqa: E402
+from skills.planning import BaseGoal, GraspPlan  # noqa: E402
 
 
 def cluster_at(x: float, y: float, z: float, size: float = 0.4, label: str = "thing", score: float = 0.9) -> Cluster:
@@ -209,20 +209,37 @@ class MovingArm(FakeArm):
             self._q = np.array([np.interp(self._t, t, q[:, k]) for k in range(6)])
 
 
-class ProportionalFollower:
-    def __init__(self, path: np.ndarray) -> None:
-        self.path = path
-        self.i = 0
+class FakeFollower:
+    """Straight line to the goal; "blocked" while a lethal cell lies on it; then turns to yaw."""
 
-    def command(self, x: float, y: float, yaw: float):
-        while self.i < len(self.path) - 1 and np.hypot(*(self.path[self.i] - (x, y))) < 0.15:
-            self.i += 1
-        tx, ty = self.path[self.i]
-        if self.i == len(self.path) - 1 and np.hypot(tx - x, ty - y) < 0.1:
-            return 0.0, 0.0, 0.0, True
-        heading = math.atan2(ty - y, tx - x)
-        err = math.remainder(heading - yaw, math.tau)
-        return (0.5 if abs(err) < 0.5 else 0.0), 0.0, float(np.clip(2 * err, -0.75, 0.75)), False
+    def __init__(self, goal_xy, goal_yaw) -> None:
+        self.goal = np.asarray(goal_xy, dtype=float)
+        self.goal_yaw = goal_yaw
+        self.path = None
+        self._grid = None
+
+    def update(self, grid, pose):
+        x, y, yaw = pose
+        replanned = grid is not self._grid
+        if replanned:
+            self._grid = grid
+            line = np.linspace((x, y), self.goal, 30)
+            lethal = False
+            for px, py in line:
+                i, j = grid.cell_of(px, py)
+                if 0 <= i < grid.shape[0] and 0 <= j < grid.shape[1] and not np.isfinite(grid.cost[i, j]):
+                    lethal = True
+            self.path = None if lethal else type("P", (), {"points": line})()
+        if self.path is None:
+            return 0.0, 0.0, 0.0, "blocked", replanned
+        d = self.goal - (x, y)
+        if np.hypot(*d) < 0.1:
+            if self.goal_yaw is None or abs(math.remainder(self.goal_yaw - yaw, math.tau)) < 0.05:
+                return 0.0, 0.0, 0.0, "arrived", replanned
+            err = math.remainder(self.goal_yaw - yaw, math.tau)
+            return 0.0, 0.0, float(np.clip(2 * err, -0.6, 0.6)), "turning", replanned
+        err = math.remainder(math.atan2(d[1], d[0]) - yaw, math.tau)
+        return (0.5 if abs(err) < 0.5 else 0.0), 0.0, float(np.clip(2 * err, -0.75, 0.75)), "following", replanned
 
 
 class FakePlanners:
@@ -233,27 +250,19 @@ class FakePlanners:
         self.calls: list[str] = []
         self.reachable = True
 
-    def base_path(self, grid, start, goal, cancel):
-        self.calls.append("base_path")
-        path = np.linspace(start, goal, 20)
-        for x, y in path:
-            i, j = grid.cell_of(x, y)
-            if 0 <= i < grid.shape[0] and 0 <= j < grid.shape[1] and not np.isfinite(grid.cost[i, j]):
-                return None
-        return path
-
-    def path_follower(self, path):
-        return ProportionalFollower(path)
+    def follower(self, goal_xy, goal_yaw):
+        self.calls.append("follower")
+        return FakeFollower(goal_xy, goal_yaw)
 
     def standoff_pose(self, grid, cluster, robot_xy, standoff, cancel):
         c = cluster.centroid[:2]
         d = np.asarray(robot_xy) - c
         d = d / (np.linalg.norm(d) or 1.0)
         p = c + d * (standoff + cluster.extent[0] / 2)
-        return float(p[0]), float(p[1]), float(math.atan2(-d[1], -d[0]))
+        return BaseGoal(float(p[0]), float(p[1]), float(math.atan2(-d[1], -d[0])), cluster.centroid.copy())
 
-    def next_frontier(self, grid, robot_xy, cancel):
-        return self.frontiers.pop(0) if self.frontiers else None
+    def next_frontier(self, grid, robot_xy, exclude, cancel):
+        return (*self.frontiers.pop(0), 0.0) if self.frontiers else None
 
     def _move(self, q0, seed: float):
         self.calls.append("arm")

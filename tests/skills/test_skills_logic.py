@@ -75,9 +75,11 @@ def test_navigate_to_stops_and_replans_when_a_person_blocks_the_path():
     grid = ctx.perception.grid()
     for x in np.arange(ctx.base.x + 0.3, 3.6, 0.1):  # a person steps onto the path ahead
         ctx.perception.lethal_cells.add(grid.cell_of(x, 0.0))
-    assert run_scene(nav, ctx, clock, 5.0) == Status.FAILURE
-    assert any(e == "base_replan" for e, _ in events)
-    assert nav.failure_reason.startswith("no path")
+    x_blocked = ctx.base.x
+    assert run_scene(nav, ctx, clock, 10.0) == Status.FAILURE
+    assert any(e == "base_plan" and f["status"] == "blocked" for e, f in events)
+    assert nav.failure_reason.startswith("path blocked")
+    assert ctx.base.x < x_blocked + 0.6  # it stopped in front of the person
     assert ctx.base.commanded_velocity() == (0.0, 0.0, 0.0)
 
 
