@@ -22,6 +22,9 @@ from sim.world_spec import (
     WorldSpec,
     WorldSpecError,
     check_world,
+    footprint,
+    rectangles_overlap,
+    wall_pieces,
     load_world_file,
     parse_world,
 )
@@ -76,11 +79,12 @@ def _rgba(rng: np.random.Generator) -> tuple[float, float, float, float]:
 
 
 def procedural_world(seed: int, n_receptacles: int | None = None, n_objects: int | None = None) -> WorldSpec:
-    """A rectangular room with one door, receptacles along free floor, objects on them.
+    """One or two rooms (a partition with a doorway) behind an outer door; receptacles on free
+    floor, objects on them, maybe a walker.
 
     Placement is rejection sampling of receptacle footprints (with a clearance so the base can
-    move between them); everything draws from one `numpy.random.Generator(seed)`, so the same
-    seed gives the same world.
+    move between them, and clear of the walls); everything draws from one
+    `numpy.random.Generator(seed)`, so the same seed gives the same world.
     """
     rng = np.random.default_rng(seed)
     w = float(round(rng.uniform(5.0, 9.0), 2))
@@ -93,12 +97,19 @@ def procedural_world(seed: int, n_receptacles: int | None = None, n_objects: int
         length = math.dist(a, b)
         doors = (Doorway(at=round(float(rng.uniform(1.0, length - 1.0)), 2), width=1.0),) if i == door_wall else ()
         walls.append(Wall(start=a, end=b, doorways=doors))
+    partition_x = None
+    if w > 6.0 and rng.random() < 0.5:
+        partition_x = round(float(rng.uniform(0.4, 0.6) * w), 2)
+        walls.append(Wall(start=(partition_x, 0.0), end=(partition_x, h),
+                          doorways=(Doorway(at=round(float(rng.uniform(1.0, h - 1.0)), 2), width=1.0),)))
     regions = [Region(label="floor", min=(0.0, 0.0), max=(w, h))]
     if rng.random() < 0.6:
         cx, cy = rng.uniform(1, w - 1), rng.uniform(1, h - 1)
         regions.append(Region(label="carpet", min=(round(cx - 0.9, 2), round(cy - 0.7, 2)), max=(round(cx + 0.9, 2), round(cy + 0.7, 2))))
 
-    robot = (round(w / 2, 2), round(h / 2, 2), 0.0)
+    robot_x = w / 2 if partition_x is None else partition_x / 2
+    robot = (round(robot_x, 2), round(h / 2, 2), 0.0)
+    pieces = [piece for wall in walls for piece in wall_pieces(wall)]
     placed: list[tuple[float, float, float]] = [(robot[0], robot[1], 0.8)]  # (x, y, radius) kept free
     receptacles: list[Receptacle] = []
     want = n_receptacles or int(rng.integers(2, 5))
@@ -112,8 +123,11 @@ def procedural_world(seed: int, n_receptacles: int | None = None, n_objects: int
         y = float(rng.uniform(radius + 0.1, h - radius - 0.1)) if h > 2 * radius + 0.2 else h / 2
         if any(math.hypot(x - px, y - py) < radius + pr + _BASE_CLEARANCE * 0.5 for px, py, pr in placed):
             continue
-        placed.append((x, y, radius))
         yaw = float(rng.choice([0.0, 90.0, 180.0, -90.0]))
+        foot = footprint(x, y, size[0], size[1], math.radians(yaw))
+        if any(rectangles_overlap(foot, piece, margin=-0.05) for piece in pieces):
+            continue
+        placed.append((x, y, radius))
         receptacles.append(Receptacle(
             name=f"{kind}_r{len(receptacles)}", kind=kind, label=label,
             pose=(round(x, 2), round(y, 2), yaw), size=size, rgba=_rgba(rng)))
@@ -134,7 +148,17 @@ def procedural_world(seed: int, n_receptacles: int | None = None, n_objects: int
 
     people = ()
     if rng.random() < 0.5:
-        people = (Person(name="walker", waypoints=((0.5, 0.5), (w - 0.5, h - 0.5)), speed=0.6, start_time=round(float(rng.uniform(2, 10)), 1), loop=True),)
+        # Round the room along the walls, or from room to room through the partition's doorway
+        # (people are kinematic: they pass through furniture, never through walls).
+        m = 0.6
+        if partition_x is None:
+            path = ((m, m), (w - m, m), (w - m, h - m), (m, h - m))
+        else:
+            door = walls[-1].doorways[0].at
+            there = ((m, m), (partition_x - m, door), (partition_x + m, door), (w - m, h - m))
+            path = there + there[-2:0:-1]  # and back the same way
+        start = round(float(rng.uniform(2, 10)), 1)
+        people = (Person(name="walker", waypoints=tuple((round(x, 2), round(y, 2)) for x, y in path), speed=0.6, start_time=start, loop=True),)
     return check_world(WorldSpec(
         name=f"procedural_{seed}",
         description=f"procedural room {w} x {h} m from seed {seed}",

@@ -272,7 +272,7 @@ def _path(loc: Sequence[Any]) -> str:
 ROBOT_FOOTPRINT = (1.0, 0.5)  # m, the B1 body's length and width (sim.model_builder.RobotConfig)
 
 
-def _corners(cx: float, cy: float, length: float, width: float, yaw: float) -> list[tuple[float, float]]:
+def footprint(cx: float, cy: float, length: float, width: float, yaw: float) -> list[tuple[float, float]]:
     c, s = math.cos(yaw), math.sin(yaw)
     return [(cx + c * dx - s * dy, cy + s * dx + c * dy)
             for dx, dy in ((-length / 2, -width / 2), (length / 2, -width / 2), (length / 2, width / 2), (-length / 2, width / 2))]
@@ -292,7 +292,7 @@ def rectangles_overlap(a: list[tuple[float, float]], b: list[tuple[float, float]
     return True
 
 
-def _wall_pieces(wall: Wall) -> list[list[tuple[float, float]]]:
+def wall_pieces(wall: Wall) -> list[list[tuple[float, float]]]:
     (x0, y0), (x1, y1) = wall.start, wall.end
     length = wall.length
     ux, uy = (x1 - x0) / length, (y1 - y0) / length
@@ -301,7 +301,7 @@ def _wall_pieces(wall: Wall) -> list[list[tuple[float, float]]]:
     for lo, hi in sorted((d.at - d.width / 2, d.at + d.width / 2) for d in wall.doorways) + [(length, length)]:
         if lo - s > 1e-3:
             mid = (s + lo) / 2
-            pieces.append(_corners(x0 + ux * mid, y0 + uy * mid, lo - s, wall.thickness, yaw))
+            pieces.append(footprint(x0 + ux * mid, y0 + uy * mid, lo - s, wall.thickness, yaw))
         s = hi
     return pieces
 
@@ -347,18 +347,18 @@ def _cross_check(spec: WorldSpec) -> list[tuple[tuple[Any, ...], str]]:
                 problems.append((("people", i, "waypoints", j), f"waypoint {w} is more than {PERSON_MARGIN} m outside the bounds"))
     if not inside(spec.robot_start[0], spec.robot_start[1]):
         problems.append((("robot_start",), "the robot starts outside the bounds"))
-    feet = [_corners(r.pose[0], r.pose[1], r.size[0], r.size[1], math.radians(r.pose[2])) for r in spec.receptacles]
+    feet = [footprint(r.pose[0], r.pose[1], r.size[0], r.size[1], math.radians(r.pose[2])) for r in spec.receptacles]
     for i in range(len(feet)):
         for j in range(i):
             if rectangles_overlap(feet[i], feet[j]):
                 problems.append((("receptacles", i, "pose"), f"'{spec.receptacles[i].name}' overlaps '{spec.receptacles[j].name}'"))
     rx, ry, ryaw = spec.robot_start
-    robot = _corners(rx, ry, *ROBOT_FOOTPRINT, math.radians(ryaw))
+    robot = footprint(rx, ry, *ROBOT_FOOTPRINT, math.radians(ryaw))
     for r, foot in zip(spec.receptacles, feet):
         if rectangles_overlap(robot, foot):
             problems.append((("robot_start",), f"the robot's body (1.0 x 0.5 m) starts inside '{r.name}'"))
     for i, wall in enumerate(spec.walls):
-        if any(rectangles_overlap(robot, piece) for piece in _wall_pieces(wall)):
+        if any(rectangles_overlap(robot, piece) for piece in wall_pieces(wall)):
             problems.append((("robot_start",), f"the robot's body (1.0 x 0.5 m) starts inside walls.{i}"))
     return problems
 
