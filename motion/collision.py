@@ -154,8 +154,9 @@ class ArmCollision:
                 geom.addCollisionPair(pin.CollisionPair(a, s))
         self.geom = geom
         self.geom_data = pin.GeometryData(geom)
-        for req in self.geom_data.collisionRequests[self.n_self_pairs :]:
-            req.security_margin = self.scene_margin
+        requests = self.geom_data.collisionRequests
+        for i in range(self.n_self_pairs, len(requests)):
+            requests[i].security_margin = self.scene_margin  # by index: a slice would be a copy
         self.data = self.kin.model.createData()
 
     def set_scene(self, scene: CollisionScene, T_map_arm: Matrix4) -> None:

@@ -31,8 +31,8 @@ def _wall_scene() -> CollisionScene:
     """A wall through the arm's base plane (y = 0) with only a slot at the base: no way across."""
     return CollisionScene(
         boxes=[
-            _box([1.06, 0, 0], [2.0, 0.02, 4.0]),
-            _box([-1.06, 0, 0], [2.0, 0.02, 4.0]),
+            _box([1.08, 0, 0], [2.0, 0.02, 4.0]),
+            _box([-1.08, 0, 0], [2.0, 0.02, 4.0]),
             _box([0, 0, 1.2], [0.2, 0.02, 2.0]),
         ]
     )

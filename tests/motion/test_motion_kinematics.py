@@ -195,3 +195,23 @@ def test_scene_box_points_and_distance_function_collide(kin: Z1Kinematics) -> No
     collision.set_scene(CollisionScene(distance=lambda x: np.linalg.norm(x - p_map, axis=1) - 0.02), T_map_arm)
     assert collision.scene_collision(q) and not collision.scene_collision(np.zeros(6))
     assert not collision.self_collision(q)
+
+
+def test_scene_margin_keeps_links_away_from_obstacles(kin: Z1Kinematics) -> None:
+    q = np.array([0.0, 1.5, -1.0, -0.5, 0.0, 0.0])
+    tight, padded = ArmCollision(kin.copy(), scene_margin=0.0), ArmCollision(kin.copy(), scene_margin=0.02)
+
+    def box_at(x: float) -> CollisionScene:
+        T = np.eye(4)
+        T[:3, 3] = [x, 0.0, kin.fk(q)[2, 3]]
+        return CollisionScene(boxes=[Box(np.full(3, 0.05), T)])
+
+    lo, hi = kin.fk(q)[0, 3], 1.5  # box touching the TCP .. far away: bisect the contact
+    for _ in range(30):
+        mid = (lo + hi) / 2
+        tight.set_scene(box_at(mid), np.eye(4))
+        lo, hi = (mid, hi) if tight.scene_collision(q) else (lo, mid)
+    gap_1cm = box_at(hi + 0.01)
+    tight.set_scene(gap_1cm, np.eye(4))
+    padded.set_scene(gap_1cm, np.eye(4))
+    assert not tight.scene_collision(q) and padded.scene_collision(q)
