@@ -205,3 +205,22 @@ receptacles:
     assert "c.yaml:3: robot_start: the robot's body (1.0 x 0.5 m) starts inside 'c'" in lines
     assert "c.yaml:3: robot_start: the robot's body (1.0 x 0.5 m) starts inside walls.0" in lines
     assert len(lines) == 3
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(min_value=0, max_value=10_000))
+def test_procedural_walkers_never_walk_through_walls_and_furniture_clears_walls(seed):
+    from sim.world_spec import footprint, rectangles_overlap, wall_pieces
+
+    w = procedural_world(seed)
+    pieces = [p for wall in w.walls for p in wall_pieces(wall)]
+    for r in w.receptacles:
+        foot = footprint(r.pose[0], r.pose[1], r.size[0], r.size[1], math.radians(r.pose[2]))
+        assert not any(rectangles_overlap(foot, p, margin=-0.05) for p in pieces)
+    for person in w.people:
+        pts = np.array(person.waypoints + ((person.waypoints[0],) if person.loop else ()))
+        for a, b in zip(pts, pts[1:]):
+            for f in np.linspace(0, 1, 60):
+                x, y = a + f * (b - a)
+                probe = footprint(x, y, 0.02, 0.02, 0.0)
+                assert not any(rectangles_overlap(probe, p) for p in pieces), (seed, (x, y))
