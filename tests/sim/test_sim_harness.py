@@ -156,3 +156,33 @@ def test_a_procedural_world_runs_in_the_harness():
         h.step(0.2)
         assert h.ground_truth.object_names()
         assert h.head_camera.capture().depth.shape == (24, 32)
+
+
+def test_a_grasp_through_the_z1_driver_shows_in_the_gripper_reading(table_world):
+    from conftest import solve_ik
+    from scipy.spatial.transform import Rotation
+
+    with SimHarness(table_world, image_size=(32, 24)) as h:
+        h.step(0.3)
+        block = h.ground_truth.object_pose("block")[:3, 3]
+        R = Rotation.from_euler("YX", [45, 90], degrees=True).as_matrix()
+        target = block + np.array([0.0, 0.028, 0.025])
+        q_pre = solve_ik(h.world, target - 0.12 * R[:, 0], R, np.array([0, 2.0, -1.2, -0.5, 0, 1.57]))
+        q_at = solve_ik(h.world, target, R, q_pre)
+        q_up = solve_ik(h.world, target + np.array([0, 0, 0.15]), R, q_at)
+        h.arm.joint_ctrl()
+        assert h.run_until(lambda: h.arm.fsm_confirmed, timeout=1.0)
+        q0 = np.asarray(h.arm.state.q)
+        # pre-grasp (open), push in, close, lift: one trajectory, gripper on its own channel
+        times = np.array([0.0, 2.0, 3.0, 4.0, 5.5])
+        qs = np.vstack([q0, q_pre, q_at, q_at, q_up])
+        grip = np.array([0.0, -1.3, -1.3, 0.0, 0.0])
+        h.arm.follow(JointTrajectory(times=times, q=qs, qd=np.zeros((5, 6)), gripper=grip))
+        assert h.run_until(lambda: h.arm.trajectory_done, timeout=8.0)
+        h.step(0.5)
+        held = h.ground_truth.held()
+        assert held is not None and held.instance == "block"
+        assert h.ground_truth.object_pose("block")[2, 3] > block[2] + 0.1
+        # What a skill can see without ground truth: the gripper stalled open and loaded.
+        state = h.arm.state
+        assert state.gripper_q < -0.03 and state.gripper_tau > 1.0
