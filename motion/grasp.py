@@ -19,6 +19,7 @@ whole mug), all (N, 3) in `map`:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -156,10 +157,13 @@ def linear_joint_path(
     T_arm_goal: Matrix4,
     step: float = 0.01,
     max_joint_step: float = 0.2,
+    is_valid: Callable[[NDArray[np.float64]], bool] | None = None,
 ) -> NDArray[np.float64] | None:
     """Joint waypoints (K, 6) moving the TCP on a straight line (position interpolated,
     orientation slerped) from its pose at `q_start` to `T_arm_goal`, IK seeded from the
-    previous waypoint; None if a waypoint has no IK or the joints would jump."""
+    previous waypoint; None if a waypoint has no IK, fails `is_valid` (e.g. a self-collision
+    check: the push is meant to touch the object, so scene checks are the caller's choice) or
+    the joints would jump."""
     from scipy.spatial.transform import Rotation, Slerp
 
     q = np.asarray(q_start, dtype=np.float64)
@@ -176,6 +180,8 @@ def linear_joint_path(
         T[:3, 3] = (1 - s) * T0[:3, 3] + s * T1[:3, 3]
         result = solve_pose(kin, T, q_seed=out[-1], options=options)
         if not result.success or result.q is None or np.max(np.abs(result.q - out[-1])) > max_joint_step:
+            return None
+        if is_valid is not None and not is_valid(result.q):
             return None
         out.append(result.q)
     return np.array(out)

@@ -72,3 +72,12 @@ def test_push_is_a_straight_tcp_line() -> None:
         off_line = (p - T0[:3, 3]) - ((p - T0[:3, 3]) @ T0[:3, 0]) * T0[:3, 0]
         assert np.linalg.norm(off_line) < 2e-3
     np.testing.assert_allclose(kin.fk(path[-1])[:3, 3], T1[:3, 3], atol=1e-3)
+
+
+def test_straight_line_refuses_invalid_waypoints() -> None:
+    kin = Z1Kinematics()
+    q0 = np.array([0.0, 1.6, -1.2, -0.3, 0.0, 0.0])
+    T1 = kin.fk(q0)
+    T1[:3, 3] += np.array([0.0, 0.0, -0.05])
+    assert linear_joint_path(kin, q0, T1) is not None
+    assert linear_joint_path(kin, q0, T1, is_valid=lambda q: kin.fk(q)[2, 3] > T1[2, 3] + 0.02) is None
