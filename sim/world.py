@@ -102,7 +102,31 @@ class SimWorld:
         self.timestep = float(self.model.opt.timestep)
         self._base_cmd = np.zeros(3)
         self._arm_target = np.zeros(7)
+        self._slipping: str | None = None
+        self._index_geoms()
         self.reset()
+
+    def _index_geoms(self) -> None:
+        """Lookup tables over geoms that never change: whose they are, which are the robot's."""
+        b, m = self.built, self.model
+        self._object_geoms = {
+            name: np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] == body])
+            for name, body in b.object_body.items()
+        }
+        self._is_base_geom = np.zeros(m.ngeom, dtype=bool)
+        self._is_base_geom[b.base_geoms] = True
+        self._is_arm_geom = np.zeros(m.ngeom, dtype=bool)
+        self._is_arm_geom[b.arm_geoms] = True
+        self._is_robot_geom = self._is_base_geom | self._is_arm_geom
+        self._geom_object = np.full(m.ngeom, "", dtype=object)
+        self._instance_label: dict[str, str] = {}
+        for gid, lab in enumerate(b.geom_labels):
+            if lab is not None and lab.kind in ("object", "receptacle", "wall", "person"):
+                self._geom_object[gid] = lab.instance
+                self._instance_label[lab.instance] = lab.object_label
+        # The arm hitting the B1's own body is a contact with "robot".
+        self._geom_object[b.base_geoms] = "robot"
+        self._instance_label["robot"] = "robot"
 
     # -- lifecycle -------------------------------------------------------------------------
     def reset(self) -> None:
@@ -120,14 +144,9 @@ class SimWorld:
         d.eq_active[:] = 0
         self.time = 0.0
         self.slip_grasps = False
-        if getattr(self, "_slipping", None) is not None:
+        if self._slipping is not None:
             self._end_slip()
-        self._slipping: str | None = None
         self._slip_saved: tuple[NDArray[np.int32], NDArray[np.int32]] | None = None
-        self._object_geoms = {
-            name: np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] == body])
-            for name, body in b.object_body.items()
-        }
         self._steps = 0
         self.grasp: Grasp | None = None
         self._grasp_q = 0.0
@@ -135,21 +154,6 @@ class SimWorld:
         self._next_appearance = min(b.hidden_objects.values(), default=math.inf)
         self._touching: set[tuple[str, str]] = set()
         self.contacts: list[Contact] = []
-        self._seg = b.geom_segment
-        self._is_base_geom = np.zeros(m.ngeom, dtype=bool)
-        self._is_base_geom[b.base_geoms] = True
-        self._is_arm_geom = np.zeros(m.ngeom, dtype=bool)
-        self._is_arm_geom[b.arm_geoms] = True
-        self._is_robot_geom = self._is_base_geom | self._is_arm_geom
-        self._geom_object = np.full(m.ngeom, "", dtype=object)
-        self._instance_label: dict[str, str] = {}
-        for gid, lab in enumerate(b.geom_labels):
-            if lab is not None and lab.kind in ("object", "receptacle", "wall", "person"):
-                self._geom_object[gid] = lab.instance
-                self._instance_label[lab.instance] = lab.object_label
-        # The arm hitting the B1's own body is a contact with "robot".
-        self._geom_object[b.base_geoms] = "robot"
-        self._instance_label["robot"] = "robot"
         self._move_people()
         mujoco.mj_forward(m, d)
 
