@@ -53,7 +53,8 @@ def bench_grid(n: int, repeats: int, rng: np.random.Generator) -> tuple[float, f
 
 
 def table_scene(rng: np.random.Generator):
-    """A cluttered table in front of the arm (arm frame = map): top at z = 0, objects, a shelf."""
+    """A cluttered table in front of the arm (arm frame = map): top at the mount height, objects,
+    a shelf."""
     from motion.collision import Box, CollisionScene
 
     def box(c, s):
@@ -61,7 +62,7 @@ def table_scene(rng: np.random.Generator):
         T[:3, 3] = c
         return Box(np.asarray(s, float), T)
 
-    boxes = [box([0.55, 0.0, -0.03], [0.5, 1.2, 0.06])]  # table top
+    boxes = [box([0.6, 0.0, -0.03], [0.5, 1.2, 0.06])]  # table top, just ahead of the B1 body
     for _ in range(6):  # small clutter anywhere on the table
         c = rng.uniform([0.35, -0.5, 0.0], [0.75, 0.5, 0.0])
         sz = rng.uniform([0.04, 0.04, 0.06], [0.08, 0.08, 0.15])

@@ -106,12 +106,23 @@ def _enclosing_spheres(shape: coal.CollisionGeometry) -> list[tuple[NDArray[np.f
     return centres
 
 
-class ArmCollision:
-    """Self- and scene-collision queries for the Z1 at joint configurations `q` (6,) rad."""
+B1_BODY = Box(size=np.array([1.0, 0.5, 0.24]), T_map_box=np.eye(4))
+"""The B1 body as a box in `base_link` (the arm stands on its top face, 0.12 m up)."""
 
-    def __init__(self, kinematics: Z1Kinematics, scene_margin: float = 0.01) -> None:
+
+class ArmCollision:
+    """Self- and scene-collision queries for the Z1 at joint configurations `q` (6,) rad.
+
+    The robot's own body (`body_boxes`, poses in `base_link`, placed through the kinematics'
+    `T_base_arm`) is always an obstacle for the links from the upper arm on (link00/link01 stand
+    on it)."""
+
+    def __init__(
+        self, kinematics: Z1Kinematics, scene_margin: float = 0.01, body_boxes: tuple[Box, ...] = (B1_BODY,)
+    ) -> None:
         self.kin = kinematics
         self.scene_margin = float(scene_margin)
+        self.body_boxes = tuple(body_boxes)
         self._arm_geom = kinematics.collision_model
         self.n_arm = len(self._arm_geom.geometryObjects)
         self._self_pairs = [
@@ -136,20 +147,33 @@ class ArmCollision:
 
     def copy(self) -> "ArmCollision":
         """Same model and scene, fresh data (for another thread)."""
-        other = ArmCollision(self.kin.copy(), self.scene_margin)
+        other = ArmCollision(self.kin.copy(), self.scene_margin, self.body_boxes)
         other.set_scene(self.scene, self.T_map_arm)
         return other
+
+    def _body_objects(self) -> list[pin.GeometryObject]:
+        T_arm_base = invert(self.kin.T_base_arm)
+        return [
+            pin.GeometryObject(f"robot_body_{n}", 0, pin.SE3(T_arm_base @ np.asarray(b.T_map_box, float)), coal.Box(*np.asarray(b.size, float)))
+            for n, b in enumerate(self.body_boxes)
+        ]
 
     def _build(self, n_scene_objects: int, scene_objects: list[pin.GeometryObject] | None = None) -> None:
         geom = pin.GeometryModel()
         for g in self._arm_geom.geometryObjects:
             geom.addGeometryObject(g.copy())
-        for obj in scene_objects or []:
+        body = self._body_objects()
+        for obj in body + list(scene_objects or []):
             geom.addGeometryObject(obj)
         for a, b in self._self_pairs:
             geom.addCollisionPair(pin.CollisionPair(a, b))
         self.n_self_pairs = len(self._self_pairs)
-        for s in range(self.n_arm, self.n_arm + n_scene_objects):
+        on_body = [a for a in range(self.n_arm) if self._arm_geom.geometryObjects[a].parentJoint > 1]
+        for s in range(self.n_arm, self.n_arm + len(body)):
+            for a in on_body:
+                geom.addCollisionPair(pin.CollisionPair(a, s))
+        first_scene = self.n_arm + len(body)
+        for s in range(first_scene, first_scene + n_scene_objects):
             for a in range(self.n_arm):
                 geom.addCollisionPair(pin.CollisionPair(a, s))
         self.geom = geom
@@ -195,12 +219,12 @@ class ArmCollision:
         return out
 
     def self_collision(self, q: NDArray[np.floating]) -> bool:
-        """True if two non-adjacent links intersect at `q`."""
+        """True if two non-adjacent links intersect at `q` (the body counts as scene)."""
         self._compute(q)
         return any(self.geom_data.collisionResults[i].isCollision() for i in range(self.n_self_pairs))
 
     def scene_collision(self, q: NDArray[np.floating]) -> bool:
-        """True if a link comes within `scene_margin` of scene geometry at `q`."""
+        """True if a link comes within `scene_margin` of the robot body or the scene at `q`."""
         self._compute(q)
         results = self.geom_data.collisionResults
         if any(results[i].isCollision() for i in range(self.n_self_pairs, len(results))):

@@ -215,3 +215,11 @@ def test_scene_margin_keeps_links_away_from_obstacles(kin: Z1Kinematics) -> None
     tight.set_scene(gap_1cm, np.eye(4))
     padded.set_scene(gap_1cm, np.eye(4))
     assert not tight.scene_collision(q) and padded.scene_collision(q)
+
+
+def test_the_b1_body_is_an_obstacle(kin: Z1Kinematics, collision: ArmCollision) -> None:
+    # Shoulder swung fully forward, forearm folded back down: the wrist goes into the body.
+    q = np.array([0.0, 2.9, -0.5, 0.0, 0.0, 0.0])
+    assert not collision.self_collision(q)
+    assert any(name.startswith("robot_body") for pair in collision.colliding_pairs(q) for name in pair)
+    assert not collision.scene_collision(np.zeros(6))  # resting folded on top of it is fine
