@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.object_library import TEMPLATES
+from sim.object_library import TEMPLATES, footprint_radius
 from sim.world_spec import (
     Doorway,
     ObjectSpec,
@@ -140,11 +140,13 @@ def procedural_world(seed: int, n_receptacles: int | None = None, n_objects: int
         r = receptacles[int(rng.integers(len(receptacles)))]
         template = _OBJECT_TEMPLATES[int(rng.integers(len(_OBJECT_TEMPLATES)))]
         at = (round(float(rng.uniform(-0.35, 0.35) * r.size[0]), 3), round(float(rng.uniform(-0.25, 0.25) * r.size[1]), 3))
-        if any(o.on == r.name and math.dist(o.at, at) < 0.2 for o in objects):
-            continue
-        objects.append(ObjectSpec(
+        candidate = ObjectSpec(
             name=f"{template}_{len(objects)}", template=template, on=r.name, at=at,
-            yaw=round(float(rng.uniform(-180, 180)), 1), rgba=_rgba(rng)))
+            yaw=round(float(rng.uniform(-180, 180)), 1), rgba=_rgba(rng))
+        radius = footprint_radius(candidate)
+        if any(o.on == r.name and math.dist(o.at, at) < radius + footprint_radius(o) + 0.02 for o in objects):
+            continue
+        objects.append(candidate)
 
     people = ()
     if rng.random() < 0.5:

@@ -7,6 +7,7 @@ thinner than 6 cm (a mug's handle, a tool's grip, a cart's bar, a can's body).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable
 
@@ -62,8 +63,6 @@ def _cart(length: float = 0.2, width: float = 0.14) -> tuple[GeomSpec, ...]:
 
 def _bowl(r: float = 0.06, h: float = 0.055, staves: int = 10) -> tuple[GeomSpec, ...]:
     # A hollow bowl from primitives: a foot and thin staves round the rim (graspable 6 mm wall).
-    import math
-
     width = 2 * r * math.tan(math.pi / staves) / 2 + 0.002
     geoms = [_g("cylinder", (r * 0.7, 0.006), "bowl", (0, 0, 0.006))]
     for k in range(staves):
@@ -145,6 +144,12 @@ def _scaled(g: GeomSpec, s: float, rgba: RGBA | None) -> GeomSpec:
         "pos": tuple(v * s for v in g.pos),
         "rgba": g.rgba if g.rgba is not None else rgba,
     })
+
+
+def footprint_radius(obj: ObjectSpec) -> float:
+    """A circle (m) round the object's origin that holds its shape seen from above (conservative)."""
+    r = resolve(obj, lambda name: (0.0, 0.0, 0.0, 1.0))
+    return max(math.hypot(g.pos[0], g.pos[1]) + max(g.size) for g in r.geoms)
 
 
 def resolve(obj: ObjectSpec, default_rgba: Callable[[str], RGBA]) -> ResolvedObject:

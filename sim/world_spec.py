@@ -309,7 +309,7 @@ def wall_pieces(wall: Wall) -> list[list[tuple[float, float]]]:
 def _cross_check(spec: WorldSpec) -> list[tuple[tuple[Any, ...], str]]:
     """Checks across entries that a field validator cannot see: names, references, placement."""
     # Imported here: the library imports this module's GeomSpec.
-    from sim.object_library import TEMPLATES
+    from sim.object_library import TEMPLATES, footprint_radius
 
     problems: list[tuple[tuple[Any, ...], str]] = []
     (x0, y0), (x1, y1) = spec.bounds
@@ -340,6 +340,13 @@ def _cross_check(spec: WorldSpec) -> list[tuple[tuple[Any, ...], str]]:
                     problems.append((("objects", i, "at"), f"offset {o.at} is off the top of '{r.name}' (size {r.size[0]} x {r.size[1]} m)"))
         if o.pose is not None and not inside(o.pose[0], o.pose[1]):
             problems.append((("objects", i, "pose"), f"({o.pose[0]}, {o.pose[1]}) is outside the bounds"))
+    # Objects on the same top must not start inside each other (physics would throw them apart).
+    known = [(i, o, footprint_radius(o)) for i, o in enumerate(spec.objects)
+             if o.on is not None and (o.template is None or o.template in TEMPLATES)]
+    for k, (i, a, ra) in enumerate(known):
+        for j, b, rb in known[:k]:
+            if a.on == b.on and math.dist(a.at, b.at) < ra + rb and (a.appear_at or 0) == (b.appear_at or 0):
+                problems.append((("objects", i, "at"), f"'{a.name}' overlaps '{b.name}' on '{a.on}' ({math.dist(a.at, b.at):.3f} m apart, need {ra + rb:.3f})"))
     for i, p in enumerate(spec.people):
         for j, w in enumerate(p.waypoints):
             # People may come from (or leave to) just outside the floor plan, through a door.

@@ -224,3 +224,19 @@ def test_procedural_walkers_never_walk_through_walls_and_furniture_clears_walls(
                 x, y = a + f * (b - a)
                 probe = footprint(x, y, 0.02, 0.02, 0.0)
                 assert not any(rectangles_overlap(probe, p) for p in pieces), (seed, (x, y))
+
+
+def test_objects_placed_inside_each_other_are_rejected():
+    text = """name: stacked
+bounds: [[0, 0], [4, 4]]
+robot_start: [1, 1, 0]
+receptacles: [{name: t, kind: table, label: table, pose: [3, 3, 0], size: [1.0, 0.6, 0.7]}]
+objects:
+  - {name: a, template: mug, on: t, at: [0.0, 0.0]}
+  - {name: b, template: can, on: t, at: [0.05, 0.0]}
+  - {name: c, template: can, on: t, at: [0.05, 0.0], appear_at: 5}
+"""
+    with pytest.raises(WorldSpecError) as exc:
+        parse_world(text, source="s.yaml")
+    lines = exc.value.lines()
+    assert len(lines) == 1 and lines[0].startswith("s.yaml:7: objects.1.at: 'b' overlaps 'a' on 't'")
