@@ -102,6 +102,7 @@ class ArmPlanner:
         self.kinematics = self.kinematics.copy()
         self.collision = ArmCollision(self.kinematics, scene_margin=self.scene_margin)
         self._lock = threading.Lock()
+        self._escape: tuple[NDArray[np.float64], float] = (np.zeros(6), 0.0)
         self.space = ob.RealVectorStateSpace(6)
         bounds = ob.RealVectorBounds(6)
         for i in range(6):
@@ -119,7 +120,12 @@ class ArmPlanner:
     def is_valid(self, q: NDArray[np.floating]) -> bool:
         """Limits + self-collision + scene collision at `q` (rad)."""
         self.checks += 1
-        return self.kinematics.within_limits(q) and not self.collision.in_collision(q)
+        if not self.kinematics.within_limits(q):
+            return False
+        start, radius = self._escape
+        if radius > 0 and np.max(np.abs(np.asarray(q) - start)) < radius:
+            return not self.collision.self_collision(q)
+        return not self.collision.in_collision(q)
 
     def segment_valid(self, q0: NDArray[np.floating], q1: NDArray[np.floating]) -> bool:
         """Every configuration along the straight segment q0 -> q1, at `motion_resolution`."""
@@ -138,15 +144,26 @@ class ArmPlanner:
         q_goal: NDArray[np.floating],
         time_budget: float = 1.0,
         cancel: threading.Event | None = None,
+        escape_radius: float = 0.0,
     ) -> ArmPlan:
         """A collision-free joint path from `q_start` to `q_goal` within `time_budget` s,
-        stopping early (status "cancelled") as soon as `cancel` is set."""
+        stopping early (status "cancelled") as soon as `cancel` is set.
+
+        `escape_radius` (rad, L-inf): configurations that close to the start skip the scene
+        check (limits and self-collision still apply), so an arm that starts touching the scene
+        (just after a grasp, holding the object) can plan its way out. 0 = strict."""
         q0, q1 = _as_q(q_start, "ArmPlanner.plan.q_start"), _as_q(q_goal, "ArmPlanner.plan.q_goal")
         if not time_budget > 0:
             raise ArmPlanningError(f"ArmPlanner.plan.time_budget: need > 0 s, got {time_budget}")
+        if not escape_radius >= 0:
+            raise ArmPlanningError(f"ArmPlanner.plan.escape_radius: need >= 0 rad, got {escape_radius}")
         cancel = cancel if cancel is not None else threading.Event()
         with self._lock:
-            return self._plan(q0, q1, float(time_budget), cancel)
+            self._escape = (q0, float(escape_radius))
+            try:
+                return self._plan(q0, q1, float(time_budget), cancel)
+            finally:
+                self._escape = (q0, 0.0)
 
     def _plan(self, q0: NDArray[np.float64], q1: NDArray[np.float64], budget: float, cancel: threading.Event) -> ArmPlan:
         t0 = time.perf_counter()

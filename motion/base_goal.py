@@ -5,7 +5,7 @@ Candidates lie on rings around the target (radii `standoffs`, `n_headings` direc
 faces the target (base x axis towards it, so the forward-mounted arm points at it). A candidate
 is kept if its cell is not lethal in the traversal cost map, the base can drive there from the
 robot (one Dijkstra search from the robot serves all candidates), and IK reaches the target
-from it (`motion.ik.reach`). The cheapest by path cost + `standoff_weight` x |radius - preferred|
+from it (`motion.ik.reach`) free of self-collision and of the robot's body. The cheapest by path cost + `standoff_weight` x |radius - preferred|
 wins.
 """
 
@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from drivers.transforms import Matrix4, se2
+from motion.collision import ArmCollision
 from motion.grid_planner import GridPath, GridPlanner
 from motion.ik import IKOptions, IKResult, reach
 from motion.z1_kinematics import Z1Kinematics
@@ -77,8 +78,13 @@ def select_standoff(
                 continue
             score = float(search.distance[i, j]) + standoff_weight * abs(r - preferred)
             candidates.append((score, x, y, float(np.arctan2(p[1] - y, p[0] - x)), (i, j)))
+    # The arm must reach without hitting itself or the robot's body (the scene is the caller's).
+    collision = ArmCollision(kinematics.copy())
     for score, x, y, yaw, cell in sorted(candidates):
-        ik = reach(kinematics, se2(x, y, yaw, z=base_height), p, approach, options=ik_options)
+        ik = reach(
+            kinematics, se2(x, y, yaw, z=base_height), p, approach, options=ik_options,
+            is_valid=lambda q: not collision.in_collision(q),
+        )
         if not ik.success:
             continue
         path = planner.path_from_search(grid, search, cell)

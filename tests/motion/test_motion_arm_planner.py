@@ -151,3 +151,15 @@ def test_planning_bench_reports_the_headline_keys() -> None:
         assert key in result and np.isfinite(result[key])
     assert result["ompl_searched_plans"] > 0  # the table scene really needs planning
     assert 0.0 <= result["ompl_success_rate"] <= 1.0 and 0.0 <= result["ik_success_rate"] <= 1.0
+
+
+def test_escape_radius_lets_an_arm_touching_the_scene_plan_out(planner: ArmPlanner) -> None:
+    q_touch = LEFT.copy()
+    T = planner.kinematics.fk(q_touch)
+    scene = CollisionScene(boxes=[_box(T[:3, 3] + [0.0, 0.0, -0.05], [0.05, 0.05, 0.05])])  # under the TCP
+    p = ArmPlanner()
+    p.set_scene(scene)
+    assert p.plan(q_touch, RIGHT).status == "invalid_start"
+    plan = p.plan(q_touch, RIGHT, time_budget=5.0, escape_radius=0.3)
+    assert plan.solved
+    assert p.is_valid(plan.path[-1]) and not p.is_valid(q_touch)  # strict again afterwards
