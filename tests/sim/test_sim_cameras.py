@@ -126,3 +126,27 @@ def test_the_wrist_camera_rides_on_the_last_link(kitchen):
     assert frame.camera == "wrist" and frame.frame_id.startswith("wrist-")
     kitchen.command_arm(np.zeros(7))
     kitchen.step(1.0)
+
+
+def test_the_wrist_camera_sees_the_object_it_approaches(table_world):
+    from conftest import move_arm, solve_ik
+    from scipy.spatial.transform import Rotation
+
+    w = SimWorld(table_world)
+    w.step(0.3)
+    block = w.object_pose("block")[:3, 3]
+    R = Rotation.from_euler("YX", [45, 90], degrees=True).as_matrix()
+    target = block + np.array([0, 0, 0.025])
+    q = solve_ik(w, target - 0.15 * R[:, 0], R, np.array([0, 2.0, -1.2, -0.5, 0, 1.57]))
+    move_arm(w, q, -1.0, 1.5)
+    w.step(0.3)
+    frame = wrist_camera(w, noise=DepthNoise.none(2.0)).capture()
+    ids = frame.segmentation.ids
+    block_ids = [i for i, lab in frame.segmentation.labels.items() if lab == ("toy block", "block")]
+    mask = np.isin(ids, block_ids)
+    assert mask.sum() > 0.02 * mask.size  # a good part of the image
+    vs, us = np.nonzero(mask)
+    k = frame.intrinsics
+    assert abs(us.mean() - k.cx) < k.width * 0.3 and abs(vs.mean() - k.cy) < k.height * 0.4
+    d = frame.depth[mask]
+    assert 0.07 < np.median(d) < 0.3  # close range, as the in-wrist camera is used
