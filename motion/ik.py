@@ -37,7 +37,7 @@ class IKOptions:
     max_step: float = 0.4
     position_tolerance: float = 1e-3
     orientation_tolerance: float = 1e-2
-    max_seeds: int = 10
+    max_seeds: int = 20
     stall_iterations: int = 25
 
 
