@@ -2,7 +2,8 @@
 
     geff sim worlds [--json]
     geff sim show WORLD --out top.png
-    geff sim render WORLD --camera head|wrist --pose X,Y,YAW_DEG --out frame.png [--width W --height H --seed N]
+    geff sim render WORLD --camera head|wrist --pose X,Y,YAW_DEG [--arm Q1,...,Q6] --out frame.png
+                    [--width W --height H --seed N]
 
 WORLD is a built-in name (see `geff sim worlds`), `procedural:SEED`, or a world YAML file.
 """
@@ -34,6 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     render.add_argument("world", help="built-in name, procedural:SEED, or a .yaml file")
     render.add_argument("--camera", choices=("head", "wrist"), default="head")
     render.add_argument("--pose", help="robot pose X,Y,YAW (m, m, degrees); default: the world's start")
+    render.add_argument("--arm", help="Z1 joints q1,...,q6 (rad) to pose the arm first, e.g. for a wrist view")
     render.add_argument("--out", required=True, help="PNG file to write")
     render.add_argument("--width", type=int, default=320)
     render.add_argument("--height", type=int, default=240)
@@ -116,10 +118,20 @@ def _render(args: argparse.Namespace) -> int:
         if pose is None:
             print(f"geff sim render: --pose: expected X,Y,YAW (three numbers), got '{args.pose}'", file=sys.stderr)
             return 2
+    arm = None
+    if args.arm is not None:
+        try:
+            arm = [float(v) for v in args.arm.split(",")]
+        except ValueError:
+            arm = []
+        if len(arm) != 6 or not all(math.isfinite(v) for v in arm):
+            print(f"geff sim render: --arm: expected six joint angles q1,...,q6 (rad), got '{args.arm}'", file=sys.stderr)
+            return 2
     world = _load(args.world)
     if world is None:
         return 1
     import mujoco
+    import numpy as np
 
     from drivers.camera import CameraIntrinsics
     from sim.cameras import DEFAULT_HFOV_DEG, head_camera, wrist_camera
@@ -135,6 +147,11 @@ def _render(args: argparse.Namespace) -> int:
             print(f"geff sim render: --pose ({x}, {y}) is outside the world's bounds {world.bounds}", file=sys.stderr)
             return 2
         sim.data.qpos[sim.built.base_qpos] = (x, y, math.radians(yaw_deg))
+        mujoco.mj_forward(sim.model, sim.data)
+    if arm is not None:
+        target = np.append(np.asarray(arm), 0.0)
+        sim.command_arm(target)
+        sim.data.qpos[sim.built.arm_qpos] = sim._arm_target  # clipped to the joint ranges
         mujoco.mj_forward(sim.model, sim.data)
     k = CameraIntrinsics.from_hfov(args.width, args.height, DEFAULT_HFOV_DEG)
     make = head_camera if args.camera == "head" else wrist_camera

@@ -30,6 +30,15 @@ def test_sim_render_writes_rgb_depth_and_segmentation(tmp_path):
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_sim_render_a_wrist_view_with_the_arm_posed(tmp_path, capsys):
+    out = tmp_path / "w.png"
+    assert main(["sim", "render", "kitchen", "--camera", "wrist", "--pose", "2.75,4.6,90",
+                 "--arm", "0,1.8,-1.0,-0.6,0,0", "--out", str(out), "--width", "48", "--height", "36"]) == 0
+    assert out.exists()
+    assert main(["sim", "render", "kitchen", "--arm", "0,1,nan,0,0,0", "--out", str(out)]) == 2
+    assert "--arm" in capsys.readouterr().err
+
+
 def test_bad_world_and_bad_pose_are_clear_errors(tmp_path, capsys):
     bad = tmp_path / "w.yaml"
     bad.write_text("name: w\nbounds: [[0, 0], [2, 2]]\nreceptacles:\n  - {name: t, kind: sofa, label: t, pose: [1, 1, 0], size: [1, 1, 1]}\n")
