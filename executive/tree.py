@@ -128,6 +128,16 @@ class MissionTree:
         return None
 
 
+def _object_level_grasp(grasp: py_trees.behaviour.Behaviour, make: MakeStep, ctx: Any) -> py_trees.behaviour.Behaviour:
+    """An object-level grasp (no part named): plan the grasp at the object's centroid first.
+
+    The skills plan every grasp in `part_query`; without a part it plans at the located object
+    (the paper's object-level open-push-close). The mission file stays as the user wrote it."""
+    plan = make("part_query", {}, ctx)
+    plan.name = "ObjectGraspPlan"
+    return py_trees.composites.Sequence("ObjectLevelGrasp", memory=True, children=[plan, grasp])
+
+
 def _default_make_step(step: str, params: Mapping[str, Any], ctx: Any) -> py_trees.behaviour.Behaviour:
     from skills.registry import make_step
 
@@ -152,10 +162,17 @@ def build_tree(
     make = make_step or _default_make_step
     clock = clock if clock is not None else ctx.clock
     steps: list[StepNode] = []
+    part_planned = False  # a part_query since the last search_object
     for index, step in enumerate(mission.steps):
         name = step_name(step)
         params = skill_params(mission, step)
         behaviour = make(name, params, ctx)
+        if name == "search_object":
+            part_planned = False
+        elif name == "part_query":
+            part_planned = True
+        elif name == "grasp" and not part_planned:
+            behaviour = _object_level_grasp(behaviour, make, ctx)
         budget = mission.timeout_for(step)
         if name == "explore":
             budget = budget * EXPLORE_TIMEOUT_MARGIN + 10.0

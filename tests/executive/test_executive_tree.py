@@ -116,7 +116,24 @@ def test_steps_are_in_mission_order_under_the_guard_each_in_retry_and_timeout() 
     for child in steps.children:
         assert isinstance(child, BoundedRetry)
         assert child.children[0].name.startswith("Timeout(")
-        assert isinstance(child.children[0].children[0], Placeholder)
+    assert all(isinstance(c.children[0].children[0], Placeholder) for c in steps.children[:3])
+
+
+def test_an_object_level_grasp_plans_at_the_object_before_grasping() -> None:
+    script = Script()
+    tree, clock, _ = build(script)
+    grasp = tree.steps[3].node.children[0].children[0]
+    assert grasp.name == "ObjectLevelGrasp"
+    assert [c.name for c in grasp.children] == ["ObjectGraspPlan", "Fakegrasp"]
+    assert run(tree, clock) == Status.SUCCESS
+    assert [s for e, s in script.log if e == "start"][-2:] == ["part_query", "grasp"]
+    assert script.params["part_query"] == {}  # no part: the object's centroid
+
+
+def test_a_part_level_grasp_uses_the_missions_own_part_query() -> None:
+    text = MISSION.replace("  - grasp:\n", "  - part_query: {part: handle}\n  - grasp:\n")
+    tree, _, _ = build(Script(), text)
+    assert isinstance(tree.steps[4].node.children[0].children[0], Placeholder)
 
 
 def test_the_skills_get_their_own_keys_and_nothing_of_the_executives() -> None:
@@ -134,7 +151,7 @@ def test_skills_run_one_after_the_other_to_success() -> None:
     tree, clock, _ = build(script)
     assert run(tree, clock) == Status.SUCCESS
     starts = [step for event, step in script.log if event == "start"]
-    assert starts == ["explore", "navigate_to", "search_object", "grasp"]
+    assert starts == ["explore", "navigate_to", "search_object", "part_query", "grasp"]
 
 
 def test_a_failing_skill_is_retried_up_to_its_retries_then_the_mission_fails_with_its_reason() -> None:
