@@ -119,8 +119,8 @@ def procedural_world(seed: int, n_receptacles: int | None = None, n_objects: int
         kind, label, (lr, dr, hr) = _RECEPTACLE_KINDS[int(rng.integers(len(_RECEPTACLE_KINDS)))]
         size = tuple(round(float(rng.uniform(*r)), 2) for r in (lr, dr, hr))
         radius = math.hypot(size[0], size[1]) / 2
-        x = float(rng.uniform(radius + 0.1, w - radius - 0.1)) if w > 2 * radius + 0.2 else w / 2
-        y = float(rng.uniform(radius + 0.1, h - radius - 0.1)) if h > 2 * radius + 0.2 else h / 2
+        x = round(float(rng.uniform(radius + 0.1, w - radius - 0.1)) if w > 2 * radius + 0.2 else w / 2, 2)
+        y = round(float(rng.uniform(radius + 0.1, h - radius - 0.1)) if h > 2 * radius + 0.2 else h / 2, 2)
         if any(math.hypot(x - px, y - py) < radius + pr + _BASE_CLEARANCE * 0.5 for px, py, pr in placed):
             continue
         yaw = float(rng.choice([0.0, 90.0, 180.0, -90.0]))
@@ -130,7 +130,7 @@ def procedural_world(seed: int, n_receptacles: int | None = None, n_objects: int
         placed.append((x, y, radius))
         receptacles.append(Receptacle(
             name=f"{kind}_r{len(receptacles)}", kind=kind, label=label,
-            pose=(round(x, 2), round(y, 2), yaw), size=size, rgba=_rgba(rng)))
+            pose=(x, y, yaw), size=size, rgba=_rgba(rng)))
 
     objects: list[ObjectSpec] = []
     want_obj = n_objects or int(rng.integers(3, 8))
