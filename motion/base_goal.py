@@ -3,7 +3,7 @@ reachable by base path, from which the arm reaches the target.
 
 Candidates lie on rings around the target (radii `standoffs`, `n_headings` directions); each
 faces the target (base x axis towards it, so the forward-mounted arm points at it). A candidate
-is kept if its cell is not lethal in the traversal cost map, the base can drive there from the
+is kept if its cell is observed, not lethal in the traversal cost map, the base can drive there from the
 robot (one Dijkstra search from the robot serves all candidates), and IK reaches the target
 from it (`motion.ik.reach`) free of self-collision and of the robot's body. The cheapest by path cost + `standoff_weight` x |radius - preferred|
 wins.
@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from drivers.transforms import Matrix4, se2
 from motion.collision import ArmCollision
-from motion.grid_planner import GridPath, GridPlanner
+from motion.grid_planner import GridPath, GridPlanner, cover
 from motion.ik import IKOptions, IKResult, reach
 from motion.z1_kinematics import Z1Kinematics
 from perception.types import SemanticGrid
@@ -63,6 +63,7 @@ def select_standoff(
     p = np.asarray(target, dtype=np.float64)
     if p.shape != (3,) or not np.all(np.isfinite(p)):
         raise ValueError(f"select_standoff.target: need a finite (x, y, z) m, got {target!r}")
+    grid = cover(grid, np.asarray(robot_xy, dtype=np.float64).reshape(1, 2))
     cost = planner.cost_map(grid)
     search = planner.search_from(grid, robot_xy, cost)
     if search is None:
@@ -74,7 +75,9 @@ def select_standoff(
             theta = 2 * np.pi * k / n_headings
             x, y = p[0] + r * np.cos(theta), p[1] + r * np.sin(theta)
             i, j = grid.cell_of(x, y)
-            if not (0 <= i < H and 0 <= j < W) or not np.isfinite(cost[i, j]) or not search.reachable((i, j)):
+            if not (0 <= i < H and 0 <= j < W) or not grid.known[i, j]:
+                continue  # stand only on observed cells
+            if not np.isfinite(cost[i, j]) or not search.reachable((i, j)):
                 continue
             score = float(search.distance[i, j]) + standoff_weight * abs(r - preferred)
             candidates.append((score, x, y, float(np.arctan2(p[1] - y, p[0] - x)), (i, j)))

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
-from motion.grid_planner import GridPath, GridPlanner
+from motion.grid_planner import GridPath, GridPlanner, cover
 from perception.types import SemanticGrid
 
 _EIGHT = np.ones((3, 3), dtype=bool)
@@ -67,6 +67,7 @@ def next_frontier(
     rest unreachable). `exclude`: map xy of goals already tried (e.g. failed), skipped within
     `exclude_radius` m."""
     planner = planner or GridPlanner()
+    grid = cover(grid, np.asarray(robot_xy, dtype=np.float64).reshape(1, 2))
     front = frontier_cells(grid)
     if not front.any():
         return None

@@ -14,7 +14,8 @@ expansion, and the grid packages on PyPI either charge diagonal steps like strai
 are not maintained. One search from the robot gives the cost to every cell, which goal selection
 and frontier exploration reuse (`GridSearch`). Cost: ~10^2 ms on 400 x 400 (see motion.bench).
 
-Smoothing: greedy line-of-sight shortcutting that only accepts a straight segment whose
+Smoothing: greedy line-of-sight shortcutting (galloping + bisection for the farthest shortcut
+from each waypoint) that only accepts a straight segment whose
 integrated cost is no worse than the grid path it replaces (so it never cuts across a lawn or
 a lethal cell to save length).
 """
@@ -32,6 +33,7 @@ from scipy.sparse.csgraph import dijkstra
 from perception.types import SemanticGrid
 
 _HALF_OFFSETS = ((0, 1), (1, 0), (1, 1), (1, -1))  # the other four follow by symmetry
+_NUDGES = np.array([[-0.07, -0.07], [-0.07, 0.07], [0.07, -0.07], [0.07, 0.07]])
 
 
 class GridPlanningError(ValueError):
@@ -54,6 +56,36 @@ class GridCosts:
             )
         if self.inflation_weight < 0 or not self.unknown_cost >= 0:
             raise GridPlanningError("GridCosts: inflation_weight and unknown_cost must be >= 0")
+
+
+def cover(grid: SemanticGrid, points: NDArray[np.floating], margin: float = 1.0) -> SemanticGrid:
+    """`grid` itself if every (x, y) in `points` (K, 2) lies inside it, else a copy padded with
+    unknown, unoccupied cells (cost 0; `unknown_cost` still applies) to cover them plus `margin`
+    m. The robot may stand outside the mapped area; the copy carries no features."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if not np.all(np.isfinite(pts)):
+        raise GridPlanningError(f"cover: points must be finite (x, y) m, got {points!r}")
+    H, W = grid.shape
+    r = grid.resolution
+    x0, y0 = grid.origin_x, grid.origin_y
+    if np.all((pts[:, 0] >= x0) & (pts[:, 0] < x0 + W * r) & (pts[:, 1] >= y0) & (pts[:, 1] < y0 + H * r)):
+        return grid
+    pad = int(np.ceil(margin / r))
+    left = max(0, int(np.ceil((x0 - pts[:, 0].min()) / r)) + pad)
+    right = max(0, int(np.ceil((pts[:, 0].max() - (x0 + W * r)) / r)) + pad)
+    below = max(0, int(np.ceil((y0 - pts[:, 1].min()) / r)) + pad)
+    above = max(0, int(np.ceil((pts[:, 1].max() - (y0 + H * r)) / r)) + pad)
+    widths = ((below, above), (left, right))
+    return SemanticGrid(
+        origin_x=x0 - left * r,
+        origin_y=y0 - below * r,
+        resolution=r,
+        occupancy=np.pad(np.asarray(grid.occupancy, bool), widths),
+        known=np.pad(np.asarray(grid.known, bool), widths),
+        features=np.zeros((H + below + above, W + left + right, 0), np.float32),
+        cost=np.pad(np.asarray(grid.cost, np.float32), widths),
+        stamp=grid.stamp,
+    )
 
 
 def traversal_cost(grid: SemanticGrid, costs: GridCosts = GridCosts()) -> NDArray[np.float64]:
@@ -153,18 +185,16 @@ def segment_cost(cell_cost: NDArray[np.float64], resolution: float, a: NDArray[n
     n = max(1, int(np.ceil(np.max(np.abs(d)) * 8)))
     t = np.concatenate([[0.0], (np.arange(n) + 0.5) / n, [1.0]])
     pts = a + t[:, None] * d
-    ij = np.floor(pts + 0.5).astype(np.int64)
-    c = cell_cost[ij[:, 0], ij[:, 1]]
+    H, W = cell_cost.shape
     # Samples are 1/8 cell apart; nudging each by +-0.07 cell per axis reaches every cell the
     # segment touches, including both side cells where it passes a corner (no cutting between
     # two lethal cells), at the price of treating a 0.07-cell graze as a touch.
-    H, W = cell_cost.shape
-    for ei in (-0.07, 0.07):
-        for ej in (-0.07, 0.07):
-            q = np.floor(pts + np.array([ei, ej]) + 0.5).astype(np.int64)
-            q = np.clip(q, 0, [H - 1, W - 1])
-            if not np.all(np.isfinite(cell_cost[q[:, 0], q[:, 1]])):
-                return float("inf")
+    nudged = (pts[None, :, :] + _NUDGES[:, None, :] + 0.5).astype(np.int64).reshape(-1, 2)
+    np.minimum(np.maximum(nudged, 0), (H - 1, W - 1), out=nudged)
+    if not np.all(np.isfinite(cell_cost[nudged[:, 0], nudged[:, 1]])):
+        return float("inf")
+    ij = (pts + 0.5).astype(np.int64)
+    c = cell_cost[ij[:, 0], ij[:, 1]]
     step = np.linalg.norm(d) * resolution / n
     return float(np.sum(step * (1.0 + c[1:-1])))
 
@@ -184,17 +214,38 @@ def smooth(cell_cost: NDArray[np.float64], resolution: float, cells: NDArray[np.
     if len(cells) <= 2:
         return cells
     cum = _path_cost(cell_cost, resolution, cells)
+    last = len(cells) - 1
+
+    def shortcut_ok(i: int, j: int) -> bool:
+        direct = segment_cost(cell_cost, resolution, cells[i].astype(float), cells[j].astype(float))
+        return direct <= (cum[j] - cum[i]) * (1 + tolerance) + 1e-9
+
     out = [0]
     i = 0
-    while i < len(cells) - 1:
-        j = i + 1
-        while j + 1 < len(cells):
-            direct = segment_cost(cell_cost, resolution, cells[i].astype(float), cells[j + 1].astype(float))
-            if direct > (cum[j + 1] - cum[i]) * (1 + tolerance) + 1e-9:
+    while i < last:
+        # Gallop then bisect for the farthest acceptable shortcut: O(log K) checks per waypoint
+        # (greedy: acceptability is not monotone along the path, this finds a good one fast).
+        good, step = i + 1, 2
+        bad = None
+        while True:
+            j = min(i + step, last)
+            if shortcut_ok(i, j):
+                good = j
+                if j == last:
+                    break
+                step *= 2
+            else:
+                bad = j
                 break
-            j += 1
-        out.append(j)
-        i = j
+        if bad is not None:
+            while bad - good > 1:
+                mid = (good + bad) // 2
+                if shortcut_ok(i, mid):
+                    good = mid
+                else:
+                    bad = mid
+        out.append(good)
+        i = good
     return cells[out]
 
 
@@ -208,10 +259,15 @@ class GridPlanner:
     def cost_map(self, grid: SemanticGrid) -> NDArray[np.float64]:
         return traversal_cost(grid, self.costs)
 
-    def cell(self, grid: SemanticGrid, xy: NDArray[np.floating], where: str) -> tuple[int, int]:
+    @staticmethod
+    def _xy(xy: NDArray[np.floating], where: str) -> NDArray[np.float64]:
         p = np.asarray(xy, dtype=np.float64)
         if p.shape != (2,) or not np.all(np.isfinite(p)):
             raise GridPlanningError(f"{where}: need a finite (x, y) in m, got {xy!r}")
+        return p
+
+    def cell(self, grid: SemanticGrid, xy: NDArray[np.floating], where: str) -> tuple[int, int]:
+        p = self._xy(xy, where)
         i, j = grid.cell_of(float(p[0]), float(p[1]))
         H, W = grid.shape
         if not (0 <= i < H and 0 <= j < W):
@@ -237,7 +293,8 @@ class GridPlanner:
 
     def search_from(self, grid: SemanticGrid, start_xy: NDArray[np.floating], cost: NDArray[np.float64] | None = None) -> GridSearch | None:
         """One search from the robot's position; None if the robot is boxed in by lethal cells.
-        A start inside the inflated footprint moves to the nearest free cell (to escape it)."""
+        A start inside the inflated footprint moves to the nearest free cell (to escape it).
+        The start must lie on `grid` (see `cover`)."""
         cost = self.cost_map(grid) if cost is None else cost
         start = self.cell(grid, start_xy, "GridPlanner.start")
         escape = int(np.ceil(self.costs.inflation_radius / grid.resolution))
@@ -256,7 +313,10 @@ class GridPlanner:
     ) -> GridPath | None:
         """Cheapest path start -> goal (map xy, m), or None if there is none. A lethal goal is
         replaced by the nearest free cell within `goal_tolerance` m. `cost`: a precomputed
-        `cost_map(grid)`."""
+        `cost_map(grid)`. Start or goal off the grid: planned on a padded copy (`cover`)."""
+        covered = cover(grid, np.array([self._xy(start_xy, "GridPlanner.start"), self._xy(goal_xy, "GridPlanner.goal")]))
+        if covered is not grid:
+            grid, cost = covered, None
         cost = self.cost_map(grid) if cost is None else cost
         goal = self.cell(grid, goal_xy, "GridPlanner.goal")
         goal_free = self.nearest_free(cost, goal, int(np.floor(goal_tolerance / grid.resolution)))

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from motion.grid_planner import GridPath, GridPlanner, segment_cost
+from motion.grid_planner import GridPath, GridPlanner, cover, segment_cost
 from perception.types import SemanticGrid
 
 B1_FORWARD = (-0.8, 1.2)
@@ -152,6 +152,7 @@ class PathFollower:
         self._stamp: float | None = None
         self._grid: SemanticGrid | None = None
         self._cost: NDArray[np.float64] = np.zeros((1, 1))
+        self._work: SemanticGrid | None = None
         self.replans = 0
 
     def set_goal(self, x: float, y: float, yaw: float | None = None) -> None:
@@ -173,8 +174,9 @@ class PathFollower:
         if self.path is None or grid is not self._grid or grid.stamp != self._stamp:
             # A new grid may block the path (a person walked in) or open a cheaper one.
             self._grid, self._stamp = grid, grid.stamp
-            self._cost = self.planner.cost_map(grid)
-            self.path = self.planner.plan(grid, xy, np.array(self.goal), self.goal_tolerance_plan, self._cost)
+            self._work = cover(grid, np.array([xy, self.goal]), margin=2.0)  # robot may be off the map
+            self._cost = self.planner.cost_map(self._work)
+            self.path = self.planner.plan(self._work, xy, np.array(self.goal), self.goal_tolerance_plan, self._cost)
             self.replans += 1
             replanned = True
             if self.path is None:
@@ -184,7 +186,7 @@ class PathFollower:
         points[-1] = self.goal  # the cell centre is within half a cell; end on the exact goal
         if len(points) == 1:
             points = np.vstack([xy, points])
-        config = replace(self.config, lookahead=self._visible_lookahead(grid, points, xy))
+        config = replace(self.config, lookahead=self._visible_lookahead(self._work, points, xy))
         cmd = pursuit_command(points, pose, config, self.goal_yaw)
         return VelocityCommand(cmd.vx, cmd.vy, cmd.wz, cmd.status, replanned)
 

@@ -139,8 +139,6 @@ def test_occupancy_inflation_keeps_the_footprint_clear() -> None:
 
 def test_bad_inputs_raise() -> None:
     grid = make_grid(np.zeros((10, 10)))
-    with pytest.raises(GridPlanningError, match="outside the grid"):
-        GridPlanner().plan(grid, np.array([0.5, 0.5]), np.array([5.0, 0.5]))
     with pytest.raises(GridPlanningError, match="finite"):
         GridPlanner().plan(grid, np.array([np.nan, 0.5]), np.array([0.5, 0.5]))
     with pytest.raises(GridPlanningError, match="NaN or negative"):
@@ -251,3 +249,20 @@ def test_frontier_exploration_picks_a_reachable_frontier_until_covered() -> None
     assert coverage(grid) == pytest.approx(0.4)
     done = make_grid(np.zeros((50, 50)))
     assert next_frontier(done, np.array([0.5, 2.5])) is None and coverage(done) == 1.0
+
+
+def test_robot_off_the_mapped_area_still_gets_a_path() -> None:
+    grid = make_grid(np.zeros((30, 30)))  # maps x, y in [0, 3) m
+    path = GridPlanner(NO_INFLATION).plan(grid, np.array([4.0, -1.0]), np.array([1.0, 1.0]))
+    assert path is not None
+    np.testing.assert_allclose(path.points[0], [4.05, -0.95], atol=0.051)
+    follower = PathFollower(GridPlanner(NO_INFLATION))
+    follower.set_goal(1.0, 1.0)
+    cmd, trace = _drive(follower, lambda k: grid, (4.0, -1.0, 0.0))
+    assert cmd.status == "arrived"
+    frontier = next_frontier(grid, np.array([4.0, -1.0]), GridPlanner(NO_INFLATION))
+    assert frontier is not None and 0 <= frontier.x < 3 and 0 <= frontier.y < 3  # the map's edge
+    off_map_goal = GridPlanner(NO_INFLATION).plan(grid, np.array([1.0, 1.0]), np.array([5.0, 0.5]))
+    assert off_map_goal is not None  # through unobserved cells, at their cost
+    with pytest.raises(GridPlanningError, match="finite"):
+        GridPlanner().plan(grid, np.array([np.inf, 0.0]), np.array([1.0, 1.0]))
