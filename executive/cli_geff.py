@@ -23,8 +23,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="frame source: MuJoCo worlds, analytic rooms, or sim when available (default)")
     p.add_argument("--sequences", type=int, default=24, help="frame sequences to draw (synthetic / per run)")
     p.add_argument("--frames", type=int, default=6, help="frames per sequence")
-    p.add_argument("--rays", type=int, default=512, help="target rays per step")
+    p.add_argument("--rays", type=int, default=256, help="target rays per step")
     p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--max-minutes", type=float, default=float("inf"), help="training wall-time budget; stops and checkpoints when spent")
     p.add_argument("--max-latents", type=int, default=512, help="latent points per frame (paper: 512)")
     p.add_argument("--no-aux", action="store_true", help="ablation: no teacher features in the latents (paper eq. 4 off)")
     p.add_argument("--device", default="auto", help="cpu, cuda or auto (default)")
@@ -32,6 +33,14 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--export", metavar="SMALL.pt", help="also write a small float16 copy without optimiser state")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
+
+    v = sub.add_parser("views", help="write held-out simulated views (.npz) for `geff bench geff`")
+    v.add_argument("--out", required=True, metavar="VIEWS.npz")
+    v.add_argument("--worlds", default="procedural:100,procedural:101,procedural:102,procedural:103",
+                   help="worlds not used for training (default: four unseen procedural worlds)")
+    v.add_argument("--views", type=int, default=8)
+    v.add_argument("--seed", type=int, default=0)
+    v.set_defaults(func=_views)
 
 
 def _frame_sequences(args: argparse.Namespace):  # type: ignore[no-untyped-def]
@@ -114,6 +123,15 @@ def sim_frame_sequences(worlds: str, n_sequences: int, frames: int, seed: int,
     return out
 
 
+def _views(args: argparse.Namespace) -> int:
+    from perception.geff.dataset import save_frames
+
+    seqs = sim_frame_sequences(args.worlds, args.views, 1, args.seed, held_out=True)
+    save_frames(args.out, [s[0] for s in seqs])
+    print(json.dumps({"out": args.out, "views": len(seqs), "worlds": args.worlds}))
+    return 0
+
+
 def _train(args: argparse.Namespace) -> int:
     import os
     from pathlib import Path
@@ -145,6 +163,7 @@ def _train(args: argparse.Namespace) -> int:
     pool = ExamplePool(data)
     command = "geff perception train " + " ".join(sys.argv[3:]) if sys.argv[1:3] == ["perception", "train"] else "geff perception train"
     options = TrainOptions(steps=args.steps, seed=args.seed, lr=args.lr, rays=args.rays, progress=not args.quiet,
+                           max_wall_s=60.0 * args.max_minutes,
                            meta={"command": command, "data": source, "worlds": args.worlds, "teacher": teacher.name,
                                  "text": text.name, "frames": sum(len(s) for s in data)})
     out = Path(args.out)

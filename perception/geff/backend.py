@@ -219,7 +219,7 @@ class GeffBackend:
             return
         cache = self.model.prepare(self.cloud)
         with torch.no_grad():
-            _, normal_cam, _ = self.model.geometry.prepare(new.latents, new.footprint)
+            normal_cam = self.model.geometry.prepare(new.latents, new.footprint)[1]
             normal = torch.einsum("nij,nj->ni", new.rotations, normal_cam)
             spacing = new.footprint
         seeds = tangent_seeds(new.positions, normal, spacing).reshape(-1, 3)

@@ -46,7 +46,7 @@ class GeffConfig:
     far: float = 8.0
     coarse_samples: int = 48
     fine_samples: int = 24
-    init_sharpness: float = 40.0
+    init_sharpness: float = 300.0
     merge_voxel: float = 0.04
     loss: LossWeights = LossWeights()
 

@@ -61,6 +61,7 @@ class FieldCache:
     geo_z: torch.Tensor       # (N, H) geometry latent projection
     geo_normal: torch.Tensor  # (N, 3) unit normals, camera frame of each latent
     geo_radius: torch.Tensor  # (N,) patch radius, m
+    geo_shift: torch.Tensor  # (N, 3) patch centre offset from the latent point, camera frame, m
     app_z: torch.Tensor       # (N, H) appearance latent projection
     sem_aux: torch.Tensor | None  # (N, D) mapped teacher features, or None without aux input
 
@@ -98,6 +99,7 @@ class GeometryDecoder(nn.Module):
         self.z = nn.Linear(config.latent_dim, config.hidden)
         self.normal = nn.Linear(config.latent_dim, 3)
         self.radius = nn.Linear(config.latent_dim, 1)
+        self.shift = nn.Linear(config.latent_dim, 3)
         self.mlp = _NeighbourMLP(config.hidden, 1)
         nn.init.zeros_(self.mlp.out.weight)
         nn.init.zeros_(self.mlp.out.bias)
@@ -105,12 +107,23 @@ class GeometryDecoder(nn.Module):
             self.normal.weight.mul_(0.01)
             self.normal.bias.copy_(torch.tensor([0.0, 0.0, -1.0]))
             self.radius.weight.mul_(0.01)
-            self.radius.bias.zero_()
+            self.radius.bias.fill_(-1.0)  # softplus(-1) + 0.75 ~ 1.06 footprints
+            self.shift.weight.mul_(0.01)
+            self.shift.bias.zero_()
 
-    def prepare(self, latents: torch.Tensor, footprint: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Per latent: projection (N, H), unit normal (N, 3) camera frame, patch radius (N,) m."""
-        radius = footprint * torch.exp(self.radius(latents)[:, 0].clamp(-2.0, 2.0))
-        return self.z(latents), F.normalize(self.normal(latents), dim=-1), radius
+    def prepare(self, latents: torch.Tensor, footprint: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """Per latent: projection (N, H), unit normal (N, 3) camera frame, patch radius (N,) m,
+        patch centre shift (N, 3) m (in the tangent plane).
+
+        The radius never drops below 0.75 footprints, more than the 0.71 that a square grid of
+        patches needs to leave no holes; the shift (at most half a footprint) lets a latent at a
+        silhouette move its patch off the edge, which the CNN sees at full resolution.
+        """
+        normal = F.normalize(self.normal(latents), dim=-1)
+        radius = footprint * (0.75 + F.softplus(self.radius(latents)[:, 0]))
+        shift = 0.5 * footprint[:, None] * torch.tanh(self.shift(latents))
+        shift = shift - (shift * normal).sum(-1, keepdim=True) * normal
+        return self.z(latents), normal, radius, shift
 
     def forward(self, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
         rel = relative_offsets(cache.cloud, idx, x)
@@ -118,7 +131,8 @@ class GeometryDecoder(nn.Module):
         _, w, corr = self.mlp(cache.geo_z[idx], rel, fp)
         n = cache.geo_normal[idx]
         plane = (n * rel).sum(-1) + 0.3 * fp * corr[..., 0]
-        tangential = (rel - (n * rel).sum(-1, keepdim=True) * n).norm(dim=-1)
+        centred = rel - cache.geo_shift[idx]
+        tangential = (centred - (n * centred).sum(-1, keepdim=True) * n).norm(dim=-1)
         column = torch.maximum(plane, tangential - cache.geo_radius[idx])
         return (w * column).sum(-1)
 

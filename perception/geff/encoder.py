@@ -120,10 +120,12 @@ class FrameEncoder(nn.Module):
         self.down = nn.Sequential(nn.Conv2d(32, 64, 3, stride=2, padding=1), nn.ReLU(),
                                   nn.Conv2d(64, 64, 3, padding=2, dilation=2), nn.ReLU(),
                                   nn.Conv2d(64, 64, 3, padding=1), nn.ReLU())
-        self.head = nn.Sequential(nn.Conv2d(96, 64, 3, padding=1), nn.ReLU(), nn.Conv2d(64, c, 1))
+        # The head runs only at the sampled pixels (a per-pixel MLP): most of the CNN's cost would
+        # otherwise go to features nobody reads.
+        self.head = nn.Sequential(nn.Linear(96, 64), nn.ReLU(), nn.Linear(64, c))
 
-    def feature_map(self, ft: FrameTensors) -> torch.Tensor:
-        """f_hat_enc: (C, H, W) trainable features."""
+    def trunk(self, ft: FrameTensors) -> torch.Tensor:
+        """(96, H, W) two-scale features the head reads at the latent pixels."""
         H, W = ft.hw
         rows, cols = torch.meshgrid(torch.arange(H, device=ft.depth.device), torch.arange(W, device=ft.depth.device), indexing="ij")
         d = pixel_rays(ft.K, rows.reshape(-1), cols.reshape(-1)).reshape(H, W, 3).permute(2, 0, 1)[:2]
@@ -131,7 +133,12 @@ class FrameEncoder(nn.Module):
         x = torch.cat([ft.rgb, (ft.depth / DEPTH_SCALE)[None], valid[None], d], dim=0)[None]
         s = self.stem(x)
         u = F.interpolate(self.down(s), size=(H, W), mode="bilinear", align_corners=False)
-        return self.head(torch.cat([s, u], dim=1))[0]
+        return torch.cat([s, u], dim=1)[0]
+
+    def feature_map(self, ft: FrameTensors) -> torch.Tensor:
+        """f_hat_enc at every pixel, (C, H, W) (for inspection; `forward` samples first)."""
+        t = self.trunk(ft)
+        return self.head(t.flatten(1).T).T.reshape(-1, *ft.hw)
 
     def forward(self, ft: FrameTensors, jitter: torch.Generator | None = None) -> LatentCloud:
         rows, cols = grid_pixels(ft.hw, self.config.max_latents, jitter)
@@ -139,8 +146,7 @@ class FrameEncoder(nn.Module):
         z = ft.depth[rows, cols]
         ok = z > 0
         rows, cols, z = rows[ok], cols[ok], z[ok]
-        fmap = self.feature_map(ft)
-        latent = fmap[:, rows, cols].T
+        latent = self.head(self.trunk(ft)[:, rows, cols].T)
         if self.config.aux_input:
             if ft.features is None:
                 raise ValueError("FrameEncoder: aux_input is on but the frame has no teacher features")
@@ -149,7 +155,19 @@ class FrameEncoder(nn.Module):
         R, t = ft.T_world_cam[:3, :3], ft.T_world_cam[:3, 3]
         positions = p_cam @ R.T + t
         n = positions.shape[0]
+        return LatentCloud(positions, latent, R.expand(n, 3, 3).contiguous(),
+                           torch.zeros(n, dtype=torch.int64, device=positions.device),
+                           self.footprint(ft, rows, cols, z))
+
+    def footprint(self, ft: FrameTensors, rows: torch.Tensor, cols: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        """Surface spacing (m) between neighbouring latent pixels: depth x grid stride / focal,
+        stretched by 1 / cos(incidence) from the depth image's normal (at most 4x), so patches on
+        floors seen at grazing angles still meet."""
+        from perception.geff.losses import depth_normals  # geometry helper shared with the losses
+
         gh, gw = grid_shape(ft.hw, self.config.max_latents)
         stride = 0.5 * (ft.hw[0] / gh / ft.K[1, 1] + ft.hw[1] / gw / ft.K[0, 0])  # m per m of depth
-        return LatentCloud(positions, latent, R.expand(n, 3, 3).contiguous(),
-                           torch.zeros(n, dtype=torch.int64, device=positions.device), z * stride)
+        n = depth_normals(ft)[rows, cols]
+        view = torch.nn.functional.normalize(pixel_rays(ft.K, rows, cols), dim=-1)
+        cos = (n * view).sum(-1).abs().where(n.norm(dim=-1) > 0.5, torch.ones_like(z))
+        return z * stride / cos.clamp_min(0.25)

@@ -53,9 +53,10 @@ class GeffModel(nn.Module):
         return self.encoder(ft.to(self.device), jitter)
 
     def prepare(self, cloud: LatentCloud) -> FieldCache:
-        geo_z, normal, radius = self.geometry.prepare(cloud.latents, cloud.footprint)
+        geo_z, normal, radius, shift = self.geometry.prepare(cloud.latents, cloud.footprint)
         app_z, aux = self.appearance.prepare(cloud.latents)
-        return FieldCache(cloud, NeighbourIndex(cloud.positions, self.config.k_neighbours), geo_z, normal, radius, app_z, aux)
+        return FieldCache(cloud, NeighbourIndex(cloud.positions, self.config.k_neighbours), geo_z, normal, radius,
+                          shift, app_z, aux)
 
     def sdf(self, cache: FieldCache, x: torch.Tensor) -> torch.Tensor:
         """g_geo at world points (Q, 3) -> (Q,) m."""

@@ -63,7 +63,7 @@ def sample_training_rays(ft: FrameTensors, n: int, gen: torch.Generator) -> tupl
 
 
 def training_samples(depth: torch.Tensor, config: GeffConfig, gen: torch.Generator,
-                     n_uniform: int = 24, n_surface: int = 16) -> torch.Tensor:
+                     n_uniform: int = 16, n_surface: int = 16) -> torch.Tensor:
     """Stratified samples in [near, 1.3 D + 0.3] plus Gaussian samples around the measured
     depth D (iSDF): the surface band is where the SDF and opacity must be sharp."""
     R = depth.shape[0]
@@ -76,8 +76,8 @@ def training_samples(depth: torch.Tensor, config: GeffConfig, gen: torch.Generat
     return torch.sort(t, dim=1).values
 
 
-def example_loss(model: GeffModel, ex: TrainingExample, gen: torch.Generator, n_rays: int = 512,
-                 n_eikonal: int = 512) -> tuple[torch.Tensor, dict[str, float]]:
+def example_loss(model: GeffModel, ex: TrainingExample, gen: torch.Generator, n_rays: int = 256,
+                 n_eikonal: int = 256) -> tuple[torch.Tensor, dict[str, float]]:
     """The weighted objective for one example and its parts (floats, for logging)."""
     cfg = model.config
     dev = model.device
@@ -130,8 +130,9 @@ class TrainOptions:
     steps: int = 2000
     seed: int = 0
     lr: float = 1e-3
-    rays: int = 512
+    rays: int = 256
     checkpoint_every: int = 100
+    max_wall_s: float = float("inf")  # stop (and checkpoint) after this much training time
     progress: bool = True
     meta: dict = field(default_factory=dict)
 
@@ -166,9 +167,13 @@ class Trainer:
         trainer._seed_rngs(options.seed + trainer.step)  # fresh but reproducible stream after resume
         return trainer
 
+    def _progress(self) -> float:
+        """Fraction of the run done: by steps or by the wall-time budget, whichever is further."""
+        return min(max(self.step / max(self.options.steps, 1), self.elapsed_s / self.options.max_wall_s), 1.0)
+
     def _lr(self) -> float:
         # Cosine decay to 10 %: a short CPU budget benefits from settling at the end.
-        frac = min(self.step / max(self.options.steps, 1), 1.0)
+        frac = self._progress()
         return self.options.lr * (0.1 + 0.45 * (1 + math.cos(math.pi * frac)))
 
     def train_step(self) -> dict[str, float]:
@@ -197,14 +202,15 @@ class Trainer:
         with Progress(TextColumn("geff train"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
                       TextColumn("{task.fields[info]}"), disable=not self.options.progress) as bar:
             task = bar.add_task("train", total=self.options.steps, completed=self.step, info="")
-            while self.step < self.options.steps:
+            while self.step < self.options.steps and self.elapsed_s < self.options.max_wall_s:
                 t0 = time.perf_counter()
                 parts = self.train_step()
                 self.elapsed_s += time.perf_counter() - t0
                 bar.update(task, completed=self.step, info=f"loss {parts['total']:.4f} depth {parts['depth']:.4f}")
                 if on_step:
                     on_step(parts)
-                if self.step % self.options.checkpoint_every == 0 or self.step == self.options.steps:
+                if self.step % self.options.checkpoint_every == 0 or self.step == self.options.steps \
+                        or self.elapsed_s >= self.options.max_wall_s:
                     self.save()
                     write_loss_curve(self.history, self.out.with_suffix(".png"))
         return self.history

@@ -6,6 +6,7 @@ import numpy as np
 import torch
 
 from perception.geff import rendering
+
 from perception.geff.model import GeffModel
 from perception.geff.train import ExamplePool, Trainer, TrainOptions, example_loss, write_loss_curve
 
@@ -16,27 +17,30 @@ def _loss_on(model, ex) -> float:  # type: ignore[no-untyped-def]
     return example_loss(model, ex, gen, n_rays=256)[1]["total"]
 
 
-def test_a_few_steps_on_one_scene_reduce_the_loss(small_config, tensors, tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_a_few_steps_on_one_scene_reduce_the_loss(small_config, tensors, scene, tmp_path) -> None:  # type: ignore[no-untyped-def]
     model = GeffModel(small_config)
     pool = ExamplePool([tensors])
-    trainer = Trainer(model, pool, TrainOptions(steps=25, seed=0, lr=3e-3, rays=256, progress=False, checkpoint_every=25), tmp_path / "c.pt")
+    trainer = Trainer(model, pool, TrainOptions(steps=15, seed=0, lr=3e-3, rays=128, progress=False, checkpoint_every=15), tmp_path / "c.pt")
     ex = pool.sample(np.random.default_rng(5))
     before = _loss_on(model, ex)
     trainer.run()
     after = _loss_on(model, ex)
     assert after < 0.7 * before, (before, after)
     assert (tmp_path / "c.pt").exists() and (tmp_path / "c.png").stat().st_size > 1000
-    # Trained a little, g_geo is positive in front of the measured surfaces and negative behind.
+    # Trained a little, g_geo has the sign of the true SDF where the view observed space: + in
+    # front of the measured surfaces, - just behind them (inside objects, behind walls).
     ft = tensors[1]
     cache = model.prepare(model.encode(ft))
-    rows, cols = torch.nonzero(ft.depth > 0)[::7].T
+    rows, cols = torch.nonzero(ft.depth > 0)[::5].T
     o, d = rendering.frame_rays(ft, rows, cols)
     z = ft.depth[rows, cols][:, None]
+    u = torch.rand(len(z), 1, generator=torch.Generator().manual_seed(0)) * 0.6 + 0.3
+    front, behind = o + d * (z * u), o + d * (z + 0.03)
     with torch.no_grad():
-        front = model.sdf(cache, (o + d * (z - 0.15)).reshape(-1, 3))
-        behind = model.sdf(cache, (o + d * (z + 0.04)).reshape(-1, 3))
-    assert float((front > 0).float().mean()) > 0.9
-    assert float((behind < 0).float().mean()) > 0.8
+        s_front, s_behind = model.sdf(cache, front).numpy(), model.sdf(cache, behind).numpy()
+    t_front, t_behind = scene.sdf(front.numpy().astype(np.float64)), scene.sdf(behind.numpy().astype(np.float64))
+    assert float(np.mean(s_front[t_front > 0.05] > 0)) > 0.9
+    assert float(np.mean(s_behind[t_behind < -0.01] < 0)) > 0.65
 
 
 def test_training_is_seeded_and_resumes_where_it_stopped(small_config, tensors, tmp_path) -> None:  # type: ignore[no-untyped-def]

@@ -1,0 +1,213 @@
+"""`geff bench geff`: the paper's Table III, the auxiliary-input ablation, and latency.
+
+Table III: each held-out view is encoded into at most 512 latent points and its depth is
+rendered back from them (GeFF); the projection baselines keep the depth at the same <= 512
+pixels and interpolate back (nearest, bilinear). Errors are against the view's own depth at the
+model's working resolution, valid pixels only. `depth_l2_*` is the root-mean-square error (m);
+`depth_mae_*` the mean absolute error (m) is given too, because the paper does not say which
+L2 it reports.
+
+Ablation (paper eq. 4): the same measurements for a model trained without the teacher's
+features in its latents, plus feature quality: the cosine between rendered and teacher
+features, and the fraction of pixels whose rendered feature is closest to their true object's
+label embedding among the view's labels.
+
+Latency: integrate and query per frame, GeFF backend next to the projection backend, on this
+machine's CPU, through the same `MapPerceptionService`. `frame_to_answer_s` = integrate + query.
+
+Held-out views are MuJoCo frames from procedural worlds not used for training, stored in
+`data/heldout_views.npz` (written by `geff perception views`; perception may not import sim).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+from scipy.interpolate import NearestNDInterpolator, RegularGridInterpolator
+
+from drivers.camera import RGBDFrame
+from perception.geff import rendering
+from perception.geff.checkpoint import load_checkpoint
+from perception.geff.dataset import load_frames
+from perception.geff.encoder import FrameTensors, grid_pixels, grid_shape, prepare_frame
+from perception.geff.model import GeffModel
+
+DATA = Path(__file__).with_name("data")
+
+
+def render_view_depth(model: GeffModel, ft: FrameTensors) -> np.ndarray:
+    """Encode a view into latents and render its depth back at every pixel (H, W)."""
+    with torch.no_grad():
+        cache = model.prepare(model.encode(ft))
+        H, W = ft.hw
+        r, c = torch.meshgrid(torch.arange(H), torch.arange(W), indexing="ij")
+        o, d = rendering.frame_rays(ft, r.reshape(-1), c.reshape(-1))
+        out = model.render_inference(cache, o, d, appearance=False, features=False)
+    return out.depth.reshape(H, W).numpy()
+
+
+def projection_depth(depth: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Keep depth at the <= count grid pixels GeFF uses; interpolate back: (nearest, bilinear).
+
+    Invalid samples are filled from the nearest valid sample before bilinear interpolation.
+    """
+    H, W = depth.shape
+    gh, gw = grid_shape((H, W), count)
+    rows, cols = (t.numpy() for t in grid_pixels((H, W), count))
+    samples = depth[rows, cols]
+    ok = samples > 0
+    pts = np.stack([rows, cols], 1)[ok].astype(np.float64)
+    rr, cc = np.mgrid[0:H, 0:W]
+    query = np.stack([rr.ravel(), cc.ravel()], 1).astype(np.float64)
+    nearest_fn = NearestNDInterpolator(pts, samples[ok])
+    nearest = nearest_fn(query).reshape(H, W)
+    filled = np.where(ok, samples, nearest_fn(np.stack([rows, cols], 1).astype(np.float64))).reshape(gh, gw)
+    r_axis, c_axis = rows.reshape(gh, gw)[:, 0].astype(float), cols.reshape(gh, gw)[0].astype(float)
+    bil = RegularGridInterpolator((r_axis, c_axis), filled, method="linear", bounds_error=False, fill_value=None)
+    q = np.stack([np.clip(rr.ravel(), r_axis[0], r_axis[-1]), np.clip(cc.ravel(), c_axis[0], c_axis[-1])], 1)
+    return nearest, bil(q).reshape(H, W)
+
+
+def _errors(pred: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
+    ok = ref > 0
+    e = pred[ok] - ref[ok]
+    return float(np.sqrt(np.mean(e ** 2))), float(np.mean(np.abs(e)))
+
+
+def feature_quality(model: GeffModel, ft: FrameTensors, frame: RGBDFrame, label_vectors: dict[str, np.ndarray],
+                    teacher_map: np.ndarray, pixels: int = 1024, seed: int = 0) -> tuple[float, float]:
+    """(mean cosine rendered vs teacher feature, label accuracy) on random valid pixels."""
+    assert frame.segmentation is not None
+    gen = torch.Generator().manual_seed(seed)
+    valid = torch.nonzero(ft.depth > 0)
+    pick = valid[torch.randint(valid.shape[0], (min(pixels, valid.shape[0]),), generator=gen)]
+    rows, cols = pick[:, 0], pick[:, 1]
+    with torch.no_grad():
+        cache = model.prepare(model.encode(ft))
+        o, d = rendering.frame_rays(ft, rows, cols)
+        f = model.render_inference(cache, o, d, appearance=False, features=True).features.numpy()
+    f = f / np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-9)
+    t = teacher_map[rows.numpy(), cols.numpy()]
+    t = t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-9)
+    cos = float(np.mean(np.sum(f * t, axis=1)))
+    H, W = ft.hw
+    h, w = frame.segmentation.ids.shape
+    ids = frame.segmentation.ids[(rows.numpy() * h) // H, (cols.numpy() * w) // W]
+    names = sorted({frame.segmentation.labels[int(i)][0] for i in np.unique(ids) if i >= 0})
+    if not names:
+        return cos, float("nan")
+    L = np.stack([label_vectors[n] for n in names])
+    best = np.array(names)[np.argmax(f @ L.T, axis=1)]
+    truth = np.array([frame.segmentation.labels[int(i)][0] if i >= 0 else "" for i in ids])
+    return cos, float(np.mean(best[ids >= 0] == truth[ids >= 0]))
+
+
+def _latency(frames: Sequence[RGBDFrame], backend: str, text: Any, teacher: Any, geff: dict) -> dict[str, float]:
+    from perception.config import PerceptionConfig
+    from perception.service import MapPerceptionService, make_backend
+
+    cfg = PerceptionConfig(backend=backend, geff=geff)
+    service = MapPerceptionService(make_backend(cfg, text.dim, text, teacher), text, teacher, cfg)
+    integ, query = [], []
+    service.query(["mug"])  # warm the text cache: the paper's latency is per frame, not per new word
+    for f in frames:
+        t0 = time.perf_counter()
+        service.integrate(f)
+        t1 = time.perf_counter()
+        service.query(["mug"], ["wall", "floor"])
+        t2 = time.perf_counter()
+        integ.append(t1 - t0)
+        query.append(t2 - t1)
+    return {"integrate_ms": 1e3 * statistics.median(integ), "query_ms": 1e3 * statistics.median(query),
+            "frame_to_answer_s": statistics.median([a + b for a, b in zip(integ, query)]),
+            "points": len(service.backend.point_map())}
+
+
+def main(argv: list[str]) -> dict:
+    p = argparse.ArgumentParser(prog="geff bench geff", description=__doc__.splitlines()[0])
+    p.add_argument("--checkpoint", default=str(DATA / "geff_small.pt"))
+    p.add_argument("--ablation-checkpoint", default=str(DATA / "geff_small_noaux.pt"),
+                   help="model trained without the auxiliary teacher input ('' to skip)")
+    p.add_argument("--views", default=str(DATA / "heldout_views.npz"), help="held-out frames (.npz)")
+    p.add_argument("--max-views", type=int, default=8)
+    p.add_argument("--no-latency", action="store_true")
+    args = p.parse_args(argv)
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")
+    torch.set_grad_enabled(False)
+
+    from perception.config import TeacherConfig
+    from perception.teachers import make_teacher
+    from perception.text import make_text_encoder
+
+    frames = load_frames(args.views)[: args.max_views]
+    text = make_text_encoder()
+    teacher = make_teacher(TeacherConfig(), text)
+    models = {"geff": load_checkpoint(args.checkpoint)[0]}
+    if args.ablation_checkpoint and Path(args.ablation_checkpoint).exists():
+        models["geff_noaux"] = load_checkpoint(args.ablation_checkpoint)[0]
+    cfg = models["geff"].config
+    labels = sorted({lab[0] for f in frames if f.segmentation for lab in f.segmentation.labels.values()})
+    label_vectors = dict(zip(labels, text.encode(labels)))
+
+    err: dict[str, list[tuple[float, float]]] = {k: [] for k in ["nearest", "bilinear", *models]}
+    feats: dict[str, list[tuple[float, float]]] = {k: [] for k in models}
+    render_s = []
+    for i, f in enumerate(frames):
+        tf = teacher.features(f).features
+        for name, model in models.items():
+            ft = prepare_frame(f, model.config, tf if model.config.aux_input else None)
+            t0 = time.perf_counter()
+            depth = render_view_depth(model, ft)
+            if name == "geff":
+                render_s.append(time.perf_counter() - t0)
+            err[name].append(_errors(depth, ft.depth.numpy()))
+            full = prepare_frame(f, model.config, tf)  # teacher map at working resolution, for scoring
+            assert full.features is not None
+            feats[name].append(feature_quality(model, ft, f, label_vectors, full.features.permute(1, 2, 0).numpy(), seed=i))
+        ref = prepare_frame(f, cfg, None).depth.numpy()
+        nearest, bilinear = projection_depth(ref, cfg.max_latents)
+        err["nearest"].append(_errors(nearest, ref))
+        err["bilinear"].append(_errors(bilinear, ref))
+
+    mean = lambda xs: round(float(np.mean(xs)), 4)  # noqa: E731
+    out: dict[str, Any] = {
+        "views": len(frames), "views_file": str(args.views), "resolution": [cfg.image_height, cfg.image_width],
+        "latent_points_per_view": int(np.prod(grid_shape((cfg.image_height, cfg.image_width), cfg.max_latents))),
+        "depth_l2_geff": mean([e[0] for e in err["geff"]]),
+        "depth_l2_nearest": mean([e[0] for e in err["nearest"]]),
+        "depth_l2_bilinear": mean([e[0] for e in err["bilinear"]]),
+        "depth_mae_geff": mean([e[1] for e in err["geff"]]),
+        "depth_mae_nearest": mean([e[1] for e in err["nearest"]]),
+        "depth_mae_bilinear": mean([e[1] for e in err["bilinear"]]),
+        "paper_table3_l2": {"geff": 0.012, "nearest": 0.061, "bilinear": 0.040},
+        "feature_cosine_geff": mean([q[0] for q in feats["geff"]]),
+        "label_accuracy_geff": mean([q[1] for q in feats["geff"]]),
+        "render_view_s_geff": round(statistics.median(render_s), 3),
+    }
+    if "geff_noaux" in models:
+        out.update({
+            "ablation_no_aux_depth_l2": mean([e[0] for e in err["geff_noaux"]]),
+            "ablation_no_aux_depth_mae": mean([e[1] for e in err["geff_noaux"]]),
+            "ablation_no_aux_feature_cosine": mean([q[0] for q in feats["geff_noaux"]]),
+            "ablation_no_aux_label_accuracy": mean([q[1] for q in feats["geff_noaux"]]),
+        })
+    if not args.no_latency:
+        geff_lat = _latency(frames, "geff", text, teacher, {"checkpoint": args.checkpoint, "device": "cpu"})
+        proj_lat = _latency(frames, "projection", text, teacher, {})
+        out.update({
+            "frame_to_answer_s": round(geff_lat["frame_to_answer_s"], 4),
+            "integrate_ms_geff": round(geff_lat["integrate_ms"], 1), "query_ms_geff": round(geff_lat["query_ms"], 2),
+            "integrate_ms_projection": round(proj_lat["integrate_ms"], 1), "query_ms_projection": round(proj_lat["query_ms"], 2),
+            "frame_to_answer_s_projection": round(proj_lat["frame_to_answer_s"], 4),
+            "map_points_geff": geff_lat["points"], "map_points_projection": proj_lat["points"],
+            "frame_size": [int(frames[0].depth.shape[1]), int(frames[0].depth.shape[0])],
+            "device": "cpu", "torch_threads": torch.get_num_threads(),
+        })
+    return out
