@@ -17,6 +17,7 @@ the same states and frames.
 from __future__ import annotations
 
 import math
+from os import PathLike
 from typing import Callable
 
 import numpy as np
@@ -54,7 +55,7 @@ class SimHarness:
 
     def __init__(
         self,
-        world: str | WorldSpec = DEFAULT_WORLD,
+        world: str | PathLike[str] | WorldSpec = DEFAULT_WORLD,
         seed: int = 0,
         image_size: tuple[int, int] | None = None,
         head_intrinsics: CameraIntrinsics | None = None,
@@ -69,7 +70,7 @@ class SimHarness:
         if steps < 1 or abs(steps * PHYSICS_STEP_S - control_period) > 1e-9:
             raise ValueError(f"SimHarness: control_period must be a multiple of {PHYSICS_STEP_S} s, got {control_period}")
         self.control_period = float(control_period)
-        spec = load_world(world) if isinstance(world, str) else world
+        spec = world if isinstance(world, WorldSpec) else load_world(str(world))
         self.seed = int(seed)
         self.clock = SimClock()
         self.world = SimWorld(spec, robot)
