@@ -43,6 +43,9 @@ class BaseMove:
         self.grid = ctx.perception.grid(self.affordances)
         self.blocked = 0
         self.status = "following"
+        self._stow: Any = None  # an ArmMove folding the arm before the base drives
+        if _arm_out(ctx):
+            self._stow = _stow_move(skill)
         self._last_refresh = ctx.clock.now()
         self._progress_xy = ctx.T_map_base()[:2, 3].copy()
         self._progress_t = ctx.clock.now()
@@ -55,6 +58,12 @@ class BaseMove:
         """Advance one tick; True once arrived (checked from odometry). Raises SkillFailure."""
         ctx = self.skill.ctx
         now = ctx.clock.now()
+        if self._stow is not None:  # drive with the arm folded: it must not sweep or be seen as an obstacle
+            ctx.base.stop()
+            if not self._stow.poll():
+                self._progress_t = now
+                return False
+            self._stow = None
         if now - self._last_refresh >= ctx.config.replan_period:
             self._last_refresh = now
             ctx.perception.integrate(ctx.head_camera.capture())
@@ -94,6 +103,20 @@ class BaseMove:
         elif now - self._progress_t > self.stall_time:
             self.skill.ctx.base.stop()
             raise SkillFailure(f"stuck: no progress for {self.stall_time:g} s")
+
+
+def _arm_out(ctx: Any) -> bool:
+    """True if the arm is away from its stowed pose."""
+    return bool(np.max(np.abs(ctx.arm.q() - np.asarray(ctx.config.arm_stow_q))) > 0.1)
+
+
+def _stow_move(skill: Skill) -> Any:
+    from skills.arm_moves import ArmMove
+
+    ctx = skill.ctx
+    planners, q0, goal = ctx_planners(ctx), ctx.arm.q(), np.asarray(ctx.config.arm_stow_q, dtype=np.float64)
+    T_map_base = ctx.T_map_base()
+    return ArmMove(skill, "stow arm", lambda cancel: planners.arm_to_joints(T_map_base, q0, goal, cancel), goal_tolerance=0.1)
 
 
 def ctx_planners(ctx: Any) -> Any:

@@ -46,9 +46,11 @@ class SkillConfig:
     goal_tolerance_xy: float = 0.25
     goal_tolerance_yaw: float = 0.35
     #: Standoff distance from a receptacle's edge for the base, m.
-    standoff: float = 0.55
+    standoff: float = 0.6
     #: Re-query perception and re-plan the base path every this many seconds while moving.
     replan_period: float = 1.0
+    #: Preferred base standoff from an object to be grasped, m (when it is out of reach).
+    object_standoff: float = 0.8
     #: Capture and integrate a head frame every this many seconds while a skill runs.
     head_frame_period: float = 0.5
     #: A located cluster counts as "seen" at this score or higher.
@@ -62,6 +64,8 @@ class SkillConfig:
     view_elevation: float = 0.8
     #: Wrist-frame depth closer than this is the gripper's own jaws, m (dropped before integrating).
     wrist_self_depth: float = 0.10
+    #: The arm's folded pose for driving, rad (joints 1..6).
+    arm_stow_q: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     #: OMPL time budget per plan, s (wall).
     arm_plan_budget: float = 2.0
     #: Gripper: open and closed command, rad ([-pi/2, 0], negative is open).

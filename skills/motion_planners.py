@@ -63,12 +63,22 @@ class MotionPlanners:
 
         self.arm.set_scene(CollisionScene(distance=self.perception.distance), T_map_base @ self.kinematics.T_base_arm)
 
+    def _start(self, q0) -> NDArray[np.float64]:
+        """The measured joints, nudged onto the limits they rest against (a joint at its hard
+        stop reads a hair outside it, which the planner would call an invalid start)."""
+        q = np.asarray(q0, dtype=np.float64)
+        lo, hi = self.kinematics.lower, self.kinematics.upper
+        if np.all(q >= lo - 0.02) and np.all(q <= hi + 0.02):
+            return np.clip(q, lo, hi)
+        return q
+
     def _timed(self, path: NDArray[np.float64], gripper: float | None) -> JointTrajectory:
         from motion.trajectory import time_parameterize
 
         return time_parameterize(path, gripper=gripper)
 
     def arm_to_pose(self, T_map_base, q0, T_map_target, gripper, cancel) -> JointTrajectory | None:
+        q0 = self._start(q0)
         from motion.ik import solve_pose
 
         with self._lock:
@@ -84,6 +94,17 @@ class MotionPlanners:
             raise SkillFailure(f"no arm plan: {plan.status} {plan.detail}".strip())
         return self._timed(plan.path, gripper)
 
+    def arm_to_joints(self, T_map_base, q0, q_goal, cancel) -> JointTrajectory:
+        q0 = self._start(q0)
+        goal = np.clip(np.asarray(q_goal, dtype=np.float64), self.kinematics.lower, self.kinematics.upper)
+        with self._lock:
+            self._scene(T_map_base)
+        plan = self.arm.plan(q0, goal, self.config.arm_plan_budget, cancel)
+        check_cancelled(cancel, "arm planning")
+        if not plan.solved:
+            raise SkillFailure(f"no arm plan to the joint goal: {plan.status} {plan.detail}".strip())
+        return self._timed(plan.path, None)
+
     def arm_look_at(self, T_map_base, q0, point, distance, elevation, azimuth, cancel) -> JointTrajectory | None:
         T = look_at_pose(T_map_base, point, distance, elevation, azimuth)
         return self._point(T_map_base, q0, T[:3, 3], T[:3, 0], cancel)
@@ -94,6 +115,7 @@ class MotionPlanners:
 
     def _point(self, T_map_base, q0, p_map, approach_map, cancel) -> JointTrajectory | None:
         """Plan to the gripper at `p_map` with its approach (x) axis along `approach_map`."""
+        q0 = self._start(q0)
         T_map_arm = T_map_base @ self.kinematics.T_base_arm
         R_arm_map = T_map_arm[:3, :3].T
         p_arm = R_arm_map @ (p_map - T_map_arm[:3, 3])
@@ -106,6 +128,7 @@ class MotionPlanners:
         return self._timed(plan.path, None)
 
     def arm_line(self, T_map_base, q0, T_map_target, gripper, cancel) -> JointTrajectory | None:
+        q0 = self._start(q0)
         from motion.grasp import linear_joint_path
 
         check_cancelled(cancel, "arm line")
@@ -134,8 +157,28 @@ class MotionPlanners:
             detail=plan,
         )
         check_cancelled(cancel, "grasp planning")
-        self.arm_to_pose(T_map_base, q0, result.T_map_pregrasp, plan.gripper_open, cancel)  # reachable, or raises
         return result
+
+    def grasp_reachable(self, T_map_base, q0, plan: GraspPlan, cancel) -> str | None:
+        """None if the pre-grasp can be planned to and the push has IK; else why not."""
+        try:
+            self.arm_to_pose(T_map_base, q0, plan.T_map_pregrasp, plan.gripper_open, cancel)
+        except SkillFailure as error:
+            return str(error)
+        from motion.ik import IKOptions, solve_pose
+
+        with self._lock:
+            ik = solve_pose(self.kinematics, self.kinematics.T_arm_target(T_map_base, plan.T_map_grasp), q0, IKOptions(max_seeds=4))
+        return None if ik.success else f"no IK at the grasp pose: {ik.reason}"
+
+    def grasp_standoff(self, grid: SemanticGrid, plan: GraspPlan, robot_xy, standoff: float, cancel) -> BaseGoal | None:
+        from motion.base_goal import select_standoff
+
+        target = np.asarray(plan.T_map_grasp[:3, 3], dtype=np.float64)
+        rings = tuple(r for r in (standoff - 0.1, standoff, standoff + 0.1, standoff + 0.2) if r > 0.3)
+        goal = select_standoff(grid, np.asarray(robot_xy), target, self.kinematics, standoffs=rings, preferred=standoff,
+                               approach=np.asarray(plan.approach, dtype=np.float64))
+        return None if goal is None else BaseGoal(goal.x, goal.y, goal.yaw, target)
 
     # -- base -----------------------------------------------------------------------------------
 
@@ -148,10 +191,17 @@ class MotionPlanners:
         from motion.base_goal import select_standoff
 
         target = reach_point(cluster, robot_xy)
-        goal = select_standoff(grid, np.asarray(robot_xy), target, self.kinematics, preferred=standoff)
+        rings = tuple(r for r in (standoff - 0.1, standoff, standoff + 0.1, standoff + 0.2) if r > 0.3)
+        goal = select_standoff(grid, np.asarray(robot_xy), target, self.kinematics, standoffs=rings, preferred=standoff)
         if goal is None:
             return None
         return BaseGoal(goal.x, goal.y, goal.yaw, target)
+
+    def reachable(self, T_map_base, point) -> bool:
+        from motion.ik import IKOptions, reach
+
+        with self._lock:
+            return bool(reach(self.kinematics, T_map_base, np.asarray(point, dtype=np.float64), options=IKOptions(max_seeds=4)).success)
 
     def next_frontier(self, grid: SemanticGrid, robot_xy, exclude, cancel):
         from motion.exploration import next_frontier

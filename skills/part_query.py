@@ -4,7 +4,9 @@ With a `part` ("handle"), the conditional part query runs on the object's points
 DBSCAN eps (1 cm, the paper's choice) and the best part cluster gives the grasp point; without
 one, the grasp is object-level at the cluster's centroid (the paper's open-push-close on a
 centroid). Motion's grasp geometry turns the points into a grasp plan (pre-grasp pose, approach
-direction, push distance, closing, lift), which must be reachable from where the base stands.
+direction, push distance, opening, lift). The plan must be reachable: if the arm cannot reach
+it from where the base stands (a mug's handle pointing away), the base moves to a standoff from
+which the arm achieves that approach, and the grasp is planned again from there.
 
 Reads: OBJECT_CLUSTER. Writes: PART_CLUSTER, GRASP_PLAN.
 """
@@ -19,17 +21,18 @@ from py_trees.common import Status
 from perception.types import Cluster
 from skills import keys
 from skills.base import Skill
-from skills.base_moves import ctx_planners
+from skills.base_moves import BaseMove, ctx_planners
 from skills.context import RobotContext
 
 PART_EPS = 0.01  # m, the paper's DBSCAN eps for parts
 
 
 class PartQuery(Skill):
-    """Locate `part` on the object (or use its centroid) and plan the grasp."""
+    """Locate `part` on the object (or use its centroid) and plan a reachable grasp."""
 
     reads = (keys.OBJECT_CLUSTER,)
-    writes = (keys.PART_CLUSTER, keys.GRASP_PLAN)
+    writes = (keys.PART_CLUSTER, keys.GRASP_PLAN, keys.BASE_PATH)
+    uses_base = True
 
     def __init__(self, ctx: RobotContext, part: str | None = None, negatives: Sequence[str] = (), name: str = "PartQuery") -> None:
         super().__init__(name, ctx)
@@ -38,35 +41,58 @@ class PartQuery(Skill):
 
     def on_start(self) -> None:
         self._job = None
+        self._move: BaseMove | None = None
+        self.repositioned = False
 
     def step(self) -> Status:
         cluster: Cluster | None = self.read(keys.OBJECT_CLUSTER)
         if cluster is None:
             return self.fail("no object cluster on the blackboard: run search_object first")
+        if self._move is not None:
+            if not self._move.poll():
+                return Status.RUNNING
+            self._move, self._job, self.repositioned = None, None, True
         if self._job is None:
-            perception, planners = self.ctx.perception, ctx_planners(self.ctx)
-            part, negatives = self.part, self.negatives
-            T_map_base, q0 = self.ctx.T_map_base(), self.ctx.arm.q()
-
-            def work(cancel: threading.Event):
-                target = cluster
-                if part:
-                    parts = perception.query_part(cluster, part, negatives, eps=PART_EPS)
-                    if not parts:
-                        return None, None
-                    target = parts[0]
-                return target, planners.grasp_plan(target, cluster, T_map_base, q0, cancel)
-
-            self._job = self.start_job("part_query", work)
+            self._job = self.start_job("part_query", self._work(cluster))
         outcome = self.job_result(self._job)
         if outcome is None:
             return Status.RUNNING
-        target, plan = outcome.value
+        target, plan, unreachable = outcome.value
         if target is None:
             return self.fail(f"part not found: {self.part!r} on {cluster.label!r}")
-        if plan is None:
-            return self.fail(f"no reachable grasp on {'the ' + self.part if self.part else 'the object'}")
+        what = f"the {self.part}" if self.part else "the object"
+        if unreachable is not None:
+            if self.repositioned:
+                return self.fail(f"no reachable grasp on {what}: {unreachable}")
+            return self._reposition(plan, what, unreachable)
         self.write(keys.PART_CLUSTER, target)
         self.write(keys.GRASP_PLAN, plan)
-        self.log("grasp_planned", part=self.part, point=[float(v) for v in target.centroid])
+        self.log("grasp_planned", part=self.part, point=[float(v) for v in target.centroid], approach=[float(v) for v in plan.approach])
         return Status.SUCCESS
+
+    def _work(self, cluster: Cluster):
+        perception, planners = self.ctx.perception, ctx_planners(self.ctx)
+        part, negatives = self.part, self.negatives
+        T_map_base, q0 = self.ctx.T_map_base(), self.ctx.arm.q()
+
+        def work(cancel: threading.Event):
+            target = cluster
+            if part:
+                parts = perception.query_part(cluster, part, negatives, eps=PART_EPS)
+                if not parts:
+                    return None, None, None
+                target = parts[0]
+            plan = planners.grasp_plan(target, cluster, T_map_base, q0, cancel)
+            return target, plan, planners.grasp_reachable(T_map_base, q0, plan, cancel)
+
+        return work
+
+    def _reposition(self, plan, what: str, why: str) -> Status:
+        xy = self.ctx.T_map_base()[:2, 3]
+        grid = self.ctx.perception.grid(None)
+        goal = ctx_planners(self.ctx).grasp_standoff(grid, plan, (float(xy[0]), float(xy[1])), self.ctx.config.object_standoff, None)
+        if goal is None:
+            return self.fail(f"no reachable grasp on {what}: {why}; no base pose achieves its approach")
+        self.log("grasp_reposition", reason=why, goal=[float(goal.x), float(goal.y), float(goal.yaw)])
+        self._move = BaseMove(self, (goal.x, goal.y, goal.yaw), None, tolerance=0.12)
+        return Status.RUNNING

@@ -67,12 +67,20 @@ class Planners(Protocol):
         """A free, reachable pose about `standoff` m from the receptacle, facing it."""
         ...
 
+    def reachable(self, T_map_base: NDArray[np.float64], point: NDArray[np.float64]) -> bool:
+        """Can the arm put the gripper at `point` (map) with the base where it is?"""
+        ...
+
     def next_frontier(self, grid: SemanticGrid, robot_xy: tuple[float, float], exclude: list[tuple[float, float]], cancel: threading.Event) -> tuple[float, float, float] | None:
         """The next-best frontier goal (x, y, yaw), skipping goals near `exclude`; None when done."""
         ...
 
     def arm_to_pose(self, T_map_base: NDArray[np.float64], q0: NDArray[np.float64], T_map_target: NDArray[np.float64], gripper: float, cancel: threading.Event) -> Any:
         """A JointTrajectory from q0 to a gripper pose (IK + OMPL + ruckig), or None."""
+        ...
+
+    def arm_to_joints(self, T_map_base: NDArray[np.float64], q0: NDArray[np.float64], q_goal: NDArray[np.float64], cancel: threading.Event) -> Any:
+        """A JointTrajectory from q0 to the joint goal (OMPL + ruckig)."""
         ...
 
     def arm_line(self, T_map_base: NDArray[np.float64], q0: NDArray[np.float64], T_map_target: NDArray[np.float64], gripper: float, cancel: threading.Event) -> Any:
@@ -89,6 +97,16 @@ class Planners(Protocol):
         ...
 
     def grasp_plan(self, part: Cluster, obj: Cluster, T_map_base: NDArray[np.float64], q0: NDArray[np.float64], cancel: threading.Event) -> GraspPlan | None:
+        ...
+
+
+class GraspPlanners(Protocol):
+    def grasp_reachable(self, T_map_base: NDArray[np.float64], q0: NDArray[np.float64], plan: GraspPlan, cancel: threading.Event) -> str | None:
+        """None if the arm can reach the pre-grasp and grasp poses from here; else why not."""
+        ...
+
+    def grasp_standoff(self, grid: SemanticGrid, plan: GraspPlan, robot_xy: tuple[float, float], standoff: float, cancel: threading.Event) -> BaseGoal | None:
+        """A base pose from which the arm achieves the grasp's approach at its point."""
         ...
 
 

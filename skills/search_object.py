@@ -4,7 +4,9 @@ Integrate a head frame, locate the object's text, keep clusters whose centroid l
 receptacle's footprint grown by `search_radius` (and not below its bottom). If none is seen, look
 around: turn the base by each of `look_around_yaws` in turn, then raise the camera with the arm
 (the wrist camera above the receptacle, looking down), integrating frames at each viewpoint,
-before failing with "object not found".
+before failing with "object not found". A found object out of the arm's reach from where the
+base stands (NavigateTo chose a standoff for the whole receptacle) makes the base step to a
+standoff for the object itself, so the arm skills that follow can reach it.
 
 Reads: RECEPTACLE_CLUSTER. Writes: OBJECT_CLUSTER.
 """
@@ -23,7 +25,7 @@ from perception.types import Cluster
 from skills import keys
 from skills.arm_moves import ArmMove
 from skills.base import Skill, SkillFailure
-from skills.base_moves import ctx_planners
+from skills.base_moves import BaseMove, ctx_planners
 from skills.context import RobotContext
 
 
@@ -57,6 +59,7 @@ class SearchObject(Skill):
         negatives: Sequence[str] = (),
         name: str = "SearchObject",
         raise_camera: bool = True,
+        approach: bool = True,
     ) -> None:
         super().__init__(name, ctx)
         if not object_text:
@@ -65,6 +68,7 @@ class SearchObject(Skill):
         self.within = within
         self.negatives = list(negatives) or None
         self.raise_camera = raise_camera
+        self.approach = approach
 
     def on_start(self) -> None:
         self.receptacle: Cluster | None = self.read(keys.RECEPTACLE_CLUSTER)
@@ -74,6 +78,8 @@ class SearchObject(Skill):
         self.phase = "look"
         self._turn_target = 0.0
         self._arm: ArmMove | None = None
+        self._move: BaseMove | None = None
+        self.object: Cluster | None = None
         self.looked_from: list[str] = []
 
     def step(self) -> Status:
@@ -86,6 +92,8 @@ class SearchObject(Skill):
             return self._next_viewpoint()
         if self.phase == "turn":
             return self._turn()
+        if self.phase == "approach":
+            return self._approach()
         return self._raise()
 
     def _locate_receptacle(self) -> Cluster | None:
@@ -110,6 +118,31 @@ class SearchObject(Skill):
         self.ctx.base.stop()
         self.write(keys.OBJECT_CLUSTER, cluster)
         self.log("object_found", text=self.object_text, centroid=[float(v) for v in cluster.centroid], views=self.looked_from)
+        planners = ctx_planners(self.ctx)
+        if not self.approach or planners.reachable(self.ctx.T_map_base(), cluster.centroid):
+            return Status.SUCCESS
+        # seen, but out of the arm's reach from here: step to a standoff for the object itself
+        self.object = cluster
+        xy = self.ctx.T_map_base()[:2, 3]
+        grid = self.ctx.perception.grid(None)
+        goal = planners.standoff_pose(grid, cluster, (float(xy[0]), float(xy[1])), self.ctx.config.object_standoff, None)
+        if goal is None:
+            return self.fail(f"{self.object_text!r} found but no standoff within the arm's reach of it")
+        self.log("object_approach", goal=[float(goal.x), float(goal.y), float(goal.yaw)])
+        self._move = BaseMove(self, (goal.x, goal.y, goal.yaw), None, tolerance=0.12)
+        self.phase = "approach"
+        return Status.RUNNING
+
+    def _approach(self) -> Status:
+        assert self._move is not None and self.object is not None
+        if not self._move.poll():
+            return Status.RUNNING
+        if not ctx_planners(self.ctx).reachable(self.ctx.T_map_base(), self.object.centroid):
+            return self.fail(f"{self.object_text!r} still out of the arm's reach after approaching it")
+        # look again from here: the object's cluster gains the nearer, denser view
+        found = self._look(self.ctx.head_camera)
+        if found is not None:
+            self.write(keys.OBJECT_CLUSTER, found)
         return Status.SUCCESS
 
     def _next_viewpoint(self) -> Status:

@@ -97,7 +97,14 @@ class WristMultiview(Skill):
         distance, elevation = self.ctx.config.view_distance, self.ctx.config.view_elevation
 
         def plan(cancel: threading.Event):
-            return planners.arm_look_at(T_map_base, q0, centroid, distance, elevation, azimuth, cancel)
+            # the configured view first, then lower and farther ones the arm may reach instead
+            reasons = []
+            for d, el in ((distance, elevation), (distance, 0.5 * elevation), (distance + 0.08, 0.5 * elevation), (distance + 0.08, 0.2)):
+                try:
+                    return planners.arm_look_at(T_map_base, q0, centroid, d, el, azimuth, cancel)
+                except SkillFailure as error:
+                    reasons.append(str(error))
+            raise SkillFailure(reasons[0])
 
         self._move = ArmMove(self, f"view {math.degrees(azimuth):+.0f} deg", plan)
 

@@ -261,6 +261,9 @@ class FakePlanners:
         p = c + d * (standoff + cluster.extent[0] / 2)
         return BaseGoal(float(p[0]), float(p[1]), float(math.atan2(-d[1], -d[0])), cluster.centroid.copy())
 
+    def reachable(self, T_map_base, point):
+        return bool(np.linalg.norm(np.asarray(point)[:2] - T_map_base[:2, 3]) < 1.0)
+
     def next_frontier(self, grid, robot_xy, exclude, cancel):
         return (*self.frontiers.pop(0), 0.0) if self.frontiers else None
 
@@ -279,12 +282,20 @@ class FakePlanners:
     def arm_look_at(self, T_map_base, q0, point, distance, elevation, azimuth, cancel):
         return self._move(q0, azimuth)
 
+    def arm_to_joints(self, T_map_base, q0, q_goal, cancel):
+        self.calls.append("arm")
+        return line_trajectory(np.asarray(q0), np.asarray(q_goal, dtype=float))
+
     def arm_point_camera(self, T_map_base, q0, position, point, cancel):
         return self._move(q0, 0.5)
 
+    def grasp_reachable(self, T_map_base, q0, plan, cancel):
+        return None if self.reachable else "out of reach"
+
+    def grasp_standoff(self, grid, plan, robot_xy, standoff, cancel):
+        return None
+
     def grasp_plan(self, part, obj, T_map_base, q0, cancel):
-        if not self.reachable:
-            return None
         T = np.eye(4)
         T[:3, 3] = part.centroid
         pre, lift = T.copy(), T.copy()
