@@ -21,7 +21,6 @@ and holds the arm. Everything is opened before anything moves: a part that canno
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 from typing import Any, Callable, Literal, Mapping
 
@@ -211,11 +210,12 @@ class HardwareSession:
 
     def advance(self, dt: float) -> None:
         """Sleep until the next tick is due (ticks keep their rate; a late tick is not made up)."""
-        now = time.monotonic()
+        clock = self.ctx.clock
+        now = clock.now()
         self._next_tick = (self._next_tick or now) + dt
         if self._next_tick < now:
             self._next_tick = now
-        time.sleep(max(0.0, self._next_tick - now))
+        clock.sleep(max(0.0, self._next_tick - now))
 
     def safe_stop(self, reason: str) -> dict[str, Any]:
         self.ctx.stop_motion(reason)
@@ -223,9 +223,10 @@ class HardwareSession:
             stop = getattr(driver, "safe_stop", None)
             if callable(stop):
                 stop(reason)
-        deadline = time.monotonic() + 2.0
-        while time.monotonic() < deadline and any(abs(v) > 1e-3 for v in self.ctx.base.commanded_velocity()):
-            time.sleep(0.02)
+        clock = self.ctx.clock
+        deadline = clock.now() + 2.0
+        while clock.now() < deadline and any(abs(v) > 1e-3 for v in self.ctx.base.commanded_velocity()):
+            clock.sleep(0.02)
         return {"base_velocity_command": [float(v) for v in self.ctx.base.commanded_velocity()],
                 "arm_moving": bool(self.ctx.arm.is_moving())}
 
