@@ -130,17 +130,40 @@ def load_robot_config(path: str | Path) -> RobotConfig:
         raise MissionError(issues) from None
 
 
-def _open_camera(name: str, config: CameraConfig) -> Any:
+WRIST_LINK = "link06"  # the Z1's last link, which carries the wrist camera
+
+
+def _open_camera(name: str, config: CameraConfig, pose: Callable[[], np.ndarray]) -> Any:
     """The camera driver for `config` (drivers.realsense), or RunError saying what is missing."""
     from executive.runner import RunError
 
     try:
-        from drivers.realsense import RealSenseCamera  # type: ignore[import-not-found]
+        from drivers.realsense import RealSenseCamera, RealSenseError
     except ImportError as error:
-        raise RunError(f"cameras.{name}: the RealSense camera driver is not available ({error}); "
-                       "install the extra: pip install 'geff-mm[realsense]'") from None
-    return RealSenseCamera(name=name, serial=config.serial, width=config.width, height=config.height,
-                           fps=config.fps)
+        raise RunError(f"cameras.{name}: the RealSense camera driver is not available ({error})") from None
+    try:
+        return RealSenseCamera(name=name, serial=config.serial, width=config.width, height=config.height,
+                               fps=config.fps, pose=pose)
+    except RealSenseError as error:
+        raise RunError(f"cameras.{name}: {error}") from None
+
+
+def _camera_poses(config: RobotConfig, holder: dict[str, Any]) -> dict[str, Callable[[], np.ndarray]]:
+    """T_map_cam at capture time for each camera, from the base's odometry (and the arm's joints
+    for a wrist camera). `holder["ctx"]` is filled once the drivers are up."""
+    poses: dict[str, Callable[[], np.ndarray]] = {}
+    for name, cam in config.cameras.items():
+        if cam.mount == "base":
+            T_base_cam = (cam.T_base_cam or Pose()).matrix()
+            poses[name] = lambda T=T_base_cam: holder["ctx"].T_map_base() @ T
+        else:
+            from motion.z1_kinematics import Z1Kinematics
+
+            kinematics = Z1Kinematics(T_base_arm=config.T_base_arm.matrix())
+            T_link_cam = (cam.T_link_cam or Pose()).matrix()
+            poses[name] = lambda k=kinematics, T=T_link_cam: (
+                holder["ctx"].T_map_base() @ k.fk_base(holder["ctx"].arm.q(), WRIST_LINK) @ T)
+    return poses
 
 
 class HardwareSession:
@@ -177,8 +200,12 @@ class HardwareSession:
     def _open(cls, mission: Mission, config: RobotConfig, log: Any, opened: list[Any]) -> "HardwareSession":
         from executive.runner import RunError
 
-        cameras = {name: _open_camera(name, cam) for name, cam in config.cameras.items()}
-        opened += list(cameras.values())
+        holder: dict[str, Any] = {}
+        poses = _camera_poses(config, holder)
+        cameras = {}
+        for name, cam in config.cameras.items():
+            cameras[name] = _open_camera(name, cam, poses[name])
+            opened.append(cameras[name])
         try:
             from drivers.b1 import B1Base
             from drivers.clock import WallClock
@@ -206,6 +233,7 @@ class HardwareSession:
             log=log, config=SkillConfig(tick_period=1.0 / mission.rate_hz, battery_low_soc=100.0 * mission.battery_min), worker=Worker(deterministic=False),
             T_base_arm=config.T_base_arm.matrix(),
         )
+        holder["ctx"] = ctx
         return cls(config, ctx, [base, arm], list(cameras.values()))
 
     def advance(self, dt: float) -> None:
