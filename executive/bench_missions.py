@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import time
@@ -200,6 +201,17 @@ def run_trial(group: str, description: str, recipe: tuple[str, str, list[dict[st
     return trial
 
 
+def _safe_trial(job: tuple[Any, ...], total: int, index: int) -> Trial:
+    """One trial; a trial that raises is a failed trial with the error as its reason."""
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")
+    group, description, recipe, spec, seed = job[:5]
+    print(f"[{index + 1}/{total}] {description}", file=sys.stderr, flush=True)
+    try:
+        return run_trial(*job)
+    except Exception as error:  # one broken trial must not lose the others
+        return Trial(group, recipe[1], description, seed, reason=f"{type(error).__name__}: {error}")
+
+
 def frame_to_answer(backend: str, image_size: tuple[int, int] | None, repeats: int = 5) -> float | None:
     """Median wall seconds from a head frame to the answer of a text query (integrate + locate)."""
     from perception.service import make_perception
@@ -217,7 +229,7 @@ def frame_to_answer(backend: str, image_size: tuple[int, int] | None, repeats: i
             perception.locate("kitchen counter")
             samples.append(time.perf_counter() - start)
             harness.step(0.2)
-    return statistics.median(samples) if samples else None
+    return round(statistics.median(samples), 4) if samples else None
 
 
 def _rate(values: list[bool]) -> float | None:
@@ -281,12 +293,11 @@ def main(argv: list[str]) -> dict[str, Any]:
     parser.add_argument("--procedural", type=int, default=0, metavar="K", help="add K procedural worlds")
     parser.add_argument("--suite", choices=sorted(SUITES), default="default")
     parser.add_argument("--image-size", default="160x120", help="camera images WxH (default 160x120)")
-    parser.add_argument("--max-time", type=float, default=240.0, help="simulated seconds per trial")
+    parser.add_argument("--max-time", type=float, default=180.0, help="simulated seconds per trial")
+    parser.add_argument("--jobs", type=int, default=1, help="trials run in parallel processes (default 1)")
     parser.add_argument("--out", default="runs/bench_missions/results.json", help="results file")
     parser.add_argument("--reports", help="write each trial's full report under this folder")
     args = parser.parse_args(argv)
-    import os
-
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     if args.trials < 1 or args.procedural < 0:
         parser.error("--trials must be >= 1 and --procedural >= 0")
@@ -294,18 +305,20 @@ def main(argv: list[str]) -> dict[str, Any]:
     image_size = (int(width), int(height))
 
     wall0 = time.monotonic()
-    trials: list[Trial] = []
     plan = plan_trials(args.suite, args.trials, args.seed, args.procedural)
+    jobs = []
     for i, (group, description, recipe, spec) in enumerate(plan):
-        seed = args.seed * 10_000 + i
         report_dir = Path(args.reports) / f"{i:03d}-{recipe[0]}" if args.reports else None
-        print(f"[{i + 1}/{len(plan)}] {description}", file=sys.stderr)
-        try:
-            trial = run_trial(group, description, recipe, spec, seed, args.backend, image_size, report_dir,
-                              args.max_time)
-        except Exception as error:  # one broken trial must not lose the others
-            trial = Trial(group, recipe[1], description, seed, reason=f"{type(error).__name__}: {error}")
-        trials.append(trial)
+        jobs.append((group, description, recipe, spec, args.seed * 10_000 + i, args.backend, image_size,
+                     report_dir, args.max_time))
+    if args.jobs > 1:
+        import concurrent.futures
+        import multiprocessing
+
+        with concurrent.futures.ProcessPoolExecutor(args.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            trials = list(pool.map(_safe_trial, jobs, [len(plan)] * len(jobs), range(len(jobs))))
+    else:
+        trials = [_safe_trial(job, len(plan), i) for i, job in enumerate(jobs)]
     summary = summarise(trials)
     summary["frame_to_answer_s"] = frame_to_answer(args.backend, image_size)
     summary.update({"backend": args.backend, "seed": args.seed, "suite": args.suite,
