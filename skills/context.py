@@ -46,7 +46,7 @@ class SkillConfig:
     goal_tolerance_xy: float = 0.25
     goal_tolerance_yaw: float = 0.35
     #: Standoff distance from a receptacle's edge for the base, m.
-    standoff: float = 0.6
+    standoff: float = 0.7
     #: Re-query perception and re-plan the base path every this many seconds while moving.
     replan_period: float = 1.0
     #: Preferred base standoff from an object to be grasped, m (when it is out of reach).

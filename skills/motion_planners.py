@@ -175,7 +175,7 @@ class MotionPlanners:
         from motion.base_goal import select_standoff
 
         target = np.asarray(plan.T_map_grasp[:3, 3], dtype=np.float64)
-        rings = tuple(r for r in (standoff - 0.1, standoff, standoff + 0.1, standoff + 0.2) if r > 0.3)
+        rings = tuple(r for r in (standoff - 0.1, standoff, standoff + 0.1, standoff + 0.2, standoff + 0.3) if r > 0.3)
         goal = select_standoff(grid, np.asarray(robot_xy), target, self.kinematics, standoffs=rings, preferred=standoff,
                                approach=np.asarray(plan.approach, dtype=np.float64))
         return None if goal is None else BaseGoal(goal.x, goal.y, goal.yaw, target)
@@ -191,7 +191,7 @@ class MotionPlanners:
         from motion.base_goal import select_standoff
 
         target = reach_point(cluster, robot_xy)
-        rings = tuple(r for r in (standoff - 0.1, standoff, standoff + 0.1, standoff + 0.2) if r > 0.3)
+        rings = tuple(r for r in (standoff - 0.1, standoff, standoff + 0.1, standoff + 0.2, standoff + 0.3) if r > 0.3)
         goal = select_standoff(grid, np.asarray(robot_xy), target, self.kinematics, standoffs=rings, preferred=standoff)
         if goal is None:
             return None

@@ -248,7 +248,7 @@ class FakePlanners:
     def __init__(self, frontiers: list[tuple[float, float]] | None = None) -> None:
         self.frontiers = list(frontiers or [])
         self.calls: list[str] = []
-        self.reachable = True
+        self.arm_reachable = True
 
     def follower(self, goal_xy, goal_yaw):
         self.calls.append("follower")
@@ -269,7 +269,7 @@ class FakePlanners:
 
     def _move(self, q0, seed: float):
         self.calls.append("arm")
-        if not self.reachable:
+        if not self.arm_reachable:
             return None
         return line_trajectory(np.asarray(q0), np.full(6, seed))
 
@@ -290,7 +290,7 @@ class FakePlanners:
         return self._move(q0, 0.5)
 
     def grasp_reachable(self, T_map_base, q0, plan, cancel):
-        return None if self.reachable else "out of reach"
+        return None if self.arm_reachable else "out of reach"
 
     def grasp_standoff(self, grid, plan, robot_xy, standoff, cancel):
         return None

@@ -170,7 +170,7 @@ def test_wrist_multiview_integrates_one_wrist_frame_per_view():
 
 def test_wrist_multiview_fails_when_no_view_is_reachable():
     ctx, clock, _ = scene_context()
-    ctx.planners.reachable = False
+    ctx.planners.arm_reachable = False
     set_bb(keys.OBJECT_CLUSTER, cluster_at(1.0, 0.0, 0.85, size=0.1))
     view = WristMultiview(ctx, views=2)
     assert run_scene(view, ctx, clock, 10.0) == Status.FAILURE

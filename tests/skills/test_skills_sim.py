@@ -37,7 +37,7 @@ def yaw_rate(robot) -> float:
 
 @NEAR_LAB_TABLE
 def test_search_object_finds_the_ball_on_the_table(geff_robot, tick_until):
-    search = SearchObject(geff_robot.ctx, "tennis ball", within="lab table")
+    search = SearchObject(geff_robot.ctx, "tennis ball", within="lab table", approach=False)
     assert tick_until(search, geff_robot, timeout=20.0) == Status.SUCCESS
     found = bb(keys.OBJECT_CLUSTER).centroid
     truth = geff_robot.truth.object_pose("tennis_ball")[:3, 3]
@@ -108,7 +108,7 @@ IN_FRONT_OF_BALL = pytest.mark.geff_start(3.2, 3.0, 90)  # the tennis ball 0.8 m
 
 
 def _find_ball(robot, tick_until):
-    search = SearchObject(robot.ctx, "tennis ball", within="lab table", raise_camera=False)
+    search = SearchObject(robot.ctx, "tennis ball", within="lab table", raise_camera=False, approach=False)
     assert tick_until(search, robot, timeout=20.0) == Status.SUCCESS
 
 
