@@ -3,7 +3,8 @@ reachable by base path, from which the arm reaches the target.
 
 Candidates lie on rings around the target (radii `standoffs`, `n_headings` directions); each
 faces the target (base x axis towards it, so the forward-mounted arm points at it). A candidate
-is kept if its cell is observed, not lethal in the traversal cost map, the base can drive there from the
+is kept if the B1's rectangular footprint there is clear (`footprint_free`), its cell is
+not lethal in the traversal cost map, the base can drive there from the
 robot (one Dijkstra search from the robot serves all candidates), and IK reaches the target
 from it (`motion.ik.reach`) free of self-collision and of the robot's body. The cheapest by path cost + `standoff_weight` x |radius - preferred|
 wins.
@@ -25,6 +26,34 @@ from perception.types import SemanticGrid
 
 B1_STAND_HEIGHT = 0.58
 """Height (m) of `base_link` above the floor when the B1 stands (HighCmd bodyHeight 0)."""
+B1_FOOTPRINT_HALF = (0.5, 0.25)
+"""Half length and half width (m) of the B1 body's footprint about `base_link`."""
+
+
+def footprint_free(
+    grid: SemanticGrid,
+    x: float,
+    y: float,
+    yaw: float,
+    half_extents: tuple[float, float] = B1_FOOTPRINT_HALF,
+    margin: float = 0.05,
+) -> bool:
+    """True if the B1's oriented rectangle (plus `margin` m) at (x, y, yaw) covers no occupied
+    cell and stays on the grid. The circular inflation of the path search cannot tell whether a
+    1 m long body fits beside a table; a goal pose must. Occupancy, not `cost`: the grid's cost is
+    already inflated (lethal well outside the obstacle), which would push every pose too far."""
+    hx, hy = half_extents[0] + margin, half_extents[1] + margin
+    step = grid.resolution / 2
+    u, v = np.meshgrid(np.arange(-hx, hx + 1e-9, step), np.arange(-hy, hy + 1e-9, step))
+    c, s = np.cos(yaw), np.sin(yaw)
+    px = x + c * u.ravel() - s * v.ravel()
+    py = y + s * u.ravel() + c * v.ravel()
+    i = np.floor((py - grid.origin_y) / grid.resolution).astype(np.int64)
+    j = np.floor((px - grid.origin_x) / grid.resolution).astype(np.int64)
+    H, W = grid.shape
+    if np.any((i < 0) | (i >= H) | (j < 0) | (j >= W)):
+        return False
+    return not bool(np.any(np.asarray(grid.occupancy)[i, j]))
 
 
 @dataclass(frozen=True)
@@ -49,13 +78,15 @@ def select_standoff(
     target: NDArray[np.floating],
     kinematics: Z1Kinematics,
     planner: GridPlanner | None = None,
-    standoffs: tuple[float, ...] = (0.55, 0.7, 0.85, 1.0),
+    standoffs: tuple[float, ...] = (0.55, 0.65, 0.75, 0.85, 1.0, 1.15),
     preferred: float = 0.7,
     n_headings: int = 24,
     approach: NDArray[np.floating] | None = None,
     base_height: float = B1_STAND_HEIGHT,
     standoff_weight: float = 2.0,
     ik_options: IKOptions = IKOptions(max_seeds=4),
+    footprint_half: tuple[float, float] = B1_FOOTPRINT_HALF,
+    footprint_margin: float = 0.05,
 ) -> StandoffGoal | None:
     """The best standoff pose for working at `target` (map xyz, m), or None if none fits.
     `approach` (map, unit) is the TCP approach direction the arm must achieve, if any."""
@@ -75,12 +106,15 @@ def select_standoff(
             theta = 2 * np.pi * k / n_headings
             x, y = p[0] + r * np.cos(theta), p[1] + r * np.sin(theta)
             i, j = grid.cell_of(x, y)
-            if not (0 <= i < H and 0 <= j < W) or not grid.known[i, j]:
-                continue  # stand only on observed cells
-            if not np.isfinite(cost[i, j]) or not search.reachable((i, j)):
+            # Unobserved cells are allowed (at their cost): the floor right around the robot is
+            # often out of the head camera's view.
+            if not (0 <= i < H and 0 <= j < W) or not np.isfinite(cost[i, j]) or not search.reachable((i, j)):
+                continue
+            yaw = float(np.arctan2(p[1] - y, p[0] - x))
+            if not footprint_free(grid, x, y, yaw, footprint_half, footprint_margin):
                 continue
             score = float(search.distance[i, j]) + standoff_weight * abs(r - preferred)
-            candidates.append((score, x, y, float(np.arctan2(p[1] - y, p[0] - x)), (i, j)))
+            candidates.append((score, x, y, yaw, (i, j)))
     # The arm must reach without hitting itself or the robot's body (the scene is the caller's).
     collision = ArmCollision(kinematics.copy())
     for score, x, y, yaw, cell in sorted(candidates):

@@ -6,8 +6,11 @@ inside the B1's high-level ranges (forward [-0.8, 1.2] m/s, side +-0.25 m/s, yaw
 the driver clamps too, but a command it would clip is a planning bug).
 
 Control: pure pursuit on the path polyline (a lookahead point `lookahead` m ahead of the
-closest point), turning in place when the heading error is large, a small sideways correction,
-slowing towards the goal, then turning to the goal heading. The follower replans whenever there is no
+closest point, shortened so its chord stays off lethal cells), turning in place when the heading
+error is large, a small sideways correction, slowing towards the goal; within `dock_radius` a
+holonomic final approach (position and heading controlled independently, side-stepping), so the
+robot settles within `goal_tolerance` without oscillating between "turn to the goal" and "turn
+to the heading". The follower replans whenever there is no
 path or the grid is a new one (another object or another `stamp`): a new grid may block the path
 (a person walked in) or open a cheaper one, and one search costs tens of ms. If no path exists
 the command is zero with status "blocked" (and the next grid is tried again).
@@ -40,13 +43,15 @@ class FollowerConfig:
     max_side: float = 0.2
     max_yaw_rate: float = 0.6
     lookahead: float = 0.6
-    goal_tolerance: float = 0.12
+    goal_tolerance: float = 0.08
     yaw_tolerance: float = 0.08
     slow_radius: float = 0.8
     min_speed: float = 0.08
     turn_in_place: float = 0.8
     k_yaw: float = 1.5
     k_side: float = 0.8
+    dock_radius: float = 0.4
+    k_dock: float = 1.0
 
     def __post_init__(self) -> None:
         if not (0 < self.cruise_speed <= B1_FORWARD[1]):
@@ -93,17 +98,11 @@ def pursuit_command(
     x, y, yaw = pose
     goal = path_xy[-1]
     to_goal = float(np.hypot(goal[0] - x, goal[1] - y))
-    if to_goal <= config.goal_tolerance:
-        if goal_yaw is None:
-            return VelocityCommand.stop("arrived")
-        err = _wrap(goal_yaw - yaw)
-        if abs(err) <= config.yaw_tolerance:
-            return VelocityCommand.stop("arrived")
-        wz = float(np.clip(config.k_yaw * err, -config.max_yaw_rate, config.max_yaw_rate))
-        return VelocityCommand(*clamp_to_b1(0.0, 0.0, wz), "turning")
+    c, s = np.cos(yaw), np.sin(yaw)
+    if to_goal <= config.dock_radius:
+        return _dock(goal, to_goal, (x, y, yaw), config, goal_yaw)
     target = _lookahead_point(path_xy, np.array([x, y]), config.lookahead)
     dx, dy = target[0] - x, target[1] - y
-    c, s = np.cos(yaw), np.sin(yaw)
     bx, by = c * dx + s * dy, -s * dx + c * dy  # target in base_link
     err = float(np.arctan2(by, bx))
     wz = float(np.clip(config.k_yaw * err, -config.max_yaw_rate, config.max_yaw_rate))
@@ -113,6 +112,29 @@ def pursuit_command(
     vx = speed * float(np.cos(err))
     vy = float(np.clip(config.k_side * by * (speed / config.cruise_speed), -config.max_side, config.max_side))
     return VelocityCommand(*clamp_to_b1(vx, vy, wz), "following")
+
+
+def _dock(
+    goal: NDArray[np.float64], to_goal: float, pose: tuple[float, float, float], config: FollowerConfig, goal_yaw: float | None
+) -> VelocityCommand:
+    """Final approach: holonomic proportional control of position (the B1 can side-step) and,
+    independently, of heading, so reaching the heading never means turning away from the
+    position, and a small drift after arriving is corrected without a turn."""
+    x, y, yaw = pose
+    yaw_err = 0.0 if goal_yaw is None else _wrap(goal_yaw - yaw)
+    placed = to_goal <= config.goal_tolerance
+    if placed and abs(yaw_err) <= config.yaw_tolerance:
+        return VelocityCommand.stop("arrived")
+    c, s = np.cos(yaw), np.sin(yaw)
+    ex, ey = goal[0] - x, goal[1] - y
+    bx, by = c * ex + s * ey, -s * ex + c * ey
+    vx = vy = 0.0
+    if to_goal > 0.5 * config.goal_tolerance:
+        gain = max(config.k_dock, config.min_speed / max(to_goal, 1e-9))
+        speed = min(gain * to_goal, config.cruise_speed)
+        vx, vy = bx / to_goal * speed, float(np.clip(by / to_goal * speed, -config.max_side, config.max_side))
+    wz = float(np.clip(config.k_yaw * yaw_err, -config.max_yaw_rate, config.max_yaw_rate))
+    return VelocityCommand(*clamp_to_b1(vx, vy, wz), "turning" if placed else "following")
 
 
 def _lookahead_point(path: NDArray[np.float64], p: NDArray[np.float64], lookahead: float) -> NDArray[np.float64]:

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from motion.base_goal import select_standoff
+from motion.base_goal import footprint_free, select_standoff
 from motion.exploration import coverage, frontier_cells, next_frontier
 from motion.grid_planner import GridCosts, GridPlanner, GridPlanningError, segment_cost, traversal_cost
 from motion.path_follower import B1_FORWARD, B1_SIDE, B1_YAW, FollowerConfig, PathFollower, pursuit_command
@@ -233,6 +233,8 @@ def test_standoff_faces_the_receptacle_on_a_free_cell_and_the_arm_reaches() -> N
     assert abs(np.arctan2(target[1] - goal.y, target[0] - goal.x) - goal.yaw) < 1e-9
     i, j = grid.cell_of(goal.x, goal.y)
     assert np.isfinite(traversal_cost(grid, GridCosts(0.3, 0.5))[i, j])
+    assert footprint_free(grid, goal.x, goal.y, goal.yaw)  # the 1 m body fits, facing the table
+    assert np.hypot(goal.x - 4.05, goal.y - 4.05) >= 0.25 + 0.5
     T = goal.T_map_base() @ kin.T_base_arm @ kin.fk(goal.ik.q)
     np.testing.assert_allclose(T[:3, 3], target, atol=1e-3)
 
@@ -266,3 +268,12 @@ def test_robot_off_the_mapped_area_still_gets_a_path() -> None:
     assert off_map_goal is not None  # through unobserved cells, at their cost
     with pytest.raises(GridPlanningError, match="finite"):
         GridPlanner().plan(grid, np.array([np.inf, 0.0]), np.array([1.0, 1.0]))
+
+
+def test_b1_footprint_is_a_rectangle() -> None:
+    occ = np.zeros((40, 40), bool)
+    occ[:, 25] = True  # a wall at x = 2.5 m
+    grid = make_grid(np.zeros((40, 40)), occupancy=occ)
+    assert footprint_free(grid, 2.1, 2.0, np.pi / 2)  # side-on: 0.25 m half width fits
+    assert not footprint_free(grid, 2.1, 2.0, 0.0)  # nose-on: 0.5 m half length does not
+    assert not footprint_free(grid, 0.2, 2.0, 0.0)  # hanging off the map
