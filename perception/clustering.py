@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 from sklearn.cluster import DBSCAN
 
 from perception.types import Cluster
@@ -17,28 +18,50 @@ def cluster_points(
     min_samples: int,
     selected: NDArray[np.bool_],
     max_points: int = 20000,
+    weights: NDArray[np.floating] | None = None,
 ) -> list[Cluster]:
     """DBSCAN over `points[selected]` -> clusters, best first.
 
-    At most `max_points` points go in (the highest scores), which bounds DBSCAN's time on a
-    broad query such as "floor". Order: score mass (mean score x points), descending: a large
-    confident cluster beats a few stray points that happen to score high.
+    At most `max_points` points go into DBSCAN (an even subsample; the rest join their nearest
+    clustered neighbour), which bounds its time on a broad query such as "floor". The centroid
+    is the `weights`-weighted mean (the service passes each point's area, resolution², so the
+    dense fine voxels of a wrist close-up do not drag a receptacle's centre to where the
+    wrist looked). Order, best first: size (the summed `weights`, i.e. area, or the point
+    count) times mean score to the 4th power: a large confident cluster beats a few stray
+    points that happen to score high, and a clearly better match (0.99 against 0.66) beats a
+    larger but weaker one (a "kitchen counter" answering "kitchen island").
     """
     idx = np.nonzero(selected)[0]
-    if len(idx) > max_points:
-        idx = idx[np.argsort(-scores[idx], kind="stable")[:max_points]]
     if len(idx) < min_samples:
         return []
-    pts = np.asarray(points[idx], dtype=np.float64)
-    labels = DBSCAN(eps=eps, min_samples=min_samples).fit_predict(pts)
+    pts_all = np.asarray(points[idx], dtype=np.float64)
+    if len(idx) > max_points:
+        # DBSCAN on an even subsample (keeps the spatial spread, unlike keeping the top scores),
+        # then every other point joins the cluster of its nearest clustered neighbour within eps.
+        step = int(np.ceil(len(idx) / max_points))
+        sample = np.arange(0, len(idx), step)
+        sample_labels = DBSCAN(eps=eps, min_samples=max(1, min_samples // step)).fit_predict(pts_all[sample])
+        labels = np.full(len(idx), -1, dtype=np.int64)
+        labels[sample] = sample_labels
+        clustered = sample[sample_labels >= 0]
+        if len(clustered):
+            rest = np.setdiff1d(np.arange(len(idx)), sample)
+            d, nearest = cKDTree(pts_all[clustered]).query(pts_all[rest], k=1, distance_upper_bound=eps)
+            ok = np.isfinite(d)
+            labels[rest[ok]] = labels[clustered[nearest[ok]]]
+    else:
+        labels = DBSCAN(eps=eps, min_samples=min_samples).fit_predict(pts_all)
+    pts = pts_all
+    w = None if weights is None else np.asarray(weights, dtype=np.float64)[idx]
     clusters = []
+    masses: dict[int, float] = {}
     for k in range(int(labels.max()) + 1 if len(labels) else 0):
         member = labels == k
         p = pts[member]
         lower, upper = p.min(axis=0), p.max(axis=0)
         clusters.append(
             Cluster(
-                centroid=p.mean(axis=0),
+                centroid=np.average(p, axis=0, weights=None if w is None else w[member]),
                 extent=upper - lower,
                 lower=lower,
                 upper=upper,
@@ -48,5 +71,6 @@ def cluster_points(
                 points=p,
             )
         )
-    clusters.sort(key=lambda c: (-c.score * c.n_points, -c.score))
+        masses[id(clusters[-1])] = float(member.sum() if w is None else w[member].sum())
+    clusters.sort(key=lambda c: -c.score**4 * masses[id(c)])
     return clusters

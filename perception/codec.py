@@ -29,7 +29,7 @@ def encode(header: Mapping[str, Any], arrays: Mapping[str, np.ndarray] | None = 
     arrays = dict(arrays or {})
     specs, buffers = [], []
     for name, a in arrays.items():
-        a = np.ascontiguousarray(a)
+        a = np.asarray(a, order="C")  # (ascontiguousarray would turn 0-d into 1-d)
         if a.dtype.name not in _DTYPES:
             raise PerceptionError(f"codec: array {name!r} has unsupported dtype {a.dtype}")
         specs.append({"name": name, "dtype": a.dtype.name, "shape": list(a.shape)})

@@ -58,11 +58,12 @@ class ProjectionConfig(_Strict):
     voxel_size: float = Field(0.03, gt=0)  # m, head (and any non-wrist) camera
     wrist_voxel_size: float = Field(0.005, gt=0)  # m, wrist camera
     wrist_cameras: tuple[str, ...] = ("wrist",)
-    max_voxels: int = Field(200_000, ge=1000)  # bound on memory; least recently seen evicted
-    max_depth: float = Field(6.0, gt=0)  # m, farther depth ignored
+    max_voxels: int = Field(300_000, ge=1000)  # bound on memory; least recently seen evicted
+    max_depth: float = Field(4.0, gt=0)  # m, farther depth ignored (noise grows with z²)
     wrist_max_depth: float = Field(0.7, gt=0)  # m, wrist views only add close-up detail
     min_depth: float = Field(0.05, ge=0)
     max_weight: float = Field(400.0, ge=1)  # running-mean window, pixels
+    min_update: float = Field(0.2, ge=0, le=1)  # least step of the mean per observation
     feature_dtype: Literal["float16", "float32"] = "float32"  # float16 halves memory, ~2x slower updates
     # Free-space carving: hits add 1 (capped), seeing through a voxel subtracts `miss`.
     carve: bool = True
@@ -70,6 +71,7 @@ class ProjectionConfig(_Strict):
     miss: float = Field(1.0, gt=0)
     carve_margin: float = Field(0.05, ge=0)  # m in front of the measured depth
     carve_window: int = Field(5, ge=1)  # px, min-filter of depth: carve only if all see past
+    carve_max_depth: float = Field(10.0, gt=0)  # m, measurements up to this carve free space
 
 
 class TeacherConfig(_Strict):

@@ -60,8 +60,10 @@ class VoxelStore:
         feature_dtype: str = "float16",
         max_weight: float = 400.0,
         evidence_cap: float = 3.0,
+        min_update: float = 0.0,
     ) -> None:
         self.dim = int(dim)
+        self.min_update = float(min_update)
         self.max_voxels = int(max_voxels)
         self.feature_dtype = np.dtype(feature_dtype)
         self.max_weight = float(max_weight)
@@ -162,7 +164,9 @@ class VoxelStore:
         a close view (many pixels per voxel, sharper teacher patches relative to the object)
         counts more than a distant one. Existing voxels: weighted running mean of position and
         feature, total weight capped at `max_weight` (so a changed scene overwrites old
-        features); evidence + 1 (capped).
+        features), and every observation moves the mean at least `min_update` of the way (so
+        what the map shows follows the latest views: a person's features fade from the floor
+        they stood on); evidence + 1 (capped).
         New voxels: appended; past `max_voxels` the least recently seen are evicted first.
         """
         rows, found = self.lookup(keys)
@@ -170,7 +174,7 @@ class VoxelStore:
         if len(old):
             w = self.weight[old]
             w_new = weight[found]
-            a = (w_new / (w + w_new))[:, None]
+            a = np.maximum(w_new / (w + w_new), self.min_update)[:, None]
             self.pos[old] += (positions[found].astype(np.float32) - self.pos[old]) * a
             f = self.feat[old].astype(np.float32, copy=False)
             delta = features[found]
@@ -259,7 +263,7 @@ class ProjectionBackend:
     def __init__(self, dim: int, config: ProjectionConfig | None = None) -> None:
         self.config = config or ProjectionConfig()
         c = self.config
-        self.store = VoxelStore(dim, c.max_voxels, c.feature_dtype, c.max_weight, c.evidence_cap)
+        self.store = VoxelStore(dim, c.max_voxels, c.feature_dtype, c.max_weight, c.evidence_cap, c.min_update)
         self._rays: dict[CameraIntrinsics, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
         self.frames = 0
         self.stamp = 0.0
@@ -292,12 +296,14 @@ class ProjectionBackend:
         voxel_size, level = self.voxel_size_for(frame.camera)
         max_depth = c.wrist_max_depth if level == 1 else c.max_depth
         with np.errstate(invalid="ignore"):
-            valid = np.isfinite(depth) & (depth > c.min_depth) & (depth < max_depth)
+            measured = np.isfinite(depth) & (depth > c.min_depth)
+            valid = measured & (depth < max_depth)
         if c.carve:
-            floor = np.where(valid, depth, np.float32(0)).astype(np.float32)
+            # Any measurement, even beyond the mapping range, shows the space before it is free.
+            floor = np.where(measured & (depth < c.carve_max_depth), depth, np.float32(0)).astype(np.float32)
             if c.carve_window > 1:
                 floor = minimum_filter(floor, size=c.carve_window, mode="nearest")
-            self.store.carve(frame.T_world_cam, K, floor, c.min_depth, max_depth, c.carve_margin, c.miss)
+            self.store.carve(frame.T_world_cam, K, floor, c.min_depth, c.carve_max_depth, c.carve_margin, c.miss)
 
         rows, cols = np.nonzero(valid)
         if len(rows) == 0:

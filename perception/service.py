@@ -114,7 +114,8 @@ class MapPerceptionService:
             pm = self.backend.point_map()
             scores = self._relevance(pm.features, pos, neg)
             return cluster_points(
-                pm.points, scores, text.strip(), eps, min_samples, scores >= q.threshold, q.max_cluster_points
+                pm.points, scores, text.strip(), eps, min_samples, scores >= q.threshold, q.max_cluster_points,
+                weights=np.square(pm.resolution, dtype=np.float64),
             )
 
     def query_part(
@@ -167,7 +168,8 @@ class MapPerceptionService:
             span = scores.max() - scores.min()
             relative = (scores - scores.min()) / span if span > 0 else np.zeros_like(scores)
             return cluster_points(
-                pts[inside], scores, part.strip(), eps, min_samples, relative >= q.part_threshold, q.max_cluster_points
+                pts[inside], scores, part.strip(), eps, min_samples, relative >= q.part_threshold, q.max_cluster_points,
+                weights=np.square(pm.resolution[inside], dtype=np.float64),
             )
 
     # -- grid and geometry -----------------------------------------------------------------------

@@ -108,7 +108,8 @@ def sentence_transformer_encoder(model_path: str | None = None, device: str = "c
         model = SentenceTransformer(path, device=device, local_files_only=True)
     except Exception as exc:
         raise PerceptionError(f"text encoder: cannot load sentence-transformers model from {path!r}: {exc}") from exc
-    dim = int(model.get_sentence_embedding_dimension())
+    get_dim = getattr(model, "get_embedding_dimension", None) or model.get_sentence_embedding_dimension
+    dim = int(get_dim())
 
     def embed(texts: list[str]) -> NDArray[np.floating]:
         return model.encode(texts, batch_size=64, normalize_embeddings=True, convert_to_numpy=True,
