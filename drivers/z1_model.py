@@ -105,9 +105,6 @@ def clamp_arm(q: NDArray[np.floating]) -> NDArray[np.float64]:
 def within_arm_limits(q: NDArray[np.floating], tol: float = 1e-9) -> bool:
     """True if the (6,) configuration `q` is finite and inside the position limits."""
     a = np.asarray(q, dtype=np.float64)
-    return bool(
-        a.shape == (6,)
-        and np.all(np.isfinite(a))
-        and np.all(a >= ARM_LOWER - tol)
-        and np.all(a <= ARM_UPPER + tol)
-    )
+    # NaN fails both comparisons, so this also rejects non-finite values; called per planner
+    # state, hence the array methods rather than np.all.
+    return bool(a.shape == (6,) and (a >= ARM_LOWER - tol).all() and (a <= ARM_UPPER + tol).all())

@@ -46,7 +46,7 @@ class KinematicsError(ValueError):
 
 def _as_q(q: NDArray[np.floating], where: str) -> NDArray[np.float64]:
     a = np.asarray(q, dtype=np.float64)
-    if a.shape != (6,) or not np.all(np.isfinite(a)):
+    if a.shape != (6,) or not np.isfinite(a).all():
         raise KinematicsError(f"{where}: q must be 6 finite joint angles (rad), got {a!r}")
     return a
 
@@ -83,7 +83,10 @@ class Z1Kinematics:
 
     def full_q(self, q: NDArray[np.floating]) -> NDArray[np.float64]:
         """The model's 7-vector: arm joints `q` (6,) then the locked gripper angle (rad)."""
-        return np.append(_as_q(q, "Z1Kinematics.full_q"), self.gripper)
+        out = np.empty(7)
+        out[:6] = _as_q(q, "Z1Kinematics.full_q")
+        out[6] = self.gripper
+        return out
 
     def copy(self) -> "Z1Kinematics":
         """Same model and mount, fresh `Data` (for use in another thread)."""
