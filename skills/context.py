@@ -54,7 +54,7 @@ class SkillConfig:
     #: Capture and integrate a head frame every this many seconds while a skill runs.
     head_frame_period: float = 0.5
     #: A located cluster counts as "seen" at this score or higher.
-    min_cluster_score: float = 0.5
+    min_cluster_score: float = 0.7
     #: Search radius around the receptacle for its objects, m.
     search_radius: float = 0.6
     #: Turn angles tried when the object is not seen at first (rad, relative to current yaw).

@@ -13,6 +13,8 @@ from py_trees.common import Status
 
 from skills import keys
 from skills.guards import guarded
+from skills.explore import Explore
+from skills.navigate_to import NavigateTo
 from skills.search_object import SearchObject
 from skills.wrist_multiview import WristMultiview
 
@@ -161,3 +163,63 @@ def test_arm_motor_error_mid_view_fails_with_the_fault(geff_robot, geff_faults, 
     assert tick_until(view, geff_robot, timeout=2.0) == Status.FAILURE
     assert view.failure_reason.startswith("arm fault: ") and "motor_error" in view.failure_reason
     assert not geff_robot.harness.arm.following
+
+
+def _receptacle_xy(robot, name: str) -> np.ndarray:
+    spec = next(r for r in robot.harness.world.spec.receptacles if r.name == name)
+    return np.array(spec.pose[:2], dtype=float)
+
+
+def test_navigate_to_arrives_at_a_standoff_facing_the_table(geff_robot, tick_until):
+    nav = NavigateTo(geff_robot.ctx, "lab table")
+    assert tick_until(nav, geff_robot, timeout=60.0) == Status.SUCCESS
+    x, y, yaw = geff_robot.truth.base_pose()
+    goal = bb(keys.BASE_GOAL)
+    assert np.hypot(x - goal[0, 3], y - goal[1, 3]) <= geff_robot.ctx.config.goal_tolerance_xy
+    table = _receptacle_xy(geff_robot, "lab_table")
+    assert abs(math.remainder(math.atan2(table[1] - y, table[0] - x) - yaw, math.tau)) < 0.6  # faces the table
+    assert abs(math.remainder(math.atan2(nav.face_xy[1] - y, nav.face_xy[0] - x) - yaw, math.tau)) <= geff_robot.ctx.config.goal_tolerance_yaw
+    assert np.linalg.norm(bb(keys.RECEPTACLE_CLUSTER).centroid[:2] - table) < 0.5  # the part seen of a 1.4 m table
+    assert "lab_table" not in geff_robot.truth.collided_with("base")
+    geff_robot.step(0.5)
+    assert abs(geff_robot.harness.base.state.vx) < 0.02 and abs(geff_robot.harness.base.state.wz) < 0.02
+
+
+def test_navigate_to_fails_without_moving_when_the_target_is_nowhere(geff_robot, tick_until):
+    nav = NavigateTo(geff_robot.ctx, "fire truck")
+    assert tick_until(nav, geff_robot, timeout=10.0) == Status.FAILURE
+    assert nav.failure_reason == "target not found: 'fire truck'"
+    assert geff_robot.truth.base_pose()[:2] == pytest.approx((1.2, 1.2), abs=0.02)
+
+
+def test_navigate_to_keeps_clear_of_a_person_walking_into_the_room(geff_robot, tick_until):
+    geff_robot.step(9.0)  # the visitor has come through the door and walks across the lab
+    closest = []
+
+    def watch(robot) -> bool:
+        x, y, _ = robot.truth.base_pose()
+        px, py = robot.truth.people()["visitor"]
+        closest.append(math.hypot(px - x, py - y))
+        return False
+
+    nav = NavigateTo(geff_robot.ctx, "workbench")
+    assert tick_until(nav, geff_robot, timeout=60.0, until=watch) == Status.SUCCESS
+    assert "visitor" not in geff_robot.truth.collided_with("base")
+    assert min(closest) > 0.6
+
+
+def test_explore_drives_to_frontiers_until_the_shelf_is_seen(geff_robot, tick_until):
+    explore = Explore(geff_robot.ctx, until=["shelf"], timeout=60.0)
+    assert tick_until(explore, geff_robot, timeout=60.0) == Status.SUCCESS
+    assert any(e == "frontier" for e, _ in geff_robot.events)
+    seen = bb(keys.SEEN_TARGETS)["shelf"]
+    assert np.linalg.norm(seen.centroid[:2] - _receptacle_xy(geff_robot, "lab_shelf")) < 0.5
+    geff_robot.step(CYCLE)
+    assert sent_velocity(geff_robot) == (0.0, 0.0, 0.0)
+
+
+def test_explore_fails_on_its_time_budget(geff_robot, tick_until):
+    explore = Explore(geff_robot.ctx, until=["fire truck"], timeout=3.0)
+    assert tick_until(explore, geff_robot, timeout=10.0) == Status.FAILURE
+    assert explore.failure_reason.startswith("explore timed out after 3 s")
+    assert geff_robot.clock.now() < 4.0
