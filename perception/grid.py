@@ -62,7 +62,8 @@ def grid_layers(pm: PointMap, config: GridConfig) -> GridLayers:
     sums = np.zeros((H * W, pm.dim), np.float32)
     for start in range(0, len(pm), _CHUNK):
         block = np.asarray(pm.features[start : start + _CHUNK], dtype=np.float32)
-        block = block / np.maximum(np.linalg.norm(block, axis=1, keepdims=True), 1e-12)
+        if not pm.unit_features:
+            block = block / np.maximum(np.sqrt(np.einsum("ij,ij->i", block, block)), 1e-12)[:, None]
         c = cell[start : start + _CHUNK]
         S = scipy.sparse.csr_matrix((np.ones(len(c), np.float32), (c, np.arange(len(c)))), shape=(H * W, len(c)))
         sums += S @ block

@@ -33,6 +33,7 @@ class PointMap:
     resolution: NDArray[np.float32]
     version: int
     stamp: float = 0.0
+    unit_features: bool = False  # rows already L2-normalised (consumers may skip norms)
 
     def __len__(self) -> int:
         return int(self.points.shape[0])

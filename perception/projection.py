@@ -43,12 +43,21 @@ def unpack_keys(keys: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.
     return coords, k >> (3 * _BITS)
 
 
+def _unit_rows(a: NDArray[np.float32]) -> NDArray[np.float32]:
+    """Rows scaled to unit length in place (zero rows stay zero)."""
+    norms = np.sqrt(np.einsum("ij,ij->i", a, a))
+    a /= np.maximum(norms, 1e-12)[:, None]
+    return a
+
+
 class VoxelStore:
     """A sparse voxel map in contiguous arrays (alive voxels are rows [0, n)).
 
     Written here rather than taken from a library because it needs, together and vectorised,
     a hash from voxel to row, running means of position and a D-dimensional feature, occupancy
-    evidence for carving, recency-based eviction, and zero-copy snapshots for queries. The index
+    evidence for carving, recency-based eviction, and zero-copy snapshots for queries. Features
+    are kept as unit vectors (the direction of the running mean: all a cosine needs), so queries
+    skip the per-point norms. The index
     is a sorted key array searched with `np.searchsorted`; removal swaps the last rows into the
     holes so the arrays stay dense.
     """
@@ -69,41 +78,33 @@ class VoxelStore:
         self.max_weight = float(max_weight)
         self.evidence_cap = float(evidence_cap)
         self.version = 0
-        self._allocate(min(1 << 14, self.max_voxels))
+        self._allocate(self.max_voxels)
 
     # -- storage -------------------------------------------------------------------------------
     def _allocate(self, capacity: int) -> None:
+        # Full capacity up front, uninitialised: the OS maps pages only when rows are first
+        # written, so memory grows with the map and no growth step ever copies it.
         self.n = 0
-        self.key = np.zeros(capacity, np.int64)
-        self.pos = np.zeros((capacity, 3), np.float32)
-        self.feat = np.zeros((capacity, self.dim), self.feature_dtype)
-        self.weight = np.zeros(capacity, np.float32)
-        self.evidence = np.zeros(capacity, np.float32)
-        self.size = np.zeros(capacity, np.float32)
-        self.last_seen = np.zeros(capacity, np.float64)
+        self.key = np.empty(capacity, np.int64)
+        self.pos = np.empty((capacity, 3), np.float32)
+        self.feat = np.empty((capacity, self.dim), self.feature_dtype)
+        self.weight = np.empty(capacity, np.float32)
+        self.evidence = np.empty(capacity, np.float32)
+        self.size = np.empty(capacity, np.float32)
+        self.last_seen = np.empty(capacity, np.float64)
         self._sorted_keys = np.zeros(0, np.int64)
         self._sorted_rows = np.zeros(0, np.int64)
 
     def _arrays(self) -> list[str]:
         return ["key", "pos", "feat", "weight", "evidence", "size", "last_seen"]
 
-    def _grow(self, needed: int) -> None:
-        capacity = len(self.key)
-        if needed <= capacity:
-            return
-        new_capacity = min(max(needed, 2 * capacity), self.max_voxels)
-        for name in self._arrays():
-            old = getattr(self, name)
-            new = np.zeros((new_capacity,) + old.shape[1:], old.dtype)
-            new[: self.n] = old[: self.n]
-            setattr(self, name, new)
-
     def memory_bytes(self) -> int:
-        arrays = [getattr(self, a) for a in self._arrays()] + [self._sorted_keys, self._sorted_rows]
-        return int(sum(a.nbytes for a in arrays))
+        """Bytes of the rows in use plus the index (what the map holds, not the reservation)."""
+        row = sum(getattr(self, a)[:1].nbytes for a in self._arrays())
+        return int(self.n * row + self._sorted_keys.nbytes + self._sorted_rows.nbytes)
 
     def reset(self) -> None:
-        self._allocate(min(1 << 14, self.max_voxels))
+        self._allocate(self.max_voxels)
         self.version += 1
 
     # -- index ---------------------------------------------------------------------------------
@@ -176,12 +177,13 @@ class VoxelStore:
             w_new = weight[found]
             a = np.maximum(w_new / (w + w_new), self.min_update)[:, None]
             self.pos[old] += (positions[found].astype(np.float32) - self.pos[old]) * a
+            # f_old * (1 - a) + f_new * a, in place on the two gathered copies.
             f = self.feat[old].astype(np.float32, copy=False)
-            delta = features[found]
-            delta -= f
-            delta *= a
-            f += delta
-            self.feat[old] = f
+            f *= 1.0 - a
+            f_new = features[found]
+            f_new *= a
+            f += f_new
+            self.feat[old] = _unit_rows(f)
             self.weight[old] = np.minimum(w + w_new, self.max_weight)
             self.evidence[old] = np.minimum(self.evidence[old] + 1.0, self.evidence_cap)
             self.last_seen[old] = stamp
@@ -199,11 +201,10 @@ class VoxelStore:
         if overflow > 0:
             oldest = np.argpartition(self.last_seen[: self.n], overflow - 1)[:overflow]
             self.remove(oldest)
-        self._grow(self.n + len(new_keys))
         start, end = self.n, self.n + len(new_keys)
         self.key[start:end] = new_keys
         self.pos[start:end] = new_pos
-        self.feat[start:end] = new_feat
+        self.feat[start:end] = _unit_rows(np.asarray(new_feat, dtype=np.float32))
         self.weight[start:end] = np.minimum(new_w, self.max_weight)
         self.evidence[start:end] = 1.0
         self.size[start:end] = voxel_size
@@ -343,7 +344,7 @@ class ProjectionBackend:
     def point_map(self) -> PointMap:
         s = self.store
         n = s.n
-        return PointMap(s.pos[:n], s.feat[:n], s.size[:n], s.version, self.stamp)
+        return PointMap(s.pos[:n], s.feat[:n], s.size[:n], s.version, self.stamp, unit_features=True)
 
     def reset(self) -> None:
         self.store.reset()

@@ -14,16 +14,24 @@ from numpy.typing import NDArray
 _CHUNK = 32768  # rows per block: bounds the float32 temporaries when features are float16
 
 
-def cosine_similarity(features: NDArray[np.floating], text: NDArray[np.float32]) -> NDArray[np.float32]:
+def cosine_similarity(
+    features: NDArray[np.floating], text: NDArray[np.float32], unit: bool = False
+) -> NDArray[np.float32]:
     """(N, D) features (any length, any float dtype) x (K, D) unit text rows -> (N, K) cosines.
 
-    Zero-length features get similarity 0 to everything.
+    Zero-length features get similarity 0 to everything. `unit=True` promises unit rows (the
+    norms are then skipped).
     """
+    if unit and features.dtype == np.float32:
+        return np.asarray(features @ np.ascontiguousarray(text.T, dtype=np.float32), dtype=np.float32)
     n = features.shape[0]
     out = np.empty((n, text.shape[0]), dtype=np.float32)
     t = np.ascontiguousarray(text.T, dtype=np.float32)
     for start in range(0, n, _CHUNK):
         block = np.asarray(features[start : start + _CHUNK], dtype=np.float32)
+        if unit:
+            out[start : start + _CHUNK] = block @ t
+            continue
         norms = np.sqrt(np.einsum("ij,ij->i", block, block))
         out[start : start + _CHUNK] = (block @ t) / np.maximum(norms, 1e-12)[:, None]
     return out

@@ -52,6 +52,7 @@ class MapPerceptionService:
         self._frame_ids: set[str] = set()
         self._tree: tuple[int, cKDTree | None] | None = None
         self._layers: tuple[int, GridLayers] | None = None
+        self._grid: tuple[tuple, SemanticGrid] | None = None  # last answer, per (version, affordances)
 
     # -- mapping ---------------------------------------------------------------------------------
     def integrate(self, frame: RGBDFrame) -> None:
@@ -69,6 +70,7 @@ class MapPerceptionService:
             self._frame_ids.clear()
             self._tree = None
             self._layers = None
+            self._grid = None
 
     def point_map(self) -> PointMap:
         """The backend's current point map (views; valid until the next integrate)."""
@@ -85,16 +87,18 @@ class MapPerceptionService:
         neg = self.config.query.negatives if negatives is None else check_texts(negatives, f"{what}: negatives", allow_empty=True)
         return merge_prompts(pos, list(neg))
 
-    def _relevance(self, features: NDArray[np.floating], pos: list[str], neg: list[str]) -> NDArray[np.float64]:
+    def _relevance(
+        self, features: NDArray[np.floating], pos: list[str], neg: list[str], unit: bool = False
+    ) -> NDArray[np.float64]:
         text = self.text.encode(pos + neg)
-        sims = cosine_similarity(features, text)
+        sims = cosine_similarity(features, text, unit=unit)
         return softmax_relevance(sims, len(pos), self.config.query.temperature)
 
     def query(self, positives: Sequence[str], negatives: Sequence[str] | None = None) -> QueryResult:
         with self._lock:
             pos, neg = self._prompts(positives, negatives, "query")
             pm = self.backend.point_map()
-            scores = self._relevance(pm.features, pos, neg)
+            scores = self._relevance(pm.features, pos, neg, pm.unit_features)
             return QueryResult(np.array(pm.points, dtype=np.float64), scores)
 
     def locate(
@@ -112,7 +116,7 @@ class MapPerceptionService:
         with self._lock:
             pos, neg = self._prompts([text], negatives, "locate")
             pm = self.backend.point_map()
-            scores = self._relevance(pm.features, pos, neg)
+            scores = self._relevance(pm.features, pos, neg, pm.unit_features)
             return cluster_points(
                 pm.points, scores, text.strip(), eps, min_samples, scores >= q.threshold, q.max_cluster_points,
                 weights=np.square(pm.resolution, dtype=np.float64),
@@ -157,14 +161,14 @@ class MapPerceptionService:
                 # The object's own points: its box also holds the receptacle under it, which
                 # would otherwise out-score the object for any part prompt.
                 obj_pos, obj_neg = merge_prompts([cluster.label.strip()], list(q.negatives))
-                is_object = self._relevance(pm.features[inside], obj_pos, obj_neg) >= q.threshold
+                is_object = self._relevance(pm.features[inside], obj_pos, obj_neg, pm.unit_features) >= q.threshold
                 if is_object.sum() >= min_samples:
                     inside = inside[is_object]
             res = pm.resolution[inside]
             finest = inside[res <= res.min() * 1.5]
             if len(finest) >= min_samples:
                 inside = finest
-            scores = self._relevance(pm.features[inside], pos, neg)
+            scores = self._relevance(pm.features[inside], pos, neg, pm.unit_features)
             span = scores.max() - scores.min()
             relative = (scores - scores.min()) / span if span > 0 else np.zeros_like(scores)
             return cluster_points(
@@ -197,13 +201,20 @@ class MapPerceptionService:
             costs[text.strip()] = v
         with self._lock:
             layers = self._grid_layers()
+            key = (self._layers[0] if self._layers else -1, tuple(sorted(costs.items())))
+            if self._grid is not None and self._grid[0] == key:
+                return self._grid[1]
             H, W = layers.occupancy.shape
             flat = layers.features.reshape(H * W, -1)
             scores = {}
             for text in costs:
                 pos, neg = merge_prompts([text], list(self.config.query.negatives))
                 scores[text] = self._relevance(flat, pos, neg)
-            return semantic_grid(layers, scores, costs, self.config.grid)
+            grid = semantic_grid(layers, scores, costs, self.config.grid)
+            for array in (grid.occupancy, grid.known, grid.features, grid.cost):
+                array.setflags(write=False)  # shared by every caller until the map changes
+            self._grid = (key, grid)
+            return grid
 
     def distance(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
         """Euclidean distance (m) to the nearest map point (inf on an empty map)."""
