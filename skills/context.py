@@ -72,7 +72,7 @@ class SkillConfig:
     gripper_open: float = -1.2
     gripper_closed: float = 0.0
     #: Held if, after closing, the gripper stops at least this far from fully closed (rad) ...
-    held_min_opening: float = 0.05
+    held_min_opening: float = 0.02
     #: ... and its load is at least this (N m).
     held_min_torque: float = 0.3
     #: Lift after closing, m.

@@ -17,11 +17,12 @@ from __future__ import annotations
 import threading
 from typing import Any
 
+import numpy as np
 from py_trees.common import Status
 
 from skills import keys
 from skills.arm_moves import ArmMove
-from skills.base import Skill
+from skills.base import Skill, SkillFailure
 from skills.base_moves import ctx_planners
 from skills.context import RobotContext
 
@@ -75,7 +76,7 @@ class OpenPushCloseGrasp(Skill):
                 status = self._verify("after closing", final=False)
                 if status == Status.FAILURE:
                     return status
-                self.phase, self._move = "lift", self._plan_to(plan.T_map_lift, "lift", line=True)
+                self.phase, self._move = "lift", self._plan_lift(plan.T_map_lift)
             return Status.RUNNING
         return self.fail(f"unknown phase {self.phase!r}")
 
@@ -102,6 +103,26 @@ class OpenPushCloseGrasp(Skill):
             return planners.arm_to_pose(T_map_base, q0, T_map_target, gripper, cancel)
 
         return ArmMove(self, what, plan)
+
+    def _plan_lift(self, T_map_lift: Any) -> ArmMove:
+        """Straight up by the plan's lift; if the arm cannot go that far straight, by less."""
+        planners = ctx_planners(self.ctx)
+        T_map_base, q0 = self.ctx.T_map_base(), self.ctx.arm.q()
+        gripper = self.ctx.arm.gripper()[0]
+        T_now = np.asarray(T_map_lift, dtype=np.float64).copy()
+
+        def plan(cancel: threading.Event):
+            reasons = []
+            for fraction in (1.0, 0.5, 0.25):
+                T = T_now.copy()
+                T[2, 3] = T_now[2, 3] - (1.0 - fraction) * self.ctx.config.lift_height
+                try:
+                    return planners.arm_line(T_map_base, q0, T, gripper, cancel)
+                except SkillFailure as error:
+                    reasons.append(str(error))
+            raise SkillFailure(f"cannot lift: {reasons[0]}")
+
+        return ArmMove(self, "lift", plan)
 
     def _verify(self, when: str, final: bool) -> Status:
         cfg = self.ctx.config

@@ -138,11 +138,11 @@ class MotionPlanners:
             raise SkillFailure(f"no straight gripper path to {np.round(T_map_target[:3, 3], 3).tolist()}")
         return self._timed(path, gripper)
 
-    def grasp_plan(self, part: Cluster, obj: Cluster, T_map_base, q0, cancel) -> GraspPlan | None:
+    def grasp_plan(self, part: Cluster, obj: Cluster, T_map_base, q0, cancel, approach=None) -> GraspPlan | None:
         from motion.grasp import GraspError, plan_grasp
 
         try:
-            plan = plan_grasp(part.points, obj.points, from_xy=T_map_base[:2, 3], lift_height=self.config.lift_height)
+            plan = plan_grasp(part.points, obj.points, from_xy=T_map_base[:2, 3], approach=approach, lift_height=self.config.lift_height)
         except GraspError as error:
             raise SkillFailure(str(error)) from error
         result = GraspPlan(

@@ -16,15 +16,18 @@ from __future__ import annotations
 import threading
 from typing import Sequence
 
+import numpy as np
 from py_trees.common import Status
 
 from perception.types import Cluster
 from skills import keys
-from skills.base import Skill
+from skills.base import Skill, SkillFailure
 from skills.base_moves import BaseMove, ctx_planners
 from skills.context import RobotContext
 
 PART_EPS = 0.01  # m, the paper's DBSCAN eps for parts
+APPROACHES = (None, np.array([0.0, 0.0, -1.0]))  # motion's choice, then top-down
+TILTS = (0.8, 0.5)  # rad below horizontal: then from the robot's side, pitched down
 
 
 class PartQuery(Skill):
@@ -82,8 +85,26 @@ class PartQuery(Skill):
                 if not parts:
                     return None, None, None
                 target = parts[0]
-            plan = planners.grasp_plan(target, cluster, T_map_base, q0, cancel)
-            return target, plan, planners.grasp_reachable(T_map_base, q0, plan, cancel)
+            # the approach the geometry prefers (onto the part from outside the object), then
+            # straight down (a tool lying on a bench cannot be pushed onto sideways)
+            first, why = None, None
+            toward = np.asarray(target.centroid[:2], dtype=np.float64) - T_map_base[:2, 3]
+            toward = toward / (np.linalg.norm(toward) or 1.0)
+            tilted = [np.array([toward[0] * np.cos(a), toward[1] * np.cos(a), -np.sin(a)]) for a in TILTS]
+            for approach in (*APPROACHES, *tilted):
+                try:
+                    plan = planners.grasp_plan(target, cluster, T_map_base, q0, cancel, approach=approach)
+                except SkillFailure as error:
+                    why = why or str(error)
+                    continue
+                unreachable = planners.grasp_reachable(T_map_base, q0, plan, cancel)
+                self.log("grasp_candidate", approach=[float(v) for v in plan.approach], pregrasp=[float(v) for v in plan.T_map_pregrasp[:3, 3]], unreachable=unreachable)
+                if unreachable is None:
+                    return target, plan, None
+                first, why = first or plan, why or unreachable
+            if first is None:
+                raise SkillFailure(f"no grasp on {'the ' + part if part else 'the object'}: {why}")
+            return target, first, why
 
         return work
 

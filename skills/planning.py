@@ -96,7 +96,8 @@ class Planners(Protocol):
         """A JointTrajectory putting the gripper at `position` (map), approach axis at `point`."""
         ...
 
-    def grasp_plan(self, part: Cluster, obj: Cluster, T_map_base: NDArray[np.float64], q0: NDArray[np.float64], cancel: threading.Event) -> GraspPlan | None:
+    def grasp_plan(self, part: Cluster, obj: Cluster, T_map_base: NDArray[np.float64], q0: NDArray[np.float64], cancel: threading.Event, approach: NDArray[np.float64] | None = None) -> GraspPlan | None:
+        """Open-push-close geometry for the part; `approach` (map, unit) overrides the choice."""
         ...
 
 

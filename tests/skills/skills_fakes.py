@@ -295,7 +295,7 @@ class FakePlanners:
     def grasp_standoff(self, grid, plan, robot_xy, standoff, cancel):
         return None
 
-    def grasp_plan(self, part, obj, T_map_base, q0, cancel):
+    def grasp_plan(self, part, obj, T_map_base, q0, cancel, approach=None):
         T = np.eye(4)
         T[:3, 3] = part.centroid
         pre, lift = T.copy(), T.copy()
