@@ -4,6 +4,7 @@ stand-ins, MuJoCo physics, ray-cast cameras and the perception service (the `gef
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -15,6 +16,8 @@ from skills import keys
 from skills.guards import guarded
 from skills.explore import Explore
 from skills.navigate_to import NavigateTo
+from skills.grasp import OpenPushCloseGrasp
+from skills.part_query import PartQuery
 from skills.search_object import SearchObject
 from skills.wrist_multiview import WristMultiview
 
@@ -223,3 +226,41 @@ def test_explore_fails_on_its_time_budget(geff_robot, tick_until):
     assert tick_until(explore, geff_robot, timeout=10.0) == Status.FAILURE
     assert explore.failure_reason.startswith("explore timed out after 3 s")
     assert geff_robot.clock.now() < 4.0
+
+
+AT_THE_WORKBENCH = pytest.mark.geff_start(3.7, 1.2, 0)  # facing the workbench; a screwdriver on it
+
+
+def _screwdriver_grasp_planned(robot, tick_until):
+    assert tick_until(SearchObject(robot.ctx, "screwdriver", within="workbench"), robot, timeout=20.0) == Status.SUCCESS
+    assert tick_until(WristMultiview(robot.ctx, views=3), robot, timeout=30.0) == Status.SUCCESS
+    assert tick_until(PartQuery(robot.ctx, "grip"), robot, timeout=20.0) == Status.SUCCESS
+
+
+@AT_THE_WORKBENCH
+def test_part_query_then_open_push_close_lifts_the_screwdriver_by_its_grip(geff_robot, tick_until):
+    _screwdriver_grasp_planned(geff_robot, tick_until)
+    grip = bb(keys.PART_CLUSTER).centroid
+    truth = geff_robot.truth.object_pose("screwdriver")[:3, 3]
+    assert np.linalg.norm(grip - truth) < 0.12  # on the tool (the grip is one end of it)
+    z0 = truth[2]
+    grasp = OpenPushCloseGrasp(geff_robot.ctx)
+    assert tick_until(grasp, geff_robot, timeout=30.0) == Status.SUCCESS
+    held = geff_robot.truth.held()
+    assert held is not None and held.instance == "screwdriver" and "grip" in held.parts
+    assert geff_robot.truth.object_pose("screwdriver")[2, 3] > z0 + 0.02  # lifted off the bench
+    assert bb(keys.GRASP_HELD) is True
+
+
+@AT_THE_WORKBENCH
+def test_a_grasp_that_closes_on_nothing_fails_as_slipped(geff_robot, tick_until):
+    _screwdriver_grasp_planned(geff_robot, tick_until)
+    plan = bb(keys.GRASP_PLAN)
+    shift = np.eye(4)
+    shift[1, 3] = 0.09  # the whole grasp 9 cm to the side of the tool: the jaws close on air
+    py_trees.blackboard.Blackboard.set(keys.GRASP_PLAN, dataclasses.replace(
+        plan, T_map_pregrasp=shift @ plan.T_map_pregrasp, T_map_grasp=shift @ plan.T_map_grasp, T_map_lift=shift @ plan.T_map_lift))
+    grasp = OpenPushCloseGrasp(geff_robot.ctx)
+    assert tick_until(grasp, geff_robot, timeout=30.0) == Status.FAILURE
+    assert grasp.failure_reason.startswith("grasp slipped after closing")
+    assert geff_robot.truth.held() is None and bb(keys.GRASP_HELD) is False
