@@ -10,6 +10,10 @@ a `threading.Event` is set: the event is polled by OMPL's PlannerTerminationCond
 pre-empted skill that sets it stops the planner at once. Solutions are shortened by OMPL's
 PathSimplifier and then re-checked segment by segment before they are returned.
 
+Determinism: with `seed` set (default 1) each plan re-seeds OMPL before building its planner,
+so the same request gives the same path (what the simulator's same-seed-same-log promise
+needs); simplification normally converges well inside `simplify_time`, keeping it repeatable.
+
 An `ArmPlanner` owns its own kinematics and collision data, so it may be used from a worker
 thread; one `plan()` at a time per instance (a lock enforces it).
 """
@@ -51,9 +55,16 @@ their roadmap in a second C++ thread that calls the Python validity checker whil
 holds the GIL, which deadlocks with these bindings."""
 
 
-def seed_ompl(seed: int) -> None:
-    """Seed OMPL's process-wide random numbers; only effective before the first plan."""
-    ou.RNG.setSeed(int(seed))
+def _reseed(seed: int) -> None:
+    """Re-seed OMPL's seed generator. Every RNG created afterwards (a new planner's, its
+    samplers', the simplifier's) draws its seed from it, so a plan built right after this is
+    reproducible. OMPL logs an error when re-seeding after first use; that is expected here."""
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LOG_NONE)
+    try:
+        ou.RNG.setSeed(int(seed))
+    finally:
+        ou.setLogLevel(level)
 
 
 class ArmPlanningError(ValueError):
@@ -94,7 +105,8 @@ class ArmPlanner:
     planner: str = "RRTConnect"
     motion_resolution: float = 0.015
     scene_margin: float = 0.02
-    simplify_time: float = 0.2
+    simplify_time: float = 1.0
+    seed: int | None = 1
 
     def __post_init__(self) -> None:
         if self.planner not in PLANNERS:
@@ -180,6 +192,8 @@ class ArmPlanner:
         if self.segment_valid(q0, q1):
             return done("solved", np.stack([q0, q1]), "straight segment is free")
 
+        if self.seed is not None:
+            _reseed(self.seed)
         setup = og.SimpleSetup(self.space)
         setup.setStateValidityChecker(lambda s: self.is_valid(np.array([s[i] for i in range(6)])))
         si = setup.getSpaceInformation()

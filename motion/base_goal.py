@@ -1,8 +1,9 @@
 """Where to stand to work at a receptacle: a standoff base pose facing it, on free cells,
 reachable by base path, from which the arm reaches the target.
 
-Candidates lie on rings around the target (radii `standoffs`, `n_headings` directions); each
-faces the target (base x axis towards it, so the forward-mounted arm points at it). A candidate
+Candidates lie on rings around the target, or around each of several candidate target points
+(a receptacle's top surface: the arm must reach one of them), radii `standoffs`, `n_headings`
+directions; each faces its target (base x axis towards it, so the forward-mounted arm points at it). A candidate
 is kept if the B1's rectangular footprint there is clear (`footprint_free`), its cell is
 not lethal in the traversal cost map, the base can drive there from the
 robot (one Dijkstra search from the robot serves all candidates), and IK reaches the target
@@ -19,7 +20,7 @@ from numpy.typing import NDArray
 
 from drivers.transforms import Matrix4, se2
 from motion.collision import ArmCollision
-from motion.grid_planner import GridPath, GridPlanner, cover
+from motion.grid_planner import GridPath, GridPlanner
 from motion.ik import IKOptions, IKResult, reach
 from motion.z1_kinematics import Z1Kinematics
 from perception.types import SemanticGrid
@@ -59,7 +60,7 @@ def footprint_free(
 @dataclass(frozen=True)
 class StandoffGoal:
     """A base goal: pose `x, y, yaw` in `map` (m, rad), the path to it, the IK that reaches
-    the target from it, and the score it won with."""
+    the target from it, the score it won with, and the target point (map xyz) it serves."""
 
     x: float
     y: float
@@ -67,6 +68,7 @@ class StandoffGoal:
     path: GridPath
     ik: IKResult
     score: float
+    target: NDArray[np.float64] | None = None
 
     def T_map_base(self, height: float = B1_STAND_HEIGHT) -> Matrix4:
         return se2(self.x, self.y, self.yaw, z=height)
@@ -87,37 +89,46 @@ def select_standoff(
     ik_options: IKOptions = IKOptions(max_seeds=4),
     footprint_half: tuple[float, float] = B1_FOOTPRINT_HALF,
     footprint_margin: float = 0.05,
+    target_weight: float = 1.0,
+    max_targets: int = 24,
 ) -> StandoffGoal | None:
     """The best standoff pose for working at `target` (map xyz, m), or None if none fits.
-    `approach` (map, unit) is the TCP approach direction the arm must achieve, if any."""
+    `target` may also be (N, 3) candidate points (e.g. a receptacle's top surface), first the
+    preferred one: the arm must reach one of them, each other point costing `target_weight`
+    per metre from the first. `approach` (map, unit) is the TCP approach the arm must achieve."""
     planner = planner or GridPlanner()
-    p = np.asarray(target, dtype=np.float64)
-    if p.shape != (3,) or not np.all(np.isfinite(p)):
-        raise ValueError(f"select_standoff.target: need a finite (x, y, z) m, got {target!r}")
-    grid = cover(grid, np.asarray(robot_xy, dtype=np.float64).reshape(1, 2))
+    targets = np.asarray(target, dtype=np.float64)
+    targets = targets.reshape(1, 3) if targets.shape == (3,) else targets
+    if targets.ndim != 2 or targets.shape[1] != 3 or len(targets) == 0 or not np.all(np.isfinite(targets)):
+        raise ValueError(f"select_standoff.target: need finite (x, y, z) or (N, 3) m, got shape {np.shape(target)}")
+    targets = _spread(targets, max_targets)
+    grid = planner.working_grid(grid, np.asarray(robot_xy, dtype=np.float64).reshape(1, 2))
     cost = planner.cost_map(grid)
     search = planner.search_from(grid, robot_xy, cost)
     if search is None:
         return None
     H, W = grid.shape
     candidates = []
-    for r in standoffs:
-        for k in range(n_headings):
-            theta = 2 * np.pi * k / n_headings
-            x, y = p[0] + r * np.cos(theta), p[1] + r * np.sin(theta)
-            i, j = grid.cell_of(x, y)
-            # Unobserved cells are allowed (at their cost): the floor right around the robot is
-            # often out of the head camera's view.
-            if not (0 <= i < H and 0 <= j < W) or not np.isfinite(cost[i, j]) or not search.reachable((i, j)):
-                continue
-            yaw = float(np.arctan2(p[1] - y, p[0] - x))
-            if not footprint_free(grid, x, y, yaw, footprint_half, footprint_margin):
-                continue
-            score = float(search.distance[i, j]) + standoff_weight * abs(r - preferred)
-            candidates.append((score, x, y, yaw, (i, j)))
+    for n, p in enumerate(targets):
+        extra = target_weight * float(np.linalg.norm(p[:2] - targets[0, :2]))
+        for r in standoffs:
+            for k in range(n_headings):
+                theta = 2 * np.pi * k / n_headings
+                x, y = p[0] + r * np.cos(theta), p[1] + r * np.sin(theta)
+                i, j = grid.cell_of(x, y)
+                # Unobserved cells are allowed (at their cost): the floor right around the robot
+                # is often out of the head camera's view.
+                if not (0 <= i < H and 0 <= j < W) or not np.isfinite(cost[i, j]) or not search.reachable((i, j)):
+                    continue
+                yaw = float(np.arctan2(p[1] - y, p[0] - x))
+                if not footprint_free(grid, x, y, yaw, footprint_half, footprint_margin):
+                    continue
+                score = float(search.distance[i, j]) + standoff_weight * abs(r - preferred) + extra
+                candidates.append((score, n, x, y, yaw, (i, j)))
     # The arm must reach without hitting itself or the robot's body (the scene is the caller's).
     collision = ArmCollision(kinematics.copy())
-    for score, x, y, yaw, cell in sorted(candidates):
+    for score, n, x, y, yaw, cell in sorted(candidates, key=lambda c: (c[0], c[1])):
+        p = targets[n]
         ik = reach(
             kinematics, se2(x, y, yaw, z=base_height), p, approach, options=ik_options,
             is_valid=lambda q: not collision.in_collision(q),
@@ -127,5 +138,19 @@ def select_standoff(
         path = planner.path_from_search(grid, search, cell)
         if path is None:
             continue
-        return StandoffGoal(x, y, yaw, path, ik, score)
+        return StandoffGoal(x, y, yaw, path, ik, score, p.copy())
     return None
+
+
+def _spread(points: NDArray[np.float64], k: int) -> NDArray[np.float64]:
+    """Up to `k` of `points`, the first kept, the rest by farthest-point sampling in xy
+    (deterministic, spread over the surface)."""
+    if len(points) <= k:
+        return points
+    chosen = [0]
+    d = np.linalg.norm(points[:, :2] - points[0, :2], axis=1)
+    for _ in range(k - 1):
+        nxt = int(np.argmax(d))
+        chosen.append(nxt)
+        d = np.minimum(d, np.linalg.norm(points[:, :2] - points[nxt, :2], axis=1))
+    return points[chosen]

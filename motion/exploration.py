@@ -67,6 +67,8 @@ def next_frontier(
     rest unreachable). `exclude`: map xy of goals already tried (e.g. failed), skipped within
     `exclude_radius` m."""
     planner = planner or GridPlanner()
+    # Only cover the robot (not the planner's unknown margin): padding every side with unknown
+    # ground would put a frontier along the whole map edge and exploration would never end.
     grid = cover(grid, np.asarray(robot_xy, dtype=np.float64).reshape(1, 2))
     front = frontier_cells(grid)
     if not front.any():

@@ -42,20 +42,25 @@ class GridPlanningError(ValueError):
 
 @dataclass(frozen=True)
 class GridCosts:
-    """How the base prices the grid. Distances m; costs are extra cost per metre travelled."""
+    """How the base prices the grid. Distances m; costs are extra cost per metre travelled.
+    `unknown_margin`: the planner works on the map padded by this much unobserved ground on
+    every side (optimistic about the unknown, at `unknown_cost`), so a way round an obstacle or
+    a lethal lawn may lead through ground the head camera has not seen yet; replanning on each
+    new grid corrects it as the map grows."""
 
     robot_radius: float = 0.35
     inflation_radius: float = 0.8
     inflation_weight: float = 3.0
     unknown_cost: float = 1.0
+    unknown_margin: float = 3.0
 
     def __post_init__(self) -> None:
         if not (0 <= self.robot_radius <= self.inflation_radius):
             raise GridPlanningError(
                 f"GridCosts: need 0 <= robot_radius <= inflation_radius, got {self.robot_radius}, {self.inflation_radius}"
             )
-        if self.inflation_weight < 0 or not self.unknown_cost >= 0:
-            raise GridPlanningError("GridCosts: inflation_weight and unknown_cost must be >= 0")
+        if self.inflation_weight < 0 or not self.unknown_cost >= 0 or not self.unknown_margin >= 0:
+            raise GridPlanningError("GridCosts: inflation_weight, unknown_cost and unknown_margin must be >= 0")
 
 
 def cover(grid: SemanticGrid, points: NDArray[np.floating], margin: float = 1.0) -> SemanticGrid:
@@ -259,6 +264,17 @@ class GridPlanner:
     def cost_map(self, grid: SemanticGrid) -> NDArray[np.float64]:
         return traversal_cost(grid, self.costs)
 
+    def working_grid(self, grid: SemanticGrid, points: NDArray[np.floating]) -> SemanticGrid:
+        """`grid` padded by `costs.unknown_margin` on every side and covering `points` (K, 2)
+        (robot, goal): the grid every search here runs on."""
+        H, W = grid.shape
+        m = self.costs.unknown_margin
+        corners = np.array(
+            [[grid.origin_x - m, grid.origin_y - m], [grid.origin_x + W * grid.resolution + m - 1e-9, grid.origin_y + H * grid.resolution + m - 1e-9]]
+        )
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        return cover(grid, np.vstack([corners, pts]) if m > 0 else pts, margin=1.0 if m == 0 else 0.0)
+
     @staticmethod
     def _xy(xy: NDArray[np.floating], where: str) -> NDArray[np.float64]:
         p = np.asarray(xy, dtype=np.float64)
@@ -313,8 +329,8 @@ class GridPlanner:
     ) -> GridPath | None:
         """Cheapest path start -> goal (map xy, m), or None if there is none. A lethal goal is
         replaced by the nearest free cell within `goal_tolerance` m. `cost`: a precomputed
-        `cost_map(grid)`. Start or goal off the grid: planned on a padded copy (`cover`)."""
-        covered = cover(grid, np.array([self._xy(start_xy, "GridPlanner.start"), self._xy(goal_xy, "GridPlanner.goal")]))
+        `cost_map(grid)` (only used if `grid` needs no padding, see `working_grid`)."""
+        covered = self.working_grid(grid, np.array([self._xy(start_xy, "GridPlanner.start"), self._xy(goal_xy, "GridPlanner.goal")]))
         if covered is not grid:
             grid, cost = covered, None
         cost = self.cost_map(grid) if cost is None else cost

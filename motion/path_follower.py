@@ -23,7 +23,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from motion.grid_planner import GridPath, GridPlanner, cover, segment_cost
+from motion.grid_planner import GridPath, GridPlanner, segment_cost
 from perception.types import SemanticGrid
 
 B1_FORWARD = (-0.8, 1.2)
@@ -196,7 +196,7 @@ class PathFollower:
         if self.path is None or grid is not self._grid or grid.stamp != self._stamp:
             # A new grid may block the path (a person walked in) or open a cheaper one.
             self._grid, self._stamp = grid, grid.stamp
-            self._work = cover(grid, np.array([xy, self.goal]), margin=2.0)  # robot may be off the map
+            self._work = self.planner.working_grid(grid, np.array([xy, self.goal]))  # robot may be off the map
             self._cost = self.planner.cost_map(self._work)
             self.path = self.planner.plan(self._work, xy, np.array(self.goal), self.goal_tolerance_plan, self._cost)
             self.replans += 1

@@ -66,6 +66,11 @@ def test_plan_goes_around_the_pillar(planner: ArmPlanner) -> None:
     assert _dense_check(_pillar_scene(), plan.path)
 
 
+def test_same_request_same_path(planner: ArmPlanner) -> None:
+    first, second = planner.plan(LEFT, RIGHT, 5.0), planner.plan(LEFT, RIGHT, 5.0)
+    assert first.solved and np.array_equal(first.path, second.path)
+
+
 def test_free_straight_move_needs_no_search() -> None:
     plan = ArmPlanner().plan(LEFT, RIGHT, time_budget=1.0)
     assert plan.solved and len(plan.path) == 2

@@ -16,7 +16,8 @@ from motion.path_follower import B1_FORWARD, B1_SIDE, B1_YAW, FollowerConfig, Pa
 from motion.z1_kinematics import Z1Kinematics
 from perception.types import SemanticGrid
 
-NO_INFLATION = GridCosts(robot_radius=0.0, inflation_radius=0.0, unknown_cost=0.0)
+NO_INFLATION = GridCosts(robot_radius=0.0, inflation_radius=0.0, unknown_cost=0.0, unknown_margin=0.0)
+"""A closed world: no inflation, no unobserved ground around the map."""
 
 
 def make_grid(cost, occupancy=None, known=None, resolution=0.1, stamp=0.0) -> SemanticGrid:
@@ -129,7 +130,7 @@ def test_occupancy_inflation_keeps_the_footprint_clear() -> None:
     occ = np.zeros((60, 60), bool)
     occ[20:40, 28:32] = True  # a wall in the middle
     grid = make_grid(np.zeros((60, 60)), occupancy=occ)
-    costs = GridCosts(robot_radius=0.35, inflation_radius=0.6)
+    costs = GridCosts(robot_radius=0.35, inflation_radius=0.6, unknown_margin=0.0)
     path = GridPlanner(costs).plan(grid, np.array([1.0, 3.0]), np.array([5.0, 3.0]))
     assert path is not None
     occ_pts = np.argwhere(occ)[:, ::-1] * 0.1 + 0.05
@@ -277,3 +278,37 @@ def test_b1_footprint_is_a_rectangle() -> None:
     assert footprint_free(grid, 2.1, 2.0, np.pi / 2)  # side-on: 0.25 m half width fits
     assert not footprint_free(grid, 2.1, 2.0, 0.0)  # nose-on: 0.5 m half length does not
     assert not footprint_free(grid, 0.2, 2.0, 0.0)  # hanging off the map
+
+
+def test_a_way_round_may_lead_through_unobserved_ground() -> None:
+    cost = np.zeros((40, 40))
+    cost[15:25, :] = np.inf  # a lethal strip across the whole mapped area
+    grid = make_grid(cost)
+    closed = GridPlanner(NO_INFLATION).plan(grid, np.array([0.5, 0.5]), np.array([0.5, 3.5]))
+    assert closed is None
+    optimistic = GridPlanner(GridCosts(0.0, 0.0, unknown_cost=1.0, unknown_margin=2.0))
+    path = optimistic.plan(grid, np.array([0.5, 0.5]), np.array([0.5, 3.5]))
+    assert path is not None
+    assert path.points[:, 0].min() < 0.0 or path.points[:, 0].max() > 4.0  # round the end, off the map
+    for p in _densify(path.points):
+        i, j = grid.cell_of(*p)
+        assert not (0 <= i < 40 and 0 <= j < 40) or np.isfinite(cost[i, j])
+
+
+def test_standoff_serves_another_surface_point_when_the_preferred_one_is_boxed_in() -> None:
+    occ = np.zeros((80, 80), bool)
+    occ[30:50, 20:34] = True  # a deep counter, x = 2.0 .. 3.4, y = 3.0 .. 5.0
+    cost = np.zeros((80, 80))
+    cost[:, :20] = np.inf  # the whole west side is lethal (a "keep off" area)
+    cost[:30, 20:34] = np.inf  # and the counter's south end
+    grid = make_grid(cost, occupancy=occ)
+    kin = Z1Kinematics()
+    preferred = np.array([2.05, 3.5, 0.85])  # near the west edge: only reachable from the west
+    others = np.array([[3.35, y, 0.85] for y in np.arange(3.1, 4.9, 0.2)])  # along the east edge
+    planner = GridPlanner(GridCosts(0.3, 0.5, unknown_margin=0.0))
+    assert select_standoff(grid, np.array([6.0, 4.0]), preferred, kin, planner) is None
+    goal = select_standoff(grid, np.array([6.0, 4.0]), np.vstack([preferred, others]), kin, planner)
+    assert goal is not None and goal.target is not None and goal.target[0] == pytest.approx(3.35)
+    assert goal.x > 3.4 and footprint_free(grid, goal.x, goal.y, goal.yaw)
+    T = goal.T_map_base() @ kin.T_base_arm @ kin.fk(goal.ik.q)
+    np.testing.assert_allclose(T[:3, 3], goal.target, atol=1e-3)
