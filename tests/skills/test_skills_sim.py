@@ -264,3 +264,19 @@ def test_a_grasp_that_closes_on_nothing_fails_as_slipped(geff_robot, tick_until)
     assert tick_until(grasp, geff_robot, timeout=30.0) == Status.FAILURE
     assert grasp.failure_reason.startswith("grasp slipped after closing")
     assert geff_robot.truth.held() is None and bb(keys.GRASP_HELD) is False
+
+
+def test_a_skill_run_twice_with_one_seed_logs_the_same_events():
+    from executive.testing import build_mock_robot, tick_until
+
+    logs = []
+    for _ in range(2):
+        py_trees.blackboard.Blackboard.clear()
+        robot = build_mock_robot("lab", seed=3, start=(2.8, 2.7, 90))
+        search = SearchObject(robot.ctx, "teddy bear", within="lab table", raise_camera=False)
+        assert tick_until(search, robot, timeout=30.0) == Status.FAILURE
+        logs.append((robot.events, robot.harness.state_digest()))
+        robot.harness.close()
+    assert logs[0][0] == logs[1][0]
+    assert logs[0][1] == logs[1][1]
+    py_trees.blackboard.Blackboard.clear()
