@@ -11,7 +11,8 @@ whole mug), all (N, 3) in `map`:
   the part's thinnest direction across the approach (PCA), so the jaws close over its thin side;
 - pre-grasp: the TCP `clearance` m (plus the finger tips' lead) short of the part's near side;
 - grasp: the TCP at the part's centroid, `push_distance` = the straight push between the two;
-- opening: the gripper angle giving the part's thickness plus `jaw_margin` between the jaws;
+- opening: the gripper angle giving the part's thickness (5th-95th percentile span across the
+  jaws, robust to scattered points) plus `jaw_margin` between the jaws;
 - lift: straight up by `lift_height`.
 `linear_joint_path` turns a straight TCP move (the push, the lift) into joint waypoints.
 """
@@ -98,7 +99,7 @@ def plan_grasp(
     from_xy: NDArray[np.floating] | None = None,
     approach: NDArray[np.floating] | None = None,
     clearance: float = 0.08,
-    jaw_margin: float = 0.015,
+    jaw_margin: float = 0.01,
     lift_height: float = 0.10,
 ) -> GraspPlan:
     """The open-push-close grasp of a part (points in `map`); `approach` overrides the choice."""
@@ -124,14 +125,17 @@ def plan_grasp(
         z = -z
     y = np.cross(z, a)
     R = np.column_stack([a, y, z])
-    thickness = float(np.ptp(rel @ z))
+    # A percentile span, not max - min: fused perception points scatter a few mm around the
+    # surface and a single outlier must not make a handle look too thick to grasp.
+    across_z = rel @ z
+    thickness = float(np.percentile(across_z, 95) - np.percentile(across_z, 5))
     max_gap = JAW_PIVOT_TO_TCP
     if thickness + jaw_margin > max_gap:
         raise GraspError(
             f"plan_grasp: part is {thickness:.3f} m thick across the jaws; the Z1 gripper opens "
             f"to at most {max_gap - jaw_margin:.3f} m with {jaw_margin} m margin"
         )
-    near = float(np.min(rel @ a))
+    near = float(np.percentile(rel @ a, 2))
     T_grasp = np.eye(4)
     T_grasp[:3, :3] = R
     T_grasp[:3, 3] = c
