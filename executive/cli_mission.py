@@ -164,6 +164,10 @@ def _execute(mission, args: argparse.Namespace) -> int:  # type: ignore[no-untyp
     except RunError as exc:
         print(f"geff run: {exc}", file=sys.stderr)
         return 1
+    for phase in result.phases:
+        took = f"{phase.duration:6.1f} s" if phase.duration is not None else "       -"
+        why = f"  ({phase.reason})" if phase.reason else ""
+        print(f"  {phase.index + 1} {phase.step:<16} {phase.status:<10} {took}{why}", file=sys.stderr)
     status = "succeeded" if result.success else f"failed: {result.reason}"
     print(f"mission '{mission.name}' {status} after {result.elapsed:.1f} s")
     if result.report_dir is not None:
