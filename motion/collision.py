@@ -82,28 +82,28 @@ class CollisionScene:
         return CollisionScene(list(self.boxes), pts, self.resolution, self.distance)
 
 
-def _enclosing_spheres(shape: coal.CollisionGeometry) -> list[tuple[NDArray[np.float64], float]]:
-    """Spheres (centre in the shape frame, radius) covering a box or cylinder (or its bound)."""
+def _enclosing_spheres(shape: coal.CollisionGeometry, cell: float = 0.03) -> list[tuple[NDArray[np.float64], float]]:
+    """Spheres (centre in the shape frame, radius) covering a box or cylinder (or its bound):
+    one per cell of a grid no coarser than `cell` m over its bounding box, each enclosing its
+    cell, so the cover sticks out of the shape by at most about `cell` m."""
+    if isinstance(shape, coal.Sphere):
+        return [(np.zeros(3), float(shape.radius))]
     if isinstance(shape, coal.Box):
         half = np.asarray(shape.halfSide, dtype=np.float64)
     elif isinstance(shape, coal.Cylinder):
         half = np.array([shape.radius, shape.radius, shape.halfLength])
-    elif isinstance(shape, coal.Sphere):
-        return [(np.zeros(3), float(shape.radius))]
     else:
         shape.computeLocalAABB()
         half = (np.asarray(shape.aabb_local.max_) - np.asarray(shape.aabb_local.min_)) / 2
-    axis = int(np.argmax(half))
-    others = np.delete(half, axis)
-    n = max(1, int(np.ceil(half[axis] / max(others.min(), 1e-3))))
-    step = 2 * half[axis] / n
-    radius = float(np.sqrt((step / 2) ** 2 + np.sum(others**2)))
-    centres = []
-    for k in range(n):
-        c = np.zeros(3)
-        c[axis] = -half[axis] + (k + 0.5) * step
-        centres.append((c, radius))
-    return centres
+    n = np.maximum(1, np.ceil(2 * half / cell)).astype(int)
+    step = 2 * half / n
+    radius = float(np.linalg.norm(step) / 2)
+    axes = [-half[k] + (np.arange(n[k]) + 0.5) * step[k] for k in range(3)]
+    centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    if isinstance(shape, coal.Cylinder):  # drop cells wholly outside the round section
+        keep = np.hypot(centres[:, 0], centres[:, 1]) - np.linalg.norm(step[:2]) / 2 < shape.radius
+        centres = centres[keep]
+    return [(c, radius) for c in centres]
 
 
 B1_BODY = Box(size=np.array([1.0, 0.5, 0.24]), T_map_box=np.eye(4))
@@ -135,11 +135,13 @@ class ArmCollision:
             )
             > 1
         ]
-        self._spheres = [
-            (g.parentJoint, g.placement.homogeneous, c, r)
-            for g in self._arm_geom.geometryObjects
-            for c, r in _enclosing_spheres(g.geometry)
-        ]
+        self._spheres = []  # per link shape: joint, T_joint_shape, centres (M, 3), radii (M,)
+        for g in self._arm_geom.geometryObjects:
+            cover = _enclosing_spheres(g.geometry)
+            self._spheres.append(
+                (g.parentJoint, g.placement.homogeneous.copy(), np.array([c for c, _ in cover]), np.array([r for _, r in cover]))
+            )
+        self._radii = np.concatenate([r for *_, r in self._spheres])
         self._distance: DistanceFn | None = None
         self._build(n_scene_objects=0)
         self.scene: CollisionScene = CollisionScene()
@@ -240,12 +242,11 @@ class ArmCollision:
     def link_spheres(self, q: NDArray[np.floating]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Centres (M, 3) in `map` and radii (M,) of spheres enclosing the links at `q`."""
         pin.forwardKinematics(self.kin.model, self.data, self.kin.full_q(q))
-        centres, radii = [], []
-        for joint, T_joint_geom, c, r in self._spheres:
-            T = self.data.oMi[joint].homogeneous @ T_joint_geom
-            centres.append(T[:3, :3] @ c + T[:3, 3])
-            radii.append(r)
-        return transform_points(self.T_map_arm, np.array(centres)), np.array(radii)
+        parts = []
+        for joint, T_joint_shape, centres, _ in self._spheres:
+            T = self.data.oMi[joint].homogeneous @ T_joint_shape
+            parts.append(centres @ T[:3, :3].T + T[:3, 3])
+        return transform_points(self.T_map_arm, np.concatenate(parts)), self._radii
 
     def _distance_collides(self, q: NDArray[np.floating]) -> bool:
         if self._distance is None:

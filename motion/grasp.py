@@ -5,8 +5,9 @@ From the part's points (e.g. a mug's handle from a part query) and the object's 
 whole mug), all (N, 3) in `map`:
 - approach: from outside the object towards the part, i.e. along (part centroid - object
   centroid) reversed, flattened to horizontal (handles and drawer knobs are pushed onto
-  sideways); a part at the object's centre (no outward direction) is approached from the robot's
-  side (`from_xy`), or from above when that is unknown;
+  sideways) and tilted down by `approach_pitch` (the housing behind the jaws then clears the
+  counter the object stands on); a part at the object's centre (no outward direction) is
+  approached from the robot's side (`from_xy`), or from above when that is unknown;
 - jaw axis: the Z1's moving jaw swings about the TCP y axis, so the jaws close along TCP z; z is
   the part's thinnest direction across the approach (PCA), so the jaws close over its thin side;
 - pre-grasp: the TCP `clearance` m (plus the finger tips' lead) short of the part's near side;
@@ -101,8 +102,11 @@ def plan_grasp(
     clearance: float = 0.08,
     jaw_margin: float = 0.01,
     lift_height: float = 0.10,
+    approach_pitch: float = 0.3,
 ) -> GraspPlan:
-    """The open-push-close grasp of a part (points in `map`); `approach` overrides the choice."""
+    """The open-push-close grasp of a part (points in `map`); `approach` overrides the choice.
+    A chosen sideways approach is tilted down by `approach_pitch` rad, so the gripper housing
+    behind the jaws rides above the surface the object stands on."""
     part = _points(part_points, "part_points")
     obj = _points(object_points, "object_points")
     if approach is not None:
@@ -111,6 +115,8 @@ def plan_grasp(
             raise GraspError("plan_grasp.approach: must be non-zero")
     else:
         a = approach_direction(part, obj, from_xy)
+        if abs(a[2]) < 1e-9 and approach_pitch:
+            a = np.cos(approach_pitch) * a + np.sin(approach_pitch) * np.array([0.0, 0.0, -1.0])
     c = part.mean(axis=0)
     rel = part - c
     # Thinnest direction across the approach (PCA in the plane normal to it): jaws close along it.

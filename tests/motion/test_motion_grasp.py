@@ -22,8 +22,10 @@ def _mug(rng: np.random.Generator, centre=(2.0, 1.0, 0.8)):
 
 def test_handle_is_approached_from_outside_with_jaws_across_its_thin_side() -> None:
     handle, mug = _mug(np.random.default_rng(0))
-    plan = plan_grasp(handle, mug)
+    plan = plan_grasp(handle, mug, approach_pitch=0.0)
     np.testing.assert_allclose(plan.approach, [-1.0, 0.0, 0.0], atol=0.05)  # pushed towards the body
+    tilted = plan_grasp(handle, mug)  # default: tilted down 0.3 rad, same heading
+    np.testing.assert_allclose(tilted.approach, [-np.cos(0.3), 0.0, -np.sin(0.3)], atol=0.05)
     assert is_rigid(plan.T_map_grasp) and is_rigid(plan.T_map_pregrasp)
     jaw_axis = plan.T_map_grasp[:3, 2]
     assert abs(jaw_axis[1]) > 0.95  # the handle is thin along y: the jaws close along y
@@ -43,7 +45,7 @@ def test_centred_part_is_approached_from_the_robot_side() -> None:
     rng = np.random.default_rng(1)
     obj = rng.uniform([-0.03, -0.008, 0], [0.03, 0.008, 0.1], (300, 3))  # a thin plate
     part = obj[obj[:, 2] > 0.08]
-    plan = plan_grasp(part, obj, from_xy=np.array([-1.0, 0.0]))
+    plan = plan_grasp(part, obj, from_xy=np.array([-1.0, 0.0]), approach_pitch=0.0)
     np.testing.assert_allclose(plan.approach, [1.0, 0.0, 0.0], atol=0.05)
     assert plan_grasp(part, obj).approach[2] == pytest.approx(-1.0)  # no robot side: from above
 
