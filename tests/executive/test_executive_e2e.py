@@ -96,3 +96,16 @@ def test_the_missions_start_pose_places_the_robot_in_the_simulator(tmp_path: Pat
     assert result.outcome == "timeout"
     x, y, yaw = result.trajectory[0]
     assert abs(x - 3.0) < 0.02 and abs(y - 1.5) < 0.02 and abs(yaw - 1.0) < 0.05
+
+
+def test_the_readme_command_runs_in_the_kitchen_and_ends_with_the_reports_location(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from executive.cli import main
+
+    code = main(["task", "grasp the mug by its handle on the kitchen counter", "--report", str(tmp_path / "demo"),
+                 "--max-time", "1", "--quiet"])
+    out = capsys.readouterr().out.strip().splitlines()
+    assert code == 1  # one simulated second is not enough to grasp anything
+    assert out[-1] == f"report: {tmp_path / 'demo' / 'report.json'}"
+    report = json.loads((tmp_path / "demo" / "report.json").read_text())
+    assert report["outcome"] == "timeout" and report["mission"]["world"] == "kitchen"
+    assert report["session"].startswith("simulation: kitchen")
