@@ -45,13 +45,14 @@ MAX_PHRASE_WORDS = 6
 
 # Longest phrases first when matching (see `_match_phrase`).
 GRASP_VERBS = (
-    "pick up", "pick", "grab", "grasp", "take", "get me", "get", "fetch me", "fetch", "bring me",
+    "pick up", "pick", "grab me", "grab", "grasp", "take", "get me", "get", "fetch me", "fetch", "bring me",
+    "hand me", "give me", "pass me",
     "bring", "hold", "lift up", "lift", "collect", "retrieve", "seize", "pull",
 )
 NAV_VERBS = (
     "go over to", "go to", "go towards", "navigate to", "move to", "move over to", "walk to",
     "walk over to", "head over to", "head to", "head towards", "drive to", "get to", "come to",
-    "approach", "visit", "return to", "go near",
+    "approach", "visit", "return to", "go back to", "go near", "drive over to", "move towards",
 )
 FIND_VERBS = ("look for", "search for", "find", "locate")
 AVOID_PHRASES = (

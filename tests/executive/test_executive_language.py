@@ -32,6 +32,9 @@ from executive.mission_loader import mission_to_yaml, parse_mission
         ("find the blue bottle on the desk", {"intent": "find", "object": "blue bottle", "receptacle": "desk"}),
         ("bring me the hand lotion", {"intent": "grasp", "object": "hand lotion"}),
         ("head over to the kitchen counter", {"intent": "navigate", "target": "kitchen counter"}),
+        ("could you please grab me the cup from the shelf", {"intent": "grasp", "object": "cup", "receptacle": "shelf"}),
+        ("hand me the wrench by its handle", {"intent": "grasp", "object": "wrench", "part": "handle"}),
+        ("go back to the desk, avoiding the carpet", {"intent": "navigate", "target": "desk", "avoid": ["carpet"]}),
     ],
 )
 def test_commands_users_say_parse_to_their_fields(text: str, fields: dict) -> None:  # type: ignore[type-arg]
