@@ -1,0 +1,71 @@
+"""Pre-emption in the middle of real OMPL planning: the skill's terminate sets the job's cancel
+event, which is OMPL's termination condition, so the planner returns "cancelled" and the arm is
+never commanded."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import py_trees
+from py_trees.common import Status
+
+from drivers.transforms import from_rotation_translation
+from motion.collision import Box, CollisionScene
+from motion.z1_kinematics import DEFAULT_T_BASE_ARM
+from skills.arm_moves import ArmMove
+from skills.base import Skill
+from skills.motion_planners import MotionPlanners
+from skills.worker import Cancelled, Worker
+from skills_fakes import MovingArm, fake_context
+
+START = np.array([-1.2, 2.5, -1.2, -0.3, 0.0, 0.0])
+GOAL = START * [-1, 1, 1, 1, 1, 1]  # on the far side of a wall with no way through
+
+
+def _wall() -> CollisionScene:
+    def box(center, size):
+        return Box(np.array(size, dtype=float), from_rotation_translation(np.eye(3), np.array(center, dtype=float)))
+
+    return CollisionScene(boxes=[box([1.08, 0, 0], [2.0, 0.02, 4.0]), box([-1.08, 0, 0], [2.0, 0.02, 4.0]), box([0, 0, 1.2], [0.2, 0.02, 2.0])])
+
+
+class MoveArm(Skill):
+    uses_arm = True
+
+    def __init__(self, ctx) -> None:
+        super().__init__("MoveArm", ctx)
+
+    def on_start(self) -> None:
+        planners = self.ctx.planners
+        self.move = ArmMove(self, "to goal", lambda cancel: planners.arm_to_joints(np.eye(4), START, GOAL, cancel))
+
+    def step(self) -> Status:
+        return Status.SUCCESS if self.move.poll() else Status.RUNNING
+
+
+def test_preemption_mid_planning_cancels_ompl_and_never_moves_the_arm():
+    py_trees.blackboard.Blackboard.clear()
+    ctx, _, _ = fake_context()
+    ctx.worker = Worker(deterministic=False)
+    ctx.arm = MovingArm()
+    ctx.arm._q = START.copy()
+    ctx.config.arm_plan_budget = 120.0
+    planners = MotionPlanners(DEFAULT_T_BASE_ARM, ctx.perception, ctx.config)
+    planners.arm.set_scene(_wall())
+    planners._scene = lambda T_map_base: None  # keep the wall instead of the perception scene
+    ctx.planners = planners
+
+    skill = MoveArm(ctx)
+    checks_before = planners.arm.checks
+    skill.tick_once()
+    assert skill.status == Status.RUNNING, skill.failure_reason
+    job = skill.move._job
+    while planners.arm.checks < checks_before + 200 and not job.done:  # OMPL is searching
+        threading.Event().wait(0.005)
+    assert not job.done
+    skill.stop(Status.INVALID)
+    assert job.wait(timeout=60.0)  # a guard against hanging, not a timing assertion
+    assert isinstance(job.outcome().error, Cancelled)
+    assert ctx.arm.trajectory is None and ctx.arm.holds >= 1
+    ctx.worker.shutdown()
