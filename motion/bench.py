@@ -2,7 +2,7 @@
 
 - astar_ms_200x200 / astar_ms_400x400: median ms of `GridPlanner.plan` (cost map with
   inflation + search + smoothing) corner to corner on 0.05 m grids with random walls, boxes and
-  lawn patches.
+  lawn patches (no unknown margin, so the searched grid is exactly that size).
 - ompl_median_ms / ompl_success_rate: RRTConnect plans (2 s budget) from a random collision-free
   configuration with the TCP low over the table's left side to one over its right side, past
   clutter, two tall bottles in the middle and under a shelf board.
@@ -39,7 +39,8 @@ def _grid(n: int, rng: np.random.Generator, resolution: float = 0.05) -> Semanti
 def bench_grid(n: int, repeats: int, rng: np.random.Generator) -> tuple[float, float]:
     from motion.grid_planner import GridCosts, GridPlanner
 
-    planner = GridPlanner(GridCosts(robot_radius=0.15, inflation_radius=0.4))
+    # No unknown margin: the grid searched is exactly n x n (the default pads 3 m per side).
+    planner = GridPlanner(GridCosts(robot_radius=0.15, inflation_radius=0.4, unknown_margin=0.0))
     times, found = [], 0
     for _ in range(repeats):
         grid = _grid(n, rng)
