@@ -21,7 +21,7 @@ class _Strict(BaseModel):
 class QueryConfig(_Strict):
     """Language queries (paper: cosine similarity, temperature softmax, summed positives)."""
 
-    temperature: float = Field(0.05, gt=0)
+    temperature: float = Field(0.1, gt=0)
     # Canonical phrases every query competes with (LERF's set plus the paper's "ceiling").
     negatives: tuple[str, ...] = ("object", "things", "stuff", "texture", "wall", "floor", "ceiling")
     # locate: points scoring at least this take part in DBSCAN.
@@ -78,7 +78,11 @@ class TeacherConfig(_Strict):
     """`f_teacher`: simulated (from segmentation) or MaskCLIP (open_clip weights on disk)."""
 
     kind: Literal["simulated", "maskclip"] = "simulated"
-    patch_px: int = Field(8, ge=1)  # simulated: patch size in pixels
+    # simulated: the patch grid. By default `patch_rows` patches along the image height
+    # (MaskCLIP sees a fixed-size input, so its grid does not grow with the camera's pixels);
+    # `patch_px` instead fixes the patch size in pixels.
+    patch_rows: int = Field(30, ge=1)
+    patch_px: int | None = Field(None, ge=1)
     object_weight: float = Field(0.65, ge=0)
     part_weight: float = Field(0.35, ge=0)
     noise: float = Field(0.25, ge=0)  # norm of per-patch noise relative to a unit feature

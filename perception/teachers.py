@@ -75,15 +75,17 @@ def _frame_seed(seed: int, frame_id: str) -> int:
 class SimulatedTeacher:
     """MaskCLIP-like patch features made from the simulator's object/part segmentation.
 
-    What it does, exactly, for a frame of H x W pixels and patch size p:
+    What it does, exactly, for a frame of H x W pixels:
 
     1. Every segment id with labels (object, part) gets the unit vector
        `normalise(w_obj * E(object) + w_part * E(part))`, E being the text encoder (so the map's
        features live in the text encoder's space and "cup" meets "mug" only through the language
        model). Where part == object the vector is E(object). Pixels that hit nothing (id -1) get 0.
-    2. The grid has H' = ceil(H/p) x W' = ceil(W/p) patches. A patch's feature is the
-       area-weighted mean of its pixels' vectors: mixed patches at object boundaries mix labels,
-       as a ViT patch does.
+    2. The grid has H' = `patch_rows` (default 30) x W' = round(W H'/H) patches, whatever the
+       resolution (MaskCLIP sees a fixed-size input), or ceil(H/p) x ceil(W/p) for a fixed
+       `patch_px` = p. Pixel (r, c) belongs to patch (r H' // H, c W' // W). A patch's feature
+       is the area-weighted mean of its pixels' vectors: mixed patches at object boundaries mix
+       labels, as a ViT patch does.
     3. A Gaussian blur of `blur` patches (sigma) over the grid spreads features across
        boundaries, like MaskCLIP's coarse, bleeding maps.
     4. Seeded Gaussian noise is added per patch and channel, std `noise / sqrt(D)` so the noise
@@ -99,20 +101,22 @@ class SimulatedTeacher:
     def __init__(
         self,
         text: TextEncoder,
-        patch_px: int = 8,
+        patch_px: int | None = None,
+        patch_rows: int = 30,
         object_weight: float = 0.65,
         part_weight: float = 0.35,
         noise: float = 0.25,
         blur: float = 0.6,
         seed: int = 0,
     ) -> None:
-        if patch_px < 1:
-            raise PerceptionError(f"simulated teacher: patch_px must be >= 1, got {patch_px}")
+        if (patch_px is not None and patch_px < 1) or patch_rows < 1:
+            raise PerceptionError(f"simulated teacher: patch_px / patch_rows must be >= 1, got {patch_px} / {patch_rows}")
         if object_weight < 0 or part_weight < 0 or object_weight + part_weight <= 0:
             raise PerceptionError("simulated teacher: object_weight and part_weight must be >= 0, not both 0")
         self.text = text
         self.dim = text.dim
-        self.patch_px = int(patch_px)
+        self.patch_px = None if patch_px is None else int(patch_px)
+        self.patch_rows = int(patch_rows)
         self.object_weight = float(object_weight)
         self.part_weight = float(part_weight)
         self.noise = float(noise)
@@ -143,8 +147,11 @@ class SimulatedTeacher:
             )
         ids = np.asarray(seg.ids)
         H, W = ids.shape
-        p = self.patch_px
-        hp, wp = -(-H // p), -(-W // p)
+        if self.patch_px is not None:
+            hp, wp = -(-H // self.patch_px), -(-W // self.patch_px)
+        else:
+            hp = min(self.patch_rows, H)
+            wp = max(1, min(W, int(round(W * hp / H))))
 
         uniq, inverse = np.unique(ids.ravel(), return_inverse=True)
         vectors = np.zeros((len(uniq), self.dim), dtype=np.float32)
@@ -182,6 +189,7 @@ def make_teacher(config, text: TextEncoder) -> Teacher:  # type: ignore[no-untyp
         return SimulatedTeacher(
             text,
             patch_px=config.patch_px,
+            patch_rows=config.patch_rows,
             object_weight=config.object_weight,
             part_weight=config.part_weight,
             noise=config.noise,
