@@ -27,6 +27,18 @@ from skills.context import RobotContext
 from skills.worker import Cancelled, Job, JobOutcome, Work
 
 
+def integrate_frame(skill: "Skill", frame: Any) -> bool:
+    """`Skill.integrate` for helpers that hold a skill (PerceptionUnavailable still propagates)."""
+    try:
+        skill.ctx.perception.integrate(frame)
+    except PerceptionUnavailable:
+        raise
+    except PerceptionError as error:
+        skill.log("frame_rejected", frame=getattr(frame, "frame_id", "?"), reason=str(error))
+        return False
+    return True
+
+
 class SkillFailure(Exception):
     """Raised inside `step` (or a job) to fail the skill with this message as the reason."""
 
@@ -129,6 +141,11 @@ class Skill(py_trees.behaviour.Behaviour):
 
     def write(self, key: str, value: Any) -> None:
         self.bb.set(key, value, overwrite=True)
+
+    def integrate(self, frame: Any) -> bool:
+        """Add a frame to the map; a frame perception rejects (nothing valid in view, e.g. a wall
+        closer than the depth range) is logged and skipped, not a failure. True if integrated."""
+        return integrate_frame(self, frame)
 
     def write_path(self, path: Any) -> None:
         """Publish the base path being followed, if this skill declares `keys.BASE_PATH`."""

@@ -66,7 +66,7 @@ class BaseMove:
             self._stow = None
         if now - self._last_refresh >= ctx.config.replan_period:
             self._last_refresh = now
-            ctx.perception.integrate(ctx.head_camera.capture())
+            self.skill.integrate(ctx.head_camera.capture())
             self.grid = ctx.perception.grid(self.affordances)
             if self.status == "blocked":
                 self.blocked += 1

@@ -3,7 +3,8 @@
 Each `head_frame_period` the head frame is integrated and every target not yet seen is located;
 a target counts as seen when its best cluster scores at least `min_cluster_score`. Meanwhile the
 base drives to the next-best frontier of the grid (motion's frontier exploration), replanning as
-the map grows. SUCCESS when all targets are seen (or, with no targets, when no frontier is left);
+the map grows; when no frontier is known yet (facing a wall at the start) it first turns a full
+circle in place. SUCCESS when all targets are seen (or, with no targets, when no frontier is left);
 FAILURE when the time budget runs out or no frontier is left with targets still unseen.
 
 Reads: –. Writes: SEEN_TARGETS (text -> Cluster), BASE_PATH.
@@ -11,16 +12,21 @@ Reads: –. Writes: SEEN_TARGETS (text -> Cluster), BASE_PATH.
 
 from __future__ import annotations
 
+import math
 import threading
 from typing import Sequence
 
 from py_trees.common import Status
 
+from drivers.transforms import yaw_of
 from perception.types import Cluster
 from skills import keys
 from skills.base import Skill, SkillFailure
 from skills.base_moves import BaseMove, ctx_planners
 from skills.context import RobotContext
+
+
+SPIN_RATE = 0.5  # rad/s, turning in place to seed an empty map
 
 
 class Explore(Skill):
@@ -52,12 +58,15 @@ class Explore(Skill):
         self._last_look = -float("inf")
         self._goals_tried = 0
         self._abandoned: list[tuple[float, float]] = []
+        self._spun = False
+        self._spin_left = 0.0
+        self._last_yaw = 0.0
 
     def step(self) -> Status:
         now = self.ctx.clock.now()
         if now - self._last_look >= self.ctx.config.head_frame_period:
             self._last_look = now
-            self.ctx.perception.integrate(self.ctx.head_camera.capture())
+            self.integrate(self.ctx.head_camera.capture())
             self._look_for_targets()
             if self.until and len(self.seen) == len(self.until):
                 self.ctx.base.stop()
@@ -66,6 +75,8 @@ class Explore(Skill):
                 return Status.SUCCESS
         if self.elapsed() > self.timeout:
             return self.fail(f"explore timed out after {self.timeout:g} s; not seen: {', '.join(self._unseen()) or '-'}")
+        if self._spin_left > 0.0:
+            return self._spin()
         if self._move is not None:
             try:
                 reached = self._move.poll()
@@ -95,6 +106,12 @@ class Explore(Skill):
             return Status.RUNNING
         self._frontier_job = None
         goal = outcome.value
+        if goal is None and not self._spun:
+            # nothing known to be free at the edge of the map yet (e.g. facing a wall at the
+            # start): turn a full circle, integrating frames, then look for frontiers again
+            self._spun, self._spin_left, self._last_yaw = True, 2.0 * math.pi, yaw_of(self.ctx.T_map_base())
+            self.log("explore_spin")
+            return Status.RUNNING
         if goal is None:
             self.ctx.base.stop()
             if self.until:
@@ -105,6 +122,16 @@ class Explore(Skill):
         self._goals_tried += 1
         self.log("frontier", goal=[float(goal[0]), float(goal[1])])
         self._move = BaseMove(self, tuple(goal), None, tolerance=0.4)
+        return Status.RUNNING
+
+    def _spin(self) -> Status:
+        yaw = yaw_of(self.ctx.T_map_base())
+        self._spin_left -= abs(math.remainder(yaw - self._last_yaw, math.tau))
+        self._last_yaw = yaw
+        if self._spin_left <= 0.0:
+            self.ctx.base.stop()
+            return Status.RUNNING
+        self.ctx.base.set_velocity(0.0, 0.0, SPIN_RATE)
         return Status.RUNNING
 
     def _look_for_targets(self) -> None:

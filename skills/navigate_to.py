@@ -85,11 +85,10 @@ class NavigateTo(Skill):
     def _locate(self) -> Status:
         if self._job is None:
             perception = self.ctx.perception
-            frame = self.ctx.head_camera.capture()
+            self.integrate(self.ctx.head_camera.capture())
             target, negatives = self.target, self.negatives
 
             def locate(cancel: threading.Event) -> list[Cluster]:
-                perception.integrate(frame)
                 return perception.locate(target, negatives)
 
             self._job = self.start_job("locate", locate)

@@ -118,7 +118,7 @@ class RefreshMap(Skill):
         self._count = 0
 
     def step(self) -> Status:
-        self.ctx.perception.integrate(self.ctx.head_camera.capture())
+        self.integrate(self.ctx.head_camera.capture())
         self._count += 1
         return Status.SUCCESS if self._count >= self.frames else Status.RUNNING
 
@@ -173,7 +173,7 @@ class LookAround(Skill):
         now = self.ctx.clock.now()
         if now - self._last_frame >= self.ctx.config.head_frame_period:
             self._last_frame = now
-            self.ctx.perception.integrate(self.ctx.head_camera.capture())
+            self.integrate(self.ctx.head_camera.capture())
         if abs(self._turned) >= abs(self.angle):
             self.ctx.base.stop()
             return Status.SUCCESS

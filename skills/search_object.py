@@ -106,7 +106,7 @@ class SearchObject(Skill):
             from skills.wrist_multiview import without_gripper
 
             frame = without_gripper(frame, self.ctx.config.wrist_self_depth)
-        self.ctx.perception.integrate(frame)
+        self.integrate(frame)
         clusters = self.ctx.perception.locate(self.object_text, self.negatives)
         radius = self.ctx.config.search_radius
         for cluster in clusters:

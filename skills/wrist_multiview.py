@@ -85,7 +85,10 @@ class WristMultiview(Skill):
             self._settle_until = now + 0.2  # let the arm stop swinging before the exposure
         if now < self._settle_until:
             return Status.RUNNING
-        self.ctx.perception.integrate(without_gripper(self.ctx.wrist_camera.capture(), self.ctx.config.wrist_self_depth))
+        if not self.integrate(without_gripper(self.ctx.wrist_camera.capture(), self.ctx.config.wrist_self_depth)):
+            self.skipped.append("wrist frame rejected")
+            self._move, self._settle_until = None, None
+            return Status.RUNNING
         self.done_views += 1
         self.log("wrist_view", index=self.done_views)
         self._move, self._settle_until = None, None

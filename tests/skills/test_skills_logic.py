@@ -294,3 +294,22 @@ def test_facing_error_is_signed_and_wrapped():
 
     assert facing_error(se2(0, 0, 0), (1, 1)) == pytest.approx(math.pi / 4)
     assert facing_error(se2(0, 0, 3.0), (-1, -1)) == pytest.approx(math.remainder(-3 * math.pi / 4 - 3.0, math.tau))
+
+
+def test_a_frame_perception_rejects_is_skipped_not_fatal():
+    from perception.types import PerceptionError
+
+    ctx, clock, events = scene_context()
+    ctx.perception.add("table", cluster_at(3.0, 1.0, 0.4, label="table"))
+    calls = {"n": 0}
+    integrate = ctx.perception.integrate
+
+    def picky(frame):
+        calls["n"] += 1
+        if calls["n"] == 2:  # a frame while driving (the first found the table)
+            raise PerceptionError(f"frame {frame.frame_id}: depth has no valid pixel (all 0 or NaN)")
+        integrate(frame)
+
+    ctx.perception.integrate = picky
+    assert run_scene(NavigateTo(ctx, "table"), ctx, clock, 60.0) == Status.SUCCESS
+    assert any(e == "frame_rejected" for e, _ in events)

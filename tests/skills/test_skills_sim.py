@@ -280,3 +280,12 @@ def test_a_skill_run_twice_with_one_seed_logs_the_same_events():
     assert logs[0][0] == logs[1][0]
     assert logs[0][1] == logs[1][1]
     py_trees.blackboard.Blackboard.clear()
+
+
+@pytest.mark.geff_start(1.5, 2.5, 180)  # facing the west wall: nothing free is known yet
+def test_explore_facing_a_wall_turns_around_first_and_finds_the_workbench(geff_robot, tick_until):
+    explore = Explore(geff_robot.ctx, until=["workbench"], timeout=30.0)
+    assert tick_until(explore, geff_robot, timeout=30.0) == Status.SUCCESS
+    assert "explore_spin" in geff_robot.event_names()
+    seen = bb(keys.SEEN_TARGETS)["workbench"]
+    assert np.linalg.norm(seen.centroid[:2] - _receptacle_xy(geff_robot, "workbench")) < 0.6
