@@ -3,7 +3,8 @@
 Table III: each held-out view is encoded into at most 512 latent points and its depth is
 rendered back from them (GeFF); the projection baselines keep the depth at the same <= 512
 pixels and interpolate back (nearest, bilinear). Errors are against the view's own depth at the
-model's working resolution, valid pixels only. `depth_l2_*` is the root-mean-square error (m);
+model's working resolution, on the same seeded random 2,000 valid pixels per view for every
+method (`--pixels 0` for all: same expectation, 3.5x the render time). `depth_l2_*` is the root-mean-square error (m);
 `depth_mae_*` the mean absolute error (m) is given too, because the paper does not say which
 L2 it reports.
 
@@ -42,15 +43,23 @@ from perception.geff.model import GeffModel
 DATA = Path(__file__).with_name("data")
 
 
-def render_view_depth(model: GeffModel, ft: FrameTensors) -> np.ndarray:
-    """Encode a view into latents and render its depth back at every pixel (H, W)."""
+def render_view_depth(model: GeffModel, ft: FrameTensors, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """Encode a view into latents and render its depth back at pixels (rows, cols)."""
     with torch.no_grad():
         cache = model.prepare(model.encode(ft))
-        H, W = ft.hw
-        r, c = torch.meshgrid(torch.arange(H), torch.arange(W), indexing="ij")
-        o, d = rendering.frame_rays(ft, r.reshape(-1), c.reshape(-1))
+        o, d = rendering.frame_rays(ft, torch.as_tensor(rows), torch.as_tensor(cols))
         out = model.render_inference(cache, o, d, appearance=False, features=False)
-    return out.depth.reshape(H, W).numpy()
+    return out.depth.numpy()
+
+
+def eval_pixels(depth: np.ndarray, count: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """A seeded random subset of valid pixels (all valid pixels when count is 0), the same for
+    every method: an unbiased estimate of the full-image error at a fraction of the render cost."""
+    rows, cols = np.nonzero(depth > 0)
+    if 0 < count < len(rows):
+        pick = np.sort(np.random.default_rng(seed).choice(len(rows), count, replace=False))
+        rows, cols = rows[pick], cols[pick]
+    return rows, cols
 
 
 def projection_depth(depth: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
@@ -76,8 +85,8 @@ def projection_depth(depth: np.ndarray, count: int) -> tuple[np.ndarray, np.ndar
 
 
 def _errors(pred: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
-    ok = ref > 0
-    e = pred[ok] - ref[ok]
+    """(RMSE, MAE) in m over matching arrays of predicted and reference depth."""
+    e = pred - ref
     return float(np.sqrt(np.mean(e ** 2))), float(np.mean(np.abs(e)))
 
 
@@ -137,6 +146,7 @@ def main(argv: list[str]) -> dict:
                    help="model trained without the auxiliary teacher input ('' to skip)")
     p.add_argument("--views", default=str(DATA / "heldout_views.npz"), help="held-out frames (.npz)")
     p.add_argument("--max-views", type=int, default=8)
+    p.add_argument("--pixels", type=int, default=2000, help="evaluation pixels per view (0 = all)")
     p.add_argument("--no-latency", action="store_true")
     args = p.parse_args(argv)
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
@@ -161,20 +171,21 @@ def main(argv: list[str]) -> dict:
     render_s = []
     for i, f in enumerate(frames):
         tf = teacher.features(f).features
+        ref = prepare_frame(f, cfg, None).depth.numpy()
+        rows, cols = eval_pixels(ref, args.pixels, seed=i)
         for name, model in models.items():
             ft = prepare_frame(f, model.config, tf if model.config.aux_input else None)
             t0 = time.perf_counter()
-            depth = render_view_depth(model, ft)
+            depth = render_view_depth(model, ft, rows, cols)
             if name == "geff":
-                render_s.append(time.perf_counter() - t0)
-            err[name].append(_errors(depth, ft.depth.numpy()))
+                render_s.append((time.perf_counter() - t0) * ref.size / len(rows))
+            err[name].append(_errors(depth, ref[rows, cols]))
             full = prepare_frame(f, model.config, tf)  # teacher map at working resolution, for scoring
             assert full.features is not None
             feats[name].append(feature_quality(model, ft, f, label_vectors, full.features.permute(1, 2, 0).numpy(), seed=i))
-        ref = prepare_frame(f, cfg, None).depth.numpy()
         nearest, bilinear = projection_depth(ref, cfg.max_latents)
-        err["nearest"].append(_errors(nearest, ref))
-        err["bilinear"].append(_errors(bilinear, ref))
+        err["nearest"].append(_errors(nearest[rows, cols], ref[rows, cols]))
+        err["bilinear"].append(_errors(bilinear[rows, cols], ref[rows, cols]))
 
     mean = lambda xs: round(float(np.mean(xs)), 4)  # noqa: E731
     out: dict[str, Any] = {
@@ -189,7 +200,8 @@ def main(argv: list[str]) -> dict:
         "paper_table3_l2": {"geff": 0.012, "nearest": 0.061, "bilinear": 0.040},
         "feature_cosine_geff": mean([q[0] for q in feats["geff"]]),
         "label_accuracy_geff": mean([q[1] for q in feats["geff"]]),
-        "render_view_s_geff": round(statistics.median(render_s), 3),
+        "eval_pixels_per_view": args.pixels,
+        "render_full_view_s_geff": round(statistics.median(render_s), 3),
     }
     if "geff_noaux" in models:
         out.update({

@@ -75,14 +75,14 @@ class _NeighbourMLP(nn.Module):
         self.body = nn.Sequential(nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU())
         self.logit = nn.Linear(hidden, 1)
         self.out = nn.Linear(hidden, outputs)
-        self.log_range = nn.Parameter(torch.tensor(0.0))  # footprints
+        self.log_range = nn.Parameter(torch.tensor(float(np.log(0.35))))  # footprints
 
     def forward(self, z: torch.Tensor, rel: torch.Tensor, footprint: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """z (Q, k, H), rel (Q, k, 3) m, footprint (Q, k) m -> hidden, weights (Q, k), outputs."""
+        """z (Q, k, H), rel (Q, k, 3) m, footprint (Q, k) m -> hidden, logits (Q, k), outputs."""
         relf = rel / footprint[..., None]
         h = self.body(z + self.offset(relf.clamp(-8.0, 8.0)))
         logits = self.logit(h)[..., 0] - relf.norm(dim=-1) / self.log_range.exp()
-        return h, torch.softmax(logits, dim=-1), self.out(h)
+        return h, logits, self.out(h)
 
 
 def relative_offsets(cloud: LatentCloud, idx: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
@@ -128,12 +128,15 @@ class GeometryDecoder(nn.Module):
     def forward(self, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
         rel = relative_offsets(cache.cloud, idx, x)
         fp = cache.cloud.footprint[idx]
-        _, w, corr = self.mlp(cache.geo_z[idx], rel, fp)
+        _, logits, corr = self.mlp(cache.geo_z[idx], rel, fp)
         n = cache.geo_normal[idx]
         plane = (n * rel).sum(-1) + 0.3 * fp * corr[..., 0]
         centred = rel - cache.geo_shift[idx]
         tangential = (centred - (n * centred).sum(-1, keepdim=True) * n).norm(dim=-1)
         column = torch.maximum(plane, tangential - cache.geo_radius[idx])
+        # Soft union of the columns: the attention also prefers the smallest distance, so a point
+        # inside any neighbour's column is inside (a plain mean would let outside neighbours win).
+        w = torch.softmax(logits - column / (0.1 * fp), dim=-1)
         return (w * column).sum(-1)
 
 
@@ -164,7 +167,8 @@ class AppearanceDecoder(nn.Module):
     def forward(self, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(colour (Q, 3), semantic hidden (Q, H), neighbour weights (Q, k))."""
         rel = relative_offsets(cache.cloud, idx, x)
-        h, w, rgb = self.mlp(cache.app_z[idx], rel, cache.cloud.footprint[idx])
+        h, logits, rgb = self.mlp(cache.app_z[idx], rel, cache.cloud.footprint[idx])
+        w = torch.softmax(logits, dim=-1)
         colour = (w[..., None] * torch.sigmoid(rgb)).sum(1)
         hidden = (w[..., None] * h).sum(1)
         return colour, hidden, w
