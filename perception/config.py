@@ -21,11 +21,11 @@ class _Strict(BaseModel):
 class QueryConfig(_Strict):
     """Language queries (paper: cosine similarity, temperature softmax, summed positives)."""
 
-    temperature: float = Field(0.1, gt=0)
+    temperature: float = Field(0.07, gt=0)
     # Canonical phrases every query competes with (LERF's set plus the paper's "ceiling").
     negatives: tuple[str, ...] = ("object", "things", "stuff", "texture", "wall", "floor", "ceiling")
     # locate: points scoring at least this take part in DBSCAN.
-    threshold: float = Field(0.5, ge=0, le=1)
+    threshold: float = Field(0.6, ge=0, le=1)
     eps: float = Field(0.06, gt=0)  # m, DBSCAN radius for objects and receptacles
     min_samples: int = Field(5, ge=1)
     max_cluster_points: int = Field(20000, ge=100)  # DBSCAN input cap (highest scores kept)
