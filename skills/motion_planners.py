@@ -193,9 +193,39 @@ class MotionPlanners:
         target = reach_point(cluster, robot_xy)
         rings = tuple(r for r in (standoff - 0.1, standoff, standoff + 0.1, standoff + 0.2, standoff + 0.3) if r > 0.3)
         goal = select_standoff(grid, np.asarray(robot_xy), target, self.kinematics, standoffs=rings, preferred=standoff)
-        if goal is None:
+        if goal is not None:
+            return BaseGoal(goal.x, goal.y, goal.yaw, target)
+        # nowhere the arm reaches it from (a car's trunk, a tall shelf): still go and face it,
+        # from the cheapest free cell on wider rings; the arm skills that follow will say so
+        return self._facing_pose(grid, robot_xy, target, [standoff + 0.1 * k for k in range(2, 16)])
+
+    def _facing_pose(self, grid: SemanticGrid, robot_xy, target, radii) -> BaseGoal | None:
+        from motion.grid_planner import GridPlanner
+
+        planner = GridPlanner()
+        cost = planner.cost_map(grid)
+        try:
+            search = planner.search_from(grid, np.asarray(robot_xy, dtype=np.float64), cost)
+        except ValueError:
             return None
-        return BaseGoal(goal.x, goal.y, goal.yaw, target)
+        if search is None:
+            return None
+        H, W = grid.shape
+        best = None
+        for r in radii:
+            for theta in np.linspace(0.0, 2 * np.pi, 36, endpoint=False):
+                x, y = target[0] + r * np.cos(theta), target[1] + r * np.sin(theta)
+                i, j = grid.cell_of(float(x), float(y))
+                if 0 <= i < H and 0 <= j < W and np.isfinite(cost[i, j]) and search.reachable((i, j)):
+                    score = float(search.distance[i, j]) + 2.0 * r
+                    if best is None or score < best[0]:
+                        best = (score, float(x), float(y))
+            if best is not None:
+                break
+        if best is None:
+            return None
+        _, x, y = best
+        return BaseGoal(x, y, float(np.arctan2(target[1] - y, target[0] - x)), np.asarray(target, dtype=np.float64))
 
     def reachable(self, T_map_base, point) -> bool:
         from motion.ik import IKOptions, reach
