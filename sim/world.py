@@ -7,9 +7,16 @@ waypoints, and brings in objects whose time has come; after it, it updates the g
 Grasping (documented deviation from pure contact physics): MuJoCo's soft contacts let a
 friction-only pinch slowly slip, so when the gripper is closing and BOTH jaws touch the same
 object, a weld constraint between the gripper and that object is switched on at their current
-relative pose. The jaws still press on the object (the gripper stalls at the object's width and
-its torque shows the load). The weld is released when the gripper is commanded open past the
-position where it grasped. The parts the jaws touched at that moment are recorded.
+relative pose. The weld holds the object, so the jaws cannot close through it: while it is on,
+the gripper joint's closing limit is moved to where the jaws met the object (a one-sided joint
+limit; opening stays free). The jaw therefore stops short of closed and the gripper servo's
+torque shows the squeeze, whatever the contact solver does with a thin part at the jaw tips.
+The weld and the limit are released when the gripper is commanded open past the position where
+it grasped. The parts the jaws touched at that moment are recorded.
+
+Joint torques (`arm_tau`) are what the Z1's motors deliver: the servo's actuator force plus the
+gravity compensation the real controller adds (MuJoCo's `qfrc_gravcomp` on the arm's bodies), so
+they carry the arm's gravity load, and a held object's weight through the servos' PD terms.
 
 Faults for tests: with `slip_grasps = True` a closing grasp does not take: the object stops
 colliding with the arm until the gripper opens again, so it drops out of the jaws;
@@ -103,6 +110,10 @@ class SimWorld:
         self._base_cmd = np.zeros(3)
         self._arm_target = np.zeros(7)
         self._slipping: str | None = None
+        jnt = self.model.dof_jntid[self.built.arm_dof]
+        # The joint ranges as built; the gripper's closing limit moves while a grasp holds.
+        self._arm_range = self.model.jnt_range[jnt].copy()
+        self._gripper_joint = int(jnt[6])
         self._index_geoms()
         self.reset()
 
@@ -142,6 +153,7 @@ class SimWorld:
         self._base_cmd[:] = 0
         m.eq_active0[:] = 0
         d.eq_active[:] = 0
+        m.jnt_range[self._gripper_joint] = self._arm_range[6]
         self.time = 0.0
         self.slip_grasps = False
         if self._slipping is not None:
@@ -164,8 +176,7 @@ class SimWorld:
 
     def command_arm(self, q: NDArray[np.float64]) -> None:
         """Position targets: joints 1..6 then the gripper, rad (clipped to the joint ranges)."""
-        jnt = self.model.dof_jntid[self.built.arm_dof]
-        lo, hi = self.model.jnt_range[jnt, 0], self.model.jnt_range[jnt, 1]
+        lo, hi = self._arm_range[:, 0], self._arm_range[:, 1]
         self._arm_target = np.clip(np.asarray(q, dtype=np.float64), lo, hi)
 
     # -- stepping --------------------------------------------------------------------------
@@ -240,8 +251,7 @@ class SimWorld:
         target = float(self._arm_target[6])
         if self.grasp is not None:
             if target < self._grasp_q - RELEASE_MARGIN:
-                d.eq_active[b.object_weld[self.grasp.instance]] = 0
-                self.grasp = None
+                self._unweld()
             return
         if self._slipping is not None:
             if target < self._grasp_q - RELEASE_MARGIN:
@@ -279,8 +289,7 @@ class SimWorld:
         """Let go of the held object now (a fault: the object slips out). Returns what was held."""
         held = self.grasp
         if held is not None:
-            self.data.eq_active[self.built.object_weld[held.instance]] = 0
-            self.grasp = None
+            self._unweld()
             self._start_slip(held.instance)
         return held
 
@@ -296,6 +305,14 @@ class SimWorld:
         m.eq_data[eq, 3:6] = rel[:3, 3]
         m.eq_data[eq, 6:10] = (w, x, y, z)
         d.eq_active[eq] = 1
+        # The welded object is between the jaws: they close no further than where they met it.
+        m.jnt_range[self._gripper_joint, 1] = min(float(d.qpos[b.arm_qpos[6]]), self._arm_range[6, 1])
+
+    def _unweld(self) -> None:
+        assert self.grasp is not None
+        self.data.eq_active[self.built.object_weld[self.grasp.instance]] = 0
+        self.model.jnt_range[self._gripper_joint] = self._arm_range[6]
+        self.grasp = None
 
     def _record_contacts(self) -> None:
         d = self.data
@@ -339,7 +356,9 @@ class SimWorld:
         return self.data.qvel[self.built.arm_dof].copy()
 
     def arm_tau(self) -> NDArray[np.float64]:
-        return self.data.actuator_force[self.built.arm_actuators].copy()
+        """Motor torques, N m (joints 1..6 then the gripper): servo force + gravity compensation."""
+        d, b = self.data, self.built
+        return d.actuator_force[b.arm_actuators] + d.qfrc_gravcomp[b.arm_dof]
 
     def body_pose(self, body: int) -> NDArray[np.float64]:
         """T_world_body, 4x4."""

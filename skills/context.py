@@ -59,6 +59,8 @@ class SkillConfig:
     search_radius: float = 0.6
     #: Turn angles tried when the object is not seen at first (rad, relative to current yaw).
     look_around_yaws: tuple[float, ...] = (0.6, -1.2)
+    #: A re-located object's cluster is the same object if its centroid is within this, m.
+    same_object_radius: float = 0.15
     #: Wrist views: distance from the object, m, and elevation above it, rad.
     view_distance: float = 0.28
     view_elevation: float = 0.8

@@ -81,6 +81,7 @@ class SearchObject(Skill):
         self._move: BaseMove | None = None
         self.object: Cluster | None = None
         self.looked_from: list[str] = []
+        self._last_clusters: list[Cluster] = []
 
     def step(self) -> Status:
         if self.phase == "look":
@@ -108,6 +109,7 @@ class SearchObject(Skill):
             frame = without_gripper(frame, self.ctx.config.wrist_self_depth)
         self.integrate(frame)
         clusters = self.ctx.perception.locate(self.object_text, self.negatives)
+        self._last_clusters = list(clusters)
         radius = self.ctx.config.search_radius
         for cluster in clusters:
             if cluster.score >= self.ctx.config.min_cluster_score and near_receptacle(cluster, self.receptacle, radius):
@@ -139,11 +141,28 @@ class SearchObject(Skill):
             return Status.RUNNING
         if not ctx_planners(self.ctx).reachable(self.ctx.T_map_base(), self.object.centroid):
             return self.fail(f"{self.object_text!r} still out of the arm's reach after approaching it")
-        # look again from here: the object's cluster gains the nearer, denser view
-        found = self._look(self.ctx.head_camera)
-        if found is not None:
-            self.write(keys.OBJECT_CLUSTER, found)
+        # look again from here: the object's cluster gains the nearer, denser view. Keep the
+        # cluster of the object approached (nearest its centroid), not whatever now ranks first:
+        # a new false positive must not redirect the arm skills to a spot the base did not
+        # approach.
+        self._look(self.ctx.head_camera)
+        same = self._same_object(self.object)
+        if same is not None:
+            self.write(keys.OBJECT_CLUSTER, same)
         return Status.SUCCESS
+
+    def _same_object(self, approached: Cluster) -> Cluster | None:
+        """The current cluster of `approached`: the passing cluster nearest its centroid, within
+        `same_object_radius` m (None if perception no longer has it there)."""
+        cfg = self.ctx.config
+        best, best_d = None, cfg.same_object_radius
+        for cluster in self._last_clusters:
+            if cluster.score < cfg.min_cluster_score:
+                continue
+            d = float(np.linalg.norm(np.asarray(cluster.centroid) - np.asarray(approached.centroid)))
+            if d <= best_d:
+                best, best_d = cluster, d
+        return best
 
     def _next_viewpoint(self) -> Status:
         if not self.viewpoints:

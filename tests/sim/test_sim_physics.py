@@ -208,3 +208,44 @@ people: [{name: walker, waypoints: [[0.5, 2.0], [5.5, 2.0]], speed: 1.0}]
     hits = [c for c in w.contacts if c.object_label == "person"]
     assert hits and hits[0].instance == "walker" and hits[0].robot_part == "base"
     assert hits[0].time == pytest.approx((3.0 - 0.5 - 0.5 - 0.22) / 1.0, abs=0.1)
+
+
+def test_a_held_object_keeps_the_jaws_open_and_loaded_even_if_its_contacts_vanish(table_world):
+    # The weld holds the object between the jaws, so the gripper must not read closed with no
+    # load (what a thin part slipping off the jaw tips would otherwise let the contact solver do).
+    w = SimWorld(table_world)
+    w.step(0.3)
+    rest = w.object_pose("block")[:3, 3].copy()
+    grasp, q_up = _side_grasp(w, rest + [0, 0, 0.025], 0.028)
+    assert grasp is not None
+    q_held = w.arm_q()[6]
+    geoms = w._object_geoms["block"]
+    w.model.geom_contype[geoms] = 0
+    w.model.geom_conaffinity[geoms] = 0
+    move_arm(w, q_up, 0.0, 0.5)
+    assert w.grasp is not None
+    assert w.arm_q()[6] == pytest.approx(q_held, abs=0.01)
+    assert w.arm_tau()[6] > 1.0
+    move_arm(w, q_up, -1.2, 0.5)  # opening releases the weld and the closing limit
+    assert w.grasp is None and w.arm_q()[6] < -0.9
+    move_arm(w, q_up, 0.0, 0.6)
+    w.step(0.5)
+    assert w.arm_q()[6] == pytest.approx(0.0, abs=0.02)
+
+
+def test_the_arm_torques_carry_gravity_and_the_held_weight(table_world):
+    w = SimWorld(table_world)
+    w.step(0.3)
+    rest = w.object_pose("block")[:3, 3].copy()
+    R = Rotation.from_euler("YX", [45, 90], degrees=True).as_matrix()
+    q_out = solve_ik(w, rest + [-0.1, 0.028, 0.2], R, np.array([0, 2.0, -1.2, -0.5, 0, 1.57]))
+    move_arm(w, q_out, -1.2, 1.0)
+    w.step(0.3)
+    empty = w.arm_tau()[1]
+    assert abs(empty) > 1.0  # the shoulder holds the outstretched arm up
+    grasp, q_up = _side_grasp(w, rest + [0, 0, 0.025], 0.028)
+    assert grasp is not None
+    move_arm(w, q_out, 0.0, 1.0)
+    w.step(0.3)
+    mass = w.model.body_subtreemass[w.built.object_body["block"]]
+    assert abs(w.arm_tau()[1]) > abs(empty) + 0.5 * mass * 9.81 * 0.2  # and the block's weight
