@@ -266,8 +266,11 @@ def run_mission(
         session.ctx.log = log
         _log_perception(session, log)
         py_trees.blackboard.Blackboard.clear()
-        tree = build_tree(mission, session.ctx, make_step=make_step, guard=guard)
-        tree.root.setup_with_descendants()
+        try:
+            tree = build_tree(mission, session.ctx, make_step=make_step, guard=guard)
+            tree.root.setup_with_descendants()
+        except Exception as error:  # a step the skills cannot build: nothing has moved yet
+            raise RunError(f"cannot build the mission's tree: {type(error).__name__}: {error}") from error
     except BaseException:
         log.close()
         if session is not None:

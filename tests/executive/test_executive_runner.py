@@ -154,3 +154,18 @@ def test_whenever_ctrl_c_comes_the_robot_ends_stopped_and_the_log_whole(interrup
     assert kinds[0] == "run_start" and kinds[-2:] == ["safe_stop", "run_end"]
     assert [e["seq"] for e in result.events] == list(range(len(result.events)))
     assert session.closed
+
+
+def test_a_step_the_skills_cannot_build_is_a_run_error_before_anything_moves() -> None:
+    import pytest
+
+    from executive.runner import RunError
+
+    session = FakeSession()
+
+    def broken(step, params, ctx):  # type: ignore[no-untyped-def]
+        raise ValueError(f"step {step!r}: key 'speed' is unknown")
+
+    with pytest.raises(RunError, match="cannot build the mission's tree: ValueError: step 'navigate_to'"):
+        run_mission(mission(), RunConfig(progress=False), session=session, make_step=broken)
+    assert session.base.cmd == (0.0, 0.0, 0.0) and session.closed
