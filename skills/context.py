@@ -59,6 +59,9 @@ class SkillConfig:
     search_radius: float = 0.6
     #: Turn angles tried when the object is not seen at first (rad, relative to current yaw).
     look_around_yaws: tuple[float, ...] = (0.6, -1.2)
+    #: Grid cost of ground the mission says to avoid (a lawn): a metre on it is priced like
+    #: 1 + avoid_cost metres of free floor (finite, so narrow gaps beside it stay usable).
+    avoid_cost: float = 100.0
     #: A re-located object's cluster is the same object if its centroid is within this, m.
     same_object_radius: float = 0.15
     #: Wrist views: distance from the object, m, and elevation above it, rad.

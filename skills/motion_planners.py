@@ -190,11 +190,17 @@ class MotionPlanners:
     def standoff_pose(self, grid: SemanticGrid, cluster: Cluster, robot_xy, standoff: float, cancel) -> BaseGoal | None:
         from motion.base_goal import select_standoff
 
-        target = reach_point(cluster, robot_xy)
-        rings = tuple(r for r in (standoff - 0.1, standoff, standoff + 0.1, standoff + 0.2, standoff + 0.3) if r > 0.3)
-        goal = select_standoff(grid, np.asarray(robot_xy), target, self.kinematics, standoffs=rings, preferred=standoff)
-        if goal is not None:
-            return BaseGoal(goal.x, goal.y, goal.yaw, target)
+        target = reach_targets(cluster, robot_xy)
+        # Nearer rings first: position-only IK still "reaches" from the far rings with the arm
+        # stretched out, where no grasp orientation fits, and the path term would pick them for
+        # being a few decimetres shorter to walk. Farther rings only when no near one is free.
+        for rings in ((standoff - 0.1, standoff), (standoff + 0.1, standoff + 0.2, standoff + 0.3)):
+            rings = tuple(r for r in rings if r > 0.3)
+            goal = select_standoff(grid, np.asarray(robot_xy), target, self.kinematics, standoffs=rings, preferred=standoff)
+            if goal is not None:
+                served = target[0] if goal.target is None else goal.target
+                return BaseGoal(goal.x, goal.y, goal.yaw, np.asarray(served, dtype=np.float64))
+        target = target[0]
         # nowhere the arm reaches it from (a car's trunk, a tall shelf): still go and face it,
         # from the cheapest free cell on wider rings; the arm skills that follow will say so
         return self._facing_pose(grid, robot_xy, target, [standoff + 0.1 * k for k in range(2, 16)])
@@ -238,6 +244,49 @@ class MotionPlanners:
 
         goal = next_frontier(grid, np.asarray(robot_xy), exclude=list(exclude))
         return None if goal is None else (goal.x, goal.y, goal.yaw)
+
+
+#: Heights (m, map z) of surface points the Z1 on a standing B1 can work at.
+WORK_HEIGHTS = (0.15, 1.15)
+
+
+def surface_points(cluster: Cluster, column: float = 0.05, heights: tuple[float, float] = WORK_HEIGHTS) -> NDArray[np.float64]:
+    """The cluster's upward surfaces the arm could work on: the highest point of each `column` m
+    xy column, kept where that is within `heights`. A car's cabin roof is too high, so of a car
+    only the trunk (and bonnet) remain; the sides of a body never are a column's top."""
+    pts = np.asarray(cluster.points, dtype=np.float64).reshape(-1, 3)
+    if len(pts) == 0:
+        return pts
+    cols = np.floor(pts[:, :2] / column).astype(np.int64)
+    order = np.lexsort((-pts[:, 2], cols[:, 1], cols[:, 0]))
+    cols_sorted = cols[order]
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = np.any(cols_sorted[1:] != cols_sorted[:-1], axis=1)
+    tops = pts[order[first]]
+    return tops[(tops[:, 2] >= heights[0]) & (tops[:, 2] <= heights[1])]
+
+
+def reach_targets(cluster: Cluster, robot_xy) -> NDArray[np.float64]:
+    """(N, 3) points the arm may work at, the preferred first (`reach_point`): the preferred one
+    on the near edge of the workable surfaces, then the other surface points (motion's standoff
+    selection charges each its distance from the first)."""
+    tops = surface_points(cluster)
+    if len(tops) == 0:
+        return reach_point(cluster, robot_xy).reshape(1, 3)
+    first = _near_edge(tops, np.asarray(cluster.centroid, dtype=np.float64), robot_xy)
+    return np.vstack([first, tops])
+
+
+def _near_edge(top: NDArray[np.float64], centroid: NDArray[np.float64], robot_xy) -> NDArray[np.float64]:
+    """The median of the `top` points nearest the robot, pulled 0.15 m towards the centroid."""
+    d = np.linalg.norm(top[:, :2] - np.asarray(robot_xy), axis=1)
+    near = top[d <= np.quantile(d, 0.1)]
+    p = np.median(near, axis=0)
+    inward = np.mean(top[:, :2], axis=0) - p[:2]
+    n = np.linalg.norm(inward)
+    if n > 1e-6:
+        p[:2] += inward / n * min(0.15, n)
+    return p
 
 
 def reach_point(cluster: Cluster, robot_xy) -> NDArray[np.float64]:

@@ -1,8 +1,8 @@
 """NavigateTo: walk to a standoff pose facing a receptacle found by text.
 
 locate(target, negatives) → best cluster → standoff pose (motion's goal selection: free, facing
-the receptacle, arm's reach) → affordance-aware A* on the grid (the mission's `avoid` texts and
-people are lethal) → path follower, replanning when the grid changes → turn to face the target.
+the receptacle, arm's reach) → affordance-aware A* on the grid (the mission's `avoid` texts cost
+`avoid_cost` per metre, people are lethal) → path follower, replanning when the grid changes → turn to face the target.
 
 Success is checked from the base's state: within `goal_tolerance_xy` of the goal and heading
 within `goal_tolerance_yaw` of the direction to the receptacle's point the standoff was chosen
@@ -60,7 +60,11 @@ class NavigateTo(Skill):
         self.avoid = list(avoid)
         self.negatives = list(negatives) or None
         self.turn_rate = turn_rate
-        self.affordances = {text: math.inf for text in (*self.avoid, *ALWAYS_AVOID)}
+        # Avoided ground (a lawn) is a large finite cost, not lethal: lethal areas are inflated
+        # by the robot's size, which would close the gaps beside them (a 1 m strip between a lawn
+        # and a car); a finite cost keeps the path off it wherever any way round exists.
+        self.affordances = {text: float(ctx.config.avoid_cost) for text in self.avoid}
+        self.affordances.update({text: math.inf for text in ALWAYS_AVOID})
 
     def on_start(self) -> None:
         self.phase = "locate"
