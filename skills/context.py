@@ -49,12 +49,15 @@ class SkillConfig:
     standoff: float = 0.7
     #: Re-query perception and re-plan the base path every this many seconds while moving.
     replan_period: float = 1.0
-    #: Preferred base standoff from an object to be grasped, m (when it is out of reach).
-    object_standoff: float = 0.8
+    #: Preferred base standoff from an object to be grasped, m (when it is out of reach): the
+    #: Z1's mount is 0.2 m ahead of the base centre and it reaches about 0.7 m, so at 0.7 the
+    #: object is ~0.5 m from the mount, leaving room for a tilted approach and the lift.
+    object_standoff: float = 0.7
     #: Capture and integrate a head frame every this many seconds while a skill runs.
     head_frame_period: float = 0.5
-    #: A located cluster counts as "seen" at this score or higher.
-    min_cluster_score: float = 0.7
+    #: A located cluster counts as "seen" at this score or higher (perception's own locate
+    #: threshold, 0.6, as calibrated on its scores: a stricter one here dropped real, far views).
+    min_cluster_score: float = 0.6
     #: Search radius around the receptacle for its objects, m.
     search_radius: float = 0.6
     #: Turn angles tried when the object is not seen at first (rad, relative to current yaw).

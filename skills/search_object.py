@@ -29,8 +29,9 @@ from skills.base_moves import BaseMove, ctx_planners
 from skills.context import RobotContext
 
 
-#: Where the raised wrist camera goes, in `base_link` (m): above the front of the body.
-RAISED_CAMERA_IN_BASE = (0.45, 0.0, 0.85)
+#: Where the raised wrist camera goes, in `base_link` (m): above the front of the body, within
+#: the Z1's reach from its mount (0.20, 0, 0.12): 0.5 m up and forward of it.
+RAISED_CAMERA_IN_BASE = (0.40, 0.0, 0.60)
 
 
 def near_receptacle(cluster: Cluster, receptacle: Cluster | None, radius: float) -> bool:
