@@ -58,11 +58,13 @@ def _rss_mb() -> float:
 
 def main(argv: list[str]) -> dict:
     p = argparse.ArgumentParser(prog="geff bench perception")
-    p.add_argument("--frames", type=int, default=30, help="frames per integrate measurement (default 30)")
+    p.add_argument("--frames", type=int, default=30, help="frames per integrate measurement and in the query map (default 30, at least 2)")
     p.add_argument("--memory-frames", type=int, default=1000, help="frames for the memory figure (default 1000)")
     p.add_argument("--repeat", type=int, default=15, help="repetitions of each query (default 15)")
     p.add_argument("--no-zenoh", action="store_true", help="skip the Zenoh round trip")
     args = p.parse_args(argv)
+    if args.frames < 2 or args.repeat < 1 or args.memory_frames < 1:
+        p.error("--frames must be >= 2, --repeat and --memory-frames >= 1")
 
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     from perception.service import make_perception
@@ -77,7 +79,7 @@ def main(argv: list[str]) -> dict:
         K = CameraIntrinsics.from_hfov(w, h, 87.0)
         batch = frames(scene, K, args.frames, f"i{w}-")
         svc.reset()
-        warm = batch[: max(3, len(batch) // 3)]
+        warm = batch[: min(len(batch) - 1, max(1, len(batch) // 3))]
         for f in warm:
             svc.integrate(f)
         times = []
@@ -90,7 +92,7 @@ def main(argv: list[str]) -> dict:
     # Queries on a 320x240 map of the whole kitchen.
     K = CameraIntrinsics.from_hfov(320, 240, 87.0)
     svc.reset()
-    scan = frames(scene, K, max(args.frames, 30), "q")
+    scan = frames(scene, K, args.frames, "q")
     for f in scan:
         svc.integrate(f)
     result["map_points"] = len(svc.point_map())
