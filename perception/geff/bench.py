@@ -156,7 +156,10 @@ def main(argv: list[str]) -> dict:
     from perception.teachers import make_teacher
     from perception.text import make_text_encoder
 
-    frames = load_frames(args.views)[: args.max_views]
+    from dataclasses import replace
+
+    # Views from several walks may repeat a camera's frame ids; the service wants unique ones.
+    frames = [replace(f, frame_id=f"heldout-{i}-{f.frame_id}") for i, f in enumerate(load_frames(args.views)[: args.max_views])]
     text = make_text_encoder()
     teacher = make_teacher(TeacherConfig(), text)
     models = {"geff": load_checkpoint(args.checkpoint)[0]}

@@ -81,3 +81,24 @@ def test_bad_config_and_mismatched_checkpoints_are_clear_errors(small_config, tm
     ckpt = save_checkpoint(tmp_path / "g.pt", GeffModel(small_config))
     with pytest.raises(PerceptionError, match="decodes 32-d features but the text encoder embeds into 384-d"):
         make_backend({"checkpoint": str(ckpt)}, dim=384)
+
+
+def test_backend_geff_works_out_of_the_box_with_the_shipped_checkpoint(scene) -> None:  # type: ignore[no-untyped-def]
+    """`perception: {backend: geff}`: shipped model, MiniLM text, simulated teacher; an object in an
+    unseen analytic room is found where it is (geometry and semantics decoded from latents)."""
+    from drivers.camera import CameraIntrinsics
+    from perception.geff import synthetic
+    from perception.service import make_perception
+
+    service = make_perception({"backend": "geff", "geff": {"device": "cpu"}})
+    frames = synthetic.orbit_sequence(scene, 3, seed=3, intrinsics=CameraIntrinsics.from_hfov(160, 120, 87.0))
+    for f in frames:
+        service.integrate(f)
+    seen = {int(i) for f in frames for i in np.unique(f.segmentation.ids)}
+    boxes = [b for k, b in enumerate(scene.boxes) if k + 3 in seen]
+    assert boxes, "the orbit should see at least one box"
+    target = max(boxes, key=lambda b: np.prod(b.half))
+    clusters = service.locate(target.label[0])
+    assert clusters, f"nothing found for {target.label[0]!r}"
+    best = min(clusters[:3], key=lambda c: np.linalg.norm(c.centroid - np.asarray(target.centre)))
+    assert np.linalg.norm(best.centroid[:2] - np.asarray(target.centre[:2])) < 0.4

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from perception.geff import rendering
@@ -51,7 +52,8 @@ def test_training_is_seeded_and_resumes_where_it_stopped(small_config, tensors, 
         return t
 
     a, b = run(3, tmp_path / "a.pt"), run(3, tmp_path / "b.pt")
-    assert [h["total"] for h in a.history] == [h["total"] for h in b.history]
+    # Same seed, same run (up to float summation order in multithreaded CPU kernels).
+    assert [h["total"] for h in a.history] == pytest.approx([h["total"] for h in b.history], rel=1e-5)
     resumed = Trainer.resume(tmp_path / "a.pt", ExamplePool([tensors]), TrainOptions(steps=5, seed=1, rays=64, progress=False))
     assert resumed.step == 3
     resumed.run()
