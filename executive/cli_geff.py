@@ -126,8 +126,10 @@ def sim_frame_sequences(worlds: str, n_sequences: int, frames: int, seed: int,
 def _views(args: argparse.Namespace) -> int:
     from perception.geff.dataset import save_frames
 
+    from dataclasses import replace
+
     seqs = sim_frame_sequences(args.worlds, args.views, 1, args.seed, held_out=True)
-    save_frames(args.out, [s[0] for s in seqs])
+    save_frames(args.out, [replace(s[0], frame_id=f"heldout-{i}-{s[0].frame_id}") for i, s in enumerate(seqs)])
     print(json.dumps({"out": args.out, "views": len(seqs), "worlds": args.worlds}))
     return 0
 
