@@ -76,7 +76,7 @@ class OpenPushCloseGrasp(Skill):
                 status = self._verify("after closing", final=False)
                 if status == Status.FAILURE:
                     return status
-                self.phase, self._move = "lift", self._plan_lift(plan.T_map_lift)
+                self.phase, self._move = "lift", self._plan_lift(plan.T_map_lift, closed)
             return Status.RUNNING
         return self.fail(f"unknown phase {self.phase!r}")
 
@@ -104,11 +104,12 @@ class OpenPushCloseGrasp(Skill):
 
         return ArmMove(self, what, plan)
 
-    def _plan_lift(self, T_map_lift: Any) -> ArmMove:
-        """Straight up by the plan's lift; if the arm cannot go that far straight, by less."""
+    def _plan_lift(self, T_map_lift: Any, gripper: float) -> ArmMove:
+        """Straight up by the plan's lift; if the arm cannot go that far straight, by less.
+        The trajectory keeps commanding the closed gripper `gripper` (rad): commanding where the
+        jaws stalled would stop the squeeze and let the part slip out on the way up."""
         planners = ctx_planners(self.ctx)
         T_map_base, q0 = self.ctx.T_map_base(), self.ctx.arm.q()
-        gripper = self.ctx.arm.gripper()[0]
         T_now = np.asarray(T_map_lift, dtype=np.float64).copy()
 
         def plan(cancel: threading.Event):
