@@ -151,6 +151,9 @@ class _Observer:
             status = step.node.status
             if status == Status.RUNNING and phase.started_at is None:
                 phase.started_at, phase.status = now, "running"
+            if status in (Status.SUCCESS, Status.FAILURE) and phase.status == "not_run":
+                phase.started_at = now  # started and finished within one tick
+                phase.status = "running"
             if status in (Status.SUCCESS, Status.FAILURE) and phase.status == "running":
                 phase.ended_at = now
                 phase.status = "success" if status == Status.SUCCESS else "failure"

@@ -169,3 +169,11 @@ def test_a_step_the_skills_cannot_build_is_a_run_error_before_anything_moves() -
     with pytest.raises(RunError, match="cannot build the mission's tree: ValueError: step 'navigate_to'"):
         run_mission(mission(), RunConfig(progress=False), session=session, make_step=broken)
     assert session.base.cmd == (0.0, 0.0, 0.0) and session.closed
+
+
+def test_a_phase_that_starts_and_ends_within_one_tick_is_still_recorded(tmp_path: Path) -> None:
+    result = run_mission(mission(), RunConfig(progress=False), session=FakeSession(),
+                         make_step=DriveSteps(distance=0.0))
+    assert result.success
+    assert [p.status for p in result.phases] == ["success"] * 3
+    assert all(p.duration == 0.0 for p in result.phases)
