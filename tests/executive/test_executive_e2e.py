@@ -19,7 +19,7 @@ from executive.runlog import read_log
 from executive.runner import RunConfig, run_mission
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
-SMALL = (160, 120)  # camera images for tests: fast, still enough for the projection map
+SMALL = None  # the harness default camera images, as `geff run` uses
 
 pytestmark = pytest.mark.slow
 
