@@ -65,8 +65,10 @@ class SkillConfig:
     #: Grid cost of ground the mission says to avoid (a lawn): a metre on it is priced like
     #: 1 + avoid_cost metres of free floor (finite, so narrow gaps beside it stay usable).
     avoid_cost: float = 100.0
-    #: A re-located object's cluster is the same object if its centroid is within this, m.
-    same_object_radius: float = 0.15
+    #: A re-located object's cluster is the same object if its centroid is within this, m: a
+    #: mug's size plus how far a few coarse far-away points can put its centroid (0.19 m seen at
+    #: 160x120), less than the gap to a neighbouring false positive (0.34 m seen).
+    same_object_radius: float = 0.25
     #: Wrist views: distance from the object, m, and elevation above it, rad.
     view_distance: float = 0.28
     view_elevation: float = 0.8

@@ -5,9 +5,10 @@ For each of `views` azimuths spread over 1 rad of the side facing the robot, the
 so the wrist camera) pointing at the centroid: IK, an OMPL plan and a ruckig trajectory (motion's
 `arm_look_at`), streamed with `Z1Arm.follow`. At each pose the wrist frame is integrated; the
 perception service keeps wrist frames at its fine resolution. A view that cannot be reached is
-skipped; success needs at least half of the views.
+skipped; success needs at least half of the views. Then the object is located again, and its
+cluster (nearest the old one) replaced by the one the fine views give.
 
-Reads: OBJECT_CLUSTER. Writes: VIEWS_DONE.
+Reads: OBJECT_CLUSTER. Writes: VIEWS_DONE, OBJECT_CLUSTER.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ class WristMultiview(Skill):
     """Gather `views` wrist-camera frames of the object."""
 
     reads = (keys.OBJECT_CLUSTER,)
-    writes = (keys.VIEWS_DONE,)
+    writes = (keys.VIEWS_DONE, keys.OBJECT_CLUSTER)
     uses_arm = True
 
     def __init__(self, ctx: RobotContext, views: int = 3, name: str = "WristMultiview") -> None:
@@ -116,5 +117,23 @@ class WristMultiview(Skill):
         needed = math.ceil(self.views / 2)
         if self.done_views < needed:
             return self.fail(f"only {self.done_views} of {self.views} wrist views reachable ({'; '.join(self.skipped)})")
+        self._refresh_object()
         self.log("multiview_done", views=self.done_views)
         return Status.SUCCESS
+
+    def _refresh_object(self) -> None:
+        """Re-locate the object now that the map holds the fine wrist views: the head camera's
+        cluster (a few coarse points, perhaps half on the receptacle's top) is replaced by the
+        cluster nearest it within `same_object_radius`, if perception has one."""
+        old = self.read(keys.OBJECT_CLUSTER)
+        if old is None or not old.label:
+            return
+        cfg = self.ctx.config
+        best, best_d = None, cfg.same_object_radius
+        for cluster in self.ctx.perception.locate(old.label, None):
+            d = float(np.linalg.norm(np.asarray(cluster.centroid) - np.asarray(old.centroid)))
+            if cluster.score >= cfg.min_cluster_score and d <= best_d:
+                best, best_d = cluster, d
+        if best is not None:
+            self.write(keys.OBJECT_CLUSTER, best)
+            self.log("object_refined", centroid=[float(v) for v in best.centroid], n_points=int(best.n_points), moved=best_d)

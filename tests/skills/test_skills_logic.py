@@ -313,3 +313,21 @@ def test_a_frame_perception_rejects_is_skipped_not_fatal():
     ctx.perception.integrate = picky
     assert run_scene(NavigateTo(ctx, "table"), ctx, clock, 60.0) == Status.SUCCESS
     assert any(e == "frame_rejected" for e, _ in events)
+
+
+def test_wrist_multiview_replaces_a_coarse_object_cluster_by_the_one_its_fine_views_give():
+    ctx, clock, _ = scene_context()
+    set_bb(keys.OBJECT_CLUSTER, cluster_at(1.0, 0.0, 0.85, size=0.1, label="mug"))
+    refined = cluster_at(1.1, 0.1, 0.87, size=0.1, label="mug")
+    ctx.perception.add("mug", refined)
+    assert run_scene(WristMultiview(ctx, views=3), ctx, clock, 30.0) == Status.SUCCESS
+    assert bb(keys.OBJECT_CLUSTER) is refined
+
+
+def test_wrist_multiview_keeps_the_object_when_the_only_match_is_elsewhere():
+    ctx, clock, _ = scene_context()
+    coarse = cluster_at(1.0, 0.0, 0.85, size=0.1, label="mug")
+    set_bb(keys.OBJECT_CLUSTER, coarse)
+    ctx.perception.add("mug", cluster_at(1.0, 0.5, 0.85, size=0.1, label="mug"))  # another spot
+    assert run_scene(WristMultiview(ctx, views=3), ctx, clock, 30.0) == Status.SUCCESS
+    assert bb(keys.OBJECT_CLUSTER) is coarse
