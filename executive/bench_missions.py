@@ -292,7 +292,7 @@ def main(argv: list[str]) -> dict[str, Any]:
     parser.add_argument("--backend", choices=("projection", "geff"), default="projection")
     parser.add_argument("--procedural", type=int, default=0, metavar="K", help="add K procedural worlds")
     parser.add_argument("--suite", choices=sorted(SUITES), default="default")
-    parser.add_argument("--image-size", default="160x120", help="camera images WxH (default 160x120)")
+    parser.add_argument("--image-size", default=None, help="camera images WxH (default: the harness's)")
     parser.add_argument("--max-time", type=float, default=180.0, help="simulated seconds per trial")
     parser.add_argument("--jobs", type=int, default=1, help="trials run in parallel processes (default 1)")
     parser.add_argument("--out", default="runs/bench_missions/results.json", help="results file")
@@ -301,8 +301,12 @@ def main(argv: list[str]) -> dict[str, Any]:
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     if args.trials < 1 or args.procedural < 0:
         parser.error("--trials must be >= 1 and --procedural >= 0")
-    width, _, height = args.image_size.partition("x")
-    image_size = (int(width), int(height))
+    image_size = None
+    if args.image_size:
+        width, _, height = args.image_size.partition("x")
+        if not (width.isdigit() and height.isdigit()):
+            parser.error(f"--image-size must look like 320x240, got {args.image_size!r}")
+        image_size = (int(width), int(height))
 
     wall0 = time.monotonic()
     plan = plan_trials(args.suite, args.trials, args.seed, args.procedural)
