@@ -236,6 +236,14 @@ def _rate(values: list[bool]) -> float | None:
     return round(sum(values) / len(values), 4) if values else None
 
 
+def _why(t: Trial) -> str:
+    """'PHASE: reason' (the runner's reasons already start with their phase)."""
+    reason = t.reason or "goal not met in the simulator"
+    if t.failed_phase and not reason.startswith(t.failed_phase):
+        return f"{t.failed_phase}: {reason}"
+    return reason
+
+
 def summarise(trials: list[Trial]) -> dict[str, Any]:
     obj = [t for t in trials if t.group in ("object", "procedural")]
     part = [t for t in trials if t.group.startswith("part:")]
@@ -246,7 +254,7 @@ def summarise(trials: list[Trial]) -> dict[str, Any]:
     reasons: dict[str, int] = {}
     for t in trials:
         if not t.success:
-            key = f"{t.failed_phase or 'goal'}: {(t.reason or '')[:80]}"
+            key = _why(t)[:100]
             reasons[key] = reasons.get(key, 0) + 1
     per_part = {task: _rate([t.checks.get("part_held", False) for t in part if t.group == f"part:{task}"])
                 for task in PART_TASKS if any(t.group == f"part:{task}" for t in part)}
@@ -275,7 +283,7 @@ def _table(trials: list[Trial], summary: dict[str, Any]) -> None:
     for column in ("group", "task", "ok", "failed phase / reason", "sim s", "wall s"):
         table.add_column(column)
     for t in trials:
-        why = "" if t.success else f"{t.failed_phase or ''}: {(t.reason or '')[:60]}"
+        why = "" if t.success else _why(t)[:70]
         table.add_row(t.group, t.description, "[green]yes" if t.success else "[red]no", why,
                       f"{t.elapsed_s:.0f}", f"{t.wall_s:.0f}")
     console = Console(stderr=True)
