@@ -1,7 +1,8 @@
 """`geff bench missions`: the paper's evaluation protocol (Table I and the qualitative tasks) in simulation.
 
     geff bench missions [--trials N] [--seed S] [--backend projection|geff] [--procedural K]
-                        [--suite default|quick] [--out results.json] [--reports DIR]
+                        [--suite default|quick|table2] [--out results.json] [--reports DIR]
+    geff bench missions --ablation [--trials N] [--seed S] [--checkpoint A.pt] [--no-aux-checkpoint B.pt]
 
 Suites of trials, each a full mission run by the runner against the simulated robot, with the
 outcome checked from the simulator's ground truth (never from the tree's own status):
@@ -20,6 +21,12 @@ outcome checked from the simulator's ground truth (never from the tree's own sta
 - `frame_to_answer_s`: median wall time from a head frame's arrival to the answer of a text
   query (integrate + locate), the paper's latency column, measured on this machine.
 - `--procedural K` adds object-level trials in K procedural worlds (held out: never tuned on).
+- `--ablation` (geff backend only; suite `table2` unless `--suite` is given): the auxiliary-input
+  ablation (Table II). Every object-level trial in the meeting room and the kitchen (the paper's
+  Table II worlds) runs twice, on the same randomised world and seed: with `--checkpoint` (aux
+  input, the shipped `geff_small.pt`) and with `--no-aux-checkpoint` (`geff_small_noaux.pt`).
+  `ablation: {aux: {nav_success, object_success, n}, no_aux: {...}}`; the headline rates are the
+  aux run's (the no-aux trials count only in `ablation`).
 
 Each trial randomises, from `--seed`: the robot's start pose (±0.25 m, ±25°), the objects'
 placements on their receptacles (±3 cm), and the camera noise seed. Rates are in [0, 1].
@@ -49,7 +56,10 @@ SUITES = {
     # trials per group; "default" runs within about 20 minutes on a 2-core machine
     "default": {"object": INDOOR_WORLDS, "part": tuple(PART_TASKS), "scene_change": 1, "lawn": 1, "person": 1},
     "quick": {"object": ("kitchen",), "part": ("mug-handle",), "scene_change": 0, "lawn": 1, "person": 0},
+    "table2": {"object": ("meeting_room", "kitchen"), "part": (), "scene_change": 0, "lawn": 0, "person": 0},
 }
+ABLATION_WORLDS = ("meeting_room", "kitchen")  # the paper's Table II worlds
+ABLATION_GROUP = "ablation:no_aux"  # object-level trials re-run with the no-aux checkpoint
 
 
 @dataclass
@@ -118,11 +128,18 @@ def _fetch_steps(target: str, obj: str, part: str | None, avoid: list[str] | Non
     return steps + [{"grasp": {"method": "open_push_close"}}]
 
 
-def _mission(name: str, world: str, steps: list[dict[str, Any]], backend: str, seed: int) -> Any:
+def perception_config(backend: str, checkpoint: str | None = None) -> dict[str, Any]:
+    """A mission's `perception:` mapping: the backend, and for geff the checkpoint file."""
+    if backend == "geff" and checkpoint:
+        return {"backend": "geff", "geff": {"checkpoint": str(checkpoint)}}
+    return {"backend": backend}
+
+
+def _mission(name: str, world: str, steps: list[dict[str, Any]], perception: dict[str, Any], seed: int) -> Any:
     from executive.mission import Mission
 
     return Mission.model_validate({"name": name, "world": world, "steps": steps, "seed": seed,
-                                   "perception": {"backend": backend}})
+                                   "perception": perception})
 
 
 def plan_trials(suite: str, trials: int, seed: int, procedural: int) -> list[tuple[str, str, Any, Any]]:
@@ -178,13 +195,13 @@ def plan_trials(suite: str, trials: int, seed: int, procedural: int) -> list[tup
 
 
 def run_trial(group: str, description: str, recipe: tuple[str, str, list[dict[str, Any]]], spec: Any,
-              seed: int, backend: str, image_size: tuple[int, int] | None, report_dir: Path | None,
+              seed: int, perception: dict[str, Any], image_size: tuple[int, int] | None, report_dir: Path | None,
               max_time: float) -> Trial:
     from executive.runner import RunConfig, run_mission
     from executive.sim_session import SimSession
 
     name, world, steps = recipe
-    mission = _mission(name, world, steps, backend, seed)
+    mission = _mission(name, world, steps, perception, seed)
     trial = Trial(group, world, description, seed)
     session = SimSession.open(mission, image_size=image_size, world=spec)
     config = RunConfig(report_dir=report_dir, progress=False, max_time=max_time,
@@ -212,14 +229,14 @@ def _safe_trial(job: tuple[Any, ...], total: int, index: int) -> Trial:
         return Trial(group, recipe[1], description, seed, reason=f"{type(error).__name__}: {error}")
 
 
-def frame_to_answer(backend: str, image_size: tuple[int, int] | None, repeats: int = 5) -> float | None:
+def frame_to_answer(perception_cfg: dict[str, Any], image_size: tuple[int, int] | None, repeats: int = 5) -> float | None:
     """Median wall seconds from a head frame to the answer of a text query (integrate + locate)."""
     from perception.service import make_perception
     from sim.harness import SimHarness
 
     kwargs = {"image_size": image_size} if image_size else {}
     with SimHarness("kitchen", seed=0, **kwargs) as harness:
-        perception = make_perception({"backend": backend})
+        perception = make_perception(perception_cfg)
         harness.step(0.1)
         samples = []
         for i in range(repeats):
@@ -275,6 +292,18 @@ def summarise(trials: list[Trial]) -> dict[str, Any]:
     }
 
 
+def summarise_ablation(trials: list[Trial]) -> dict[str, dict[str, Any]]:
+    """Table II: nav and object success in the ablation worlds, with and without the aux input."""
+    def rates(chosen: list[Trial]) -> dict[str, Any]:
+        return {"nav_success": _rate([t.checks.get("reached_target", False) for t in chosen]),
+                "object_success": _rate([t.checks.get("object_held", False) for t in chosen]),
+                "n": len(chosen)}
+
+    aux = [t for t in trials if t.group == "object" and t.world in ABLATION_WORLDS]
+    no_aux = [t for t in trials if t.group == ABLATION_GROUP]
+    return {"aux": rates(aux), "no_aux": rates(no_aux)}
+
+
 def _table(trials: list[Trial], summary: dict[str, Any]) -> None:
     from rich.console import Console
     from rich.table import Table
@@ -291,15 +320,72 @@ def _table(trials: list[Trial], summary: dict[str, Any]) -> None:
     keys = ("nav_success", "object_success", "part_success", "overall_success", "scene_change_success",
             "lawn_path_fraction", "person_collisions", "frame_to_answer_s")
     console.print("  ".join(f"{k} {summary.get(k)}" for k in keys))
+    if "ablation" in summary:
+        ablation = Table(title="auxiliary-input ablation (Table II: meeting room, kitchen)")
+        for column in ("model", "nav_success", "object_success", "n"):
+            ablation.add_column(column)
+        for model, row in summary["ablation"].items():
+            ablation.add_row(model, str(row["nav_success"]), str(row["object_success"]), str(row["n"]))
+        console.print(ablation)
+
+
+def _check_checkpoints(parser: argparse.ArgumentParser, args: argparse.Namespace) -> dict[str, str]:
+    """Settle backend/suite defaults for --ablation and check the geff checkpoint files up front.
+
+    A wrong file is an argument error before any trial starts, not eleven failed trials.
+    """
+    if args.ablation:
+        if args.backend == "projection":
+            parser.error("--ablation compares geff checkpoints; it cannot run with --backend projection")
+        args.backend = "geff"
+        args.suite = args.suite or "table2"
+        if not any(w in ABLATION_WORLDS for w in SUITES[args.suite]["object"]):
+            parser.error(f"--ablation needs object trials in {' or '.join(ABLATION_WORLDS)}; "
+                         f"suite {args.suite!r} has none")
+    args.backend = args.backend or "projection"
+    args.suite = args.suite or "default"
+    if args.backend != "geff":
+        for flag, value in (("--checkpoint", args.checkpoint), ("--no-aux-checkpoint", args.no_aux_checkpoint)):
+            if value:
+                parser.error(f"{flag} is for the geff backend; add --backend geff or --ablation")
+        return {}
+    if args.no_aux_checkpoint and not args.ablation:
+        parser.error("--no-aux-checkpoint is only used by --ablation")
+    from perception.geff.backend import DEFAULT_CHECKPOINT
+    from perception.geff.checkpoint import CheckpointError, read_checkpoint
+
+    wanted = {"aux": (args.checkpoint or str(DEFAULT_CHECKPOINT), "--checkpoint", True)}
+    if args.ablation:
+        wanted["no_aux"] = (args.no_aux_checkpoint or str(DEFAULT_CHECKPOINT.with_name("geff_small_noaux.pt")),
+                            "--no-aux-checkpoint", False)
+    checkpoints = {}
+    for role, (path, flag, aux_expected) in wanted.items():
+        try:
+            config = read_checkpoint(path).get("config", {})
+        except CheckpointError as error:
+            parser.error(f"{flag}: {error}")
+        if args.ablation and bool(config.get("aux_input", True)) != aux_expected:
+            parser.error(f"{flag}: {path} was trained {'without' if aux_expected else 'with'} the aux input "
+                         f"(config aux_input={config.get('aux_input')}); the ablation needs it "
+                         f"{'with' if aux_expected else 'without'}")
+        checkpoints[role] = str(path)
+    return checkpoints
 
 
 def main(argv: list[str]) -> dict[str, Any]:
     parser = argparse.ArgumentParser(prog="geff bench missions", description=__doc__.split("\n\n")[0])
     parser.add_argument("--trials", type=int, default=1, help="trials per task (default 1)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--backend", choices=("projection", "geff"), default="projection")
+    parser.add_argument("--backend", choices=("projection", "geff"), default=None,
+                        help="perception backend (default projection; geff with --ablation)")
     parser.add_argument("--procedural", type=int, default=0, metavar="K", help="add K procedural worlds")
-    parser.add_argument("--suite", choices=sorted(SUITES), default="default")
+    parser.add_argument("--suite", choices=sorted(SUITES), default=None,
+                        help="which trials (default: default; table2 with --ablation)")
+    parser.add_argument("--ablation", action="store_true",
+                        help="Table II: object trials in meeting room and kitchen with and without aux input (geff)")
+    parser.add_argument("--checkpoint", default=None, help="geff checkpoint (default: the shipped geff_small.pt)")
+    parser.add_argument("--no-aux-checkpoint", default=None,
+                        help="geff checkpoint trained without aux input, for --ablation (default: geff_small_noaux.pt)")
     parser.add_argument("--image-size", default=None, help="camera images WxH (default: the harness's)")
     parser.add_argument("--max-time", type=float, default=180.0, help="simulated seconds per trial")
     parser.add_argument("--jobs", type=int, default=1, help="trials run in parallel processes (default 1)")
@@ -309,6 +395,9 @@ def main(argv: list[str]) -> dict[str, Any]:
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     if args.trials < 1 or args.procedural < 0:
         parser.error("--trials must be >= 1 and --procedural >= 0")
+    if args.jobs < 1:
+        parser.error(f"--jobs must be >= 1, got {args.jobs}")
+    checkpoints = _check_checkpoints(parser, args)
     image_size = None
     if args.image_size:
         width, _, height = args.image_size.partition("x")
@@ -321,18 +410,34 @@ def main(argv: list[str]) -> dict[str, Any]:
     jobs = []
     for i, (group, description, recipe, spec) in enumerate(plan):
         report_dir = Path(args.reports) / f"{i:03d}-{recipe[0]}" if args.reports else None
-        jobs.append((group, description, recipe, spec, args.seed * 10_000 + i, args.backend, image_size,
-                     report_dir, args.max_time))
+        jobs.append((group, description, recipe, spec, args.seed * 10_000 + i,
+                     perception_config(args.backend, checkpoints.get("aux")), image_size, report_dir, args.max_time))
+    if args.ablation:  # the same world and seed, the no-aux model: a paired comparison
+        for job in list(jobs):
+            if job[0] == "object" and job[2][1] in ABLATION_WORLDS:
+                group, description, recipe, spec, seed, _, size, report_dir, max_time = job
+                name, world, steps = recipe
+                report_dir = report_dir.with_name(report_dir.name + "-noaux") if report_dir else None
+                jobs.append((ABLATION_GROUP, description + " [no aux]", (f"{name}-noaux", world, steps), spec, seed,
+                             perception_config("geff", checkpoints["no_aux"]), size, report_dir, max_time))
     if args.jobs > 1:
         import concurrent.futures
         import multiprocessing
 
         with concurrent.futures.ProcessPoolExecutor(args.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-            trials = list(pool.map(_safe_trial, jobs, [len(plan)] * len(jobs), range(len(jobs))))
+            trials = list(pool.map(_safe_trial, jobs, [len(jobs)] * len(jobs), range(len(jobs))))
     else:
-        trials = [_safe_trial(job, len(plan), i) for i, job in enumerate(jobs)]
-    summary = summarise(trials)
-    summary["frame_to_answer_s"] = frame_to_answer(args.backend, image_size)
+        trials = [_safe_trial(job, len(jobs), i) for i, job in enumerate(jobs)]
+    summary = summarise([t for t in trials if t.group != ABLATION_GROUP])
+    if args.ablation:
+        summary["ablation"] = summarise_ablation(trials)
+        summary["ablation"]["aux"]["checkpoint"] = checkpoints["aux"]
+        summary["ablation"]["no_aux"]["checkpoint"] = checkpoints["no_aux"]
+        for t in trials:
+            if t.group == ABLATION_GROUP and not t.success:
+                key = "[no aux] " + _why(t)[:100]
+                summary["failure_reasons"][key] = summary["failure_reasons"].get(key, 0) + 1
+    summary["frame_to_answer_s"] = frame_to_answer(perception_config(args.backend, checkpoints.get("aux")), image_size)
     summary.update({"backend": args.backend, "seed": args.seed, "suite": args.suite,
                     "wall_s": round(time.monotonic() - wall0, 1)})
     _table(trials, summary)

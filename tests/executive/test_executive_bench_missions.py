@@ -50,3 +50,98 @@ def test_rates_follow_the_papers_definitions() -> None:
     assert summary["lawn_path_fraction"] == 0.02 and summary["person_collisions"] == 1
     assert summary["scene_change_success"] is None
     assert sum(summary["failure_reasons"].values()) == 2
+
+
+# --- the auxiliary-input ablation (Table II) --------------------------------------------------
+
+import json  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+
+import executive.bench_missions as bench  # noqa: E402
+from executive.bench_missions import ABLATION_GROUP, summarise_ablation  # noqa: E402
+
+
+def _argument_error(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
+    with pytest.raises(SystemExit) as exit_info:
+        bench.main(argv)
+    assert exit_info.value.code == 2
+    return capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["--ablation", "--backend", "projection"], "cannot run with --backend projection"),
+    (["--ablation", "--suite", "default", "--checkpoint", "nowhere.pt"], "--checkpoint: nowhere.pt: no such checkpoint file"),
+    (["--ablation", "--no-aux-checkpoint", "perception/geff/data/geff_small.pt"], "trained with the aux input"),
+    (["--ablation", "--checkpoint", "perception/geff/data/geff_small_noaux.pt"], "trained without the aux input"),
+    (["--checkpoint", "perception/geff/data/geff_small.pt"], "--checkpoint is for the geff backend"),
+    (["--backend", "geff", "--no-aux-checkpoint", "perception/geff/data/geff_small_noaux.pt"],
+     "--no-aux-checkpoint is only used by --ablation"),
+    (["--trials", "0"], "--trials must be >= 1"),
+    (["--jobs", "0"], "--jobs must be >= 1"),
+])
+def test_bad_arguments_are_refused_with_a_message_before_any_trial(
+        capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, argv: list[str], message: str) -> None:
+    monkeypatch.setattr(bench, "run_trial", lambda *a: pytest.fail("a trial ran despite bad arguments"))
+    assert message in _argument_error(capsys, argv)
+
+
+def test_a_suite_without_the_table_two_worlds_cannot_ablate(
+        capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(bench.SUITES, "lab_only", {"object": ("lab",), "part": (), "scene_change": 0, "lawn": 0,
+                                                   "person": 0})
+    assert "suite 'lab_only' has none" in _argument_error(capsys, ["--ablation", "--suite", "lab_only"])
+
+
+def test_ablation_rates_pair_the_aux_object_trials_with_the_no_aux_reruns() -> None:
+    trials = [
+        Trial("object", "kitchen", "a", 0, True, {"reached_target": True, "object_held": True}),
+        Trial("object", "meeting_room", "b", 1, False, {"reached_target": True, "object_held": False}),
+        Trial("object", "lab", "c", 2, True, {"reached_target": True, "object_held": True}),  # not a Table II world
+        Trial(ABLATION_GROUP, "kitchen", "a [no aux]", 0, False, {"reached_target": False, "object_held": False}),
+        Trial(ABLATION_GROUP, "meeting_room", "b [no aux]", 1, False, {"reached_target": True, "object_held": False}),
+    ]
+    assert summarise_ablation(trials) == {"aux": {"nav_success": 1.0, "object_success": 0.5, "n": 2},
+                                          "no_aux": {"nav_success": 0.5, "object_success": 0.0, "n": 2}}
+
+
+def test_ablation_runs_each_table_two_trial_with_both_checkpoints_and_reports_them(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    """The wiring of `--ablation`, with the missions replaced by a fake (full runs are the benchmark's)."""
+    ran: list[tuple[str, str, int, dict]] = []  # type: ignore[type-arg]
+
+    def fake_trial(group, description, recipe, spec, seed, perception, image_size, report_dir, max_time):  # type: ignore[no-untyped-def]
+        ran.append((group, recipe[1], seed, perception))
+        aux = not perception["geff"]["checkpoint"].endswith("noaux.pt")
+        return Trial(group, recipe[1], description, seed, aux, {"reached_target": True, "object_held": aux})
+
+    monkeypatch.setattr(bench, "run_trial", fake_trial)
+    monkeypatch.setattr(bench, "frame_to_answer", lambda perception, size: 0.5)
+    out = tmp_path / "r.json"
+    summary = bench.main(["--ablation", "--trials", "2", "--out", str(out)])
+
+    assert summary["backend"] == "geff" and summary["suite"] == "table2"
+    assert {world for _, world, _, _ in ran} == {"meeting_room", "kitchen"} and len(ran) == 8
+    by_model = {g: sorted((w, s) for gg, w, s, _ in ran if gg == g) for g in ("object", ABLATION_GROUP)}
+    assert by_model["object"] == by_model[ABLATION_GROUP]  # paired: same worlds, same seeds
+    assert all(p["backend"] == "geff" for *_, p in ran)
+    assert summary["ablation"]["aux"] | {"checkpoint": None} == {"nav_success": 1.0, "object_success": 1.0, "n": 4,
+                                                                  "checkpoint": None}
+    assert summary["ablation"]["no_aux"]["object_success"] == 0.0
+    assert summary["ablation"]["no_aux"]["checkpoint"].endswith("geff_small_noaux.pt")
+    assert summary["object_success"] == 1.0 and summary["trials"] == 4  # headline rates: the aux run only
+    assert json.loads(json.dumps(summary)) == summary
+    assert json.loads(out.read_text())["summary"]["ablation"] == summary["ablation"]
+
+
+def test_without_ablation_there_is_no_ablation_block_and_projection_is_the_default(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.setattr(bench, "run_trial", lambda group, d, recipe, spec, seed, perception, *rest:
+                        Trial(group, recipe[1], d, seed, True, {"reached_target": True, "object_held": True,
+                                                                 "part_held": True}))
+    monkeypatch.setattr(bench, "frame_to_answer", lambda perception, size: 0.1)
+    summary = bench.main(["--suite", "quick", "--out", str(tmp_path / "r.json")])
+    assert summary["backend"] == "projection" and "ablation" not in summary
+    assert {"nav_success", "object_success", "part_success", "overall_success", "scene_change_success",
+            "lawn_path_fraction", "person_collisions", "frame_to_answer_s"} <= set(summary)
