@@ -7,6 +7,8 @@ In simulation nobody starts the thread: the lock-step stepper calls `step()` aft
 
 from __future__ import annotations
 
+import abc
+
 import logging
 import threading
 from dataclasses import dataclass
@@ -128,7 +130,7 @@ class DriverStats:
         return dict(self.__dict__)
 
 
-class DriverCore:
+class DriverCore(abc.ABC):
     """Shared lifecycle of device drivers: lock, latched fault, stats, thread, context manager.
 
     Subclasses implement `_cycle()` (one control cycle, called with the lock held) and
@@ -193,11 +195,13 @@ class DriverCore:
             self.stats.cycles += 1
             self._cycle()
 
+    @abc.abstractmethod
     def _cycle(self) -> None:
-        raise NotImplementedError
+        """The device-specific cycle: decode state, run watchdogs, encode and send."""
 
+    @abc.abstractmethod
     def _send_stop(self) -> None:
-        raise NotImplementedError
+        """Send the device's safe-stop frame."""
 
     def _on_loop_error(self, exc: BaseException) -> None:
         with self._lock:

@@ -18,6 +18,8 @@ itself. Faults are injected through `controller.faults` (see `B1Faults`, `Z1Faul
 
 from __future__ import annotations
 
+import abc
+
 import functools
 import math
 from dataclasses import dataclass, field
@@ -41,7 +43,7 @@ NOMINAL_BODY_HEIGHT_M = 0.58
 _LEG_MOTORS = (b1c.MotorState(temperature=30),) * 20  # leg joints are not simulated by the stand-in
 
 
-class _Threaded:
+class _Threaded(abc.ABC):
     """Own-thread mode shared by both stand-ins: step + plant.advance at a fixed period."""
 
     plant: BasePlant | ArmPlant
@@ -50,8 +52,9 @@ class _Threaded:
     _loop: ControlLoop | None = None
     _last_advance: float | None = None
 
-    def step(self) -> None:  # pragma: no cover - implemented by subclasses
-        raise NotImplementedError
+    @abc.abstractmethod
+    def step(self) -> None:
+        """One controller cycle (receive, apply, reply); never advances the plant."""
 
     def _threaded_cycle(self) -> None:
         now = self.clock.now()

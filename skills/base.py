@@ -15,6 +15,8 @@ A skill is a py_trees behaviour with:
 
 from __future__ import annotations
 
+import abc
+
 from typing import Any, ClassVar
 
 import py_trees
@@ -68,9 +70,9 @@ class Skill(py_trees.behaviour.Behaviour):
     def on_start(self) -> None:
         """Reset per-run state; called on the first tick of each run."""
 
+    @abc.abstractmethod
     def step(self) -> Status:
         """One tick of work: RUNNING, SUCCESS, or FAILURE (via `fail`)."""
-        raise NotImplementedError
 
     def on_stop(self, new_status: Status) -> None:
         """Extra clean-up after motion was stopped and jobs cancelled."""
