@@ -119,7 +119,10 @@ def draw_map(path: Path, mission: Mission, result: Any, session: Any) -> None:
     fig, ax = plt.subplots(figsize=(8, 7))
     grid = None
     try:
-        grid = perception.grid({text: float("inf") if text in ("person",) else 5.0 for text in _avoid_texts(mission)})
+        from skills.navigate_to import affordance_costs
+
+        # The same costs the navigation planned with, so the picture shows what it avoided.
+        grid = perception.grid(affordance_costs(_avoid_texts(mission), session.ctx.config.avoid_cost))
     except Exception:
         grid = None
     if grid is not None:

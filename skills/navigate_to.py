@@ -31,6 +31,19 @@ from skills.context import RobotContext
 ALWAYS_AVOID = ("person",)
 
 
+def affordance_costs(avoid: Sequence[str], avoid_cost: float) -> dict[str, float]:
+    """Grid affordances for a mission's avoided texts: each a finite cost (per cell, scaled by
+    its score), people always lethal.
+
+    Avoided ground (a lawn) is a large finite cost, not lethal: lethal areas are inflated by the
+    robot's size, which would close the gaps beside them (a 1 m strip between a lawn and a car);
+    a finite cost keeps the path off it wherever any way round exists.
+    """
+    costs = {text: float(avoid_cost) for text in avoid}
+    costs.update({text: math.inf for text in ALWAYS_AVOID})
+    return costs
+
+
 def facing_error(T_map_base: np.ndarray, target_xy: Sequence[float]) -> float:
     """Signed heading error (rad) from the base's heading to the direction of `target_xy`."""
     dx, dy = target_xy[0] - T_map_base[0, 3], target_xy[1] - T_map_base[1, 3]
@@ -60,11 +73,7 @@ class NavigateTo(Skill):
         self.avoid = list(avoid)
         self.negatives = list(negatives) or None
         self.turn_rate = turn_rate
-        # Avoided ground (a lawn) is a large finite cost, not lethal: lethal areas are inflated
-        # by the robot's size, which would close the gaps beside them (a 1 m strip between a lawn
-        # and a car); a finite cost keeps the path off it wherever any way round exists.
-        self.affordances = {text: float(ctx.config.avoid_cost) for text in self.avoid}
-        self.affordances.update({text: math.inf for text in ALWAYS_AVOID})
+        self.affordances = affordance_costs(self.avoid, ctx.config.avoid_cost)
 
     def on_start(self) -> None:
         self.phase = "locate"
