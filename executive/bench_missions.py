@@ -222,11 +222,15 @@ def _safe_trial(job: tuple[Any, ...], total: int, index: int) -> Trial:
     """One trial; a trial that raises is a failed trial with the error as its reason."""
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     group, description, recipe, spec, seed = job[:5]
-    print(f"[{index + 1}/{total}] {description}", file=sys.stderr, flush=True)
+    print(f"[{index + 1}/{total}] {description} ...", file=sys.stderr, flush=True)
     try:
-        return run_trial(*job)
+        trial = run_trial(*job)
     except Exception as error:  # one broken trial must not lose the others
-        return Trial(group, recipe[1], description, seed, reason=f"{type(error).__name__}: {error}")
+        trial = Trial(group, recipe[1], description, seed, reason=f"{type(error).__name__}: {error}")
+    outcome = "ok" if trial.success else f"FAILED: {_why(trial)}"
+    print(f"[{index + 1}/{total}] {outcome} (sim {trial.elapsed_s:.0f} s, wall {trial.wall_s:.0f} s)",
+          file=sys.stderr, flush=True)
+    return trial
 
 
 def frame_to_answer(perception_cfg: dict[str, Any], image_size: tuple[int, int] | None, repeats: int = 5) -> float | None:
@@ -391,6 +395,8 @@ def main(argv: list[str]) -> dict[str, Any]:
     parser.add_argument("--jobs", type=int, default=1, help="trials run in parallel processes (default 1)")
     parser.add_argument("--out", default="runs/bench_missions/results.json", help="results file")
     parser.add_argument("--reports", help="write each trial's full report under this folder")
+    parser.add_argument("--only", action="append", default=[], metavar="TEXT",
+                        help="run only the trials whose task contains TEXT (repeatable), e.g. --only 'meeting'")
     args = parser.parse_args(argv)
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     if args.trials < 1 or args.procedural < 0:
@@ -407,8 +413,18 @@ def main(argv: list[str]) -> dict[str, Any]:
 
     wall0 = time.monotonic()
     plan = plan_trials(args.suite, args.trials, args.seed, args.procedural)
+    if args.only:
+        # Filter after planning so a trial keeps the world, seed and report folder it has in the full suite.
+        chosen = [i for i, (_, description, _, _) in enumerate(plan) if any(t in description for t in args.only)]
+        if not chosen:
+            parser.error(f"--only {args.only}: no trial matches; tasks are: "
+                         + "; ".join(description for _, description, _, _ in plan))
+    else:
+        chosen = list(range(len(plan)))
     jobs = []
     for i, (group, description, recipe, spec) in enumerate(plan):
+        if i not in chosen:
+            continue
         report_dir = Path(args.reports) / f"{i:03d}-{recipe[0]}" if args.reports else None
         jobs.append((group, description, recipe, spec, args.seed * 10_000 + i,
                      perception_config(args.backend, checkpoints.get("aux")), image_size, report_dir, args.max_time))

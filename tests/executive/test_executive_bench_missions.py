@@ -145,3 +145,28 @@ def test_without_ablation_there_is_no_ablation_block_and_projection_is_the_defau
     assert summary["backend"] == "projection" and "ablation" not in summary
     assert {"nav_success", "object_success", "part_success", "overall_success", "scene_change_success",
             "lawn_path_fraction", "person_collisions", "frame_to_answer_s"} <= set(summary)
+
+
+def test_only_runs_the_matching_trials_with_the_seeds_they_have_in_the_full_suite(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    ran: list[tuple[str, int]] = []
+
+    def fake_trial(group, description, recipe, spec, seed, *rest):  # type: ignore[no-untyped-def]
+        ran.append((description, seed))
+        return Trial(group, recipe[1], description, seed, False, {}, "2 navigate_to", "2 navigate_to: stuck")
+
+    monkeypatch.setattr(bench, "run_trial", fake_trial)
+    monkeypatch.setattr(bench, "frame_to_answer", lambda perception, size: 0.5)
+    full = [description for _, description, _, _ in plan_trials("default", 1, 3, 0)]
+    bench.main(["--seed", "3", "--only", "(meeting_room)", "--out", str(tmp_path / "r.json")])
+
+    wanted = [(d, 30_000 + i) for i, d in enumerate(full) if "(meeting_room)" in d]
+    assert ran == wanted and len(wanted) >= 1
+    assert "FAILED: 2 navigate_to: stuck" in capsys.readouterr().err  # each outcome is printed as it lands
+
+
+def test_only_without_a_match_names_the_tasks_there_are(
+        capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(bench, "run_trial", lambda *a: pytest.fail("a trial ran despite bad arguments"))
+    message = _argument_error(capsys, ["--only", "the moon"])
+    assert "no trial matches" in message and "(kitchen)" in message
