@@ -121,6 +121,8 @@ class MemoryTransport:
         self._peer._deliver(bytes(frame))
 
     def receive(self, timeout_s: float = 0.0) -> bytes | None:
+        if timeout_s <= 0 and not self._inbox:
+            return None  # a poll of an empty inbox needs no lock (deque length reads are atomic)
         with self._cond:
             while True:
                 if not self._inbox and timeout_s > 0 and not self._closed:

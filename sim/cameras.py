@@ -6,11 +6,19 @@ One ray per pixel from the optical centre. Depth is the z coordinate in the opti
 hit geom's colour shaded by a fixed sun and a headlight (Lambert), so surfaces facing away are
 darker. Noise is seeded: depth noise grows with the square of the distance like a structured-light
 sensor, a fraction of pixels drop out, and returns outside the working range are invalid.
+
+The cast is split across threads: MuJoCo's Python binding releases the GIL inside
+`mj_multiRay`, and every ray is independent, so a frame takes about 1/k of the time on k free
+cores with the same result bit for bit. `mj_multiRay` allocates on its `MjData`'s stack, so each
+extra thread casts on its own `MjData`, a copy (`mj_copyData`) taken just before the cast.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import mujoco
@@ -24,6 +32,29 @@ from sim.world import SimWorld
 DEFAULT_HFOV_DEG = 87.0  # like a structured-light RGB-D head camera
 _SUN = np.array([0.35, 0.25, 0.9]) / np.linalg.norm([0.35, 0.25, 0.9])
 _SKY = np.array([0.72, 0.8, 0.92])
+_MAX_RAY_THREADS = 4  # beyond this a 320x240 frame is too small to split usefully
+
+
+def default_ray_threads() -> int:
+    """Threads a cast uses unless told: the cores this process may run on, at most 4."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, _MAX_RAY_THREADS))
+
+
+_POOL: ThreadPoolExecutor | None = None
+_POOL_LOCK = threading.Lock()
+
+
+def _ray_pool() -> ThreadPoolExecutor:
+    """One process-wide pool for every camera's casts (cameras have no close(); threads would leak)."""
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None:
+            _POOL = ThreadPoolExecutor(max_workers=_MAX_RAY_THREADS - 1, thread_name_prefix="raycast")
+        return _POOL
 
 
 @dataclass(frozen=True)
@@ -70,6 +101,7 @@ class RayCastCamera:
         seed: int = 0,
         clock: Clock | None = None,
         exclude_body: int = -1,
+        threads: int | None = None,
     ) -> None:
         self.world = world
         self.name = name
@@ -79,6 +111,10 @@ class RayCastCamera:
         self.noise = noise if noise is not None else DepthNoise()
         self.clock = clock
         self.exclude_body = exclude_body
+        self.threads = default_ray_threads() if threads is None else int(threads)
+        if self.threads < 1:
+            raise ValueError(f"RayCastCamera {name!r}: threads must be >= 1, got {threads}")
+        self._shadows = [mujoco.MjData(world.model) for _ in range(self.threads - 1)]
         # One stream per camera name, so adding a camera does not change another's noise.
         self._rng = np.random.default_rng([seed, sum(ord(c) for c in name)])
         self._count = 0
@@ -107,10 +143,7 @@ class RayCastCamera:
         geom = np.empty(n, dtype=np.int32)  # fresh buffers: the result owns them, no copies
         dist = np.empty(n, dtype=np.float64)
         normal = np.empty(3 * n, dtype=np.float64)
-        mujoco.mj_multiRay(
-            self.world.model, self.world.data, np.ascontiguousarray(T[:3, 3]), dirs.reshape(-1),
-            None, 1, self.exclude_body, geom, dist, normal, n, self.noise.max_range * 2.0,
-        )
+        self._multi_ray(np.ascontiguousarray(T[:3, 3]), dirs.reshape(-1), geom, dist, normal)
         # A miss has dist -1; depth is distance along the ray times its cosine to the axis.
         depth = np.multiply(dist, self._cos, dtype=np.float32)
         depth[geom < 0] = 0.0
@@ -118,10 +151,33 @@ class RayCastCamera:
         return RayImage(depth.reshape(shape), geom.reshape(shape), normal.reshape(k.height, k.width, 3),
                         dirs.reshape(k.height, k.width, 3))
 
+    def _multi_ray(self, origin: NDArray[np.float64], dirs: NDArray[np.float64], geom: NDArray[np.int32],
+                   dist: NDArray[np.float64], normal: NDArray[np.float64]) -> None:
+        """`mj_multiRay` over all rays, in `self.threads` contiguous slices (results written in place)."""
+        m, d = self.world.model, self.world.data
+        n, cutoff = len(geom), self.noise.max_range * 2.0
+
+        def cast_slice(data: mujoco.MjData, a: int, b: int) -> None:
+            mujoco.mj_multiRay(m, data, origin, dirs[3 * a:3 * b], None, 1, self.exclude_body,
+                               geom[a:b], dist[a:b], normal[3 * a:3 * b], b - a, cutoff)
+
+        if not self._shadows:
+            cast_slice(d, 0, n)
+            return
+        for shadow in self._shadows:
+            mujoco.mj_copyData(shadow, m, d)  # ~15 us; the cast reads body and geom poses
+        bounds = np.linspace(0, n, self.threads + 1).astype(int)
+        pool = _ray_pool()
+        futures = [pool.submit(cast_slice, shadow, int(bounds[i + 1]), int(bounds[i + 2]))
+                   for i, shadow in enumerate(self._shadows)]
+        cast_slice(d, 0, int(bounds[1]))  # this thread takes the first slice
+        for future in futures:
+            future.result()
+
     def _shade(self, img: RayImage) -> NDArray[np.uint8]:
         hit = img.geom >= 0
         base = self._colour_table[img.geom]  # geom -1 (no hit) indexes the sky row
-        sun = np.abs(np.einsum("hwc,c->hw", img.normal, _SUN))
+        sun = np.abs(img.normal @ _SUN)  # a matrix-vector product: a quarter of einsum's time here
         head = np.abs(np.einsum("hwc,hwc->hw", img.normal, img.dirs_world))
         shade = (0.35 + 0.4 * sun + 0.25 * head).astype(np.float32)
         shade[~hit] = 1.0
@@ -133,13 +189,14 @@ class RayCastCamera:
 
     def _noisy_depth(self, depth: NDArray[np.float32]) -> NDArray[np.float32]:
         nz = self.noise
-        out = depth.astype(np.float64)
+        out = depth
         if nz.sigma_at_1m > 0:
-            out = out + self._rng.normal(0.0, 1.0, out.shape) * nz.sigma_at_1m * out**2
+            noise = self._rng.standard_normal(depth.shape, dtype=np.float32)
+            out = depth + noise * np.float32(nz.sigma_at_1m) * depth * depth
         valid = (depth > 0) & (out >= nz.min_range) & (out <= nz.max_range)
         if nz.dropout > 0:
-            valid &= self._rng.random(out.shape) >= nz.dropout
-        return np.where(valid, out, 0.0).astype(np.float32)
+            valid &= self._rng.random(depth.shape, dtype=np.float32) >= nz.dropout
+        return np.where(valid, out, np.float32(0.0)).astype(np.float32, copy=False)
 
     def capture(self) -> RGBDFrame:
         """A posed, noisy RGB-D frame with ground-truth segmentation, stamped on the clock."""

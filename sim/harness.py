@@ -114,16 +114,22 @@ class SimHarness:
         """The cartesian state the Z1 reports: gripper_tcp in link00 as (roll, pitch, yaw, x, y, z).
 
         Read from the physics state (the plant's q is the current one); called every cycle, so
-        3x3 products on MuJoCo's body poses rather than 4x4 inverses or scipy.
+        the few products it needs in plain Python on MuJoCo's body poses (numpy's per-call
+        overhead dominates 3x3 work), rather than 4x4 inverses or scipy.
         """
         d, b = self.world.data, self.world.built
-        R0 = d.xmat[self._link00].reshape(3, 3)
-        R = R0.T @ d.xmat[b.tcp_body].reshape(3, 3)
-        p = R0.T @ (d.xpos[b.tcp_body] - d.xpos[self._link00])
-        roll = math.atan2(R[2, 1], R[2, 2])
-        pitch = -math.asin(max(-1.0, min(1.0, R[2, 0])))
-        yaw = math.atan2(R[1, 0], R[0, 0])
-        return (roll, pitch, yaw, float(p[0]), float(p[1]), float(p[2]))
+        a = d.xmat[self._link00].tolist()  # row-major R_world_link00
+        t = d.xmat[b.tcp_body].tolist()  # row-major R_world_tcp
+        dp = (d.xpos[b.tcp_body] - d.xpos[self._link00]).tolist()
+
+        def r(i: int, j: int) -> float:  # (R_world_link00^T R_world_tcp)[i, j]
+            return a[i] * t[j] + a[3 + i] * t[3 + j] + a[6 + i] * t[6 + j]
+
+        roll = math.atan2(r(2, 1), r(2, 2))
+        pitch = -math.asin(max(-1.0, min(1.0, r(2, 0))))
+        yaw = math.atan2(r(1, 0), r(0, 0))
+        p = [a[i] * dp[0] + a[3 + i] * dp[1] + a[6 + i] * dp[2] for i in range(3)]
+        return (roll, pitch, yaw, p[0], p[1], p[2])
 
     # -- stepping --------------------------------------------------------------------------
     def _cycle(self) -> None:

@@ -19,7 +19,6 @@ itself. Faults are injected through `controller.faults` (see `B1Faults`, `Z1Faul
 from __future__ import annotations
 
 import abc
-
 import functools
 import math
 from dataclasses import dataclass, field
@@ -268,7 +267,9 @@ _MOVES = (z1c.ArmFSM.MOVEJ, z1c.ArmFSM.MOVEL)
 
 
 @functools.lru_cache(maxsize=64)
+@functools.lru_cache(maxsize=64)
 def _motor_status(temperature: int, error: int, connection_bits: int) -> z1c.MotorStatus:
+    # Memoised: the same few statuses repeat every 2 ms cycle (frozen, so sharing is safe).
     return z1c.MotorStatus(temperature, error, connection_bits)
 
 
@@ -408,15 +409,16 @@ class Z1Controller(_Threaded):
 
     def state_message(self) -> z1c.RecvState:
         """The RecvState this controller would report now."""
-        q, dq, tau = self.plant.joint_positions(), self.plant.joint_velocities(), self.plant.joint_torques()
+        q_arr = self.plant.joint_positions()
+        q, dq, tau = q_arr.tolist(), self.plant.joint_velocities().tolist(), self.plant.joint_torques().tolist()
         f = self.faults
         joints = []
         nominal = _motor_status(self.config.temperature_c, 0, 0)
         for i in range(7):
             temp = f.temperature.get(i, self.config.temperature_c)
             first = _motor_status(temp, f.motor_error.get(i, 0), (f.connection.get(i, 0) & 0x3) << 6)
-            joints.append(z1c.JointState(float(tau[i]), float(dq[i]), 0.0, float(q[i]), (first, nominal)))
-        cart = tuple(self.config.q_to_posture(q[:6])) if self.config.q_to_posture else (0.0,) * 6
+            joints.append(z1c.JointState(tau[i], dq[i], 0.0, q[i], (first, nominal)))
+        cart = tuple(self.config.q_to_posture(q_arr[:6])) if self.config.q_to_posture else (0.0,) * 6
         return z1c.RecvState(state=int(self.fsm), joints=tuple(joints), cartesian=cart)
 
     def _send_state(self) -> None:

@@ -163,6 +163,13 @@ class HighState:
     encrypted_crc: bool = field(default=False, compare=False)
 
 
+def _all_finite(values: tuple[object, ...]) -> bool:
+    try:
+        return all(map(math.isfinite, values))  # type: ignore[arg-type]
+    except TypeError:  # not a number at all
+        return False
+
+
 def _check_frame(frame: bytes, size: int, what: str, cover: int, crc_at: int) -> bool:
     """Validates length, head, level flag and CRC; returns True if the CRC was the encrypted form."""
     if not isinstance(frame, (bytes, bytearray, memoryview)):
@@ -203,7 +210,7 @@ def encode_high_cmd(cmd: HighCmd) -> bytes:
         raise B1CodecError("HighCmd.bms_off: 0xA5 switches the robot's battery off; refusing to encode it")
     floats = (cmd.foot_raise_height, cmd.body_height, *cmd.position, *cmd.euler, *cmd.velocity, cmd.yaw_speed,
               *cmd.d_com_xy, *cmd.d_stand_foot_xy)  # fmt: skip
-    if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in floats):
+    if not _all_finite(floats):
         raise B1CodecError(f"HighCmd: every float field must be finite, got {floats}")
     values = [HEAD, LEVEL_HIGH, cmd.frame_reserve, *cmd.sn, *cmd.version, cmd.band_width, int(cmd.mode),
               int(cmd.gait_type), int(cmd.speed_level), *floats, cmd.bms_off, cmd.bms_reserve, cmd.led,

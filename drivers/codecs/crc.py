@@ -29,7 +29,8 @@ _BITREV_BYTE = bytes(int(f"{b:08b}"[::-1], 2) for b in range(256))
 
 
 def _bitrev32(x: int) -> int:
-    return int(f"{x:032b}"[::-1], 2)
+    # Reverse the byte order and the bits in each byte: the 32 bits reversed.
+    return int.from_bytes(x.to_bytes(4, "little").translate(_BITREV_BYTE), "big")
 
 
 def unitree_crc32(data: bytes) -> int:

@@ -12,6 +12,7 @@ state (roll, pitch, yaw, x, y, z).
 from __future__ import annotations
 
 import enum
+import functools
 import math
 import struct
 from dataclasses import dataclass
@@ -278,6 +279,12 @@ def encode_recv_state(state: RecvState) -> bytes:
     return _pack(_RECV, values, "RecvState")
 
 
+@functools.lru_cache(maxsize=256)
+def _motor_status(temperature: int, error: int, connection_bits: int) -> MotorStatus:
+    # Memoised: a healthy arm repeats the same few statuses every frame (frozen, so shared safely).
+    return MotorStatus(temperature, error, connection_bits)
+
+
 def decode_recv_state(frame: bytes) -> RecvState:
     """208-byte frame -> RecvState; raises Z1CodecError on wrong length or head."""
     frame = _check(frame, RECV_STATE_SIZE, "RecvState")
@@ -285,5 +292,5 @@ def decode_recv_state(frame: bytes) -> RecvState:
     joints = []
     for i in range(7):
         j = v[2 + 10 * i : 12 + 10 * i]
-        joints.append(JointState(j[0], j[1], j[2], j[3], (MotorStatus(j[4], j[5], j[6]), MotorStatus(j[7], j[8], j[9]))))
+        joints.append(JointState(j[0], j[1], j[2], j[3], (_motor_status(j[4], j[5], j[6]), _motor_status(j[7], j[8], j[9]))))
     return RecvState(state=v[1], joints=tuple(joints), cartesian=v[72:78])

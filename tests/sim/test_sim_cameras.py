@@ -150,3 +150,29 @@ def test_the_wrist_camera_sees_the_object_it_approaches(table_world):
     assert abs(us.mean() - k.cx) < k.width * 0.3 and abs(vs.mean() - k.cy) < k.height * 0.4
     d = frame.depth[mask]
     assert 0.07 < np.median(d) < 0.3  # close range, as the in-wrist camera is used
+
+
+@pytest.mark.parametrize("threads", [2, 3])
+def test_a_cast_split_across_threads_equals_the_single_threaded_cast(threads):
+    """Rays are independent, so the split must not change a single value, wherever things are."""
+    world = SimWorld(load_world("kitchen"))
+    world.command_arm(np.array([0.4, 1.2, -0.9, 0.3, -0.2, 0.5, -0.5]))
+    world.command_base(0.3, 0.0, 0.4)
+    world.step(0.8)  # the base, the arm and (through contacts) objects have moved off the model's rest poses
+    b = world.built
+    single = RayCastCamera(world, "head", b.head_camera_body, b.T_body_head, exclude_body=b.base_body, threads=1)
+    split = RayCastCamera(world, "head", b.head_camera_body, b.T_body_head, exclude_body=b.base_body, threads=threads)
+    for wrist in (False, True):
+        if wrist:  # a camera on a moving link, looking at the arm's own neighbourhood
+            single = RayCastCamera(world, "wrist", b.last_link_body, b.T_body_wrist, exclude_body=b.last_link_body, threads=1)
+            split = RayCastCamera(world, "wrist", b.last_link_body, b.T_body_wrist, exclude_body=b.last_link_body,
+                                  threads=threads)
+        a, c = single.cast(), split.cast()
+        assert (a.geom >= 0).sum() > 1000
+        assert np.array_equal(a.geom, c.geom) and np.array_equal(a.depth, c.depth) and np.array_equal(a.normal, c.normal)
+
+
+def test_a_camera_needs_at_least_one_thread(kitchen):
+    b = kitchen.built
+    with pytest.raises(ValueError, match="threads must be >= 1"):
+        RayCastCamera(kitchen, "head", b.head_camera_body, b.T_body_head, threads=0)
