@@ -23,6 +23,7 @@ from drivers.codecs.z1 import (
     JointCmd,
     JointCmds,
     MotorError,
+    MotorStatus,
     RecvState,
     SendCmd,
     TrajCmd,
@@ -87,14 +88,38 @@ class Z1Config:
             raise ValueError("Z1Config: need lower <= upper and positive max_velocity")
 
 
+def _motor_arrays(motors: tuple[MotorStatus, ...]) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+    """(temperatures, errors, connection) as read-only (7, 2) arrays for 14 motor statuses."""
+    table = np.array([(m.temperature, m.error, m.connection) for m in motors], dtype=np.int64).reshape(7, 2, 3)
+    table.setflags(write=False)
+    return table[:, :, 0], table[:, :, 1], table[:, :, 2]
+
+
+_MOTOR_ARRAYS: dict[tuple[int, ...], tuple[tuple[MotorStatus, ...], tuple[NDArray[np.int64], ...]]] = {}
+
+
+def _motor_arrays_cached(motors: tuple[MotorStatus, ...]) -> tuple[NDArray[np.int64], ...]:
+    # Keyed by identity: the codec memoises statuses, so a healthy arm repeats the same 14
+    # objects every frame; the entry keeps them alive, so their ids cannot be reused.
+    key = tuple(map(id, motors))
+    hit = _MOTOR_ARRAYS.get(key)
+    if hit is None:
+        if len(_MOTOR_ARRAYS) > 64:
+            _MOTOR_ARRAYS.clear()
+        hit = _MOTOR_ARRAYS[key] = (motors, _motor_arrays(motors))
+    return hit[1]
+
+
 def state_from_recv(msg: RecvState, stamp: float) -> Z1State:
     """The driver-level view of a RecvState frame."""
-    joints = np.array([(j.t, j.w, j.acc, j.pos) for j in msg.joints], dtype=np.float64)  # (7, 4)
-    motors = np.array([[(m.temperature, m.error, m.connection) for m in j.motors] for j in msg.joints], dtype=np.int64)
-    t, w, pos = joints[:, 0], joints[:, 1], joints[:, 3]
+    joints = msg.joints
+    pos = np.array([j.pos for j in joints])
+    w = np.array([j.w for j in joints])
+    t = np.array([j.t for j in joints])
+    temperatures, errors, connection = _motor_arrays_cached(tuple(m for j in joints for m in j.motors))
     return Z1State(stamp=stamp, fsm=int(msg.state), q=pos[:6], dq=w[:6], tau=t[:6], gripper_q=float(pos[6]),
-                   gripper_dq=float(w[6]), gripper_tau=float(t[6]), temperatures=motors[:, :, 0],
-                   motor_errors=motors[:, :, 1], connection=motors[:, :, 2], cartesian=tuple(msg.cartesian))  # fmt: skip
+                   gripper_dq=float(w[6]), gripper_tau=float(t[6]), temperatures=temperatures,
+                   motor_errors=errors, connection=connection, cartesian=tuple(msg.cartesian))  # fmt: skip
 
 
 class Z1Arm(DriverCore):
@@ -371,7 +396,7 @@ class Z1Arm(DriverCore):
         isfinite, margin = math.isfinite, 0.5
         lower, upper = self.config.lower, self.config.upper
         for i, j in enumerate(msg.joints):
-            if not (isfinite(j.pos) and isfinite(j.w) and isfinite(j.t) and isfinite(j.acc)):
+            if not isfinite(j.pos + j.w + j.t + j.acc):  # a NaN or inf in any term makes the sum one
                 return False
             if abs(j.w) >= 100.0 or abs(j.t) >= 1000.0:
                 return False

@@ -234,6 +234,26 @@ def decode_high_cmd(frame: bytes) -> HighCmd:
     )  # fmt: skip
 
 
+_LAST_MOTORS: list[tuple[tuple[MotorState, ...], list[object]]] = []
+
+
+def _motor_values(motors: tuple[MotorState, ...]) -> list[object]:
+    """The 220 packed values of the 20 leg motors, reused while the same tuple is sent again.
+
+    A robot that is not moving its legs (and the simulator's stand-in) sends one motor tuple
+    frame after frame; flattening 20 dataclasses is a third of an encode. Identity, not
+    equality: comparing would cost as much as flattening.
+    """
+    last = _LAST_MOTORS[0] if _LAST_MOTORS else None
+    if last is not None and last[0] is motors:
+        return last[1]
+    values: list[object] = []
+    for m in motors:
+        values += [m.mode, m.q, m.dq, m.ddq, m.tau_est, m.q_raw, m.dq_raw, m.ddq_raw, m.temperature, *m.reserve]
+    _LAST_MOTORS[:] = [(motors, values)]
+    return values
+
+
 def encode_high_state(state: HighState) -> bytes:
     """HighState -> 1139-byte frame (CRC form per `state.encrypted_crc`)."""
     if len(state.motor_state) != 20:
@@ -241,8 +261,7 @@ def encode_high_state(state: HighState) -> bytes:
     imu, bms = state.imu, state.bms
     values: list[object] = [HEAD, LEVEL_HIGH, state.frame_reserve, *state.sn, *state.version, state.band_width,
                             *imu.quaternion, *imu.gyroscope, *imu.accelerometer, *imu.rpy, imu.temperature]  # fmt: skip
-    for m in state.motor_state:
-        values += [m.mode, m.q, m.dq, m.ddq, m.tau_est, m.q_raw, m.dq_raw, m.ddq_raw, m.temperature, *m.reserve]
+    values += _motor_values(state.motor_state)
     values += [bms.version_h, bms.version_l, bms.bms_status, bms.soc, bms.current, bms.cycle, *bms.bq_ntc,
                *bms.mcu_ntc, *bms.cell_vol, *state.foot_force, *state.foot_force_est, int(state.mode),
                state.progress, int(state.gait_type), state.foot_raise_height, *state.position, state.body_height,
