@@ -15,9 +15,12 @@ outcome checked from the simulator's ground truth (never from the tree's own sta
   chosen from the seed; `part_success`: held by that part.
 - `overall_success` = mean(object_success, part_success), as the paper averages them.
 - scene change (Table III): the lab's apple appears after the initial scan; `scene_change_success`.
-- semantic navigation near a lawn (Fig. 1(e)): `lawn_path_fraction`, the fraction of run time
-  spent on the lawn (lower is better).
-- a person walking in (Fig. 1(a)): `person_collisions`, contacts between robot and people.
+- semantic navigation near a lawn (Fig. 1(e)): `lawn_path_fraction`, the share of the path
+  length driven on the lawn (target 0), and `lawn_time_to_goal_s`.
+- a person walking in (Fig. 1(a)): the person walks in through the door and stops in the robot's
+  way to the workbench, just before the robot gets there (`crossing_person`); `person_collisions`
+  (contacts between robot and person, target 0), `person_closest_m` (closest approach, centre
+  to centre), `person_replans` (paths planned during the trial) and `person_nav_success`.
 - `frame_to_answer_s`: median wall time from a head frame's arrival to the answer of a text
   query (integrate + locate), the paper's latency column, measured on this machine.
 - `--procedural K` adds object-level trials in K procedural worlds (held out: never tuned on).
@@ -78,6 +81,8 @@ class Trial:
     wall_s: float = 0.0
     lawn_fraction: float | None = None
     person_collisions: int = 0
+    closest_person_m: float | None = None
+    replans: int = 0
 
 
 def _rng_for(seed: int, *words: str) -> np.random.Generator:
@@ -105,6 +110,32 @@ def randomised_world(name: str, rng: np.random.Generator) -> Any:
         except ValueError:
             continue
     return spec
+
+
+def crossing_person(spec: Any, rng: np.random.Generator, target: str, robot_speed: float = 0.45) -> Any:
+    """`spec` with its people replaced by one who walks in through the door and stops in the robot's way.
+
+    The person starts just inside the door and walks to a point 45-60 % of the way from the
+    robot's start to `target`, timed (with jitter from `rng`) to get there 1-2 s before a robot
+    driving straight at `robot_speed` m/s would, and stands there: the robot has to see them,
+    plan round them and not touch them. People in the simulator do not dodge, so the person
+    never walks on through where the robot may be standing (that would be their collision,
+    not the robot's). A person walking somewhere else in the room would test nothing.
+    """
+    from sim.world_spec import Person, check_world
+
+    start = np.array(spec.robot_start[:2], dtype=float)
+    goal = np.array(next(r.pose[:2] for r in spec.receptacles if r.label == target or r.name == target), dtype=float)
+    # Just inside the world's door (its people's second waypoint; the first is outside).
+    door = np.array(spec.people[0].waypoints[min(1, len(spec.people[0].waypoints) - 1)], dtype=float)
+    on_path = start + rng.uniform(0.45, 0.6) * (goal - start)
+    speed = 0.8
+    robot_there = float(np.linalg.norm(on_path - start)) / robot_speed
+    start_time = max(0.0, robot_there - float(np.linalg.norm(on_path - door)) / speed - rng.uniform(1.0, 2.0))
+    person = Person(name="visitor", waypoints=(tuple(float(v) for v in door.round(3)),
+                                               tuple(float(v) for v in on_path.round(3))),
+                    speed=speed, start_time=round(start_time, 2))
+    return check_world(spec.model_copy(update={"people": (person,)}), source=f"{spec.name} (person in the way)")
 
 
 def _object_label(obj: Any) -> str:
@@ -177,7 +208,8 @@ def plan_trials(suite: str, trials: int, seed: int, procedural: int) -> list[tup
             plan.append(("lawn", "go to the car trunk and stay off the lawn (parking lot)",
                          ("lawn", "parking_lot", steps), spec))
         for _ in range(groups["person"]):
-            spec = randomised_world("lab", _rng_for(seed, "person", str(trial)))
+            rng = _rng_for(seed, "person", str(trial))
+            spec = crossing_person(randomised_world("lab", rng), rng, "workbench")
             steps = [{"explore": {"until": ["workbench"]}}, {"navigate_to": {"target": "workbench", "avoid": ["person"]}}]
             plan.append(("person", "go to the workbench while a person walks in (lab)",
                          ("person", "lab", steps), spec))
@@ -213,8 +245,10 @@ def run_trial(group: str, description: str, recipe: tuple[str, str, list[dict[st
     trial.failed_phase = next((f"{p.index + 1} {p.step}" for p in result.phases if p.status != "success"), None)
     trial.reason = None if trial.success else (result.reason or "goal not met in the simulator")
     trial.elapsed_s, trial.wall_s = result.elapsed, result.wall_s
-    trial.lawn_fraction = truth.get("avoid_time_fraction", {}).get("lawn")
+    trial.lawn_fraction = truth.get("avoid_path_fraction", {}).get("lawn")
     trial.person_collisions = int(truth.get("person_collisions", 0))
+    trial.closest_person_m = truth.get("closest_person_m")
+    trial.replans = sum(1 for e in result.events if e.get("event") == "base_plan")
     return trial
 
 
@@ -272,6 +306,9 @@ def summarise(trials: list[Trial]) -> dict[str, Any]:
     part_success = _rate([t.checks.get("part_held", False) for t in part])
     rates = [r for r in (object_success, part_success) if r is not None]
     lawn = [t.lawn_fraction for t in trials if t.group == "lawn" and t.lawn_fraction is not None]
+    lawn_goal_times = [t.elapsed_s for t in trials if t.group == "lawn" and t.success]
+    person = [t for t in trials if t.group == "person"]
+    closest = [t.closest_person_m for t in person if t.closest_person_m is not None]
     reasons: dict[str, int] = {}
     for t in trials:
         if not t.success:
@@ -288,7 +325,11 @@ def summarise(trials: list[Trial]) -> dict[str, Any]:
         "scene_change_success": _rate([t.success for t in trials if t.group == "scene_change"]),
         "lawn_path_fraction": round(statistics.mean(lawn), 4) if lawn else None,
         "lawn_nav_success": _rate([t.checks.get("reached_target", False) for t in trials if t.group == "lawn"]),
-        "person_collisions": sum(t.person_collisions for t in trials if t.group == "person"),
+        "lawn_time_to_goal_s": round(statistics.median(lawn_goal_times), 2) if lawn_goal_times else None,
+        "person_collisions": sum(t.person_collisions for t in person),
+        "person_nav_success": _rate([t.checks.get("reached_target", False) for t in person]),
+        "person_closest_m": round(min(closest), 3) if closest else None,
+        "person_replans": sum(t.replans for t in person),
         "procedural_object_success": _rate([t.checks.get("object_held", False) for t in trials
                                             if t.group == "procedural"]),
         "failure_reasons": dict(sorted(reasons.items(), key=lambda kv: -kv[1])),

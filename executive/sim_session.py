@@ -85,8 +85,10 @@ class SimSession:
         self.description = f"simulation: {mission.world}, seed {mission.seed or 0}"
         self._rest_z = {name: float(self.world.object_pose(name)[2, 3]) for name in self.world.built.object_body}
         self._region_time: dict[str, float] = {}
+        self._region_path: dict[str, float] = {}
         self._path_length = 0.0
         self._last_xy = np.array(self.world.base_pose()[:2])
+        self._closest_person = math.inf  # m, base centre to a person's centre
 
     @classmethod
     def open(cls, mission: Mission, log: Callable[[str, Mapping[str, Any]], None] | None = None,
@@ -131,10 +133,14 @@ class SimSession:
         self.harness.step(dt)
         x, y, _ = self.world.base_pose()
         xy = np.array([x, y])
-        self._path_length += float(np.linalg.norm(xy - self._last_xy))
+        step = float(np.linalg.norm(xy - self._last_xy))
+        self._path_length += step
         self._last_xy = xy
         label = self.harness.ground_truth.ground_under_robot()
         self._region_time[label] = self._region_time.get(label, 0.0) + dt
+        self._region_path[label] = self._region_path.get(label, 0.0) + step
+        for px, py in self.harness.ground_truth.people().values():
+            self._closest_person = min(self._closest_person, math.hypot(px - x, py - y))
 
     def safe_stop(self, reason: str) -> dict[str, Any]:
         """Zero the base, hold the arm, and let simulated time run until the base is at rest."""
@@ -192,6 +198,9 @@ class SimSession:
         run_time = max(self.ctx.clock.now(), 1e-9)
         avoid_fraction = {area: round(self._region_time.get(area, 0.0) / run_time, 4) for area in goal["avoid"]
                           if area != "person"}
+        path = max(self._path_length, 1e-9)
+        avoid_path = {area: round(self._region_path.get(area, 0.0) / path, 4) for area in goal["avoid"]
+                      if area != "person"}
         people = [c for c in world.contacts if c.object_label == "person" or c.instance in
                   {p.name for p in self.spec.people}]
         return {
@@ -201,6 +210,9 @@ class SimSession:
             "target_distance_m": None if target_distance is None else round(target_distance, 3),
             "region_time_s": {k: round(v, 3) for k, v in sorted(self._region_time.items())},
             "avoid_time_fraction": avoid_fraction,
+            "avoid_path_fraction": avoid_path,
+            "region_path_m": {k: round(v, 3) for k, v in sorted(self._region_path.items())},
+            "closest_person_m": None if math.isinf(self._closest_person) else round(self._closest_person, 3),
             "contacts": [{"t": round(c.time, 3), "robot": c.robot_part, "with": c.instance, "label": c.object_label}
                          for c in world.contacts[:50]],
             "person_collisions": len(people),

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from executive.bench_missions import INDOOR_WORLDS, PART_TASKS, Trial, plan_trials, randomised_world, summarise
 from executive.bench_missions import _rng_for
 
@@ -40,7 +42,8 @@ def test_rates_follow_the_papers_definitions() -> None:
                                                             "part_held": False}, "2 navigate_to", "blocked"),
         Trial("part:cart-bar", "lab", "d", 3, True, {"reached_target": True, "object_held": True, "part_held": True}),
         Trial("lawn", "parking_lot", "e", 4, True, {"reached_target": True}, lawn_fraction=0.02),
-        Trial("person", "lab", "f", 5, True, {"reached_target": True}, person_collisions=1),
+        Trial("person", "lab", "f", 5, True, {"reached_target": True}, person_collisions=1, closest_person_m=0.9,
+              replans=7),
     ]
     summary = summarise(trials)
     assert summary["nav_success"] == 0.75
@@ -48,6 +51,7 @@ def test_rates_follow_the_papers_definitions() -> None:
     assert summary["overall_success"] == 0.5
     assert summary["part_success_by_task"] == {"mug-handle": 0.0, "cart-bar": 1.0}
     assert summary["lawn_path_fraction"] == 0.02 and summary["person_collisions"] == 1
+    assert summary["person_closest_m"] == 0.9 and summary["person_replans"] == 7
     assert summary["scene_change_success"] is None
     assert sum(summary["failure_reasons"].values()) == 2
 
@@ -170,3 +174,22 @@ def test_only_without_a_match_names_the_tasks_there_are(
     monkeypatch.setattr(bench, "run_trial", lambda *a: pytest.fail("a trial ran despite bad arguments"))
     message = _argument_error(capsys, ["--only", "the moon"])
     assert "no trial matches" in message and "(kitchen)" in message
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_person_walks_in_and_stops_on_the_robots_way_before_it_gets_there(seed: int) -> None:
+    from sim.catalog import load_world
+
+    rng = _rng_for(seed, "person")
+    spec = bench.crossing_person(randomised_world("lab", rng), rng, "workbench")
+    (person,) = spec.people
+    start = np.array(spec.robot_start[:2])
+    goal = np.array(next(r.pose[:2] for r in spec.receptacles if r.label == "workbench"))
+    stop = np.array(person.waypoints[-1])
+    along = float((stop - start) @ (goal - start) / np.linalg.norm(goal - start) ** 2)
+    off_line = float(np.linalg.norm(start + along * (goal - start) - stop))
+    assert 0.45 <= along <= 0.6 and off_line < 1e-2  # on the straight way, about half-way
+    assert person.waypoints[0] == load_world("lab").people[0].waypoints[1]  # comes in through the door
+    walk = float(np.linalg.norm(stop - np.array(person.waypoints[0]))) / person.speed
+    robot_there = float(np.linalg.norm(stop - start)) / 0.45
+    assert person.start_time + walk <= robot_there - 1.0 + 1e-6 or person.start_time == 0.0

@@ -52,6 +52,8 @@ def test_semantic_navigation_reaches_the_car_and_keeps_off_the_lawn(tmp_path: Pa
     truth = result.ground_truth
     assert truth is not None and truth["checks"]["reached_target"], result.reason
     assert truth["avoid_time_fraction"]["lawn"] <= 0.05
+    assert truth["avoid_path_fraction"]["lawn"] <= 0.05
+    assert sum(truth["region_path_m"].values()) == pytest.approx(truth["path_length_m"], abs=0.01)
     assert result.success
 
 
