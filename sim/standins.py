@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from drivers.b1 import B1Limits
 from drivers.clock import Clock, WallClock
-from drivers.codecs import CodecError
+from drivers.codecs import CodecError, message_builder
 from drivers.codecs import b1 as b1c
 from drivers.codecs import z1 as z1c
 from drivers.control_loop import ControlLoop
@@ -266,7 +266,11 @@ class Z1Faults:
 _MOVES = (z1c.ArmFSM.MOVEJ, z1c.ArmFSM.MOVEL)
 
 
-@functools.lru_cache(maxsize=64)
+# Built every 2 ms cycle: positional builders skip the frozen dataclasses' __init__.
+_build_joint_state = message_builder(z1c.JointState)
+_build_recv_state = message_builder(z1c.RecvState)
+
+
 @functools.lru_cache(maxsize=64)
 def _motor_status(temperature: int, error: int, connection_bits: int) -> z1c.MotorStatus:
     # Memoised: the same few statuses repeat every 2 ms cycle (frozen, so sharing is safe).
@@ -417,9 +421,9 @@ class Z1Controller(_Threaded):
         for i in range(7):
             temp = f.temperature.get(i, self.config.temperature_c)
             first = _motor_status(temp, f.motor_error.get(i, 0), (f.connection.get(i, 0) & 0x3) << 6)
-            joints.append(z1c.JointState(tau[i], dq[i], 0.0, q[i], (first, nominal)))
+            joints.append(_build_joint_state(tau[i], dq[i], 0.0, q[i], (first, nominal)))
         cart = tuple(self.config.q_to_posture(q_arr[:6])) if self.config.q_to_posture else (0.0,) * 6
-        return z1c.RecvState(state=int(self.fsm), joints=tuple(joints), cartesian=cart)
+        return _build_recv_state(int(self.fsm), tuple(joints), cart)
 
     def _send_state(self) -> None:
         if self.faults.silent:

@@ -12,6 +12,11 @@ struct.error, so a driver can reject and count a bad frame with one `except`.
 
 from __future__ import annotations
 
+import dataclasses
+from typing import Any, Callable, TypeVar
+
+M = TypeVar("M")
+
 
 class CodecError(ValueError):
     """A frame could not be decoded or a message could not be encoded; says which and why."""
@@ -29,4 +34,28 @@ class MotorCodecError(CodecError):
     """Bad GO-M8010-6 or MIT-mode motor frame or message."""
 
 
-__all__ = ["CodecError", "B1CodecError", "Z1CodecError", "MotorCodecError"]
+def message_builder(cls: type[M]) -> Callable[..., M]:
+    """A positional constructor for frozen message dataclass `cls` that skips `__init__`.
+
+    A frozen dataclass's `__init__` sets each field through `object.__setattr__`; for the
+    decoders, which fill every field from the frame at 500 Hz, that is most of a decode. The
+    builder writes the instance's `__dict__` directly: same object, same equality and hash.
+    Only for classes without `__post_init__` or slots; arguments in field order, all required.
+    """
+    if not dataclasses.is_dataclass(cls) or hasattr(cls, "__post_init__") or hasattr(cls, "__slots__"):
+        raise TypeError(f"message_builder: {cls!r} must be a plain frozen dataclass")
+    names = tuple(f.name for f in dataclasses.fields(cls))
+    new = object.__new__
+
+    def build(*values: Any) -> M:
+        if len(values) != len(names):
+            raise TypeError(f"{cls.__name__}: need {len(names)} values, got {len(values)}")
+        obj = new(cls)
+        obj.__dict__.update(zip(names, values))
+        return obj
+
+    build.__name__ = f"build_{cls.__name__}"
+    return build
+
+
+__all__ = ["CodecError", "B1CodecError", "Z1CodecError", "MotorCodecError", "message_builder"]

@@ -15,7 +15,7 @@ import math
 import struct
 from dataclasses import dataclass, field, fields
 
-from drivers.codecs import B1CodecError
+from drivers.codecs import B1CodecError, message_builder
 from drivers.codecs.crc import unitree_crc32, unitree_crc32_encrypted
 
 HEAD = b"\xfe\xef"
@@ -170,6 +170,11 @@ def _all_finite(values: tuple[object, ...]) -> bool:
         return False
 
 
+_build_high_cmd = message_builder(HighCmd)
+_build_high_state = message_builder(HighState)
+_build_imu = message_builder(ImuState)
+
+
 def _check_frame(frame: bytes, size: int, what: str, cover: int, crc_at: int) -> bool:
     """Validates length, head, level flag and CRC; returns True if the CRC was the encrypted form."""
     if not isinstance(frame, (bytes, bytearray, memoryview)):
@@ -225,12 +230,10 @@ def decode_high_cmd(frame: bytes) -> HighCmd:
     """145-byte frame -> HighCmd; raises B1CodecError on wrong length, head, level or CRC."""
     encrypted = _check_frame(frame, HIGH_CMD_SIZE, "HighCmd", _CMD_CRC_COVER, _CMD_CRC_AT)
     v = _CMD.unpack(bytes(frame))
-    return HighCmd(
-        frame_reserve=v[2], sn=(v[3], v[4]), version=(v[5], v[6]), band_width=v[7], mode=v[8], gait_type=v[9],
-        speed_level=v[10], foot_raise_height=v[11], body_height=v[12], position=(v[13], v[14]),
-        euler=(v[15], v[16], v[17]), velocity=(v[18], v[19]), yaw_speed=v[20], d_com_xy=(v[21], v[22]),
-        d_stand_foot_xy=(v[23], v[24]), bms_off=v[25], bms_reserve=v[26], led=v[27], wireless_remote=v[28],
-        reserve=v[29], encrypted_crc=encrypted,
+    return _build_high_cmd(
+        v[8], v[9], v[10], v[11], v[12], (v[13], v[14]), (v[15], v[16], v[17]), (v[18], v[19]), v[20],
+        (v[21], v[22]), (v[23], v[24]), v[25], v[26], v[27], v[28], v[29], v[2], (v[3], v[4]), (v[5], v[6]), v[7],
+        encrypted,
     )  # fmt: skip
 
 
@@ -300,16 +303,13 @@ def decode_high_state(frame: bytes) -> HighState:
     encrypted = _check_frame(frame, HIGH_STATE_SIZE, "HighState", _STATE_CRC_COVER, _STATE_CRC_AT)
     frame = bytes(frame)
     v = _STATE.unpack(frame)
-    imu = ImuState(quaternion=v[8:12], gyroscope=v[12:15], accelerometer=v[15:18], rpy=v[18:21], temperature=v[21])
+    imu = _build_imu(v[8:12], v[12:15], v[15:18], v[18:21], v[21])
     motors = _decode_motors(frame[_MOTORS_AT:_MOTORS_END])
     bms = _decode_bms(frame[_MOTORS_END:_BMS_END])
     r = v[22 + 220 + 52 :]
-    return HighState(
-        frame_reserve=v[2], sn=(v[3], v[4]), version=(v[5], v[6]), band_width=v[7], imu=imu,
-        motor_state=motors, bms=bms, foot_force=r[0:4], foot_force_est=r[4:8], mode=r[8],
-        progress=r[9], gait_type=r[10], foot_raise_height=r[11], position=r[12:15], body_height=r[15],
-        velocity=r[16:19], yaw_speed=r[19], range_obstacle=r[20:24], foot_position_2_body=r[24:36],
-        foot_speed_2_body=r[36:48], wireless_remote=r[48], reserve=r[49], encrypted_crc=encrypted,
+    return _build_high_state(
+        imu, motors, bms, r[0:4], r[4:8], r[8], r[9], r[10], r[11], r[12:15], r[15], r[16:19], r[19], r[20:24],
+        r[24:36], r[36:48], r[48], r[49], v[2], (v[3], v[4]), (v[5], v[6]), v[7], encrypted,
     )  # fmt: skip
 
 

@@ -18,7 +18,7 @@ import struct
 from dataclasses import dataclass
 from typing import Literal, Union
 
-from drivers.codecs import Z1CodecError
+from drivers.codecs import Z1CodecError, message_builder
 
 HEAD = b"\xfe\xff"
 SEND_CMD_SIZE = 147
@@ -180,6 +180,13 @@ class RecvState:
     cartesian: tuple[float, ...] = (0.0,) * 6
 
 
+_build_joint_cmd = message_builder(JointCmd)
+_build_joint_cmds = message_builder(JointCmds)
+_build_send_cmd = message_builder(SendCmd)
+_build_joint_state = message_builder(JointState)
+_build_recv_state = message_builder(RecvState)
+
+
 def _check(frame: bytes, size: int, what: str) -> bytes:
     if not isinstance(frame, (bytes, bytearray, memoryview)):
         raise Z1CodecError(f"{what}: expected bytes, got {type(frame).__name__}")
@@ -249,7 +256,7 @@ def decode_send_cmd(frame: bytes, form: UnionForm | None = None) -> SendCmd:
     payload: Payload
     if form == "joints":
         v = _JOINT_CMDS.unpack(body)
-        payload = JointCmds(tuple(JointCmd(*v[5 * i : 5 * i + 5]) for i in range(7)))
+        payload = _build_joint_cmds(tuple(_build_joint_cmd(*v[5 * i : 5 * i + 5]) for i in range(7)))
     elif form == "traj":
         v = _TRAJ.unpack_from(body)
         payload = TrajCmd(v[0], v[1:7], v[7:13], v[13], v[14], v[15], v[16])
@@ -261,7 +268,7 @@ def decode_send_cmd(frame: bytes, form: UnionForm | None = None) -> SendCmd:
             raise Z1CodecError(f"SendCmd.name: label bytes {raw.hex()} are not ASCII") from None
     else:
         raise Z1CodecError(f"decode_send_cmd: unknown union form {form!r}")
-    return SendCmd(state=state, track=track, payload=payload)
+    return _build_send_cmd(state, track, payload)
 
 
 def encode_recv_state(state: RecvState) -> bytes:
@@ -292,5 +299,6 @@ def decode_recv_state(frame: bytes) -> RecvState:
     joints = []
     for i in range(7):
         j = v[2 + 10 * i : 12 + 10 * i]
-        joints.append(JointState(j[0], j[1], j[2], j[3], (_motor_status(j[4], j[5], j[6]), _motor_status(j[7], j[8], j[9]))))
-    return RecvState(state=v[1], joints=tuple(joints), cartesian=v[72:78])
+        joints.append(_build_joint_state(j[0], j[1], j[2], j[3], (_motor_status(j[4], j[5], j[6]),
+                                                                   _motor_status(j[7], j[8], j[9]))))
+    return _build_recv_state(v[1], tuple(joints), v[72:78])
