@@ -3,7 +3,7 @@
     geff bench sim [--world kitchen] [--seconds 6] [--frames 12]
 
 Headline keys: `raycast_ms_320x240`, `raycast_ms_640x480` (median ms per head-camera capture,
-noise and shading included), `physics_step_us` (median µs per 2 ms physics step while the base
+noise and shading included, the cast split over `ray_threads` threads), `physics_step_us` (median µs per 2 ms physics step while the base
 drives), `real_time_factor` (simulated s per wall s of the full lock-step harness: drivers,
 stand-ins, physics, head camera at 5 Hz, 320x240, driving the base) at the robot's 2 ms
 control cycle; `real_time_factor_10ms_control_cycle` is the same with `control_period=0.01`.
@@ -21,11 +21,11 @@ from typing import Any
 CAMERA_HZ = 5.0
 
 
-def _capture_ms(world: Any, width: int, height: int, frames: int) -> tuple[float, float]:
+def _capture_ms(world: Any, width: int, height: int, frames: int, threads: int | None = None) -> tuple[float, float]:
     from drivers.camera import CameraIntrinsics
     from sim.cameras import DEFAULT_HFOV_DEG, head_camera
 
-    cam = head_camera(world, intrinsics=CameraIntrinsics.from_hfov(width, height, DEFAULT_HFOV_DEG))
+    cam = head_camera(world, intrinsics=CameraIntrinsics.from_hfov(width, height, DEFAULT_HFOV_DEG), threads=threads)
     cam.capture()  # warm up
     full, cast = [], []
     for _ in range(frames):
@@ -94,6 +94,7 @@ def main(argv: list[str]) -> dict[str, Any]:
     parser.add_argument("--steps", type=int, default=2000, help="physics steps for the step median")
     args = parser.parse_args(argv)
 
+    from sim.cameras import default_ray_threads
     from sim.catalog import load_world
     from sim.world import SimWorld
 
@@ -101,6 +102,7 @@ def main(argv: list[str]) -> dict[str, Any]:
     world = SimWorld(spec)
     world.step(0.5)  # objects settle and fall asleep
     full_320, cast_320 = _capture_ms(world, 320, 240, args.frames)
+    _, cast_320_one = _capture_ms(world, 320, 240, args.frames, threads=1)
     full_640, cast_640 = _capture_ms(world, 640, 480, max(3, args.frames // 3))
     physics = _physics_us(world, args.steps)
     world.reset()
@@ -121,6 +123,8 @@ def main(argv: list[str]) -> dict[str, Any]:
         "real_time_factor": round(rtf, 2),
         "real_time_factor_target": 5.0,
         "cast_only_ms_320x240": round(cast_320, 2),
+        "cast_only_ms_320x240_one_thread": round(cast_320_one, 2),
+        "ray_threads": default_ray_threads(),
         "cast_only_ms_640x480": round(cast_640, 2),
         "real_time_factor_without_camera": round(rtf_no_camera, 2),
         "real_time_factor_10ms_control_cycle": round(rtf_10ms, 2),
@@ -137,5 +141,5 @@ def main(argv: list[str]) -> dict[str, Any]:
         "frames": frames,
         "sim_seconds": args.seconds,
         "geoms": int(world.model.ngeom),
-        "note": "medians on a shared 2-core machine; lock-step cycle 2 ms",
+        "note": "medians; lock-step cycle 2 ms; wall-clock keys depend on free cores (see load_average_1min)",
     }

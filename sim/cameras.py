@@ -215,11 +215,11 @@ class RayCastCamera:
 
 
 def head_camera(world: SimWorld, intrinsics: CameraIntrinsics | None = None, noise: DepthNoise | None = None,
-                seed: int = 0, clock: Clock | None = None) -> RayCastCamera:
+                seed: int = 0, clock: Clock | None = None, threads: int | None = None) -> RayCastCamera:
     """The head RGB-D camera at the front of the B1 body (default 320x240, 87 deg HFOV)."""
     b = world.built
     return RayCastCamera(world, "head", b.head_camera_body, b.T_body_head, intrinsics, noise, seed, clock,
-                         exclude_body=b.base_body)
+                         exclude_body=b.base_body, threads=threads)
 
 
 def wrist_camera(world: SimWorld, intrinsics: CameraIntrinsics | None = None, noise: DepthNoise | None = None,
