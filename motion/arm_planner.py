@@ -10,6 +10,14 @@ a `threading.Event` is set: the event is polled by OMPL's PlannerTerminationCond
 pre-empted skill that sets it stops the planner at once. Solutions are shortened by OMPL's
 PathSimplifier and then re-checked segment by segment before they are returned.
 
+A start that touches the scene (the arm left against a counter by a push, or resting within
+`scene_margin` of a perceived surface) is not refused: with `escape_start` (default) the
+configurations within `escape_radius` rad (L-inf) of it count as valid when they are inside the
+limits, free of self-collision, and no nearer the scene than the start (`scene_clearance`), so
+the plan's first stretch can only move out of contact, never deeper; beyond that radius the full
+check applies. A start more than `escape_depth` m inside the scene (a model that is wrong, not a
+touch), outside the limits or in self-collision is still "invalid_start".
+
 Determinism: with `seed` set (default 1) each plan re-seeds OMPL before building its planner,
 so the same request gives the same path (what the simulator's same-seed-same-log promise
 needs); simplification normally converges well inside `simplify_time`, keeping it repeatable.
@@ -107,6 +115,9 @@ class ArmPlanner:
     scene_margin: float = 0.02
     simplify_time: float = 1.0
     seed: int | None = 1
+    escape_start: bool = True
+    escape_radius: float = 0.3
+    escape_depth: float = 0.03
 
     def __post_init__(self) -> None:
         if self.planner not in PLANNERS:
@@ -115,6 +126,10 @@ class ArmPlanner:
         self.collision = ArmCollision(self.kinematics, scene_margin=self.scene_margin)
         self._lock = threading.Lock()
         self._escape: tuple[NDArray[np.float64], float] = (np.zeros(6), 0.0)
+        # (start, least clearance m, radius rad): the escape from a start touching the scene
+        self._clearance_floor: tuple[NDArray[np.float64], float, float] = (np.zeros(6), 0.0, 0.0)
+        if not self.escape_radius >= 0:
+            raise ArmPlanningError(f"ArmPlanner.escape_radius: need >= 0 rad, got {self.escape_radius}")
         self.space = ob.RealVectorStateSpace(6)
         bounds = ob.RealVectorBounds(6)
         for i in range(6):
@@ -137,6 +152,9 @@ class ArmPlanner:
         start, radius = self._escape
         if radius > 0 and np.max(np.abs(np.asarray(q) - start)) < radius:
             return not self.collision.self_collision(q)
+        start, floor, radius = self._clearance_floor
+        if radius > 0 and np.max(np.abs(np.asarray(q) - start)) < radius:
+            return not self.collision.self_collision(q) and self.collision.scene_clearance(q) >= floor
         return not self.collision.in_collision(q)
 
     def segment_valid(self, q0: NDArray[np.floating], q1: NDArray[np.floating]) -> bool:
@@ -176,6 +194,7 @@ class ArmPlanner:
                 return self._plan(q0, q1, float(time_budget), cancel)
             finally:
                 self._escape = (q0, 0.0)
+                self._clearance_floor = (q0, 0.0, 0.0)
 
     def _plan(self, q0: NDArray[np.float64], q1: NDArray[np.float64], budget: float, cancel: threading.Event) -> ArmPlan:
         t0 = time.perf_counter()
@@ -185,12 +204,19 @@ class ArmPlanner:
 
         if cancel.is_set():
             return done("cancelled")
+        escaping = ""
         if not self.is_valid(q0):
-            return done("invalid_start", detail=self._why(q0))
+            if not self._may_escape(q0):
+                return done("invalid_start", detail=self._why(q0))
+            clearance = self.collision.scene_clearance(q0)
+            if clearance < -self.escape_depth:
+                return done("invalid_start", detail=f"{clearance:.3f} m deep {self._why(q0)}")
+            self._clearance_floor = (q0, clearance - 1e-6, float(self.escape_radius))
+            escaping = f"escaped a start {clearance:.3f} m from the scene: {self._why(q0)}"
         if not self.is_valid(q1):
             return done("invalid_goal", detail=self._why(q1))
         if self.segment_valid(q0, q1):
-            return done("solved", np.stack([q0, q1]), "straight segment is free")
+            return done("solved", np.stack([q0, q1]), escaping or "straight segment is free")
 
         if self.seed is not None:
             _reseed(self.seed)
@@ -212,6 +238,7 @@ class ArmPlanner:
             elapsed = time.perf_counter() - t0
             return done("timeout" if elapsed >= budget else "failed", detail=status.asString())
         path = setup.getSolutionPath()
+        raw = self._waypoints(path, q0, q1)
         simplifier = og.PathSimplifier(si)
         simplifier.simplify(
             path,
@@ -222,12 +249,27 @@ class ArmPlanner:
         )
         if cancel.is_set():
             return done("cancelled")
+        # OMPL checks its own interpolation points; ours may fall between them. A simplified
+        # path that fails ours gives way to the planner's raw path, if that passes.
+        for waypoints in (self._waypoints(path, q0, q1), raw):
+            if all(self.segment_valid(a, b) for a, b in zip(waypoints[:-1], waypoints[1:])):
+                return done("solved", waypoints, escaping)
+        return done("failed", detail="the path failed the re-check")
+
+    @staticmethod
+    def _waypoints(path: og.PathGeometric, q0: NDArray[np.float64], q1: NDArray[np.float64]) -> NDArray[np.float64]:
         waypoints = np.array([[s[i] for i in range(6)] for s in path.getStates()])
         waypoints[0], waypoints[-1] = q0, q1
-        for a, b in zip(waypoints[:-1], waypoints[1:]):
-            if not self.segment_valid(a, b):
-                return done("failed", detail="simplified path failed the re-check")
-        return done("solved", waypoints)
+        return waypoints
+
+    def _may_escape(self, q: NDArray[np.float64]) -> bool:
+        """A start that fails only the scene check (inside the limits, no self-collision)."""
+        return (
+            self.escape_start
+            and self.escape_radius > 0
+            and self.kinematics.within_limits(q)
+            and not self.collision.self_collision(q)
+        )
 
     def _why(self, q: NDArray[np.float64]) -> str:
         if not self.kinematics.within_limits(q):

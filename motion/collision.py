@@ -233,6 +233,21 @@ class ArmCollision:
             return True
         return self._distance_collides(q)
 
+    def scene_clearance(self, q: NDArray[np.floating]) -> float:
+        """Least distance (m) from a link to the robot body or the scene at `q`, negative when
+        they overlap (by about the depth for the distance function's spheres; coal's shapes
+        report penetration as a negative distance too); inf without obstacles."""
+        best = np.inf
+        if len(self.geom.collisionPairs) > self.n_self_pairs:
+            pin.computeDistances(self.kin.model, self.data, self.geom, self.geom_data, self.kin.full_q(q))
+            results = self.geom_data.distanceResults
+            best = min(float(results[i].min_distance) for i in range(self.n_self_pairs, len(results)))
+        if self._distance is not None:
+            centres, radii = self.link_spheres(q)
+            d = np.asarray(self._distance(centres), dtype=np.float64)
+            best = min(best, float(np.min(d - radii)))
+        return best
+
     def in_collision(self, q: NDArray[np.floating]) -> bool:
         """Self- or scene-collision at `q` (one pass, stopping at the first hit)."""
         if self._compute(q, stop_at_first=True):

@@ -21,6 +21,7 @@ whole mug), all (N, 3) in `map`:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Callable
 
 import numpy as np
@@ -40,6 +41,112 @@ GRIPPER_CLOSED = z1_model.GRIPPER_UPPER
 
 class GraspError(ValueError):
     """The part cannot be grasped this way (too few points, too thick); says why."""
+
+
+@dataclass(frozen=True, eq=False)  # compared and hashed by identity: it holds arrays
+class JawGeometry:
+    """The Z1 gripper in the `gripper_tcp` frame (x approach, z towards the moving jaw), m.
+
+    fixed_face: z of the fixed jaw's inner face; tip_x / palm_x: x of the finger tips and of
+    the housing's front face; half_width: the jaws' half extent along y; stator_boxes: the
+    housing and fixed jaw as (T_tcp_box, half sizes); mover_box: the moving jaw in its joint's
+    frame (T_joint_box, half sizes); T_tcp_pivot: the moving jaw's joint (rotation about y)."""
+
+    fixed_face: float
+    tip_x: float
+    palm_x: float
+    half_width: float
+    stator_boxes: tuple[tuple[Matrix4, NDArray[np.float64]], ...]
+    mover_box: tuple[Matrix4, NDArray[np.float64]]
+    T_tcp_pivot: Matrix4
+
+    def _T_tcp_mover(self, angle: float) -> Matrix4:
+        c, s = np.cos(angle), np.sin(angle)
+        R = np.eye(4)
+        R[:3, :3] = [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]
+        return self.T_tcp_pivot @ R
+
+    def corners(self, angle: float) -> NDArray[np.float64]:
+        """(K, 3) corners of every gripper box with the gripper at `angle` rad (TCP frame)."""
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
+        T_mover, half_m = self.mover_box
+        boxes = [*self.stator_boxes, (self._T_tcp_mover(angle) @ T_mover, half_m)]
+        return np.vstack([(signs * half) @ T[:3, :3].T + T[:3, 3] for T, half in boxes])
+
+    def gap_at_tcp(self, angle: float) -> float | None:
+        """Distance (m) along z from the fixed jaw's face to the moving jaw's face at the TCP
+        station (x = 0), or None where the moving jaw no longer reaches over the TCP."""
+        T_mover, half = self.mover_box
+        T = self._T_tcp_mover(angle) @ T_mover
+        a = T[:3, :3] @ np.array([-half[0], 0.0, -half[2]]) + T[:3, 3]  # inner face, back end
+        b = T[:3, :3] @ np.array([half[0], 0.0, -half[2]]) + T[:3, 3]  # inner face, tip
+        if not min(a[0], b[0]) <= 0.0 <= max(a[0], b[0]) or abs(b[0] - a[0]) < 1e-12:
+            return None
+        z = a[2] + (b[2] - a[2]) * (0.0 - a[0]) / (b[0] - a[0])
+        return float(z - self.fixed_face)
+
+    @property
+    def opening_table(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(gaps, angles): the gap at the TCP rising with the opening, while the jaw covers it."""
+        return _opening_table(self)
+
+    @property
+    def max_gap(self) -> float:
+        """The widest gap (m) at the TCP with the moving jaw still over it."""
+        return float(self.opening_table[0][-1])
+
+    def angle_for_gap(self, gap: float) -> float:
+        """Gripper angle (rad, negative = open) leaving `gap` m between the jaws at the TCP."""
+        gaps, angles = self.opening_table
+        return float(np.interp(gap, gaps, angles))
+
+
+@lru_cache(maxsize=4)
+def _opening_table(jaws: JawGeometry) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    gaps, angles = [], []
+    for angle in np.linspace(z1_model.GRIPPER_UPPER, z1_model.GRIPPER_LOWER, 1571):
+        g = jaws.gap_at_tcp(float(angle))
+        if g is None or (gaps and g <= gaps[-1]):
+            break
+        gaps.append(g)
+        angles.append(float(angle))
+    return np.array(gaps), np.array(angles)
+
+
+def _box_half(geometry) -> NDArray[np.float64]:  # type: ignore[no-untyped-def]
+    return np.asarray(geometry.halfSide, dtype=np.float64).copy()
+
+
+@lru_cache(maxsize=1)
+def z1_jaws() -> JawGeometry:
+    """The Z1 gripper's geometry from the URDF's collision boxes (gripperStator: housing and
+    fixed jaw, gripperMover: the moving jaw) and the `gripper_tcp` frame."""
+    kin = Z1Kinematics()
+    model, geom = kin.model, kin.collision_model
+    tcp = model.frames[kin.tcp_id]
+    T_j6_tcp = tcp.placement.homogeneous
+    T_tcp_j6 = np.linalg.inv(T_j6_tcp)
+    mover_joint = model.getJointId(z1_model.GRIPPER_JOINT)
+    stator = []
+    mover = None
+    for g in geom.geometryObjects:
+        if g.name.startswith("gripperStator"):
+            stator.append((T_tcp_j6 @ g.placement.homogeneous, _box_half(g.geometry)))
+        elif g.name.startswith("gripperMover"):
+            mover = (g.placement.homogeneous.copy(), _box_half(g.geometry))
+    if len(stator) < 2 or mover is None:
+        raise GraspError(f"{kin.urdf}: expected gripperStator housing + jaw and a gripperMover box")
+    jaw = max(stator, key=lambda b: b[0][0, 3])  # the fixed jaw reaches furthest forward
+    housing = min(stator, key=lambda b: b[0][0, 3])
+    return JawGeometry(
+        fixed_face=float(jaw[0][2, 3] + jaw[1][2]),
+        tip_x=float(jaw[0][0, 3] + jaw[1][0]),
+        palm_x=float(housing[0][0, 3] + housing[1][0]),
+        half_width=float(min(jaw[1][1], mover[1][1])),
+        stator_boxes=tuple(stator),
+        mover_box=mover,
+        T_tcp_pivot=T_tcp_j6 @ model.jointPlacements[mover_joint].homogeneous,
+    )
 
 
 @dataclass(frozen=True)
@@ -94,6 +201,11 @@ def gripper_angle_for_gap(gap: float) -> float:
     return float(np.clip(-np.arcsin(s), z1_model.GRIPPER_LOWER, z1_model.GRIPPER_UPPER))
 
 
+def max_jaw_gap() -> float:
+    """The Z1 gripper's widest gap at the TCP (m), from the URDF's jaws (about 0.068 m)."""
+    return z1_jaws().max_gap
+
+
 def plan_grasp(
     part_points: NDArray[np.floating],
     object_points: NDArray[np.floating],
@@ -135,7 +247,7 @@ def plan_grasp(
     # surface and a single outlier must not make a handle look too thick to grasp.
     across_z = rel @ z
     thickness = float(np.percentile(across_z, 95) - np.percentile(across_z, 5))
-    max_gap = JAW_PIVOT_TO_TCP
+    max_gap = max_jaw_gap()
     if thickness + jaw_margin > max_gap:
         raise GraspError(
             f"plan_grasp: part is {thickness:.3f} m thick across the jaws; the Z1 gripper opens "

@@ -58,14 +58,14 @@ class OpenPushCloseGrasp(Skill):
         if self.phase == "open":
             if self._gripper_wait(opened):
                 self.phase = "pregrasp"
-                self._move = self._plan_to(plan.T_map_pregrasp, "pre-grasp", line=False)
+                self._move = self._plan_to(plan.T_map_pregrasp, "pre-grasp", opened, line=False)
             return Status.RUNNING
         if self.phase in ("pregrasp", "push", "lift"):
             assert self._move is not None
             if not self._move.poll():
                 return Status.RUNNING
             if self.phase == "pregrasp":
-                self.phase, self._move = "push", self._plan_to(plan.T_map_grasp, "push", line=True)
+                self.phase, self._move = "push", self._plan_to(plan.T_map_grasp, "push", opened, line=True)
             elif self.phase == "push":
                 self.phase, self._move = "close", None
             else:
@@ -92,10 +92,12 @@ class OpenPushCloseGrasp(Skill):
         self._wait_until = None
         return True
 
-    def _plan_to(self, T_map_target: Any, what: str, line: bool) -> ArmMove:
+    def _plan_to(self, T_map_target: Any, what: str, gripper: float, line: bool) -> ArmMove:
+        """Plan the move keeping the gripper at the commanded `gripper` (rad): the measured
+        angle reads a hair outside the limits at a stop, and a jaw held off by a touch must
+        not be commanded to stay there."""
         planners = ctx_planners(self.ctx)
         T_map_base, q0 = self.ctx.T_map_base(), self.ctx.arm.q()
-        gripper = self.ctx.arm.gripper()[0]
 
         def plan(cancel: threading.Event):
             if line:

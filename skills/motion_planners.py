@@ -43,6 +43,11 @@ def look_at_pose(T_map_base: NDArray[np.float64], point: NDArray[np.float64], di
     return T
 
 
+STANDOFF_TILTS = (0.8, 0.5)
+"""Approach pitches (rad below horizontal) tried for a grasp standoff when the plan's own approach
+is achievable from no base pose (the pitches skills.part_query plans with from the robot's side)."""
+
+
 class MotionPlanners:
     """Planners backed by motion/. One instance per run; safe for one plan at a time."""
 
@@ -55,6 +60,7 @@ class MotionPlanners:
         self.perception = perception
         self.config = config
         self._lock = threading.Lock()
+        self._grasp_points: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
 
     # -- arm ------------------------------------------------------------------------------------
 
@@ -141,6 +147,7 @@ class MotionPlanners:
     def grasp_plan(self, part: Cluster, obj: Cluster, T_map_base, q0, cancel, approach=None) -> GraspPlan | None:
         from motion.grasp import GraspError, plan_grasp
 
+        self._grasp_points = (np.asarray(part.points, dtype=np.float64), np.asarray(obj.points, dtype=np.float64))
         try:
             plan = plan_grasp(part.points, obj.points, from_xy=T_map_base[:2, 3], approach=approach, lift_height=self.config.lift_height)
         except GraspError as error:
@@ -172,12 +179,38 @@ class MotionPlanners:
         return None if ik.success else f"no IK at the grasp pose: {ik.reason}"
 
     def grasp_standoff(self, grid: SemanticGrid, plan: GraspPlan, robot_xy, standoff: float, cancel) -> BaseGoal | None:
+        """A base pose achieving the plan's approach at its grasp point; failing that (a top-down
+        grasp beyond the arm's reach from anywhere beside a desk), one achieving the same part's
+        grasp pitched down `STANDOFF_TILTS` rad from the robot's side, as the grasp is planned
+        again once the base is there."""
+        from motion.grasp import GraspError, plan_grasp
+
+        goal = self._standoff_for(grid, plan.T_map_grasp, plan.approach, robot_xy, standoff)
+        if goal is not None or self._grasp_points is None:
+            return goal
+        part, obj = self._grasp_points
+        toward = part.mean(axis=0)[:2] - np.asarray(robot_xy, dtype=np.float64)
+        toward = toward / (np.linalg.norm(toward) or 1.0)
+        for tilt in STANDOFF_TILTS:
+            approach = np.array([toward[0] * np.cos(tilt), toward[1] * np.cos(tilt), -np.sin(tilt)])
+            try:
+                alt = plan_grasp(part, obj, approach=approach, lift_height=self.config.lift_height)
+            except GraspError:
+                continue
+            if cancel is not None:
+                check_cancelled(cancel, "grasp standoff")
+            goal = self._standoff_for(grid, alt.T_map_grasp, alt.approach, robot_xy, standoff)
+            if goal is not None:
+                return goal
+        return None
+
+    def _standoff_for(self, grid: SemanticGrid, T_map_grasp, approach, robot_xy, standoff: float) -> BaseGoal | None:
         from motion.base_goal import select_standoff
 
-        target = np.asarray(plan.T_map_grasp[:3, 3], dtype=np.float64)
+        target = np.asarray(T_map_grasp[:3, 3], dtype=np.float64)
         rings = tuple(r for r in (standoff - 0.1, standoff, standoff + 0.1, standoff + 0.2, standoff + 0.3) if r > 0.3)
         goal = select_standoff(grid, np.asarray(robot_xy), target, self.kinematics, standoffs=rings, preferred=standoff,
-                               approach=np.asarray(plan.approach, dtype=np.float64))
+                               approach=np.asarray(approach, dtype=np.float64))
         return None if goal is None else BaseGoal(goal.x, goal.y, goal.yaw, target)
 
     # -- base -----------------------------------------------------------------------------------

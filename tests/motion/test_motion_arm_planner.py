@@ -162,9 +162,59 @@ def test_escape_radius_lets_an_arm_touching_the_scene_plan_out(planner: ArmPlann
     q_touch = LEFT.copy()
     T = planner.kinematics.fk(q_touch)
     scene = CollisionScene(boxes=[_box(T[:3, 3] + [0.0, 0.0, -0.05], [0.05, 0.05, 0.05])])  # under the TCP
-    p = ArmPlanner()
+    p = ArmPlanner(escape_start=False)
     p.set_scene(scene)
     assert p.plan(q_touch, RIGHT).status == "invalid_start"
     plan = p.plan(q_touch, RIGHT, time_budget=5.0, escape_radius=0.3)
     assert plan.solved
     assert p.is_valid(plan.path[-1]) and not p.is_valid(q_touch)  # strict again afterwards
+
+
+def _clearances(p: ArmPlanner, path: np.ndarray, step: float = 0.005) -> list[float]:
+    out = []
+    for a, b in zip(path[:-1], path[1:]):
+        n = max(1, int(np.ceil(np.max(np.abs(b - a)) / step)))
+        out += [p.collision.scene_clearance(a + (b - a) * k / n) for k in range(n + 1)]
+    return out
+
+
+def test_a_start_touching_the_scene_plans_out_without_going_deeper() -> None:
+    """The arm left against a counter (just after a push): the plan moves out of contact."""
+    p = ArmPlanner()
+    T = p.kinematics.fk(LEFT)
+    top = T[2, 3] - 0.012  # the counter's top 12 mm under the TCP: the fixed jaw is in it
+    p.set_scene(CollisionScene(boxes=[_box([T[0, 3], T[1, 3], top - 0.25], [0.4, 0.4, 0.5])]))
+    start_clearance = p.collision.scene_clearance(LEFT)
+    assert -0.03 < start_clearance < 0.0 and not p.is_valid(LEFT)
+    plan = p.plan(LEFT, RIGHT, time_budget=5.0)
+    assert plan.solved, plan.detail
+    assert "escaped a start" in plan.detail
+    clearances = _clearances(p, plan.path)
+    assert min(clearances) >= start_clearance - 1e-6  # never deeper than it started
+    assert p.is_valid(plan.path[-1]) and not p.is_valid(LEFT)  # the escape ends with the plan
+
+
+def test_a_start_within_the_margin_of_a_distance_field_plans_out() -> None:
+    """A perceived object (distance function: a ball under the gripper) just within the safety
+    margin of the resting arm: a start that is touching nothing plans out."""
+    p = ArmPlanner()
+    centre = p.kinematics.fk(LEFT)[:3, 3] - [0.0, 0.0, 0.15]
+    spheres, radii = p.collision.link_spheres(LEFT)
+    radius = float(np.min(np.linalg.norm(spheres - centre, axis=1) - radii)) - 0.01  # 1 cm gap
+    p.set_scene(CollisionScene(distance=lambda pts: np.linalg.norm(pts - centre, axis=1) - radius))
+    assert 0.0 < p.collision.scene_clearance(LEFT) < p.scene_margin and not p.is_valid(LEFT)
+    assert p.is_valid(RIGHT)
+    plan = p.plan(LEFT, RIGHT, time_budget=5.0)
+    assert plan.solved and "escaped a start" in plan.detail
+    assert min(_clearances(p, plan.path)) >= p.collision.scene_clearance(LEFT) - 1e-6
+
+
+def test_deep_or_self_colliding_starts_are_still_refused() -> None:
+    p = ArmPlanner()
+    p.set_scene(_pillar_scene())
+    inside = np.array([0.0, 1.5, -1.0, -0.5, 0.0, 0.0])  # TCP 7 cm into the pillar: a wrong model
+    plan = p.plan(inside, RIGHT)
+    assert plan.status == "invalid_start" and "deep" in plan.detail
+    folded = np.array([0.0, 0.0, -2.88, 0.0, 0.0, 0.0])
+    if p.collision.self_collision(folded):
+        assert p.plan(folded, RIGHT).status == "invalid_start"

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from drivers.transforms import is_rigid
-from motion.grasp import GraspError, gripper_angle_for_gap, linear_joint_path, plan_grasp
+from motion.grasp import GraspError, gripper_angle_for_gap, linear_joint_path, max_jaw_gap, plan_grasp, z1_jaws
 from motion.z1_kinematics import Z1Kinematics
 
 
@@ -48,6 +48,25 @@ def test_centred_part_is_approached_from_the_robot_side() -> None:
     plan = plan_grasp(part, obj, from_xy=np.array([-1.0, 0.0]), approach_pitch=0.0)
     np.testing.assert_allclose(plan.approach, [1.0, 0.0, 0.0], atol=0.05)
     assert plan_grasp(part, obj).approach[2] == pytest.approx(-1.0)  # no robot side: from above
+
+
+def test_the_largest_opening_is_the_urdf_jaws_gap_at_the_tcp() -> None:
+    jaws = z1_jaws()
+    # closed, the URDF's jaw faces are 12 mm apart at the TCP; the moving jaw (8 cm long, pivot
+    # 51 mm behind the TCP) covers the TCP up to about 0.81 rad open, a 68 mm gap
+    assert jaws.gap_at_tcp(0.0) == pytest.approx(0.012, abs=1e-9)
+    assert max_jaw_gap() == pytest.approx(0.068, abs=0.001)
+    assert jaws.tip_x == pytest.approx(0.03) and jaws.palm_x == pytest.approx(-0.04)
+
+
+def test_a_part_wider_than_the_old_51_mm_limit_but_within_the_jaws_is_planned() -> None:
+    """A 45 mm thick part (a computer mouse's width): 0.045 + 0.01 margin fits the 68 mm jaws."""
+    rng = np.random.default_rng(6)
+    part = rng.uniform([-0.05, -0.0225, -0.1], [0.05, 0.0225, 0.1], (400, 3)) + [1.0, 0.0, 1.0]
+    plan = plan_grasp(part, part, approach=np.array([1.0, 0.0, 0.0]))
+    assert plan.part_thickness == pytest.approx(0.0405, abs=0.003)  # its 5th-95th percentile span
+    with pytest.raises(GraspError, match="opens to at most 0.058"):
+        plan_grasp(part * [1, 1.8, 1], part * [1, 1.8, 1], approach=np.array([1.0, 0.0, 0.0]))
 
 
 def test_too_thick_part_and_bad_points_are_refused() -> None:
