@@ -1,12 +1,29 @@
 """SearchObject: find the object on or near the receptacle.
 
-Integrate a head frame, locate the object's text, keep clusters whose centroid lies over the
-receptacle's footprint grown by `search_radius` (and not below its bottom). If none is seen, look
-around: turn the base by each of `look_around_yaws` in turn, then raise the camera with the arm
-(the wrist camera above the receptacle, looking down), integrating frames at each viewpoint,
-before failing with "object not found". A found object out of the arm's reach from where the
-base stands (NavigateTo chose a standoff for the whole receptacle) makes the base step to a
-standoff for the object itself, so the arm skills that follow can reach it.
+At each viewpoint a few head frames are integrated (`LOOK_FRAMES`, so one noisy frame of a small
+object does not decide), then the object's text is located; a cluster counts if it scores at
+least `min_cluster_score` and its centroid lies over the receptacle's footprint grown by
+`search_radius` (and not below its bottom). The receptacle is re-located at every look: the
+cluster NavigateTo left on the blackboard was seen from afar and may be one fragment of a table
+top, and its fragments nearby are merged into one footprint (`receptacle_footprint`).
+
+Viewpoints, in order, until the object is seen:
+
+1. where the base stands, first turned to face the receptacle if it is not in front;
+2. a closer look at a weak hint: points near the receptacle that answer the text at
+   `HINT_SCORE` or more but too few or too weak to make a cluster (a thin screwdriver seen at a
+   grazing angle covers less than one teacher patch from the standoff): the base steps to a
+   standoff for that spot and looks again (at most `MAX_HINTS` spots, each once);
+3. the look-around turns, `look_around_yaws` (cumulative, as configured) measured from the
+   direction that faces the receptacle, so a search retried after a recovery turned the robot
+   still looks at the receptacle and to either side of it;
+4. the wrist camera raised over the receptacle's near half, looking down at it (motion's
+   `arm_look_at`, several distances and elevations tried).
+
+Then it fails with "object not found". A found object out of the arm's reach from where the
+base stands makes the base step to a standoff for the object itself; there it looks again (the
+cluster gains the nearer, denser view) and checks the reach with the refreshed cluster, stepping
+once more from the new pose if needed (`MAX_APPROACHES`).
 
 Reads: RECEPTACLE_CLUSTER. Writes: OBJECT_CLUSTER.
 """
@@ -18,6 +35,7 @@ import threading
 from typing import Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 from py_trees.common import Status
 
 from drivers.transforms import yaw_of
@@ -28,10 +46,33 @@ from skills.base import Skill, SkillFailure
 from skills.base_moves import BaseMove, ctx_planners
 from skills.context import RobotContext
 
-
-#: Where the raised wrist camera goes, in `base_link` (m): above the front of the body, within
-#: the Z1's reach from its mount (0.20, 0, 0.12): 0.5 m up and forward of it.
-RAISED_CAMERA_IN_BASE = (0.40, 0.0, 0.60)
+#: Head frames integrated at each viewpoint before the object is located.
+LOOK_FRAMES = 3
+#: A map point answering the object's text at least this much near the receptacle is a hint
+#: worth a closer look (the locate threshold is 0.6; a sub-patch object scores 0.4-0.85 on a
+#: handful of points, a counter top under a "mug" query stays below 0.3).
+HINT_SCORE = 0.4
+#: Hint points within this of the best hint point make up the hint, m.
+HINT_RADIUS = 0.15
+#: Closer looks at hints per search.
+MAX_HINTS = 2
+#: A hint this close to one already looked at is the same spot, m.
+HINT_SEPARATION = 0.3
+#: Steps towards a found object that is out of reach, per search.
+MAX_APPROACHES = 2
+#: Candidate clusters (best first) considered for reach and approach.
+MAX_CANDIDATES = 3
+#: A further candidate needs at least this share of the best one's points to count as another
+#: instance (a few points of table top answering "mug" beside a mug are its bleed, not a mug).
+ALTERNATIVE_SUPPORT = 0.3
+#: Receptacle fragments whose boxes are within this of each other are one receptacle, m.
+RECEPTACLE_GAP = 0.3
+#: The turn to face the receptacle is skipped when it is within this of straight ahead, rad.
+FACING_TOLERANCE = 0.3
+#: The wrist camera's look down at the receptacle: (distance m, elevation rad) tried in order.
+RAISED_VIEWS = ((0.45, 0.9), (0.40, 0.7), (0.50, 0.5), (0.35, 0.5))
+#: How far in from the receptacle's near edge the raised camera looks, m.
+RAISED_INSET = 0.25
 
 
 def near_receptacle(cluster: Cluster, receptacle: Cluster | None, radius: float) -> bool:
@@ -44,8 +85,94 @@ def near_receptacle(cluster: Cluster, receptacle: Cluster | None, radius: float)
     return bool(inside_xy and c[2] >= lo[2] - 0.05)
 
 
+def _box_gap(a_lo: NDArray, a_hi: NDArray, b_lo: NDArray, b_hi: NDArray) -> float:
+    """Euclidean gap (m) between two axis-aligned boxes in xy (0 where they overlap)."""
+    d = np.maximum(0.0, np.maximum(np.asarray(a_lo)[:2] - np.asarray(b_hi)[:2], np.asarray(b_lo)[:2] - np.asarray(a_hi)[:2]))
+    return float(np.hypot(d[0], d[1]))
+
+
+def receptacle_footprint(seed: Cluster | None, candidates: Sequence[Cluster], gap: float = RECEPTACLE_GAP) -> Cluster | None:
+    """The receptacle as one cluster: the candidate nearest `seed` (the cluster navigation went
+    to; the best candidate if None) merged with every candidate whose box comes within `gap` m
+    of the growing union, e.g. the fragments DBSCAN makes of a table top seen obliquely from
+    afar. Returns `seed` unchanged when no candidate lies within `gap` of it."""
+    pool = list(candidates)
+    if not pool:
+        return seed
+    if seed is None:
+        start = pool[0]
+    else:
+        gaps = [_box_gap(seed.lower, seed.upper, c.lower, c.upper) for c in pool]
+        k = int(np.argmin(gaps))
+        if gaps[k] > gap:
+            return seed
+        start = pool[k]
+    members = [start] if seed is None else [seed, start]
+    pool = [c for c in pool if c is not start]
+    lo, hi = np.min([m.lower for m in members], axis=0), np.max([m.upper for m in members], axis=0)
+    grown = True
+    while grown:
+        grown = False
+        rest = []
+        for c in pool:
+            if _box_gap(lo, hi, c.lower, c.upper) <= gap:
+                members.append(c)
+                lo, hi = np.minimum(lo, c.lower), np.maximum(hi, c.upper)
+                grown = True
+            else:
+                rest.append(c)
+        pool = rest
+    if len(members) == 1:
+        return members[0]
+    points = np.concatenate([np.asarray(m.points, dtype=np.float64).reshape(-1, 3) for m in members])
+    n = int(sum(m.n_points for m in members))
+    score = float(sum(m.score * m.n_points for m in members) / max(n, 1))
+    return Cluster(points.mean(axis=0), hi - lo, lo, hi, n, score, start.label, points)
+
+
+def hint_points(points: NDArray, scores: NDArray, receptacle: Cluster | None, radius: float,
+                min_score: float = HINT_SCORE, spread: float = HINT_RADIUS) -> NDArray | None:
+    """(N, 3) map points forming the strongest weak hint of the object near the receptacle: the
+    best-scoring point at `min_score` or more over the receptacle's grown footprint, with the
+    qualifying points within `spread` m of it. None if there is no such point."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    s = np.asarray(scores, dtype=np.float64)
+    keep = s >= min_score
+    if receptacle is not None and keep.any():
+        lo, hi = np.asarray(receptacle.lower), np.asarray(receptacle.upper)
+        keep &= np.all((pts[:, :2] >= lo[:2] - radius) & (pts[:, :2] <= hi[:2] + radius), axis=1)
+        keep &= pts[:, 2] >= lo[2] - 0.05
+    if not keep.any():
+        return None
+    idx = np.nonzero(keep)[0]
+    best = pts[idx[np.argmax(s[idx])]]
+    near = idx[np.linalg.norm(pts[idx] - best, axis=1) <= spread]
+    return pts[near]
+
+
+def instances(candidates: Sequence[Cluster], separation: float, support: float = ALTERNATIVE_SUPPORT) -> list[Cluster]:
+    """The best candidate and the others that look like further instances of the object, not
+    its bleed onto the surface around it: at least `separation` m from every instance kept and
+    with at least `support` times the best one's points."""
+    if not candidates:
+        return []
+    best = candidates[0]
+    kept = [best]
+    for c in candidates[1:]:
+        if c.n_points < support * best.n_points:
+            continue
+        if all(np.linalg.norm(np.asarray(c.centroid) - np.asarray(k.centroid)) >= separation for k in kept):
+            kept.append(c)
+    return kept
+
+
+def _cluster_of(points: NDArray, label: str, score: float) -> Cluster:
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    return Cluster(points.mean(axis=0), hi - lo, lo, hi, len(points), score, label, points)
+
+
 class SearchObject(Skill):
-    """Locate `object_text` on or near the receptacle, looking around before giving up."""
+    """Locate `object_text` on or near the receptacle, looking closer and around before giving up."""
 
     reads = (keys.RECEPTACLE_CLUSTER,)
     writes = (keys.OBJECT_CLUSTER,)
@@ -73,84 +200,223 @@ class SearchObject(Skill):
 
     def on_start(self) -> None:
         self.receptacle: Cluster | None = self.read(keys.RECEPTACLE_CLUSTER)
-        self.viewpoints: list[tuple[str, float]] = [("turn", yaw) for yaw in self.ctx.config.look_around_yaws]
+        offsets = np.cumsum(self.ctx.config.look_around_yaws) if self.ctx.config.look_around_yaws else []
+        self.viewpoints: list[tuple[str, float]] = [("turn", float(o)) for o in offsets]
         if self.raise_camera and self.ctx.wrist_camera is not None:
             self.viewpoints.append(("raise", 0.0))
+        self._start_yaw = yaw_of(self.ctx.T_map_base())
         self.phase = "look"
+        self._frames = 0
         self._turn_target = 0.0
         self._arm: ArmMove | None = None
         self._move: BaseMove | None = None
         self.object: Cluster | None = None
         self.looked_from: list[str] = []
+        self.hints_visited: list[NDArray] = []
+        self.approaches = 0
         self._last_clusters: list[Cluster] = []
+        self._faced = False
+        self.unreachable: Cluster | None = None
 
+    # -- the state machine ---------------------------------------------------------------------
     def step(self) -> Status:
         if self.phase == "look":
-            if self.receptacle is None and self.within:
-                self.receptacle = self._locate_receptacle()
-            found = self._look(self.ctx.head_camera)
-            if found is not None:
-                return self._found(found)
-            return self._next_viewpoint()
+            return self._look_step()
         if self.phase == "turn":
             return self._turn()
+        if self.phase == "hint":
+            return self._hint_move()
         if self.phase == "approach":
             return self._approach()
         return self._raise()
 
-    def _locate_receptacle(self) -> Cluster | None:
+    def _look_step(self) -> Status:
+        if not self._faced:
+            # a retried search may start turned away (a recovery looked elsewhere): face first
+            self._faced = True
+            self._refresh_receptacle()
+            offset = self._facing_offset()
+            if offset is not None and abs(offset) > FACING_TOLERANCE:
+                self.looked_from.append("face receptacle")
+                return self._start_turn(self._receptacle_bearing())
+        self.integrate(self.ctx.head_camera.capture())
+        self._frames += 1
+        if self._frames < LOOK_FRAMES:
+            return Status.RUNNING
+        self._frames = 0
+        found = self._look(None)
+        if found:
+            chosen = self._found(found)
+            if chosen is not None:
+                return chosen
+        hint = self._hint()
+        if hint is not None:
+            return hint
+        return self._next_viewpoint()
+
+    # -- perception ----------------------------------------------------------------------------
+    def _refresh_receptacle(self) -> None:
+        """Re-locate the receptacle on the current map and merge its fragments (see module doc)."""
+        if not self.within:
+            return
         clusters = self.ctx.perception.locate(self.within, None)  # type: ignore[arg-type]
-        return clusters[0] if clusters else None
+        good = [c for c in clusters if c.score >= self.ctx.config.min_cluster_score]
+        merged = receptacle_footprint(self.receptacle, good)
+        if merged is not None and merged is not self.receptacle:
+            self.receptacle = merged
+            self.log("receptacle_refreshed", text=self.within, lower=[float(v) for v in merged.lower], upper=[float(v) for v in merged.upper])
 
-    def _look(self, camera, wrist: bool = False) -> Cluster | None:
-        frame = camera.capture()
-        if wrist:
-            from skills.wrist_multiview import without_gripper
+    def _look(self, camera, wrist: bool = False) -> list[Cluster]:
+        """Integrate a frame from `camera` (None: the frames are already in), locate the object:
+        its passing clusters over the receptacle, best first."""
+        if camera is not None:
+            frame = camera.capture()
+            if wrist:
+                from skills.wrist_multiview import without_gripper
 
-            frame = without_gripper(frame, self.ctx.config.wrist_self_depth)
-        self.integrate(frame)
+                frame = without_gripper(frame, self.ctx.config.wrist_self_depth)
+            self.integrate(frame)
+        self._refresh_receptacle()
         clusters = self.ctx.perception.locate(self.object_text, self.negatives)
         self._last_clusters = list(clusters)
         radius = self.ctx.config.search_radius
-        for cluster in clusters:
-            if cluster.score >= self.ctx.config.min_cluster_score and near_receptacle(cluster, self.receptacle, radius):
-                return cluster
+        return [c for c in clusters
+                if c.score >= self.ctx.config.min_cluster_score and near_receptacle(c, self.receptacle, radius)]
+
+    # -- a closer look at a weak hint ----------------------------------------------------------
+    def _hint(self) -> Status | None:
+        """Start stepping to a standoff for the strongest weak hint not yet visited (None if
+        there is none, no hint looks are left, or no standoff can be found)."""
+        if len(self.hints_visited) >= MAX_HINTS or self.receptacle is None:
+            return None
+        result = self.ctx.perception.query([self.object_text], self.negatives)
+        points, scores = np.asarray(result.points), np.asarray(result.scores)
+        known = [np.asarray(c.centroid) for c in self._last_clusters if c.score >= self.ctx.config.min_cluster_score]
+        for spot in [*self.hints_visited, *known]:  # looked at closely already, or a cluster already
+            far = np.linalg.norm(points - spot, axis=1) > HINT_SEPARATION
+            points, scores = points[far], scores[far]
+        hint = hint_points(points, scores, self.receptacle, self.ctx.config.search_radius)
+        if hint is None:
+            return None
+        centre = hint.mean(axis=0)
+        self.hints_visited.append(centre)
+        planners = ctx_planners(self.ctx)
+        T_map_base = self.ctx.T_map_base()
+        if planners.reachable(T_map_base, centre):
+            return None  # as close as the base gets: the other viewpoints look from here
+        xy = T_map_base[:2, 3]
+        grid = self.ctx.perception.grid(None)
+        spot = _cluster_of(hint, self.object_text, HINT_SCORE)
+        goal = planners.standoff_pose(grid, spot, (float(xy[0]), float(xy[1])), self.ctx.config.object_standoff, None)
+        if goal is None:
+            return None
+        self.looked_from.append(f"hint ({centre[0]:.2f}, {centre[1]:.2f})")
+        self.log("search_hint", text=self.object_text, centroid=[float(v) for v in centre], n_points=int(len(hint)),
+                 goal=[float(goal.x), float(goal.y), float(goal.yaw)])
+        self._move = BaseMove(self, (goal.x, goal.y, goal.yaw), None, tolerance=0.12)
+        self.phase = "hint"
+        return Status.RUNNING
+
+    def _hint_move(self) -> Status:
+        assert self._move is not None
+        try:
+            if not self._move.poll():
+                return Status.RUNNING
+        except SkillFailure as error:  # the spot cannot be reached: look from here on
+            self.log("viewpoint_skipped", reason=f"hint: {error}")
+        self._move = None
+        self._faced = True  # the standoff faces the hint, which is on the receptacle
+        self.phase = "look"
+        return Status.RUNNING
+
+    # -- found: step closer if out of reach ----------------------------------------------------
+    def _found(self, candidates: list[Cluster]) -> Status | None:
+        """Take the best candidate the arm reaches from here; else step to a standoff from which
+        one of them is within reach (best first, `MAX_CANDIDATES` tried). None when none is
+        reachable from anywhere free: the search goes on (another instance may turn up) and
+        fails at the end with the reason."""
+        self.ctx.base.stop()
+        planners = ctx_planners(self.ctx)
+        T_map_base = self.ctx.T_map_base()
+        if not self.approach:
+            return self._success(candidates[0])
+        candidates = instances(candidates, self.ctx.config.same_object_radius)
+        for cluster in candidates[:MAX_CANDIDATES]:
+            if planners.reachable(T_map_base, cluster.centroid):
+                return self._success(cluster)
+        for cluster in candidates[:MAX_CANDIDATES]:
+            goal = self._standoff_for(cluster)
+            if goal is not None:
+                self.write(keys.OBJECT_CLUSTER, cluster)
+                self.log("object_found", text=self.object_text, centroid=[float(v) for v in cluster.centroid], views=self.looked_from)
+                return self._start_approach(cluster, goal)
+        self.unreachable = candidates[0]
+        self.log("object_unreachable", text=self.object_text, centroid=[float(v) for v in candidates[0].centroid],
+                 candidates=len(candidates))
         return None
 
-    def _found(self, cluster: Cluster) -> Status:
-        self.ctx.base.stop()
+    def _success(self, cluster: Cluster) -> Status:
         self.write(keys.OBJECT_CLUSTER, cluster)
         self.log("object_found", text=self.object_text, centroid=[float(v) for v in cluster.centroid], views=self.looked_from)
+        return Status.SUCCESS
+
+    def _standoff_for(self, cluster: Cluster):
+        """A base goal from which the arm reaches `cluster`'s centroid (None if motion finds no
+        such free pose: its fallback, a pose merely facing the object, is not taken)."""
         planners = ctx_planners(self.ctx)
-        if not self.approach or planners.reachable(self.ctx.T_map_base(), cluster.centroid):
-            return Status.SUCCESS
-        # seen, but out of the arm's reach from here: step to a standoff for the object itself
-        self.object = cluster
-        xy = self.ctx.T_map_base()[:2, 3]
+        T_map_base = self.ctx.T_map_base()
+        xy = T_map_base[:2, 3]
         grid = self.ctx.perception.grid(None)
         goal = planners.standoff_pose(grid, cluster, (float(xy[0]), float(xy[1])), self.ctx.config.object_standoff, None)
         if goal is None:
-            return self.fail(f"{self.object_text!r} found but no standoff within the arm's reach of it")
-        self.log("object_approach", goal=[float(goal.x), float(goal.y), float(goal.yaw)])
+            return None
+        T_goal = T_map_base.copy()
+        c, s = math.cos(goal.yaw), math.sin(goal.yaw)
+        T_goal[:3, :3] = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        T_goal[0, 3], T_goal[1, 3] = goal.x, goal.y
+        return goal if planners.reachable(T_goal, cluster.centroid) else None
+
+    def _start_approach(self, cluster: Cluster, goal) -> Status:
+        """Step to `goal`, a standoff for `cluster` (out of the arm's reach from here)."""
+        self.object = cluster
+        self.approaches += 1
+        self.log("object_approach", goal=[float(goal.x), float(goal.y), float(goal.yaw)], attempt=self.approaches)
         self._move = BaseMove(self, (goal.x, goal.y, goal.yaw), None, tolerance=0.12)
+        self._frames = 0
         self.phase = "approach"
         return Status.RUNNING
 
     def _approach(self) -> Status:
-        assert self._move is not None and self.object is not None
-        if not self._move.poll():
+        assert self.object is not None
+        if self._move is not None:
+            if not self._move.poll():
+                return Status.RUNNING
+            self._move = None
+        # Look again from here before judging the reach: the object's cluster gains the nearer,
+        # denser view (a few far points can put its centroid decimetres off). Keep the cluster
+        # of the object approached (nearest its centroid), not whatever now ranks first: a new
+        # false positive must not redirect the arm skills to a spot the base did not approach.
+        self.integrate(self.ctx.head_camera.capture())
+        self._frames += 1
+        if self._frames < LOOK_FRAMES:
             return Status.RUNNING
-        if not ctx_planners(self.ctx).reachable(self.ctx.T_map_base(), self.object.centroid):
-            return self.fail(f"{self.object_text!r} still out of the arm's reach after approaching it")
-        # look again from here: the object's cluster gains the nearer, denser view. Keep the
-        # cluster of the object approached (nearest its centroid), not whatever now ranks first:
-        # a new false positive must not redirect the arm skills to a spot the base did not
-        # approach.
-        self._look(self.ctx.head_camera)
+        self._frames = 0
+        found = self._look(None)
         same = self._same_object(self.object)
         if same is not None:
+            self.object = same
             self.write(keys.OBJECT_CLUSTER, same)
-        return Status.SUCCESS
+        planners, T_map_base = ctx_planners(self.ctx), self.ctx.T_map_base()
+        if planners.reachable(T_map_base, self.object.centroid):
+            return Status.SUCCESS
+        for cluster in found[:MAX_CANDIDATES]:  # another instance in reach from here will do
+            if planners.reachable(T_map_base, cluster.centroid):
+                return self._success(cluster)
+        if self.approaches < MAX_APPROACHES:
+            goal = self._standoff_for(self.object)
+            if goal is not None:
+                return self._start_approach(self.object, goal)
+        return self.fail(f"{self.object_text!r} still out of the arm's reach after approaching it {self.approaches} times")
 
     def _same_object(self, approached: Cluster) -> Cluster | None:
         """The current cluster of `approached`: the passing cluster nearest its centroid, within
@@ -165,18 +431,40 @@ class SearchObject(Skill):
                 best, best_d = cluster, d
         return best
 
+    # -- turns ---------------------------------------------------------------------------------
+    def _receptacle_bearing(self) -> float:
+        """Yaw (rad, map) from the base to the receptacle footprint's centre; the search's starting yaw
+        when there is no receptacle."""
+        if self.receptacle is None:
+            return self._start_yaw
+        xy = self.ctx.T_map_base()[:2, 3]
+        c = (np.asarray(self.receptacle.lower) + np.asarray(self.receptacle.upper)) / 2.0  # footprint centre
+        return float(math.atan2(c[1] - xy[1], c[0] - xy[0]))
+
+    def _facing_offset(self) -> float | None:
+        if self.receptacle is None:
+            return None
+        return math.remainder(self._receptacle_bearing() - yaw_of(self.ctx.T_map_base()), math.tau)
+
     def _next_viewpoint(self) -> Status:
         if not self.viewpoints:
             where = f" on/near {self.within!r}" if self.within else ""
+            if self.unreachable is not None:
+                c = self.unreachable.centroid
+                return self.fail(f"{self.object_text!r} found at ({c[0]:.2f}, {c[1]:.2f}, {c[2]:.2f}){where} but no free "
+                                 f"base pose has it within the arm's reach")
             return self.fail(f"object not found: {self.object_text!r}{where} (looked from {len(self.looked_from) + 1} viewpoints)")
-        kind, yaw = self.viewpoints.pop(0)
-        self.looked_from.append(kind if kind == "raise" else f"turn {yaw:+.2f}")
+        kind, offset = self.viewpoints.pop(0)
+        self.looked_from.append(kind if kind == "raise" else f"turn {offset:+.2f}")
         if kind == "turn":
-            self._turn_target = math.remainder(yaw_of(self.ctx.T_map_base()) + yaw, math.tau)
-            self.phase = "turn"
-        else:
-            self._start_raise()
-            self.phase = "raise"
+            return self._start_turn(self._receptacle_bearing() + offset)
+        self._start_raise()
+        self.phase = "raise"
+        return Status.RUNNING
+
+    def _start_turn(self, yaw: float) -> Status:
+        self._turn_target = math.remainder(yaw, math.tau)
+        self.phase = "turn"
         return Status.RUNNING
 
     def _turn(self) -> Status:
@@ -189,17 +477,38 @@ class SearchObject(Skill):
         self.ctx.base.set_velocity(0.0, 0.0, wz if abs(wz) > 0.1 else math.copysign(0.1, error))
         return Status.RUNNING
 
+    # -- the raised wrist camera ---------------------------------------------------------------
+    def raised_target(self) -> NDArray[np.float64]:
+        """Where the raised wrist camera looks (map, m): on the receptacle's top, `RAISED_INSET`
+        in from its edge nearest the base, towards its centre; 0.8 m ahead without a receptacle."""
+        T_map_base = self.ctx.T_map_base()
+        if self.receptacle is None:
+            return T_map_base[:3, 3] + T_map_base[:3, 0] * 0.8
+        lo, hi = np.asarray(self.receptacle.lower), np.asarray(self.receptacle.upper)
+        centre = (lo + hi) / 2.0
+        xy = T_map_base[:2, 3]
+        edge = np.clip(xy, lo[:2], hi[:2])  # the footprint's point nearest the base
+        inward = centre[:2] - edge
+        n = float(np.linalg.norm(inward))
+        at = edge + (inward / n * min(RAISED_INSET, n) if n > 1e-6 else 0.0)
+        return np.array([at[0], at[1], hi[2]])
+
     def _start_raise(self) -> None:
         planners = ctx_planners(self.ctx)
         T_map_base = self.ctx.T_map_base()
         q0 = self.ctx.arm.q()
-        center = self.receptacle.centroid if self.receptacle is not None else T_map_base[:3, 3] + T_map_base[:3, 0] * 0.8
-        look_at = np.asarray(center, dtype=np.float64)
-        # the wrist camera held high above the front of the body, looking at the receptacle
-        camera_at = (T_map_base @ np.array([*RAISED_CAMERA_IN_BASE, 1.0]))[:3]
+        look_at = self.raised_target()
 
         def plan(cancel: threading.Event):
-            return planners.arm_point_camera(T_map_base, q0, camera_at, look_at, cancel)
+            # looking down at the receptacle from above its near half; lower, farther views
+            # when the arm cannot reach the first (the Z1 cannot point steeply down from high)
+            reasons = []
+            for distance, elevation in RAISED_VIEWS:
+                try:
+                    return planners.arm_look_at(T_map_base, q0, look_at, distance, elevation, 0.0, cancel)
+                except SkillFailure as error:
+                    reasons.append(str(error))
+            raise SkillFailure(reasons[0])
 
         self._arm = ArmMove(self, "raise_camera", plan)
 
@@ -213,7 +522,9 @@ class SearchObject(Skill):
             self.phase = "look"
             return self._next_viewpoint()
         found = self._look(self.ctx.wrist_camera, wrist=True)
-        if found is not None:
-            return self._found(found)
         self.phase = "look"
+        if found:
+            chosen = self._found(found)
+            if chosen is not None:
+                return chosen
         return self._next_viewpoint()

@@ -312,6 +312,7 @@ class ScenePerception(FakePerception):
         self.clusters: dict[str, tuple[Cluster, int]] = {}
         self.parts: dict[str, Cluster] = {}
         self.lethal_cells: set[tuple[int, int]] = set()
+        self.hints: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
     def add(self, text: str, cluster: Cluster, visible_after: int = 0) -> None:
         self.clusters[text] = (cluster, visible_after)
@@ -322,6 +323,14 @@ class ScenePerception(FakePerception):
         if text in self.clusters and len(self.frames) > self.clusters[text][1]:
             return [self.clusters[text][0]]
         return []
+
+    def query(self, positives, negatives=None):
+        """Relevance of the map's points: the weak hints (`hints[text]`: (N, 3) points and
+        (N,) scores), else nothing."""
+        from perception.types import QueryResult
+
+        points, scores = self.hints.get(positives[0], (np.zeros((0, 3)), np.zeros(0)))
+        return QueryResult(np.asarray(points, dtype=float), np.asarray(scores, dtype=float))
 
     def query_part(self, cluster, part, negatives=None, eps=0.01, min_samples=None):
         return [self.parts[part]] if part in self.parts else []

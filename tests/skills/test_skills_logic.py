@@ -19,7 +19,7 @@ from skills.grasp import OpenPushCloseGrasp, Regrasp
 from skills.navigate_to import NavigateTo, facing_error
 from skills.part_query import PartQuery
 from skills.recoveries import RecoveryNode
-from skills.search_object import SearchObject
+from skills.search_object import LOOK_FRAMES, SearchObject
 from skills.wrist_multiview import WristMultiview
 from skills_fakes import cluster_at, run_scene, scene_context
 
@@ -145,7 +145,8 @@ def test_search_object_ignores_matches_far_from_the_receptacle_and_looks_around_
     search = SearchObject(ctx, "mug", within="table")
     assert run_scene(search, ctx, clock, 60.0) == Status.FAILURE
     assert search.failure_reason.startswith("object not found: 'mug' on/near 'table'")
-    assert search.looked_from == ["turn +0.60", "turn -1.20", "raise"]
+    # turns measured from the direction facing the receptacle: +0.6, then 1.2 back to -0.6
+    assert search.looked_from == ["turn +0.60", "turn -0.60", "raise"]
     assert ctx.base.yaw == pytest.approx(-0.6, abs=0.1)
     assert ctx.wrist_camera.count == 1
     assert ctx.base.commanded_velocity() == (0.0, 0.0, 0.0) and not ctx.arm.is_moving()
@@ -154,7 +155,8 @@ def test_search_object_ignores_matches_far_from_the_receptacle_and_looks_around_
 def test_search_object_finds_an_object_seen_only_after_turning():
     ctx, clock, _ = scene_context()
     set_bb(keys.RECEPTACLE_CLUSTER, cluster_at(1.0, 0.0, 0.4, size=0.8))
-    ctx.perception.add("mug", cluster_at(1.0, 0.0, 0.85, size=0.1, label="mug"), visible_after=1)
+    # visible only after more frames than the first viewpoint integrates
+    ctx.perception.add("mug", cluster_at(1.0, 0.0, 0.85, size=0.1, label="mug"), visible_after=LOOK_FRAMES)
     search = SearchObject(ctx, "mug")
     assert run_scene(search, ctx, clock, 30.0) == Status.SUCCESS
     assert search.looked_from == ["turn +0.60"]

@@ -55,7 +55,7 @@ def test_search_object_looks_around_then_fails_when_the_object_is_not_there(geff
     search = SearchObject(geff_robot.ctx, "teddy bear", within="lab table", raise_camera=False)
     assert tick_until(search, geff_robot, timeout=40.0) == Status.FAILURE
     assert search.failure_reason.startswith("object not found: 'teddy bear' on/near 'lab table'")
-    assert search.looked_from == ["turn +0.60", "turn -1.20"]
+    assert search.looked_from == ["turn +0.60", "turn -0.60"]  # from the direction facing the table
     assert math.remainder(geff_robot.truth.base_pose()[2] - yaw0, math.tau) == pytest.approx(-0.6, abs=0.15)
     assert sent_velocity(geff_robot) == (0.0, 0.0, 0.0)
 

@@ -1,0 +1,206 @@
+"""SearchObject's viewpoints and choices, against scripted perception (skills_fakes).
+
+The fake planners reach a point within 1 m of the base's xy and put a standoff for a cluster
+`standoff` + half its size from it, towards the robot.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import py_trees
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from py_trees.common import Status
+
+from perception.types import Cluster
+from skills import keys
+from skills.search_object import (
+    SearchObject,
+    hint_points,
+    instances,
+    near_receptacle,
+    receptacle_footprint,
+)
+from skills_fakes import ScenePerception, cluster_at, run_scene, scene_context
+
+
+@pytest.fixture(autouse=True)
+def clean_blackboard():
+    py_trees.blackboard.Blackboard.clear()
+    yield
+    py_trees.blackboard.Blackboard.clear()
+
+
+def bb(key):
+    return py_trees.blackboard.Blackboard.get(key) if py_trees.blackboard.Blackboard.exists(key) else None
+
+
+def set_bb(key, value):
+    py_trees.blackboard.Blackboard.set(key, value)
+
+
+def box(lo, hi, label="table", score=0.9, n=40) -> Cluster:
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    pts = np.random.default_rng(1).uniform(lo, hi, (n, 3))
+    return Cluster((lo + hi) / 2, hi - lo, lo, hi, n, score, label, pts)
+
+
+# -- the receptacle's footprint ------------------------------------------------------------------
+
+def test_fragments_of_a_table_top_merge_into_one_footprint():
+    seed = box([1.0, 0.4, 0.7], [1.3, 0.6, 0.75])  # what navigation saw from afar
+    fragments = [box([0.9, -0.8, 0.7], [1.8, 0.3, 0.75]), box([1.0, 0.35, 0.7], [1.3, 0.8, 0.75])]
+    other_table = box([4.0, 0.0, 0.7], [5.0, 1.0, 0.75])
+    merged = receptacle_footprint(seed, [other_table, *fragments])
+    assert merged.lower[:2] == pytest.approx([0.9, -0.8])
+    assert merged.upper[:2] == pytest.approx([1.8, 0.8])
+    mug = box([1.6, -0.7, 0.75], [1.7, -0.6, 0.85], label="mug")
+    assert not near_receptacle(mug, seed, 0.6) and near_receptacle(mug, merged, 0.6)
+
+
+def test_a_receptacle_with_no_located_cluster_nearby_stays_as_it_was():
+    seed = box([1.0, 0.0, 0.7], [1.5, 0.5, 0.75])
+    assert receptacle_footprint(seed, [box([4.0, 0.0, 0.7], [5.0, 1.0, 0.75])]) is seed
+    assert receptacle_footprint(seed, []) is seed
+
+
+@given(st.lists(st.tuples(st.floats(-5, 5), st.floats(-5, 5), st.floats(0.05, 1.0)), min_size=1, max_size=6))
+@settings(max_examples=60, deadline=None)
+def test_the_merged_footprint_holds_the_seed_and_every_fragment_it_took(specs):
+    boxes = [box([x, y, 0.7], [x + w, y + w, 0.75]) for x, y, w in specs]
+    seed = boxes[0]
+    merged = receptacle_footprint(seed, boxes[1:])
+    assert np.all(merged.lower <= seed.lower + 1e-9) and np.all(merged.upper >= seed.upper - 1e-9)
+    assert merged.n_points >= seed.n_points
+
+
+# -- weak hints and instances --------------------------------------------------------------------
+
+def test_a_hint_is_the_best_weak_point_over_the_receptacle_and_its_neighbours():
+    table = box([1.0, -0.5, 0.7], [2.0, 0.5, 0.75])
+    points = np.array([[1.5, 0.2, 0.8], [1.55, 0.22, 0.8], [1.9, -0.4, 0.8], [5.0, 5.0, 0.8], [1.5, 0.2, 0.1]])
+    scores = np.array([0.7, 0.45, 0.5, 0.99, 0.9])
+    hint = hint_points(points, scores, table, radius=0.3)
+    assert hint.tolist() == [[1.5, 0.2, 0.8], [1.55, 0.22, 0.8]]  # far point and floor point out
+    assert hint_points(points, np.full(5, 0.2), table, radius=0.3) is None
+
+
+def test_a_few_points_beside_the_best_candidate_are_not_another_instance():
+    mug = cluster_at(1.0, 0.0, 0.8, size=0.1, label="mug")
+    bleed = Cluster(np.array([1.3, 0.0, 0.75]), np.zeros(3), np.array([1.3, 0, 0.75]), np.array([1.3, 0, 0.75]), 6, 0.8, "mug", np.zeros((6, 3)))
+    second = cluster_at(2.0, 0.5, 0.8, size=0.1, label="mug")
+    assert instances([mug, bleed, second], 0.25) == [mug, second]
+
+
+# -- the skill -----------------------------------------------------------------------------------
+
+def test_an_object_beside_the_fragment_navigation_went_to_is_found_on_the_whole_table():
+    ctx, clock, _ = scene_context()
+    set_bb(keys.RECEPTACLE_CLUSTER, box([0.9, 0.5, 0.7], [1.1, 0.6, 0.75]))
+    ctx.perception.add("table", box([0.8, -0.8, 0.7], [1.6, 0.8, 0.75]))
+    ctx.perception.add("mug", cluster_at(1.2, -0.6, 0.8, size=0.1, label="mug"))
+    ctx.perception.integrate(ctx.head_camera.capture())  # the map navigation built
+    search = SearchObject(ctx, "mug", within="table")
+    assert run_scene(search, ctx, clock, 20.0) == Status.SUCCESS
+    assert search.looked_from == []
+    assert bb(keys.OBJECT_CLUSTER).label == "mug"
+
+
+def test_a_search_started_facing_away_turns_to_the_receptacle_first():
+    ctx, clock, _ = scene_context()
+    ctx.base.yaw = 1.5  # a recovery left the robot looking left
+    set_bb(keys.RECEPTACLE_CLUSTER, cluster_at(1.0, 0.0, 0.4, size=0.8, label="table"))
+
+    class InView(ScenePerception):
+        def locate(self, text, negatives=None, eps=None, min_samples=None):
+            facing = abs(math.remainder(ctx.base.yaw, math.tau)) < 0.3
+            return super().locate(text) if (text != "mug" or facing) else []
+
+    perception = InView()
+    perception.add("mug", cluster_at(1.0, 0.1, 0.85, size=0.1, label="mug"))
+    ctx.perception = perception
+    search = SearchObject(ctx, "mug")
+    assert run_scene(search, ctx, clock, 20.0) == Status.SUCCESS
+    assert search.looked_from == ["face receptacle"]
+    assert ctx.base.yaw == pytest.approx(0.0, abs=0.1)
+
+
+def test_a_weak_hint_out_of_reach_is_looked_at_from_closer():
+    ctx, clock, events = scene_context()
+    table = box([1.5, -1.5, 0.7], [2.5, 1.5, 0.85])
+    set_bb(keys.RECEPTACLE_CLUSTER, table)
+    hint = np.array([[2.0, -1.3, 0.87], [2.02, -1.28, 0.87]])
+
+    class SeenFromClose(ScenePerception):
+        def locate(self, text, negatives=None, eps=None, min_samples=None):
+            close = np.hypot(ctx.base.x - 2.0, ctx.base.y + 1.3) < 1.0
+            return super().locate(text) if (text != "screwdriver" or close) else []
+
+    perception = SeenFromClose()
+    perception.hints["screwdriver"] = (hint, np.array([0.5, 0.45]))
+    perception.add("screwdriver", cluster_at(2.0, -1.3, 0.87, size=0.1, label="screwdriver"))
+    ctx.perception = perception
+    search = SearchObject(ctx, "screwdriver")
+    assert run_scene(search, ctx, clock, 60.0) == Status.SUCCESS
+    assert search.looked_from[0].startswith("hint (2.01, -1.29)")
+    assert "search_hint" in [e for e, _ in events]
+    assert np.hypot(ctx.base.x - 2.0, ctx.base.y + 1.3) < 1.0
+    assert bb(keys.OBJECT_CLUSTER).label == "screwdriver"
+
+
+def test_no_hint_trip_without_weak_evidence():
+    ctx, clock, events = scene_context()
+    set_bb(keys.RECEPTACLE_CLUSTER, cluster_at(1.0, 0.0, 0.4, size=0.8, label="table"))
+    ctx.perception.hints["mug"] = (np.array([[1.0, 0.0, 0.85]]), np.array([0.2]))
+    search = SearchObject(ctx, "mug")
+    assert run_scene(search, ctx, clock, 60.0) == Status.FAILURE
+    assert "search_hint" not in [e for e, _ in events]
+
+
+def test_an_instance_in_reach_is_preferred_to_a_better_one_that_is_not():
+    ctx, clock, _ = scene_context()
+    set_bb(keys.RECEPTACLE_CLUSTER, box([0.5, -2.0, 0.7], [3.5, 2.0, 0.75]))
+    far = cluster_at(3.0, 0.0, 0.8, size=0.1, label="mug", score=0.95)
+    near = cluster_at(0.8, 0.2, 0.8, size=0.1, label="mug", score=0.8)
+
+    class Two(ScenePerception):
+        def locate(self, text, negatives=None, eps=None, min_samples=None):
+            return [far, near] if text == "mug" else []
+
+    ctx.perception = Two()
+    search = SearchObject(ctx, "mug")
+    assert run_scene(search, ctx, clock, 20.0) == Status.SUCCESS
+    assert bb(keys.OBJECT_CLUSTER) is near
+    assert (ctx.base.x, ctx.base.y) == (0.0, 0.0)  # taken from where it stood
+
+
+def test_an_object_out_of_reach_is_approached_and_looked_at_again():
+    ctx, clock, events = scene_context()
+    set_bb(keys.RECEPTACLE_CLUSTER, box([2.0, -0.5, 0.7], [3.5, 0.5, 0.75]))
+    ctx.perception.add("mug", cluster_at(3.0, 0.0, 0.8, size=0.1, label="mug"))
+    search = SearchObject(ctx, "mug")
+    assert run_scene(search, ctx, clock, 60.0) == Status.SUCCESS
+    assert [e for e, _ in events].count("object_approach") == 1
+    assert np.hypot(ctx.base.x - 3.0, ctx.base.y) < 1.0
+
+
+def test_an_object_no_free_pose_reaches_fails_after_the_other_viewpoints_with_that_reason():
+    ctx, clock, events = scene_context()
+    set_bb(keys.RECEPTACLE_CLUSTER, box([2.0, -0.5, 0.7], [3.5, 0.5, 0.75]))
+    ctx.perception.add("mug", cluster_at(3.0, 0.0, 0.8, size=0.1, label="mug"))
+    ctx.planners.standoff_pose = lambda *args: None  # nowhere free near it
+    search = SearchObject(ctx, "mug")
+    assert run_scene(search, ctx, clock, 60.0) == Status.FAILURE
+    assert "no free base pose has it within the arm's reach" in search.failure_reason
+    assert search.looked_from[-1] == "raise" and "object_approach" not in [e for e, _ in events]
+
+
+def test_the_raised_wrist_camera_looks_down_at_the_near_half_of_the_receptacle():
+    ctx, clock, _ = scene_context()
+    set_bb(keys.RECEPTACLE_CLUSTER, box([1.0, -0.5, 0.7], [2.0, 0.5, 0.75]))
+    search = SearchObject(ctx, "mug")
+    search.tick_once()
+    assert search.raised_target() == pytest.approx([1.25, 0.0, 0.75])
