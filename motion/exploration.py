@@ -5,7 +5,8 @@ grouped into 8-connected clusters (scipy.ndimage.label); clusters smaller than `
 noise. Each cluster's goal is its reachable cell nearest the cluster centroid; the next-best
 frontier maximises size / (path cost + `cost_offset`) (information per effort, the classic
 trade-off), with path costs from one Dijkstra search from the robot. The goal heading faces the
-cluster's unknown side, so the head camera looks into it.
+cluster's unknown side, so the head camera looks into it. A goal must leave room for the B1's
+rectangular body (at some heading), not only for the planner's disc.
 
 The exploring skill calls `next_frontier` until its targets are seen or it returns None
 (`coverage` tells how much of the area is observed).
@@ -20,6 +21,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from motion.grid_planner import GridPath, GridPlanner, cover
+from motion.pose_planner import footprint_clear
 from perception.types import SemanticGrid
 
 _EIGHT = np.ones((3, 3), dtype=bool)
@@ -52,6 +54,19 @@ def coverage(grid: SemanticGrid, area: NDArray[np.bool_] | None = None) -> float
     mask = np.ones_like(known) if area is None else np.asarray(area, dtype=bool)
     total = int(mask.sum())
     return 1.0 if total == 0 else float((known & mask).sum()) / total
+
+
+def _body_fits_nearest(grid: SemanticGrid, ii: NDArray[np.int64], jj: NDArray[np.int64], centre: tuple[float, float], tries: int = 24) -> tuple[int, int] | None:
+    """Of the candidate cells, the one nearest `centre` where the B1's body fits at some
+    heading (the disc-free cells along a wall may leave no room for a 1 m body); None if none
+    of the `tries` nearest does."""
+    order = np.argsort((ii - centre[0]) ** 2 + (jj - centre[1]) ** 2)[:tries]
+    thetas = np.linspace(0.0, np.pi, 8, endpoint=False)  # the body is symmetric under a half turn
+    for k in order:
+        x, y = grid.center_of(int(ii[k]), int(jj[k]))
+        if footprint_clear(grid, np.column_stack([np.full(8, x), np.full(8, y), thetas])).any():
+            return int(ii[k]), int(jj[k])
+    return None
 
 
 def next_frontier(
@@ -89,8 +104,9 @@ def next_frontier(
             continue
         ci, cj = ii.mean(), jj.mean()
         cand_i, cand_j = ii[ok], jj[ok]
-        k = int(np.argmin((cand_i - ci) ** 2 + (cand_j - cj) ** 2))
-        cell = (int(cand_i[k]), int(cand_j[k]))
+        cell = _body_fits_nearest(grid, cand_i, cand_j, (ci, cj))
+        if cell is None:
+            continue
         x, y = grid.center_of(*cell)
         if exclude and any(np.hypot(x - ex, y - ey) < exclude_radius for ex, ey in exclude):
             continue

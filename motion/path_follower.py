@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from motion.grid_planner import GridPath, GridPlanner, segment_cost
+from motion.pose_planner import PosePath, PosePlanner, soften_disc_inflation
 from perception.types import SemanticGrid
 
 B1_FORWARD = (-0.8, 1.2)
@@ -44,7 +45,8 @@ class FollowerConfig:
     max_yaw_rate: float = 0.6
     lookahead: float = 0.6
     goal_tolerance: float = 0.08
-    yaw_tolerance: float = 0.08
+    yaw_tolerance: float = 0.05
+    min_yaw_rate: float = 0.08
     slow_radius: float = 0.8
     min_speed: float = 0.08
     turn_in_place: float = 0.8
@@ -52,6 +54,11 @@ class FollowerConfig:
     k_side: float = 0.8
     dock_radius: float = 0.4
     k_dock: float = 1.0
+    track_lookahead: float = 0.3
+    track_turn_span: float = 0.45
+    spot_tolerance: float = 0.05
+    k_track: float = 2.0
+    turn_slowdown: float = 0.15
 
     def __post_init__(self) -> None:
         if not (0 < self.cruise_speed <= B1_FORWARD[1]):
@@ -134,7 +141,61 @@ def _dock(
         speed = min(gain * to_goal, config.cruise_speed)
         vx, vy = bx / to_goal * speed, float(np.clip(by / to_goal * speed, -config.max_side, config.max_side))
     wz = float(np.clip(config.k_yaw * yaw_err, -config.max_yaw_rate, config.max_yaw_rate))
+    if abs(yaw_err) > config.yaw_tolerance and abs(wz) < config.min_yaw_rate:
+        wz = float(np.copysign(config.min_yaw_rate, yaw_err))  # a P term alone stalls short of the tolerance
     return VelocityCommand(*clamp_to_b1(vx, vy, wz), "turning" if placed else "following")
+
+
+def track_command(
+    poses: NDArray[np.float64],
+    pose: tuple[float, float, float],
+    config: FollowerConfig,
+    goal_yaw: float | None = None,
+    index: int = 0,
+    turn_weight: float = 0.3,
+) -> tuple[VelocityCommand, int]:
+    """One control step along the footprint-clear pose path `poses` (K, 3) from `pose`; pure.
+    Returns the command and the index of the path pose the robot is at (pass it back next
+    tick: progress only moves forward along the path, within a window).
+
+    Unlike pursuit, both the position and the heading of the target pose are tracked (the
+    B1 side-steps), so the body stays on the poses the planner checked: it turns where the path
+    turns in place and enters a doorway straight. The target lies at most `track_lookahead` m
+    ahead and never past a turn, so the robot stops at a turning spot, turns, and goes on;
+    translation slows while the heading error is large."""
+    x, y, yaw = pose
+    n = len(poses)
+    lo, hi = max(0, index - 5), min(n, index + 40)
+    seg = poses[lo:hi]
+    d = np.hypot(seg[:, 0] - x, seg[:, 1] - y) + turn_weight * np.abs(np.remainder(seg[:, 2] - yaw + np.pi, 2 * np.pi) - np.pi)
+    i = lo + int(np.argmin(d))
+    xy = poses[:, :2]
+    steps = np.linalg.norm(np.diff(xy[i:], axis=0), axis=1)
+    remaining = float(np.sum(steps)) + float(np.hypot(xy[i, 0] - x, xy[i, 1] - y))
+    if remaining <= config.dock_radius and np.all(np.abs(poses[i:, 2] - poses[i, 2]) <= config.track_turn_span):
+        to_goal = float(np.hypot(xy[-1, 0] - x, xy[-1, 1] - y))
+        return _dock(xy[-1], to_goal, (x, y, yaw), config, goal_yaw if goal_yaw is not None else float(poses[-1, 2])), i
+    # The lattice path is straight runs joined by turns in place: the target runs ahead along
+    # the current run (same heading) and stops at its end; once there, the next turn step.
+    j, along = i, 0.0
+    while j + 1 < n and along + steps[j - i] <= config.track_lookahead and abs(poses[j + 1, 2] - poses[i, 2]) < 1e-6:
+        along += steps[j - i]
+        j += 1
+    if j == i and i + 1 < n and float(np.hypot(xy[i, 0] - x, xy[i, 1] - y)) <= config.spot_tolerance:
+        j = i + 1
+    tx, ty, tyaw = poses[j]
+    c, s = np.cos(yaw), np.sin(yaw)
+    ex, ey = c * (tx - x) + s * (ty - y), -s * (tx - x) + c * (ty - y)
+    eyaw = _wrap(tyaw - yaw)
+    wz = float(np.clip(config.k_yaw * eyaw, -config.max_yaw_rate, config.max_yaw_rate))
+    speed = config.cruise_speed * min(1.0, max(config.min_speed / config.cruise_speed, remaining / config.slow_radius))
+    speed *= float(np.clip(1.0 - abs(eyaw) / config.turn_slowdown, 0.0, 1.0))
+    v = config.k_track * np.array([ex, ey])
+    norm = float(np.linalg.norm(v))
+    if norm > speed:
+        v *= speed / norm
+    vy = float(np.clip(v[1], -config.max_side, config.max_side))
+    return VelocityCommand(*clamp_to_b1(float(v[0]), vy, wz), "following"), i
 
 
 def _lookahead_point(path: NDArray[np.float64], p: NDArray[np.float64], lookahead: float) -> NDArray[np.float64]:
@@ -166,11 +227,15 @@ class PathFollower:
     planner: GridPlanner = field(default_factory=GridPlanner)
     config: FollowerConfig = field(default_factory=FollowerConfig)
     goal_tolerance_plan: float = 0.5
+    pose_planner: PosePlanner | None = field(default_factory=PosePlanner)
 
     def __post_init__(self) -> None:
         self.goal: tuple[float, float] | None = None
         self.goal_yaw: float | None = None
         self.path: GridPath | None = None
+        self.route: GridPath | None = None
+        self.poses: PosePath | None = None
+        self._index = 0
         self._stamp: float | None = None
         self._grid: SemanticGrid | None = None
         self._cost: NDArray[np.float64] = np.zeros((1, 1))
@@ -182,6 +247,7 @@ class PathFollower:
         if not (np.isfinite(x) and np.isfinite(y)) or (yaw is not None and not np.isfinite(yaw)):
             raise ValueError(f"PathFollower.set_goal: need finite x, y (and yaw), got {(x, y, yaw)}")
         self.goal, self.goal_yaw, self.path, self._grid = (float(x), float(y)), yaw, None, None
+        self.route, self.poses = None, None
 
     def update(self, grid: SemanticGrid, pose: tuple[float, float, float]) -> VelocityCommand:
         """The velocity command for this tick."""
@@ -198,12 +264,19 @@ class PathFollower:
             self._grid, self._stamp = grid, grid.stamp
             self._work = self.planner.working_grid(grid, np.array([xy, self.goal]))  # robot may be off the map
             self._cost = self.planner.cost_map(self._work)
-            self.path = self.planner.plan(self._work, xy, np.array(self.goal), self.goal_tolerance_plan, self._cost)
+            self.path = self.route = self.planner.plan(self._work, xy, np.array(self.goal), self.goal_tolerance_plan, self._cost)
             self.replans += 1
             replanned = True
             if self.path is None:
+                self.poses = None
                 return VelocityCommand.stop("blocked", replanned)
+            self.poses = self._plan_poses(pose)
         assert self.path is not None
+        if self.poses is not None:
+            poses = self.poses.poses.copy()
+            poses[-1, :2] = self.goal  # end on the exact goal (the lattice cell is within 7 cm)
+            cmd, self._index = track_command(poses, pose, self.config, self.goal_yaw, self._index, self._turn_weight())
+            return VelocityCommand(cmd.vx, cmd.vy, cmd.wz, cmd.status, replanned)
         points = self.path.points.copy()
         points[-1] = self.goal  # the cell centre is within half a cell; end on the exact goal
         if len(points) == 1:
@@ -211,6 +284,25 @@ class PathFollower:
         config = replace(self.config, lookahead=self._visible_lookahead(self._work, points, xy))
         cmd = pursuit_command(points, pose, config, self.goal_yaw)
         return VelocityCommand(cmd.vx, cmd.vy, cmd.wz, cmd.status, replanned)
+
+    def _turn_weight(self) -> float:
+        return self.pose_planner.turn_weight if self.pose_planner is not None else 0.3
+
+    def _plan_poses(self, pose: tuple[float, float, float]) -> PosePath | None:
+        """The footprint-clear refinement of the disc route (None: follow the route itself).
+        `path` becomes the pose path's polyline, which is what the robot drives."""
+        if self.pose_planner is None or self.route is None or self._work is None:
+            return None
+        soft = soften_disc_inflation(self._cost, self._work, self.planner.costs.robot_radius + 1e-6)
+        poses = self.pose_planner.plan(self._work, soft, self.route.points, pose, np.array(self.goal), self.goal_yaw)
+        self._index = 0
+        if poses is None:
+            return None
+        pts = poses.points
+        cells = np.array([self._work.cell_of(float(px), float(py)) for px, py in pts], dtype=np.int64)
+        length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1))) if len(pts) > 1 else 0.0
+        self.path = GridPath(cells=cells, points=pts.copy(), cost=poses.cost, length=length)
+        return poses
 
     def _visible_lookahead(self, grid: SemanticGrid, points: NDArray[np.float64], xy: NDArray[np.float64]) -> float:
         """The longest lookahead (up to the configured one) whose chord from the robot stays off
