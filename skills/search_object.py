@@ -54,17 +54,21 @@ LOOK_FRAMES = 3
 HINT_SCORE = 0.4
 #: Hint points within this of the best hint point make up the hint, m.
 HINT_RADIUS = 0.15
+#: A hint needs this many points (one stray voxel is noise).
+HINT_MIN_POINTS = 2
 #: Closer looks at hints per search.
 MAX_HINTS = 2
 #: A hint this close to one already looked at is the same spot, m.
 HINT_SEPARATION = 0.3
+#: Hints this close to a cluster already located are its bleed, m: teacher features of an
+#: object's edge land on the depth of the surface behind it, decimetres away along the view.
+KNOWN_CLEARANCE = 0.45
 #: Steps towards a found object that is out of reach, per search.
 MAX_APPROACHES = 2
 #: Candidate clusters (best first) considered for reach and approach.
 MAX_CANDIDATES = 3
-#: A further candidate needs at least this share of the best one's points to count as another
-#: instance (a few points of table top answering "mug" beside a mug are its bleed, not a mug).
-ALTERNATIVE_SUPPORT = 0.3
+#: A further candidate must be at least this tall to count as another instance of the object, m.
+INSTANCE_MIN_HEIGHT = 0.015
 #: Receptacle fragments whose boxes are within this of each other are one receptacle, m.
 RECEPTACLE_GAP = 0.3
 #: The turn to face the receptacle is skipped when it is within this of straight ahead, rad.
@@ -94,7 +98,7 @@ def _box_gap(a_lo: NDArray, a_hi: NDArray, b_lo: NDArray, b_hi: NDArray) -> floa
 def receptacle_footprint(seed: Cluster | None, candidates: Sequence[Cluster], gap: float = RECEPTACLE_GAP) -> Cluster | None:
     """The receptacle as one cluster: the candidate nearest `seed` (the cluster navigation went
     to; the best candidate if None) merged with every candidate whose box comes within `gap` m
-    of the growing union, e.g. the fragments DBSCAN makes of a table top seen obliquely from
+    of those two, e.g. the fragments DBSCAN makes of a table top seen obliquely from
     afar. Returns `seed` unchanged when no candidate lies within `gap` of it."""
     pool = list(candidates)
     if not pool:
@@ -108,20 +112,14 @@ def receptacle_footprint(seed: Cluster | None, candidates: Sequence[Cluster], ga
             return seed
         start = pool[k]
     members = [start] if seed is None else [seed, start]
-    pool = [c for c in pool if c is not start]
+    # Only clusters near the seed and its best match, not chains of them: a chain of stray
+    # far-away fragments could otherwise stretch the footprint across the room.
     lo, hi = np.min([m.lower for m in members], axis=0), np.max([m.upper for m in members], axis=0)
-    grown = True
-    while grown:
-        grown = False
-        rest = []
-        for c in pool:
-            if _box_gap(lo, hi, c.lower, c.upper) <= gap:
-                members.append(c)
-                lo, hi = np.minimum(lo, c.lower), np.maximum(hi, c.upper)
-                grown = True
-            else:
-                rest.append(c)
-        pool = rest
+    core_lo, core_hi = lo.copy(), hi.copy()
+    for c in pool:
+        if c is not start and _box_gap(core_lo, core_hi, c.lower, c.upper) <= gap:
+            members.append(c)
+            lo, hi = np.minimum(lo, c.lower), np.maximum(hi, c.upper)
     if len(members) == 1:
         return members[0]
     points = np.concatenate([np.asarray(m.points, dtype=np.float64).reshape(-1, 3) for m in members])
@@ -131,10 +129,11 @@ def receptacle_footprint(seed: Cluster | None, candidates: Sequence[Cluster], ga
 
 
 def hint_points(points: NDArray, scores: NDArray, receptacle: Cluster | None, radius: float,
-                min_score: float = HINT_SCORE, spread: float = HINT_RADIUS) -> NDArray | None:
+                min_score: float = HINT_SCORE, spread: float = HINT_RADIUS, min_points: int = HINT_MIN_POINTS) -> NDArray | None:
     """(N, 3) map points forming the strongest weak hint of the object near the receptacle: the
     best-scoring point at `min_score` or more over the receptacle's grown footprint, with the
-    qualifying points within `spread` m of it. None if there is no such point."""
+    qualifying points within `spread` m of it. None if there is no such point or fewer than
+    `min_points` make the hint (one stray point is noise)."""
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     s = np.asarray(scores, dtype=np.float64)
     keep = s >= min_score
@@ -147,19 +146,20 @@ def hint_points(points: NDArray, scores: NDArray, receptacle: Cluster | None, ra
     idx = np.nonzero(keep)[0]
     best = pts[idx[np.argmax(s[idx])]]
     near = idx[np.linalg.norm(pts[idx] - best, axis=1) <= spread]
-    return pts[near]
+    return pts[near] if len(near) >= min_points else None
 
 
-def instances(candidates: Sequence[Cluster], separation: float, support: float = ALTERNATIVE_SUPPORT) -> list[Cluster]:
+def instances(candidates: Sequence[Cluster], separation: float, min_height: float = INSTANCE_MIN_HEIGHT) -> list[Cluster]:
     """The best candidate and the others that look like further instances of the object, not
     its bleed onto the surface around it: at least `separation` m from every instance kept and
-    with at least `support` times the best one's points."""
+    at least `min_height` m tall (points of a table top answering "mug" beside a mug all lie
+    at the table's height; an object stands up from it). Point counts are no guide: a mug
+    seen by the wrist camera has ten times the points of one seen only by the head camera."""
     if not candidates:
         return []
-    best = candidates[0]
-    kept = [best]
+    kept = [candidates[0]]
     for c in candidates[1:]:
-        if c.n_points < support * best.n_points:
+        if float(c.extent[2]) < min_height:
             continue
         if all(np.linalg.norm(np.asarray(c.centroid) - np.asarray(k.centroid)) >= separation for k in kept):
             kept.append(c)
@@ -200,6 +200,7 @@ class SearchObject(Skill):
 
     def on_start(self) -> None:
         self.receptacle: Cluster | None = self.read(keys.RECEPTACLE_CLUSTER)
+        self._receptacle_seed = self.receptacle  # merged from afresh at every look, never grown
         offsets = np.cumsum(self.ctx.config.look_around_yaws) if self.ctx.config.look_around_yaws else []
         self.viewpoints: list[tuple[str, float]] = [("turn", float(o)) for o in offsets]
         if self.raise_camera and self.ctx.wrist_camera is not None:
@@ -261,9 +262,12 @@ class SearchObject(Skill):
             return
         clusters = self.ctx.perception.locate(self.within, None)  # type: ignore[arg-type]
         good = [c for c in clusters if c.score >= self.ctx.config.min_cluster_score]
-        merged = receptacle_footprint(self.receptacle, good)
-        if merged is not None and merged is not self.receptacle:
-            self.receptacle = merged
+        merged = receptacle_footprint(self._receptacle_seed, good)
+        if merged is None:
+            return
+        before = self.receptacle
+        self.receptacle = merged
+        if before is None or not (np.allclose(before.lower, merged.lower, atol=0.05) and np.allclose(before.upper, merged.upper, atol=0.05)):
             self.log("receptacle_refreshed", text=self.within, lower=[float(v) for v in merged.lower], upper=[float(v) for v in merged.upper])
 
     def _look(self, camera, wrist: bool = False) -> list[Cluster]:
@@ -292,8 +296,8 @@ class SearchObject(Skill):
         result = self.ctx.perception.query([self.object_text], self.negatives)
         points, scores = np.asarray(result.points), np.asarray(result.scores)
         known = [np.asarray(c.centroid) for c in self._last_clusters if c.score >= self.ctx.config.min_cluster_score]
-        for spot in [*self.hints_visited, *known]:  # looked at closely already, or a cluster already
-            far = np.linalg.norm(points - spot, axis=1) > HINT_SEPARATION
+        for spot, clear in [*((h, HINT_SEPARATION) for h in self.hints_visited), *((k, KNOWN_CLEARANCE) for k in known)]:
+            far = np.linalg.norm(points - spot, axis=1) > clear
             points, scores = points[far], scores[far]
         hint = hint_points(points, scores, self.receptacle, self.ctx.config.search_radius)
         if hint is None:
