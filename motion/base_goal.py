@@ -7,8 +7,9 @@ directions; each faces its target (base x axis towards it, so the forward-mounte
 is kept if the B1's rectangular footprint there is clear (`footprint_free`), its cell is
 not lethal in the traversal cost map, the base can drive there from the
 robot (one Dijkstra search from the robot serves all candidates), and IK reaches the target
-from it (`motion.ik.reach`) free of self-collision and of the robot's body. The cheapest by path cost + `standoff_weight` x |radius - preferred|
-wins.
+from it (`motion.ik.reach`) free of self-collision and of the robot's body. Candidates on
+observed ground come first; among them the cheapest by path cost + `standoff_weight` x
+|radius - preferred| wins.
 """
 
 from __future__ import annotations
@@ -126,8 +127,11 @@ def select_standoff(
                 score = float(search.distance[i, j]) + standoff_weight * abs(r - preferred) + extra
                 candidates.append((score, n, x, y, yaw, (i, j)))
     # The arm must reach without hitting itself or the robot's body (the scene is the caller's).
+    # Observed ground first: an unobserved cell may lie behind a wall the camera has not seen
+    # (beyond the room, reached round the outside through the planner's unknown margin).
+    known = np.asarray(grid.known, dtype=bool)
     collision = ArmCollision(kinematics.copy())
-    for score, n, x, y, yaw, cell in sorted(candidates, key=lambda c: (c[0], c[1])):
+    for score, n, x, y, yaw, cell in sorted(candidates, key=lambda c: (not known[c[5]], c[0], c[1])):
         p = targets[n]
         ik = reach(
             kinematics, se2(x, y, yaw, z=base_height), p, approach, options=ik_options,

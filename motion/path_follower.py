@@ -294,10 +294,15 @@ class PathFollower:
         if self.pose_planner is None or self.route is None or self._work is None:
             return None
         soft = soften_disc_inflation(self._cost, self._work, self.planner.costs.robot_radius + 1e-6)
-        poses = self.pose_planner.plan(self._work, soft, self.route.points, pose, np.array(self.goal), self.goal_yaw)
+        goal = np.array(self.goal)
+        poses = self.pose_planner.plan(self._work, soft, self.route.points, pose, goal, self.goal_yaw)
+        if poses is None and self.pose_planner.footprint.margin > 0:
+            # a tight spot (or a start already touching something): the bare body may still fit
+            tight = replace(self.pose_planner, footprint=replace(self.pose_planner.footprint, margin=0.0))
+            poses = tight.plan(self._work, soft, self.route.points, pose, goal, self.goal_yaw)
         self._index = 0
         if poses is None:
-            return None
+            return None  # the body fits nowhere along the route: follow the route itself
         pts = poses.points
         cells = np.array([self._work.cell_of(float(px), float(py)) for px, py in pts], dtype=np.int64)
         length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1))) if len(pts) > 1 else 0.0

@@ -143,7 +143,10 @@ class PosePlanner:
         K = self.headings
         thetas = 2 * np.pi * np.arange(K) / K
         lattice = _Lattice(grid, np.asarray(route_xy, dtype=np.float64), start_pose[:2], goal_xy, self.corridor)
-        blocked = lattice.configuration_space(grid, self.footprint, thetas)  # (M, K)
+        # The body keeps off obstacles and off lethal ground (a person's safety zone), not only
+        # its centre: a 0.5 m nose would otherwise reach into the zone the planner kept clear.
+        keep_out = np.asarray(grid.occupancy, dtype=bool) | np.isinf(cell_cost)
+        blocked = lattice.configuration_space(keep_out, grid.resolution, self.footprint, thetas)  # (M, K)
         cost = cell_cost[lattice.cells[:, 0], lattice.cells[:, 1]]
         free = ~blocked & np.isfinite(cost)[:, None]
         k0 = int(round(start_pose[2] / (2 * np.pi / K))) % K
@@ -276,15 +279,15 @@ class _Lattice:
             out[ok] &= passable[i[ok], j[ok]]
         return out
 
-    def configuration_space(self, grid: SemanticGrid, footprint: BodyFootprint, thetas: NDArray[np.float64]) -> NDArray[np.bool_]:
-        """(M, K) True where the body centred on the cell at heading k covers an occupied cell:
-        the occupancy (cropped around the corridor) dilated by the cells each heading's body overlaps."""
-        res = grid.resolution
+    def configuration_space(self, keep_out: NDArray[np.bool_], res: float, footprint: BodyFootprint, thetas: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """(M, K) True where the body centred on the cell at heading k covers a `keep_out` cell
+        (H, W): the mask (cropped around the corridor) dilated by the cells each heading's body
+        overlaps."""
         reach = int(np.ceil(np.hypot(footprint.half_length + footprint.margin, footprint.half_width + footprint.margin) / res)) + 1
-        H, W = grid.shape
+        H, W = keep_out.shape
         a0, b0 = self.i0 - reach, self.j0 - reach
         occ = np.zeros((self.shape[0] + 2 * reach, self.shape[1] + 2 * reach), dtype=bool)
-        src = np.asarray(grid.occupancy, dtype=bool)
+        src = keep_out
         ia, ib = max(0, a0), min(H, a0 + occ.shape[0])
         ja, jb = max(0, b0), min(W, b0 + occ.shape[1])
         occ[ia - a0: ib - a0, ja - b0: jb - b0] = src[ia:ib, ja:jb]

@@ -29,7 +29,7 @@ class BaseMove:
         affordances: Mapping[str, float] | None,
         tolerance: float,
         stall_time: float = 8.0,
-        max_blocked: int = 3,
+        max_blocked: int = 6,
     ) -> None:
         self.skill = skill
         self.goal_xy = (float(goal[0]), float(goal[1]))

@@ -8,7 +8,7 @@ mission never loops for ever and never "recovers" from a fault by moving again.
 
 Recovery actions are skills (they stop their motion on terminate like any other):
 `RefreshMap` (integrate fresh head frames, so the retry replans on a new grid), `BackUp`
-(reverse a set distance, checked from odometry), `LookAround` (turn in place, integrating frames:
+(back off a set distance the way the body has room, reverse first, checked from odometry), `LookAround` (turn in place, integrating frames:
 search again from another viewpoint), `Regrasp` (open the gripper, lift clear, back off).
 Re-exploring is an `Explore` skill with a short budget (built by the registry).
 """
@@ -23,6 +23,7 @@ import py_trees
 from py_trees.common import Status
 
 from drivers.transforms import yaw_of
+from perception.types import PerceptionError, SemanticGrid
 from skills.base import Skill
 from skills.context import RobotContext
 
@@ -124,7 +125,10 @@ class RefreshMap(Skill):
 
 
 class BackUp(Skill):
-    """Reverse `distance` m at `speed` m/s; success once odometry shows it, failure if blocked."""
+    """Back off `distance` m at `speed` m/s, away from what the body is stuck on: reverse if the
+    B1's footprint stays clear behind (on the current grid), else forward if it is clear ahead,
+    else as far as the clearer way allows. Success once odometry shows the move, failure if
+    there is no room either way or the base is held."""
 
     uses_base = True
 
@@ -136,16 +140,54 @@ class BackUp(Skill):
         self.speed = speed
 
     def on_start(self) -> None:
-        self._start_xy = self.ctx.T_map_base()[:2, 3].copy()
+        T = self.ctx.T_map_base()
+        self._start_xy = T[:2, 3].copy()
+        grid = self._grid()
+        if grid is None:  # no map to look at: reverse blind, as far as asked
+            self._sign, self._goal = -1.0, self.distance
+        else:
+            self._sign, self._goal = self._way_out(grid, float(T[0, 3]), float(T[1, 3]), yaw_of(T))
+        self.log("back_off", direction="backward" if self._sign < 0 else "forward", distance=self._goal)
+
+    def _grid(self) -> SemanticGrid | None:
+        """The current grid, or None where the perception keeps no map (a bare locator) or
+        cannot answer now."""
+        grid_of = getattr(self.ctx.perception, "grid", None)
+        if grid_of is None:
+            return None
+        try:
+            return grid_of(None)
+        except PerceptionError:
+            return None
+
+    def _way_out(self, grid: SemanticGrid, x: float, y: float, yaw: float) -> tuple[float, float]:
+        """(direction, distance): the first of backward, forward along which the body stays
+        clear for the whole `distance`, else the one clear for longer (poses every 5 cm; the
+        start pose itself may touch what the robot is stuck on)."""
+        from motion.pose_planner import footprint_clear
+
+        steps = np.arange(0.05, self.distance + 1e-9, 0.05)
+        runs = []
+        for sign in (-1.0, 1.0):
+            d = sign * steps
+            poses = np.column_stack([x + d * math.cos(yaw), y + d * math.sin(yaw), np.full(len(d), yaw)])
+            clear = footprint_clear(grid, poses)
+            if clear.all():
+                return sign, self.distance
+            runs.append((int(np.argmin(clear)) * 0.05, sign))
+        run, sign = max(runs, key=lambda r: (r[0], -r[1]))
+        return sign, run
 
     def step(self) -> Status:
+        if self._goal < 0.05:
+            return self.fail("could not back up: no room behind or ahead of the body")
         moved = float(np.linalg.norm(self.ctx.T_map_base()[:2, 3] - self._start_xy))
-        if moved >= self.distance:
+        if moved >= self._goal:
             self.ctx.base.stop()
             return Status.SUCCESS
-        if self.elapsed() > 3.0 * self.distance / self.speed + 1.0:
-            return self.fail(f"could not back up: moved {moved:.2f} of {self.distance:.2f} m")
-        self.ctx.base.set_velocity(-self.speed, 0.0, 0.0)
+        if self.elapsed() > 3.0 * self._goal / self.speed + 1.0:
+            return self.fail(f"could not back up: moved {moved:.2f} of {self._goal:.2f} m")
+        self.ctx.base.set_velocity(self._sign * self.speed, 0.0, 0.0)
         return Status.RUNNING
 
 

@@ -130,19 +130,20 @@ def test_an_entrance_narrower_than_the_body_has_no_pose_path() -> None:
 
 
 def test_a_lethal_area_stays_lethal_for_the_pose_path() -> None:
-    """Softening the disc inflation must not open a person's lethal zone."""
-    occ = np.zeros((60, 80), bool)
-    occ[29:31, 39:41] = True  # a person, 0.1 m across
+    """Softening the disc inflation must not open a person's lethal zone, to the body either."""
+    occ = np.zeros((80, 80), bool)
+    occ[39:41, 39:41] = True  # a person at (2, 2), 0.1 m across
     cost = np.zeros(occ.shape)
     cost[ndimage.distance_transform_edt(~occ) * RES <= 0.8] = np.inf
-    grid = SemanticGrid(0.0, 0.0, RES, occ, np.ones_like(occ), np.zeros((60, 80, 0), np.float32), cost.astype(np.float32))
+    grid = SemanticGrid(0.0, 0.0, RES, occ, np.ones_like(occ), np.zeros((80, 80, 0), np.float32), cost.astype(np.float32))
     soft = soften_disc_inflation(cost, grid, 0.35)
     dist = ndimage.distance_transform_edt(~occ) * RES
     assert np.all(np.isinf(soft[(dist > 0.36) & (dist <= 0.8)])) and np.all(np.isfinite(soft[dist <= 0.35]))
-    route = np.array([[0.3, 1.5], [1.2, 0.5], [2.8, 0.5], [3.7, 1.5]])  # the disc planner's way round
-    path = PosePlanner().plan(grid, soft, route, (0.3, 1.5, 0.0), np.array([3.7, 1.5]))
+    route = np.array([[0.3, 2.0], [1.2, 0.6], [2.8, 0.6], [3.7, 2.0]])  # the disc planner's way round
+    path = PosePlanner().plan(grid, soft, route, (0.3, 2.0, 0.0), np.array([3.7, 2.0]))
     assert path is not None
-    assert np.min(np.hypot(path.points[:, 0] - 2.0, path.points[:, 1] - 1.5)) > 0.8
+    # the whole body, not only its centre, stays out of the zone
+    assert footprint_clear(SemanticGrid(0.0, 0.0, RES, np.isinf(soft), grid.known, grid.features, grid.cost), path.poses[1:], TRUE_BODY).all()
 
 
 @settings(max_examples=25, deadline=None)
@@ -154,7 +155,7 @@ def test_configuration_space_matches_the_footprint_test(seed: int, k: int) -> No
     lattice = _Lattice(grid, np.array([[0.5, 1.25], [2.0, 1.25]]), (0.5, 1.25), (2.0, 1.25), 0.5)
     theta = 2 * np.pi * k / 16
     footprint = BodyFootprint()
-    blocked = lattice.configuration_space(grid, footprint, np.array([theta]))[:, 0]
+    blocked = lattice.configuration_space(np.asarray(grid.occupancy), RES, footprint, np.array([theta]))[:, 0]
     centres = np.array([grid.center_of(int(i), int(j)) for i, j in lattice.cells])
     exact = ~footprint_clear(grid, np.column_stack([centres, np.full(len(centres), theta)]), footprint)
     # the cells the body overlaps hold every point of it: never less than the sampled test
@@ -174,3 +175,4 @@ def test_frontier_goals_leave_room_for_the_body() -> None:
     assert goal is not None
     thetas = np.linspace(0.0, np.pi, 8, endpoint=False)
     assert footprint_clear(seen, np.column_stack([np.full(8, goal.x), np.full(8, goal.y), thetas])).any()
+
