@@ -10,20 +10,21 @@ top, and its fragments nearby are merged into one footprint (`receptacle_footpri
 Viewpoints, in order, until the object is seen:
 
 1. where the base stands, first turned to face the receptacle if it is not in front;
-2. a closer look at a weak hint: points near the receptacle that answer the text at
+2. the look-around turns, `look_around_yaws` (cumulative, as configured) measured from the
+   direction that faces the receptacle, so a search retried after a recovery turned the robot
+   still looks at the receptacle and to either side of it;
+3. a closer look at a weak hint: points near the receptacle that answer the text at
    `HINT_SCORE` or more but too few or too weak to make a cluster (a thin screwdriver seen at a
    grazing angle covers less than one teacher patch from the standoff): the base steps to a
    standoff for that spot and looks again (at most `MAX_HINTS` spots, each once);
-3. the look-around turns, `look_around_yaws` (cumulative, as configured) measured from the
-   direction that faces the receptacle, so a search retried after a recovery turned the robot
-   still looks at the receptacle and to either side of it;
 4. the wrist camera raised over the receptacle's near half, looking down at it (motion's
    `arm_look_at`, several distances and elevations tried).
 
 Then it fails with "object not found". A found object out of the arm's reach from where the
-base stands makes the base step to a standoff for the object itself; there it looks again (the
-cluster gains the nearer, denser view) and checks the reach with the refreshed cluster, stepping
-once more from the new pose if needed (`MAX_APPROACHES`).
+base stands makes the base step to a standoff for the object itself (one from which the arm
+reaches it; among several instances the best one in reach from here is taken first); there it
+looks again (the cluster gains the nearer, denser view) and checks the reach with the refreshed
+cluster, stepping `NUDGE` straight towards the object if it is still just out of reach.
 
 Reads: RECEPTACLE_CLUSTER. Writes: OBJECT_CLUSTER.
 """
@@ -69,6 +70,18 @@ MAX_APPROACHES = 2
 MAX_CANDIDATES = 3
 #: A further candidate must be at least this tall to count as another instance of the object, m.
 INSTANCE_MIN_HEIGHT = 0.015
+#: An object counts as in reach when the arm reaches this far past its centroid, m: slack for
+#: the grasp's orientation and push.
+REACH_MARGIN = 0.08
+#: The step straight towards an object still out of reach after its standoff, m, its speed
+#: (m/s), and the clearance (m) the map must leave in front of the body (B1: 1.0 x 0.5 m,
+#: `base_link` at its centre) for it to go on.
+NUDGE = 0.15
+NUDGE_SPEED = 0.1
+NUDGE_CLEARANCE = 0.08
+BODY_FRONT = 0.5
+BODY_HALF_WIDTH = 0.25
+BODY_TOP = 0.3
 #: Receptacle fragments whose boxes are within this of each other are one receptacle, m.
 RECEPTACLE_GAP = 0.3
 #: The turn to face the receptacle is skipped when it is within this of straight ahead, rad.
@@ -229,6 +242,8 @@ class SearchObject(Skill):
             return self._hint_move()
         if self.phase == "approach":
             return self._approach()
+        if self.phase == "nudge":
+            return self._nudge()
         return self._raise()
 
     def _look_step(self) -> Status:
@@ -293,6 +308,8 @@ class SearchObject(Skill):
         there is none, no hint looks are left, or no standoff can be found)."""
         if len(self.hints_visited) >= MAX_HINTS or self.receptacle is None:
             return None
+        if any(kind == "turn" for kind, _ in self.viewpoints):
+            return None  # turning costs less than a walk: the hint waits for the turns
         result = self.ctx.perception.query([self.object_text], self.negatives)
         points, scores = np.asarray(result.points), np.asarray(result.scores)
         known = [np.asarray(c.centroid) for c in self._last_clusters if c.score >= self.ctx.config.min_cluster_score]
@@ -346,7 +363,7 @@ class SearchObject(Skill):
             return self._success(candidates[0])
         candidates = instances(candidates, self.ctx.config.same_object_radius)
         for cluster in candidates[:MAX_CANDIDATES]:
-            if planners.reachable(T_map_base, cluster.centroid):
+            if self._in_reach(T_map_base, cluster):
                 return self._success(cluster)
         for cluster in candidates[:MAX_CANDIDATES]:
             goal = self._standoff_for(cluster)
@@ -358,6 +375,18 @@ class SearchObject(Skill):
         self.log("object_unreachable", text=self.object_text, centroid=[float(v) for v in candidates[0].centroid],
                  candidates=len(candidates))
         return None
+
+    def _in_reach(self, T_map_base: NDArray[np.float64], cluster: Cluster) -> bool:
+        """Does the arm reach past `cluster`'s centroid by `REACH_MARGIN` (horizontally, away
+        from the base)? Position-only reach at the centroid itself holds with the arm stretched
+        out, where no grasp orientation fits."""
+        c = np.asarray(cluster.centroid, dtype=np.float64)
+        away = c[:2] - T_map_base[:2, 3]
+        n = float(np.linalg.norm(away))
+        beyond = c.copy()
+        if n > 1e-6:
+            beyond[:2] += away / n * REACH_MARGIN
+        return bool(ctx_planners(self.ctx).reachable(T_map_base, beyond))
 
     def _success(self, cluster: Cluster) -> Status:
         self.write(keys.OBJECT_CLUSTER, cluster)
@@ -380,12 +409,12 @@ class SearchObject(Skill):
         T_goal[0, 3], T_goal[1, 3] = goal.x, goal.y
         return goal if planners.reachable(T_goal, cluster.centroid) else None
 
-    def _start_approach(self, cluster: Cluster, goal) -> Status:
+    def _start_approach(self, cluster: Cluster, goal, kind: str = "standoff") -> Status:
         """Step to `goal`, a standoff for `cluster` (out of the arm's reach from here)."""
         self.object = cluster
         self.approaches += 1
-        self.log("object_approach", goal=[float(goal.x), float(goal.y), float(goal.yaw)], attempt=self.approaches)
-        self._move = BaseMove(self, (goal.x, goal.y, goal.yaw), None, tolerance=0.12)
+        self.log("object_approach", goal=[float(goal.x), float(goal.y), float(goal.yaw)], attempt=self.approaches, kind=kind)
+        self._move = BaseMove(self, (goal.x, goal.y, goal.yaw), None, tolerance=0.12 if kind == "standoff" else 0.05)
         self._frames = 0
         self.phase = "approach"
         return Status.RUNNING
@@ -411,16 +440,48 @@ class SearchObject(Skill):
             self.object = same
             self.write(keys.OBJECT_CLUSTER, same)
         planners, T_map_base = ctx_planners(self.ctx), self.ctx.T_map_base()
-        if planners.reachable(T_map_base, self.object.centroid):
+        if self._in_reach(T_map_base, self.object):
             return Status.SUCCESS
         for cluster in found[:MAX_CANDIDATES]:  # another instance in reach from here will do
-            if planners.reachable(T_map_base, cluster.centroid):
+            if self._in_reach(T_map_base, cluster):
                 return self._success(cluster)
         if self.approaches < MAX_APPROACHES:
-            goal = self._standoff_for(self.object)
-            if goal is not None:
-                return self._start_approach(self.object, goal)
+            # the standoff was chosen at the edge of the arm's reach and the base stopped within
+            # its tolerance of it: step the shortfall straight towards the object
+            self.approaches += 1
+            self._nudge_from = T_map_base[:2, 3].copy()
+            self.log("object_approach", attempt=self.approaches, kind="nudge", distance=NUDGE)
+            self.phase = "nudge"
+            return Status.RUNNING
         return self.fail(f"{self.object_text!r} still out of the arm's reach after approaching it {self.approaches} times")
+
+    def _nudge(self) -> Status:
+        """Creep `NUDGE` m towards the object (turning to face it), stopping early where the map
+        has anything within `NUDGE_CLEARANCE` of the body's front; then look and judge again."""
+        assert self.object is not None
+        T = self.ctx.T_map_base()
+        xy = T[:2, 3]
+        toward = np.asarray(self.object.centroid[:2], dtype=np.float64) - xy
+        heading = math.remainder(math.atan2(toward[1], toward[0]) - yaw_of(T), math.tau)
+        done = float(np.linalg.norm(xy - self._nudge_from)) >= NUDGE
+        if done or self._front_blocked(T):
+            self.ctx.base.stop()
+            self._frames = 0
+            self.phase = "approach"
+            return Status.RUNNING
+        wz = float(np.clip(1.5 * heading, -0.4, 0.4))
+        self.ctx.base.set_velocity(NUDGE_SPEED if abs(heading) < 0.3 else 0.0, 0.0, wz)
+        return Status.RUNNING
+
+    def _front_blocked(self, T_map_base: NDArray[np.float64]) -> bool:
+        """Anything in the map within `NUDGE_CLEARANCE` of the body's front face? Probed across
+        it (`base_link` x = `BODY_FRONT`) from 0.15 m above the floor to `BODY_TOP` above
+        `base_link` (which sits at the standing height), the folded arm included."""
+        ys = np.linspace(-BODY_HALF_WIDTH, BODY_HALF_WIDTH, 5)
+        zs = np.linspace(0.15, float(T_map_base[2, 3]) + BODY_TOP, 4)
+        front = [(T_map_base @ np.array([BODY_FRONT, y, 0.0, 1.0]))[:2] for y in ys]
+        points = np.array([[p[0], p[1], z] for p in front for z in zs])
+        return bool(np.min(self.ctx.perception.distance(points)) < NUDGE_CLEARANCE)
 
     def _same_object(self, approached: Cluster) -> Cluster | None:
         """The current cluster of `approached`: the passing cluster nearest its centroid, within

@@ -313,6 +313,7 @@ class ScenePerception(FakePerception):
         self.parts: dict[str, Cluster] = {}
         self.lethal_cells: set[tuple[int, int]] = set()
         self.hints: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self.obstacles: list = []
 
     def add(self, text: str, cluster: Cluster, visible_after: int = 0) -> None:
         self.clusters[text] = (cluster, visible_after)
@@ -331,6 +332,13 @@ class ScenePerception(FakePerception):
 
         points, scores = self.hints.get(positives[0], (np.zeros((0, 3)), np.zeros(0)))
         return QueryResult(np.asarray(points, dtype=float), np.asarray(scores, dtype=float))
+
+    def distance(self, points):
+        """Distance to the nearest of `obstacles` ((N, 3) points; none: infinitely far)."""
+        pts = np.asarray(points, dtype=float).reshape(-1, 3)
+        if not len(self.obstacles):
+            return np.full(len(pts), np.inf)
+        return np.min(np.linalg.norm(pts[:, None, :] - np.asarray(self.obstacles)[None], axis=2), axis=1)
 
     def query_part(self, cluster, part, negatives=None, eps=0.01, min_samples=None):
         return [self.parts[part]] if part in self.parts else []

@@ -145,7 +145,7 @@ def test_a_weak_hint_out_of_reach_is_looked_at_from_closer():
     ctx.perception = perception
     search = SearchObject(ctx, "screwdriver")
     assert run_scene(search, ctx, clock, 60.0) == Status.SUCCESS
-    assert search.looked_from[0].startswith("hint (2.01, -1.29)")
+    assert search.looked_from == ["turn +0.60", "turn -0.60", "hint (2.01, -1.29)"]  # turns first: cheaper
     assert "search_hint" in [e for e, _ in events]
     assert np.hypot(ctx.base.x - 2.0, ctx.base.y + 1.3) < 1.0
     assert bb(keys.OBJECT_CLUSTER).label == "screwdriver"
@@ -204,3 +204,35 @@ def test_the_raised_wrist_camera_looks_down_at_the_near_half_of_the_receptacle()
     search = SearchObject(ctx, "mug")
     search.tick_once()
     assert search.raised_target() == pytest.approx([1.25, 0.0, 0.75])
+
+
+def test_an_object_just_out_of_reach_after_its_standoff_gets_a_short_straight_step():
+    ctx, clock, events = scene_context()
+    set_bb(keys.RECEPTACLE_CLUSTER, box([2.0, -0.5, 0.7], [3.5, 0.5, 0.75]))
+    ctx.perception.add("mug", cluster_at(3.0, 0.0, 0.8, size=0.1, label="mug"))
+    from skills.planning import BaseGoal
+
+    goal_xy = np.array([1.95, 0.0])  # 1.05 m off: reachable only from exactly there
+    ctx.planners.standoff_pose = lambda *args: BaseGoal(1.95, 0.0, 0.0, np.array([3.0, 0.0, 0.8]))
+    ctx.planners.reachable = lambda T, p: bool(np.linalg.norm(np.asarray(p)[:2] - T[:2, 3]) < 1.1 or np.allclose(T[:2, 3], goal_xy))
+    search = SearchObject(ctx, "mug")
+    assert run_scene(search, ctx, clock, 60.0) == Status.SUCCESS
+    kinds = [f["kind"] for e, f in events if e == "object_approach"]
+    assert kinds == ["standoff", "nudge"]
+    assert np.hypot(ctx.base.x - 3.0, ctx.base.y) < 1.0
+    assert ctx.base.commanded_velocity() == (0.0, 0.0, 0.0)
+
+
+def test_the_short_step_stops_short_of_whatever_is_in_front_of_the_body():
+    ctx, clock, events = scene_context()
+    set_bb(keys.RECEPTACLE_CLUSTER, box([2.0, -0.5, 0.7], [3.5, 0.5, 0.75]))
+    ctx.perception.add("mug", cluster_at(3.0, 0.0, 0.8, size=0.1, label="mug"))
+    from skills.planning import BaseGoal
+
+    ctx.planners.standoff_pose = lambda *args: BaseGoal(1.95, 0.0, 0.0, np.array([3.0, 0.0, 0.8]))
+    ctx.planners.reachable = lambda T, p: bool(np.allclose(T[:2, 3], [1.95, 0.0]))
+    ctx.perception.obstacles = [[2.5, 0.0, 0.3]]  # the table's edge, 0.05 m ahead of the front at the goal
+    search = SearchObject(ctx, "mug")
+    assert run_scene(search, ctx, clock, 60.0) == Status.FAILURE
+    assert "still out of the arm's reach" in search.failure_reason
+    assert ctx.base.x < 2.0  # never crept closer
