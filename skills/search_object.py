@@ -24,7 +24,9 @@ Then it fails with "object not found". A found object out of the arm's reach fro
 base stands makes the base step to a standoff for the object itself (one from which the arm
 reaches it; among several instances the best one in reach from here is taken first); there it
 looks again (the cluster gains the nearer, denser view) and checks the reach with the refreshed
-cluster, stepping `NUDGE` straight towards the object if it is still just out of reach.
+cluster, creeping `NUDGE` straight towards the object while it is still just out of reach
+and nothing is in front of the body (`REACH_MARGIN` past its centroid is what counts as in
+reach; where the base can get no closer, reach of the centroid itself does).
 
 Reads: RECEPTACLE_CLUSTER. Writes: OBJECT_CLUSTER.
 """
@@ -64,8 +66,9 @@ HINT_SEPARATION = 0.3
 #: Hints this close to a cluster already located are its bleed, m: teacher features of an
 #: object's edge land on the depth of the surface behind it, decimetres away along the view.
 KNOWN_CLEARANCE = 0.45
-#: Steps towards a found object that is out of reach, per search.
-MAX_APPROACHES = 2
+#: Steps towards a found object that is out of reach, per search: a standoff, then short
+#: straight creeps while nothing is in front of the body.
+MAX_APPROACHES = 3
 #: Candidate clusters (best first) considered for reach and approach.
 MAX_CANDIDATES = 3
 #: A further candidate must be at least this tall to count as another instance of the object, m.
@@ -228,6 +231,7 @@ class SearchObject(Skill):
         self.looked_from: list[str] = []
         self.hints_visited: list[NDArray] = []
         self.approaches = 0
+        self._nudge_blocked = False
         self._last_clusters: list[Cluster] = []
         self._faced = False
         self.unreachable: Cluster | None = None
@@ -445,7 +449,7 @@ class SearchObject(Skill):
         for cluster in found[:MAX_CANDIDATES]:  # another instance in reach from here will do
             if self._in_reach(T_map_base, cluster):
                 return self._success(cluster)
-        if self.approaches < MAX_APPROACHES:
+        if self.approaches < MAX_APPROACHES and not self._nudge_blocked:
             # the standoff was chosen at the edge of the arm's reach and the base stopped within
             # its tolerance of it: step the shortfall straight towards the object
             self.approaches += 1
@@ -453,6 +457,8 @@ class SearchObject(Skill):
             self.log("object_approach", attempt=self.approaches, kind="nudge", distance=NUDGE)
             self.phase = "nudge"
             return Status.RUNNING
+        if planners.reachable(T_map_base, self.object.centroid):
+            return Status.SUCCESS  # without the margin, as close as the base gets: the grasp decides
         return self.fail(f"{self.object_text!r} still out of the arm's reach after approaching it {self.approaches} times")
 
     def _nudge(self) -> Status:
@@ -463,8 +469,10 @@ class SearchObject(Skill):
         xy = T[:2, 3]
         toward = np.asarray(self.object.centroid[:2], dtype=np.float64) - xy
         heading = math.remainder(math.atan2(toward[1], toward[0]) - yaw_of(T), math.tau)
-        done = float(np.linalg.norm(xy - self._nudge_from)) >= NUDGE
-        if done or self._front_blocked(T):
+        moved = float(np.linalg.norm(xy - self._nudge_from))
+        blocked = self._front_blocked(T)
+        if moved >= NUDGE or blocked:
+            self._nudge_blocked = blocked
             self.ctx.base.stop()
             self._frames = 0
             self.phase = "approach"
