@@ -8,13 +8,21 @@ whole mug), all (N, 3) in `map`:
   sideways) and tilted down by `approach_pitch` (the housing behind the jaws then clears the
   counter the object stands on); a part at the object's centre (no outward direction) is
   approached from the robot's side (`from_xy`), or from above when that is unknown;
-- jaw axis: the Z1's moving jaw swings about the TCP y axis, so the jaws close along TCP z; z is
-  the part's thinnest direction across the approach (PCA), so the jaws close over its thin side;
+- jaw axis: the Z1's moving jaw swings about the TCP y axis, so the jaws close along TCP z. The
+  roll about the approach is searched (`ROLL_STEPS` angles): z goes across the part's narrowest
+  cross-section (`span`: without the 5 % extremes at each end, robust to scattered points) among the rolls at which
+  the gripper fits: the span plus `jaw_margin` within the jaws' opening, and no part of the
+  gripper below the surface the object stands on (the object's lowest points) - a jaw cannot
+  slide under an object lying on a table, so a flat thing is gripped across its width;
+- grasp: the part between the jaw faces (the fixed jaw's face `jaw_margin`/2 short of the part's
+  side), as deep as its centroid unless the palm would hit its near side, raised (within the
+  jaws) where the finger tips would dip below the support;
 - pre-grasp: the TCP `clearance` m (plus the finger tips' lead) short of the part's near side;
-- grasp: the TCP at the part's centroid, `push_distance` = the straight push between the two;
-- opening: the gripper angle giving the part's thickness (5th-95th percentile span across the
-  jaws, robust to scattered points) plus `jaw_margin` between the jaws;
+  `push_distance` = the straight push between the two;
+- opening: the gripper angle whose gap at the TCP is the span plus up to twice `jaw_margin`;
 - lift: straight up by `lift_height`.
+The jaws' shape (faces, palm, tips, the moving jaw's pivot and length) is read from the URDF's
+collision boxes (`z1_jaws`), so the opening is the model's, not a guessed constant.
 `linear_joint_path` turns a straight TCP move (the push, the lift) into joint waypoints.
 """
 
@@ -32,11 +40,19 @@ from drivers.transforms import Matrix4
 from motion.ik import IKOptions, solve_pose
 from motion.z1_kinematics import Z1Kinematics
 
-FINGER_LEAD = 0.03
-"""How far the finger tips reach beyond the TCP along the approach (m), from the URDF jaws."""
-JAW_PIVOT_TO_TCP = 0.051
-"""Distance (m) from the moving jaw's pivot to the TCP along x, from the URDF."""
 GRIPPER_CLOSED = z1_model.GRIPPER_UPPER
+ROLL_STEPS = 72
+"""Roll angles about the approach tried for the jaw axis (5 degree steps over a full turn:
+the jaws are not symmetric, the fixed one is on the -z side)."""
+SUPPORT_CLEARANCE = 0.005
+"""Least height (m) of any gripper box above the object's support at the grasp pose."""
+PALM_CLEARANCE = 0.005
+"""Least gap (m) between the palm (the housing's front face) and the part's near side."""
+WRIST_ROLL_DOWN = 0.2
+"""Jaw axes pointing down more steeply than this (z component below -WRIST_ROLL_DOWN) are
+taken only when no other roll fits."""
+MAX_SHORTFALL = 0.01
+"""Furthest (m) the TCP stops short of the part's centroid to spare the palm."""
 
 
 class GraspError(ValueError):
@@ -196,14 +212,84 @@ def approach_direction(
 
 
 def gripper_angle_for_gap(gap: float) -> float:
-    """Gripper angle (rad, negative = open) that leaves `gap` m between the jaws at the TCP."""
-    s = np.clip(gap / JAW_PIVOT_TO_TCP, 0.0, 1.0)
-    return float(np.clip(-np.arcsin(s), z1_model.GRIPPER_LOWER, z1_model.GRIPPER_UPPER))
+    """Gripper angle (rad, negative = open) that leaves `gap` m between the jaws at the TCP
+    (closed for gaps up to the closed jaws' own gap, fully over the TCP at `max_jaw_gap()`)."""
+    return z1_jaws().angle_for_gap(gap)
 
 
 def max_jaw_gap() -> float:
-    """The Z1 gripper's widest gap at the TCP (m), from the URDF's jaws (about 0.068 m)."""
+    """The Z1 gripper's widest gap at the TCP (m), from the URDF's jaws."""
     return z1_jaws().max_gap
+
+
+def span(values: NDArray[np.float64], trim: float = 0.05) -> tuple[float, float]:
+    """(low, high) of `values` without the `trim` share at each end: fused perception points
+    scatter a few mm around a surface and one outlier must not make a part look too thick; with
+    few points (under 1/trim) nothing is dropped, as sparse points already understate the span."""
+    v = np.sort(np.asarray(values, dtype=np.float64))
+    k = int(trim * len(v))
+    return float(v[k]), float(v[len(v) - 1 - k])
+
+
+@dataclass(frozen=True)
+class _Fit:
+    """One roll's grasp: frame, TCP position (map), span across the jaws, opening, rise."""
+
+    R: NDArray[np.float64]
+    p: NDArray[np.float64]
+    width: float
+    gap: float
+    rise: float
+    opening: float
+
+
+def _roll_frames(a: NDArray[np.float64], steps: int) -> list[NDArray[np.float64]]:
+    """Rotations [a, y, z] (columns) for `steps` rolls of the jaw axis z about the approach a."""
+    helper = np.array([0.0, 0.0, 1.0]) if abs(a[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    u = _unit(helper - (helper @ a) * a)
+    assert u is not None
+    w = np.cross(a, u)
+    out = []
+    for roll in np.linspace(0.0, 2 * np.pi, steps, endpoint=False):
+        z = np.cos(roll) * u + np.sin(roll) * w
+        out.append(np.column_stack([a, np.cross(z, a), z]))
+    return out
+
+
+def _fit(R: NDArray[np.float64], part: NDArray[np.float64], support_z: float, jaw_margin: float, jaws: JawGeometry, open_fully: bool) -> _Fit | str:
+    """Place the gripper with frame R on the part; the fit, or why it does not fit."""
+    a, z = R[:, 0], R[:, 2]
+    c = part.mean(axis=0)
+    lo, hi = span((part - c) @ z)
+    width = hi - lo
+    if width + jaw_margin > jaws.max_gap:
+        return "too wide"
+    gap = min(jaws.max_gap, width + 2 * jaw_margin)
+    # across: the fixed jaw's face half a margin short of the part's side
+    p = c + (lo - jaw_margin / 2 - jaws.fixed_face) * z
+    # depth: the part's centroid at the TCP unless the palm would then touch its near side, and
+    # never more than `MAX_SHORTFALL` short of it (a deep part is pushed on; the palm may touch)
+    near = float(np.percentile((part - p) @ a, 2))
+    p = p + max(-MAX_SHORTFALL, min(0.0, near - jaws.palm_x - PALM_CLEARANCE)) * a
+    # height: no gripper box below the support; rise within the jaws' plane if one is
+    opening = z1_model.GRIPPER_LOWER if open_fully else jaws.angle_for_gap(gap)
+    # the gripper open, and closed onto the part (the moving jaw's sweep ends at its far side)
+    corners = np.vstack([jaws.corners(opening), jaws.corners(jaws.angle_for_gap(width))])
+    lowest = float(np.min((p + corners @ R.T)[:, 2]))
+    need = support_z + SUPPORT_CLEARANCE - lowest
+    rise = 0.0
+    if need > 0:
+        up = np.array([0.0, 0.0, 1.0])
+        v = up - (up @ z) * z
+        rate = float(np.linalg.norm(v))
+        if rate < 1e-3:
+            return "below the support"
+        p = p + v / rate * (need / rate)
+        rise = need
+        cc = R.T @ (c - p)  # the part's centroid in the TCP frame: still between the jaws?
+        if not (jaws.palm_x + PALM_CLEARANCE <= cc[0] <= jaws.tip_x - PALM_CLEARANCE and abs(cc[1]) <= jaws.half_width - PALM_CLEARANCE):
+            return "below the support"
+    return _Fit(R, p, width, gap, rise, opening)
 
 
 def plan_grasp(
@@ -215,10 +301,15 @@ def plan_grasp(
     jaw_margin: float = 0.01,
     lift_height: float = 0.10,
     approach_pitch: float = 0.3,
+    open_fully: bool = True,
 ) -> GraspPlan:
     """The open-push-close grasp of a part (points in `map`); `approach` overrides the choice.
     A chosen sideways approach is tilted down by `approach_pitch` rad, so the gripper housing
-    behind the jaws rides above the surface the object stands on."""
+    behind the jaws rides above the surface the object stands on. Raises GraspError when no
+    roll of the jaws about the approach fits the part (too wide everywhere, or fitting only
+    where a jaw would have to go below the support). `open_fully`: open the moving jaw all the
+    way (it then sweeps the whole jaw region as it closes, catching a part that perception put a
+    little off); else just to the part's span plus twice the margin."""
     part = _points(part_points, "part_points")
     obj = _points(object_points, "object_points")
     if approach is not None:
@@ -229,36 +320,39 @@ def plan_grasp(
         a = approach_direction(part, obj, from_xy)
         if abs(a[2]) < 1e-9 and approach_pitch:
             a = np.cos(approach_pitch) * a + np.sin(approach_pitch) * np.array([0.0, 0.0, -1.0])
-    c = part.mean(axis=0)
-    rel = part - c
-    # Thinnest direction across the approach (PCA in the plane normal to it): jaws close along it.
-    helper = np.array([0.0, 0.0, 1.0]) if abs(a[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    u = _unit(helper - (helper @ a) * a)
-    assert u is not None
-    basis = np.column_stack([u, np.cross(a, u)])  # (3, 2), orthonormal, normal to a
-    flat = rel @ basis
-    _, _, vt = np.linalg.svd(flat - flat.mean(axis=0), full_matrices=False)
-    z = basis @ vt[-1]
-    if z[2] < 0:  # keep the moving jaw on top where possible (sign is free)
-        z = -z
-    y = np.cross(z, a)
-    R = np.column_stack([a, y, z])
-    # A percentile span, not max - min: fused perception points scatter a few mm around the
-    # surface and a single outlier must not make a handle look too thick to grasp.
-    across_z = rel @ z
-    thickness = float(np.percentile(across_z, 95) - np.percentile(across_z, 5))
-    max_gap = max_jaw_gap()
-    if thickness + jaw_margin > max_gap:
+    jaws = z1_jaws()
+    support_z = float(np.percentile(obj[:, 2], 2))
+    fits: list[_Fit] = []
+    narrowest, below = np.inf, False
+    for R in _roll_frames(a, ROLL_STEPS):
+        fit = _fit(R, part, support_z, jaw_margin, jaws, open_fully)
+        if isinstance(fit, _Fit):
+            fits.append(fit)
+        else:
+            below = below or fit == "below the support"
+            lo, hi = span((part - part.mean(axis=0)) @ R[:, 2])
+            narrowest = min(narrowest, hi - lo)
+    if not fits:
+        if below:
+            raise GraspError(
+                f"plan_grasp: the part fits between the jaws only where a jaw would go below the surface it "
+                f"stands on (z {support_z:.3f} m); approach {np.round(a, 2).tolist()}"
+            )
         raise GraspError(
-            f"plan_grasp: part is {thickness:.3f} m thick across the jaws; the Z1 gripper opens "
-            f"to at most {max_gap - jaw_margin:.3f} m with {jaw_margin} m margin"
+            f"plan_grasp: part is {narrowest:.3f} m thick across the jaws at its narrowest; the Z1 gripper "
+            f"opens to at most {jaws.max_gap - jaw_margin:.3f} m with {jaw_margin} m margin"
         )
-    near = float(np.percentile(rel @ a, 2))
+    # The moving jaw below the fixed one (z pointing down) needs the wrist rolled near half a
+    # turn, beyond or at the end of joint6's range: only when nothing else fits. Then the
+    # narrowest; a raised grasp holds the part off-centre, so its rise counts against it; among
+    # equals the moving jaw on top (the fixed one then slides along the part's underside).
+    best = min(fits, key=lambda f: (f.R[2, 2] < -WRIST_ROLL_DOWN, round(f.width + f.rise, 3), -f.R[2, 2]))
     T_grasp = np.eye(4)
-    T_grasp[:3, :3] = R
-    T_grasp[:3, 3] = c
+    T_grasp[:3, :3] = best.R
+    T_grasp[:3, 3] = best.p
+    near = float(np.percentile((part - best.p) @ a, 2))
     T_pre = T_grasp.copy()
-    T_pre[:3, 3] = c + (near - clearance - FINGER_LEAD) * a
+    T_pre[:3, 3] = best.p + (near - clearance - jaws.tip_x) * a
     T_lift = T_grasp.copy()
     T_lift[2, 3] += lift_height
     return GraspPlan(
@@ -267,9 +361,9 @@ def plan_grasp(
         T_map_grasp=T_grasp,
         T_map_lift=T_lift,
         push_distance=float(np.linalg.norm(T_grasp[:3, 3] - T_pre[:3, 3])),
-        gripper_open=gripper_angle_for_gap(thickness + jaw_margin),
+        gripper_open=best.opening,
         gripper_close=GRIPPER_CLOSED,
-        part_thickness=thickness,
+        part_thickness=best.width,
     )
 
 

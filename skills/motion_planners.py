@@ -167,16 +167,18 @@ class MotionPlanners:
         return result
 
     def grasp_reachable(self, T_map_base, q0, plan: GraspPlan, cancel) -> str | None:
-        """None if the pre-grasp can be planned to and the push has IK; else why not."""
+        """None if the pre-grasp can be planned to and the push from there is a straight line
+        the arm can follow (what the grasp will run); else why not."""
         try:
-            self.arm_to_pose(T_map_base, q0, plan.T_map_pregrasp, plan.gripper_open, cancel)
+            trajectory = self.arm_to_pose(T_map_base, q0, plan.T_map_pregrasp, plan.gripper_open, cancel)
         except SkillFailure as error:
             return str(error)
-        from motion.ik import IKOptions, solve_pose
+        from motion.grasp import linear_joint_path
 
+        q_pre = np.asarray(trajectory.q[-1], dtype=np.float64) if trajectory is not None else self._start(q0)
         with self._lock:
-            ik = solve_pose(self.kinematics, self.kinematics.T_arm_target(T_map_base, plan.T_map_grasp), q0, IKOptions(max_seeds=4))
-        return None if ik.success else f"no IK at the grasp pose: {ik.reason}"
+            push = linear_joint_path(self.kinematics, q_pre, self.kinematics.T_arm_target(T_map_base, plan.T_map_grasp))
+        return None if push is not None else "no straight push from the pre-grasp to the grasp pose"
 
     def grasp_standoff(self, grid: SemanticGrid, plan: GraspPlan, robot_xy, standoff: float, cancel) -> BaseGoal | None:
         """A base pose achieving the plan's approach at its grasp point; failing that (a top-down

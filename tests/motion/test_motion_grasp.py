@@ -6,8 +6,25 @@ import numpy as np
 import pytest
 
 from drivers.transforms import is_rigid
-from motion.grasp import GraspError, gripper_angle_for_gap, linear_joint_path, max_jaw_gap, plan_grasp, z1_jaws
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from motion.grasp import GraspError, gripper_angle_for_gap, linear_joint_path, max_jaw_gap, plan_grasp, span, z1_jaws
 from motion.z1_kinematics import Z1Kinematics
+
+
+def _in_tcp(plan, points: np.ndarray) -> np.ndarray:
+    T = plan.T_map_grasp
+    return (points - T[:3, 3]) @ T[:3, :3]
+
+
+def _lowest_gripper_point(plan) -> float:
+    """Lowest map z of any gripper box (housing, jaws) at the grasp, the gripper open and closed
+    onto the part."""
+    T = plan.T_map_grasp
+    jaws = z1_jaws()
+    corners = np.vstack([jaws.corners(plan.gripper_open), jaws.corners(jaws.angle_for_gap(plan.part_thickness))])
+    return float(np.min((corners @ T[:3, :3].T + T[:3, 3])[:, 2]))
 
 
 def _mug(rng: np.random.Generator, centre=(2.0, 1.0, 0.8)):
@@ -30,14 +47,24 @@ def test_handle_is_approached_from_outside_with_jaws_across_its_thin_side() -> N
     jaw_axis = plan.T_map_grasp[:3, 2]
     assert abs(jaw_axis[1]) > 0.95  # the handle is thin along y: the jaws close along y
     assert plan.part_thickness == pytest.approx(0.012, abs=0.002)
-    np.testing.assert_allclose(plan.T_map_grasp[:3, 3], handle.mean(axis=0), atol=1e-9)
+    # The handle lies between the jaw faces (its span without the 5 % extremes), the fixed
+    # jaw's face half the margin short of it, and as deep as its centroid (the palm is clear).
+    local = _in_tcp(plan, handle)
+    jaws = z1_jaws()
+    lo, hi = span(local[:, 2])
+    assert lo - jaws.fixed_face == pytest.approx(0.005, abs=1e-6)
+    assert plan.gripper_open == pytest.approx(-np.pi / 2)  # wide open: the jaw sweeps the region
+    narrow = plan_grasp(handle, mug, approach_pitch=0.0, open_fully=False)
+    assert hi < jaws.fixed_face + jaws_gap(narrow)
+    assert np.mean(local[:, 0]) == pytest.approx(0.0, abs=1e-9)
+    assert local[:, 0].min() > jaws.palm_x
     # Pre-grasp is outside the handle, on the approach line, the push ends at the grasp.
     pre = plan.T_map_pregrasp[:3, 3]
     assert pre[0] > handle[:, 0].max() + 0.05
     assert plan.push_distance == pytest.approx(np.linalg.norm(plan.T_map_grasp[:3, 3] - pre))
     assert plan.T_map_lift[2, 3] == pytest.approx(plan.T_map_grasp[2, 3] + 0.10)
     # Opening leaves room for the handle; closing is the closed gripper.
-    assert -np.pi / 2 <= plan.gripper_open < gripper_angle_for_gap(plan.part_thickness) <= 0.0
+    assert -np.pi / 2 <= narrow.gripper_open < gripper_angle_for_gap(plan.part_thickness) <= 0.0
     assert plan.gripper_close == 0.0
 
 
@@ -50,29 +77,108 @@ def test_centred_part_is_approached_from_the_robot_side() -> None:
     assert plan_grasp(part, obj).approach[2] == pytest.approx(-1.0)  # no robot side: from above
 
 
-def test_the_largest_opening_is_the_urdf_jaws_gap_at_the_tcp() -> None:
+def test_the_opening_is_the_urdf_jaws_gap_at_the_tcp() -> None:
     jaws = z1_jaws()
     # closed, the URDF's jaw faces are 12 mm apart at the TCP; the moving jaw (8 cm long, pivot
     # 51 mm behind the TCP) covers the TCP up to about 0.81 rad open, a 68 mm gap
     assert jaws.gap_at_tcp(0.0) == pytest.approx(0.012, abs=1e-9)
     assert max_jaw_gap() == pytest.approx(0.068, abs=0.001)
     assert jaws.tip_x == pytest.approx(0.03) and jaws.palm_x == pytest.approx(-0.04)
+    gaps = np.linspace(0.012, max_jaw_gap(), 30)
+    angles = [gripper_angle_for_gap(g) for g in gaps]
+    assert np.all(np.diff(angles) < 0)  # wider = more open (negative)
+    for g, a in zip(gaps, angles):
+        assert jaws.gap_at_tcp(a) == pytest.approx(g, abs=2e-4)
+    assert gripper_angle_for_gap(0.005) == 0.0  # narrower than the closed jaws: closed
 
 
-def test_a_part_wider_than_the_old_51_mm_limit_but_within_the_jaws_is_planned() -> None:
-    """A 45 mm thick part (a computer mouse's width): 0.045 + 0.01 margin fits the 68 mm jaws."""
-    rng = np.random.default_rng(6)
-    part = rng.uniform([-0.05, -0.0225, -0.1], [0.05, 0.0225, 0.1], (400, 3)) + [1.0, 0.0, 1.0]
-    plan = plan_grasp(part, part, approach=np.array([1.0, 0.0, 0.0]))
-    assert plan.part_thickness == pytest.approx(0.0405, abs=0.003)  # its 5th-95th percentile span
-    with pytest.raises(GraspError, match="opens to at most 0.058"):
-        plan_grasp(part * [1, 1.8, 1], part * [1, 1.8, 1], approach=np.array([1.0, 0.0, 0.0]))
+def test_a_flat_object_on_a_table_is_gripped_across_its_width_from_above() -> None:
+    """A computer mouse (11 x 6 x 4 cm) on a desk: from the side the jaws would close over its
+    4 cm height only with a jaw under it, in the desk; from above they close across its 6 cm
+    width, the finger tips above the desk."""
+    rng = np.random.default_rng(3)
+    u = rng.normal(size=(400, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    mouse = u * [0.055, 0.03, 0.02] + [1.0, 0.5, 0.74 + 0.02]
+    mouse = mouse[mouse[:, 2] >= 0.742]  # the part of the shell above the desk
+    with pytest.raises(GraspError, match="below the surface"):
+        plan_grasp(mouse, mouse, from_xy=np.array([1.0, -0.5]))  # side approach along y
+    plan = plan_grasp(mouse, mouse, approach=np.array([0.0, 0.0, -1.0]))
+    assert abs(plan.T_map_grasp[1, 2]) > 0.99  # the jaws close along y, across the width
+    assert 0.045 < plan.part_thickness <= 0.06  # the 6 cm width, its 5 % extremes left out
+    assert _lowest_gripper_point(plan) >= 0.74 + 0.005 - 1e-9
+    narrow = plan_grasp(mouse, mouse, approach=np.array([0.0, 0.0, -1.0]), open_fully=False)
+    assert jaws_gap(narrow) >= narrow.part_thickness + 0.01 - 1e-6
+
+
+def jaws_gap(plan) -> float:
+    gap = z1_jaws().gap_at_tcp(plan.gripper_open)
+    assert gap is not None
+    return gap
+
+
+def test_the_narrowest_cross_section_is_chosen() -> None:
+    """A bar held up in the air (no support near), 3 cm by 9 cm across the approach along x:
+    whatever the roll, the jaws close across its 3 cm side."""
+    rng = np.random.default_rng(4)
+    local = rng.uniform([-0.1, -0.015, -0.045], [0.1, 0.015, 0.045], (500, 3))
+    bar = local + [0.0, 0.0, 1.0]
+    support = np.vstack([bar, [[0.0, 0.0, 0.5]] * 30])  # the object stands far below the bar
+    plan = plan_grasp(bar, support, approach=np.array([1.0, 0.0, 0.0]))
+    assert abs(plan.T_map_grasp[1, 2]) > 0.99
+    assert plan.part_thickness == pytest.approx(0.03, abs=0.003)
+    turned = local[:, [0, 2, 1]] + [0.0, 0.0, 1.0]  # 9 cm along y, 3 cm along z: now the jaws close vertically
+    plan = plan_grasp(turned, np.vstack([turned, [[0.0, 0.0, 0.5]] * 30]), approach=np.array([1.0, 0.0, 0.0]))
+    assert abs(plan.T_map_grasp[2, 2]) > 0.99
+    assert plan.T_map_grasp[2, 2] > 0  # the moving jaw on top
+
+
+def test_a_tool_grip_on_a_bench_is_taken_from_above_with_the_tips_clear() -> None:
+    rng = np.random.default_rng(5)
+    theta = rng.uniform(0, np.pi, 300)  # the upper half of a lying 28 mm grip along x
+    grip = np.c_[rng.uniform(-0.1, 0.0, 300), 0.014 * np.cos(theta), 0.8 + 0.014 + 0.014 * np.sin(theta)]
+    head = rng.uniform([0.0, -0.004, 0.8], [0.1, 0.004, 0.808], (100, 3))
+    tool = np.vstack([grip, head])
+    plan = plan_grasp(grip, tool, approach=np.array([0.0, 0.0, -1.0]))
+    assert plan.part_thickness == pytest.approx(0.028, abs=0.003)
+    assert _lowest_gripper_point(plan) >= 0.8 + 0.005 - 1e-9
+    local = _in_tcp(plan, grip)
+    assert z1_jaws().palm_x < local[:, 0].mean() < z1_jaws().tip_x  # still between the jaws
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    size=st.tuples(st.floats(0.01, 0.12), st.floats(0.01, 0.12), st.floats(0.01, 0.12)),
+    yaw=st.floats(0.0, np.pi),
+    heading=st.floats(-np.pi, np.pi),
+    pitch=st.floats(0.0, 1.5),
+    open_fully=st.booleans(),
+)
+def test_any_planned_grasp_fits_the_jaws_and_stays_above_the_support(size, yaw, heading, pitch, open_fully) -> None:
+    """A box on a table approached from anywhere above the horizontal: a plan's span fits the
+    opening with the margin, the opening is within the gripper's range, and no gripper box is
+    below the table; otherwise the refusal says why."""
+    rng = np.random.default_rng(0)
+    local = rng.uniform(-0.5, 0.5, (300, 3)) * size
+    c, s_ = np.cos(yaw), np.sin(yaw)
+    box = local @ np.array([[c, -s_, 0], [s_, c, 0], [0, 0, 1]]).T + [0.0, 0.0, 0.7 + size[2] / 2]
+    approach = np.array([np.cos(pitch) * np.cos(heading), np.cos(pitch) * np.sin(heading), -np.sin(pitch)])
+    try:
+        plan = plan_grasp(box, box, approach=approach, open_fully=open_fully)
+    except GraspError as error:
+        assert "thick" in str(error) or "below the surface" in str(error)
+        return
+    assert plan.part_thickness + 0.01 <= max_jaw_gap() + 1e-9
+    assert -np.pi / 2 <= plan.gripper_open <= 0.0
+    if not open_fully:
+        assert jaws_gap(plan) >= plan.part_thickness + 0.01 - 1e-6
+    assert _lowest_gripper_point(plan) >= float(np.percentile(box[:, 2], 2)) + 0.005 - 1e-6
 
 
 def test_too_thick_part_and_bad_points_are_refused() -> None:
     rng = np.random.default_rng(2)
     block = rng.uniform(-0.05, 0.05, (200, 3))
-    with pytest.raises(GraspError, match="thick"):
+    with pytest.raises(GraspError, match="thick across the jaws at its narrowest"):
         plan_grasp(block, block, approach=np.array([1.0, 0, 0]))
     with pytest.raises(GraspError, match="part_points"):
         plan_grasp(np.zeros((2, 3)), block)
