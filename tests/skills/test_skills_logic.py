@@ -333,3 +333,32 @@ def test_wrist_multiview_keeps_the_object_when_the_only_match_is_elsewhere():
     ctx.perception.add("mug", cluster_at(1.0, 0.5, 0.85, size=0.1, label="mug"))  # another spot
     assert run_scene(WristMultiview(ctx, views=3), ctx, clock, 30.0) == Status.SUCCESS
     assert bb(keys.OBJECT_CLUSTER) is coarse
+
+
+def test_grasp_moves_carry_the_commanded_opening_not_the_measured_one():
+    """The gripper reads a hair past closed (+3e-6 rad, outside [-pi/2, 0]) while the moves are
+    planned: the pre-grasp and push trajectories still carry the plan's opening, so no move is
+    refused for a gripper value outside the limits."""
+    ctx, clock, _ = scene_context()
+    _grasp_ready(ctx)
+    ctx.arm.object_q = -0.4
+    planners = ctx.planners
+    grippers: dict[str, float] = {}
+    arm_to_pose, arm_line = planners.arm_to_pose, planners.arm_line
+
+    def record_pose(T_map_base, q0, T, gripper, cancel):
+        grippers.setdefault("pre-grasp", gripper)
+        return arm_to_pose(T_map_base, q0, T, gripper, cancel)
+
+    def record_line(T_map_base, q0, T, gripper, cancel):
+        grippers.setdefault("push", gripper)
+        return arm_line(T_map_base, q0, T, gripper, cancel)
+
+    planners.arm_to_pose, planners.arm_line = record_pose, record_line
+    measured = ctx.arm.gripper
+    ctx.arm.gripper = lambda: (3e-6, 0.0) if "push" not in grippers else measured()  # type: ignore[method-assign]
+    grasp = OpenPushCloseGrasp(ctx)
+    assert run_scene(grasp, ctx, clock, 30.0) == Status.SUCCESS
+    opened = bb(keys.GRASP_PLAN).gripper_open
+    expected = opened if opened is not None else ctx.config.gripper_open
+    assert grippers == {"pre-grasp": expected, "push": expected}
