@@ -398,8 +398,9 @@ class SearchObject(Skill):
         return Status.SUCCESS
 
     def _standoff_for(self, cluster: Cluster):
-        """A base goal from which the arm reaches `cluster`'s centroid (None if motion finds no
-        such free pose: its fallback, a pose merely facing the object, is not taken)."""
+        """A base goal from which the arm reaches `cluster`'s centroid, directly or after the
+        creeps (None if motion finds no such pose: its fallback, a pose merely facing the
+        object from wherever is free, is not taken)."""
         planners = ctx_planners(self.ctx)
         T_map_base = self.ctx.T_map_base()
         xy = T_map_base[:2, 3]
@@ -407,11 +408,21 @@ class SearchObject(Skill):
         goal = planners.standoff_pose(grid, cluster, (float(xy[0]), float(xy[1])), self.ctx.config.object_standoff, None)
         if goal is None:
             return None
-        T_goal = T_map_base.copy()
-        c, s = math.cos(goal.yaw), math.sin(goal.yaw)
-        T_goal[:3, :3] = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        T_goal[0, 3], T_goal[1, 3] = goal.x, goal.y
-        return goal if planners.reachable(T_goal, cluster.centroid) else None
+        # reached from the goal, or from where the creeps (MAX_APPROACHES - 1 of NUDGE) could
+        # take the base from it if the body finds room in front of it
+        target = np.asarray(cluster.centroid, dtype=np.float64)
+        toward = target[:2] - np.array([goal.x, goal.y])
+        toward /= float(np.linalg.norm(toward)) or 1.0
+        for step in range(MAX_APPROACHES):
+            T_goal = T_map_base.copy()
+            c, s = math.cos(goal.yaw), math.sin(goal.yaw)
+            T_goal[:3, :3] = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            T_goal[:2, 3] = np.array([goal.x, goal.y]) + toward * NUDGE * step
+            if planners.reachable(T_goal, target):
+                return goal
+        self.log("standoff_refused", text=self.object_text, goal=[float(goal.x), float(goal.y), float(goal.yaw)],
+                 reason="the arm does not reach the object from it")
+        return None
 
     def _start_approach(self, cluster: Cluster, goal, kind: str = "standoff") -> Status:
         """Step to `goal`, a standoff for `cluster` (out of the arm's reach from here)."""
