@@ -272,8 +272,19 @@ class PathFollower:
                 return VelocityCommand.stop("blocked", replanned)
             self.poses = self._plan_poses(pose)
         assert self.path is not None
+        if self.poses is None and self.pose_planner is not None:
+            return VelocityCommand.stop("blocked", replanned)  # the body cannot move off the spot
         if self.poses is not None:
             poses = self.poses.poses.copy()
+            if not self.poses.reaches_goal:
+                # the body does not fit at the goal now: go as near as it fits, then wait there
+                end = poses[-1]
+                if np.hypot(end[0] - xy[0], end[1] - xy[1]) <= self.config.spot_tolerance:
+                    return VelocityCommand.stop("blocked", replanned)
+                cmd, self._index = track_command(poses, pose, self.config, float(end[2]), self._index, self._turn_weight())
+                if cmd.status == "arrived":  # at the nearest pose, not at the goal
+                    return VelocityCommand.stop("blocked", replanned)
+                return VelocityCommand(cmd.vx, cmd.vy, cmd.wz, cmd.status, replanned)
             poses[-1, :2] = self.goal  # end on the exact goal (the lattice cell is within 7 cm)
             cmd, self._index = track_command(poses, pose, self.config, self.goal_yaw, self._index, self._turn_weight())
             return VelocityCommand(cmd.vx, cmd.vy, cmd.wz, cmd.status, replanned)
@@ -289,8 +300,9 @@ class PathFollower:
         return self.pose_planner.turn_weight if self.pose_planner is not None else 0.3
 
     def _plan_poses(self, pose: tuple[float, float, float]) -> PosePath | None:
-        """The footprint-clear refinement of the disc route (None: follow the route itself).
-        `path` becomes the pose path's polyline, which is what the robot drives."""
+        """The footprint-clear refinement of the disc route (None: the body cannot move, which
+        `update` reports as "blocked"). `path` becomes the pose path's polyline, which is what
+        the robot drives."""
         if self.pose_planner is None or self.route is None or self._work is None:
             return None
         soft = soften_disc_inflation(self._cost, self._work, self.planner.costs.robot_radius + 1e-6)
@@ -302,7 +314,7 @@ class PathFollower:
             poses = tight.plan(self._work, soft, self.route.points, pose, goal, self.goal_yaw)
         self._index = 0
         if poses is None:
-            return None  # the body fits nowhere along the route: follow the route itself
+            return None
         pts = poses.points
         cells = np.array([self._work.cell_of(float(px), float(py)) for px, py in pts], dtype=np.int64)
         length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1))) if len(pts) > 1 else 0.0

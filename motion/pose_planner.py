@@ -99,10 +99,12 @@ def _hits(grid: SemanticGrid, px: NDArray[np.float64], py: NDArray[np.float64]) 
 @dataclass(frozen=True)
 class PosePath:
     """Base poses (K, 3) (x, y, yaw) in `map` (m, rad, yaw unwrapped along the path) from the
-    robot to the goal; consecutive poses differ by one lattice move; `cost` as searched."""
+    robot to the goal, or towards it as far as the body fits (`reaches_goal` False); consecutive
+    poses differ by one lattice move; `cost` as searched."""
 
     poses: NDArray[np.float64]
     cost: float
+    reaches_goal: bool = True
 
     @property
     def points(self) -> NDArray[np.float64]:
@@ -113,7 +115,9 @@ class PosePath:
 class PosePlanner:
     """Refines a disc path into footprint-clear base poses on the grid's own cells. Distances
     m, angles rad. `turn_weight`: cost (m) per rad turned in place; `side_penalty`: extra cost
-    factor for a purely sideways step; `reverse_penalty`: extra factor for stepping backwards."""
+    factor for a purely sideways step; `reverse_penalty`: extra factor for stepping backwards;
+    `zone_penalty`, `unseen_penalty`: extra cost per metre (per 1/0.3 rad turned) while the
+    body reaches into a lethal zone, over unobserved ground."""
 
     footprint: BodyFootprint = BodyFootprint()
     headings: int = 16
@@ -121,6 +125,9 @@ class PosePlanner:
     turn_weight: float = 0.3
     side_penalty: float = 1.5
     reverse_penalty: float = 1.0
+    zone_penalty: float = 10.0
+    unseen_penalty: float = 2.0
+    escape: float = 0.8
 
     def __post_init__(self) -> None:
         if self.headings < 4 or self.corridor <= 0:
@@ -137,36 +144,66 @@ class PosePlanner:
     ) -> PosePath | None:
         """Footprint-clear poses from `start_pose` to `goal_xy` near the disc path `route_xy`
         (K, 2) map xy, pricing cells by `cell_cost` (H, W) (the grid planner's cost map of
-        `grid`, see `soften_disc_inflation`); None if the body fits nowhere along the route.
-        A start pose already touching an obstacle (pressed against a wall) may move off it;
-        the goal is reached at the heading bin of `goal_yaw` where the body fits there."""
+        `grid`, see `soften_disc_inflation`); where the body does not fit at the goal, the path
+        ends at the nearest pose it reaches (`reaches_goal` False); None if it cannot move.
+        A start pose already touching an obstacle (pressed against a wall) may move off it, a
+        start inside a lethal zone may leave it; the goal is reached at the heading bin of
+        `goal_yaw` where the body fits there."""
         K = self.headings
         thetas = 2 * np.pi * np.arange(K) / K
         lattice = _Lattice(grid, np.asarray(route_xy, dtype=np.float64), start_pose[:2], goal_xy, self.corridor)
-        # The body keeps off obstacles and off lethal ground (a person's safety zone), not only
-        # its centre: a 0.5 m nose would otherwise reach into the zone the planner kept clear.
-        keep_out = np.asarray(grid.occupancy, dtype=bool) | np.isinf(cell_cost)
-        blocked = lattice.configuration_space(keep_out, grid.resolution, self.footprint, thetas)  # (M, K)
+        # The body keeps off obstacles (+ margin) always. Lethal ground (a person's safety zone)
+        # keeps the centre out, as on the disc route, and the body pays `zone_penalty` per metre
+        # for reaching into it, so it goes round where it can; within `escape` m of the start
+        # (a person walked up to the robot) the centre may cross it too, dearly, to get out.
+        occupied = lattice.configuration_space(np.asarray(grid.occupancy, dtype=bool), grid.resolution, self.footprint, thetas)
+        in_zone = lattice.configuration_space(np.isinf(cell_cost), grid.resolution, self.footprint, thetas)
         cost = cell_cost[lattice.cells[:, 0], lattice.cells[:, 1]]
-        free = ~blocked & np.isfinite(cost)[:, None]
+        centres = np.column_stack([grid.origin_x + (lattice.cells[:, 1] + 0.5) * grid.resolution,
+                                   grid.origin_y + (lattice.cells[:, 0] + 0.5) * grid.resolution])
+        near_start = np.hypot(centres[:, 0] - start_pose[0], centres[:, 1] - start_pose[1]) <= self.escape
+        free = ~occupied & (np.isfinite(cost) | near_start)[:, None]
+        node_cost = np.where(np.isfinite(cost), cost, 0.0)[:, None] + self.zone_penalty * (in_zone | ~np.isfinite(cost)[:, None])
+        # A body reaching over unobserved ground may meet a wall the camera has not seen (the
+        # one behind the robot at the start): turn where the ground around is known, if near.
+        unseen = lattice.configuration_space(~np.asarray(grid.known, dtype=bool), grid.resolution, self.footprint, thetas)
+        node_cost = node_cost + self.unseen_penalty * unseen
+        touching = _under_body(grid, start_pose, self.footprint)
+        if touching.any():
+            # Pressed against something: near the start, poses that touch nothing but what the
+            # body touches already are allowed (dearly), so it can slide off the contact.
+            off = lattice.configuration_space(np.asarray(grid.occupancy, dtype=bool) & ~touching, grid.resolution, self.footprint, thetas)
+            slide = ~off & near_start[:, None] & occupied
+            free |= slide
+            node_cost = node_cost + self.zone_penalty * slide
         k0 = int(round(start_pose[2] / (2 * np.pi / K))) % K
         m0, mg = lattice.index_of(grid, start_pose[:2]), lattice.index_of(grid, goal_xy)
         if m0 < 0 or mg < 0:
             return None
         free[m0, k0] = True  # the robot is where it is: let it move off a contact
-        graph = self._graph(lattice, free, np.where(np.isfinite(cost), cost, 0.0), thetas, grid.resolution, np.isfinite(cell_cost))
+        graph = self._graph(lattice, free, node_cost, thetas, grid.resolution, np.isfinite(cell_cost) | _on_grid(near_start, lattice, cell_cost.shape))
         dist, pred = dijkstra(graph, directed=True, indices=m0 * K + k0, return_predecessors=True)
         goal_costs = dist[mg * K: mg * K + K]
-        if not np.any(np.isfinite(goal_costs)):
-            return None
-        # Arrive at the goal heading where the body can (the final turn then is small); else
-        # at the cheapest heading (the follower's final approach turns the rest).
-        k_goal = int(np.argmin(goal_costs))
-        if goal_yaw is not None:
-            k_yaw = int(round(goal_yaw / (2 * np.pi / K))) % K
-            if np.isfinite(goal_costs[k_yaw]):
-                k_goal = k_yaw
-        node = mg * K + k_goal
+        reaches = bool(np.any(np.isfinite(goal_costs)))
+        if reaches:
+            # Arrive at the goal heading where the body can (the final turn then is small);
+            # else at the cheapest heading (the follower's final approach turns the rest).
+            k_goal = int(np.argmin(goal_costs))
+            if goal_yaw is not None:
+                k_yaw = int(round(goal_yaw / (2 * np.pi / K))) % K
+                if np.isfinite(goal_costs[k_yaw]):
+                    k_goal = k_yaw
+            node = mg * K + k_goal
+        else:
+            # The body does not fit at the goal (a person stands there): as near as it safely
+            # gets, never into them; the caller decides what to do there.
+            reached = np.isfinite(dist.reshape(-1, K)).any(axis=1)
+            gap = np.hypot(centres[:, 0] - goal_xy[0], centres[:, 1] - goal_xy[1])
+            gap[~reached] = np.inf
+            m_best = int(np.argmin(gap))
+            if not np.isfinite(gap[m_best]):
+                return None
+            node = m_best * K + int(np.argmin(dist[m_best * K: m_best * K + K]))
         chain = [node]
         while node != m0 * K + k0:
             node = int(pred[node])
@@ -177,12 +214,13 @@ class PosePlanner:
         xy[0] = start_pose[:2]
         yaw = np.unwrap(thetas[k_idx])
         yaw += np.round((start_pose[2] - yaw[0]) / (2 * np.pi)) * 2 * np.pi  # continuous with the robot's yaw
-        return PosePath(np.column_stack([xy, yaw]), float(dist[chain[-1]]))
+        return PosePath(np.column_stack([xy, yaw]), float(dist[chain[-1]]), reaches)
 
     def _graph(
         self, lattice: "_Lattice", free: NDArray[np.bool_], cost: NDArray[np.float64], thetas: NDArray[np.float64], res: float,
         passable: NDArray[np.bool_],
     ) -> coo_matrix:
+        """Directed lattice graph; `cost` (M, K) per node, `passable` (H, W) for corner cutting."""
         K = self.headings
         M = len(free)
         rows, cols, weights = [], [], []
@@ -201,14 +239,14 @@ class PosePlanner:
                 aa, bb = a[ok], b[ok]
                 rows.append(aa * K + k)
                 cols.append(bb * K + k)
-                weights.append(step * factor[k] * (1.0 + 0.5 * (cost[aa] + cost[bb])))
+                weights.append(step * factor[k] * (1.0 + 0.5 * (cost[aa, k] + cost[bb, k])))
         turn = self.turn_weight * 2 * np.pi / K
         k = np.arange(K)
         for dk in (1, -1):
             m, kk = np.nonzero(free & free[:, (k + dk) % K])
             rows.append(m * K + kk)
             cols.append(m * K + (kk + dk) % K)
-            weights.append(np.full(len(m), turn))
+            weights.append(turn * (1.0 + 0.5 * (cost[m, kk] + cost[m, (kk + dk) % K])))
         n = M * K
         return coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)).tocsr()
 
@@ -229,6 +267,27 @@ def body_cells(footprint: BodyFootprint, theta: float, res: float, reach: int) -
         (np.abs(qx) < h + a * c + b * s - eps) & (np.abs(qy) < h + a * s + b * c - eps)
         & (np.abs(u) < a + h * (c + s) - eps) & (np.abs(v) < b + h * (c + s) - eps)
     )
+
+
+def _under_body(grid: SemanticGrid, pose: tuple[float, float, float], footprint: BodyFootprint) -> NDArray[np.bool_]:
+    """(H, W) the occupied cells the body at `pose` covers."""
+    pts = footprint.sample_points(grid.resolution / 2)
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    px, py = pose[0] + c * pts[:, 0] - s * pts[:, 1], pose[1] + s * pts[:, 0] + c * pts[:, 1]
+    H, W = grid.shape
+    i = np.floor((py - grid.origin_y) / grid.resolution).astype(np.int64)
+    j = np.floor((px - grid.origin_x) / grid.resolution).astype(np.int64)
+    ok = (i >= 0) & (i < H) & (j >= 0) & (j < W)
+    out = np.zeros((H, W), dtype=bool)
+    out[i[ok], j[ok]] = True
+    return out & np.asarray(grid.occupancy, dtype=bool)
+
+
+def _on_grid(mask: NDArray[np.bool_], lattice: "_Lattice", shape: tuple[int, ...]) -> NDArray[np.bool_]:
+    """The lattice cells' (M,) `mask` as an (H, W) grid mask."""
+    out = np.zeros(shape, dtype=bool)
+    out[lattice.cells[:, 0], lattice.cells[:, 1]] = mask
+    return out
 
 
 class _Lattice:

@@ -58,6 +58,7 @@ class Explore(Skill):
         self._last_look = -float("inf")
         self._goals_tried = 0
         self._abandoned: list[tuple[float, float]] = []
+        self._visited: list[tuple[float, float]] = []
         self._spun = False
         self._spin_left = 0.0
         self._last_yaw = 0.0
@@ -85,6 +86,9 @@ class Explore(Skill):
                 self._abandoned.append(self._move.goal_xy)
                 reached = True
             if reached:
+                # A frontier still there once the robot stands at it cannot be seen from there
+                # (under the camera, behind an edge): do not pick it again.
+                self._visited.append(self._move.goal_xy)
                 self._move = None
             return Status.RUNNING
         return self._next_frontier()
@@ -95,7 +99,7 @@ class Explore(Skill):
             xy = self.ctx.T_map_base()[:2, 3]
             planners = ctx_planners(self.ctx)
 
-            exclude = list(self._abandoned)
+            exclude = list(self._abandoned) + list(self._visited)
 
             def pick(cancel: threading.Event):
                 return planners.next_frontier(grid, (float(xy[0]), float(xy[1])), exclude, cancel)

@@ -122,11 +122,22 @@ def test_follower_backs_off_a_corner_it_is_pressed_against() -> None:
     assert first_clear < 40 and clear[first_clear:].all()  # off the wall within 2 s, never back on it
 
 
-def test_an_entrance_narrower_than_the_body_has_no_pose_path() -> None:
+def test_an_entrance_narrower_than_the_body_is_approached_but_not_entered() -> None:
     grid = meeting_room(gap=0.45)
     cost = np.where(np.isinf(grid.cost), 0.0, np.asarray(grid.cost, dtype=np.float64))  # pretend the disc fits
     route = np.array([[3.0, 0.65], [3.0, 2.2]])
-    assert PosePlanner().plan(grid, cost, route, (3.0, 0.65, np.pi / 2), np.array([3.0, 2.2])) is None
+    path = PosePlanner().plan(grid, cost, route, (3.0, 0.65, np.pi / 2), np.array([3.0, 2.2]))
+    assert path is not None and not path.reaches_goal
+    assert footprint_clear(grid, path.poses, BodyFootprint()).all() and path.points[-1, 1] < 1.3
+
+
+def test_follower_waits_short_of_a_goal_the_body_does_not_fit_at() -> None:
+    grid = meeting_room(gap=0.45)
+    follower = PathFollower()
+    follower.set_goal(3.0, 2.2, np.pi / 2)
+    cmd, trace = drive(follower, grid, (3.0, 0.65, np.pi / 2))
+    assert cmd.status == "blocked" and (cmd.vx, cmd.vy, cmd.wz) == (0.0, 0.0, 0.0)
+    assert footprint_clear(grid, trace, TRUE_BODY).all()
 
 
 def test_a_lethal_area_stays_lethal_for_the_pose_path() -> None:
@@ -176,3 +187,19 @@ def test_frontier_goals_leave_room_for_the_body() -> None:
     thetas = np.linspace(0.0, np.pi, 8, endpoint=False)
     assert footprint_clear(seen, np.column_stack([np.full(8, goal.x), np.full(8, goal.y), thetas])).any()
 
+
+
+def test_a_robot_a_person_walked_up_to_gets_out_of_the_zone_without_touching() -> None:
+    occ = np.zeros((80, 80), bool)
+    occ[38:42, 38:42] = True  # a person at (2, 2), 0.2 m across
+    cost = np.zeros(occ.shape)
+    cost[ndimage.distance_transform_edt(~occ) * RES <= 0.8] = np.inf
+    grid = SemanticGrid(0.0, 0.0, RES, occ, np.ones_like(occ), np.zeros((80, 80, 0), np.float32), cost.astype(np.float32))
+    start = (1.3, 2.0, 0.0)  # 0.7 m from the person, facing them: inside the zone
+    follower = PathFollower()
+    follower.set_goal(0.5, 3.5, np.pi)
+    follower.update(grid, start)
+    assert follower.poses is not None  # the pose path leaves the zone rather than giving up
+    cmd, trace = drive(follower, grid, start)
+    assert cmd.status == "arrived"
+    assert footprint_clear(grid, trace, TRUE_BODY).all()  # never touches the person
