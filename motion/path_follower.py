@@ -277,13 +277,15 @@ class PathFollower:
         if self.poses is not None:
             poses = self.poses.poses.copy()
             if not self.poses.reaches_goal:
-                # the body does not fit at the goal now: go as near as it fits, then wait there
+                # The body does not fit at the goal now: go as near as it fits. Within
+                # `goal_tolerance_plan` that stands in for the goal (as the disc route's nearest
+                # free cell does) and ends "arrived"; farther, the robot waits there, "blocked".
                 end = poses[-1]
-                if np.hypot(end[0] - xy[0], end[1] - xy[1]) <= self.config.spot_tolerance:
-                    return VelocityCommand.stop("blocked", replanned)
+                near_enough = float(np.hypot(end[0] - self.goal[0], end[1] - self.goal[1])) <= self.goal_tolerance_plan
+                at_end = float(np.hypot(end[0] - xy[0], end[1] - xy[1])) <= self.config.spot_tolerance
                 cmd, self._index = track_command(poses, pose, self.config, float(end[2]), self._index, self._turn_weight())
-                if cmd.status == "arrived":  # at the nearest pose, not at the goal
-                    return VelocityCommand.stop("blocked", replanned)
+                if at_end or cmd.status == "arrived":
+                    return VelocityCommand.stop("arrived" if near_enough else "blocked", replanned)
                 return VelocityCommand(cmd.vx, cmd.vy, cmd.wz, cmd.status, replanned)
             poses[-1, :2] = self.goal  # end on the exact goal (the lattice cell is within 7 cm)
             cmd, self._index = track_command(poses, pose, self.config, self.goal_yaw, self._index, self._turn_weight())

@@ -6,7 +6,8 @@ velocity; every `replan_period` s a head frame is integrated and a fresh grid fe
 follower replans on it (a person who walked onto the path makes it go round, or report
 "blocked"). Blocked on `max_blocked` fresh grids in a row fails with "path blocked"; no 10 cm of
 progress in `stall_time` s fails with "stuck". Done when the follower reports "arrived" and the
-base's odometry confirms it is within `tolerance` of the goal.
+base's odometry confirms it is within `tolerance` of the goal; "arrived" farther away (the
+follower stopped where the body fits, short of the goal) fails after 10 ticks.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ class BaseMove:
         self.follower: Any = ctx_planners(ctx).follower(self.goal_xy, self.goal_yaw)
         self.grid = ctx.perception.grid(self.affordances)
         self.blocked = 0
+        self._arrived_ticks = 0
         self.status = "following"
         self._stow: Any = None  # an ArmMove folding the arm before the base drives
         if _arm_out(ctx):
@@ -82,9 +84,14 @@ class BaseMove:
                 self.skill.write_path(np.asarray(points))
             self.skill.log("base_plan", status=status, goal=list(self.goal_xy))
         self.status = status
-        if status == "arrived" and self.distance_to_goal() <= self.tolerance:
+        if status == "arrived":
             ctx.base.stop()
-            return True
+            if self.distance_to_goal() <= self.tolerance:
+                return True
+            self._arrived_ticks += 1  # "arrived" short of the goal may still be settling
+            if self._arrived_ticks >= 10:
+                # the follower stopped where the body fits, farther than this move accepts
+                raise SkillFailure(f"stopped {self.distance_to_goal():.2f} m short of ({self.goal_xy[0]:.2f}, {self.goal_xy[1]:.2f}): the body does not fit there")
         if status == "blocked":
             ctx.base.stop()
             self._progress_t = now  # waiting for a new grid is not being stuck
