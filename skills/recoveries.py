@@ -127,8 +127,9 @@ class RefreshMap(Skill):
 class BackUp(Skill):
     """Back off `distance` m at `speed` m/s, away from what the body is stuck on: reverse if the
     B1's footprint stays clear behind (on the current grid), else forward if it is clear ahead,
-    else as far as the clearer way allows. Success once odometry shows the move, failure if
-    there is no room either way or the base is held."""
+    else as far as the clearer way allows; held in place (by something the map does not show),
+    the other way once. Success once odometry shows the move, failure if there is no room
+    either way or the base is held both ways."""
 
     uses_base = True
 
@@ -142,6 +143,7 @@ class BackUp(Skill):
     def on_start(self) -> None:
         T = self.ctx.T_map_base()
         self._start_xy = T[:2, 3].copy()
+        self._switched = False
         grid = self._grid()
         if grid is None:  # no map to look at: reverse blind, as far as asked
             self._sign, self._goal = -1.0, self.distance
@@ -187,6 +189,12 @@ class BackUp(Skill):
             return Status.SUCCESS
         if self.elapsed() > 3.0 * self._goal / self.speed + 1.0:
             return self.fail(f"could not back up: moved {moved:.2f} of {self._goal:.2f} m")
+        if not self._switched and moved < 0.03 and self.elapsed() > 1.0 * self._goal / self.speed:
+            # held where the map shows nothing (a wall behind the robot the camera never saw):
+            # the other way, once
+            self._switched, self._sign = True, -self._sign
+            self._start_xy = self.ctx.T_map_base()[:2, 3].copy()
+            self.log("back_off", direction="backward" if self._sign < 0 else "forward", distance=self._goal, reason="held")
         self.ctx.base.set_velocity(self._sign * self.speed, 0.0, 0.0)
         return Status.RUNNING
 

@@ -74,3 +74,16 @@ def test_back_up_fails_without_moving_when_boxed_in() -> None:
     assert run(backup, ctx, clock, 20.0) == Status.FAILURE
     assert "no room" in backup.failure_reason
     assert (ctx.base.x, ctx.base.y) == (0.0, 0.0) and ctx.base.commanded_velocity() == (0.0, 0.0, 0.0)
+
+
+def test_back_up_held_by_an_unmapped_wall_goes_the_other_way() -> None:
+    backup, ctx, clock = _backup_with(np.zeros((80, 80), bool))  # the map shows nothing
+    real_advance = ctx.base.advance
+
+    def advance(dt: float) -> None:  # a wall right behind the robot the camera never saw
+        real_advance(dt)
+        ctx.base.x = max(ctx.base.x, 0.0)
+
+    ctx.base.advance = advance
+    assert run(backup, ctx, clock, 30.0) == Status.SUCCESS
+    assert ctx.base.x == pytest.approx(0.3, abs=0.03)
