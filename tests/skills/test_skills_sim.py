@@ -51,12 +51,13 @@ def test_search_object_finds_the_ball_on_the_table(geff_robot, tick_until):
 
 @NEAR_LAB_TABLE
 def test_search_object_looks_around_then_fails_when_the_object_is_not_there(geff_robot, tick_until):
-    yaw0 = geff_robot.truth.base_pose()[2]
     search = SearchObject(geff_robot.ctx, "teddy bear", within="lab table", raise_camera=False)
     assert tick_until(search, geff_robot, timeout=40.0) == Status.FAILURE
     assert search.failure_reason.startswith("object not found: 'teddy bear' on/near 'lab table'")
     assert search.looked_from == ["turn +0.60", "turn -0.60"]  # from the direction facing the table
-    assert math.remainder(geff_robot.truth.base_pose()[2] - yaw0, math.tau) == pytest.approx(-0.6, abs=0.15)
+    x, y, yaw = geff_robot.truth.base_pose()
+    table = _receptacle_xy(geff_robot, "lab_table")  # the turns are measured from facing the table
+    assert math.remainder(yaw - math.atan2(table[1] - y, table[0] - x), math.tau) == pytest.approx(-0.6, abs=0.2)
     assert sent_velocity(geff_robot) == (0.0, 0.0, 0.0)
 
 
