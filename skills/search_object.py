@@ -437,8 +437,11 @@ class SearchObject(Skill):
     def _approach(self) -> Status:
         assert self.object is not None
         if self._move is not None:
-            if not self._move.poll():
-                return Status.RUNNING
+            try:
+                if not self._move.poll():
+                    return Status.RUNNING
+            except SkillFailure as error:  # blocked or stopped short: judge the reach from here
+                self.log("approach_stopped", reason=str(error))
             self._move = None
         # Look again from here before judging the reach: the object's cluster gains the nearer,
         # denser view (a few far points can put its centroid decimetres off). Keep the cluster

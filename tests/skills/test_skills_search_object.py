@@ -236,3 +236,15 @@ def test_the_short_step_stops_short_of_whatever_is_in_front_of_the_body():
     assert run_scene(search, ctx, clock, 60.0) == Status.FAILURE
     assert "still out of the arm's reach" in search.failure_reason
     assert ctx.base.x < 2.0  # never crept closer
+
+
+def test_an_approach_stopped_short_is_judged_from_where_the_base_stopped():
+    ctx, clock, events = scene_context()
+    set_bb(keys.RECEPTACLE_CLUSTER, box([2.0, -0.5, 0.7], [3.5, 0.5, 0.75]))
+    ctx.perception.add("mug", cluster_at(3.0, 0.0, 0.8, size=0.1, label="mug"))
+    ctx.perception.lethal_cells = {(50, j) for j in range(66, 69)}  # across the way at x 1.6-1.9
+    search = SearchObject(ctx, "mug")
+    assert run_scene(search, ctx, clock, 60.0) == Status.FAILURE
+    assert "approach_stopped" in [e for e, _ in events]
+    assert "still out of the arm's reach" in search.failure_reason
+    assert ctx.base.commanded_velocity() == (0.0, 0.0, 0.0)
