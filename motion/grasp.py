@@ -292,6 +292,22 @@ def _fit(R: NDArray[np.float64], part: NDArray[np.float64], support_z: float, ja
     return _Fit(R, p, width, gap, rise, opening)
 
 
+def _without_support_bleed(part: NDArray[np.float64], support_z: float) -> NDArray[np.float64]:
+    """The part's points with those on the support plane moved under the centroid of the rest.
+
+    The jaws stay above the support, so only what stands above it lies between them; points
+    within `SUPPORT_CLEARANCE` of the support are mostly the surface bled into the cluster (a
+    stapler's 4 cm read as 14). They still say the object reaches down to the support, which a
+    jaw closing from below would hit, so they are kept, at the centroid's xy: no width
+    sideways, all their depth downwards."""
+    low = part[:, 2] < support_z + SUPPORT_CLEARANCE
+    if low.all() or not low.any() or int((~low).sum()) < 3:
+        return part
+    out = part.copy()
+    out[low, :2] = part[~low, :2].mean(axis=0)
+    return out
+
+
 def plan_grasp(
     part_points: NDArray[np.floating],
     object_points: NDArray[np.floating],
@@ -322,6 +338,7 @@ def plan_grasp(
             a = np.cos(approach_pitch) * a + np.sin(approach_pitch) * np.array([0.0, 0.0, -1.0])
     jaws = z1_jaws()
     support_z = float(np.percentile(obj[:, 2], 2))
+    part = _without_support_bleed(part, support_z)
     fits: list[_Fit] = []
     narrowest, below = np.inf, False
     for R in _roll_frames(a, ROLL_STEPS):

@@ -117,6 +117,22 @@ def jaws_gap(plan) -> float:
     return gap
 
 
+def test_table_points_bled_into_the_cluster_do_not_widen_the_object() -> None:
+    """A stapler (15 x 4 x 5 cm) whose cluster also holds table-top points around it, out to
+    17 cm: gripped from above across its 4 cm; from the side the jaws would close over its
+    height with one under it, which the bled points still show reaches the table."""
+    rng = np.random.default_rng(7)
+    stapler = rng.uniform([-0.075, -0.02, 0.0], [0.075, 0.02, 0.05], (300, 3)) + [2.0, 1.0, 0.74]
+    table = np.c_[rng.uniform(-0.085, 0.085, (40, 2)) + [2.0, 1.0], np.full(40, 0.74)]
+    cluster = np.vstack([stapler, table])
+    plan = plan_grasp(cluster, cluster, approach=np.array([0.0, 0.0, -1.0]))
+    assert 0.03 < plan.part_thickness <= 0.04  # its 4 cm (5 % trimmed each side), not 17
+    assert abs(plan.T_map_grasp[1, 2]) > 0.99  # across its width (y)
+    assert _lowest_gripper_point(plan) >= 0.74 + 0.005 - 1e-9
+    with pytest.raises(GraspError, match="below the surface"):
+        plan_grasp(cluster, cluster, approach=np.array([0.0, np.cos(0.3), -np.sin(0.3)]))  # across it
+
+
 def test_the_narrowest_cross_section_is_chosen() -> None:
     """A bar held up in the air (no support near), 3 cm by 9 cm across the approach along x:
     whatever the roll, the jaws close across its 3 cm side."""
