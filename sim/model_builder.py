@@ -219,11 +219,15 @@ class _Builder:
             s = 0.0
             for lo, hi in [*cuts, (length, length)]:
                 if lo - s > 1e-3:
-                    mid = (s + lo) / 2
+                    # Half a thickness past the wall's own ends closes the corners; doorway edges
+                    # are not extended, so a doorway is as wide as its file says.
+                    a = s - (wall.thickness / 2 if s < 1e-9 else 0.0)
+                    b = lo + (wall.thickness / 2 if lo >= length - 1e-9 else 0.0)
+                    mid = (a + b) / 2
                     self.geom(wb, GeomLabel(f"wall{i}", "wall", "wall", "wall"), STATIC, GROUP_WORLD,
                               type=mujoco.mjtGeom.mjGEOM_BOX,
                               pos=[x0 + ux * mid, y0 + uy * mid, wall.height / 2], quat=_quat_z(yaw),
-                              size=[(lo - s) / 2 + wall.thickness / 2, wall.thickness / 2, wall.height / 2],
+                              size=[(b - a) / 2, wall.thickness / 2, wall.height / 2],
                               rgba=list(wall.rgba))
                 s = hi
 

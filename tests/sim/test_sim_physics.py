@@ -249,3 +249,22 @@ def test_the_arm_torques_carry_gravity_and_the_held_weight(table_world):
     w.step(0.3)
     mass = w.model.body_subtreemass[w.built.object_body["block"]]
     assert abs(w.arm_tau()[1]) > abs(empty) + 0.5 * mass * 9.81 * 0.2  # and the block's weight
+
+
+@pytest.mark.parametrize("name", ["meeting_room", "lab", "kitchen"])
+def test_every_doorway_is_as_wide_in_the_physics_as_in_the_world_file(name: str) -> None:
+    world = SimWorld(load_world(name))
+    m = world.model
+    for i, wall in enumerate(world.spec.walls):
+        if not wall.doorways:
+            continue
+        (x0, y0), (x1, y1) = wall.start, wall.end
+        u = np.array([x1 - x0, y1 - y0]) / wall.length
+        spans = sorted(
+            (float((m.geom_pos[g][:2] - (x0, y0)) @ u - m.geom_size[g][0]), float((m.geom_pos[g][:2] - (x0, y0)) @ u + m.geom_size[g][0]))
+            for g, label in enumerate(world.built.geom_labels) if label is not None and label.instance == f"wall{i}"
+        )
+        gaps = [b0 - a1 for (_, a1), (b0, _) in zip(spans, spans[1:])]
+        inner = [d for d in wall.doorways if d.at - d.width / 2 > 1e-3 and d.at + d.width / 2 < wall.length - 1e-3]
+        assert sorted(round(g, 6) for g in gaps) == sorted(round(d.width, 6) for d in inner)
+        assert spans[0][0] <= -wall.thickness / 2 + 1e-9 or wall.doorways[0].at - wall.doorways[0].width / 2 <= 1e-3
