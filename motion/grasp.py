@@ -256,10 +256,9 @@ def _roll_frames(a: NDArray[np.float64], steps: int) -> list[NDArray[np.float64]
     return out
 
 
-def _fit(R: NDArray[np.float64], part: NDArray[np.float64], support_z: float, jaw_margin: float, jaws: JawGeometry, open_fully: bool) -> _Fit | str:
-    """Place the gripper with frame R on the part; the fit, or why it does not fit."""
+def _fit(R: NDArray[np.float64], part: NDArray[np.float64], c: NDArray[np.float64], support_z: float, jaw_margin: float, jaws: JawGeometry, open_fully: bool) -> _Fit | str:
+    """Place the gripper with frame R on the part (points, centre `c`); the fit, or why not."""
     a, z = R[:, 0], R[:, 2]
-    c = part.mean(axis=0)
     lo, hi = span((part - c) @ z)
     width = hi - lo
     if width + jaw_margin > jaws.max_gap:
@@ -338,16 +337,19 @@ def plan_grasp(
             a = np.cos(approach_pitch) * a + np.sin(approach_pitch) * np.array([0.0, 0.0, -1.0])
     jaws = z1_jaws()
     support_z = float(np.percentile(obj[:, 2], 2))
+    # the centre of what stands above the support: the bleed would pull the grasp down
+    above = part[part[:, 2] >= support_z + SUPPORT_CLEARANCE]
+    centre = above.mean(axis=0) if len(above) >= 3 else part.mean(axis=0)
     part = _without_support_bleed(part, support_z)
     fits: list[_Fit] = []
     narrowest, below = np.inf, False
     for R in _roll_frames(a, ROLL_STEPS):
-        fit = _fit(R, part, support_z, jaw_margin, jaws, open_fully)
+        fit = _fit(R, part, centre, support_z, jaw_margin, jaws, open_fully)
         if isinstance(fit, _Fit):
             fits.append(fit)
         else:
             below = below or fit == "below the support"
-            lo, hi = span((part - part.mean(axis=0)) @ R[:, 2])
+            lo, hi = span((part - centre) @ R[:, 2])
             narrowest = min(narrowest, hi - lo)
     if not fits:
         if below:
