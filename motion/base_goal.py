@@ -5,7 +5,7 @@ Candidates lie on rings around the target, or around each of several candidate t
 (a receptacle's top surface: the arm must reach one of them), radii `standoffs`, `n_headings`
 directions; each faces its target (base x axis towards it, so the forward-mounted arm points at it). A candidate
 is kept if the B1's rectangular footprint there is clear (`footprint_free`), its cell is
-not lethal in the traversal cost map, the base can drive there from the
+not lethal in the traversal cost map, its way to the target is seen ground (`sees_target`), the base can drive there from the
 robot (one Dijkstra search from the robot serves all candidates), and IK reaches the target
 from it (`motion.ik.reach`) free of self-collision and of the robot's body. Candidates on
 observed ground come first; among them the cheapest by path cost + `standoff_weight` x
@@ -56,6 +56,32 @@ def footprint_free(
     if np.any((i < 0) | (i >= H) | (j < 0) | (j >= W)):
         return False
     return not bool(np.any(np.asarray(grid.occupancy)[i, j]))
+
+
+def sees_target(grid: SemanticGrid, x: float, y: float, target: NDArray[np.floating], near: float = 0.5) -> bool:
+    """True if the way from a base at (x, y) to `target` (map, m) is seen ground up to the target.
+
+    Walking the segment from the base to the target, every cell farther than `near` m from the
+    base (the floor under and just in front of the robot is often out of view) must be observed
+    until the first occupied cell (the receptacle's edge) or the target itself. A pose on the far
+    side of a wall nobody has seen, which the arm's IK alone would accept, fails: its way to the
+    target runs through unobserved cells.
+    """
+    start, end = np.array([x, y], dtype=np.float64), np.asarray(target[:2], dtype=np.float64)
+    length = float(np.linalg.norm(end - start))
+    if length <= near:
+        return True
+    occupancy, known = np.asarray(grid.occupancy), np.asarray(grid.known)
+    H, W = grid.shape
+    for s in np.arange(near, length, grid.resolution / 2):
+        i, j = grid.cell_of(*(start + (end - start) * (s / length)))
+        if not (0 <= i < H and 0 <= j < W):
+            return False
+        if occupancy[i, j]:
+            return True
+        if not known[i, j]:
+            return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -120,6 +146,8 @@ def select_standoff(
                 # Unobserved cells are allowed (at their cost): the floor right around the robot
                 # is often out of the head camera's view.
                 if not (0 <= i < H and 0 <= j < W) or not np.isfinite(cost[i, j]) or not search.reachable((i, j)):
+                    continue
+                if not sees_target(grid, x, y, p):
                     continue
                 yaw = float(np.arctan2(p[1] - y, p[0] - x))
                 if not footprint_free(grid, x, y, yaw, footprint_half, footprint_margin):

@@ -9,7 +9,7 @@ from __future__ import annotations
 from numpy.typing import NDArray
 import numpy as np
 
-from sim.world import Contact, Grasp, SimWorld, person_position
+from sim.world import Contact, Grasp, SimWorld
 
 
 class GroundTruth:
@@ -57,8 +57,7 @@ class GroundTruth:
 
     def people(self) -> dict[str, tuple[float, float]]:
         """Where each person is now, (x, y) m."""
-        t = self._world.time
-        return {p.name: person_position(p, t)[:2] for p in self._world.spec.people}
+        return self._world.person_positions()
 
     def segment_instance(self, segment_id: int) -> str:
         """The instance name behind a segmentation id (e.g. 'red_mug')."""

@@ -80,8 +80,13 @@ def _walk(p: Person) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
     return pts, cumulative, float(cumulative[-1])
 
 
+PERSON_GIVE_WAY = 0.15
+"""A walking person waits rather than come nearer than this (m, body edge to body edge) to the robot."""
+
+
 def person_position(p: Person, t: float) -> tuple[float, float, float]:
-    """(x, y, heading rad) of a person at time `t` s walking their waypoints at constant speed."""
+    """(x, y, heading rad) of a person at walking time `t` s along their waypoints at constant
+    speed (the world's time, unless they have waited for the robot: `SimWorld.person_positions`)."""
     pts, cumulative, total = _walk(p)
     if total < 1e-9:
         return float(pts[0][0]), float(pts[0][1]), 0.0
@@ -166,6 +171,8 @@ class SimWorld:
         self._next_appearance = min(b.hidden_objects.values(), default=math.inf)
         self._touching: set[tuple[str, str]] = set()
         self.contacts: list[Contact] = []
+        # Each person's own walking clock (s): it stands still while they give way to the robot.
+        self._walk_clock = {p.name: 0.0 for p in self.spec.people}
         self._move_people()
         mujoco.mj_forward(m, d)
 
@@ -203,11 +210,40 @@ class SimWorld:
             self._record_contacts()
 
     def _move_people(self) -> None:
+        """Walk each person one physics step along their waypoints, unless the step would take
+        them within `PERSON_GIVE_WAY` m of the robot's body: then they wait, as people do.
+
+        People do not dodge, but nobody walks into a robot that stands in their way; so a
+        person-robot contact is the robot's doing (it drove into them), which is what the
+        benchmarks count.
+        """
         for p in self.spec.people:
-            x, y, heading = person_position(p, self.time)
+            clock = self._walk_clock[p.name]
+            here = person_position(p, clock)
+            ahead = person_position(p, clock + self.timestep)
+            if ahead[:2] != here[:2]:
+                gap_now, gap_ahead = self._gap_to_body(*here[:2]), self._gap_to_body(*ahead[:2])
+                if not (gap_ahead < p.radius + PERSON_GIVE_WAY and gap_ahead < gap_now):
+                    clock += self.timestep
+            elif self.time > clock:
+                clock += self.timestep  # before their start time, or standing at the end
+            self._walk_clock[p.name] = clock
+            x, y, heading = person_position(p, clock)
             mid = self.built.people_mocap[p.name]
             self.data.mocap_pos[mid] = (x, y, 0.0)
             self.data.mocap_quat[mid] = (math.cos(heading / 2), 0.0, 0.0, math.sin(heading / 2))
+
+    def _gap_to_body(self, x: float, y: float) -> float:
+        """Distance (m) from point (x, y) to the robot body's footprint rectangle (0 inside)."""
+        bx, by, yaw = self.base_pose()
+        c, s = math.cos(yaw), math.sin(yaw)
+        u, v = c * (x - bx) + s * (y - by), -s * (x - bx) + c * (y - by)
+        hx, hy = self.built.robot.body_half_extents[:2]
+        return math.hypot(max(abs(u) - hx, 0.0), max(abs(v) - hy, 0.0))
+
+    def person_positions(self) -> dict[str, tuple[float, float]]:
+        """Where each person is now, (x, y) m."""
+        return {p.name: person_position(p, self._walk_clock[p.name])[:2] for p in self.spec.people}
 
     def _scene_changes(self) -> None:
         if self.time < self._next_appearance:

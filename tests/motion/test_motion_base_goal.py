@@ -27,3 +27,32 @@ def test_standoff_prefers_observed_ground_to_the_far_side_of_an_unseen_wall() ->
     # side is the shorter walk, but only the seen side is known to be floor
     goal = select_standoff(grid, np.array([4.2, 0.5]), target, Z1Kinematics(), GridPlanner(GridCosts(0.3, 0.5)))
     assert goal is not None and goal.x < 2.8
+
+
+def test_a_standoff_behind_an_unseen_wall_is_refused_even_when_nothing_else_is_free() -> None:
+    """The arm's IK would reach the sideboard's top from behind the unseen wall; the robot never could."""
+    occ = np.zeros((100, 100), bool)
+    occ[40:64, 56:65] = True  # the sideboard, x = 2.8 .. 3.25
+    known = np.zeros((100, 100), bool)
+    known[:, :66] = True
+    lethal_front = np.zeros((100, 100), bool)
+    lethal_front[:, 30:56] = True  # someone stands all along the seen side: no pose there is free
+    cost = np.where((ndimage.distance_transform_edt(~occ) * RES <= 0.3) | lethal_front, np.inf, 0.0).astype(np.float32)
+    grid = SemanticGrid(0.0, 0.0, RES, occ, known, np.zeros((100, 100, 0), np.float32), cost)
+    goal = select_standoff(grid, np.array([4.2, 0.5]), np.array([3.02, 2.6, 0.85]), Z1Kinematics(),
+                           GridPlanner(GridCosts(0.3, 0.5)))
+    assert goal is None
+
+
+def test_sees_target_follows_the_segment_to_the_first_occupied_cell() -> None:
+    from motion.base_goal import sees_target
+
+    occ = np.zeros((60, 60), bool)
+    occ[20:40, 40:50] = True  # a table, x = 2.0 .. 2.5
+    known = np.zeros((60, 60), bool)
+    known[:, 10:40] = True  # seen from x = 0.5 up to the table's front edge
+    grid = SemanticGrid(0.0, 0.0, RES, occ, known, np.zeros((60, 60, 0), np.float32), np.zeros((60, 60), np.float32))
+    target = np.array([2.2, 1.5, 0.7])
+    assert sees_target(grid, 1.2, 1.5, target)  # in front: seen floor, then the table
+    assert sees_target(grid, 0.3, 1.5, target)  # the unseen first 0.5 m under the robot do not count
+    assert not sees_target(grid, 2.2, 2.9, target)  # from the side nobody has looked at

@@ -194,20 +194,22 @@ def test_the_base_does_not_fit_through_the_entrance_sideways():
     assert any(c.object_label == "wall" for c in w.contacts)
 
 
-def test_a_person_walking_into_the_robot_is_a_recorded_contact():
+def test_the_robot_driving_into_a_person_is_a_recorded_contact():
     from sim.world_spec import parse_world
 
     spec = parse_world("""
 name: walk_in
 bounds: [[0, 0], [6, 4]]
-robot_start: [3, 2, 0]
-people: [{name: walker, waypoints: [[0.5, 2.0], [5.5, 2.0]], speed: 1.0}]
+robot_start: [2, 2, 0]
+people: [{name: bystander, waypoints: [[4.0, 2.0]]}]
 """)
     w = SimWorld(spec)
+    w.command_base(0.5, 0.0, 0.0)
     w.step(3.0)
     hits = [c for c in w.contacts if c.object_label == "person"]
-    assert hits and hits[0].instance == "walker" and hits[0].robot_part == "base"
-    assert hits[0].time == pytest.approx((3.0 - 0.5 - 0.5 - 0.22) / 1.0, abs=0.1)
+    assert hits and hits[0].instance == "bystander" and hits[0].robot_part == "base"
+    # the body's front (0.5 m ahead of its centre) meets the person's 0.22 m radius
+    assert hits[0].time == pytest.approx((4.0 - 2.0 - 0.5 - 0.22) / 0.5, abs=0.3)
 
 
 def test_a_held_object_keeps_the_jaws_open_and_loaded_even_if_its_contacts_vanish(table_world):
@@ -268,3 +270,20 @@ def test_every_doorway_is_as_wide_in_the_physics_as_in_the_world_file(name: str)
         inner = [d for d in wall.doorways if d.at - d.width / 2 > 1e-3 and d.at + d.width / 2 < wall.length - 1e-3]
         assert sorted(round(g, 6) for g in gaps) == sorted(round(d.width, 6) for d in inner)
         assert spans[0][0] <= -wall.thickness / 2 + 1e-9 or wall.doorways[0].at - wall.doorways[0].width / 2 <= 1e-3
+
+
+def test_a_person_waits_rather_than_walk_into_the_standing_robot_then_walks_on():
+    lab = load_world("lab")
+    visitor = lab.people[0]
+    end = np.array(visitor.waypoints[-1])
+    w = SimWorld(lab)
+    _place_base(w, float(end[0]) - 0.3, float(end[1]) - 0.3, 0.0)  # parked on the visitor's way
+    w.step(visitor.start_time + 12.0)  # long enough to have walked all the way
+    assert "visitor" not in {c.instance for c in w.contacts}
+    x, y = w.person_positions()["visitor"]
+    assert w._gap_to_body(x, y) >= visitor.radius  # stopped short of the body
+    assert np.hypot(x - end[0], y - end[1]) > 0.3  # and so not at the end of the walk
+    assert w.data.mocap_pos[w.built.people_mocap["visitor"]][:2] == pytest.approx((x, y))
+    _place_base(w, 1.0, 1.0, 0.0)  # the robot goes away
+    w.step(5.0)
+    assert w.person_positions()["visitor"] == pytest.approx(tuple(end), abs=1e-6)

@@ -183,7 +183,10 @@ def test_navigate_to_arrives_at_a_standoff_facing_the_table(geff_robot, tick_unt
     table = _receptacle_xy(geff_robot, "lab_table")
     assert abs(math.remainder(math.atan2(table[1] - y, table[0] - x) - yaw, math.tau)) < 0.6  # faces the table
     assert abs(math.remainder(math.atan2(nav.face_xy[1] - y, nav.face_xy[0] - x) - yaw, math.tau)) <= geff_robot.ctx.config.goal_tolerance_yaw
-    assert np.linalg.norm(bb(keys.RECEPTACLE_CLUSTER).centroid[:2] - table) < 0.5  # the part seen of a 1.4 m table
+    # the part seen of the 1.4 x 0.7 m table: its centroid lies on the table's top
+    spec = next(r for r in geff_robot.harness.world.spec.receptacles if r.name == "lab_table")
+    dx, dy = np.abs(bb(keys.RECEPTACLE_CLUSTER).centroid[:2] - table)
+    assert spec.pose[2] == 0 and dx <= spec.size[0] / 2 and dy <= spec.size[1] / 2
     assert "lab_table" not in geff_robot.truth.collided_with("base")
     geff_robot.step(0.5)
     assert abs(geff_robot.harness.base.state.vx) < 0.02 and abs(geff_robot.harness.base.state.wz) < 0.02
