@@ -166,16 +166,20 @@ def hint_points(points: NDArray, scores: NDArray, receptacle: Cluster | None, ra
 
 
 def instances(candidates: Sequence[Cluster], separation: float, min_height: float = INSTANCE_MIN_HEIGHT) -> list[Cluster]:
-    """The best candidate and the others that look like further instances of the object, not
-    its bleed onto the surface around it: at least `separation` m from every instance kept and
+    """The best candidate that stands at least `min_height` m tall (else the best of all), and
+    the others that look like further instances of the object, not its bleed onto the surface
+    around it: at least `separation` m from every instance kept and
     at least `min_height` m tall (points of a table top answering "mug" beside a mug all lie
     at the table's height; an object stands up from it). Point counts are no guide: a mug
     seen by the wrist camera has ten times the points of one seen only by the head camera."""
     if not candidates:
         return []
-    kept = [candidates[0]]
-    for c in candidates[1:]:
-        if float(c.extent[2]) < min_height:
+    # The best standing candidate leads: a flat patch of the top that out-scores a real mug
+    # would send the grasp into the table. Only when nothing stands up is a flat one taken.
+    tall = [c for c in candidates if float(c.extent[2]) >= min_height]
+    kept = [tall[0] if tall else candidates[0]]
+    for c in tall:
+        if c is kept[0]:
             continue
         if all(np.linalg.norm(np.asarray(c.centroid) - np.asarray(k.centroid)) >= separation for k in kept):
             kept.append(c)

@@ -95,6 +95,14 @@ def test_a_few_points_beside_the_best_candidate_are_not_another_instance():
     assert instances([mug, bleed, second], 0.25) == [mug, second]
 
 
+def test_a_flat_patch_of_the_top_that_out_scores_the_mug_does_not_lead():
+    patch = Cluster(np.array([1.3, 0.0, 0.9]), np.array([0.1, 0.08, 0.002]), np.array([1.25, -0.04, 0.899]),
+                    np.array([1.35, 0.04, 0.901]), 9, 0.9, "mug", np.zeros((9, 3)))
+    mug = cluster_at(1.0, 0.3, 0.95, size=0.1, label="mug")
+    assert instances([patch, mug], 0.25) == [mug]
+    assert instances([patch], 0.25) == [patch]  # nothing stands up: the best there is
+
+
 # -- the skill -----------------------------------------------------------------------------------
 
 def test_an_object_beside_the_fragment_navigation_went_to_is_found_on_the_whole_table():
