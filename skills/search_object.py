@@ -461,6 +461,16 @@ class SearchObject(Skill):
         if same is not None:
             self.object = same
             self.write(keys.OBJECT_CLUSTER, same)
+        if float(self.object.extent[2]) < INSTANCE_MIN_HEIGHT:
+            # What was approached lies flat on the top (a patch answering the query from afar);
+            # from nearer, an instance that stands up is the object.
+            standing = [c for c in instances(found, self.ctx.config.same_object_radius)
+                        if float(c.extent[2]) >= INSTANCE_MIN_HEIGHT]
+            if standing:
+                self.log("object_switched", text=self.object_text, reason="the approached cluster is flat",
+                         centroid=[float(v) for v in standing[0].centroid])
+                self.object = standing[0]
+                self.write(keys.OBJECT_CLUSTER, self.object)
         planners, T_map_base = ctx_planners(self.ctx), self.ctx.T_map_base()
         if self._in_reach(T_map_base, self.object):
             return Status.SUCCESS

@@ -195,6 +195,27 @@ def test_an_object_out_of_reach_is_approached_and_looked_at_again():
     assert np.hypot(ctx.base.x - 3.0, ctx.base.y) < 1.0
 
 
+def test_a_flat_patch_approached_from_afar_gives_way_to_the_mug_that_stands_beside_it():
+    ctx, clock, events = scene_context()
+    set_bb(keys.RECEPTACLE_CLUSTER, box([2.0, -0.5, 0.7], [3.5, 0.5, 0.75]))
+    patch = Cluster(np.array([3.0, 0.0, 0.75]), np.array([0.08, 0.08, 0.002]), np.array([2.96, -0.04, 0.749]),
+                    np.array([3.04, 0.04, 0.751]), 9, 0.9, "mug", np.zeros((9, 3)))
+    mug = cluster_at(3.0, 0.3, 0.8, size=0.1, label="mug", score=0.8)
+
+    class FromNearer(ScenePerception):
+        def locate(self, text, negatives=None, eps=None, min_samples=None):
+            if text != "mug":
+                return []
+            near = np.hypot(ctx.base.x - 3.0, ctx.base.y) < 1.5
+            return [patch, mug] if near else [patch]  # only the patch answers from afar
+
+    ctx.perception = FromNearer()
+    search = SearchObject(ctx, "mug")
+    assert run_scene(search, ctx, clock, 60.0) == Status.SUCCESS
+    assert bb(keys.OBJECT_CLUSTER) is mug
+    assert "object_switched" in [e for e, _ in events]
+
+
 def test_an_object_no_free_pose_reaches_fails_after_the_other_viewpoints_with_that_reason():
     ctx, clock, events = scene_context()
     set_bb(keys.RECEPTACLE_CLUSTER, box([2.0, -0.5, 0.7], [3.5, 0.5, 0.75]))
