@@ -1,7 +1,8 @@
 """`geff bench missions`: the paper's evaluation protocol (Table I and the qualitative tasks) in simulation.
 
     geff bench missions [--trials N] [--seed S] [--backend projection|geff] [--procedural K]
-                        [--suite default|quick|table2] [--out results.json] [--reports DIR]
+                        [--suite default|quick|table2] [--jobs J] [--only TEXT] [--out results.json]
+                        [--reports DIR]
     geff bench missions --ablation [--trials N] [--seed S] [--checkpoint A.pt] [--no-aux-checkpoint B.pt]
 
 Suites of trials, each a full mission run by the runner against the simulated robot, with the
