@@ -263,11 +263,8 @@ class SearchObject(Skill):
             if offset is not None and abs(offset) > FACING_TOLERANCE:
                 self.looked_from.append("face receptacle")
                 return self._start_turn(self._receptacle_bearing())
-        self.integrate(self.ctx.head_camera.capture())
-        self._frames += 1
-        if self._frames < LOOK_FRAMES:
+        if not self._frames_gathered():
             return Status.RUNNING
-        self._frames = 0
         found = self._look(None)
         if found:
             chosen = self._found(found)
@@ -357,6 +354,15 @@ class SearchObject(Skill):
         self._faced = True  # the standoff faces the hint, which is on the receptacle
         self.phase = "look"
         return Status.RUNNING
+
+    def _frames_gathered(self) -> bool:
+        """Integrate one head frame this tick; True once `LOOK_FRAMES` are in (the count restarts)."""
+        self.integrate(self.ctx.head_camera.capture())
+        self._frames += 1
+        if self._frames < LOOK_FRAMES:
+            return False
+        self._frames = 0
+        return True
 
     # -- found: step closer if out of reach ----------------------------------------------------
     def _found(self, candidates: list[Cluster]) -> Status | None:
@@ -451,11 +457,8 @@ class SearchObject(Skill):
         # denser view (a few far points can put its centroid decimetres off). Keep the cluster
         # of the object approached (nearest its centroid), not whatever now ranks first: a new
         # false positive must not redirect the arm skills to a spot the base did not approach.
-        self.integrate(self.ctx.head_camera.capture())
-        self._frames += 1
-        if self._frames < LOOK_FRAMES:
+        if not self._frames_gathered():
             return Status.RUNNING
-        self._frames = 0
         found = self._look(None)
         same = self._same_object(self.object)
         if same is not None:
