@@ -19,7 +19,6 @@ itself. Faults are injected through `controller.faults` (see `B1Faults`, `Z1Faul
 from __future__ import annotations
 
 import abc
-import functools
 import math
 from dataclasses import dataclass, field
 from typing import Callable
@@ -271,12 +270,6 @@ _build_joint_state = message_builder(z1c.JointState)
 _build_recv_state = message_builder(z1c.RecvState)
 
 
-@functools.lru_cache(maxsize=64)
-def _motor_status(temperature: int, error: int, connection_bits: int) -> z1c.MotorStatus:
-    # Memoised: the same few statuses repeat every 2 ms cycle (frozen, so sharing is safe).
-    return z1c.MotorStatus(temperature, error, connection_bits)
-
-
 class Z1Controller(_Threaded):
     """Answers SendCmd frames with RecvState frames, one per `step()`. Starts in PASSIVE."""
 
@@ -417,10 +410,10 @@ class Z1Controller(_Threaded):
         q, dq, tau = q_arr.tolist(), self.plant.joint_velocities().tolist(), self.plant.joint_torques().tolist()
         f = self.faults
         joints = []
-        nominal = _motor_status(self.config.temperature_c, 0, 0)
+        nominal = z1c.motor_status(self.config.temperature_c, 0, 0)
         for i in range(7):
             temp = f.temperature.get(i, self.config.temperature_c)
-            first = _motor_status(temp, f.motor_error.get(i, 0), (f.connection.get(i, 0) & 0x3) << 6)
+            first = z1c.motor_status(temp, f.motor_error.get(i, 0), (f.connection.get(i, 0) & 0x3) << 6)
             joints.append(_build_joint_state(tau[i], dq[i], 0.0, q[i], (first, nominal)))
         cart = tuple(self.config.q_to_posture(q_arr[:6])) if self.config.q_to_posture else (0.0,) * 6
         return _build_recv_state(int(self.fsm), tuple(joints), cart)

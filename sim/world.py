@@ -221,14 +221,14 @@ class SimWorld:
             clock = self._walk_clock[p.name]
             here = person_position(p, clock)
             ahead = person_position(p, clock + self.timestep)
-            if ahead[:2] != here[:2]:
+            if ahead[:2] == here[:2]:
+                moves = self.time > clock  # before their start time, or standing at the end
+            else:
                 gap_now, gap_ahead = self._gap_to_body(*here[:2]), self._gap_to_body(*ahead[:2])
-                if not (gap_ahead < p.radius + PERSON_GIVE_WAY and gap_ahead < gap_now):
-                    clock += self.timestep
-            elif self.time > clock:
-                clock += self.timestep  # before their start time, or standing at the end
-            self._walk_clock[p.name] = clock
-            x, y, heading = person_position(p, clock)
+                moves = not (gap_ahead < p.radius + PERSON_GIVE_WAY and gap_ahead < gap_now)
+            if moves:
+                self._walk_clock[p.name] = clock + self.timestep
+            x, y, heading = ahead if moves else here
             mid = self.built.people_mocap[p.name]
             self.data.mocap_pos[mid] = (x, y, 0.0)
             self.data.mocap_quat[mid] = (math.cos(heading / 2), 0.0, 0.0, math.sin(heading / 2))

@@ -13,6 +13,7 @@ struct.error, so a driver can reject and count a bad frame with one `except`.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, Callable, TypeVar
 
 M = TypeVar("M")
@@ -32,6 +33,14 @@ class Z1CodecError(CodecError):
 
 class MotorCodecError(CodecError):
     """Bad GO-M8010-6 or MIT-mode motor frame or message."""
+
+
+def all_finite(values: "list[object] | tuple[object, ...]") -> bool:
+    """True if every value is a finite number (False for NaN, inf, or anything not a number)."""
+    try:
+        return all(map(math.isfinite, values))  # type: ignore[arg-type]
+    except TypeError:
+        return False
 
 
 def message_builder(cls: type[M]) -> Callable[..., M]:
@@ -58,4 +67,4 @@ def message_builder(cls: type[M]) -> Callable[..., M]:
     return build
 
 
-__all__ = ["CodecError", "B1CodecError", "Z1CodecError", "MotorCodecError", "message_builder"]
+__all__ = ["CodecError", "B1CodecError", "Z1CodecError", "MotorCodecError", "all_finite", "message_builder"]

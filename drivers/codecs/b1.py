@@ -15,7 +15,7 @@ import math
 import struct
 from dataclasses import dataclass, field, fields
 
-from drivers.codecs import B1CodecError, message_builder
+from drivers.codecs import B1CodecError, all_finite, message_builder
 from drivers.codecs.crc import unitree_crc32, unitree_crc32_encrypted
 
 HEAD = b"\xfe\xef"
@@ -163,11 +163,6 @@ class HighState:
     encrypted_crc: bool = field(default=False, compare=False)
 
 
-def _all_finite(values: tuple[object, ...]) -> bool:
-    try:
-        return all(map(math.isfinite, values))  # type: ignore[arg-type]
-    except TypeError:  # not a number at all
-        return False
 
 
 _build_high_cmd = message_builder(HighCmd)
@@ -215,7 +210,7 @@ def encode_high_cmd(cmd: HighCmd) -> bytes:
         raise B1CodecError("HighCmd.bms_off: 0xA5 switches the robot's battery off; refusing to encode it")
     floats = (cmd.foot_raise_height, cmd.body_height, *cmd.position, *cmd.euler, *cmd.velocity, cmd.yaw_speed,
               *cmd.d_com_xy, *cmd.d_stand_foot_xy)  # fmt: skip
-    if not _all_finite(floats):
+    if not all_finite(floats):
         raise B1CodecError(f"HighCmd: every float field must be finite, got {floats}")
     values = [HEAD, LEVEL_HIGH, cmd.frame_reserve, *cmd.sn, *cmd.version, cmd.band_width, int(cmd.mode),
               int(cmd.gait_type), int(cmd.speed_level), *floats, cmd.bms_off, cmd.bms_reserve, cmd.led,

@@ -18,7 +18,7 @@ import struct
 from dataclasses import dataclass
 from typing import Literal, Union
 
-from drivers.codecs import Z1CodecError, message_builder
+from drivers.codecs import Z1CodecError, all_finite, message_builder
 
 HEAD = b"\xfe\xff"
 SEND_CMD_SIZE = 147
@@ -205,11 +205,6 @@ def _pack(s: struct.Struct, values: list[object], what: str) -> bytes:
         raise Z1CodecError(f"{what}: cannot encode: {exc}") from exc
 
 
-def _all_finite(values: "list[object] | tuple[object, ...]") -> bool:
-    try:
-        return all(map(math.isfinite, values))  # type: ignore[arg-type]
-    except TypeError:
-        return False
 
 
 def _encode_payload(payload: Payload) -> bytes:
@@ -219,14 +214,14 @@ def _encode_payload(payload: Payload) -> bytes:
         values: list[object] = []
         for j in payload.joints:
             values += [j.t, j.w, j.pos, j.kp, j.kw]
-        if not _all_finite(values):
+        if not all_finite(values):
             raise Z1CodecError("SendCmd.payload.joints: every value must be finite")
         return _pack(_JOINT_CMDS, values, "SendCmd.joints")
     if isinstance(payload, TrajCmd):
         if len(payload.posture0) != 6 or len(payload.posture1) != 6:
             raise Z1CodecError("SendCmd.payload: posture0 and posture1 need 6 values (roll, pitch, yaw, x, y, z)")
         floats = (*payload.posture0, *payload.posture1, payload.gripper_pos, payload.max_speed, payload.stop_time)
-        if not _all_finite(floats):
+        if not all_finite(floats):
             raise Z1CodecError("SendCmd.payload: every TrajCmd float must be finite")
         body = _pack(_TRAJ, [int(payload.traj_type), *floats, payload.traj_order], "SendCmd.traj")
         return body + bytes(UNION_SIZE - len(body))
@@ -287,8 +282,9 @@ def encode_recv_state(state: RecvState) -> bytes:
 
 
 @functools.lru_cache(maxsize=256)
-def _motor_status(temperature: int, error: int, connection_bits: int) -> MotorStatus:
-    # Memoised: a healthy arm repeats the same few statuses every frame (frozen, so shared safely).
+def motor_status(temperature: int, error: int, connection_bits: int) -> MotorStatus:
+    """A `MotorStatus`, memoised: a healthy arm repeats the same few every 2 ms frame (frozen,
+    so one instance is shared safely)."""
     return MotorStatus(temperature, error, connection_bits)
 
 
@@ -299,6 +295,6 @@ def decode_recv_state(frame: bytes) -> RecvState:
     joints = []
     for i in range(7):
         j = v[2 + 10 * i : 12 + 10 * i]
-        joints.append(_build_joint_state(j[0], j[1], j[2], j[3], (_motor_status(j[4], j[5], j[6]),
-                                                                   _motor_status(j[7], j[8], j[9]))))
+        joints.append(_build_joint_state(j[0], j[1], j[2], j[3], (motor_status(j[4], j[5], j[6]),
+                                                                   motor_status(j[7], j[8], j[9]))))
     return _build_recv_state(v[1], tuple(joints), v[72:78])
