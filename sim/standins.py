@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from drivers.b1 import B1Limits
 from drivers.clock import Clock, WallClock
-from drivers.codecs import CodecError, message_builder
+from drivers.codecs import CodecError, last_frame_memo, message_builder
 from drivers.codecs import b1 as b1c
 from drivers.codecs import z1 as z1c
 from drivers.control_loop import ControlLoop
@@ -39,6 +39,9 @@ from sim.plant import ArmPlant, BasePlant
 
 NOMINAL_BODY_HEIGHT_M = 0.58
 _LEG_MOTORS = (b1c.MotorState(temperature=30),) * 20  # leg joints are not simulated by the stand-in
+_build_imu = message_builder(b1c.ImuState)
+_build_high_state = message_builder(b1c.HighState)
+_ZERO4, _ZERO12, _NO_REMOTE = (0.0,) * 4, (0.0,) * 12, bytes(40)
 
 
 class _Threaded(abc.ABC):
@@ -121,11 +124,14 @@ class B1HighLevelController(_Threaded):
         self.commands_rejected = 0
         self.last_command: b1c.HighCmd | None = None
         self._last_command_time: float | None = None
-        self._velocity = np.zeros(3)
+        self._velocity = (0.0, 0.0, 0.0)  # plain floats: numpy's per-call cost dominates 3-vectors
         self._body_height = 0.0
         self._last_time: float | None = None
         self._frozen_frame: bytes | None = None
         self._bms = b1c.BmsState(soc=self.config.soc, cell_vol=(3300,) * 30)
+        self._foot_force = (self.config.foot_force_standing,) * 4
+        # A held command arrives as the same bytes every cycle: decode it once.
+        self._decode = last_frame_memo(b1c.decode_high_cmd)
 
     @classmethod
     def over_udp(cls, listen: Address, plant: BasePlant | None = None, clock: Clock | None = None,
@@ -137,12 +143,12 @@ class B1HighLevelController(_Threaded):
     @property
     def velocity(self) -> tuple[float, float, float]:
         """The lagged body-frame velocity currently commanded to the plant."""
-        return (float(self._velocity[0]), float(self._velocity[1]), float(self._velocity[2]))
+        return self._velocity
 
     def _receive(self, now: float) -> None:
         while (frame := self.transport.receive(0.0)) is not None:
             try:
-                cmd = b1c.decode_high_cmd(frame)
+                cmd = self._decode(frame)
             except CodecError:
                 self.commands_rejected += 1
                 continue
@@ -151,28 +157,29 @@ class B1HighLevelController(_Threaded):
             self.commands_received += 1
             self.last_command = cmd
             self._last_command_time = now
-            if cmd.mode in b1c.B1Mode._value2member_map_:
+            if cmd.mode != self.mode and cmd.mode in b1c.B1Mode._value2member_map_:
                 self.mode = b1c.B1Mode(cmd.mode)
 
-    def _target_velocity(self, now: float) -> NDArray[np.float64]:
+    def _target_velocity(self, now: float) -> tuple[float, float, float]:
         cmd, lim = self.last_command, self.config.limits
         fresh = self._last_command_time is not None and now - self._last_command_time <= self.config.command_timeout_s
         if cmd is None or not fresh or self.mode != b1c.B1Mode.WALK:
-            return np.zeros(3)
-        return np.array([
+            return (0.0, 0.0, 0.0)
+        return (
             min(max(cmd.velocity[0], lim.vx[0]), lim.vx[1]),
             min(max(cmd.velocity[1], lim.vy[0]), lim.vy[1]),
             min(max(cmd.yaw_speed, lim.wz[0]), lim.wz[1]),
-        ])  # fmt: skip
+        )  # fmt: skip
 
     def step(self) -> None:
         now = self.clock.now()
         dt = 0.0 if self._last_time is None else max(now - self._last_time, 0.0)
         self._last_time = now
         self._receive(now)
-        target = self._target_velocity(now)
+        tx, ty, tz = self._target_velocity(now)
         alpha = 1.0 - math.exp(-dt / self.config.lag_s) if self.config.lag_s > 0 else 1.0
-        self._velocity += (target - self._velocity) * alpha
+        vx, vy, wz = self._velocity
+        self._velocity = (vx + (tx - vx) * alpha, vy + (ty - vy) * alpha, wz + (tz - wz) * alpha)
         if self.mode == b1c.B1Mode.FORCE_STAND and self.last_command is not None:
             lo, hi = self.config.limits.body_height
             self._body_height = min(max(self.last_command.body_height, lo), hi)
@@ -187,18 +194,16 @@ class B1HighLevelController(_Threaded):
         vx, vy, wz = self.plant.velocity()
         lying = self.mode in (b1c.B1Mode.STAND_DOWN, b1c.B1Mode.DAMPING)
         height = 0.2 if lying else NOMINAL_BODY_HEIGHT_M + self._body_height
-        force = self.config.foot_force_standing
+        force = self._foot_force
         half = yaw / 2.0
         cmd = self.last_command
-        return b1c.HighState(
-            imu=b1c.ImuState(quaternion=(math.cos(half), 0.0, 0.0, math.sin(half)), gyroscope=(0.0, 0.0, wz),
-                             accelerometer=(0.0, 0.0, 9.81), rpy=(0.0, 0.0, yaw), temperature=30),
-            motor_state=_LEG_MOTORS,
-            bms=self._bms,
-            foot_force=(force,) * 4, foot_force_est=(force,) * 4, mode=int(self.mode), progress=0.0,
-            gait_type=cmd.gait_type if cmd is not None and self.mode == b1c.B1Mode.WALK else 0,
-            position=(x, y, 0.0), body_height=height, velocity=(vx, vy, 0.0), yaw_speed=wz,
-            encrypted_crc=self.config.encrypted_crc,
+        # Built every 2 ms cycle: the positional builders skip the frozen dataclasses' __init__
+        # (every field given, in declaration order; the defaults where the stand-in has nothing).
+        imu = _build_imu((math.cos(half), 0.0, 0.0, math.sin(half)), (0.0, 0.0, wz), (0.0, 0.0, 9.81), (0.0, 0.0, yaw), 30)
+        gait = cmd.gait_type if cmd is not None and self.mode == b1c.B1Mode.WALK else 0
+        return _build_high_state(
+            imu, _LEG_MOTORS, self._bms, force, force, int(self.mode), 0.0, gait, 0.0, (x, y, 0.0), height,
+            (vx, vy, 0.0), wz, _ZERO4, _ZERO12, _ZERO12, _NO_REMOTE, 0, 0, (0, 0), (0, 0), 0, self.config.encrypted_crc,
         )  # fmt: skip
 
     def _send_state(self) -> None:

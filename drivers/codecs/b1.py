@@ -14,6 +14,7 @@ import functools
 import math
 import struct
 from dataclasses import dataclass, field, fields
+from typing import Any, Callable
 
 from drivers.codecs import B1CodecError, all_finite, message_builder
 from drivers.codecs.crc import unitree_crc32, unitree_crc32_encrypted
@@ -189,19 +190,18 @@ def _check_frame(frame: bytes, size: int, what: str, cover: int, crc_at: int) ->
     raise B1CodecError(f"{what}: CRC mismatch (frame {stored:#010x}, computed {plain:#010x})")
 
 
-def _pack(s: struct.Struct, values: list[object], what: str) -> bytearray:
+def _pack(s: struct.Struct, values: list[object], what: str) -> bytes:
     try:
-        return bytearray(s.pack(*values))
+        return s.pack(*values)
     except (struct.error, OverflowError, TypeError) as exc:
         raise B1CodecError(f"{what}: cannot encode: {exc}") from exc
 
 
-def _finish(buf: bytearray, cover: int, crc_at: int, encrypted: bool) -> bytes:
-    crc = unitree_crc32(bytes(buf[:cover]))
+def _finish(buf: bytes, cover: int, crc_at: int, encrypted: bool) -> bytes:
+    crc = unitree_crc32(buf[:cover])
     if encrypted:
         crc = unitree_crc32_encrypted(crc)
-    buf[crc_at : crc_at + 4] = crc.to_bytes(4, "little")
-    return bytes(buf)
+    return buf[:crc_at] + crc.to_bytes(4, "little") + buf[crc_at + 4 :]
 
 
 def encode_high_cmd(cmd: HighCmd) -> bytes:
@@ -232,48 +232,72 @@ def decode_high_cmd(frame: bytes) -> HighCmd:
     )  # fmt: skip
 
 
-_LAST_MOTORS: list[tuple[tuple[MotorState, ...], list[object]]] = []
+_MOTORS_AT, _MOTORS_END = 75, 835
+_BMS_END = 921
+# HighState in four packed parts (their concatenation is `_STATE`): the leg motors and the
+# battery block are packed (and unpacked) apart from the rest because they rarely change.
+_STATE_HEAD = struct.Struct("<2sBB2I2IH4f3f3f3fb")
+_MOTOR = struct.Struct("<" + "B7fb2I" * 20)
+_BMS = struct.Struct("<4BiH8b8b30H")
+_STATE_TAIL = struct.Struct("<4h4hBfBf3ff3ff4f12f12f40sII")
+assert (_STATE_HEAD.size, _STATE_HEAD.size + _MOTOR.size, _BMS_END - _BMS.size, _BMS_END + _STATE_TAIL.size) == (
+    _MOTORS_AT, _MOTORS_END, _MOTORS_END, HIGH_STATE_SIZE)
 
 
-def _motor_values(motors: tuple[MotorState, ...]) -> list[object]:
-    """The 220 packed values of the 20 leg motors, reused while the same tuple is sent again.
+class _LastPacked:
+    """The packed bytes of the last message part seen, reused while the same object is sent again.
 
     A robot that is not moving its legs (and the simulator's stand-in) sends one motor tuple
-    frame after frame; flattening 20 dataclasses is a third of an encode. Identity, not
-    equality: comparing would cost as much as flattening.
+    and one battery state frame after frame. Identity, not equality: the parts are frozen
+    (tuples of frozen dataclasses), and comparing would cost as much as packing. The slot
+    keeps the object alive, so its id cannot be reused by another one.
     """
-    last = _LAST_MOTORS[0] if _LAST_MOTORS else None
-    if last is not None and last[0] is motors:
-        return last[1]
+
+    def __init__(self, pack: Callable[[Any], bytes]) -> None:
+        self._pack = pack
+        self._slot: tuple[object, bytes] = (None, b"")
+
+    def __call__(self, part: Any) -> bytes:
+        last, packed = self._slot
+        if part is last:
+            return packed
+        packed = self._pack(part)
+        self._slot = (part, packed)
+        return packed
+
+
+def _pack_motors(motors: tuple[MotorState, ...]) -> bytes:
     values: list[object] = []
     for m in motors:
         values += [m.mode, m.q, m.dq, m.ddq, m.tau_est, m.q_raw, m.dq_raw, m.ddq_raw, m.temperature, *m.reserve]
-    _LAST_MOTORS[:] = [(motors, values)]
-    return values
+    return _pack(_MOTOR, values, "HighState.motor_state")
+
+
+def _pack_bms(bms: BmsState) -> bytes:
+    return _pack(_BMS, [bms.version_h, bms.version_l, bms.bms_status, bms.soc, bms.current, bms.cycle,
+                        *bms.bq_ntc, *bms.mcu_ntc, *bms.cell_vol], "HighState.bms")  # fmt: skip
+
+
+_packed_motors = _LastPacked(_pack_motors)
+_packed_bms = _LastPacked(_pack_bms)
 
 
 def encode_high_state(state: HighState) -> bytes:
     """HighState -> 1139-byte frame (CRC form per `state.encrypted_crc`)."""
     if len(state.motor_state) != 20:
         raise B1CodecError(f"HighState.motor_state: need 20 motors, got {len(state.motor_state)}")
-    imu, bms = state.imu, state.bms
-    values: list[object] = [HEAD, LEVEL_HIGH, state.frame_reserve, *state.sn, *state.version, state.band_width,
-                            *imu.quaternion, *imu.gyroscope, *imu.accelerometer, *imu.rpy, imu.temperature]  # fmt: skip
-    values += _motor_values(state.motor_state)
-    values += [bms.version_h, bms.version_l, bms.bms_status, bms.soc, bms.current, bms.cycle, *bms.bq_ntc,
-               *bms.mcu_ntc, *bms.cell_vol, *state.foot_force, *state.foot_force_est, int(state.mode),
-               state.progress, int(state.gait_type), state.foot_raise_height, *state.position, state.body_height,
-               *state.velocity, state.yaw_speed, *state.range_obstacle, *state.foot_position_2_body,
-               *state.foot_speed_2_body, state.wireless_remote, state.reserve, 0]  # fmt: skip
     if len(state.wireless_remote) != 40:
         raise B1CodecError(f"HighState.wireless_remote: need 40 bytes, got {len(state.wireless_remote)}")
-    return _finish(_pack(_STATE, values, "HighState"), _STATE_CRC_COVER, _STATE_CRC_AT, state.encrypted_crc)
-
-
-_MOTORS_AT, _MOTORS_END = 75, 835
-_BMS_END = 921
-_MOTOR = struct.Struct("<" + "B7fb2I" * 20)
-_BMS = struct.Struct("<4BiH8b8b30H")
+    imu = state.imu
+    head = _pack(_STATE_HEAD, [HEAD, LEVEL_HIGH, state.frame_reserve, *state.sn, *state.version, state.band_width,
+                               *imu.quaternion, *imu.gyroscope, *imu.accelerometer, *imu.rpy, imu.temperature],
+                 "HighState")  # fmt: skip
+    tail = _pack(_STATE_TAIL, [*state.foot_force, *state.foot_force_est, int(state.mode), state.progress,
+                               int(state.gait_type), state.foot_raise_height, *state.position, state.body_height,
+                               *state.velocity, state.yaw_speed, *state.range_obstacle, *state.foot_position_2_body,
+                               *state.foot_speed_2_body, state.wireless_remote, state.reserve, 0], "HighState")  # fmt: skip
+    body = b"".join((head, _packed_motors(state.motor_state), _packed_bms(state.bms), tail))
+    return _finish(body, _STATE_CRC_COVER, _STATE_CRC_AT, state.encrypted_crc)
 
 
 @functools.lru_cache(maxsize=8)
@@ -297,11 +321,11 @@ def decode_high_state(frame: bytes) -> HighState:
     """1139-byte frame -> HighState; raises B1CodecError on wrong length, head, level or CRC."""
     encrypted = _check_frame(frame, HIGH_STATE_SIZE, "HighState", _STATE_CRC_COVER, _STATE_CRC_AT)
     frame = bytes(frame)
-    v = _STATE.unpack(frame)
+    v = _STATE_HEAD.unpack_from(frame)
     imu = _build_imu(v[8:12], v[12:15], v[15:18], v[18:21], v[21])
     motors = _decode_motors(frame[_MOTORS_AT:_MOTORS_END])
     bms = _decode_bms(frame[_MOTORS_END:_BMS_END])
-    r = v[22 + 220 + 52 :]
+    r = _STATE_TAIL.unpack_from(frame, _BMS_END)
     return _build_high_state(
         imu, motors, bms, r[0:4], r[4:8], r[8], r[9], r[10], r[11], r[12:15], r[15], r[16:19], r[19], r[20:24],
         r[24:36], r[36:48], r[48], r[49], v[2], (v[3], v[4]), (v[5], v[6]), v[7], encrypted,

@@ -251,7 +251,9 @@ def decode_send_cmd(frame: bytes, form: UnionForm | None = None) -> SendCmd:
     payload: Payload
     if form == "joints":
         v = _JOINT_CMDS.unpack(body)
-        payload = _build_joint_cmds(tuple(_build_joint_cmd(*v[5 * i : 5 * i + 5]) for i in range(7)))
+        b = _build_joint_cmd
+        payload = _build_joint_cmds((b(*v[0:5]), b(*v[5:10]), b(*v[10:15]), b(*v[15:20]), b(*v[20:25]), b(*v[25:30]),
+                                     b(*v[30:35])))  # fmt: skip
     elif form == "traj":
         v = _TRAJ.unpack_from(body)
         payload = TrajCmd(v[0], v[1:7], v[7:13], v[13], v[14], v[15], v[16])
@@ -288,13 +290,33 @@ def motor_status(temperature: int, error: int, connection_bits: int) -> MotorSta
     return MotorStatus(temperature, error, connection_bits)
 
 
+# RecvState read with each joint's two motor states as one 6-byte key (for `_motor_pair`).
+_RECV_KEYED = struct.Struct("<2si" + "4f6s" * 7 + "6d")
+_MOTOR_PAIR = struct.Struct("<bBBbBB")
+assert _RECV_KEYED.size == RECV_STATE_SIZE
+_MOTOR_PAIRS: dict[bytes, tuple[MotorStatus, MotorStatus]] = {}
+
+
+def _motor_pair(raw: bytes) -> tuple[MotorStatus, MotorStatus]:
+    """The two `MotorStatus` of one joint from its 6 wire bytes, shared like `motor_status`."""
+    pair = _MOTOR_PAIRS.get(raw)
+    if pair is None:
+        if len(_MOTOR_PAIRS) >= 256:  # a faulty arm may report many; keep the table small
+            _MOTOR_PAIRS.clear()
+        m = _MOTOR_PAIR.unpack(raw)
+        pair = _MOTOR_PAIRS[raw] = (motor_status(m[0], m[1], m[2]), motor_status(m[3], m[4], m[5]))
+    return pair
+
+
 def decode_recv_state(frame: bytes) -> RecvState:
     """208-byte frame -> RecvState; raises Z1CodecError on wrong length or head."""
     frame = _check(frame, RECV_STATE_SIZE, "RecvState")
-    v = _RECV.unpack(frame)
-    joints = []
-    for i in range(7):
-        j = v[2 + 10 * i : 12 + 10 * i]
-        joints.append(_build_joint_state(j[0], j[1], j[2], j[3], (motor_status(j[4], j[5], j[6]),
-                                                                   motor_status(j[7], j[8], j[9]))))
-    return _build_recv_state(v[1], tuple(joints), v[72:78])
+    v = _RECV_KEYED.unpack(frame)
+    build, pair = _build_joint_state, _motor_pair
+    joints = (
+        build(v[2], v[3], v[4], v[5], pair(v[6])), build(v[7], v[8], v[9], v[10], pair(v[11])),
+        build(v[12], v[13], v[14], v[15], pair(v[16])), build(v[17], v[18], v[19], v[20], pair(v[21])),
+        build(v[22], v[23], v[24], v[25], pair(v[26])), build(v[27], v[28], v[29], v[30], pair(v[31])),
+        build(v[32], v[33], v[34], v[35], pair(v[36])),
+    )  # fmt: skip
+    return _build_recv_state(v[1], joints, v[37:43])
