@@ -7,10 +7,14 @@ hit geom's colour shaded by a fixed sun and a headlight (Lambert), so surfaces f
 darker. Noise is seeded: depth noise grows with the square of the distance like a structured-light
 sensor, a fraction of pixels drop out, and returns outside the working range are invalid.
 
-The cast is split across threads: MuJoCo's Python binding releases the GIL inside
-`mj_multiRay`, and every ray is independent, so a frame takes about 1/k of the time on k free
-cores with the same result bit for bit. `mj_multiRay` allocates on its `MjData`'s stack, so each
-extra thread casts on its own `MjData`, a copy (`mj_copyData`) taken just before the cast.
+A frame is rendered in four fixed bands of pixels, shared out over threads: MuJoCo's Python
+binding releases the GIL inside `mj_multiRay`, numpy does in its loops, and every ray is
+independent. Each band draws its noise from its own stream, keyed by (seed, camera, frame,
+band), so a frame is the same bit for bit on any number of threads. `mj_multiRay` allocates on
+its `MjData`'s stack, so each extra thread casts on its own `MjData`, a copy (`mj_copyData`)
+taken just before the cast. Rays that cannot meet anything movable are cast against the
+world's static scene instead of the full model (`sim.ray_culling`): same image, fewer bodies
+tested per ray.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from numpy.typing import NDArray
 
 from drivers.camera import CameraIntrinsics, RGBDFrame, Segmentation
 from drivers.clock import Clock
+from sim.ray_culling import tile_cones, tiles_meeting_spheres
 from sim.world import SimWorld
 
 DEFAULT_HFOV_DEG = 87.0  # like a structured-light RGB-D head camera
@@ -114,16 +119,32 @@ class RayCastCamera:
         self.threads = default_ray_threads() if threads is None else int(threads)
         if self.threads < 1:
             raise ValueError(f"RayCastCamera {name!r}: threads must be >= 1, got {threads}")
-        self._shadows = [mujoco.MjData(world.model) for _ in range(self.threads - 1)]
-        # One stream per camera name, so adding a camera does not change another's noise.
-        self._rng = np.random.default_rng([seed, sum(ord(c) for c in name)])
+        lanes = min(self.threads, _BLOCKS)
+        self._shadows = [mujoco.MjData(world.model) for _ in range(lanes - 1)]
+        # Rays that cannot meet anything movable are cast against the static scene (see
+        # sim.ray_culling); its poses never change, so each thread keeps its own data for good.
+        self._static = world.static_scene()
+        self._static_datas = [mujoco.MjData(self._static.model) for _ in range(lanes)]
+        for sd in self._static_datas:
+            mujoco.mj_kinematics(self._static.model, sd)
+        self._static_to_full = np.append(self._static.full_geom, -1).astype(np.int32)  # index -1 -> -1
+        moving = np.ones(world.model.ngeom, dtype=bool)
+        moving[self._static.full_geom] = False
+        moving &= world.model.geom_bodyid != exclude_body
+        self._moving_geoms = np.flatnonzero(moving)
+        # Noise streams are keyed by camera name, so adding a camera does not change another's noise.
+        self._seed = int(seed)
+        self._name_key = sum(ord(c) for c in name)
         self._count = 0
+        self._cutoff = self.noise.max_range * 2.0
         k = self.intrinsics
         u, v = np.meshgrid(np.arange(k.width, dtype=np.float64), np.arange(k.height, dtype=np.float64))
         rays = np.stack([(u - k.cx) / k.fx, (v - k.cy) / k.fy, np.ones_like(u)], axis=-1).reshape(-1, 3)
         norm = np.linalg.norm(rays, axis=1)
         self._unit_rays_cam = rays / norm[:, None]
         self._cos = (1.0 / norm)  # depth = distance along the ray * cos(angle to the optical axis)
+        self._cones = tile_cones(self._unit_rays_cam, k.width, k.height)
+        self._block_bounds = np.linspace(0, k.width * k.height, _BLOCKS + 1).astype(int)
         m = world.model
         # Colour per geom (0..255), plus a last row for rays that hit nothing (index -1).
         self._colour_table = (np.vstack([m.geom_rgba[:, :3], _SKY]) * 255.0).astype(np.float32)
@@ -136,82 +157,148 @@ class RayCastCamera:
     def cast(self, T_world_cam: NDArray[np.float64] | None = None) -> RayImage:
         """Cast every pixel's ray (noise-free)."""
         T = self.T_world_cam() if T_world_cam is None else T_world_cam
-        # einsum, not `@`: a threaded BLAS spends ~25 ms of CPU on this skinny product.
-        dirs = np.einsum("nj,kj->nk", self._unit_rays_cam, T[:3, :3])
-        k = self.intrinsics
-        n = k.width * k.height
-        geom = np.empty(n, dtype=np.int32)  # fresh buffers: the result owns them, no copies
-        dist = np.empty(n, dtype=np.float64)
-        normal = np.empty(3 * n, dtype=np.float64)
-        self._multi_ray(np.ascontiguousarray(T[:3, 3]), dirs.reshape(-1), geom, dist, normal)
-        # A miss has dist -1; depth is distance along the ray times its cosine to the axis.
-        depth = np.multiply(dist, self._cos, dtype=np.float32)
-        depth[geom < 0] = 0.0
-        shape = (k.height, k.width)
-        return RayImage(depth.reshape(shape), geom.reshape(shape), normal.reshape(k.height, k.width, 3),
-                        dirs.reshape(k.height, k.width, 3))
-
-    def _multi_ray(self, origin: NDArray[np.float64], dirs: NDArray[np.float64], geom: NDArray[np.int32],
-                   dist: NDArray[np.float64], normal: NDArray[np.float64]) -> None:
-        """`mj_multiRay` over all rays, in `self.threads` contiguous slices (results written in place)."""
-        m, d = self.world.model, self.world.data
-        n, cutoff = len(geom), self.noise.max_range * 2.0
-
-        def cast_slice(data: mujoco.MjData, a: int, b: int) -> None:
-            mujoco.mj_multiRay(m, data, origin, dirs[3 * a:3 * b], None, 1, self.exclude_body,
-                               geom[a:b], dist[a:b], normal[3 * a:3 * b], b - a, cutoff)
-
-        if not self._shadows:
-            cast_slice(d, 0, n)
-            return
-        for shadow in self._shadows:
-            mujoco.mj_copyData(shadow, m, d)  # ~15 us; the cast reads body and geom poses
-        bounds = np.linspace(0, n, self.threads + 1).astype(int)
-        pool = _ray_pool()
-        futures = [pool.submit(cast_slice, shadow, int(bounds[i + 1]), int(bounds[i + 2]))
-                   for i, shadow in enumerate(self._shadows)]
-        cast_slice(d, 0, int(bounds[1]))  # this thread takes the first slice
-        for future in futures:
-            future.result()
-
-    def _shade(self, img: RayImage) -> NDArray[np.uint8]:
-        hit = img.geom >= 0
-        base = self._colour_table[img.geom]  # geom -1 (no hit) indexes the sky row
-        sun = np.abs(img.normal @ _SUN)  # a matrix-vector product: a quarter of einsum's time here
-        head = np.abs(np.einsum("hwc,hwc->hw", img.normal, img.dirs_world))
-        shade = (0.35 + 0.4 * sun + 0.25 * head).astype(np.float32)
-        shade[~hit] = 1.0
-        rgb = base * shade[..., None]
-        if self.noise.rgb_sigma > 0:
-            # Sensor noise on brightness (one draw per pixel, not per channel: a third of the cost).
-            rgb += (self._rng.standard_normal(shade.shape, dtype=np.float32) * np.float32(self.noise.rgb_sigma))[..., None]
-        return np.clip(rgb, 0, 255, out=rgb).astype(np.uint8)
-
-    def _noisy_depth(self, depth: NDArray[np.float32]) -> NDArray[np.float32]:
-        nz = self.noise
-        out = depth
-        if nz.sigma_at_1m > 0:
-            noise = self._rng.standard_normal(depth.shape, dtype=np.float32)
-            out = depth + noise * np.float32(nz.sigma_at_1m) * depth * depth
-        valid = (depth > 0) & (out >= nz.min_range) & (out <= nz.max_range)
-        if nz.dropout > 0:
-            valid &= self._rng.random(depth.shape, dtype=np.float32) >= nz.dropout
-        return np.where(valid, out, np.float32(0.0)).astype(np.float32, copy=False)
+        return self._render(T, None).ray_image(self.intrinsics)
 
     def capture(self) -> RGBDFrame:
         """A posed, noisy RGB-D frame with ground-truth segmentation, stamped on the clock."""
         T = self.T_world_cam()
-        img = self.cast(T)
-        rgb = self._shade(img)
-        depth = self._noisy_depth(img.depth)
-        ids = self._segment[img.geom]
-        stamp = self.clock.now() if self.clock is not None else self.world.time
         self._count += 1
+        r = self._render(T, self._count)
+        k = self.intrinsics
+        stamp = self.clock.now() if self.clock is not None else self.world.time
         return RGBDFrame(
-            rgb=rgb, depth=depth, intrinsics=self.intrinsics, T_world_cam=T, stamp=float(stamp),
-            frame_id=f"{self.name}-{self._count:06d}", camera=self.name,
-            segmentation=Segmentation(ids=ids, labels=dict(self.world.built.segment_labels)),
+            rgb=r.rgb.reshape(k.height, k.width, 3), depth=r.noisy_depth.reshape(k.height, k.width),
+            intrinsics=k, T_world_cam=T, stamp=float(stamp), frame_id=f"{self.name}-{self._count:06d}",
+            camera=self.name,
+            segmentation=Segmentation(ids=r.ids.reshape(k.height, k.width), labels=dict(self.world.built.segment_labels)),
         )
+
+    # -- rendering ---------------------------------------------------------------------------
+    def _render(self, T: NDArray[np.float64], frame: int | None) -> "_Buffers":
+        """Cast (and, for frame number `frame`, shade and add noise to) every block of the image.
+
+        The blocks are shared out over `self.threads` lanes, lane 0 on this thread; a block's
+        result does not depend on which lane renders it, so neither does the frame.
+        """
+        m, d = self.world.model, self.world.data
+        origin = np.ascontiguousarray(T[:3, 3])
+        g = self._moving_geoms
+        tiles = tiles_meeting_spheres(self._cones, T[:3, :3], origin, d.geom_xpos[g], m.geom_rbound[g], self._cutoff)
+        near = np.flatnonzero(tiles[self._cones.pixel_tile])
+        splits = np.searchsorted(near, self._block_bounds)
+        buf = _Buffers.empty(len(self._cos), shaded=frame is not None)
+        lanes = min(self.threads, _BLOCKS)
+
+        def lane(i: int, full_data: mujoco.MjData) -> None:
+            for j in range(i, _BLOCKS, lanes):
+                self._render_block(j, T, origin, near[splits[j]:splits[j + 1]], full_data, self._static_datas[i], buf, frame)
+
+        if lanes == 1:
+            lane(0, d)
+            return buf
+        if len(near):
+            for shadow in self._shadows:
+                mujoco.mj_copyData(shadow, m, d)  # ~15 us; the full cast reads body and geom poses
+        pool = _ray_pool()
+        futures = [pool.submit(lane, i + 1, shadow) for i, shadow in enumerate(self._shadows[:lanes - 1])]
+        lane(0, d)
+        for future in futures:
+            future.result()
+        return buf
+
+    def _render_block(self, j: int, T: NDArray[np.float64], origin: NDArray[np.float64], near: NDArray[np.intp],
+                      full_data: mujoco.MjData, static_data: mujoco.MjData, buf: "_Buffers", frame: int | None) -> None:
+        """Block j (pixels a..b): every ray against the static scene, then the `near` ones (those
+        of tiles that may meet a movable geom, a few) again against the full model, overwriting
+        the static answer; then depth, and for a frame colour, noise and segment ids."""
+        a, b = int(self._block_bounds[j]), int(self._block_bounds[j + 1])
+        dirs = _rotate(self._unit_rays_cam[a:b], T[:3, :3], buf.dirs[a:b])
+        geom, dist, normal = buf.geom[a:b], buf.dist[a:b], buf.normal[a:b]
+        mujoco.mj_multiRay(self._static.model, static_data, origin, dirs.reshape(-1), None, 1, -1,
+                           geom, dist, normal.reshape(-1), b - a, self._cutoff)
+        geom[:] = self._static_to_full[geom]  # static ids -> full-model ids (-1 stays -1)
+        if len(near):
+            n = len(near)
+            hit, dd, nn = np.empty(n, dtype=np.int32), np.empty(n), np.empty((n, 3))
+            mujoco.mj_multiRay(self.world.model, full_data, origin, buf.dirs[near].reshape(-1), None, 1,
+                               self.exclude_body, hit, dd, nn.reshape(-1), n, self._cutoff)
+            buf.geom[near], buf.dist[near], buf.normal[near] = hit, dd, nn
+        # A miss has dist -1; depth is distance along the ray times its cosine to the axis.
+        depth = np.multiply(dist, self._cos[a:b], out=buf.depth[a:b])
+        missed = geom < 0
+        depth[missed] = 0.0
+        if frame is None:
+            return
+        # Each block draws from its own stream, keyed by (camera, frame, block): the noise is
+        # the same whichever thread renders the block, and however many there are.
+        rng = np.random.default_rng([self._seed, self._name_key, frame, j])
+        buf.noisy_depth[a:b] = self._noisy_depth(depth, rng)
+        buf.rgb[a:b] = self._shade(geom, normal, dirs, missed, rng)
+        np.take(self._segment, geom, out=buf.ids[a:b], mode="wrap")  # index -1 -> the last entry, -1
+
+    def _shade(self, geom: NDArray[np.int32], normal: NDArray[np.float64], dirs: NDArray[np.float64],
+               missed: NDArray[np.bool_], rng: np.random.Generator) -> NDArray[np.uint8]:
+        base = np.take(self._colour_table, geom, axis=0, mode="wrap")  # geom -1 (no hit) takes the sky row
+        sun = np.abs(normal @ _SUN)  # a matrix-vector product: a quarter of einsum's time here
+        head = np.abs(np.einsum("nc,nc->n", normal, dirs))
+        shade = (0.35 + 0.4 * sun + 0.25 * head).astype(np.float32)
+        shade[missed] = 1.0
+        if self.noise.rgb_sigma > 0:
+            # Sensor noise on brightness (one draw per pixel, not per channel: a third of the cost),
+            # scaled so that it is rgb_sigma in 0..255 units on a mid-grey.
+            rgb = base * shade[:, None]
+            rgb += (rng.standard_normal(shade.shape, dtype=np.float32) * np.float32(self.noise.rgb_sigma))[:, None]
+        else:
+            rgb = base * shade[:, None]
+        return np.clip(rgb, 0, 255, out=rgb).astype(np.uint8)
+
+    def _noisy_depth(self, depth: NDArray[np.float32], rng: np.random.Generator) -> NDArray[np.float32]:
+        nz = self.noise
+        out = depth
+        if nz.sigma_at_1m > 0:
+            noise = rng.standard_normal(depth.shape, dtype=np.float32)
+            out = depth + noise * np.float32(nz.sigma_at_1m) * depth * depth
+        valid = (depth > 0) & (out >= nz.min_range) & (out <= nz.max_range)
+        if nz.dropout > 0:
+            valid &= rng.random(depth.shape, dtype=np.float32) >= nz.dropout
+        return np.where(valid, out, np.float32(0.0)).astype(np.float32, copy=False)
+
+
+_BLOCKS = 4  # a frame is rendered in this many bands of pixels, whatever the thread count
+_BLAS_ROWS = 16384  # OpenBLAS multithreads products of more rows than about 32k, burning a core for nothing
+
+
+def _rotate(v: NDArray[np.float64], R: NDArray[np.float64], out: NDArray[np.float64]) -> NDArray[np.float64]:
+    """out = v @ R.T for an (n, 3) array, in chunks small enough to stay on this thread."""
+    for i in range(0, len(v), _BLAS_ROWS):
+        np.dot(v[i:i + _BLAS_ROWS], R.T, out=out[i:i + _BLAS_ROWS])
+    return out
+
+
+@dataclass
+class _Buffers:
+    """One render's per-pixel arrays (flat, row-major); each block writes its own slice."""
+
+    dirs: NDArray[np.float64]  # (n, 3) unit ray directions, world frame
+    geom: NDArray[np.int32]
+    dist: NDArray[np.float64]
+    normal: NDArray[np.float64]  # (n, 3)
+    depth: NDArray[np.float32]
+    noisy_depth: NDArray[np.float32]
+    rgb: NDArray[np.uint8]  # (n, 3)
+    ids: NDArray[np.int32]
+
+    @classmethod
+    def empty(cls, n: int, shaded: bool) -> "_Buffers":
+        k = n if shaded else 0
+        return cls(np.empty((n, 3)), np.empty(n, dtype=np.int32), np.empty(n), np.empty((n, 3)),
+                   np.empty(n, dtype=np.float32), np.empty(k, dtype=np.float32), np.empty((k, 3), dtype=np.uint8),
+                   np.empty(k, dtype=np.int32))
+
+    def ray_image(self, k: CameraIntrinsics) -> RayImage:
+        h, w = k.height, k.width
+        return RayImage(self.depth.reshape(h, w), self.geom.reshape(h, w), self.normal.reshape(h, w, 3),
+                        self.dirs.reshape(h, w, 3))
 
 
 def head_camera(world: SimWorld, intrinsics: CameraIntrinsics | None = None, noise: DepthNoise | None = None,
@@ -223,13 +310,13 @@ def head_camera(world: SimWorld, intrinsics: CameraIntrinsics | None = None, noi
 
 
 def wrist_camera(world: SimWorld, intrinsics: CameraIntrinsics | None = None, noise: DepthNoise | None = None,
-                 seed: int = 0, clock: Clock | None = None) -> RayCastCamera:
+                 seed: int = 0, clock: Clock | None = None, threads: int | None = None) -> RayCastCamera:
     """The in-wrist RGB-D camera on the Z1's last link, looking along the jaws (close range)."""
     b = world.built
     noise = noise if noise is not None else DepthNoise(sigma_at_1m=0.001, min_range=0.07, max_range=2.0)
     k = intrinsics or CameraIntrinsics.from_hfov(320, 240, 87.0)
     return RayCastCamera(world, "wrist", b.last_link_body, b.T_body_wrist, k, noise, seed, clock,
-                         exclude_body=b.last_link_body)
+                         exclude_body=b.last_link_body, threads=threads)
 
 
 def hfov_deg(k: CameraIntrinsics) -> float:

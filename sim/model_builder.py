@@ -465,3 +465,36 @@ class _Builder:
 def build_model(world: WorldSpec, robot: RobotConfig | None = None) -> BuiltModel:
     """Compile `world` with the robot into a MuJoCo model plus the labels and indices around it."""
     return _Builder(world, robot or RobotConfig()).build()
+
+
+@dataclass(frozen=True)
+class StaticScene:
+    """The world's fixed geometry (ground, regions, walls, receptacles) as a model of its own.
+
+    Built by the same code, in the same order, as those geoms of the full model, so each has the
+    same pose bit for bit (tested). Cameras cast the rays that cannot meet anything movable
+    against it: `mj_multiRay` tests every body of a model for every ray, and this model has 5-10
+    bodies where the full one has 25 or more. `full_geom[i]` is static geom i's id in the full
+    model; `data` holds its (never changing) poses.
+    """
+
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    full_geom: NDArray[np.int32]
+
+
+def build_static_scene(built: BuiltModel) -> StaticScene:
+    """The fixed part of `built`'s world, with each geom's id in `built.model`."""
+    b = _Builder(built.world, built.robot)
+    b.ground()
+    b.walls()
+    for r in built.world.receptacles:
+        b.receptacle(r)
+    m = b.spec.compile()
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    full = built.model
+    ids = [mujoco.mj_name2id(full, mujoco.mjtObj.mjOBJ_GEOM, m.geom(g).name) for g in range(m.ngeom)]
+    if min(ids, default=0) < 0:
+        raise RuntimeError("build_static_scene: a static geom is missing from the full model")
+    return StaticScene(model=m, data=d, full_geom=np.array(ids, dtype=np.int32))

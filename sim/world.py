@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from sim.model_builder import ARM, BuiltModel, RobotConfig, build_model
+from sim.model_builder import ARM, BuiltModel, RobotConfig, StaticScene, build_model, build_static_scene
 from sim.world_spec import Person, WorldSpec
 
 CLOSING_MARGIN = 0.02  # rad: the gripper counts as closing while its target is this far beyond q
@@ -119,6 +119,7 @@ class SimWorld:
         # The joint ranges as built; the gripper's closing limit moves while a grasp holds.
         self._arm_range = self.model.jnt_range[jnt].copy()
         self._gripper_joint = int(jnt[6])
+        self._static_scene: StaticScene | None = None
         self._index_geoms()
         self.reset()
 
@@ -395,6 +396,12 @@ class SimWorld:
         """Motor torques, N m (joints 1..6 then the gripper): servo force + gravity compensation."""
         d, b = self.data, self.built
         return d.actuator_force[b.arm_actuators] + d.qfrc_gravcomp[b.arm_dof]
+
+    def static_scene(self) -> StaticScene:
+        """The world's fixed geometry as a model of its own (built on first use, then kept)."""
+        if self._static_scene is None:
+            self._static_scene = build_static_scene(self.built)
+        return self._static_scene
 
     def body_pose(self, body: int) -> NDArray[np.float64]:
         """T_world_body, 4x4."""

@@ -152,7 +152,7 @@ def test_the_wrist_camera_sees_the_object_it_approaches(table_world):
     assert 0.07 < np.median(d) < 0.3  # close range, as the in-wrist camera is used
 
 
-@pytest.mark.parametrize("threads", [2, 3])
+@pytest.mark.parametrize("threads", [2, 3, 6])
 def test_a_cast_split_across_threads_equals_the_single_threaded_cast(threads):
     """Rays are independent, so the split must not change a single value, wherever things are."""
     world = SimWorld(load_world("kitchen"))
@@ -170,6 +170,10 @@ def test_a_cast_split_across_threads_equals_the_single_threaded_cast(threads):
         a, c = single.cast(), split.cast()
         assert (a.geom >= 0).sum() > 1000
         assert np.array_equal(a.geom, c.geom) and np.array_equal(a.depth, c.depth) and np.array_equal(a.normal, c.normal)
+        # Noise too: each block of the image draws from its own stream, whoever renders it.
+        f, g = single.capture(), split.capture()
+        assert np.array_equal(f.rgb, g.rgb) and np.array_equal(f.depth, g.depth)
+        assert np.array_equal(f.segmentation.ids, g.segmentation.ids)
 
 
 def test_a_camera_needs_at_least_one_thread(kitchen):
