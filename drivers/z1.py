@@ -9,14 +9,17 @@ and gripper limits are enforced here, on every frame, whatever the source.
 
 from __future__ import annotations
 
+import functools
 import math
+import operator
+import struct
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
 from drivers.clock import Clock
-from drivers.codecs import CodecError
+from drivers.codecs import CodecError, last_frame_memo, message_builder
 from drivers.codecs.z1 import (
     ArmFSM,
     Connection,
@@ -54,6 +57,32 @@ def _q7(q: NDArray[np.floating], gripper: float) -> NDArray[np.float64]:
 
 def _tuple(a: NDArray[np.floating]) -> tuple[float, ...]:
     return tuple(float(x) for x in a)
+
+
+def _floats(a: "NDArray[np.floating] | list[float]") -> list[float]:
+    """A fresh list of plain floats from an array or a list (the per-cycle maths runs on these:
+    numpy's per-call cost dominates 7-vectors)."""
+    return a.tolist() if isinstance(a, np.ndarray) else [float(x) for x in a]
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    """`np.clip` on one float, to the bit: ties go to the bound, NaN stays NaN."""
+    if x != x:
+        return x
+    x = x if x > lo else lo
+    return x if x < hi else hi
+
+
+_ZEROS7 = (0.0,) * 7
+_SENT_Q = struct.Struct("<14d")  # a streamed frame's positions and velocities, compared bit for bit
+_build_joint_cmd = message_builder(JointCmd)
+_build_z1_state = message_builder(Z1State)
+
+
+@functools.lru_cache(maxsize=64)
+def _plain_command(state: ArmFSM, track: int) -> SendCmd:
+    """`SendCmd(state, track, JointCmds())`, shared: frozen, and sent every cycle outside JOINTCTRL."""
+    return SendCmd(state=state, track=track, payload=JointCmds())
 
 
 @dataclass(frozen=True)
@@ -113,13 +142,17 @@ def _motor_arrays_cached(motors: tuple[MotorStatus, ...]) -> tuple[NDArray[np.in
 def state_from_recv(msg: RecvState, stamp: float) -> Z1State:
     """The driver-level view of a RecvState frame."""
     joints = msg.joints
-    pos = np.array([j.pos for j in joints])
-    w = np.array([j.w for j in joints])
-    t = np.array([j.t for j in joints])
-    temperatures, errors, connection = _motor_arrays_cached(tuple(m for j in joints for m in j.motors))
-    return Z1State(stamp=stamp, fsm=int(msg.state), q=pos[:6], dq=w[:6], tau=t[:6], gripper_q=float(pos[6]),
-                   gripper_dq=float(w[6]), gripper_tau=float(t[6]), temperatures=temperatures,
-                   motor_errors=errors, connection=connection, cartesian=tuple(msg.cartesian))  # fmt: skip
+    arrays = _motor_arrays_cached(tuple(m for j in joints for m in j.motors))
+    return _z1_state(msg, [j.pos for j in joints], [j.w for j in joints], [j.t for j in joints], arrays, stamp)
+
+
+def _z1_state(msg: RecvState, pos: list[float], w: list[float], t: list[float],
+              motor_arrays: tuple[NDArray[np.int64], ...], stamp: float) -> Z1State:  # fmt: skip
+    """`Z1State` from the joints' values already read out of `msg` (7 each, gripper last)."""
+    q, dq, tau = np.array(pos), np.array(w), np.array(t)
+    temperatures, errors, connection = motor_arrays
+    return _build_z1_state(stamp, int(msg.state), q[:6], dq[:6], tau[:6], float(pos[6]), float(w[6]),
+                           float(t[6]), temperatures, errors, connection, tuple(msg.cartesian))  # fmt: skip
 
 
 class Z1Arm(DriverCore):
@@ -139,7 +172,20 @@ class Z1Arm(DriverCore):
         self._upper = np.array(cfg.upper)
         self._vmax = np.array(cfg.max_velocity)
         self._vmax7 = _q7(self._vmax, cfg.gripper_max_velocity)
+        # Plain-float copies for the per-cycle maths (see `_floats`).
+        self._lower6, self._upper6, self._vmax7_list = self._lower.tolist(), self._upper.tolist(), self._vmax7.tolist()
+        margin = 0.5  # how far outside its range a reported position may be before the frame is corrupt
+        ranges = [*zip(cfg.lower, cfg.upper), cfg.gripper_range]
+        self._plausible_lo = [lo - margin for lo, _ in ranges]
+        self._plausible_hi = [hi + margin for _, hi in ranges]
+        self._decode = last_frame_memo(decode_recv_state)
         self._state: Z1State | None = None
+        self._fsm: ArmFSM | None = None  # the reported FSM state, as ArmFSM (INVALID if unknown)
+        self._measured7: list[float] | None = None  # the reported q, joints then gripper
+        self._motor_pairs: tuple[object, ...] | None = None  # the last frame's motor statuses ...
+        self._motor_info: tuple[tuple[NDArray[np.int64], ...], bool] | None = None  # ... as arrays, and suspect?
+        self._stream_cmd: tuple[bytes, SendCmd] | None = None  # the last streamed frame, by its values
+        self._encoded: tuple[SendCmd | None, bytes] = (None, b"")  # the last frame sent, encoded
         self._raw_state: RecvState | None = None
         self._state_time: float | None = None
         self._watch_from: float | None = None
@@ -178,10 +224,7 @@ class Z1Arm(DriverCore):
     @property
     def fsm(self) -> ArmFSM | None:
         """The FSM state the controller reports (None before the first frame)."""
-        if self._state is None:
-            return None
-        s = self._state.fsm
-        return ArmFSM(s) if s in ArmFSM._value2member_map_ else ArmFSM.INVALID
+        return self._fsm
 
     @property
     def requested_fsm(self) -> ArmFSM | None:
@@ -371,39 +414,53 @@ class Z1Arm(DriverCore):
     def _read_states(self, now: float) -> None:
         while (frame := self.transport.receive(0.0)) is not None:
             try:
-                msg = decode_recv_state(frame)
+                msg = self._decode(frame)
             except CodecError:
                 self.stats.frames_rejected += 1
                 continue
-            if not self._plausible(msg):
+            joints = msg.joints
+            pos, w, t = [j.pos for j in joints], [j.w for j in joints], [j.t for j in joints]
+            if not self._plausible(msg, pos, w, t):
                 self.stats.frames_rejected += 1
                 continue
             self.stats.states_received += 1
             self._raw_state = msg
-            self._state = state_from_recv(msg, now)
+            self._state = _z1_state(msg, pos, w, t, self._motor_arrays(msg), now)
+            s = msg.state
+            self._fsm = ArmFSM(s) if s in ArmFSM._value2member_map_ else ArmFSM.INVALID
+            self._measured7 = pos
             if self._requested_fsm is not None and msg.state == self._requested_fsm:
                 self._fsm_request_time = None  # confirmed: the FSM watchdog is done with it
             self._state_time = now
             if msg.state in (ArmFSM.MOVEJ, ArmFSM.MOVEL, ArmFSM.MOVEC):
                 self._move_seen = True
 
-    def _plausible(self, msg: RecvState) -> bool:
+    def _plausible(self, msg: RecvState, pos: list[float], w: list[float], t: list[float]) -> bool:
         """Sanity filter standing in for the checksum the Z1 protocol lacks: a frame with an unknown
         FSM state, non-finite values or positions far outside the joint ranges is corrupt.
-        Plain Python on purpose: it runs every cycle on 7 joints, where numpy's overhead dominates."""
+        `pos`, `w`, `t`: the joints' values read out of `msg`. Plain Python on purpose: it runs
+        every cycle on 7 joints, where numpy's overhead dominates."""
         if msg.state not in ArmFSM._value2member_map_:
             return False
-        isfinite, margin = math.isfinite, 0.5
-        lower, upper = self.config.lower, self.config.upper
-        for i, j in enumerate(msg.joints):
-            if not isfinite(j.pos + j.w + j.t + j.acc):  # a NaN or inf in any term makes the sum one
-                return False
-            if abs(j.w) >= 100.0 or abs(j.t) >= 1000.0:
-                return False
-            lo, hi = (lower[i], upper[i]) if i < 6 else self.config.gripper_range
-            if not lo - margin <= j.pos <= hi + margin:
-                return False
-        return all(isfinite(c) for c in msg.cartesian)
+        # A NaN or inf in any term makes the sum one; float32 wire values cannot overflow it.
+        if not math.isfinite(sum(pos) + sum(w) + sum(t) + sum([j.acc for j in msg.joints])):
+            return False
+        if max(map(abs, w)) >= 100.0 or max(map(abs, t)) >= 1000.0:
+            return False
+        if not all(map(operator.le, self._plausible_lo, pos)) or not all(map(operator.le, pos, self._plausible_hi)):
+            return False
+        return all(map(math.isfinite, msg.cartesian))
+
+    def _motor_arrays(self, msg: RecvState) -> tuple[NDArray[np.int64], ...]:
+        """The motor statuses as (7, 2) arrays, and whether any needs `_check_motors`, reused
+        while a frame repeats the last one's statuses (the codec shares equal ones)."""
+        pairs = tuple([j.motors for j in msg.joints])
+        if pairs != self._motor_pairs or self._motor_info is None:
+            limit = self.config.max_temperature_c
+            suspect = any(m.error or m.connection_bits & 0xC0 or m.temperature > limit for pair in pairs for m in pair)
+            self._motor_pairs = pairs
+            self._motor_info = (_motor_arrays_cached(tuple(m for pair in pairs for m in pair)), suspect)
+        return self._motor_info[0]
 
     def _check_health(self, now: float) -> None:
         cfg = self.config
@@ -415,9 +472,7 @@ class Z1Arm(DriverCore):
             self._raise_fault(FaultKind.STATE_TIMEOUT, f"Z1 state {age} (limit {cfg.state_timeout_s * 1000:.0f} ms)")
         s, raw = self._state, self._raw_state
         if s is not None and raw is not None and self._state_time == now:
-            limit = cfg.max_temperature_c
-            if self._suspect_any or any(m.error or m.connection_bits & 0xC0 or m.temperature > limit
-                                        for j in raw.joints for m in j.motors):  # fmt: skip
+            if self._suspect_any or (self._motor_info is not None and self._motor_info[1]):
                 self._check_motors(s)
         if (
             self._requested_fsm is not None
@@ -456,9 +511,9 @@ class Z1Arm(DriverCore):
                 self._suspect[kind] = 0
         self._suspect_any = any(self._suspect.values())
 
-    def _stream_target(self, now: float) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    def _stream_target(self, now: float) -> "tuple[NDArray[np.float64], NDArray[np.float64]] | None":
         """(q7, qd7) to aim at this cycle in JOINTCTRL, before rate limiting; None = hold."""
-        measured = self._measured_q7()
+        measured = self._measured7
         grip = self._gripper_target
         if self._trajectory is not None and not self._traj_done:
             if self.fsm != ArmFSM.JOINTCTRL:
@@ -479,38 +534,47 @@ class Z1Arm(DriverCore):
             # Stale stream: hold where the arm was last sent to, and count it once.
             self.stats.command_timeouts += 1
             self._stream_q = self._stream_qd = self._stream_time = None
-            self._hold_q = self._sent_q.copy() if self._sent_q is not None else measured
+            self._hold_q = self._sent_q.copy() if self._sent_q is not None else measured  # type: ignore[assignment]
         return None
 
     def _joint_frame(self, now: float) -> SendCmd:
-        measured = self._measured_q7()
+        """The streamed JOINTCTRL frame: the target clamped to the limits, rate limited from the
+        position last sent. Plain floats (see `_floats`, `_clip`: the same bits as numpy's)."""
         target = None if self._fault is not None else self._stream_target(now)
         if self._sent_q is None or self.fsm != ArmFSM.JOINTCTRL:
-            self._sent_q = measured.copy()  # type: ignore[union-attr]
+            self._sent_q = list(self._measured7)  # type: ignore[arg-type]
+        sent = _floats(self._sent_q)
         if target is None:
-            hold = (self._hold_q if self._hold_q is not None else self._sent_q).copy()  # type: ignore[union-attr]
+            q_goal = _floats(self._hold_q if self._hold_q is not None else sent)
             if self._gripper_target is not None and self._fault is None:
-                hold[6] = self._gripper_target
-            target = (hold, np.zeros(7))
-        q_goal, qd = target
-        q_goal = q_goal.copy()
-        q_goal[:6] = np.clip(q_goal[:6], self._lower, self._upper)
+                q_goal[6] = self._gripper_target
+            qd: "list[float] | tuple[float, ...]" = _ZEROS7
+        else:
+            q_goal, qd = _floats(target[0]), _floats(target[1])
         lo, hi = self.config.gripper_range
-        q_goal[6] = min(max(q_goal[6], lo), hi)
+        goal = [_clip(x, a, b) for x, a, b in zip(q_goal, self._lower6, self._upper6)]
+        goal.append(min(max(q_goal[6], lo), hi))
         # Rate limit the streamed position: no source can make a joint jump.
-        vmax = self._vmax7
-        limit = vmax * self.period_s
-        q_out = self._sent_q + np.clip(q_goal - self._sent_q, -limit, limit)  # type: ignore[operator]
-        qd_out = np.clip(qd, -vmax, vmax)
+        period, vmax = self.period_s, self._vmax7_list
+        q_out = [x + _clip(g - x, -v * period, v * period) for x, g, v in zip(sent, goal, vmax)]
+        qd_out = [_clip(x, -v, v) for x, v in zip(qd, vmax)]
         self._sent_q = q_out
-        joints = tuple(JointCmd(w=float(qd_out[i]), pos=float(q_out[i])) for i in range(7))
-        return SendCmd(state=ArmFSM.JOINTCTRL, track=1, payload=JointCmds(joints))
+        # A hold repeats the same values every cycle: reuse that frame (compared bit for bit).
+        key = _SENT_Q.pack(*q_out, *qd_out)
+        last = self._stream_cmd
+        if last is not None and last[0] == key:
+            return last[1]
+        b = _build_joint_cmd
+        joints = tuple([b(0.0, qd_out[i], q_out[i], 0.0, 0.0) for i in range(7)])
+        cmd = SendCmd(state=ArmFSM.JOINTCTRL, track=1, payload=JointCmds(joints))
+        self._stream_cmd = (key, cmd)
+        return cmd
 
     def _frame(self, now: float) -> SendCmd | None:
         if self._state is None:
             # Before the first state nothing can be commanded safely; INVALID asks for no change
             # and lets a controller that answers its sender learn where we are.
-            return SendCmd(state=ArmFSM.INVALID, track=0, payload=JointCmds())
+            return _plain_command(ArmFSM.INVALID, 0)
         requested = self._requested_fsm if self._requested_fsm is not None else ArmFSM(self.fsm or ArmFSM.PASSIVE)
         if self._fault is not None and self.fsm == ArmFSM.JOINTCTRL:
             requested = ArmFSM.JOINTCTRL  # hold
@@ -523,14 +587,14 @@ class Z1Arm(DriverCore):
         if requested in (ArmFSM.MOVEJ, ArmFSM.MOVEL, ArmFSM.MOVEC) and self._fsm_payload is not None:
             if self._move_seen:
                 # The controller accepted the move; ask to come back to JOINTCTRL when done.
-                return SendCmd(state=ArmFSM.JOINTCTRL, track=0, payload=JointCmds())
+                return _plain_command(ArmFSM.JOINTCTRL, 0)
             return SendCmd(state=requested, track=0, payload=self._fsm_payload)
         if requested == ArmFSM.LOWCMD and self._low is not None:
             q, kp, kd = self._low
             joints = tuple(JointCmd(t=0.0, w=0.0, pos=float(q[i]) if i < 6 else -abs(float(q[6])), kp=float(kp[i]),
                                     kw=float(kd[i])) for i in range(7))  # fmt: skip
             return SendCmd(state=ArmFSM.LOWCMD, track=0, payload=JointCmds(joints))
-        return SendCmd(state=requested, track=0, payload=JointCmds())
+        return _plain_command(requested, 0)
 
     def _cycle(self) -> None:
         now = self.clock.now()
@@ -552,7 +616,12 @@ class Z1Arm(DriverCore):
             self._send(frame)
 
     def _send(self, frame: SendCmd) -> None:
-        self.transport.send(encode_send_cmd(frame))
+        # The same (frozen) frame object is sent again while holding or outside JOINTCTRL.
+        last, data = self._encoded
+        if frame is not last:
+            data = encode_send_cmd(frame)
+            self._encoded = (frame, data)
+        self.transport.send(data)
         self.stats.frames_sent += 1
         self.last_command = frame
 

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from drivers.b1 import B1Limits
 from drivers.clock import Clock, WallClock
-from drivers.codecs import CodecError, last_frame_memo, message_builder
+from drivers.codecs import CodecError, all_finite, last_frame_memo, message_builder
 from drivers.codecs import b1 as b1c
 from drivers.codecs import z1 as z1c
 from drivers.control_loop import ControlLoop
@@ -270,6 +270,15 @@ class Z1Faults:
 _MOVES = (z1c.ArmFSM.MOVEJ, z1c.ArmFSM.MOVEL)
 
 
+def _clip(x: float, lo: float, hi: float) -> float:
+    """`np.clip` on one float, to the bit: ties go to the bound (so 0.0 and -0.0 come out as
+    numpy's would) and NaN stays NaN; plain floats because numpy's per-call cost dominates 7-vectors."""
+    if x != x:
+        return x
+    x = x if x > lo else lo
+    return x if x < hi else hi
+
+
 # Built every 2 ms cycle: positional builders skip the frozen dataclasses' __init__.
 _build_joint_state = message_builder(z1c.JointState)
 _build_recv_state = message_builder(z1c.RecvState)
@@ -293,10 +302,14 @@ class Z1Controller(_Threaded):
         self._lower = np.array(self.config.lower)
         self._upper = np.array(self.config.upper)
         self._vmax = np.array(self.config.max_velocity)
+        # The per-cycle tracking runs on plain floats: numpy's per-call cost dominates 7-vectors.
+        self._lower6, self._upper6, self._vmax6 = self._lower.tolist(), self._upper.tolist(), self._vmax.tolist()
         q = plant.joint_positions()
-        self._q_cmd = q.copy()  # 7: what the plant is told
-        self._target = q.copy()
-        self._target_dq = np.zeros(7)
+        self._q_cmd: list[float] = q.tolist()  # 7: what the plant is told
+        self._target: list[float] = q.tolist()
+        self._target_dq: list[float] = [0.0] * 7
+        self._decode = last_frame_memo(z1c.decode_send_cmd)  # a held command repeats its bytes
+        self._nominal_pair = (z1c.motor_status(self.config.temperature_c, 0, 0),) * 2
         self._move_goal: NDArray[np.float64] | None = None
         self._move_speed = 0.0
         self._move_reached_at: float | None = None
@@ -338,15 +351,15 @@ class Z1Controller(_Threaded):
             grip = min(max(payload.gripper_pos, self.config.gripper_range[0]), self.config.gripper_range[1])  # type: ignore[union-attr]
             self._move_goal = np.append(np.clip(np.asarray(goal, dtype=np.float64), self._lower, self._upper), grip)
             self._move_speed = float(min(max(payload.max_speed, 0.05), np.min(self._vmax)))  # type: ignore[union-attr]
-        self._q_cmd = q.copy()
-        self._target = q.copy()
-        self._target_dq = np.zeros(7)
+        self._q_cmd = q.tolist()
+        self._target = q.tolist()
+        self._target_dq = [0.0] * 7
         self.fsm = z1c.ArmFSM(new)
 
     def _receive(self, now: float) -> None:
         while (frame := self.transport.receive(0.0)) is not None:
             try:
-                cmd = z1c.decode_send_cmd(frame)
+                cmd = self._decode(frame)
             except CodecError:
                 continue
             if self.faults.ignore_commands:
@@ -367,9 +380,9 @@ class Z1Controller(_Threaded):
     def _apply(self, cmd: z1c.SendCmd) -> None:
         if self.fsm in (z1c.ArmFSM.JOINTCTRL, z1c.ArmFSM.LOWCMD) and isinstance(cmd.payload, z1c.JointCmds):
             if cmd.track or self.fsm == z1c.ArmFSM.LOWCMD:
-                pos = np.array([j.pos for j in cmd.payload.joints])
-                w = np.array([j.w for j in cmd.payload.joints])
-                if np.all(np.isfinite(pos)) and np.all(np.isfinite(w)):
+                pos = [j.pos for j in cmd.payload.joints]
+                w = [j.w for j in cmd.payload.joints]
+                if all_finite(pos) and all_finite(w):
                     if self.fsm == z1c.ArmFSM.LOWCMD:
                         pos[6] = -abs(pos[6])
                     self._target, self._target_dq = pos, w
@@ -383,10 +396,10 @@ class Z1Controller(_Threaded):
         stale = self._last_command_time is None or now - self._last_command_time > self.config.hold_after_s
         if self.fsm in (z1c.ArmFSM.JOINTCTRL, z1c.ArmFSM.LOWCMD):
             if stale:
-                self._target, self._target_dq = self._q_cmd.copy(), np.zeros(7)
-            self._track(self._target, dt, self._vmax)
+                self._target, self._target_dq = self._q_cmd.copy(), [0.0] * 7
+            self._track(self._target, dt, self._vmax6)
         elif self.fsm in _MOVES and self._move_goal is not None:
-            self._track(self._move_goal, dt, np.full(6, self._move_speed))
+            self._track(self._move_goal.tolist(), dt, [self._move_speed] * 6)
             # Done once the arm (not just the command) is there, so the state that says JOINTCTRL
             # also shows the final position; a physical plant gets `move_settle_s` to settle.
             if np.allclose(self._q_cmd, self._move_goal, atol=1e-9):
@@ -398,28 +411,32 @@ class Z1Controller(_Threaded):
                     self._target, self._move_goal, self._move_reached_at = self._q_cmd.copy(), None, None
         self._send_state()
 
-    def _track(self, target: NDArray[np.float64], dt: float, vmax: NDArray[np.float64]) -> None:
-        """Move the commanded position toward `target` at no more than the velocity limits."""
-        goal = np.empty(7)
-        goal[:6] = np.clip(target[:6], self._lower, self._upper)
-        goal[6] = min(max(target[6], self.config.gripper_range[0]), self.config.gripper_range[1])
-        limit = np.append(vmax, self.config.gripper_max_velocity) * dt
-        step = np.clip(goal - self._q_cmd, -limit, limit)
-        self._q_cmd = self._q_cmd + step
-        dq = step / dt if dt > 0 else np.zeros(7)
-        self.plant.command_joints(self._q_cmd[:6].copy(), dq[:6], float(self._q_cmd[6]))
+    def _track(self, target: list[float], dt: float, vmax: list[float]) -> None:
+        """Move the commanded position toward `target` (7) at no more than `vmax` (6, rad/s)
+        and the gripper's limit. Plain floats, clipped as `np.clip` clips (see `_clip`)."""
+        lo, hi = self.config.gripper_range
+        goal = [_clip(t, a, b) for t, a, b in zip(target, self._lower6, self._upper6)]
+        goal.append(min(max(target[6], lo), hi))
+        limits = [v * dt for v in vmax]
+        limits.append(self.config.gripper_max_velocity * dt)
+        step = [_clip(g - q, -lim, lim) for g, q, lim in zip(goal, self._q_cmd, limits)]
+        self._q_cmd = q_cmd = [q + d for q, d in zip(self._q_cmd, step)]
+        dq = [d / dt for d in step[:6]] if dt > 0 else [0.0] * 6
+        self.plant.command_joints(np.array(q_cmd[:6]), np.array(dq), q_cmd[6])
 
     def state_message(self) -> z1c.RecvState:
         """The RecvState this controller would report now."""
         q_arr = self.plant.joint_positions()
         q, dq, tau = q_arr.tolist(), self.plant.joint_velocities().tolist(), self.plant.joint_torques().tolist()
         f = self.faults
-        joints = []
-        nominal = z1c.motor_status(self.config.temperature_c, 0, 0)
-        for i in range(7):
-            temp = f.temperature.get(i, self.config.temperature_c)
-            first = z1c.motor_status(temp, f.motor_error.get(i, 0), (f.connection.get(i, 0) & 0x3) << 6)
-            joints.append(_build_joint_state(tau[i], dq[i], 0.0, q[i], (first, nominal)))
+        build, healthy = _build_joint_state, self._nominal_pair
+        if f.temperature or f.motor_error or f.connection:
+            nominal = healthy[1]
+            pairs = [(z1c.motor_status(f.temperature.get(i, self.config.temperature_c), f.motor_error.get(i, 0),
+                                       (f.connection.get(i, 0) & 0x3) << 6), nominal) for i in range(7)]  # fmt: skip
+        else:
+            pairs = [healthy] * 7
+        joints = [build(tau[i], dq[i], 0.0, q[i], pairs[i]) for i in range(7)]
         cart = tuple(self.config.q_to_posture(q_arr[:6])) if self.config.q_to_posture else (0.0,) * 6
         return _build_recv_state(int(self.fsm), tuple(joints), cart)
 
