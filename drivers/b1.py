@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 from drivers.clock import Clock
-from drivers.codecs import CodecError
+from drivers.codecs import CodecError, last_frame_memo, message_builder
 from drivers.codecs.b1 import B1Mode, GaitType, HighCmd, HighState, SpeedLevel, decode_high_state, encode_high_cmd
 from drivers.control_loop import DriverCore
 from drivers.messages import B1State, FaultKind, LimitError, ModeError, VelocityCommand
@@ -70,16 +70,17 @@ def _finite(what: str, **values: float) -> None:
             raise LimitError(f"B1Base.{what}: {name} must be a finite number, got {v!r}")
 
 
+_build_b1_state = message_builder(B1State)  # built every cycle: skips the frozen __init__
+
+
 def state_from_high_state(msg: HighState, stamp: float) -> B1State:
     """The driver-level view of a HighState frame."""
     imu = msg.imu
-    return B1State(
-        stamp=stamp, mode=int(msg.mode), x=float(msg.position[0]), y=float(msg.position[1]),
-        yaw=float(imu.rpy[2]), vx=float(msg.velocity[0]), vy=float(msg.velocity[1]), wz=float(msg.yaw_speed),
-        body_height=float(msg.body_height), soc=int(msg.bms.soc), rpy=tuple(imu.rpy),  # type: ignore[arg-type]
-        imu_quaternion=tuple(imu.quaternion), imu_gyroscope=tuple(imu.gyroscope),  # type: ignore[arg-type]
-        imu_accelerometer=tuple(imu.accelerometer), foot_force=tuple(msg.foot_force),  # type: ignore[arg-type]
-        gait_type=int(msg.gait_type), progress=float(msg.progress),
+    return _build_b1_state(
+        stamp, int(msg.mode), float(msg.position[0]), float(msg.position[1]), float(imu.rpy[2]),
+        float(msg.velocity[0]), float(msg.velocity[1]), float(msg.yaw_speed), float(msg.body_height),
+        int(msg.bms.soc), tuple(imu.rpy), tuple(imu.quaternion), tuple(imu.gyroscope), tuple(imu.accelerometer),
+        tuple(msg.foot_force), int(msg.gait_type), float(msg.progress),
     )  # fmt: skip
 
 
@@ -102,6 +103,8 @@ class B1Base(DriverCore):
         self._state_time: float | None = None
         self._first_step_time: float | None = None
         self.last_command: HighCmd | None = None
+        self._decode = last_frame_memo(decode_high_state)  # a robot standing still repeats its state
+        self._encoded: tuple[HighCmd | None, bytes] = (None, b"")  # the last command sent, encoded
 
     # ------------------------------------------------------------------ commands
     def set_velocity(self, vx: float, vy: float, wz: float) -> VelocityCommand:
@@ -207,7 +210,7 @@ class B1Base(DriverCore):
     def _read_states(self, now: float) -> None:
         while (frame := self.transport.receive(0.0)) is not None:
             try:
-                msg = decode_high_state(frame)
+                msg = self._decode(frame)
             except CodecError:
                 self.stats.frames_rejected += 1
                 continue
@@ -239,7 +242,12 @@ class B1Base(DriverCore):
         return replace(self._cmd, mode=mode, velocity=(0.0, 0.0), yaw_speed=0.0)
 
     def _send(self, cmd: HighCmd) -> None:
-        self.transport.send(encode_high_cmd(cmd))
+        # A held command is the same frozen object cycle after cycle (every change makes a new one).
+        last, data = self._encoded
+        if cmd is not last:
+            data = encode_high_cmd(cmd)
+            self._encoded = (cmd, data)
+        self.transport.send(data)
         self.stats.frames_sent += 1
         self.last_command = cmd
 

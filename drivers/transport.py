@@ -95,7 +95,12 @@ class MemoryTransport:
         self._inbox: collections.deque[bytes] = collections.deque()
         self._capacity = capacity
         self._accept = accept
-        self._cond = threading.Condition()
+        # The lock itself guards the inbox (a C-level context manager); the condition on it is
+        # only for receivers that wait, and is notified only when one does (`_waiting`): in
+        # lock-step nobody waits, and `Condition.notify` is Python code that runs every send.
+        self._lock = threading.RLock()  # reentrant, as the Condition's default lock was
+        self._cond = threading.Condition(self._lock)
+        self._waiting = 0
         self._peer: MemoryTransport | None = None
         self._closed = False
 
@@ -103,14 +108,15 @@ class MemoryTransport:
         self._peer = peer
 
     def _deliver(self, frame: bytes) -> None:
-        with self._cond:
+        with self._lock:
             if self._closed:
                 return
             if len(self._inbox) >= self._capacity:
                 self._inbox.popleft()
                 self.counters.dropped += 1
             self._inbox.append(frame)
-            self._cond.notify()
+            if self._waiting:
+                self._cond.notify()
 
     def send(self, frame: bytes) -> None:
         if self._closed:
@@ -123,10 +129,14 @@ class MemoryTransport:
     def receive(self, timeout_s: float = 0.0) -> bytes | None:
         if timeout_s <= 0 and not self._inbox:
             return None  # a poll of an empty inbox needs no lock (deque length reads are atomic)
-        with self._cond:
+        with self._lock:
             while True:
                 if not self._inbox and timeout_s > 0 and not self._closed:
-                    self._cond.wait(timeout_s)
+                    self._waiting += 1
+                    try:
+                        self._cond.wait(timeout_s)
+                    finally:
+                        self._waiting -= 1
                     timeout_s = 0.0
                 if not self._inbox:
                     return None
@@ -139,11 +149,11 @@ class MemoryTransport:
 
     def pending(self) -> int:
         """Frames waiting in the inbox."""
-        with self._cond:
+        with self._lock:
             return len(self._inbox)
 
     def close(self) -> None:
-        with self._cond:
+        with self._lock:
             self._closed = True
             self._inbox.clear()
             self._cond.notify_all()
