@@ -37,6 +37,7 @@ from sim.world import SimWorld
 DEFAULT_HFOV_DEG = 87.0  # like a structured-light RGB-D head camera
 _SUN = np.array([0.35, 0.25, 0.9]) / np.linalg.norm([0.35, 0.25, 0.9])
 _SKY = np.array([0.72, 0.8, 0.92])
+_UP = np.array([0.0, 0.0, 1.0])  # the ground's normal
 _MAX_RAY_THREADS = 4  # beyond this a 320x240 frame is too small to split usefully
 
 
@@ -208,15 +209,20 @@ class RayCastCamera:
 
     def _render_block(self, j: int, T: NDArray[np.float64], origin: NDArray[np.float64], near: NDArray[np.intp],
                       full_data: mujoco.MjData, static_data: mujoco.MjData, buf: "_Buffers", frame: int | None) -> None:
-        """Block j (pixels a..b): every ray against the static scene, then the `near` ones (those
-        of tiles that may meet a movable geom, a few) again against the full model, overwriting
-        the static answer; then depth, and for a frame colour, noise and segment ids."""
+        """Block j (pixels a..b): every ray against the static scene and the ground, then the
+        `near` ones (those of tiles that may meet a movable geom, a few) again against the full
+        model, overwriting that answer; then depth, and for a frame colour, noise and segment ids."""
         a, b = int(self._block_bounds[j]), int(self._block_bounds[j + 1])
         dirs = _rotate(self._unit_rays_cam[a:b], T[:3, :3], buf.dirs[a:b])
         geom, dist, normal = buf.geom[a:b], buf.dist[a:b], buf.normal[a:b]
-        mujoco.mj_multiRay(self._static.model, static_data, origin, dirs.reshape(-1), None, 1, -1,
+        mujoco.mj_multiRay(self._static.model, static_data, origin, dirs.reshape(-1), self._static.ray_groups, 1, -1,
                            geom, dist, normal.reshape(-1), b - a, self._cutoff)
         geom[:] = self._static_to_full[geom]  # static ids -> full-model ids (-1 stays -1)
+        t, ground = self._static.ground.hit(origin, dirs)
+        below = t < np.where(geom < 0, np.inf, dist)  # the ground is nearer, or the only hit
+        np.copyto(geom, ground, where=below)
+        np.copyto(dist, t, where=below)
+        np.copyto(normal, _UP, where=below[:, None])
         if len(near):
             n = len(near)
             hit, dd, nn = np.empty(n, dtype=np.int32), np.empty(n), np.empty((n, 3))

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from drivers import z1_model
+from sim.ground_rays import GroundPlan
 from sim.object_library import ResolvedObject, resolve
 from sim.world_spec import GeomSpec, Receptacle, WorldSpec
 
@@ -474,13 +475,20 @@ class StaticScene:
     Built by the same code, in the same order, as those geoms of the full model, so each has the
     same pose bit for bit (tested). Cameras cast the rays that cannot meet anything movable
     against it: `mj_multiRay` tests every body of a model for every ray, and this model has 5-10
-    bodies where the full one has 25 or more. `full_geom[i]` is static geom i's id in the full
-    model; `data` holds its (never changing) poses.
+    bodies where the full one has 25 or more. Its ground geoms sit in `RAY_SKIP_GROUP`: cameras
+    skip them with `ray_groups` and intersect `ground` in closed form instead
+    (`sim.ground_rays`). `full_geom[i]` is static geom i's id in the full model; `data` holds its
+    (never changing) poses.
     """
 
     model: mujoco.MjModel
     data: mujoco.MjData
     full_geom: NDArray[np.int32]
+    ground: GroundPlan
+    ray_groups: NDArray[np.uint8]
+
+
+RAY_SKIP_GROUP = 5  # the static scene's ground geoms: in the model (and its poses), not cast
 
 
 def build_static_scene(built: BuiltModel) -> StaticScene:
@@ -494,7 +502,11 @@ def build_static_scene(built: BuiltModel) -> StaticScene:
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
     full = built.model
-    ids = [mujoco.mj_name2id(full, mujoco.mjtObj.mjOBJ_GEOM, m.geom(g).name) for g in range(m.ngeom)]
+    ids = np.array([mujoco.mj_name2id(full, mujoco.mjtObj.mjOBJ_GEOM, m.geom(g).name) for g in range(m.ngeom)], dtype=np.int32)
     if min(ids, default=0) < 0:
         raise RuntimeError("build_static_scene: a static geom is missing from the full model")
-    return StaticScene(model=m, data=d, full_geom=np.array(ids, dtype=np.int32))
+    ground = [g for g in range(m.ngeom) if b.labels[m.geom(g).name].kind == "ground"]
+    m.geom_group[ground] = RAY_SKIP_GROUP
+    groups = np.ones(6, dtype=np.uint8)
+    groups[RAY_SKIP_GROUP] = 0
+    return StaticScene(model=m, data=d, full_geom=ids, ground=GroundPlan.from_model(m, ground, ids), ray_groups=groups)

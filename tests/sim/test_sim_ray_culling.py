@@ -58,7 +58,9 @@ def test_the_static_scene_holds_the_fixed_geoms_at_the_same_poses(lab):
 @given(x=st.floats(0.6, 4.4), y=st.floats(0.6, 4.4), yaw=st.floats(-np.pi, np.pi),
        q=st.lists(st.floats(-1.2, 1.2), min_size=6, max_size=6), wrist=st.booleans())
 def test_a_culled_cast_equals_a_cast_against_the_full_model(lab, x, y, yaw, q, wrist):
-    """Wherever the robot stands and however its arm is posed, with a person in the room."""
+    """Wherever the robot stands and however its arm is posed, with a person in the room: every
+    pixel off the ground is exactly what the full model gives; the ground (closed form, see
+    sim.ground_rays) differs only at region edges, by millimetres."""
     b = lab.built
     lab.data.qpos[b.base_qpos] = (x, y, yaw)
     lab.data.qpos[b.arm_qpos[:6]] = q
@@ -68,11 +70,22 @@ def test_a_culled_cast_equals_a_cast_against_the_full_model(lab, x, y, yaw, q, w
     T = camera.T_world_cam()
     img = camera.cast(T)
     geom, dist, normal = _full_cast(camera, T, img.dirs_world)
-    hit = geom >= 0
-    assert np.array_equal(img.geom.ravel(), geom)
-    assert np.array_equal(img.normal.reshape(-1, 3)[hit], normal[hit])
-    expected_depth = np.where(hit, dist * camera._cos, 0.0).astype(np.float32)
-    assert np.array_equal(img.depth.ravel(), expected_depth)
+    mine = img.geom.ravel()
+    is_ground = np.zeros(lab.model.ngeom + 1, dtype=bool)  # index -1 (no hit): not ground
+    is_ground[[g for g, lab_ in enumerate(b.geom_labels) if lab_ is not None and lab_.kind == "ground"]] = True
+    differ = mine != geom
+    assert differ.mean() < 0.005
+    assert np.all(is_ground[mine[differ]] | is_ground[geom[differ]])  # only where the ground meets something
+    same = ~differ & (geom >= 0)
+    exact = same & ~is_ground[geom]
+    assert np.array_equal(img.normal.reshape(-1, 3)[exact], normal[exact])
+    expected_depth = (dist * camera._cos).astype(np.float32)
+    assert np.array_equal(img.depth.ravel()[exact], expected_depth[exact])
+    on_ground = same & is_ground[geom]
+    assert np.all(np.abs(img.depth.ravel()[on_ground] - expected_depth[on_ground]) < 0.005)
+    # Normals differ only where MuJoCo sees a region's 1 mm side face: a few pixels at its edges.
+    side = np.any(img.normal.reshape(-1, 3)[on_ground] != normal[on_ground], axis=1)
+    assert side.sum() <= 0.005 * max(int(on_ground.sum()), 200)
 
 
 def test_the_person_and_the_arm_are_cast_against_the_full_model(lab):
@@ -123,3 +136,32 @@ def test_spheres_around_the_camera_or_beyond_the_cutoff():
     assert 0 < ahead.sum() < cones.count  # a small sphere straight ahead flags the middle only
     with pytest.raises(ValueError, match="tile_px"):
         tile_cones(_unit_rays(4, 4, 2.0), 4, 4, 0)
+
+
+def test_the_ground_plan_paints_the_last_region_on_top_and_misses_upward_rays():
+    from sim.ground_rays import GroundPlan
+
+    plan = GroundPlan(plane_geom=0, region_geoms=np.array([7, 9], dtype=np.int32),
+                      region_rect=np.array([[0.0, 0.0, 4.0, 4.0], [1.0, 1.0, 2.0, 2.0]]),
+                      region_top=np.array([0.0015, 0.0025]))
+    origin = np.array([0.0, 0.0, 1.0])
+    targets = np.array([[-1.0, -1.0, 0.0], [3.0, 3.0, 0.0], [1.5, 1.5, 0.0]])  # plane, region 7, region 9
+    dirs = targets - origin
+    dirs = np.vstack([dirs / np.linalg.norm(dirs, axis=1, keepdims=True), [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]])
+    t, geom = plan.hit(origin, dirs)
+    assert list(geom) == [0, 7, 9, -1, -1]
+    assert np.isinf(t[3:]).all()
+    heights = origin[2] + t[:3] * dirs[:3, 2]
+    assert np.allclose(heights, [0.0, 0.0015, 0.0025])
+    t_below, g_below = plan.hit(np.array([0.5, 0.5, -0.2]), np.array([[0.0, 0.0, -1.0]]))
+    assert g_below[0] == -1 and np.isinf(t_below[0])  # seen from below, the ground is not there
+
+
+def test_the_static_scene_casts_no_ground_geom_and_plans_every_region(lab):
+    scene = lab.static_scene()
+    m, b = scene.model, lab.built
+    ground_full = {g for g, lab_ in enumerate(b.geom_labels) if lab_ is not None and lab_.kind == "ground"}
+    skipped = {int(scene.full_geom[g]) for g in range(m.ngeom) if scene.ray_groups[m.geom_group[g]] == 0}
+    assert skipped == ground_full
+    assert {scene.ground.plane_geom, *scene.ground.region_geoms.tolist()} == ground_full
+    assert len(scene.ground.region_geoms) == len(lab.spec.regions)
