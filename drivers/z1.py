@@ -74,6 +74,7 @@ def _clip(x: float, lo: float, hi: float) -> float:
 
 
 _ZEROS7 = (0.0,) * 7
+_FSM_BY_VALUE: dict[int, ArmFSM] = dict(ArmFSM._value2member_map_)  # type: ignore[arg-type]
 _SENT_Q = struct.Struct("<14d")  # a streamed frame's positions and velocities, compared bit for bit
 _build_joint_cmd = message_builder(JointCmd)
 _build_z1_state = message_builder(Z1State)
@@ -426,8 +427,7 @@ class Z1Arm(DriverCore):
             self.stats.states_received += 1
             self._raw_state = msg
             self._state = _z1_state(msg, pos, w, t, self._motor_arrays(msg), now)
-            s = msg.state
-            self._fsm = ArmFSM(s) if s in ArmFSM._value2member_map_ else ArmFSM.INVALID
+            self._fsm = _FSM_BY_VALUE.get(msg.state, ArmFSM.INVALID)
             self._measured7 = pos
             if self._requested_fsm is not None and msg.state == self._requested_fsm:
                 self._fsm_request_time = None  # confirmed: the FSM watchdog is done with it
@@ -440,7 +440,7 @@ class Z1Arm(DriverCore):
         FSM state, non-finite values or positions far outside the joint ranges is corrupt.
         `pos`, `w`, `t`: the joints' values read out of `msg`. Plain Python on purpose: it runs
         every cycle on 7 joints, where numpy's overhead dominates."""
-        if msg.state not in ArmFSM._value2member_map_:
+        if msg.state not in _FSM_BY_VALUE:
             return False
         # A NaN or inf in any term makes the sum one; float32 wire values cannot overflow it.
         if not math.isfinite(sum(pos) + sum(w) + sum(t) + sum([j.acc for j in msg.joints])):
@@ -575,7 +575,7 @@ class Z1Arm(DriverCore):
             # Before the first state nothing can be commanded safely; INVALID asks for no change
             # and lets a controller that answers its sender learn where we are.
             return _plain_command(ArmFSM.INVALID, 0)
-        requested = self._requested_fsm if self._requested_fsm is not None else ArmFSM(self.fsm or ArmFSM.PASSIVE)
+        requested = self._requested_fsm if self._requested_fsm is not None else (self.fsm or ArmFSM.PASSIVE)
         if self._fault is not None and self.fsm == ArmFSM.JOINTCTRL:
             requested = ArmFSM.JOINTCTRL  # hold
         if requested == ArmFSM.JOINTCTRL:

@@ -32,6 +32,10 @@ _TRAJ = struct.Struct("<i6d6ddddi")
 _RECV = struct.Struct("<2si" + "4fbBBbBB" * 7 + "6d")
 assert _SEND_HDR.size + UNION_SIZE == SEND_CMD_SIZE and _RECV.size == RECV_STATE_SIZE
 assert _JOINT_CMDS.size == UNION_SIZE and _TRAJ.size <= UNION_SIZE
+# RecvState with each joint's two motor states as one 6-byte field (`_motor_pair`, `_motor_pair_bytes`).
+_RECV_KEYED = struct.Struct("<2si" + "4f6s" * 7 + "6d")
+_MOTOR_PAIR = struct.Struct("<bBBbBB")
+assert _RECV_KEYED.size == RECV_STATE_SIZE
 
 
 class ArmFSM(enum.IntEnum):
@@ -268,19 +272,38 @@ def decode_send_cmd(frame: bytes, form: UnionForm | None = None) -> SendCmd:
     return _build_send_cmd(state, track, payload)
 
 
+_PAIR_BYTES: dict[int, tuple[tuple[MotorStatus, ...], bytes]] = {}
+
+
+def _motor_pair_bytes(motors: tuple[MotorStatus, ...]) -> bytes:
+    """One joint's two motor states as their 6 wire bytes, remembered per tuple object: the
+    stand-in and the decoder share one tuple per distinct pair, so a frame rarely packs one.
+    By identity, and only for tuples (immutable; the statuses are frozen); an entry keeps its
+    tuple alive, so no other object can take its id while it is remembered."""
+    hit = _PAIR_BYTES.get(id(motors))
+    if hit is not None and hit[0] is motors:
+        return hit[1]
+    if len(motors) != 2:
+        raise Z1CodecError(f"RecvState.joints[].motors: need 2 motor states, got {len(motors)}")
+    a, b = motors
+    raw = _pack(_MOTOR_PAIR, [a.temperature, a.error, a.connection_bits, b.temperature, b.error, b.connection_bits],
+                "RecvState.joints[].motors")  # fmt: skip
+    if type(motors) is tuple:
+        if len(_PAIR_BYTES) >= 256:
+            _PAIR_BYTES.clear()
+        _PAIR_BYTES[id(motors)] = (motors, raw)
+    return raw
+
+
 def encode_recv_state(state: RecvState) -> bytes:
     """RecvState -> 208-byte frame."""
     if len(state.joints) != 7 or len(state.cartesian) != 6:
         raise Z1CodecError(f"RecvState: need 7 joints and 6 cartesian values, got {len(state.joints)}, {len(state.cartesian)}")
     values: list[object] = [HEAD, int(state.state)]
     for j in state.joints:
-        if len(j.motors) != 2:
-            raise Z1CodecError(f"RecvState.joints[].motors: need 2 motor states, got {len(j.motors)}")
-        values += [j.t, j.w, j.acc, j.pos]
-        for m in j.motors:
-            values += [m.temperature, m.error, m.connection_bits]
-    values += list(state.cartesian)
-    return _pack(_RECV, values, "RecvState")
+        values += (j.t, j.w, j.acc, j.pos, _motor_pair_bytes(j.motors))
+    values += state.cartesian
+    return _pack(_RECV_KEYED, values, "RecvState")
 
 
 @functools.lru_cache(maxsize=256)
@@ -290,10 +313,6 @@ def motor_status(temperature: int, error: int, connection_bits: int) -> MotorSta
     return MotorStatus(temperature, error, connection_bits)
 
 
-# RecvState read with each joint's two motor states as one 6-byte key (for `_motor_pair`).
-_RECV_KEYED = struct.Struct("<2si" + "4f6s" * 7 + "6d")
-_MOTOR_PAIR = struct.Struct("<bBBbBB")
-assert _RECV_KEYED.size == RECV_STATE_SIZE
 _MOTOR_PAIRS: dict[bytes, tuple[MotorStatus, MotorStatus]] = {}
 
 
