@@ -38,6 +38,9 @@ DEFAULT_HFOV_DEG = 87.0  # like a structured-light RGB-D head camera
 _SUN = np.array([0.35, 0.25, 0.9]) / np.linalg.norm([0.35, 0.25, 0.9])
 _SKY = np.array([0.72, 0.8, 0.92])
 _UP = np.array([0.0, 0.0, 1.0])  # the ground's normal
+# Shade = ambient + sun weight * |n . sun| + head weight * |n . ray|, on the geom's colour.
+_AMBIENT, _SUN_WEIGHT, _HEAD_WEIGHT = 0.35, 0.4, 0.25
+_SUN_WEIGHTED = _SUN_WEIGHT * _SUN
 _MAX_RAY_THREADS = 4  # beyond this a 320x240 frame is too small to split usefully
 
 
@@ -238,36 +241,49 @@ class RayCastCamera:
         # Each block draws from its own stream, keyed by (camera, frame, block): the noise is
         # the same whichever thread renders the block, and however many there are.
         rng = np.random.default_rng([self._seed, self._name_key, frame, j])
-        buf.noisy_depth[a:b] = self._noisy_depth(depth, rng)
-        buf.rgb[a:b] = self._shade(geom, normal, dirs, missed, rng)
+        self._noisy_depth(depth, rng, out=buf.noisy_depth[a:b])
+        self._shade(geom, normal, dirs, missed, rng, out=buf.rgb[a:b])
         np.take(self._segment, geom, out=buf.ids[a:b], mode="wrap")  # index -1 -> the last entry, -1
 
+    # In-place numpy below: at 500 frames a minute the temporaries were a third of the work.
     def _shade(self, geom: NDArray[np.int32], normal: NDArray[np.float64], dirs: NDArray[np.float64],
-               missed: NDArray[np.bool_], rng: np.random.Generator) -> NDArray[np.uint8]:
-        base = np.take(self._colour_table, geom, axis=0, mode="wrap")  # geom -1 (no hit) takes the sky row
-        sun = np.abs(normal @ _SUN)  # a matrix-vector product: a quarter of einsum's time here
-        head = np.abs(np.einsum("nc,nc->n", normal, dirs))
-        shade = (0.35 + 0.4 * sun + 0.25 * head).astype(np.float32)
+               missed: NDArray[np.bool_], rng: np.random.Generator, out: NDArray[np.uint8]) -> None:
+        """Lambert shading of each pixel's geom colour by the sun and a headlight, plus noise."""
+        rgb = np.take(self._colour_table, geom, axis=0, mode="wrap")  # geom -1 (no hit) takes the sky row
+        shade = normal @ _SUN_WEIGHTED  # a matrix-vector product: a quarter of einsum's time here
+        np.abs(shade, out=shade)
+        head = np.einsum("nc,nc->n", normal, dirs)
+        np.abs(head, out=head)
+        head *= _HEAD_WEIGHT
+        shade += head
+        shade += _AMBIENT
         shade[missed] = 1.0
+        rgb *= shade.astype(np.float32)[:, None]
         if self.noise.rgb_sigma > 0:
-            # Sensor noise on brightness (one draw per pixel, not per channel: a third of the cost),
-            # scaled so that it is rgb_sigma in 0..255 units on a mid-grey.
-            rgb = base * shade[:, None]
-            rgb += (rng.standard_normal(shade.shape, dtype=np.float32) * np.float32(self.noise.rgb_sigma))[:, None]
-        else:
-            rgb = base * shade[:, None]
-        return np.clip(rgb, 0, 255, out=rgb).astype(np.uint8)
+            # Sensor noise on brightness, 0..255 units (one draw per pixel, not per channel: a third of the cost).
+            noise = rng.standard_normal(len(shade), dtype=np.float32)
+            noise *= np.float32(self.noise.rgb_sigma)
+            rgb += noise[:, None]
+        np.clip(rgb, 0, 255, out=rgb)
+        np.copyto(out, rgb, casting="unsafe")
 
-    def _noisy_depth(self, depth: NDArray[np.float32], rng: np.random.Generator) -> NDArray[np.float32]:
+    def _noisy_depth(self, depth: NDArray[np.float32], rng: np.random.Generator, out: NDArray[np.float32]) -> None:
+        """Depth with noise growing with its square, dropouts, and the range limits (0 invalid)."""
         nz = self.noise
-        out = depth
         if nz.sigma_at_1m > 0:
-            noise = rng.standard_normal(depth.shape, dtype=np.float32)
-            out = depth + noise * np.float32(nz.sigma_at_1m) * depth * depth
-        valid = (depth > 0) & (out >= nz.min_range) & (out <= nz.max_range)
+            rng.standard_normal(len(depth), dtype=np.float32, out=out)
+            out *= np.float32(nz.sigma_at_1m)
+            out *= depth
+            out *= depth
+            out += depth
+        else:
+            out[:] = depth
+        valid = depth > 0
+        valid &= out >= nz.min_range
+        valid &= out <= nz.max_range
         if nz.dropout > 0:
-            valid &= rng.random(depth.shape, dtype=np.float32) >= nz.dropout
-        return np.where(valid, out, np.float32(0.0)).astype(np.float32, copy=False)
+            valid &= rng.random(len(depth), dtype=np.float32) >= nz.dropout
+        np.copyto(out, np.float32(0.0), where=~valid)
 
 
 _BLOCKS = 4  # a frame is rendered in this many bands of pixels, whatever the thread count
