@@ -65,11 +65,15 @@ def _floats(a: "NDArray[np.floating] | list[float]") -> list[float]:
     return a.tolist() if isinstance(a, np.ndarray) else [float(x) for x in a]
 
 
-def _clip(x: float, lo: float, hi: float) -> float:
-    """`np.clip` on one float, to the bit: ties go to the bound, NaN stays NaN."""
+def clip_float(x: float, lo: float, hi: float) -> float:
+    """`np.clip` of float arrays, one element, to the bit: a tie goes to the bound (so 0.0
+    against -0.0 comes out as numpy's array clip gives it), a NaN value or bound gives NaN.
+    For the per-cycle maths on 7-vectors, where numpy's per-call cost is most of the work."""
     if x != x:
         return x
     x = x if x > lo else lo
+    if x != x:  # a NaN bound
+        return x
     return x if x < hi else hi
 
 
@@ -539,7 +543,7 @@ class Z1Arm(DriverCore):
 
     def _joint_frame(self, now: float) -> SendCmd:
         """The streamed JOINTCTRL frame: the target clamped to the limits, rate limited from the
-        position last sent. Plain floats (see `_floats`, `_clip`: the same bits as numpy's)."""
+        position last sent. Plain floats (`_floats`, `clip_float`: the same bits as numpy's)."""
         target = None if self._fault is not None else self._stream_target(now)
         if self._sent_q is None or self.fsm != ArmFSM.JOINTCTRL:
             self._sent_q = list(self._measured7)  # type: ignore[arg-type]
@@ -552,12 +556,12 @@ class Z1Arm(DriverCore):
         else:
             q_goal, qd = _floats(target[0]), _floats(target[1])
         lo, hi = self.config.gripper_range
-        goal = [_clip(x, a, b) for x, a, b in zip(q_goal, self._lower6, self._upper6)]
+        goal = [clip_float(x, a, b) for x, a, b in zip(q_goal, self._lower6, self._upper6)]
         goal.append(min(max(q_goal[6], lo), hi))
         # Rate limit the streamed position: no source can make a joint jump.
         period, vmax = self.period_s, self._vmax7_list
-        q_out = [x + _clip(g - x, -v * period, v * period) for x, g, v in zip(sent, goal, vmax)]
-        qd_out = [_clip(x, -v, v) for x, v in zip(qd, vmax)]
+        q_out = [x + clip_float(g - x, -v * period, v * period) for x, g, v in zip(sent, goal, vmax)]
+        qd_out = [clip_float(x, -v, v) for x, v in zip(qd, vmax)]
         self._sent_q = q_out
         # A hold repeats the same values every cycle: reuse that frame (compared bit for bit).
         key = _SENT_Q.pack(*q_out, *qd_out)

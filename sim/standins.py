@@ -33,6 +33,7 @@ from drivers.codecs import b1 as b1c
 from drivers.codecs import z1 as z1c
 from drivers.control_loop import ControlLoop
 from drivers.transport import Address, Transport, UdpTransport
+from drivers.z1 import clip_float
 from drivers.z1_model import ARM_LOWER, ARM_MAX_VELOCITY, ARM_UPPER, GRIPPER_LOWER, GRIPPER_UPPER
 from sim.kinematic_plant import KinematicArmPlant, KinematicBasePlant
 from sim.plant import ArmPlant, BasePlant
@@ -270,15 +271,6 @@ class Z1Faults:
 _MOVES = (z1c.ArmFSM.MOVEJ, z1c.ArmFSM.MOVEL)
 
 
-def _clip(x: float, lo: float, hi: float) -> float:
-    """`np.clip` on one float, to the bit: ties go to the bound (so 0.0 and -0.0 come out as
-    numpy's would) and NaN stays NaN; plain floats because numpy's per-call cost dominates 7-vectors."""
-    if x != x:
-        return x
-    x = x if x > lo else lo
-    return x if x < hi else hi
-
-
 # Built every 2 ms cycle: positional builders skip the frozen dataclasses' __init__.
 _build_joint_state = message_builder(z1c.JointState)
 _build_recv_state = message_builder(z1c.RecvState)
@@ -413,13 +405,13 @@ class Z1Controller(_Threaded):
 
     def _track(self, target: list[float], dt: float, vmax: list[float]) -> None:
         """Move the commanded position toward `target` (7) at no more than `vmax` (6, rad/s)
-        and the gripper's limit. Plain floats, clipped as `np.clip` clips (see `_clip`)."""
+        and the gripper's limit. Plain floats, clipped as `np.clip` clips (`clip_float`)."""
         lo, hi = self.config.gripper_range
-        goal = [_clip(t, a, b) for t, a, b in zip(target, self._lower6, self._upper6)]
+        goal = [clip_float(t, a, b) for t, a, b in zip(target, self._lower6, self._upper6)]
         goal.append(min(max(target[6], lo), hi))
         limits = [v * dt for v in vmax]
         limits.append(self.config.gripper_max_velocity * dt)
-        step = [_clip(g - q, -lim, lim) for g, q, lim in zip(goal, self._q_cmd, limits)]
+        step = [clip_float(g - q, -lim, lim) for g, q, lim in zip(goal, self._q_cmd, limits)]
         self._q_cmd = q_cmd = [q + d for q, d in zip(self._q_cmd, step)]
         dq = [d / dt for d in step[:6]] if dt > 0 else [0.0] * 6
         self.plant.command_joints(np.array(q_cmd[:6]), np.array(dq), q_cmd[6])
