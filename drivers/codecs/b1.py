@@ -169,6 +169,7 @@ class HighState:
 _build_high_cmd = message_builder(HighCmd)
 _build_high_state = message_builder(HighState)
 _build_imu = message_builder(ImuState)
+_build_motor = message_builder(MotorState)
 
 
 def _check_frame(frame: bytes, size: int, what: str, cover: int, crc_at: int) -> bool:
@@ -305,10 +306,11 @@ def _decode_motors(raw: bytes) -> tuple[MotorState, ...]:
     # Memoised on the raw bytes: a standing robot (and the simulator) repeats them frame after
     # frame, and building 20 frozen dataclasses is most of a HighState decode.
     v = _MOTOR.unpack(raw)
-    return tuple(
-        MotorState(v[i], v[i + 1], v[i + 2], v[i + 3], v[i + 4], v[i + 5], v[i + 6], v[i + 7], v[i + 8], (v[i + 9], v[i + 10]))
+    build = _build_motor
+    return tuple([
+        build(v[i], v[i + 1], v[i + 2], v[i + 3], v[i + 4], v[i + 5], v[i + 6], v[i + 7], v[i + 8], (v[i + 9], v[i + 10]))
         for i in range(0, 220, 11)
-    )
+    ])  # fmt: skip
 
 
 @functools.lru_cache(maxsize=8)
