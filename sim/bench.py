@@ -1,12 +1,13 @@
 """`geff bench sim`: ray-cast frame time, physics step time, and the real-time factor.
 
-    geff bench sim [--world kitchen] [--seconds 6] [--frames 12]
+    geff bench sim [--world kitchen] [--seconds 6] [--frames 12] [--repeats 3]
 
 Headline keys: `raycast_ms_320x240`, `raycast_ms_640x480` (median ms per head-camera capture,
 noise and shading included, the cast split over `ray_threads` threads), `physics_step_us` (median µs per 2 ms physics step while the base
 drives), `real_time_factor` (simulated s per wall s of the full lock-step harness: drivers,
 stand-ins, physics, head camera at 5 Hz, 320x240, driving the base) at the robot's 2 ms
-control cycle; `real_time_factor_10ms_control_cycle` is the same with `control_period=0.01`.
+control cycle, the median of `--repeats` runs (each listed in `real_time_factor_runs`);
+`real_time_factor_10ms_control_cycle` is the same with `control_period=0.01`.
 The breakdown keys say where the time goes.
 """
 
@@ -92,6 +93,8 @@ def main(argv: list[str]) -> dict[str, Any]:
     parser.add_argument("--seconds", type=float, default=6.0, help="simulated seconds per real-time-factor run")
     parser.add_argument("--frames", type=int, default=12, help="frames per ray-cast median")
     parser.add_argument("--steps", type=int, default=2000, help="physics steps for the step median")
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="real-time-factor runs per setting; the median is reported (this VM's speed drifts)")
     args = parser.parse_args(argv)
 
     from sim.cameras import default_ray_threads
@@ -107,9 +110,20 @@ def main(argv: list[str]) -> dict[str, Any]:
     physics = _physics_us(world, args.steps)
     world.reset()
     world_rtf = _world_rtf(world, args.seconds)
-    rtf, rtf_cpu, frames = _harness_rtf(args.world, args.seconds, camera=True)
-    rtf_no_camera, _, _ = _harness_rtf(args.world, args.seconds, camera=False)
-    rtf_10ms, rtf_10ms_cpu, _ = _harness_rtf(args.world, args.seconds, camera=True, control_period=0.01)
+    if args.repeats < 1:
+        parser.error("--repeats must be >= 1")
+    runs: dict[str, list[tuple[float, float, int]]] = {"camera": [], "no_camera": [], "camera_10ms": []}
+    for _ in range(args.repeats):  # interleaved, so a slow spell of the machine hits all three alike
+        runs["camera"].append(_harness_rtf(args.world, args.seconds, camera=True))
+        runs["no_camera"].append(_harness_rtf(args.world, args.seconds, camera=False))
+        runs["camera_10ms"].append(_harness_rtf(args.world, args.seconds, camera=True, control_period=0.01))
+
+    def median(key: str, i: int) -> float:
+        return float(statistics.median(r[i] for r in runs[key]))
+
+    rtf, rtf_cpu, frames = median("camera", 0), median("camera", 1), runs["camera"][0][2]
+    rtf_no_camera = median("no_camera", 0)
+    rtf_10ms, rtf_10ms_cpu = median("camera_10ms", 0), median("camera_10ms", 1)
     # Wall time per simulated second, split: what the cameras add, what physics costs, the rest
     # (drivers, codecs, stand-ins, the harness loop).
     per_s_total = 1.0 / rtf
@@ -122,6 +136,7 @@ def main(argv: list[str]) -> dict[str, Any]:
         "physics_step_us": round(physics, 1),
         "real_time_factor": round(rtf, 2),
         "real_time_factor_target": 5.0,
+        "real_time_factor_runs": [round(r[0], 2) for r in runs["camera"]],
         "cast_only_ms_320x240": round(cast_320, 2),
         "cast_only_ms_320x240_one_thread": round(cast_320_one, 2),
         "ray_threads": default_ray_threads(),
@@ -141,5 +156,6 @@ def main(argv: list[str]) -> dict[str, Any]:
         "frames": frames,
         "sim_seconds": args.seconds,
         "geoms": int(world.model.ngeom),
-        "note": "medians; lock-step cycle 2 ms; wall-clock keys depend on free cores (see load_average_1min)",
+        "repeats": args.repeats,
+        "note": "medians (real-time factors over --repeats interleaved runs); lock-step cycle 2 ms; wall-clock keys depend on free cores (see load_average_1min)",
     }

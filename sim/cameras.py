@@ -7,7 +7,7 @@ hit geom's colour shaded by a fixed sun and a headlight (Lambert), so surfaces f
 darker. Noise is seeded: depth noise grows with the square of the distance like a structured-light
 sensor, a fraction of pixels drop out, and returns outside the working range are invalid.
 
-A frame is rendered in four fixed bands of pixels, shared out over threads: MuJoCo's Python
+A frame is rendered in four fixed bands of pixels, taken in turn by threads: MuJoCo's Python
 binding releases the GIL inside `mj_multiRay`, numpy does in its loops, and every ray is
 independent. Each band draws its noise from its own stream, keyed by (seed, camera, frame,
 band), so a frame is the same bit for bit on any number of threads. `mj_multiRay` allocates on
@@ -19,6 +19,7 @@ tested per ray.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import threading
@@ -181,8 +182,9 @@ class RayCastCamera:
     def _render(self, T: NDArray[np.float64], frame: int | None) -> "_Buffers":
         """Cast (and, for frame number `frame`, shade and add noise to) every block of the image.
 
-        The blocks are shared out over `self.threads` lanes, lane 0 on this thread; a block's
-        result does not depend on which lane renders it, so neither does the frame.
+        Up to `self.threads` lanes (lane 0 on this thread) take the next block until none is
+        left, so a lane that starts late (a waking thread) leaves its share to the others; a
+        block's result does not depend on which lane renders it, so neither does the frame.
         """
         m, d = self.world.model, self.world.data
         origin = np.ascontiguousarray(T[:3, 3])
@@ -193,8 +195,10 @@ class RayCastCamera:
         buf = _Buffers.empty(len(self._cos), shaded=frame is not None)
         lanes = min(self.threads, _BLOCKS)
 
+        blocks = itertools.count()  # next() is atomic under the GIL: each block is taken once
+
         def lane(i: int, full_data: mujoco.MjData) -> None:
-            for j in range(i, _BLOCKS, lanes):
+            while (j := next(blocks)) < _BLOCKS:
                 self._render_block(j, T, origin, near[splits[j]:splits[j + 1]], full_data, self._static_datas[i], buf, frame)
 
         if lanes == 1:

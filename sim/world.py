@@ -103,6 +103,14 @@ def person_position(p: Person, t: float) -> tuple[float, float, float]:
     return float(x), float(y), math.atan2(b[1] - a[1], b[0] - a[0])
 
 
+def _as_slice(index: NDArray[np.int64]) -> "slice | NDArray[np.int64]":
+    """`index` as a slice when it is a run of consecutive addresses, else itself."""
+    i = [int(v) for v in index]
+    if i and i == list(range(i[0], i[0] + len(i))):
+        return slice(i[0], i[0] + len(i))
+    return index
+
+
 class SimWorld:
     """Physics of one world with the robot. Time is `self.time` s, advanced only by `step`."""
 
@@ -120,6 +128,12 @@ class SimWorld:
         self._arm_range = self.model.jnt_range[jnt].copy()
         self._gripper_joint = int(jnt[6])
         self._static_scene: StaticScene | None = None
+        # The robot's state is read every 2 ms cycle: slices (views) where the addresses run on,
+        # which numpy indexes several times faster than index arrays.
+        b = self.built
+        self._base_q, self._base_v = _as_slice(b.base_qpos), _as_slice(b.base_dof)
+        self._base_yaw = int(b.base_qpos[2])
+        self._arm_q, self._arm_v, self._arm_act = _as_slice(b.arm_qpos), _as_slice(b.arm_dof), _as_slice(b.arm_actuators)
         self._index_geoms()
         self.reset()
 
@@ -376,26 +390,26 @@ class SimWorld:
 
     # -- state -----------------------------------------------------------------------------
     def base_pose(self) -> tuple[float, float, float]:
-        x, y, yaw = self.data.qpos[self.built.base_qpos]
-        return float(x), float(y), float(math.atan2(math.sin(yaw), math.cos(yaw)))
+        x, y, yaw = self.data.qpos[self._base_q].tolist()
+        return x, y, math.atan2(math.sin(yaw), math.cos(yaw))
 
     def base_velocity(self) -> tuple[float, float, float]:
         """Body-frame (vx, vy, wz) achieved, m/s, m/s, rad/s."""
-        vxw, vyw, wz = self.data.qvel[self.built.base_dof]
-        yaw = self.data.qpos[self.built.base_qpos[2]]
+        vxw, vyw, wz = self.data.qvel[self._base_v].tolist()
+        yaw = float(self.data.qpos[self._base_yaw])
         c, s = math.cos(yaw), math.sin(yaw)
-        return float(c * vxw + s * vyw), float(-s * vxw + c * vyw), float(wz)
+        return c * vxw + s * vyw, -s * vxw + c * vyw, wz
 
     def arm_q(self) -> NDArray[np.float64]:
-        return self.data.qpos[self.built.arm_qpos].copy()
+        return self.data.qpos[self._arm_q].copy()
 
     def arm_dq(self) -> NDArray[np.float64]:
-        return self.data.qvel[self.built.arm_dof].copy()
+        return self.data.qvel[self._arm_v].copy()
 
     def arm_tau(self) -> NDArray[np.float64]:
         """Motor torques, N m (joints 1..6 then the gripper): servo force + gravity compensation."""
-        d, b = self.data, self.built
-        return d.actuator_force[b.arm_actuators] + d.qfrc_gravcomp[b.arm_dof]
+        d = self.data
+        return d.actuator_force[self._arm_act] + d.qfrc_gravcomp[self._arm_v]
 
     def static_scene(self) -> StaticScene:
         """The world's fixed geometry as a model of its own (built on first use, then kept)."""

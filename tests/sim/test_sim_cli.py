@@ -52,9 +52,11 @@ def test_bad_world_and_bad_pose_are_clear_errors(tmp_path, capsys):
 
 
 def test_bench_sim_prints_the_headline_keys(capsys):
-    assert main(["bench", "sim", "--seconds", "0.4", "--frames", "1", "--steps", "20"]) == 0
+    assert main(["bench", "sim", "--seconds", "0.4", "--frames", "1", "--steps", "20", "--repeats", "3"]) == 0
     out = json.loads(capsys.readouterr().out)
     for key in ("raycast_ms_320x240", "raycast_ms_640x480", "physics_step_us", "real_time_factor",
                 "cast_only_ms_320x240_one_thread"):
         assert out[key] > 0
     assert out["ray_threads"] >= 1
+    runs = out["real_time_factor_runs"]
+    assert len(runs) == 3 and out["real_time_factor"] == sorted(runs)[1]  # the median of the runs
