@@ -249,7 +249,7 @@ class RayCastCamera:
         self._shade(geom, normal, dirs, missed, rng, out=buf.rgb[a:b])
         np.take(self._segment, geom, out=buf.ids[a:b], mode="wrap")  # index -1 -> the last entry, -1
 
-    # In-place numpy below: at 500 frames a minute the temporaries were a third of the work.
+    # In place into the frame's buffers: fewer temporaries of band size (19,200 pixels at 320x240).
     def _shade(self, geom: NDArray[np.int32], normal: NDArray[np.float64], dirs: NDArray[np.float64],
                missed: NDArray[np.bool_], rng: np.random.Generator, out: NDArray[np.uint8]) -> None:
         """Lambert shading of each pixel's geom colour by the sun and a headlight, plus noise."""
