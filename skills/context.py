@@ -49,6 +49,12 @@ class SkillConfig:
     standoff: float = 0.7
     #: Re-query perception and re-plan the base path every this many seconds while moving.
     replan_period: float = 1.0
+    #: A pose that only faces the receptacle (none within the arm's reach is free) is accepted
+    #: up to this far from its point, m (a tall shelf beside the base). Farther, the way near it
+    #: is blocked (a person standing there): NavigateTo waits up to `blocked_patience` s for a
+    #: nearer pose, re-planning every `replan_period`, then fails rather than stop far away.
+    facing_max_distance: float = 1.2
+    blocked_patience: float = 20.0
     #: Preferred base standoff from an object to be grasped, m (when it is out of reach): the
     #: Z1's mount is 0.2 m ahead of the base centre and it reaches about 0.7 m, so at 0.7 the
     #: object is ~0.5 m from the mount, leaving room for a tilted approach and the lift.

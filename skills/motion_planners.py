@@ -266,7 +266,8 @@ class MotionPlanners:
         if best is None:
             return None
         _, x, y = best
-        return BaseGoal(x, y, float(np.arctan2(target[1] - y, target[0] - x)), np.asarray(target, dtype=np.float64))
+        return BaseGoal(x, y, float(np.arctan2(target[1] - y, target[0] - x)), np.asarray(target, dtype=np.float64),
+                        within_reach=False)
 
     def reachable(self, T_map_base, point) -> bool:
         from motion.ik import IKOptions, reach

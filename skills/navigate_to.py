@@ -6,7 +6,10 @@ the receptacle, arm's reach) → affordance-aware A* on the grid (the mission's 
 
 Success is checked from the base's state: within `goal_tolerance_xy` of the goal and heading
 within `goal_tolerance_yaw` of the direction to the receptacle's point the standoff was chosen
-for (on its top, on the robot's side: what the arm will reach).
+for (on its top, on the robot's side: what the arm will reach). When no pose within the arm's
+reach is free and the nearest one facing the receptacle is farther than `facing_max_distance`
+(a person stands in the way), it waits `blocked_patience` s for the way to clear, re-planning,
+and then fails: stopping far off is not arriving.
 
 Reads: SEEN_TARGETS (a hint from Explore). Writes: RECEPTACLE_CLUSTER, BASE_GOAL, BASE_PATH.
 """
@@ -82,10 +85,17 @@ class NavigateTo(Skill):
         self.face_xy: tuple[float, float] = (0.0, 0.0)
         self._job = None
         self._move: BaseMove | None = None
+        self._blocked_since: float | None = None
+        self._retry_at = 0.0
 
     def step(self) -> Status:
         if self.phase == "locate":
             return self._locate()
+        if self.phase == "wait":
+            if self.ctx.clock.now() < self._retry_at:
+                return Status.RUNNING
+            self.integrate(self.ctx.head_camera.capture())  # has the way cleared?
+            self.phase = "standoff"
         if self.phase == "standoff":
             return self._standoff()
         if self.phase == "drive":
@@ -138,6 +148,9 @@ class NavigateTo(Skill):
         if outcome.value is None:
             return self.fail(f"no free standoff pose near {self.target!r}")
         goal = outcome.value
+        away = float(np.hypot(goal.x - goal.target[0], goal.y - goal.target[1]))
+        if not goal.within_reach and away > self.ctx.config.facing_max_distance:
+            return self._blocked(away)
         x, y, yaw = float(goal.x), float(goal.y), float(goal.yaw)
         self.goal = (x, y, yaw)
         self.face_xy = (float(goal.target[0]), float(goal.target[1]))
@@ -145,6 +158,22 @@ class NavigateTo(Skill):
         self.log("base_goal", goal=[x, y, yaw], faces=list(self.face_xy))
         self._move = BaseMove(self, self.goal, self.affordances, tolerance=self.ctx.config.goal_tolerance_xy)
         self.phase = "drive"
+        return Status.RUNNING
+
+    def _blocked(self, away: float) -> Status:
+        """The only free pose facing the target is `away` m from it: wait (stopped, looking)
+        for a nearer one, then fail; stopping far off is not arriving."""
+        cfg, now = self.ctx.config, self.ctx.clock.now()
+        if self._blocked_since is None:
+            self._blocked_since = now
+            self.log("standoff_blocked", distance=away)
+        waited = now - self._blocked_since
+        if waited >= cfg.blocked_patience:
+            return self.fail(f"no free pose within reach of {self.target!r}: the nearest free pose facing it is "
+                             f"{away:.1f} m from it (waited {waited:.0f} s for the way to clear)")
+        self.ctx.base.stop()
+        self._retry_at = now + cfg.replan_period
+        self.phase = "wait"
         return Status.RUNNING
 
     def _face(self) -> Status:

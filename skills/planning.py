@@ -43,12 +43,14 @@ class GraspPlan:
 @dataclass(frozen=True)
 class BaseGoal:
     """A standoff pose (x, y m, yaw rad in `map`) and the point (3,) of the receptacle it faces
-    and the arm reaches from it."""
+    and the arm reaches from it; `within_reach` False: no free pose within the arm's reach was
+    found, and this one only faces the point from farther out."""
 
     x: float
     y: float
     yaw: float
     target: NDArray[np.float64]
+    within_reach: bool = True
 
 
 class Follower(Protocol):

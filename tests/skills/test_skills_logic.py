@@ -83,6 +83,53 @@ def test_navigate_to_stops_and_replans_when_a_person_blocks_the_path():
     assert ctx.base.commanded_velocity() == (0.0, 0.0, 0.0)
 
 
+def _facing_only(x, y, target):
+    """What the planners return when no pose within the arm's reach is free."""
+    from skills.planning import BaseGoal
+
+    return BaseGoal(x, y, math.atan2(target[1] - y, target[0] - x), np.array([*target, 0.4]), within_reach=False)
+
+
+def test_navigate_to_waits_when_only_a_far_pose_is_free_and_then_fails_without_moving():
+    """A person stands where the robot would: stopping 2 m away is not arriving."""
+    ctx, clock, events = scene_context()
+    ctx.perception.add("table", cluster_at(3.0, 0.0, 0.4, label="table"))
+    ctx.planners.standoff_pose = lambda *args: _facing_only(1.0, 0.0, (3.0, 0.0))
+    nav = NavigateTo(ctx, "table")
+    patience = ctx.config.blocked_patience
+    run_scene(nav, ctx, clock, patience / 2)
+    assert nav.status == Status.RUNNING  # still waiting for the way to clear
+    assert run_scene(nav, ctx, clock, patience) == Status.FAILURE
+    assert nav.failure_reason.startswith("no free pose within reach of 'table': the nearest free pose facing it is 2.0 m")
+    assert abs(ctx.base.x) < 0.05 and ctx.base.commanded_velocity() == (0.0, 0.0, 0.0)
+    assert sum(1 for e, _ in events if e == "standoff_blocked") == 1
+
+
+def test_navigate_to_goes_on_once_a_pose_within_reach_frees_up():
+    ctx, clock, events = scene_context()
+    ctx.perception.add("table", cluster_at(3.0, 0.0, 0.4, label="table"))
+    reach = ctx.planners.standoff_pose
+    calls = []
+
+    def blocked_then_free(*args):
+        calls.append(ctx.clock.now())
+        return _facing_only(1.0, 0.0, (3.0, 0.0)) if len(calls) < 4 else reach(*args)
+
+    ctx.planners.standoff_pose = blocked_then_free
+    assert run_scene(NavigateTo(ctx, "table"), ctx, clock, 60.0) == Status.SUCCESS
+    assert len(calls) == 4 and calls[-1] - calls[0] >= 3 * ctx.config.replan_period - 1e-9
+    assert np.hypot(ctx.base.x - 3.0, ctx.base.y) < 1.3  # at the reach standoff, not 2 m off
+
+
+def test_navigate_to_accepts_a_near_pose_that_only_faces_the_target():
+    """A tall shelf the arm cannot reach from anywhere: facing it from beside it is arriving."""
+    ctx, clock, _ = scene_context()
+    ctx.perception.add("shelf", cluster_at(3.0, 0.0, 0.4, label="shelf"))
+    ctx.planners.standoff_pose = lambda *args: _facing_only(2.0, 0.0, (3.0, 0.0))
+    assert run_scene(NavigateTo(ctx, "shelf"), ctx, clock, 60.0) == Status.SUCCESS
+    assert abs(ctx.base.x - 2.0) <= ctx.config.goal_tolerance_xy
+
+
 def test_driver_fault_mid_navigation_stops_the_base_and_is_the_reason():
     ctx, clock, _ = scene_context()
     ctx.perception.add("table", cluster_at(4.0, 0.0, 0.4))
