@@ -11,7 +11,7 @@ import threading
 import numpy as np
 import pytest
 from drivers_lockstep import LockStep, RecordingTransport
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from drivers.b1 import B1Base
@@ -55,14 +55,17 @@ def test_a_repeated_frame_gives_the_same_frozen_message() -> None:
 
 @settings(max_examples=60, deadline=None)
 @given(cmd=high_cmds(), index=st.integers(0, b1.HIGH_CMD_SIZE - 1), bit=st.integers(0, 7))
+@example(cmd=b1.HighCmd(), index=140, bit=0)  # the uncovered byte, every run
+@example(cmd=b1.HighCmd(), index=20, bit=3)
 def test_a_corrupted_copy_of_a_good_frame_is_still_rejected(cmd: b1.HighCmd, index: int, bit: int) -> None:
     decode = last_frame_memo(b1.decode_high_cmd)
     good = b1.encode_high_cmd(cmd)
     decode(good)
     bad = bytearray(good)
     bad[index] ^= 1 << bit
-    if index == 140:  # the one byte the CRC does not cover (see the codec tests)
-        assert decode(bytes(bad)) == cmd
+    if index == 140:  # the one byte the CRC does not cover (see the codec tests): it decodes,
+        # to what it says (a changed `reserve`), not to the remembered good message
+        assert decode(bytes(bad)) == b1.decode_high_cmd(bytes(bad)) != cmd
         return
     with pytest.raises(B1CodecError):
         decode(bytes(bad))
