@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from drivers.camera import CameraIntrinsics, RGBDFrame, Segmentation
@@ -233,13 +233,15 @@ def test_invalid_depth_never_carves(text_encoder):
 
 @settings(max_examples=60, deadline=None)
 @given(st.integers(1, 4), st.integers(0, 4), st.floats(0.01, 1.0), st.integers(0, 2**31 - 1))
+@example(3, 4, 0.022, 1)  # once failed on float32 round-off at a 1e-9 tolerance
 def test_relevance_is_a_probability_and_more_negatives_lower_it(n_pos, n_neg, temperature, seed):
     rng = np.random.default_rng(seed)
     sims = rng.uniform(-1, 1, (20, n_pos + n_neg + 1)).astype(np.float32)
     s = softmax_relevance(sims[:, :-1], n_pos, temperature)
     assert np.all((s >= 0) & (s <= 1 + 1e-9))
     s_more = softmax_relevance(sims, n_pos, temperature)
-    assert np.all(s_more <= s + 1e-9)
+    # float32 sums: a negative whose exp underflows to nothing can still move the last bit
+    assert np.all(s_more <= s + 1e-6)
     if n_neg == 0:
         assert np.allclose(s, 1.0)
 
