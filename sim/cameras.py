@@ -124,12 +124,12 @@ class RayCastCamera:
         self.threads = default_ray_threads() if threads is None else int(threads)
         if self.threads < 1:
             raise ValueError(f"RayCastCamera {name!r}: threads must be >= 1, got {threads}")
-        lanes = min(self.threads, _BLOCKS)
-        self._shadows = [mujoco.MjData(world.model) for _ in range(lanes - 1)]
+        self._lanes = min(self.threads, _BLOCKS)  # more threads than bands would idle
+        self._shadows = [mujoco.MjData(world.model) for _ in range(self._lanes - 1)]
         # Rays that cannot meet anything movable are cast against the static scene (see
         # sim.ray_culling); its poses never change, so each thread keeps its own data for good.
         self._static = world.static_scene()
-        self._static_datas = [mujoco.MjData(self._static.model) for _ in range(lanes)]
+        self._static_datas = [mujoco.MjData(self._static.model) for _ in range(self._lanes)]
         for sd in self._static_datas:
             mujoco.mj_kinematics(self._static.model, sd)
         self._static_to_full = np.append(self._static.full_geom, -1).astype(np.int32)  # index -1 -> -1
@@ -193,8 +193,7 @@ class RayCastCamera:
         near = np.flatnonzero(tiles[self._cones.pixel_tile])
         splits = np.searchsorted(near, self._block_bounds)
         buf = _Buffers.empty(len(self._cos), shaded=frame is not None)
-        lanes = min(self.threads, _BLOCKS)
-
+        lanes = self._lanes
         blocks = itertools.count()  # next() is atomic under the GIL: each block is taken once
 
         def lane(i: int, full_data: mujoco.MjData) -> None:
@@ -208,7 +207,7 @@ class RayCastCamera:
             for shadow in self._shadows:
                 mujoco.mj_copyData(shadow, m, d)  # ~15 us; the full cast reads body and geom poses
         pool = _ray_pool()
-        futures = [pool.submit(lane, i + 1, shadow) for i, shadow in enumerate(self._shadows[:lanes - 1])]
+        futures = [pool.submit(lane, i + 1, shadow) for i, shadow in enumerate(self._shadows)]
         lane(0, d)
         for future in futures:
             future.result()

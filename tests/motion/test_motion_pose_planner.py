@@ -42,6 +42,17 @@ def meeting_room(gap: float = 0.75, door_x: float = 3.0) -> SemanticGrid:
     return _grid(occ)
 
 
+def _person_grid(lo: int, hi: int) -> tuple[SemanticGrid, np.ndarray, np.ndarray]:
+    """A 4 x 4 m grid with a person in cells lo..hi (both axes) and their 0.8 m lethal zone:
+    (grid, cost, occupancy)."""
+    occ = np.zeros((80, 80), bool)
+    occ[lo:hi, lo:hi] = True
+    cost = np.zeros(occ.shape)
+    cost[ndimage.distance_transform_edt(~occ) * RES <= 0.8] = np.inf
+    grid = SemanticGrid(0.0, 0.0, RES, occ, np.ones_like(occ), np.zeros((80, 80, 0), np.float32), cost.astype(np.float32))
+    return grid, cost, occ
+
+
 def drive(follower: PathFollower, grid: SemanticGrid, pose, steps: int = 2000, dt: float = 0.05):
     """Integrate the follower's body-frame commands (an ideal base) until it arrives or stops."""
     pose = np.array(pose, dtype=float)
@@ -142,11 +153,7 @@ def test_follower_waits_short_of_a_goal_the_body_does_not_fit_at() -> None:
 
 def test_a_lethal_area_stays_lethal_for_the_pose_path() -> None:
     """Softening the disc inflation must not open a person's lethal zone, to the body either."""
-    occ = np.zeros((80, 80), bool)
-    occ[39:41, 39:41] = True  # a person at (2, 2), 0.1 m across
-    cost = np.zeros(occ.shape)
-    cost[ndimage.distance_transform_edt(~occ) * RES <= 0.8] = np.inf
-    grid = SemanticGrid(0.0, 0.0, RES, occ, np.ones_like(occ), np.zeros((80, 80, 0), np.float32), cost.astype(np.float32))
+    grid, cost, occ = _person_grid(39, 41)  # a person at (2, 2), 0.1 m across
     soft = soften_disc_inflation(cost, grid, 0.35)
     dist = ndimage.distance_transform_edt(~occ) * RES
     assert np.all(np.isinf(soft[(dist > 0.36) & (dist <= 0.8)])) and np.all(np.isfinite(soft[dist <= 0.35]))
@@ -190,11 +197,7 @@ def test_frontier_goals_leave_room_for_the_body() -> None:
 
 
 def test_a_robot_a_person_walked_up_to_gets_out_of_the_zone_without_touching() -> None:
-    occ = np.zeros((80, 80), bool)
-    occ[38:42, 38:42] = True  # a person at (2, 2), 0.2 m across
-    cost = np.zeros(occ.shape)
-    cost[ndimage.distance_transform_edt(~occ) * RES <= 0.8] = np.inf
-    grid = SemanticGrid(0.0, 0.0, RES, occ, np.ones_like(occ), np.zeros((80, 80, 0), np.float32), cost.astype(np.float32))
+    grid, _, _ = _person_grid(38, 42)  # a person at (2, 2), 0.2 m across
     start = (1.3, 2.0, 0.0)  # 0.7 m from the person, facing them: inside the zone
     follower = PathFollower()
     follower.set_goal(0.5, 3.5, np.pi)
