@@ -38,6 +38,8 @@ _AFFINITY = {
 # Geom groups (visibility classes for ray casting; every group is visible to the cameras).
 GROUP_WORLD, GROUP_OBJECT, GROUP_ROBOT, GROUP_PERSON = 0, 1, 2, 3
 
+GRIPPER_SOLREF = (0.004, 1.0)  # contact time constant (s, two physics steps) and damping ratio
+GRIPPER_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)  # MuJoCo's impedance: stiff from 1 mm in
 PARK_X = 1000.0  # m: where objects wait before they appear (far beyond every camera's range)
 Z1_PREFIX = "z1/"
 
@@ -372,6 +374,13 @@ class _Builder:
                 g.group = GROUP_ROBOT
                 g.friction = [1.5, 0.01, 0.001]
                 g.condim = 4
+                if part == "gripper":
+                    # Stiff jaw contacts (their parameters win over the object's by priority):
+                    # with MuJoCo's default soft contact a squeezing jaw sinks 10-15 mm into a
+                    # light object, far past any real gripper pad.
+                    g.priority = 1
+                    g.solref = list(GRIPPER_SOLREF)
+                    g.solimp = list(GRIPPER_SOLIMP)
                 self.labels[g.name] = GeomLabel("robot", "robot", part, "robot")
 
     def build(self) -> BuiltModel:

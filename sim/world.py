@@ -5,14 +5,19 @@ body-frame velocity command into the world-frame actuator targets, moves people 
 waypoints, and brings in objects whose time has come; after it, it updates the grasp.
 
 Grasping (documented deviation from pure contact physics): MuJoCo's soft contacts let a
-friction-only pinch slowly slip, so when the gripper is closing and BOTH jaws touch the same
-object, a weld constraint between the gripper and that object is switched on at their current
-relative pose. The weld holds the object, so the jaws cannot close through it: while it is on,
-the gripper joint's closing limit is moved to where the jaws met the object (a one-sided joint
-limit; opening stays free). The jaw therefore stops short of closed and the gripper servo's
-torque shows the squeeze, whatever the contact solver does with a thin part at the jaw tips.
-The weld and the limit are released when the gripper is commanded open past the position where
-it grasped. The parts the jaws touched at that moment are recorded.
+friction-only pinch slowly slip, so a held object is carried by a weld constraint between the
+gripper and the object at their relative pose. The weld is switched on only for a real pinch
+(`sim.pinch`): while the gripper is commanded closed beyond where it stands and has stopped
+closing (it squeezes), each jaw presses the object with its gripping face, the two contact
+normals oppose along the jaws' closing axis, and the object lies between the faces; and all of
+that holds for `SQUEEZE_STEPS` physics steps in a row. A jaw tip on a top face, one jaw on a
+handle and the other on the body, a face brushed in passing: none of these is welded. While the
+weld is on, the gripper joint's closing limit is moved to where the jaws met the object (a
+one-sided joint limit; opening stays free), so the servo's torque shows the squeeze. The pinch
+is lost, the weld released and the object dropped, when the gripper is commanded open past the
+position where it grasped, opens by itself past it, or a jaw loses contact with the object for
+`LOSS_STEPS` steps. Each jaw's contact at the weld (part, point, normal) and the pinch angle
+are recorded in `Grasp`.
 
 Joint torques (`arm_tau`) are what the Z1's motors deliver: the servo's actuator force plus the
 gravity compensation the real controller adds (MuJoCo's `qfrc_gravcomp` on the arm's bodies), so
@@ -34,22 +39,32 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
+from sim.pinch import FIXED_JAW, JawBox, JawContact, Pinch, find_pinch
 from sim.model_builder import ARM, BuiltModel, RobotConfig, StaticScene, build_model, build_static_scene
 from sim.world_spec import Person, WorldSpec
 
 CLOSING_MARGIN = 0.02  # rad: the gripper counts as closing while its target is this far beyond q
 RELEASE_MARGIN = 0.08  # rad: opening this far past the grasp position releases the weld
+STALL_SPEED = 0.15  # rad/s: a gripper closing slower than this has stopped on what it holds
+SQUEEZE_STEPS = 10  # physics steps (20 ms) a pinch must hold while squeezing before it welds
+LOSS_STEPS = 10  # physics steps (20 ms) a jaw may be off a held object before the pinch is lost
 CONTACT_LOG_EVERY = 5  # physics steps between looks at the robot's contacts (10 ms)
 
 
 @dataclass(frozen=True)
 class Grasp:
-    """What the gripper holds: the object's instance name and label, and the parts the jaws touch."""
+    """What the gripper holds and how: the object's instance and label, the parts both jaws
+    pinch (`parts`), every part either jaw touched, each jaw's contact at the weld and the angle
+    between their normals (degrees), and the weld's time (s)."""
 
     instance: str
     object_label: str
     parts: tuple[str, ...]
     time: float
+    touched_parts: tuple[str, ...] = ()
+    fixed_contact: JawContact | None = None
+    moving_contact: JawContact | None = None
+    pinch_angle_deg: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -182,6 +197,8 @@ class SimWorld:
         self._steps = 0
         self.grasp: Grasp | None = None
         self._grasp_q = 0.0
+        self._squeeze: dict[str, int] = {}  # instance -> physics steps pinched while squeezing
+        self._jaw_off = 0  # physics steps a jaw has been off the held object
         self._appeared = {name: False for name in b.hidden_objects}
         self._next_appearance = min(b.hidden_objects.values(), default=math.inf)
         self._touching: set[tuple[str, str]] = set()
@@ -190,6 +207,7 @@ class SimWorld:
         self._walk_clock = {p.name: 0.0 for p in self.spec.people}
         self._move_people()
         mujoco.mj_forward(m, d)
+        self._jaw_face_sign = self._face_signs()
 
     # -- commands (used by the plants) -----------------------------------------------------
     def command_base(self, vx: float, vy: float, wz: float) -> None:
@@ -275,25 +293,61 @@ class SimWorld:
                 self._appeared[name] = True
                 mujoco.mj_forward(self.model, self.data)
 
-    def _jaw_touches(self) -> dict[str, tuple[set[int], set[str]]]:
-        """Per object instance: which jaws (0 stator, 1 mover) touch it and the parts touched."""
+    def _jaw_contacts(self) -> dict[str, list[JawContact]]:
+        """Per object instance: every contact a jaw makes with it (part, point, normal into it)."""
         d, b = self.data, self.built
-        out: dict[str, tuple[set[int], set[str]]] = {}
+        out: dict[str, list[JawContact]] = {}
         if d.ncon == 0:
             return out
         geoms = d.contact.geom[: d.ncon]
-        jaws = b.jaw_geoms
-        for g1, g2 in geoms:
-            for jaw_index, jaw in enumerate(jaws):
-                other = g2 if g1 == jaw else g1 if g2 == jaw else -1
-                if other < 0:
+        rows = np.nonzero(np.isin(geoms, b.jaw_geoms).any(axis=1))[0]
+        for row in rows:
+            g1, g2 = int(geoms[row, 0]), int(geoms[row, 1])
+            for jaw_index, jaw in enumerate(b.jaw_geoms):
+                if jaw not in (g1, g2):
                     continue
+                other, sign = (g2, 1.0) if g1 == jaw else (g1, -1.0)
                 lab = b.geom_labels[other]
                 if lab is None or lab.kind != "object":
                     continue
-                touched = out.setdefault(lab.instance, (set(), set()))
-                touched[0].add(jaw_index)
-                touched[1].add(lab.part_label)
+                con = d.contact[row]
+                # MuJoCo's normal points from geom1 to geom2: turn it to point into the object.
+                normal = sign * np.asarray(con.frame[:3], dtype=np.float64)
+                out.setdefault(lab.instance, []).append(JawContact(
+                    jaw_index, lab.part_label, tuple(float(v) for v in con.pos), tuple(float(v) for v in normal)))
+        return out
+
+    def _jaw_boxes(self) -> tuple[JawBox, JawBox]:
+        d, m = self.data, self.model
+        return tuple(  # type: ignore[return-value]
+            JawBox(_pose_matrix(d.geom_xpos[g], d.geom_xmat[g]), m.geom_size[g].copy(), sign)
+            for g, sign in zip(self.built.jaw_geoms, self._jaw_face_sign))
+
+    def _closing_axis(self) -> NDArray[np.float64]:
+        """The TCP's z axis (world): from the fixed jaw towards the moving one."""
+        return self.data.xmat[self.built.tcp_body].reshape(3, 3)[:, 2].copy()
+
+    def _face_signs(self) -> tuple[float, float]:
+        """Which local z side of each jaw box faces the other jaw (its gripping face)."""
+        d = self.data
+        g0, g1 = self.built.jaw_geoms
+        out = []
+        for me, other in ((g0, g1), (g1, g0)):
+            z = d.geom_xmat[me].reshape(3, 3)[:, 2]
+            out.append(1.0 if float((d.geom_xpos[other] - d.geom_xpos[me]) @ z) >= 0.0 else -1.0)
+        return out[0], out[1]
+
+    def pinches(self) -> dict[str, Pinch]:
+        """Every object the jaws pinch right now (whatever the gripper is doing)."""
+        contacts = self._jaw_contacts()
+        if not contacts:
+            return {}
+        boxes, axis = self._jaw_boxes(), self._closing_axis()
+        out = {}
+        for instance, cs in contacts.items():
+            pinch = find_pinch(instance, cs, boxes, axis)
+            if pinch is not None:
+                out[instance] = pinch
         return out
 
     def _update_grasp(self) -> None:
@@ -301,24 +355,44 @@ class SimWorld:
         q_grip = float(d.qpos[b.arm_qpos[6]])
         target = float(self._arm_target[6])
         if self.grasp is not None:
-            if target < self._grasp_q - RELEASE_MARGIN:
-                self._unweld()
+            self._keep_or_lose_pinch(q_grip, target)
             return
         if self._slipping is not None:
             if target < self._grasp_q - RELEASE_MARGIN:
                 self._end_slip()
             return
-        if target - q_grip < CLOSING_MARGIN:
-            return
-        for instance, (jaws, parts) in self._jaw_touches().items():
-            if jaws == {0, 1}:
-                self._grasp_q = q_grip
-                if self.slip_grasps:
-                    self._start_slip(instance)
-                    return
-                self._weld(instance)
-                self.grasp = Grasp(instance, b.objects[instance].label, tuple(sorted(parts)), self.time)
+        squeezing = target - q_grip >= CLOSING_MARGIN and abs(float(d.qvel[b.arm_dof[6]])) <= STALL_SPEED
+        pinches = self.pinches() if squeezing else {}
+        # A pinch must hold, squeezed, for SQUEEZE_STEPS in a row: a brush in passing is no grasp.
+        self._squeeze = {i: self._squeeze.get(i, 0) + 1 for i in pinches}
+        for instance, count in self._squeeze.items():
+            if count < SQUEEZE_STEPS:
+                continue
+            self._grasp_q = q_grip
+            self._squeeze = {}
+            if self.slip_grasps:
+                self._start_slip(instance)
                 return
+            self._weld(instance)
+            self.grasp = self._grasp_record(pinches[instance])
+            return
+
+    def _grasp_record(self, pinch: Pinch) -> Grasp:
+        touched = {c.part for cs in self._jaw_contacts().values() for c in cs}
+        return Grasp(pinch.instance, self.built.objects[pinch.instance].label, pinch.parts, self.time,
+                     touched_parts=tuple(sorted(touched)), fixed_contact=pinch.fixed,
+                     moving_contact=pinch.moving, pinch_angle_deg=pinch.angle_deg)
+
+    def _keep_or_lose_pinch(self, q_grip: float, target: float) -> None:
+        """Release the weld when the gripper opens (commanded or forced) or a jaw lets go."""
+        assert self.grasp is not None
+        if target < self._grasp_q - RELEASE_MARGIN or q_grip < self._grasp_q - RELEASE_MARGIN:
+            self._unweld()
+            return
+        touching = {c.jaw for c in self._jaw_contacts().get(self.grasp.instance, [])}
+        self._jaw_off = 0 if touching == {0, 1} else self._jaw_off + 1
+        if self._jaw_off >= LOSS_STEPS:
+            self._unweld()
 
     def _start_slip(self, instance: str) -> None:
         # The object passes through the jaws until the gripper opens again, so it drops.
@@ -364,6 +438,7 @@ class SimWorld:
         self.data.eq_active[self.built.object_weld[self.grasp.instance]] = 0
         self.model.jnt_range[self._gripper_joint] = self._arm_range[6]
         self.grasp = None
+        self._jaw_off = 0
 
     def _record_contacts(self) -> None:
         d = self.data

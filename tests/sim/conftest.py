@@ -16,7 +16,7 @@ robot_start: [0, 0, 0]
 receptacles:
   - {name: bench_table, kind: table, label: table, pose: [1.05, 0, 0], size: [0.7, 0.8, 0.72]}
 objects:
-  - {name: block, template: toy_block, on: bench_table, at: [-0.2, 0.0]}
+  - {name: block, template: toy_block, scale: 0.6, on: bench_table, at: [-0.2, 0.0]}  # 30 mm: the jaws pinch it near parallel
   - {name: cup, template: mug, on: bench_table, at: [-0.2, 0.22], yaw: 180}
 """
 

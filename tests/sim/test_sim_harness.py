@@ -166,7 +166,7 @@ def test_a_grasp_through_the_z1_driver_shows_in_the_gripper_reading(table_world)
         h.step(0.3)
         block = h.ground_truth.object_pose("block")[:3, 3]
         R = Rotation.from_euler("YX", [45, 90], degrees=True).as_matrix()
-        target = block + np.array([0.0, 0.028, 0.025])
+        target = block + np.array([0.0, 0.018, 0.015])
         q_pre = solve_ik(h.world, target - 0.12 * R[:, 0], R, np.array([0, 2.0, -1.2, -0.5, 0, 1.57]))
         q_at = solve_ik(h.world, target, R, q_pre)
         q_up = solve_ik(h.world, target + np.array([0, 0, 0.15]), R, q_at)

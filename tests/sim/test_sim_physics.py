@@ -72,6 +72,7 @@ def _side_grasp(w: SimWorld, point: np.ndarray, stator_side_offset: float):
     move_arm(w, q_pre, -1.3, 1.5)
     move_arm(w, q_at, -1.3, 1.0)
     move_arm(w, q_at, 0.0, 1.0)
+    w.step(0.2)  # the jaws come to rest on the part: a squeeze, as the grasp skill waits for it
     grasp = w.grasp
     move_arm(w, q_up, 0.0, 1.5)
     w.step(0.5)
@@ -82,7 +83,7 @@ def test_closing_both_jaws_on_an_object_grasps_it_and_it_stays_while_lifted(tabl
     w = SimWorld(table_world)
     w.step(0.3)
     rest = w.object_pose("block")[:3, 3].copy()
-    grasp, q_up = _side_grasp(w, rest + [0, 0, 0.025], 0.028)
+    grasp, q_up = _side_grasp(w, rest + [0, 0, 0.015], 0.018)
     assert grasp is not None and grasp.instance == "block" and grasp.parts == ("block",)
     assert w.object_pose("block")[2, 3] > rest[2] + 0.1  # lifted with the gripper
     assert w.arm_q()[6] < -0.03  # the gripper stalls on the block, it does not close fully
@@ -160,7 +161,7 @@ def test_a_slipping_grasp_drops_the_object(table_world):
     w.step(0.3)
     rest = w.object_pose("block")[:3, 3].copy()
     w.slip_grasps = True
-    grasp, _ = _side_grasp(w, rest + [0, 0, 0.025], 0.028)
+    grasp, _ = _side_grasp(w, rest + [0, 0, 0.015], 0.018)
     assert grasp is None and w.grasp is None
     assert w.object_pose("block")[2, 3] < rest[2] + 0.05  # not carried up with the gripper
 
@@ -169,7 +170,7 @@ def test_release_grasp_drops_a_held_object(table_world):
     w = SimWorld(table_world)
     w.step(0.3)
     rest = w.object_pose("block")[:3, 3].copy()
-    grasp, _ = _side_grasp(w, rest + [0, 0, 0.025], 0.028)
+    grasp, _ = _side_grasp(w, rest + [0, 0, 0.015], 0.018)
     assert grasp is not None
     assert w.release_grasp() == grasp and w.grasp is None
     w.step(1.0)
@@ -212,18 +213,13 @@ people: [{name: bystander, waypoints: [[4.0, 2.0]]}]
     assert hits[0].time == pytest.approx((4.0 - 2.0 - 0.5 - 0.22) / 0.5, abs=0.3)
 
 
-def test_a_held_object_keeps_the_jaws_open_and_loaded_even_if_its_contacts_vanish(table_world):
-    # The weld holds the object between the jaws, so the gripper must not read closed with no
-    # load (what a thin part slipping off the jaw tips would otherwise let the contact solver do).
+def test_a_held_object_keeps_the_jaws_open_and_loaded_while_the_pinch_holds(table_world):
     w = SimWorld(table_world)
     w.step(0.3)
     rest = w.object_pose("block")[:3, 3].copy()
-    grasp, q_up = _side_grasp(w, rest + [0, 0, 0.025], 0.028)
+    grasp, q_up = _side_grasp(w, rest + [0, 0, 0.015], 0.018)
     assert grasp is not None
     q_held = w.arm_q()[6]
-    geoms = w._object_geoms["block"]
-    w.model.geom_contype[geoms] = 0
-    w.model.geom_conaffinity[geoms] = 0
     move_arm(w, q_up, 0.0, 0.5)
     assert w.grasp is not None
     assert w.arm_q()[6] == pytest.approx(q_held, abs=0.01)
@@ -235,17 +231,34 @@ def test_a_held_object_keeps_the_jaws_open_and_loaded_even_if_its_contacts_vanis
     assert w.arm_q()[6] == pytest.approx(0.0, abs=0.02)
 
 
+def test_a_jaw_that_loses_its_contact_loses_the_pinch_and_the_object_drops(table_world):
+    w = SimWorld(table_world)
+    w.step(0.3)
+    rest = w.object_pose("block")[:3, 3].copy()
+    grasp, q_up = _side_grasp(w, rest + [0, 0, 0.015], 0.018)
+    assert grasp is not None and w.object_pose("block")[2, 3] > rest[2] + 0.1
+    geoms = w._object_geoms["block"]
+    saved = w.model.geom_contype[geoms].copy(), w.model.geom_conaffinity[geoms].copy()
+    w.model.geom_contype[geoms] = 0  # nothing touches the block any more: neither jaw holds it
+    w.model.geom_conaffinity[geoms] = 0
+    w.step(0.1)
+    assert w.grasp is None
+    w.model.geom_contype[geoms], w.model.geom_conaffinity[geoms] = saved
+    w.step(1.0)
+    assert w.object_pose("block")[2, 3] < rest[2] + 0.05
+
+
 def test_the_arm_torques_carry_gravity_and_the_held_weight(table_world):
     w = SimWorld(table_world)
     w.step(0.3)
     rest = w.object_pose("block")[:3, 3].copy()
     R = Rotation.from_euler("YX", [45, 90], degrees=True).as_matrix()
-    q_out = solve_ik(w, rest + [-0.1, 0.028, 0.2], R, np.array([0, 2.0, -1.2, -0.5, 0, 1.57]))
+    q_out = solve_ik(w, rest + [-0.1, 0.018, 0.2], R, np.array([0, 2.0, -1.2, -0.5, 0, 1.57]))
     move_arm(w, q_out, -1.2, 1.0)
     w.step(0.3)
     empty = w.arm_tau()[1]
     assert abs(empty) > 1.0  # the shoulder holds the outstretched arm up
-    grasp, q_up = _side_grasp(w, rest + [0, 0, 0.025], 0.028)
+    grasp, q_up = _side_grasp(w, rest + [0, 0, 0.015], 0.018)
     assert grasp is not None
     move_arm(w, q_out, 0.0, 1.0)
     w.step(0.3)
