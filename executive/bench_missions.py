@@ -33,7 +33,14 @@ outcome checked from the simulator's ground truth (never from the tree's own sta
   aux run's (the no-aux trials count only in `ablation`).
 
 Each trial randomises, from `--seed`: the robot's start pose (±0.25 m, ±25°), the objects'
-placements on their receptacles (±3 cm), and the camera noise seed. Rates are in [0, 1].
+placements on their receptacles (±3 cm), the camera and simulated-teacher noise seeds, and the
+words of its queries: an object or part is asked for by another name people use for it ("cup"
+for a mug, "handle" for a tool's grip; `sim.object_library`) in `PARAPHRASE_SHARE` of the
+queries where one exists (`paraphrased_share` reports the share drawn). Rates are in [0, 1].
+
+`belief_truth_agreement` is the share of trials whose robot outcome (the tree's success) equals
+ground truth's `task_success`; `false_successes` lists the trials where the robot claimed a
+success that ground truth denies.
 """
 
 from __future__ import annotations
@@ -62,6 +69,8 @@ SUITES = {
     "quick": {"object": ("kitchen",), "part": ("mug-handle",), "scene_change": 0, "lawn": 1, "person": 0},
     "table2": {"object": ("meeting_room", "kitchen"), "part": (), "scene_change": 0, "lawn": 0, "person": 0},
 }
+PARAPHRASE_SHARE = 0.75
+"""Of the queries whose object or part has other names, the share asked by one of those."""
 ABLATION_WORLDS = ("meeting_room", "kitchen")  # the paper's Table II worlds
 ABLATION_GROUP = "ablation:no_aux"  # object-level trials re-run with the no-aux checkpoint
 
@@ -84,6 +93,9 @@ class Trial:
     person_collisions: int = 0
     closest_person_m: float | None = None
     replans: int = 0
+    robot_success: bool = False  # what the robot believed: the tree ended in success
+    paraphrased: int = 0  # queries (object, part) asked by another name than the label
+    queries: int = 0
 
 
 def _rng_for(seed: int, *words: str) -> np.random.Generator:
@@ -145,6 +157,22 @@ def _object_label(obj: Any) -> str:
     return obj.label or (TEMPLATES[obj.template].label if obj.template else obj.name)
 
 
+def _names(obj: Any) -> tuple[tuple[str, ...], dict[str, tuple[str, ...]]]:
+    """The names people use for an object (its label first) and for each of its parts."""
+    from sim.object_library import resolve
+
+    resolved = resolve(obj, lambda name: (0.5, 0.5, 0.5, 1.0))
+    return resolved.names or (resolved.label,), resolved.part_names
+
+
+def paraphrase(names: tuple[str, ...], rng: np.random.Generator) -> tuple[str, bool]:
+    """A phrase for a query: another of `names` (after the label) in `PARAPHRASE_SHARE` of the
+    draws where there is one, else the label. Returns (phrase, paraphrased?)."""
+    if len(names) > 1 and rng.random() < PARAPHRASE_SHARE:
+        return str(names[1 + int(rng.integers(len(names) - 1))]), True
+    return names[0], False
+
+
 def _receptacle_label(spec: Any, name: str) -> str:
     return next(r.label for r in spec.receptacles if r.name == name)
 
@@ -186,9 +214,10 @@ def plan_trials(suite: str, trials: int, seed: int, procedural: int) -> list[tup
             spec = randomised_world(world, rng)
             candidates = [o for o in spec.objects if o.on and o.appear_at is None]
             obj = candidates[int(rng.integers(len(candidates)))]
-            target, label = _receptacle_label(spec, obj.on), _object_label(obj)
+            target = _receptacle_label(spec, obj.on)
+            label, said = paraphrase(_names(obj)[0], rng)
             plan.append(("object", f"fetch the {label} from the {target} ({world})",
-                         ("object", world, _fetch_steps(target, label, None)), spec))
+                         ("object", world, _fetch_steps(target, label, None), (int(said), 1)), spec))
         for task in groups["part"]:
             label, part, worlds = PART_TASKS[task]
             rng = _rng_for(seed, "part", task, str(trial))
@@ -197,8 +226,12 @@ def plan_trials(suite: str, trials: int, seed: int, procedural: int) -> list[tup
             candidates = [o for o in spec.objects if o.on and _object_label(o) == label and o.appear_at is None]
             obj = candidates[int(rng.integers(len(candidates)))]
             target = _receptacle_label(spec, obj.on)
-            plan.append((f"part:{task}", f"grasp the {label} by its {part} on the {target} ({world})",
-                         (f"part-{task}", world, _fetch_steps(target, label, part)), spec))
+            object_names, part_names = _names(obj)
+            said_object, object_said = paraphrase(object_names, rng)
+            said_part, part_said = paraphrase(part_names.get(part, (part,)), rng)
+            plan.append((f"part:{task}", f"grasp the {said_object} by its {said_part} on the {target} ({world})",
+                         (f"part-{task}", world, _fetch_steps(target, said_object, said_part),
+                          (int(object_said) + int(part_said), 2)), spec))
         for _ in range(groups["scene_change"]):
             spec = randomised_world("lab", _rng_for(seed, "scene", str(trial)))
             plan.append(("scene_change", "fetch the apple put on the lab table after the scan (lab)",
@@ -221,9 +254,11 @@ def plan_trials(suite: str, trials: int, seed: int, procedural: int) -> list[tup
         if not candidates:
             continue
         obj = candidates[int(rng.integers(len(candidates)))]
-        target, label = _receptacle_label(spec, obj.on), _object_label(obj)
+        target = _receptacle_label(spec, obj.on)
+        label, said = paraphrase(_names(obj)[0], rng)
         plan.append(("procedural", f"fetch the {label} from the {target} (procedural:{seed * 1000 + k})",
-                     ("procedural", f"procedural:{seed * 1000 + k}", _fetch_steps(target, label, None)), spec))
+                     ("procedural", f"procedural:{seed * 1000 + k}", _fetch_steps(target, label, None),
+                      (int(said), 1)), spec))
     return plan
 
 
@@ -233,9 +268,11 @@ def run_trial(group: str, description: str, recipe: tuple[str, str, list[dict[st
     from executive.runner import RunConfig, run_mission
     from executive.sim_session import SimSession
 
-    name, world, steps = recipe
+    name, world, steps = recipe[:3]
     mission = _mission(name, world, steps, perception, seed)
     trial = Trial(group, world, description, seed)
+    if len(recipe) > 3:
+        trial.paraphrased, trial.queries = recipe[3]
     session = SimSession.open(mission, image_size=image_size, world=spec)
     config = RunConfig(report_dir=report_dir, progress=False, max_time=max_time,
                        write_pictures=report_dir is not None, image_size=image_size)
@@ -243,6 +280,7 @@ def run_trial(group: str, description: str, recipe: tuple[str, str, list[dict[st
     truth = result.ground_truth or {}
     trial.checks = dict(truth.get("checks", {}))
     trial.success = bool(truth.get("task_success"))
+    trial.robot_success = bool(result.success)
     trial.failed_phase = next((f"{p.index + 1} {p.step}" for p in result.phases if p.status != "success"), None)
     trial.reason = None if trial.success else (result.reason or "goal not met in the simulator")
     trial.elapsed_s, trial.wall_s = result.elapsed, result.wall_s
@@ -333,6 +371,10 @@ def summarise(trials: list[Trial]) -> dict[str, Any]:
         "person_replans": sum(t.replans for t in person),
         "procedural_object_success": _rate([t.checks.get("object_held", False) for t in trials
                                             if t.group == "procedural"]),
+        "belief_truth_agreement": _rate([t.robot_success == t.success for t in trials]),
+        "false_successes": [t.description for t in trials if t.robot_success and not t.success],
+        "paraphrased_share": (round(sum(t.paraphrased for t in trials) / sum(t.queries for t in trials), 4)
+                              if any(t.queries for t in trials) else None),
         "failure_reasons": dict(sorted(reasons.items(), key=lambda kv: -kv[1])),
         "trials": len(trials),
     }
@@ -364,7 +406,7 @@ def _table(trials: list[Trial], summary: dict[str, Any]) -> None:
     console = Console(stderr=True)
     console.print(table)
     keys = ("nav_success", "object_success", "part_success", "overall_success", "scene_change_success",
-            "lawn_path_fraction", "person_collisions", "frame_to_answer_s")
+            "lawn_path_fraction", "person_collisions", "belief_truth_agreement", "frame_to_answer_s")
     console.print("  ".join(f"{k} {summary.get(k)}" for k in keys))
     if "ablation" in summary:
         ablation = Table(title="auxiliary-input ablation (Table II: meeting room, kitchen)")
@@ -474,9 +516,9 @@ def main(argv: list[str]) -> dict[str, Any]:
         for job in list(jobs):
             if job[0] == "object" and job[2][1] in ABLATION_WORLDS:
                 group, description, recipe, spec, seed, _, size, report_dir, max_time = job
-                name, world, steps = recipe
+                name, world, steps = recipe[:3]
                 report_dir = report_dir.with_name(report_dir.name + "-noaux") if report_dir else None
-                jobs.append((ABLATION_GROUP, description + " [no aux]", (f"{name}-noaux", world, steps), spec, seed,
+                jobs.append((ABLATION_GROUP, description + " [no aux]", (f"{name}-noaux", world, steps, *recipe[3:]), spec, seed,
                              perception_config("geff", checkpoints["no_aux"]), size, report_dir, max_time))
     if args.jobs > 1:
         import concurrent.futures

@@ -282,6 +282,15 @@ def run_mission(
     return _tick_loop(mission, config, session, tree, log, wall_start, on_tick)
 
 
+def _with_belief(truth: dict[str, Any] | None, outcome: str, success: bool) -> dict[str, Any] | None:
+    """Ground truth with what the robot believed beside it: its outcome, and whether that
+    agrees with the judge's `task_success` (on hardware there is no judge: left as it is)."""
+    if truth is None or "task_success" not in truth:
+        return truth
+    return {**truth, "robot_outcome": outcome, "robot_success": success,
+            "belief_agrees": success == bool(truth["task_success"])}
+
+
 def _log_perception(session: Session, log: RunLog) -> None:
     from executive.perception_log import LoggedPerception
 
@@ -339,7 +348,7 @@ def _tick_loop(mission: Mission, config: RunConfig, session: Session, tree: Miss
         trajectory=observer.trajectory,
     )
     try:
-        result.ground_truth = session.ground_truth()
+        result.ground_truth = _with_belief(session.ground_truth(), outcome, result.success)
         log.write("run_end", outcome=outcome, success=result.success, reason=reason, ticks=ticks)
         result.events = list(log.events)
         if config.report_dir is not None:

@@ -15,61 +15,36 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from executive.mission import Mission, step_name
+from sim.judge import Goal, Judge
 
-#: Ground truth: an object counts as lifted this far above where it rested, m.
-LIFT_MIN = 0.03
-#: Ground truth: navigation reached a receptacle within this distance of its footprint, m.
-REACH_MAX = 1.0
-
-
-def _receptacle_footprint(receptacle: Any) -> tuple[np.ndarray, float, np.ndarray]:
-    x, y, yaw_deg = receptacle.pose
-    return np.array([x, y]), math.radians(yaw_deg), np.asarray(receptacle.size[:2], dtype=float) / 2.0
-
-
-def distance_to_receptacle(receptacle: Any, xy: np.ndarray) -> float:
-    """Distance (m) from a point to a receptacle's footprint rectangle (0 inside)."""
-    centre, yaw, half = _receptacle_footprint(receptacle)
-    c, s = math.cos(yaw), math.sin(yaw)
-    d = np.asarray(xy, dtype=float) - centre
-    local = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
-    outside = np.maximum(np.abs(local) - half, 0.0)
-    return float(np.linalg.norm(outside))
-
-
-def regions_at(spec: Any, x: float, y: float) -> list[str]:
-    """Labels of the world's ground regions under a point (rectangles min/max)."""
-    out = []
-    for region in spec.regions:
-        (x0, y0), (x1, y1) = region.min, region.max
-        if x0 <= x <= x1 and y0 <= y <= y1:
-            out.append(region.label)
-    return out
-
-
-def _goal_texts(mission: Mission) -> dict[str, Any]:
-    goal: dict[str, Any] = {"target": None, "object": None, "part": None, "within": None, "grasp": False,
-                            "avoid": []}
+def mission_goal(mission: Mission) -> Goal:
+    """What the mission's steps ask, in their own words, for the simulator's judge."""
+    target = obj = within = part = None
+    grasp = False
+    avoid: list[str] = []
     for step in mission.steps:
         name = step_name(step)
         if name == "navigate_to":
-            goal["target"] = step.navigate_to.target
-            goal["avoid"] += [a for a in step.navigate_to.avoid if a not in goal["avoid"]]
+            target = step.navigate_to.target
+            avoid += [a for a in step.navigate_to.avoid if a not in avoid]
         elif name == "search_object":
-            goal["object"], goal["within"] = step.search_object.object, step.search_object.within
+            obj, within = step.search_object.object, step.search_object.within
         elif name == "part_query":
-            goal["part"] = step.part_query.part
+            part = step.part_query.part
         elif name == "grasp":
-            goal["grasp"] = True
-    return goal
+            grasp = True
+    return Goal(target=target, object=obj, within=within, part=part, grasp=grasp, avoid=tuple(avoid))
 
 
-def _label_matches(text: str | None, label: str) -> bool:
-    """'red apple' matches an object labelled 'apple'; 'mug' matches 'mug'."""
-    if not text:
-        return False
-    text, label = text.lower(), label.lower()
-    return text == label or text.endswith(" " + label) or label.endswith(" " + text) or label == text.split()[-1]
+def _teacher_seeded(perception: Any, seed: int) -> Any:
+    """The mission's perception config with the simulated teacher's noise seeded from the run's
+    seed, unless the mission sets the teacher's seed itself."""
+    from perception.config import parse_config
+
+    config = parse_config(perception)
+    if "seed" in config.teacher.model_fields_set:
+        return config
+    return config.model_copy(update={"teacher": config.teacher.model_copy(update={"seed": seed})})
 
 
 class SimSession:
@@ -81,9 +56,11 @@ class SimSession:
         self.ctx = ctx
         self.world = harness.world
         self.spec = self.world.spec
-        self.goal = _goal_texts(mission)
+        self.goal = mission_goal(mission)
         self.description = f"simulation: {mission.world}, seed {mission.seed or 0}"
-        self._rest_z = {name: float(self.world.object_pose(name)[2, 3]) for name in self.world.built.object_body}
+        built = self.world.built
+        self._rest_z = {name: float(self.world.object_pose(name)[2, 3]) for name in built.object_body}
+        self.judge = Judge(self.spec, built.objects, {n: np.asarray(pos) for n, (pos, _) in built.object_home.items()})
         self._region_time: dict[str, float] = {}
         self._region_path: dict[str, float] = {}
         self._path_length = 0.0
@@ -113,7 +90,7 @@ class SimSession:
                 arm=Z1Handle(harness.arm),
                 head_camera=harness.head_camera,
                 wrist_camera=harness.wrist_camera,
-                perception=make_perception(mission.perception),
+                perception=make_perception(_teacher_seeded(mission.perception, mission.seed or 0)),
                 clock=harness.clock,
                 config=SkillConfig(tick_period=1.0 / mission.rate_hz,
                                    battery_low_soc=100.0 * mission.battery_min),
@@ -167,47 +144,35 @@ class SimSession:
         facts = {"base": f"x {x:.2f} m  y {y:.2f} m  yaw {math.degrees(yaw):.0f}°",
                  "under": self.harness.ground_truth.ground_under_robot()}
         if grasp is not None:
-            facts["gripper"] = f"holding {grasp.object_label} by {', '.join(grasp.parts)}"
+            facts["gripper"] = f"holding {grasp.object_label} by {', '.join(grasp.parts) or 'no single part'}"
         calls = getattr(self.ctx.perception, "calls", None)
         if calls:
             facts["perception"] = ", ".join(f"{k} {v}" for k, v in sorted(calls.items()))
         return facts
 
     def ground_truth(self) -> dict[str, Any]:
-        """What really happened, with the mission's goal checked against it."""
+        """What really happened, with the mission's goal checked against it by `sim.judge`."""
         world, goal = self.world, self.goal
         x, y, yaw = world.base_pose()
         grasp = world.grasp
-        held = None
+        lifted = 0.0
         if grasp is not None:
             lifted = float(world.object_pose(grasp.instance)[2, 3]) - self._rest_z.get(grasp.instance, 0.0)
-            held = {"instance": grasp.instance, "object": grasp.object_label, "parts": list(grasp.parts),
-                    "lifted_m": round(lifted, 4)}
-        checks: dict[str, bool] = {}
-        target_distance = None
-        if goal["target"] is not None:
-            matches = [r for r in self.spec.receptacles if r.label == goal["target"] or r.name == goal["target"]]
-            if matches:
-                target_distance = min(distance_to_receptacle(r, np.array([x, y])) for r in matches)
-                checks["reached_target"] = target_distance <= REACH_MAX
-        if goal["grasp"]:
-            checks["object_held"] = bool(held and _label_matches(goal["object"], held["object"])
-                                         and held["lifted_m"] >= LIFT_MIN)
-            if goal["part"]:
-                checks["part_held"] = bool(held and checks["object_held"] and goal["part"] in held["parts"])
+        verdict = self.judge.verdict(goal, (x, y), grasp, lifted, self._region_path, self._path_length)
         run_time = max(self.ctx.clock.now(), 1e-9)
-        avoid_fraction = {area: round(self._region_time.get(area, 0.0) / run_time, 4) for area in goal["avoid"]
+        avoid_fraction = {area: round(self._region_time.get(area, 0.0) / run_time, 4) for area in goal.avoid
                           if area != "person"}
         path = max(self._path_length, 1e-9)
-        avoid_path = {area: round(self._region_path.get(area, 0.0) / path, 4) for area in goal["avoid"]
+        avoid_path = {area: round(self._region_path.get(area, 0.0) / path, 4) for area in goal.avoid
                       if area != "person"}
         people = [c for c in world.contacts if c.object_label == "person" or c.instance in
                   {p.name for p in self.spec.people}]
+        target = verdict.target_distance_m
         return {
             "base_pose": [round(x, 4), round(y, 4), round(yaw, 4)],
             "path_length_m": round(self._path_length, 3),
-            "held": held,
-            "target_distance_m": None if target_distance is None else round(target_distance, 3),
+            "held": verdict.held,
+            "target_distance_m": None if target is None else round(target, 3),
             "region_time_s": {k: round(v, 3) for k, v in sorted(self._region_time.items())},
             "avoid_time_fraction": avoid_fraction,
             "avoid_path_fraction": avoid_path,
@@ -216,8 +181,8 @@ class SimSession:
             "contacts": [{"t": round(c.time, 3), "robot": c.robot_part, "with": c.instance, "label": c.object_label}
                          for c in world.contacts[:50]],
             "person_collisions": len(people),
-            "checks": checks,
-            "task_success": bool(checks) and all(checks.values()),
+            "checks": verdict.checks,
+            "task_success": verdict.task_success,
         }
 
     def close(self) -> None:

@@ -119,6 +119,7 @@ class GeomSpec(_Strict):
     type: GeomType
     size: tuple[float, ...]
     part: str = Field(min_length=1)
+    part_names: tuple[str, ...] = Field(default=(), description="other names people use for this part, e.g. 'handle' for a grip")
     pos: Vec3 = (0.0, 0.0, 0.0)
     euler: Vec3 = (0.0, 0.0, 0.0)
     rgba: RGBA | None = None
@@ -143,6 +144,7 @@ class ObjectSpec(_Strict):
 
     name: str = Field(pattern=r"^[a-z][a-z0-9_]*$")
     label: str | None = Field(default=None, description="object label; defaults to the template's")
+    names: tuple[str, ...] = Field(default=(), description="other names people use for it, e.g. 'cup' for a mug")
     category: Category | None = None
     template: str | None = None
     scale: float = Field(default=1.0, gt=0.2, le=5.0)

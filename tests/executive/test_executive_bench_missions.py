@@ -193,3 +193,41 @@ def test_the_person_walks_in_and_stops_on_the_robots_way_before_it_gets_there(se
     walk = float(np.linalg.norm(stop - np.array(person.waypoints[0]))) / person.speed
     robot_there = float(np.linalg.norm(stop - start)) / 0.45
     assert person.start_time + walk <= robot_there - 1.0 + 1e-6 or person.start_time == 0.0
+
+
+# --- belief against truth, and paraphrased queries ----------------------------------------------
+
+def test_belief_truth_agreement_counts_and_lists_the_successes_ground_truth_denies() -> None:
+    trials = [
+        Trial("object", "kitchen", "honest success", 0, True, {"object_held": True}, robot_success=True),
+        Trial("object", "lab", "claimed, denied", 1, False, {"object_held": False}, robot_success=True),
+        Trial("part:mug-handle", "kitchen", "honest failure", 2, False, {"part_held": False}),
+        Trial("object", "office", "modest", 3, True, {"object_held": True}, robot_success=False),
+    ]
+    summary = summarise(trials)
+    assert summary["belief_truth_agreement"] == 0.5
+    assert summary["false_successes"] == ["claimed, denied"]
+
+
+def test_at_least_half_of_the_planned_object_and_part_queries_are_paraphrased() -> None:
+    from executive.bench_missions import plan_trials
+
+    said = asked = 0
+    for seed in (0, 1, 2):
+        for _, description, recipe, _ in plan_trials("default", 2, seed, 4):
+            if len(recipe) > 3:
+                said, asked = said + recipe[3][0], asked + recipe[3][1]
+    assert asked >= 60 and said / asked >= 0.5
+
+
+def test_a_paraphrase_is_another_name_of_the_thing_and_the_draw_follows_the_seed() -> None:
+    import numpy as np
+
+    from executive.bench_missions import paraphrase
+
+    names = ("mug", "cup", "coffee mug")
+    draws = [paraphrase(names, np.random.default_rng(s)) for s in range(50)]
+    assert {p for p, _ in draws} <= set(names)
+    assert all(said == (p != "mug") for p, said in draws)
+    assert draws == [paraphrase(names, np.random.default_rng(s)) for s in range(50)]
+    assert paraphrase(("screwdriver",), np.random.default_rng(0)) == ("screwdriver", False)
