@@ -39,11 +39,14 @@ def test_the_readme_task_grasps_the_mug_by_its_handle_in_the_kitchen(tmp_path: P
     truth = result.ground_truth
     assert truth is not None
     assert truth["held"] is not None, result.reason
-    assert truth["held"]["object"] == "mug" and "handle" in truth["held"]["parts"]
+    assert truth["held"]["object"] == "mug" and truth["held"]["parts"] == ["handle"]
     assert truth["held"]["lifted_m"] >= 0.03
-    assert result.success and truth["task_success"]
+    assert result.success and truth["task_success"] and truth["belief_agrees"]
     report = json.loads((tmp_path / "report.json").read_text())
     assert all(report["phase_success"].values())
+    held = report["ground_truth"]["held"]  # both jaws on the handle, in an opposing pinch
+    assert held["jaws"]["fixed"]["part"] == held["jaws"]["moving"]["part"] == "handle"
+    assert held["pinch_angle_deg"] >= 150.0
 
 
 def test_semantic_navigation_reaches_the_car_and_keeps_off_the_lawn(tmp_path: Path) -> None:
@@ -52,7 +55,7 @@ def test_semantic_navigation_reaches_the_car_and_keeps_off_the_lawn(tmp_path: Pa
     truth = result.ground_truth
     assert truth is not None and truth["checks"]["reached_target"], result.reason
     assert truth["avoid_time_fraction"]["lawn"] <= 0.05
-    assert truth["avoid_path_fraction"]["lawn"] <= 0.05
+    assert truth["avoid_path_fraction"]["lawn"] <= 0.02 and truth["checks"]["stayed_off"]
     assert sum(truth["region_path_m"].values()) == pytest.approx(truth["path_length_m"], abs=0.01)
     assert result.success
 

@@ -136,8 +136,8 @@ def test_the_wrist_camera_sees_the_object_it_approaches(table_world):
     w.step(0.3)
     block = w.object_pose("block")[:3, 3]
     R = Rotation.from_euler("YX", [45, 90], degrees=True).as_matrix()
-    target = block + np.array([0, 0, 0.025])
-    q = solve_ik(w, target - 0.15 * R[:, 0], R, np.array([0, 2.0, -1.2, -0.5, 0, 1.57]))
+    target = block + np.array([0, 0, 0.015])
+    q = solve_ik(w, target - 0.11 * R[:, 0], R, np.array([0, 2.0, -1.2, -0.5, 0, 1.57]))
     move_arm(w, q, -1.0, 1.5)
     w.step(0.3)
     frame = wrist_camera(w, noise=DepthNoise.none(2.0)).capture()
