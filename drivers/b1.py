@@ -47,13 +47,37 @@ class B1Limits:
 
 
 @dataclass(frozen=True)
+class B1Plausible:
+    """What a HighState may report before the driver calls the frame corrupt or forged: the
+    B1's physical envelope with a wide margin (m, m/s, rad, rad/s, m/s^2, %).
+
+    The CRC is public, so any sender can make a valid frame; these bounds catch impossible
+    content (NaN, inf, a robot at 10 km/s) whoever sent it."""
+
+    position: float = 1.0e5  # |odometry x, y, z| (m): a long day's walk, far from float32 trouble
+    velocity: float = 5.0  # |forward, side, up| (the B1 walks at most 1.8 m/s)
+    yaw_speed: float = 20.0
+    body_height: Range = (0.0, 1.5)
+    angle: float = 3.2  # |roll, pitch, yaw| (rad, +-pi with float32 round-off)
+    gyroscope: float = 50.0
+    accelerometer: float = 200.0
+    quaternion: float = 1.5  # |any component|
+    foot_raise_height: float = 1.0
+
+
+@dataclass(frozen=True)
 class B1Config:
-    """Driver settings. Timeouts in s; `stop_frames_on_close` stop frames are sent by close()."""
+    """Driver settings. Timeouts in s; `stop_frames_on_close` stop frames are sent by close().
+
+    The HighState has no frame counter, so a state frame that repeats the previous one byte
+    for byte does not refresh the state: after `state_timeout_s` of repeats the state is stale
+    (a live B1's IMU noise changes every frame)."""
 
     rate_hz: float = 500.0
     command_timeout_s: float = 0.2
     state_timeout_s: float = 0.1
     limits: B1Limits = field(default_factory=B1Limits)
+    plausible: B1Plausible = field(default_factory=B1Plausible)
     gait_type: int = GaitType.TROT
     speed_level: int = SpeedLevel.LOW
     stop_frames_on_close: int = 5
@@ -68,6 +92,37 @@ def _finite(what: str, **values: float) -> None:
     for name, v in values.items():
         if not isinstance(v, (int, float)) or not math.isfinite(v):
             raise LimitError(f"B1Base.{what}: {name} must be a finite number, got {v!r}")
+
+
+_MODES = frozenset(int(m) for m in B1Mode)
+
+
+def plausible_high_state(msg: HighState, bounds: B1Plausible) -> str | None:
+    """None if `msg` could come from a B1, else what is wrong with it (for the log)."""
+    if msg.mode not in _MODES:
+        return f"unknown mode {msg.mode}"
+    imu = msg.imu
+    floats = (*msg.position, *msg.velocity, msg.yaw_speed, msg.body_height, msg.progress, msg.foot_raise_height,
+              *imu.rpy, *imu.quaternion, *imu.gyroscope, *imu.accelerometer)  # fmt: skip
+    # One sum: any NaN or inf makes it non-finite; float32 wire values cannot overflow it.
+    if not math.isfinite(math.fsum(floats)):
+        return "non-finite value"
+    checks = (
+        ("position", max(map(abs, msg.position)) <= bounds.position),
+        ("velocity", max(map(abs, msg.velocity)) <= bounds.velocity),
+        ("yaw_speed", abs(msg.yaw_speed) <= bounds.yaw_speed),
+        ("body_height", bounds.body_height[0] <= msg.body_height <= bounds.body_height[1]),
+        ("foot_raise_height", abs(msg.foot_raise_height) <= bounds.foot_raise_height),
+        ("rpy", max(map(abs, imu.rpy)) <= bounds.angle),
+        ("quaternion", max(map(abs, imu.quaternion)) <= bounds.quaternion),
+        ("gyroscope", max(map(abs, imu.gyroscope)) <= bounds.gyroscope),
+        ("accelerometer", max(map(abs, imu.accelerometer)) <= bounds.accelerometer),
+        ("soc", 0 <= msg.bms.soc <= 100),
+    )
+    for name, ok in checks:
+        if not ok:
+            return f"{name} out of range"
+    return None
 
 
 _build_b1_state = message_builder(B1State)  # built every cycle: skips the frozen __init__
@@ -101,6 +156,10 @@ class B1Base(DriverCore):
         self._state: B1State | None = None
         self._raw_state: HighState | None = None
         self._state_time: float | None = None
+        self._last_frame: bytes | None = None  # the last accepted state frame, to spot repeats
+        self._content_time: float | None = None  # when its content first arrived
+        self._repeat_time: float | None = None  # when a valid frame (new or repeated) last arrived
+        self.last_rejection: str | None = None  # why the latest implausible frame was refused
         self._first_step_time: float | None = None
         self.last_command: HighCmd | None = None
         self._decode = last_frame_memo(decode_high_state)  # a robot standing still repeats its state
@@ -207,6 +266,12 @@ class B1Base(DriverCore):
         return self._velocity_stale
 
     # ------------------------------------------------------------------ cycle
+    @property
+    def frames_rejected(self) -> int:
+        """Every state frame refused: by the transport (wrong size, wrong sender) and here
+        (bad CRC, implausible content)."""
+        return self.stats.frames_rejected + self.transport.counters.rejected
+
     def _read_states(self, now: float) -> None:
         while (frame := self.transport.receive(0.0)) is not None:
             try:
@@ -214,10 +279,20 @@ class B1Base(DriverCore):
             except CodecError:
                 self.stats.frames_rejected += 1
                 continue
+            problem = plausible_high_state(msg, self.config.plausible)
+            if problem is not None:
+                # Counts as missing: the state watchdog keeps running from the last good frame.
+                self.stats.frames_rejected += 1
+                self.last_rejection = problem
+                continue
             self.stats.states_received += 1
-            self._raw_state = msg
-            self._state = state_from_high_state(msg, now)
-            self._state_time = now
+            self._repeat_time = now
+            if frame != self._last_frame:
+                self._last_frame, self._content_time = frame, now
+                self._raw_state = msg
+                self._state = state_from_high_state(msg, now)
+            # A repeat is no news: the state ages from when its content first arrived.
+            self._state_time = self._content_time
 
     def _watchdogs(self, now: float) -> None:
         cfg = self.config
@@ -227,6 +302,8 @@ class B1Base(DriverCore):
         if reference is not None and now - reference > cfg.state_timeout_s and self._fault is None:
             self.stats.state_timeouts += 1
             age = "never received" if self._state_time is None else f"{(now - reference) * 1000:.0f} ms old"
+            if self._repeat_time is not None and self._state_time is not None and self._repeat_time > self._state_time:
+                age += " (frames still arrive, repeating it unchanged)"
             self._raise_fault(FaultKind.STATE_TIMEOUT, f"B1 state {age} (limit {cfg.state_timeout_s * 1000:.0f} ms)")
         if (
             self._velocity_stamp is not None

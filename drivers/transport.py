@@ -7,8 +7,9 @@ A transport moves whole frames (``bytes``). ``send(frame)`` never blocks for lon
 - ``sent``: frames handed to the carrier,
 - ``received``: frames returned by ``receive``,
 - ``dropped``: frames lost inside the transport (queue overflow, injected drops, send errors),
-- ``rejected``: frames the transport refused (wrong size, failed ``accept`` check, garbage bytes
-  skipped while resynchronising a byte stream).
+- ``rejected``: frames the transport refused (wrong size, failed ``accept`` check, a datagram
+  from a sender other than the configured remote, garbage bytes skipped while resynchronising
+  a byte stream).
 
 Carriers: :class:`UdpTransport` (here), :class:`MemoryTransport` / :func:`memory_pair` (here,
 lock-step without threads), :class:`drivers.transport_serial.SerialTransport`,
@@ -167,18 +168,44 @@ def memory_pair(capacity: int = 256) -> tuple[MemoryTransport, MemoryTransport]:
     return a, b
 
 
+def interface_toward(remote: Address) -> str:
+    """The local IPv4 address of the interface the kernel routes `remote` through.
+
+    A connected UDP socket sends nothing: `connect` only chooses the route. Raises
+    TransportError when there is no route (the robot's network is not up)."""
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        probe.connect(remote)
+        return str(probe.getsockname()[0])
+    except OSError as exc:
+        raise TransportError(f"no interface reaches {remote[0]}:{remote[1]}: {exc}") from exc
+    finally:
+        probe.close()
+
+
+def _resolve(address: Address) -> Address:
+    """(host, port) with the host as a dotted IPv4 address, as `recvfrom` reports senders."""
+    try:
+        return (socket.gethostbyname(address[0]), int(address[1]))
+    except OSError as exc:
+        raise TransportError(f"UdpTransport: cannot resolve {address[0]!r}: {exc}") from exc
+
+
 class UdpTransport:
     """Datagram transport: one frame per datagram, non-blocking socket.
 
-    bind: local (host, port); port 0 picks a free one (see `local_address`).
-    remote: where `send` goes; None with `reply_to_sender=True` answers whoever sent last
-    (a controller stand-in serving one client). `frame_sizes`: if given, datagrams of other
-    lengths are rejected and counted.
+    bind: local (host, port); port 0 picks a free one (see `local_address`). None binds the
+    interface that routes to `remote` (see `interface_toward`), never every interface: pass
+    ("0.0.0.0", port) explicitly to listen everywhere.
+    remote: where `send` goes, and the only sender whose datagrams are accepted (others are
+    counted as rejected: anyone else on the network could otherwise speak for the robot).
+    None with `reply_to_sender=True` answers whoever sent last (a controller stand-in serving
+    one client). `frame_sizes`: if given, datagrams of other lengths are rejected and counted.
     """
 
     def __init__(
         self,
-        bind: Address = ("0.0.0.0", 0),
+        bind: Address | None = None,
         remote: Address | None = None,
         *,
         reply_to_sender: bool = False,
@@ -189,7 +216,13 @@ class UdpTransport:
         if remote is None and not reply_to_sender:
             raise ValueError("UdpTransport: give a remote address or reply_to_sender=True")
         self.counters = TransportCounters()
-        self._remote = remote
+        self._remote = _resolve(remote) if remote is not None else None
+        # Checked on every datagram unless this end serves whoever talks to it.
+        self._only_from = None if reply_to_sender else self._remote
+        if bind is None:
+            if self._remote is None:
+                raise ValueError("UdpTransport: give a bind address when there is no remote")
+            bind = (interface_toward(self._remote), 0)
         self._reply_to_sender = reply_to_sender
         self._frame_sizes = frame_sizes
         self._accept = accept
@@ -251,6 +284,9 @@ class UdpTransport:
                 if self._closed:
                     return None
                 raise TransportError(f"UdpTransport.receive: {exc}") from exc
+            if self._only_from is not None and (sender[0], sender[1]) != self._only_from:
+                self.counters.rejected += 1
+                continue
             if self._frame_sizes is not None and len(data) not in self._frame_sizes:
                 self.counters.rejected += 1
                 continue

@@ -1,6 +1,6 @@
 """`geff hw ...`: the day-one hardware check tool.
 
-    geff hw b1 status [--remote HOST:PORT] [--local PORT]
+    geff hw b1 status [--remote HOST:PORT] [--local PORT] [--bind HOST]
     geff hw b1 walk --vx VX [--vy VY] [--wz WZ] --duration S
     geff hw z1 status | move --q q1,...,q6 [--gripper G] [--duration S] | passive
     geff hw sim b1|z1 --listen HOST:PORT [--duration S]
@@ -8,12 +8,17 @@
 Defaults are the real addresses (B1 high level 192.168.123.220:8082 from local port 8090; Z1
 controller 127.0.0.1:8071 from local port 8072). Point --remote at a stand-in started with
 `geff hw sim` to try everything on one machine. State is printed as one JSON object.
+
+The local socket binds the interface that routes to --remote (not every interface; --bind
+0.0.0.0 asks for that) and accepts state frames only from --remote itself. Exit codes: 0 done,
+1 the device failed or did not answer, 2 invalid arguments.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from typing import Any
@@ -69,19 +74,30 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
 def _net(parser: argparse.ArgumentParser, remote: str, local: int) -> None:
     parser.add_argument("--remote", default=remote, help=f"HOST:PORT of the controller (default {remote})")
     parser.add_argument("--local", type=int, default=local, help=f"local UDP port to bind (default {local}; 0 = any)")
+    parser.add_argument("--bind", default=None, metavar="HOST",
+                        help="local address to bind (default: the interface that reaches --remote; 0.0.0.0 = all)")
     parser.add_argument("--timeout", type=float, default=2.0, help="seconds to wait for the first state (default 2)")
 
 
-def _error(message: str) -> int:
-    print(f"geff hw: {message}", file=sys.stderr)
-    return 1
+def _error(message: str, code: int = 1) -> int:
+    """Print `message` (control characters escaped) and return `code` (2 = invalid input)."""
+    from executive.terminal import printable
+
+    print(f"geff hw: {printable(message)}", file=sys.stderr)
+    return code
+
+
+def _print_json(data: dict[str, Any]) -> None:
+    # allow_nan=False: NaN is not JSON; the drivers' plausibility filters keep it out of states.
+    print(json.dumps(data, indent=2, allow_nan=False))
 
 
 def _udp(args: argparse.Namespace, state_size: int):  # type: ignore[no-untyped-def]
-    from drivers.transport import UdpTransport, parse_address
+    from drivers.transport import UdpTransport, interface_toward, parse_address
 
     remote = parse_address(args.remote)
-    return UdpTransport(("0.0.0.0", args.local), remote, frame_sizes=(state_size,))
+    host = args.bind if args.bind is not None else interface_toward(remote)
+    return UdpTransport((host, args.local), remote, frame_sizes=(state_size,))
 
 
 def _wait(driver: Any, predicate: Any, timeout_s: float, stepping: bool = True) -> bool:
@@ -161,8 +177,8 @@ def _b1_status(args: argparse.Namespace) -> int:
     with base:
         if not _wait_first_state(base, args.timeout):
             return _error(f"b1 status: no HighState from {args.remote} within {args.timeout} s "
-                          f"({base.stats.frames_rejected} bad frames)")  # fmt: skip
-        print(json.dumps(_b1_json(base), indent=2))
+                          f"({base.frames_rejected} frames rejected)")  # fmt: skip
+        _print_json(_b1_json(base))
     return 0
 
 
@@ -172,7 +188,10 @@ def _b1_walk(args: argparse.Namespace) -> int:
     from drivers.messages import DriverError
 
     if not 0 < args.duration <= 60:
-        return _error(f"b1 walk: --duration {args.duration} must be in (0, 60] s")
+        return _error(f"b1 walk: --duration {args.duration} must be in (0, 60] s", 2)
+    for name in ("vx", "vy", "wz"):
+        if not math.isfinite(getattr(args, name)):
+            return _error(f"b1 walk: --{name} {getattr(args, name)} is not a finite number", 2)
     try:
         base: B1Base = _open_b1(args)
     except (OSError, ValueError) as exc:
@@ -183,6 +202,12 @@ def _b1_walk(args: argparse.Namespace) -> int:
         base.idle()
         if not _wait(base, lambda: base.mode_reached, 3.0):
             return _error(f"b1 walk: the B1 did not report a stand (mode {base.state.mode})")
+        base.walk()
+        if not _wait(base, lambda: base.mode_reached, 2.0):
+            mode = base.state.mode if base.state is not None else "none"
+            base.idle()
+            return _error(f"b1 walk: the B1 did not report WALK (reported mode {mode}, fault {base.fault}); "
+                          "nothing streamed")  # fmt: skip
         base.start()
         try:
             out = base.set_velocity(args.vx, args.vy, args.wz)
@@ -193,6 +218,10 @@ def _b1_walk(args: argparse.Namespace) -> int:
                       file=sys.stderr)  # fmt: skip
             end = time.monotonic() + args.duration
             while time.monotonic() < end:
+                if base.state is None or base.state.mode != B1Mode.WALK:
+                    base.safe_stop("the B1 left WALK while walking")
+                    return _error(f"b1 walk: stopped: the B1 reported mode {base.state and base.state.mode} "
+                                  "instead of WALK")  # fmt: skip
                 base.set_velocity(args.vx, args.vy, args.wz)
                 time.sleep(0.02)
             base.set_velocity(0.0, 0.0, 0.0)
@@ -203,7 +232,7 @@ def _b1_walk(args: argparse.Namespace) -> int:
             return _error(f"b1 walk: stopped: {exc}")
         if base.fault is not None:
             return _error(f"b1 walk: stopped: {base.fault}")
-        print(json.dumps(_b1_json(base), indent=2))
+        _print_json(_b1_json(base))
     return 0
 
 
@@ -253,7 +282,7 @@ def _z1_status(args: argparse.Namespace) -> int:
     except (OSError, ValueError) as exc:
         return _error(str(exc))
     with arm:
-        print(json.dumps(_z1_json(arm), indent=2))
+        _print_json(_z1_json(arm))
     return 0
 
 
@@ -266,7 +295,7 @@ def _z1_passive(args: argparse.Namespace) -> int:
         arm.passive()
         if not _wait(arm, lambda: arm.fsm_confirmed, 2.0):
             return _error(f"z1 passive: not confirmed ({arm.fault or arm.fsm})")
-        print(json.dumps(_z1_json(arm), indent=2))
+        _print_json(_z1_json(arm))
     return 0
 
 
@@ -324,15 +353,15 @@ def _z1_move(args: argparse.Namespace) -> int:
     try:
         target = np.array(parse_joint_list(args.q))
     except ValueError as exc:
-        return _error(f"z1 move: {exc}")
+        return _error(f"z1 move: {exc}", 2)
     bad = [i for i in range(6) if not ARM_LOWER[i] <= target[i] <= ARM_UPPER[i]]
     if bad:
         i = bad[0]
-        return _error(f"z1 move: --q joint{i + 1} = {target[i]} rad outside [{ARM_LOWER[i]:.4f}, {ARM_UPPER[i]:.4f}]")
+        return _error(f"z1 move: --q joint{i + 1} = {target[i]} rad outside [{ARM_LOWER[i]:.4f}, {ARM_UPPER[i]:.4f}]", 2)
     if args.gripper is not None and not -np.pi / 2 <= args.gripper <= 0.0:
-        return _error(f"z1 move: --gripper {args.gripper} outside [-pi/2, 0] rad (negative = open)")
+        return _error(f"z1 move: --gripper {args.gripper} outside [-pi/2, 0] rad (negative = open)", 2)
     if args.duration is not None and not 0 < args.duration <= 60:
-        return _error(f"z1 move: --duration {args.duration} must be in (0, 60] s")
+        return _error(f"z1 move: --duration {args.duration} must be in (0, 60] s", 2)
     try:
         arm = _z1_connect(args, "move")
     except (OSError, ValueError) as exc:
@@ -353,7 +382,7 @@ def _z1_move(args: argparse.Namespace) -> int:
             return _error(f"z1 move: {exc}")
         if arm.fault is not None or not ok:
             return _error(f"z1 move: stopped: {arm.fault or 'trajectory did not finish'}")
-        print(json.dumps(_z1_json(arm), indent=2))
+        _print_json(_z1_json(arm))
     return 0
 
 

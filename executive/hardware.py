@@ -1,8 +1,8 @@
 """`--robot ROBOT.yaml`: the real robot's addresses, ports and cameras, and its `Session`.
 
     name: b1-lab
-    base:  {remote: 192.168.123.220:8082, local: 0.0.0.0:8090}      # B1 high-level UDP
-    arm:   {remote: 127.0.0.1:8071, local: 0.0.0.0:8072}            # z1_controller UDP
+    base:  {remote: 192.168.123.220:8082, local: 192.168.123.10:8090}  # B1 high-level UDP
+    arm:   {remote: 127.0.0.1:8071}                                    # z1_controller UDP
     T_base_arm: {xyz: [0.2, 0.0, 0.1], rpy_deg: [0, 0, 0]}
     cameras:
       head:  {driver: realsense, serial: "123456", width: 640, height: 480, fps: 15,
@@ -12,7 +12,9 @@
     perception: {connect: tcp/192.168.123.50:7447}                  # optional override
 
 The file is read with the same hostile-input-safe loader as missions and every problem is
-reported as `file:line: field: message`. The session starts the drivers' own control threads on
+reported as `file:line: field: message`. `local` is optional: without it the link binds the
+interface that routes to `remote` (never every interface unless `local: 0.0.0.0:PORT` says so),
+and each link accepts datagrams only from its `remote`. The session starts the drivers' own control threads on
 the wall clock; nothing is commanded until the tree's first tick, and `safe_stop` stops the base
 and holds the arm. Everything is opened before anything moves: a part that cannot be opened
 (a camera SDK not installed, a port in use) fails the run with its reason and no motion.
@@ -47,11 +49,12 @@ def _address(value: Any) -> Any:
 
 
 class UdpEndpoint(_Strict):
-    """A UDP link: where the device listens (`remote`) and the local bind address."""
+    """A UDP link: where the device listens (`remote`) and the local bind address (None: the
+    interface that reaches `remote`, any port)."""
 
     transport: Literal["udp"] = "udp"
     remote: tuple[str, int]
-    local: tuple[str, int] = ("0.0.0.0", 0)
+    local: tuple[str, int] | None = None
 
     _addresses = field_validator("remote", "local", mode="before")(_address)
 

@@ -111,8 +111,30 @@ class B1Faults:
     ignore_commands: bool = False
 
 
+def _b1_command_finite(cmd: b1c.HighCmd) -> bool:
+    """Every float of a HighCmd is finite (a NaN velocity would poison the plant for good)."""
+    return all_finite((cmd.foot_raise_height, cmd.body_height, *cmd.position, *cmd.euler, *cmd.velocity,
+                       cmd.yaw_speed, *cmd.d_com_xy, *cmd.d_stand_foot_xy))  # fmt: skip
+
+
+def _z1_command_finite(cmd: z1c.SendCmd) -> bool:
+    """Every float of a SendCmd's payload is finite."""
+    payload = cmd.payload
+    if isinstance(payload, z1c.JointCmds):
+        return all_finite([v for j in payload.joints for v in (j.t, j.w, j.pos, j.kp, j.kw)])
+    if isinstance(payload, z1c.TrajCmd):
+        return all_finite((*payload.posture0, *payload.posture1, payload.gripper_pos, payload.max_speed,
+                           payload.stop_time))  # fmt: skip
+    return True
+
+
 class B1HighLevelController(_Threaded):
-    """Answers HighCmd frames with HighState frames, one per `step()`."""
+    """Answers HighCmd frames with HighState frames, one per `step()`.
+
+    A command with a non-finite value is refused (counted in `commands_rejected`), as the real
+    controller would be expected to. Each state frame carries a frame counter in `reserve`: it
+    stands in for the sensor noise that makes a live B1's frames differ, so that the driver's
+    repeated-frame staleness check sees a standing stand-in as alive and a frozen one as stale."""
 
     def __init__(self, transport: Transport, plant: BasePlant, clock: Clock, config: B1ControllerConfig | None = None) -> None:
         self.transport = transport
@@ -131,6 +153,7 @@ class B1HighLevelController(_Threaded):
         self._frozen_frame: bytes | None = None
         self._bms = b1c.BmsState(soc=self.config.soc, cell_vol=(3300,) * 30)
         self._foot_force = (self.config.foot_force_standing,) * 4
+        self._frame_counter = 0
         # A held command arrives as the same bytes every cycle: decode it once.
         self._decode = last_frame_memo(b1c.decode_high_cmd)
 
@@ -154,6 +177,9 @@ class B1HighLevelController(_Threaded):
                 self.commands_rejected += 1
                 continue
             if self.faults.ignore_commands:
+                continue
+            if not _b1_command_finite(cmd):
+                self.commands_rejected += 1
                 continue
             self.commands_received += 1
             self.last_command = cmd
@@ -204,7 +230,7 @@ class B1HighLevelController(_Threaded):
         gait = cmd.gait_type if cmd is not None and self.mode == b1c.B1Mode.WALK else 0
         return _build_high_state(
             imu, _LEG_MOTORS, self._bms, force, force, int(self.mode), 0.0, gait, 0.0, (x, y, 0.0), height,
-            (vx, vy, 0.0), wz, _ZERO4, _ZERO12, _ZERO12, _NO_REMOTE, 0, 0, (0, 0), (0, 0), 0, self.config.encrypted_crc,
+            (vx, vy, 0.0), wz, _ZERO4, _ZERO12, _ZERO12, _NO_REMOTE, self._frame_counter, 0, (0, 0), (0, 0), 0, self.config.encrypted_crc,
         )  # fmt: skip
 
     def _send_state(self) -> None:
@@ -216,6 +242,7 @@ class B1HighLevelController(_Threaded):
             frame = self._frozen_frame
         else:
             self._frozen_frame = None
+            self._frame_counter = (self._frame_counter + 1) & 0xFFFFFFFF
             frame = b1c.encode_high_state(self.state_message())
         self.transport.send(frame)
 
@@ -277,7 +304,8 @@ _build_recv_state = message_builder(z1c.RecvState)
 
 
 class Z1Controller(_Threaded):
-    """Answers SendCmd frames with RecvState frames, one per `step()`. Starts in PASSIVE."""
+    """Answers SendCmd frames with RecvState frames, one per `step()`. Starts in PASSIVE.
+    A command with a non-finite value is refused (counted in `commands_rejected`)."""
 
     def __init__(self, transport: Transport, plant: ArmPlant, clock: Clock, config: Z1ControllerConfig | None = None) -> None:
         self.transport = transport
@@ -289,6 +317,7 @@ class Z1Controller(_Threaded):
         self.commands_received = 0
         self.last_command: z1c.SendCmd | None = None
         self.refused_transitions = 0
+        self.commands_rejected = 0
         self._last_command_time: float | None = None
         self._last_time: float | None = None
         self._lower = np.array(self.config.lower)
@@ -353,8 +382,12 @@ class Z1Controller(_Threaded):
             try:
                 cmd = self._decode(frame)
             except CodecError:
+                self.commands_rejected += 1
                 continue
             if self.faults.ignore_commands:
+                continue
+            if not _z1_command_finite(cmd):
+                self.commands_rejected += 1
                 continue
             self.commands_received += 1
             self.last_command = cmd

@@ -166,12 +166,22 @@ def test_fault_clears_once_state_flows_again(sim_clock: SimClock) -> None:
     rig.driver.set_velocity(0.2, 0.0, 0.0)
 
 
-def test_frozen_state_is_not_mistaken_for_a_fault_but_no_state_is(sim_clock: SimClock) -> None:
+def test_a_frozen_state_repeated_unchanged_is_stale_after_the_state_timeout(sim_clock: SimClock) -> None:
+    # The HighState has no frame counter: a frame repeated byte for byte is no news.
     rig = make(sim_clock)
     rig.tick()
     rig.controller.faults.frozen = True
-    rig.run_for(0.3)
-    assert rig.driver.fault is None  # frames still arrive; their content is the controller's business
+    rig.run_for(0.09)
+    assert rig.driver.fault is None
+    rig.run_for(0.02)
+    fault = rig.driver.fault
+    assert fault is not None and fault.kind == FaultKind.STATE_TIMEOUT and "repeating" in fault.detail
+
+
+def test_a_standing_stand_in_is_not_stale(sim_clock: SimClock) -> None:
+    rig = make(sim_clock)
+    rig.run_for(4.0)  # nothing commanded, nothing moves: the frame counter still advances
+    assert rig.driver.fault is None
 
 
 def test_no_state_ever_is_a_fault(sim_clock: SimClock) -> None:

@@ -78,7 +78,7 @@ def test_z1_status_move_passive(capsys, z1_standin) -> None:  # type: ignore[no-
 )
 def test_z1_move_rejects_bad_targets_before_moving(capsys, q: str, message: str) -> None:  # type: ignore[no-untyped-def]
     code, _, err = run(capsys, "hw", "z1", "move", "--remote", "127.0.0.1:9", "--local", "0", "--q", q)
-    assert code == 1 and message in err
+    assert code == 2 and message in err  # invalid input
 
 
 def test_hw_sim_runs_for_a_duration(capsys) -> None:  # type: ignore[no-untyped-def]

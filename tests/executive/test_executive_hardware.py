@@ -26,7 +26,7 @@ def test_a_robot_config_gives_addresses_ports_and_camera_poses(tmp_path: Path) -
     path.write_text(ROBOT)
     config = load_robot_config(path)
     assert config.base.remote == ("192.168.123.220", 8082) and config.base.local == ("0.0.0.0", 8090)
-    assert config.arm.local == ("0.0.0.0", 0)
+    assert config.arm.local is None  # bind the interface that reaches the remote, not 0.0.0.0
     T = config.T_base_arm.matrix()
     assert np.allclose(T[:3, 3], [0.2, 0.0, 0.1]) and np.allclose(T[:3, 0], [0, 1, 0], atol=1e-12)
     assert config.cameras["head"].intrinsics.fx == 610
