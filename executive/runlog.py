@@ -7,13 +7,21 @@ so far readable (each is flushed and ends in a newline).
 
 Events: `run_start`, `status` (a tree node changed status), `skill_*` and `stop_motion` (from the
 skills), `perception` (a call to the perception service), `plan` (a new base path or goal),
-`driver_fault` (a fault appeared or cleared), `preempted`, `exception`, `safe_stop`, `run_end`.
+`driver_fault` (a fault appeared or cleared), `preempted`, `exception`, `safe_stop`,
+`interrupt_ignored` (Ctrl-C pressed during the safe stop), `run_end`.
+
+A run never destroys an earlier one: the log is written into a fresh hidden file beside `path`
+and moved into place by `commit()` once the session has started. An earlier `run.jsonl` (and
+its `report.json`) is then kept as `run.N.jsonl` (`report.N.json`), N the first free number.
+A run that fails to start calls `discard()`: the folder is as it was.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
+import tempfile
 import threading
 from pathlib import Path
 from typing import IO, Any, Callable, Mapping
@@ -46,9 +54,14 @@ class RunLog:
     """Append-only JSON-lines log on the run's clock. Callable as `log(event, fields)`."""
 
     def __init__(self, path: Path | None, now: Callable[[], float]) -> None:
-        self.path = path
+        self.path = path  # where the log ends up (after `commit`)
         self._now = now
-        self._file: IO[str] | None = open(path, "w", encoding="utf-8") if path is not None else None
+        self._file: IO[str] | None = None
+        self._partial: Path | None = None  # where it is written until then
+        if path is not None:
+            fd, name = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=".partial", dir=path.parent)
+            self._partial = Path(name)
+            self._file = os.fdopen(fd, "w", encoding="utf-8")
         self._lock = threading.Lock()
         self.seq = 0
         self.events: list[dict[str, Any]] = []  # kept in memory for the report
@@ -70,11 +83,41 @@ class RunLog:
             listener(record)
         return record
 
+    def commit(self) -> None:
+        """Move the log into place (the session has started), keeping an earlier run's log and
+        report under the first free `run.N.jsonl` / `report.N.json`. Idempotent."""
+        with self._lock:
+            if self._partial is None or self.path is None:
+                return
+            if self.path.exists():
+                _keep_earlier_run(self.path)
+            os.replace(self._partial, self.path)
+            self._partial = None
+
+    def discard(self) -> None:
+        """Close and delete a log that was never committed (the run did not start)."""
+        self.close()
+        if self._partial is not None:
+            self._partial.unlink(missing_ok=True)
+            self._partial = None
+
     def close(self) -> None:
         with self._lock:
             if self._file is not None:
                 self._file.close()
                 self._file = None
+
+
+def _keep_earlier_run(log_path: Path) -> None:
+    """Rename `run.jsonl` (and `report.json` beside it) to the first free `run.N.jsonl`."""
+    folder, stem = log_path.parent, log_path.stem
+    n = 1
+    while (folder / f"{stem}.{n}.jsonl").exists() or (folder / f"report.{n}.json").exists():
+        n += 1
+    os.replace(log_path, folder / f"{stem}.{n}.jsonl")
+    report = folder / "report.json"
+    if report.exists():
+        os.replace(report, folder / f"report.{n}.json")
 
 
 def read_log(path: Path) -> list[dict[str, Any]]:

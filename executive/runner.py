@@ -10,10 +10,16 @@ Lifecycle of one run:
    the running skill and its motion), on `max_time`, or on any exception;
 4. always: stop the tree, `session.safe_stop` (base zero, arm hold), log `safe_stop` and
    `run_end`, write the report (report.json, tree dot+SVG, map picture), close the session.
+   Step 4 cannot be interrupted: a Ctrl-C during it is noted (`interrupt_ignored`) and ignored
+   until the robot is stopped and the report written.
+
+The log becomes `run.jsonl` only once the session has started (see `executive.runlog`): a run
+that fails to start leaves the folder's earlier run as it was.
 """
 
 from __future__ import annotations
 
+import os
 import signal
 import threading
 import time
@@ -90,12 +96,20 @@ class RunResult:
 
 
 class _Interrupt:
-    """SIGINT -> a flag the tick loop reads between ticks (never an exception mid-tick)."""
+    """SIGINT -> a flag the tick loop reads between ticks (never an exception mid-tick).
+
+    A second Ctrl-C while ticking raises KeyboardInterrupt (a tick that hangs can be left);
+    once `shield()` is called (the safe stop has begun) every Ctrl-C is only counted."""
 
     def __init__(self) -> None:
         self.requested = threading.Event()
+        self.ignored = 0
+        self._shielded = False
         self._previous: Any = None
         self._installed = False
+
+    def shield(self) -> None:
+        self._shielded = True
 
     def __enter__(self) -> "_Interrupt":
         if threading.current_thread() is threading.main_thread():
@@ -104,6 +118,11 @@ class _Interrupt:
         return self
 
     def _handle(self, signum: int, frame: Any) -> None:
+        if self._shielded:
+            self.ignored += 1
+            # os.write, not print: a signal handler may run in the middle of another print.
+            os.write(2, b"geff: stopping the robot safely and writing the report; Ctrl-C is ignored until done\n")
+            return
         if self.requested.is_set():  # a second Ctrl-C: the user means it
             raise KeyboardInterrupt
         self.requested.set()
@@ -275,10 +294,11 @@ def run_mission(
         except Exception as error:  # a step the skills cannot build: nothing has moved yet
             raise RunError(f"cannot build the mission's tree: {type(error).__name__}: {error}") from error
     except BaseException:
-        log.close()
+        log.discard()  # nothing ran: an earlier run's log in this folder stays as it was
         if session is not None:
             session.close()
         raise
+    log.commit()
     return _tick_loop(mission, config, session, tree, log, wall_start, on_tick)
 
 
@@ -301,37 +321,47 @@ def _tick_loop(mission: Mission, config: RunConfig, session: Session, tree: Miss
               session=session.description, steps=mission.step_names(), rate_hz=mission.rate_hz)
     outcome, reason, ticks = "failure", None, 0
     progress = Progress(mission, tree, enabled=config.progress)
-    with _Interrupt() as interrupt, progress:
-        try:
-            while True:
-                tree.root.tick_once()
-                ticks += 1
-                now = clock.now()
-                observer.after_tick(now)
-                progress.update(now - start, session, log)
-                if on_tick is not None:
-                    on_tick(ticks, session)
-                if tree.root.status == Status.SUCCESS:
-                    outcome = "success"
-                    break
-                if tree.root.status == Status.FAILURE:
-                    outcome, reason = "failure", _reason_of(tree)
-                    break
-                if interrupt.requested.is_set():
-                    outcome, reason = "preempted", "interrupted (Ctrl-C)"
-                    break
-                if config.max_time is not None and now - start >= config.max_time:
-                    outcome, reason = "timeout", f"run time limit of {config.max_time:g} s reached"
-                    break
-                session.advance(period)
-        except KeyboardInterrupt:
-            outcome, reason = "preempted", "interrupted (Ctrl-C)"
-        except Exception as error:
-            outcome, reason = "exception", f"{type(error).__name__}: {error}"
-            log.write("exception", error=reason, traceback=traceback.format_exc(limit=8))
-        finally:
-            stop_facts = _stop(tree, session, observer, log, outcome, reason)
-    now = clock.now()
+    with _Interrupt() as interrupt:
+        with progress:
+            try:
+                while True:
+                    tree.root.tick_once()
+                    ticks += 1
+                    now = clock.now()
+                    observer.after_tick(now)
+                    progress.update(now - start, session, log)
+                    if on_tick is not None:
+                        on_tick(ticks, session)
+                    if tree.root.status == Status.SUCCESS:
+                        outcome = "success"
+                        break
+                    if tree.root.status == Status.FAILURE:
+                        outcome, reason = "failure", _reason_of(tree)
+                        break
+                    if interrupt.requested.is_set():
+                        outcome, reason = "preempted", "interrupted (Ctrl-C)"
+                        break
+                    if config.max_time is not None and now - start >= config.max_time:
+                        outcome, reason = "timeout", f"run time limit of {config.max_time:g} s reached"
+                        break
+                    session.advance(period)
+            except KeyboardInterrupt:
+                outcome, reason = "preempted", "interrupted (Ctrl-C)"
+            except Exception as error:
+                outcome, reason = "exception", f"{type(error).__name__}: {error}"
+                log.write("exception", error=reason, traceback=traceback.format_exc(limit=8))
+            finally:
+                interrupt.shield()  # from here to the report, Ctrl-C is noted, not obeyed
+                stop_facts = _stop(tree, session, observer, log, outcome, reason)
+        return _finish(mission, config, session, tree, log, observer, interrupt,
+                       (outcome, reason, ticks, start, wall_start, stop_facts))
+
+
+def _finish(mission: Mission, config: RunConfig, session: Session, tree: MissionTree, log: RunLog,
+            observer: "_Observer", interrupt: _Interrupt, run: tuple[Any, ...]) -> RunResult:
+    """Log the end, write the report and close the session (still shielded from Ctrl-C)."""
+    outcome, reason, ticks, start, wall_start, stop_facts = run
+    now = session.ctx.clock.now()
     result = RunResult(
         success=outcome == "success", reason=reason, elapsed=now - start,
         wall_s=time.monotonic() - wall_start, ticks=ticks, phases=observer.phases, outcome=outcome,
@@ -340,6 +370,8 @@ def _tick_loop(mission: Mission, config: RunConfig, session: Session, tree: Miss
     )
     try:
         result.ground_truth = session.ground_truth()
+        if interrupt.ignored:
+            log.write("interrupt_ignored", count=interrupt.ignored, reason="Ctrl-C during the safe stop")
         log.write("run_end", outcome=outcome, success=result.success, reason=reason, ticks=ticks)
         result.events = list(log.events)
         if config.report_dir is not None:
