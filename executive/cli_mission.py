@@ -1,15 +1,26 @@
 """`geff run`, `geff task`, `geff validate`, `geff tree`, `geff schema`.
 
-Errors go to stderr as `file:line: field: message` and the exit status is 1; nothing moves
-unless the mission validated.
+Errors go to stderr as `file:line: field: message` (control characters escaped) and the exit
+status is 2 for invalid input (a mission, world, task text or override that does not
+validate); nothing moves unless the mission, its world and the overrides validated. A run that
+starts and fails exits 1.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
+from typing import Any
+
+from executive.terminal import printable
+
+#: Exit status for input that does not validate (nothing ran).
+EXIT_INVALID = 2
+#: `--max-time` range, s of run time (the mission-wide timeout's range).
+MAX_TIME_RANGE = (0.1, 86_400.0)
 
 
 def _add_run_options(parser: argparse.ArgumentParser) -> None:
@@ -56,9 +67,9 @@ def _print_issues(error: Exception) -> None:
     issues = getattr(error, "issues", None)
     if issues:
         for issue in issues:
-            print(issue, file=sys.stderr)
+            print(printable(str(issue)), file=sys.stderr)
     else:
-        print(error, file=sys.stderr)
+        print(printable(str(error)), file=sys.stderr)
 
 
 def _validate(args: argparse.Namespace) -> int:
@@ -72,8 +83,8 @@ def _validate(args: argparse.Namespace) -> int:
             _print_issues(exc)
             failed += 1
             continue
-        print(f"{name}: ok ({mission.name}: {' -> '.join(mission.step_names())})")
-    return 1 if failed else 0
+        print(printable(f"{name}: ok ({mission.name}: {' -> '.join(mission.step_names())})"))
+    return EXIT_INVALID if failed else 0
 
 
 def _schema(args: argparse.Namespace) -> int:
@@ -83,11 +94,11 @@ def _schema(args: argparse.Namespace) -> int:
     return 0
 
 
-def _load(path: str):  # type: ignore[no-untyped-def]
+def _load(path: str, check_world: bool = True):  # type: ignore[no-untyped-def]
     from executive.mission_loader import MissionError, load_mission
 
     try:
-        return load_mission(path)
+        return load_mission(path, check_world=check_world)
     except MissionError as exc:
         _print_issues(exc)
         return None
@@ -98,7 +109,7 @@ def _tree(args: argparse.Namespace) -> int:
 
     mission = _load(args.mission)
     if mission is None:
-        return 1
+        return EXIT_INVALID
     out = args.out
     if args.format == "svg" and out is None:
         out = str(Path(args.mission).with_suffix(".svg"))
@@ -110,17 +121,60 @@ def _tree(args: argparse.Namespace) -> int:
     return 0
 
 
+class OverrideError(ValueError):
+    """A command-line override does not validate; the message names the flag."""
+
+
+def _override_value(field: str, flag: str, value: Any) -> Any:
+    """`value` checked against the Mission field's own type and range (the same validation as
+    in a mission file)."""
+    from pydantic import TypeAdapter, ValidationError
+
+    from executive.mission import Mission
+
+    info = Mission.model_fields[field]
+    try:
+        from typing import Annotated
+
+        return TypeAdapter(Annotated[info.annotation, info], config={"allow_inf_nan": False}).validate_python(value)
+    except ValidationError as error:
+        raise OverrideError(f"{flag} {value}: {error.errors()[0]['msg']}") from None
+
+
 def _overrides(mission, args: argparse.Namespace):  # type: ignore[no-untyped-def]
-    update = {}
-    if args.world:
-        update["world"] = args.world
+    """The mission with the command line's overrides, each validated; OverrideError."""
+    update: dict[str, Any] = {}
+    if args.world is not None:
+        update["world"] = _override_value("world", "--world", args.world)
     if args.seed is not None:
-        update["seed"] = args.seed
-    if args.rate:
-        update["rate_hz"] = args.rate
+        update["seed"] = _override_value("seed", "--seed", args.seed)
+    if args.rate is not None:
+        update["rate_hz"] = _override_value("rate_hz", "--rate", args.rate)
+    max_time = getattr(args, "max_time", None)
+    if max_time is not None and not (math.isfinite(max_time) and MAX_TIME_RANGE[0] <= max_time <= MAX_TIME_RANGE[1]):
+        raise OverrideError(f"--max-time {max_time}: must be a finite number of seconds in "
+                            f"[{MAX_TIME_RANGE[0]:g}, {MAX_TIME_RANGE[1]:g}]")
     if getattr(args, "perception", None):
         update["perception"] = mission.perception.model_copy(update={"backend": args.perception})
     return mission.model_copy(update=update) if update else mission
+
+
+def _checked(mission, args: argparse.Namespace, source: str, check_world: bool = True):  # type: ignore[no-untyped-def]
+    """Overrides applied and (in simulation, when `check_world`) the world checked; None after
+    printing why."""
+    from executive.mission_loader import MissionError, check_mission_world
+
+    try:
+        mission = _overrides(mission, args)
+        if check_world and not getattr(args, "robot", None):
+            check_mission_world(mission, "--world" if args.world is not None else source)
+    except OverrideError as error:
+        print(printable(f"geff: {error}"), file=sys.stderr)
+        return None
+    except MissionError as error:
+        _print_issues(error)
+        return None
+    return mission
 
 
 def _task(args: argparse.Namespace) -> int:
@@ -130,9 +184,11 @@ def _task(args: argparse.Namespace) -> int:
     try:
         mission = mission_from_task(args.text, world=args.world or "kitchen")
     except TaskParseError as exc:
-        print(f"geff task: {exc}", file=sys.stderr)
-        return 1
-    mission = _overrides(mission, args)
+        print(printable(f"geff task: {exc}"), file=sys.stderr)
+        return EXIT_INVALID
+    mission = _checked(mission, args, "task")
+    if mission is None:
+        return EXIT_INVALID
     if args.dry_run:
         print(mission_to_yaml(mission), end="")
         return 0
@@ -140,10 +196,15 @@ def _task(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    mission = _load(args.mission)
+    # The file's own world is checked with the file's lines; an overridden one after the overrides.
+    own_world = args.world is None and not args.robot
+    mission = _load(args.mission, check_world=own_world)
     if mission is None:
-        return 1
-    return _execute(_overrides(mission, args), args)
+        return EXIT_INVALID
+    mission = _checked(mission, args, args.mission, check_world=not own_world)
+    if mission is None:
+        return EXIT_INVALID
+    return _execute(mission, args)
 
 
 def _execute(mission, args: argparse.Namespace) -> int:  # type: ignore[no-untyped-def]

@@ -32,11 +32,11 @@ from scipy.spatial.transform import Rotation
 
 from executive.mission import Mission
 from executive.mission_loader import MissionError, MissionIssue, _message, _normalise_loc, format_field
-from executive.safe_yaml import YamlInputError, load_located
+from executive.safe_yaml import YamlInputError, load_located, read_regular_file
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 def _address(value: Any) -> Any:
@@ -115,9 +115,7 @@ def load_robot_config(path: str | Path) -> RobotConfig:
     """Read and validate ROBOT.yaml; MissionError lists every problem as file:line: field: message."""
     source = str(path)
     try:
-        located = load_located(Path(path).read_bytes())
-    except OSError as error:
-        raise MissionError([MissionIssue(source, 1, "", f"cannot read: {error.strerror or error}")]) from None
+        located = load_located(read_regular_file(path))
     except YamlInputError as error:
         raise MissionError([MissionIssue(source, error.line or 1, "", error.message)]) from None
     try:

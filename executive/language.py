@@ -391,14 +391,47 @@ def _mission(parsed: ParsedTask, name: str | None, world: str) -> Mission:
                    description=parsed.text)
 
 
+_FIELD_WORDS = {"target": "the place", "until": "the place to explore for", "avoid": "the areas to avoid",
+                "object": "the object", "within": "the place it is on", "part": "the part", "name": "the name",
+                "world": "the world", "description": "the task text"}
+
+
+def _mission_or_task_error(parsed: ParsedTask, name: str | None, world: str) -> Mission:
+    """`_mission`, with every size or value error of the mission model as a TaskParseError."""
+    from pydantic import ValidationError
+
+    try:
+        return _mission(parsed, name, world)
+    except ValidationError as error:
+        said = []
+        for e in error.errors():
+            words = [_FIELD_WORDS[p] for p in e["loc"] if isinstance(p, str) and p in _FIELD_WORDS]
+            what = words[-1] if words else ".".join(str(p) for p in e["loc"]) or "the task"
+            said.append(f"{what}: {str(e['msg']).removeprefix('Value error, ')}")
+        raise TaskParseError("the task cannot become a mission: " + "; ".join(dict.fromkeys(said)),
+                             parsed.understood()) from None
+
+
+def _check_sense(parsed: ParsedTask, mission: Mission) -> None:
+    """Refuse a task that parses but makes no sense (a target also avoided, a person to grasp)."""
+    from executive.mission_loader import check_meaning
+
+    problems = check_meaning(mission)
+    if problems:
+        raise TaskParseError("the task makes no sense: " + "; ".join(msg for _, msg in problems) + ".",
+                             parsed.understood())
+
+
 def parse_task(text: str, name: str | None = None, world: str = "kitchen") -> ParsedTask:
-    """Parse a task text; returns its fields and mission. TaskParseError when not understood."""
+    """Parse a task text; returns its fields and mission. TaskParseError when not understood,
+    too long for the mission's limits, or meaningless (see `mission_loader.check_meaning`)."""
     if not isinstance(text, str):
         raise TaskParseError(f"a task must be text, not {type(text).__name__}")
     if len(text) > MAX_TASK_CHARS:
         raise TaskParseError(f"the task is {len(text)} characters; tasks are limited to {MAX_TASK_CHARS}")
     parsed = _Parser(text).parse()
-    parsed.mission = _mission(parsed, name, world)
+    parsed.mission = _mission_or_task_error(parsed, name, world)
+    _check_sense(parsed, parsed.mission)
     return parsed
 
 

@@ -37,14 +37,20 @@ def _texts(value: Any) -> Any:
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # allow_inf_nan=False: NaN and inf are refused as such ("should be a finite number"), not
+    # by a range check that NaN fails with a misleading bound.
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+#: Shortest budget a step or mission may have, s: less than a tick is not a budget.
+MIN_TIMEOUT_S = 0.1
 
 
 class StepParams(_Strict):
     """Keys every step accepts."""
 
     retries: int | None = Field(None, ge=0, le=20, description="extra attempts after a failure")
-    timeout: float | None = Field(None, gt=0, le=86_400, description="budget per attempt, s")
+    timeout: float | None = Field(None, ge=MIN_TIMEOUT_S, le=86_400, description="budget per attempt, s")
 
 
 class ExploreParams(StepParams):
@@ -169,13 +175,13 @@ class StartPose(_Strict):
 class Timeouts(_Strict):
     """Default per-attempt budgets by step kind and for the whole mission, s."""
 
-    mission: float = Field(900.0, gt=0, le=86_400)
-    explore: float = Field(240.0, gt=0, le=86_400)
-    navigate_to: float = Field(180.0, gt=0, le=86_400)
-    search_object: float = Field(60.0, gt=0, le=86_400)
-    wrist_multiview: float = Field(90.0, gt=0, le=86_400)
-    part_query: float = Field(30.0, gt=0, le=86_400)
-    grasp: float = Field(90.0, gt=0, le=86_400)
+    mission: float = Field(900.0, ge=MIN_TIMEOUT_S, le=86_400)
+    explore: float = Field(240.0, ge=MIN_TIMEOUT_S, le=86_400)
+    navigate_to: float = Field(180.0, ge=MIN_TIMEOUT_S, le=86_400)
+    search_object: float = Field(60.0, ge=MIN_TIMEOUT_S, le=86_400)
+    wrist_multiview: float = Field(90.0, ge=MIN_TIMEOUT_S, le=86_400)
+    part_query: float = Field(30.0, ge=MIN_TIMEOUT_S, le=86_400)
+    grasp: float = Field(90.0, ge=MIN_TIMEOUT_S, le=86_400)
 
 
 class Mission(_Strict):
@@ -189,7 +195,7 @@ class Mission(_Strict):
     steps: list[Step] = Field(default_factory=list, max_length=32)
     retries: int = Field(1, ge=0, le=20, description="default extra attempts per step")
     timeouts: Timeouts = Field(default_factory=Timeouts)
-    rate_hz: float = Field(10.0, gt=0, le=1000, description="tree tick rate on the run's clock")
+    rate_hz: float = Field(10.0, ge=0.1, le=1000, description="tree tick rate on the run's clock, Hz")
     seed: int | None = Field(None, ge=0, le=2**32 - 1)
     start: StartPose | None = None
     battery_min: float = Field(0.15, ge=0, le=1, description="the guard stops the mission when the "

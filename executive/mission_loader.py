@@ -6,6 +6,10 @@ Validation has three stages, each reporting all the problems it finds:
 3. step order: a sequence that cannot work (a part query with no object located before it,
    a grasp with nothing located) is an error, not a runtime surprise.
 A `task` text is parsed into steps here, so a file with an unparseable task fails validation.
+4. meaning: a target that is also an area to avoid, a person or a patch of ground to grasp, an
+   object that says nothing ("the thing") are errors with the reason.
+`load_mission` reads only regular files, bounded while reading, and (by default) loads and
+checks the mission's world too (`executive.world_check`).
 """
 
 from __future__ import annotations
@@ -13,12 +17,12 @@ from __future__ import annotations
 import difflib
 from dataclasses import dataclass
 from pathlib import Path as FsPath
-from typing import Any, Iterable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 from pydantic import BaseModel, ValidationError
 
 from executive.mission import STEP_NAMES, Mission, step_name
-from executive.safe_yaml import MAX_BYTES, LocatedData, YamlInputError, load_located
+from executive.safe_yaml import LocatedData, YamlInputError, load_located, read_regular_file
 
 
 @dataclass(frozen=True)
@@ -142,6 +146,57 @@ def check_step_order(mission: Mission) -> list[tuple[tuple[Any, ...], str]]:
     return problems
 
 
+#: Words for people: never something to grasp.
+PERSON_WORDS = frozenset({"person", "people", "man", "men", "woman", "women", "child", "children", "kid", "kids",
+                          "human", "humans", "boy", "girl", "baby", "someone", "somebody", "pedestrian",
+                          "passer-by", "operator", "me", "you", "him", "her", "them", "us"})
+#: Words for the ground: a region to walk on or avoid, never something to grasp.
+GROUND_WORDS = frozenset({"floor", "lawn", "road", "carpet", "tile", "sidewalk", "ground", "grass", "rug",
+                          "street", "pavement", "driveway", "field", "parking lot", "path"})
+#: Words that do not say what the object is.
+VAGUE_WORDS = frozenset({"thing", "things", "object", "objects", "stuff", "something", "anything", "item",
+                         "items", "it", "one", "whatever", "that", "this"})
+
+
+def _same_place(a: str, b: str) -> bool:
+    return " ".join(a.lower().split()) == " ".join(b.lower().split())
+
+
+def check_meaning(mission: Mission) -> list[tuple[tuple[Any, ...], str]]:
+    """Missions that parse but make no sense, as (loc, message): see the module docstring."""
+    problems: list[tuple[tuple[Any, ...], str]] = []
+    avoided: list[str] = []
+    for index, step in enumerate(mission.steps):
+        name = step_name(step)
+        params = getattr(step, name)
+        loc = ("steps", index, name)
+        if name == "navigate_to":
+            avoided = list(params.avoid)
+            if any(_same_place(params.target, area) for area in avoided):
+                problems.append(((*loc, "avoid"), f"the target '{params.target}' is also an area to avoid: "
+                                                  "the robot cannot go there and stay off it"))
+        elif name == "search_object":
+            head = params.object.lower().split()[-1]
+            if params.object.lower() in VAGUE_WORDS or head in VAGUE_WORDS:
+                problems.append(((*loc, "object"), f"'{params.object}' does not say what to look for; name the "
+                                                   "object (e.g. 'the red mug')"))
+            if params.within is not None and any(_same_place(params.within, a) for a in avoided):
+                problems.append(((*loc, "within"), f"'{params.within}' is where the object is and also an area "
+                                                   "to avoid"))
+        elif name == "grasp":
+            located = next((s for s in reversed(mission.steps[:index]) if step_name(s) == "search_object"), None)
+            if located is None:
+                continue
+            text = located.search_object.object.lower()
+            head = text.split()[-1]
+            if head in PERSON_WORDS or text in PERSON_WORDS:
+                problems.append((loc, f"'{located.search_object.object}' is a person: the robot never grasps people"))
+            elif head in GROUND_WORDS or text in GROUND_WORDS:
+                problems.append((loc, f"'{located.search_object.object}' is a region of ground, not an object to "
+                                      "grasp"))
+    return problems
+
+
 def validate_data(located: LocatedData, source: str) -> Mission:
     """Validate plain data (with lines) into a Mission with its steps resolved; MissionError."""
     if not isinstance(located.data, dict):
@@ -163,7 +218,7 @@ def validate_data(located: LocatedData, source: str) -> Mission:
         except TaskParseError as exc:
             raise MissionError([MissionIssue(source, located.line_of(("task",)), "task", str(exc))]) from None
         mission = mission.model_copy(update={"steps": parsed.steps})
-    problems = check_step_order(mission)
+    problems = check_step_order(mission) + check_meaning(mission)
     if problems:
         line_loc = (lambda loc: loc) if mission.task is None else (lambda loc: ("task",))
         raise MissionError([
@@ -181,19 +236,43 @@ def parse_mission(raw: bytes | str, source: str = "<mission>") -> Mission:
     return validate_data(located, source)
 
 
-def load_mission(path: str | FsPath) -> Mission:
-    """Read and validate a mission file; MissionError (with file:line) on any problem."""
-    path = FsPath(path)
+def load_mission(path: str | FsPath, check_world: bool = True) -> Mission:
+    """Read and validate a mission file (and its world, unless `check_world` is False);
+    MissionError (with file:line) on any problem. Only a regular file is read, and never more
+    than `safe_yaml.MAX_BYTES` of it."""
     source = str(path)
     try:
-        size = path.stat().st_size
-        if size > MAX_BYTES:  # refuse before reading a huge file into memory
-            raise MissionError([MissionIssue(source, 1, "", f"file is {size} bytes; mission files are "
-                                                            f"limited to {MAX_BYTES} bytes")])
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise MissionError([MissionIssue(source, 0, "", f"cannot read: {exc.strerror or exc}")]) from None
-    return parse_mission(raw, source)
+        raw = read_regular_file(path)
+    except YamlInputError as exc:
+        raise MissionError([MissionIssue(source, exc.line or 1, "", exc.message)]) from None
+    try:
+        located = load_located(raw)
+    except YamlInputError as exc:
+        raise MissionError([MissionIssue(source, exc.line or 1, "", exc.message)]) from None
+    mission = validate_data(located, source)
+    if check_world:
+        world_line = located.line_of(("world",)) if "world" in located.data else 1
+        by_task = mission.task is not None
+        check_mission_world(mission, source, world_line,
+                            lambda loc: located.line_of(("task",) if by_task else loc))
+    return mission
+
+
+def check_mission_world(mission: Mission, source: str, line: int = 1,
+                        line_of: Callable[[tuple[Any, ...]], int] | None = None) -> Any:
+    """Load `mission.world` safely and check the places the mission names exist there; returns
+    the WorldSpec, MissionError otherwise (the world file's own line in each message).
+    `line`: where the mission says `world`; `line_of(loc)`: where a step field is."""
+    from executive.world_check import check_against_world, load_mission_world
+
+    spec, issues = load_mission_world(mission.world, source, line)
+    if issues:
+        raise MissionError(issues)
+    problems = check_against_world(mission, spec, mission.world)
+    if problems:
+        where = line_of or (lambda loc: line)
+        raise MissionError([MissionIssue(source, where(loc), format_field(loc), msg) for loc, msg in problems])
+    return spec
 
 
 def mission_to_yaml(mission: Mission) -> str:

@@ -19,6 +19,7 @@ that fails to start leaves the folder's earlier run as it was.
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import threading
@@ -183,8 +184,6 @@ class _Observer:
         self._pose()
 
     def _pose(self) -> None:
-        import math
-
         try:
             T = self.session.ctx.T_map_base()
         except Exception:  # no pose (a driver without state yet): nothing to draw
@@ -269,6 +268,8 @@ def run_mission(
     `session`, `make_step` and `guard` replace the defaults (tests); `on_tick(tick, session)` is
     called after every tick (tests use it to inject faults or Ctrl-C)."""
     config = config or RunConfig()
+    if config.max_time is not None and not (math.isfinite(config.max_time) and config.max_time > 0):
+        raise RunError(f"max_time must be a finite number of seconds > 0, got {config.max_time}")
     report_dir = config.report_dir
     if report_dir is not None:
         report_dir.mkdir(parents=True, exist_ok=True)
@@ -344,7 +345,9 @@ def _tick_loop(mission: Mission, config: RunConfig, session: Session, tree: Miss
                     if config.max_time is not None and now - start >= config.max_time:
                         outcome, reason = "timeout", f"run time limit of {config.max_time:g} s reached"
                         break
-                    session.advance(period)
+                    # A step never runs past the time limit: the last one is cut to what is left.
+                    left = math.inf if config.max_time is None else start + config.max_time - now
+                    session.advance(min(period, left))
             except KeyboardInterrupt:
                 outcome, reason = "preempted", "interrupted (Ctrl-C)"
             except Exception as error:

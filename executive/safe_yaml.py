@@ -11,6 +11,9 @@ validation errors can say `file:line: field: message`.
 
 from __future__ import annotations
 
+import errno
+import os
+import stat
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -52,9 +55,46 @@ class LocatedData:
         return 1
 
 
-def _check_text(raw: bytes) -> str:
-    if len(raw) > MAX_BYTES:
-        raise YamlInputError(f"file is {len(raw)} bytes; mission files are limited to {MAX_BYTES} bytes")
+_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
+          (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
+
+
+def read_regular_file(path: "str | os.PathLike[str]", max_bytes: int = MAX_BYTES) -> bytes:
+    """The bytes of a regular file of at most `max_bytes`; YamlInputError (line 0) otherwise.
+
+    The type is checked on the opened descriptor (a symlink to /dev/zero is a device, whatever
+    its name), the open does not block (a FIFO with no writer would hang it), and the read
+    itself is bounded (`st_size` is 0 for devices and can lie for files that grow)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except OSError as exc:
+        if exc.errno == errno.ENXIO:  # a FIFO or socket nobody is writing to
+            raise YamlInputError("cannot read: not a regular file (a FIFO or socket)") from None
+        raise YamlInputError(f"cannot read: {exc.strerror or exc}") from None
+    try:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):
+            kind = next((name for test, name in _KINDS if test(mode)), "not a regular file")
+            raise YamlInputError(f"cannot read: it is {kind}, not a regular file")
+        chunks, total = [], 0
+        while total <= max_bytes:
+            chunk = os.read(fd, min(65536, max_bytes + 1 - total))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            total += len(chunk)
+        if total > max_bytes:
+            raise YamlInputError(f"file is larger than {max_bytes} bytes; files of this kind are limited to {max_bytes} bytes")
+        return b"".join(chunks)
+    except OSError as exc:
+        raise YamlInputError(f"cannot read: {exc.strerror or exc}") from None
+    finally:
+        os.close(fd)
+
+
+def _check_text(raw: bytes, max_bytes: int = MAX_BYTES) -> str:
+    if len(raw) > max_bytes:
+        raise YamlInputError(f"file is {len(raw)} bytes; mission files are limited to {max_bytes} bytes")
     if b"\x00" in raw:
         raise YamlInputError("file contains NUL bytes; it looks binary, not YAML text")
     try:
@@ -108,16 +148,17 @@ _PLAIN_TAGS = ("tag:yaml.org,2002:seq", "tag:yaml.org,2002:map")
 class _Converter:
     """Composed nodes -> plain data, counting nodes (aliases included) and recording lines."""
 
-    def __init__(self) -> None:
+    def __init__(self, max_nodes: int = MAX_NODES) -> None:
         self.lines: dict[Path, int] = {}
         self.nodes = 0
+        self.max_nodes = max_nodes
         self._constructor = yaml.SafeLoader("")  # only used to construct scalars
 
     def convert(self, node: Node, path: Path) -> Any:
         self.nodes += 1
-        if self.nodes > MAX_NODES:
+        if self.nodes > self.max_nodes:
             raise YamlInputError(
-                f"more than {MAX_NODES} values (after expanding aliases); refusing a possible alias bomb",
+                f"more than {self.max_nodes} values (after expanding aliases); refusing a possible alias bomb",
                 node.start_mark.line + 1,
             )
         self.lines.setdefault(path, node.start_mark.line + 1)
@@ -157,9 +198,9 @@ class _Converter:
         return out
 
 
-def load_located(raw: bytes | str) -> LocatedData:
+def load_located(raw: bytes | str, max_bytes: int = MAX_BYTES, max_nodes: int = MAX_NODES) -> LocatedData:
     """Parse one YAML document into plain data with line numbers; raise YamlInputError."""
-    text = _check_text(raw.encode("utf-8") if isinstance(raw, str) else raw)
+    text = _check_text(raw.encode("utf-8") if isinstance(raw, str) else raw, max_bytes)
     _check_depth(text)
     try:
         node = yaml.compose(text, Loader=yaml.SafeLoader)
@@ -176,6 +217,6 @@ def load_located(raw: bytes | str) -> LocatedData:
         raise YamlInputError(f"nesting deeper than {MAX_DEPTH} levels") from None
     if node is None:
         raise YamlInputError("file is empty", 1)
-    converter = _Converter()
+    converter = _Converter(max_nodes)
     data = converter.convert(node, ())
     return LocatedData(data=data, lines=converter.lines)

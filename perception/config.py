@@ -7,7 +7,7 @@ does not silently fall back to a default.
 from __future__ import annotations
 
 import math
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
@@ -15,20 +15,21 @@ from perception.types import PerceptionError
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # NaN and inf are refused as such; ranges below keep sizes within what memory allows.
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class QueryConfig(_Strict):
     """Language queries (paper: cosine similarity, temperature softmax, summed positives)."""
 
-    temperature: float = Field(0.07, gt=0)
+    temperature: float = Field(0.07, ge=1e-3, le=10)
     # Canonical phrases every query competes with (LERF's set plus the paper's "ceiling").
     negatives: tuple[str, ...] = ("object", "things", "stuff", "texture", "wall", "floor", "ceiling")
     # locate: points scoring at least this take part in DBSCAN.
     threshold: float = Field(0.6, ge=0, le=1)
-    eps: float = Field(0.06, gt=0)  # m, DBSCAN radius for objects and receptacles
+    eps: float = Field(0.06, ge=1e-3, le=1.0)  # m, DBSCAN radius for objects and receptacles
     min_samples: int = Field(5, ge=1)
-    max_cluster_points: int = Field(20000, ge=100)  # DBSCAN input cap (highest scores kept)
+    max_cluster_points: int = Field(20000, ge=100, le=1_000_000)  # DBSCAN input cap (highest scores kept)
     # query_part: region around the object cluster searched for the part, m.
     part_margin: float = Field(0.03, ge=0)
     part_threshold: float = Field(0.5, ge=0, le=1)
@@ -39,27 +40,27 @@ class QueryConfig(_Strict):
 class GridConfig(_Strict):
     """The 2D semantic grid over `map` xy."""
 
-    resolution: float = Field(0.05, gt=0)  # m per cell
+    resolution: float = Field(0.05, ge=0.01, le=1.0)  # m per cell
     floor_z: float = 0.0  # m, height of the floor in `map`
     clearance: float = Field(0.08, ge=0)  # m above the floor that is still floor
     robot_height: float = Field(1.2, gt=0)  # m; points above are overhead, not obstacles
     min_points: int = Field(2, ge=1)  # occupied needs this many points in the cell
-    robot_radius: float = Field(0.3, ge=0)  # m, occupancy inflated to lethal by this
-    padding: float = Field(0.5, ge=0)  # m around the observed points
+    robot_radius: float = Field(0.3, ge=0, le=5.0)  # m, occupancy inflated to lethal by this
+    padding: float = Field(0.5, ge=0, le=20.0)  # m around the observed points
     affordance_threshold: float = Field(0.5, ge=0, le=1)  # cell score that counts as "is X"
-    lethal_inflation: float = Field(0.5, ge=0)  # m, extra inflation around lethal affordances
+    lethal_inflation: float = Field(0.5, ge=0, le=5.0)  # m, extra inflation around lethal affordances
     # Default affordances (text -> extra cost; inf = lethal) used when grid() gets none.
-    affordances: dict[str, float] = Field(default_factory=lambda: {"person": math.inf, "lawn": 5.0})
+    affordances: dict[str, Annotated[float, Field(allow_inf_nan=True)]] = Field(default_factory=lambda: {"person": math.inf, "lawn": 5.0})
 
 
 class ProjectionConfig(_Strict):
     """The projection backend's voxel map."""
 
-    voxel_size: float = Field(0.03, gt=0)  # m, head (and any non-wrist) camera
-    wrist_voxel_size: float = Field(0.005, gt=0)  # m, wrist camera
+    voxel_size: float = Field(0.03, ge=0.002, le=1.0)  # m, head (and any non-wrist) camera
+    wrist_voxel_size: float = Field(0.005, ge=0.001, le=0.1)  # m, wrist camera
     wrist_cameras: tuple[str, ...] = ("wrist",)
-    max_voxels: int = Field(300_000, ge=1000)  # bound on memory; least recently seen evicted
-    max_depth: float = Field(4.0, gt=0)  # m, farther depth ignored (noise grows with z²)
+    max_voxels: int = Field(300_000, ge=1000, le=10_000_000)  # bound on memory; least recently seen evicted
+    max_depth: float = Field(4.0, gt=0, le=50.0)  # m, farther depth ignored (noise grows with z²)
     wrist_max_depth: float = Field(0.7, gt=0)  # m, wrist views only add close-up detail
     min_depth: float = Field(0.05, ge=0)
     max_weight: float = Field(400.0, ge=1)  # running-mean window, pixels
@@ -70,8 +71,8 @@ class ProjectionConfig(_Strict):
     evidence_cap: float = Field(3.0, ge=1)
     miss: float = Field(1.0, gt=0)
     carve_margin: float = Field(0.05, ge=0)  # m in front of the measured depth
-    carve_window: int = Field(5, ge=1)  # px, min-filter of depth: carve only if all see past
-    carve_max_depth: float = Field(10.0, gt=0)  # m, measurements up to this carve free space
+    carve_window: int = Field(5, ge=1, le=101)  # px, min-filter of depth: carve only if all see past
+    carve_max_depth: float = Field(10.0, gt=0, le=100.0)  # m, measurements up to this carve free space
 
 
 class TeacherConfig(_Strict):
@@ -81,7 +82,7 @@ class TeacherConfig(_Strict):
     # simulated: the patch grid. By default `patch_rows` patches along the image height
     # (MaskCLIP sees a fixed-size input, so its grid does not grow with the camera's pixels);
     # `patch_px` instead fixes the patch size in pixels.
-    patch_rows: int = Field(30, ge=1)
+    patch_rows: int = Field(30, ge=1, le=512)
     patch_px: int | None = Field(None, ge=1)
     object_weight: float = Field(0.65, ge=0)
     part_weight: float = Field(0.35, ge=0)
@@ -91,7 +92,7 @@ class TeacherConfig(_Strict):
     # maskclip: open_clip model name and weights file.
     model: str = "ViT-B-16"
     weights: str | None = None
-    input_size: int = Field(448, ge=32)
+    input_size: int = Field(448, ge=32, le=4096)
     device: str = "cpu"
 
 
@@ -109,7 +110,7 @@ class PerceptionConfig(_Strict):
     backend: Literal["projection", "geff"] = "projection"
     connect: str | None = None  # "tcp/HOST:PORT": use a remote service over Zenoh
     robot: str = "robot"  # namespace on a shared remote server
-    timeout: float = Field(10.0, gt=0)  # s, remote calls
+    timeout: float = Field(10.0, ge=0.01, le=3600)  # s, remote calls
     tls: dict[str, Any] | None = None  # passed through to Zenoh's transport/link/tls
     cameras: tuple[str, ...] = ("head", "wrist")
     query: QueryConfig = QueryConfig()

@@ -183,9 +183,18 @@ def test_any_sequence_of_well_formed_steps_either_validates_or_names_the_step_th
         for issue in exc.issues:
             assert issue.field.startswith("steps[")
             index = int(issue.field.split("[")[1].split("]")[0])
-            assert step_name_of(steps[index]) in ("part_query", "wrist_multiview", "grasp")
+            step = steps[index]
+            if step_name_of(step) == "navigate_to":  # a target that is also avoided makes no sense
+                assert step["navigate_to"]["target"] in step["navigate_to"]["avoid"]
+            elif step_name_of(step) == "search_object":  # nor an object that says nothing
+                assert step["search_object"]["object"] in VAGUE_WORDS
+            else:
+                assert step_name_of(step) in ("part_query", "wrist_multiview", "grasp")
     else:
         assert [step_name(s) for s in mission.steps] == [step_name_of(s) for s in steps]
+
+
+from executive.mission_loader import VAGUE_WORDS  # noqa: E402
 
 
 def step_name_of(step: dict) -> str:  # type: ignore[type-arg]
