@@ -112,6 +112,9 @@ class PerceptionConfig(_Strict):
     robot: str = "robot"  # namespace on a shared remote server
     timeout: float = Field(10.0, ge=0.01, le=3600)  # s, remote calls
     tls: dict[str, Any] | None = None  # passed through to Zenoh's transport/link/tls
+    # Zenoh user/password authentication to a server with access control:
+    # {user: NAME, password_file: PATH} (or password: TEXT, kept out of shared files).
+    auth: dict[str, str] | None = None
     cameras: tuple[str, ...] = ("head", "wrist")
     query: QueryConfig = QueryConfig()
     grid: GridConfig = GridConfig()
@@ -119,6 +122,16 @@ class PerceptionConfig(_Strict):
     teacher: TeacherConfig = TeacherConfig()
     text: TextConfig = TextConfig()
     geff: dict[str, Any] = Field(default_factory=dict)  # handed to the geff backend untouched
+
+    @field_validator("auth")
+    @classmethod
+    def _auth(cls, v: dict[str, str] | None) -> dict[str, str] | None:
+        if v is None:
+            return v
+        unknown = set(v) - {"user", "password", "password_file"}
+        if unknown or "user" not in v or ("password" in v) == ("password_file" in v):
+            raise ValueError("auth needs 'user' and one of 'password' or 'password_file'")
+        return v
 
     @field_validator("connect")
     @classmethod

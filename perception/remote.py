@@ -9,6 +9,13 @@ A server that is down or does not answer within the timeout gives `PerceptionUna
 an error the service raised comes back as `PerceptionError` with the server's message.
 TLS: the `tls` mapping is passed verbatim to Zenoh's `transport/link/tls` section (use a
 `tls/HOST:PORT` endpoint); keys and meaning are Zenoh's own.
+
+Access control (`AccessControl`): Zenoh's own authentication (user/password, or TLS client
+certificates) and ACL. Clients that cannot authenticate cannot connect; of those that can, only
+a robot's writers may `integrate` or `reset` its map, readers may only query. A denied request
+gets no reply (the client's `PerceptionUnavailable`). Limits (`ServerLimits`): request bytes,
+robots per server (idle ones evicted), and a bounded queue: a request that finds it full is
+answered at once with a "busy" `PerceptionUnavailable` instead of waiting behind the others.
 """
 
 from __future__ import annotations
@@ -16,8 +23,11 @@ from __future__ import annotations
 import json
 import queue
 import re
+import secrets
 import threading
-from typing import Any, Callable, Mapping, Sequence
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Literal, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,6 +39,69 @@ from perception.types import Cluster, PerceptionError, PerceptionService, Percep
 PREFIX = "geff/perception"
 _ROBOT = re.compile(r"^[A-Za-z0-9_\-]+$")
 METHODS = ("integrate", "query", "locate", "query_part", "grid", "distance", "reset", "ping")
+#: What a robot's writers may do beyond reading: change its map.
+WRITE_METHODS = ("integrate", "reset")
+READ_METHODS = tuple(m for m in METHODS if m not in WRITE_METHODS)
+
+
+@dataclass(frozen=True)
+class ServerLimits:
+    """Bounds on what one server accepts: request size (bytes), robots (maps) held, seconds a
+    robot may be idle before its map may be evicted, and requests waiting for the worker."""
+
+    max_request_bytes: int = 16 * 1024 * 1024  # a 1920 x 1080 RGB-D frame is about 14 MB
+    max_robots: int = 8
+    idle_evict_s: float = 600.0
+    queue_size: int = 8
+
+
+@dataclass(frozen=True)
+class AccessControl:
+    """Who may use the server, as Zenoh authentication plus a generated Zenoh ACL.
+
+    users_file: Zenoh's `usrpwd` dictionary (one `user:password` per line; keep it private).
+    writers: robot name -> the identities that may integrate into and reset its map (and read
+    it): the robot's own executive. readers: identities that may read every map.
+    identity: "username" (the usrpwd user) or "cert_common_name" (TLS client certificates: then
+    give the server's `tls` with `enable_mtls: true` and no users_file)."""
+
+    writers: Mapping[str, Sequence[str]]
+    readers: Sequence[str] = ()
+    users_file: str | None = None
+    identity: Literal["username", "cert_common_name"] = "username"
+
+    def __post_init__(self) -> None:
+        for robot in self.writers:
+            check_robot(robot)
+        if self.identity == "username" and not self.users_file:
+            raise PerceptionError("perception access: identity 'username' needs a users_file")
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any]) -> "AccessControl":
+        unknown = set(data) - {"writers", "readers", "users_file", "identity"}
+        if unknown:
+            raise PerceptionError(f"perception access: unknown keys {sorted(unknown)}")
+        writers = data.get("writers")
+        if not isinstance(writers, Mapping) or not all(isinstance(v, list) for v in writers.values()):
+            raise PerceptionError("perception access: writers must map each robot to a list of identities")
+        return cls({str(k): tuple(map(str, v)) for k, v in writers.items()}, tuple(map(str, data.get("readers", ()))),
+                   data.get("users_file"), data.get("identity", "username"))
+
+    def zenoh_acl(self) -> dict[str, Any]:
+        """Zenoh's `access_control` section: deny by default, allow each subject its keys."""
+        key = "usernames" if self.identity == "username" else "cert_common_names"
+        allow = {"permission": "allow", "flows": ["ingress", "egress"], "messages": ["query", "reply"]}
+        rules, subjects, policies = [], [], []
+        for robot, identities in sorted(self.writers.items()):
+            rules.append({"id": f"own-map-{robot}", **allow, "key_exprs": [f"{PREFIX}/{robot}/**"]})
+            subjects.append({"id": f"writers-{robot}", key: list(identities)})
+            policies.append({"rules": [f"own-map-{robot}"], "subjects": [f"writers-{robot}"]})
+        if self.readers:
+            rules.append({"id": "read-maps", **allow, "key_exprs": [f"{PREFIX}/*/{m}" for m in READ_METHODS]})
+            subjects.append({"id": "readers", key: list(self.readers)})
+            policies.append({"rules": ["read-maps"], "subjects": ["readers"]})
+        return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
+                "policies": policies}
 
 
 def zenoh_config(
@@ -36,8 +109,13 @@ def zenoh_config(
     listen: Sequence[str] = (),
     connect: Sequence[str] = (),
     tls: Mapping[str, Any] | None = None,
+    auth: Mapping[str, str] | None = None,
+    access: AccessControl | None = None,
+    max_message_bytes: int | None = None,
 ):  # type: ignore[no-untyped-def]
-    """A Zenoh config: the given mode and endpoints, multicast and gossip scouting off."""
+    """A Zenoh config: the given mode and endpoints, multicast and gossip scouting off.
+    auth: a client's `{user, password}`; access: the server's authentication and ACL;
+    max_message_bytes: Zenoh drops bigger messages before they reach the service."""
     import zenoh
 
     conf = zenoh.Config()
@@ -50,6 +128,17 @@ def zenoh_config(
         conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     if tls:
         conf.insert_json5("transport/link/tls", json.dumps(dict(tls)))
+    if auth:
+        conf.insert_json5("transport/auth/usrpwd", json.dumps({"user": auth["user"], "password": auth["password"]}))
+    if access is not None:
+        if access.users_file:
+            # The server's own credentials only matter when it connects out, which it never does.
+            own = {"user": "geff-perception-server", "password": secrets.token_hex(16),
+                   "dictionary_file": access.users_file}
+            conf.insert_json5("transport/auth/usrpwd", json.dumps(own))
+        conf.insert_json5("access_control", json.dumps(access.zenoh_acl()))
+    if max_message_bytes is not None:
+        conf.insert_json5("transport/link/rx/max_message_size", json.dumps(int(max_message_bytes)))
     return conf
 
 
@@ -59,11 +148,16 @@ def check_robot(name: str) -> str:
     return name
 
 
+def _error_reply(exc: PerceptionError) -> bytes:
+    return codec.encode({"error": str(exc), "type": type(exc).__name__})
+
+
 class PerceptionServer:
     """Serves `PerceptionService`s over Zenoh, one per robot name.
 
     `factory()` makes a fresh in-process service for a robot seen for the first time. Queries are
-    handled one at a time on a worker thread (the services are not re-entrant anyway). Use as a
+    handled one at a time on a worker thread (the services are not re-entrant anyway) from a
+    bounded queue (`limits`); `access` restricts who may connect and what each may do. Use as a
     context manager or call `close()`.
     """
 
@@ -72,38 +166,83 @@ class PerceptionServer:
         factory: Callable[[], PerceptionService],
         listen: str = "tcp/127.0.0.1:7447",
         tls: Mapping[str, Any] | None = None,
+        access: AccessControl | None = None,
+        limits: ServerLimits | None = None,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         import zenoh
 
         self._factory = factory
+        self.limits = limits or ServerLimits()
+        self._clock = clock
         self._services: dict[str, PerceptionService] = {}
+        self._last_used: dict[str, float] = {}
+        self.evicted: list[str] = []
+        self.busy_replies = 0
         self.listen = listen
+        # Zenoh's own cap, above ours so that a request just over ours gets our clear error.
+        hard_cap = 2 * self.limits.max_request_bytes + 65536
         try:
-            self._session = zenoh.open(zenoh_config("peer", listen=[listen], tls=tls))
+            self._session = zenoh.open(zenoh_config("peer", listen=[listen], tls=tls, access=access,
+                                                    max_message_bytes=hard_cap))
         except Exception as exc:
             raise PerceptionUnavailable(f"perception server: cannot listen on {listen}: {exc}") from exc
         # The Zenoh callback only enqueues; a worker thread answers, so a long integrate never
         # blocks Zenoh's own threads and `close()` can stop the worker cleanly.
-        self._inbox: queue.Queue = queue.Queue()
-        self._queryable = self._session.declare_queryable(f"{PREFIX}/*/*", self._inbox.put)
+        self._inbox: queue.Queue = queue.Queue(maxsize=self.limits.queue_size)
+        self._queryable = self._session.declare_queryable(f"{PREFIX}/*/*", self._enqueue)
         self._closed = threading.Event()
         self._thread = threading.Thread(target=self._serve, name="perception-server", daemon=True)
         self._thread.start()
         self.requests = 0
+
+    def _enqueue(self, query: Any) -> None:
+        """Zenoh's callback: queue the request, or answer "busy" at once when the queue is full."""
+        try:
+            self._inbox.put_nowait(query)
+        except queue.Full:
+            self.busy_replies += 1
+            busy = PerceptionUnavailable(f"perception server: busy ({self.limits.queue_size} requests waiting); "
+                                         "try again")
+            try:
+                query.reply(query.key_expr, _error_reply(busy))
+            except Exception:  # the client may have gone
+                pass
 
     @property
     def robots(self) -> list[str]:
         return sorted(self._services)
 
     def service(self, robot: str) -> PerceptionService:
-        """The robot's service (created on first use)."""
+        """The robot's service (created on first use; idle robots are evicted to make room)."""
+        now = self._clock()
         svc = self._services.get(robot)
         if svc is None:
+            if len(self._services) >= self.limits.max_robots:
+                self.evict_idle(now)
+            if len(self._services) >= self.limits.max_robots:
+                raise PerceptionError(f"perception server: full ({self.limits.max_robots} robots, none idle for "
+                                      f"{self.limits.idle_evict_s:g} s); robot {robot!r} refused")
             svc = self._services[robot] = self._factory()
+        self._last_used[robot] = now
         return svc
 
+    def evict_idle(self, now: float | None = None) -> list[str]:
+        """Drop the maps of robots idle for `limits.idle_evict_s` or longer; returns their names."""
+        now = self._clock() if now is None else now
+        idle = [r for r, t in self._last_used.items() if now - t >= self.limits.idle_evict_s]
+        for robot in idle:
+            self._services.pop(robot, None)
+            self._last_used.pop(robot, None)
+        self.evicted += idle
+        return idle
+
     def _serve(self) -> None:
+        last_sweep = self._clock()
         while not self._closed.is_set():
+            if self._clock() - last_sweep >= 1.0:
+                last_sweep = self._clock()
+                self.evict_idle(last_sweep)
             try:
                 query = self._inbox.get(timeout=0.1)
             except queue.Empty:
@@ -118,6 +257,9 @@ class PerceptionServer:
         """One request -> one reply message (errors become an error reply, never an exception)."""
         self.requests += 1
         try:
+            if len(payload) > self.limits.max_request_bytes:
+                raise PerceptionError(f"perception server: request of {len(payload)} bytes; requests are limited "
+                                      f"to {self.limits.max_request_bytes} bytes")
             parts = key.split("/")
             if len(parts) != 4 or "/".join(parts[:2]) != PREFIX:
                 raise PerceptionError(f"perception server: bad key {key!r}")
@@ -127,7 +269,7 @@ class PerceptionServer:
             header, arrays = codec.decode(payload) if payload else ({}, {})
             return self._dispatch(self.service(robot), method, header, arrays)
         except PerceptionError as exc:
-            return codec.encode({"error": str(exc), "type": type(exc).__name__})
+            return _error_reply(exc)
         except Exception as exc:  # a bug must not kill the server; say what it was
             return codec.encode({"error": f"perception server: internal error {type(exc).__name__}: {exc}", "type": "PerceptionError"})
 
@@ -182,11 +324,13 @@ class RemotePerception:
         robot: str = "robot",
         timeout: float = 10.0,
         tls: Mapping[str, Any] | None = None,
+        auth: Mapping[str, str] | None = None,
     ) -> None:
         self.endpoint = endpoint
         self.robot = check_robot(robot)
         self.timeout = float(timeout)
         self._tls = dict(tls) if tls else None
+        self._auth = dict(auth) if auth else None
         self._session = None
         self._lock = threading.Lock()
 
@@ -195,7 +339,8 @@ class RemotePerception:
 
         if self._session is None:
             try:
-                self._session = zenoh.open(zenoh_config("client", connect=[self.endpoint], tls=self._tls))
+                self._session = zenoh.open(zenoh_config("client", connect=[self.endpoint], tls=self._tls,
+                                                        auth=self._auth))
             except Exception as exc:
                 raise PerceptionUnavailable(
                     f"perception: no server at {self.endpoint} ({exc}); start one with "
@@ -221,7 +366,8 @@ class RemotePerception:
                     if reply.ok is not None:
                         h, a = codec.decode(reply.ok.payload.to_bytes())
                         if "error" in h:
-                            raise PerceptionError(f"{h['error']} (from the server at {self.endpoint})")
+                            kind = PerceptionUnavailable if h.get("type") == "PerceptionUnavailable" else PerceptionError
+                            raise kind(f"{h['error']} (from the server at {self.endpoint})")
                         return h, a
                     error = reply.err.payload.to_string() if reply.err is not None else None
             except (PerceptionError, zenoh.ZError) as exc:
@@ -232,7 +378,8 @@ class RemotePerception:
             self._drop_session()
         raise PerceptionUnavailable(
             f"perception: {method} got no answer from {self.endpoint} within {wait:.1f} s"
-            + (f" ({error})" if error else " (no server answering for robot " + repr(self.robot) + ")")
+            + (f" ({error})" if error else " (no server answering for robot " + repr(self.robot)
+               + ", or the server's access control denies this client)")
         )
 
     def _drop_session(self) -> None:

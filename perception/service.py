@@ -26,7 +26,7 @@ from perception.scoring import cosine_similarity, merge_prompts, softmax_relevan
 from perception.teachers import Teacher, make_teacher
 from perception.text import TextEncoder, make_text_encoder
 from perception.types import Cluster, PerceptionError, PerceptionService, QueryResult, SemanticGrid
-from perception.validation import check_cluster, check_frame, check_points, check_positive, check_texts
+from perception.validation import MAX_TEXT_CHARS, MAX_TEXTS, check_cluster, check_frame, check_points, check_positive, check_texts
 
 
 class MapPerceptionService:
@@ -109,8 +109,9 @@ class MapPerceptionService:
         min_samples: int | None = None,
     ) -> list[Cluster]:
         q = self.config.query
-        if not isinstance(text, str) or not text.strip():
-            raise PerceptionError(f"locate: text must be a non-empty string, got {text!r}")
+        if not isinstance(text, str) or not text.strip() or len(text) > MAX_TEXT_CHARS:
+            raise PerceptionError(f"locate: text must be a non-empty string of at most {MAX_TEXT_CHARS} "
+                                  f"characters, got {text!r:.80}")
         eps = q.eps if eps is None else check_positive(eps, "locate: eps")
         min_samples = q.min_samples if min_samples is None else int(check_positive(min_samples, "locate: min_samples", True))
         with self._lock:
@@ -140,8 +141,9 @@ class MapPerceptionService:
         `part_threshold`, so the part is found relative to the rest of the object."""
         q = self.config.query
         check_cluster(cluster)
-        if not isinstance(part, str) or not part.strip():
-            raise PerceptionError(f"query_part: part must be a non-empty string, got {part!r}")
+        if not isinstance(part, str) or not part.strip() or len(part) > MAX_TEXT_CHARS:
+            raise PerceptionError(f"query_part: part must be a non-empty string of at most {MAX_TEXT_CHARS} "
+                                  f"characters, got {part!r:.80}")
         eps = check_positive(eps, "query_part: eps")
         min_samples = q.part_min_samples if min_samples is None else int(check_positive(min_samples, "query_part: min_samples", True))
         if negatives is None:
@@ -188,10 +190,13 @@ class MapPerceptionService:
             affordances = self.config.grid.affordances
         if not isinstance(affordances, Mapping):
             raise PerceptionError(f"grid: affordances must map text to cost, got {type(affordances).__name__}")
+        if len(affordances) > MAX_TEXTS:
+            raise PerceptionError(f"grid: {len(affordances)} affordances; one call takes at most {MAX_TEXTS}")
         costs: dict[str, float] = {}
         for text, value in affordances.items():
-            if not isinstance(text, str) or not text.strip():
-                raise PerceptionError(f"grid: affordance text must be a non-empty string, got {text!r}")
+            if not isinstance(text, str) or not text.strip() or len(text) > MAX_TEXT_CHARS:
+                raise PerceptionError(f"grid: affordance text must be a non-empty string of at most "
+                                      f"{MAX_TEXT_CHARS} characters, got {text!r:.80}")
             try:
                 v = float(value)
             except (TypeError, ValueError):
@@ -257,6 +262,20 @@ def make_backend(config: PerceptionConfig, dim: int, text: TextEncoder, teacher:
     raise PerceptionError(f"perception.backend: unknown backend {config.backend!r}")
 
 
+def _auth(cfg: PerceptionConfig) -> dict[str, str] | None:
+    """The client's `{user, password}`, the password read from `password_file` if given."""
+    if cfg.auth is None:
+        return None
+    password = cfg.auth.get("password")
+    if password is None:
+        try:
+            with open(cfg.auth["password_file"], encoding="utf-8") as f:
+                password = f.read(4096).strip()
+        except OSError as exc:
+            raise PerceptionError(f"perception.auth.password_file: cannot read: {exc.strerror or exc}") from None
+    return {"user": cfg.auth["user"], "password": password}
+
+
 def make_perception(config: dict | PerceptionConfig | None = None) -> PerceptionService:
     """The configured service: a Zenoh client when `connect` is set, else in-process.
 
@@ -266,7 +285,7 @@ def make_perception(config: dict | PerceptionConfig | None = None) -> Perception
     if cfg.connect:
         from perception.remote import RemotePerception
 
-        return RemotePerception(cfg.connect, robot=cfg.robot, timeout=cfg.timeout, tls=cfg.tls)
+        return RemotePerception(cfg.connect, robot=cfg.robot, timeout=cfg.timeout, tls=cfg.tls, auth=_auth(cfg))
     text = make_text_encoder(cfg.text.model_dump(exclude_none=True))
     teacher = make_teacher(cfg.teacher, text)
     backend = make_backend(cfg, text.dim, text, teacher)

@@ -37,6 +37,8 @@ def check_frame(frame: object, cameras: Sequence[str]) -> RGBDFrame:
             f"{getattr(depth, 'dtype', type(depth).__name__)} shape {getattr(depth, 'shape', None)}"
         )
     H, W = depth.shape
+    if H * W > MAX_FRAME_PIXELS:
+        raise PerceptionError(f"{where}: {W}x{H} pixels; frames are limited to {MAX_FRAME_PIXELS} pixels")
     if (K.height, K.width) != (H, W):
         raise PerceptionError(f"{where}: depth is {H}x{W} (HxW) but intrinsics say {K.height}x{K.width}")
     if not isinstance(rgb, np.ndarray) or rgb.dtype != np.uint8 or rgb.shape != (H, W, 3):
@@ -72,18 +74,36 @@ def check_frame(frame: object, cameras: Sequence[str]) -> RGBDFrame:
     return frame
 
 
+#: Texts one call may embed: each costs a text-encoder pass and a relevance column per point.
+MAX_TEXTS = 64
+#: Characters per text (a mission's texts are limited to 200 too).
+MAX_TEXT_CHARS = 200
+#: Pixels per frame: a 1920 x 1080 camera; a bigger frame is not from the robot's cameras.
+MAX_FRAME_PIXELS = 1920 * 1080
+
+
 def check_texts(texts: object, what: str, allow_empty: bool = False) -> list[str]:
-    """A list of non-empty strings (a single string is an error: it would iterate characters)."""
+    """A list of at most MAX_TEXTS non-empty strings of at most MAX_TEXT_CHARS characters (a
+    single string is an error: it would iterate characters)."""
     if isinstance(texts, str) or not isinstance(texts, (list, tuple)):
-        raise PerceptionError(f"{what}: expected a list of strings, got {type(texts).__name__} {texts!r}")
+        raise PerceptionError(f"{what}: expected a list of strings, got {type(texts).__name__} {_short(texts)}")
+    if len(texts) > MAX_TEXTS:
+        raise PerceptionError(f"{what}: {len(texts)} texts; one call takes at most {MAX_TEXTS}")
     out = []
     for i, t in enumerate(texts):
         if not isinstance(t, str) or not t.strip():
-            raise PerceptionError(f"{what}[{i}]: must be a non-empty string, got {t!r}")
+            raise PerceptionError(f"{what}[{i}]: must be a non-empty string, got {_short(t)}")
+        if len(t) > MAX_TEXT_CHARS:
+            raise PerceptionError(f"{what}[{i}]: {len(t)} characters; texts are limited to {MAX_TEXT_CHARS}")
         out.append(t.strip())
     if not out and not allow_empty:
         raise PerceptionError(f"{what}: needs at least one text")
     return out
+
+
+def _short(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def check_points(points: object, what: str) -> np.ndarray:

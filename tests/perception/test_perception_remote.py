@@ -166,4 +166,4 @@ def test_cli_serve_reports_a_bad_config_file(tmp_path):
         [sys.executable, "-m", "executive.cli", "perception", "serve", "--config", str(cfg), "--listen", free_endpoint()],
         capture_output=True, text=True, timeout=120,
     )
-    assert r.returncode == 1 and "voxel_sise" in r.stderr and str(cfg) in r.stderr
+    assert r.returncode == 2 and "voxel_sise" in r.stderr and str(cfg) in r.stderr  # invalid input
