@@ -35,6 +35,8 @@ def _add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, help="tree tick rate, Hz (overrides the mission's)")
     parser.add_argument("--max-time", type=float, help="give up after this many seconds of run time")
     parser.add_argument("--quiet", action="store_true", help="no live progress on the terminal")
+    parser.add_argument("--faults", metavar="SPEC",
+                        help="simulation only: network faults on the driver links, e.g. loss=0.1,delay=5ms,corrupt=0.01")
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -154,6 +156,15 @@ def _overrides(mission, args: argparse.Namespace):  # type: ignore[no-untyped-de
     if max_time is not None and not (math.isfinite(max_time) and MAX_TIME_RANGE[0] <= max_time <= MAX_TIME_RANGE[1]):
         raise OverrideError(f"--max-time {max_time}: must be a finite number of seconds in "
                             f"[{MAX_TIME_RANGE[0]:g}, {MAX_TIME_RANGE[1]:g}]")
+    if getattr(args, "faults", None):
+        from executive.faults import FaultSpecError, parse_faults
+
+        if getattr(args, "robot", None):
+            raise OverrideError("--faults: faults are injected in simulation only, not with --robot")
+        try:
+            args.fault_spec = parse_faults(args.faults)
+        except FaultSpecError as error:
+            raise OverrideError(str(error)) from None
     if getattr(args, "perception", None):
         update["perception"] = mission.perception.model_copy(update={"backend": args.perception})
     return mission.model_copy(update=update) if update else mission
@@ -219,6 +230,7 @@ def _execute(mission, args: argparse.Namespace) -> int:  # type: ignore[no-untyp
         robot_config=Path(args.robot) if args.robot else None,
         max_time=args.max_time,
         progress=not args.quiet,
+        faults=getattr(args, "fault_spec", None),
     )
     try:
         result = run_mission(mission, config)

@@ -55,6 +55,8 @@ class RunConfig:
     write_pictures: bool = True
     #: Simulation only: camera image size (width, height); the harness's default when None.
     image_size: tuple[int, int] | None = None
+    #: Simulation only: network faults on the driver links (`executive.faults.FaultSpec`).
+    faults: Any | None = None
 
 
 @dataclass
@@ -240,10 +242,12 @@ def open_session(mission: Mission, config: RunConfig, log: Callable[..., Any]) -
     if config.robot_config is not None:
         from executive.hardware import HardwareSession
 
+        if config.faults:
+            raise RunError("faults are injected in simulation only, not on the real robot")
         return HardwareSession.open(mission, config.robot_config, log)
     from executive.sim_session import SimSession
 
-    return SimSession.open(mission, log, image_size=config.image_size)
+    return SimSession.open(mission, log, image_size=config.image_size, faults=config.faults)
 
 
 def _reason_of(tree: MissionTree) -> str | None:

@@ -92,9 +92,11 @@ class SimSession:
 
     @classmethod
     def open(cls, mission: Mission, log: Callable[[str, Mapping[str, Any]], None] | None = None,
-             image_size: tuple[int, int] | None = None, world: Any | None = None) -> "SimSession":
+             image_size: tuple[int, int] | None = None, world: Any | None = None,
+             faults: Any | None = None) -> "SimSession":
         """`world` (a `sim.world_spec.WorldSpec`) replaces `mission.world` (benchmarks pass
-        randomised variants of a world this way)."""
+        randomised variants of a world this way). `faults`: an `executive.faults.FaultSpec`
+        (or its text) applied to both driver links."""
         from perception.service import make_perception
         from sim.harness import SimHarness
         from skills.context import RobotContext, SkillConfig
@@ -108,6 +110,10 @@ class SimSession:
             world = _with_start(mission)
         harness = SimHarness(world if world is not None else mission.world, **kwargs)
         try:
+            if faults:
+                from executive.faults import apply_faults, parse_faults
+
+                apply_faults(harness, parse_faults(faults) if isinstance(faults, str) else faults, mission.seed or 0)
             ctx = RobotContext(
                 base=B1Handle(harness.base),
                 arm=Z1Handle(harness.arm),
@@ -125,7 +131,10 @@ class SimSession:
         except BaseException:
             _close(harness)
             raise
-        return cls(mission, harness, ctx)
+        session = cls(mission, harness, ctx)
+        if faults:
+            session.description += f", faults {getattr(faults, 'text', faults)}"
+        return session
 
     # -- Session ---------------------------------------------------------------------------
 

@@ -10,7 +10,7 @@ that installs geff-mm gets these fixtures:
   cameras (small images), a perception service on that world, and a `RobotContext` (`.ctx`)
   for skills, all in lock-step on one `SimClock`.
 - `geff_faults` – a `FaultInjector` for that robot: e-stop, stale base state, arm motor error,
-  arm disconnection, low battery, perception down.
+  arm disconnection, low battery, perception down, network faults (`network("loss=0.1")`).
 - `tick_until(behaviour, robot, timeout=..., until=None)` – tick a behaviour (or tree) at the
   context's tick period, stepping the simulation between ticks, until it stops RUNNING (or
   `until(robot)` is true, or `timeout` simulated seconds pass); returns the final status.
@@ -146,6 +146,13 @@ class FaultInjector:
         bms = getattr(controller, "_bms", None)  # the stand-in builds its BMS state once
         if bms is not None:
             controller._bms = dataclasses.replace(bms, soc=int(soc))
+
+    def network(self, spec: str) -> list:
+        """Network faults on both driver links from now on, e.g. "loss=0.1,delay=5ms,corrupt=0.01"
+        (see `executive.faults`); returns the `FaultyTransport` wrappers (their `injected`)."""
+        from executive.faults import apply_faults, parse_faults
+
+        return apply_faults(self.robot.harness, parse_faults(spec), self.robot.harness.seed)
 
     def perception_down(self) -> None:
         """Every perception call raises PerceptionUnavailable from now on."""
