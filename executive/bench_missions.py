@@ -236,7 +236,7 @@ def run_trial(group: str, description: str, recipe: tuple[str, str, list[dict[st
     name, world, steps = recipe
     mission = _mission(name, world, steps, perception, seed)
     trial = Trial(group, world, description, seed)
-    session = SimSession.open(mission, image_size=image_size, world=spec)
+    session = SimSession.open(mission, image_size=image_size, world=spec, faults=os.environ.get("GEFF_SIM_FAULTS"))
     config = RunConfig(report_dir=report_dir, progress=False, max_time=max_time,
                        write_pictures=report_dir is not None, image_size=image_size)
     result = run_mission(mission, config, session=session)
@@ -439,7 +439,19 @@ def main(argv: list[str]) -> dict[str, Any]:
     parser.add_argument("--reports", help="write each trial's full report under this folder")
     parser.add_argument("--only", action="append", default=[], metavar="TEXT",
                         help="run only the trials whose task contains TEXT (repeatable), e.g. --only 'meeting'")
+    parser.add_argument("--faults", default=None, metavar="SPEC",
+                        help="network faults on every trial's driver links, e.g. loss=0.1 (see executive.faults)")
     args = parser.parse_args(argv)
+    if args.faults:  # checked here; trials (in worker processes too) read it from the environment
+        from executive.faults import ENV, FaultSpecError, parse_faults
+
+        try:
+            parse_faults(args.faults)
+        except FaultSpecError as error:
+            parser.error(str(error))
+        os.environ[ENV] = args.faults
+    else:
+        os.environ.pop("GEFF_SIM_FAULTS", None)
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     if args.trials < 1 or args.procedural < 0:
         parser.error("--trials must be >= 1 and --procedural >= 0")
@@ -496,7 +508,7 @@ def main(argv: list[str]) -> dict[str, Any]:
                 key = "[no aux] " + _why(t)[:100]
                 summary["failure_reasons"][key] = summary["failure_reasons"].get(key, 0) + 1
     summary["frame_to_answer_s"] = frame_to_answer(perception_config(args.backend, checkpoints.get("aux")), image_size)
-    summary.update({"backend": args.backend, "seed": args.seed, "suite": args.suite,
+    summary.update({"backend": args.backend, "seed": args.seed, "suite": args.suite, "faults": args.faults,
                     "wall_s": round(time.monotonic() - wall0, 1)})
     _table(trials, summary)
     out = Path(args.out)

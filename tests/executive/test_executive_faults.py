@@ -90,3 +90,22 @@ def test_the_geff_faults_fixture_puts_faulty_links_under_the_drivers(geff_robot,
     injected = links[0].injected
     assert injected["dropped"] > 0 and injected["tx_delayed"] > 0
     assert injected["tx_corrupted"] + injected["rx_corrupted"] > 0
+
+
+def test_bench_missions_passes_its_faults_to_every_trial(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    from executive import bench_missions as bench
+    from executive.sim_session import SimSession
+
+    monkeypatch.delenv("GEFF_SIM_FAULTS", raising=False)  # restored after the test
+    seen: list[object] = []
+
+    def no_session(mission, *args, faults=None, **kwargs):  # type: ignore[no-untyped-def]
+        seen.append(faults)
+        raise RuntimeError("no simulation in this test")
+
+    monkeypatch.setattr(SimSession, "open", staticmethod(no_session))
+    monkeypatch.setattr(bench, "frame_to_answer", lambda perception, size: 0.1)
+    summary = bench.main(["--suite", "quick", "--only", "parking lot", "--faults", "loss=0.1", "--out", str(tmp_path / "r.json")])
+    assert seen and set(seen) == {"loss=0.1"} and summary["faults"] == "loss=0.1"
+    with pytest.raises(SystemExit):
+        bench.main(["--faults", "loss=3", "--out", str(tmp_path / "r.json")])
