@@ -227,6 +227,12 @@ class Z1Arm(DriverCore):
         return math.inf if self._state_time is None else self.clock.now() - self._state_time
 
     @property
+    def frames_rejected(self) -> int:
+        """Every state frame refused: by the transport (wrong size, wrong sender) and here
+        (undecodable, implausible)."""
+        return self.stats.frames_rejected + self.transport.counters.rejected
+
+    @property
     def fsm(self) -> ArmFSM | None:
         """The FSM state the controller reports (None before the first frame)."""
         return self._fsm

@@ -198,7 +198,8 @@ def _b1_walk(args: argparse.Namespace) -> int:
         return _error(f"b1 walk: {exc}")
     with base:
         if not _wait_first_state(base, args.timeout):
-            return _error(f"b1 walk: no HighState from {args.remote} within {args.timeout} s")
+            return _error(f"b1 walk: no HighState from {args.remote} within {args.timeout} s "
+                          f"({base.frames_rejected} frames rejected)")  # fmt: skip
         base.idle()
         if not _wait(base, lambda: base.mode_reached, 3.0):
             return _error(f"b1 walk: the B1 did not report a stand (mode {base.state.mode})")
@@ -272,7 +273,8 @@ def _z1_connect(args: argparse.Namespace, what: str):  # type: ignore[no-untyped
     arm = _open_z1(args)
     if not _wait_first_state(arm, args.timeout):
         arm.close()
-        raise OSError(f"z1 {what}: no RecvState from {args.remote} within {args.timeout} s")
+        raise OSError(f"z1 {what}: no RecvState from {args.remote} within {args.timeout} s "
+                      f"({arm.frames_rejected} frames rejected)")
     return arm
 
 

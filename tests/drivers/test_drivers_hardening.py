@@ -330,3 +330,26 @@ def test_hw_walk_refuses_non_finite_velocities(capsys, flag: str) -> None:  # ty
     code, _, err = _run(capsys, "hw", "b1", "walk", "--remote", "127.0.0.1:9", "--local", "0", flag, "nan",
                         "--duration", "1")  # fmt: skip
     assert code == 2 and "finite" in err
+
+
+def test_hw_status_counts_wrong_size_frames_from_the_robot_as_rejected(capsys) -> None:  # type: ignore[no-untyped-def]
+    import re
+    import threading
+
+    port, robot, stop = _free_port(), _udp_socket(), threading.Event()
+
+    def babble() -> None:  # the right sender, the wrong frame size
+        while not stop.wait(0.01):
+            robot.sendto(b"\xfe\xef" + bytes(60), ("127.0.0.1", port))
+
+    thread = threading.Thread(target=babble, daemon=True)
+    thread.start()
+    try:
+        code, _, err = _run(capsys, "hw", "b1", "status", "--remote", "127.0.0.1:%d" % robot.getsockname()[1],
+                            "--local", str(port), "--timeout", "0.3")  # fmt: skip
+    finally:
+        stop.set()
+        thread.join(1.0)
+        robot.close()
+    found = re.search(r"\((\d+) frames rejected\)", err)
+    assert code == 1 and found is not None and int(found.group(1)) > 0, err
