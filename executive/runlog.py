@@ -61,6 +61,7 @@ class RunLog:
         if path is not None:
             fd, name = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=".partial", dir=path.parent)
             self._partial = Path(name)
+            os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; a log is as readable as open() makes it
             self._file = os.fdopen(fd, "w", encoding="utf-8")
         self._lock = threading.Lock()
         self.seq = 0
@@ -106,6 +107,12 @@ class RunLog:
             if self._file is not None:
                 self._file.close()
                 self._file = None
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def _keep_earlier_run(log_path: Path) -> None:

@@ -53,6 +53,9 @@ def test_a_new_run_keeps_the_earlier_one_numbered(tmp_path: Path) -> None:
     assert (tmp_path / "report.1.json").read_bytes() == first_report
     assert (tmp_path / "run.2.jsonl").exists() and (tmp_path / "report.2.json").exists()
     assert read_log(tmp_path / "run.jsonl")[-1]["event"] == "run_end"
+    umask = os.umask(0)
+    os.umask(umask)
+    assert (tmp_path / "run.jsonl").stat().st_mode & 0o777 == 0o666 & ~umask  # as open() would make it
 
 
 class _SecondCtrlCDuringStop(FakeSession):
