@@ -10,10 +10,17 @@ Lifecycle of one run:
    the running skill and its motion), on `max_time`, or on any exception;
 4. always: stop the tree, `session.safe_stop` (base zero, arm hold), log `safe_stop` and
    `run_end`, write the report (report.json, tree dot+SVG, map picture), close the session.
+   Step 4 cannot be interrupted: a Ctrl-C during it is noted (`interrupt_ignored`) and ignored
+   until the robot is stopped and the report written.
+
+The log becomes `run.jsonl` only once the session has started (see `executive.runlog`): a run
+that fails to start leaves the folder's earlier run as it was.
 """
 
 from __future__ import annotations
 
+import math
+import os
 import signal
 import threading
 import time
@@ -48,6 +55,8 @@ class RunConfig:
     write_pictures: bool = True
     #: Simulation only: camera image size (width, height); the harness's default when None.
     image_size: tuple[int, int] | None = None
+    #: Simulation only: network faults on the driver links (`executive.faults.FaultSpec`).
+    faults: Any | None = None
 
 
 @dataclass
@@ -90,12 +99,20 @@ class RunResult:
 
 
 class _Interrupt:
-    """SIGINT -> a flag the tick loop reads between ticks (never an exception mid-tick)."""
+    """SIGINT -> a flag the tick loop reads between ticks (never an exception mid-tick).
+
+    A second Ctrl-C while ticking raises KeyboardInterrupt (a tick that hangs can be left);
+    once `shield()` is called (the safe stop has begun) every Ctrl-C is only counted."""
 
     def __init__(self) -> None:
         self.requested = threading.Event()
+        self.ignored = 0
+        self._shielded = False
         self._previous: Any = None
         self._installed = False
+
+    def shield(self) -> None:
+        self._shielded = True
 
     def __enter__(self) -> "_Interrupt":
         if threading.current_thread() is threading.main_thread():
@@ -104,6 +121,11 @@ class _Interrupt:
         return self
 
     def _handle(self, signum: int, frame: Any) -> None:
+        if self._shielded:
+            self.ignored += 1
+            # os.write, not print: a signal handler may run in the middle of another print.
+            os.write(2, b"geff: stopping the robot safely and writing the report; Ctrl-C is ignored until done\n")
+            return
         if self.requested.is_set():  # a second Ctrl-C: the user means it
             raise KeyboardInterrupt
         self.requested.set()
@@ -164,8 +186,6 @@ class _Observer:
         self._pose()
 
     def _pose(self) -> None:
-        import math
-
         try:
             T = self.session.ctx.T_map_base()
         except Exception:  # no pose (a driver without state yet): nothing to draw
@@ -222,10 +242,12 @@ def open_session(mission: Mission, config: RunConfig, log: Callable[..., Any]) -
     if config.robot_config is not None:
         from executive.hardware import HardwareSession
 
+        if config.faults:
+            raise RunError("faults are injected in simulation only, not on the real robot")
         return HardwareSession.open(mission, config.robot_config, log)
     from executive.sim_session import SimSession
 
-    return SimSession.open(mission, log, image_size=config.image_size)
+    return SimSession.open(mission, log, image_size=config.image_size, faults=config.faults)
 
 
 def _reason_of(tree: MissionTree) -> str | None:
@@ -250,6 +272,8 @@ def run_mission(
     `session`, `make_step` and `guard` replace the defaults (tests); `on_tick(tick, session)` is
     called after every tick (tests use it to inject faults or Ctrl-C)."""
     config = config or RunConfig()
+    if config.max_time is not None and not (math.isfinite(config.max_time) and config.max_time > 0):
+        raise RunError(f"max_time must be a finite number of seconds > 0, got {config.max_time}")
     report_dir = config.report_dir
     if report_dir is not None:
         report_dir.mkdir(parents=True, exist_ok=True)
@@ -275,10 +299,11 @@ def run_mission(
         except Exception as error:  # a step the skills cannot build: nothing has moved yet
             raise RunError(f"cannot build the mission's tree: {type(error).__name__}: {error}") from error
     except BaseException:
-        log.close()
+        log.discard()  # nothing ran: an earlier run's log in this folder stays as it was
         if session is not None:
             session.close()
         raise
+    log.commit()
     return _tick_loop(mission, config, session, tree, log, wall_start, on_tick)
 
 
@@ -310,37 +335,49 @@ def _tick_loop(mission: Mission, config: RunConfig, session: Session, tree: Miss
               session=session.description, steps=mission.step_names(), rate_hz=mission.rate_hz)
     outcome, reason, ticks = "failure", None, 0
     progress = Progress(mission, tree, enabled=config.progress)
-    with _Interrupt() as interrupt, progress:
-        try:
-            while True:
-                tree.root.tick_once()
-                ticks += 1
-                now = clock.now()
-                observer.after_tick(now)
-                progress.update(now - start, session, log)
-                if on_tick is not None:
-                    on_tick(ticks, session)
-                if tree.root.status == Status.SUCCESS:
-                    outcome = "success"
-                    break
-                if tree.root.status == Status.FAILURE:
-                    outcome, reason = "failure", _reason_of(tree)
-                    break
-                if interrupt.requested.is_set():
-                    outcome, reason = "preempted", "interrupted (Ctrl-C)"
-                    break
-                if config.max_time is not None and now - start >= config.max_time:
-                    outcome, reason = "timeout", f"run time limit of {config.max_time:g} s reached"
-                    break
-                session.advance(period)
-        except KeyboardInterrupt:
-            outcome, reason = "preempted", "interrupted (Ctrl-C)"
-        except Exception as error:
-            outcome, reason = "exception", f"{type(error).__name__}: {error}"
-            log.write("exception", error=reason, traceback=traceback.format_exc(limit=8))
-        finally:
-            stop_facts = _stop(tree, session, observer, log, outcome, reason)
-    now = clock.now()
+    with _Interrupt() as interrupt:
+        with progress:
+            try:
+                while True:
+                    tree.root.tick_once()
+                    ticks += 1
+                    now = clock.now()
+                    observer.after_tick(now)
+                    progress.update(now - start, session, log)
+                    if on_tick is not None:
+                        on_tick(ticks, session)
+                    if tree.root.status == Status.SUCCESS:
+                        outcome = "success"
+                        break
+                    if tree.root.status == Status.FAILURE:
+                        outcome, reason = "failure", _reason_of(tree)
+                        break
+                    if interrupt.requested.is_set():
+                        outcome, reason = "preempted", "interrupted (Ctrl-C)"
+                        break
+                    if config.max_time is not None and now - start >= config.max_time:
+                        outcome, reason = "timeout", f"run time limit of {config.max_time:g} s reached"
+                        break
+                    # A step never runs past the time limit: the last one is cut to what is left.
+                    left = math.inf if config.max_time is None else start + config.max_time - now
+                    session.advance(min(period, left))
+            except KeyboardInterrupt:
+                outcome, reason = "preempted", "interrupted (Ctrl-C)"
+            except Exception as error:
+                outcome, reason = "exception", f"{type(error).__name__}: {error}"
+                log.write("exception", error=reason, traceback=traceback.format_exc(limit=8))
+            finally:
+                interrupt.shield()  # from here to the report, Ctrl-C is noted, not obeyed
+                stop_facts = _stop(tree, session, observer, log, outcome, reason)
+        return _finish(mission, config, session, tree, log, observer, interrupt,
+                       (outcome, reason, ticks, start, wall_start, stop_facts))
+
+
+def _finish(mission: Mission, config: RunConfig, session: Session, tree: MissionTree, log: RunLog,
+            observer: "_Observer", interrupt: _Interrupt, run: tuple[Any, ...]) -> RunResult:
+    """Log the end, write the report and close the session (still shielded from Ctrl-C)."""
+    outcome, reason, ticks, start, wall_start, stop_facts = run
+    now = session.ctx.clock.now()
     result = RunResult(
         success=outcome == "success", reason=reason, elapsed=now - start,
         wall_s=time.monotonic() - wall_start, ticks=ticks, phases=observer.phases, outcome=outcome,
@@ -349,6 +386,8 @@ def _tick_loop(mission: Mission, config: RunConfig, session: Session, tree: Miss
     )
     try:
         result.ground_truth = _with_belief(session.ground_truth(), outcome, result.success)
+        if interrupt.ignored:
+            log.write("interrupt_ignored", count=interrupt.ignored, reason="Ctrl-C during the safe stop")
         log.write("run_end", outcome=outcome, success=result.success, reason=reason, ticks=ticks)
         result.events = list(log.events)
         if config.report_dir is not None:
