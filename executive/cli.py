@@ -13,6 +13,8 @@ import json
 import sys
 from typing import Sequence
 
+from executive.exit_codes import Exit
+
 # Modules that add top-level commands (`run`, `task`, `hw`, `sim`, ...).
 COMMAND_MODULES = (
     "executive.cli_mission",
@@ -42,12 +44,38 @@ def _optional_module(name: str):  # type: ignore[no-untyped-def]
         raise
 
 
+def version() -> str:
+    """The installed distribution's version (the source tree's pyproject when not installed)."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("geff-mm")
+    except metadata.PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+def add_verbosity(parser: argparse.ArgumentParser, top: bool = False) -> None:
+    """`-v` (repeatable) and `-q`; on subcommands they default to SUPPRESS so that a flag given
+    before the command is not reset by the subparser's default."""
+    default_v = 0 if top else argparse.SUPPRESS
+    default_q = False if top else argparse.SUPPRESS
+    group = parser.add_argument_group("output") if not top else parser
+    group.add_argument("-v", "--verbose", action="count", default=default_v,
+                       help="more detail on stderr (-vv: debug)")
+    group.add_argument("-q", "--quiet", action="store_true", default=default_q,
+                       help="warnings and errors only: no progress, no phase lines, no library bars")
+
+
+def _verbosity(args: argparse.Namespace) -> int:
+    return -1 if getattr(args, "quiet", False) else int(getattr(args, "verbose", 0) or 0)
+
+
 def _bench(args: argparse.Namespace) -> int:
     module_name = BENCHES[args.name]
     module = _optional_module(module_name)
     if module is None:
         print(f"geff bench: benchmark '{args.name}' is not available ({module_name})", file=sys.stderr)
-        return 1
+        return Exit.CANNOT_START
     result = module.main(list(args.rest))
     print(json.dumps(result, indent=2, sort_keys=True))
     return 0
@@ -58,6 +86,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="geff",
         description="Language-driven mobile manipulation on GeFF for a Unitree B1 + Z1.",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")
+    add_verbosity(parser, top=True)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         module = _optional_module(name)
@@ -76,20 +106,39 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("name", choices=sorted(BENCHES))
     bench.add_argument("rest", nargs=argparse.REMAINDER, help="arguments for the benchmark")
     bench.set_defaults(func=_bench)
+    _add_verbosity_everywhere(parser)
     return parser
+
+
+def _add_verbosity_everywhere(parser: argparse.ArgumentParser) -> None:
+    """-v/-q on every (sub)command too, so `geff run M.yaml -q` works as `geff -q run M.yaml`."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in set(action.choices.values()):
+                if not any("--quiet" in a.option_strings for a in child._actions):
+                    add_verbosity(child)
+                _add_verbosity_everywhere(child)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(argv)  # exits 2 on a bad argument, 0 on --help/--version
+    from executive.logs import configure
+
+    configure(_verbosity(args))
     if not getattr(args, "func", None):
         parser.print_help()
-        return 2
+        return Exit.INVALID_INPUT
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print("geff: interrupted", file=sys.stderr)
-        return 130
+        return Exit.INTERRUPTED
+    except BrokenPipeError:  # `geff sim worlds | head`: the reader left; not an error of ours
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return Exit.SUCCESS
 
 
 if __name__ == "__main__":

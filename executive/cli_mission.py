@@ -1,15 +1,20 @@
 """`geff run`, `geff task`, `geff validate`, `geff tree`, `geff schema`.
 
-Errors go to stderr as `file:line: field: message` and the exit status is 1; nothing moves
-unless the mission validated.
+Errors go to stderr as `file:line: field: message` and the exit status is 2 (invalid input);
+nothing moves unless the mission validated. Exit statuses: `executive.exit_codes.Exit`.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 from pathlib import Path
+
+from executive.exit_codes import Exit, for_outcome
+
+log = logging.getLogger("geff.run")
 
 
 def _add_run_options(parser: argparse.ArgumentParser) -> None:
@@ -23,7 +28,6 @@ def _add_run_options(parser: argparse.ArgumentParser) -> None:
                         help="perception backend (overrides the mission's perception.backend)")
     parser.add_argument("--rate", type=float, help="tree tick rate, Hz (overrides the mission's)")
     parser.add_argument("--max-time", type=float, help="give up after this many seconds of run time")
-    parser.add_argument("--quiet", action="store_true", help="no live progress on the terminal")
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -73,7 +77,7 @@ def _validate(args: argparse.Namespace) -> int:
             failed += 1
             continue
         print(f"{name}: ok ({mission.name}: {' -> '.join(mission.step_names())})")
-    return 1 if failed else 0
+    return Exit.INVALID_INPUT if failed else Exit.SUCCESS
 
 
 def _schema(args: argparse.Namespace) -> int:
@@ -98,7 +102,7 @@ def _tree(args: argparse.Namespace) -> int:
 
     mission = _load(args.mission)
     if mission is None:
-        return 1
+        return Exit.INVALID_INPUT
     out = args.out
     if args.format == "svg" and out is None:
         out = str(Path(args.mission).with_suffix(".svg"))
@@ -131,7 +135,7 @@ def _task(args: argparse.Namespace) -> int:
         mission = mission_from_task(args.text, world=args.world or "kitchen")
     except TaskParseError as exc:
         print(f"geff task: {exc}", file=sys.stderr)
-        return 1
+        return Exit.INVALID_INPUT
     mission = _overrides(mission, args)
     if args.dry_run:
         print(mission_to_yaml(mission), end="")
@@ -142,7 +146,7 @@ def _task(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     mission = _load(args.mission)
     if mission is None:
-        return 1
+        return Exit.INVALID_INPUT
     return _execute(_overrides(mission, args), args)
 
 
@@ -163,13 +167,13 @@ def _execute(mission, args: argparse.Namespace) -> int:  # type: ignore[no-untyp
         result = run_mission(mission, config)
     except RunError as exc:
         print(f"geff run: {exc}", file=sys.stderr)
-        return 1
+        return Exit.CANNOT_START
     for phase in result.phases:
         took = f"{phase.duration:6.1f} s" if phase.duration is not None else "       -"
         why = f"  ({phase.reason})" if phase.reason else ""
-        print(f"  {phase.index + 1} {phase.step:<16} {phase.status:<10} {took}{why}", file=sys.stderr)
+        log.info("  %d %-16s %-10s %s%s", phase.index + 1, phase.step, phase.status, took, why)
     status = "succeeded" if result.success else f"failed: {result.reason}"
     print(f"mission '{mission.name}' {status} after {result.elapsed:.1f} s")
     if result.report_dir is not None:
         print(f"report: {result.report_dir / 'report.json'}")
-    return 0 if result.success else 1
+    return for_outcome(result.outcome)

@@ -2,7 +2,7 @@
 
     geff sim worlds [--json]
     geff sim show WORLD --out top.png
-    geff sim render WORLD --camera head|wrist --pose X,Y,YAW_DEG [--arm Q1,...,Q6] --out frame.png
+    geff sim render WORLD --camera head|wrist --pose X,Y,YAW_DEG [--arm Q1_DEG,...,Q6_DEG] --out frame.png
                     [--width W --height H --seed N]
 
 WORLD is a built-in name (see `geff sim worlds`), `procedural:SEED`, or a world YAML file.
@@ -35,7 +35,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     render.add_argument("world", help="built-in name, procedural:SEED, or a .yaml file")
     render.add_argument("--camera", choices=("head", "wrist"), default="head")
     render.add_argument("--pose", help="robot pose X,Y,YAW (m, m, degrees); default: the world's start")
-    render.add_argument("--arm", help="Z1 joints q1,...,q6 (rad) to pose the arm first, e.g. for a wrist view")
+    render.add_argument("--arm", help="Z1 joints q1,...,q6 (degrees, like every angle typed) to pose the arm "
+                        "first, e.g. for a wrist view")
     render.add_argument("--out", required=True, help="PNG file to write")
     render.add_argument("--width", type=int, default=320)
     render.add_argument("--height", type=int, default=240)
@@ -65,10 +66,33 @@ def _summary(world: Any) -> dict[str, Any]:
         "outdoor": world.outdoor,
         "receptacles": [r.label for r in world.receptacles],
         "objects": [o.label for o in objects],
+        "placements": [_placement(world, spec, obj.label) for spec, obj in zip(world.objects, objects)],
         "people": [p.name for p in world.people],
         "scene_changes": [o.name for o in world.objects if o.appear_at],
         "description": world.description,
     }
+
+
+def _placement(world: Any, spec: Any, label: str) -> dict[str, Any]:
+    """Where one object starts: on which receptacle (its label), or free-standing at a pose."""
+    on = world.receptacle(spec.on).label if spec.on is not None else None
+    out: dict[str, Any] = {"object": label, "on": on}
+    if on is None and spec.pose is not None:
+        out["pose"] = list(spec.pose)
+    if spec.appear_at:
+        out["appears_at_s"] = spec.appear_at
+    return out
+
+
+def _where(placement: dict[str, Any]) -> str:
+    text = placement["object"]
+    if placement["on"] is not None:
+        text += f" on {placement['on']}"
+    elif "pose" in placement:
+        text += f" at ({placement['pose'][0]:g}, {placement['pose'][1]:g})"
+    if "appears_at_s" in placement:
+        text += f" (appears at {placement['appears_at_s']:g} s)"
+    return text
 
 
 def _worlds(args: argparse.Namespace) -> int:
@@ -78,11 +102,12 @@ def _worlds(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps({"default": DEFAULT_WORLD, "worlds": rows}, indent=2))
         return 0
-    print(f"{'world':<14}{'area':>7}  receptacles / objects")
+    print(f"{'world':<14}{'area':>7}  receptacles, then each object and where it sits")
     for r in rows:
         mark = " (default)" if r["name"] == DEFAULT_WORLD else ""
         print(f"{r['name']:<14}{r['area_m2']:>5.0f}m²  {', '.join(r['receptacles'])}{mark}")
-        print(f"{'':<23}{', '.join(r['objects'])}")
+        for placement in r["placements"]:
+            print(f"{'':<23}{_where(placement)}")
     print("also: procedural:SEED (a generated room), or a world YAML file")
     return 0
 
@@ -90,7 +115,7 @@ def _worlds(args: argparse.Namespace) -> int:
 def _show(args: argparse.Namespace) -> int:
     world = _load(args.world)
     if world is None:
-        return 1
+        return 2  # invalid input (executive.exit_codes)
     from sim.pictures import top_down
 
     print(top_down(world, args.out))
@@ -125,11 +150,12 @@ def _render(args: argparse.Namespace) -> int:
         except ValueError:
             arm = []
         if len(arm) != 6 or not all(math.isfinite(v) for v in arm):
-            print(f"geff sim render: --arm: expected six joint angles q1,...,q6 (rad), got '{args.arm}'", file=sys.stderr)
+            print(f"geff sim render: --arm: expected six joint angles q1,...,q6 (degrees), got '{args.arm}'",
+                  file=sys.stderr)
             return 2
     world = _load(args.world)
     if world is None:
-        return 1
+        return 2  # invalid input (executive.exit_codes)
     import mujoco
     import numpy as np
 
@@ -149,7 +175,7 @@ def _render(args: argparse.Namespace) -> int:
         sim.data.qpos[sim.built.base_qpos] = (x, y, math.radians(yaw_deg))
         mujoco.mj_forward(sim.model, sim.data)
     if arm is not None:
-        target = np.append(np.asarray(arm), 0.0)
+        target = np.append(np.radians(arm), 0.0)
         sim.command_arm(target)
         sim.data.qpos[sim.built.arm_qpos] = sim._arm_target  # clipped to the joint ranges
         mujoco.mj_forward(sim.model, sim.data)

@@ -37,7 +37,9 @@ def _texts(value: Any) -> Any:
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # strict: `retries: true` or `timeout: "10"` is an error, not 1 or 10.0 (and the JSON Schema
+    # says the same, executive.mission_schema).
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
 class StepParams(_Strict):
@@ -159,11 +161,13 @@ def step_params(step: BaseModel) -> StepParams:
 
 
 class StartPose(_Strict):
-    """Initial base pose in the world's `map` frame (m, m, rad); the world's default when absent."""
+    """Initial base pose in the world's `map` frame (m, m, degrees); the world's default when absent.
 
-    x: float = Field(ge=-1000, le=1000)
-    y: float = Field(ge=-1000, le=1000)
-    yaw: float = Field(0.0, ge=-7, le=7)
+    Degrees, like every angle a user types (world files, `--pose`, `--arm`, robot files' `rpy_deg`)."""
+
+    x: float = Field(ge=-1000, le=1000, description="m, map frame")
+    y: float = Field(ge=-1000, le=1000, description="m, map frame")
+    yaw: float = Field(0.0, ge=-360, le=360, description="degrees, counter-clockwise from the map's x axis")
 
 
 class Timeouts(_Strict):
@@ -230,8 +234,8 @@ class Mission(_Strict):
 
 
 def mission_json_schema() -> dict[str, Any]:
-    """JSON Schema of mission files (for editors)."""
-    schema = Mission.model_json_schema()
-    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
-    schema["title"] = "geff mission"
-    return schema
+    """JSON Schema of mission files (for editors), with the loader's shorthands
+    (`executive.mission_schema`)."""
+    from executive.mission_schema import build_schema
+
+    return build_schema(Mission.model_json_schema())

@@ -2,29 +2,37 @@
 
 Drawn on stderr, refreshed at most `refresh_hz` times per wall second (the simulation runs much
 faster than real time; redrawing every tick would cost more than the physics). When stderr is
-not a terminal, a line is printed per step change instead.
+not a terminal (CI, a pipe, a log file), lines go through the `geff.progress` logger instead: one
+per step change and one every `line_every_s` wall seconds while a step runs (what it is doing,
+run and wall time, the session's facts), so a long step is never silent; `-q` hides them.
 """
 
 from __future__ import annotations
 
-import sys
+import logging
 import time
 from typing import Any
 
 from executive.mission import Mission
 from executive.tree import MissionTree
 
+log = logging.getLogger("geff.progress")
+
 
 class Progress:
     """Context manager; `update(elapsed, session, log)` after each tick."""
 
-    def __init__(self, mission: Mission, tree: MissionTree, enabled: bool = True, refresh_hz: float = 8.0) -> None:
+    def __init__(self, mission: Mission, tree: MissionTree, enabled: bool = True, refresh_hz: float = 8.0,
+                 line_every_s: float = 10.0, terminal: bool | None = None) -> None:
         self.mission = mission
         self.tree = tree
         self.enabled = enabled
         self.min_wall = 1.0 / refresh_hz
         self._live: Any = None
         self._last_draw = 0.0
+        self._last_line = time.monotonic()
+        self.line_every_s = line_every_s  # wall s between lines when not on a terminal
+        self._terminal = terminal  # None: ask rich whether stderr is a terminal
         self._last_step: str | None = None
         self._wall0 = time.monotonic()
         self._facts: dict[str, Any] = {}
@@ -35,7 +43,8 @@ class Progress:
         from rich.console import Console
 
         self._console = Console(stderr=True)
-        if self._console.is_terminal:
+        terminal = self._console.is_terminal if self._terminal is None else self._terminal
+        if terminal:
             from rich.live import Live
 
             self._live = Live(self._render(0.0), console=self._console, refresh_per_second=8, transient=False)
@@ -58,7 +67,8 @@ class Progress:
         label = step.label if step is not None else None
         wall = time.monotonic()
         changed = label != self._last_step
-        if not changed and wall - self._last_draw < self.min_wall:
+        periodic = self._live is None and wall - self._last_line >= self.line_every_s
+        if not changed and not periodic and wall - self._last_draw < self.min_wall:
             return
         self._last_draw = wall
         try:
@@ -67,9 +77,17 @@ class Progress:
             self._facts = {"facts": f"unavailable ({type(error).__name__})"}
         if self._live is not None:
             self._live.update(self._render(elapsed))
-        elif changed and label is not None:
-            print(f"[{elapsed:7.1f} s] {label}", file=sys.stderr)
+        elif (changed or periodic) and label is not None:
+            self._line(elapsed, label, wall, changed)
         self._last_step = label
+
+    def _line(self, elapsed: float, label: str, wall: float, changed: bool) -> None:
+        """One progress line for a log: the step, run and wall time, and the facts."""
+        self._last_line = wall
+        facts = ", ".join(f"{k} {v}" for k, v in self._facts.items())
+        what = label if changed else f"{label} (running)"
+        log.info("[%7.1f s run, %6.1f s wall] %s%s", elapsed, wall - self._wall0, what,
+                 f": {facts}" if facts else "")
 
     def _render(self, elapsed: float) -> Any:
         from rich.table import Table

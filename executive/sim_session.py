@@ -234,7 +234,7 @@ def _with_start(mission: Mission) -> Any:
 
     assert mission.start is not None
     spec = load_world(mission.world)
-    start = (mission.start.x, mission.start.y, math.degrees(mission.start.yaw))
+    start = (mission.start.x, mission.start.y, mission.start.yaw)  # degrees, as world files
     return check_world(spec.model_copy(update={"robot_start": start}), source=f"{mission.world} (start from the mission)")
 
 

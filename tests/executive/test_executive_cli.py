@@ -37,7 +37,7 @@ def test_validate_reports_every_error_of_every_file_as_file_line_field_message(t
     binary = tmp_path / "bin.yaml"
     binary.write_bytes(b"\x00\x01\x02")
     good = write(tmp_path, "good.yaml", GOOD)
-    assert main(["validate", bad, str(binary), good]) == 1
+    assert main(["validate", bad, str(binary), good]) == 2
     captured = capsys.readouterr()
     errors = captured.err.strip().splitlines()
     assert any(e.startswith(f"{bad}:5: steps[1].navigate_to.targte: unknown key") for e in errors)
@@ -71,7 +71,7 @@ def test_task_it_cannot_understand_exits_one_with_the_reason_and_no_run(capsys, 
         raise AssertionError("a run was started for text that did not parse")
 
     monkeypatch.setattr(cli_mission, "_execute", no_motion)
-    assert main(["task", "make me a sandwich"]) == 1
+    assert main(["task", "make me a sandwich"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("geff task: cannot understand the task: 'make' at the start is not a verb")
     assert "Traceback" not in err
@@ -82,7 +82,7 @@ def test_run_refuses_an_invalid_mission_before_anything_moves(tmp_path, capsys, 
 
     monkeypatch.setattr(cli_mission, "_execute", lambda *a, **k: pytest.fail("ran an invalid mission"))
     bad = write(tmp_path, "bad.yaml", "name: x\nsteps:\n  - part_query: {part: handle}\n")
-    assert main(["run", bad]) == 1
+    assert main(["run", bad]) == 2
     assert "part_query needs an object located" in capsys.readouterr().err
 
 

@@ -92,7 +92,7 @@ def test_ctrl_c_mid_mission_leaves_the_robot_stopped_and_the_log_whole(tmp_path:
 def test_the_missions_start_pose_places_the_robot_in_the_simulator(tmp_path: Path) -> None:
     from executive.mission_loader import parse_mission
 
-    mission = parse_mission("name: start\nworld: kitchen\nstart: {x: 3.0, y: 1.5, yaw: 1.0}\n"
+    mission = parse_mission("name: start\nworld: kitchen\nstart: {x: 3.0, y: 1.5, yaw: 57.29578}\n"
                             "steps:\n  - explore: {until: dining table}\n", "start.yaml")
     result = run_mission(mission, config(tmp_path, max_time=0.2, write_pictures=False))
     assert result.outcome == "timeout"

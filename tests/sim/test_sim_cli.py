@@ -15,6 +15,15 @@ def test_sim_worlds_lists_the_builtin_worlds(capsys):
     assert out["default"] == "kitchen"
     kitchen = out["worlds"][names.index("kitchen")]
     assert kitchen["area_m2"] == 60 and "kitchen counter" in kitchen["receptacles"] and "mug" in kitchen["objects"]
+    assert {"object": "mug", "on": "kitchen counter"} in kitchen["placements"]
+    assert all(p["on"] in kitchen["receptacles"] or "pose" in p for p in kitchen["placements"])
+
+
+def test_sim_worlds_says_which_receptacle_each_object_sits_on(capsys):
+    assert main(["sim", "worlds"]) == 0
+    lines = [line.strip() for line in capsys.readouterr().out.splitlines()]
+    assert "mug on kitchen counter" in lines
+    assert "apple on lab table (appears at 20 s)" in lines
 
 
 def test_sim_show_writes_a_png(tmp_path, capsys):
@@ -33,7 +42,7 @@ def test_sim_render_writes_rgb_depth_and_segmentation(tmp_path):
 def test_sim_render_a_wrist_view_with_the_arm_posed(tmp_path, capsys):
     out = tmp_path / "w.png"
     assert main(["sim", "render", "kitchen", "--camera", "wrist", "--pose", "2.75,4.6,90",
-                 "--arm", "0,1.8,-1.0,-0.6,0,0", "--out", str(out), "--width", "48", "--height", "36"]) == 0
+                 "--arm", "0,103.13,-57.3,-34.38,0,0", "--out", str(out), "--width", "48", "--height", "36"]) == 0
     assert out.exists()
     assert main(["sim", "render", "kitchen", "--arm", "0,1,nan,0,0,0", "--out", str(out)]) == 2
     assert "--arm" in capsys.readouterr().err
@@ -42,7 +51,7 @@ def test_sim_render_a_wrist_view_with_the_arm_posed(tmp_path, capsys):
 def test_bad_world_and_bad_pose_are_clear_errors(tmp_path, capsys):
     bad = tmp_path / "w.yaml"
     bad.write_text("name: w\nbounds: [[0, 0], [2, 2]]\nreceptacles:\n  - {name: t, kind: sofa, label: t, pose: [1, 1, 0], size: [1, 1, 1]}\n")
-    assert main(["sim", "show", str(bad), "--out", str(tmp_path / "x.png")]) == 1
+    assert main(["sim", "show", str(bad), "--out", str(tmp_path / "x.png")]) == 2  # invalid input
     err = capsys.readouterr().err
     assert f"{bad}:4: receptacles.0.kind:" in err
     assert main(["sim", "render", "kitchen", "--pose", "1,2", "--out", str(tmp_path / "x.png")]) == 2
