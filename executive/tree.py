@@ -212,22 +212,23 @@ def display_context() -> Any:
 
 
 def tree_to_dot(root: py_trees.behaviour.Behaviour) -> str:
-    """Graphviz dot text of the tree (py_trees.display.dot_tree)."""
-    return py_trees.display.dot_tree(root).to_string()
+    """Graphviz dot text of the tree, names quoted (executive.tree_picture.tree_to_dot)."""
+    from executive.tree_picture import tree_to_dot as dot
+
+    return dot(root, show_status=False)
 
 
 def write_tree_pictures(root: py_trees.behaviour.Behaviour, stem: str) -> tuple[str, str]:
     """Write STEM.dot and STEM.svg; returns their paths. SVG through graphviz when installed,
     else drawn with matplotlib (executive.tree_picture)."""
-    from executive.tree_picture import draw_tree_svg
+    from executive.tree_picture import dot_to_svg, draw_tree_svg, tree_to_dot as dot
 
     dot_path, svg_path = f"{stem}.dot", f"{stem}.svg"
-    graph = py_trees.display.dot_tree(root)
+    text = dot(root)
     with open(dot_path, "w", encoding="utf-8") as f:
-        f.write(graph.to_string())
-    try:
-        svg = graph.create_svg()
-    except Exception:  # graphviz's `dot` binary is optional
+        f.write(text)
+    svg = dot_to_svg(text)
+    if svg is None:  # graphviz's `dot` binary is optional
         draw_tree_svg(root, svg_path)
     else:
         with open(svg_path, "wb") as f:
