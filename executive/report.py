@@ -5,6 +5,8 @@
     DIR/tree.dot/.svg the mission's tree, nodes filled by their final status
     DIR/map.png       semantic grid (cost), base path driven and planned, goal, clusters,
                       and a heatmap of the main query's scores
+    DIR/frames/       the head camera at each phase change (executive.phase_frames)
+    DIR/report.html   all of it on one self-contained page (executive.report_html)
 """
 
 from __future__ import annotations
@@ -72,6 +74,15 @@ def write_report(directory: Path, mission: Mission, result: Any, tree: MissionTr
     report["files"] = files
     path = directory / "report.json"
     path.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+    if pictures:
+        try:
+            from executive.report_html import write_html
+
+            write_html(directory)
+            files["html"] = "report.html"
+        except Exception as error:  # the page must never lose the report
+            report["picture_errors"] = report.get("picture_errors", []) + [f"html: {type(error).__name__}: {error}"]
+        path.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
     return path
 
 

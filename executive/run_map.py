@@ -224,7 +224,7 @@ def draw_layers(path: Path, layers: MapLayers, title: str = "") -> list[str]:
         if keep.any():
             sc = ax.scatter(layers.points[keep, 0], layers.points[keep, 1], c=layers.scores[keep], s=2,
                             cmap="inferno", vmin=SCORE_FLOOR, vmax=1.0, zorder=3)
-            fig.colorbar(sc, ax=ax, shrink=0.7, label=f"score of '{layers.query}' (points)")
+            fig.colorbar(sc, ax=ax, fraction=0.04, pad=0.02, label=f"score of '{layers.query}' (points)")
     if layers.driven is not None and len(layers.driven) > 1:
         handles += ax.plot(layers.driven[:, 0], layers.driven[:, 1], "-", color=COLOURS["driven"], lw=1.5,
                            label="base path (driven)", zorder=4)
@@ -255,9 +255,8 @@ def draw_layers(path: Path, layers: MapLayers, title: str = "") -> list[str]:
     ax.set_title(title, fontsize=8)
     labels = [h.get_label() for h in handles]
     if handles:
-        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.25, 1.0), fontsize=7, frameon=False)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.3, 1.0), fontsize=7, frameon=False)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return labels
 

@@ -30,6 +30,7 @@ from executive.mission import Mission
 from executive.runlog import RunLog
 from executive.session import Session
 from executive.tree import MakeStep, MissionTree, build_tree, failure_reason
+from executive.watch import guarded
 from perception.types import PerceptionError
 
 
@@ -48,6 +49,8 @@ class RunConfig:
     write_pictures: bool = True
     #: Simulation only: camera image size (width, height); the harness's default when None.
     image_size: tuple[int, int] | None = None
+    #: Watchers of the run (executive.watch.RunWatcher: recorder, live page); never change it.
+    watchers: list[Any] = field(default_factory=list)
 
 
 @dataclass
@@ -301,6 +304,9 @@ def _tick_loop(mission: Mission, config: RunConfig, session: Session, tree: Miss
               session=session.description, steps=mission.step_names(), rate_hz=mission.rate_hz)
     outcome, reason, ticks = "failure", None, 0
     progress = Progress(mission, tree, enabled=config.progress)
+    watchers = _watchers(config)
+    for watcher in watchers:
+        guarded(watcher, "start", mission, tree, session, log)
     with _Interrupt() as interrupt, progress:
         try:
             while True:
@@ -308,6 +314,8 @@ def _tick_loop(mission: Mission, config: RunConfig, session: Session, tree: Miss
                 ticks += 1
                 now = clock.now()
                 observer.after_tick(now)
+                for watcher in watchers:
+                    guarded(watcher, "after_tick", now, tree, session)
                 progress.update(now - start, session, log)
                 if on_tick is not None:
                     on_tick(ticks, session)
@@ -342,6 +350,8 @@ def _tick_loop(mission: Mission, config: RunConfig, session: Session, tree: Miss
         result.ground_truth = session.ground_truth()
         log.write("run_end", outcome=outcome, success=result.success, reason=reason, ticks=ticks)
         result.events = list(log.events)
+        for watcher in watchers:
+            guarded(watcher, "finish", result)
         if config.report_dir is not None:
             from executive.report import write_report
 
@@ -350,6 +360,16 @@ def _tick_loop(mission: Mission, config: RunConfig, session: Session, tree: Miss
         log.close()
         session.close()
     return result
+
+
+def _watchers(config: RunConfig) -> list[Any]:
+    """The configured watchers, and the phase frames for report.html when a report is written."""
+    watchers = list(config.watchers)
+    if config.report_dir is not None and config.write_pictures:
+        from executive.phase_frames import PhaseFrames
+
+        watchers.append(PhaseFrames(config.report_dir))
+    return watchers
 
 
 def _stop(tree: MissionTree, session: Session, observer: _Observer, log: RunLog, outcome: str,

@@ -130,7 +130,7 @@ def draw_tree_svg(root: py_trees.behaviour.Behaviour, path: str, show_status: bo
     columns = max(x for x, _ in positions.values()) + 1
     rows = max(d for _, d in positions.values()) + 1
     row_height = 1.3  # room for three wrapped label lines
-    fig, ax = plt.subplots(figsize=(max(5.0, 1.75 * columns), max(2.5, 0.95 * rows * row_height + 1.0)))
+    fig, ax = plt.subplots(figsize=(max(5.0, 1.6 * columns), max(2.5, 0.8 * rows * row_height + 1.0)))
     ax.set_xlim(-0.6, columns - 0.4)
     ax.set_ylim(-(rows - 1) * row_height - 0.8, 0.6)
     ax.axis("off")
@@ -143,7 +143,7 @@ def draw_tree_svg(root: py_trees.behaviour.Behaviour, path: str, show_status: bo
     for node in root.iterate():
         x, depth = positions[id(node)]
         fill = STATUS_FILL[node.status][0] if show_status else "#ffffff"
-        ax.text(x, -depth * row_height, label_of(node), ha="center", va="center", fontsize=6.5, zorder=2,
+        ax.text(x, -depth * row_height, label_of(node), ha="center", va="center", fontsize=8, zorder=2,
                 bbox={"boxstyle": "round,pad=0.35", "fc": fill, "ec": "#34495e", "lw": 0.8})
     if show_status:
         handles = [Patch(fc=fill, ec="#34495e", label=text) for fill, text in STATUS_FILL.values()]
