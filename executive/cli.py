@@ -20,6 +20,7 @@ COMMAND_MODULES = (
     "executive.cli_mission",
     "executive.cli_hw",
     "executive.cli_sim",
+    "executive.cli_view",
 )
 # Modules that add `geff perception ...` subcommands.
 PERCEPTION_MODULES = ("executive.cli_perception", "executive.cli_geff")

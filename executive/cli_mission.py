@@ -28,6 +28,9 @@ def _add_run_options(parser: argparse.ArgumentParser) -> None:
                         help="perception backend (overrides the mission's perception.backend)")
     parser.add_argument("--rate", type=float, help="tree tick rate, Hz (overrides the mission's)")
     parser.add_argument("--max-time", type=float, help="give up after this many seconds of run time")
+    from executive.cli_view import add_view_options
+
+    add_view_options(parser)
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -157,11 +160,23 @@ def _execute(mission, args: argparse.Namespace) -> int:  # type: ignore[no-untyp
 
     os.environ.setdefault("HF_HUB_OFFLINE", "1")  # the packaged text model; never the network
 
+    from executive.cli_view import build_watchers
+
+    report_dir = Path(args.report) if args.report else Path("runs") / mission.name
+    try:
+        watchers = build_watchers(args, report_dir)
+    except ValueError as exc:
+        print(f"geff run: {exc}", file=sys.stderr)
+        return Exit.INVALID_INPUT
+    except (ImportError, OSError) as exc:  # rerun-sdk missing, the port taken
+        print(f"geff run: cannot start: {exc}", file=sys.stderr)
+        return Exit.CANNOT_START
     config = RunConfig(
-        report_dir=Path(args.report) if args.report else Path("runs") / mission.name,
+        report_dir=report_dir,
         robot_config=Path(args.robot) if args.robot else None,
         max_time=args.max_time,
         progress=not args.quiet,
+        watchers=watchers,
     )
     try:
         result = run_mission(mission, config)

@@ -141,14 +141,16 @@ def grid_layers(perception: Any, avoid: list[str], avoid_cost: float) -> tuple[A
     return grid, impassable, avoided
 
 
-def gather_layers(mission: Mission, result: Any, session: Any, with_grid: bool = True) -> MapLayers:
-    """The layers of a run (at its end, or now while it runs)."""
+def gather_layers(mission: Mission, result: Any, session: Any, with_grid: bool = True,
+                  with_query: bool = True) -> MapLayers:
+    """The layers of a run (at its end, or now while it runs); the grid and the query are the
+    costly ones (a perception call each), left out with `with_grid`/`with_query` False."""
     perception = _perception(session)
     layers = MapLayers(avoid_texts=avoid_texts(mission), query=main_query(mission))
     if with_grid:
         cost = getattr(getattr(session.ctx, "config", None), "avoid_cost", 100.0)
         layers.grid, layers.impassable, layers.avoided = grid_layers(perception, layers.avoid_texts, cost)
-    if layers.query is not None:
+    if with_query and layers.query is not None:
         try:
             q = perception.query([layers.query])
             layers.points, layers.scores = np.asarray(q.points, float), np.asarray(q.scores, float)

@@ -175,3 +175,60 @@ class DriveSteps:
 
     def __call__(self, step: str, params: Mapping[str, Any], ctx: Any) -> py_trees.behaviour.Behaviour:
         return Drive(f"Drive:{step}", ctx, self.distance, self.failing.get(step))
+
+
+class GradientCamera:
+    """A head camera whose picture changes with every frame (a moving gradient), 64 x 48."""
+
+    name = "head"
+
+    def __init__(self) -> None:
+        from drivers.camera import CameraIntrinsics
+
+        self.intrinsics = CameraIntrinsics.from_hfov(64, 48, 60.0)
+        self.n = 0
+
+    def capture(self) -> Any:
+        from drivers.camera import RGBDFrame
+
+        self.n += 1
+        rgb = np.zeros((48, 64, 3), np.uint8)
+        rgb[..., 0] = (np.arange(64) * 4 + self.n * 7) % 256
+        rgb[..., 2] = 200
+        return RGBDFrame(rgb, np.ones((48, 64), np.float32), self.intrinsics, np.eye(4), float(self.n) * 0.1,
+                         f"f{self.n}")
+
+
+class LookingDrive(Drive):
+    """The fake drive step, capturing a head frame each tick as the skills do, and writing the
+    blackboard keys the skills write (a planned path, a goal, an object cluster)."""
+
+    def update(self) -> Status:
+        self.ctx.head_camera.capture()
+        _write_plans(self.ctx)
+        return super().update()
+
+
+def _write_plans(ctx: Any) -> None:
+    from perception.types import Cluster
+    from skills import keys
+
+    storage = py_trees.blackboard.Blackboard.storage
+    x = float(ctx.T_map_base()[0, 3])
+    if keys.BASE_PATH not in storage:
+        storage[keys.BASE_PATH] = np.array([[x, 0.0], [x + 1.0, 0.0], [x + 2.0, 0.5]])
+        goal = np.eye(4)
+        goal[:2, 3] = [x + 2.0, 0.5]
+        storage[keys.BASE_GOAL] = goal
+    lo, hi = np.array([1.2, -0.2, 0.0]), np.array([1.6, 0.2, 0.4])
+    storage[keys.OBJECT_CLUSTER] = Cluster((lo + hi) / 2, hi - lo, lo, hi, 5, 0.8, "mug", np.zeros((5, 3)))
+
+
+def looking_steps(distance: float = 0.5, failing: Mapping[str, str] | None = None):  # type: ignore[no-untyped-def]
+    """make_step: LookingDrive for every step; `failing` steps fail with their reason."""
+    failing = dict(failing or {})
+
+    def make(step: str, params: Mapping[str, Any], ctx: Any) -> py_trees.behaviour.Behaviour:
+        return LookingDrive(f"Drive:{step}", ctx, distance, failing.get(step))
+
+    return make

@@ -8,15 +8,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import py_trees
-from py_trees.common import Status
 
 from browser import dump_dom, not_blank, screenshot
-from drivers.camera import CameraIntrinsics, RGBDFrame
 from executive.mission_loader import parse_mission
 from executive.report_html import failure_lines, render_html, status_segments
 from executive.runner import RunConfig, run_mission
-from executive_fakes import Drive, FakeSession
+from executive_fakes import FakeSession, GradientCamera, looking_steps
 
 MISSION = """\
 name: html-test
@@ -27,42 +24,13 @@ steps:
 """
 
 
-class Camera:
-    """A head camera whose picture changes with every frame (a moving gradient)."""
-
-    name = "head"
-    intrinsics = CameraIntrinsics.from_hfov(64, 48, 60.0)
-
-    def __init__(self) -> None:
-        self.n = 0
-
-    def capture(self) -> RGBDFrame:
-        self.n += 1
-        rgb = np.zeros((48, 64, 3), np.uint8)
-        rgb[..., 0] = (np.arange(64) * 4 + self.n * 7) % 256
-        rgb[..., 2] = 200
-        return RGBDFrame(rgb, np.ones((48, 64), np.float32), self.intrinsics, np.eye(4), float(self.n), f"f{self.n}")
-
-
-class LookingDrive(Drive):
-    """The fake drive step, capturing a head frame each tick as the skills do."""
-
-    def update(self) -> Status:
-        self.ctx.head_camera.capture()
-        return super().update()
-
-
-def make_step(step: str, params, ctx) -> py_trees.behaviour.Behaviour:  # type: ignore[no-untyped-def]
-    return LookingDrive(f"Drive:{step}", ctx, 0.5, "nothing to grasp" if step == "grasp" else None)
-
-
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("run")
     session = FakeSession()
-    session.ctx.head_camera = Camera()
+    session.ctx.head_camera = GradientCamera()
     result = run_mission(parse_mission(MISSION, "m.yaml"), RunConfig(report_dir=out, progress=False),
-                         session=session, make_step=make_step)
+                         session=session, make_step=looking_steps(failing={"grasp": "nothing to grasp"}))
     assert result.outcome == "failure"
     return out
 
