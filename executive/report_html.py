@@ -33,7 +33,7 @@ tr.row-not_run td{color:#888}
 .frames{display:flex;flex-wrap:wrap;gap:.8em} figure{margin:0;border:1px solid #ddd;padding:.3em;background:#fafafa}
 figcaption{font-size:.85em} .legend span{display:inline-block;margin-right:1em}
 .legend i{display:inline-block;width:1em;height:1em;vertical-align:middle;margin-right:.3em;border:1px solid #888}
-#tree svg{max-width:100%;height:auto} #map img{max-width:100%} .muted{color:#777}
+#tree{overflow-x:auto} #tree svg{height:auto} #map img{max-width:100%} .muted{color:#777}
 """
 
 

@@ -18,7 +18,7 @@ clock, simulated seconds in simulation):
 
 The recorder only reads: camera frames through `watch.CameraTap` (no extra captures), the map
 through the perception service underneath the run log's wrapper (so the log is unchanged), at
-most every `map_period_s` of run time.
+most every `map_period_s` of run time, at most `max_points` points each time (an even stride).
 """
 
 from __future__ import annotations
@@ -72,8 +72,8 @@ def query_text(mission: Any, index: int | None) -> str | None:
 class RerunRecorder(RunWatcher):
     """Records a run with rerun-sdk to `path` (.rrd) and/or serves it live over gRPC."""
 
-    def __init__(self, path: Path | None = None, serve: bool = False, map_period_s: float = 1.0,
-                 frame_period_s: float = 0.25, application_id: str = "geff") -> None:
+    def __init__(self, path: Path | None = None, serve: bool = False, map_period_s: float = 2.0,
+                 frame_period_s: float = 0.25, max_points: int = 30_000, application_id: str = "geff") -> None:
         import rerun as rr
 
         self.rr = rr
@@ -81,6 +81,7 @@ class RerunRecorder(RunWatcher):
         self.serve = serve
         self.map_period_s = map_period_s
         self.frame_period_s = frame_period_s
+        self.max_points = max_points  # per point-map log: a 37 s demo run stays near 10 MB
         self.rec = rr.RecordingStream(application_id)
         self.url: str | None = None
         self._last_map = -np.inf
@@ -165,7 +166,9 @@ class RerunRecorder(RunWatcher):
         self.rec.log(path, rr.Pinhole(image_from_camera=k.matrix(), resolution=[w, h],
                                       camera_xyz=rr.ViewCoordinates.RDF, image_plane_distance=0.3))
         self.rec.log(f"{path}/rgb", rr.Image(np.ascontiguousarray(frame.rgb[..., :3])).compress(jpeg_quality=80))
-        self.rec.log(f"{path}/depth", rr.DepthImage(np.asarray(frame.depth, np.float32), meter=1.0))
+        # millimetres as uint16: half the bytes of float32 metres, finer than the sensor's noise
+        depth_mm = np.clip(np.nan_to_num(np.asarray(frame.depth, float)) * 1000.0, 0, 65535).astype(np.uint16)
+        self.rec.log(f"{path}/depth", rr.DepthImage(depth_mm, meter=1000.0))
 
     def _pose(self, session: Any) -> None:
         rr = self.rr
@@ -205,6 +208,9 @@ class RerunRecorder(RunWatcher):
                 points, scores = np.asarray(q.points, float), np.asarray(q.scores, float)
             except Exception:
                 points = np.zeros((0, 3))
+            if len(points) > self.max_points:  # an even stride: the map's shape, bounded size
+                keep = np.linspace(0, len(points) - 1, self.max_points).astype(int)
+                points, scores = points[keep], scores[keep]
             if len(points):
                 import matplotlib
 

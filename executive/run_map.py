@@ -22,7 +22,6 @@ from executive.mission import Mission, step_name
 #: Colours of the map's layers, one each (the score heatmap uses matplotlib's `inferno`, so the
 #: others stay out of its black-red-yellow range).
 COLOURS = {
-    "cost": "Greys",  # colormap: traversal cost of known cells
     "impassable": "#00a5c8",
     "avoided": "#d81b9a",
     "driven": "#1f4fd8",
@@ -190,36 +189,57 @@ def _arrow(ax: Any, x: float, y: float, yaw: float, colour: str, length: float =
     ax.arrow(x, y, length * np.cos(yaw), length * np.sin(yaw), width=0.025, color=colour, zorder=6)
 
 
+AVOIDED_ALPHA = 0.55
+
+
+def _blend(colour: str, alpha: float) -> tuple[float, float, float]:
+    """`colour` at `alpha` over white, as RGB in 0..1 (what the map and its legend both show)."""
+    rgb = np.array([int(colour[i:i + 2], 16) / 255 for i in (1, 3, 5)])
+    return tuple(float(v) for v in alpha * rgb + (1 - alpha))  # type: ignore[return-value]
+
+
+def grid_rgba(layers: MapLayers) -> np.ndarray:
+    """The grid as an RGBA picture (rows = y): known cells grey by cost (0.85 the cheapest .. 0.25
+    the costliest cell that is neither avoided nor impassable), avoided cells and impassable cells in their own colours, unknown
+    cells transparent (white)."""
+    grid = layers.grid
+    h, w = grid.shape
+    known = np.asarray(grid.known, bool)
+    impassable = layers.impassable if layers.impassable is not None else np.zeros((h, w), bool)
+    avoided = layers.avoided if layers.avoided is not None else np.zeros((h, w), bool)
+    cost = np.where(np.isfinite(grid.cost), grid.cost, 0.0).astype(float)
+    plain = known & ~impassable & ~avoided
+    low = float(cost[plain].min()) if plain.any() else 0.0
+    span = (float(cost[plain].max()) - low) if plain.any() else 0.0
+    grey = 0.85 - 0.6 * np.clip((cost - low) / span, 0.0, 1.0) if span > 0 else np.full((h, w), 0.85)
+    out = np.ones((h, w, 4))
+    out[..., :3] = grey[..., None]
+    out[..., 3] = known.astype(float)
+    out[avoided & known, :3] = _blend(COLOURS["avoided"], AVOIDED_ALPHA)
+    rgb = np.array([int(COLOURS["impassable"][i:i + 2], 16) / 255 for i in (1, 3, 5)])
+    out[impassable, :3] = rgb
+    out[impassable, 3] = 1.0
+    return out
+
+
 def draw_layers(path: Path, layers: MapLayers, title: str = "") -> list[str]:
     """Draw `layers` to `path` (PNG); every colour has a legend entry. Returns the entries."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
 
     fig, ax = plt.subplots(figsize=(10, 7))
     handles: list[Any] = []
     extent = layers.extent()
     if extent is not None:
-        grid = layers.grid
-        cost = np.where(np.isinf(grid.cost), np.nan, grid.cost).astype(float)
-        shown = np.where(grid.known, cost, np.nan)
-        vmax = float(np.nanmax(shown)) if np.isfinite(shown).any() else 1.0
-        ax.imshow(shown, origin="lower", extent=extent, cmap="Greys", vmin=0, vmax=max(vmax, 1.0), alpha=0.45,
-                  interpolation="nearest")
-        handles.append(Patch(fc="#bdbdbd", ec="none", label="known floor, grey = traversal cost (white: unknown)"))
+        ax.imshow(grid_rgba(layers), origin="lower", extent=extent, interpolation="nearest", zorder=1)
+        handles.append(Patch(fc="#b3b3b3", ec="#777", label="known floor: grey, darker = costlier (white: unknown)"))
         if layers.impassable is not None and layers.impassable.any():
-            ax.imshow(np.where(layers.impassable, 1.0, np.nan), origin="lower", extent=extent,
-                      cmap=ListedColormap([COLOURS["impassable"]]), vmin=0, vmax=1, alpha=1.0,
-                      interpolation="nearest")
             handles.append(Patch(fc=COLOURS["impassable"], label="impassable (lethal: obstacle, person)"))
         if layers.avoided is not None and layers.avoided.any():
-            ax.imshow(np.where(layers.avoided, 1.0, np.nan), origin="lower", extent=extent,
-                      cmap=ListedColormap([COLOURS["avoided"]]), vmin=0, vmax=1, alpha=0.35,
-                      interpolation="nearest")
-            handles.append(Patch(fc=COLOURS["avoided"], alpha=0.35,
+            handles.append(Patch(fc=_blend(COLOURS["avoided"], AVOIDED_ALPHA),
                                  label=f"avoided: {', '.join(layers.avoid_texts)} (extra cost)"))
     if layers.points is not None and len(layers.points):
         keep = layers.scores > SCORE_FLOOR
@@ -257,7 +277,9 @@ def draw_layers(path: Path, layers: MapLayers, title: str = "") -> list[str]:
     ax.set_title(title, fontsize=8)
     labels = [h.get_label() for h in handles]
     if handles:
-        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.3, 1.0), fontsize=7, frameon=False)
+        # Below the map (beside it, a colour bar and a legend squeeze the map and read far apart).
+        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2, fontsize=8,
+                  frameon=False)
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return labels

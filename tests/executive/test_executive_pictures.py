@@ -13,7 +13,7 @@ import py_trees
 from py_trees.common import Status
 
 from executive.mission_loader import parse_mission
-from executive.run_map import COLOURS, MapLayers, Viewpoint, draw_layers, viewpoints_from
+from executive.run_map import AVOIDED_ALPHA, COLOURS, MapLayers, Viewpoint, _blend, draw_layers, viewpoints_from
 from executive.tree import build_tree, display_context, tree_to_dot
 from executive.tree_picture import STATUS_FILL, draw_tree_svg, tree_to_dot as status_dot
 from perception.types import Cluster, SemanticGrid
@@ -116,12 +116,14 @@ def test_the_map_has_a_legend_entry_for_every_layer_and_draws_them(tmp_path: Pat
     out = tmp_path / "map.png"
     labels = draw_layers(out, layers, "t")
     joined = " | ".join(labels)
-    for words in ("traversal cost", "impassable", "avoided: lawn", "driven", "planned", "goal",
+    for words in ("darker = costlier", "impassable", "avoided: lawn", "driven", "planned", "goal",
                   "exploration viewpoints", "object-search viewpoints", "receptacle: table", "object: mug", "grasp"):
         assert words in joined, (words, labels)
     image = matplotlib.image.imread(out)
     assert _pixels_of(image, COLOURS["impassable"]) > 200  # the lethal band, in its own colour
     assert _pixels_of(image, COLOURS["frontier"]) > 5
+    avoided_rgb = "#" + "".join(f"{round(v * 255):02x}" for v in _blend(COLOURS["avoided"], AVOIDED_ALPHA))
+    assert _pixels_of(image, avoided_rgb, tol=0.03) > 1000  # the lawn, in the colour its legend shows
 
 
 def test_no_legend_entry_for_a_layer_that_is_not_there(tmp_path: Path) -> None:
