@@ -60,11 +60,14 @@ def add_verbosity(parser: argparse.ArgumentParser, top: bool = False) -> None:
     before the command is not reset by the subparser's default."""
     default_v = 0 if top else argparse.SUPPRESS
     default_q = False if top else argparse.SUPPRESS
+    taken = {s for a in parser._actions for s in a.option_strings}
     group = parser.add_argument_group("output") if not top else parser
-    group.add_argument("-v", "--verbose", action="count", default=default_v,
-                       help="more detail on stderr (-vv: debug)")
-    group.add_argument("-q", "--quiet", action="store_true", default=default_q,
-                       help="warnings and errors only: no progress, no phase lines, no library bars")
+    if not taken & {"-v", "--verbose"}:
+        group.add_argument("-v", "--verbose", action="count", default=default_v,
+                           help="more detail on stderr (-vv: debug)")
+    if not taken & {"-q", "--quiet"}:
+        group.add_argument("-q", "--quiet", action="store_true", default=default_q,
+                           help="warnings and errors only: no progress, no phase lines, no library bars")
 
 
 def _verbosity(args: argparse.Namespace) -> int:
@@ -115,9 +118,8 @@ def _add_verbosity_everywhere(parser: argparse.ArgumentParser) -> None:
     """-v/-q on every (sub)command too, so `geff run M.yaml -q` works as `geff -q run M.yaml`."""
     for action in parser._actions:
         if isinstance(action, argparse._SubParsersAction):
-            for child in set(action.choices.values()):
-                if not any("--quiet" in a.option_strings for a in child._actions):
-                    add_verbosity(child)
+            for child in {id(c): c for c in action.choices.values()}.values():
+                add_verbosity(child)
                 _add_verbosity_everywhere(child)
 
 
