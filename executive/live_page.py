@@ -24,7 +24,7 @@ import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
-from executive.watch import RunWatcher
+from executive.watch import RunTexts, RunWatcher
 
 log = logging.getLogger("geff.live")
 
@@ -92,6 +92,7 @@ class LivePage(RunWatcher):
         self._mission: Any = None
         self._session: Any = None
         self._events: list[str] = []
+        self._texts = RunTexts()
         #: Set when a page first opens the event stream (tests pace a run on it).
         self.connected = threading.Event()
 
@@ -103,6 +104,7 @@ class LivePage(RunWatcher):
         self.state.set("tree", tree_nodes(tree.root))
         listeners = getattr(run_log, "listeners", None)
         if listeners is not None:
+            listeners.append(self._texts)
             listeners.append(self._event)
 
     def after_tick(self, now: float, tree: Any, session: Any) -> None:
@@ -152,7 +154,8 @@ class LivePage(RunWatcher):
         from executive.run_map import gather_layers
 
         try:
-            self._layers = (now, gather_layers(self._mission, result, self._session))
+            allow = None if result is not None else self._texts.allow  # after the run: any text
+            self._layers = (now, gather_layers(self._mission, result, self._session, allow=allow))
             self._layers_ready.set()
         except Exception as error:  # the page must never stop the run
             log.warning("live page: map layers: %s: %s", type(error).__name__, error)

@@ -17,7 +17,9 @@ clock, simulated seconds in simulation):
     log                     every run-log event as text
 
 The recorder only reads: camera frames through `watch.CameraTap` (no extra captures), the map
-through the perception service underneath the run log's wrapper (so the log is unchanged), at
+through the perception service underneath the run log's wrapper (so the log is unchanged), with
+texts the run has already used (`watch.RunTexts`: a text embedded first by a viewer would change
+the run's numbers in their last bits), at
 most every `map_period_s` of run time, at most `max_points` points each time (an even stride).
 """
 
@@ -31,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from executive.run_map import COLOURS, grid_layers, gather_layers
-from executive.watch import RunWatcher, camera_taps
+from executive.watch import RunTexts, RunWatcher, camera_taps
 
 log = logging.getLogger("geff.rerun")
 STATUS_VALUE = {"INVALID": 0.0, "RUNNING": 1.0, "SUCCESS": 2.0, "FAILURE": 3.0}
@@ -91,6 +93,8 @@ class RerunRecorder(RunWatcher):
         self._arm: Any = None
         self._mission: Any = None
         self._session: Any = None
+        self._texts = RunTexts()
+        self._ended = False
 
     # -- RunWatcher ---------------------------------------------------------------------------
     def start(self, mission: Any, tree: Any, session: Any, run_log: Any) -> None:
@@ -109,6 +113,7 @@ class RerunRecorder(RunWatcher):
             tap.listeners.append(self._frame)
         listeners = getattr(run_log, "listeners", None)
         if listeners is not None:
+            listeners.append(self._texts)
             listeners.append(self._event)
 
     def after_tick(self, now: float, tree: Any, session: Any) -> None:
@@ -122,6 +127,7 @@ class RerunRecorder(RunWatcher):
 
     def finish(self, result: Any) -> None:
         try:
+            self._ended = True  # the run is over: any text may be embedded now
             self.rec.set_time("run", duration=float(result.elapsed))
             self._map(self._session, query_text(self._mission, None))
             self._plans(force=True)
@@ -202,7 +208,8 @@ class RerunRecorder(RunWatcher):
     def _map(self, session: Any, text: str | None) -> None:
         rr = self.rr
         perception = getattr(session.ctx.perception, "inner", session.ctx.perception)
-        if text is not None:
+        allow = None if self._ended else self._texts.allow
+        if text is not None and (allow is None or allow([text])):
             try:
                 q = perception.query([text])
                 points, scores = np.asarray(q.points, float), np.asarray(q.scores, float)
@@ -220,7 +227,7 @@ class RerunRecorder(RunWatcher):
         from executive.run_map import avoid_texts
 
         cost = getattr(getattr(session.ctx, "config", None), "avoid_cost", 100.0)
-        grid, impassable, avoided = grid_layers(perception, avoid_texts(self._mission), cost)
+        grid, impassable, avoided = grid_layers(perception, avoid_texts(self._mission), cost, allow)
         if grid is not None:
             self.rec.log("world/map/grid", _grid_points(rr, grid, impassable, avoided))
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -124,13 +124,18 @@ def _perception(session: Any) -> Any:
     return getattr(perception, "inner", perception)
 
 
-def grid_layers(perception: Any, avoid: list[str], avoid_cost: float) -> tuple[Any, Any, Any]:
-    """(grid with the avoid costs, impassable mask, avoided mask), or Nones."""
+def grid_layers(perception: Any, avoid: list[str], avoid_cost: float,
+                allow: Callable[[Any], bool] | None = None) -> tuple[Any, Any, Any]:
+    """(grid with the avoid costs, impassable mask, avoided mask), or Nones; with `allow`, only
+    when it accepts the affordance texts (`watch.RunTexts`: texts the run has used)."""
     try:
         from skills.navigate_to import affordance_costs
 
         # The same costs the navigation planned with, so the picture shows what it avoided.
-        grid = perception.grid(affordance_costs(avoid, avoid_cost))
+        costs = affordance_costs(avoid, avoid_cost)
+        if allow is not None and not allow(costs):
+            return None, None, None
+        grid = perception.grid(costs)
         plain = perception.grid(affordance_costs([], avoid_cost)) if avoid else grid
     except Exception:
         return None, None, None
@@ -141,15 +146,16 @@ def grid_layers(perception: Any, avoid: list[str], avoid_cost: float) -> tuple[A
 
 
 def gather_layers(mission: Mission, result: Any, session: Any, with_grid: bool = True,
-                  with_query: bool = True) -> MapLayers:
+                  with_query: bool = True, allow: Callable[[Any], bool] | None = None) -> MapLayers:
     """The layers of a run (at its end, or now while it runs); the grid and the query are the
-    costly ones (a perception call each), left out with `with_grid`/`with_query` False."""
+    costly ones (a perception call each), left out with `with_grid`/`with_query` False, and while
+    the run goes on asked only with texts `allow` accepts (`watch.RunTexts.allow`)."""
     perception = _perception(session)
     layers = MapLayers(avoid_texts=avoid_texts(mission), query=main_query(mission))
     if with_grid:
         cost = getattr(getattr(session.ctx, "config", None), "avoid_cost", 100.0)
-        layers.grid, layers.impassable, layers.avoided = grid_layers(perception, layers.avoid_texts, cost)
-    if with_query and layers.query is not None:
+        layers.grid, layers.impassable, layers.avoided = grid_layers(perception, layers.avoid_texts, cost, allow)
+    if with_query and layers.query is not None and (allow is None or allow([layers.query])):
         try:
             q = perception.query([layers.query])
             layers.points, layers.scores = np.asarray(q.points, float), np.asarray(q.scores, float)

@@ -78,3 +78,28 @@ def guarded(watcher: Any, method: str, *args: Any) -> None:
         getattr(watcher, method)(*args)
     except Exception as error:
         log.warning("%s.%s failed: %s: %s", type(watcher).__name__, method, type(error).__name__, error)
+
+
+class RunTexts:
+    """The texts the run's own perception calls have used so far (from the run log's
+    `perception` events): a watcher queries perception only with these.
+
+    Why: the text encoder caches embeddings, and a batch's padding changes an embedding's last
+    bits; a viewer that embedded a text first (alone) would change the run's later numbers."""
+
+    def __init__(self) -> None:
+        self.texts: set[str] = set()
+
+    def __call__(self, record: dict[str, Any]) -> None:
+        if record.get("event") != "perception":
+            return
+        for key in ("text", "part"):
+            if isinstance(record.get(key), str):
+                self.texts.add(record[key])
+        for key in ("positives", "negatives"):
+            self.texts.update(t for t in record.get(key) or [] if isinstance(t, str))
+        self.texts.update(str(t) for t in (record.get("affordances") or {}))
+
+    def allow(self, texts: Any) -> bool:
+        """True when every text in `texts` has been used by the run already."""
+        return all(t in self.texts for t in texts)

@@ -204,7 +204,12 @@ class LookingDrive(Drive):
     blackboard keys the skills write (a planned path, a goal, an object cluster)."""
 
     def update(self) -> Status:
+        from skills.navigate_to import affordance_costs
+
         self.ctx.head_camera.capture()
+        self.ctx.perception.locate("table")  # the run's own perception calls, as the skills make
+        self.ctx.perception.locate("mug")
+        self.ctx.perception.grid(affordance_costs(["lawn"], 100.0))
         _write_plans(self.ctx)
         return super().update()
 

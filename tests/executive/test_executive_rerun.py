@@ -18,6 +18,7 @@ rr = pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402
 
 from executive.rerun_record import RerunRecorder, entity_name, query_text  # noqa: E402
+from executive.watch import RunTexts, RunWatcher  # noqa: E402
 
 MISSION = """\
 name: rerun-test
@@ -109,6 +110,57 @@ def test_recording_does_not_change_the_run_and_raises_nothing(tmp_path: Path, ca
     recorded, out_recorded = _run(tmp_path / "b", [RerunRecorder(tmp_path / "x.rrd")])
     assert (out_plain / "run.jsonl").read_bytes() == (out_recorded / "run.jsonl").read_bytes()
     assert not [r for r in caplog.records if r.name == "geff.watch"], caplog.text
+
+
+class SpyPerception:
+    """The fake perception, noting each query/grid call and whether the run had ended."""
+
+    def __init__(self, inner) -> None:  # type: ignore[no-untyped-def]
+        self.inner, self.calls, self.ended = inner, [], False
+
+    def query(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        self.calls.append(("query", self.ended))
+        return self.inner.query(*args, **kwargs)
+
+    def grid(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        self.calls.append(("grid", self.ended))
+        return self.inner.grid(*args, **kwargs)
+
+    def __getattr__(self, name):  # type: ignore[no-untyped-def]
+        return getattr(self.inner, name)
+
+
+class MarkEnd(RunWatcher):
+    def __init__(self, spy: SpyPerception) -> None:
+        self.spy = spy
+
+    def finish(self, result) -> None:  # type: ignore[no-untyped-def]
+        self.spy.ended = True
+
+
+def test_the_recorder_asks_perception_only_with_texts_the_run_has_used(tmp_path: Path) -> None:
+    from executive_fakes import DriveSteps
+
+    session = FakeSession()
+    spy = SpyPerception(session.ctx.perception)
+    session.ctx.perception = spy
+    session.ctx.head_camera = GradientCamera()
+    run_mission(parse_mission(MISSION, "m.yaml"),
+                RunConfig(progress=False, watchers=[MarkEnd(spy), RerunRecorder(tmp_path / "x.rrd", map_period_s=0.1)]),
+                session=session, make_step=DriveSteps(distance=0.5))  # steps that never call perception
+    assert spy.calls and all(ended for _, ended in spy.calls), spy.calls  # only the closing map
+
+
+def test_run_texts_collects_every_text_of_the_runs_perception_calls() -> None:
+    texts = RunTexts()
+    for record in [{"event": "perception", "call": "locate", "text": "mug", "negatives": ["cup"]},
+                   {"event": "perception", "call": "query", "positives": ["table"], "negatives": []},
+                   {"event": "perception", "call": "query_part", "part": "handle"},
+                   {"event": "perception", "call": "grid", "affordances": {"lawn": 100.0, "person": "inf"}},
+                   {"event": "status", "text": "not perception"}]:
+        texts(record)
+    assert texts.texts == {"mug", "cup", "table", "handle", "lawn", "person"}
+    assert texts.allow(["mug", "lawn"]) and not texts.allow(["mug", "sofa"])
 
 
 def test_the_query_follows_the_running_step() -> None:
