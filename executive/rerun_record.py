@@ -12,8 +12,9 @@ clock, simulated seconds in simulation):
     world/cameras/head|wrist   Pinhole + RGB (JPEG) + depth (m), posed T_map_cam
     world/paths/driven|planned the base path driven so far, the last planned path
     world/goal, world/clusters/receptacle|object|part, world/grasp
-    tree/<node>             each node's status changes as text (and tree/<node>/status as a
-                            number: 0 not run, 1 running, 2 success, 3 failure)
+    tree/<node>             each node's status changes as a state timeline (StateChange, the
+                            tree picture's colours) and as text; tree/<node>/status as a
+                            number: 0 not run, 1 running, 2 success, 3 failure
     log                     every run-log event as text
 
 The recorder only reads: camera frames through `watch.CameraTap` (no extra captures), the map
@@ -94,6 +95,7 @@ class RerunRecorder(RunWatcher):
         self._mission: Any = None
         self._session: Any = None
         self._texts = RunTexts()
+        self._configured: set[str] = set()
         self._ended = False
 
     # -- RunWatcher ---------------------------------------------------------------------------
@@ -107,6 +109,7 @@ class RerunRecorder(RunWatcher):
             log.warning("rerun: live at %s (open with: rerun --connect %s)", self.url, self.url)
         self._mission, self._session = mission, session
         self.rec.send_recording_name(f"{mission.name} in {mission.world}")
+        self.rec.send_blueprint(blueprint())
         self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)  # REP 103: map frame
         self.rec.log("tree", rr.TextDocument(_tree_text(tree), media_type="text/markdown"), static=True)
         for tap in camera_taps(session.ctx).values():
@@ -150,8 +153,12 @@ class RerunRecorder(RunWatcher):
             node, to = str(fields.get("node")), str(fields.get("to"))
             path = f"tree/{entity_name(node)}"
             why = f": {fields['reason']}" if fields.get("reason") else ""
+            if path not in self._configured:  # the state timeline's colours: the tree picture's
+                self._configured.add(path)
+                self.rec.log(path, _state_configuration(rr), static=True)
             self.rec.log(path, rr.TextLog(f"{node}: {fields.get('from', '').lower()} -> {to.lower()}{why}",
-                                          level=STATUS_LEVEL.get(to, "INFO")))
+                                          level=STATUS_LEVEL.get(to, "INFO")),
+                         rr.StateChange(state=to.lower()))
             self.rec.log(f"{path}/status", rr.Scalars([STATUS_VALUE.get(to, -1.0)]))
         level = "ERROR" if event in ("exception", "driver_fault", "guard_failure", "skill_failure") else "INFO"
         text = " ".join(f"{k}={v}" for k, v in fields.items())
@@ -257,6 +264,31 @@ class RerunRecorder(RunWatcher):
         """A pose as a transform with its axes drawn (x red, y green, z blue), m."""
         rr = self.rr
         self.rec.log(entity, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]), rr.TransformAxes3D(length))
+
+
+def _state_configuration(rr: Any) -> Any:
+    from executive.tree_picture import STATUS_FILL
+
+    names = {"SUCCESS": "success", "FAILURE": "failure", "RUNNING": "running", "INVALID": "invalid"}
+    values = [names[s.name] for s in STATUS_FILL]
+    colours = [_rgb(fill) for fill, _ in STATUS_FILL.values()]
+    return rr.StateConfiguration(values=values, colors=colours)
+
+
+def blueprint() -> Any:
+    """The viewer's layout: the 3D map frame, the head camera, node statuses on a state
+    timeline, the run log."""
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(rrb.Spatial3DView(origin="world", name="map frame (REP 103)"),
+                         rrb.StateTimelineView(origin="tree", name="tree node statuses"), row_shares=[3, 2]),
+            rrb.Vertical(rrb.Spatial2DView(origin="world/cameras/head", name="head camera"),
+                         rrb.Spatial2DView(origin="world/cameras/wrist", name="wrist camera"),
+                         rrb.TextLogView(origin="log", name="run log")),
+            column_shares=[3, 2]),
+        collapse_panels=True)
 
 
 def _grid_points(rr: Any, grid: Any, impassable: np.ndarray, avoided: np.ndarray) -> Any:

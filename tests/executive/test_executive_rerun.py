@@ -77,6 +77,7 @@ def test_the_recording_has_every_stream(recording) -> None:  # type: ignore[no-u
         "/log": "TextLog:text",
         "/tree": "TextDocument:text",
         f"/tree/{entity_name('2 search_object')}": "TextLog:text",
+        f"/tree/{entity_name('1 navigate_to')}": "StateChange:state",
         f"/tree/{entity_name('Drive:grasp')}/status": "Scalars:scalars",
     }
     for entity, column in expect.items():
