@@ -33,7 +33,7 @@ tr.row-not_run td{color:#888}
 .frames{display:flex;flex-wrap:wrap;gap:.8em} figure{margin:0;border:1px solid #ddd;padding:.3em;background:#fafafa}
 figcaption{font-size:.85em} .legend span{display:inline-block;margin-right:1em}
 .legend i{display:inline-block;width:1em;height:1em;vertical-align:middle;margin-right:.3em;border:1px solid #888}
-#tree{overflow-x:auto} #tree svg{height:auto} #map img{max-width:100%} .muted{color:#777}
+#tree>svg{max-width:100%;height:auto} #tree details{overflow-x:auto} #timeline svg{width:100%;height:auto} #map img{max-width:100%} .muted{color:#777}
 """
 
 
@@ -192,7 +192,11 @@ def _frames(directory: Path) -> str:
 
 def _tree(directory: Path) -> str:
     svg = directory / "tree.svg"
-    body = _inline_svg(svg) if svg.exists() else "<p class='muted'>No tree picture.</p>"
+    if svg.exists():  # fitted to the page, and at its own size (a wide tree's labels get small)
+        picture = _inline_svg(svg)
+        body = f"{picture}<details><summary>the tree at full size</summary>{picture}</details>"
+    else:
+        body = "<p class='muted'>No tree picture.</p>"
     legend = "".join(f"<span><i style='background:{FILL[s]}'></i>{n}</span>" for s, n in
                      (("SUCCESS", "success"), ("FAILURE", "failure"), ("RUNNING", "running"),
                       ("INVALID", "not run / stopped")))
