@@ -95,6 +95,7 @@ class LivePage(RunWatcher):
         self._texts = RunTexts()
         #: Set when a page first opens the event stream (tests pace a run on it).
         self.connected = threading.Event()
+        self._closed = threading.Event()
 
     # -- RunWatcher ---------------------------------------------------------------------------
     def start(self, mission: Any, tree: Any, session: Any, run_log: Any) -> None:
@@ -124,7 +125,7 @@ class LivePage(RunWatcher):
             time.sleep(0.02)  # the final map, before the end is announced
         self.state.set("end", {"outcome": result.outcome, "reason": result.reason,
                                "elapsed_s": round(result.elapsed, 1)})
-        time.sleep(self.linger_s)  # clients get the final state
+        self._closed.wait(self.linger_s)  # clients get the final state (unless closed first)
         self.close()
 
     # -- server -------------------------------------------------------------------------------
@@ -141,6 +142,7 @@ class LivePage(RunWatcher):
         return self.url or ""
 
     def close(self) -> None:
+        self._closed.set()
         with self.state.cond:
             self.state.ended = True
             self.state.cond.notify_all()

@@ -88,7 +88,9 @@ def test_chromium_shows_the_tree_changing_and_the_map_while_the_run_goes_on(tmp_
     page = LivePage("127.0.0.1", 0, map_period_s=0.5, linger_s=15.0)
     url = page.open()
     thread, out = _start_run(page, 0.05, wait_for_page=True)  # about 2 s of wall time once the page is there
-    dom = dump_dom(url, wait_ms=6000)  # the DOM after the page has followed the run
+    # 20 s of virtual time at most: once the page has closed its event stream (the run ended) it
+    # runs out at once
+    dom = dump_dom(url, wait_ms=20000)
     history = re.findall(r"<li>([^<]*)</li>", dom)
     for seen in ("1 navigate_to running", "1 navigate_to success", "2 search_object running", "3 grasp failure"):
         assert seen in history, (seen, history)
