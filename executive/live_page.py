@@ -96,6 +96,7 @@ class LivePage(RunWatcher):
         #: Set when a page first opens the event stream (tests pace a run on it).
         self.connected = threading.Event()
         self._closed = threading.Event()
+        self._close_lock = threading.Lock()
 
     # -- RunWatcher ---------------------------------------------------------------------------
     def start(self, mission: Any, tree: Any, session: Any, run_log: Any) -> None:
@@ -146,10 +147,11 @@ class LivePage(RunWatcher):
         with self.state.cond:
             self.state.ended = True
             self.state.cond.notify_all()
-        if self._server is not None:
-            self._server.shutdown()
-            self._server.server_close()
-            self._server = None
+        with self._close_lock:  # the run's finish and a caller may close at once
+            server, self._server = self._server, None
+        if server is not None:
+            server.shutdown()
+            server.server_close()
 
     # -- the map ------------------------------------------------------------------------------
     def _gather(self, now: float, result: Any = None) -> None:
