@@ -3,24 +3,28 @@
 Errors go to stderr as `file:line: field: message` (control characters escaped) and the exit
 status is 2 for invalid input (a mission, world, task text or override that does not
 validate); nothing moves unless the mission, its world and the overrides validated. A run that
-starts and fails exits 1.
+starts and fails exits 1. Exit statuses: `executive.exit_codes.Exit`.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import sys
 from pathlib import Path
 from typing import Any
 
+from executive.exit_codes import Exit, for_outcome
 from executive.terminal import printable
 
 #: Exit status for input that does not validate (nothing ran).
-EXIT_INVALID = 2
+EXIT_INVALID = Exit.INVALID_INPUT
 #: `--max-time` range, s of run time (the mission-wide timeout's range).
 MAX_TIME_RANGE = (0.1, 86_400.0)
+
+log = logging.getLogger("geff.run")
 
 
 def _add_run_options(parser: argparse.ArgumentParser) -> None:
@@ -34,9 +38,11 @@ def _add_run_options(parser: argparse.ArgumentParser) -> None:
                         help="perception backend (overrides the mission's perception.backend)")
     parser.add_argument("--rate", type=float, help="tree tick rate, Hz (overrides the mission's)")
     parser.add_argument("--max-time", type=float, help="give up after this many seconds of run time")
-    parser.add_argument("--quiet", action="store_true", help="no live progress on the terminal")
     parser.add_argument("--faults", metavar="SPEC",
                         help="simulation only: network faults on the driver links, e.g. loss=0.1,delay=5ms,corrupt=0.01")
+    from executive.cli_view import add_view_options
+
+    add_view_options(parser)
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -86,7 +92,7 @@ def _validate(args: argparse.Namespace) -> int:
             failed += 1
             continue
         print(printable(f"{name}: ok ({mission.name}: {' -> '.join(mission.step_names())})"))
-    return EXIT_INVALID if failed else 0
+    return Exit.INVALID_INPUT if failed else Exit.SUCCESS
 
 
 def _schema(args: argparse.Namespace) -> int:
@@ -111,7 +117,7 @@ def _tree(args: argparse.Namespace) -> int:
 
     mission = _load(args.mission)
     if mission is None:
-        return EXIT_INVALID
+        return Exit.INVALID_INPUT
     out = args.out
     if args.format == "svg" and out is None:
         out = str(Path(args.mission).with_suffix(".svg"))
@@ -196,10 +202,10 @@ def _task(args: argparse.Namespace) -> int:
         mission = mission_from_task(args.text, world=args.world or "kitchen")
     except TaskParseError as exc:
         print(printable(f"geff task: {exc}"), file=sys.stderr)
-        return EXIT_INVALID
+        return Exit.INVALID_INPUT
     mission = _checked(mission, args, "task")
     if mission is None:
-        return EXIT_INVALID
+        return Exit.INVALID_INPUT
     if args.dry_run:
         print(mission_to_yaml(mission), end="")
         return 0
@@ -211,10 +217,10 @@ def _run(args: argparse.Namespace) -> int:
     own_world = args.world is None and not args.robot
     mission = _load(args.mission, check_world=own_world)
     if mission is None:
-        return EXIT_INVALID
+        return Exit.INVALID_INPUT
     mission = _checked(mission, args, args.mission, check_world=not own_world)
     if mission is None:
-        return EXIT_INVALID
+        return Exit.INVALID_INPUT
     return _execute(mission, args)
 
 
@@ -225,24 +231,36 @@ def _execute(mission, args: argparse.Namespace) -> int:  # type: ignore[no-untyp
 
     os.environ.setdefault("HF_HUB_OFFLINE", "1")  # the packaged text model; never the network
 
+    from executive.cli_view import build_watchers
+
+    report_dir = Path(args.report) if args.report else Path("runs") / mission.name
+    try:
+        watchers = build_watchers(args, report_dir)
+    except ValueError as exc:
+        print(f"geff run: {exc}", file=sys.stderr)
+        return Exit.INVALID_INPUT
+    except (ImportError, OSError) as exc:  # rerun-sdk missing, the port taken
+        print(f"geff run: cannot start: {exc}", file=sys.stderr)
+        return Exit.CANNOT_START
     config = RunConfig(
-        report_dir=Path(args.report) if args.report else Path("runs") / mission.name,
+        report_dir=report_dir,
         robot_config=Path(args.robot) if args.robot else None,
         max_time=args.max_time,
         progress=not args.quiet,
         faults=getattr(args, "fault_spec", None),
+        watchers=watchers,
     )
     try:
         result = run_mission(mission, config)
     except RunError as exc:
         print(f"geff run: {exc}", file=sys.stderr)
-        return 1
+        return Exit.CANNOT_START
     for phase in result.phases:
         took = f"{phase.duration:6.1f} s" if phase.duration is not None else "       -"
         why = f"  ({phase.reason})" if phase.reason else ""
-        print(f"  {phase.index + 1} {phase.step:<16} {phase.status:<10} {took}{why}", file=sys.stderr)
+        log.info("  %d %-16s %-10s %s%s", phase.index + 1, phase.step, phase.status, took, why)
     status = "succeeded" if result.success else f"failed: {result.reason}"
     print(f"mission '{mission.name}' {status} after {result.elapsed:.1f} s")
     if result.report_dir is not None:
         print(f"report: {result.report_dir / 'report.json'}")
-    return 0 if result.success else 1
+    return for_outcome(result.outcome)

@@ -37,6 +37,7 @@ from executive.mission import Mission
 from executive.runlog import RunLog
 from executive.session import Session
 from executive.tree import MakeStep, MissionTree, build_tree, failure_reason
+from executive.watch import guarded
 from perception.types import PerceptionError
 
 
@@ -57,6 +58,8 @@ class RunConfig:
     image_size: tuple[int, int] | None = None
     #: Simulation only: network faults on the driver links (`executive.faults.FaultSpec`).
     faults: Any | None = None
+    #: Watchers of the run (executive.watch.RunWatcher: recorder, live page); never change it.
+    watchers: list[Any] = field(default_factory=list)
 
 
 @dataclass
@@ -335,6 +338,9 @@ def _tick_loop(mission: Mission, config: RunConfig, session: Session, tree: Miss
               session=session.description, steps=mission.step_names(), rate_hz=mission.rate_hz)
     outcome, reason, ticks = "failure", None, 0
     progress = Progress(mission, tree, enabled=config.progress)
+    watchers = _watchers(config)
+    for watcher in watchers:
+        guarded(watcher, "start", mission, tree, session, log)
     with _Interrupt() as interrupt:
         with progress:
             try:
@@ -343,6 +349,8 @@ def _tick_loop(mission: Mission, config: RunConfig, session: Session, tree: Miss
                     ticks += 1
                     now = clock.now()
                     observer.after_tick(now)
+                    for watcher in watchers:
+                        guarded(watcher, "after_tick", now, tree, session)
                     progress.update(now - start, session, log)
                     if on_tick is not None:
                         on_tick(ticks, session)
@@ -369,12 +377,12 @@ def _tick_loop(mission: Mission, config: RunConfig, session: Session, tree: Miss
             finally:
                 interrupt.shield()  # from here to the report, Ctrl-C is noted, not obeyed
                 stop_facts = _stop(tree, session, observer, log, outcome, reason)
-        return _finish(mission, config, session, tree, log, observer, interrupt,
+        return _finish(mission, config, session, tree, log, observer, interrupt, watchers,
                        (outcome, reason, ticks, start, wall_start, stop_facts))
 
 
 def _finish(mission: Mission, config: RunConfig, session: Session, tree: MissionTree, log: RunLog,
-            observer: "_Observer", interrupt: _Interrupt, run: tuple[Any, ...]) -> RunResult:
+            observer: "_Observer", interrupt: _Interrupt, watchers: list[Any], run: tuple[Any, ...]) -> RunResult:
     """Log the end, write the report and close the session (still shielded from Ctrl-C)."""
     outcome, reason, ticks, start, wall_start, stop_facts = run
     now = session.ctx.clock.now()
@@ -390,6 +398,8 @@ def _finish(mission: Mission, config: RunConfig, session: Session, tree: Mission
             log.write("interrupt_ignored", count=interrupt.ignored, reason="Ctrl-C during the safe stop")
         log.write("run_end", outcome=outcome, success=result.success, reason=reason, ticks=ticks)
         result.events = list(log.events)
+        for watcher in watchers:
+            guarded(watcher, "finish", result)
         if config.report_dir is not None:
             from executive.report import write_report
 
@@ -398,6 +408,16 @@ def _finish(mission: Mission, config: RunConfig, session: Session, tree: Mission
         log.close()
         session.close()
     return result
+
+
+def _watchers(config: RunConfig) -> list[Any]:
+    """The configured watchers, and the phase frames for report.html when a report is written."""
+    watchers = list(config.watchers)
+    if config.report_dir is not None and config.write_pictures:
+        from executive.phase_frames import PhaseFrames
+
+        watchers.append(PhaseFrames(config.report_dir))
+    return watchers
 
 
 def _stop(tree: MissionTree, session: Session, observer: _Observer, log: RunLog, outcome: str,
