@@ -28,6 +28,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--max-minutes", type=float, default=float("inf"), help="training wall-time budget; stops and checkpoints when spent")
     p.add_argument("--max-latents", type=int, default=512, help="latent points per frame (paper: 512)")
     p.add_argument("--no-aux", action="store_true", help="ablation: no teacher features in the latents (paper eq. 4 off)")
+    p.add_argument("--hard-fraction", type=float, default=0.5, help="share of training rays near depth discontinuities and borders (default 0.5)")
+    p.add_argument("--unbounded", action="store_true", help="train rays over [near, 1.3 D + 0.3] as before, not within the latents' depth range")
+    p.add_argument("--radius-floor", type=float, default=0.75, help="smallest g_geo patch radius in footprints (default 0.75)")
+    p.add_argument("--no-edge-cut", action="store_true", help="g_geo patches without the learned straight edge (the first shipped model)")
     p.add_argument("--device", default="auto", help="cpu, cuda or auto (default)")
     p.add_argument("--resume", action="store_true", help="continue from --out if it exists")
     p.add_argument("--export", metavar="SMALL.pt", help="also write a small float16 copy without optimiser state")
@@ -72,6 +76,70 @@ def world_names(spec: str) -> list[str]:
     return names
 
 
+TWOROOM_PREFIX = "tworoom:"
+
+
+def tworoom_world(seed: int):  # type: ignore[no-untyped-def]
+    """A held-out world type no training world has: two rooms side by side along y (a partition
+    wall parallel to x with one doorway), walls 2.0-3.0 m high (training: 2.4 m), and furniture
+    far from the training heights (0.5-0.92 m): low benches and coffee tables (0.30-0.45 m) and
+    tall cabinets and shelves (1.10-1.60 m), a few objects on them. Seeded, deterministic.
+    """
+    import math
+
+    import numpy as np
+
+    from sim.catalog import _OBJECT_TEMPLATES  # the procedural worlds' object templates
+    from sim.world_spec import Doorway, ObjectSpec, Receptacle, Region, Wall, WorldSpec, check_world
+
+    rng = np.random.default_rng(10_000 + seed)
+    w, h = round(float(rng.uniform(5.0, 7.5)), 2), round(float(rng.uniform(6.0, 8.0)), 2)
+    wall_h = round(float(rng.uniform(2.0, 3.0)), 2)
+    split = round(float(rng.uniform(0.4, 0.6) * h), 2)
+    corners = [(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)]
+    walls = [Wall(start=corners[i], end=corners[(i + 1) % 4], height=wall_h) for i in range(4)]
+    door_at = round(float(rng.uniform(1.2, w - 1.2)), 2)
+    walls.append(Wall(start=(0.0, split), end=(w, split), height=wall_h, doorways=(Doorway(at=door_at, width=1.0),)))
+    kinds = (("bench", "bench", (1.0, 1.6), (0.35, 0.45), (0.30, 0.40)),
+             ("table", "coffee table", (0.8, 1.2), (0.5, 0.7), (0.35, 0.45)),
+             ("cabinet", "tall cabinet", (0.6, 1.0), (0.4, 0.5), (1.10, 1.40)),
+             ("shelf", "tall shelf", (0.8, 1.2), (0.3, 0.4), (1.30, 1.60)))
+    receptacles = []
+    for room, (y0, y1) in enumerate(((0.0, split), (split, h))):
+        for j, side in enumerate((0.15, 0.85)):  # one low and one tall piece per room, against the x walls
+            kind, label, lr, dr, hr = kinds[(2 * j + room + seed) % 4]
+            size = tuple(round(float(rng.uniform(*r)), 2) for r in (lr, dr, hr))
+            x = round(side * w + (size[1] / 2 + 0.15 - side * w if side < 0.5 else w - size[1] / 2 - 0.15 - side * w), 2)
+            y = round(float(rng.uniform(y0 + size[0] / 2 + 0.3, y1 - size[0] / 2 - 0.3)), 2)
+            receptacles.append(Receptacle(name=f"{kind}_{room}_{j}", kind=kind, label=label, pose=(x, y, 90.0),
+                                          size=size, rgba=tuple(round(float(v), 3) for v in rng.uniform(0.1, 0.95, 3)) + (1.0,)))
+    objects = []
+    for i, r in enumerate(receptacles):
+        template = _OBJECT_TEMPLATES[int(rng.integers(len(_OBJECT_TEMPLATES)))]
+        objects.append(ObjectSpec(name=f"{template}_{i}", template=template, on=r.name,
+                                  at=(round(float(rng.uniform(-0.2, 0.2) * r.size[0]), 3), 0.0),
+                                  yaw=round(float(rng.uniform(-180, 180)), 1)))
+    return check_world(WorldSpec(
+        name=f"tworoom_{seed}", description=f"two rooms {w} x {h} m, partition at y = {split} m, walls {wall_h} m",
+        bounds=((0.0, 0.0), (w, h)), walls=tuple(walls),
+        regions=(Region(label="floor", min=(0.0, 0.0), max=(w, h)),),
+        receptacles=tuple(receptacles), objects=tuple(objects), robot_start=(round(w / 2, 2), round(split / 2, 2), 0.0),
+    ), source=f"{TWOROOM_PREFIX}{seed}")
+
+
+def _load_world(name: str):  # type: ignore[no-untyped-def]
+    """`tworoom:SEED` (this module's held-out type) or anything `sim.catalog.load_world` takes."""
+    from sim.catalog import load_world
+
+    if name.startswith(TWOROOM_PREFIX):
+        try:
+            seed = int(name[len(TWOROOM_PREFIX):])
+        except ValueError:
+            raise SystemExit(f"geff perception: world '{name}': the tworoom seed must be an integer") from None
+        return tworoom_world(seed)
+    return load_world(name)
+
+
 def sim_frame_sequences(worlds: str, n_sequences: int, frames: int, seed: int,
                         width: int = 160, height: int = 120, held_out: bool = False):  # type: ignore[no-untyped-def]
     """Head-camera walks through the MuJoCo worlds: a random free pose, then small turns and steps.
@@ -87,7 +155,6 @@ def sim_frame_sequences(worlds: str, n_sequences: int, frames: int, seed: int,
 
     from drivers.camera import CameraIntrinsics
     from sim.cameras import head_camera
-    from sim.catalog import load_world
     from sim.world import SimWorld
 
     rng = np.random.default_rng(seed + (7919 if held_out else 0))
@@ -98,7 +165,7 @@ def sim_frame_sequences(worlds: str, n_sequences: int, frames: int, seed: int,
     for s in range(n_sequences):
         name = names[s % len(names)]
         if name not in cache:
-            world = SimWorld(load_world(name))
+            world = SimWorld(_load_world(name))
             cache[name] = (world, head_camera(world, intr, seed=seed + s))
         world, cam = cache[name]
         (x0, y0), (x1, y1) = world.spec.bounds
@@ -157,7 +224,15 @@ def _train(args: argparse.Namespace) -> int:
     torch.manual_seed(args.seed)
     text = make_text_encoder()
     teacher = make_teacher(TeacherConfig(), text)
-    config = GeffConfig(feature_dim=teacher.dim, aux_input=not args.no_aux, max_latents=args.max_latents)
+    if not 0.0 <= args.hard_fraction <= 1.0:
+        print("geff perception train: --hard-fraction must be in [0, 1]", file=sys.stderr)
+        return 2
+    try:
+        config = GeffConfig(feature_dim=teacher.dim, aux_input=not args.no_aux, max_latents=args.max_latents,
+                            radius_floor=args.radius_floor, edge_cut=not args.no_edge_cut)
+    except ValueError as exc:
+        print(f"geff perception train: {exc}", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
     source, sequences = _frame_sequences(args)
     data = prepare_sequences(sequences, teacher, config)
@@ -165,6 +240,7 @@ def _train(args: argparse.Namespace) -> int:
     pool = ExamplePool(data)
     command = "geff perception train " + " ".join(sys.argv[3:]) if sys.argv[1:3] == ["perception", "train"] else "geff perception train"
     options = TrainOptions(steps=args.steps, seed=args.seed, lr=args.lr, rays=args.rays, progress=not args.quiet,
+                           bounded=not args.unbounded, hard_fraction=args.hard_fraction,
                            max_wall_s=60.0 * args.max_minutes,
                            meta={"command": command, "data": source, "worlds": args.worlds, "teacher": teacher.name,
                                  "text": text.name, "frames": sum(len(s) for s in data)})

@@ -133,6 +133,7 @@ class GeffBackend:
     # -- MapBackend -------------------------------------------------------------------------------
     def reset(self) -> None:
         self.cloud = LatentCloud.empty(self.model.config.latent_dim, self.device)
+        self._parts: dict[str, torch.Tensor | None] | None = None  # model.prepare_parts rows, aligned with cloud
         self._merge_size = np.zeros(0)
         self._points = np.zeros((0, 3), np.float32)
         self._features = np.zeros((0, self.dim), np.float16)
@@ -149,7 +150,7 @@ class GeffBackend:
         frame = RGBDFrame(frame.rgb, depth, frame.intrinsics, frame.T_world_cam, frame.stamp, frame.frame_id,
                           frame.camera, frame.segmentation)
         feats = teacher.features if self.model.config.aux_input else None
-        ft = prepare_frame(frame, self.model.config, feats).to(self.device)
+        ft = prepare_frame(frame, self.model.config, feats, latent_pixels_only=True).to(self.device)
         with torch.no_grad():
             new = self.model.encode(ft)
         if len(self.cloud) and cfg.carve:
@@ -162,6 +163,10 @@ class GeffBackend:
                           torch.arange(self._next_order, self._next_order + n, device=self.device), new.footprint)
         self._next_order += n
         size = cfg.wrist_merge_voxel if frame.camera in cfg.wrist_cameras else cfg.merge_voxel
+        with torch.no_grad():
+            new_parts = self.model.prepare_parts(new)
+        self._parts = new_parts if self._parts is None or not len(self.cloud) else {
+            k: None if v is None else torch.cat([self._parts[k], v]) for k, v in new_parts.items()}  # type: ignore[index]
         self.cloud = self.cloud.union(new) if len(self.cloud) else new
         self._merge_size = np.concatenate([self._merge_size, np.full(n, size)])
         self._keep(self.cloud.merge_index(self._merge_size))
@@ -183,7 +188,10 @@ class GeffBackend:
     def _keep(self, index: np.ndarray) -> None:
         if len(index) == len(self.cloud):
             return
-        self.cloud = self.cloud.select(torch.as_tensor(index, device=self.device))
+        sel = torch.as_tensor(index, device=self.device)
+        self.cloud = self.cloud.select(sel)
+        if self._parts is not None:
+            self._parts = {k: None if v is None else v[sel] for k, v in self._parts.items()}
         self._merge_size = self._merge_size[index]
         live = np.isin(self._owner, self.cloud.order.cpu().numpy())
         self._points, self._features = self._points[live], self._features[live]
@@ -212,12 +220,24 @@ class GeffBackend:
         measured[inside] = window[v[inside].astype(int), u[inside].astype(int)]
         return inside & (measured > 0) & (z < measured - self.config.carve_margin)
 
+    def _local_cache(self, around: torch.Tensor, margin: float = 0.5) -> FieldCache:
+        """The field over the latents within `margin` (m) of the box around `around` (M, 3):
+        every decoded point lies within a few footprints of a new latent, so its k nearest
+        latents are inside. Per-latent parts are kept from integrate, only the KD-tree is built
+        here (over thousands of points, not the whole map)."""
+        assert self._parts is not None
+        lo, hi = around.min(0).values - margin, around.max(0).values + margin
+        inside = ((self.cloud.positions >= lo) & (self.cloud.positions <= hi)).all(1)
+        sel = torch.nonzero(inside)[:, 0]
+        return self.model.cache_from_parts(self.cloud.select(sel),
+                                           {k: None if v is None else v[sel] for k, v in self._parts.items()})
+
     def _decode_new(self, ft: FrameTensors, new: LatentCloud) -> None:
         alive = torch.as_tensor(np.isin(new.order.cpu().numpy(), self.cloud.order.cpu().numpy()), device=self.device)
         new = new.select(torch.nonzero(alive)[:, 0])
         if len(new) == 0:
             return
-        cache = self.model.prepare(self.cloud)
+        cache = self._local_cache(new.positions)
         with torch.no_grad():
             normal_cam = self.model.geometry.prepare(new.latents, new.footprint)[1]
             normal = torch.einsum("nij,nj->ni", new.rotations, normal_cam)

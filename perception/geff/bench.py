@@ -6,7 +6,13 @@ pixels and interpolate back (nearest, bilinear). Errors are against the view's o
 model's working resolution, on the same seeded random 2,000 valid pixels per view for every
 method (`--pixels 0` for all: same expectation, 3.5x the render time). `depth_l2_*` is the root-mean-square error (m);
 `depth_mae_*` the mean absolute error (m) is given too, because the paper does not say which
-L2 it reports.
+L2 it reports; `depth_large_error_fraction_*` the share of rays off by more than 0.5 m, and
+`depth_error_breakdown_geff` those rays by cause (`perception.geff.diagnostics`). GeFF renders
+rays bounded by its latents' depth range (`GeffModel.ray_bounds`). The same figures for a second
+held-out set from a world type no training world has (two rooms split along y, furniture far
+lower and taller than in training; `geff perception views --worlds tworoom:0,...`) are under
+`tworoom`. `render_full_view_s_geff` encodes one view and renders depth at all its 160 x 120
+pixels.
 
 Ablation (paper eq. 4): the same measurements for a model trained without the teacher's
 features in its latents, plus feature quality: the cosine between rendered and teacher
@@ -43,13 +49,35 @@ from perception.geff.model import GeffModel
 DATA = Path(__file__).with_name("data")
 
 
-def render_view_depth(model: GeffModel, ft: FrameTensors, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    """Encode a view into latents and render its depth back at pixels (rows, cols)."""
+def render_view_depth(model: GeffModel, ft: FrameTensors, rows: np.ndarray, cols: np.ndarray,
+                      target: FrameTensors | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Encode a view into latents and render depth (m) and accumulated opacity at pixels (rows,
+    cols) of `target` (the same camera at another resolution; default: the view itself), with
+    rays bounded by the latents' depth range (`GeffModel.ray_bounds`)."""
+    target = target or ft
     with torch.no_grad():
         cache = model.prepare(model.encode(ft))
-        o, d = rendering.frame_rays(ft, torch.as_tensor(rows), torch.as_tensor(cols))
-        out = model.render_inference(cache, o, d, appearance=False, features=False)
-    return out.depth.numpy()
+        r, c = torch.as_tensor(rows), torch.as_tensor(cols)
+        o, d = rendering.frame_rays(target, r, c)
+        bounds = model.ray_bounds(cache, target.K, target.T_world_cam, target.hw, r, c)
+        out = model.render_inference(cache, o, d, appearance=False, features=False, bounds=bounds)
+    return out.depth.numpy(), out.acc.numpy()
+
+
+def render_full_view_s(model: GeffModel, frame: RGBDFrame, features: np.ndarray | None, repeats: int = 3) -> float:
+    """Median wall time (s) to encode a frame and render depth at every pixel of the frame's own
+    resolution (160 x 120 for the head camera)."""
+    from dataclasses import replace
+
+    ft = prepare_frame(frame, model.config, features)
+    full = prepare_frame(frame, replace(model.config, image_height=frame.depth.shape[0], image_width=frame.depth.shape[1]), None)
+    rr, cc = np.mgrid[0:full.hw[0], 0:full.hw[1]]
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        render_view_depth(model, ft, rr.ravel(), cc.ravel(), target=full)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
 
 
 def eval_pixels(depth: np.ndarray, count: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -84,10 +112,13 @@ def projection_depth(depth: np.ndarray, count: int) -> tuple[np.ndarray, np.ndar
     return nearest, bil(q).reshape(H, W)
 
 
-def _errors(pred: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
-    """(RMSE, MAE) in m over matching arrays of predicted and reference depth."""
+LARGE_ERROR_M = 0.5  # a ray off by more than this hit a phantom surface or missed one
+
+
+def _errors(pred: np.ndarray, ref: np.ndarray) -> tuple[float, float, float]:
+    """(RMSE, MAE, fraction off by > LARGE_ERROR_M), m, over predicted and reference depth."""
     e = pred - ref
-    return float(np.sqrt(np.mean(e ** 2))), float(np.mean(np.abs(e)))
+    return float(np.sqrt(np.mean(e ** 2))), float(np.mean(np.abs(e))), float(np.mean(np.abs(e) > LARGE_ERROR_M))
 
 
 def feature_quality(model: GeffModel, ft: FrameTensors, frame: RGBDFrame, label_vectors: dict[str, np.ndarray],
@@ -139,15 +170,75 @@ def _latency(frames: Sequence[RGBDFrame], backend: str, text: Any, teacher: Any,
             "points": len(service.backend.point_map())}
 
 
+def evaluate_views(frames: Sequence[RGBDFrame], models: dict[str, GeffModel], teacher: Any,
+                   label_vectors: dict[str, np.ndarray], pixels: int) -> dict[str, Any]:
+    """Table III and feature quality on one set of held-out views. Keys: depth_l2_NAME (RMSE, m),
+    depth_mae_NAME (m), depth_large_error_fraction_NAME (share of rays off by > 0.5 m) for the
+    models and the nearest / bilinear baselines; feature cosine and label accuracy per model;
+    depth_error_breakdown_geff: the large-error rays of the main model by cause (`diagnostics`)."""
+    from perception.geff import diagnostics
+
+    cfg = models["geff"].config
+    err: dict[str, list[tuple[float, float, float]]] = {k: [] for k in ["nearest", "bilinear", *models]}
+    feats: dict[str, list[tuple[float, float]]] = {k: [] for k in models}
+    causes: tuple[list, list, list] = ([], [], [])
+    for i, f in enumerate(frames):
+        tf = teacher.features(f).features
+        ref_ft = prepare_frame(f, cfg, None)
+        ref = ref_ft.depth.numpy()
+        rows, cols = eval_pixels(ref, pixels, seed=i)
+        for name, model in models.items():
+            ft = prepare_frame(f, model.config, tf if model.config.aux_input else None)
+            depth, acc = render_view_depth(model, ft, rows, cols)
+            err[name].append(_errors(depth, ref[rows, cols]))
+            if name == "geff":
+                c, overlap = diagnostics.classify(depth, ref[rows, cols], acc, rows, cols,
+                                                  diagnostics.ray_context(ref_ft, cfg.max_latents), LARGE_ERROR_M)
+                causes[0].append(c), causes[1].append(overlap), causes[2].append(depth - ref[rows, cols])
+            full = prepare_frame(f, model.config, tf)  # teacher map at working resolution, for scoring
+            assert full.features is not None
+            feats[name].append(feature_quality(model, ft, f, label_vectors, full.features.permute(1, 2, 0).numpy(), seed=i))
+        nearest, bilinear = projection_depth(ref, cfg.max_latents)
+        err["nearest"].append(_errors(nearest[rows, cols], ref[rows, cols]))
+        err["bilinear"].append(_errors(bilinear[rows, cols], ref[rows, cols]))
+
+    mean = lambda xs: round(float(np.mean(xs)), 4)  # noqa: E731
+    out: dict[str, Any] = {"views": len(frames)}
+    for name in ("geff", "nearest", "bilinear"):
+        out[f"depth_l2_{name}"] = mean([e[0] for e in err[name]])
+    for name in ("geff", "nearest", "bilinear"):
+        out[f"depth_mae_{name}"] = mean([e[1] for e in err[name]])
+    for name in ("geff", "nearest", "bilinear"):
+        out[f"depth_large_error_fraction_{name}"] = round(float(np.mean([e[2] for e in err[name]])), 5)
+    out["depth_l2_ratio_geff_to_bilinear"] = round(out["depth_l2_geff"] / max(out["depth_l2_bilinear"], 1e-9), 3)
+    out["feature_cosine_geff"] = mean([q[0] for q in feats["geff"]])
+    out["label_accuracy_geff"] = mean([q[1] for q in feats["geff"]])
+    summary = diagnostics.summarise(*causes)
+    out["depth_error_breakdown_geff"] = {"large_fraction": summary["large_fraction"], **summary["exclusive"],
+                                         "squared_error_share": summary["squared_error_share"]}
+    if "geff_noaux" in models:
+        out.update({
+            "ablation_no_aux_depth_l2": mean([e[0] for e in err["geff_noaux"]]),
+            "ablation_no_aux_depth_mae": mean([e[1] for e in err["geff_noaux"]]),
+            "ablation_no_aux_depth_large_error_fraction": round(float(np.mean([e[2] for e in err["geff_noaux"]])), 5),
+            "ablation_no_aux_feature_cosine": mean([q[0] for q in feats["geff_noaux"]]),
+            "ablation_no_aux_label_accuracy": mean([q[1] for q in feats["geff_noaux"]]),
+        })
+    return out
+
+
 def main(argv: list[str]) -> dict:
     p = argparse.ArgumentParser(prog="geff bench geff", description=__doc__.splitlines()[0])
     p.add_argument("--checkpoint", default=str(DATA / "geff_small.pt"))
     p.add_argument("--ablation-checkpoint", default=str(DATA / "geff_small_noaux.pt"),
                    help="model trained without the auxiliary teacher input ('' to skip)")
     p.add_argument("--views", default=str(DATA / "heldout_views.npz"), help="held-out frames (.npz)")
+    p.add_argument("--views2", default=str(DATA / "heldout_tworoom.npz"),
+                   help="second held-out set, a world type not trained on ('' to skip); reported under 'tworoom'")
     p.add_argument("--max-views", type=int, default=8)
     p.add_argument("--pixels", type=int, default=2000, help="evaluation pixels per view (0 = all)")
     p.add_argument("--no-latency", action="store_true")
+    p.add_argument("--render-repeats", type=int, default=3, help="timed full-view renders (median)")
     args = p.parse_args(argv)
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     torch.set_grad_enabled(False)
@@ -158,61 +249,34 @@ def main(argv: list[str]) -> dict:
 
     from dataclasses import replace
 
-    # Views from several walks may repeat a camera's frame ids; the service wants unique ones.
-    frames = [replace(f, frame_id=f"heldout-{i}-{f.frame_id}") for i, f in enumerate(load_frames(args.views)[: args.max_views])]
+    def views(path: str, tag: str) -> list[RGBDFrame]:
+        # Views from several walks may repeat a camera's frame ids; the service wants unique ones.
+        return [replace(f, frame_id=f"{tag}-{i}-{f.frame_id}") for i, f in enumerate(load_frames(path)[: args.max_views])]
+
+    frames = views(args.views, "heldout")
+    second = views(args.views2, "tworoom") if args.views2 else []
     text = make_text_encoder()
     teacher = make_teacher(TeacherConfig(), text)
     models = {"geff": load_checkpoint(args.checkpoint)[0]}
     if args.ablation_checkpoint and Path(args.ablation_checkpoint).exists():
         models["geff_noaux"] = load_checkpoint(args.ablation_checkpoint)[0]
     cfg = models["geff"].config
-    labels = sorted({lab[0] for f in frames if f.segmentation for lab in f.segmentation.labels.values()})
+    labels = sorted({lab[0] for f in [*frames, *second] if f.segmentation for lab in f.segmentation.labels.values()})
     label_vectors = dict(zip(labels, text.encode(labels)))
 
-    err: dict[str, list[tuple[float, float]]] = {k: [] for k in ["nearest", "bilinear", *models]}
-    feats: dict[str, list[tuple[float, float]]] = {k: [] for k in models}
-    render_s = []
-    for i, f in enumerate(frames):
-        tf = teacher.features(f).features
-        ref = prepare_frame(f, cfg, None).depth.numpy()
-        rows, cols = eval_pixels(ref, args.pixels, seed=i)
-        for name, model in models.items():
-            ft = prepare_frame(f, model.config, tf if model.config.aux_input else None)
-            t0 = time.perf_counter()
-            depth = render_view_depth(model, ft, rows, cols)
-            if name == "geff":
-                render_s.append((time.perf_counter() - t0) * ref.size / len(rows))
-            err[name].append(_errors(depth, ref[rows, cols]))
-            full = prepare_frame(f, model.config, tf)  # teacher map at working resolution, for scoring
-            assert full.features is not None
-            feats[name].append(feature_quality(model, ft, f, label_vectors, full.features.permute(1, 2, 0).numpy(), seed=i))
-        nearest, bilinear = projection_depth(ref, cfg.max_latents)
-        err["nearest"].append(_errors(nearest[rows, cols], ref[rows, cols]))
-        err["bilinear"].append(_errors(bilinear[rows, cols], ref[rows, cols]))
-
-    mean = lambda xs: round(float(np.mean(xs)), 4)  # noqa: E731
     out: dict[str, Any] = {
-        "views": len(frames), "views_file": str(args.views), "resolution": [cfg.image_height, cfg.image_width],
+        "views_file": str(args.views), "resolution": [cfg.image_height, cfg.image_width],
         "latent_points_per_view": int(np.prod(grid_shape((cfg.image_height, cfg.image_width), cfg.max_latents))),
-        "depth_l2_geff": mean([e[0] for e in err["geff"]]),
-        "depth_l2_nearest": mean([e[0] for e in err["nearest"]]),
-        "depth_l2_bilinear": mean([e[0] for e in err["bilinear"]]),
-        "depth_mae_geff": mean([e[1] for e in err["geff"]]),
-        "depth_mae_nearest": mean([e[1] for e in err["nearest"]]),
-        "depth_mae_bilinear": mean([e[1] for e in err["bilinear"]]),
-        "paper_table3_l2": {"geff": 0.012, "nearest": 0.061, "bilinear": 0.040},
-        "feature_cosine_geff": mean([q[0] for q in feats["geff"]]),
-        "label_accuracy_geff": mean([q[1] for q in feats["geff"]]),
         "eval_pixels_per_view": args.pixels,
-        "render_full_view_s_geff": round(statistics.median(render_s), 3),
+        "paper_table3_l2": {"geff": 0.012, "nearest": 0.061, "bilinear": 0.040},
     }
-    if "geff_noaux" in models:
-        out.update({
-            "ablation_no_aux_depth_l2": mean([e[0] for e in err["geff_noaux"]]),
-            "ablation_no_aux_depth_mae": mean([e[1] for e in err["geff_noaux"]]),
-            "ablation_no_aux_feature_cosine": mean([q[0] for q in feats["geff_noaux"]]),
-            "ablation_no_aux_label_accuracy": mean([q[1] for q in feats["geff_noaux"]]),
-        })
+    out.update(evaluate_views(frames, models, teacher, label_vectors, args.pixels))
+    if second:
+        out["tworoom"] = {"views_file": str(args.views2), **evaluate_views(second, models, teacher, label_vectors, args.pixels)}
+    f0 = frames[0]
+    out["render_full_view_s_geff"] = round(render_full_view_s(models["geff"], f0, teacher.features(f0).features,
+                                                                 max(1, args.render_repeats)), 3)
+    out["render_full_view_size"] = [int(f0.depth.shape[1]), int(f0.depth.shape[0])]
     if not args.no_latency:
         geff_lat = _latency(frames, "geff", text, teacher, {"checkpoint": args.checkpoint, "device": "cpu"})
         proj_lat = _latency(frames, "projection", text, teacher, {})
@@ -223,6 +287,7 @@ def main(argv: list[str]) -> dict:
             "frame_to_answer_s_projection": round(proj_lat["frame_to_answer_s"], 4),
             "map_points_geff": geff_lat["points"], "map_points_projection": proj_lat["points"],
             "frame_size": [int(frames[0].depth.shape[1]), int(frames[0].depth.shape[0])],
-            "device": "cpu", "torch_threads": torch.get_num_threads(),
         })
+    out.update({"device": "cpu", "torch_threads": torch.get_num_threads(),
+                "load_average": [round(x, 2) for x in os.getloadavg()]})
     return out

@@ -62,6 +62,7 @@ class FieldCache:
     geo_normal: torch.Tensor  # (N, 3) unit normals, camera frame of each latent
     geo_radius: torch.Tensor  # (N,) patch radius, m
     geo_shift: torch.Tensor  # (N, 3) patch centre offset from the latent point, camera frame, m
+    geo_cut: torch.Tensor | None  # (N, 4): in-plane unit edge direction (camera frame) and offset (m), or None
     app_z: torch.Tensor       # (N, H) appearance latent projection
     sem_aux: torch.Tensor | None  # (N, D) mapped teacher features, or None without aux input
 
@@ -100,6 +101,8 @@ class GeometryDecoder(nn.Module):
         self.normal = nn.Linear(config.latent_dim, 3)
         self.radius = nn.Linear(config.latent_dim, 1)
         self.shift = nn.Linear(config.latent_dim, 3)
+        self.radius_floor = float(config.radius_floor)
+        self.cut: nn.Linear | None = nn.Linear(config.latent_dim, 4) if config.edge_cut else None
         self.mlp = _NeighbourMLP(config.hidden, 1)
         nn.init.zeros_(self.mlp.out.weight)
         nn.init.zeros_(self.mlp.out.bias)
@@ -110,34 +113,68 @@ class GeometryDecoder(nn.Module):
             self.radius.bias.fill_(-1.0)  # softplus(-1) + 0.75 ~ 1.06 footprints
             self.shift.weight.mul_(0.01)
             self.shift.bias.zero_()
+            if self.cut is not None:  # start with the cut 2 footprints out: no effect
+                self.cut.weight.mul_(0.01)
+                self.cut.bias.copy_(torch.tensor([1.0, 0.0, 0.0, 4.0]))
 
     def prepare(self, latents: torch.Tensor, footprint: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """Per latent: projection (N, H), unit normal (N, 3) camera frame, patch radius (N,) m,
-        patch centre shift (N, 3) m (in the tangent plane).
+        patch centre shift (N, 3) m (in the tangent plane), and the edge cut (N, 4) or None.
 
-        The radius never drops below 0.75 footprints, more than the 0.71 that a square grid of
-        patches needs to leave no holes; the shift (at most half a footprint) lets a latent at a
-        silhouette move its patch off the edge, which the CNN sees at full resolution.
+        The radius never drops below `radius_floor` footprints (0.75: more than the 0.71 that a
+        square grid of patches needs to leave no holes); the shift (at most half a footprint)
+        lets a latent at a silhouette move its patch off the edge, which the CNN sees at full
+        resolution. The edge cut (`edge_cut`) is a half-plane in the tangent plane, direction e
+        and offset c in (0, 2) footprints: the patch ends where e . offset > c, so a latent next
+        to a silhouette ends its patch on a straight edge where the CNN sees it, while keeping
+        the full radius towards its neighbours on the same surface (no holes).
         """
         normal = F.normalize(self.normal(latents), dim=-1)
-        radius = footprint * (0.75 + F.softplus(self.radius(latents)[:, 0]))
+        radius = footprint * (self.radius_floor + F.softplus(self.radius(latents)[:, 0]))
         shift = 0.5 * footprint[:, None] * torch.tanh(self.shift(latents))
         shift = shift - (shift * normal).sum(-1, keepdim=True) * normal
-        return self.z(latents), normal, radius, shift
+        cut = None
+        if self.cut is not None:
+            raw = self.cut(latents)
+            e = raw[:, :3] - (raw[:, :3] * normal).sum(-1, keepdim=True) * normal
+            cut = torch.cat([F.normalize(e, dim=-1), (2.0 * footprint * torch.sigmoid(raw[:, 3]))[:, None]], dim=1)
+        return self.z(latents), normal, radius, shift, cut
 
     def forward(self, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
         rel = relative_offsets(cache.cloud, idx, x)
         fp = cache.cloud.footprint[idx]
         _, logits, corr = self.mlp(cache.geo_z[idx], rel, fp)
-        n = cache.geo_normal[idx]
-        plane = (n * rel).sum(-1) + 0.3 * fp * corr[..., 0]
-        centred = rel - cache.geo_shift[idx]
-        tangential = (centred - (n * centred).sum(-1, keepdim=True) * n).norm(dim=-1)
-        column = torch.maximum(plane, tangential - cache.geo_radius[idx])
+        column = self._columns(cache, rel, idx, 0.3 * fp * corr[..., 0])
         # Soft union of the columns: the attention also prefers the smallest distance, so a point
         # inside any neighbour's column is inside (a plain mean would let outside neighbours win).
         w = torch.softmax(logits - column / (0.1 * fp), dim=-1)
         return (w * column).sum(-1)
+
+    def prior(self, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        """The patch prior alone (m): `forward` without the per-neighbour MLP (no correction,
+        attention by distance only). About 10x cheaper; rendering uses it to propose where the
+        surface is before evaluating the full g_geo there."""
+        rel = relative_offsets(cache.cloud, idx, x)
+        fp = cache.cloud.footprint[idx]
+        column = self._columns(cache, rel, idx, None)
+        logits = -(rel / fp[..., None]).norm(dim=-1) / self.mlp.log_range.exp()
+        w = torch.softmax(logits - column / (0.1 * fp), dim=-1)
+        return (w * column).sum(-1)
+
+    def _columns(self, cache: FieldCache, rel: torch.Tensor, idx: torch.Tensor,
+                 correction: torch.Tensor | None) -> torch.Tensor:
+        """(Q, k) SDF of each neighbour's solid column behind its patch (m)."""
+        n = cache.geo_normal[idx]
+        plane = (n * rel).sum(-1)
+        if correction is not None:
+            plane = plane + correction
+        centred = rel - cache.geo_shift[idx]
+        tangential = (centred - (n * centred).sum(-1, keepdim=True) * n).norm(dim=-1)
+        column = torch.maximum(plane, tangential - cache.geo_radius[idx])
+        if cache.geo_cut is not None:
+            cut = cache.geo_cut[idx]
+            column = torch.maximum(column, (rel * cut[..., :3]).sum(-1) - cut[..., 3])
+        return column
 
 
 class AppearanceDecoder(nn.Module):
@@ -177,5 +214,8 @@ class AppearanceDecoder(nn.Module):
         """g_sem at the query points from `forward`'s hidden and weights, (Q, D)."""
         out = self.sem_out(hidden)
         if cache.sem_aux is not None:
-            out = out + (w[..., None] * cache.sem_aux[idx]).sum(1)
+            # One neighbour at a time: gathering all k at once built a (Q, k, D) tensor that
+            # made this the slowest step of the backend's integrate.
+            for j in range(idx.shape[1]):
+                out = out + w[:, j:j + 1] * cache.sem_aux.index_select(0, idx[:, j])
         return out

@@ -47,11 +47,14 @@ class FrameTensors:
 
 
 def prepare_frame(frame: RGBDFrame, config: GeffConfig,
-                  features: np.ndarray | None = None) -> FrameTensors:
+                  features: np.ndarray | None = None, latent_pixels_only: bool = False) -> FrameTensors:
     """Resize a frame (and optional H' x W' x D teacher features) to the working resolution.
 
     Colour is area-averaged; depth takes the nearest pixel so edges do not blend into
-    phantom surfaces; NaN / non-positive depth becomes 0 (invalid).
+    phantom surfaces; NaN / non-positive depth becomes 0 (invalid). Teacher features are
+    bilinear; with `latent_pixels_only` they are computed only at the (unjittered) latent grid
+    pixels, the only ones `FrameEncoder` reads, and are 0 elsewhere (the backend: resizing
+    all 384 channels was a third of its integrate time).
     """
     H, W = config.image_height, config.image_width
     h, w = frame.depth.shape
@@ -70,7 +73,15 @@ def prepare_frame(frame: RGBDFrame, config: GeffConfig,
         if f.ndim != 3 or f.shape[2] != config.feature_dim:
             raise ValueError(f"frame {frame.frame_id}: teacher features {f.shape} must be H x W x {config.feature_dim}")
         ft = torch.as_tensor(f).permute(2, 0, 1)[None]
-        feats = F.interpolate(ft, size=(H, W), mode="bilinear", align_corners=False)[0]
+        if latent_pixels_only:
+            feats = torch.zeros(config.feature_dim, H, W)
+            r, c = grid_pixels((H, W), config.max_latents)
+            # grid_sample with align_corners=False is the same bilinear map as F.interpolate's.
+            grid = torch.stack([(c.float() + 0.5) / W * 2 - 1, (r.float() + 0.5) / H * 2 - 1], dim=-1)
+            feats[:, r, c] = F.grid_sample(ft, grid[None, None], mode="bilinear", padding_mode="border",
+                                           align_corners=False)[0, :, 0]
+        else:
+            feats = F.interpolate(ft, size=(H, W), mode="bilinear", align_corners=False)[0]
     intr = frame.intrinsics
     sx, sy = W / w, H / h
     K = torch.tensor([[intr.fx * sx, 0.0, (intr.cx + 0.5) * sx - 0.5],

@@ -53,10 +53,20 @@ class GeffModel(nn.Module):
         return self.encoder(ft.to(self.device), jitter)
 
     def prepare(self, cloud: LatentCloud) -> FieldCache:
-        geo_z, normal, radius, shift = self.geometry.prepare(cloud.latents, cloud.footprint)
+        """Per-latent decoder inputs and the neighbour index of a scene latent."""
+        return self.cache_from_parts(cloud, self.prepare_parts(cloud))
+
+    def prepare_parts(self, cloud: LatentCloud) -> dict[str, torch.Tensor | None]:
+        """The per-latent part of `prepare` (row i belongs to latent i): what an incremental map
+        computes once per new latent and keeps (`perception.geff.backend`)."""
+        geo_z, normal, radius, shift, cut = self.geometry.prepare(cloud.latents, cloud.footprint)
         app_z, aux = self.appearance.prepare(cloud.latents)
-        return FieldCache(cloud, NeighbourIndex(cloud.positions, self.config.k_neighbours), geo_z, normal, radius,
-                          shift, app_z, aux)
+        return {"geo_z": geo_z, "geo_normal": normal, "geo_radius": radius, "geo_shift": shift, "geo_cut": cut,
+                "app_z": app_z, "sem_aux": aux}
+
+    def cache_from_parts(self, cloud: LatentCloud, parts: dict[str, torch.Tensor | None]) -> FieldCache:
+        """A FieldCache from per-latent parts aligned with `cloud` (builds the KD-tree)."""
+        return FieldCache(cloud, NeighbourIndex(cloud.positions, self.config.k_neighbours), **parts)  # type: ignore[arg-type]
 
     def sdf(self, cache: FieldCache, x: torch.Tensor) -> torch.Tensor:
         """g_geo at world points (Q, 3) -> (Q,) m."""
@@ -73,13 +83,20 @@ class GeffModel(nn.Module):
         return self.appearance(cache, x, idx)[0]
 
     def render(self, cache: FieldCache, origins: torch.Tensor, dirs: torch.Tensor, t: torch.Tensor,
-               appearance: bool = True, features: bool = True) -> RenderResult:
-        """Volume-render rays o + t d at sorted samples t (R, S): eqs. 1, 3, 6."""
+               appearance: bool = True, features: bool = True, background: torch.Tensor | None = None) -> RenderResult:
+        """Volume-render rays o + t d at sorted samples t (R, S): eqs. 1, 3, 6. Opacity left at
+        the end of a ray goes to `background` (R,) m, or to config.far."""
         R, S = t.shape
         pts = origins[:, None, :] + t[..., None] * dirs[:, None, :]
         sdf = self.sdf(cache, pts.reshape(-1, 3)).reshape(R, S)
+        return self._composite(cache, t, pts, sdf, appearance, features, background)
+
+    def _composite(self, cache: FieldCache, t: torch.Tensor, pts: torch.Tensor, sdf: torch.Tensor,
+                   appearance: bool, features: bool, background: torch.Tensor | None) -> RenderResult:
+        """Eqs. 5, 6, 1, 3 from the SDF at sorted samples t (R, S) at points pts (R, S, 3)."""
+        R, S = t.shape
         w = rendering.composite_weights(rendering.neus_alpha(sdf, self.sharpness))
-        depth = rendering.render_depth(w, t, self.config.far)
+        depth = rendering.render_depth(w, t, self.config.far if background is None else background)
         colour = feats = None
         if appearance or features:
             mids = 0.5 * (pts[:, 1:] + pts[:, :-1]).reshape(-1, 3)
@@ -96,20 +113,79 @@ class GeffModel(nn.Module):
                     feats = feats + dense @ cache.sem_aux
         return RenderResult(depth, colour, feats, w.sum(1), t, sdf, pts)
 
+    def _render_bounded(self, cache: FieldCache, o: torch.Tensor, d: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor,
+                        appearance: bool, features: bool) -> RenderResult:
+        """Bounded rays: the patch prior (`GeometryDecoder.prior`) at bounded_samples in [lo, hi]
+        proposes where the surface is; the full g_geo is evaluated only at bounded_fine_samples
+        drawn there (the proposal's weights, spread over the neighbouring intervals too, so a
+        surface the correction moved by up to one interval is still sampled), and eqs. 5-6 are
+        computed over those. Leftover opacity goes to hi."""
+        cfg = self.config
+        t = rendering.uniform_between(lo, hi, cfg.bounded_samples)
+        pts = o[:, None, :] + t[..., None] * d[:, None, :]
+        flat = pts.reshape(-1, 3)
+        prior = self.geometry.prior(cache, flat, cache.index.query(flat)).reshape(t.shape)
+        w = rendering.composite_weights(rendering.neus_alpha(prior, self.sharpness))
+        spread = w.clone()
+        spread[:, 1:] += 0.5 * w[:, :-1]
+        spread[:, :-1] += 0.5 * w[:, 1:]
+        fine = rendering.sample_pdf(t, spread, cfg.bounded_fine_samples)
+        fine_pts = o[:, None, :] + fine[..., None] * d[:, None, :]
+        sdf = self.sdf(cache, fine_pts.reshape(-1, 3)).reshape(fine.shape)
+        return self._composite(cache, fine, fine_pts, sdf, appearance, features, hi)
+
+    def ray_bounds(self, cache: FieldCache, K: torch.Tensor, T_world_cam: torch.Tensor, hw: tuple[int, int],
+                   rows: torch.Tensor, cols: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per-ray sampling range (lo, hi) (R,) m for pixels of a view: the depth range of the
+        latent patches covering the pixel, widened by `bound_margin` (m) plus 2 % of the depth;
+        [near, far] where no patch covers the pixel. See `rendering.latent_depth_bounds`."""
+        cfg = self.config
+        extent = cache.geo_radius + cache.geo_shift.norm(dim=-1)
+        zmin, zmax = rendering.latent_depth_bounds(cache.cloud.positions, extent, K, T_world_cam, hw)
+        lo, hi = zmin[rows, cols], zmax[rows, cols]
+        covered = hi > 0
+        lo = torch.where(covered, (lo - cfg.bound_margin - 0.02 * lo).clamp_min(cfg.near), torch.full_like(lo, cfg.near))
+        hi = torch.where(covered, (hi + cfg.bound_margin + 0.02 * hi).clamp_max(cfg.far), torch.full_like(hi, cfg.far))
+        return lo, hi
+
     @torch.no_grad()
     def render_inference(self, cache: FieldCache, origins: torch.Tensor, dirs: torch.Tensor,
-                         appearance: bool = False, features: bool = False, chunk: int = 2048) -> RenderResult:
-        """Coarse uniform samples, then importance samples from their weights (hierarchical)."""
+                         appearance: bool = False, features: bool = False, chunk: int = 512,
+                         bounds: tuple[torch.Tensor, torch.Tensor] | None = None) -> RenderResult:
+        """Coarse uniform samples, then importance samples from their weights (hierarchical).
+
+        Without bounds: config.coarse_samples in [near, far], leftover opacity at far. With
+        per-ray bounds (lo, hi) (R,) m (`ray_bounds`): config.bounded_samples in [lo, hi],
+        leftover opacity at hi (a ray through a hole sees the farthest surface latents put there);
+        with config.proposal the coarse pass uses the patch prior (`_render_bounded`).
+        The coarse samples' SDF is reused for the final composite (only the importance samples
+        are evaluated again); chunks are small so the per-neighbour activations stay in cache
+        (a 4096-ray chunk made the MLP memory-bound, 3x slower).
+        """
         cfg = self.config
         parts: list[RenderResult] = []
         for s in range(0, origins.shape[0], chunk):
             o, d = origins[s:s + chunk], dirs[s:s + chunk]
-            t = rendering.uniform_samples(o.shape[0], cfg.near, cfg.far, cfg.coarse_samples, o.device)
+            if bounds is not None and cfg.proposal:
+                parts.append(self._render_bounded(cache, o, d, bounds[0][s:s + chunk], bounds[1][s:s + chunk],
+                                                  appearance, features))
+                continue
+            if bounds is None:
+                t = rendering.uniform_samples(o.shape[0], cfg.near, cfg.far, cfg.coarse_samples, o.device)
+                background = None
+            else:  # bounded, full g_geo at the coarse samples too (models trained without a proposal loss)
+                lo, hi = bounds[0][s:s + chunk], bounds[1][s:s + chunk]
+                t = rendering.uniform_between(lo, hi, cfg.bounded_samples)
+                background = hi
             pts = o[:, None, :] + t[..., None] * d[:, None, :]
             sdf = self.sdf(cache, pts.reshape(-1, 3)).reshape(t.shape)
             w = rendering.composite_weights(rendering.neus_alpha(sdf, self.sharpness))
-            fine = rendering.sample_pdf(t, w, cfg.fine_samples)
-            t_all, _ = torch.sort(torch.cat([t, fine], dim=1), dim=1)
-            parts.append(self.render(cache, o, d, t_all, appearance, features))
+            fine = rendering.sample_pdf(t, w, cfg.fine_samples if bounds is None else cfg.bounded_fine_samples)
+            fine_pts = o[:, None, :] + fine[..., None] * d[:, None, :]
+            fine_sdf = self.sdf(cache, fine_pts.reshape(-1, 3)).reshape(fine.shape)
+            t_all, order = torch.sort(torch.cat([t, fine], dim=1), dim=1)
+            sdf_all = torch.cat([sdf, fine_sdf], dim=1).gather(1, order)
+            pts_all = torch.cat([pts, fine_pts], dim=1).gather(1, order[..., None].expand(-1, -1, 3))
+            parts.append(self._composite(cache, t_all, pts_all, sdf_all, appearance, features, background))
         cat = lambda name: None if getattr(parts[0], name) is None else torch.cat([getattr(p, name) for p in parts])  # noqa: E731
         return RenderResult(cat("depth"), cat("colour"), cat("features"), cat("acc"), cat("t"), cat("sdf"), cat("points"))

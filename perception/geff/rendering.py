@@ -35,8 +35,9 @@ def composite_weights(alpha: torch.Tensor) -> torch.Tensor:
     return trans * alpha
 
 
-def render_depth(weights: torch.Tensor, t: torch.Tensor, far: float) -> torch.Tensor:
-    """Eq. 6: expected z-depth over interval midpoints, leftover opacity at `far`, (R,)."""
+def render_depth(weights: torch.Tensor, t: torch.Tensor, far: float | torch.Tensor) -> torch.Tensor:
+    """Eq. 6: expected z-depth over interval midpoints, leftover opacity at `far` (m; one value
+    or one per ray), (R,)."""
     mids = 0.5 * (t[:, 1:] + t[:, :-1])
     acc = weights.sum(1)
     return (weights * mids).sum(1) + (1.0 - acc).clamp_min(0.0) * far
@@ -67,3 +68,52 @@ def sample_pdf(t: torch.Tensor, weights: torch.Tensor, count: int) -> torch.Tens
     t0, t1 = t.gather(1, idx - 1), t.gather(1, idx)
     frac = (u - c0) / (c1 - c0).clamp_min(1e-8)
     return t0 + frac * (t1 - t0)
+
+
+def uniform_between(lo: torch.Tensor, hi: torch.Tensor, count: int,
+                    generator: torch.Generator | None = None) -> torch.Tensor:
+    """(R, count) sorted samples between per-ray bounds lo, hi (R,) m; midpoints of `count`
+    equal intervals, or stratified-random with a generator."""
+    if generator is None:
+        u = (torch.arange(count, device=lo.device, dtype=lo.dtype) + 0.5).expand(lo.shape[0], count)
+    else:
+        u = torch.arange(count, dtype=lo.dtype) + torch.rand(lo.shape[0], count, generator=generator, dtype=lo.dtype)
+        u = u.to(lo.device)
+    return lo[:, None] + (hi - lo)[:, None] * (u / count)
+
+
+def latent_depth_bounds(positions: torch.Tensor, extent: torch.Tensor, K: torch.Tensor, T_world_cam: torch.Tensor,
+                        hw: tuple[int, int], max_px: int = 8) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per pixel of a view, the z-depth range (m) of the latent patches that cover it.
+
+    Each latent (world position (N, 3), patch extent (N,) m: radius plus centre shift) is
+    projected into the camera (K at the view's resolution hw, T_world_cam 4x4) and splatted as
+    a square of half-size extent * f / z pixels (at most max_px). Returns (zmin, zmax), each
+    (H, W); pixels no patch covers get zmin = +inf, zmax = 0. Rendering samples only inside this
+    range: the field can only have surfaces where latents are.
+    """
+    H, W = hw
+    dev = positions.device
+    R, t = T_world_cam[:3, :3], T_world_cam[:3, 3]
+    pc = (positions - t) @ R
+    z = pc[:, 2]
+    front = z > 1e-3
+    pc, z, extent = pc[front], z[front], extent[front]
+    u = K[0, 0] * pc[:, 0] / z + K[0, 2]
+    v = K[1, 1] * pc[:, 1] / z + K[1, 2]
+    r = torch.clamp(torch.ceil(extent * K[0, 0] / z), 1, max_px)
+    rmax = int(r.max().item()) if r.numel() else 1
+    off = torch.arange(-rmax, rmax + 1, device=dev, dtype=pc.dtype)
+    du, dv = torch.meshgrid(off, off, indexing="ij")
+    du, dv = du.reshape(1, -1), dv.reshape(1, -1)
+    keep = (du.abs() <= r[:, None]) & (dv.abs() <= r[:, None])
+    cu = torch.round(u)[:, None] + du  # round the centre, not each pixel (half-to-even would skip some)
+    cv = torch.round(v)[:, None] + dv
+    keep &= (cu >= 0) & (cu < W) & (cv >= 0) & (cv < H)
+    flat = (cv * W + cu)[keep].long()
+    zz = z[:, None].expand_as(keep)[keep]
+    zmin = torch.full((H * W,), float("inf"), device=dev, dtype=z.dtype)
+    zmax = torch.zeros(H * W, device=dev, dtype=z.dtype)
+    zmin.scatter_reduce_(0, flat, zz, reduce="amin")
+    zmax.scatter_reduce_(0, flat, zz, reduce="amax")
+    return zmin.reshape(H, W), zmax.reshape(H, W)

@@ -35,7 +35,7 @@ class ExamplePool:
     """Examples from sequences of adjacent frames: sources i and i+2, target i+1 (novel view) or,
     with probability `p_reconstruct`, one of the sources (what Table III measures)."""
 
-    def __init__(self, sequences: Sequence[Sequence[FrameTensors]], p_reconstruct: float = 0.3) -> None:
+    def __init__(self, sequences: Sequence[Sequence[FrameTensors]], p_reconstruct: float = 0.5) -> None:
         self.sequences = [list(s) for s in sequences if len(s) >= 1]
         if not self.sequences:
             raise ValueError("ExamplePool: no frame sequences given")
@@ -53,32 +53,76 @@ class ExamplePool:
         return TrainingExample(sources, seq[i + 1])
 
 
-def sample_training_rays(ft: FrameTensors, n: int, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
-    """Random pixels with valid depth, (rows, cols)."""
+def hard_pixels(ft: FrameTensors, max_latents: int) -> torch.Tensor:
+    """(H, W) bool: valid pixels near a depth discontinuity or the image border, where the large
+    depth errors are (see `diagnostics`)."""
+    from perception.geff.diagnostics import ray_context
+
+    ctx = ray_context(ft, max_latents)
+    hard = torch.as_tensor(ctx.discontinuity | ctx.border, device=ft.depth.device)
+    return hard & (ft.depth > 0)
+
+
+def sample_training_rays(ft: FrameTensors, n: int, gen: torch.Generator, hard: torch.Tensor | None = None,
+                         hard_fraction: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+    """Random pixels with valid depth, (rows, cols); `hard_fraction` of them drawn from the
+    `hard` mask (H, W) when it has pixels: rays where the error is."""
     valid = torch.nonzero(ft.depth > 0)
     if valid.shape[0] == 0:
         raise ValueError("training target has no valid depth")
-    pick = torch.randint(valid.shape[0], (min(n, valid.shape[0]),), generator=gen)
-    return valid[pick, 0], valid[pick, 1]
+    n = min(n, valid.shape[0])
+    n_hard = 0
+    parts = []
+    if hard is not None and hard_fraction > 0:
+        hp = torch.nonzero(hard)
+        if hp.shape[0]:
+            n_hard = int(round(n * hard_fraction))
+            parts.append(hp[torch.randint(hp.shape[0], (n_hard,), generator=gen).to(hp.device)])
+    parts.append(valid[torch.randint(valid.shape[0], (n - n_hard,), generator=gen).to(valid.device)])
+    pick = torch.cat(parts)
+    return pick[:, 0], pick[:, 1]
 
 
 def training_samples(depth: torch.Tensor, config: GeffConfig, gen: torch.Generator,
-                     n_uniform: int = 16, n_surface: int = 16) -> torch.Tensor:
-    """Stratified samples in [near, 1.3 D + 0.3] plus Gaussian samples around the measured
-    depth D (iSDF): the surface band is where the SDF and opacity must be sharp."""
+                     n_uniform: int = 16, n_surface: int = 16,
+                     bounds: tuple[torch.Tensor, torch.Tensor] | None = None,
+                     n_front: int = 2) -> tuple[torch.Tensor, torch.Tensor]:
+    """Samples along training rays (R, S) and the depth leftover opacity goes to (R,).
+
+    Without bounds: stratified in [near, 1.3 D + 0.3], leftover at far. With the latents'
+    per-ray bounds (lo, hi) (`GeffModel.ray_bounds`, what inference samples): `n_front`
+    stratified in [near, lo'] (free space, keeps the SDF positive there), `n_uniform` in
+    [lo', hi'] with [lo', hi'] = [lo, hi] widened to hold D +- 0.1 m, leftover at hi'. Plus
+    Gaussian samples around the measured depth D (iSDF): the surface band is where the SDF and
+    opacity must be sharp.
+    """
     R = depth.shape[0]
-    far = torch.clamp(depth * 1.3 + 0.3, max=config.far)
-    u = (torch.arange(n_uniform) + torch.rand(R, n_uniform, generator=gen)) / n_uniform
-    t_u = config.near + u.to(depth.device) * (far[:, None] - config.near)
+    dev = depth.device
     sig = torch.cat([torch.full((n_surface // 2,), 0.02), torch.full((n_surface - n_surface // 2,), 0.08)])
-    t_s = depth[:, None] + torch.randn(R, n_surface, generator=gen).to(depth.device) * sig.to(depth.device)
-    t = torch.cat([t_u, t_s.clamp(config.near, config.far)], dim=1)
-    return torch.sort(t, dim=1).values
+    t_s = depth[:, None] + torch.randn(R, n_surface, generator=gen).to(dev) * sig.to(dev)
+    if bounds is None:
+        far = torch.clamp(depth * 1.3 + 0.3, max=config.far)
+        t_u = rendering.uniform_between(torch.full_like(depth, config.near), far, n_uniform, gen)
+        background = torch.full_like(depth, config.far)
+        t = torch.cat([t_u, t_s.clamp(config.near, config.far)], dim=1)
+    else:
+        lo = torch.minimum(bounds[0], depth - 0.1).clamp_min(config.near)
+        hi = torch.maximum(bounds[1], depth + 0.1).clamp_max(config.far)
+        t_f = rendering.uniform_between(torch.full_like(depth, config.near), lo, n_front, gen)
+        t_u = rendering.uniform_between(lo, hi, n_uniform, gen)
+        background = hi
+        t = torch.cat([t_f, t_u, torch.minimum(t_s.clamp_min(config.near), hi[:, None])], dim=1)
+    return torch.sort(t, dim=1).values, background
 
 
 def example_loss(model: GeffModel, ex: TrainingExample, gen: torch.Generator, n_rays: int = 256,
-                 n_eikonal: int = 256) -> tuple[torch.Tensor, dict[str, float]]:
-    """The weighted objective for one example and its parts (floats, for logging)."""
+                 n_eikonal: int = 256, bounded: bool = True,
+                 hard_fraction: float = 0.5) -> tuple[torch.Tensor, dict[str, float]]:
+    """The weighted objective for one example and its parts (floats, for logging).
+
+    bounded: sample rays as inference does, within the latents' depth range (`ray_bounds`).
+    hard_fraction: share of rays drawn near depth discontinuities and the image border.
+    """
     cfg = model.config
     dev = model.device
     cloud = None
@@ -88,13 +132,20 @@ def example_loss(model: GeffModel, ex: TrainingExample, gen: torch.Generator, n_
     assert cloud is not None
     cache = model.prepare(cloud)
     tgt = ex.target.to(dev)
-    rows, cols = sample_training_rays(tgt, n_rays, gen)
+    hard = hard_pixels(tgt, cfg.max_latents) if hard_fraction > 0 else None
+    rows, cols = sample_training_rays(tgt, n_rays, gen, hard, hard_fraction)
     rows, cols = rows.to(dev), cols.to(dev)
     o, d = rendering.frame_rays(tgt, rows, cols)
     gt_depth = tgt.depth[rows, cols]
-    t = training_samples(gt_depth, cfg, gen)
+    bounds = None
+    if bounded:
+        with torch.no_grad():
+            bounds = model.ray_bounds(cache, tgt.K, tgt.T_world_cam, tgt.hw, rows, cols)
+    # Bounded rays need fewer uniform samples: the range is narrow except at silhouettes.
+    t, background = training_samples(gt_depth, cfg, gen, n_uniform=10 if bounded else 16,
+                                     n_surface=12 if bounded else 16, bounds=bounds)
     want_feat = tgt.features is not None
-    out = model.render(cache, o, d, t, appearance=True, features=want_feat)
+    out = model.render(cache, o, d, t, appearance=True, features=want_feat, background=background)
     normals = losses.depth_normals(tgt)[rows, cols]
     d_cam_norm = torch.linalg.norm(d, dim=-1)
     cos = (normals @ torch.tensor([0.0, 0.0, 1.0], device=dev)).abs()
@@ -106,7 +157,12 @@ def example_loss(model: GeffModel, ex: TrainingExample, gen: torch.Generator, n_
         "color": torch.mean((out.colour - tgt.rgb[:, rows, cols].T) ** 2),
         "depth": torch.mean((out.depth - gt_depth) ** 2),
         "sdf": losses.sdf_loss(out.sdf, out.t, gt_depth, scale),
+        "hole": torch.mean((1.0 - out.acc).clamp_min(0.0) ** 2),
     }
+    if cfg.proposal:
+        flat = out.points.reshape(-1, 3)
+        prior = model.geometry.prior(cache, flat, cache.index.query(flat)).reshape(out.sdf.shape)
+        parts["proposal"] = losses.sdf_loss(prior, out.t, gt_depth, scale)
     pts = out.points.reshape(-1, 3)
     pick = torch.randint(pts.shape[0], (n_eikonal,), generator=gen).to(dev)
     x = pts[pick].detach().requires_grad_(True)
@@ -125,13 +181,16 @@ def example_loss(model: GeffModel, ex: TrainingExample, gen: torch.Generator, n_
 @dataclass
 class TrainOptions:
     """steps: total optimiser steps (a resumed run continues up to this). lr: Adam learning rate.
-    rays: target rays per step. checkpoint_every: steps between checkpoints."""
+    rays: target rays per step. checkpoint_every: steps between checkpoints. bounded /
+    hard_fraction: see `example_loss`."""
 
     steps: int = 2000
     seed: int = 0
     lr: float = 1e-3
     rays: int = 256
     checkpoint_every: int = 100
+    bounded: bool = True
+    hard_fraction: float = 0.5
     max_wall_s: float = float("inf")  # stop (and checkpoint) after this much training time
     progress: bool = True
     meta: dict = field(default_factory=dict)
@@ -180,7 +239,8 @@ class Trainer:
         self.model.train()
         for g in self.optimizer.param_groups:
             g["lr"] = self._lr()
-        loss, parts = example_loss(self.model, self.pool.sample(self.rng), self.gen, self.options.rays)
+        loss, parts = example_loss(self.model, self.pool.sample(self.rng), self.gen, self.options.rays,
+                                   bounded=self.options.bounded, hard_fraction=self.options.hard_fraction)
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(self.model.parameters(), 1.0)
@@ -226,7 +286,7 @@ def write_loss_curve(history: list[dict[str, float]], path: str | Path) -> Path:
     path = Path(path)
     fig, ax = plt.subplots(figsize=(7, 4))
     steps = np.array([h["step"] for h in history])
-    for key in ("total", "color", "depth", "sdf", "eikonal", "feature"):
+    for key in ("total", "color", "depth", "sdf", "hole", "proposal", "eikonal", "feature"):
         vals = np.array([h.get(key, np.nan) for h in history], dtype=float)
         if np.all(np.isnan(vals)):
             continue
