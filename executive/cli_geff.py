@@ -221,6 +221,11 @@ def _train(args: argparse.Namespace) -> int:
         return 2
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     device = "cuda" if args.device == "auto" and torch.cuda.is_available() else ("cpu" if args.device == "auto" else args.device)
+    try:
+        torch.zeros(1, device=device)
+    except (RuntimeError, AssertionError) as exc:  # torch raises AssertionError when built without CUDA
+        print(f"geff perception train: --device {args.device}: not usable here ({exc})", file=sys.stderr)
+        return 2
     torch.manual_seed(args.seed)
     text = make_text_encoder()
     teacher = make_teacher(TeacherConfig(), text)

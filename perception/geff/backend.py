@@ -84,30 +84,36 @@ def _device(name: str) -> torch.device:
 
 def tangent_seeds(positions: torch.Tensor, normals: torch.Tensor, spacing: torch.Tensor) -> torch.Tensor:
     """(M, 9, 3) seeds on a 3 x 3 lattice of pitch spacing/3 in each latent's tangent plane."""
-    helper = torch.where(normals[:, 2:3].abs() < 0.9, torch.tensor([0.0, 0.0, 1.0]), torch.tensor([1.0, 0.0, 0.0]))
+    dev = normals.device
+    helper = torch.where(normals[:, 2:3].abs() < 0.9, torch.tensor([0.0, 0.0, 1.0], device=dev),
+                         torch.tensor([1.0, 0.0, 0.0], device=dev))
     u = torch.nn.functional.normalize(torch.cross(normals, helper, dim=-1), dim=-1)
     v = torch.cross(normals, u, dim=-1)
-    a = torch.tensor([-1.0, 0.0, 1.0])
+    a = torch.tensor([-1.0, 0.0, 1.0], device=dev)
     aa, bb = torch.meshgrid(a, a, indexing="ij")
     off = aa.reshape(1, 9, 1) * u[:, None] + bb.reshape(1, 9, 1) * v[:, None]
     return positions[:, None] + off * (spacing[:, None, None] / 3.0)
 
 
 def project_to_surface(model: GeffModel, cache: FieldCache, x: torch.Tensor, max_step: torch.Tensor,
-                       iterations: int = 2) -> tuple[torch.Tensor, torch.Tensor]:
+                       iterations: int = 2, prior_steps: int = 0) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Newton steps x <- x - s grad s / |grad s|^2 (each clamped to max_step m); returns the
-    points and their final |s|."""
-    for _ in range(iterations):
+    points, their final |s| and their neighbour indices (for g_sem at the same points). The first
+    `prior_steps` use g_geo's patch prior (`GeometryDecoder.prior`, ~10x cheaper; for models
+    trained with the proposal loss), the rest the full g_geo."""
+    for i in range(iterations):
+        fn = model.geometry.prior if i < prior_steps else model.geometry
         with torch.enable_grad():
             xg = x.detach().requires_grad_(True)
-            s = model.sdf(cache, xg)
+            s = fn(cache, xg, cache.index.query(xg))
             (g,) = torch.autograd.grad(s.sum(), xg)
         step = s.detach()[:, None] * g / g.pow(2).sum(-1, keepdim=True).clamp_min(1e-6)
         norm = step.norm(dim=-1, keepdim=True)
         x = x.detach() - step * torch.clamp(max_step[:, None] / norm.clamp_min(1e-9), max=1.0)
     with torch.no_grad():
-        s = model.sdf(cache, x)
-    return x, s.abs()
+        idx = cache.index.query(x)
+        s = model.geometry(cache, x, idx)
+    return x, s.abs(), idx
 
 
 class GeffBackend:
@@ -244,13 +250,15 @@ class GeffBackend:
             spacing = new.footprint
         seeds = tangent_seeds(new.positions, normal, spacing).reshape(-1, 3)
         seed_spacing = spacing.repeat_interleave(9)
-        points, err = project_to_surface(self.model, cache, seeds, seed_spacing)
+        points, err, idx = project_to_surface(self.model, cache, seeds, seed_spacing,
+                                              prior_steps=1 if self.model.config.proposal else 0)
         ok = err < self.config.surface_tol
-        points = points[ok]
+        points, idx = points[ok], idx[ok]
         owner = new.order.repeat_interleave(9)[ok]
         res = (seed_spacing / 3.0)[ok]
         with torch.no_grad():
-            feats = torch.cat([self.model.semantics(cache, points[i:i + 4096]) for i in range(0, points.shape[0], 4096)]) \
+            feats = torch.cat([self.model.semantics(cache, points[i:i + 4096], idx[i:i + 4096])
+                               for i in range(0, points.shape[0], 4096)]) \
                 if points.shape[0] else torch.zeros(0, self.dim, device=self.device)
         self._points = np.concatenate([self._points, points.cpu().numpy().astype(np.float32)])
         self._features = np.concatenate([self._features, feats.cpu().numpy().astype(np.float16)])

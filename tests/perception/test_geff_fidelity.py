@@ -241,3 +241,18 @@ def test_the_two_room_world_is_a_type_no_training_world_has() -> None:
     trained = [r.size[2] for name in world_names("builtin+4") for r in load_world(name).receptacles]
     assert all(0.5 <= h <= 0.95 for h in trained if h > 0)
     assert all(h < min(trained) or h > max(trained) for h in heights)
+
+
+# -- device plumbing ----------------------------------------------------------------------------------
+
+def test_train_runs_on_an_explicit_cpu_device_and_refuses_an_absent_one(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from executive.cli import main as geff
+
+    args = ["perception", "train", "--out", str(tmp_path / "c.pt"), "--data", "synthetic", "--sequences", "1",
+            "--frames", "3", "--rays", "16", "--quiet", "--max-latents", "48", "--steps", "1"]
+    assert geff(args + ["--device", "cpu"]) == 0
+    assert '"device": "cpu"' in capsys.readouterr().out
+    if not torch.cuda.is_available():
+        assert geff(args + ["--device", "cuda"]) == 2
+        assert "--device cuda: not usable here" in capsys.readouterr().err
+    assert geff(args + ["--device", "cpu", "--hard-fraction", "1.5"]) == 2
