@@ -95,21 +95,50 @@ def tangent_seeds(positions: torch.Tensor, normals: torch.Tensor, spacing: torch
     return positions[:, None] + off * (spacing[:, None, None] / 3.0)
 
 
+def _newton_step(x: torch.Tensor, value: torch.Tensor, grad: torch.Tensor, max_step: torch.Tensor) -> torch.Tensor:
+    """x - value grad / |grad|^2, the step clamped to max_step (m) per point."""
+    step = value[:, None] * grad / grad.pow(2).sum(-1, keepdim=True).clamp_min(1e-6)
+    norm = step.norm(dim=-1, keepdim=True)
+    return x.detach() - step * torch.clamp(max_step[:, None] / norm.clamp_min(1e-9), max=1.0)
+
+
+def _prior_and_grad(model: GeffModel, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    with torch.enable_grad():
+        xg = x.detach().requires_grad_(True)
+        prior = model.geometry.prior(cache, xg, idx)
+        (g,) = torch.autograd.grad(prior.sum(), xg)
+    return prior.detach(), g
+
+
 def project_to_surface(model: GeffModel, cache: FieldCache, x: torch.Tensor, max_step: torch.Tensor,
-                       iterations: int = 2, prior_steps: int = 0) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+                       iterations: int = 2, use_prior: bool = False) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Newton steps x <- x - s grad s / |grad s|^2 (each clamped to max_step m); returns the
-    points, their final |s| and their neighbour indices (for g_sem at the same points). The first
-    `prior_steps` use g_geo's patch prior (`GeometryDecoder.prior`, ~10x cheaper; for models
-    trained with the proposal loss), the rest the full g_geo."""
-    for i in range(iterations):
-        fn = model.geometry.prior if i < prior_steps else model.geometry
+    points, |s| of the full g_geo there and the neighbour indices g_sem can reuse.
+
+    use_prior (models trained with the proposal loss): two steps whose directions come from the
+    patch prior's gradient (`GeometryDecoder.prior`: no MLP, cheap to differentiate); the first
+    step's length from the prior, the second's from the full g_geo, which also makes the final
+    test. The full decoder then runs twice, forward only (the general path: 3 forward and 2
+    backward passes).
+    """
+    if use_prior:
+        prior, g = _prior_and_grad(model, cache, x, cache.index.query(x))
+        x = _newton_step(x, prior, g, max_step)
+        idx = cache.index.query(x)
+        with torch.no_grad():
+            s = model.geometry(cache, x, idx)
+        _, g = _prior_and_grad(model, cache, x, idx)
+        x = _newton_step(x, s, g, max_step)
+        idx = cache.index.query(x)  # reusing the last neighbours let a few seeds pass at 8 cm
+        with torch.no_grad():
+            s = model.geometry(cache, x, idx)
+        return x, s.abs(), idx
+    for _ in range(iterations):
         with torch.enable_grad():
             xg = x.detach().requires_grad_(True)
-            s = fn(cache, xg, cache.index.query(xg))
+            s = model.sdf(cache, xg)
             (g,) = torch.autograd.grad(s.sum(), xg)
-        step = s.detach()[:, None] * g / g.pow(2).sum(-1, keepdim=True).clamp_min(1e-6)
-        norm = step.norm(dim=-1, keepdim=True)
-        x = x.detach() - step * torch.clamp(max_step[:, None] / norm.clamp_min(1e-9), max=1.0)
+        x = _newton_step(x, s.detach(), g, max_step)
     with torch.no_grad():
         idx = cache.index.query(x)
         s = model.geometry(cache, x, idx)
@@ -251,7 +280,7 @@ class GeffBackend:
         seeds = tangent_seeds(new.positions, normal, spacing).reshape(-1, 3)
         seed_spacing = spacing.repeat_interleave(9)
         points, err, idx = project_to_surface(self.model, cache, seeds, seed_spacing,
-                                              prior_steps=1 if self.model.config.proposal else 0)
+                                              use_prior=self.model.config.proposal)
         ok = err < self.config.surface_tol
         points, idx = points[ok], idx[ok]
         owner = new.order.repeat_interleave(9)[ok]
