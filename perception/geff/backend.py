@@ -84,30 +84,65 @@ def _device(name: str) -> torch.device:
 
 def tangent_seeds(positions: torch.Tensor, normals: torch.Tensor, spacing: torch.Tensor) -> torch.Tensor:
     """(M, 9, 3) seeds on a 3 x 3 lattice of pitch spacing/3 in each latent's tangent plane."""
-    helper = torch.where(normals[:, 2:3].abs() < 0.9, torch.tensor([0.0, 0.0, 1.0]), torch.tensor([1.0, 0.0, 0.0]))
+    dev = normals.device
+    helper = torch.where(normals[:, 2:3].abs() < 0.9, torch.tensor([0.0, 0.0, 1.0], device=dev),
+                         torch.tensor([1.0, 0.0, 0.0], device=dev))
     u = torch.nn.functional.normalize(torch.cross(normals, helper, dim=-1), dim=-1)
     v = torch.cross(normals, u, dim=-1)
-    a = torch.tensor([-1.0, 0.0, 1.0])
+    a = torch.tensor([-1.0, 0.0, 1.0], device=dev)
     aa, bb = torch.meshgrid(a, a, indexing="ij")
     off = aa.reshape(1, 9, 1) * u[:, None] + bb.reshape(1, 9, 1) * v[:, None]
     return positions[:, None] + off * (spacing[:, None, None] / 3.0)
 
 
+def _newton_step(x: torch.Tensor, value: torch.Tensor, grad: torch.Tensor, max_step: torch.Tensor) -> torch.Tensor:
+    """x - value grad / |grad|^2, the step clamped to max_step (m) per point."""
+    step = value[:, None] * grad / grad.pow(2).sum(-1, keepdim=True).clamp_min(1e-6)
+    norm = step.norm(dim=-1, keepdim=True)
+    return x.detach() - step * torch.clamp(max_step[:, None] / norm.clamp_min(1e-9), max=1.0)
+
+
+def _prior_and_grad(model: GeffModel, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    with torch.enable_grad():
+        xg = x.detach().requires_grad_(True)
+        prior = model.geometry.prior(cache, xg, idx)
+        (g,) = torch.autograd.grad(prior.sum(), xg)
+    return prior.detach(), g
+
+
 def project_to_surface(model: GeffModel, cache: FieldCache, x: torch.Tensor, max_step: torch.Tensor,
-                       iterations: int = 2) -> tuple[torch.Tensor, torch.Tensor]:
+                       iterations: int = 2, use_prior: bool = False) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Newton steps x <- x - s grad s / |grad s|^2 (each clamped to max_step m); returns the
-    points and their final |s|."""
+    points, |s| of the full g_geo there and the neighbour indices g_sem can reuse.
+
+    use_prior (models trained with the proposal loss): two steps whose directions come from the
+    patch prior's gradient (`GeometryDecoder.prior`: no MLP, cheap to differentiate); the first
+    step's length from the prior, the second's from the full g_geo, which also makes the final
+    test. The full decoder then runs twice, forward only (the general path: 3 forward and 2
+    backward passes).
+    """
+    if use_prior:
+        prior, g = _prior_and_grad(model, cache, x, cache.index.query(x))
+        x = _newton_step(x, prior, g, max_step)
+        idx = cache.index.query(x)
+        with torch.no_grad():
+            s = model.geometry(cache, x, idx)
+        _, g = _prior_and_grad(model, cache, x, idx)
+        x = _newton_step(x, s, g, max_step)
+        idx = cache.index.query(x)  # reusing the last neighbours let a few seeds pass at 8 cm
+        with torch.no_grad():
+            s = model.geometry(cache, x, idx)
+        return x, s.abs(), idx
     for _ in range(iterations):
         with torch.enable_grad():
             xg = x.detach().requires_grad_(True)
             s = model.sdf(cache, xg)
             (g,) = torch.autograd.grad(s.sum(), xg)
-        step = s.detach()[:, None] * g / g.pow(2).sum(-1, keepdim=True).clamp_min(1e-6)
-        norm = step.norm(dim=-1, keepdim=True)
-        x = x.detach() - step * torch.clamp(max_step[:, None] / norm.clamp_min(1e-9), max=1.0)
+        x = _newton_step(x, s.detach(), g, max_step)
     with torch.no_grad():
-        s = model.sdf(cache, x)
-    return x, s.abs()
+        idx = cache.index.query(x)
+        s = model.geometry(cache, x, idx)
+    return x, s.abs(), idx
 
 
 class GeffBackend:
@@ -133,6 +168,7 @@ class GeffBackend:
     # -- MapBackend -------------------------------------------------------------------------------
     def reset(self) -> None:
         self.cloud = LatentCloud.empty(self.model.config.latent_dim, self.device)
+        self._parts: dict[str, torch.Tensor | None] | None = None  # model.prepare_parts rows, aligned with cloud
         self._merge_size = np.zeros(0)
         self._points = np.zeros((0, 3), np.float32)
         self._features = np.zeros((0, self.dim), np.float16)
@@ -149,7 +185,7 @@ class GeffBackend:
         frame = RGBDFrame(frame.rgb, depth, frame.intrinsics, frame.T_world_cam, frame.stamp, frame.frame_id,
                           frame.camera, frame.segmentation)
         feats = teacher.features if self.model.config.aux_input else None
-        ft = prepare_frame(frame, self.model.config, feats).to(self.device)
+        ft = prepare_frame(frame, self.model.config, feats, latent_pixels_only=True).to(self.device)
         with torch.no_grad():
             new = self.model.encode(ft)
         if len(self.cloud) and cfg.carve:
@@ -162,6 +198,10 @@ class GeffBackend:
                           torch.arange(self._next_order, self._next_order + n, device=self.device), new.footprint)
         self._next_order += n
         size = cfg.wrist_merge_voxel if frame.camera in cfg.wrist_cameras else cfg.merge_voxel
+        with torch.no_grad():
+            new_parts = self.model.prepare_parts(new)
+        self._parts = new_parts if self._parts is None or not len(self.cloud) else {
+            k: None if v is None else torch.cat([self._parts[k], v]) for k, v in new_parts.items()}  # type: ignore[index]
         self.cloud = self.cloud.union(new) if len(self.cloud) else new
         self._merge_size = np.concatenate([self._merge_size, np.full(n, size)])
         self._keep(self.cloud.merge_index(self._merge_size))
@@ -183,7 +223,10 @@ class GeffBackend:
     def _keep(self, index: np.ndarray) -> None:
         if len(index) == len(self.cloud):
             return
-        self.cloud = self.cloud.select(torch.as_tensor(index, device=self.device))
+        sel = torch.as_tensor(index, device=self.device)
+        self.cloud = self.cloud.select(sel)
+        if self._parts is not None:
+            self._parts = {k: None if v is None else v[sel] for k, v in self._parts.items()}
         self._merge_size = self._merge_size[index]
         live = np.isin(self._owner, self.cloud.order.cpu().numpy())
         self._points, self._features = self._points[live], self._features[live]
@@ -212,25 +255,39 @@ class GeffBackend:
         measured[inside] = window[v[inside].astype(int), u[inside].astype(int)]
         return inside & (measured > 0) & (z < measured - self.config.carve_margin)
 
+    def _local_cache(self, around: torch.Tensor, margin: float = 0.5) -> FieldCache:
+        """The field over the latents within `margin` (m) of the box around `around` (M, 3):
+        every decoded point lies within a few footprints of a new latent, so its k nearest
+        latents are inside. Per-latent parts are kept from integrate, only the KD-tree is built
+        here (over thousands of points, not the whole map)."""
+        assert self._parts is not None
+        lo, hi = around.min(0).values - margin, around.max(0).values + margin
+        inside = ((self.cloud.positions >= lo) & (self.cloud.positions <= hi)).all(1)
+        sel = torch.nonzero(inside)[:, 0]
+        return self.model.cache_from_parts(self.cloud.select(sel),
+                                           {k: None if v is None else v[sel] for k, v in self._parts.items()})
+
     def _decode_new(self, ft: FrameTensors, new: LatentCloud) -> None:
         alive = torch.as_tensor(np.isin(new.order.cpu().numpy(), self.cloud.order.cpu().numpy()), device=self.device)
         new = new.select(torch.nonzero(alive)[:, 0])
         if len(new) == 0:
             return
-        cache = self.model.prepare(self.cloud)
+        cache = self._local_cache(new.positions)
         with torch.no_grad():
             normal_cam = self.model.geometry.prepare(new.latents, new.footprint)[1]
             normal = torch.einsum("nij,nj->ni", new.rotations, normal_cam)
             spacing = new.footprint
         seeds = tangent_seeds(new.positions, normal, spacing).reshape(-1, 3)
         seed_spacing = spacing.repeat_interleave(9)
-        points, err = project_to_surface(self.model, cache, seeds, seed_spacing)
+        points, err, idx = project_to_surface(self.model, cache, seeds, seed_spacing,
+                                              use_prior=self.model.config.proposal)
         ok = err < self.config.surface_tol
-        points = points[ok]
+        points, idx = points[ok], idx[ok]
         owner = new.order.repeat_interleave(9)[ok]
         res = (seed_spacing / 3.0)[ok]
         with torch.no_grad():
-            feats = torch.cat([self.model.semantics(cache, points[i:i + 4096]) for i in range(0, points.shape[0], 4096)]) \
+            feats = torch.cat([self.model.semantics(cache, points[i:i + 4096], idx[i:i + 4096])
+                               for i in range(0, points.shape[0], 4096)]) \
                 if points.shape[0] else torch.zeros(0, self.dim, device=self.device)
         self._points = np.concatenate([self._points, points.cpu().numpy().astype(np.float32)])
         self._features = np.concatenate([self._features, feats.cpu().numpy().astype(np.float16)])
