@@ -66,10 +66,12 @@ class LoggedPerception:
                      shape=list(grid.shape), known=int(np.count_nonzero(grid.known)))
         return grid
 
-    def distance(self, points: Any) -> Any:
+    def distance(self, points: Any, max_distance: float | None = None) -> Any:
         # Collision checks run thousands of times per plan: counted, not logged one by one.
         self.calls["distance"] = self.calls.get("distance", 0) + 1
-        return self._service.distance(points)
+        if max_distance is None:
+            return self._service.distance(points)
+        return self._service.distance(points, max_distance=max_distance)
 
     def reset(self) -> None:
         self._service.reset()

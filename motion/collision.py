@@ -7,7 +7,9 @@ Scene: a `CollisionScene` in `map` built from perception output, any of
 - boxes (size, pose), e.g. a table top or a cluster's bounding box;
 - points (N, 3), turned into a coal OcTree of `resolution` m;
 - a distance function (perception's `PerceptionService.distance`, (N, 3) -> (N,) m), checked
-  against spheres enclosing the link shapes (a function gives distances, not geometry).
+  against spheres enclosing the link shapes (a function gives distances, not geometry). When it
+  takes `max_distance` (perception's does), collision checks pass the largest sphere radius plus
+  the margin: farther points cannot decide a check, and the bounded search is much faster.
 `ArmCollision.set_scene(scene, T_map_arm)` places it in the arm frame.
 
 Thread use: an `ArmCollision` owns pinocchio/coal data; one instance per thread (`copy()`).
@@ -15,6 +17,7 @@ Thread use: an `ArmCollision` owns pinocchio/coal data; one instance per thread 
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -106,6 +109,16 @@ def _enclosing_spheres(shape: coal.CollisionGeometry, cell: float = 0.03) -> lis
     return [(c, radius) for c in centres]
 
 
+def _takes_max_distance(fn: DistanceFn | None) -> bool:
+    """Whether a distance function accepts the `max_distance` keyword (perception's does)."""
+    if fn is None:
+        return False
+    try:
+        return "max_distance" in inspect.signature(fn).parameters
+    except (TypeError, ValueError):  # builtins without a signature
+        return False
+
+
 B1_BODY = Box(size=np.array([1.0, 0.5, 0.24]), T_map_box=np.eye(4))
 """The B1 body as a box in `base_link` (the arm stands on its top face, 0.12 m up)."""
 
@@ -143,6 +156,9 @@ class ArmCollision:
             )
         self._radii = np.concatenate([r for *_, r in self._spheres])
         self._distance: DistanceFn | None = None
+        self._bounded = False
+        # Beyond this (m) a map point cannot bring any sphere within the margin.
+        self._decisive = float(self._radii.max()) + self.scene_margin + 1e-6
         self._build(n_scene_objects=0)
         self.scene: CollisionScene = CollisionScene()
         self.T_map_arm: Matrix4 = np.eye(4)
@@ -199,6 +215,7 @@ class ArmCollision:
             objects.append(pin.GeometryObject("scene_points", 0, pin.SE3.Identity(), octree))
         self._build(len(objects), objects)
         self._distance = scene.distance
+        self._bounded = _takes_max_distance(scene.distance)
         self.scene = scene
         self.T_map_arm = np.asarray(T_map_arm, dtype=np.float64).copy()
 
@@ -267,5 +284,8 @@ class ArmCollision:
         if self._distance is None:
             return False
         centres, radii = self.link_spheres(q)
-        d = np.asarray(self._distance(centres), dtype=np.float64)
+        if self._bounded:
+            d = np.asarray(self._distance(centres, max_distance=self._decisive), dtype=np.float64)
+        else:
+            d = np.asarray(self._distance(centres), dtype=np.float64)
         return bool(np.any(d < radii + self.scene_margin))

@@ -153,7 +153,7 @@ class PerceptionServer:
         if method == "grid":
             return codec.encode(*codec.grid_parts(svc.grid(codec.affordance_from_parts(h, a))))
         if method == "distance":
-            return codec.encode({}, {"distance": svc.distance(a["points"])})
+            return codec.encode({}, {"distance": svc.distance(a["points"], h.get("max_distance"))})
         raise PerceptionError(f"perception server: unknown method {method!r}")
 
     def close(self) -> None:
@@ -294,11 +294,12 @@ class RemotePerception:
         h, a = self._call("grid", *parts)
         return codec.grid_from_parts(h, a)
 
-    def distance(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
+    def distance(self, points: NDArray[np.float64], max_distance: float | None = None) -> NDArray[np.float64]:
         p = np.asarray(points)
         if not np.issubdtype(p.dtype, np.floating):
             raise PerceptionError(f"distance: expected an (N, 3) float array, got {p.dtype} shape {p.shape}")
-        h, a = self._call("distance", {}, {"points": p})
+        header = {} if max_distance is None else {"max_distance": float(max_distance)}
+        h, a = self._call("distance", header, {"points": p})
         return np.array(a["distance"], np.float64)
 
     def reset(self) -> None:

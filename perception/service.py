@@ -216,18 +216,27 @@ class MapPerceptionService:
             self._grid = (key, grid)
             return grid
 
-    def distance(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Euclidean distance (m) to the nearest map point (inf on an empty map)."""
+    def distance(self, points: NDArray[np.float64], max_distance: float | None = None) -> NDArray[np.float64]:
+        """Euclidean distance (m) to the nearest map point (inf on an empty map).
+
+        `max_distance` (m): distances at or beyond it may come back as inf (those below are
+        exact). A collision check only asks whether a point is nearer than a sphere's radius,
+        and a bounded KD-tree search is 30-60x faster than an unbounded one from open space.
+        """
         q = check_points(points, "distance")
+        bound = np.inf if max_distance is None else check_positive(max_distance, "distance: max_distance")
         with self._lock:
             pm = self.backend.point_map()
             if self._tree is None or self._tree[0] != pm.version:
-                tree = cKDTree(np.asarray(pm.points, dtype=np.float64)) if len(pm) else None
+                # Not compacted: the map's walls are exact planes, and tight node boxes there
+                # made queries 3-4x slower; the distances are the same either way.
+                tree = (cKDTree(np.asarray(pm.points, dtype=np.float64), balanced_tree=False, compact_nodes=False)
+                        if len(pm) else None)
                 self._tree = (pm.version, tree)
             tree = self._tree[1]
             if tree is None:
                 return np.full(len(q), np.inf)
-            d, _ = tree.query(q, k=1)
+            d, _ = tree.query(q, k=1, distance_upper_bound=bound)
             return np.asarray(d, dtype=np.float64)
 
     def stats(self) -> dict:

@@ -123,8 +123,9 @@ class PerceptionService(Protocol):
         """The 2D grid; `affordances` maps text to an extra cost (`inf` = lethal)."""
         ...
 
-    def distance(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Distance (m) from each (N, 3) query point to the nearest occupied map point."""
+    def distance(self, points: NDArray[np.float64], max_distance: float | None = None) -> NDArray[np.float64]:
+        """Distance (m) from each (N, 3) query point to the nearest occupied map point;
+        with `max_distance`, distances at or beyond it may come back as inf (faster)."""
         ...
 
     def reset(self) -> None:

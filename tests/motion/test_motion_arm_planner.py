@@ -218,3 +218,33 @@ def test_deep_or_self_colliding_starts_are_still_refused() -> None:
     folded = np.array([0.0, 0.0, -2.88, 0.0, 0.0, 0.0])
     if p.collision.self_collision(folded):
         assert p.plan(folded, RIGHT).status == "invalid_start"
+
+
+def test_a_bounded_distance_field_decides_every_check_as_the_full_one_does() -> None:
+    """A distance function that takes `max_distance` is asked only up to the largest sphere
+    radius plus the margin; collision answers are those of the unbounded function."""
+    kin = Z1Kinematics()
+    centre = kin.fk(LEFT)[:3, 3] + [0.05, 0.0, -0.1]
+    bounds: list[float] = []
+
+    def full(pts: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(pts - centre, axis=1) - 0.08
+
+    def bounded(pts: np.ndarray, max_distance: float | None = None) -> np.ndarray:
+        d = full(pts)
+        if max_distance is not None:
+            bounds.append(max_distance)
+            d[d >= max_distance] = np.inf
+        return d
+
+    a, b = ArmCollision(kin.copy(), scene_margin=0.02), ArmCollision(kin.copy(), scene_margin=0.02)
+    a.set_scene(CollisionScene(distance=full), np.eye(4))
+    b.set_scene(CollisionScene(distance=bounded), np.eye(4))
+    rng = np.random.default_rng(5)
+    answers = []
+    for _ in range(300):
+        q = kin.random_configuration(rng) if rng.uniform() < 0.5 else LEFT + rng.normal(0, 0.15, 6)
+        answers.append(a.in_collision(q))
+        assert b.in_collision(q) == answers[-1] and b.scene_collision(q) == a.scene_collision(q)
+    assert any(answers) and not all(answers)
+    assert bounds and max(bounds) < 0.1  # a few cm: the spheres' radius plus the margin

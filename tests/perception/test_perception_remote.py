@@ -62,6 +62,7 @@ def test_remote_and_in_process_give_the_same_answers(server, kitchen):
     assert (g_r.origin_x, g_r.origin_y, g_r.shape) == (g_l.origin_x, g_l.origin_y, g_l.shape)
     pts = np.array([[5.0, 2.3, 1.0], [1.0, 1.0, 1.0]])
     assert np.array_equal(remote.distance(pts), local.distance(pts))
+    assert np.array_equal(remote.distance(pts, max_distance=0.3), local.distance(pts, max_distance=0.3))
     remote.reset()
     assert len(remote.query(["mug"]).scores) == 0
 

@@ -111,6 +111,20 @@ def test_distance_to_nearest_map_point(scanned, kitchen):
     assert 0.4 < d[0] < 0.55 and d[1] < 0.05
 
 
+def test_bounded_distance_is_exact_below_the_bound_and_inf_beyond(scanned):
+    """`max_distance` only lets far points come back as inf: nearer ones are the exact distance."""
+    rng = np.random.default_rng(3)
+    pts = rng.random((400, 3)) * [6.0, 5.0, 2.0]
+    exact = scanned.distance(pts)
+    for bound in (0.02, 0.1, 0.5):
+        bounded = scanned.distance(pts, max_distance=bound)
+        near = exact < bound
+        assert np.array_equal(bounded[near], exact[near])
+        assert np.all(np.isinf(bounded[~near]) | (bounded[~near] == exact[~near]))
+    with pytest.raises(PerceptionError):
+        scanned.distance(pts, max_distance=-1.0)
+
+
 def _cells_near(g, x, y, radius):
     ii, jj = np.mgrid[0 : g.shape[0], 0 : g.shape[1]]
     cx, cy = g.origin_x + (jj + 0.5) * g.resolution, g.origin_y + (ii + 0.5) * g.resolution
