@@ -1,13 +1,38 @@
-"""High-response points to object hypotheses: DBSCAN (scikit-learn) over thresholded scores."""
+"""High-response points to object hypotheses: DBSCAN (scikit-learn) over thresholded scores.
+
+scikit-learn is imported on first use, not with this module: its import takes 3-8 s on a
+loaded 2-core machine, and a mission's first locate comes seconds of simulated time after its
+first tick. `prefetch()` starts that import in a background thread.
+"""
 
 from __future__ import annotations
+
+import threading
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
-from sklearn.cluster import DBSCAN
 
 from perception.types import Cluster
+
+_prefetch_lock = threading.Lock()
+_prefetching: threading.Thread | None = None
+
+
+def _import_dbscan() -> Any:
+    from sklearn.cluster import DBSCAN
+
+    return DBSCAN
+
+
+def prefetch() -> None:
+    """Import scikit-learn's DBSCAN in a daemon thread (once per process)."""
+    global _prefetching
+    with _prefetch_lock:
+        if _prefetching is None:
+            _prefetching = threading.Thread(target=_import_dbscan, name="sklearn-import", daemon=True)
+            _prefetching.start()
 
 
 def cluster_points(
@@ -34,6 +59,7 @@ def cluster_points(
     idx = np.nonzero(selected)[0]
     if len(idx) < min_samples:
         return []
+    DBSCAN = _import_dbscan()
     pts_all = np.asarray(points[idx], dtype=np.float64)
     if len(idx) > max_points:
         # DBSCAN on an even subsample (keeps the spatial spread, unlike keeping the top scores),

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from drivers.camera import RGBDFrame
-from perception.clustering import cluster_points
+from perception.clustering import cluster_points, prefetch
 from perception.config import PerceptionConfig, parse_config
 from perception.grid import GridLayers, grid_layers, semantic_grid
 from perception.pointmap import MapBackend, PointMap
@@ -53,6 +53,7 @@ class MapPerceptionService:
         self._tree: tuple[int, cKDTree | None] | None = None
         self._layers: tuple[int, GridLayers] | None = None
         self._grid: tuple[tuple, SemanticGrid] | None = None  # last answer, per (version, affordances)
+        prefetch()  # scikit-learn's import, off the start-up's critical path
 
     # -- mapping ---------------------------------------------------------------------------------
     def integrate(self, frame: RGBDFrame) -> None:

@@ -12,7 +12,7 @@ from perception.config import ProjectionConfig
 from perception.projection import ProjectionBackend, VoxelStore, pack_keys, unpack_keys
 from perception.scoring import cosine_similarity, merge_prompts, softmax_relevance
 from perception.teachers import SimulatedTeacher, TeacherFeatures
-from perception.text import CachedTextEncoder, make_text_encoder
+from perception.text import CachedTextEncoder, EmbeddingStore, cache_dir, make_text_encoder, sentence_transformer_encoder
 from perception.types import PerceptionError
 
 # -- text -----------------------------------------------------------------------------------
@@ -53,6 +53,47 @@ def test_cached_encoder_checks_the_embedding_shape_and_embeds_each_text_once():
     bad = CachedTextEncoder("bad", 5, embed)
     with pytest.raises(PerceptionError, match="shape"):
         bad.encode(["x"])
+
+
+def test_the_embedding_store_answers_each_exact_batch_with_the_same_bits(tmp_path):
+    calls = []
+
+    def embed(texts):
+        calls.append(list(texts))
+        return np.random.default_rng(len(calls)).random((len(texts), 4)).astype(np.float32)
+
+    store = EmbeddingStore(tmp_path / "m")
+    first = CachedTextEncoder("fake", 4, embed, store).encode(["a", "b"])
+    again = CachedTextEncoder("fake", 4, embed, store).encode(["a", "b"])  # a new process, say
+    assert calls == [["a", "b"]] and np.array_equal(first, again) and store.hits == 1
+    CachedTextEncoder("fake", 4, embed, store).encode(["b", "a"])  # another batch: the model again
+    assert calls[-1] == ["b", "a"]
+    for f in (tmp_path / "m").glob("*.npz"):
+        f.write_bytes(b"damaged")
+    CachedTextEncoder("fake", 4, embed, store).encode(["a", "b"])
+    assert calls[-1] == ["a", "b"] and len(calls) == 3  # a damaged file is a miss, not an error
+
+
+def test_the_cache_is_off_when_asked(monkeypatch, tmp_path):
+    monkeypatch.setenv("GEFF_CACHE_DIR", str(tmp_path))
+    assert cache_dir() == tmp_path
+    monkeypatch.setenv("GEFF_TEXT_CACHE", "0")
+    assert cache_dir() is None
+
+
+@pytest.mark.slow
+def test_a_warm_store_gives_the_models_bits_without_loading_it(tmp_path, text_encoder):
+    texts = ["a mug on the counter", "handle", "floor"]
+    cold = sentence_transformer_encoder(store_root=tmp_path)
+    expected = cold.encode(texts)
+    warm = sentence_transformer_encoder(store_root=tmp_path)
+    assert warm.store.warm and warm.dim == cold.dim == 384
+    got = warm.encode(texts)
+    assert np.array_equal(got, expected) and warm.store.hits == 1 and warm.store.misses == 0
+    assert cold.loader.started and not warm.loader.started
+    # What the store holds is what the model gives for that batch (no store at all).
+    plain = sentence_transformer_encoder(store_root=None)
+    assert np.array_equal(plain.encode(texts), expected)
 
 
 def test_unknown_text_encoder_kind_is_an_error():
