@@ -84,6 +84,7 @@ class Trial:
     person_collisions: int = 0
     closest_person_m: float | None = None
     replans: int = 0
+    startup_s: float = 0.0  # wall s from the trial's start to its first tick
 
 
 def _rng_for(seed: int, *words: str) -> np.random.Generator:
@@ -233,13 +234,18 @@ def run_trial(group: str, description: str, recipe: tuple[str, str, list[dict[st
     from executive.runner import RunConfig, run_mission
     from executive.sim_session import SimSession
 
+    start = time.perf_counter()
     name, world, steps = recipe
     mission = _mission(name, world, steps, perception, seed)
     trial = Trial(group, world, description, seed)
     session = SimSession.open(mission, image_size=image_size, world=spec)
     config = RunConfig(report_dir=report_dir, progress=False, max_time=max_time,
                        write_pictures=report_dir is not None, image_size=image_size)
-    result = run_mission(mission, config, session=session)
+    def first_tick(tick: int, _session: Any) -> None:  # start-up: up to the end of the first tick
+        if tick == 1:
+            trial.startup_s = round(time.perf_counter() - start, 3)
+
+    result = run_mission(mission, config, session=session, on_tick=first_tick)
     truth = result.ground_truth or {}
     trial.checks = dict(truth.get("checks", {}))
     trial.success = bool(truth.get("task_success"))
@@ -435,6 +441,8 @@ def main(argv: list[str]) -> dict[str, Any]:
     parser.add_argument("--image-size", default=None, help="camera images WxH (default: the harness's)")
     parser.add_argument("--max-time", type=float, default=180.0, help="simulated seconds per trial")
     parser.add_argument("--jobs", type=int, default=1, help="trials run in parallel processes (default 1)")
+    parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                        help="run the trials as Ray tasks: a local instance, or ADDRESS (auto, ray://host:port)")
     parser.add_argument("--out", default="runs/bench_missions/results.json", help="results file")
     parser.add_argument("--reports", help="write each trial's full report under this folder")
     parser.add_argument("--only", action="append", default=[], metavar="TEXT",
@@ -478,7 +486,11 @@ def main(argv: list[str]) -> dict[str, Any]:
                 report_dir = report_dir.with_name(report_dir.name + "-noaux") if report_dir else None
                 jobs.append((ABLATION_GROUP, description + " [no aux]", (f"{name}-noaux", world, steps), spec, seed,
                              perception_config("geff", checkpoints["no_aux"]), size, report_dir, max_time))
-    if args.jobs > 1:
+    if args.ray:
+        from executive.bench_ray import run_trials
+
+        trials = run_trials(jobs, args.ray, cpus=args.jobs if args.jobs > 1 else None)
+    elif args.jobs > 1:
         import concurrent.futures
         import multiprocessing
 
@@ -495,6 +507,9 @@ def main(argv: list[str]) -> dict[str, Any]:
             if t.group == ABLATION_GROUP and not t.success:
                 key = "[no aux] " + _why(t)[:100]
                 summary["failure_reasons"][key] = summary["failure_reasons"].get(key, 0) + 1
+    from executive.bench_ray import timing_summary
+
+    summary.update(timing_summary(trials))
     summary["frame_to_answer_s"] = frame_to_answer(perception_config(args.backend, checkpoints.get("aux")), image_size)
     summary.update({"backend": args.backend, "seed": args.seed, "suite": args.suite,
                     "wall_s": round(time.monotonic() - wall0, 1)})
