@@ -48,7 +48,13 @@ def _bench(args: argparse.Namespace) -> int:
     if module is None:
         print(f"geff bench: benchmark '{args.name}' is not available ({module_name})", file=sys.stderr)
         return 1
+    import os
+
+    load_before = os.getloadavg()
     result = module.main(list(args.rest))
+    # Every figure is wall time on a shared machine: say how loaded it was (1, 5, 15 min).
+    result["load_avg"] = {"before": [round(x, 2) for x in load_before],
+                          "after": [round(x, 2) for x in os.getloadavg()]}
     print(json.dumps(result, indent=2, sort_keys=True))
     return 0
 
