@@ -27,12 +27,14 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
-from scipy.sparse import coo_matrix
+from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from perception.types import SemanticGrid
 
-_HALF_OFFSETS = ((0, 1), (1, 0), (1, 1), (1, -1))  # the other four follow by symmetry
+# The other four follow by symmetry. In ascending order of the column offset (+1, W-1, W, W+1),
+# which is CSR's order within a row.
+_HALF_OFFSETS = ((0, 1), (1, -1), (1, 0), (1, 1))
 _NUDGES = np.array([[-0.07, -0.07], [-0.07, 0.07], [0.07, -0.07], [0.07, 0.07]])
 
 
@@ -157,29 +159,31 @@ class GridSearch:
         return np.stack(np.divmod(np.array(chain, dtype=np.int64), W), axis=1)
 
 
-def _grid_graph(cell_cost: NDArray[np.float64], resolution: float) -> coo_matrix:
+def _grid_graph(cell_cost: NDArray[np.float64], resolution: float) -> csr_matrix:
     """Undirected 8-connected graph over non-lethal cells; edge = length x (1 + mean cost);
-    diagonal steps between two lethal side cells are not edges."""
+    diagonal steps between two lethal side cells are not edges.
+
+    Each cell holds its (up to) four edges to later cells, written straight into CSR arrays in
+    ascending column order: the very matrix `coo_matrix(...).tocsr()` used to give (so the search,
+    ties included, is unchanged), without its sort, in about half the time."""
     H, W = cell_cost.shape
-    idx = np.arange(H * W).reshape(H, W)
-    rows, cols, weights = [], [], []
-    for di, dj in _HALF_OFFSETS:
+    N = H * W
+    weights = np.full((H, W, len(_HALF_OFFSETS)), np.inf)
+    for k, (di, dj) in enumerate(_HALF_OFFSETS):
         r0, r1 = 0, H - di
         c0, c1 = max(0, -dj), W - max(0, dj)
-        a = idx[r0:r1, c0:c1]
-        b = idx[r0 + di : r1 + di, c0 + dj : c1 + dj]
         ca, cb = cell_cost[r0:r1, c0:c1], cell_cost[r0 + di : r1 + di, c0 + dj : c1 + dj]
         w = np.hypot(di, dj) * resolution * (1.0 + 0.5 * (ca + cb))
         if di and dj:  # no corner cutting: a diagonal step needs both side cells passable
             side = cell_cost[r0 + di : r1 + di, c0:c1] + cell_cost[r0:r1, c0 + dj : c1 + dj]
             w = np.where(np.isfinite(side), w, np.inf)
-        ok = np.isfinite(w)
-        rows.append(a[ok])
-        cols.append(b[ok])
-        weights.append(w[ok])
-    return coo_matrix(
-        (np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(H * W, H * W)
-    ).tocsr()
+        weights[r0:r1, c0:c1, k] = w
+    weights = weights.reshape(N, len(_HALF_OFFSETS))
+    ok = np.isfinite(weights)
+    step = np.array([di * W + dj for di, dj in _HALF_OFFSETS])
+    cols = (np.arange(N)[:, None] + step[None, :])[ok]
+    indptr = np.concatenate([[0], np.cumsum(ok.sum(axis=1))])
+    return csr_matrix((weights[ok], cols, indptr), shape=(N, N))
 
 
 def segment_cost(cell_cost: NDArray[np.float64], resolution: float, a: NDArray[np.float64], b: NDArray[np.float64]) -> float:

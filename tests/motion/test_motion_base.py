@@ -91,6 +91,50 @@ def test_search_is_optimal_against_brute_force(cost: np.ndarray) -> None:
         assert all(np.isfinite(cost[i, j]) for i, j in path.cells)
 
 
+def _reference_search(cost: np.ndarray, res: float, start: tuple[int, int]):  # type: ignore[no-untyped-def]
+    """The search as first written: a COO edge list per offset, `tocsr()`, scipy's Dijkstra."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    H, W = cost.shape
+    idx = np.arange(H * W).reshape(H, W)
+    rows, cols, weights = [], [], []
+    for di, dj in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        r1, c0, c1 = H - di, max(0, -dj), W - max(0, dj)
+        ca, cb = cost[0:r1, c0:c1], cost[di : r1 + di, c0 + dj : c1 + dj]
+        w = np.hypot(di, dj) * res * (1.0 + 0.5 * (ca + cb))
+        if di and dj:
+            w = np.where(np.isfinite(cost[di : r1 + di, c0:c1] + cost[0:r1, c0 + dj : c1 + dj]), w, np.inf)
+        ok = np.isfinite(w)
+        rows.append(idx[0:r1, c0:c1][ok])
+        cols.append(idx[di : r1 + di, c0 + dj : c1 + dj][ok])
+        weights.append(w[ok])
+    graph = coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(H * W, H * W))
+    return dijkstra(graph.tocsr(), directed=False, indices=start[0] * W + start[1], return_predecessors=True)
+
+
+@settings(max_examples=40, deadline=None)
+@given(cost=small_grids, wide=st.integers(1, 3))
+def test_the_search_is_the_reference_search_ties_included(cost: np.ndarray, wide: int) -> None:
+    """Same distances and the same predecessor on every cell (equal-cost ties broken alike), so
+    paths, and every mission's log, stay what they were."""
+    from motion.grid_planner import GridSearch
+
+    cost = np.tile(cost, (1, wide))[:, : cost.shape[1] + wide]  # non-square grids too
+    cost[0, 0] = 0.0
+    search = GridSearch(cost, 0.1, (0, 0))
+    dist, pred = _reference_search(cost, 0.1, (0, 0))
+    assert np.array_equal(search.distance.ravel(), dist)
+    H, W = cost.shape
+    for cell in np.ndindex(H, W):
+        cells = search.cells_to(cell)
+        if cells is None:
+            assert not np.isfinite(dist[cell[0] * W + cell[1]])
+            continue
+        for (i, j), (pi, pj) in zip(cells[1:], cells[:-1]):
+            assert pred[i * W + j] == pi * W + pj
+
+
 @settings(max_examples=40, deadline=None)
 @given(cost=small_grids)
 def test_smoothed_paths_never_touch_lethal_cells(cost: np.ndarray) -> None:
