@@ -206,3 +206,26 @@ def test_a_robot_a_person_walked_up_to_gets_out_of_the_zone_without_touching() -
     cmd, trace = drive(follower, grid, start)
     assert cmd.status == "arrived"
     assert footprint_clear(grid, trace, TRUE_BODY).all()  # never touches the person
+
+
+@settings(max_examples=25, deadline=None)
+@given(n=st.integers(20, 90), density=st.sampled_from([0.0, 0.003, 0.03, 0.15]), seed=st.integers(0, 10_000),
+       margin=st.sampled_from([0.0, 0.04, 0.1]))
+def test_the_configuration_space_is_the_body_dilation_of_the_obstacles(n, density, seed, margin) -> None:
+    """The FFT c-space equals a binary dilation by each heading's body cells, cell for cell."""
+    from motion.pose_planner import body_cells
+
+    rng = np.random.default_rng(seed)
+    res, footprint = 0.05, BodyFootprint(margin=margin)
+    occ = rng.random((n, n)) < density
+    grid = SemanticGrid(0.0, 0.0, res, occ, np.ones((n, n), bool), np.zeros((n, n, 1), np.float32), np.zeros((n, n), np.float32))
+    route = rng.uniform(0.1, n * res - 0.1, (3, 2))
+    lattice = _Lattice(grid, route, route[0], route[-1], 0.8)
+    thetas = np.arange(16) * 2 * np.pi / 16
+    got = lattice.configuration_space(occ, res, footprint, thetas)
+    reach = int(np.ceil(np.hypot(footprint.half_length + margin, footprint.half_width + margin) / res)) + 1
+    padded = np.pad(occ, reach)
+    for k, theta in enumerate(thetas):
+        hit = ndimage.binary_dilation(padded, structure=body_cells(footprint, theta, res, reach))
+        expected = hit[lattice.cells[:, 0] + reach, lattice.cells[:, 1] + reach]
+        assert np.array_equal(got[:, k], expected)
