@@ -58,15 +58,18 @@ def grid_layers(pm: PointMap, config: GridConfig) -> GridLayers:
     n_all = np.bincount(cell, minlength=H * W)
     n_obstacle = np.bincount(cell[obstacle], minlength=H * W)
 
-    # Mean of unit point features per cell: sparse (cells x points) @ features, in blocks.
+    # Mean of unit point features per cell: sparse (cells x points) @ features, in blocks. The
+    # matrix has a row only for each cell the block's points fall in (a product over every
+    # cell of a large map allocated and added a dense cells x D array per block); each of
+    # those rows is summed exactly as before, so the means are bit for bit the same.
     sums = np.zeros((H * W, pm.dim), np.float32)
     for start in range(0, len(pm), _CHUNK):
         block = np.asarray(pm.features[start : start + _CHUNK], dtype=np.float32)
         if not pm.unit_features:
             block = block / np.maximum(np.sqrt(np.einsum("ij,ij->i", block, block)), 1e-12)[:, None]
-        c = cell[start : start + _CHUNK]
-        S = scipy.sparse.csr_matrix((np.ones(len(c), np.float32), (c, np.arange(len(c)))), shape=(H * W, len(c)))
-        sums += S @ block
+        cells, row = np.unique(cell[start : start + _CHUNK], return_inverse=True)
+        S = scipy.sparse.csr_matrix((np.ones(len(row), np.float32), (row, np.arange(len(row)))), shape=(len(cells), len(row)))
+        sums[cells] += S @ block
     features = sums / np.maximum(n_all, 1)[:, None].astype(np.float32)
     return GridLayers(
         float(lo[0]),

@@ -206,11 +206,15 @@ class MapPerceptionService:
             if self._grid is not None and self._grid[0] == key:
                 return self._grid[1]
             H, W = layers.occupancy.shape
-            flat = layers.features.reshape(H * W, -1)
+            # Only observed cells can answer an affordance (`semantic_grid` reads the score
+            # where `known`), and on a large map most cells are not: score those alone.
+            seen = np.flatnonzero(layers.known)
+            flat = layers.features.reshape(H * W, -1)[seen] if costs else None
             scores = {}
             for text in costs:
                 pos, neg = merge_prompts([text], list(self.config.query.negatives))
-                scores[text] = self._relevance(flat, pos, neg)
+                scores[text] = np.zeros(H * W)
+                scores[text][seen] = self._relevance(flat, pos, neg)
             grid = semantic_grid(layers, scores, costs, self.config.grid)
             for array in (grid.occupancy, grid.known, grid.features, grid.cost):
                 array.setflags(write=False)  # shared by every caller until the map changes

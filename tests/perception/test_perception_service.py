@@ -10,6 +10,7 @@ import pytest
 from perception_frames import HEAD_K
 
 from drivers.camera import Segmentation
+from perception.scoring import merge_prompts
 from perception.service import MapPerceptionService, make_perception
 from perception.synthetic import look_at
 from perception.types import Cluster, PerceptionError, QueryResult, SemanticGrid
@@ -109,6 +110,41 @@ def test_distance_to_nearest_map_point(scanned, kitchen):
     d = scanned.distance(np.array([[top[0], top[1], top[2] + 0.5], [top[0], top[1], top[2] + 0.02]]))
     assert d.shape == (2,)
     assert 0.4 < d[0] < 0.55 and d[1] < 0.05
+
+
+def test_the_grid_is_the_one_every_cell_scored_would_give(scanned):
+    """Cell features summed per occupied cell and affordances scored on observed cells only:
+    bit for bit the grid of the full computation (every cell of the map in both)."""
+    import scipy.sparse
+
+    from perception.grid import grid_layers, semantic_grid
+
+    affordances = {"lawn": 5.0, "person": math.inf, "table": 2.0}
+    got = scanned.grid(affordances)
+    pm, cfg = scanned.point_map(), scanned.config
+    layers = grid_layers(pm, cfg.grid)
+    H, W = layers.occupancy.shape
+    # The per-cell sums as first written: one (all cells x points) product.
+    res = cfg.grid.resolution
+    xy = np.asarray(pm.points[:, :2], dtype=np.float64)
+    lo = np.floor((xy.min(axis=0) - cfg.grid.padding) / res) * res
+    j = np.clip(((xy[:, 0] - lo[0]) / res).astype(np.int64), 0, W - 1)
+    i = np.clip(((xy[:, 1] - lo[1]) / res).astype(np.int64), 0, H - 1)
+    sums = np.zeros((H * W, pm.dim), np.float32)
+    for start in range(0, len(pm), 32768):
+        c = (i * W + j)[start : start + 32768]
+        S = scipy.sparse.csr_matrix((np.ones(len(c), np.float32), (c, np.arange(len(c)))), shape=(H * W, len(c)))
+        sums += S @ np.asarray(pm.features[start : start + 32768], dtype=np.float32)
+    n_all = np.bincount(i * W + j, minlength=H * W)
+    assert np.array_equal(layers.features.reshape(H * W, -1), sums / np.maximum(n_all, 1)[:, None].astype(np.float32))
+    flat = layers.features.reshape(H * W, -1)
+    scores = {}
+    for text in affordances:
+        pos, neg = merge_prompts([text], list(cfg.query.negatives))
+        scores[text] = scanned._relevance(flat, pos, neg)
+    expected = semantic_grid(layers, scores, affordances, cfg.grid)
+    assert np.array_equal(got.cost, expected.cost) and np.array_equal(got.features, expected.features)
+    assert np.isinf(got.cost).any() and (np.isfinite(got.cost) & (got.cost > 0)).any()
 
 
 def test_bounded_distance_is_exact_below_the_bound_and_inf_beyond(scanned):
