@@ -3,7 +3,7 @@
 - astar_ms_200x200 / astar_ms_400x400: median ms of `GridPlanner.plan` (cost map with
   inflation + search + smoothing) corner to corner on 0.05 m grids with random walls, boxes and
   lawn patches (no unknown margin, so the searched grid is exactly that size).
-- ompl_median_ms / ompl_success_rate: RRTConnect plans (2 s budget) from a random collision-free
+- ompl_median_ms / ompl_success_rate: `--ompl-plans` (100) RRTConnect plans (2 s budget) from a random collision-free
   configuration with the TCP low over the table's left side to one over its right side, past
   clutter, two tall bottles in the middle and under a shelf board.
 - ruckig_us: median us of one 6-joint rest-to-rest ruckig calculation.
@@ -143,12 +143,14 @@ def main(argv: list[str]) -> dict:
     parser.add_argument("--quick", action="store_true", help="fewer repeats (smoke run)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--ompl-budget", type=float, default=2.0, help="seconds per OMPL plan")
+    parser.add_argument("--ompl-plans", type=int, default=100, help="OMPL plans (default 100)")
     args = parser.parse_args(argv)
     rng = np.random.default_rng(args.seed)
     reps = 3 if args.quick else 9
     a200, f200 = bench_grid(200, reps, rng)
     a400, f400 = bench_grid(400, reps, rng)
-    ompl_ms, ompl_rate, searched = bench_ompl(5 if args.quick else 30, rng, args.ompl_budget)
+    # At least 100 plans: a 99 % success rate cannot be told from 100 % with fewer.
+    ompl_ms, ompl_rate, searched = bench_ompl(5 if args.quick else args.ompl_plans, rng, args.ompl_budget)
     ik_us, ik_rate = bench_ik(50 if args.quick else 300, rng)
     return {
         "astar_ms_200x200": round(a200, 2),
@@ -157,6 +159,7 @@ def main(argv: list[str]) -> dict:
         "ompl_median_ms": round(ompl_ms, 2),
         "ompl_success_rate": round(ompl_rate, 3),
         "ompl_searched_plans": searched,
+        "ompl_plans": 5 if args.quick else args.ompl_plans,
         "ruckig_us": round(bench_ruckig(50 if args.quick else 500, rng), 1),
         "ik_us": round(ik_us, 1),
         "ik_success_rate": round(ik_rate, 3),
