@@ -196,9 +196,9 @@ def perception_config(backend: str, checkpoint: str | None = None) -> dict[str, 
 
 
 def _mission(name: str, world: str, steps: list[dict[str, Any]], perception: dict[str, Any], seed: int) -> Any:
-    from executive.mission import Mission
+    from executive.mission import validate_mission
 
-    return Mission.model_validate({"name": name, "world": world, "steps": steps, "seed": seed,
+    return validate_mission({"name": name, "world": world, "steps": steps, "seed": seed,
                                    "perception": perception})
 
 

@@ -26,19 +26,8 @@ import re
 import unicodedata
 from dataclasses import dataclass, field
 
-from executive.mission import (
-    ExploreParams,
-    ExploreStep,
-    GraspStep,
-    Mission,
-    NavigateToParams,
-    NavigateToStep,
-    PartQueryParams,
-    PartQueryStep,
-    SearchObjectParams,
-    SearchObjectStep,
-    WristMultiviewStep,
-)
+from executive.mission import Mission, validate_mission
+from skills.registry import specs
 
 MAX_TASK_CHARS = 500
 MAX_PHRASE_WORDS = 6
@@ -366,29 +355,38 @@ def _slug(parsed: ParsedTask) -> str:
     return name[:80]
 
 
+@dataclass(frozen=True)
+class TaskWords:
+    """What a skill spec's `from_task` sees of a parsed task: the intent, the place to go
+    (navigation target, else the receptacle, else the object), the object, the receptacle it
+    is within, the part and what to avoid."""
+
+    intent: str
+    place: str | None
+    object: str | None
+    within: str | None
+    part: str | None
+    avoid: tuple[str, ...]
+
+
+def task_words(parsed: ParsedTask) -> TaskWords:
+    obj = parsed.object.text if parsed.object is not None else None
+    place = parsed.target if parsed.intent == "navigate" else (parsed.receptacle or obj)
+    return TaskWords(parsed.intent, place, obj if parsed.intent != "navigate" else None, parsed.receptacle,
+                     parsed.part, tuple(parsed.avoid))
+
+
 def _mission(parsed: ParsedTask, name: str | None, world: str) -> Mission:
-    steps: list = []
-    if parsed.intent == "navigate":
-        assert parsed.target is not None
-        steps += [
-            ExploreStep(explore=ExploreParams(until=[parsed.target])),
-            NavigateToStep(navigate_to=NavigateToParams(target=parsed.target, avoid=parsed.avoid)),
-        ]
-    else:
-        assert parsed.object is not None
-        place = parsed.receptacle or parsed.object.text
-        steps += [
-            ExploreStep(explore=ExploreParams(until=[place])),
-            NavigateToStep(navigate_to=NavigateToParams(target=place, avoid=parsed.avoid)),
-            SearchObjectStep(search_object=SearchObjectParams(object=parsed.object.text,
-                                                              within=parsed.receptacle)),
-        ]
-        if parsed.intent == "grasp":
-            if parsed.part:
-                steps += [WristMultiviewStep(), PartQueryStep(part_query=PartQueryParams(part=parsed.part))]
-            steps.append(GraspStep())
-    return Mission(name=name or _slug(parsed), world=world, task=None, steps=steps,
-                   description=parsed.text)
+    """The steps every registered skill's `from_task` asks for, in registration order (the
+    built-ins' is the paper's pipeline: explore, navigate, search, multiview, part, grasp)."""
+    words = task_words(parsed)
+    steps = []
+    for step_name, spec in specs().items():
+        params = spec.from_task(words) if spec.from_task is not None else None
+        if params is not None:
+            steps.append({step_name: dict(params)})
+    return validate_mission({"name": name or _slug(parsed), "world": world, "steps": steps,
+                             "description": parsed.text})
 
 
 def parse_task(text: str, name: str | None = None, world: str = "kitchen") -> ParsedTask:

@@ -1,151 +1,59 @@
 """The mission model: what a mission file (or a parsed natural-language task) says to do.
 
 Stable keys (DESIGN.md, read by code outside the project): `name`, `world`, `perception`, and
-either `task` (text) or `steps`, a list of one-key mappings in order:
-
-    explore         until (texts to see), timeout (s)
-    navigate_to     target (receptacle text), avoid (texts to keep off)
-    search_object   object (text), within (receptacle text)
-    wrist_multiview views (number of wrist-camera poses)
-    part_query      part (text)
-    grasp           method (open_push_close)
+either `task` (text) or `steps`, a list of one-key mappings in order. The steps are the skills
+registered now (`skills.registry`: the built-in explore, navigate_to, search_object,
+wrist_multiview, part_query and grasp, and those of installed `geff.skills` entry points and of
+the modules a mission names under `plugins:`); each step's keys are its spec's params model.
+The model is built from that registry (`mission_model()`), so nothing here lists the steps.
 
 Every step also takes `retries` and `timeout` (overriding the mission-wide `retries` and
-`timeouts`) and `negatives` where it queries perception. `perception` is the perception
-service's configuration (`perception.config.PerceptionConfig`; `perception: geff` is short
-for `{backend: geff}`). Times are seconds of the run's clock
-(simulated time in simulation).
+`timeouts`, whose defaults are the specs'). `perception` is the perception service's
+configuration (`perception.config.PerceptionConfig`; `perception: geff` is short for
+`{backend: geff}`). Times are seconds of the run's clock (simulated time in simulation).
 """
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal, Union
+from functools import lru_cache
+from typing import Annotated, Any, Union
 
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, create_model, field_validator, model_validator
 
 # The mission's `perception:` mapping is the perception service's own configuration.
 from perception.config import PerceptionConfig
-
-STEP_NAMES = ("explore", "navigate_to", "search_object", "wrist_multiview", "part_query", "grasp")
+from skills.registry import load_plugins, registry_version, specs
+from skills.spec import SkillSpec, StepParams
 
 Text = Annotated[str, Field(min_length=1, max_length=200, pattern=r"\S")]
-
-
-def _texts(value: Any) -> Any:
-    """A single text where a list is expected becomes a one-item list."""
-    return [value] if isinstance(value, str) else value
 
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-class StepParams(_Strict):
-    """Keys every step accepts."""
-
-    retries: int | None = Field(None, ge=0, le=20, description="extra attempts after a failure")
-    timeout: float | None = Field(None, gt=0, le=86_400, description="budget per attempt, s")
+def _camel(name: str) -> str:
+    return "".join(w.title() for w in name.split("_"))
 
 
-class ExploreParams(StepParams):
-    """Frontier exploration until every text in `until` has been seen; `timeout` is its budget, s."""
+def _step_tag(names: frozenset[str]) -> Any:
+    def tag(value: Any) -> str | None:
+        if isinstance(value, dict) and len(value) == 1:
+            key = next(iter(value))
+            return key if key in names else None
+        if isinstance(value, BaseModel):
+            return next(iter(type(value).model_fields))
+        return None
 
-    until: list[Text] = Field(default_factory=list, max_length=16,
-                              description="texts that must be located before exploring stops")
-    negatives: list[Text] = Field(default_factory=list, max_length=16)
-
-    _until = field_validator("until", "negatives", mode="before")(_texts)
-
-
-class NavigateToParams(StepParams):
-    """Go to a standoff pose facing the receptacle `target`, keeping off `avoid` regions."""
-
-    target: Text
-    avoid: list[Text] = Field(default_factory=list, max_length=16)
-    negatives: list[Text] = Field(default_factory=list, max_length=16)
-
-    _avoid = field_validator("avoid", "negatives", mode="before")(_texts)
+    return tag
 
 
-class SearchObjectParams(StepParams):
-    """Locate `object` on or near the receptacle `within`."""
-
-    object: Text
-    within: Text | None = None
-    negatives: list[Text] = Field(default_factory=list, max_length=16)
-
-    _negatives = field_validator("negatives", mode="before")(_texts)
-
-
-class WristMultiviewParams(StepParams):
-    """View the located object with the wrist camera from `views` poses."""
-
-    views: int = Field(3, ge=1, le=12)
-
-
-class PartQueryParams(StepParams):
-    """Conditional part query on the located object's points; picks the grasp point."""
-
-    part: Text
-    negatives: list[Text] = Field(default_factory=list, max_length=16)
-
-    _negatives = field_validator("negatives", mode="before")(_texts)
-
-
-class GraspParams(StepParams):
-    """Grasp what the previous steps located (the part if any, else the object)."""
-
-    method: Literal["open_push_close"] = "open_push_close"
-
-
-class ExploreStep(_Strict):
-    explore: ExploreParams = Field(default_factory=ExploreParams)
-
-
-class NavigateToStep(_Strict):
-    navigate_to: NavigateToParams
-
-
-class SearchObjectStep(_Strict):
-    search_object: SearchObjectParams
-
-
-class WristMultiviewStep(_Strict):
-    wrist_multiview: WristMultiviewParams = Field(default_factory=WristMultiviewParams)
-
-
-class PartQueryStep(_Strict):
-    part_query: PartQueryParams
-
-
-class GraspStep(_Strict):
-    grasp: GraspParams = Field(default_factory=GraspParams)
-
-
-def _step_tag(value: Any) -> str | None:
-    if isinstance(value, dict) and len(value) == 1:
-        key = next(iter(value))
-        return key if key in STEP_NAMES else None
-    if isinstance(value, BaseModel):
-        return next(iter(type(value).model_fields))
-    return None
-
-
-Step = Annotated[
-    Union[
-        Annotated[ExploreStep, Tag("explore")],
-        Annotated[NavigateToStep, Tag("navigate_to")],
-        Annotated[SearchObjectStep, Tag("search_object")],
-        Annotated[WristMultiviewStep, Tag("wrist_multiview")],
-        Annotated[PartQueryStep, Tag("part_query")],
-        Annotated[GraspStep, Tag("grasp")],
-    ],
-    Discriminator(
-        _step_tag,
-        custom_error_type="unknown_step",
-        custom_error_message="a step is a one-key mapping whose key is one of: " + ", ".join(STEP_NAMES),
-    ),
-]
+@lru_cache(maxsize=256)
+def _step_model(spec: SkillSpec) -> type[BaseModel]:
+    """`{name: params}`: the one-key mapping a mission file writes for the step."""
+    default = Field(default_factory=spec.params) if spec.params_optional else ...
+    return create_model(f"{_camel(spec.name)}Step", __base__=_Strict, __doc__=spec.summary or None,
+                        **{spec.name: (spec.params, default)})
 
 
 def step_name(step: BaseModel) -> str:
@@ -166,18 +74,6 @@ class StartPose(_Strict):
     yaw: float = Field(0.0, ge=-7, le=7)
 
 
-class Timeouts(_Strict):
-    """Default per-attempt budgets by step kind and for the whole mission, s."""
-
-    mission: float = Field(900.0, gt=0, le=86_400)
-    explore: float = Field(240.0, gt=0, le=86_400)
-    navigate_to: float = Field(180.0, gt=0, le=86_400)
-    search_object: float = Field(60.0, gt=0, le=86_400)
-    wrist_multiview: float = Field(90.0, gt=0, le=86_400)
-    part_query: float = Field(30.0, gt=0, le=86_400)
-    grasp: float = Field(90.0, gt=0, le=86_400)
-
-
 class Mission(_Strict):
     """A mission: where, with which perception, and the steps (or the task text they come from)."""
 
@@ -186,9 +82,12 @@ class Mission(_Strict):
     world: Text = Field("kitchen", description="a built-in world name or a world file path")
     perception: PerceptionConfig = Field(default_factory=PerceptionConfig)
     task: Annotated[str, Field(min_length=1, max_length=500)] | None = None
-    steps: list[Step] = Field(default_factory=list, max_length=32)
+    plugins: list[Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")]] = Field(
+        default_factory=list, max_length=32,
+        description="Python modules to import before the steps are read: they register skills")
+    steps: list[Any] = Field(default_factory=list, max_length=32)
     retries: int = Field(1, ge=0, le=20, description="default extra attempts per step")
-    timeouts: Timeouts = Field(default_factory=Timeouts)
+    timeouts: Any = None
     rate_hz: float = Field(10.0, gt=0, le=1000, description="tree tick rate on the run's clock")
     seed: int | None = Field(None, ge=0, le=2**32 - 1)
     start: StartPose | None = None
@@ -229,9 +128,60 @@ class Mission(_Strict):
         return [step_name(s) for s in self.steps]
 
 
+def _timeouts_model(all_specs: dict[str, SkillSpec]) -> type[BaseModel]:
+    fields: dict[str, Any] = {"mission": (float, Field(900.0, gt=0, le=86_400, description="the whole mission, s"))}
+    for name, spec in all_specs.items():
+        fields[name] = (float, Field(spec.timeout, gt=0, le=86_400, description=f"{name}, per attempt, s"))
+    return create_model("Timeouts", __base__=_Strict,
+                        __doc__="Default per-attempt budgets by step kind and for the whole mission, s.", **fields)
+
+
+@lru_cache(maxsize=8)
+def _mission_model(version: int) -> type[Mission]:
+    all_specs = specs()
+    names = frozenset(all_specs)
+    step = Annotated[
+        Union[tuple(Annotated[_step_model(spec), Tag(name)] for name, spec in all_specs.items())],  # type: ignore[valid-type]
+        Discriminator(
+            _step_tag(names),
+            custom_error_type="unknown_step",
+            custom_error_message="a step is a one-key mapping whose key is one of: " + ", ".join(all_specs),
+        ),
+    ]
+    timeouts = _timeouts_model(all_specs)
+    return create_model(
+        "Mission", __base__=Mission, __doc__=Mission.__doc__,
+        steps=(list[step], Field(default_factory=list, max_length=32)),  # type: ignore[valid-type]
+        timeouts=(timeouts, Field(default_factory=timeouts)),
+    )
+
+
+def mission_model() -> type[Mission]:
+    """The mission model for the skills registered now (built-ins, entry points, plugins)."""
+    return _mission_model(registry_version())
+
+
+def step_names() -> list[str]:
+    """Every step a mission may name, built-ins first in pipeline order."""
+    return list(specs())
+
+
+def validate_mission(data: Any) -> Mission:
+    """Validate plain data into a Mission: the `plugins:` it names are imported first, so
+    their steps can be read (pydantic's ValidationError on bad data; PluginError on a bad plugin)."""
+    if isinstance(data, dict) and isinstance(data.get("plugins"), list):
+        load_plugins([p for p in data["plugins"] if isinstance(p, str)])
+    return mission_model().model_validate(data)
+
+
+def make_step_model(name: str, **params: Any) -> BaseModel:
+    """One validated step, e.g. `make_step_model("navigate_to", target="sink")`."""
+    return _step_model(specs()[name]).model_validate({name: params})
+
+
 def mission_json_schema() -> dict[str, Any]:
     """JSON Schema of mission files (for editors)."""
-    schema = Mission.model_json_schema()
+    schema = mission_model().model_json_schema()
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     schema["title"] = "geff mission"
     return schema

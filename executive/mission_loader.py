@@ -2,9 +2,11 @@
 
 Validation has three stages, each reporting all the problems it finds:
 1. safe YAML (size, binary, nesting, alias bombs, syntax) -> plain data with line numbers;
-2. the pydantic model (types, ranges, unknown keys, one-key steps);
-3. step order: a sequence that cannot work (a part query with no object located before it,
-   a grasp with nothing located) is an error, not a runtime surprise.
+2. the pydantic model (types, ranges, unknown keys, one-key steps), built from the registered
+   skills after the mission's `plugins:` are imported;
+3. step order, from the skills' blackboard keys: a step whose `reads` no earlier step has
+   written (or a later one has made stale) is an error, not a runtime surprise (a part query
+   with no object located before it, a grasp with nothing located).
 A `task` text is parsed into steps here, so a file with an unparseable task fails validation.
 """
 
@@ -17,7 +19,8 @@ from typing import Any, Iterable, Sequence
 
 from pydantic import BaseModel, ValidationError
 
-from executive.mission import STEP_NAMES, Mission, step_name
+from executive.mission import Mission, step_name, step_names, validate_mission
+from skills.registry import PluginError, specs
 from executive.safe_yaml import MAX_BYTES, LocatedData, YamlInputError, load_located
 
 
@@ -56,7 +59,7 @@ def format_field(loc: Iterable[str | int]) -> str:
 
 def _normalise_loc(loc: tuple[Any, ...]) -> tuple[Any, ...]:
     # A tagged union repeats the tag: ('steps', 0, 'explore', 'explore', 'until').
-    if len(loc) >= 4 and loc[0] == "steps" and loc[2] in STEP_NAMES and loc[3] == loc[2]:
+    if len(loc) >= 4 and loc[0] == "steps" and loc[2] in specs() and loc[3] == loc[2]:
         return loc[:3] + loc[4:]
     return loc
 
@@ -74,18 +77,11 @@ def _model_at(loc: tuple[Any, ...]) -> type[BaseModel] | None:
     if loc[0] == "perception" and len(loc) == 1:
         return m.PerceptionConfig
     if loc[0] == "timeouts" and len(loc) == 1:
-        return m.Timeouts
+        return m.mission_model().model_fields["timeouts"].annotation  # type: ignore[return-value]
     if loc[0] == "start" and len(loc) == 1:
         return m.StartPose
-    if loc[0] == "steps" and len(loc) == 3 and loc[2] in STEP_NAMES:
-        return {
-            "explore": m.ExploreParams,
-            "navigate_to": m.NavigateToParams,
-            "search_object": m.SearchObjectParams,
-            "wrist_multiview": m.WristMultiviewParams,
-            "part_query": m.PartQueryParams,
-            "grasp": m.GraspParams,
-        }[loc[2]]
+    if loc[0] == "steps" and len(loc) == 3 and loc[2] in specs():
+        return specs()[loc[2]].params
     return None
 
 
@@ -103,9 +99,10 @@ def _message(error: dict[str, Any], loc: tuple[Any, ...]) -> str:
         value = error.get("input")
         if isinstance(value, dict) and len(value) == 1:
             key = str(next(iter(value)))
-            hint = difflib.get_close_matches(key, STEP_NAMES, n=1)
+            names = step_names()
+            hint = difflib.get_close_matches(key, names, n=1)
             suffix = f"; did you mean '{hint[0]}'?" if hint else ""
-            return f"unknown step '{key}' (steps: {', '.join(STEP_NAMES)}){suffix}"
+            return f"unknown step '{key}' (steps: {', '.join(names)}){suffix}"
         if isinstance(value, dict):
             return f"a step must have exactly one key (the step name), found {len(value)}"
         return f"a step must be a mapping like '- explore: {{...}}', found {type(value).__name__}"
@@ -113,33 +110,62 @@ def _message(error: dict[str, Any], loc: tuple[Any, ...]) -> str:
     return msg[len("Value error, "):] if msg.startswith("Value error, ") else msg
 
 
+_KEY_WORDS = {
+    "/geff/object_cluster": "an object located",
+    "/geff/grasp_plan": "something located to grasp",
+    "/geff/receptacle_cluster": "a receptacle reached",
+}
+
+
+def _what(key: str) -> str:
+    return _KEY_WORDS.get(key, f"'{key}' on the blackboard")
+
+
 def check_step_order(mission: Mission) -> list[tuple[tuple[Any, ...], str]]:
-    """Problems with the order of steps, as (loc, message). Empty when the order can work."""
+    """Problems with the order of steps, as (loc, message); empty when the order can work.
+
+    Walks the steps with the set of blackboard keys that are current: a step needs its spec's
+    `reads` (or, with `prepare`, that step's reads: the tree runs it first), then its `clears`
+    go stale and its `writes` become current."""
+    all_specs = specs()
+    writers: dict[str, list[str]] = {}
+    clearers: dict[str, list[str]] = {}
+    for name, spec in all_specs.items():
+        for key in spec.writes:
+            writers.setdefault(key, []).append(name)
+        for key in spec.clears:
+            clearers.setdefault(key, []).append(name)
     problems: list[tuple[tuple[Any, ...], str]] = []
-    object_located = False  # a search_object since the robot last moved away
-    part_located = False
+    current: set[str] = set()
     for index, step in enumerate(mission.steps):
         name = step_name(step)
-        loc = ("steps", index, name)
-        if name == "navigate_to":
-            # Moving the base invalidates the arm's view of a located object.
-            object_located = part_located = False
-        elif name == "explore":
-            object_located = part_located = False
-        elif name == "search_object":
-            object_located, part_located = True, False
-        elif name in ("wrist_multiview", "part_query"):
-            if not object_located:
-                problems.append((loc, f"{name} needs an object located before it "
-                                      "(add a search_object step after the last navigate_to/explore)"))
-            if name == "part_query":
-                part_located = True
-        elif name == "grasp":
-            if not (object_located or part_located):
-                problems.append((loc, "grasp has nothing located to grasp (add search_object, and "
-                                      "part_query for a part, after the last navigate_to/explore)"))
-            object_located = part_located = False
+        spec = all_specs[name]
+        missing = [k for k in spec.reads if k not in current]
+        if missing and spec.prepare is not None:
+            prepared = all_specs[spec.prepare]
+            if all(k in current for k in prepared.reads):
+                current |= set(prepared.writes)
+                missing = []
+            else:
+                missing = [k for k in prepared.reads if k not in current]
+                problems.append((("steps", index, name), _order_message(name, missing, writers, clearers, grasp=True)))
+                missing = []
+        if missing:
+            problems.append((("steps", index, name), _order_message(name, missing, writers, clearers)))
+        current -= set(spec.clears)
+        current |= set(spec.writes)
     return problems
+
+
+def _order_message(name: str, missing: list[str], writers: dict[str, list[str]], clearers: dict[str, list[str]],
+                   grasp: bool = False) -> str:
+    key = missing[0]
+    adds = " or ".join(writers.get(key, [])) or "a step that writes it"
+    after = "/".join(sorted(set(clearers.get(key, []))))
+    where = f" after the last {after}" if after else ""
+    if grasp:
+        return f"{name} has nothing located to grasp (add {adds}, and part_query for a part,{where})"
+    return f"{name} needs {_what(key)} before it (add a {adds} step{where})"
 
 
 def validate_data(located: LocatedData, source: str) -> Mission:
@@ -148,7 +174,9 @@ def validate_data(located: LocatedData, source: str) -> Mission:
         raise MissionError([MissionIssue(source, 1, "", "a mission file must be a mapping of keys "
                                          "(name, world, perception, task or steps)")])
     try:
-        mission = Mission.model_validate(located.data)
+        mission = validate_mission(located.data)
+    except PluginError as exc:
+        raise MissionError([MissionIssue(source, located.line_of(("plugins",)), "plugins", str(exc))]) from None
     except ValidationError as exc:
         issues = []
         for error in exc.errors():

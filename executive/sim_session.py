@@ -14,26 +14,26 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from executive.mission import Mission, step_name
+from executive.mission import Mission, step_name, step_params
 from sim.judge import Goal, Judge
 
 def mission_goal(mission: Mission) -> Goal:
-    """What the mission's steps ask, in their own words, for the simulator's judge."""
-    target = obj = within = part = None
-    grasp = False
+    """What the mission's steps ask, for the simulator's judge: each step's spec says which goal
+    fields it sets (`SkillSpec.goal`); later steps override, `avoid` accumulates."""
+    from skills.registry import spec_of
+
+    fields: dict[str, Any] = {}
     avoid: list[str] = []
     for step in mission.steps:
-        name = step_name(step)
-        if name == "navigate_to":
-            target = step.navigate_to.target
-            avoid += [a for a in step.navigate_to.avoid if a not in avoid]
-        elif name == "search_object":
-            obj, within = step.search_object.object, step.search_object.within
-        elif name == "part_query":
-            part = step.part_query.part
-        elif name == "grasp":
-            grasp = True
-    return Goal(target=target, object=obj, within=within, part=part, grasp=grasp, avoid=tuple(avoid))
+        spec = spec_of(step_name(step))
+        if spec.goal is None:
+            continue
+        for key, value in spec.goal(step_params(step)).items():
+            if key == "avoid":
+                avoid += [a for a in value if a not in avoid]
+            else:
+                fields[key] = value
+    return Goal(**fields, avoid=tuple(avoid))
 
 
 def _teacher_seeded(perception: Any, seed: int) -> Any:
@@ -158,7 +158,7 @@ class SimSession:
         lifted = 0.0
         if grasp is not None:
             lifted = float(world.object_pose(grasp.instance)[2, 3]) - self._rest_z.get(grasp.instance, 0.0)
-        verdict = self.judge.verdict(goal, (x, y), grasp, lifted, self._region_path, self._path_length)
+        verdict = self.judge.verdict(goal, (x, y), grasp, lifted, self._region_path, self._path_length, yaw)
         run_time = max(self.ctx.clock.now(), 1e-9)
         avoid_fraction = {area: round(self._region_time.get(area, 0.0) / run_time, 4) for area in goal.avoid
                           if area != "person"}

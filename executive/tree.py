@@ -5,15 +5,20 @@
     └── MissionTimeout                  ClockTimeout(timeouts.mission)
         └── Steps                       Sequence with memory: one step after the other
             ├── 1 explore               BoundedRetry(retries)
-            │   └── Timeout(240s)       ClockTimeout per attempt
-            │       └── ...Recoveries   skills.recoveries.RecoveryNode(skill, recoveries)
-            │           ├── Explore     the skill (skills.registry.make_skill)
-            │           └── ...         its recoveries, mildest first
-            └── 2 navigate_to ...
+            │   └── ...Recoveries       skills.recoveries.RecoveryNode(skill, recoveries)
+            │       ├── Explore         the skill (skills.registry.make_skill), its own budget
+            │       └── ...             its recoveries, mildest first
+            └── 2 navigate_to           BoundedRetry(retries)
+                └── Timeout(180s)       ClockTimeout per attempt
+                    └── ...
 
 Skills come from `skills.registry.make_step(step_name, params, ctx)`; tests may pass their own
 `make_step` (a placeholder factory) to test the structure alone. The guard comes from
-`skills.guards.SafetyGuard`; tests may pass `guard=` likewise.
+`skills.guards.SafetyGuard`; tests may pass `guard=` likewise. What the tree does around a step
+comes from its spec (`skills.spec.SkillSpec`): a skill that `owns_timeout` (explore) gets the
+step's budget as its own and no second timeout above it; a step with `prepare` (grasp) whose
+`reads` no earlier step wrote gets that step run first (an object-level grasp is planned by a
+part query without a part).
 """
 
 from __future__ import annotations
@@ -29,8 +34,6 @@ from skills.recoveries import is_recoverable
 from skills.timing import ClockTimeout
 
 MakeStep = Callable[[str, Mapping[str, Any], Any], py_trees.behaviour.Behaviour]
-#: Explore's own budget is its `timeout`; the attempt's wall of last resort sits above it.
-EXPLORE_TIMEOUT_MARGIN = 1.5
 
 
 def failure_reason(node: py_trees.behaviour.Behaviour) -> str | None:
@@ -84,15 +87,17 @@ class BoundedRetry(py_trees.decorators.Decorator):
 
 def skill_params(mission: Mission, step: Any) -> dict[str, Any]:
     """The keys handed to the skill factory: the step's own, minus the executive's wrappers
-    (`retries`; `timeout` except for explore, whose budget it is). The perception service adds
-    its canonical negatives (perception.query.negatives) to every query itself."""
+    (`retries`; `timeout` unless the skill owns its budget, which then gets the step's). The
+    perception service adds its canonical negatives (perception.query.negatives) itself."""
+    from skills.registry import spec_of
+
     name = step_name(step)
     params = step_params(step).model_dump(mode="json", exclude_none=True)
     params.pop("retries", None)
-    if name != "explore":
-        params.pop("timeout", None)
-    else:
+    if spec_of(name).owns_timeout:
         params["timeout"] = mission.timeout_for(step)
+    else:
+        params.pop("timeout", None)
     return params
 
 
@@ -128,14 +133,15 @@ class MissionTree:
         return None
 
 
-def _object_level_grasp(grasp: py_trees.behaviour.Behaviour, make: MakeStep, ctx: Any) -> py_trees.behaviour.Behaviour:
-    """An object-level grasp (no part named): plan the grasp at the object's centroid first.
-
-    The skills plan every grasp in `part_query`; without a part it plans at the located object
-    (the paper's object-level open-push-close). The mission file stays as the user wrote it."""
-    plan = make("part_query", {}, ctx)
-    plan.name = "ObjectGraspPlan"
-    return py_trees.composites.Sequence("ObjectLevelGrasp", memory=True, children=[plan, grasp])
+def _prepared(name: str, behaviour: py_trees.behaviour.Behaviour, prepare: str, make: MakeStep,
+              ctx: Any) -> py_trees.behaviour.Behaviour:
+    """Run step `prepare` (no params) before `behaviour`: an object-level grasp (no part named)
+    is planned at the located object by a part query without a part, the paper's object-level
+    open-push-close. The mission file stays as the user wrote it."""
+    first = make(prepare, {}, ctx)
+    first.name = "ObjectGraspPlan" if name == "grasp" else f"{prepare}(for {name})"
+    label = "ObjectLevelGrasp" if name == "grasp" else f"Prepared {name}"
+    return py_trees.composites.Sequence(label, memory=True, children=[first, behaviour])
 
 
 def _default_make_step(step: str, params: Mapping[str, Any], ctx: Any) -> py_trees.behaviour.Behaviour:
@@ -159,25 +165,24 @@ def build_tree(
 ) -> MissionTree:
     """The mission's tree. `ctx` is a `skills.context.RobotContext` (its clock times the
     timeouts unless `clock` is given); `make_step` / `guard` replace the skills' factories."""
+    from skills.registry import spec_of
+
     make = make_step or _default_make_step
     clock = clock if clock is not None else ctx.clock
     steps: list[StepNode] = []
-    part_planned = False  # a part_query since the last search_object
+    current: set[str] = set()  # blackboard keys written by earlier steps and not stale since
     for index, step in enumerate(mission.steps):
         name = step_name(step)
+        spec = spec_of(name)
         params = skill_params(mission, step)
         behaviour = make(name, params, ctx)
-        if name == "search_object":
-            part_planned = False
-        elif name == "part_query":
-            part_planned = True
-        elif name == "grasp" and not part_planned:
-            behaviour = _object_level_grasp(behaviour, make, ctx)
+        if spec.prepare is not None and not set(spec.reads) <= current:
+            behaviour = _prepared(name, behaviour, spec.prepare, make, ctx)
+        current = (current - set(spec.clears)) | set(spec.writes)
         budget = mission.timeout_for(step)
-        if name == "explore":
-            budget = budget * EXPLORE_TIMEOUT_MARGIN + 10.0
-        timed = ClockTimeout(behaviour, budget, clock, name=f"Timeout({budget:g}s)")
-        node = BoundedRetry(f"{index + 1} {name}", timed, retries=mission.retries_for(step))
+        if not spec.owns_timeout:
+            behaviour = ClockTimeout(behaviour, budget, clock, name=f"Timeout({budget:g}s)")
+        node = BoundedRetry(f"{index + 1} {name}", behaviour, retries=mission.retries_for(step))
         steps.append(StepNode(index, name, params, node))
     sequence = py_trees.composites.Sequence("Steps", memory=True, children=[s.node for s in steps])
     timed_mission = ClockTimeout(sequence, mission.timeouts.mission, clock, name="MissionTimeout")

@@ -10,7 +10,8 @@ by the perception it is judging. The checks, each a boolean in `Verdict.checks`:
   it at least `LIFT_MIN` m;
 - `part_held`: both jaws pinch the part the task named (by any of its names);
 - `stayed_off`: at most `AVOID_MAX_FRACTION` of the driven path lay on each ground region the
-  task said to avoid.
+  task said to avoid;
+- `facing`: the base ends heading at a receptacle the task named, within `FACING_MAX` rad.
 
 `task_success` is all of the checks (and false when there are none).
 """
@@ -33,6 +34,8 @@ REACH_MAX = 1.0
 """m: navigation reached a receptacle within this distance of its footprint."""
 AVOID_MAX_FRACTION = 0.02
 """Share of the driven path allowed on a region the task said to stay off."""
+FACING_MAX = 0.3
+"""rad: the base faces a receptacle when its heading is this close to the bearing of its centre."""
 
 _LEADING = re.compile(r"^(?:(?:the|a|an|its|their|his|her|my|some|one)\s+)+")
 
@@ -83,6 +86,7 @@ class Goal:
     part: str | None = None
     grasp: bool = False
     avoid: tuple[str, ...] = ()
+    face: str | None = None
 
 
 @dataclass
@@ -150,10 +154,16 @@ class Judge:
         return any(names_match(goal.part, part_names.get(p, (p,))) for p in grasp.parts)
 
     def verdict(self, goal: Goal, base_xy: Iterable[float], grasp: Grasp | None, lifted_m: float,
-                path_on_region: dict[str, float], path_length: float) -> Verdict:
-        """The checks for `goal` given where the base ended, what is held (and how far it rose,
-        m), and how much of the driven path (m) lay on each ground label."""
+                path_on_region: dict[str, float], path_length: float, base_yaw: float = 0.0) -> Verdict:
+        """The checks for `goal` given where the base ended (x, y m; yaw rad), what is held (and
+        how far it rose, m), and how much of the driven path (m) lay on each ground label."""
         v = Verdict()
+        base_xy = tuple(base_xy)
+        if goal.face is not None:
+            named = receptacles_named(self.spec, goal.face)
+            v.checks["facing"] = any(
+                abs(math.remainder(math.atan2(r.pose[1] - base_xy[1], r.pose[0] - base_xy[0]) - base_yaw, math.tau))
+                <= FACING_MAX for r in named)
         if goal.target is not None:
             named = receptacles_named(self.spec, goal.target)
             if named:

@@ -24,6 +24,10 @@ from skills import keys
 from skills.base import Skill, SkillFailure
 from skills.base_moves import BaseMove, ctx_planners
 from skills.context import RobotContext
+from pydantic import Field, field_validator
+
+from skills.registry import register
+from skills.spec import SkillSpec, StepParams, Text, one_or_many
 
 
 SPIN_RATE = 0.5  # rad/s, turning in place to seed an empty map
@@ -147,3 +151,39 @@ class Explore(Skill):
 
     def _unseen(self) -> list[str]:
         return [t for t in self.until if t not in self.seen]
+
+
+# -- the mission step ---------------------------------------------------------------------------
+
+STALE_AFTER_MOVING = (keys.OBJECT_CLUSTER, keys.PART_CLUSTER, keys.GRASP_PLAN)
+"""What a base move makes stale: the arm no longer reaches what was located from elsewhere."""
+
+
+class ExploreParams(StepParams):
+    """Frontier exploration until every text in `until` has been seen; `timeout` is its budget, s."""
+
+    until: list[Text] = Field(default_factory=list, max_length=16,
+                              description="texts that must be located before exploring stops")
+    negatives: list[Text] = Field(default_factory=list, max_length=16)
+
+    _until = field_validator("until", "negatives", mode="before")(one_or_many)
+
+
+def _look_around(ctx: RobotContext, step: str) -> list:
+    from skills.recoveries import LookAround
+
+    return [LookAround(ctx, angle=1.2, name=f"{step}:LookLeft"), LookAround(ctx, angle=-2.4, name=f"{step}:LookRight")]
+
+
+EXPLORE = register(SkillSpec(
+    name="explore",
+    params=ExploreParams,
+    build=lambda p, ctx: Explore(ctx, until=p.until, timeout=p.timeout or 240.0, negatives=p.negatives),
+    timeout=240.0,
+    owns_timeout=True,
+    recoveries=lambda p, ctx: _look_around(ctx, "explore"),
+    writes=(keys.SEEN_TARGETS, keys.BASE_PATH),
+    clears=STALE_AFTER_MOVING,
+    from_task=lambda task: {"until": [task.place]} if task.place else None,
+    summary="explore frontiers until every text in `until` has been seen",
+))

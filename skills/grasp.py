@@ -25,6 +25,12 @@ from skills.arm_moves import ArmMove
 from skills.base import Skill, SkillFailure
 from skills.base_moves import ctx_planners
 from skills.context import RobotContext
+from typing import Literal
+
+from pydantic import Field
+
+from skills.registry import register
+from skills.spec import SkillSpec, StepParams
 
 
 def held(gripper_q: float, gripper_load: float, min_opening: float, min_load: float) -> bool:
@@ -171,3 +177,27 @@ class Regrasp(Skill):
 
             self._move = ArmMove(self, "back off", back_off)
         return Status.SUCCESS if self._move.poll() else Status.RUNNING
+
+
+# -- the mission step ---------------------------------------------------------------------------
+
+class GraspParams(StepParams):
+    """Grasp what the previous steps located (the part if any, else the object)."""
+
+    method: Literal["open_push_close"] = Field("open_push_close")
+
+
+GRASP = register(SkillSpec(
+    name="grasp",
+    params=GraspParams,
+    build=lambda p, ctx: OpenPushCloseGrasp(ctx),
+    timeout=90.0,
+    recoveries=lambda p, ctx: [Regrasp(ctx, name="Regrasp1"), Regrasp(ctx, name="Regrasp2")],
+    reads=(keys.GRASP_PLAN,),
+    prepare="part_query",
+    writes=(keys.GRASP_HELD,),
+    clears=(keys.OBJECT_CLUSTER, keys.PART_CLUSTER, keys.GRASP_PLAN),
+    goal=lambda p: {"grasp": True},
+    from_task=lambda task: {} if task.intent == "grasp" else None,
+    summary="open, push onto the planned part, close, lift; held only if the gripper says so",
+))

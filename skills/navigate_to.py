@@ -29,6 +29,10 @@ from skills import keys
 from skills.base import Skill
 from skills.base_moves import BaseMove, ctx_planners
 from skills.context import RobotContext
+from pydantic import Field, field_validator
+
+from skills.registry import register
+from skills.spec import SkillSpec, StepParams, Text, one_or_many
 
 #: Texts that are always lethal to the base planner.
 ALWAYS_AVOID = ("person",)
@@ -203,3 +207,46 @@ class NavigateTo(Skill):
         self.write(keys.RECEPTACLE_CLUSTER, self.cluster)
         self.log("arrived", distance=distance, facing_error=error)
         return Status.SUCCESS
+
+
+# -- the mission step ---------------------------------------------------------------------------
+
+class NavigateToParams(StepParams):
+    """Go to a standoff pose facing the receptacle `target`, keeping off `avoid` regions."""
+
+    target: Text
+    avoid: list[Text] = Field(default_factory=list, max_length=16)
+    negatives: list[Text] = Field(default_factory=list, max_length=16)
+
+    _avoid = field_validator("avoid", "negatives", mode="before")(one_or_many)
+
+
+def _recoveries(p: NavigateToParams, ctx: RobotContext) -> list:
+    from skills.explore import Explore
+    from skills.recoveries import BackUp, RefreshMap
+
+    return [
+        RefreshMap(ctx, name="Replan"),
+        BackUp(ctx, distance=0.3, name="BackUpAndRetry"),
+        Explore(ctx, until=[p.target], timeout=30.0, name="ReExplore"),
+    ]
+
+
+def _stale() -> tuple[str, ...]:
+    from skills.explore import STALE_AFTER_MOVING
+
+    return STALE_AFTER_MOVING
+
+
+NAVIGATE_TO = register(SkillSpec(
+    name="navigate_to",
+    params=NavigateToParams,
+    build=lambda p, ctx: NavigateTo(ctx, target=p.target, avoid=p.avoid, negatives=p.negatives),
+    timeout=180.0,
+    recoveries=_recoveries,
+    writes=(keys.RECEPTACLE_CLUSTER, keys.BASE_GOAL, keys.BASE_PATH),
+    clears=_stale(),
+    goal=lambda p: {"target": p.target, "avoid": tuple(p.avoid)},
+    from_task=lambda task: {"target": task.place, "avoid": list(task.avoid)} if task.place else None,
+    summary="go to a standoff facing the receptacle `target`, keeping off `avoid`",
+))

@@ -24,6 +24,10 @@ from skills import keys
 from skills.base import Skill, SkillFailure
 from skills.base_moves import BaseMove, ctx_planners
 from skills.context import RobotContext
+from pydantic import Field, field_validator
+
+from skills.registry import register
+from skills.spec import SkillSpec, StepParams, Text, one_or_many
 
 PART_EPS = 0.01  # m, the paper's DBSCAN eps for parts
 APPROACHES = (None, np.array([0.0, 0.0, -1.0]))  # motion's choice, then top-down
@@ -117,3 +121,28 @@ class PartQuery(Skill):
         self.log("grasp_reposition", reason=why, goal=[float(goal.x), float(goal.y), float(goal.yaw)])
         self._move = BaseMove(self, (goal.x, goal.y, goal.yaw), None, tolerance=0.12)
         return Status.RUNNING
+
+
+# -- the mission step ---------------------------------------------------------------------------
+
+class PartQueryParams(StepParams):
+    """Conditional part query on the located object's points; plans the grasp there.
+    Without `part`, plans an object-level grasp at the object's centroid."""
+
+    part: Text | None = None
+    negatives: list[Text] = Field(default_factory=list, max_length=16)
+
+    _negatives = field_validator("negatives", mode="before")(one_or_many)
+
+
+PART_QUERY = register(SkillSpec(
+    name="part_query",
+    params=PartQueryParams,
+    build=lambda p, ctx: PartQuery(ctx, part=p.part, negatives=p.negatives),
+    timeout=30.0,
+    reads=(keys.OBJECT_CLUSTER,),
+    writes=(keys.PART_CLUSTER, keys.GRASP_PLAN, keys.BASE_PATH),
+    goal=lambda p: {"part": p.part} if p.part else {},
+    from_task=lambda task: {"part": task.part} if task.intent == "grasp" and task.part else None,
+    summary="find `part` within the located object and plan the grasp there",
+))

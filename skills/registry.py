@@ -1,108 +1,184 @@
-"""From a mission step to a behaviour: the factory the executive's tree builder calls.
+"""The registry of skill specs, and the factory the executive's tree builder calls.
 
+    register(SkillSpec(...)) -> SkillSpec                                # a skill module declares its step
+    specs() -> dict[name, SkillSpec]                                     # built-ins, entry points, plugins
+    load_plugins(["my_package.skills"])                                  # a mission's `plugins:`
     make_skill(step_name, params, ctx) -> py_trees.behaviour.Behaviour   # the bare skill
     make_recoveries(step_name, params, ctx) -> list[Behaviour]          # escalating, bounded
     make_step(step_name, params, ctx) -> Behaviour                      # skill + recoveries
 
-Step names and their keys are the stable mission contract (DESIGN.md): `explore` (`until`,
-`timeout`), `navigate_to` (`target`, `avoid`), `search_object` (`object`, `within`),
-`wrist_multiview` (`views`), `part_query` (`part`), `grasp` (`method: open_push_close`).
-Unknown steps or keys, and values of the wrong type, raise `StepError` naming the step and key.
+Where specs come from: the six built-in skills' modules (imported on first use, in the order of
+the paper's pipeline); every module named by an installed package's `geff.skills` entry point
+(`[project.entry-points."geff.skills"] face_target = "my_package.face_target"`); and modules a
+mission names under `plugins:`. Importing such a module registers its specs.
 
-Users add their own steps with `@register_skill("name")` on a factory `(params, ctx) -> Behaviour`.
+`params` may be a mapping (checked against the spec's params model: `StepError` names the step
+and key) or an instance of that model. The step names and keys of the built-ins are the stable
+mission contract (DESIGN.md).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import importlib
+from importlib.metadata import entry_points
 from typing import Any, Callable, Mapping
 
 import py_trees
+from pydantic import ValidationError, create_model
 
 from skills.context import RobotContext
+from skills.spec import SkillSpec, StepParams
 
-Factory = Callable[[Mapping[str, Any], RobotContext], py_trees.behaviour.Behaviour]
-RecoveryFactory = Callable[[Mapping[str, Any], RobotContext], list[py_trees.behaviour.Behaviour]]
+ENTRY_POINT_GROUP = "geff.skills"
+BUILTIN_MODULES = ("skills.explore", "skills.navigate_to", "skills.search_object", "skills.wrist_multiview",
+                   "skills.part_query", "skills.grasp")
 
 
 class StepError(ValueError):
     """A mission step the skills cannot build: the message names the step and the key."""
 
 
-@dataclass(frozen=True)
-class StepSpec:
-    """A registered step: its factory, allowed keys, and recovery chain."""
-
-    name: str
-    factory: Factory
-    keys: frozenset[str] | None  # None: the factory checks its own keys
-    recoveries: RecoveryFactory | None = None
+class PluginError(ImportError):
+    """A skill plugin module could not be imported; says which and why."""
 
 
-_REGISTRY: dict[str, StepSpec] = {}
+_REGISTRY: dict[str, SkillSpec] = {}
+_version = 0  # bumped on every registration: the executive rebuilds its mission model then
 
 
-def register_skill(name: str, keys: set[str] | None = None, recoveries: RecoveryFactory | None = None) -> Callable[[Factory], Factory]:
-    """Decorator: make `factory` the builder of step `name` (replacing any earlier one)."""
+def register(spec: SkillSpec) -> SkillSpec:
+    """Add (or replace) the step `spec.name`. Returns the spec, for `NAME = register(...)`."""
+    global _version
+    if not spec.name.isidentifier() or spec.name != spec.name.lower():
+        raise ValueError(f"skill name {spec.name!r} must be a lower-case identifier (e.g. 'face_target')")
+    if not (isinstance(spec.params, type) and issubclass(spec.params, StepParams)):
+        raise TypeError(f"skill {spec.name!r}: params must be a skills.spec.StepParams subclass")
+    _REGISTRY[spec.name] = spec
+    _version += 1
+    return spec
 
-    def decorate(factory: Factory) -> Factory:
-        _REGISTRY[name] = StepSpec(name, factory, frozenset(keys) if keys is not None else None, recoveries)
+
+def register_skill(name: str, keys: set[str] | None = None, recoveries: Callable[..., list[Any]] | None = None,
+                   timeout: float = 60.0) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """Decorator for a factory `(params: Mapping, ctx) -> Behaviour`: the short form of
+    `register(SkillSpec(...))` for a step whose keys are free-form (each optional, any value).
+    Prefer a `SkillSpec` with a params model: then mission files are checked key by key."""
+
+    def decorate(factory: Callable[..., Any]) -> Callable[..., Any]:
+        fields: dict[str, Any] = {k: (Any, None) for k in sorted(keys or ())}
+        model = create_model(f"{name.title().replace('_', '')}Params", __base__=StepParams, **fields)
+
+        def build(params: StepParams, ctx: Any) -> Any:
+            return factory(_plain(params), ctx)
+
+        def recover(params: StepParams, ctx: Any) -> list[Any]:
+            return recoveries(_plain(params), ctx) if recoveries else []
+
+        register(SkillSpec(name=name, params=model, build=build, timeout=timeout,
+                           recoveries=recover if recoveries else None, summary=(factory.__doc__ or "").strip()))
         return factory
 
     return decorate
 
 
+def _plain(params: StepParams) -> dict[str, Any]:
+    return {k: v for k, v in params.model_dump(exclude={"retries", "timeout"}).items() if v is not None}
+
+
+_builtins_loaded = False
+
+
+def _load_builtins() -> None:
+    """Import the built-in skills (they register themselves) and the entry points, once."""
+    global _builtins_loaded
+    if _builtins_loaded:
+        return
+    _builtins_loaded = True
+    for module in BUILTIN_MODULES:
+        importlib.import_module(module)
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        try:
+            ep.load()
+        except Exception as error:  # a broken plugin package must say so, not break every run
+            raise PluginError(f"skill plugin {ep.name!r} ({ep.value}) from entry point "
+                              f"'{ENTRY_POINT_GROUP}' failed to load: {type(error).__name__}: {error}") from error
+
+
+def load_plugins(modules: list[str] | tuple[str, ...]) -> list[str]:
+    """Import each module (a mission's `plugins:`), registering its skills. Returns the step
+    names that appeared. PluginError names the module that failed and why."""
+    _load_builtins()
+    before = set(_REGISTRY)
+    for module in modules:
+        try:
+            importlib.import_module(module)
+        except Exception as error:
+            raise PluginError(f"plugin {module!r} failed to import: {type(error).__name__}: {error}") from error
+    return sorted(set(_REGISTRY) - before)
+
+
+def specs() -> dict[str, SkillSpec]:
+    """Every registered step, built-ins first in pipeline order, then the others as registered."""
+    _load_builtins()
+    return dict(_REGISTRY)
+
+
+def registry_version() -> int:
+    """Changes whenever a spec is registered (the mission model is rebuilt then)."""
+    _load_builtins()
+    return _version
+
+
 def step_names() -> list[str]:
     """Registered step names, sorted."""
-    _load_builtin()
-    return sorted(_REGISTRY)
+    return sorted(specs())
 
 
-def _spec(step_name: str, params: Mapping[str, Any] | None) -> tuple[StepSpec, Mapping[str, Any]]:
-    _load_builtin()
-    if step_name not in _REGISTRY:
-        raise StepError(f"unknown step {step_name!r}; known: {', '.join(sorted(_REGISTRY))}")
-    spec = _REGISTRY[step_name]
-    params = dict(params or {})
-    if spec.keys is not None:
-        unknown = sorted(set(params) - spec.keys)
-        if unknown:
-            raise StepError(f"step {step_name!r}: unknown key {unknown[0]!r}; allowed: {', '.join(sorted(spec.keys))}")
-    return spec, params
+def spec_of(step_name: str) -> SkillSpec:
+    found = specs().get(step_name)
+    if found is None:
+        raise StepError(f"unknown step {step_name!r}; known: {', '.join(step_names())}")
+    return found
 
 
-def make_skill(step_name: str, params: Mapping[str, Any] | None, ctx: RobotContext) -> py_trees.behaviour.Behaviour:
-    """The bare skill for one mission step."""
-    spec, params = _spec(step_name, params)
+def _params(spec: SkillSpec, params: Mapping[str, Any] | StepParams | None) -> StepParams:
+    if isinstance(params, spec.params):
+        return params
     try:
-        return spec.factory(params, ctx)
+        return spec.params.model_validate(dict(params or {}))
+    except ValidationError as error:
+        first = error.errors()[0]
+        key = ".".join(str(p) for p in first["loc"]) or "(params)"
+        if first["type"] == "extra_forbidden":
+            allowed = ", ".join(sorted(k for k in spec.params.model_fields if k not in ("retries", "timeout")))
+            raise StepError(f"step {spec.name!r}: unknown key {key!r}; allowed: {allowed}") from None
+        raise StepError(f"step {spec.name!r}: key {key!r}: {first['msg']}") from None
+
+
+def make_skill(step_name: str, params: Mapping[str, Any] | StepParams | None,
+               ctx: RobotContext) -> py_trees.behaviour.Behaviour:
+    """The bare skill for one mission step."""
+    spec = spec_of(step_name)
+    checked = _params(spec, params)
+    try:
+        return spec.build(checked, ctx)
     except StepError:
         raise
     except (TypeError, ValueError) as error:
         raise StepError(f"step {step_name!r}: {error}") from error
 
 
-def make_recoveries(step_name: str, params: Mapping[str, Any] | None, ctx: RobotContext) -> list[py_trees.behaviour.Behaviour]:
+def make_recoveries(step_name: str, params: Mapping[str, Any] | StepParams | None,
+                    ctx: RobotContext) -> list[py_trees.behaviour.Behaviour]:
     """The step's recovery chain, mildest first (may be empty)."""
-    spec, params = _spec(step_name, params)
-    return spec.recoveries(params, ctx) if spec.recoveries else []
+    spec = spec_of(step_name)
+    return spec.recoveries(_params(spec, params), ctx) if spec.recoveries else []
 
 
-def make_step(step_name: str, params: Mapping[str, Any] | None, ctx: RobotContext, recover: bool = True) -> py_trees.behaviour.Behaviour:
+def make_step(step_name: str, params: Mapping[str, Any] | StepParams | None, ctx: RobotContext,
+              recover: bool = True) -> py_trees.behaviour.Behaviour:
     """The skill wrapped in its recoveries (when `recover`)."""
     from skills.recoveries import with_recoveries
 
     skill = make_skill(step_name, params, ctx)
     return with_recoveries(skill, make_recoveries(step_name, params, ctx) if recover else [])
-
-
-_loaded = False
-
-
-def _load_builtin() -> None:
-    """Import the built-in skills' factories (they register themselves) on first use."""
-    global _loaded
-    if _loaded:
-        return
-    _loaded = True
-    import skills.factories  # noqa: F401

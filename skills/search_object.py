@@ -48,6 +48,10 @@ from skills.arm_moves import ArmMove
 from skills.base import Skill, SkillFailure
 from skills.base_moves import BaseMove, ctx_planners
 from skills.context import RobotContext
+from pydantic import Field, field_validator
+
+from skills.registry import register
+from skills.spec import SkillSpec, StepParams, Text, one_or_many
 
 #: Head frames integrated at each viewpoint before the object is located.
 LOOK_FRAMES = 3
@@ -632,3 +636,41 @@ class SearchObject(Skill):
             if chosen is not None:
                 return chosen
         return self._next_viewpoint()
+
+
+# -- the mission step ---------------------------------------------------------------------------
+
+class SearchObjectParams(StepParams):
+    """Locate `object` on or near the receptacle `within`."""
+
+    object: Text
+    within: Text | None = None
+    negatives: list[Text] = Field(default_factory=list, max_length=16)
+
+    _negatives = field_validator("negatives", mode="before")(one_or_many)
+
+
+def _recoveries(p: SearchObjectParams, ctx: RobotContext) -> list:
+    import py_trees
+
+    from skills.recoveries import BackUp, LookAround
+
+    return [py_trees.composites.Sequence(
+        "search_object:OtherViewpoint", memory=True,
+        children=[BackUp(ctx, distance=0.3, name="search_object:BackUp"),
+                  LookAround(ctx, angle=1.2, name="search_object:LookLeft")],
+    )]
+
+
+SEARCH_OBJECT = register(SkillSpec(
+    name="search_object",
+    params=SearchObjectParams,
+    build=lambda p, ctx: SearchObject(ctx, object_text=p.object, within=p.within, negatives=p.negatives),
+    timeout=60.0,
+    recoveries=_recoveries,
+    writes=(keys.OBJECT_CLUSTER,),
+    clears=(keys.PART_CLUSTER, keys.GRASP_PLAN),
+    goal=lambda p: {"object": p.object, "within": p.within},
+    from_task=lambda task: {"object": task.object, "within": task.within} if task.object else None,
+    summary="locate `object` on or near the receptacle `within`",
+))

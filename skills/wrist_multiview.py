@@ -26,6 +26,10 @@ from skills.arm_moves import ArmMove
 from skills.base import Skill, SkillFailure
 from skills.base_moves import ctx_planners
 from skills.context import RobotContext
+from pydantic import Field
+
+from skills.registry import register
+from skills.spec import SkillSpec, StepParams
 
 
 def without_gripper(frame: RGBDFrame, min_depth: float) -> RGBDFrame:
@@ -137,3 +141,23 @@ class WristMultiview(Skill):
         if best is not None:
             self.write(keys.OBJECT_CLUSTER, best)
             self.log("object_refined", centroid=[float(v) for v in best.centroid], n_points=int(best.n_points), moved=best_d)
+
+
+# -- the mission step ---------------------------------------------------------------------------
+
+class WristMultiviewParams(StepParams):
+    """View the located object with the wrist camera from `views` poses."""
+
+    views: int = Field(3, ge=1, le=12)
+
+
+WRIST_MULTIVIEW = register(SkillSpec(
+    name="wrist_multiview",
+    params=WristMultiviewParams,
+    build=lambda p, ctx: WristMultiview(ctx, views=p.views),
+    timeout=90.0,
+    reads=(keys.OBJECT_CLUSTER,),
+    writes=(keys.VIEWS_DONE,),
+    from_task=lambda task: {} if task.intent == "grasp" and task.part else None,
+    summary="view the located object with the wrist camera from `views` poses",
+))

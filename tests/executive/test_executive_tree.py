@@ -115,8 +115,11 @@ def test_steps_are_in_mission_order_under_the_guard_each_in_retry_and_timeout() 
     assert [c.name for c in steps.children] == ["1 explore", "2 navigate_to", "3 search_object", "4 grasp"]
     for child in steps.children:
         assert isinstance(child, BoundedRetry)
+    # Explore spends its budget itself: one timeout, its own, not a second one above it.
+    assert isinstance(steps.children[0].children[0], Placeholder)
+    for child in steps.children[1:]:
         assert child.children[0].name.startswith("Timeout(")
-    assert all(isinstance(c.children[0].children[0], Placeholder) for c in steps.children[:3])
+    assert all(isinstance(c.children[0].children[0], Placeholder) for c in steps.children[1:3])
 
 
 def test_an_object_level_grasp_plans_at_the_object_before_grasping() -> None:

@@ -1,0 +1,87 @@
+"""A skill's one declaration: `SkillSpec`, everything the rest of the system knows about a step.
+
+A skill module declares its mission step once, and registers it (`skills.registry.register`):
+
+    NAVIGATE_TO = register(SkillSpec(
+        name="navigate_to", params=NavigateToParams, build=_build, timeout=180.0,
+        recoveries=_recoveries, reads=(), writes=(keys.RECEPTACLE_CLUSTER, ...),
+        clears=(keys.OBJECT_CLUSTER, ...), goal=lambda p: {"target": p.target, "avoid": p.avoid},
+        from_task=lambda task: {"target": task.place, "avoid": task.avoid} if task.place else None))
+
+From the registry of specs the executive builds the mission model (one entry per step name,
+validated by `params`), `geff validate`'s order check (a step's `reads` must have been written
+by an earlier step and not cleared since), `geff schema`, `geff tree`, the default timeouts, the
+natural-language parser's steps (`from_task`) and the simulator judge's goal (`goal`). Nothing
+else lists the steps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Annotated, Any, Callable, Mapping
+
+from pydantic import BaseModel, ConfigDict, Field
+
+Text = Annotated[str, Field(min_length=1, max_length=200, pattern=r"\S")]
+"""A mission text: 1-200 characters, not only spaces."""
+
+
+def one_or_many(value: Any) -> Any:
+    """A single text where a list is expected becomes a one-item list (`until: kitchen`)."""
+    return [value] if isinstance(value, str) else value
+
+
+class StepParams(BaseModel):
+    """Keys every step accepts. A skill's params model derives from it and adds its own."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    retries: int | None = Field(None, ge=0, le=20, description="extra attempts after a failure")
+    timeout: float | None = Field(None, gt=0, le=86_400, allow_inf_nan=False,
+                                  description="budget per attempt, s")
+
+
+Build = Callable[[Any, Any], Any]
+"""(params model instance, skills.context.RobotContext) -> py_trees Behaviour."""
+Recoveries = Callable[[Any, Any], list[Any]]
+"""(params, ctx) -> recovery behaviours, mildest first (bounded by their number)."""
+
+
+@dataclass(frozen=True)
+class SkillSpec:
+    """One mission step.
+
+    name: the step's key in mission files. params: its pydantic model (a `StepParams`).
+    build: makes the skill's behaviour. timeout: default budget per attempt, s (a mission's
+    `timeouts:` overrides it by name). recoveries: the escalating recoveries (none: a failure
+    is final for the attempt). reads / writes / clears: blackboard keys (skills.keys) the step
+    needs from earlier steps, provides to later ones, and makes stale (the base moved away from
+    a located object). goal: what the step asks, as fields of the simulator judge's goal
+    (`sim.judge.Goal`: target, object, within, part, grasp, avoid, face). from_task: the step's
+    params for a parsed natural-language task (an object with intent, place, receptacle,
+    object_text, part, avoid), or None when the parser should not produce this step.
+    summary: one line for `geff schema` and the docs. owns_timeout: the skill spends its budget
+    itself (explore: its `timeout` is how long to explore), so the tree hands it the budget and
+    adds no timeout of its own above it. prepare: a step the tree runs first, with no params,
+    when this one's `reads` are missing but the other's are there (an object-level grasp gets
+    its plan from `part_query` without a part).
+    """
+
+    name: str
+    params: type[StepParams]
+    build: Build
+    timeout: float = 60.0
+    recoveries: Recoveries | None = None
+    reads: tuple[str, ...] = ()
+    writes: tuple[str, ...] = ()
+    clears: tuple[str, ...] = ()
+    goal: Callable[[Any], Mapping[str, Any]] | None = None
+    from_task: Callable[[Any], Mapping[str, Any] | None] | None = None
+    summary: str = ""
+    owns_timeout: bool = False
+    prepare: str | None = None
+
+    @property
+    def params_optional(self) -> bool:
+        """True when `- name:` alone is a valid step (every key has a default)."""
+        return all(not f.is_required() for f in self.params.model_fields.values())
