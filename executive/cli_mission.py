@@ -49,6 +49,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     tree.set_defaults(func=_tree)
 
     schema = sub.add_parser("schema", help="print the JSON Schema of mission files")
+    schema.add_argument("--plugins", default="", metavar="MODULE[,MODULE]",
+                        help="also import these skill modules (as a mission's `plugins:` would)")
     schema.set_defaults(func=_schema)
 
 
@@ -78,6 +80,13 @@ def _validate(args: argparse.Namespace) -> int:
 
 def _schema(args: argparse.Namespace) -> int:
     from executive.mission import mission_json_schema
+    from skills.registry import PluginError, load_plugins
+
+    try:
+        load_plugins([m.strip() for m in args.plugins.split(",") if m.strip()])
+    except PluginError as error:
+        print(f"geff schema: {error}", file=sys.stderr)
+        return 2
 
     print(json.dumps(mission_json_schema(), indent=2))
     return 0

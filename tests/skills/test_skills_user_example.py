@@ -1,10 +1,11 @@
-"""The documented example: a user-written skill (docs/examples/face_target.py) tested with the
-`geff` pytest plugin's fixtures, exactly as a user's own project would."""
+"""The documented example: a user-written skill (the package docs/examples/geff_face_target)
+tested with the `geff` pytest plugin's fixtures, exactly as a user's own project would."""
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,10 +13,8 @@ from py_trees.common import Status
 
 from skills.registry import make_skill
 
-_EXAMPLE = Path(__file__).resolve().parents[2] / "docs" / "examples" / "face_target.py"
-_spec = importlib.util.spec_from_file_location("face_target_example", _EXAMPLE)
-face_target = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(face_target)
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "docs" / "examples" / "geff_face_target"))
+face_target = importlib.import_module("geff_face_target")
 
 
 def test_face_target_turns_until_the_base_faces_it(geff_robot, tick_until):
