@@ -23,7 +23,8 @@ EXAMPLE = Path(__file__).resolve().parents[2] / "docs" / "examples" / "geff_face
 
 
 def _geff(args: list[str], pythonpath: Path, timeout: float = 600) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "PYTHONPATH": str(pythonpath), "HF_HUB_OFFLINE": "1"}
+    path = os.pathsep.join(p for p in (str(pythonpath), os.environ.get("PYTHONPATH", "")) if p)
+    env = {**os.environ, "PYTHONPATH": path, "HF_HUB_OFFLINE": "1"}
     return subprocess.run([sys.executable, "-m", "executive.cli", *args], capture_output=True, text=True,
                           env=env, timeout=timeout, cwd=pythonpath)
 
@@ -69,7 +70,7 @@ def test_an_installed_entry_point_makes_the_step_known_to_schema_validate_and_tr
     _install_entry_point(outside)
     schema = _geff(["schema"], outside)
     assert schema.returncode == 0, schema.stderr
-    assert "face_target" in json.loads(schema.stdout)["$defs"]
+    assert "FaceTargetStep" in json.loads(schema.stdout)["$defs"]
     text = (outside / "face_the_counter.yaml").read_text().replace("plugins: [geff_face_target]\n", "")
     (outside / "installed.yaml").write_text(text)
     assert _geff(["validate", "installed.yaml"], outside).returncode == 0
