@@ -37,7 +37,7 @@ class SkillConfig:
     """Tunables shared by the skills. SI units; angles in rad.
 
     The defaults suit the B1 + Z1 and the built-in worlds; a mission's or robot's config may
-    override any of them by name (`SkillConfig.from_mapping`).
+    override any of them by name.
     """
 
     #: Tick period of the tree, s (the runner's rate; skills integrate time with it).
@@ -97,21 +97,6 @@ class SkillConfig:
     battery_low_soc: float = 15.0
     #: Settle time after a gripper command, s.
     gripper_settle: float = 0.6
-
-    @classmethod
-    def from_mapping(cls, values: Mapping[str, Any] | None, where: str = "skills") -> "SkillConfig":
-        """Build from a mapping; unknown keys are an error naming the key and `where`."""
-        config = cls()
-        for key, value in (values or {}).items():
-            if not hasattr(config, key):
-                raise ValueError(f"{where}: unknown skill setting {key!r}")
-            current = getattr(config, key)
-            if isinstance(current, tuple):
-                value = tuple(float(v) for v in value)
-            elif isinstance(current, float):
-                value = float(value)
-            setattr(config, key, value)
-        return config
 
 
 @dataclass

@@ -30,16 +30,3 @@ GRASP_HELD = "/geff/grasp_held"
 SEEN_TARGETS = "/geff/seen_targets"
 VIEWS_DONE = "/geff/views_done"
 FAILURE = "/geff/failure"
-
-ALL = (
-    RECEPTACLE_CLUSTER,
-    BASE_GOAL,
-    BASE_PATH,
-    OBJECT_CLUSTER,
-    PART_CLUSTER,
-    GRASP_PLAN,
-    GRASP_HELD,
-    SEEN_TARGETS,
-    VIEWS_DONE,
-    FAILURE,
-)

@@ -103,16 +103,6 @@ class Planners(Protocol):
         ...
 
 
-class GraspPlanners(Protocol):
-    def grasp_reachable(self, T_map_base: NDArray[np.float64], q0: NDArray[np.float64], plan: GraspPlan, cancel: threading.Event) -> str | None:
-        """None if the arm can reach the pre-grasp and grasp poses from here; else why not."""
-        ...
-
-    def grasp_standoff(self, grid: SemanticGrid, plan: GraspPlan, robot_xy: tuple[float, float], standoff: float, cancel: threading.Event) -> BaseGoal | None:
-        """A base pose from which the arm achieves the grasp's approach at its point."""
-        ...
-
-
 def planners_for(ctx: Any) -> Planners:
     """The context's planners, building `MotionPlanners` on first use."""
     if ctx.planners is None:
