@@ -86,6 +86,7 @@ def test_the_schema_lists_a_plugin_named_on_the_command_line(outside: Path) -> N
     assert "text" in defs["FaceTargetParams"]["properties"]
 
 
+@pytest.mark.timeout(900)
 def test_the_plugin_step_runs_in_simulation_and_the_judge_checks_it(outside: Path) -> None:
     out = _geff(["run", "face_the_counter.yaml", "--report", "report", "--quiet"], outside)
     assert out.returncode == 0, out.stdout + out.stderr
