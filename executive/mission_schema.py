@@ -4,9 +4,10 @@ pydantic's schema describes the models after their `mode="before"` validators ha
 misses the shorthands the loader reads; they are added here:
 
 - `perception: geff` (a backend name for `{backend: geff}`);
-- a single text where a list of texts goes (`until: table`, `avoid: lawn`, `negatives: cup`);
+- a single text where a list of texts goes (`until: table`, `avoid: lawn`, `negatives: cup`:
+  every skill's `skills.spec.TextList`);
 - a step without parameters (`- grasp:`, i.e. `{grasp: null}`) for the steps whose parameters
-  all have defaults (`explore`, `wrist_multiview`, `grasp`);
+  all have defaults (`explore`, `wrist_multiview`, `part_query`, `grasp`, and any plugin's);
 - `task` or `steps`, not both (a `task` with an empty `steps` list is still accepted, as by the
   validator), and the perception `connect` endpoint's prefixes.
 
@@ -22,8 +23,8 @@ from __future__ import annotations
 import copy
 from typing import Any
 
-_TEXT_LISTS = {"ExploreParams": ("until", "negatives"), "NavigateToParams": ("avoid", "negatives"),
-               "SearchObjectParams": ("negatives",), "PartQueryParams": ("negatives",)}
+from skills.spec import ONE_OR_MANY
+
 _CONNECT_PATTERN = "^(tcp/|tls/|udp/|quic/|unixsock-stream/)"
 UNITS = "lengths m, times s (the run's clock), angles degrees (start.yaw, world files, --pose, --arm)"
 
@@ -58,9 +59,10 @@ def build_schema(pydantic_schema: dict[str, Any]) -> dict[str, Any]:
     """The mission schema from `Mission.model_json_schema()` (not modified)."""
     schema = copy.deepcopy(pydantic_schema)
     defs = schema["$defs"]
-    for model, keys in _TEXT_LISTS.items():
-        for key in keys:
-            defs[model]["properties"][key] = _text_or_list(defs[model]["properties"][key])
+    for model in defs.values():  # every skill's `TextList` (skills.spec), built-in or a plugin's
+        for key, prop in list(model.get("properties", {}).items()):
+            if prop.pop(ONE_OR_MANY, False):
+                model["properties"][key] = _text_or_list(prop)
     _optional_params(defs)
     backends = defs["PerceptionConfig"]["properties"]["backend"]["enum"]
     schema["properties"]["perception"] = {
