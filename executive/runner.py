@@ -349,9 +349,16 @@ def _tick_loop(mission: Mission, config: RunConfig, session: Session, tree: Miss
                     if config.max_time is not None and now - start >= config.max_time:
                         outcome, reason = "timeout", f"run time limit of {config.max_time:g} s reached"
                         break
-                    # A step never runs past the time limit: the last one is cut to what is left.
+                    # A step never runs past the time limit: the last one is cut to what is left, and
+                    # the run ends there (the simulation may keep a remainder below one control
+                    # cycle, so waiting for the clock to reach the limit exactly could never end).
+                    # The 1 µs margin keeps round-off from cutting an ordinary last step.
                     left = math.inf if config.max_time is None else start + config.max_time - now
-                    session.advance(min(period, left))
+                    if left + 1e-6 < period:
+                        session.advance(max(left, 0.0))
+                        outcome, reason = "timeout", f"run time limit of {config.max_time:g} s reached"
+                        break
+                    session.advance(period)
             except KeyboardInterrupt:
                 outcome, reason = "preempted", "interrupted (Ctrl-C)"
             except Exception as error:

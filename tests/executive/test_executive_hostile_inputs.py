@@ -226,3 +226,35 @@ def test_control_characters_in_errors_are_escaped(tmp_path, capsys) -> None:  # 
     code, _, err = _validate(capsys, str(path))
     assert code == 2 and "unknown step" in err
     assert "\x1b" not in err and "\x07" not in err and "\\x1b" in err
+
+
+class _CycleSession:
+    """A session whose clock moves in whole 0.1 s cycles, keeping the remainder (as the
+    simulation harness does with its control cycle). Sixty 0.1 s steps sum to 6 - 5e-15."""
+
+    def __new__(cls):  # type: ignore[no-untyped-def]
+        from executive_fakes import FakeSession
+
+        session = FakeSession()
+        pending = [0.0]
+        advance = session.advance
+
+        def in_cycles(dt: float) -> None:
+            pending[0] += dt
+            while pending[0] >= 0.1 - 1e-9:
+                pending[0] -= 0.1
+                advance(0.1)
+
+        session.advance = in_cycles  # type: ignore[method-assign]
+        return session
+
+
+@pytest.mark.timeout(120)
+def test_a_time_limit_inside_a_cycle_still_ends_the_run() -> None:
+    from executive.runner import RunConfig, run_mission
+    from executive_fakes import DriveSteps
+
+    mission = parse_mission("name: cycles\nrate_hz: 10\nsteps:\n  - navigate_to: {target: table}\n", "m.yaml")
+    result = run_mission(mission, RunConfig(progress=False, max_time=6.0), session=_CycleSession(),
+                         make_step=DriveSteps(distance=50.0))
+    assert result.outcome == "timeout" and 5.9 <= result.elapsed <= 6.2
