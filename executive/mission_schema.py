@@ -75,6 +75,7 @@ def build_schema(pydantic_schema: dict[str, Any]) -> dict[str, Any]:
     schema["title"] = "geff mission"
     schema["description"] = (schema.get("description", "") + f" Units: {UNITS}.").strip()
     schema["$comment"] = ("geff validate also checks what a schema cannot: the step order (wrist_multiview, "
-                          "part_query and grasp need a search_object after the last navigate_to/explore) and "
-                          "that a task text parses.")
+                          "part_query and grasp need a search_object after the last navigate_to/explore), "
+                          "that a task text parses, that the steps make sense (no grasping a person or the "
+                          "ground, no target that is also avoided), and the world's own file.")
     return schema

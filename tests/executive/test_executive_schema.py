@@ -3,6 +3,8 @@ and whether a task text parses), checked with jsonschema both ways over generate
 
 from __future__ import annotations
 
+import math
+
 import json
 from pathlib import Path
 from typing import Any
@@ -38,7 +40,8 @@ def mission_strategy(with_errors: bool) -> st.SearchStrategy[dict[str, Any]]:
 
 
     def number(lo: float, hi: float, open_lo: bool = False) -> st.SearchStrategy[Any]:
-        good = st.floats(lo, hi, exclude_min=open_lo, allow_nan=False) | st.integers(int(lo) + open_lo, int(hi))
+        first = math.ceil(lo) + (1 if open_lo and lo == math.ceil(lo) else 0)
+        good = st.floats(lo, hi, exclude_min=open_lo, allow_nan=False) | st.integers(first, math.floor(hi))
         bad = st.sampled_from([lo - 1, hi + 1, lo if open_lo else hi + 0.5]) | WRONG
         return mostly(good, bad)
 
@@ -55,8 +58,8 @@ def mission_strategy(with_errors: bool) -> st.SearchStrategy[dict[str, Any]]:
         "part_query": {"part": TEXT, "negatives": TEXTS},
         "grasp": {"method": mostly(st.just("open_push_close"), st.just("pinch"))},
     }
-    REQUIRED = {"navigate_to": "target", "search_object": "object", "part_query": "part"}
-    COMMON = {"retries": integer(0, 20), "timeout": number(0, 86_400, open_lo=True)}
+    REQUIRED = {"navigate_to": "target", "search_object": "object"}
+    COMMON = {"retries": integer(0, 20), "timeout": number(0.1, 86_400)}
     TASKS = ["grasp the mug by its handle on the kitchen counter", "go to the printer and stay off the lawn",
              "find the apple", "make me a sandwich", ""]
     # A step order that validate accepts, so that the structural checks decide most draws.
@@ -102,8 +105,8 @@ def mission_strategy(with_errors: bool) -> st.SearchStrategy[dict[str, Any]]:
         st.fixed_dictionaries({}, optional={
             "backend": mostly(st.sampled_from(["geff", "projection"]), st.just("nerf")),
             "connect": mostly(st.sampled_from(["tcp/127.0.0.1:7447", None]), st.just("http://x")),
-            "timeout": number(0, 100, open_lo=True),
-            "grid": st.fixed_dictionaries({}, optional={"resolution": number(0, 1, open_lo=True)}),
+            "timeout": number(0.01, 100),
+            "grid": st.fixed_dictionaries({}, optional={"resolution": number(0.01, 1)}),
         }),
     )
 
@@ -114,12 +117,12 @@ def mission_strategy(with_errors: bool) -> st.SearchStrategy[dict[str, Any]]:
             "world": TEXT,
             "perception": PERCEPTION,
             "retries": integer(0, 20),
-            "rate_hz": number(0, 1000, open_lo=True),
+            "rate_hz": number(0.1, 1000),
             "seed": st.one_of(st.none(), integer(0, 2**32 - 1)),
             "battery_min": number(0, 1),
             "description": mostly(st.one_of(st.none(), st.just("a run")), st.just("x" * 2001)),
-            "timeouts": st.fixed_dictionaries({}, optional={"explore": number(0, 86_400, open_lo=True),
-                                                            "mission": number(0, 86_400, open_lo=True)}),
+            "timeouts": st.fixed_dictionaries({}, optional={"explore": number(0.1, 86_400),
+                                                            "mission": number(0.1, 86_400)}),
             "start": st.fixed_dictionaries({"x": number(-1000, 1000), "y": number(-1000, 1000)},
                                            optional={"yaw": number(-360, 360)}),
         }
@@ -145,7 +148,9 @@ VALID = mission_strategy(with_errors=False)
 ANY = mission_strategy(with_errors=True)
 
 
-BEYOND_SCHEMA = ("needs an object located before it", "has nothing located to grasp")
+BEYOND_SCHEMA = ("needs an object located before it", "has nothing located to grasp",
+                 # the meaning checks (mission_loader.check_meaning): no schema says what a word means
+                 "is also an area to avoid", "does not say what to look for", "is a person", "is a region of ground")
 
 
 def _validate(data: dict[str, Any]) -> tuple[bool, bool]:
