@@ -93,6 +93,7 @@ class LivePage(RunWatcher):
         self._session: Any = None
         self._events: list[str] = []
         self._texts = RunTexts()
+        self._so_far = _SoFar()  # the path driven and the viewpoint events, for the map while running
         #: Set when a page first opens the event stream (tests pace a run on it).
         self.connected = threading.Event()
         self._closed = threading.Event()
@@ -107,9 +108,11 @@ class LivePage(RunWatcher):
         listeners = getattr(run_log, "listeners", None)
         if listeners is not None:
             listeners.append(self._texts)
+            listeners.append(self._so_far.event)
             listeners.append(self._event)
 
     def after_tick(self, now: float, tree: Any, session: Any) -> None:
+        self._so_far.pose(session)
         self.state.set("tree", tree_nodes(tree.root))
         step = tree.current_step()
         self.state.set("clock", {"t": round(now, 1), "step": step.label if step is not None else None})
@@ -118,7 +121,7 @@ class LivePage(RunWatcher):
             self._gather(now)
 
     def finish(self, result: Any) -> None:
-        deadline = time.monotonic() + 10.0
+        deadline = time.monotonic() + 60.0  # bounded: a busy machine draws slowly
         while self._layers_ready.is_set() and time.monotonic() < deadline:
             time.sleep(0.02)  # the renderer is drawing an earlier map
         self._gather(result.elapsed, result)
@@ -159,7 +162,8 @@ class LivePage(RunWatcher):
 
         try:
             allow = None if result is not None else self._texts.allow  # after the run: any text
-            self._layers = (now, gather_layers(self._mission, result, self._session, allow=allow))
+            run = result if result is not None else self._so_far
+            self._layers = (now, gather_layers(self._mission, run, self._session, allow=allow))
             self._layers_ready.set()
         except Exception as error:  # the page must never stop the run
             log.warning("live page: map layers: %s: %s", type(error).__name__, error)
@@ -181,12 +185,36 @@ class LivePage(RunWatcher):
         self.state.set("events", list(self._events))
 
 
+class _SoFar:
+    """What a RunResult holds for the map, gathered while the run goes on: `trajectory` (x, y,
+    yaw in `map`, one per tick) and the viewpoint `events` of the run log."""
+
+    KINDS = ("frontier", "object_approach", "base_goal")
+
+    def __init__(self) -> None:
+        self.trajectory: list[tuple[float, float, float]] = []
+        self.events: list[dict[str, Any]] = []
+
+    def pose(self, session: Any) -> None:
+        import math
+
+        try:
+            T = session.ctx.T_map_base()
+        except Exception:  # no pose yet
+            return
+        self.trajectory.append((float(T[0, 3]), float(T[1, 3]), math.atan2(float(T[1, 0]), float(T[0, 0]))))
+
+    def event(self, record: dict[str, Any]) -> None:
+        if record.get("event") in self.KINDS:
+            self.events.append(record)
+
+
 def _png(layers: Any) -> str:
     """The map layers as a base64 PNG (the report's map, smaller)."""
     from executive.run_map import draw_layers
 
     buffer = io.BytesIO()
-    draw_layers(buffer, layers, title="")  # type: ignore[arg-type]
+    draw_layers(buffer, layers, title="", dpi=80)  # type: ignore[arg-type]
     return base64.b64encode(buffer.getvalue()).decode("ascii")
 
 

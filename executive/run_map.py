@@ -228,8 +228,9 @@ def grid_rgba(layers: MapLayers) -> np.ndarray:
     return out
 
 
-def draw_layers(path: Path, layers: MapLayers, title: str = "") -> list[str]:
-    """Draw `layers` to `path` (PNG); every colour has a legend entry. Returns the entries."""
+def draw_layers(path: Path, layers: MapLayers, title: str = "", dpi: int = 110) -> list[str]:
+    """Draw `layers` to `path` (PNG, or a binary file object); every colour has a legend entry.
+    Returns the entries."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -286,7 +287,7 @@ def draw_layers(path: Path, layers: MapLayers, title: str = "") -> list[str]:
         # Below the map (beside it, a colour bar and a legend squeeze the map and read far apart).
         ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2, fontsize=8,
                   frameon=False)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
+    fig.savefig(path, dpi=dpi, bbox_inches="tight", format="png")
     plt.close(fig)
     return labels
 
