@@ -4,12 +4,14 @@ Drawn on stderr, refreshed at most `refresh_hz` times per wall second (the simul
 faster than real time; redrawing every tick would cost more than the physics). When stderr is
 not a terminal (CI, a pipe, a log file), lines go through the `geff.progress` logger instead: one
 per step change and one every `line_every_s` wall seconds while a step runs (what it is doing,
-run and wall time, the session's facts), so a long step is never silent; `-q` hides them.
+run and wall time, the session's facts), and from a heartbeat thread when a single tick has run
+that long (an arm plan on a loaded machine), so a log is never silent; `-q` hides them.
 """
 
 from __future__ import annotations
 
 import logging
+import threading
 import time
 from typing import Any
 
@@ -31,6 +33,8 @@ class Progress:
         self._live: Any = None
         self._last_draw = 0.0
         self._last_line = time.monotonic()
+        self._last_tick = time.monotonic()
+        self._stop = threading.Event()
         self.line_every_s = line_every_s  # wall s between lines when not on a terminal
         self._terminal = terminal  # None: ask rich whether stderr is a terminal
         self._last_step: str | None = None
@@ -49,9 +53,24 @@ class Progress:
 
             self._live = Live(self._render(0.0), console=self._console, refresh_per_second=8, transient=False)
             self._live.__enter__()
+        elif self.line_every_s >= 1.0:  # shorter intervals are for tests of update()'s own lines
+            self._heartbeat = threading.Thread(target=self._beat, name="geff-progress", daemon=True)
+            self._heartbeat.start()
         return self
 
+    def _beat(self) -> None:
+        """Off a terminal: a line when one tick has run for `line_every_s` wall seconds without
+        a line (a long plan or a loaded machine), so a log is never silent that long. Reads only
+        what `update` last wrote, never the tree (the tick loop owns it)."""
+        while not self._stop.wait(self.line_every_s / 2):
+            wall = time.monotonic()
+            if wall - self._last_line >= self.line_every_s and self._last_step is not None:
+                self._last_line = wall
+                log.info("[%7.1f s run, %6.1f s wall] %s (one tick for %.0f s)", self._elapsed,
+                         wall - self._wall0, self._last_step, wall - self._last_tick)
+
     def __exit__(self, *exc: Any) -> None:
+        self._stop.set()
         if self._live is not None:
             self._live.update(self._render(self._elapsed))
             self._live.__exit__(*exc)
@@ -63,6 +82,7 @@ class Progress:
         if not self.enabled:
             return
         self._elapsed = elapsed
+        self._last_tick = time.monotonic()
         step = self.tree.current_step()
         label = step.label if step is not None else None
         wall = time.monotonic()

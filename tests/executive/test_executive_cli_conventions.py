@@ -142,6 +142,24 @@ def test_a_progress_line_comes_only_after_its_interval(caplog) -> None:  # type:
     assert len([r for r in caplog.records if r.name == "geff.progress"]) == 1  # the step change only
 
 
+def test_a_tick_that_takes_long_still_gets_a_line(caplog) -> None:  # type: ignore[no-untyped-def]
+    import time
+
+    from executive.progress import Progress
+    from executive.tree import build_tree
+
+    mission = parse_mission(GOOD, "m.yaml")
+    session = FakeSession()
+    tree = build_tree(mission, session.ctx, make_step=DriveSteps())
+    tree.root.tick_once()
+    with caplog.at_level(logging.INFO, logger="geff.progress"):
+        with Progress(mission, tree, terminal=False, line_every_s=1.0) as progress:
+            progress.update(0.0, session, None)
+            time.sleep(2.6)  # one long tick: no update() call meanwhile
+    lines = [r.getMessage() for r in caplog.records if r.name == "geff.progress"]
+    assert any("one tick for" in line and "1 navigate_to" in line for line in lines), lines
+
+
 @pytest.mark.slow
 def test_quiet_keeps_the_text_models_loading_bar_off_stderr() -> None:
     """The sentence-transformers load draws tqdm's "Loading weights" unless geff's logging is set."""
