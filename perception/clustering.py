@@ -26,12 +26,19 @@ def _import_dbscan() -> Any:
     return DBSCAN
 
 
+def _prefetch_quietly() -> None:
+    try:
+        _import_dbscan()
+    except ImportError:  # e.g. racing another thread's import: the first use imports it again
+        pass
+
+
 def prefetch() -> None:
     """Import scikit-learn's DBSCAN in a daemon thread (once per process)."""
     global _prefetching
     with _prefetch_lock:
         if _prefetching is None:
-            _prefetching = threading.Thread(target=_import_dbscan, name="sklearn-import", daemon=True)
+            _prefetching = threading.Thread(target=_prefetch_quietly, name="sklearn-import", daemon=True)
             _prefetching.start()
 
 

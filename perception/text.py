@@ -236,10 +236,8 @@ class _ModelLoader:
     def _make(self) -> Any:
         os.environ.setdefault("HF_HUB_OFFLINE", "1")
         os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
-        try:
-            from sentence_transformers import SentenceTransformer
-        except ImportError as exc:  # pragma: no cover - declared dependency
-            raise PerceptionError("text encoder: sentence-transformers is not installed") from exc
+        from sentence_transformers import SentenceTransformer  # a declared dependency
+
         try:
             return SentenceTransformer(self.path, device=self.device, local_files_only=True)
         except Exception as exc:
@@ -254,7 +252,15 @@ class _ModelLoader:
     def model(self) -> Any:
         self.start()
         assert self._future is not None
-        return self._future.result()
+        try:
+            return self._future.result()
+        except ImportError:
+            # An import racing another thread's (Python may report a module-lock deadlock):
+            # the modules are half there by now; import once more, here.
+            with self._lock:
+                self._future = Future()
+                self._load()
+            return self._future.result()
 
 
 def _dim_from_files(path: str) -> int | None:

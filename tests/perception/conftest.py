@@ -14,7 +14,11 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 def text_encoder():
     from perception.text import make_text_encoder
 
-    return make_text_encoder()
+    encoder = make_text_encoder()
+    loader = getattr(encoder, "loader", None)
+    if loader is not None:  # the model loads in the background: wait here, not inside a timed call
+        loader.model()
+    return encoder
 
 
 @pytest.fixture(scope="session")
