@@ -64,20 +64,23 @@ def render_view_depth(model: GeffModel, ft: FrameTensors, rows: np.ndarray, cols
     return out.depth.numpy(), out.acc.numpy()
 
 
-def render_full_view_s(model: GeffModel, frame: RGBDFrame, features: np.ndarray | None, repeats: int = 3) -> float:
-    """Median wall time (s) to encode a frame and render depth at every pixel of the frame's own
-    resolution (160 x 120 for the head camera)."""
+def render_full_view_s(model: GeffModel, frame: RGBDFrame, features: np.ndarray | None,
+                       repeats: int = 3) -> tuple[float, float]:
+    """Median wall and CPU time (s) to encode a frame and render depth at every pixel of the
+    frame's own resolution (160 x 120 for the head camera)."""
     from dataclasses import replace
 
     ft = prepare_frame(frame, model.config, features)
     full = prepare_frame(frame, replace(model.config, image_height=frame.depth.shape[0], image_width=frame.depth.shape[1]), None)
     rr, cc = np.mgrid[0:full.hw[0], 0:full.hw[1]]
-    times = []
+    times, cpu = [], []
     for _ in range(repeats):
+        c0 = time.process_time()
         t0 = time.perf_counter()
         render_view_depth(model, ft, rr.ravel(), cc.ravel(), target=full)
         times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        cpu.append(time.process_time() - c0)
+    return statistics.median(times), statistics.median(cpu)
 
 
 def eval_pixels(depth: np.ndarray, count: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -155,17 +158,20 @@ def _latency(frames: Sequence[RGBDFrame], backend: str, text: Any, teacher: Any,
 
     cfg = PerceptionConfig(backend=backend, geff=geff)
     service = MapPerceptionService(make_backend(cfg, text.dim, text, teacher), text, teacher, cfg)
-    integ, query = [], []
+    integ, query, cpu = [], [], []
     service.query(["mug"])  # warm the text cache: the paper's latency is per frame, not per new word
     for f in frames:
+        c0 = time.process_time()
         t0 = time.perf_counter()
         service.integrate(f)
         t1 = time.perf_counter()
+        cpu.append(time.process_time() - c0)
         service.query(["mug"], ["wall", "floor"])
         t2 = time.perf_counter()
         integ.append(t1 - t0)
         query.append(t2 - t1)
     return {"integrate_ms": 1e3 * statistics.median(integ), "query_ms": 1e3 * statistics.median(query),
+            "integrate_cpu_ms": 1e3 * statistics.median(cpu),
             "frame_to_answer_s": statistics.median([a + b for a, b in zip(integ, query)]),
             "points": len(service.backend.point_map())}
 
@@ -274,8 +280,8 @@ def main(argv: list[str]) -> dict:
     if second:
         out["tworoom"] = {"views_file": str(args.views2), **evaluate_views(second, models, teacher, label_vectors, args.pixels)}
     f0 = frames[0]
-    out["render_full_view_s_geff"] = round(render_full_view_s(models["geff"], f0, teacher.features(f0).features,
-                                                                 max(1, args.render_repeats)), 3)
+    wall, cpu = render_full_view_s(models["geff"], f0, teacher.features(f0).features, max(1, args.render_repeats))
+    out["render_full_view_s_geff"], out["render_full_view_cpu_s_geff"] = round(wall, 3), round(cpu, 3)
     out["render_full_view_size"] = [int(f0.depth.shape[1]), int(f0.depth.shape[0])]
     if not args.no_latency:
         geff_lat = _latency(frames, "geff", text, teacher, {"checkpoint": args.checkpoint, "device": "cpu"})
@@ -284,6 +290,10 @@ def main(argv: list[str]) -> dict:
             "frame_to_answer_s": round(geff_lat["frame_to_answer_s"], 4),
             "integrate_ms_geff": round(geff_lat["integrate_ms"], 1), "query_ms_geff": round(geff_lat["query_ms"], 2),
             "integrate_ms_projection": round(proj_lat["integrate_ms"], 1), "query_ms_projection": round(proj_lat["query_ms"], 2),
+            # CPU time of this process (all its threads) per integrate: what wall time would be
+            # on an idle machine with one thread, since a shared CPU inflates wall time.
+            "integrate_cpu_ms_geff": round(geff_lat["integrate_cpu_ms"], 1),
+            "integrate_cpu_ms_projection": round(proj_lat["integrate_cpu_ms"], 1),
             "frame_to_answer_s_projection": round(proj_lat["frame_to_answer_s"], 4),
             "map_points_geff": geff_lat["points"], "map_points_projection": proj_lat["points"],
             "frame_size": [int(frames[0].depth.shape[1]), int(frames[0].depth.shape[0])],
