@@ -256,3 +256,23 @@ def test_train_runs_on_an_explicit_cpu_device_and_refuses_an_absent_one(tmp_path
         assert geff(args + ["--device", "cuda"]) == 2
         assert "--device cuda: not usable here" in capsys.readouterr().err
     assert geff(args + ["--device", "cpu", "--hard-fraction", "1.5"]) == 2
+
+
+# -- the benchmark's figures --------------------------------------------------------------------------
+
+def test_evaluate_views_reports_table3_with_the_large_error_fraction_and_its_causes(frames, teacher) -> None:  # type: ignore[no-untyped-def]
+    from perception.geff.bench import evaluate_views
+
+    model = GeffModel(_config()).eval()
+    labels = sorted({lab[0] for f in frames for lab in f.segmentation.labels.values()})
+    vectors = dict(zip(labels, teacher.text.encode(labels)))
+    with torch.no_grad():
+        out = evaluate_views(frames[:1], {"geff": model}, teacher, vectors, pixels=150)
+    for name in ("geff", "nearest", "bilinear"):
+        assert out[f"depth_l2_{name}"] >= out[f"depth_mae_{name}"] >= 0
+        assert 0.0 <= out[f"depth_large_error_fraction_{name}"] <= 1.0
+    breakdown = out["depth_error_breakdown_geff"]
+    assert breakdown["large_fraction"] == pytest.approx(out["depth_large_error_fraction_geff"], abs=1e-4)
+    assert sum(breakdown[c] for c in diagnostics.CAUSES) == pytest.approx(breakdown["large_fraction"], abs=1e-4)
+    assert out["depth_l2_ratio_geff_to_bilinear"] == pytest.approx(out["depth_l2_geff"] / out["depth_l2_bilinear"], rel=0.01)
+    assert -1.0 <= out["feature_cosine_geff"] <= 1.0
