@@ -18,4 +18,7 @@ demo: $(VENV)/.installed
 test: $(VENV)/.installed
 	$(PY) -m pytest -q
 
-.PHONY: venv demo test
+lint: $(VENV)/.installed
+	$(VENV)/bin/ruff check .
+
+.PHONY: venv demo test lint

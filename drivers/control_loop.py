@@ -8,7 +8,6 @@ In simulation nobody starts the thread: the lock-step stepper calls `step()` aft
 from __future__ import annotations
 
 import abc
-
 import logging
 import threading
 from dataclasses import dataclass

@@ -15,9 +15,8 @@ import math
 from dataclasses import dataclass, field
 
 from drivers.clock import Clock
-from drivers.codecs import CodecError
+from drivers.codecs import CodecError, mit
 from drivers.codecs import gom8010 as go
-from drivers.codecs import mit
 from drivers.control_loop import DriverCore
 from drivers.messages import FaultKind, LimitError
 from drivers.transport import Transport

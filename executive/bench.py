@@ -61,8 +61,8 @@ class _Idle(py_trees.behaviour.Behaviour):
 
 def _idle_step(step: str, params: Mapping[str, Any], ctx: Any) -> py_trees.behaviour.Behaviour:
     """A step shaped like the skills' (a recovery node over the skill and its recoveries)."""
-    from skills.registry import make_recoveries
     from skills.recoveries import with_recoveries
+    from skills.registry import make_recoveries
 
     n_recoveries = len(make_recoveries(step, params, ctx))
     return with_recoveries(_Idle(f"Idle:{step}"), [_Idle(f"Recovery{i}") for i in range(n_recoveries)])

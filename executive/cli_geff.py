@@ -85,7 +85,6 @@ def tworoom_world(seed: int):  # type: ignore[no-untyped-def]
     far from the training heights (0.5-0.92 m): low benches and coffee tables (0.30-0.45 m) and
     tall cabinets and shelves (1.10-1.60 m), a few objects on them. Seeded, deterministic.
     """
-    import math
 
     import numpy as np
 
@@ -191,9 +190,9 @@ def sim_frame_sequences(worlds: str, n_sequences: int, frames: int, seed: int,
 
 
 def _views(args: argparse.Namespace) -> int:
-    from perception.geff.dataset import save_frames
-
     from dataclasses import replace
+
+    from perception.geff.dataset import save_frames
 
     seqs = sim_frame_sequences(args.worlds, args.views, 1, args.seed, held_out=True)
     save_frames(args.out, [replace(s[0], frame_id=f"heldout-{i}-{s[0].frame_id}") for i, s in enumerate(seqs)])

@@ -25,6 +25,7 @@ from perception.config import PerceptionConfig
 from skills.registry import load_plugins, registry_version, specs
 from skills.spec import MIN_TIMEOUT_S, SkillSpec, StepParams, Text
 
+
 class _Strict(BaseModel):
     # allow_inf_nan=False: NaN and inf are refused as such ("should be a finite number"), not
     # by a range check that NaN fails with a misleading bound. strict: `retries: true` or

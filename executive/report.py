@@ -15,7 +15,6 @@ import json
 from pathlib import Path
 from typing import Any
 
-
 from executive.mission import Mission, step_name
 from executive.runlog import _jsonable
 from executive.tree import MissionTree, write_tree_pictures

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from executive.run_map import COLOURS, grid_layers, gather_layers
+from executive.run_map import COLOURS, gather_layers, grid_layers
 from executive.watch import RunTexts, RunWatcher, camera_taps
 
 log = logging.getLogger("geff.rerun")

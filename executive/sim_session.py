@@ -17,6 +17,7 @@ import numpy as np
 from executive.mission import Mission, step_name, step_params
 from sim.judge import Goal, Judge
 
+
 def mission_goal(mission: Mission) -> Goal:
     """What the mission's steps ask, for the simulator's judge: each step's spec says which goal
     fields it sets (`SkillSpec.goal`); later steps override, `avoid` accumulates."""

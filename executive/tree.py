@@ -226,7 +226,8 @@ def tree_to_dot(root: py_trees.behaviour.Behaviour) -> str:
 def write_tree_pictures(root: py_trees.behaviour.Behaviour, stem: str) -> tuple[str, str]:
     """Write STEM.dot and STEM.svg; returns their paths. SVG through graphviz when installed,
     else drawn with matplotlib (executive.tree_picture)."""
-    from executive.tree_picture import dot_to_svg, draw_tree_svg, tree_to_dot as dot
+    from executive.tree_picture import dot_to_svg, draw_tree_svg
+    from executive.tree_picture import tree_to_dot as dot
 
     dot_path, svg_path = f"{stem}.dot", f"{stem}.svg"
     text = dot(root)

@@ -34,7 +34,14 @@ from numpy.typing import NDArray
 
 from drivers.camera import RGBDFrame
 from perception import codec
-from perception.types import Cluster, PerceptionError, PerceptionService, PerceptionUnavailable, QueryResult, SemanticGrid
+from perception.types import (
+    Cluster,
+    PerceptionError,
+    PerceptionService,
+    PerceptionUnavailable,
+    QueryResult,
+    SemanticGrid,
+)
 
 PREFIX = "geff/perception"
 _ROBOT = re.compile(r"^[A-Za-z0-9_\-]+$")

@@ -26,7 +26,15 @@ from perception.scoring import cosine_similarity, merge_prompts, softmax_relevan
 from perception.teachers import Teacher, make_teacher
 from perception.text import TextEncoder, make_text_encoder
 from perception.types import Cluster, PerceptionError, PerceptionService, QueryResult, SemanticGrid
-from perception.validation import MAX_TEXT_CHARS, MAX_TEXTS, check_cluster, check_frame, check_points, check_positive, check_texts
+from perception.validation import (
+    MAX_TEXT_CHARS,
+    MAX_TEXTS,
+    check_cluster,
+    check_frame,
+    check_points,
+    check_positive,
+    check_texts,
+)
 
 
 class MapPerceptionService:

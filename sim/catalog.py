@@ -23,10 +23,10 @@ from sim.world_spec import (
     WorldSpecError,
     check_world,
     footprint,
-    rectangles_overlap,
-    wall_pieces,
     load_world_file,
     parse_world,
+    rectangles_overlap,
+    wall_pieces,
 )
 
 DEFAULT_WORLD = "kitchen"

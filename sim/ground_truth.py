@@ -6,8 +6,8 @@ tests read it to check outcomes from simulator state.
 
 from __future__ import annotations
 
-from numpy.typing import NDArray
 import numpy as np
+from numpy.typing import NDArray
 
 from sim.world import Contact, Grasp, SimWorld
 

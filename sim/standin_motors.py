@@ -11,9 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from drivers.clock import Clock
-from drivers.codecs import CodecError
+from drivers.codecs import CodecError, mit
 from drivers.codecs import gom8010 as go
-from drivers.codecs import mit
 from drivers.transport import Transport
 
 

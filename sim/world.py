@@ -39,8 +39,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from sim.pinch import FIXED_JAW, JawBox, JawContact, Pinch, find_pinch
 from sim.model_builder import ARM, BuiltModel, RobotConfig, StaticScene, build_model, build_static_scene
+from sim.pinch import JawBox, JawContact, Pinch, find_pinch
 from sim.world_spec import Person, WorldSpec
 
 CLOSING_MARGIN = 0.02  # rad: the gripper counts as closing while its target is this far beyond q

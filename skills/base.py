@@ -16,7 +16,6 @@ A skill is a py_trees behaviour with:
 from __future__ import annotations
 
 import abc
-
 from typing import Any, ClassVar
 
 import py_trees

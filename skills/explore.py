@@ -17,6 +17,7 @@ import threading
 from typing import Sequence
 
 from py_trees.common import Status
+from pydantic import Field
 
 from drivers.transforms import yaw_of
 from perception.types import Cluster
@@ -24,11 +25,8 @@ from skills import keys
 from skills.base import Skill, SkillFailure
 from skills.base_moves import BaseMove, ctx_planners
 from skills.context import RobotContext
-from pydantic import Field
-
 from skills.registry import register
-from skills.spec import SkillSpec, StepParams, Text, TextList
-
+from skills.spec import SkillSpec, StepParams, TextList
 
 SPIN_RATE = 0.5  # rad/s, turning in place to seed an empty map
 

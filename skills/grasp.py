@@ -15,20 +15,17 @@ Reads: GRASP_PLAN. Writes: GRASP_HELD.
 from __future__ import annotations
 
 import threading
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from py_trees.common import Status
+from pydantic import Field
 
 from skills import keys
 from skills.arm_moves import ArmMove
 from skills.base import Skill, SkillFailure
 from skills.base_moves import ctx_planners
 from skills.context import RobotContext
-from typing import Literal
-
-from pydantic import Field
-
 from skills.registry import register
 from skills.spec import SkillSpec, StepParams
 

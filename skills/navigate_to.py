@@ -22,6 +22,7 @@ from typing import Sequence
 
 import numpy as np
 from py_trees.common import Status
+from pydantic import Field
 
 from drivers.transforms import se2, yaw_of
 from perception.types import Cluster
@@ -29,8 +30,6 @@ from skills import keys
 from skills.base import Skill
 from skills.base_moves import BaseMove, ctx_planners
 from skills.context import RobotContext
-from pydantic import Field
-
 from skills.registry import register
 from skills.spec import SkillSpec, StepParams, Text, TextList
 

@@ -18,14 +18,13 @@ from typing import Sequence
 
 import numpy as np
 from py_trees.common import Status
+from pydantic import Field
 
 from perception.types import Cluster
 from skills import keys
 from skills.base import Skill, SkillFailure
 from skills.base_moves import BaseMove, ctx_planners
 from skills.context import RobotContext
-from pydantic import Field
-
 from skills.registry import register
 from skills.spec import SkillSpec, StepParams, Text, TextList
 

@@ -40,6 +40,7 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import NDArray
 from py_trees.common import Status
+from pydantic import Field
 
 from drivers.transforms import yaw_of
 from perception.types import Cluster
@@ -48,8 +49,6 @@ from skills.arm_moves import ArmMove
 from skills.base import Skill, SkillFailure
 from skills.base_moves import BaseMove, ctx_planners
 from skills.context import RobotContext
-from pydantic import Field
-
 from skills.registry import register
 from skills.spec import SkillSpec, StepParams, Text, TextList
 
@@ -375,7 +374,6 @@ class SearchObject(Skill):
         reachable from anywhere free: the search goes on (another instance may turn up) and
         fails at the end with the reason."""
         self.ctx.base.stop()
-        planners = ctx_planners(self.ctx)
         T_map_base = self.ctx.T_map_base()
         if not self.approach:
             return self._success(candidates[0])

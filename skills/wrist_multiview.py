@@ -19,6 +19,7 @@ import threading
 
 import numpy as np
 from py_trees.common import Status
+from pydantic import Field
 
 from drivers.camera import RGBDFrame
 from skills import keys
@@ -26,8 +27,6 @@ from skills.arm_moves import ArmMove
 from skills.base import Skill, SkillFailure
 from skills.base_moves import ctx_planners
 from skills.context import RobotContext
-from pydantic import Field
-
 from skills.registry import register
 from skills.spec import SkillSpec, StepParams
 

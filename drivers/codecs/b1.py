@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import enum
 import functools
-import math
 import struct
 from dataclasses import dataclass, field, fields
 from typing import Any, Callable

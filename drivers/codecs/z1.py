@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import enum
 import functools
-import math
 import struct
 from dataclasses import dataclass
 from typing import Literal, Union

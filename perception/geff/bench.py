@@ -249,11 +249,11 @@ def main(argv: list[str]) -> dict:
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     torch.set_grad_enabled(False)
 
+    from dataclasses import replace
+
     from perception.config import TeacherConfig
     from perception.teachers import make_teacher
     from perception.text import make_text_encoder
-
-    from dataclasses import replace
 
     def views(path: str, tag: str) -> list[RGBDFrame]:
         # Views from several walks may repeat a camera's frame ids; the service wants unique ones.

@@ -5,9 +5,9 @@ from __future__ import annotations
 from typing import Iterable, Sequence
 
 from drivers.camera import RGBDFrame
+from perception.geff import synthetic
 from perception.geff.config import GeffConfig
 from perception.geff.encoder import FrameTensors, prepare_frame
-from perception.geff import synthetic
 from perception.teachers import Teacher
 
 

@@ -8,11 +8,11 @@ import numpy as np
 import torch
 from torch import nn
 
+from perception.geff import rendering
 from perception.geff.config import GeffConfig
 from perception.geff.decoders import AppearanceDecoder, FieldCache, GeometryDecoder, NeighbourIndex
 from perception.geff.encoder import FrameEncoder, FrameTensors
 from perception.geff.latents import LatentCloud
-from perception.geff import rendering
 
 
 @dataclass

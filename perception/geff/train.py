@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from perception.geff import losses, rendering
-from perception.geff.checkpoint import load_checkpoint, read_checkpoint, save_checkpoint
+from perception.geff.checkpoint import load_checkpoint, save_checkpoint
 from perception.geff.config import GeffConfig
 from perception.geff.encoder import FrameTensors
 from perception.geff.model import GeffModel

@@ -19,7 +19,6 @@ from sim.kinematic_plant import KinematicBasePlant
 from sim.standins import B1ControllerConfig, B1HighLevelController
 
 
-
 @pytest.fixture
 def sim_clock() -> SimClock:
     return SimClock()

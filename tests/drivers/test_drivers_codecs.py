@@ -12,8 +12,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from drivers.codecs import B1CodecError, CodecError, MotorCodecError, Z1CodecError
-from drivers.codecs import b1, gom8010, mit, z1
+from drivers.codecs import B1CodecError, CodecError, MotorCodecError, Z1CodecError, b1, gom8010, mit, z1
 from drivers.codecs.crc import crc16_kermit, unitree_crc32, unitree_crc32_encrypted
 
 VECTORS = json.loads((Path(__file__).resolve().parents[1] / "data" / "unitree_vectors.json").read_text())

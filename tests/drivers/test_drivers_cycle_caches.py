@@ -16,8 +16,7 @@ from hypothesis import strategies as st
 
 from drivers.b1 import B1Base
 from drivers.clock import SimClock
-from drivers.codecs import B1CodecError, Z1CodecError, last_frame_memo, message_builder
-from drivers.codecs import b1, z1
+from drivers.codecs import B1CodecError, Z1CodecError, b1, last_frame_memo, message_builder, z1
 from drivers.messages import FaultKind
 from drivers.transport import memory_pair
 from drivers.z1 import Z1Arm, clip_float

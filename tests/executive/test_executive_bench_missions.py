@@ -4,8 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from executive.bench_missions import INDOOR_WORLDS, PART_TASKS, Trial, plan_trials, randomised_world, summarise
-from executive.bench_missions import _rng_for
+from executive.bench_missions import (
+    INDOOR_WORLDS,
+    PART_TASKS,
+    Trial,
+    _rng_for,
+    plan_trials,
+    randomised_world,
+    summarise,
+)
 
 
 def test_the_default_plan_covers_table_one_and_the_qualitative_tasks() -> None:

@@ -10,12 +10,12 @@ import sys
 from pathlib import Path
 
 import pytest
+from executive_fakes import DriveSteps, FakeSession
 
 from executive.cli import main
 from executive.exit_codes import Exit
 from executive.mission_loader import parse_mission
 from executive.runner import PhaseResult, RunError, RunResult
-from executive_fakes import DriveSteps, FakeSession
 
 ROOT = Path(__file__).resolve().parents[2]
 GOOD = "name: m\nworld: kitchen\nsteps:\n  - navigate_to: {target: table}\n"

@@ -178,8 +178,9 @@ def test_a_task_naming_a_receptacle_the_world_lacks_is_refused_before_moving(cap
 
 
 def test_max_time_is_enforced_inside_a_step() -> None:
-    from executive.runner import RunConfig, run_mission
     from executive_fakes import DriveSteps, FakeSession
+
+    from executive.runner import RunConfig, run_mission
 
     mission = parse_mission("name: slow\nrate_hz: 0.1\nsteps:\n  - navigate_to: {target: table}\n", "m.yaml")
     result = run_mission(mission, RunConfig(progress=False, max_time=2.0), session=FakeSession(),
@@ -251,8 +252,9 @@ class _CycleSession:
 
 @pytest.mark.timeout(120)
 def test_a_time_limit_inside_a_cycle_still_ends_the_run() -> None:
-    from executive.runner import RunConfig, run_mission
     from executive_fakes import DriveSteps
+
+    from executive.runner import RunConfig, run_mission
 
     mission = parse_mission("name: cycles\nrate_hz: 10\nsteps:\n  - navigate_to: {target: table}\n", "m.yaml")
     result = run_mission(mission, RunConfig(progress=False, max_time=6.0), session=_CycleSession(),

@@ -12,13 +12,13 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
 from browser import dump_dom, not_blank, screenshot
+from executive_fakes import FakeSession, GradientCamera, looking_steps
+
 from executive.cli_view import parse_endpoint
 from executive.live_page import LivePage
 from executive.mission_loader import parse_mission
 from executive.runner import RunConfig, run_mission
-from executive_fakes import FakeSession, GradientCamera, looking_steps
 
 MISSION = "name: live\nsteps:\n  - navigate_to: {target: table}\n  - search_object: {object: mug}\n  - grasp:\n"
 

@@ -7,10 +7,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from executive.mission import Mission, mission_json_schema, step_name
+from executive.mission_loader import MissionError, load_mission, mission_to_yaml, parse_mission
 
 # The built-in steps, in the order of the paper's pipeline (the stable mission contract).
 STEP_NAMES = ("explore", "navigate_to", "search_object", "wrist_multiview", "part_query", "grasp")
-from executive.mission_loader import MissionError, load_mission, mission_to_yaml, parse_mission
 
 GOOD = """\
 name: mug-by-handle

@@ -8,14 +8,15 @@ import re
 from pathlib import Path
 
 import numpy as np
-import pydot
 import py_trees
+import pydot
 from py_trees.common import Status
 
 from executive.mission_loader import parse_mission
 from executive.run_map import AVOIDED_ALPHA, COLOURS, MapLayers, Viewpoint, _blend, draw_layers, viewpoints_from
 from executive.tree import build_tree, display_context, tree_to_dot
-from executive.tree_picture import STATUS_FILL, draw_tree_svg, tree_to_dot as status_dot
+from executive.tree_picture import STATUS_FILL, draw_tree_svg
+from executive.tree_picture import tree_to_dot as status_dot
 from perception.types import Cluster, SemanticGrid
 
 MISSION = """\

@@ -6,13 +6,12 @@ from __future__ import annotations
 from collections import defaultdict
 from pathlib import Path
 
-import numpy as np
 import pytest
+from executive_fakes import FakeSession, GradientCamera, looking_steps
 
 from executive.cli import main
 from executive.mission_loader import parse_mission
 from executive.runner import RunConfig, run_mission
-from executive_fakes import FakeSession, GradientCamera, looking_steps
 
 rr = pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402

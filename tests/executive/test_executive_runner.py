@@ -7,10 +7,11 @@ import os
 import signal
 from pathlib import Path
 
+from executive_fakes import DriveSteps, FakeSession
+
 from executive.mission_loader import parse_mission
 from executive.runlog import read_log
 from executive.runner import RunConfig, run_mission
-from executive_fakes import DriveSteps, FakeSession
 
 MISSION = """\
 name: runner-test

@@ -10,11 +10,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from executive_fakes import DriveSteps, FakeSession
 
 from executive.mission_loader import parse_mission
 from executive.runlog import read_log
 from executive.runner import RunConfig, RunError, run_mission
-from executive_fakes import DriveSteps, FakeSession
 
 MISSION = "name: kept\nrate_hz: 10\nsteps:\n  - navigate_to: {target: table}\n"
 

@@ -3,9 +3,8 @@ and whether a task text parses), checked with jsonschema both ways over generate
 
 from __future__ import annotations
 
-import math
-
 import json
+import math
 from pathlib import Path
 from typing import Any
 

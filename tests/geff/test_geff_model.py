@@ -5,13 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from perception.geff import rendering
 from perception.geff.config import GeffConfig
 from perception.geff.encoder import grid_pixels
 from perception.geff.latents import LatentCloud
 from perception.geff.model import GeffModel
-from perception.geff import rendering
 
 
 def test_a_frame_becomes_at_most_max_latents_points_on_its_surfaces(small_config, tensors, scene) -> None:  # type: ignore[no-untyped-def]

@@ -7,7 +7,6 @@ import pytest
 import torch
 
 from perception.geff import rendering
-
 from perception.geff.model import GeffModel
 from perception.geff.train import ExamplePool, Trainer, TrainOptions, example_loss, write_loss_curve
 

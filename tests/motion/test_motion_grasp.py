@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from drivers.transforms import is_rigid
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from drivers.transforms import is_rigid
 from motion.grasp import GraspError, gripper_angle_for_gap, linear_joint_path, max_jaw_gap, plan_grasp, span, z1_jaws
 from motion.z1_kinematics import Z1Kinematics
 

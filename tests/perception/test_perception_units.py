@@ -12,7 +12,13 @@ from perception.config import ProjectionConfig
 from perception.projection import ProjectionBackend, VoxelStore, pack_keys, unpack_keys
 from perception.scoring import cosine_similarity, merge_prompts, softmax_relevance
 from perception.teachers import SimulatedTeacher, TeacherFeatures
-from perception.text import CachedTextEncoder, EmbeddingStore, cache_dir, make_text_encoder, sentence_transformer_encoder
+from perception.text import (
+    CachedTextEncoder,
+    EmbeddingStore,
+    cache_dir,
+    make_text_encoder,
+    sentence_transformer_encoder,
+)
 from perception.types import PerceptionError
 
 # -- text -----------------------------------------------------------------------------------

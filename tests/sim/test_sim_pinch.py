@@ -15,7 +15,8 @@ import pytest
 from conftest import move_arm, solve_ik
 from scipy.spatial.transform import Rotation
 
-from motion.grasp import max_jaw_gap as max_gap, z1_jaws
+from motion.grasp import max_jaw_gap as max_gap
+from motion.grasp import z1_jaws
 from sim.pinch import FIXED_JAW, JawBox, JawContact, find_pinch
 from sim.world import SimWorld
 from sim.world_spec import parse_world

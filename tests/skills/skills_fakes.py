@@ -159,7 +159,6 @@ def run(behaviour, ctx: RobotContext, clock: SimClock, seconds: float, dt: float
 # -- planners, perception with content, an arm that moves ---------------------------------------
 
 from drivers.messages import JointTrajectory  # noqa: E402
-
 from perception.types import Cluster, SemanticGrid  # noqa: E402
 from skills.planning import BaseGoal, GraspPlan  # noqa: E402
 

@@ -7,6 +7,7 @@ import threading
 import py_trees
 import pytest
 from py_trees.common import Status
+from skills_fakes import fake_context, run
 
 from skills import keys
 from skills.base import Skill
@@ -15,7 +16,6 @@ from skills.recoveries import BackUp, LookAround, RecoveryNode, is_recoverable
 from skills.registry import StepError, make_skill, make_step, step_names
 from skills.timing import ClockTimeout
 from skills.worker import Cancelled, Worker, check_cancelled
-from skills_fakes import fake_context, run
 
 
 @pytest.fixture(autouse=True)

@@ -12,6 +12,7 @@ import numpy as np
 import py_trees
 import pytest
 from py_trees.common import Status
+from skills_fakes import cluster_at, run_scene, scene_context
 
 from skills import keys
 from skills.explore import Explore
@@ -21,7 +22,6 @@ from skills.part_query import PartQuery
 from skills.recoveries import RecoveryNode
 from skills.search_object import LOOK_FRAMES, SearchObject
 from skills.wrist_multiview import WristMultiview
-from skills_fakes import cluster_at, run_scene, scene_context
 
 
 @pytest.fixture(autouse=True)

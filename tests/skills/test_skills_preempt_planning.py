@@ -9,6 +9,7 @@ import threading
 import numpy as np
 import py_trees
 from py_trees.common import Status
+from skills_fakes import MovingArm, fake_context
 
 from drivers.transforms import from_rotation_translation
 from motion.collision import Box, CollisionScene
@@ -17,7 +18,6 @@ from skills.arm_moves import ArmMove
 from skills.base import Skill
 from skills.motion_planners import MotionPlanners
 from skills.worker import Cancelled, Worker
-from skills_fakes import MovingArm, fake_context
 
 START = np.array([-1.2, 2.5, -1.2, -0.3, 0.0, 0.0])
 GOAL = START * [-1, 1, 1, 1, 1, 1]  # on the far side of a wall with no way through

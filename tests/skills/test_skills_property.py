@@ -7,6 +7,7 @@ import py_trees
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from py_trees.common import Status
+from skills_fakes import cluster_at, scene_context
 
 from skills import keys
 from skills.explore import Explore
@@ -16,7 +17,6 @@ from skills.part_query import PartQuery
 from skills.recoveries import BackUp, LookAround
 from skills.search_object import SearchObject
 from skills.wrist_multiview import WristMultiview
-from skills_fakes import cluster_at, scene_context
 
 
 def _world(ctx):

@@ -6,10 +6,10 @@ import numpy as np
 import py_trees
 import pytest
 from py_trees.common import Status
+from skills_fakes import fake_context, run
 
 from perception.types import SemanticGrid
 from skills.recoveries import BackUp
-from skills_fakes import fake_context, run
 
 RES = 0.05
 

@@ -14,6 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from py_trees.common import Status
+from skills_fakes import ScenePerception, cluster_at, run_scene, scene_context
 
 from perception.types import Cluster
 from skills import keys
@@ -24,7 +25,6 @@ from skills.search_object import (
     near_receptacle,
     receptacle_footprint,
 )
-from skills_fakes import ScenePerception, cluster_at, run_scene, scene_context
 
 
 @pytest.fixture(autouse=True)

@@ -13,10 +13,10 @@ import pytest
 from py_trees.common import Status
 
 from skills import keys
-from skills.guards import guarded
 from skills.explore import Explore
-from skills.navigate_to import NavigateTo
 from skills.grasp import OpenPushCloseGrasp
+from skills.guards import guarded
+from skills.navigate_to import NavigateTo
 from skills.part_query import PartQuery
 from skills.search_object import SearchObject
 from skills.wrist_multiview import WristMultiview
