@@ -15,6 +15,8 @@ import argparse
 import asyncio
 import base64
 import json
+import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -47,7 +49,8 @@ def main() -> int:
     grpc, web, devtools = 9878, 9098, 9334
     viewer = subprocess.Popen([sys.executable, "-m", "rerun", "--serve-web", "--bind", "127.0.0.1",
                                "--port", str(grpc), "--web-viewer-port", str(web), args.recording],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True)  # `python -m rerun` runs the viewer as a child
     profile = tempfile.mkdtemp()
     source = urllib.parse.quote(f"rerun+http://127.0.0.1:{grpc}/proxy", safe="")
     url = f"http://127.0.0.1:{web}/?url={source}&renderer=webgl"
@@ -73,10 +76,11 @@ def main() -> int:
         print(args.out)
         return 0
     finally:
-        for process in (browser, viewer):
-            if process is not None:
-                process.terminate()
-                process.wait(10)
+        if browser is not None:
+            browser.terminate()
+            browser.wait(10)
+        os.killpg(viewer.pid, signal.SIGTERM)  # the wrapper and the viewer it started
+        viewer.wait(10)
 
 
 if __name__ == "__main__":
