@@ -203,6 +203,11 @@ class GeffBackend:
         self._parts = new_parts if self._parts is None or not len(self.cloud) else {
             k: None if v is None else torch.cat([self._parts[k], v]) for k, v in new_parts.items()}  # type: ignore[index]
         self.cloud = self.cloud.union(new) if len(self.cloud) else new
+        # `union` numbers the new latents after the newest survivor; follow it (a counter of our
+        # own drifted once carving removed the newest latents, and later frames were not decoded).
+        total = len(self.cloud)
+        new = self.cloud.select(torch.arange(total - n, total, device=self.device))
+        self._next_order = int(self.cloud.order.max().item()) + 1
         self._merge_size = np.concatenate([self._merge_size, np.full(n, size)])
         self._keep(self.cloud.merge_index(self._merge_size))
         if len(self.cloud) > cfg.max_latents:  # oldest first out

@@ -276,3 +276,24 @@ def test_evaluate_views_reports_table3_with_the_large_error_fraction_and_its_cau
     assert sum(breakdown[c] for c in diagnostics.CAUSES) == pytest.approx(breakdown["large_fraction"], abs=1e-4)
     assert out["depth_l2_ratio_geff_to_bilinear"] == pytest.approx(out["depth_l2_geff"] / out["depth_l2_bilinear"], rel=0.01)
     assert -1.0 <= out["feature_cosine_geff"] <= 1.0
+
+
+def test_a_frame_after_its_predecessor_was_carved_away_is_still_decoded(teacher) -> None:  # type: ignore[no-untyped-def]
+    """The scene latent renumbers new latents after its newest survivor; the backend must follow
+    that numbering (it kept its own counter, and after the newest latents were carved the next
+    frames' points were checked against the wrong ids and not decoded)."""
+    from perception.geff.backend import GeffBackend, GeffBackendConfig
+
+    views = synthetic.orbit_sequence(synthetic.random_scene(6), 3, seed=6, intrinsics=CameraIntrinsics.from_hfov(64, 48, 87.0))
+    backend = GeffBackend(GeffBackendConfig(carve=False), DIM, model=GeffModel(_config()).eval())
+    backend.integrate(views[0], teacher.features(views[0]))
+    first = int(backend.cloud.order.max())
+    backend.integrate(views[1], teacher.features(views[1]))
+    backend._drop((backend.cloud.order > first).cpu().numpy())  # as if the next view saw through all of them
+    before = len(backend.point_map().points)
+    backend.integrate(views[2], teacher.features(views[2]))
+    owners = backend._owner
+    assert len(backend.point_map().points) > before
+    assert np.isin(owners, backend.cloud.order.cpu().numpy()).all()
+    newest = backend.cloud.order > first
+    assert np.isin(backend.cloud.order[newest].cpu().numpy(), owners).mean() > 0.5
