@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from drivers import b1_model
 from drivers.transforms import Matrix4, se2
 from motion.collision import ArmCollision
 from motion.grid_planner import GridPath, GridPlanner
@@ -26,9 +27,9 @@ from motion.ik import IKOptions, IKResult, reach
 from motion.z1_kinematics import Z1Kinematics
 from perception.types import SemanticGrid
 
-B1_STAND_HEIGHT = 0.58
+B1_STAND_HEIGHT = b1_model.STAND_HEIGHT
 """Height (m) of `base_link` above the floor when the B1 stands (HighCmd bodyHeight 0)."""
-B1_FOOTPRINT_HALF = (0.5, 0.25)
+B1_FOOTPRINT_HALF = b1_model.FOOTPRINT_HALF
 """Half length and half width (m) of the B1 body's footprint about `base_link`."""
 
 

@@ -26,6 +26,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from drivers import b1_model
 from drivers.transforms import Matrix4, invert, transform_points
 from motion.z1_kinematics import Z1Kinematics
 
@@ -119,7 +120,7 @@ def _takes_max_distance(fn: DistanceFn | None) -> bool:
         return False
 
 
-B1_BODY = Box(size=np.array([1.0, 0.5, 0.24]), T_map_box=np.eye(4))
+B1_BODY = Box(size=np.array(b1_model.BODY_SIZE), T_map_box=np.eye(4))
 """The B1 body as a box in `base_link` (the arm stands on its top face, 0.12 m up)."""
 
 

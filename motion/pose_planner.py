@@ -31,9 +31,10 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from drivers import b1_model
 from perception.types import SemanticGrid
 
-B1_BODY_HALF = (0.5, 0.25)
+B1_BODY_HALF = b1_model.FOOTPRINT_HALF
 """Half length and half width (m) of the B1 body about `base_link` (as `motion.base_goal`)."""
 
 _MOVES = ((0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1), (-1, 0), (-1, 1))  # (di, dj)

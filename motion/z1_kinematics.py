@@ -19,17 +19,10 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from drivers import z1_model
+from drivers import b1_model, z1_model
 from drivers.transforms import Matrix4
 
-DEFAULT_T_BASE_ARM: Matrix4 = np.array(
-    [
-        [1.0, 0.0, 0.0, 0.20],
-        [0.0, 1.0, 0.0, 0.00],
-        [0.0, 0.0, 1.0, 0.12],
-        [0.0, 0.0, 0.0, 1.0],
-    ]
-)
+DEFAULT_T_BASE_ARM: Matrix4 = b1_model.T_base_arm()
 """Default mount: on top of the B1 body, 0.20 m ahead of and 0.12 m above `base_link`
 (the body centre), facing forward. An assumption; pass the measured mount instead."""
 

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from drivers import z1_model
+from drivers import b1_model, z1_model
 from sim.ground_rays import GroundPlan
 from sim.object_library import ResolvedObject, resolve
 from sim.world_spec import GeomSpec, Receptacle, WorldSpec
@@ -52,17 +52,15 @@ class RobotConfig:
     0.12 m above `base_link`); `standing_height` is the B1 body centre above the floor.
     """
 
-    standing_height: float = 0.58
-    body_half_extents: tuple[float, float, float] = (0.5, 0.25, 0.12)
-    legs_half_extents: tuple[float, float, float] = (0.42, 0.24, 0.23)
+    standing_height: float = b1_model.STAND_HEIGHT
+    body_half_extents: tuple[float, float, float] = b1_model.BODY_HALF
+    legs_half_extents: tuple[float, float, float] = b1_model.LEGS_HALF
     base_mass: float = 50.0
-    T_base_arm: NDArray[np.float64] = field(default_factory=lambda: _translation(0.20, 0.0, 0.12))
-    # Head camera: at the front of the body on a short mast, pitched down (base_link frame).
-    head_camera_pos: tuple[float, float, float] = (0.45, 0.0, 0.45)
-    head_camera_pitch: float = math.radians(20.0)
-    # Wrist camera under the gripper stator (the last link), below the fixed jaw, looking along it.
-    wrist_camera_pos: tuple[float, float, float] = (0.05, 0.0, -0.04)
-    wrist_camera_pitch: float = 0.0
+    T_base_arm: NDArray[np.float64] = field(default_factory=b1_model.T_base_arm)
+    head_camera_pos: tuple[float, float, float] = b1_model.HEAD_CAMERA_POS
+    head_camera_pitch: float = b1_model.HEAD_CAMERA_PITCH
+    wrist_camera_pos: tuple[float, float, float] = b1_model.WRIST_CAMERA_POS
+    wrist_camera_pitch: float = b1_model.WRIST_CAMERA_PITCH
     arm_rest: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     # Velocity servo of the planar base: force = kv * (v_target - v), clipped.
     base_kv: float = 4000.0

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drivers import b1_model
 from drivers.camera import RGBDFrame
 from sim.object_library import resolve
 from sim.world_spec import WorldSpec
@@ -76,7 +77,7 @@ def top_down(world: WorldSpec, out: str | Path, dpi: int = 110) -> Path:
         ax.plot(*pts[0], "s", color="#c03030", zorder=7)
         ax.annotate(f"{p.name} (t={p.start_time:g}s)", tuple(pts[0]), xytext=(3, -9), textcoords="offset points", fontsize=6, color="#c03030")
     rx, ry, ryaw = world.robot_start
-    ax.fill(*_rect(rx, ry, 1.0, 0.5, math.radians(ryaw)).T, color="#2050c0", alpha=0.6, zorder=6)
+    ax.fill(*_rect(rx, ry, *b1_model.BODY_SIZE[:2], math.radians(ryaw)).T, color="#2050c0", alpha=0.6, zorder=6)
     ax.arrow(rx, ry, 0.6 * math.cos(math.radians(ryaw)), 0.6 * math.sin(math.radians(ryaw)), width=0.04, color="#2050c0", zorder=7)
     ax.set_xlim(x0 - 0.3, x1 + 0.3)
     ax.set_ylim(y0 - 0.3, y1 + 0.3)

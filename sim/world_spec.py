@@ -18,6 +18,8 @@ from typing import Any, Literal, Sequence
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from drivers import b1_model
+
 GroundLabel = Literal["floor", "lawn", "road", "carpet", "tile", "sidewalk"]
 ReceptacleKind = Literal["table", "counter", "shelf", "desk", "cart", "car_trunk", "cabinet", "bench"]
 GeomType = Literal["box", "cylinder", "capsule", "sphere", "ellipsoid"]
@@ -271,7 +273,7 @@ def _path(loc: Sequence[Any]) -> str:
     return ".".join(str(p) for p in loc)
 
 
-ROBOT_FOOTPRINT = (1.0, 0.5)  # m, the B1 body's length and width (sim.model_builder.RobotConfig)
+ROBOT_FOOTPRINT = b1_model.BODY_SIZE[:2]  # m, the B1 body's length and width (drivers.b1_model)
 
 
 def footprint(cx: float, cy: float, length: float, width: float, yaw: float) -> list[tuple[float, float]]:
