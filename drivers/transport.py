@@ -302,24 +302,3 @@ class UdpTransport:
         if not self._closed:
             self._closed = True
             self._sock.close()
-
-
-def __getattr__(name: str):  # type: ignore[no-untyped-def]
-    # Re-export the other carriers lazily: python-can and pyserial load only when used.
-    if name == "SerialTransport":
-        from drivers.transport_serial import SerialTransport
-
-        return SerialTransport
-    if name == "FrameFinder":
-        from drivers.transport_serial import FrameFinder
-
-        return FrameFinder
-    if name == "CanTransport":
-        from drivers.transport_can import CanTransport
-
-        return CanTransport
-    if name in ("FaultyTransport", "FaultConfig"):
-        from drivers import transport_faults
-
-        return getattr(transport_faults, name)
-    raise AttributeError(f"module 'drivers.transport' has no attribute {name!r}")

@@ -213,9 +213,7 @@ class HardwareSession:
             from drivers.transport import UdpTransport
             from drivers.z1 import Z1Arm  # type: ignore[import-not-found]
             from perception.service import make_perception
-            from skills.context import RobotContext, SkillConfig
-            from skills.hardware import B1Handle, Z1Handle
-            from skills.worker import Worker
+            from skills.context import build_context, mission_config
         except ImportError as error:
             raise RunError(f"hardware support is incomplete: {error}") from None
         clock = WallClock()
@@ -228,11 +226,10 @@ class HardwareSession:
         opened += [base, arm]
         perception_config = dict(mission.perception.model_dump(exclude_defaults=True))
         perception_config.update(config.perception or {})
-        ctx = RobotContext(
-            base=B1Handle(base.start()), arm=Z1Handle(arm.start()), head_camera=cameras["head"],
-            wrist_camera=cameras.get("wrist"), perception=make_perception(perception_config), clock=clock,
-            log=log, config=SkillConfig(tick_period=1.0 / mission.rate_hz, battery_low_soc=100.0 * mission.battery_min), worker=Worker(deterministic=False),
-            T_base_arm=config.T_base_arm.matrix(),
+        ctx = build_context(
+            base.start(), arm.start(), cameras["head"], cameras.get("wrist"), make_perception(perception_config),
+            clock, config.T_base_arm.matrix(), config=mission_config(mission.rate_hz, mission.battery_min),
+            log=log, deterministic=False,
         )
         holder["ctx"] = ctx
         return cls(config, ctx, [base, arm], list(cameras.values()))

@@ -77,9 +77,7 @@ class SimSession:
         (or its text) applied to both driver links."""
         from perception.service import make_perception
         from sim.harness import SimHarness
-        from skills.context import RobotContext, SkillConfig
-        from skills.hardware import B1Handle, Z1Handle
-        from skills.worker import Worker
+        from skills.context import build_context, mission_config
 
         kwargs: dict[str, Any] = {"seed": mission.seed or 0}
         if image_size is not None:
@@ -92,20 +90,11 @@ class SimSession:
                 from executive.faults import apply_faults, parse_faults
 
                 apply_faults(harness, parse_faults(faults) if isinstance(faults, str) else faults, mission.seed or 0)
-            ctx = RobotContext(
-                base=B1Handle(harness.base),
-                arm=Z1Handle(harness.arm),
-                head_camera=harness.head_camera,
-                wrist_camera=harness.wrist_camera,
-                perception=make_perception(_teacher_seeded(mission.perception, mission.seed or 0)),
-                clock=harness.clock,
-                config=SkillConfig(tick_period=1.0 / mission.rate_hz,
-                                   battery_low_soc=100.0 * mission.battery_min),
-                worker=Worker(deterministic=True),
-                T_base_arm=harness.T_base_arm,
+            ctx = build_context(
+                harness.base, harness.arm, harness.head_camera, harness.wrist_camera,
+                make_perception(_teacher_seeded(mission.perception, mission.seed or 0)), harness.clock,
+                harness.T_base_arm, config=mission_config(mission.rate_hz, mission.battery_min), log=log,
             )
-            if log is not None:
-                ctx.log = log
         except BaseException:
             _close(harness)
             raise

@@ -70,26 +70,17 @@ def build_mock_robot(
     """
     from sim.catalog import load_world
     from sim.harness import SimHarness
-    from skills.context import RobotContext, SkillConfig
-    from skills.hardware import B1Handle, Z1Handle
-    from skills.worker import Worker
+    from skills.context import build_context
 
     spec = load_world(world)
     if start is not None:
         spec = spec.model_copy(update={"robot_start": tuple(float(v) for v in start)})
     harness = SimHarness(spec, seed=seed, image_size=image_size)
     events: list[tuple[str, dict]] = []
-    ctx = RobotContext(
-        base=B1Handle(harness.base),
-        arm=Z1Handle(harness.arm),
-        head_camera=harness.head_camera,
-        wrist_camera=harness.wrist_camera,
-        perception=SwitchablePerception(_perception(perception if perception is not None else KIT_PERCEPTION)),
-        clock=harness.clock,
-        log=lambda name, fields: events.append((name, dict(fields))),
-        config=SkillConfig(),
-        worker=Worker(deterministic=True),
-        T_base_arm=harness.T_base_arm,
+    ctx = build_context(
+        harness.base, harness.arm, harness.head_camera, harness.wrist_camera,
+        SwitchablePerception(_perception(perception if perception is not None else KIT_PERCEPTION)),
+        harness.clock, harness.T_base_arm, log=lambda name, fields: events.append((name, dict(fields))),
     )
     return MockRobot(ctx=ctx, harness=harness, events=events)
 
