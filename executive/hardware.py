@@ -136,7 +136,7 @@ WRIST_LINK = "link06"  # the Z1's last link, which carries the wrist camera
 
 def _open_camera(name: str, config: CameraConfig, pose: Callable[[], np.ndarray]) -> Any:
     """The camera driver for `config` (drivers.realsense), or RunError saying what is missing."""
-    from executive.runner import RunError
+    from executive.session import RunError
 
     try:
         from drivers.realsense import RealSenseCamera, RealSenseError
@@ -180,7 +180,7 @@ class HardwareSession:
 
     @classmethod
     def open(cls, mission: Mission, path: Path, log: Callable[[str, Mapping[str, Any]], None]) -> "HardwareSession":
-        from executive.runner import RunError
+        from executive.session import RunError
 
         try:
             config = load_robot_config(path)
@@ -199,7 +199,7 @@ class HardwareSession:
 
     @classmethod
     def _open(cls, mission: Mission, config: RobotConfig, log: Any, opened: list[Any]) -> "HardwareSession":
-        from executive.runner import RunError
+        from executive.session import RunError
 
         holder: dict[str, Any] = {}
         poses = _camera_poses(config, holder)

@@ -35,14 +35,10 @@ from py_trees.common import Status
 
 from executive.mission import Mission
 from executive.runlog import RunLog
-from executive.session import Session
+from executive.session import RunError, Session
 from executive.tree import MakeStep, MissionTree, build_tree, failure_reason
 from executive.watch import guarded
 from perception.types import PerceptionError
-
-
-class RunError(RuntimeError):
-    """The run could not start (bad world, robot config, ...); nothing moved."""
 
 
 @dataclass

@@ -18,6 +18,10 @@ from __future__ import annotations
 from typing import Any, Protocol
 
 
+class RunError(RuntimeError):
+    """The run could not start (bad world, robot config, ...); nothing moved."""
+
+
 class Session(Protocol):
     """A robot (simulated or real) with its clock, for one run."""
 
