@@ -149,7 +149,7 @@ ANY = mission_strategy(with_errors=True)
 
 BEYOND_SCHEMA = ("needs an object located before it", "has nothing located to grasp",
                  # the meaning checks (mission_loader.check_meaning): no schema says what a word means
-                 "is also an area to avoid", "does not say what to look for", "is a person", "is a region of ground")
+                 "also an area to avoid", "does not say what to look for", "is a person", "is a region of ground")
 
 
 def _validate(data: dict[str, Any]) -> tuple[bool, bool]:
