@@ -163,12 +163,12 @@ def test_a_tick_that_takes_long_still_gets_a_line(caplog) -> None:  # type: igno
 @pytest.mark.slow
 def test_quiet_keeps_the_text_models_loading_bar_off_stderr() -> None:
     """The sentence-transformers load draws tqdm's "Loading weights" unless geff's logging is set."""
-    code = ("import sys; from executive.logs import configure; configure(-1 if sys.argv[1] == 'q' else 0);"
+    code = ("from executive.logs import configure; configure(-1);"
             "from perception.text import sentence_transformer_encoder as s; print(s().dim)")
     env = {**os.environ, "PYTHONPATH": str(ROOT), "HF_HUB_OFFLINE": "1"}
-    for flag in ("q", "default"):
-        done = subprocess.run([sys.executable, "-c", code, flag], capture_output=True, text=True, env=env,
-                              timeout=240, cwd=ROOT)
-        assert done.returncode == 0, done.stderr
-        assert done.stdout.strip() == "384"
-        assert "Loading weights" not in done.stderr and "it/s" not in done.stderr, done.stderr
+    env.pop("HF_HUB_DISABLE_PROGRESS_BARS", None)
+    env.pop("TQDM_DISABLE", None)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=240, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "384"
+    assert "Loading weights" not in done.stderr and "it/s" not in done.stderr, done.stderr
