@@ -412,7 +412,7 @@ def _mission_or_task_error(parsed: ParsedTask, name: str | None, world: str) -> 
 
 def _check_sense(parsed: ParsedTask, mission: Mission) -> None:
     """Refuse a task that parses but makes no sense (a target also avoided, a person to grasp)."""
-    from executive.mission_loader import check_meaning
+    from executive.meaning import check_meaning
 
     problems = check_meaning(mission)
     if problems:
@@ -422,7 +422,7 @@ def _check_sense(parsed: ParsedTask, mission: Mission) -> None:
 
 def parse_task(text: str, name: str | None = None, world: str = "kitchen") -> ParsedTask:
     """Parse a task text; returns its fields and mission. TaskParseError when not understood,
-    too long for the mission's limits, or meaningless (see `mission_loader.check_meaning`)."""
+    too long for the mission's limits, or meaningless (see `executive.meaning.check_meaning`)."""
     if not isinstance(text, str):
         raise TaskParseError(f"a task must be text, not {type(text).__name__}")
     if len(text) > MAX_TASK_CHARS:

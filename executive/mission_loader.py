@@ -17,48 +17,16 @@ checks the mission's world too (`executive.world_check`).
 from __future__ import annotations
 
 import difflib
-from dataclasses import dataclass
 from pathlib import Path as FsPath
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Callable
 
 from pydantic import BaseModel, ValidationError
 
+from executive.meaning import check_meaning
 from executive.mission import Mission, step_name, step_names, validate_mission
+from executive.mission_issues import MissionError, MissionIssue, format_field
 from executive.safe_yaml import LocatedData, YamlInputError, load_located, read_regular_file
 from skills.registry import PluginError, specs
-
-
-@dataclass(frozen=True)
-class MissionIssue:
-    """One problem in a mission file. `line` is 1-based; `field` a dotted path ('' for the file)."""
-
-    source: str
-    line: int
-    field: str
-    message: str
-
-    def __str__(self) -> str:
-        where = f"{self.source}:{self.line}"
-        return f"{where}: {self.field}: {self.message}" if self.field else f"{where}: {self.message}"
-
-
-class MissionError(ValueError):
-    """A mission file failed validation; `issues` holds every problem found."""
-
-    def __init__(self, issues: Sequence[MissionIssue]) -> None:
-        self.issues = list(issues)
-        super().__init__("\n".join(str(i) for i in self.issues))
-
-
-def format_field(loc: Iterable[str | int]) -> str:
-    """('steps', 2, 'navigate_to', 'target') -> 'steps[2].navigate_to.target'."""
-    out = ""
-    for part in loc:
-        if isinstance(part, int):
-            out += f"[{part}]"
-        else:
-            out += f".{part}" if out else str(part)
-    return out
 
 
 def _normalise_loc(loc: tuple[Any, ...]) -> tuple[Any, ...]:
@@ -170,57 +138,6 @@ def _order_message(name: str, missing: list[str], writers: dict[str, list[str]],
     if grasp:
         return f"{name} has nothing located to grasp (add {adds}, and part_query for a part,{where})"
     return f"{name} needs {_what(key)} before it (add a {adds} step{where})"
-#: Words for people: never something to grasp.
-PERSON_WORDS = frozenset({"person", "people", "man", "men", "woman", "women", "child", "children", "kid", "kids",
-                          "human", "humans", "boy", "girl", "baby", "someone", "somebody", "pedestrian",
-                          "passer-by", "operator", "me", "you", "him", "her", "them", "us"})
-#: Words for the ground: a region to walk on or avoid, never something to grasp.
-GROUND_WORDS = frozenset({"floor", "lawn", "road", "carpet", "tile", "sidewalk", "ground", "grass", "rug",
-                          "street", "pavement", "driveway", "field", "parking lot", "path"})
-#: Words that do not say what the object is.
-VAGUE_WORDS = frozenset({"thing", "things", "object", "objects", "stuff", "something", "anything", "item",
-                         "items", "it", "one", "whatever", "that", "this"})
-
-
-def _same_place(a: str, b: str) -> bool:
-    return " ".join(a.lower().split()) == " ".join(b.lower().split())
-
-
-def check_meaning(mission: Mission) -> list[tuple[tuple[Any, ...], str]]:
-    """Missions that parse but make no sense, as (loc, message): see the module docstring."""
-    problems: list[tuple[tuple[Any, ...], str]] = []
-    avoided: list[str] = []
-    for index, step in enumerate(mission.steps):
-        name = step_name(step)
-        params = getattr(step, name)
-        loc = ("steps", index, name)
-        if name == "navigate_to":
-            avoided = list(params.avoid)
-            if any(_same_place(params.target, area) for area in avoided):
-                problems.append(((*loc, "avoid"), f"the target '{params.target}' is also an area to avoid: "
-                                                  "the robot cannot go there and stay off it"))
-        elif name == "search_object":
-            head = params.object.lower().split()[-1]
-            if params.object.lower() in VAGUE_WORDS or head in VAGUE_WORDS:
-                problems.append(((*loc, "object"), f"'{params.object}' does not say what to look for; name the "
-                                                   "object (e.g. 'the red mug')"))
-            if params.within is not None and any(_same_place(params.within, a) for a in avoided):
-                problems.append(((*loc, "within"), f"'{params.within}' is where the object is and also an area "
-                                                   "to avoid"))
-        elif name == "grasp":
-            located = next((s for s in reversed(mission.steps[:index]) if step_name(s) == "search_object"), None)
-            if located is None:
-                continue
-            text = located.search_object.object.lower()
-            head = text.split()[-1]
-            if head in PERSON_WORDS or text in PERSON_WORDS:
-                problems.append((loc, f"'{located.search_object.object}' is a person: the robot never grasps people"))
-            elif head in GROUND_WORDS or text in GROUND_WORDS:
-                problems.append((loc, f"'{located.search_object.object}' is a region of ground, not an object to "
-                                      "grasp"))
-    return problems
-
-
 def validate_data(located: LocatedData, source: str) -> Mission:
     """Validate plain data (with lines) into a Mission with its steps resolved; MissionError."""
     if not isinstance(located.data, dict):

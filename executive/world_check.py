@@ -15,7 +15,7 @@ import os
 from typing import Any
 
 from executive.mission import Mission, step_name
-from executive.mission_loader import MissionIssue
+from executive.mission_issues import MissionIssue
 from executive.safe_yaml import YamlInputError, load_located, read_regular_file
 
 #: World files are bigger than missions (many objects), still a few tens of kB.

@@ -197,7 +197,7 @@ def test_any_sequence_of_well_formed_steps_either_validates_or_names_the_step_th
         assert [step_name(s) for s in mission.steps] == [step_name_of(s) for s in steps]
 
 
-from executive.mission_loader import VAGUE_WORDS  # noqa: E402
+from executive.meaning import VAGUE_WORDS  # noqa: E402
 
 
 def step_name_of(step: dict) -> str:  # type: ignore[type-arg]

@@ -148,7 +148,7 @@ ANY = mission_strategy(with_errors=True)
 
 
 BEYOND_SCHEMA = ("needs an object located before it", "has nothing located to grasp",
-                 # the meaning checks (mission_loader.check_meaning): no schema says what a word means
+                 # the meaning checks (executive.meaning.check_meaning): no schema says what a word means
                  "also an area to avoid", "does not say what to look for", "is a person", "is a region of ground")
 
 
