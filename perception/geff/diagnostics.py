@@ -23,8 +23,7 @@ import numpy as np
 import torch
 from scipy.ndimage import maximum_filter, minimum_filter
 
-from perception.geff.encoder import FrameTensors, grid_shape, pixel_rays
-from perception.geff.losses import depth_normals
+from perception.geff.encoder import FrameTensors, depth_normals, grid_shape, pixel_rays
 
 CAUSES = ("silhouette_front", "silhouette_behind", "grazing", "border", "escaped", "front", "other")
 

@@ -174,11 +174,34 @@ class FrameEncoder(nn.Module):
         """Surface spacing (m) between neighbouring latent pixels: depth x grid stride / focal,
         stretched by 1 / cos(incidence) from the depth image's normal (at most 4x), so patches on
         floors seen at grazing angles still meet."""
-        from perception.geff.losses import depth_normals  # geometry helper shared with the losses
-
         gh, gw = grid_shape(ft.hw, self.config.max_latents)
         stride = 0.5 * (ft.hw[0] / gh / ft.K[1, 1] + ft.hw[1] / gw / ft.K[0, 0])  # m per m of depth
         n = depth_normals(ft)[rows, cols]
         view = torch.nn.functional.normalize(pixel_rays(ft.K, rows, cols), dim=-1)
         cos = (n * view).sum(-1).abs().where(n.norm(dim=-1) > 0.5, torch.ones_like(z))
         return z * stride / cos.clamp_min(0.25)
+
+
+def _one_sided(p: torch.Tensor, dim: int) -> torch.Tensor:
+    """Per pixel, the forward or backward difference along `dim`, whichever changes depth less:
+    at a depth discontinuity that is the side on the pixel's own surface."""
+    fwd = torch.zeros_like(p)
+    bwd = torch.zeros_like(p)
+    if dim == 1:
+        fwd[:, :-1] = p[:, 1:] - p[:, :-1]
+        bwd[:, 1:] = p[:, 1:] - p[:, :-1]
+    else:
+        fwd[:-1] = p[1:] - p[:-1]
+        bwd[1:] = p[1:] - p[:-1]
+    use_fwd = (fwd[..., 2].abs() < bwd[..., 2].abs()) & (fwd.abs().sum(-1) > 0) | (bwd.abs().sum(-1) == 0)
+    return torch.where(use_fwd[..., None], fwd, bwd)
+
+
+def depth_normals(ft: FrameTensors) -> torch.Tensor:
+    """(H, W, 3) camera-frame unit normals from depth (one-sided differences, so edges keep
+    their own surface's normal; zeros where depth is missing)."""
+    H, W = ft.hw
+    rows, cols = torch.meshgrid(torch.arange(H, device=ft.depth.device), torch.arange(W, device=ft.depth.device), indexing="ij")
+    p = pixel_rays(ft.K, rows.reshape(-1), cols.reshape(-1)).reshape(H, W, 3) * ft.depth[..., None]
+    n = F.normalize(torch.cross(_one_sided(p, 1), _one_sided(p, 0), dim=-1), dim=-1)
+    return torch.where((ft.depth > 0)[..., None], n, torch.zeros_like(n))

@@ -11,32 +11,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from perception.geff.encoder import FrameTensors, pixel_rays
-
-
-def _one_sided(p: torch.Tensor, dim: int) -> torch.Tensor:
-    """Per pixel, the forward or backward difference along `dim`, whichever changes depth less:
-    at a depth discontinuity that is the side on the pixel's own surface."""
-    fwd = torch.zeros_like(p)
-    bwd = torch.zeros_like(p)
-    if dim == 1:
-        fwd[:, :-1] = p[:, 1:] - p[:, :-1]
-        bwd[:, 1:] = p[:, 1:] - p[:, :-1]
-    else:
-        fwd[:-1] = p[1:] - p[:-1]
-        bwd[1:] = p[1:] - p[:-1]
-    use_fwd = (fwd[..., 2].abs() < bwd[..., 2].abs()) & (fwd.abs().sum(-1) > 0) | (bwd.abs().sum(-1) == 0)
-    return torch.where(use_fwd[..., None], fwd, bwd)
-
-
-def depth_normals(ft: FrameTensors) -> torch.Tensor:
-    """(H, W, 3) camera-frame unit normals from depth (one-sided differences, so edges keep
-    their own surface's normal; zeros where depth is missing)."""
-    H, W = ft.hw
-    rows, cols = torch.meshgrid(torch.arange(H, device=ft.depth.device), torch.arange(W, device=ft.depth.device), indexing="ij")
-    p = pixel_rays(ft.K, rows.reshape(-1), cols.reshape(-1)).reshape(H, W, 3) * ft.depth[..., None]
-    n = F.normalize(torch.cross(_one_sided(p, 1), _one_sided(p, 0), dim=-1), dim=-1)
-    return torch.where((ft.depth > 0)[..., None], n, torch.zeros_like(n))
+from perception.geff.encoder import depth_normals  # noqa: F401  (re-exported: the losses' geometry)
 
 
 def sdf_loss(sdf: torch.Tensor, t: torch.Tensor, depth: torch.Tensor, scale: torch.Tensor,
