@@ -189,12 +189,19 @@ class B1Base(DriverCore):
             self._velocity_stale = False
         return out
 
-    def set_body_pose(self, body_height: float = 0.0, roll: float = 0.0, pitch: float = 0.0, yaw: float = 0.0) -> tuple[float, float, float, float]:
+    def set_body_pose(
+        self, body_height: float = 0.0, roll: float = 0.0, pitch: float = 0.0, yaw: float = 0.0
+    ) -> tuple[float, float, float, float]:
         """Force-stand with a body height delta (m from 0.58 m) and euler angles (rad), clamped.
         Returns the commanded (body_height, roll, pitch, yaw)."""
         _finite("set_body_pose", body_height=body_height, roll=roll, pitch=pitch, yaw=yaw)
         lim = self.config.limits
-        out = (_clamp(body_height, lim.body_height), _clamp(roll, lim.roll), _clamp(pitch, lim.pitch), _clamp(yaw, lim.yaw))
+        out = (
+            _clamp(body_height, lim.body_height),
+            _clamp(roll, lim.roll),
+            _clamp(pitch, lim.pitch),
+            _clamp(yaw, lim.yaw),
+        )
         with self._lock:
             self._check_fault()
             if out != (body_height, roll, pitch, yaw):

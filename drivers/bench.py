@@ -127,7 +127,9 @@ def loop_timings(duration_s: float) -> dict[str, Any]:
         "loop_period_p50_ms": float(np.percentile(periods_ms, 50)) if len(periods_ms) else None,
         "loop_period_p99_ms": float(np.percentile(periods_ms, 99)) if len(periods_ms) else None,
         "loop_period_max_ms": float(np.max(periods_ms)) if len(periods_ms) else None,
-        "loop_jitter_p99_ms": float(np.percentile(np.abs(periods_ms - period * 1000.0), 99)) if len(periods_ms) else None,
+        "loop_jitter_p99_ms": float(np.percentile(np.abs(periods_ms - period * 1000.0), 99))
+        if len(periods_ms)
+        else None,
         "loop_cycles": cycles,
         "loop_cycles_expected": expected,
         "loop_cycles_missed": max(expected - cycles, 0),

@@ -60,7 +60,9 @@ def _check_command(name: str, cmd: MotorCommand, q_limits: Range, max_velocity: 
     if abs(cmd.tau) > max_torque:
         raise LimitError(f"{name}.command: |tau| = {abs(cmd.tau)} N m exceeds {max_torque}")
     if not 0 <= cmd.kp <= max_kp or not 0 <= cmd.kd <= max_kd:
-        raise LimitError(f"{name}.command: kp {cmd.kp} must be in [0, {max_kp:.4g}] and kd {cmd.kd} in [0, {max_kd:.4g}]")
+        raise LimitError(
+            f"{name}.command: kp {cmd.kp} must be in [0, {max_kp:.4g}] and kd {cmd.kd} in [0, {max_kd:.4g}]"
+        )
 
 
 # ============================================================================== GO-M8010-6
@@ -112,7 +114,9 @@ class GoM8010Motor(DriverCore):
         """Output-side PD + feed-forward target; refresh faster than `command_timeout_s`."""
         cfg, g = self.config, self.config.gear_ratio
         cmd = MotorCommand(q, dq, tau, kp, kd)
-        _check_command(self.name, cmd, cfg.q_limits, cfg.max_velocity, cfg.max_torque, go.GAIN_MAX * g * g, go.GAIN_MAX * g * g)
+        _check_command(
+            self.name, cmd, cfg.q_limits, cfg.max_velocity, cfg.max_torque, go.GAIN_MAX * g * g, go.GAIN_MAX * g * g
+        )
         with self._lock:
             self._check_fault()
             self._cmd, self._cmd_time = cmd, self.clock.now()
@@ -121,7 +125,9 @@ class GoM8010Motor(DriverCore):
         cfg, g = self.config, self.config.gear_ratio
         if cmd is None:  # damping: the safe state
             return go.GoCommand(cfg.motor_id, go.MotorStatusMode.FOC, 0.0, 0.0, 0.0, 0.0, cfg.damping_kd / (g * g))
-        return go.GoCommand(cfg.motor_id, go.MotorStatusMode.FOC, cmd.tau / g, cmd.dq * g, cmd.q * g, cmd.kp / (g * g), cmd.kd / (g * g))
+        return go.GoCommand(
+            cfg.motor_id, go.MotorStatusMode.FOC, cmd.tau / g, cmd.dq * g, cmd.q * g, cmd.kp / (g * g), cmd.kd / (g * g)
+        )
 
     def _cycle(self) -> None:
         now = self.clock.now()
@@ -141,9 +147,15 @@ class GoM8010Motor(DriverCore):
             self._state_time = now
             self.stats.states_received += 1
             if reply.error == go.MotorFault.OVERHEAT or reply.temperature > cfg.max_temperature_c:
-                self._raise_fault(FaultKind.OVER_TEMPERATURE, f"temperature {reply.temperature} degC, error {reply.error}")
+                self._raise_fault(
+                    FaultKind.OVER_TEMPERATURE, f"temperature {reply.temperature} degC, error {reply.error}"
+                )
             elif reply.error != go.MotorFault.OK:
-                name = go.MotorFault(reply.error).name if reply.error in go.MotorFault._value2member_map_ else str(reply.error)
+                name = (
+                    go.MotorFault(reply.error).name
+                    if reply.error in go.MotorFault._value2member_map_
+                    else str(reply.error)
+                )
                 self._raise_fault(FaultKind.MOTOR_ERROR, f"motor error {name}")
         if cfg.motor_id != go.BROADCAST_ID:
             reference = max(t for t in (self._state_time, self._watch_from) if t is not None)
@@ -238,7 +250,9 @@ class MitMotor(DriverCore):
     def command(self, q: float = 0.0, dq: float = 0.0, tau: float = 0.0, kp: float = 0.0, kd: float = 0.0) -> None:
         """Position rad, velocity rad/s, torque N m, gains; outside the ranges -> LimitError."""
         r = self.config.ranges
-        _check_command(self.name, MotorCommand(q, dq, tau, kp, kd), self._q_limits, r.v_max, r.t_max, r.kp_max, r.kd_max)
+        _check_command(
+            self.name, MotorCommand(q, dq, tau, kp, kd), self._q_limits, r.v_max, r.t_max, r.kp_max, r.kd_max
+        )
         with self._lock:
             self._check_fault()
             if not self._enabled:

@@ -75,14 +75,20 @@ class RealSenseCamera:
         try:
             frames = self._pipeline.wait_for_frames(self._timeout_ms)
         except RuntimeError as exc:
-            raise RealSenseError(f"RealSenseCamera {self.name!r}: no frame within {self._timeout_ms} ms: {exc}") from exc
+            raise RealSenseError(
+                f"RealSenseCamera {self.name!r}: no frame within {self._timeout_ms} ms: {exc}"
+            ) from exc
         aligned = self._align.process(frames)
         color, depth = aligned.get_color_frame(), aligned.get_depth_frame()
         if not color or not depth:
             raise RealSenseError(f"RealSenseCamera {self.name!r}: incomplete frame set")
-        rgb = np.asarray(color.get_data(), dtype=np.uint8).reshape(self.intrinsics.height, self.intrinsics.width, 3).copy()
+        rgb = (
+            np.asarray(color.get_data(), dtype=np.uint8)
+            .reshape(self.intrinsics.height, self.intrinsics.width, 3)
+            .copy()
+        )
         raw = np.asarray(depth.get_data(), dtype=np.uint16).reshape(self.intrinsics.height, self.intrinsics.width)
-        depth_m = (raw.astype(np.float32) * np.float32(self._depth_scale))  # 0 stays 0 = invalid
+        depth_m = raw.astype(np.float32) * np.float32(self._depth_scale)  # 0 stays 0 = invalid
         T = np.eye(4) if self._pose is None else np.asarray(self._pose(), dtype=np.float64)
         if T.shape != (4, 4):
             raise RealSenseError(f"RealSenseCamera {self.name!r}: pose source returned shape {T.shape}, need (4, 4)")

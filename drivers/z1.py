@@ -291,7 +291,12 @@ class Z1Arm(DriverCore):
         """Joint position control, holding the current position until given targets."""
         self.request_fsm(ArmFSM.JOINTCTRL)
 
-    def low_cmd(self, q: NDArray[np.floating] | None = None, kp: tuple[float, ...] = LOWCMD_KP, kd: tuple[float, ...] = LOWCMD_KD) -> None:
+    def low_cmd(
+        self,
+        q: NDArray[np.floating] | None = None,
+        kp: tuple[float, ...] = LOWCMD_KP,
+        kd: tuple[float, ...] = LOWCMD_KD,
+    ) -> None:
         """LOWCMD (only from PASSIVE): per-joint PD on q (7 incl. gripper; default: hold current)."""
         with self._lock:
             self.request_fsm(ArmFSM.LOWCMD)
@@ -311,7 +316,9 @@ class Z1Arm(DriverCore):
         """Controller-side straight-line move; max_speed m/s in (0, 0.3]."""
         self._move(ArmFSM.MOVEL, TrajType.MOVEL, posture, gripper, max_speed, 0.3)
 
-    def _move(self, fsm: ArmFSM, traj: TrajType, posture: tuple[float, ...], gripper: float, speed: float, top: float) -> None:
+    def _move(
+        self, fsm: ArmFSM, traj: TrajType, posture: tuple[float, ...], gripper: float, speed: float, top: float
+    ) -> None:
         p = tuple(float(x) for x in posture)
         if len(p) != 6 or not all(math.isfinite(x) for x in p):
             raise LimitError(f"{self.name}.{fsm.name.lower()}: posture needs 6 finite values, got {posture!r}")
@@ -507,7 +514,9 @@ class Z1Arm(DriverCore):
         if np.any(s.connection != Connection.OK):
             j, m = (int(x) for x in np.argwhere(s.connection != Connection.OK)[0])
             value = int(s.connection[j, m])
-            found[FaultKind.DISCONNECTED] = f"joint {j + 1} motor {m}: connection {Connection(value) if value in (1, 2) else value!r}"
+            found[FaultKind.DISCONNECTED] = (
+                f"joint {j + 1} motor {m}: connection {Connection(value) if value in (1, 2) else value!r}"
+            )
         if np.any(s.temperatures > cfg.max_temperature_c):
             j, m = (int(x) for x in np.argwhere(s.temperatures > cfg.max_temperature_c)[0])
             found[FaultKind.OVER_TEMPERATURE] = (f"joint {j + 1} motor {m}: {int(s.temperatures[j, m])} degC "

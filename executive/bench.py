@@ -38,20 +38,34 @@ class _StandingBase:
 
     def set_velocity(self, vx: float, vy: float, wz: float) -> None: ...
     def stop(self) -> None: ...
-    def commanded_velocity(self) -> tuple[float, float, float]: return (0.0, 0.0, 0.0)
-    def T_odom_base(self) -> np.ndarray: return np.eye(4)
-    def fault(self) -> str | None: return None
-    def battery_soc(self) -> float | None: return 90.0
+    def commanded_velocity(self) -> tuple[float, float, float]:
+        return (0.0, 0.0, 0.0)
+
+    def T_odom_base(self) -> np.ndarray:
+        return np.eye(4)
+
+    def fault(self) -> str | None:
+        return None
+
+    def battery_soc(self) -> float | None:
+        return 90.0
 
 
 class _StillArm:
-    def q(self) -> np.ndarray: return np.zeros(6)
+    def q(self) -> np.ndarray:
+        return np.zeros(6)
+
     def follow(self, trajectory: Any) -> None: ...
-    def is_moving(self) -> bool: return False
+    def is_moving(self) -> bool:
+        return False
+
     def hold(self) -> None: ...
     def set_gripper(self, q: float) -> None: ...
-    def gripper(self) -> tuple[float, float]: return (0.0, 0.0)
-    def fault(self) -> str | None: return None
+    def gripper(self) -> tuple[float, float]:
+        return (0.0, 0.0)
+
+    def fault(self) -> str | None:
+        return None
 
 
 class _Idle(py_trees.behaviour.Behaviour):
@@ -76,8 +90,13 @@ def _session() -> Any:
         description = "bench"
 
         def __init__(self) -> None:
-            self.ctx = RobotContext(base=_StandingBase(), arm=_StillArm(), head_camera=None,  # type: ignore[arg-type]
-                                    perception=None, clock=SimClock())  # type: ignore[arg-type]
+            self.ctx = RobotContext(
+                base=_StandingBase(),
+                arm=_StillArm(),
+                head_camera=None,  # type: ignore[arg-type]
+                perception=None,
+                clock=SimClock(),
+            )  # type: ignore[arg-type]
 
     return _Session()
 
@@ -89,8 +108,9 @@ def _bare_twin(node: py_trees.behaviour.Behaviour) -> py_trees.behaviour.Behavio
         return py_trees.decorators.PassThrough(f"bare:{node.name}", _bare_twin(node.decorated))
     if node.children:
         memory = getattr(node, "memory", True)
-        return py_trees.composites.Sequence(f"bare:{node.name}", memory=memory,
-                                            children=[_bare_twin(c) for c in node.children])
+        return py_trees.composites.Sequence(
+            f"bare:{node.name}", memory=memory, children=[_bare_twin(c) for c in node.children]
+        )
     if isinstance(node, _Idle):
         return _Idle(f"bare:{node.name}")
     return py_trees.behaviours.Success(f"bare:{node.name}")

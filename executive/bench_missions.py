@@ -111,11 +111,19 @@ def randomised_world(name: str, rng: np.random.Generator) -> Any:
     spec = load_world(name)
     x, y, yaw = spec.robot_start
     for _ in range(20):
-        start = (round(x + rng.uniform(-0.25, 0.25), 3), round(y + rng.uniform(-0.25, 0.25), 3),
-                 round(yaw + rng.uniform(-25, 25), 2))
+        start = (
+            round(x + rng.uniform(-0.25, 0.25), 3),
+            round(y + rng.uniform(-0.25, 0.25), 3),
+            round(yaw + rng.uniform(-25, 25), 2),
+        )
         objects = tuple(
-            o.model_copy(update={"at": (round(o.at[0] + rng.uniform(-0.03, 0.03), 3),
-                                        round(o.at[1] + rng.uniform(-0.03, 0.03), 3))}) if o.on else o
+            o.model_copy(
+                update={
+                    "at": (round(o.at[0] + rng.uniform(-0.03, 0.03), 3), round(o.at[1] + rng.uniform(-0.03, 0.03), 3))
+                }
+            )
+            if o.on
+            else o
             for o in spec.objects
         )
         candidate = spec.model_copy(update={"robot_start": start, "objects": objects})
@@ -146,9 +154,12 @@ def crossing_person(spec: Any, rng: np.random.Generator, target: str, robot_spee
     speed = 0.8
     robot_there = float(np.linalg.norm(on_path - start)) / robot_speed
     start_time = max(0.0, robot_there - float(np.linalg.norm(on_path - door)) / speed - rng.uniform(1.0, 2.0))
-    person = Person(name="visitor", waypoints=(tuple(float(v) for v in door.round(3)),
-                                               tuple(float(v) for v in on_path.round(3))),
-                    speed=speed, start_time=round(start_time, 2))
+    person = Person(
+        name="visitor",
+        waypoints=(tuple(float(v) for v in door.round(3)), tuple(float(v) for v in on_path.round(3))),
+        speed=speed,
+        start_time=round(start_time, 2),
+    )
     return check_world(spec.model_copy(update={"people": (person,)}), source=f"{spec.name} (person in the way)")
 
 
@@ -199,8 +210,7 @@ def perception_config(backend: str, checkpoint: str | None = None) -> dict[str, 
 def _mission(name: str, world: str, steps: list[dict[str, Any]], perception: dict[str, Any], seed: int) -> Any:
     from executive.mission import validate_mission
 
-    return validate_mission({"name": name, "world": world, "steps": steps, "seed": seed,
-                                   "perception": perception})
+    return validate_mission({"name": name, "world": world, "steps": steps, "seed": seed, "perception": perception})
 
 
 def plan_trials(suite: str, trials: int, seed: int, procedural: int) -> list[tuple[str, str, Any, Any]]:
@@ -217,8 +227,14 @@ def plan_trials(suite: str, trials: int, seed: int, procedural: int) -> list[tup
             obj = candidates[int(rng.integers(len(candidates)))]
             target = _receptacle_label(spec, obj.on)
             label, said = paraphrase(_names(obj)[0], rng)
-            plan.append(("object", f"fetch the {label} from the {target} ({world})",
-                         ("object", world, _fetch_steps(target, label, None), (int(said), 1)), spec))
+            plan.append(
+                (
+                    "object",
+                    f"fetch the {label} from the {target} ({world})",
+                    ("object", world, _fetch_steps(target, label, None), (int(said), 1)),
+                    spec,
+                )
+            )
         for task in groups["part"]:
             label, part, worlds = PART_TASKS[task]
             rng = _rng_for(seed, "part", task, str(trial))
@@ -230,24 +246,48 @@ def plan_trials(suite: str, trials: int, seed: int, procedural: int) -> list[tup
             object_names, part_names = _names(obj)
             said_object, object_said = paraphrase(object_names, rng)
             said_part, part_said = paraphrase(part_names.get(part, (part,)), rng)
-            plan.append((f"part:{task}", f"grasp the {said_object} by its {said_part} on the {target} ({world})",
-                         (f"part-{task}", world, _fetch_steps(target, said_object, said_part),
-                          (int(object_said) + int(part_said), 2)), spec))
+            plan.append(
+                (
+                    f"part:{task}",
+                    f"grasp the {said_object} by its {said_part} on the {target} ({world})",
+                    (
+                        f"part-{task}",
+                        world,
+                        _fetch_steps(target, said_object, said_part),
+                        (int(object_said) + int(part_said), 2),
+                    ),
+                    spec,
+                )
+            )
         for _ in range(groups["scene_change"]):
             spec = randomised_world("lab", _rng_for(seed, "scene", str(trial)))
-            plan.append(("scene_change", "fetch the apple put on the lab table after the scan (lab)",
-                         ("scene-change", "lab", _fetch_steps("lab table", "apple", None)), spec))
+            plan.append(
+                (
+                    "scene_change",
+                    "fetch the apple put on the lab table after the scan (lab)",
+                    ("scene-change", "lab", _fetch_steps("lab table", "apple", None)),
+                    spec,
+                )
+            )
         for _ in range(groups["lawn"]):
             spec = randomised_world("parking_lot", _rng_for(seed, "lawn", str(trial)))
             steps = [{"explore": {"until": ["car trunk"]}}, {"navigate_to": {"target": "car trunk", "avoid": ["lawn"]}}]
-            plan.append(("lawn", "go to the car trunk and stay off the lawn (parking lot)",
-                         ("lawn", "parking_lot", steps), spec))
+            plan.append(
+                (
+                    "lawn",
+                    "go to the car trunk and stay off the lawn (parking lot)",
+                    ("lawn", "parking_lot", steps),
+                    spec,
+                )
+            )
         for _ in range(groups["person"]):
             rng = _rng_for(seed, "person", str(trial))
             spec = crossing_person(randomised_world("lab", rng), rng, "workbench")
-            steps = [{"explore": {"until": ["workbench"]}}, {"navigate_to": {"target": "workbench", "avoid": ["person"]}}]
-            plan.append(("person", "go to the workbench while a person walks in (lab)",
-                         ("person", "lab", steps), spec))
+            steps = [
+                {"explore": {"until": ["workbench"]}},
+                {"navigate_to": {"target": "workbench", "avoid": ["person"]}},
+            ]
+            plan.append(("person", "go to the workbench while a person walks in (lab)", ("person", "lab", steps), spec))
     for k in range(procedural):
         spec = procedural_world(seed * 1000 + k)
         rng = _rng_for(seed, "procedural", str(k))
@@ -257,15 +297,28 @@ def plan_trials(suite: str, trials: int, seed: int, procedural: int) -> list[tup
         obj = candidates[int(rng.integers(len(candidates)))]
         target = _receptacle_label(spec, obj.on)
         label, said = paraphrase(_names(obj)[0], rng)
-        plan.append(("procedural", f"fetch the {label} from the {target} (procedural:{seed * 1000 + k})",
-                     ("procedural", f"procedural:{seed * 1000 + k}", _fetch_steps(target, label, None),
-                      (int(said), 1)), spec))
+        plan.append(
+            (
+                "procedural",
+                f"fetch the {label} from the {target} (procedural:{seed * 1000 + k})",
+                ("procedural", f"procedural:{seed * 1000 + k}", _fetch_steps(target, label, None), (int(said), 1)),
+                spec,
+            )
+        )
     return plan
 
 
-def run_trial(group: str, description: str, recipe: tuple[str, str, list[dict[str, Any]]], spec: Any,
-              seed: int, perception: dict[str, Any], image_size: tuple[int, int] | None, report_dir: Path | None,
-              max_time: float) -> Trial:
+def run_trial(
+    group: str,
+    description: str,
+    recipe: tuple[str, str, list[dict[str, Any]]],
+    spec: Any,
+    seed: int,
+    perception: dict[str, Any],
+    image_size: tuple[int, int] | None,
+    report_dir: Path | None,
+    max_time: float,
+) -> Trial:
     from executive.runner import RunConfig, run_mission
     from executive.sim_session import SimSession
 
@@ -276,8 +329,14 @@ def run_trial(group: str, description: str, recipe: tuple[str, str, list[dict[st
     if len(recipe) > 3:
         trial.paraphrased, trial.queries = recipe[3]
     session = SimSession.open(mission, image_size=image_size, world=spec, faults=os.environ.get("GEFF_SIM_FAULTS"))
-    config = RunConfig(report_dir=report_dir, progress=False, max_time=max_time,
-                       write_pictures=report_dir is not None, image_size=image_size)
+    config = RunConfig(
+        report_dir=report_dir,
+        progress=False,
+        max_time=max_time,
+        write_pictures=report_dir is not None,
+        image_size=image_size,
+    )
+
     def first_tick(tick: int, _session: Any) -> None:  # start-up: up to the end of the first tick
         if tick == 1:
             trial.startup_s = round(time.perf_counter() - start, 3)
@@ -307,12 +366,17 @@ def _safe_trial(job: tuple[Any, ...], total: int, index: int) -> Trial:
     except Exception as error:  # one broken trial must not lose the others
         trial = Trial(group, recipe[1], description, seed, reason=f"{type(error).__name__}: {error}")
     outcome = "ok" if trial.success else f"FAILED: {_why(trial)}"
-    print(f"[{index + 1}/{total}] {outcome} (sim {trial.elapsed_s:.0f} s, wall {trial.wall_s:.0f} s)",
-          file=sys.stderr, flush=True)
+    print(
+        f"[{index + 1}/{total}] {outcome} (sim {trial.elapsed_s:.0f} s, wall {trial.wall_s:.0f} s)",
+        file=sys.stderr,
+        flush=True,
+    )
     return trial
 
 
-def frame_to_answer(perception_cfg: dict[str, Any], image_size: tuple[int, int] | None, repeats: int = 5) -> float | None:
+def frame_to_answer(
+    perception_cfg: dict[str, Any], image_size: tuple[int, int] | None, repeats: int = 5
+) -> float | None:
     """Median wall seconds from a head frame to the answer of a text query (integrate + locate)."""
     from perception.service import make_perception
     from sim.harness import SimHarness
@@ -359,8 +423,11 @@ def summarise(trials: list[Trial]) -> dict[str, Any]:
         if not t.success:
             key = _why(t)[:100]
             reasons[key] = reasons.get(key, 0) + 1
-    per_part = {task: _rate([t.checks.get("part_held", False) for t in part if t.group == f"part:{task}"])
-                for task in PART_TASKS if any(t.group == f"part:{task}" for t in part)}
+    per_part = {
+        task: _rate([t.checks.get("part_held", False) for t in part if t.group == f"part:{task}"])
+        for task in PART_TASKS
+        if any(t.group == f"part:{task}" for t in part)
+    }
     return {
         "nav_success": _rate([t.checks.get("reached_target", False) for t in obj + part]),
         "object_success": object_success,
@@ -375,12 +442,16 @@ def summarise(trials: list[Trial]) -> dict[str, Any]:
         "person_nav_success": _rate([t.checks.get("reached_target", False) for t in person]),
         "person_closest_m": round(min(closest), 3) if closest else None,
         "person_replans": sum(t.replans for t in person),
-        "procedural_object_success": _rate([t.checks.get("object_held", False) for t in trials
-                                            if t.group == "procedural"]),
+        "procedural_object_success": _rate(
+            [t.checks.get("object_held", False) for t in trials if t.group == "procedural"]
+        ),
         "belief_truth_agreement": _rate([t.robot_success == t.success for t in trials]),
         "false_successes": [t.description for t in trials if t.robot_success and not t.success],
-        "paraphrased_share": (round(sum(t.paraphrased for t in trials) / sum(t.queries for t in trials), 4)
-                              if any(t.queries for t in trials) else None),
+        "paraphrased_share": (
+            round(sum(t.paraphrased for t in trials) / sum(t.queries for t in trials), 4)
+            if any(t.queries for t in trials)
+            else None
+        ),
         "failure_reasons": dict(sorted(reasons.items(), key=lambda kv: -kv[1])),
         "trials": len(trials),
     }
@@ -388,10 +459,13 @@ def summarise(trials: list[Trial]) -> dict[str, Any]:
 
 def summarise_ablation(trials: list[Trial]) -> dict[str, dict[str, Any]]:
     """Table II: nav and object success in the ablation worlds, with and without the aux input."""
+
     def rates(chosen: list[Trial]) -> dict[str, Any]:
-        return {"nav_success": _rate([t.checks.get("reached_target", False) for t in chosen]),
-                "object_success": _rate([t.checks.get("object_held", False) for t in chosen]),
-                "n": len(chosen)}
+        return {
+            "nav_success": _rate([t.checks.get("reached_target", False) for t in chosen]),
+            "object_success": _rate([t.checks.get("object_held", False) for t in chosen]),
+            "n": len(chosen),
+        }
 
     aux = [t for t in trials if t.group == "object" and t.world in ABLATION_WORLDS]
     no_aux = [t for t in trials if t.group == ABLATION_GROUP]
@@ -407,12 +481,27 @@ def _table(trials: list[Trial], summary: dict[str, Any]) -> None:
         table.add_column(column)
     for t in trials:
         why = "" if t.success else _why(t)[:70]
-        table.add_row(t.group, t.description, "[green]yes" if t.success else "[red]no", why,
-                      f"{t.elapsed_s:.0f}", f"{t.wall_s:.0f}")
+        table.add_row(
+            t.group,
+            t.description,
+            "[green]yes" if t.success else "[red]no",
+            why,
+            f"{t.elapsed_s:.0f}",
+            f"{t.wall_s:.0f}",
+        )
     console = Console(stderr=True)
     console.print(table)
-    keys = ("nav_success", "object_success", "part_success", "overall_success", "scene_change_success",
-            "lawn_path_fraction", "person_collisions", "belief_truth_agreement", "frame_to_answer_s")
+    keys = (
+        "nav_success",
+        "object_success",
+        "part_success",
+        "overall_success",
+        "scene_change_success",
+        "lawn_path_fraction",
+        "person_collisions",
+        "belief_truth_agreement",
+        "frame_to_answer_s",
+    )
     console.print("  ".join(f"{k} {summary.get(k)}" for k in keys))
     if "ablation" in summary:
         ablation = Table(title="auxiliary-input ablation (Table II: meeting room, kitchen)")
@@ -434,8 +523,9 @@ def _check_checkpoints(parser: argparse.ArgumentParser, args: argparse.Namespace
         args.backend = "geff"
         args.suite = args.suite or "table2"
         if not any(w in ABLATION_WORLDS for w in SUITES[args.suite]["object"]):
-            parser.error(f"--ablation needs object trials in {' or '.join(ABLATION_WORLDS)}; "
-                         f"suite {args.suite!r} has none")
+            parser.error(
+                f"--ablation needs object trials in {' or '.join(ABLATION_WORLDS)}; suite {args.suite!r} has none"
+            )
     args.backend = args.backend or "projection"
     args.suite = args.suite or "default"
     if args.backend != "geff":
@@ -450,8 +540,11 @@ def _check_checkpoints(parser: argparse.ArgumentParser, args: argparse.Namespace
 
     wanted = {"aux": (args.checkpoint or str(DEFAULT_CHECKPOINT), "--checkpoint", True)}
     if args.ablation:
-        wanted["no_aux"] = (args.no_aux_checkpoint or str(DEFAULT_CHECKPOINT.with_name("geff_small_noaux.pt")),
-                            "--no-aux-checkpoint", False)
+        wanted["no_aux"] = (
+            args.no_aux_checkpoint or str(DEFAULT_CHECKPOINT.with_name("geff_small_noaux.pt")),
+            "--no-aux-checkpoint",
+            False,
+        )
     checkpoints = {}
     for role, (path, flag, aux_expected) in wanted.items():
         try:
@@ -459,9 +552,11 @@ def _check_checkpoints(parser: argparse.ArgumentParser, args: argparse.Namespace
         except CheckpointError as error:
             parser.error(f"{flag}: {error}")
         if args.ablation and bool(config.get("aux_input", True)) != aux_expected:
-            parser.error(f"{flag}: {path} was trained {'without' if aux_expected else 'with'} the aux input "
-                         f"(config aux_input={config.get('aux_input')}); the ablation needs it "
-                         f"{'with' if aux_expected else 'without'}")
+            parser.error(
+                f"{flag}: {path} was trained {'without' if aux_expected else 'with'} the aux input "
+                f"(config aux_input={config.get('aux_input')}); the ablation needs it "
+                f"{'with' if aux_expected else 'without'}"
+            )
         checkpoints[role] = str(path)
     return checkpoints
 
@@ -470,27 +565,53 @@ def main(argv: list[str]) -> dict[str, Any]:
     parser = argparse.ArgumentParser(prog="geff bench missions", description=__doc__.split("\n\n")[0])
     parser.add_argument("--trials", type=int, default=1, help="trials per task (default 1)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--backend", choices=("projection", "geff"), default=None,
-                        help="perception backend (default projection; geff with --ablation)")
+    parser.add_argument(
+        "--backend",
+        choices=("projection", "geff"),
+        default=None,
+        help="perception backend (default projection; geff with --ablation)",
+    )
     parser.add_argument("--procedural", type=int, default=0, metavar="K", help="add K procedural worlds")
-    parser.add_argument("--suite", choices=sorted(SUITES), default=None,
-                        help="which trials (default: default; table2 with --ablation)")
-    parser.add_argument("--ablation", action="store_true",
-                        help="Table II: object trials in meeting room and kitchen with and without aux input (geff)")
+    parser.add_argument(
+        "--suite", choices=sorted(SUITES), default=None, help="which trials (default: default; table2 with --ablation)"
+    )
+    parser.add_argument(
+        "--ablation",
+        action="store_true",
+        help="Table II: object trials in meeting room and kitchen with and without aux input (geff)",
+    )
     parser.add_argument("--checkpoint", default=None, help="geff checkpoint (default: the shipped geff_small.pt)")
-    parser.add_argument("--no-aux-checkpoint", default=None,
-                        help="geff checkpoint trained without aux input, for --ablation (default: geff_small_noaux.pt)")
+    parser.add_argument(
+        "--no-aux-checkpoint",
+        default=None,
+        help="geff checkpoint trained without aux input, for --ablation (default: geff_small_noaux.pt)",
+    )
     parser.add_argument("--image-size", default=None, help="camera images WxH (default: the harness's)")
     parser.add_argument("--max-time", type=float, default=180.0, help="simulated seconds per trial")
     parser.add_argument("--jobs", type=int, default=1, help="trials run in parallel processes (default 1)")
-    parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
-                        help="run the trials as Ray tasks: a local instance, or ADDRESS (auto, ray://host:port)")
+    parser.add_argument(
+        "--ray",
+        nargs="?",
+        const="local",
+        default=None,
+        metavar="ADDRESS",
+        help="run the trials as Ray tasks: a local instance, or ADDRESS (auto, ray://host:port)",
+    )
     parser.add_argument("--out", default="runs/bench_missions/results.json", help="results file")
     parser.add_argument("--reports", help="write each trial's full report under this folder")
-    parser.add_argument("--only", action="append", default=[], metavar="TEXT",
-                        help="run only the trials whose task contains TEXT (repeatable), e.g. --only 'meeting'")
-    parser.add_argument("--faults", default=None, metavar="SPEC",
-                        help="network faults on every trial's driver links, e.g. loss=0.1 (see executive.faults)")
+    parser.add_argument(
+        "--only",
+        action="append",
+        default=[],
+        metavar="TEXT",
+        help="run only the trials whose task contains TEXT (repeatable), e.g. --only 'meeting'",
+    )
+    parser.add_argument(
+        "--faults",
+        default=None,
+        metavar="SPEC",
+        help="network faults on every trial's driver links, e.g. loss=0.1 (see executive.faults)",
+    )
     args = parser.parse_args(argv)
     if args.faults:  # checked here; trials (in worker processes too) read it from the environment
         from executive.faults import ENV, FaultSpecError, parse_faults
@@ -521,8 +642,10 @@ def main(argv: list[str]) -> dict[str, Any]:
         # Filter after planning so a trial keeps the world, seed and report folder it has in the full suite.
         chosen = [i for i, (_, description, _, _) in enumerate(plan) if any(t in description for t in args.only)]
         if not chosen:
-            parser.error(f"--only {args.only}: no trial matches; tasks are: "
-                         + "; ".join(description for _, description, _, _ in plan))
+            parser.error(
+                f"--only {args.only}: no trial matches; tasks are: "
+                + "; ".join(description for _, description, _, _ in plan)
+            )
     else:
         chosen = list(range(len(plan)))
     jobs = []
@@ -530,16 +653,38 @@ def main(argv: list[str]) -> dict[str, Any]:
         if i not in chosen:
             continue
         report_dir = Path(args.reports) / f"{i:03d}-{recipe[0]}" if args.reports else None
-        jobs.append((group, description, recipe, spec, args.seed * 10_000 + i,
-                     perception_config(args.backend, checkpoints.get("aux")), image_size, report_dir, args.max_time))
+        jobs.append(
+            (
+                group,
+                description,
+                recipe,
+                spec,
+                args.seed * 10_000 + i,
+                perception_config(args.backend, checkpoints.get("aux")),
+                image_size,
+                report_dir,
+                args.max_time,
+            )
+        )
     if args.ablation:  # the same world and seed, the no-aux model: a paired comparison
         for job in list(jobs):
             if job[0] == "object" and job[2][1] in ABLATION_WORLDS:
                 group, description, recipe, spec, seed, _, size, report_dir, max_time = job
                 name, world, steps = recipe[:3]
                 report_dir = report_dir.with_name(report_dir.name + "-noaux") if report_dir else None
-                jobs.append((ABLATION_GROUP, description + " [no aux]", (f"{name}-noaux", world, steps, *recipe[3:]), spec, seed,
-                             perception_config("geff", checkpoints["no_aux"]), size, report_dir, max_time))
+                jobs.append(
+                    (
+                        ABLATION_GROUP,
+                        description + " [no aux]",
+                        (f"{name}-noaux", world, steps, *recipe[3:]),
+                        spec,
+                        seed,
+                        perception_config("geff", checkpoints["no_aux"]),
+                        size,
+                        report_dir,
+                        max_time,
+                    )
+                )
     if args.ray:
         from executive.bench_ray import run_trials
 
@@ -565,12 +710,18 @@ def main(argv: list[str]) -> dict[str, Any]:
 
     summary.update(timing_summary(trials))
     summary["frame_to_answer_s"] = frame_to_answer(perception_config(args.backend, checkpoints.get("aux")), image_size)
-    summary.update({"backend": args.backend, "seed": args.seed, "suite": args.suite, "faults": args.faults,
-                    "wall_s": round(time.monotonic() - wall0, 1)})
+    summary.update(
+        {
+            "backend": args.backend,
+            "seed": args.seed,
+            "suite": args.suite,
+            "faults": args.faults,
+            "wall_s": round(time.monotonic() - wall0, 1),
+        }
+    )
     _table(trials, summary)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"summary": summary, "trials": [t.__dict__ for t in trials]}, indent=2) + "\n")
     summary["results_file"] = str(out)
     return summary
-

@@ -55,8 +55,12 @@ def run_trials(jobs: Sequence[tuple[Any, ...]], address: str | None = None, cpus
                 env[name] = os.environ[name]
     started_here = not ray.is_initialized()
     if started_here:
-        kwargs: dict[str, Any] = {"runtime_env": {"env_vars": env}, "log_to_driver": True,
-                                  "include_dashboard": False, "configure_logging": False}
+        kwargs: dict[str, Any] = {
+            "runtime_env": {"env_vars": env},
+            "log_to_driver": True,
+            "include_dashboard": False,
+            "configure_logging": False,
+        }
         if local:
             kwargs.update(num_cpus=cpus or os.cpu_count() or 1, object_store_memory=_LOCAL_OBJECT_STORE_BYTES)
             ray.init(**kwargs)

@@ -63,11 +63,17 @@ def add_verbosity(parser: argparse.ArgumentParser, top: bool = False) -> None:
     taken = {s for a in parser._actions for s in a.option_strings}
     group = parser.add_argument_group("output") if not top else parser
     if not taken & {"-v", "--verbose"}:
-        group.add_argument("-v", "--verbose", action="count", default=default_v,
-                           help="more detail on stderr (-vv: debug)")
+        group.add_argument(
+            "-v", "--verbose", action="count", default=default_v, help="more detail on stderr (-vv: debug)"
+        )
     if not taken & {"-q", "--quiet"}:
-        group.add_argument("-q", "--quiet", action="store_true", default=default_q,
-                           help="warnings and errors only: no progress, no phase lines, no library bars")
+        group.add_argument(
+            "-q",
+            "--quiet",
+            action="store_true",
+            default=default_q,
+            help="warnings and errors only: no progress, no phase lines, no library bars",
+        )
 
 
 def _verbosity(args: argparse.Namespace) -> int:
@@ -85,8 +91,7 @@ def _bench(args: argparse.Namespace) -> int:
     load_before = os.getloadavg()
     result = module.main(list(args.rest))
     # Every figure is wall time on a shared machine: say how loaded it was (1, 5, 15 min).
-    result["load_avg"] = {"before": [round(x, 2) for x in load_before],
-                          "after": [round(x, 2) for x in os.getloadavg()]}
+    result["load_avg"] = {"before": [round(x, 2) for x in load_before], "after": [round(x, 2) for x in os.getloadavg()]}
     print(json.dumps(result, indent=2, sort_keys=True))
     return 0
 

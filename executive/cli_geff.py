@@ -15,23 +15,55 @@ import time
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("train", help="train the GeFF neural field on simulated scenes")
-    p.add_argument("--out", required=True, metavar="CKPT.pt", help="resumable checkpoint (loss curve goes next to it as .png)")
+    p.add_argument(
+        "--out", required=True, metavar="CKPT.pt", help="resumable checkpoint (loss curve goes next to it as .png)"
+    )
     p.add_argument("--steps", type=int, default=1200, help="total optimiser steps (default 1200)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--worlds", default="builtin+4", help="comma list of world names / procedural:SEED, or 'builtin+N' (all built-in plus N procedural)")
-    p.add_argument("--data", choices=("auto", "sim", "synthetic"), default="auto",
-                   help="frame source: MuJoCo worlds, analytic rooms, or sim when available (default)")
+    p.add_argument(
+        "--worlds",
+        default="builtin+4",
+        help="comma list of world names / procedural:SEED, or 'builtin+N' (all built-in plus N procedural)",
+    )
+    p.add_argument(
+        "--data",
+        choices=("auto", "sim", "synthetic"),
+        default="auto",
+        help="frame source: MuJoCo worlds, analytic rooms, or sim when available (default)",
+    )
     p.add_argument("--sequences", type=int, default=24, help="frame sequences to draw (synthetic / per run)")
     p.add_argument("--frames", type=int, default=6, help="frames per sequence")
     p.add_argument("--rays", type=int, default=256, help="target rays per step")
     p.add_argument("--lr", type=float, default=1e-3)
-    p.add_argument("--max-minutes", type=float, default=float("inf"), help="training wall-time budget; stops and checkpoints when spent")
+    p.add_argument(
+        "--max-minutes",
+        type=float,
+        default=float("inf"),
+        help="training wall-time budget; stops and checkpoints when spent",
+    )
     p.add_argument("--max-latents", type=int, default=512, help="latent points per frame (paper: 512)")
-    p.add_argument("--no-aux", action="store_true", help="ablation: no teacher features in the latents (paper eq. 4 off)")
-    p.add_argument("--hard-fraction", type=float, default=0.5, help="share of training rays near depth discontinuities and borders (default 0.5)")
-    p.add_argument("--unbounded", action="store_true", help="train rays over [near, 1.3 D + 0.3] as before, not within the latents' depth range")
-    p.add_argument("--radius-floor", type=float, default=0.75, help="smallest g_geo patch radius in footprints (default 0.75)")
-    p.add_argument("--no-edge-cut", action="store_true", help="g_geo patches without the learned straight edge (the first shipped model)")
+    p.add_argument(
+        "--no-aux", action="store_true", help="ablation: no teacher features in the latents (paper eq. 4 off)"
+    )
+    p.add_argument(
+        "--hard-fraction",
+        type=float,
+        default=0.5,
+        help="share of training rays near depth discontinuities and borders (default 0.5)",
+    )
+    p.add_argument(
+        "--unbounded",
+        action="store_true",
+        help="train rays over [near, 1.3 D + 0.3] as before, not within the latents' depth range",
+    )
+    p.add_argument(
+        "--radius-floor", type=float, default=0.75, help="smallest g_geo patch radius in footprints (default 0.75)"
+    )
+    p.add_argument(
+        "--no-edge-cut",
+        action="store_true",
+        help="g_geo patches without the learned straight edge (the first shipped model)",
+    )
     p.add_argument("--device", default="auto", help="cpu, cuda or auto (default)")
     p.add_argument("--resume", action="store_true", help="continue from --out if it exists")
     p.add_argument("--export", metavar="SMALL.pt", help="also write a small float16 copy without optimiser state")
@@ -40,8 +72,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
     v = sub.add_parser("views", help="write held-out simulated views (.npz) for `geff bench geff`")
     v.add_argument("--out", required=True, metavar="VIEWS.npz")
-    v.add_argument("--worlds", default="procedural:100,procedural:101,procedural:102,procedural:103",
-                   help="worlds not used for training (default: four unseen procedural worlds)")
+    v.add_argument(
+        "--worlds",
+        default="procedural:100,procedural:101,procedural:102,procedural:103",
+        help="worlds not used for training (default: four unseen procedural worlds)",
+    )
     v.add_argument("--views", type=int, default=8)
     v.add_argument("--seed", type=int, default=0)
     v.set_defaults(func=_views)
@@ -56,7 +91,9 @@ def _frame_sequences(args: argparse.Namespace):  # type: ignore[no-untyped-def]
             import sim.world  # noqa: F401
         except ImportError as exc:
             if args.data == "sim":
-                raise SystemExit(f"geff perception train: --data sim: the simulator's cameras are not available ({exc})")
+                raise SystemExit(
+                    f"geff perception train: --data sim: the simulator's cameras are not available ({exc})"
+                )
         else:
             return "sim", sim_frame_sequences(args.worlds, args.sequences, args.frames, args.seed)
     return "synthetic", synthetic_frame_sequences(args.sequences, args.frames, args.seed)
@@ -99,31 +136,56 @@ def tworoom_world(seed: int):  # type: ignore[no-untyped-def]
     walls = [Wall(start=corners[i], end=corners[(i + 1) % 4], height=wall_h) for i in range(4)]
     door_at = round(float(rng.uniform(1.2, w - 1.2)), 2)
     walls.append(Wall(start=(0.0, split), end=(w, split), height=wall_h, doorways=(Doorway(at=door_at, width=1.0),)))
-    kinds = (("bench", "bench", (1.0, 1.6), (0.35, 0.45), (0.30, 0.40)),
-             ("table", "coffee table", (0.8, 1.2), (0.5, 0.7), (0.35, 0.45)),
-             ("cabinet", "tall cabinet", (0.6, 1.0), (0.4, 0.5), (1.10, 1.40)),
-             ("shelf", "tall shelf", (0.8, 1.2), (0.3, 0.4), (1.30, 1.60)))
+    kinds = (
+        ("bench", "bench", (1.0, 1.6), (0.35, 0.45), (0.30, 0.40)),
+        ("table", "coffee table", (0.8, 1.2), (0.5, 0.7), (0.35, 0.45)),
+        ("cabinet", "tall cabinet", (0.6, 1.0), (0.4, 0.5), (1.10, 1.40)),
+        ("shelf", "tall shelf", (0.8, 1.2), (0.3, 0.4), (1.30, 1.60)),
+    )
     receptacles = []
     for room, (y0, y1) in enumerate(((0.0, split), (split, h))):
         for j, side in enumerate((0.15, 0.85)):  # one low and one tall piece per room, against the x walls
             kind, label, lr, dr, hr = kinds[(2 * j + room + seed) % 4]
             size = tuple(round(float(rng.uniform(*r)), 2) for r in (lr, dr, hr))
-            x = round(side * w + (size[1] / 2 + 0.15 - side * w if side < 0.5 else w - size[1] / 2 - 0.15 - side * w), 2)
+            x = round(
+                side * w + (size[1] / 2 + 0.15 - side * w if side < 0.5 else w - size[1] / 2 - 0.15 - side * w), 2
+            )
             y = round(float(rng.uniform(y0 + size[0] / 2 + 0.3, y1 - size[0] / 2 - 0.3)), 2)
-            receptacles.append(Receptacle(name=f"{kind}_{room}_{j}", kind=kind, label=label, pose=(x, y, 90.0),
-                                          size=size, rgba=tuple(round(float(v), 3) for v in rng.uniform(0.1, 0.95, 3)) + (1.0,)))
+            receptacles.append(
+                Receptacle(
+                    name=f"{kind}_{room}_{j}",
+                    kind=kind,
+                    label=label,
+                    pose=(x, y, 90.0),
+                    size=size,
+                    rgba=tuple(round(float(v), 3) for v in rng.uniform(0.1, 0.95, 3)) + (1.0,),
+                )
+            )
     objects = []
     for i, r in enumerate(receptacles):
         template = _OBJECT_TEMPLATES[int(rng.integers(len(_OBJECT_TEMPLATES)))]
-        objects.append(ObjectSpec(name=f"{template}_{i}", template=template, on=r.name,
-                                  at=(round(float(rng.uniform(-0.2, 0.2) * r.size[0]), 3), 0.0),
-                                  yaw=round(float(rng.uniform(-180, 180)), 1)))
-    return check_world(WorldSpec(
-        name=f"tworoom_{seed}", description=f"two rooms {w} x {h} m, partition at y = {split} m, walls {wall_h} m",
-        bounds=((0.0, 0.0), (w, h)), walls=tuple(walls),
-        regions=(Region(label="floor", min=(0.0, 0.0), max=(w, h)),),
-        receptacles=tuple(receptacles), objects=tuple(objects), robot_start=(round(w / 2, 2), round(split / 2, 2), 0.0),
-    ), source=f"{TWOROOM_PREFIX}{seed}")
+        objects.append(
+            ObjectSpec(
+                name=f"{template}_{i}",
+                template=template,
+                on=r.name,
+                at=(round(float(rng.uniform(-0.2, 0.2) * r.size[0]), 3), 0.0),
+                yaw=round(float(rng.uniform(-180, 180)), 1),
+            )
+        )
+    return check_world(
+        WorldSpec(
+            name=f"tworoom_{seed}",
+            description=f"two rooms {w} x {h} m, partition at y = {split} m, walls {wall_h} m",
+            bounds=((0.0, 0.0), (w, h)),
+            walls=tuple(walls),
+            regions=(Region(label="floor", min=(0.0, 0.0), max=(w, h)),),
+            receptacles=tuple(receptacles),
+            objects=tuple(objects),
+            robot_start=(round(w / 2, 2), round(split / 2, 2), 0.0),
+        ),
+        source=f"{TWOROOM_PREFIX}{seed}",
+    )
 
 
 def _load_world(name: str):  # type: ignore[no-untyped-def]
@@ -132,15 +194,16 @@ def _load_world(name: str):  # type: ignore[no-untyped-def]
 
     if name.startswith(TWOROOM_PREFIX):
         try:
-            seed = int(name[len(TWOROOM_PREFIX):])
+            seed = int(name[len(TWOROOM_PREFIX) :])
         except ValueError:
             raise SystemExit(f"geff perception: world '{name}': the tworoom seed must be an integer") from None
         return tworoom_world(seed)
     return load_world(name)
 
 
-def sim_frame_sequences(worlds: str, n_sequences: int, frames: int, seed: int,
-                        width: int = 160, height: int = 120, held_out: bool = False):  # type: ignore[no-untyped-def]
+def sim_frame_sequences(
+    worlds: str, n_sequences: int, frames: int, seed: int, width: int = 160, height: int = 120, held_out: bool = False
+):  # type: ignore[no-untyped-def]
     """Head-camera walks through the MuJoCo worlds: a random free pose, then small turns and steps.
 
     The robot base is placed directly (qpos + mj_forward): training data needs views, not motion.
@@ -219,7 +282,11 @@ def _train(args: argparse.Namespace) -> int:
         print("geff perception train: --steps, --rays, --frames and --sequences must be positive", file=sys.stderr)
         return 2
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
-    device = "cuda" if args.device == "auto" and torch.cuda.is_available() else ("cpu" if args.device == "auto" else args.device)
+    device = (
+        "cuda"
+        if args.device == "auto" and torch.cuda.is_available()
+        else ("cpu" if args.device == "auto" else args.device)
+    )
     try:
         torch.zeros(1, device=device)
     except (RuntimeError, AssertionError) as exc:  # torch raises AssertionError when built without CUDA
@@ -232,8 +299,13 @@ def _train(args: argparse.Namespace) -> int:
         print("geff perception train: --hard-fraction must be in [0, 1]", file=sys.stderr)
         return 2
     try:
-        config = GeffConfig(feature_dim=teacher.dim, aux_input=not args.no_aux, max_latents=args.max_latents,
-                            radius_floor=args.radius_floor, edge_cut=not args.no_edge_cut)
+        config = GeffConfig(
+            feature_dim=teacher.dim,
+            aux_input=not args.no_aux,
+            max_latents=args.max_latents,
+            radius_floor=args.radius_floor,
+            edge_cut=not args.no_edge_cut,
+        )
     except ValueError as exc:
         print(f"geff perception train: {exc}", file=sys.stderr)
         return 2
@@ -242,19 +314,39 @@ def _train(args: argparse.Namespace) -> int:
     data = prepare_sequences(sequences, teacher, config)
     data_s = time.perf_counter() - t0
     pool = ExamplePool(data)
-    command = "geff perception train " + " ".join(sys.argv[3:]) if sys.argv[1:3] == ["perception", "train"] else "geff perception train"
-    options = TrainOptions(steps=args.steps, seed=args.seed, lr=args.lr, rays=args.rays, progress=not args.quiet,
-                           bounded=not args.unbounded, hard_fraction=args.hard_fraction,
-                           max_wall_s=60.0 * args.max_minutes,
-                           meta={"command": command, "data": source, "worlds": args.worlds, "teacher": teacher.name,
-                                 "text": text.name, "frames": sum(len(s) for s in data)})
+    command = (
+        "geff perception train " + " ".join(sys.argv[3:])
+        if sys.argv[1:3] == ["perception", "train"]
+        else "geff perception train"
+    )
+    options = TrainOptions(
+        steps=args.steps,
+        seed=args.seed,
+        lr=args.lr,
+        rays=args.rays,
+        progress=not args.quiet,
+        bounded=not args.unbounded,
+        hard_fraction=args.hard_fraction,
+        max_wall_s=60.0 * args.max_minutes,
+        meta={
+            "command": command,
+            "data": source,
+            "worlds": args.worlds,
+            "teacher": teacher.name,
+            "text": text.name,
+            "frames": sum(len(s) for s in data),
+        },
+    )
     out = Path(args.out)
     try:
         if args.resume and out.exists():
             trainer = Trainer.resume(out, pool, options, device=device)
             if trainer.model.config.architecture_mismatch(config):
-                print(f"geff perception train: {out}: config mismatch: "
-                      + "; ".join(trainer.model.config.architecture_mismatch(config)), file=sys.stderr)
+                print(
+                    f"geff perception train: {out}: config mismatch: "
+                    + "; ".join(trainer.model.config.architecture_mismatch(config)),
+                    file=sys.stderr,
+                )
                 return 1
         else:
             trainer = Trainer(GeffModel(config).to(device), pool, options, out)
@@ -265,12 +357,26 @@ def _train(args: argparse.Namespace) -> int:
     trainer.save()
     curve = write_loss_curve(trainer.history, out.with_suffix(".png"))
     if args.export:
-        save_checkpoint(args.export, trainer.model, step=trainer.step, history=trainer.history[-200:],
-                        meta=dict(options.meta, train_wall_s=round(trainer.elapsed_s, 1), seed=args.seed), half=True)
+        save_checkpoint(
+            args.export,
+            trainer.model,
+            step=trainer.step,
+            history=trainer.history[-200:],
+            meta=dict(options.meta, train_wall_s=round(trainer.elapsed_s, 1), seed=args.seed),
+            half=True,
+        )
     last = trainer.history[-50:]
-    summary = {"out": str(out), "loss_curve": str(curve), "steps": trainer.step, "data": source,
-               "train_wall_s": round(trainer.elapsed_s, 1), "data_prep_s": round(data_s, 1), "device": device,
-               "final_losses_mean_last_50": {k: round(sum(h[k] for h in last) / len(last), 5)
-                                             for k in last[-1] if k not in ("step",)}}
+    summary = {
+        "out": str(out),
+        "loss_curve": str(curve),
+        "steps": trainer.step,
+        "data": source,
+        "train_wall_s": round(trainer.elapsed_s, 1),
+        "data_prep_s": round(data_s, 1),
+        "device": device,
+        "final_losses_mean_last_50": {
+            k: round(sum(h[k] for h in last) / len(last), 5) for k in last[-1] if k not in ("step",)
+        },
+    }
     print(json.dumps(summary, indent=2))
     return 0

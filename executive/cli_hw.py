@@ -58,7 +58,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     _net(move, Z1_REMOTE, Z1_LOCAL)
     move.add_argument("--q", required=True, help="six joint targets, rad, comma separated")
     move.add_argument("--gripper", type=float, default=None, help="gripper target rad in [-pi/2, 0] (negative open)")
-    move.add_argument("--duration", type=float, default=None, help="minimum duration s (default: as fast as the limits allow)")
+    move.add_argument(
+        "--duration", type=float, default=None, help="minimum duration s (default: as fast as the limits allow)"
+    )
     move.set_defaults(func=_z1_move)
     passive = z1_sub.add_parser("passive", help="switch the arm to PASSIVE (motors off: support the arm!)")
     _net(passive, Z1_REMOTE, Z1_LOCAL)
@@ -74,8 +76,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
 def _net(parser: argparse.ArgumentParser, remote: str, local: int) -> None:
     parser.add_argument("--remote", default=remote, help=f"HOST:PORT of the controller (default {remote})")
     parser.add_argument("--local", type=int, default=local, help=f"local UDP port to bind (default {local}; 0 = any)")
-    parser.add_argument("--bind", default=None, metavar="HOST",
-                        help="local address to bind (default: the interface that reaches --remote; 0.0.0.0 = all)")
+    parser.add_argument(
+        "--bind",
+        default=None,
+        metavar="HOST",
+        help="local address to bind (default: the interface that reaches --remote; 0.0.0.0 = all)",
+    )
     parser.add_argument("--timeout", type=float, default=2.0, help="seconds to wait for the first state (default 2)")
 
 
@@ -273,8 +279,10 @@ def _z1_connect(args: argparse.Namespace, what: str):  # type: ignore[no-untyped
     arm = _open_z1(args)
     if not _wait_first_state(arm, args.timeout):
         arm.close()
-        raise OSError(f"z1 {what}: no RecvState from {args.remote} within {args.timeout} s "
-                      f"({arm.frames_rejected} frames rejected)")
+        raise OSError(
+            f"z1 {what}: no RecvState from {args.remote} within {args.timeout} s "
+            f"({arm.frames_rejected} frames rejected)"
+        )
     return arm
 
 
@@ -302,7 +310,7 @@ def _z1_passive(args: argparse.Namespace) -> int:
 
 
 def parse_joint_list(text: str) -> list[float]:
-    """"q1,...,q6" -> six floats; ValueError naming the bad item."""
+    """ "q1,...,q6" -> six floats; ValueError naming the bad item."""
     items = [t.strip() for t in text.split(",")]
     if len(items) != 6:
         raise ValueError(f"--q: need 6 comma-separated values, got {len(items)} ({text!r})")
@@ -359,7 +367,9 @@ def _z1_move(args: argparse.Namespace) -> int:
     bad = [i for i in range(6) if not ARM_LOWER[i] <= target[i] <= ARM_UPPER[i]]
     if bad:
         i = bad[0]
-        return _error(f"z1 move: --q joint{i + 1} = {target[i]} rad outside [{ARM_LOWER[i]:.4f}, {ARM_UPPER[i]:.4f}]", 2)
+        return _error(
+            f"z1 move: --q joint{i + 1} = {target[i]} rad outside [{ARM_LOWER[i]:.4f}, {ARM_UPPER[i]:.4f}]", 2
+        )
     if args.gripper is not None and not -np.pi / 2 <= args.gripper <= 0.0:
         return _error(f"z1 move: --gripper {args.gripper} outside [-pi/2, 0] rad (negative = open)", 2)
     if args.duration is not None and not 0 < args.duration <= 60:

@@ -30,16 +30,24 @@ log = logging.getLogger("geff.run")
 def _add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--world", help="world to run in (overrides the mission's `world`)")
     parser.add_argument("--seed", type=int, help="seed for the simulation (placements, noise)")
-    parser.add_argument("--report", metavar="DIR",
-                        help="write the run log and report here (default: runs/MISSION-NAME)")
-    parser.add_argument("--robot", metavar="ROBOT.yaml",
-                        help="hardware config: run on the real robot instead of the simulation")
-    parser.add_argument("--perception", choices=("projection", "geff"),
-                        help="perception backend (overrides the mission's perception.backend)")
+    parser.add_argument(
+        "--report", metavar="DIR", help="write the run log and report here (default: runs/MISSION-NAME)"
+    )
+    parser.add_argument(
+        "--robot", metavar="ROBOT.yaml", help="hardware config: run on the real robot instead of the simulation"
+    )
+    parser.add_argument(
+        "--perception",
+        choices=("projection", "geff"),
+        help="perception backend (overrides the mission's perception.backend)",
+    )
     parser.add_argument("--rate", type=float, help="tree tick rate, Hz (overrides the mission's)")
     parser.add_argument("--max-time", type=float, help="give up after this many seconds of run time")
-    parser.add_argument("--faults", metavar="SPEC",
-                        help="simulation only: network faults on the driver links, e.g. loss=0.1,delay=5ms,corrupt=0.01")
+    parser.add_argument(
+        "--faults",
+        metavar="SPEC",
+        help="simulation only: network faults on the driver links, e.g. loss=0.1,delay=5ms,corrupt=0.01",
+    )
     from executive.cli_view import add_view_options
 
     add_view_options(parser)
@@ -68,8 +76,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     tree.set_defaults(func=_tree)
 
     schema = sub.add_parser("schema", help="print the JSON Schema of mission files")
-    schema.add_argument("--plugins", default="", metavar="MODULE[,MODULE]",
-                        help="also import these skill modules (as a mission's `plugins:` would)")
+    schema.add_argument(
+        "--plugins",
+        default="",
+        metavar="MODULE[,MODULE]",
+        help="also import these skill modules (as a mission's `plugins:` would)",
+    )
     schema.set_defaults(func=_schema)
 
 
@@ -169,8 +181,10 @@ def _overrides(mission, args: argparse.Namespace):  # type: ignore[no-untyped-de
         update["rate_hz"] = _override_value("rate_hz", "--rate", args.rate)
     max_time = getattr(args, "max_time", None)
     if max_time is not None and not (math.isfinite(max_time) and MAX_TIME_RANGE[0] <= max_time <= MAX_TIME_RANGE[1]):
-        raise OverrideError(f"--max-time {max_time}: must be a finite number of seconds in "
-                            f"[{MAX_TIME_RANGE[0]:g}, {MAX_TIME_RANGE[1]:g}]")
+        raise OverrideError(
+            f"--max-time {max_time}: must be a finite number of seconds in "
+            f"[{MAX_TIME_RANGE[0]:g}, {MAX_TIME_RANGE[1]:g}]"
+        )
     if getattr(args, "faults", None):
         from executive.faults import FaultSpecError, parse_faults
 

@@ -11,12 +11,19 @@ import threading
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("serve", help="serve the perception service over Zenoh (one map per robot name)")
     p.add_argument("--listen", default="tcp/127.0.0.1:7447", help="Zenoh endpoint (default tcp/127.0.0.1:7447)")
-    p.add_argument("--config", metavar="FILE.yaml", help="perception configuration (a `perception:` mapping or the mapping itself)")
+    p.add_argument(
+        "--config", metavar="FILE.yaml", help="perception configuration (a `perception:` mapping or the mapping itself)"
+    )
     p.add_argument("--backend", choices=("projection", "geff"), help="map backend (overrides the config)")
-    p.add_argument("--access", metavar="ACCESS.yaml",
-                   help="access control: users_file, writers (robot -> identities), readers (docs/perception.md)")
+    p.add_argument(
+        "--access",
+        metavar="ACCESS.yaml",
+        help="access control: users_file, writers (robot -> identities), readers (docs/perception.md)",
+    )
     p.add_argument("--max-robots", type=int, default=8, help="maps held at once (default 8); idle ones are evicted")
-    p.add_argument("--idle-evict", type=float, default=600.0, help="seconds before an idle robot's map may go (default 600)")
+    p.add_argument(
+        "--idle-evict", type=float, default=600.0, help="seconds before an idle robot's map may go (default 600)"
+    )
     p.add_argument("--queue", type=int, default=8, help="requests waiting at most; more are answered busy (default 8)")
     p.add_argument("--max-request-mb", type=float, default=16.0, help="largest request, MB (default 16)")
     p.set_defaults(func=_serve)
@@ -28,13 +35,21 @@ def _limits(args: argparse.Namespace):  # type: ignore[no-untyped-def]
 
     from perception.remote import ServerLimits
 
-    checks = (("--max-robots", args.max_robots, 1, 1000), ("--idle-evict", args.idle_evict, 1.0, 86_400.0),
-              ("--queue", args.queue, 1, 1000), ("--max-request-mb", args.max_request_mb, 0.1, 1024.0))
+    checks = (
+        ("--max-robots", args.max_robots, 1, 1000),
+        ("--idle-evict", args.idle_evict, 1.0, 86_400.0),
+        ("--queue", args.queue, 1, 1000),
+        ("--max-request-mb", args.max_request_mb, 0.1, 1024.0),
+    )
     for flag, value, lo, hi in checks:
         if not (math.isfinite(value) and lo <= value <= hi):
             raise SystemExit(f"geff perception serve: {flag} {value} must be in [{lo}, {hi}]")
-    return ServerLimits(max_request_bytes=int(args.max_request_mb * 1024 * 1024), max_robots=args.max_robots,
-                        idle_evict_s=args.idle_evict, queue_size=args.queue)
+    return ServerLimits(
+        max_request_bytes=int(args.max_request_mb * 1024 * 1024),
+        max_robots=args.max_robots,
+        idle_evict_s=args.idle_evict,
+        queue_size=args.queue,
+    )
 
 
 def _load_config(path: str | None, section: str = "perception") -> dict:
@@ -74,8 +89,9 @@ def _serve(args: argparse.Namespace) -> int:
         access = AccessControl.from_mapping(_load_config(args.access, section="access")) if args.access else None
         limits = _limits(args)
         make_perception(config)  # load weights and fail on bad config before listening
-        server = PerceptionServer(lambda: make_perception(config), listen=args.listen, tls=config.tls,
-                                  access=access, limits=limits)
+        server = PerceptionServer(
+            lambda: make_perception(config), listen=args.listen, tls=config.tls, access=access, limits=limits
+        )
     except SystemExit as exc:
         print(exc, file=sys.stderr)
         return 2  # invalid input

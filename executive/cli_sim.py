@@ -35,8 +35,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     render.add_argument("world", help="built-in name, procedural:SEED, or a .yaml file")
     render.add_argument("--camera", choices=("head", "wrist"), default="head")
     render.add_argument("--pose", help="robot pose X,Y,YAW (m, m, degrees); default: the world's start")
-    render.add_argument("--arm", help="Z1 joints q1,...,q6 (degrees, like every angle typed) to pose the arm "
-                        "first, e.g. for a wrist view")
+    render.add_argument(
+        "--arm",
+        help="Z1 joints q1,...,q6 (degrees, like every angle typed) to pose the arm first, e.g. for a wrist view",
+    )
     render.add_argument("--out", required=True, help="PNG file to write")
     render.add_argument("--width", type=int, default=320)
     render.add_argument("--height", type=int, default=240)
@@ -150,8 +152,10 @@ def _render(args: argparse.Namespace) -> int:
         except ValueError:
             arm = []
         if len(arm) != 6 or not all(math.isfinite(v) for v in arm):
-            print(f"geff sim render: --arm: expected six joint angles q1,...,q6 (degrees), got '{args.arm}'",
-                  file=sys.stderr)
+            print(
+                f"geff sim render: --arm: expected six joint angles q1,...,q6 (degrees), got '{args.arm}'",
+                file=sys.stderr,
+            )
             return 2
     world = _load(args.world)
     if world is None:

@@ -1,9 +1,9 @@
 """Seeing a run: `--rerun`, `--rerun-serve` and `--serve` on `geff run|task`, and `geff replay`.
 
-    geff run M.yaml --rerun [FILE.rrd]     record with rerun (default DIR/run.rrd, DIR the report)
-    geff run M.yaml --rerun-serve          stream to a rerun viewer live (prints the URL)
-    geff run M.yaml --serve 127.0.0.1:8765 a live web page: tree statuses and the growing map
-    geff replay RUN_DIR [--web]            open DIR/run.rrd in the rerun viewer
+geff run M.yaml --rerun [FILE.rrd]     record with rerun (default DIR/run.rrd, DIR the report)
+geff run M.yaml --rerun-serve          stream to a rerun viewer live (prints the URL)
+geff run M.yaml --serve 127.0.0.1:8765 a live web page: tree statuses and the growing map
+geff replay RUN_DIR [--web]            open DIR/run.rrd in the rerun viewer
 """
 
 from __future__ import annotations
@@ -20,12 +20,25 @@ from executive.exit_codes import Exit
 def add_view_options(parser: argparse.ArgumentParser) -> None:
     """The viewing options of `geff run` and `geff task`."""
     group = parser.add_argument_group("seeing the run")
-    group.add_argument("--rerun", nargs="?", const="", metavar="FILE.rrd",
-                       help="record the run for the rerun viewer (default: REPORT_DIR/run.rrd)")
-    group.add_argument("--rerun-serve", action="store_true",
-                       help="stream the run live to a rerun viewer (gRPC; prints the URL to connect to)")
-    group.add_argument("--serve", metavar="HOST:PORT", nargs="?", const="127.0.0.1:8765",
-                       help="a live web page of the run (tree statuses, the map); default 127.0.0.1:8765")
+    group.add_argument(
+        "--rerun",
+        nargs="?",
+        const="",
+        metavar="FILE.rrd",
+        help="record the run for the rerun viewer (default: REPORT_DIR/run.rrd)",
+    )
+    group.add_argument(
+        "--rerun-serve",
+        action="store_true",
+        help="stream the run live to a rerun viewer (gRPC; prints the URL to connect to)",
+    )
+    group.add_argument(
+        "--serve",
+        metavar="HOST:PORT",
+        nargs="?",
+        const="127.0.0.1:8765",
+        help="a live web page of the run (tree statuses, the map); default 127.0.0.1:8765",
+    )
 
 
 def parse_endpoint(text: str) -> tuple[str, int]:

@@ -1,10 +1,10 @@
 """The exit statuses of `geff` (one meaning each, so scripts can tell failures apart).
 
-    0   success
-    1   the mission ran and failed (or timed out, or raised)
-    2   invalid input: a mission, task text, world file or command-line argument (argparse's own 2)
-    3   cannot start: the world, the robot or the perception service could not be opened
-    130 interrupted (Ctrl-C), the shell's 128 + SIGINT
+0   success
+1   the mission ran and failed (or timed out, or raised)
+2   invalid input: a mission, task text, world file or command-line argument (argparse's own 2)
+3   cannot start: the world, the robot or the perception service could not be opened
+130 interrupted (Ctrl-C), the shell's 128 + SIGINT
 """
 
 from __future__ import annotations

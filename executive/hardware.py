@@ -143,8 +143,9 @@ def _open_camera(name: str, config: CameraConfig, pose: Callable[[], np.ndarray]
     except ImportError as error:
         raise RunError(f"cameras.{name}: the RealSense camera driver is not available ({error})") from None
     try:
-        return RealSenseCamera(name=name, serial=config.serial, width=config.width, height=config.height,
-                               fps=config.fps, pose=pose)
+        return RealSenseCamera(
+            name=name, serial=config.serial, width=config.width, height=config.height, fps=config.fps, pose=pose
+        )
     except RealSenseError as error:
         raise RunError(f"cameras.{name}: {error}") from None
 
@@ -163,7 +164,8 @@ def _camera_poses(config: RobotConfig, holder: dict[str, Any]) -> dict[str, Call
             kinematics = Z1Kinematics(T_base_arm=config.T_base_arm.matrix())
             T_link_cam = (cam.T_link_cam or Pose()).matrix()
             poses[name] = lambda k=kinematics, T=T_link_cam: (
-                holder["ctx"].T_map_base() @ k.fk_base(holder["ctx"].arm.q(), WRIST_LINK) @ T)
+                holder["ctx"].T_map_base() @ k.fk_base(holder["ctx"].arm.q(), WRIST_LINK) @ T
+            )
     return poses
 
 
@@ -227,9 +229,16 @@ class HardwareSession:
         perception_config = dict(mission.perception.model_dump(exclude_defaults=True))
         perception_config.update(config.perception or {})
         ctx = build_context(
-            base.start(), arm.start(), cameras["head"], cameras.get("wrist"), make_perception(perception_config),
-            clock, config.T_base_arm.matrix(), config=mission_config(mission.rate_hz, mission.battery_min),
-            log=log, deterministic=False,
+            base.start(),
+            arm.start(),
+            cameras["head"],
+            cameras.get("wrist"),
+            make_perception(perception_config),
+            clock,
+            config.T_base_arm.matrix(),
+            config=mission_config(mission.rate_hz, mission.battery_min),
+            log=log,
+            deterministic=False,
         )
         holder["ctx"] = ctx
         return cls(config, ctx, [base, arm], list(cameras.values()))
@@ -253,14 +262,18 @@ class HardwareSession:
         deadline = clock.now() + 2.0
         while clock.now() < deadline and any(abs(v) > 1e-3 for v in self.ctx.base.commanded_velocity()):
             clock.sleep(0.02)
-        return {"base_velocity_command": [float(v) for v in self.ctx.base.commanded_velocity()],
-                "arm_moving": bool(self.ctx.arm.is_moving())}
+        return {
+            "base_velocity_command": [float(v) for v in self.ctx.base.commanded_velocity()],
+            "arm_moving": bool(self.ctx.arm.is_moving()),
+        }
 
     def facts(self) -> dict[str, Any]:
         T = self.ctx.T_map_base()
         soc = self.ctx.base.battery_soc()
-        return {"base": f"x {T[0, 3]:.2f} m  y {T[1, 3]:.2f} m  yaw {math.degrees(math.atan2(T[1, 0], T[0, 0])):.0f}°",
-                "battery": "-" if soc is None else f"{soc:.0f} %"}
+        return {
+            "base": f"x {T[0, 3]:.2f} m  y {T[1, 3]:.2f} m  yaw {math.degrees(math.atan2(T[1, 0], T[0, 0])):.0f}°",
+            "battery": "-" if soc is None else f"{soc:.0f} %",
+        }
 
     def ground_truth(self) -> dict[str, Any] | None:
         return None

@@ -34,33 +34,123 @@ MAX_PHRASE_WORDS = 6
 
 # Longest phrases first when matching (see `_match_phrase`).
 GRASP_VERBS = (
-    "pick up", "pick", "grab me", "grab", "grasp", "take", "get me", "get", "fetch me", "fetch", "bring me",
-    "hand me", "give me", "pass me",
-    "bring", "hold", "lift up", "lift", "collect", "retrieve", "seize", "pull",
+    "pick up",
+    "pick",
+    "grab me",
+    "grab",
+    "grasp",
+    "take",
+    "get me",
+    "get",
+    "fetch me",
+    "fetch",
+    "bring me",
+    "hand me",
+    "give me",
+    "pass me",
+    "bring",
+    "hold",
+    "lift up",
+    "lift",
+    "collect",
+    "retrieve",
+    "seize",
+    "pull",
 )
 NAV_VERBS = (
-    "go over to", "go to", "go towards", "navigate to", "move to", "move over to", "walk to",
-    "walk over to", "head over to", "head to", "head towards", "drive to", "get to", "come to",
-    "approach", "visit", "return to", "go back to", "go near", "drive over to", "move towards",
+    "go over to",
+    "go to",
+    "go towards",
+    "navigate to",
+    "move to",
+    "move over to",
+    "walk to",
+    "walk over to",
+    "head over to",
+    "head to",
+    "head towards",
+    "drive to",
+    "get to",
+    "come to",
+    "approach",
+    "visit",
+    "return to",
+    "go back to",
+    "go near",
+    "drive over to",
+    "move towards",
 )
 FIND_VERBS = ("look for", "search for", "find", "locate")
 AVOID_PHRASES = (
-    "stay off of", "stay off", "staying off", "keep off of", "keep off", "keeping off",
-    "stay away from", "staying away from", "keep away from", "keeping away from",
-    "stay out of", "staying out of", "keep out of", "keep clear of", "stay clear of",
-    "avoid", "avoiding", "not going on", "without going on", "without going over",
-    "without going through", "without crossing", "without walking on", "without driving on",
-    "without stepping on", "do not go on", "do not walk on", "do not cross", "don't go on",
-    "don't walk on", "don't cross", "never go on", "not on",
+    "stay off of",
+    "stay off",
+    "staying off",
+    "keep off of",
+    "keep off",
+    "keeping off",
+    "stay away from",
+    "staying away from",
+    "keep away from",
+    "keeping away from",
+    "stay out of",
+    "staying out of",
+    "keep out of",
+    "keep clear of",
+    "stay clear of",
+    "avoid",
+    "avoiding",
+    "not going on",
+    "without going on",
+    "without going over",
+    "without going through",
+    "without crossing",
+    "without walking on",
+    "without driving on",
+    "without stepping on",
+    "do not go on",
+    "do not walk on",
+    "do not cross",
+    "don't go on",
+    "don't walk on",
+    "don't cross",
+    "never go on",
+    "not on",
 )
 RECEPTACLE_PREPOSITIONS = (
-    "on top of", "from on top of", "off of", "out of", "from inside", "from", "on", "onto", "in",
-    "inside", "at", "near", "next to", "beside", "off", "under",
+    "on top of",
+    "from on top of",
+    "off of",
+    "out of",
+    "from inside",
+    "from",
+    "on",
+    "onto",
+    "in",
+    "inside",
+    "at",
+    "near",
+    "next to",
+    "beside",
+    "off",
+    "under",
 )
 PART_PREPOSITIONS = ("by its", "by the", "by their", "by", "using its", "using the", "at its")
 DETERMINERS = ("the", "a", "an", "my", "your", "our", "that", "this", "some", "its", "their")
-POLITE = ("please", "could you", "can you", "would you", "will you", "robot", "hey robot", "kindly",
-          "now", "i want you to", "i need you to", "go and", "go ahead and")
+POLITE = (
+    "please",
+    "could you",
+    "can you",
+    "would you",
+    "will you",
+    "robot",
+    "hey robot",
+    "kindly",
+    "now",
+    "i want you to",
+    "i need you to",
+    "go and",
+    "go ahead and",
+)
 IGNORED_TAILS = ("to me", "for me", "over here", "here", "please", "now", "thanks", "thank you")
 CONJUNCTIONS = ("and then", "then", "and", "after that", "afterwards")
 
@@ -147,7 +237,7 @@ def _tokenise(text: str) -> list[str]:
     text = re.sub(r"[.!?]+\s*$", "", text.strip())
     tokens = []
     for raw in text.split():
-        word = raw.strip("\"()[]{}.!?")
+        word = raw.strip('"()[]{}.!?')
         if word:
             tokens.append(word)
     return tokens
@@ -168,7 +258,7 @@ class _Parser:
         best: str | None = None
         for phrase in phrases:
             words = phrase.split()
-            if self.tokens[self.pos:self.pos + len(words)] == words and (
+            if self.tokens[self.pos : self.pos + len(words)] == words and (
                 best is None or len(words) > len(best.split())
             ):
                 best = phrase
@@ -184,15 +274,17 @@ class _Parser:
                 return
 
     def _rest(self) -> str:
-        return " ".join(self.tokens[self.pos:])
+        return " ".join(self.tokens[self.pos :])
 
     def _fail(self, why: str, parsed: ParsedTask | None) -> TaskParseError:
         understood = parsed.understood() if parsed is not None else {}
         said = ", ".join(f"{k} '{v}'" if not isinstance(v, list) else f"{k} {v}" for k, v in understood.items())
         msg = f"cannot understand the task: {why}."
         msg += f" Understood so far: {said}." if said else " Understood nothing yet."
-        msg += (" Phrase it as a verb, an object and optional 'by its PART', 'from/on the PLACE' and "
-                "'stay off the AREA', e.g. " + "; ".join(EXAMPLES) + ".")
+        msg += (
+            " Phrase it as a verb, an object and optional 'by its PART', 'from/on the PLACE' and "
+            "'stay off the AREA', e.g. " + "; ".join(EXAMPLES) + "."
+        )
         return TaskParseError(msg, understood)
 
     def _noun_phrase(self, parsed: ParsedTask | None, what: str) -> ObjectPhrase:
@@ -252,8 +344,10 @@ class _Parser:
             clause = self._clause(parsed)
             parsed = clause if parsed is None else self._combine(parsed, clause)
         if parsed is None:
-            raise self._fail("there is no action (a verb such as 'grasp', 'pick up', 'go to')",
-                             ParsedTask(self.text, "?", "?", avoid=avoid) if avoid else None)
+            raise self._fail(
+                "there is no action (a verb such as 'grasp', 'pick up', 'go to')",
+                ParsedTask(self.text, "?", "?", avoid=avoid) if avoid else None,
+            )
         for area in avoid:
             if area not in parsed.avoid:
                 parsed.avoid.append(area)
@@ -271,7 +365,7 @@ class _Parser:
         verb = self._match_phrase(GRASP_VERBS + NAV_VERBS + FIND_VERBS)
         if verb is None:
             token = self.tokens[self.pos]
-            where = "at the start" if self.pos == 0 else f"after '{' '.join(self.tokens[:self.pos])}'"
+            where = "at the start" if self.pos == 0 else f"after '{' '.join(self.tokens[: self.pos])}'"
             raise self._fail(f"'{token}' {where} is not a verb I know", parsed)
         intent = "grasp" if verb in GRASP_VERBS else "navigate" if verb in NAV_VERBS else "find"
         clause = ParsedTask(self.text, intent, verb)
@@ -321,8 +415,11 @@ class _Parser:
                     self.pos = save
                     return
                 self.pos = save
-                raise self._fail(f"'{self._rest()}' after '{' '.join(self.tokens[:self.pos])}' is not "
-                                 "an action or an area to avoid", clause)
+                raise self._fail(
+                    f"'{self._rest()}' after '{' '.join(self.tokens[: self.pos])}' is not "
+                    "an action or an area to avoid",
+                    clause,
+                )
             if self._match_phrase(IGNORED_TAILS) is not None or self._match_phrase(("up",)) is not None:
                 continue
             if clause.intent != "navigate" and self._match_phrase(PART_PREPOSITIONS) is not None:
@@ -333,13 +430,16 @@ class _Parser:
             prep = self._match_phrase(RECEPTACLE_PREPOSITIONS)
             if prep is not None:
                 if clause.intent == "navigate":
-                    raise self._fail(f"'{prep} ...' after the place is not supported; name the place "
-                                     "itself (e.g. 'go to the kitchen counter')", clause)
+                    raise self._fail(
+                        f"'{prep} ...' after the place is not supported; name the place "
+                        "itself (e.g. 'go to the kitchen counter')",
+                        clause,
+                    )
                 if clause.receptacle is not None:
                     raise self._fail("the task names two places to take it from", clause)
                 clause.receptacle = self._noun_phrase(clause, "a receptacle (where the object is)").text
                 continue
-            where = " ".join(self.tokens[:self.pos])
+            where = " ".join(self.tokens[: self.pos])
             raise self._fail(f"'{token}' after '{where}' does not fit", clause)
 
 
@@ -372,8 +472,14 @@ class TaskWords:
 def task_words(parsed: ParsedTask) -> TaskWords:
     obj = parsed.object.text if parsed.object is not None else None
     place = parsed.target if parsed.intent == "navigate" else (parsed.receptacle or obj)
-    return TaskWords(parsed.intent, place, obj if parsed.intent != "navigate" else None, parsed.receptacle,
-                     parsed.part, tuple(parsed.avoid))
+    return TaskWords(
+        parsed.intent,
+        place,
+        obj if parsed.intent != "navigate" else None,
+        parsed.receptacle,
+        parsed.part,
+        tuple(parsed.avoid),
+    )
 
 
 def _mission(parsed: ParsedTask, name: str | None, world: str) -> Mission:
@@ -385,13 +491,20 @@ def _mission(parsed: ParsedTask, name: str | None, world: str) -> Mission:
         params = spec.from_task(words) if spec.from_task is not None else None
         if params is not None:
             steps.append({step_name: dict(params)})
-    return validate_mission({"name": name or _slug(parsed), "world": world, "steps": steps,
-                             "description": parsed.text})
+    return validate_mission({"name": name or _slug(parsed), "world": world, "steps": steps, "description": parsed.text})
 
 
-_FIELD_WORDS = {"target": "the place", "until": "the place to explore for", "avoid": "the areas to avoid",
-                "object": "the object", "within": "the place it is on", "part": "the part", "name": "the name",
-                "world": "the world", "description": "the task text"}
+_FIELD_WORDS = {
+    "target": "the place",
+    "until": "the place to explore for",
+    "avoid": "the areas to avoid",
+    "object": "the object",
+    "within": "the place it is on",
+    "part": "the part",
+    "name": "the name",
+    "world": "the world",
+    "description": "the task text",
+}
 
 
 def _mission_or_task_error(parsed: ParsedTask, name: str | None, world: str) -> Mission:
@@ -406,8 +519,9 @@ def _mission_or_task_error(parsed: ParsedTask, name: str | None, world: str) -> 
             words = [_FIELD_WORDS[p] for p in e["loc"] if isinstance(p, str) and p in _FIELD_WORDS]
             what = words[-1] if words else ".".join(str(p) for p in e["loc"]) or "the task"
             said.append(f"{what}: {str(e['msg']).removeprefix('Value error, ')}")
-        raise TaskParseError("the task cannot become a mission: " + "; ".join(dict.fromkeys(said)),
-                             parsed.understood()) from None
+        raise TaskParseError(
+            "the task cannot become a mission: " + "; ".join(dict.fromkeys(said)), parsed.understood()
+        ) from None
 
 
 def _check_sense(parsed: ParsedTask, mission: Mission) -> None:
@@ -416,8 +530,9 @@ def _check_sense(parsed: ParsedTask, mission: Mission) -> None:
 
     problems = check_meaning(mission)
     if problems:
-        raise TaskParseError("the task makes no sense: " + "; ".join(msg for _, msg in problems) + ".",
-                             parsed.understood())
+        raise TaskParseError(
+            "the task makes no sense: " + "; ".join(msg for _, msg in problems) + ".", parsed.understood()
+        )
 
 
 def parse_task(text: str, name: str | None = None, world: str = "kitchen") -> ParsedTask:

@@ -37,8 +37,16 @@ def tree_nodes(root: Any) -> list[dict[str, Any]]:
 
     def walk(node: Any, parent: int | None, depth: int) -> None:
         index = len(out)
-        out.append({"id": index, "parent": parent, "depth": depth, "name": node.name,
-                    "kind": kind_of(node)[0], "status": node.status.name.lower()})
+        out.append(
+            {
+                "id": index,
+                "parent": parent,
+                "depth": depth,
+                "name": node.name,
+                "kind": kind_of(node)[0],
+                "status": node.status.name.lower(),
+            }
+        )
         for child in node.children:
             walk(child, index, depth + 1)
 
@@ -78,8 +86,9 @@ class LiveState:
 class LivePage(RunWatcher):
     """Serves the live page while the run goes on; `url` once started."""
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 8765, map_period_s: float = 2.0,
-                 linger_s: float = 1.0) -> None:
+    def __init__(
+        self, host: str = "127.0.0.1", port: int = 8765, map_period_s: float = 2.0, linger_s: float = 1.0
+    ) -> None:
         self.host, self.port = host, port
         self.map_period_s = map_period_s
         self.linger_s = linger_s  # wall s the server stays up after the run (the final state)
@@ -127,8 +136,9 @@ class LivePage(RunWatcher):
         self._gather(result.elapsed, result)
         while self._layers_ready.is_set() and time.monotonic() < deadline:
             time.sleep(0.02)  # the final map, before the end is announced
-        self.state.set("end", {"outcome": result.outcome, "reason": result.reason,
-                               "elapsed_s": round(result.elapsed, 1)})
+        self.state.set(
+            "end", {"outcome": result.outcome, "reason": result.reason, "elapsed_s": round(result.elapsed, 1)}
+        )
         self._closed.wait(self.linger_s)  # clients get the final state (unless closed first)
         self.close()
 

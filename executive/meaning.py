@@ -10,15 +10,75 @@ from typing import Any
 from executive.mission import Mission, step_name
 
 #: Words for people: never something to grasp.
-PERSON_WORDS = frozenset({"person", "people", "man", "men", "woman", "women", "child", "children", "kid", "kids",
-                          "human", "humans", "boy", "girl", "baby", "someone", "somebody", "pedestrian",
-                          "passer-by", "operator", "me", "you", "him", "her", "them", "us"})
+PERSON_WORDS = frozenset(
+    {
+        "person",
+        "people",
+        "man",
+        "men",
+        "woman",
+        "women",
+        "child",
+        "children",
+        "kid",
+        "kids",
+        "human",
+        "humans",
+        "boy",
+        "girl",
+        "baby",
+        "someone",
+        "somebody",
+        "pedestrian",
+        "passer-by",
+        "operator",
+        "me",
+        "you",
+        "him",
+        "her",
+        "them",
+        "us",
+    }
+)
 #: Words for the ground: a region to walk on or avoid, never something to grasp.
-GROUND_WORDS = frozenset({"floor", "lawn", "road", "carpet", "tile", "sidewalk", "ground", "grass", "rug",
-                          "street", "pavement", "driveway", "field", "parking lot", "path"})
+GROUND_WORDS = frozenset(
+    {
+        "floor",
+        "lawn",
+        "road",
+        "carpet",
+        "tile",
+        "sidewalk",
+        "ground",
+        "grass",
+        "rug",
+        "street",
+        "pavement",
+        "driveway",
+        "field",
+        "parking lot",
+        "path",
+    }
+)
 #: Words that do not say what the object is.
-VAGUE_WORDS = frozenset({"thing", "things", "object", "objects", "stuff", "something", "anything", "item",
-                         "items", "it", "one", "whatever", "that", "this"})
+VAGUE_WORDS = frozenset(
+    {
+        "thing",
+        "things",
+        "object",
+        "objects",
+        "stuff",
+        "something",
+        "anything",
+        "item",
+        "items",
+        "it",
+        "one",
+        "whatever",
+        "that",
+        "this",
+    }
+)
 
 
 def _same_place(a: str, b: str) -> bool:
@@ -36,16 +96,26 @@ def check_meaning(mission: Mission) -> list[tuple[tuple[Any, ...], str]]:
         if name == "navigate_to":
             avoided = list(params.avoid)
             if any(_same_place(params.target, area) for area in avoided):
-                problems.append(((*loc, "avoid"), f"the target '{params.target}' is also an area to avoid: "
-                                                  "the robot cannot go there and stay off it"))
+                problems.append(
+                    (
+                        (*loc, "avoid"),
+                        f"the target '{params.target}' is also an area to avoid: "
+                        "the robot cannot go there and stay off it",
+                    )
+                )
         elif name == "search_object":
             head = params.object.lower().split()[-1]
             if params.object.lower() in VAGUE_WORDS or head in VAGUE_WORDS:
-                problems.append(((*loc, "object"), f"'{params.object}' does not say what to look for; name the "
-                                                   "object (e.g. 'the red mug')"))
+                problems.append(
+                    (
+                        (*loc, "object"),
+                        f"'{params.object}' does not say what to look for; name the object (e.g. 'the red mug')",
+                    )
+                )
             if params.within is not None and any(_same_place(params.within, a) for a in avoided):
-                problems.append(((*loc, "within"), f"'{params.within}' is where the object is and also an area "
-                                                   "to avoid"))
+                problems.append(
+                    ((*loc, "within"), f"'{params.within}' is where the object is and also an area to avoid")
+                )
         elif name == "grasp":
             located = next((s for s in reversed(mission.steps[:index]) if step_name(s) == "search_object"), None)
             if located is None:
@@ -55,6 +125,7 @@ def check_meaning(mission: Mission) -> list[tuple[tuple[Any, ...], str]]:
             if head in PERSON_WORDS or text in PERSON_WORDS:
                 problems.append((loc, f"'{located.search_object.object}' is a person: the robot never grasps people"))
             elif head in GROUND_WORDS or text in GROUND_WORDS:
-                problems.append((loc, f"'{located.search_object.object}' is a region of ground, not an object to "
-                                      "grasp"))
+                problems.append(
+                    (loc, f"'{located.search_object.object}' is a region of ground, not an object to grasp")
+                )
     return problems

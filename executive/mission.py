@@ -54,8 +54,12 @@ def _step_tag(names: frozenset[str]) -> Any:
 def _step_model(spec: SkillSpec) -> type[BaseModel]:
     """`{name: params}`: the one-key mapping a mission file writes for the step."""
     default = Field(default_factory=spec.params) if spec.params_optional else ...
-    return create_model(f"{_camel(spec.name)}Step", __base__=_Strict, __doc__=spec.summary or None,
-                        **{spec.name: (spec.params, default)})
+    return create_model(
+        f"{_camel(spec.name)}Step",
+        __base__=_Strict,
+        __doc__=spec.summary or None,
+        **{spec.name: (spec.params, default)},
+    )
 
 
 def step_name(step: BaseModel) -> str:
@@ -87,16 +91,22 @@ class Mission(_Strict):
     perception: PerceptionConfig = Field(default_factory=PerceptionConfig)
     task: Annotated[str, Field(min_length=1, max_length=500)] | None = None
     plugins: list[Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")]] = Field(
-        default_factory=list, max_length=32,
-        description="Python modules to import before the steps are read: they register skills")
+        default_factory=list,
+        max_length=32,
+        description="Python modules to import before the steps are read: they register skills",
+    )
     steps: list[Any] = Field(default_factory=list, max_length=32)
     retries: int = Field(1, ge=0, le=20, description="default extra attempts per step")
     timeouts: Any = None
     rate_hz: float = Field(10.0, ge=0.1, le=1000, description="tree tick rate on the run's clock, Hz")
     seed: int | None = Field(None, ge=0, le=2**32 - 1)
     start: StartPose | None = None
-    battery_min: float = Field(0.15, ge=0, le=1, description="the guard stops the mission when the "
-                               "battery's state of charge is below this fraction")
+    battery_min: float = Field(
+        0.15,
+        ge=0,
+        le=1,
+        description="the guard stops the mission when the battery's state of charge is below this fraction",
+    )
 
     @field_validator("perception", mode="before")
     @classmethod
@@ -108,8 +118,10 @@ class Mission(_Strict):
     def _empty_step_params(cls, value: Any) -> Any:
         # "- grasp:" (no parameters) reads as {"grasp": None}: use the defaults.
         if isinstance(value, list):
-            return [{next(iter(s)): {}} if isinstance(s, dict) and len(s) == 1 and next(iter(s.values())) is None
-                    else s for s in value]
+            return [
+                {next(iter(s)): {}} if isinstance(s, dict) and len(s) == 1 and next(iter(s.values())) is None else s
+                for s in value
+            ]
         return value
 
     @model_validator(mode="after")
@@ -134,11 +146,16 @@ class Mission(_Strict):
 
 def _timeouts_model(all_specs: dict[str, SkillSpec]) -> type[BaseModel]:
     fields: dict[str, Any] = {
-        "mission": (float, Field(900.0, ge=MIN_TIMEOUT_S, le=86_400, description="the whole mission, s"))}
+        "mission": (float, Field(900.0, ge=MIN_TIMEOUT_S, le=86_400, description="the whole mission, s"))
+    }
     for name, spec in all_specs.items():
         fields[name] = (float, Field(spec.timeout, ge=MIN_TIMEOUT_S, le=86_400, description=f"{name}, per attempt, s"))
-    return create_model("Timeouts", __base__=_Strict,
-                        __doc__="Default per-attempt budgets by step kind and for the whole mission, s.", **fields)
+    return create_model(
+        "Timeouts",
+        __base__=_Strict,
+        __doc__="Default per-attempt budgets by step kind and for the whole mission, s.",
+        **fields,
+    )
 
 
 @lru_cache(maxsize=8)
@@ -155,7 +172,9 @@ def _mission_model(version: int) -> type[Mission]:
     ]
     timeouts = _timeouts_model(all_specs)
     return create_model(
-        "Mission", __base__=Mission, __doc__=Mission.__doc__,
+        "Mission",
+        __base__=Mission,
+        __doc__=Mission.__doc__,
         steps=(list[step], Field(default_factory=list, max_length=32)),  # type: ignore[valid-type]
         timeouts=(timeouts, Field(default_factory=timeouts)),
     )

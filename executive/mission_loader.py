@@ -79,7 +79,7 @@ def _message(error: dict[str, Any], loc: tuple[Any, ...]) -> str:
             return f"a step must have exactly one key (the step name), found {len(value)}"
         return f"a step must be a mapping like '- explore: {{...}}', found {type(value).__name__}"
     msg = str(error["msg"])
-    return msg[len("Value error, "):] if msg.startswith("Value error, ") else msg
+    return msg[len("Value error, ") :] if msg.startswith("Value error, ") else msg
 
 
 _KEY_WORDS = {
@@ -129,8 +129,9 @@ def check_step_order(mission: Mission) -> list[tuple[tuple[Any, ...], str]]:
     return problems
 
 
-def _order_message(name: str, missing: list[str], writers: dict[str, list[str]], clearers: dict[str, list[str]],
-                   grasp: bool = False) -> str:
+def _order_message(
+    name: str, missing: list[str], writers: dict[str, list[str]], clearers: dict[str, list[str]], grasp: bool = False
+) -> str:
     key = missing[0]
     adds = " or ".join(writers.get(key, [])) or "a step that writes it"
     after = "/".join(sorted(set(clearers.get(key, []))))
@@ -138,11 +139,18 @@ def _order_message(name: str, missing: list[str], writers: dict[str, list[str]],
     if grasp:
         return f"{name} has nothing located to grasp (add {adds}, and part_query for a part,{where})"
     return f"{name} needs {_what(key)} before it (add a {adds} step{where})"
+
+
 def validate_data(located: LocatedData, source: str) -> Mission:
     """Validate plain data (with lines) into a Mission with its steps resolved; MissionError."""
     if not isinstance(located.data, dict):
-        raise MissionError([MissionIssue(source, 1, "", "a mission file must be a mapping of keys "
-                                         "(name, world, perception, task or steps)")])
+        raise MissionError(
+            [
+                MissionIssue(
+                    source, 1, "", "a mission file must be a mapping of keys (name, world, perception, task or steps)"
+                )
+            ]
+        )
     try:
         mission = validate_mission(located.data)
     except PluginError as exc:
@@ -164,9 +172,9 @@ def validate_data(located: LocatedData, source: str) -> Mission:
     problems = check_step_order(mission) + check_meaning(mission)
     if problems:
         line_loc = (lambda loc: loc) if mission.task is None else (lambda loc: ("task",))
-        raise MissionError([
-            MissionIssue(source, located.line_of(line_loc(loc)), format_field(loc), msg) for loc, msg in problems
-        ])
+        raise MissionError(
+            [MissionIssue(source, located.line_of(line_loc(loc)), format_field(loc), msg) for loc, msg in problems]
+        )
     return mission
 
 
@@ -196,13 +204,13 @@ def load_mission(path: str | FsPath, check_world: bool = True) -> Mission:
     if check_world:
         world_line = located.line_of(("world",)) if "world" in located.data else 1
         by_task = mission.task is not None
-        check_mission_world(mission, source, world_line,
-                            lambda loc: located.line_of(("task",) if by_task else loc))
+        check_mission_world(mission, source, world_line, lambda loc: located.line_of(("task",) if by_task else loc))
     return mission
 
 
-def check_mission_world(mission: Mission, source: str, line: int = 1,
-                        line_of: Callable[[tuple[Any, ...]], int] | None = None) -> Any:
+def check_mission_world(
+    mission: Mission, source: str, line: int = 1, line_of: Callable[[tuple[Any, ...]], int] | None = None
+) -> Any:
     """Load `mission.world` safely and check the places the mission names exist there; returns
     the WorldSpec, MissionError otherwise (the world file's own line in each message).
     `line`: where the mission says `world`; `line_of(loc)`: where a step field is."""

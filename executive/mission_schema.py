@@ -40,7 +40,7 @@ def _optional_params(defs: dict[str, Any]) -> None:
     for name, model in defs.items():
         if not name.endswith("Step"):
             continue
-        (key, prop), = model["properties"].items()
+        ((key, prop),) = model["properties"].items()
         params = defs[prop["$ref"].split("/")[-1]]
         if not params.get("required"):
             model["properties"][key] = {"anyOf": [prop, {"type": "null"}]}
@@ -48,10 +48,8 @@ def _optional_params(defs: dict[str, Any]) -> None:
 
 def _task_xor_steps(schema: dict[str, Any]) -> None:
     schema["anyOf"] = [
-        {"title": "a task", "required": ["task"],
-         "properties": {"task": {"type": "string"}, "steps": {"maxItems": 0}}},
-        {"title": "steps", "required": ["steps"],
-         "properties": {"task": {"type": "null"}, "steps": {"minItems": 1}}},
+        {"title": "a task", "required": ["task"], "properties": {"task": {"type": "string"}, "steps": {"maxItems": 0}}},
+        {"title": "steps", "required": ["steps"], "properties": {"task": {"type": "null"}, "steps": {"minItems": 1}}},
     ]
 
 
@@ -66,16 +64,21 @@ def build_schema(pydantic_schema: dict[str, Any]) -> dict[str, Any]:
     _optional_params(defs)
     backends = defs["PerceptionConfig"]["properties"]["backend"]["enum"]
     schema["properties"]["perception"] = {
-        "anyOf": [{"$ref": "#/$defs/PerceptionConfig"},
-                  {"type": "string", "enum": backends, "description": "short for {backend: NAME}"}]}
+        "anyOf": [
+            {"$ref": "#/$defs/PerceptionConfig"},
+            {"type": "string", "enum": backends, "description": "short for {backend: NAME}"},
+        ]
+    }
     connect = defs["PerceptionConfig"]["properties"]["connect"]
     connect["anyOf"] = [{"type": "string", "pattern": _CONNECT_PATTERN}, {"type": "null"}]
     _task_xor_steps(schema)
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     schema["title"] = "geff mission"
     schema["description"] = (schema.get("description", "") + f" Units: {UNITS}.").strip()
-    schema["$comment"] = ("geff validate also checks what a schema cannot: the step order (wrist_multiview, "
-                          "part_query and grasp need a search_object after the last navigate_to/explore), "
-                          "that a task text parses, that the steps make sense (no grasping a person or the "
-                          "ground, no target that is also avoided), and the world's own file.")
+    schema["$comment"] = (
+        "geff validate also checks what a schema cannot: the step order (wrist_multiview, "
+        "part_query and grasp need a search_object after the last navigate_to/explore), "
+        "that a task text parses, that the steps make sense (no grasping a person or the "
+        "ground, no target that is also avoided), and the world's own file."
+    )
     return schema

@@ -14,8 +14,12 @@ import numpy as np
 
 
 def _cluster_summary(cluster: Any) -> dict[str, Any]:
-    return {"label": getattr(cluster, "label", ""), "centroid": np.asarray(cluster.centroid).tolist(),
-            "score": float(cluster.score), "n_points": int(cluster.n_points)}
+    return {
+        "label": getattr(cluster, "label", ""),
+        "centroid": np.asarray(cluster.centroid).tolist(),
+        "score": float(cluster.score),
+        "n_points": int(cluster.n_points),
+    }
 
 
 class LoggedPerception:
@@ -36,34 +40,67 @@ class LoggedPerception:
 
     def integrate(self, frame: Any) -> None:
         self._service.integrate(frame)
-        self._record("integrate", camera=getattr(frame, "camera", None) or getattr(frame, "name", None),
-                     stamp=getattr(frame, "stamp", None))
+        self._record(
+            "integrate",
+            camera=getattr(frame, "camera", None) or getattr(frame, "name", None),
+            stamp=getattr(frame, "stamp", None),
+        )
 
     def query(self, positives: Sequence[str], negatives: Sequence[str] | None = None) -> Any:
         result = self._service.query(positives, negatives)
         scores = np.asarray(result.scores)
-        self._record("query", positives=list(positives), negatives=list(negatives or []),
-                     points=int(scores.size), max_score=float(scores.max()) if scores.size else 0.0)
+        self._record(
+            "query",
+            positives=list(positives),
+            negatives=list(negatives or []),
+            points=int(scores.size),
+            max_score=float(scores.max()) if scores.size else 0.0,
+        )
         return result
 
-    def locate(self, text: str, negatives: Sequence[str] | None = None, eps: float | None = None,
-               min_samples: int | None = None) -> Any:
+    def locate(
+        self,
+        text: str,
+        negatives: Sequence[str] | None = None,
+        eps: float | None = None,
+        min_samples: int | None = None,
+    ) -> Any:
         clusters = self._service.locate(text, negatives, eps=eps, min_samples=min_samples)
-        self._record("locate", text=text, negatives=list(negatives or []),
-                     clusters=[_cluster_summary(c) for c in clusters[:3]], n_clusters=len(clusters))
+        self._record(
+            "locate",
+            text=text,
+            negatives=list(negatives or []),
+            clusters=[_cluster_summary(c) for c in clusters[:3]],
+            n_clusters=len(clusters),
+        )
         return clusters
 
-    def query_part(self, cluster: Any, part: str, negatives: Sequence[str] | None = None,
-                   eps: float = 0.01, min_samples: int | None = None) -> Any:
+    def query_part(
+        self,
+        cluster: Any,
+        part: str,
+        negatives: Sequence[str] | None = None,
+        eps: float = 0.01,
+        min_samples: int | None = None,
+    ) -> Any:
         parts = self._service.query_part(cluster, part, negatives, eps=eps, min_samples=min_samples)
-        self._record("query_part", part=part, object=_cluster_summary(cluster),
-                     clusters=[_cluster_summary(c) for c in parts[:3]], n_clusters=len(parts))
+        self._record(
+            "query_part",
+            part=part,
+            object=_cluster_summary(cluster),
+            clusters=[_cluster_summary(c) for c in parts[:3]],
+            n_clusters=len(parts),
+        )
         return parts
 
     def grid(self, affordances: Mapping[str, float] | None = None) -> Any:
         grid = self._service.grid(affordances)
-        self._record("grid", affordances={k: float(v) for k, v in (affordances or {}).items()},
-                     shape=list(grid.shape), known=int(np.count_nonzero(grid.known)))
+        self._record(
+            "grid",
+            affordances={k: float(v) for k, v in (affordances or {}).items()},
+            shape=list(grid.shape),
+            known=int(np.count_nonzero(grid.known)),
+        )
         return grid
 
     def distance(self, points: Any, max_distance: float | None = None) -> Any:

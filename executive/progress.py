@@ -24,8 +24,15 @@ log = logging.getLogger("geff.progress")
 class Progress:
     """Context manager; `update(elapsed, session, log)` after each tick."""
 
-    def __init__(self, mission: Mission, tree: MissionTree, enabled: bool = True, refresh_hz: float = 8.0,
-                 line_every_s: float = 10.0, terminal: bool | None = None) -> None:
+    def __init__(
+        self,
+        mission: Mission,
+        tree: MissionTree,
+        enabled: bool = True,
+        refresh_hz: float = 8.0,
+        line_every_s: float = 10.0,
+        terminal: bool | None = None,
+    ) -> None:
         self.mission = mission
         self.tree = tree
         self.enabled = enabled
@@ -66,8 +73,13 @@ class Progress:
             wall = time.monotonic()
             if wall - self._last_line >= self.line_every_s and self._last_step is not None:
                 self._last_line = wall
-                log.info("[%7.1f s run, %6.1f s wall] %s (one tick for %.0f s)", self._elapsed,
-                         wall - self._wall0, self._last_step, wall - self._last_tick)
+                log.info(
+                    "[%7.1f s run, %6.1f s wall] %s (one tick for %.0f s)",
+                    self._elapsed,
+                    wall - self._wall0,
+                    self._last_step,
+                    wall - self._last_tick,
+                )
 
     def __exit__(self, *exc: Any) -> None:
         self._stop.set()
@@ -106,20 +118,21 @@ class Progress:
         self._last_line = wall
         facts = ", ".join(f"{k} {v}" for k, v in self._facts.items())
         what = label if changed else f"{label} (running)"
-        log.info("[%7.1f s run, %6.1f s wall] %s%s", elapsed, wall - self._wall0, what,
-                 f": {facts}" if facts else "")
+        log.info("[%7.1f s run, %6.1f s wall] %s%s", elapsed, wall - self._wall0, what, f": {facts}" if facts else "")
 
     def _render(self, elapsed: float) -> Any:
         from rich.table import Table
 
-        table = Table(title=f"mission '{self.mission.name}' in {self.mission.world}", show_header=False,
-                      expand=False, box=None)
+        table = Table(
+            title=f"mission '{self.mission.name}' in {self.mission.world}", show_header=False, expand=False, box=None
+        )
         table.add_column(style="bold cyan")
         table.add_column()
         for step in self.tree.steps:
             status = step.node.status.name.lower()
             mark = {"running": "[yellow]▶ running", "success": "[green]✓ done", "failure": "[red]✗ failed"}.get(
-                status, "[dim]· waiting")
+                status, "[dim]· waiting"
+            )
             attempt = getattr(step.node, "attempt", 0)
             extra = f" (attempt {attempt})" if attempt > 1 else ""
             table.add_row(step.label, mark + extra)

@@ -1,12 +1,12 @@
 """The run report: report.json, the tree as dot + SVG, and a map picture.
 
-    DIR/report.json   success per phase, timings, why it failed, ground truth (simulation)
-    DIR/run.jsonl     the run log (written during the run, executive.runlog)
-    DIR/tree.dot/.svg the mission's tree, nodes filled by their final status
-    DIR/map.png       semantic grid (cost), base path driven and planned, goal, clusters,
-                      and a heatmap of the main query's scores
-    DIR/frames/       the head camera at each phase change (executive.phase_frames)
-    DIR/report.html   all of it on one self-contained page (executive.report_html)
+DIR/report.json   success per phase, timings, why it failed, ground truth (simulation)
+DIR/run.jsonl     the run log (written during the run, executive.runlog)
+DIR/tree.dot/.svg the mission's tree, nodes filled by their final status
+DIR/map.png       semantic grid (cost), base path driven and planned, goal, clusters,
+                  and a heatmap of the main query's scores
+DIR/frames/       the head camera at each phase change (executive.phase_frames)
+DIR/report.html   all of it on one self-contained page (executive.report_html)
 """
 
 from __future__ import annotations
@@ -21,9 +21,16 @@ from executive.tree import MissionTree, write_tree_pictures
 
 
 def _phase_dict(phase: Any) -> dict[str, Any]:
-    return {"index": phase.index, "step": phase.step, "status": phase.status, "attempts": phase.attempts,
-            "started_at": phase.started_at, "ended_at": phase.ended_at, "duration_s": phase.duration,
-            "reason": phase.reason}
+    return {
+        "index": phase.index,
+        "step": phase.step,
+        "status": phase.status,
+        "attempts": phase.attempts,
+        "started_at": phase.started_at,
+        "ended_at": phase.ended_at,
+        "duration_s": phase.duration,
+        "reason": phase.reason,
+    }
 
 
 def build_report(mission: Mission, result: Any, session: Any) -> dict[str, Any]:
@@ -31,30 +38,40 @@ def build_report(mission: Mission, result: Any, session: Any) -> dict[str, Any]:
     perception = getattr(session.ctx, "perception", None)
     calls = dict(getattr(perception, "calls", {}) or {})
     phases = [_phase_dict(p) for p in result.phases]
-    return _jsonable({
-        "mission": {"name": mission.name, "world": mission.world, "seed": mission.seed, "task": mission.task,
-                    "steps": [{step_name(s): getattr(s, step_name(s)).model_dump(mode="json", exclude_none=True)}
-                              for s in mission.steps]},
-        "session": session.description,
-        "success": result.success,
-        "outcome": result.outcome,
-        "reason": result.reason,
-        "elapsed_s": result.elapsed,
-        "wall_s": result.wall_s,
-        "real_time_factor": (result.elapsed / result.wall_s) if result.wall_s > 0 else None,
-        "ticks": result.ticks,
-        "phases": phases,
-        "phase_success": {f"{p['index'] + 1}_{p['step']}": p["status"] == "success" for p in phases},
-        "failed_phase": next((f"{p['index'] + 1} {p['step']}" for p in phases if p["status"] == "failure"), None),
-        "ground_truth": result.ground_truth,
-        "safe_stop": result.safe_stop,
-        "perception_calls": calls,
-        "events": len(result.events),
-    })
+    return _jsonable(
+        {
+            "mission": {
+                "name": mission.name,
+                "world": mission.world,
+                "seed": mission.seed,
+                "task": mission.task,
+                "steps": [
+                    {step_name(s): getattr(s, step_name(s)).model_dump(mode="json", exclude_none=True)}
+                    for s in mission.steps
+                ],
+            },
+            "session": session.description,
+            "success": result.success,
+            "outcome": result.outcome,
+            "reason": result.reason,
+            "elapsed_s": result.elapsed,
+            "wall_s": result.wall_s,
+            "real_time_factor": (result.elapsed / result.wall_s) if result.wall_s > 0 else None,
+            "ticks": result.ticks,
+            "phases": phases,
+            "phase_success": {f"{p['index'] + 1}_{p['step']}": p["status"] == "success" for p in phases},
+            "failed_phase": next((f"{p['index'] + 1} {p['step']}" for p in phases if p["status"] == "failure"), None),
+            "ground_truth": result.ground_truth,
+            "safe_stop": result.safe_stop,
+            "perception_calls": calls,
+            "events": len(result.events),
+        }
+    )
 
 
-def write_report(directory: Path, mission: Mission, result: Any, tree: MissionTree, session: Any,
-                 pictures: bool = True) -> Path:
+def write_report(
+    directory: Path, mission: Mission, result: Any, tree: MissionTree, session: Any, pictures: bool = True
+) -> Path:
     """Write the report files into `directory`; returns the report.json path."""
     directory.mkdir(parents=True, exist_ok=True)
     report = build_report(mission, result, session)

@@ -64,24 +64,34 @@ def _header(report: dict[str, Any]) -> str:
     outcome = report.get("outcome", "unknown")
     reason = f"<p><b>Why:</b> {_esc(report['reason'])}</p>" if report.get("reason") else ""
     truth = report.get("ground_truth") or {}
-    task = (f"<p>Ground truth: task {'achieved' if truth.get('task_success') else 'not achieved'}</p>"
-            if "task_success" in truth else "")
-    return (f"<h1>Mission '{_esc(mission.get('name'))}' in {_esc(mission.get('world'))}</h1>"
-            f"<p><span class='badge {_esc(outcome)}' id='outcome'>{_esc(outcome)}</span> after "
-            f"{_fmt(report.get('elapsed_s'), ' s')} run time ({_fmt(report.get('wall_s'), ' s')} wall), "
-            f"{_esc(report.get('session'))}</p>{reason}{task}")
+    task = (
+        f"<p>Ground truth: task {'achieved' if truth.get('task_success') else 'not achieved'}</p>"
+        if "task_success" in truth
+        else ""
+    )
+    return (
+        f"<h1>Mission '{_esc(mission.get('name'))}' in {_esc(mission.get('world'))}</h1>"
+        f"<p><span class='badge {_esc(outcome)}' id='outcome'>{_esc(outcome)}</span> after "
+        f"{_fmt(report.get('elapsed_s'), ' s')} run time ({_fmt(report.get('wall_s'), ' s')} wall), "
+        f"{_esc(report.get('session'))}</p>{reason}{task}"
+    )
 
 
 def _phases(report: dict[str, Any]) -> str:
     rows = []
     for p in report.get("phases", []):
-        rows.append(f"<tr class='row-{_esc(p['status'])}'><td>{p['index'] + 1}</td><td>{_esc(p['step'])}</td>"
-                    f"<td>{_esc(p['status'])}</td><td>{p['attempts']}</td><td>{_fmt(p['started_at'], ' s')}</td>"
-                    f"<td>{_fmt(p['ended_at'], ' s')}</td><td>{_fmt(p['duration_s'], ' s')}</td>"
-                    f"<td>{_esc(p['reason'] or '')}</td></tr>")
-    return ("<h2>Phases</h2><table id='phases'><thead><tr><th>#</th><th>step</th><th>status</th><th>attempts</th>"
-            "<th>start</th><th>end</th><th>duration</th><th>reason</th></tr></thead><tbody>"
-            + "".join(rows) + "</tbody></table>")
+        rows.append(
+            f"<tr class='row-{_esc(p['status'])}'><td>{p['index'] + 1}</td><td>{_esc(p['step'])}</td>"
+            f"<td>{_esc(p['status'])}</td><td>{p['attempts']}</td><td>{_fmt(p['started_at'], ' s')}</td>"
+            f"<td>{_fmt(p['ended_at'], ' s')}</td><td>{_fmt(p['duration_s'], ' s')}</td>"
+            f"<td>{_esc(p['reason'] or '')}</td></tr>"
+        )
+    return (
+        "<h2>Phases</h2><table id='phases'><thead><tr><th>#</th><th>step</th><th>status</th><th>attempts</th>"
+        "<th>start</th><th>end</th><th>duration</th><th>reason</th></tr></thead><tbody>"
+        + "".join(rows)
+        + "</tbody></table>"
+    )
 
 
 def failure_lines(report: dict[str, Any], events: list[dict[str, Any]]) -> list[str]:
@@ -110,8 +120,11 @@ def failure_lines(report: dict[str, Any], events: list[dict[str, Any]]) -> list[
 
 def _failures(report: dict[str, Any], events: list[dict[str, Any]]) -> str:
     lines = failure_lines(report, events)
-    body = ("<ul>" + "".join(f"<li>{_esc(line)}</li>" for line in lines) + "</ul>") if lines else \
-        "<p class='muted'>Nothing failed.</p>"
+    body = (
+        ("<ul>" + "".join(f"<li>{_esc(line)}</li>" for line in lines) + "</ul>")
+        if lines
+        else "<p class='muted'>Nothing failed.</p>"
+    )
     return f"<h2>Failures</h2><div id='failures'>{body}</div>"
 
 
@@ -143,26 +156,34 @@ def gantt_svg(events: list[dict[str, Any]], end: float, width: int = 1100) -> st
     span = max(end, 1e-3)
     plot_w = width - label_w - 20
     height = top + row_h * len(rows) + 40
-    parts = [f"<svg xmlns='http://www.w3.org/2000/svg' width='{width}' height='{height}' "
-             f"viewBox='0 0 {width} {height}' font-family='sans-serif' font-size='11'>"]
+    parts = [
+        f"<svg xmlns='http://www.w3.org/2000/svg' width='{width}' height='{height}' "
+        f"viewBox='0 0 {width} {height}' font-family='sans-serif' font-size='11'>"
+    ]
     ticks = _ticks(span)
     for t in ticks:
         x = label_w + plot_w * t / span
-        parts.append(f"<line x1='{x:.1f}' y1='{top - 4}' x2='{x:.1f}' y2='{height - 36}' stroke='#ddd'/>"
-                     f"<text x='{x:.1f}' y='{top - 8}' text-anchor='middle'>{t:g} s</text>")
+        parts.append(
+            f"<line x1='{x:.1f}' y1='{top - 4}' x2='{x:.1f}' y2='{height - 36}' stroke='#ddd'/>"
+            f"<text x='{x:.1f}' y='{top - 8}' text-anchor='middle'>{t:g} s</text>"
+        )
     for i, (node, segs) in enumerate(rows):
         y = top + i * row_h
         parts.append(f"<text x='{label_w - 6}' y='{y + row_h - 4}' text-anchor='end'>{_esc(node)}</text>")
         for t0, t1, status in segs:
             x0, x1 = label_w + plot_w * t0 / span, label_w + plot_w * t1 / span
-            parts.append(f"<rect class='seg {status.lower()}' x='{x0:.1f}' y='{y + 2}' width='{max(x1 - x0, 1.5):.1f}' "
-                         f"height='{row_h - 4}' fill='{FILL.get(status, '#999')}'>"
-                         f"<title>{_esc(node)}: {status.lower()} {t0:.1f}–{t1:.1f} s</title></rect>")
+            parts.append(
+                f"<rect class='seg {status.lower()}' x='{x0:.1f}' y='{y + 2}' width='{max(x1 - x0, 1.5):.1f}' "
+                f"height='{row_h - 4}' fill='{FILL.get(status, '#999')}'>"
+                f"<title>{_esc(node)}: {status.lower()} {t0:.1f}–{t1:.1f} s</title></rect>"
+            )
     y = height - 18
     for j, status in enumerate(("RUNNING", "SUCCESS", "FAILURE")):
         x = label_w + j * 110
-        parts.append(f"<rect x='{x}' y='{y - 10}' width='12' height='12' fill='{FILL[status]}'/>"
-                     f"<text x='{x + 16}' y='{y}'>{status.lower()}</text>")
+        parts.append(
+            f"<rect x='{x}' y='{y - 10}' width='12' height='12' fill='{FILL[status]}'/>"
+            f"<text x='{x + 16}' y='{y}'>{status.lower()}</text>"
+        )
     parts.append(f"<text x='{label_w + 340}' y='{y}'>run time (s, run clock)</text></svg>")
     return "".join(parts)
 
@@ -183,9 +204,11 @@ def _frames(directory: Path) -> str:
         if "file" not in item:
             continue
         src = _data_uri(directory / item["file"], "image/png")
-        figures.append(f"<figure class='frame'><img src='{src}' alt='head camera at {_esc(item['phase'])}'>"
-                       f"<figcaption>{_esc(item['phase'])}: {_esc(item['status'])}, t={item['t']:.1f} s"
-                       f"</figcaption></figure>")
+        figures.append(
+            f"<figure class='frame'><img src='{src}' alt='head camera at {_esc(item['phase'])}'>"
+            f"<figcaption>{_esc(item['phase'])}: {_esc(item['status'])}, t={item['t']:.1f} s"
+            f"</figcaption></figure>"
+        )
     body = "".join(figures) or "<p class='muted'>No head-camera frames were recorded.</p>"
     return f"<h2>Head camera at each phase change</h2><div class='frames' id='frames'>{body}</div>"
 
@@ -197,9 +220,15 @@ def _tree(directory: Path) -> str:
         body = f"{picture}<details><summary>the tree at full size</summary>{picture}</details>"
     else:
         body = "<p class='muted'>No tree picture.</p>"
-    legend = "".join(f"<span><i style='background:{FILL[s]}'></i>{n}</span>" for s, n in
-                     (("SUCCESS", "success"), ("FAILURE", "failure"), ("RUNNING", "running"),
-                      ("INVALID", "not run / stopped")))
+    legend = "".join(
+        f"<span><i style='background:{FILL[s]}'></i>{n}</span>"
+        for s, n in (
+            ("SUCCESS", "success"),
+            ("FAILURE", "failure"),
+            ("RUNNING", "running"),
+            ("INVALID", "not run / stopped"),
+        )
+    )
     return f"<h2>Tree (final statuses)</h2><p class='legend'>{legend}</p><div id='tree'>{body}</div>"
 
 
@@ -207,8 +236,10 @@ def _map(directory: Path) -> str:
     png = directory / "map.png"
     if not png.exists():
         return "<h2>Map</h2><p class='muted'>No map picture.</p>"
-    return (f"<h2>Map</h2><div id='map'><img src='{_data_uri(png, 'image/png')}' alt='top-down map'></div>"
-            "<p class='muted'>map frame (x forward, y left, m); the legend beside the map names every colour.</p>")
+    return (
+        f"<h2>Map</h2><div id='map'><img src='{_data_uri(png, 'image/png')}' alt='top-down map'></div>"
+        "<p class='muted'>map frame (x forward, y left, m); the legend beside the map names every colour.</p>"
+    )
 
 
 def render_html(directory: Path) -> str:
@@ -218,11 +249,18 @@ def render_html(directory: Path) -> str:
     events = read_log(log_path) if log_path.exists() else []
     end = float(report.get("elapsed_s") or max((e.get("t", 0.0) for e in events), default=0.0))
     title = f"geff run: {report.get('mission', {}).get('name', '')}"
-    return ("<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
-            f"<title>{_esc(title)}</title><style>{_STYLE}</style></head><body>"
-            + _header(report) + _failures(report, events) + _phases(report) + _map(directory) + _tree(directory)
-            + f"<h2>Timeline of node statuses</h2><div id='timeline'>{gantt_svg(events, end)}</div>"
-            + _frames(directory) + "</body></html>\n")
+    return (
+        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
+        f"<title>{_esc(title)}</title><style>{_STYLE}</style></head><body>"
+        + _header(report)
+        + _failures(report, events)
+        + _phases(report)
+        + _map(directory)
+        + _tree(directory)
+        + f"<h2>Timeline of node statuses</h2><div id='timeline'>{gantt_svg(events, end)}</div>"
+        + _frames(directory)
+        + "</body></html>\n"
+    )
 
 
 def write_html(directory: Path) -> Path:

@@ -42,7 +42,7 @@ STATUS_LEVEL = {"INVALID": "DEBUG", "RUNNING": "INFO", "SUCCESS": "INFO", "FAILU
 
 
 def _rgb(colour: str) -> list[int]:
-    return [int(colour[i:i + 2], 16) for i in (1, 3, 5)]
+    return [int(colour[i : i + 2], 16) for i in (1, 3, 5)]
 
 
 def entity_name(text: str) -> str:
@@ -75,8 +75,15 @@ def query_text(mission: Any, index: int | None) -> str | None:
 class RerunRecorder(RunWatcher):
     """Records a run with rerun-sdk to `path` (.rrd) and/or serves it live over gRPC."""
 
-    def __init__(self, path: Path | None = None, serve: bool = False, map_period_s: float = 2.0,
-                 frame_period_s: float = 0.25, max_points: int = 30_000, application_id: str = "geff") -> None:
+    def __init__(
+        self,
+        path: Path | None = None,
+        serve: bool = False,
+        map_period_s: float = 2.0,
+        frame_period_s: float = 0.25,
+        max_points: int = 30_000,
+        application_id: str = "geff",
+    ) -> None:
         import rerun as rr
 
         self.rr = rr
@@ -134,9 +141,13 @@ class RerunRecorder(RunWatcher):
             self.rec.set_time("run", duration=float(result.elapsed))
             self._map(self._session, query_text(self._mission, None))
             self._plans(force=True)
-            self.rec.log("log", self.rr.TextLog(f"run ended: {result.outcome}"
-                                                + (f" ({result.reason})" if result.reason else ""),
-                                                level="INFO" if result.success else "ERROR"))
+            self.rec.log(
+                "log",
+                self.rr.TextLog(
+                    f"run ended: {result.outcome}" + (f" ({result.reason})" if result.reason else ""),
+                    level="INFO" if result.success else "ERROR",
+                ),
+            )
         finally:
             self.rec.flush()
             if not self.serve:
@@ -156,9 +167,13 @@ class RerunRecorder(RunWatcher):
             if path not in self._configured:  # the state timeline's colours: the tree picture's
                 self._configured.add(path)
                 self.rec.log(path, _state_configuration(rr), static=True)
-            self.rec.log(path, rr.TextLog(f"{node}: {fields.get('from', '').lower()} -> {to.lower()}{why}",
-                                          level=STATUS_LEVEL.get(to, "INFO")),
-                         rr.StateChange(state=to.lower()))
+            self.rec.log(
+                path,
+                rr.TextLog(
+                    f"{node}: {fields.get('from', '').lower()} -> {to.lower()}{why}", level=STATUS_LEVEL.get(to, "INFO")
+                ),
+                rr.StateChange(state=to.lower()),
+            )
             self.rec.log(f"{path}/status", rr.Scalars([STATUS_VALUE.get(to, -1.0)]))
         level = "ERROR" if event in ("exception", "driver_fault", "guard_failure", "skill_failure") else "INFO"
         text = " ".join(f"{k}={v}" for k, v in fields.items())
@@ -176,8 +191,15 @@ class RerunRecorder(RunWatcher):
         self.rec.log(path, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
         k = frame.intrinsics
         h, w = frame.rgb.shape[:2]
-        self.rec.log(path, rr.Pinhole(image_from_camera=k.matrix(), resolution=[w, h],
-                                      camera_xyz=rr.ViewCoordinates.RDF, image_plane_distance=0.3))
+        self.rec.log(
+            path,
+            rr.Pinhole(
+                image_from_camera=k.matrix(),
+                resolution=[w, h],
+                camera_xyz=rr.ViewCoordinates.RDF,
+                image_plane_distance=0.3,
+            ),
+        )
         self.rec.log(f"{path}/rgb", rr.Image(np.ascontiguousarray(frame.rgb[..., :3])).compress(jpeg_quality=80))
         # millimetres as uint16: half the bytes of float32 metres, finer than the sensor's noise
         depth_mm = np.clip(np.nan_to_num(np.asarray(frame.depth, float)) * 1000.0, 0, 65535).astype(np.uint16)
@@ -240,7 +262,11 @@ class RerunRecorder(RunWatcher):
 
     def _plans(self, force: bool = False) -> None:
         rr = self.rr
-        layers = gather_layers(self._mission, None, self._session, with_grid=False, with_query=False) if self._session else None
+        layers = (
+            gather_layers(self._mission, None, self._session, with_grid=False, with_query=False)
+            if self._session
+            else None
+        )
         if layers is None:
             return
         if layers.planned is not None and (force or id(layers.planned) != self._plan_id):
@@ -252,13 +278,18 @@ class RerunRecorder(RunWatcher):
             self._frame_axes("world/goal", T, 0.3)
         for kind, cluster in layers.clusters.items():
             lo, hi = np.asarray(cluster.lower, float), np.asarray(cluster.upper, float)
-            self.rec.log(f"world/clusters/{kind}", rr.Boxes3D(centers=[(lo + hi) / 2], half_sizes=[(hi - lo) / 2],
-                                                              labels=[f"{kind}: {cluster.label}"],
-                                                              colors=[_rgb(COLOURS[kind])]))
+            self.rec.log(
+                f"world/clusters/{kind}",
+                rr.Boxes3D(
+                    centers=[(lo + hi) / 2],
+                    half_sizes=[(hi - lo) / 2],
+                    labels=[f"{kind}: {cluster.label}"],
+                    colors=[_rgb(COLOURS[kind])],
+                ),
+            )
         if layers.grasp is not None:
             T = layers.grasp
             self._frame_axes("world/grasp", T, 0.1)
-
 
     def _frame_axes(self, entity: str, T: np.ndarray, length: float) -> None:
         """A pose as a transform with its axes drawn (x red, y green, z blue), m."""
@@ -282,13 +313,20 @@ def blueprint() -> Any:
 
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(rrb.Spatial3DView(origin="world", name="map frame (REP 103)"),
-                         rrb.StateTimelineView(origin="tree", name="tree node statuses"), row_shares=[3, 2]),
-            rrb.Vertical(rrb.Spatial2DView(origin="world/cameras/head", name="head camera"),
-                         rrb.Spatial2DView(origin="world/cameras/wrist", name="wrist camera"),
-                         rrb.TextLogView(origin="log", name="run log")),
-            column_shares=[3, 2]),
-        collapse_panels=True)
+            rrb.Vertical(
+                rrb.Spatial3DView(origin="world", name="map frame (REP 103)"),
+                rrb.StateTimelineView(origin="tree", name="tree node statuses"),
+                row_shares=[3, 2],
+            ),
+            rrb.Vertical(
+                rrb.Spatial2DView(origin="world/cameras/head", name="head camera"),
+                rrb.Spatial2DView(origin="world/cameras/wrist", name="wrist camera"),
+                rrb.TextLogView(origin="log", name="run log"),
+            ),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
 
 
 def _grid_points(rr: Any, grid: Any, impassable: np.ndarray, avoided: np.ndarray) -> Any:
@@ -317,6 +355,8 @@ def replay_path(run_dir: Path) -> Path:
     """The recording of a run directory (DIR/run.rrd), or FileNotFoundError saying how to make one."""
     path = run_dir / "run.rrd" if run_dir.is_dir() else run_dir
     if not path.exists():
-        raise FileNotFoundError(f"{path} does not exist: record a run with `geff run M.yaml --rerun "
-                                f"{run_dir}/run.rrd` (or `--report {run_dir} --rerun`)")
+        raise FileNotFoundError(
+            f"{path} does not exist: record a run with `geff run M.yaml --rerun "
+            f"{run_dir}/run.rrd` (or `--report {run_dir} --rerun`)"
+        )
     return path

@@ -124,8 +124,9 @@ def _perception(session: Any) -> Any:
     return getattr(perception, "inner", perception)
 
 
-def grid_layers(perception: Any, avoid: list[str], avoid_cost: float,
-                allow: Callable[[Any], bool] | None = None) -> tuple[Any, Any, Any]:
+def grid_layers(
+    perception: Any, avoid: list[str], avoid_cost: float, allow: Callable[[Any], bool] | None = None
+) -> tuple[Any, Any, Any]:
     """(grid with the avoid costs, impassable mask, avoided mask), or Nones; with `allow`, only
     when it accepts the affordance texts (`watch.RunTexts`: texts the run has used)."""
     try:
@@ -145,8 +146,14 @@ def grid_layers(perception: Any, avoid: list[str], avoid_cost: float,
     return grid, impassable, avoided
 
 
-def gather_layers(mission: Mission, result: Any, session: Any, with_grid: bool = True,
-                  with_query: bool = True, allow: Callable[[Any], bool] | None = None) -> MapLayers:
+def gather_layers(
+    mission: Mission,
+    result: Any,
+    session: Any,
+    with_grid: bool = True,
+    with_query: bool = True,
+    allow: Callable[[Any], bool] | None = None,
+) -> MapLayers:
     """The layers of a run (at its end, or now while it runs); the grid and the query are the
     costly ones (a perception call each), left out with `with_grid`/`with_query` False, and while
     the run goes on asked only with texts `allow` accepts (`watch.RunTexts.allow`)."""
@@ -200,7 +207,7 @@ AVOIDED_ALPHA = 0.55
 
 def _blend(colour: str, alpha: float) -> tuple[float, float, float]:
     """`colour` at `alpha` over white, as RGB in 0..1 (what the map and its legend both show)."""
-    rgb = np.array([int(colour[i:i + 2], 16) / 255 for i in (1, 3, 5)])
+    rgb = np.array([int(colour[i : i + 2], 16) / 255 for i in (1, 3, 5)])
     return tuple(float(v) for v in alpha * rgb + (1 - alpha))  # type: ignore[return-value]
 
 
@@ -222,7 +229,7 @@ def grid_rgba(layers: MapLayers) -> np.ndarray:
     out[..., :3] = grey[..., None]
     out[..., 3] = known.astype(float)
     out[avoided & known, :3] = _blend(COLOURS["avoided"], AVOIDED_ALPHA)
-    rgb = np.array([int(COLOURS["impassable"][i:i + 2], 16) / 255 for i in (1, 3, 5)])
+    rgb = np.array([int(COLOURS["impassable"][i : i + 2], 16) / 255 for i in (1, 3, 5)])
     out[impassable, :3] = rgb
     out[impassable, 3] = 1.0
     return out
@@ -246,38 +253,86 @@ def draw_layers(path: Path, layers: MapLayers, title: str = "", dpi: int = 110) 
         if layers.impassable is not None and layers.impassable.any():
             handles.append(Patch(fc=COLOURS["impassable"], label="impassable (lethal: obstacle, person)"))
         if layers.avoided is not None and layers.avoided.any():
-            handles.append(Patch(fc=_blend(COLOURS["avoided"], AVOIDED_ALPHA),
-                                 label=f"avoided: {', '.join(layers.avoid_texts)} (extra cost)"))
+            handles.append(
+                Patch(
+                    fc=_blend(COLOURS["avoided"], AVOIDED_ALPHA),
+                    label=f"avoided: {', '.join(layers.avoid_texts)} (extra cost)",
+                )
+            )
     if layers.points is not None and len(layers.points):
         keep = layers.scores > SCORE_FLOOR
         if keep.any():
-            sc = ax.scatter(layers.points[keep, 0], layers.points[keep, 1], c=layers.scores[keep], s=2,
-                            cmap="inferno", vmin=SCORE_FLOOR, vmax=1.0, zorder=3)
+            sc = ax.scatter(
+                layers.points[keep, 0],
+                layers.points[keep, 1],
+                c=layers.scores[keep],
+                s=2,
+                cmap="inferno",
+                vmin=SCORE_FLOOR,
+                vmax=1.0,
+                zorder=3,
+            )
             fig.colorbar(sc, ax=ax, fraction=0.04, pad=0.02, label=f"score of '{layers.query}' (points)")
     if layers.driven is not None and len(layers.driven) > 1:
-        handles += ax.plot(layers.driven[:, 0], layers.driven[:, 1], "-", color=COLOURS["driven"], lw=1.5,
-                           label="base path (driven)", zorder=4)
+        handles += ax.plot(
+            layers.driven[:, 0],
+            layers.driven[:, 1],
+            "-",
+            color=COLOURS["driven"],
+            lw=1.5,
+            label="base path (driven)",
+            zorder=4,
+        )
         handles += ax.plot(*layers.driven[0, :2], "o", color=COLOURS["driven"], label="start", zorder=5)
     if layers.planned is not None:
-        handles += ax.plot(layers.planned[:, 0], layers.planned[:, 1], "--", color=COLOURS["planned"], lw=1.2,
-                           label="last planned path", zorder=4)
+        handles += ax.plot(
+            layers.planned[:, 0],
+            layers.planned[:, 1],
+            "--",
+            color=COLOURS["planned"],
+            lw=1.2,
+            label="last planned path",
+            zorder=4,
+        )
     if layers.goal is not None:
         yaw = float(np.arctan2(layers.goal[1, 0], layers.goal[0, 0]))
         _arrow(ax, layers.goal[0, 3], layers.goal[1, 3], yaw, COLOURS["goal"])
-        handles += ax.plot(layers.goal[0, 3], layers.goal[1, 3], "*", ms=14, color=COLOURS["goal"],
-                           label="goal (arrow: heading)", zorder=6)
+        handles += ax.plot(
+            layers.goal[0, 3],
+            layers.goal[1, 3],
+            "*",
+            ms=14,
+            color=COLOURS["goal"],
+            label="goal (arrow: heading)",
+            zorder=6,
+        )
     handles += _draw_viewpoints(ax, layers.viewpoints)
     for kind, cluster in layers.clusters.items():
         lo, hi = np.asarray(cluster.lower), np.asarray(cluster.upper)
-        patch = plt.Rectangle((lo[0], lo[1]), hi[0] - lo[0], hi[1] - lo[1], fill=False, ec=COLOURS[kind], lw=2,
-                              label=f"{kind}: {getattr(cluster, 'label', '')}", zorder=5)
+        patch = plt.Rectangle(
+            (lo[0], lo[1]),
+            hi[0] - lo[0],
+            hi[1] - lo[1],
+            fill=False,
+            ec=COLOURS[kind],
+            lw=2,
+            label=f"{kind}: {getattr(cluster, 'label', '')}",
+            zorder=5,
+        )
         ax.add_patch(patch)
         handles.append(patch)
     if layers.grasp is not None:
         approach = float(np.arctan2(layers.grasp[1, 0], layers.grasp[0, 0]))
         _arrow(ax, layers.grasp[0, 3], layers.grasp[1, 3], approach, COLOURS["grasp"], 0.15)
-        handles += ax.plot(layers.grasp[0, 3], layers.grasp[1, 3], "X", ms=9, color=COLOURS["grasp"],
-                           label="grasp point (arrow: approach)", zorder=7)
+        handles += ax.plot(
+            layers.grasp[0, 3],
+            layers.grasp[1, 3],
+            "X",
+            ms=9,
+            color=COLOURS["grasp"],
+            label="grasp point (arrow: approach)",
+            zorder=7,
+        )
     ax.set_aspect("equal")
     ax.set_xlabel("x (m, map)")
     ax.set_ylabel("y (m, map)")
@@ -285,8 +340,7 @@ def draw_layers(path: Path, layers: MapLayers, title: str = "", dpi: int = 110) 
     labels = [h.get_label() for h in handles]
     if handles:
         # Below the map (beside it, a colour bar and a legend squeeze the map and read far apart).
-        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2, fontsize=8,
-                  frameon=False)
+        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2, fontsize=8, frameon=False)
     fig.savefig(path, dpi=dpi, bbox_inches="tight", format="png")
     plt.close(fig)
     return labels
@@ -294,9 +348,11 @@ def draw_layers(path: Path, layers: MapLayers, title: str = "", dpi: int = 110) 
 
 def _draw_viewpoints(ax: Any, viewpoints: list[Viewpoint]) -> list[Any]:
     handles = []
-    styles = {"frontier": ("^", COLOURS["frontier"], "exploration viewpoints (frontiers)"),
-              "search_view": ("s", COLOURS["search_view"], "object-search viewpoints"),
-              "nav_goal": ("P", COLOURS["planned"], "navigation goals")}
+    styles = {
+        "frontier": ("^", COLOURS["frontier"], "exploration viewpoints (frontiers)"),
+        "search_view": ("s", COLOURS["search_view"], "object-search viewpoints"),
+        "nav_goal": ("P", COLOURS["planned"], "navigation goals"),
+    }
     for kind, (marker, colour, label) in styles.items():
         chosen = [v for v in viewpoints if v.kind == kind]
         if not chosen:

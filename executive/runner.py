@@ -229,8 +229,12 @@ def _summarise(value: Any) -> Any:
             return {"xyz": value[:3, 3].tolist()}
         if value.ndim == 2 and len(value):
             steps = np.linalg.norm(np.diff(value[:, :2], axis=0), axis=1) if len(value) > 1 else np.zeros(0)
-            return {"points": int(len(value)), "length_m": float(steps.sum()),
-                    "start": value[0].tolist(), "end": value[-1].tolist()}
+            return {
+                "points": int(len(value)),
+                "length_m": float(steps.sum()),
+                "start": value[0].tolist(),
+                "end": value[-1].tolist(),
+            }
     if hasattr(value, "__dataclass_fields__"):
         return type(value).__name__
     return repr(value)[:200]
@@ -311,8 +315,12 @@ def _with_belief(truth: dict[str, Any] | None, outcome: str, success: bool) -> d
     agrees with the judge's `task_success` (on hardware there is no judge: left as it is)."""
     if truth is None or "task_success" not in truth:
         return truth
-    return {**truth, "robot_outcome": outcome, "robot_success": success,
-            "belief_agrees": success == bool(truth["task_success"])}
+    return {
+        **truth,
+        "robot_outcome": outcome,
+        "robot_success": success,
+        "belief_agrees": success == bool(truth["task_success"]),
+    }
 
 
 def _log_perception(session: Session, log: RunLog) -> None:
@@ -322,16 +330,30 @@ def _log_perception(session: Session, log: RunLog) -> None:
         session.ctx.perception = LoggedPerception(session.ctx.perception, log)
 
 
-def _tick_loop(mission: Mission, config: RunConfig, session: Session, tree: MissionTree, log: RunLog,
-               wall_start: float, on_tick: Callable[[int, Session], None] | None) -> RunResult:
+def _tick_loop(
+    mission: Mission,
+    config: RunConfig,
+    session: Session,
+    tree: MissionTree,
+    log: RunLog,
+    wall_start: float,
+    on_tick: Callable[[int, Session], None] | None,
+) -> RunResult:
     from executive.progress import Progress
 
     clock = session.ctx.clock
     period = 1.0 / mission.rate_hz
     observer = _Observer(tree, session, log)
     start = clock.now()
-    log.write("run_start", mission=mission.name, world=mission.world, seed=mission.seed,
-              session=session.description, steps=mission.step_names(), rate_hz=mission.rate_hz)
+    log.write(
+        "run_start",
+        mission=mission.name,
+        world=mission.world,
+        seed=mission.seed,
+        session=session.description,
+        steps=mission.step_names(),
+        rate_hz=mission.rate_hz,
+    )
     outcome, reason, ticks = "failure", None, 0
     progress = Progress(mission, tree, enabled=config.progress)
     watchers = _watchers(config)
@@ -380,19 +402,44 @@ def _tick_loop(mission: Mission, config: RunConfig, session: Session, tree: Miss
             finally:
                 interrupt.shield()  # from here to the report, Ctrl-C is noted, not obeyed
                 stop_facts = _stop(tree, session, observer, log, outcome, reason)
-        return _finish(mission, config, session, tree, log, observer, interrupt, watchers,
-                       (outcome, reason, ticks, start, wall_start, stop_facts))
+        return _finish(
+            mission,
+            config,
+            session,
+            tree,
+            log,
+            observer,
+            interrupt,
+            watchers,
+            (outcome, reason, ticks, start, wall_start, stop_facts),
+        )
 
 
-def _finish(mission: Mission, config: RunConfig, session: Session, tree: MissionTree, log: RunLog,
-            observer: "_Observer", interrupt: _Interrupt, watchers: list[Any], run: tuple[Any, ...]) -> RunResult:
+def _finish(
+    mission: Mission,
+    config: RunConfig,
+    session: Session,
+    tree: MissionTree,
+    log: RunLog,
+    observer: "_Observer",
+    interrupt: _Interrupt,
+    watchers: list[Any],
+    run: tuple[Any, ...],
+) -> RunResult:
     """Log the end, write the report and close the session (still shielded from Ctrl-C)."""
     outcome, reason, ticks, start, wall_start, stop_facts = run
     now = session.ctx.clock.now()
     result = RunResult(
-        success=outcome == "success", reason=reason, elapsed=now - start,
-        wall_s=time.monotonic() - wall_start, ticks=ticks, phases=observer.phases, outcome=outcome,
-        report_dir=config.report_dir, log_path=log.path, safe_stop=stop_facts,
+        success=outcome == "success",
+        reason=reason,
+        elapsed=now - start,
+        wall_s=time.monotonic() - wall_start,
+        ticks=ticks,
+        phases=observer.phases,
+        outcome=outcome,
+        report_dir=config.report_dir,
+        log_path=log.path,
+        safe_stop=stop_facts,
         trajectory=observer.trajectory,
     )
     try:
@@ -423,8 +470,9 @@ def _watchers(config: RunConfig) -> list[Any]:
     return watchers
 
 
-def _stop(tree: MissionTree, session: Session, observer: _Observer, log: RunLog, outcome: str,
-          reason: str | None) -> dict[str, Any]:
+def _stop(
+    tree: MissionTree, session: Session, observer: _Observer, log: RunLog, outcome: str, reason: str | None
+) -> dict[str, Any]:
     """Stop everything; never raises (it runs while another error may be propagating)."""
     now = session.ctx.clock.now()
     if tree.root.status == Status.RUNNING:

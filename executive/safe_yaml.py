@@ -55,8 +55,13 @@ class LocatedData:
         return 1
 
 
-_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
-          (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
+_KINDS = (
+    (stat.S_ISDIR, "a directory"),
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISSOCK, "a socket"),
+)
 
 
 def read_regular_file(path: "str | os.PathLike[str]", max_bytes: int = MAX_BYTES) -> bytes:
@@ -84,7 +89,9 @@ def read_regular_file(path: "str | os.PathLike[str]", max_bytes: int = MAX_BYTES
             chunks.append(chunk)
             total += len(chunk)
         if total > max_bytes:
-            raise YamlInputError(f"file is larger than {max_bytes} bytes; files of this kind are limited to {max_bytes} bytes")
+            raise YamlInputError(
+                f"file is larger than {max_bytes} bytes; files of this kind are limited to {max_bytes} bytes"
+            )
         return b"".join(chunks)
     except OSError as exc:
         raise YamlInputError(f"cannot read: {exc.strerror or exc}") from None
@@ -105,8 +112,12 @@ def _check_text(raw: bytes, max_bytes: int = MAX_BYTES) -> str:
     return text
 
 
-_OPEN = (yaml.BlockMappingStartToken, yaml.BlockSequenceStartToken, yaml.FlowMappingStartToken,
-         yaml.FlowSequenceStartToken)
+_OPEN = (
+    yaml.BlockMappingStartToken,
+    yaml.BlockSequenceStartToken,
+    yaml.FlowMappingStartToken,
+    yaml.FlowSequenceStartToken,
+)
 _CLOSE = (yaml.BlockEndToken, yaml.FlowMappingEndToken, yaml.FlowSequenceEndToken)
 
 
@@ -118,9 +129,7 @@ def _check_depth(text: str) -> None:
             if isinstance(token, _OPEN):
                 depth += 1
                 if depth > MAX_DEPTH:
-                    raise YamlInputError(
-                        f"nesting deeper than {MAX_DEPTH} levels", token.start_mark.line + 1
-                    )
+                    raise YamlInputError(f"nesting deeper than {MAX_DEPTH} levels", token.start_mark.line + 1)
             elif isinstance(token, _CLOSE):
                 depth -= 1
     except yaml.MarkedYAMLError as exc:
@@ -182,8 +191,7 @@ class _Converter:
         out: dict[Any, Any] = {}
         for key_node, value_node in node.value:
             if key_node.tag == "tag:yaml.org,2002:merge":
-                raise YamlInputError("merge keys (<<) are not supported in mission files",
-                                     key_node.start_mark.line + 1)
+                raise YamlInputError("merge keys (<<) are not supported in mission files", key_node.start_mark.line + 1)
             if not isinstance(key_node, ScalarNode):
                 raise YamlInputError("mapping keys must be plain scalars", key_node.start_mark.line + 1)
             key = self._scalar(key_node)
@@ -206,8 +214,9 @@ def load_located(raw: bytes | str, max_bytes: int = MAX_BYTES, max_nodes: int = 
         node = yaml.compose(text, Loader=yaml.SafeLoader)
     except yaml.composer.ComposerError as exc:
         if "another document" in str(exc.problem or ""):
-            raise YamlInputError("expected one YAML document, found several",
-                                 exc.problem_mark.line + 1 if exc.problem_mark else 0) from None
+            raise YamlInputError(
+                "expected one YAML document, found several", exc.problem_mark.line + 1 if exc.problem_mark else 0
+            ) from None
         raise _marked(exc) from None
     except yaml.MarkedYAMLError as exc:
         raise _marked(exc) from None

@@ -69,9 +69,14 @@ class SimSession:
         self._closest_person = math.inf  # m, base centre to a person's centre
 
     @classmethod
-    def open(cls, mission: Mission, log: Callable[[str, Mapping[str, Any]], None] | None = None,
-             image_size: tuple[int, int] | None = None, world: Any | None = None,
-             faults: Any | None = None) -> "SimSession":
+    def open(
+        cls,
+        mission: Mission,
+        log: Callable[[str, Mapping[str, Any]], None] | None = None,
+        image_size: tuple[int, int] | None = None,
+        world: Any | None = None,
+        faults: Any | None = None,
+    ) -> "SimSession":
         """`world` (a `sim.world_spec.WorldSpec`) replaces `mission.world` (benchmarks pass
         randomised variants of a world this way). `faults`: an `executive.faults.FaultSpec`
         (or its text) applied to both driver links."""
@@ -91,9 +96,15 @@ class SimSession:
 
                 apply_faults(harness, parse_faults(faults) if isinstance(faults, str) else faults, mission.seed or 0)
             ctx = build_context(
-                harness.base, harness.arm, harness.head_camera, harness.wrist_camera,
-                make_perception(_teacher_seeded(mission.perception, mission.seed or 0)), harness.clock,
-                harness.T_base_arm, config=mission_config(mission.rate_hz, mission.battery_min), log=log,
+                harness.base,
+                harness.arm,
+                harness.head_camera,
+                harness.wrist_camera,
+                make_perception(_teacher_seeded(mission.perception, mission.seed or 0)),
+                harness.clock,
+                harness.T_base_arm,
+                config=mission_config(mission.rate_hz, mission.battery_min),
+                log=log,
             )
         except BaseException:
             _close(harness)
@@ -140,8 +151,10 @@ class SimSession:
     def facts(self) -> dict[str, Any]:
         x, y, yaw = self.world.base_pose()
         grasp = self.world.grasp
-        facts = {"base": f"x {x:.2f} m  y {y:.2f} m  yaw {math.degrees(yaw):.0f}°",
-                 "under": self.harness.ground_truth.ground_under_robot()}
+        facts = {
+            "base": f"x {x:.2f} m  y {y:.2f} m  yaw {math.degrees(yaw):.0f}°",
+            "under": self.harness.ground_truth.ground_under_robot(),
+        }
         if grasp is not None:
             facts["gripper"] = f"holding {grasp.object_label} by {', '.join(grasp.parts) or 'no single part'}"
         calls = getattr(self.ctx.perception, "calls", None)
@@ -159,13 +172,16 @@ class SimSession:
             lifted = float(world.object_pose(grasp.instance)[2, 3]) - self._rest_z.get(grasp.instance, 0.0)
         verdict = self.judge.verdict(goal, (x, y), grasp, lifted, self._region_path, self._path_length, yaw)
         run_time = max(self.ctx.clock.now(), 1e-9)
-        avoid_fraction = {area: round(self._region_time.get(area, 0.0) / run_time, 4) for area in goal.avoid
-                          if area != "person"}
+        avoid_fraction = {
+            area: round(self._region_time.get(area, 0.0) / run_time, 4) for area in goal.avoid if area != "person"
+        }
         path = max(self._path_length, 1e-9)
-        avoid_path = {area: round(self._region_path.get(area, 0.0) / path, 4) for area in goal.avoid
-                      if area != "person"}
-        people = [c for c in world.contacts if c.object_label == "person" or c.instance in
-                  {p.name for p in self.spec.people}]
+        avoid_path = {
+            area: round(self._region_path.get(area, 0.0) / path, 4) for area in goal.avoid if area != "person"
+        }
+        people = [
+            c for c in world.contacts if c.object_label == "person" or c.instance in {p.name for p in self.spec.people}
+        ]
         target = verdict.target_distance_m
         return {
             "base_pose": [round(x, 4), round(y, 4), round(yaw, 4)],
@@ -177,8 +193,10 @@ class SimSession:
             "avoid_path_fraction": avoid_path,
             "region_path_m": {k: round(v, 3) for k, v in sorted(self._region_path.items())},
             "closest_person_m": None if math.isinf(self._closest_person) else round(self._closest_person, 3),
-            "contacts": [{"t": round(c.time, 3), "robot": c.robot_part, "with": c.instance, "label": c.object_label}
-                         for c in world.contacts[:50]],
+            "contacts": [
+                {"t": round(c.time, 3), "robot": c.robot_part, "with": c.instance, "label": c.object_label}
+                for c in world.contacts[:50]
+            ],
             "person_collisions": len(people),
             "checks": verdict.checks,
             "task_success": verdict.task_success,
@@ -199,7 +217,9 @@ def _with_start(mission: Mission) -> Any:
     assert mission.start is not None
     spec = load_world(mission.world)
     start = (mission.start.x, mission.start.y, mission.start.yaw)  # degrees, as world files
-    return check_world(spec.model_copy(update={"robot_start": start}), source=f"{mission.world} (start from the mission)")
+    return check_world(
+        spec.model_copy(update={"robot_start": start}), source=f"{mission.world} (start from the mission)"
+    )
 
 
 def _close(harness: Any) -> None:

@@ -78,9 +78,14 @@ def build_mock_robot(
     harness = SimHarness(spec, seed=seed, image_size=image_size)
     events: list[tuple[str, dict]] = []
     ctx = build_context(
-        harness.base, harness.arm, harness.head_camera, harness.wrist_camera,
+        harness.base,
+        harness.arm,
+        harness.head_camera,
+        harness.wrist_camera,
         SwitchablePerception(_perception(perception if perception is not None else KIT_PERCEPTION)),
-        harness.clock, harness.T_base_arm, log=lambda name, fields: events.append((name, dict(fields))),
+        harness.clock,
+        harness.T_base_arm,
+        log=lambda name, fields: events.append((name, dict(fields))),
     )
     return MockRobot(ctx=ctx, harness=harness, events=events)
 
@@ -173,7 +178,9 @@ class SwitchablePerception:
         return call
 
 
-def tick_until(behaviour: Any, robot: MockRobot, timeout: float = 60.0, until: Callable[[MockRobot], bool] | None = None) -> Any:
+def tick_until(
+    behaviour: Any, robot: MockRobot, timeout: float = 60.0, until: Callable[[MockRobot], bool] | None = None
+) -> Any:
     """Tick `behaviour` every `tick_period` s of simulated time, stepping the robot in between,
     until it is no longer RUNNING, `until(robot)` holds, or `timeout` s pass. Returns the status."""
     from py_trees.common import Status

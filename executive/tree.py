@@ -133,8 +133,9 @@ class MissionTree:
         return None
 
 
-def _prepared(name: str, behaviour: py_trees.behaviour.Behaviour, prepare: str, make: MakeStep,
-              ctx: Any) -> py_trees.behaviour.Behaviour:
+def _prepared(
+    name: str, behaviour: py_trees.behaviour.Behaviour, prepare: str, make: MakeStep, ctx: Any
+) -> py_trees.behaviour.Behaviour:
     """Run step `prepare` (no params) before `behaviour`: an object-level grasp (no part named)
     is planned at the located object by a part query without a part, the paper's object-level
     open-push-close. The mission file stays as the user wrote it."""
@@ -187,8 +188,7 @@ def build_tree(
     sequence = py_trees.composites.Sequence("Steps", memory=True, children=[s.node for s in steps])
     timed_mission = ClockTimeout(sequence, mission.timeouts.mission, clock, name="MissionTimeout")
     guard_node = (guard or _default_guard)(ctx)
-    root = py_trees.composites.Sequence(f"Mission '{mission.name}'", memory=False,
-                                        children=[guard_node, timed_mission])
+    root = py_trees.composites.Sequence(f"Mission '{mission.name}'", memory=False, children=[guard_node, timed_mission])
     return MissionTree(root=root, steps=steps, guard=guard_node)
 
 
@@ -210,10 +210,14 @@ def display_context() -> Any:
     from drivers.clock import SimClock
     from skills.context import RobotContext
 
-    return RobotContext(base=_DisplayOnly("base"), arm=_DisplayOnly("arm"),  # type: ignore[arg-type]
-                        head_camera=_DisplayOnly("head_camera"),  # type: ignore[arg-type]
-                        perception=_DisplayOnly("perception"),  # type: ignore[arg-type]
-                        clock=SimClock(), wrist_camera=_DisplayOnly("wrist_camera"))  # type: ignore[arg-type]
+    return RobotContext(
+        base=_DisplayOnly("base"),
+        arm=_DisplayOnly("arm"),  # type: ignore[arg-type]
+        head_camera=_DisplayOnly("head_camera"),  # type: ignore[arg-type]
+        perception=_DisplayOnly("perception"),  # type: ignore[arg-type]
+        clock=SimClock(),
+        wrist_camera=_DisplayOnly("wrist_camera"),
+    )  # type: ignore[arg-type]
 
 
 def tree_to_dot(root: py_trees.behaviour.Behaviour) -> str:

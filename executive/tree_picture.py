@@ -69,8 +69,9 @@ def tree_to_dot(root: py_trees.behaviour.Behaviour, show_status: bool = True) ->
         _, shape = kind_of(node)
         fill = STATUS_FILL[node.status][0] if show_status else "#ffffff"
         status = f", tooltip={_quote(STATUS_FILL[node.status][1])}" if show_status else ""
-        lines.append(f"  {ids[id(node)]} [label={_quote(label_of(node, 40))}, shape={shape}, "
-                     f"fillcolor={_quote(fill)}{status}];")
+        lines.append(
+            f"  {ids[id(node)]} [label={_quote(label_of(node, 40))}, shape={shape}, fillcolor={_quote(fill)}{status}];"
+        )
     for node in _preorder(root):
         for child in node.children:
             lines.append(f"  {ids[id(node)]} -> {ids[id(child)]};")
@@ -138,13 +139,22 @@ def draw_tree_svg(root: py_trees.behaviour.Behaviour, path: str, show_status: bo
         x, depth = positions[id(node)]
         for child in node.children:
             cx, cdepth = positions[id(child)]
-            ax.plot([x, cx], [-depth * row_height - 0.25, -cdepth * row_height + 0.25], color="#7f8c8d", lw=0.8,
-                    zorder=1)
+            ax.plot(
+                [x, cx], [-depth * row_height - 0.25, -cdepth * row_height + 0.25], color="#7f8c8d", lw=0.8, zorder=1
+            )
     for node in root.iterate():
         x, depth = positions[id(node)]
         fill = STATUS_FILL[node.status][0] if show_status else "#ffffff"
-        ax.text(x, -depth * row_height, label_of(node), ha="center", va="center", fontsize=8, zorder=2,
-                bbox={"boxstyle": "round,pad=0.35", "fc": fill, "ec": "#34495e", "lw": 0.8})
+        ax.text(
+            x,
+            -depth * row_height,
+            label_of(node),
+            ha="center",
+            va="center",
+            fontsize=8,
+            zorder=2,
+            bbox={"boxstyle": "round,pad=0.35", "fc": fill, "ec": "#34495e", "lw": 0.8},
+        )
     if show_status:
         handles = [Patch(fc=fill, ec="#34495e", label=text) for fill, text in STATUS_FILL.values()]
         handles += [Patch(fc="white", ec="white", label="→ sequence  ? selector  ⇉ parallel  ◇ decorator")]

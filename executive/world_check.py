@@ -40,8 +40,10 @@ def load_mission_world(world: str, source: str, line: int) -> tuple[Any, list[Mi
         if world in BUILTIN_WORLDS or world.startswith(PROCEDURAL_PREFIX):
             return load_world(world), []
         if not world.endswith((".yaml", ".yml")) and "/" not in world and not os.path.lexists(world):
-            return None, issue(f"unknown world '{world}' (built-in: {', '.join(BUILTIN_WORLDS)}; or "
-                               f"procedural:SEED, or a .yaml file){_did_you_mean(world, list(BUILTIN_WORLDS))}")
+            return None, issue(
+                f"unknown world '{world}' (built-in: {', '.join(BUILTIN_WORLDS)}; or "
+                f"procedural:SEED, or a .yaml file){_did_you_mean(world, list(BUILTIN_WORLDS))}"
+            )
         raw = read_regular_file(world, MAX_WORLD_BYTES)
         load_located(raw, max_bytes=MAX_WORLD_BYTES, max_nodes=MAX_WORLD_NODES)  # depth, aliases, binary
         return parse_world(raw.decode("utf-8"), source=world), []
@@ -75,8 +77,11 @@ def _object_labels(spec: Any) -> list[str]:
 def world_names(spec: Any) -> dict[str, list[str]]:
     """What a mission can name in `spec`: receptacles (labels and names), regions, objects."""
     receptacles = sorted({r.label for r in spec.receptacles} | {_norm(r.name) for r in spec.receptacles})
-    return {"receptacles": receptacles, "regions": sorted({r.label for r in spec.regions}),
-            "objects": sorted(set(_object_labels(spec)))}
+    return {
+        "receptacles": receptacles,
+        "regions": sorted({r.label for r in spec.regions}),
+        "objects": sorted(set(_object_labels(spec))),
+    }
 
 
 def check_against_world(mission: Mission, spec: Any, world: str) -> list[tuple[tuple[Any, ...], str]]:
@@ -89,8 +94,10 @@ def check_against_world(mission: Mission, spec: Any, world: str) -> list[tuple[t
         if any(names_match(text, choice) for choice in choices):
             return None
         listed = ", ".join(names["receptacles"]) or "none"
-        return (f"world '{world}' has no {' or '.join(k.rstrip('s') for k in kinds)} '{text}' "
-                f"(receptacles: {listed}){_did_you_mean(_norm(text), choices)}")
+        return (
+            f"world '{world}' has no {' or '.join(k.rstrip('s') for k in kinds)} '{text}' "
+            f"(receptacles: {listed}){_did_you_mean(_norm(text), choices)}"
+        )
 
     for index, step in enumerate(mission.steps):
         name = step_name(step)

@@ -196,7 +196,9 @@ class ArmPlanner:
                 self._escape = (q0, 0.0)
                 self._clearance_floor = (q0, 0.0, 0.0)
 
-    def _plan(self, q0: NDArray[np.float64], q1: NDArray[np.float64], budget: float, cancel: threading.Event) -> ArmPlan:
+    def _plan(
+        self, q0: NDArray[np.float64], q1: NDArray[np.float64], budget: float, cancel: threading.Event
+    ) -> ArmPlan:
         t0 = time.perf_counter()
 
         def done(status: str, path: NDArray[np.float64] | None = None, detail: str = "") -> ArmPlan:

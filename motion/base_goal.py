@@ -163,7 +163,11 @@ def select_standoff(
     for score, n, x, y, yaw, cell in sorted(candidates, key=lambda c: (not known[c[5]], c[0], c[1])):
         p = targets[n]
         ik = reach(
-            kinematics, se2(x, y, yaw, z=base_height), p, approach, options=ik_options,
+            kinematics,
+            se2(x, y, yaw, z=base_height),
+            p,
+            approach,
+            options=ik_options,
             is_valid=lambda q: not collision.in_collision(q),
         )
         if not ik.success:

@@ -143,17 +143,18 @@ class ArmCollision:
             (a, b)
             for a in range(self.n_arm)
             for b in range(a + 1, self.n_arm)
-            if abs(
-                self._arm_geom.geometryObjects[a].parentJoint
-                - self._arm_geom.geometryObjects[b].parentJoint
-            )
-            > 1
+            if abs(self._arm_geom.geometryObjects[a].parentJoint - self._arm_geom.geometryObjects[b].parentJoint) > 1
         ]
         self._spheres = []  # per link shape: joint, T_joint_shape, centres (M, 3), radii (M,)
         for g in self._arm_geom.geometryObjects:
             cover = _enclosing_spheres(g.geometry)
             self._spheres.append(
-                (g.parentJoint, g.placement.homogeneous.copy(), np.array([c for c, _ in cover]), np.array([r for _, r in cover]))
+                (
+                    g.parentJoint,
+                    g.placement.homogeneous.copy(),
+                    np.array([c for c, _ in cover]),
+                    np.array([r for _, r in cover]),
+                )
             )
         self._radii = np.concatenate([r for *_, r in self._spheres])
         self._distance: DistanceFn | None = None
@@ -173,7 +174,12 @@ class ArmCollision:
     def _body_objects(self) -> list[pin.GeometryObject]:
         T_arm_base = invert(self.kin.T_base_arm)
         return [
-            pin.GeometryObject(f"robot_body_{n}", 0, pin.SE3(T_arm_base @ np.asarray(b.T_map_box, float)), coal.Box(*np.asarray(b.size, float)))
+            pin.GeometryObject(
+                f"robot_body_{n}",
+                0,
+                pin.SE3(T_arm_base @ np.asarray(b.T_map_box, float)),
+                coal.Box(*np.asarray(b.size, float)),
+            )
             for n, b in enumerate(self.body_boxes)
         ]
 

@@ -56,7 +56,9 @@ def coverage(grid: SemanticGrid, area: NDArray[np.bool_] | None = None) -> float
     return 1.0 if total == 0 else float((known & mask).sum()) / total
 
 
-def _body_fits_nearest(grid: SemanticGrid, ii: NDArray[np.int64], jj: NDArray[np.int64], centre: tuple[float, float], tries: int = 24) -> tuple[int, int] | None:
+def _body_fits_nearest(
+    grid: SemanticGrid, ii: NDArray[np.int64], jj: NDArray[np.int64], centre: tuple[float, float], tries: int = 24
+) -> tuple[int, int] | None:
     """Of the candidate cells, the one nearest `centre` where the B1's body fits at some
     heading (the disc-free cells along a wall may leave no room for a 1 m body); None if none
     of the `tries` nearest does."""

@@ -256,7 +256,15 @@ def _roll_frames(a: NDArray[np.float64], steps: int) -> list[NDArray[np.float64]
     return out
 
 
-def _fit(R: NDArray[np.float64], part: NDArray[np.float64], c: NDArray[np.float64], support_z: float, jaw_margin: float, jaws: JawGeometry, open_fully: bool) -> _Fit | str:
+def _fit(
+    R: NDArray[np.float64],
+    part: NDArray[np.float64],
+    c: NDArray[np.float64],
+    support_z: float,
+    jaw_margin: float,
+    jaws: JawGeometry,
+    open_fully: bool,
+) -> _Fit | str:
     """Place the gripper with frame R on the part (points, centre `c`); the fit, or why not."""
     a, z = R[:, 0], R[:, 2]
     lo, hi = span((part - c) @ z)
@@ -286,7 +294,10 @@ def _fit(R: NDArray[np.float64], part: NDArray[np.float64], c: NDArray[np.float6
         p = p + v / rate * (need / rate)
         rise = need
         cc = R.T @ (c - p)  # the part's centroid in the TCP frame: still between the jaws?
-        if not (jaws.palm_x + PALM_CLEARANCE <= cc[0] <= jaws.tip_x - PALM_CLEARANCE and abs(cc[1]) <= jaws.half_width - PALM_CLEARANCE):
+        if not (
+            jaws.palm_x + PALM_CLEARANCE <= cc[0] <= jaws.tip_x - PALM_CLEARANCE
+            and abs(cc[1]) <= jaws.half_width - PALM_CLEARANCE
+        ):
             return "below the support"
     return _Fit(R, p, width, gap, rise, opening)
 

@@ -186,7 +186,9 @@ def _grid_graph(cell_cost: NDArray[np.float64], resolution: float) -> csr_matrix
     return csr_matrix((weights[ok], cols, indptr), shape=(N, N))
 
 
-def segment_cost(cell_cost: NDArray[np.float64], resolution: float, a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
+def segment_cost(
+    cell_cost: NDArray[np.float64], resolution: float, a: NDArray[np.float64], b: NDArray[np.float64]
+) -> float:
     """Integrated cost of the straight segment between cell centres a, b ((row, col) floats),
     sampled every eighth of a cell; `inf` if it touches a lethal
     cell."""
@@ -217,7 +219,9 @@ def _path_cost(cell_cost: NDArray[np.float64], resolution: float, cells: NDArray
     return np.concatenate([[0.0], np.cumsum(steps)])
 
 
-def smooth(cell_cost: NDArray[np.float64], resolution: float, cells: NDArray[np.int64], tolerance: float = 0.02) -> NDArray[np.int64]:
+def smooth(
+    cell_cost: NDArray[np.float64], resolution: float, cells: NDArray[np.int64], tolerance: float = 0.02
+) -> NDArray[np.int64]:
     """Waypoints of `cells` after line-of-sight shortcutting that never raises the cost by
     more than `tolerance` (fraction) on any replaced stretch."""
     if len(cells) <= 2:
@@ -274,7 +278,10 @@ class GridPlanner:
         H, W = grid.shape
         m = self.costs.unknown_margin
         corners = np.array(
-            [[grid.origin_x - m, grid.origin_y - m], [grid.origin_x + W * grid.resolution + m - 1e-9, grid.origin_y + H * grid.resolution + m - 1e-9]]
+            [
+                [grid.origin_x - m, grid.origin_y - m],
+                [grid.origin_x + W * grid.resolution + m - 1e-9, grid.origin_y + H * grid.resolution + m - 1e-9],
+            ]
         )
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         return cover(grid, np.vstack([corners, pts]) if m > 0 else pts, margin=1.0 if m == 0 else 0.0)
@@ -294,7 +301,9 @@ class GridPlanner:
             raise GridPlanningError(f"{where}: ({p[0]:.2f}, {p[1]:.2f}) m is outside the grid")
         return i, j
 
-    def nearest_free(self, cost: NDArray[np.float64], cell: tuple[int, int], radius_cells: int) -> tuple[int, int] | None:
+    def nearest_free(
+        self, cost: NDArray[np.float64], cell: tuple[int, int], radius_cells: int
+    ) -> tuple[int, int] | None:
         """The finite-cost cell nearest `cell` within `radius_cells`, or None."""
         if np.isfinite(cost[cell]):
             return cell
@@ -311,7 +320,9 @@ class GridPlanner:
             return None
         return int(ii[k] + i0), int(jj[k] + j0)
 
-    def search_from(self, grid: SemanticGrid, start_xy: NDArray[np.floating], cost: NDArray[np.float64] | None = None) -> GridSearch | None:
+    def search_from(
+        self, grid: SemanticGrid, start_xy: NDArray[np.floating], cost: NDArray[np.float64] | None = None
+    ) -> GridSearch | None:
         """One search from the robot's position; None if the robot is boxed in by lethal cells.
         A start inside the inflated footprint moves to the nearest free cell (to escape it).
         The start must lie on `grid` (see `cover`)."""
@@ -334,7 +345,9 @@ class GridPlanner:
         """Cheapest path start -> goal (map xy, m), or None if there is none. A lethal goal is
         replaced by the nearest free cell within `goal_tolerance` m. `cost`: a precomputed
         `cost_map(grid)` (only used if `grid` needs no padding, see `working_grid`)."""
-        covered = self.working_grid(grid, np.array([self._xy(start_xy, "GridPlanner.start"), self._xy(goal_xy, "GridPlanner.goal")]))
+        covered = self.working_grid(
+            grid, np.array([self._xy(start_xy, "GridPlanner.start"), self._xy(goal_xy, "GridPlanner.goal")])
+        )
         if covered is not grid:
             grid, cost = covered, None
         cost = self.cost_map(grid) if cost is None else cost

@@ -122,7 +122,11 @@ def pursuit_command(
 
 
 def _dock(
-    goal: NDArray[np.float64], to_goal: float, pose: tuple[float, float, float], config: FollowerConfig, goal_yaw: float | None
+    goal: NDArray[np.float64],
+    to_goal: float,
+    pose: tuple[float, float, float],
+    config: FollowerConfig,
+    goal_yaw: float | None,
 ) -> VelocityCommand:
     """Final approach: holonomic proportional control of position (the B1 can side-step) and,
     independently, of heading, so reaching the heading never means turning away from the
@@ -167,7 +171,9 @@ def track_command(
     n = len(poses)
     lo, hi = max(0, index - 5), min(n, index + 40)
     seg = poses[lo:hi]
-    d = np.hypot(seg[:, 0] - x, seg[:, 1] - y) + turn_weight * np.abs(np.remainder(seg[:, 2] - yaw + np.pi, 2 * np.pi) - np.pi)
+    d = np.hypot(seg[:, 0] - x, seg[:, 1] - y) + turn_weight * np.abs(
+        np.remainder(seg[:, 2] - yaw + np.pi, 2 * np.pi) - np.pi
+    )
     i = lo + int(np.argmin(d))
     xy = poses[:, :2]
     steps = np.linalg.norm(np.diff(xy[i:], axis=0), axis=1)
@@ -264,7 +270,9 @@ class PathFollower:
             self._grid, self._stamp = grid, grid.stamp
             self._work = self.planner.working_grid(grid, np.array([xy, self.goal]))  # robot may be off the map
             self._cost = self.planner.cost_map(self._work)
-            self.path = self.route = self.planner.plan(self._work, xy, np.array(self.goal), self.goal_tolerance_plan, self._cost)
+            self.path = self.route = self.planner.plan(
+                self._work, xy, np.array(self.goal), self.goal_tolerance_plan, self._cost
+            )
             self.replans += 1
             replanned = True
             if self.path is None:
@@ -283,7 +291,9 @@ class PathFollower:
                 end = poses[-1]
                 near_enough = float(np.hypot(end[0] - self.goal[0], end[1] - self.goal[1])) <= self.goal_tolerance_plan
                 at_end = float(np.hypot(end[0] - xy[0], end[1] - xy[1])) <= self.config.spot_tolerance
-                cmd, self._index = track_command(poses, pose, self.config, float(end[2]), self._index, self._turn_weight())
+                cmd, self._index = track_command(
+                    poses, pose, self.config, float(end[2]), self._index, self._turn_weight()
+                )
                 if at_end or cmd.status == "arrived":
                     return VelocityCommand.stop("arrived" if near_enough else "blocked", replanned)
                 return VelocityCommand(cmd.vx, cmd.vy, cmd.wz, cmd.status, replanned)
@@ -326,7 +336,12 @@ class PathFollower:
     def _visible_lookahead(self, grid: SemanticGrid, points: NDArray[np.float64], xy: NDArray[np.float64]) -> float:
         """The longest lookahead (up to the configured one) whose chord from the robot stays off
         lethal cells, so pursuit does not cut a corner through an obstacle's footprint."""
-        to_cell = lambda p: np.array([(p[1] - grid.origin_y) / grid.resolution - 0.5, (p[0] - grid.origin_x) / grid.resolution - 0.5])  # noqa: E731
+
+        def to_cell(p: NDArray[np.float64]) -> NDArray[np.float64]:
+            return np.array(
+                [(p[1] - grid.origin_y) / grid.resolution - 0.5, (p[0] - grid.origin_x) / grid.resolution - 0.5]
+            )
+
         H, W = self._cost.shape
         here = np.clip(to_cell(xy), 0, [H - 1, W - 1])
         for fraction in (1.0, 0.7, 0.5, 0.35, 0.25, 0.15):

@@ -74,7 +74,9 @@ def footprint_clear(
     return ~_hits(grid, px, py).any(axis=1)
 
 
-def soften_disc_inflation(cell_cost: NDArray[np.float64], grid: SemanticGrid, band: float, band_cost: float = 4.0) -> NDArray[np.float64]:
+def soften_disc_inflation(
+    cell_cost: NDArray[np.float64], grid: SemanticGrid, band: float, band_cost: float = 4.0
+) -> NDArray[np.float64]:
     """`cell_cost` with the lethal cells that lie within `band` m of an occupied cell (the disc
     inflation, which the footprint test replaces) made `band_cost` instead; lethal cells farther
     from any obstacle (a person's safety zone) stay lethal."""
@@ -158,23 +160,35 @@ class PosePlanner:
         # keeps the centre out, as on the disc route, and the body pays `zone_penalty` per metre
         # for reaching into it, so it goes round where it can; within `escape` m of the start
         # (a person walked up to the robot) the centre may cross it too, dearly, to get out.
-        occupied = lattice.configuration_space(np.asarray(grid.occupancy, dtype=bool), grid.resolution, self.footprint, thetas)
+        occupied = lattice.configuration_space(
+            np.asarray(grid.occupancy, dtype=bool), grid.resolution, self.footprint, thetas
+        )
         in_zone = lattice.configuration_space(np.isinf(cell_cost), grid.resolution, self.footprint, thetas)
         cost = cell_cost[lattice.cells[:, 0], lattice.cells[:, 1]]
-        centres = np.column_stack([grid.origin_x + (lattice.cells[:, 1] + 0.5) * grid.resolution,
-                                   grid.origin_y + (lattice.cells[:, 0] + 0.5) * grid.resolution])
+        centres = np.column_stack(
+            [
+                grid.origin_x + (lattice.cells[:, 1] + 0.5) * grid.resolution,
+                grid.origin_y + (lattice.cells[:, 0] + 0.5) * grid.resolution,
+            ]
+        )
         near_start = np.hypot(centres[:, 0] - start_pose[0], centres[:, 1] - start_pose[1]) <= self.escape
         free = ~occupied & (np.isfinite(cost) | near_start)[:, None]
-        node_cost = np.where(np.isfinite(cost), cost, 0.0)[:, None] + self.zone_penalty * (in_zone | ~np.isfinite(cost)[:, None])
+        node_cost = np.where(np.isfinite(cost), cost, 0.0)[:, None] + self.zone_penalty * (
+            in_zone | ~np.isfinite(cost)[:, None]
+        )
         # A body reaching over unobserved ground may meet a wall the camera has not seen (the
         # one behind the robot at the start): turn where the ground around is known, if near.
-        unseen = lattice.configuration_space(~np.asarray(grid.known, dtype=bool), grid.resolution, self.footprint, thetas)
+        unseen = lattice.configuration_space(
+            ~np.asarray(grid.known, dtype=bool), grid.resolution, self.footprint, thetas
+        )
         node_cost = node_cost + self.unseen_penalty * unseen
         touching = _under_body(grid, start_pose, self.footprint)
         if touching.any():
             # Pressed against something: near the start, poses that touch nothing but what the
             # body touches already are allowed (dearly), so it can slide off the contact.
-            off = lattice.configuration_space(np.asarray(grid.occupancy, dtype=bool) & ~touching, grid.resolution, self.footprint, thetas)
+            off = lattice.configuration_space(
+                np.asarray(grid.occupancy, dtype=bool) & ~touching, grid.resolution, self.footprint, thetas
+            )
             slide = ~off & near_start[:, None] & occupied
             free |= slide
             node_cost = node_cost + self.zone_penalty * slide
@@ -183,9 +197,16 @@ class PosePlanner:
         if m0 < 0 or mg < 0:
             return None
         free[m0, k0] = True  # the robot is where it is: let it move off a contact
-        graph = self._graph(lattice, free, node_cost, thetas, grid.resolution, np.isfinite(cell_cost) | _on_grid(near_start, lattice, cell_cost.shape))
+        graph = self._graph(
+            lattice,
+            free,
+            node_cost,
+            thetas,
+            grid.resolution,
+            np.isfinite(cell_cost) | _on_grid(near_start, lattice, cell_cost.shape),
+        )
         dist, pred = dijkstra(graph, directed=True, indices=m0 * K + k0, return_predecessors=True)
-        goal_costs = dist[mg * K: mg * K + K]
+        goal_costs = dist[mg * K : mg * K + K]
         reaches = bool(np.any(np.isfinite(goal_costs)))
         if reaches:
             # Arrive at the goal heading where the body can (the final turn then is small);
@@ -205,7 +226,7 @@ class PosePlanner:
             m_best = int(np.argmin(gap))
             if not np.isfinite(gap[m_best]):
                 return None
-            node = m_best * K + int(np.argmin(dist[m_best * K: m_best * K + K]))
+            node = m_best * K + int(np.argmin(dist[m_best * K : m_best * K + K]))
         chain = [node]
         while node != m0 * K + k0:
             node = int(pred[node])
@@ -219,7 +240,12 @@ class PosePlanner:
         return PosePath(np.column_stack([xy, yaw]), float(dist[chain[-1]]), reaches)
 
     def _graph(
-        self, lattice: "_Lattice", free: NDArray[np.bool_], cost: NDArray[np.float64], thetas: NDArray[np.float64], res: float,
+        self,
+        lattice: "_Lattice",
+        free: NDArray[np.bool_],
+        cost: NDArray[np.float64],
+        thetas: NDArray[np.float64],
+        res: float,
         passable: NDArray[np.bool_],
     ) -> coo_matrix:
         """Directed lattice graph; `cost` (M, K) per node, `passable` (H, W) for corner cutting."""
@@ -260,14 +286,16 @@ def body_cells(footprint: BodyFootprint, theta: float, res: float, reach: int) -
     a, b = footprint.half_length + footprint.margin, footprint.half_width + footprint.margin
     h = res / 2
     c, s = abs(np.cos(theta)), abs(np.sin(theta))
-    di, dj = np.mgrid[-reach:reach + 1, -reach:reach + 1]
+    di, dj = np.mgrid[-reach : reach + 1, -reach : reach + 1]
     qx, qy = dj * res, di * res
     u = qx * np.cos(theta) + qy * np.sin(theta)
     v = -qx * np.sin(theta) + qy * np.cos(theta)
     eps = 1e-9  # touching along an edge is not overlapping
     return (
-        (np.abs(qx) < h + a * c + b * s - eps) & (np.abs(qy) < h + a * s + b * c - eps)
-        & (np.abs(u) < a + h * (c + s) - eps) & (np.abs(v) < b + h * (c + s) - eps)
+        (np.abs(qx) < h + a * c + b * s - eps)
+        & (np.abs(qy) < h + a * s + b * c - eps)
+        & (np.abs(u) < a + h * (c + s) - eps)
+        & (np.abs(v) < b + h * (c + s) - eps)
     )
 
 
@@ -298,8 +326,12 @@ class _Lattice:
     def __init__(self, grid: SemanticGrid, route: NDArray[np.float64], start_xy, goal_xy, corridor: float) -> None:
         res = grid.resolution
         H, W = grid.shape
-        pts = np.vstack([_densify(route.reshape(-1, 2), res / 2), np.reshape(start_xy, (1, 2)), np.reshape(goal_xy, (1, 2))])
-        ij = np.column_stack([np.floor((pts[:, 1] - grid.origin_y) / res), np.floor((pts[:, 0] - grid.origin_x) / res)]).astype(np.int64)
+        pts = np.vstack(
+            [_densify(route.reshape(-1, 2), res / 2), np.reshape(start_xy, (1, 2)), np.reshape(goal_xy, (1, 2))]
+        )
+        ij = np.column_stack(
+            [np.floor((pts[:, 1] - grid.origin_y) / res), np.floor((pts[:, 0] - grid.origin_x) / res)]
+        ).astype(np.int64)
         ij = ij[(ij[:, 0] >= 0) & (ij[:, 0] < H) & (ij[:, 1] >= 0) & (ij[:, 1] < W)]
         pad = int(np.ceil(corridor / res)) + 1
         self.i0, self.j0 = max(0, int(ij[:, 0].min()) - pad), max(0, int(ij[:, 1].min()) - pad)
@@ -340,18 +372,27 @@ class _Lattice:
             out[ok] &= passable[i[ok], j[ok]]
         return out
 
-    def configuration_space(self, keep_out: NDArray[np.bool_], res: float, footprint: BodyFootprint, thetas: NDArray[np.float64]) -> NDArray[np.bool_]:
+    def configuration_space(
+        self, keep_out: NDArray[np.bool_], res: float, footprint: BodyFootprint, thetas: NDArray[np.float64]
+    ) -> NDArray[np.bool_]:
         """(M, K) True where the body centred on the cell at heading k covers a `keep_out` cell
         (H, W): the mask (cropped around the corridor) dilated by the cells each heading's body
         overlaps."""
-        reach = int(np.ceil(np.hypot(footprint.half_length + footprint.margin, footprint.half_width + footprint.margin) / res)) + 1
+        reach = (
+            int(
+                np.ceil(
+                    np.hypot(footprint.half_length + footprint.margin, footprint.half_width + footprint.margin) / res
+                )
+            )
+            + 1
+        )
         H, W = keep_out.shape
         a0, b0 = self.i0 - reach, self.j0 - reach
         occ = np.zeros((self.shape[0] + 2 * reach, self.shape[1] + 2 * reach), dtype=bool)
         src = keep_out
         ia, ib = max(0, a0), min(H, a0 + occ.shape[0])
         ja, jb = max(0, b0), min(W, b0 + occ.shape[1])
-        occ[ia - a0: ib - a0, ja - b0: jb - b0] = src[ia:ib, ja:jb]
+        occ[ia - a0 : ib - a0, ja - b0 : jb - b0] = src[ia:ib, ja:jb]
         out = np.zeros((len(self.local), len(thetas)), dtype=bool)
         if not occ.any():
             return out

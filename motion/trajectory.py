@@ -84,9 +84,7 @@ def _clean_path(path: NDArray[np.floating]) -> NDArray[np.float64]:
     return np.array(out)
 
 
-def segment_trajectory(
-    q0: NDArray[np.float64], q1: NDArray[np.float64], limits: TrajectoryLimits
-) -> ruckig.Trajectory:
+def segment_trajectory(q0: NDArray[np.float64], q1: NDArray[np.float64], limits: TrajectoryLimits) -> ruckig.Trajectory:
     """The time-optimal, phase-synchronised rest-to-rest ruckig trajectory q0 -> q1."""
     otg = ruckig.Ruckig(6)
     inp = ruckig.InputParameter(6)

@@ -56,16 +56,13 @@ class Z1Kinematics:
     def __post_init__(self) -> None:
         if not (z1_model.GRIPPER_LOWER <= self.gripper <= z1_model.GRIPPER_UPPER):
             raise KinematicsError(
-                f"Z1Kinematics.gripper: {self.gripper} rad outside "
-                f"[{z1_model.GRIPPER_LOWER}, {z1_model.GRIPPER_UPPER}]"
+                f"Z1Kinematics.gripper: {self.gripper} rad outside [{z1_model.GRIPPER_LOWER}, {z1_model.GRIPPER_UPPER}]"
             )
         self.T_base_arm = np.asarray(self.T_base_arm, dtype=np.float64)
         # The full 7-joint model, not pinocchio's reduced model: the URDF names both the fixed
         # joint and the link "gripperStator" (as the vendor's does), which the reducer rejects.
         self.model = pin.buildModelFromUrdf(str(self.urdf))
-        self.collision_model = pin.buildGeomFromUrdf(
-            self.model, str(self.urdf), pin.GeometryType.COLLISION
-        )
+        self.collision_model = pin.buildGeomFromUrdf(self.model, str(self.urdf), pin.GeometryType.COLLISION)
         names = [self.model.names[i] for i in range(1, self.model.njoints)]
         if tuple(names) != (*z1_model.ARM_JOINTS, z1_model.GRIPPER_JOINT):
             raise KinematicsError(f"{self.urdf}: expected joints {z1_model.ARM_JOINTS} + gripper, got {names}")

@@ -58,7 +58,12 @@ def _rss_mb() -> float:
 
 def main(argv: list[str]) -> dict:
     p = argparse.ArgumentParser(prog="geff bench perception")
-    p.add_argument("--frames", type=int, default=30, help="frames per integrate measurement and in the query map (default 30, at least 2)")
+    p.add_argument(
+        "--frames",
+        type=int,
+        default=30,
+        help="frames per integrate measurement and in the query map (default 30, at least 2)",
+    )
     p.add_argument("--memory-frames", type=int, default=1000, help="frames for the memory figure (default 1000)")
     p.add_argument("--repeat", type=int, default=15, help="repetitions of each query (default 15)")
     p.add_argument("--no-zenoh", action="store_true", help="skip the Zenoh round trip")
@@ -70,12 +75,14 @@ def main(argv: list[str]) -> dict:
     from perception.service import make_perception
 
     scene = kitchen_scene()
-    result: dict = {"machine": f"{platform.machine()} {os.cpu_count()} cpus, {platform.python_implementation()} {platform.python_version()}"}
+    result: dict = {
+        "machine": f"{platform.machine()} {os.cpu_count()} cpus, {platform.python_implementation()} {platform.python_version()}"
+    }
     t0 = time.perf_counter()
     svc = make_perception({})
     result["startup_s"] = round(time.perf_counter() - t0, 2)
 
-    for (w, h) in [(320, 240), (640, 480)]:
+    for w, h in [(320, 240), (640, 480)]:
         K = CameraIntrinsics.from_hfov(w, h, 87.0)
         batch = frames(scene, K, args.frames, f"i{w}-")
         svc.reset()
@@ -83,7 +90,7 @@ def main(argv: list[str]) -> dict:
         for f in warm:
             svc.integrate(f)
         times = []
-        for f in batch[len(warm):]:
+        for f in batch[len(warm) :]:
             t = time.perf_counter()
             svc.integrate(f)
             times.append(time.perf_counter() - t)

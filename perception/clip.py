@@ -65,7 +65,9 @@ def load_open_clip(model: str, weights: str | None, device: str = "cpu", what: s
     return clip_model, tokenizer
 
 
-def clip_text_encoder_from_model(clip_model: Any, tokenizer: Any, name: str = "clip", device: str = "cpu") -> CachedTextEncoder:
+def clip_text_encoder_from_model(
+    clip_model: Any, tokenizer: Any, name: str = "clip", device: str = "cpu"
+) -> CachedTextEncoder:
     """A cached text encoder around any model with `encode_text(tokens)` and a tokenizer."""
     import torch
 
@@ -79,10 +81,14 @@ def clip_text_encoder_from_model(clip_model: Any, tokenizer: Any, name: str = "c
     return CachedTextEncoder(name, dim, embed)
 
 
-def clip_text_encoder(model: str | None = None, weights: str | None = None, device: str = "cpu", **_: Any) -> CachedTextEncoder:
+def clip_text_encoder(
+    model: str | None = None, weights: str | None = None, device: str = "cpu", **_: Any
+) -> CachedTextEncoder:
     """CLIP's text tower from open_clip (`perception.text.kind: clip`)."""
     if not model:
-        raise PerceptionError("perception.text.model: an open_clip model name is required for kind 'clip' (e.g. ViT-B-16)")
+        raise PerceptionError(
+            "perception.text.model: an open_clip model name is required for kind 'clip' (e.g. ViT-B-16)"
+        )
     clip_model, tokenizer = load_open_clip(model, weights, device, what="text")
     return clip_text_encoder_from_model(clip_model, tokenizer, name=f"clip:{model}", device=device)
 
@@ -130,7 +136,11 @@ def maskclip_dense_features(visual: Any, image: "torch.Tensor") -> "torch.Tensor
     last = blocks[-1]
     attn = last.attn
     d = attn.embed_dim
-    v = F.linear(last.ln_1(x), attn.in_proj_weight[2 * d :], attn.in_proj_bias[2 * d :] if attn.in_proj_bias is not None else None)
+    v = F.linear(
+        last.ln_1(x),
+        attn.in_proj_weight[2 * d :],
+        attn.in_proj_bias[2 * d :] if attn.in_proj_bias is not None else None,
+    )
     v = attn.out_proj(v)
     v = visual.ln_post(v[:, 1:, :])
     if getattr(visual, "proj", None) is not None:
@@ -161,7 +171,9 @@ class MaskClipTeacher:
             self.dim = int(maskclip_dense_features(self.visual, probe).shape[-1])
 
     @classmethod
-    def from_open_clip(cls, model: str, weights: str | None, input_size: int = 448, device: str = "cpu") -> "MaskClipTeacher":
+    def from_open_clip(
+        cls, model: str, weights: str | None, input_size: int = 448, device: str = "cpu"
+    ) -> "MaskClipTeacher":
         clip_model, _ = load_open_clip(model, weights, device, what="teacher")
         return cls(clip_model.visual, input_size=input_size, device=device)
 

@@ -105,5 +105,5 @@ def cluster_points(
             )
         )
         masses[id(clusters[-1])] = float(member.sum() if w is None else w[member].sum())
-    clusters.sort(key=lambda c: -c.score**4 * masses[id(c)])
+    clusters.sort(key=lambda c: -(c.score**4) * masses[id(c)])
     return clusters

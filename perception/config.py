@@ -50,7 +50,9 @@ class GridConfig(_Strict):
     affordance_threshold: float = Field(0.5, ge=0, le=1)  # cell score that counts as "is X"
     lethal_inflation: float = Field(0.5, ge=0, le=5.0)  # m, extra inflation around lethal affordances
     # Default affordances (text -> extra cost; inf = lethal) used when grid() gets none.
-    affordances: dict[str, Annotated[float, Field(allow_inf_nan=True)]] = Field(default_factory=lambda: {"person": math.inf, "lawn": 5.0})
+    affordances: dict[str, Annotated[float, Field(allow_inf_nan=True)]] = Field(
+        default_factory=lambda: {"person": math.inf, "lawn": 5.0}
+    )
 
 
 class ProjectionConfig(_Strict):
@@ -148,7 +150,5 @@ def parse_config(config: dict | PerceptionConfig | None, where: str = "perceptio
     try:
         return PerceptionConfig.model_validate(config or {})
     except ValidationError as exc:
-        problems = "; ".join(
-            f"{where}.{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors()
-        )
+        problems = "; ".join(f"{where}.{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors())
         raise PerceptionError(problems) from None

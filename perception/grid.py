@@ -68,7 +68,9 @@ def grid_layers(pm: PointMap, config: GridConfig) -> GridLayers:
         if not pm.unit_features:
             block = block / np.maximum(np.sqrt(np.einsum("ij,ij->i", block, block)), 1e-12)[:, None]
         cells, row = np.unique(cell[start : start + _CHUNK], return_inverse=True)
-        S = scipy.sparse.csr_matrix((np.ones(len(row), np.float32), (row, np.arange(len(row)))), shape=(len(cells), len(row)))
+        S = scipy.sparse.csr_matrix(
+            (np.ones(len(row), np.float32), (row, np.arange(len(row)))), shape=(len(cells), len(row))
+        )
         sums[cells] += S @ block
     features = sums / np.maximum(n_all, 1)[:, None].astype(np.float32)
     return GridLayers(

@@ -44,9 +44,7 @@ class PointMap:
 
     @classmethod
     def empty(cls, dim: int, version: int = 0) -> "PointMap":
-        return cls(
-            np.zeros((0, 3), np.float32), np.zeros((0, dim), np.float32), np.zeros(0, np.float32), version
-        )
+        return cls(np.zeros((0, 3), np.float32), np.zeros((0, dim), np.float32), np.zeros(0, np.float32), version)
 
 
 class MapBackend(Protocol):
@@ -59,14 +57,11 @@ class MapBackend(Protocol):
 
     name: str
 
-    def integrate(self, frame: RGBDFrame, teacher: TeacherFeatures) -> None:
-        ...
+    def integrate(self, frame: RGBDFrame, teacher: TeacherFeatures) -> None: ...
 
-    def point_map(self) -> PointMap:
-        ...
+    def point_map(self) -> PointMap: ...
 
-    def reset(self) -> None:
-        ...
+    def reset(self) -> None: ...
 
     def memory_bytes(self) -> int:
         """Bytes held by the map (for the bench and for bounding memory)."""

@@ -28,12 +28,7 @@ _MASK = (1 << _BITS) - 1
 def pack_keys(index: NDArray[np.int64], level: int) -> NDArray[np.int64]:
     """(N, 3) integer voxel coordinates (|c| < 2**19) and a level (0..3) -> (N,) int64 keys."""
     c = index + _OFFSET
-    return (
-        (np.int64(level) << (3 * _BITS))
-        | (c[:, 0] << (2 * _BITS))
-        | (c[:, 1] << _BITS)
-        | c[:, 2]
-    )
+    return (np.int64(level) << (3 * _BITS)) | (c[:, 0] << (2 * _BITS)) | (c[:, 1] << _BITS) | c[:, 2]
 
 
 def unpack_keys(keys: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -332,8 +327,10 @@ class ProjectionBackend:
         n_patches = teacher.grid_shape[0] * teacher.grid_shape[1]
         pairs, counts = np.unique(inverse * n_patches + patches, return_counts=True)
         weights = scipy.sparse.csr_matrix(
-            (counts.astype(np.float32) / n_px[pairs // n_patches].astype(np.float32),
-             (pairs // n_patches, pairs % n_patches)),
+            (
+                counts.astype(np.float32) / n_px[pairs // n_patches].astype(np.float32),
+                (pairs // n_patches, pairs % n_patches),
+            ),
             shape=(m, n_patches),
         )
         feats = np.asarray(weights @ teacher.flat(), dtype=np.float32)

@@ -91,8 +91,12 @@ class AccessControl:
         writers = data.get("writers")
         if not isinstance(writers, Mapping) or not all(isinstance(v, list) for v in writers.values()):
             raise PerceptionError("perception access: writers must map each robot to a list of identities")
-        return cls({str(k): tuple(map(str, v)) for k, v in writers.items()}, tuple(map(str, data.get("readers", ()))),
-                   data.get("users_file"), data.get("identity", "username"))
+        return cls(
+            {str(k): tuple(map(str, v)) for k, v in writers.items()},
+            tuple(map(str, data.get("readers", ()))),
+            data.get("users_file"),
+            data.get("identity", "username"),
+        )
 
     def zenoh_acl(self) -> dict[str, Any]:
         """Zenoh's `access_control` section: deny by default, allow each subject its keys."""
@@ -107,8 +111,13 @@ class AccessControl:
             rules.append({"id": "read-maps", **allow, "key_exprs": [f"{PREFIX}/*/{m}" for m in READ_METHODS]})
             subjects.append({"id": "readers", key: list(self.readers)})
             policies.append({"rules": ["read-maps"], "subjects": ["readers"]})
-        return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
-                "policies": policies}
+        return {
+            "enabled": True,
+            "default_permission": "deny",
+            "rules": rules,
+            "subjects": subjects,
+            "policies": policies,
+        }
 
 
 def zenoh_config(
@@ -140,8 +149,11 @@ def zenoh_config(
     if access is not None:
         if access.users_file:
             # The server's own credentials only matter when it connects out, which it never does.
-            own = {"user": "geff-perception-server", "password": secrets.token_hex(16),
-                   "dictionary_file": access.users_file}
+            own = {
+                "user": "geff-perception-server",
+                "password": secrets.token_hex(16),
+                "dictionary_file": access.users_file,
+            }
             conf.insert_json5("transport/auth/usrpwd", json.dumps(own))
         conf.insert_json5("access_control", json.dumps(access.zenoh_acl()))
     if max_message_bytes is not None:
@@ -190,8 +202,9 @@ class PerceptionServer:
         # Zenoh's own cap, above ours so that a request just over ours gets our clear error.
         hard_cap = 2 * self.limits.max_request_bytes + 65536
         try:
-            self._session = zenoh.open(zenoh_config("peer", listen=[listen], tls=tls, access=access,
-                                                    max_message_bytes=hard_cap))
+            self._session = zenoh.open(
+                zenoh_config("peer", listen=[listen], tls=tls, access=access, max_message_bytes=hard_cap)
+            )
         except Exception as exc:
             raise PerceptionUnavailable(f"perception server: cannot listen on {listen}: {exc}") from exc
         # The Zenoh callback only enqueues; a worker thread answers, so a long integrate never
@@ -209,8 +222,9 @@ class PerceptionServer:
             self._inbox.put_nowait(query)
         except queue.Full:
             self.busy_replies += 1
-            busy = PerceptionUnavailable(f"perception server: busy ({self.limits.queue_size} requests waiting); "
-                                         "try again")
+            busy = PerceptionUnavailable(
+                f"perception server: busy ({self.limits.queue_size} requests waiting); try again"
+            )
             try:
                 query.reply(query.key_expr, _error_reply(busy))
             except Exception:  # the client may have gone
@@ -228,8 +242,10 @@ class PerceptionServer:
             if len(self._services) >= self.limits.max_robots:
                 self.evict_idle(now)
             if len(self._services) >= self.limits.max_robots:
-                raise PerceptionError(f"perception server: full ({self.limits.max_robots} robots, none idle for "
-                                      f"{self.limits.idle_evict_s:g} s); robot {robot!r} refused")
+                raise PerceptionError(
+                    f"perception server: full ({self.limits.max_robots} robots, none idle for "
+                    f"{self.limits.idle_evict_s:g} s); robot {robot!r} refused"
+                )
             svc = self._services[robot] = self._factory()
         self._last_used[robot] = now
         return svc
@@ -265,8 +281,10 @@ class PerceptionServer:
         self.requests += 1
         try:
             if len(payload) > self.limits.max_request_bytes:
-                raise PerceptionError(f"perception server: request of {len(payload)} bytes; requests are limited "
-                                      f"to {self.limits.max_request_bytes} bytes")
+                raise PerceptionError(
+                    f"perception server: request of {len(payload)} bytes; requests are limited "
+                    f"to {self.limits.max_request_bytes} bytes"
+                )
             parts = key.split("/")
             if len(parts) != 4 or "/".join(parts[:2]) != PREFIX:
                 raise PerceptionError(f"perception server: bad key {key!r}")
@@ -278,7 +296,9 @@ class PerceptionServer:
         except PerceptionError as exc:
             return _error_reply(exc)
         except Exception as exc:  # a bug must not kill the server; say what it was
-            return codec.encode({"error": f"perception server: internal error {type(exc).__name__}: {exc}", "type": "PerceptionError"})
+            return codec.encode(
+                {"error": f"perception server: internal error {type(exc).__name__}: {exc}", "type": "PerceptionError"}
+            )
 
     def _dispatch(self, svc: PerceptionService, method: str, h: dict, a: dict) -> bytes:
         if method == "ping":
@@ -346,8 +366,9 @@ class RemotePerception:
 
         if self._session is None:
             try:
-                self._session = zenoh.open(zenoh_config("client", connect=[self.endpoint], tls=self._tls,
-                                                        auth=self._auth))
+                self._session = zenoh.open(
+                    zenoh_config("client", connect=[self.endpoint], tls=self._tls, auth=self._auth)
+                )
             except Exception as exc:
                 raise PerceptionUnavailable(
                     f"perception: no server at {self.endpoint} ({exc}); start one with "
@@ -356,7 +377,10 @@ class RemotePerception:
         return self._session
 
     def _call(
-        self, method: str, header: Mapping[str, Any] | None = None, arrays: Mapping[str, np.ndarray] | None = None,
+        self,
+        method: str,
+        header: Mapping[str, Any] | None = None,
+        arrays: Mapping[str, np.ndarray] | None = None,
         timeout: float | None = None,
     ) -> tuple[dict, dict]:
         import zenoh
@@ -373,7 +397,9 @@ class RemotePerception:
                     if reply.ok is not None:
                         h, a = codec.decode(reply.ok.payload.to_bytes())
                         if "error" in h:
-                            kind = PerceptionUnavailable if h.get("type") == "PerceptionUnavailable" else PerceptionError
+                            kind = (
+                                PerceptionUnavailable if h.get("type") == "PerceptionUnavailable" else PerceptionError
+                            )
                             raise kind(f"{h['error']} (from the server at {self.endpoint})")
                         return h, a
                     error = reply.err.payload.to_string() if reply.err is not None else None
@@ -385,8 +411,13 @@ class RemotePerception:
             self._drop_session()
         raise PerceptionUnavailable(
             f"perception: {method} got no answer from {self.endpoint} within {wait:.1f} s"
-            + (f" ({error})" if error else " (no server answering for robot " + repr(self.robot)
-               + ", or the server's access control denies this client)")
+            + (
+                f" ({error})"
+                if error
+                else " (no server answering for robot "
+                + repr(self.robot)
+                + ", or the server's access control denies this client)"
+            )
         )
 
     def _drop_session(self) -> None:
@@ -416,7 +447,10 @@ class RemotePerception:
         return codec.query_from_parts(h, a)
 
     def locate(
-        self, text: str, negatives: Sequence[str] | None = None, eps: float | None = None,
+        self,
+        text: str,
+        negatives: Sequence[str] | None = None,
+        eps: float | None = None,
         min_samples: int | None = None,
     ) -> list[Cluster]:
         h, a = self._call(
@@ -425,7 +459,11 @@ class RemotePerception:
         return codec.clusters_from_parts(h, a)
 
     def query_part(
-        self, cluster: Cluster, part: str, negatives: Sequence[str] | None = None, eps: float = 0.01,
+        self,
+        cluster: Cluster,
+        part: str,
+        negatives: Sequence[str] | None = None,
+        eps: float = 0.01,
         min_samples: int | None = None,
     ) -> list[Cluster]:
         if not isinstance(cluster, Cluster):
@@ -433,7 +471,13 @@ class RemotePerception:
         ch, ca = codec.clusters_parts([cluster])
         h, a = self._call(
             "query_part",
-            {"cluster": ch, "part": part, "negatives": _texts(negatives), "eps": _num(eps), "min_samples": _num(min_samples)},
+            {
+                "cluster": ch,
+                "part": part,
+                "negatives": _texts(negatives),
+                "eps": _num(eps),
+                "min_samples": _num(min_samples),
+            },
             ca,
         )
         return codec.clusters_from_parts(h, a)

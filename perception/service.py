@@ -91,9 +91,15 @@ class MapPerceptionService:
         return len(self._frame_ids)
 
     # -- language --------------------------------------------------------------------------------
-    def _prompts(self, positives: Sequence[str], negatives: Sequence[str] | None, what: str) -> tuple[list[str], list[str]]:
+    def _prompts(
+        self, positives: Sequence[str], negatives: Sequence[str] | None, what: str
+    ) -> tuple[list[str], list[str]]:
         pos = check_texts(positives, f"{what}: positives")
-        neg = self.config.query.negatives if negatives is None else check_texts(negatives, f"{what}: negatives", allow_empty=True)
+        neg = (
+            self.config.query.negatives
+            if negatives is None
+            else check_texts(negatives, f"{what}: negatives", allow_empty=True)
+        )
         return merge_prompts(pos, list(neg))
 
     def _relevance(
@@ -119,16 +125,25 @@ class MapPerceptionService:
     ) -> list[Cluster]:
         q = self.config.query
         if not isinstance(text, str) or not text.strip() or len(text) > MAX_TEXT_CHARS:
-            raise PerceptionError(f"locate: text must be a non-empty string of at most {MAX_TEXT_CHARS} "
-                                  f"characters, got {text!r:.80}")
+            raise PerceptionError(
+                f"locate: text must be a non-empty string of at most {MAX_TEXT_CHARS} characters, got {text!r:.80}"
+            )
         eps = q.eps if eps is None else check_positive(eps, "locate: eps")
-        min_samples = q.min_samples if min_samples is None else int(check_positive(min_samples, "locate: min_samples", True))
+        min_samples = (
+            q.min_samples if min_samples is None else int(check_positive(min_samples, "locate: min_samples", True))
+        )
         with self._lock:
             pos, neg = self._prompts([text], negatives, "locate")
             pm = self.backend.point_map()
             scores = self._relevance(pm.features, pos, neg, pm.unit_features)
             return cluster_points(
-                pm.points, scores, text.strip(), eps, min_samples, scores >= q.threshold, q.max_cluster_points,
+                pm.points,
+                scores,
+                text.strip(),
+                eps,
+                min_samples,
+                scores >= q.threshold,
+                q.max_cluster_points,
                 weights=np.square(pm.resolution, dtype=np.float64),
             )
 
@@ -151,10 +166,15 @@ class MapPerceptionService:
         q = self.config.query
         check_cluster(cluster)
         if not isinstance(part, str) or not part.strip() or len(part) > MAX_TEXT_CHARS:
-            raise PerceptionError(f"query_part: part must be a non-empty string of at most {MAX_TEXT_CHARS} "
-                                  f"characters, got {part!r:.80}")
+            raise PerceptionError(
+                f"query_part: part must be a non-empty string of at most {MAX_TEXT_CHARS} characters, got {part!r:.80}"
+            )
         eps = check_positive(eps, "query_part: eps")
-        min_samples = q.part_min_samples if min_samples is None else int(check_positive(min_samples, "query_part: min_samples", True))
+        min_samples = (
+            q.part_min_samples
+            if min_samples is None
+            else int(check_positive(min_samples, "query_part: min_samples", True))
+        )
         if negatives is None:
             negatives = list(q.part_negatives)
         with self._lock:
@@ -183,7 +203,13 @@ class MapPerceptionService:
             span = scores.max() - scores.min()
             relative = (scores - scores.min()) / span if span > 0 else np.zeros_like(scores)
             return cluster_points(
-                pts[inside], scores, part.strip(), eps, min_samples, relative >= q.part_threshold, q.max_cluster_points,
+                pts[inside],
+                scores,
+                part.strip(),
+                eps,
+                min_samples,
+                relative >= q.part_threshold,
+                q.max_cluster_points,
                 weights=np.square(pm.resolution[inside], dtype=np.float64),
             )
 
@@ -204,8 +230,10 @@ class MapPerceptionService:
         costs: dict[str, float] = {}
         for text, value in affordances.items():
             if not isinstance(text, str) or not text.strip() or len(text) > MAX_TEXT_CHARS:
-                raise PerceptionError(f"grid: affordance text must be a non-empty string of at most "
-                                      f"{MAX_TEXT_CHARS} characters, got {text!r:.80}")
+                raise PerceptionError(
+                    f"grid: affordance text must be a non-empty string of at most "
+                    f"{MAX_TEXT_CHARS} characters, got {text!r:.80}"
+                )
             try:
                 v = float(value)
             except (TypeError, ValueError):
@@ -248,8 +276,11 @@ class MapPerceptionService:
             if self._tree is None or self._tree[0] != pm.version:
                 # Not compacted: the map's walls are exact planes, and tight node boxes there
                 # made queries 3-4x slower; the distances are the same either way.
-                tree = (cKDTree(np.asarray(pm.points, dtype=np.float64), balanced_tree=False, compact_nodes=False)
-                        if len(pm) else None)
+                tree = (
+                    cKDTree(np.asarray(pm.points, dtype=np.float64), balanced_tree=False, compact_nodes=False)
+                    if len(pm)
+                    else None
+                )
                 self._tree = (pm.version, tree)
             tree = self._tree[1]
             if tree is None:

@@ -52,7 +52,7 @@ def _ray_box(o: NDArray, d: NDArray, box: Box) -> NDArray:
     t2 = np.nan_to_num(t2, nan=np.inf)
     tmin = np.minimum(t1, t2).max(axis=1)
     tmax = np.maximum(t1, t2).min(axis=1)
-    hit = (tmax >= np.maximum(tmin, 1e-6))
+    hit = tmax >= np.maximum(tmin, 1e-6)
     t = np.where(tmin > 1e-6, tmin, tmax)
     return np.where(hit, t, np.inf)
 

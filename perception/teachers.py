@@ -64,8 +64,7 @@ class Teacher(Protocol):
     name: str
     dim: int
 
-    def features(self, frame: RGBDFrame) -> TeacherFeatures:
-        ...
+    def features(self, frame: RGBDFrame) -> TeacherFeatures: ...
 
 
 def _frame_seed(seed: int, frame_id: str) -> int:
@@ -110,7 +109,9 @@ class SimulatedTeacher:
         seed: int = 0,
     ) -> None:
         if (patch_px is not None and patch_px < 1) or patch_rows < 1:
-            raise PerceptionError(f"simulated teacher: patch_px / patch_rows must be >= 1, got {patch_px} / {patch_rows}")
+            raise PerceptionError(
+                f"simulated teacher: patch_px / patch_rows must be >= 1, got {patch_px} / {patch_rows}"
+            )
         if object_weight < 0 or part_weight < 0 or object_weight + part_weight <= 0:
             raise PerceptionError("simulated teacher: object_weight and part_weight must be >= 0, not both 0")
         self.text = text

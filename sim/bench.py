@@ -50,7 +50,9 @@ def _physics_us(world: Any, steps: int) -> float:
     return statistics.median(samples)
 
 
-def _harness_rtf(world_name: str, seconds: float, camera: bool, control_period: float = 0.002) -> tuple[float, float, int]:
+def _harness_rtf(
+    world_name: str, seconds: float, camera: bool, control_period: float = 0.002
+) -> tuple[float, float, int]:
     """(real-time factor by wall time, by this process's CPU time, frames captured)."""
     from sim.harness import SimHarness
 
@@ -93,8 +95,12 @@ def main(argv: list[str]) -> dict[str, Any]:
     parser.add_argument("--seconds", type=float, default=6.0, help="simulated seconds per real-time-factor run")
     parser.add_argument("--frames", type=int, default=12, help="frames per ray-cast median")
     parser.add_argument("--steps", type=int, default=2000, help="physics steps for the step median")
-    parser.add_argument("--repeats", type=int, default=3,
-                        help="real-time-factor runs per setting; the median is reported (this VM's speed drifts)")
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=3,
+        help="real-time-factor runs per setting; the median is reported (this VM's speed drifts)",
+    )
     args = parser.parse_args(argv)
 
     from sim.cameras import default_ray_threads

@@ -147,7 +147,7 @@ class RayCastCamera:
         rays = np.stack([(u - k.cx) / k.fx, (v - k.cy) / k.fy, np.ones_like(u)], axis=-1).reshape(-1, 3)
         norm = np.linalg.norm(rays, axis=1)
         self._unit_rays_cam = rays / norm[:, None]
-        self._cos = (1.0 / norm)  # depth = distance along the ray * cos(angle to the optical axis)
+        self._cos = 1.0 / norm  # depth = distance along the ray * cos(angle to the optical axis)
         self._cones = tile_cones(self._unit_rays_cam, k.width, k.height)
         self._block_bounds = np.linspace(0, k.width * k.height, _BLOCKS + 1).astype(int)
         m = world.model
@@ -172,10 +172,16 @@ class RayCastCamera:
         k = self.intrinsics
         stamp = self.clock.now() if self.clock is not None else self.world.time
         return RGBDFrame(
-            rgb=r.rgb.reshape(k.height, k.width, 3), depth=r.noisy_depth.reshape(k.height, k.width),
-            intrinsics=k, T_world_cam=T, stamp=float(stamp), frame_id=f"{self.name}-{self._count:06d}",
+            rgb=r.rgb.reshape(k.height, k.width, 3),
+            depth=r.noisy_depth.reshape(k.height, k.width),
+            intrinsics=k,
+            T_world_cam=T,
+            stamp=float(stamp),
+            frame_id=f"{self.name}-{self._count:06d}",
             camera=self.name,
-            segmentation=Segmentation(ids=r.ids.reshape(k.height, k.width), labels=dict(self.world.built.segment_labels)),
+            segmentation=Segmentation(
+                ids=r.ids.reshape(k.height, k.width), labels=dict(self.world.built.segment_labels)
+            ),
         )
 
     # -- rendering ---------------------------------------------------------------------------
@@ -198,7 +204,9 @@ class RayCastCamera:
 
         def lane(i: int, full_data: mujoco.MjData) -> None:
             while (j := next(blocks)) < _BLOCKS:
-                self._render_block(j, T, origin, near[splits[j]:splits[j + 1]], full_data, self._static_datas[i], buf, frame)
+                self._render_block(
+                    j, T, origin, near[splits[j] : splits[j + 1]], full_data, self._static_datas[i], buf, frame
+                )
 
         if lanes == 1:
             lane(0, d)
@@ -213,16 +221,37 @@ class RayCastCamera:
             future.result()
         return buf
 
-    def _render_block(self, j: int, T: NDArray[np.float64], origin: NDArray[np.float64], near: NDArray[np.intp],
-                      full_data: mujoco.MjData, static_data: mujoco.MjData, buf: "_Buffers", frame: int | None) -> None:
+    def _render_block(
+        self,
+        j: int,
+        T: NDArray[np.float64],
+        origin: NDArray[np.float64],
+        near: NDArray[np.intp],
+        full_data: mujoco.MjData,
+        static_data: mujoco.MjData,
+        buf: "_Buffers",
+        frame: int | None,
+    ) -> None:
         """Block j (pixels a..b): every ray against the static scene and the ground, then the
         `near` ones (those of tiles that may meet a movable geom, a few) again against the full
         model, overwriting that answer; then depth, and for a frame colour, noise and segment ids."""
         a, b = int(self._block_bounds[j]), int(self._block_bounds[j + 1])
         dirs = _rotate(self._unit_rays_cam[a:b], T[:3, :3], buf.dirs[a:b])
         geom, dist, normal = buf.geom[a:b], buf.dist[a:b], buf.normal[a:b]
-        mujoco.mj_multiRay(self._static.model, static_data, origin, dirs.reshape(-1), self._static.ray_groups, 1, -1,
-                           geom, dist, normal.reshape(-1), b - a, self._cutoff)
+        mujoco.mj_multiRay(
+            self._static.model,
+            static_data,
+            origin,
+            dirs.reshape(-1),
+            self._static.ray_groups,
+            1,
+            -1,
+            geom,
+            dist,
+            normal.reshape(-1),
+            b - a,
+            self._cutoff,
+        )
         geom[:] = self._static_to_full[geom]  # static ids -> full-model ids (-1 stays -1)
         t, ground = self._static.ground.hit(origin, dirs)
         below = t < np.where(geom < 0, np.inf, dist)  # the ground is nearer, or the only hit
@@ -232,8 +261,20 @@ class RayCastCamera:
         if len(near):
             n = len(near)
             hit, dd, nn = np.empty(n, dtype=np.int32), np.empty(n), np.empty((n, 3))
-            mujoco.mj_multiRay(self.world.model, full_data, origin, buf.dirs[near].reshape(-1), None, 1,
-                               self.exclude_body, hit, dd, nn.reshape(-1), n, self._cutoff)
+            mujoco.mj_multiRay(
+                self.world.model,
+                full_data,
+                origin,
+                buf.dirs[near].reshape(-1),
+                None,
+                1,
+                self.exclude_body,
+                hit,
+                dd,
+                nn.reshape(-1),
+                n,
+                self._cutoff,
+            )
             buf.geom[near], buf.dist[near], buf.normal[near] = hit, dd, nn
         # A miss has dist -1; depth is distance along the ray times its cosine to the axis.
         depth = np.multiply(dist, self._cos[a:b], out=buf.depth[a:b])
@@ -249,8 +290,15 @@ class RayCastCamera:
         np.take(self._segment, geom, out=buf.ids[a:b], mode="wrap")  # index -1 -> the last entry, -1
 
     # In place into the frame's buffers: fewer temporaries of band size (19,200 pixels at 320x240).
-    def _shade(self, geom: NDArray[np.int32], normal: NDArray[np.float64], dirs: NDArray[np.float64],
-               missed: NDArray[np.bool_], rng: np.random.Generator, out: NDArray[np.uint8]) -> None:
+    def _shade(
+        self,
+        geom: NDArray[np.int32],
+        normal: NDArray[np.float64],
+        dirs: NDArray[np.float64],
+        missed: NDArray[np.bool_],
+        rng: np.random.Generator,
+        out: NDArray[np.uint8],
+    ) -> None:
         """Lambert shading of each pixel's geom colour by the sun and a headlight, plus noise."""
         rgb = np.take(self._colour_table, geom, axis=0, mode="wrap")  # geom -1 (no hit) takes the sky row
         shade = normal @ _SUN_WEIGHTED  # a matrix-vector product: a quarter of einsum's time here
@@ -296,7 +344,7 @@ _BLAS_ROWS = 16384  # OpenBLAS multithreads products of more rows than about 32k
 def _rotate(v: NDArray[np.float64], R: NDArray[np.float64], out: NDArray[np.float64]) -> NDArray[np.float64]:
     """out = v @ R.T for an (n, 3) array, in chunks small enough to stay on this thread."""
     for i in range(0, len(v), _BLAS_ROWS):
-        np.dot(v[i:i + _BLAS_ROWS], R.T, out=out[i:i + _BLAS_ROWS])
+        np.dot(v[i : i + _BLAS_ROWS], R.T, out=out[i : i + _BLAS_ROWS])
     return out
 
 
@@ -316,32 +364,72 @@ class _Buffers:
     @classmethod
     def empty(cls, n: int, shaded: bool) -> "_Buffers":
         k = n if shaded else 0
-        return cls(np.empty((n, 3)), np.empty(n, dtype=np.int32), np.empty(n), np.empty((n, 3)),
-                   np.empty(n, dtype=np.float32), np.empty(k, dtype=np.float32), np.empty((k, 3), dtype=np.uint8),
-                   np.empty(k, dtype=np.int32))
+        return cls(
+            np.empty((n, 3)),
+            np.empty(n, dtype=np.int32),
+            np.empty(n),
+            np.empty((n, 3)),
+            np.empty(n, dtype=np.float32),
+            np.empty(k, dtype=np.float32),
+            np.empty((k, 3), dtype=np.uint8),
+            np.empty(k, dtype=np.int32),
+        )
 
     def ray_image(self, k: CameraIntrinsics) -> RayImage:
         h, w = k.height, k.width
-        return RayImage(self.depth.reshape(h, w), self.geom.reshape(h, w), self.normal.reshape(h, w, 3),
-                        self.dirs.reshape(h, w, 3))
+        return RayImage(
+            self.depth.reshape(h, w), self.geom.reshape(h, w), self.normal.reshape(h, w, 3), self.dirs.reshape(h, w, 3)
+        )
 
 
-def head_camera(world: SimWorld, intrinsics: CameraIntrinsics | None = None, noise: DepthNoise | None = None,
-                seed: int = 0, clock: Clock | None = None, threads: int | None = None) -> RayCastCamera:
+def head_camera(
+    world: SimWorld,
+    intrinsics: CameraIntrinsics | None = None,
+    noise: DepthNoise | None = None,
+    seed: int = 0,
+    clock: Clock | None = None,
+    threads: int | None = None,
+) -> RayCastCamera:
     """The head RGB-D camera at the front of the B1 body (default 320x240, 87 deg HFOV)."""
     b = world.built
-    return RayCastCamera(world, "head", b.head_camera_body, b.T_body_head, intrinsics, noise, seed, clock,
-                         exclude_body=b.base_body, threads=threads)
+    return RayCastCamera(
+        world,
+        "head",
+        b.head_camera_body,
+        b.T_body_head,
+        intrinsics,
+        noise,
+        seed,
+        clock,
+        exclude_body=b.base_body,
+        threads=threads,
+    )
 
 
-def wrist_camera(world: SimWorld, intrinsics: CameraIntrinsics | None = None, noise: DepthNoise | None = None,
-                 seed: int = 0, clock: Clock | None = None, threads: int | None = None) -> RayCastCamera:
+def wrist_camera(
+    world: SimWorld,
+    intrinsics: CameraIntrinsics | None = None,
+    noise: DepthNoise | None = None,
+    seed: int = 0,
+    clock: Clock | None = None,
+    threads: int | None = None,
+) -> RayCastCamera:
     """The in-wrist RGB-D camera on the Z1's last link, looking along the jaws (close range)."""
     b = world.built
     noise = noise if noise is not None else DepthNoise(sigma_at_1m=0.001, min_range=0.07, max_range=2.0)
     k = intrinsics or CameraIntrinsics.from_hfov(320, 240, 87.0)
-    return RayCastCamera(world, "wrist", b.last_link_body, b.T_body_wrist, k, noise, seed, clock,
-                         exclude_body=b.last_link_body, threads=threads)
+    return RayCastCamera(
+        world,
+        "wrist",
+        b.last_link_body,
+        b.T_body_wrist,
+        k,
+        noise,
+        seed,
+        clock,
+        exclude_body=b.last_link_body,
+        threads=threads,
+    )
 
 
 def hfov_deg(k: CameraIntrinsics) -> float:

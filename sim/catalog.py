@@ -44,11 +44,13 @@ def load_world(name_or_path: str) -> WorldSpec:
     if name_or_path in BUILTIN_WORLDS:
         return parse_world(builtin_world_text(name_or_path), source=f"sim/worlds/{name_or_path}.yaml")
     if name_or_path.startswith(PROCEDURAL_PREFIX):
-        seed_text = name_or_path[len(PROCEDURAL_PREFIX):]
+        seed_text = name_or_path[len(PROCEDURAL_PREFIX) :]
         try:
             seed = int(seed_text)
         except ValueError:
-            raise WorldSpecError(name_or_path, [(None, "", f"procedural seed must be an integer, got '{seed_text}'")]) from None
+            raise WorldSpecError(
+                name_or_path, [(None, "", f"procedural seed must be an integer, got '{seed_text}'")]
+            ) from None
         return procedural_world(seed)
     path = Path(name_or_path)
     if path.suffix in (".yaml", ".yml") or path.exists():
@@ -100,12 +102,23 @@ def procedural_world(seed: int, n_receptacles: int | None = None, n_objects: int
     partition_x = None
     if w > 6.0 and rng.random() < 0.5:
         partition_x = round(float(rng.uniform(0.4, 0.6) * w), 2)
-        walls.append(Wall(start=(partition_x, 0.0), end=(partition_x, h),
-                          doorways=(Doorway(at=round(float(rng.uniform(1.0, h - 1.0)), 2), width=1.0),)))
+        walls.append(
+            Wall(
+                start=(partition_x, 0.0),
+                end=(partition_x, h),
+                doorways=(Doorway(at=round(float(rng.uniform(1.0, h - 1.0)), 2), width=1.0),),
+            )
+        )
     regions = [Region(label="floor", min=(0.0, 0.0), max=(w, h))]
     if rng.random() < 0.6:
         cx, cy = rng.uniform(1, w - 1), rng.uniform(1, h - 1)
-        regions.append(Region(label="carpet", min=(round(cx - 0.9, 2), round(cy - 0.7, 2)), max=(round(cx + 0.9, 2), round(cy + 0.7, 2))))
+        regions.append(
+            Region(
+                label="carpet",
+                min=(round(cx - 0.9, 2), round(cy - 0.7, 2)),
+                max=(round(cx + 0.9, 2), round(cy + 0.7, 2)),
+            )
+        )
 
     robot_x = w / 2 if partition_x is None else partition_x / 2
     robot = (round(robot_x, 2), round(h / 2, 2), 0.0)
@@ -128,9 +141,11 @@ def procedural_world(seed: int, n_receptacles: int | None = None, n_objects: int
         if any(rectangles_overlap(foot, piece, margin=-0.05) for piece in pieces):
             continue
         placed.append((x, y, radius))
-        receptacles.append(Receptacle(
-            name=f"{kind}_r{len(receptacles)}", kind=kind, label=label,
-            pose=(x, y, yaw), size=size, rgba=_rgba(rng)))
+        receptacles.append(
+            Receptacle(
+                name=f"{kind}_r{len(receptacles)}", kind=kind, label=label, pose=(x, y, yaw), size=size, rgba=_rgba(rng)
+            )
+        )
 
     objects: list[ObjectSpec] = []
     want_obj = n_objects or int(rng.integers(3, 8))
@@ -139,10 +154,18 @@ def procedural_world(seed: int, n_receptacles: int | None = None, n_objects: int
             break
         r = receptacles[int(rng.integers(len(receptacles)))]
         template = _OBJECT_TEMPLATES[int(rng.integers(len(_OBJECT_TEMPLATES)))]
-        at = (round(float(rng.uniform(-0.35, 0.35) * r.size[0]), 3), round(float(rng.uniform(-0.25, 0.25) * r.size[1]), 3))
+        at = (
+            round(float(rng.uniform(-0.35, 0.35) * r.size[0]), 3),
+            round(float(rng.uniform(-0.25, 0.25) * r.size[1]), 3),
+        )
         candidate = ObjectSpec(
-            name=f"{template}_{len(objects)}", template=template, on=r.name, at=at,
-            yaw=round(float(rng.uniform(-180, 180)), 1), rgba=_rgba(rng))
+            name=f"{template}_{len(objects)}",
+            template=template,
+            on=r.name,
+            at=at,
+            yaw=round(float(rng.uniform(-180, 180)), 1),
+            rgba=_rgba(rng),
+        )
         radius = footprint_radius(candidate)
         if any(o.on == r.name and math.dist(o.at, at) < radius + footprint_radius(o) + 0.02 for o in objects):
             continue
@@ -160,11 +183,26 @@ def procedural_world(seed: int, n_receptacles: int | None = None, n_objects: int
             there = ((m, m), (partition_x - m, door), (partition_x + m, door), (w - m, h - m))
             path = there + there[-2:0:-1]  # and back the same way
         start = round(float(rng.uniform(2, 10)), 1)
-        people = (Person(name="walker", waypoints=tuple((round(x, 2), round(y, 2)) for x, y in path), speed=0.6, start_time=start, loop=True),)
-    return check_world(WorldSpec(
-        name=f"procedural_{seed}",
-        description=f"procedural room {w} x {h} m from seed {seed}",
-        bounds=((0.0, 0.0), (w, h)),
-        walls=tuple(walls), regions=tuple(regions), receptacles=tuple(receptacles),
-        objects=tuple(objects), people=people, robot_start=robot,
-    ), source=f"procedural:{seed}")
+        people = (
+            Person(
+                name="walker",
+                waypoints=tuple((round(x, 2), round(y, 2)) for x, y in path),
+                speed=0.6,
+                start_time=start,
+                loop=True,
+            ),
+        )
+    return check_world(
+        WorldSpec(
+            name=f"procedural_{seed}",
+            description=f"procedural room {w} x {h} m from seed {seed}",
+            bounds=((0.0, 0.0), (w, h)),
+            walls=tuple(walls),
+            regions=tuple(regions),
+            receptacles=tuple(receptacles),
+            objects=tuple(objects),
+            people=people,
+            robot_start=robot,
+        ),
+        source=f"procedural:{seed}",
+    )

@@ -53,7 +53,9 @@ class GroundPlan:
             region_top=np.array([r[2] for r in regions], dtype=np.float64),
         )
 
-    def hit(self, origin: NDArray[np.float64], dirs: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.int32]]:
+    def hit(
+        self, origin: NDArray[np.float64], dirs: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.int32]]:
         """(distance along each ray m, inf where it misses the ground; full-model geom id, -1)
         for rays from `origin` along unit `dirs` (n, 3), world frame."""
         ox, oy, oz = (float(c) for c in origin)

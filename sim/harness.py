@@ -68,7 +68,9 @@ class SimHarness:
     ) -> None:
         steps = round(control_period / PHYSICS_STEP_S)
         if steps < 1 or abs(steps * PHYSICS_STEP_S - control_period) > 1e-9:
-            raise ValueError(f"SimHarness: control_period must be a multiple of {PHYSICS_STEP_S} s, got {control_period}")
+            raise ValueError(
+                f"SimHarness: control_period must be a multiple of {PHYSICS_STEP_S} s, got {control_period}"
+            )
         self.control_period = float(control_period)
         spec = world if isinstance(world, WorldSpec) else load_world(str(world))
         self.seed = int(seed)
@@ -95,7 +97,9 @@ class SimHarness:
         head_noise = None if camera_noise else DepthNoise.none()
         wrist_noise = None if camera_noise else DepthNoise.none(2.0)
         self.head_camera: RayCastCamera = head_camera(self.world, head_intrinsics, head_noise, self.seed, self.clock)
-        self.wrist_camera: RayCastCamera = wrist_camera(self.world, wrist_intrinsics, wrist_noise, self.seed, self.clock)
+        self.wrist_camera: RayCastCamera = wrist_camera(
+            self.world, wrist_intrinsics, wrist_noise, self.seed, self.clock
+        )
         self._pending = 0.0
         self._closed = False
         # One cycle so both drivers hold a first state before anyone commands them.

@@ -105,16 +105,21 @@ class Verdict:
 def held_record(grasp: Grasp, lifted_m: float, started_on: str | None) -> dict[str, Any]:
     """Ground truth's `held`: the instance, the parts both jaws pinch, each jaw's contact at
     the weld (part, point m and normal in the world frame) and the pinch angle (degrees)."""
+
     def contact(c: Any) -> dict[str, Any] | None:
         if c is None:
             return None
         return {"part": c.part, "point": [round(v, 4) for v in c.point], "normal": [round(v, 3) for v in c.normal]}
 
     return {
-        "instance": grasp.instance, "object": grasp.object_label, "parts": list(grasp.parts),
-        "touched_parts": list(grasp.touched_parts), "pinch_angle_deg": grasp.pinch_angle_deg,
+        "instance": grasp.instance,
+        "object": grasp.object_label,
+        "parts": list(grasp.parts),
+        "touched_parts": list(grasp.touched_parts),
+        "pinch_angle_deg": grasp.pinch_angle_deg,
         "jaws": {"fixed": contact(grasp.fixed_contact), "moving": contact(grasp.moving_contact)},
-        "lifted_m": round(lifted_m, 4), "started_on": started_on,
+        "lifted_m": round(lifted_m, 4),
+        "started_on": started_on,
     }
 
 
@@ -153,8 +158,16 @@ class Judge:
         part_names = self.objects[grasp.instance].part_names
         return any(names_match(goal.part, part_names.get(p, (p,))) for p in grasp.parts)
 
-    def verdict(self, goal: Goal, base_xy: Iterable[float], grasp: Grasp | None, lifted_m: float,
-                path_on_region: dict[str, float], path_length: float, base_yaw: float = 0.0) -> Verdict:
+    def verdict(
+        self,
+        goal: Goal,
+        base_xy: Iterable[float],
+        grasp: Grasp | None,
+        lifted_m: float,
+        path_on_region: dict[str, float],
+        path_length: float,
+        base_yaw: float = 0.0,
+    ) -> Verdict:
         """The checks for `goal` given where the base ended (x, y m; yaw rad), what is held (and
         how far it rose, m), and how much of the driven path (m) lay on each ground label."""
         v = Verdict()
@@ -163,7 +176,9 @@ class Judge:
             named = receptacles_named(self.spec, goal.face)
             v.checks["facing"] = any(
                 abs(math.remainder(math.atan2(r.pose[1] - base_xy[1], r.pose[0] - base_xy[0]) - base_yaw, math.tau))
-                <= FACING_MAX for r in named)
+                <= FACING_MAX
+                for r in named
+            )
         if goal.target is not None:
             named = receptacles_named(self.spec, goal.target)
             if named:

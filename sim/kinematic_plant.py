@@ -44,7 +44,11 @@ class KinematicBasePlant:
             dx_b = (vx * s - vy * (1 - c)) / wz
             dy_b = (vx * (1 - c) + vy * s) / wz
         cy, sy = math.cos(yaw), math.sin(yaw)
-        self._pose = [x + cy * dx_b - sy * dy_b, y + sy * dx_b + cy * dy_b, math.atan2(math.sin(yaw + dyaw), math.cos(yaw + dyaw))]
+        self._pose = [
+            x + cy * dx_b - sy * dy_b,
+            y + sy * dx_b + cy * dy_b,
+            math.atan2(math.sin(yaw + dyaw), math.cos(yaw + dyaw)),
+        ]
 
 
 class KinematicArmPlant:
@@ -54,7 +58,9 @@ class KinematicArmPlant:
     `grasp_closed_rad`, standing in for an object between the fingers.
     """
 
-    def __init__(self, q0: NDArray[np.floating] | None = None, gripper_load: float = 0.0, grasp_closed_rad: float = -0.05) -> None:
+    def __init__(
+        self, q0: NDArray[np.floating] | None = None, gripper_load: float = 0.0, grasp_closed_rad: float = -0.05
+    ) -> None:
         q = np.zeros(7) if q0 is None else np.asarray(q0, dtype=np.float64).copy()
         if q.shape != (7,):
             raise ValueError(f"KinematicArmPlant: q0 must have 7 values (6 joints + gripper), got {q.shape}")

@@ -196,17 +196,38 @@ class _Builder:
     def ground(self) -> None:
         wb = self.spec.worldbody
         base_label = "ground" if self.world.outdoor else "floor"
-        self.geom(wb, GeomLabel("ground", base_label, base_label, "ground"), GROUND, GROUP_WORLD,
-                  type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1], rgba=[0.6, 0.6, 0.6, 1], friction=[1.0, 0.005, 0.0001])
-        colours = {"floor": (0.72, 0.7, 0.66), "lawn": (0.25, 0.55, 0.2), "road": (0.3, 0.3, 0.32),
-                   "carpet": (0.45, 0.35, 0.5), "tile": (0.85, 0.85, 0.82), "sidewalk": (0.65, 0.65, 0.62)}
+        self.geom(
+            wb,
+            GeomLabel("ground", base_label, base_label, "ground"),
+            GROUND,
+            GROUP_WORLD,
+            type=mujoco.mjtGeom.mjGEOM_PLANE,
+            size=[0, 0, 1],
+            rgba=[0.6, 0.6, 0.6, 1],
+            friction=[1.0, 0.005, 0.0001],
+        )
+        colours = {
+            "floor": (0.72, 0.7, 0.66),
+            "lawn": (0.25, 0.55, 0.2),
+            "road": (0.3, 0.3, 0.32),
+            "carpet": (0.45, 0.35, 0.5),
+            "tile": (0.85, 0.85, 0.82),
+            "sidewalk": (0.65, 0.65, 0.62),
+        }
         for i, r in enumerate(self.world.regions):
             rgba = list(r.rgba) if r.rgba else [*colours[r.label], 1.0]
             cx, cy = (r.min[0] + r.max[0]) / 2, (r.min[1] + r.max[1]) / 2
             # Later regions lie a millimetre higher, so a ray meets the one painted last.
-            g = self.geom(wb, GeomLabel(f"region{i}", r.label, r.label, "ground"), GROUND, GROUP_WORLD,
-                          type=mujoco.mjtGeom.mjGEOM_BOX, pos=[cx, cy, 0.001 * (i + 1)],
-                          size=[(r.max[0] - r.min[0]) / 2, (r.max[1] - r.min[1]) / 2, 0.0005], rgba=rgba)
+            g = self.geom(
+                wb,
+                GeomLabel(f"region{i}", r.label, r.label, "ground"),
+                GROUND,
+                GROUP_WORLD,
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                pos=[cx, cy, 0.001 * (i + 1)],
+                size=[(r.max[0] - r.min[0]) / 2, (r.max[1] - r.min[1]) / 2, 0.0005],
+                rgba=rgba,
+            )
             g.contype = g.conaffinity = 0
 
     def walls(self) -> None:
@@ -225,22 +246,38 @@ class _Builder:
                     a = s - (wall.thickness / 2 if s < 1e-9 else 0.0)
                     b = lo + (wall.thickness / 2 if lo >= length - 1e-9 else 0.0)
                     mid = (a + b) / 2
-                    self.geom(wb, GeomLabel(f"wall{i}", "wall", "wall", "wall"), STATIC, GROUP_WORLD,
-                              type=mujoco.mjtGeom.mjGEOM_BOX,
-                              pos=[x0 + ux * mid, y0 + uy * mid, wall.height / 2], quat=_quat_z(yaw),
-                              size=[(b - a) / 2, wall.thickness / 2, wall.height / 2],
-                              rgba=list(wall.rgba))
+                    self.geom(
+                        wb,
+                        GeomLabel(f"wall{i}", "wall", "wall", "wall"),
+                        STATIC,
+                        GROUP_WORLD,
+                        type=mujoco.mjtGeom.mjGEOM_BOX,
+                        pos=[x0 + ux * mid, y0 + uy * mid, wall.height / 2],
+                        quat=_quat_z(yaw),
+                        size=[(b - a) / 2, wall.thickness / 2, wall.height / 2],
+                        rgba=list(wall.rgba),
+                    )
                 s = hi
 
     def receptacle(self, r: Receptacle) -> None:
-        body = self.spec.worldbody.add_body(name=f"rec/{r.name}", pos=[r.pose[0], r.pose[1], 0.0], quat=_quat_z(math.radians(r.pose[2])))
+        body = self.spec.worldbody.add_body(
+            name=f"rec/{r.name}", pos=[r.pose[0], r.pose[1], 0.0], quat=_quat_z(math.radians(r.pose[2]))
+        )
         L, D, H = r.size
         rgba = list(r.rgba)
         darker = [c * 0.7 for c in rgba[:3]] + [1.0]
 
         def box(part: str, center, half, colour=rgba) -> None:  # type: ignore[no-untyped-def]
-            self.geom(body, GeomLabel(r.name, r.label, part, "receptacle"), STATIC, GROUP_WORLD,
-                      type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(center), size=list(half), rgba=colour)
+            self.geom(
+                body,
+                GeomLabel(r.name, r.label, part, "receptacle"),
+                STATIC,
+                GROUP_WORLD,
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                pos=list(center),
+                size=list(half),
+                rgba=colour,
+            )
 
         top_t = 0.03
         if r.kind in ("table", "desk", "bench", "cart"):
@@ -248,7 +285,12 @@ class _Builder:
             leg = 0.025
             for sx in (-1, 1):
                 for sy in (-1, 1):
-                    box("leg", (sx * (L / 2 - leg * 2), sy * (D / 2 - leg * 2), (H - top_t) / 2), (leg, leg, (H - top_t) / 2), darker)
+                    box(
+                        "leg",
+                        (sx * (L / 2 - leg * 2), sy * (D / 2 - leg * 2), (H - top_t) / 2),
+                        (leg, leg, (H - top_t) / 2),
+                        darker,
+                    )
             if r.kind == "cart":
                 box("shelf", (0, 0, 0.2), (L / 2 - 0.02, D / 2 - 0.02, 0.01), darker)
         elif r.kind == "car_trunk":
@@ -257,12 +299,22 @@ class _Builder:
             box("trunk", (L / 2 - trunk / 2, 0, (H + clearance) / 2), (trunk / 2, D / 2, (H - clearance) / 2))
             box("body", (-trunk / 2, 0, (H + clearance) / 2), ((L - trunk) / 2, D / 2, (H - clearance) / 2))
             cabin = L - trunk - 1.0
-            box("cabin", (L / 2 - trunk - cabin / 2, 0, H + 0.28), (cabin / 2, D / 2 - 0.08, 0.28), [0.6, 0.7, 0.8, 1.0])
+            box(
+                "cabin", (L / 2 - trunk - cabin / 2, 0, H + 0.28), (cabin / 2, D / 2 - 0.08, 0.28), [0.6, 0.7, 0.8, 1.0]
+            )
             for sx in (-1, 1):
                 for sy in (-1, 1):
-                    self.geom(body, GeomLabel(r.name, r.label, "wheel", "receptacle"), STATIC, GROUP_WORLD,
-                              type=mujoco.mjtGeom.mjGEOM_CYLINDER, pos=[sx * (L / 2 - 0.7), sy * (D / 2 - 0.12), 0.3],
-                              quat=_quat_euler_deg((90, 0, 0)), size=[0.3, 0.1], rgba=[0.1, 0.1, 0.1, 1])
+                    self.geom(
+                        body,
+                        GeomLabel(r.name, r.label, "wheel", "receptacle"),
+                        STATIC,
+                        GROUP_WORLD,
+                        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                        pos=[sx * (L / 2 - 0.7), sy * (D / 2 - 0.12), 0.3],
+                        quat=_quat_euler_deg((90, 0, 0)),
+                        size=[0.3, 0.1],
+                        rgba=[0.1, 0.1, 0.1, 1],
+                    )
         else:  # counter, cabinet, shelf: a solid block with a top
             box("body", (0, 0, (H - top_t) / 2), (L / 2, D / 2, (H - top_t) / 2), darker)
             box("top", (0, 0, H - top_t / 2), (L / 2, D / 2, top_t / 2))
@@ -292,13 +344,27 @@ class _Builder:
             body.add_freejoint(name=f"obj/{obj.name}")
             total = sum(_volume(g) for g in obj.geoms)
             for g in obj.geoms:
-                self.geom(body, GeomLabel(obj.name, obj.label, g.part, "object"), OBJECT, GROUP_OBJECT,
-                          type=_GEOM_TYPE[g.type], size=list(g.size) + [0.0] * (3 - len(g.size)),
-                          pos=list(g.pos), quat=_quat_euler_deg(g.euler), rgba=list(g.rgba or (0.7, 0.7, 0.7, 1)),
-                          mass=obj.mass * _volume(g) / total, friction=[1.0, 0.01, 0.001], condim=4)
-            eq = self.spec.add_equality(name=f"grasp/{obj.name}", type=mujoco.mjtEq.mjEQ_WELD,
-                                        objtype=mujoco.mjtObj.mjOBJ_BODY,
-                                        name1=f"{Z1_PREFIX}gripperStator", name2=f"obj/{obj.name}")
+                self.geom(
+                    body,
+                    GeomLabel(obj.name, obj.label, g.part, "object"),
+                    OBJECT,
+                    GROUP_OBJECT,
+                    type=_GEOM_TYPE[g.type],
+                    size=list(g.size) + [0.0] * (3 - len(g.size)),
+                    pos=list(g.pos),
+                    quat=_quat_euler_deg(g.euler),
+                    rgba=list(g.rgba or (0.7, 0.7, 0.7, 1)),
+                    mass=obj.mass * _volume(g) / total,
+                    friction=[1.0, 0.01, 0.001],
+                    condim=4,
+                )
+            eq = self.spec.add_equality(
+                name=f"grasp/{obj.name}",
+                type=mujoco.mjtEq.mjEQ_WELD,
+                objtype=mujoco.mjtObj.mjOBJ_BODY,
+                name1=f"{Z1_PREFIX}gripperStator",
+                name2=f"obj/{obj.name}",
+            )
             eq.active = False
             out[obj.name] = (obj, pos, quat, spec_obj.appear_at)
         return out
@@ -308,30 +374,65 @@ class _Builder:
             x, y = p.waypoints[0]
             body = self.spec.worldbody.add_body(name=f"person/{p.name}", pos=[x, y, 0.0], mocap=True)
             torso_half = (p.height - 0.25 - 2 * p.radius) / 2
-            self.geom(body, GeomLabel(p.name, "person", "body", "person"), PERSON, GROUP_PERSON,
-                      type=mujoco.mjtGeom.mjGEOM_CAPSULE, pos=[0, 0, p.radius + torso_half],
-                      size=[p.radius, torso_half, 0], rgba=[0.3, 0.35, 0.6, 1])
-            self.geom(body, GeomLabel(p.name, "person", "head", "person"), PERSON, GROUP_PERSON,
-                      type=mujoco.mjtGeom.mjGEOM_SPHERE, pos=[0, 0, p.height - 0.12], size=[0.11, 0, 0],
-                      rgba=[0.85, 0.7, 0.6, 1])
+            self.geom(
+                body,
+                GeomLabel(p.name, "person", "body", "person"),
+                PERSON,
+                GROUP_PERSON,
+                type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                pos=[0, 0, p.radius + torso_half],
+                size=[p.radius, torso_half, 0],
+                rgba=[0.3, 0.35, 0.6, 1],
+            )
+            self.geom(
+                body,
+                GeomLabel(p.name, "person", "head", "person"),
+                PERSON,
+                GROUP_PERSON,
+                type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                pos=[0, 0, p.height - 0.12],
+                size=[0.11, 0, 0],
+                rgba=[0.85, 0.7, 0.6, 1],
+            )
 
     # -- the robot -------------------------------------------------------------------------
     def robot_body(self) -> None:
         rc = self.robot
         base = self.spec.worldbody.add_body(name="base_link", pos=[0, 0, rc.standing_height])
-        for name, jtype, axis in (("base_x", mujoco.mjtJoint.mjJNT_SLIDE, [1, 0, 0]),
-                                  ("base_y", mujoco.mjtJoint.mjJNT_SLIDE, [0, 1, 0]),
-                                  ("base_yaw", mujoco.mjtJoint.mjJNT_HINGE, [0, 0, 1])):
+        for name, jtype, axis in (
+            ("base_x", mujoco.mjtJoint.mjJNT_SLIDE, [1, 0, 0]),
+            ("base_y", mujoco.mjtJoint.mjJNT_SLIDE, [0, 1, 0]),
+            ("base_yaw", mujoco.mjtJoint.mjJNT_HINGE, [0, 0, 1]),
+        ):
             base.add_joint(name=name, type=jtype, axis=axis)
         bh, lh = rc.body_half_extents, rc.legs_half_extents
         legs_z = -rc.standing_height + 0.04 + lh[2]
-        self.geom(base, GeomLabel("robot", "robot", "body", "robot"), BASE, GROUP_ROBOT,
-                  type=mujoco.mjtGeom.mjGEOM_BOX, size=list(bh), rgba=[0.2, 0.2, 0.22, 1], mass=rc.base_mass * 0.8)
-        self.geom(base, GeomLabel("robot", "robot", "legs", "robot"), BASE, GROUP_ROBOT,
-                  type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0, 0, legs_z], size=list(lh), rgba=[0.25, 0.25, 0.27, 1], mass=rc.base_mass * 0.2)
-        for name, joint, kv, limit in (("base_vx", "base_x", rc.base_kv, rc.base_force_limit),
-                                       ("base_vy", "base_y", rc.base_kv, rc.base_force_limit),
-                                       ("base_wz", "base_yaw", rc.base_yaw_kv, rc.base_yaw_torque_limit)):
+        self.geom(
+            base,
+            GeomLabel("robot", "robot", "body", "robot"),
+            BASE,
+            GROUP_ROBOT,
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=list(bh),
+            rgba=[0.2, 0.2, 0.22, 1],
+            mass=rc.base_mass * 0.8,
+        )
+        self.geom(
+            base,
+            GeomLabel("robot", "robot", "legs", "robot"),
+            BASE,
+            GROUP_ROBOT,
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            pos=[0, 0, legs_z],
+            size=list(lh),
+            rgba=[0.25, 0.25, 0.27, 1],
+            mass=rc.base_mass * 0.2,
+        )
+        for name, joint, kv, limit in (
+            ("base_vx", "base_x", rc.base_kv, rc.base_force_limit),
+            ("base_vy", "base_y", rc.base_kv, rc.base_force_limit),
+            ("base_wz", "base_yaw", rc.base_yaw_kv, rc.base_yaw_torque_limit),
+        ):
             a = self.spec.add_actuator(name=name, target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
             a.set_to_velocity(kv=kv)
             a.forcelimited = True
@@ -363,7 +464,7 @@ class _Builder:
                 b.gravcomp = 1.0  # the real Z1 controller compensates gravity; our servos are PD only
         for g in self.spec.geoms:
             if g.name == "" and g.parent.name.startswith(Z1_PREFIX):
-                link = g.parent.name[len(Z1_PREFIX):]
+                link = g.parent.name[len(Z1_PREFIX) :]
                 part = "gripper" if link.startswith("gripper") else "arm"
                 self._n += 1
                 g.name = f"robot/{link}/{self._n}"
@@ -397,6 +498,7 @@ class _Builder:
         labels: list[GeomLabel | None] = [None] * m.ngeom
         for name, lab in self.labels.items():
             labels[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)] = lab
+
         def bid(name: str) -> int:
             return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)
 
@@ -442,8 +544,13 @@ class _Builder:
 
         objects = {name: v[0] for name, v in placed.items()}
         return BuiltModel(
-            model=m, world=self.world, robot=rc,
-            geom_labels=labels, geom_segment=geom_segment, segment_labels=seg_labels, segment_instances=seg_inst,
+            model=m,
+            world=self.world,
+            robot=rc,
+            geom_labels=labels,
+            geom_segment=geom_segment,
+            segment_labels=seg_labels,
+            segment_instances=seg_inst,
             objects=objects,
             object_body={n: bid(f"obj/{n}") for n in objects},
             object_qpos={n: int(m.jnt_qposadr[jid(f"obj/{n}")]) for n in objects},
@@ -509,7 +616,9 @@ def build_static_scene(built: BuiltModel) -> StaticScene:
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
     full = built.model
-    ids = np.array([mujoco.mj_name2id(full, mujoco.mjtObj.mjOBJ_GEOM, m.geom(g).name) for g in range(m.ngeom)], dtype=np.int32)
+    ids = np.array(
+        [mujoco.mj_name2id(full, mujoco.mjtObj.mjOBJ_GEOM, m.geom(g).name) for g in range(m.ngeom)], dtype=np.int32
+    )
     if min(ids, default=0) < 0:
         raise RuntimeError("build_static_scene: a static geom is missing from the full model")
     ground = [g for g in range(m.ngeom) if b.labels[m.geom(g).name].kind == "ground"]

@@ -15,8 +15,14 @@ from drivers.camera import RGBDFrame
 from sim.object_library import resolve
 from sim.world_spec import WorldSpec
 
-_GROUND = {"floor": "#d8d4cc", "lawn": "#6fae5a", "road": "#77777c", "carpet": "#a48fb5",
-           "tile": "#ecece6", "sidewalk": "#b9b9b2"}
+_GROUND = {
+    "floor": "#d8d4cc",
+    "lawn": "#6fae5a",
+    "road": "#77777c",
+    "carpet": "#a48fb5",
+    "tile": "#ecece6",
+    "sidewalk": "#b9b9b2",
+}
 
 
 def _pyplot():  # type: ignore[no-untyped-def]
@@ -39,9 +45,13 @@ def top_down(world: WorldSpec, out: str | Path, dpi: int = 110) -> Path:
     plt = _pyplot()
     (x0, y0), (x1, y1) = world.bounds
     fig, ax = plt.subplots(figsize=(max(5.0, (x1 - x0) * 0.9), max(4.0, (y1 - y0) * 0.9)))
-    ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, color=_GROUND["road" if world.outdoor else "floor"], zorder=0))
+    ax.add_patch(
+        plt.Rectangle((x0, y0), x1 - x0, y1 - y0, color=_GROUND["road" if world.outdoor else "floor"], zorder=0)
+    )
     for r in world.regions:
-        ax.add_patch(plt.Rectangle(r.min, r.max[0] - r.min[0], r.max[1] - r.min[1], color=_GROUND[r.label], alpha=0.9, zorder=1))
+        ax.add_patch(
+            plt.Rectangle(r.min, r.max[0] - r.min[0], r.max[1] - r.min[1], color=_GROUND[r.label], alpha=0.9, zorder=1)
+        )
         ax.text((r.min[0] + r.max[0]) / 2, r.min[1] + 0.1, r.label, fontsize=7, color="#333", ha="center", zorder=2)
     for wall in world.walls:
         (ax_, ay), (bx, by) = wall.start, wall.end
@@ -75,16 +85,34 @@ def top_down(world: WorldSpec, out: str | Path, dpi: int = 110) -> Path:
         pts = np.array(p.waypoints + ((p.waypoints[0],) if p.loop else ()))
         ax.plot(pts[:, 0], pts[:, 1], "--", color="#c03030", lw=1, zorder=5)
         ax.plot(*pts[0], "s", color="#c03030", zorder=7)
-        ax.annotate(f"{p.name} (t={p.start_time:g}s)", tuple(pts[0]), xytext=(3, -9), textcoords="offset points", fontsize=6, color="#c03030")
+        ax.annotate(
+            f"{p.name} (t={p.start_time:g}s)",
+            tuple(pts[0]),
+            xytext=(3, -9),
+            textcoords="offset points",
+            fontsize=6,
+            color="#c03030",
+        )
     rx, ry, ryaw = world.robot_start
     ax.fill(*_rect(rx, ry, *b1_model.BODY_SIZE[:2], math.radians(ryaw)).T, color="#2050c0", alpha=0.6, zorder=6)
-    ax.arrow(rx, ry, 0.6 * math.cos(math.radians(ryaw)), 0.6 * math.sin(math.radians(ryaw)), width=0.04, color="#2050c0", zorder=7)
+    ax.arrow(
+        rx,
+        ry,
+        0.6 * math.cos(math.radians(ryaw)),
+        0.6 * math.sin(math.radians(ryaw)),
+        width=0.04,
+        color="#2050c0",
+        zorder=7,
+    )
     ax.set_xlim(x0 - 0.3, x1 + 0.3)
     ax.set_ylim(y0 - 0.3, y1 + 0.3)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title(f"{world.name}: {world.area_m2:.0f} m², {len(world.receptacles)} receptacles, {len(world.objects)} objects", fontsize=9)
+    ax.set_title(
+        f"{world.name}: {world.area_m2:.0f} m², {len(world.receptacles)} receptacles, {len(world.objects)} objects",
+        fontsize=9,
+    )
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
@@ -100,8 +128,12 @@ def frame_panels(frame: RGBDFrame, out: str | Path, dpi: int = 110) -> Path:
     axes[0].imshow(frame.rgb)
     axes[0].set_title(f"{frame.camera} RGB, t={frame.stamp:.3f} s", fontsize=9)
     valid = frame.depth[frame.depth > 0]
-    im = axes[1].imshow(np.where(frame.depth > 0, frame.depth, np.nan), cmap="viridis",
-                        vmin=0, vmax=float(valid.max()) if valid.size else 1.0)
+    im = axes[1].imshow(
+        np.where(frame.depth > 0, frame.depth, np.nan),
+        cmap="viridis",
+        vmin=0,
+        vmax=float(valid.max()) if valid.size else 1.0,
+    )
     axes[1].set_title("depth (m; blank = no return)", fontsize=9)
     fig.colorbar(im, ax=axes[1], fraction=0.035)
     seg = frame.segmentation

@@ -72,14 +72,12 @@ def on_gripping_face(point: NDArray[np.float64], box: JawBox) -> bool:
     R, p = box.T_world_box[:3, :3], box.T_world_box[:3, 3]
     local = R.T @ (np.asarray(point, dtype=np.float64) - p)
     h, t = box.half, FACE_TOLERANCE
-    return bool(
-        abs(local[0]) <= h[0] + t and abs(local[1]) <= h[1] + t
-        and box.face_sign * local[2] >= h[2] - t
-    )
+    return bool(abs(local[0]) <= h[0] + t and abs(local[1]) <= h[1] + t and box.face_sign * local[2] >= h[2] - t)
 
 
-def gripping_contacts(contacts: list[JawContact], jaws: tuple[JawBox, JawBox],
-                      closing_axis: NDArray[np.float64]) -> list[JawContact]:
+def gripping_contacts(
+    contacts: list[JawContact], jaws: tuple[JawBox, JawBox], closing_axis: NDArray[np.float64]
+) -> list[JawContact]:
     """The contacts made with a jaw's gripping face that push along the closing axis: the
     fixed jaw's towards +axis, the moving jaw's towards -axis, within `MAX_AXIS_ANGLE`."""
     axis = np.asarray(closing_axis, dtype=np.float64)
@@ -98,8 +96,9 @@ def _between(fixed: JawContact, moving: JawContact, axis: NDArray[np.float64]) -
     return float((np.asarray(moving.point) - np.asarray(fixed.point)) @ axis) > 0.0
 
 
-def find_pinch(instance: str, contacts: list[JawContact], jaws: tuple[JawBox, JawBox],
-               closing_axis: NDArray[np.float64]) -> Pinch | None:
+def find_pinch(
+    instance: str, contacts: list[JawContact], jaws: tuple[JawBox, JawBox], closing_axis: NDArray[np.float64]
+) -> Pinch | None:
     """The best opposing pinch of `instance` among its jaw contacts, or None.
 
     Both jaws need a gripping-face contact; a pair pinches when its normals are at least

@@ -56,8 +56,14 @@ def tile_cones(unit_rays_cam: NDArray[np.float64], width: int, height: int, tile
     return TileCones(pixel_tile=pixel_tile, axis_cam=axis, half_angle=half)
 
 
-def tiles_meeting_spheres(cones: TileCones, R_world_cam: NDArray[np.float64], origin: NDArray[np.float64],
-                          centers: NDArray[np.float64], radii: NDArray[np.float64], cutoff: float) -> NDArray[np.bool_]:
+def tiles_meeting_spheres(
+    cones: TileCones,
+    R_world_cam: NDArray[np.float64],
+    origin: NDArray[np.float64],
+    centers: NDArray[np.float64],
+    radii: NDArray[np.float64],
+    cutoff: float,
+) -> NDArray[np.bool_]:
     """Which tiles' cones meet at least one sphere (world frame centres, radii m) closer than
     `cutoff` m (a sphere beyond it is skipped by `mj_multiRay` too). A sphere around the origin,
     or with no positive radius (an unbounded geom), meets every tile."""

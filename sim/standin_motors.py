@@ -49,7 +49,9 @@ class _KinematicMotor:
 class GoM8010StandIn:
     """A GO-M8010-6 answering 17-byte commands with 16-byte replies (rotor side)."""
 
-    def __init__(self, transport: Transport, clock: Clock, motor_id: int = 0, max_rotor_velocity: float = 190.0) -> None:
+    def __init__(
+        self, transport: Transport, clock: Clock, motor_id: int = 0, max_rotor_velocity: float = 190.0
+    ) -> None:
         self.transport = transport
         self.clock = clock
         self.motor_id = motor_id
@@ -82,7 +84,9 @@ class GoM8010StandIn:
     def _reply(self) -> go.GoReply:
         m = self.motor
         tau = max(min(m.tau, 127.0), -127.0)
-        return go.GoReply(self.motor_id, go.MotorStatusMode.FOC, tau, m.dq, m.q, self.faults.temperature, self.faults.error, 0)
+        return go.GoReply(
+            self.motor_id, go.MotorStatusMode.FOC, tau, m.dq, m.q, self.faults.temperature, self.faults.error, 0
+        )
 
     def close(self) -> None:
         self.transport.close()

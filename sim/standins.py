@@ -136,7 +136,9 @@ class B1HighLevelController(_Threaded):
     stands in for the sensor noise that makes a live B1's frames differ, so that the driver's
     repeated-frame staleness check sees a standing stand-in as alive and a frozen one as stale."""
 
-    def __init__(self, transport: Transport, plant: BasePlant, clock: Clock, config: B1ControllerConfig | None = None) -> None:
+    def __init__(
+        self, transport: Transport, plant: BasePlant, clock: Clock, config: B1ControllerConfig | None = None
+    ) -> None:
         self.transport = transport
         self.plant = plant
         self.clock = clock
@@ -226,7 +228,9 @@ class B1HighLevelController(_Threaded):
         cmd = self.last_command
         # Built every 2 ms cycle: the positional builders skip the frozen dataclasses' __init__
         # (every field given, in declaration order; the defaults where the stand-in has nothing).
-        imu = _build_imu((math.cos(half), 0.0, 0.0, math.sin(half)), (0.0, 0.0, wz), (0.0, 0.0, 9.81), (0.0, 0.0, yaw), 30)
+        imu = _build_imu(
+            (math.cos(half), 0.0, 0.0, math.sin(half)), (0.0, 0.0, wz), (0.0, 0.0, 9.81), (0.0, 0.0, yaw), 30
+        )
         gait = cmd.gait_type if cmd is not None and self.mode == b1c.B1Mode.WALK else 0
         return _build_high_state(
             imu, _LEG_MOTORS, self._bms, force, force, int(self.mode), 0.0, gait, 0.0, (x, y, 0.0), height,
@@ -307,7 +311,9 @@ class Z1Controller(_Threaded):
     """Answers SendCmd frames with RecvState frames, one per `step()`. Starts in PASSIVE.
     A command with a non-finite value is refused (counted in `commands_rejected`)."""
 
-    def __init__(self, transport: Transport, plant: ArmPlant, clock: Clock, config: Z1ControllerConfig | None = None) -> None:
+    def __init__(
+        self, transport: Transport, plant: ArmPlant, clock: Clock, config: Z1ControllerConfig | None = None
+    ) -> None:
         self.transport = transport
         self.plant = plant
         self.clock = clock
@@ -430,7 +436,9 @@ class Z1Controller(_Threaded):
             if np.allclose(self._q_cmd, self._move_goal, atol=1e-9):
                 if self._move_reached_at is None:
                     self._move_reached_at = now
-                settled = np.allclose(self.plant.joint_positions(), self._move_goal, atol=self.config.move_tolerance_rad)
+                settled = np.allclose(
+                    self.plant.joint_positions(), self._move_goal, atol=self.config.move_tolerance_rad
+                )
                 if settled or now - self._move_reached_at >= self.config.move_settle_s:
                     self.fsm = z1c.ArmFSM.JOINTCTRL
                     self._target, self._move_goal, self._move_reached_at = self._q_cmd.copy(), None, None

@@ -148,7 +148,11 @@ class SimWorld:
         b = self.built
         self._base_q, self._base_v = _as_slice(b.base_qpos), _as_slice(b.base_dof)
         self._base_yaw = int(b.base_qpos[2])
-        self._arm_q, self._arm_v, self._arm_act = _as_slice(b.arm_qpos), _as_slice(b.arm_dof), _as_slice(b.arm_actuators)
+        self._arm_q, self._arm_v, self._arm_act = (
+            _as_slice(b.arm_qpos),
+            _as_slice(b.arm_dof),
+            _as_slice(b.arm_actuators),
+        )
         self._index_geoms()
         self.reset()
 
@@ -281,15 +285,18 @@ class SimWorld:
     def _scene_changes(self) -> None:
         if self.time < self._next_appearance:
             return
-        self._next_appearance = min((t for n, t in self.built.hidden_objects.items() if not self._appeared[n] and t > self.time), default=math.inf)
+        self._next_appearance = min(
+            (t for n, t in self.built.hidden_objects.items() if not self._appeared[n] and t > self.time),
+            default=math.inf,
+        )
         for name, t in self.built.hidden_objects.items():
             if not self._appeared[name] and self.time >= t:
                 pos, quat = self.built.object_home[name]
                 adr = self.built.object_qpos[name]
-                self.data.qpos[adr:adr + 3] = pos
-                self.data.qpos[adr + 3:adr + 7] = quat
+                self.data.qpos[adr : adr + 3] = pos
+                self.data.qpos[adr + 3 : adr + 7] = quat
                 dof = self.model.jnt_dofadr[self.model.body_jntadr[self.built.object_body[name]]]
-                self.data.qvel[dof:dof + 6] = 0
+                self.data.qvel[dof : dof + 6] = 0
                 self._appeared[name] = True
                 mujoco.mj_forward(self.model, self.data)
 
@@ -313,15 +320,19 @@ class SimWorld:
                 con = d.contact[row]
                 # MuJoCo's normal points from geom1 to geom2: turn it to point into the object.
                 normal = sign * np.asarray(con.frame[:3], dtype=np.float64)
-                out.setdefault(lab.instance, []).append(JawContact(
-                    jaw_index, lab.part_label, tuple(float(v) for v in con.pos), tuple(float(v) for v in normal)))
+                out.setdefault(lab.instance, []).append(
+                    JawContact(
+                        jaw_index, lab.part_label, tuple(float(v) for v in con.pos), tuple(float(v) for v in normal)
+                    )
+                )
         return out
 
     def _jaw_boxes(self) -> tuple[JawBox, JawBox]:
         d, m = self.data, self.model
         return tuple(  # type: ignore[return-value]
             JawBox(_pose_matrix(d.geom_xpos[g], d.geom_xmat[g]), m.geom_size[g].copy(), sign)
-            for g, sign in zip(self.built.jaw_geoms, self._jaw_face_sign))
+            for g, sign in zip(self.built.jaw_geoms, self._jaw_face_sign)
+        )
 
     def _closing_axis(self) -> NDArray[np.float64]:
         """The TCP's z axis (world): from the fixed jaw towards the moving one."""
@@ -379,9 +390,16 @@ class SimWorld:
 
     def _grasp_record(self, pinch: Pinch) -> Grasp:
         touched = {c.part for cs in self._jaw_contacts().values() for c in cs}
-        return Grasp(pinch.instance, self.built.objects[pinch.instance].label, pinch.parts, self.time,
-                     touched_parts=tuple(sorted(touched)), fixed_contact=pinch.fixed,
-                     moving_contact=pinch.moving, pinch_angle_deg=pinch.angle_deg)
+        return Grasp(
+            pinch.instance,
+            self.built.objects[pinch.instance].label,
+            pinch.parts,
+            self.time,
+            touched_parts=tuple(sorted(touched)),
+            fixed_contact=pinch.fixed,
+            moving_contact=pinch.moving,
+            pinch_angle_deg=pinch.angle_deg,
+        )
 
     def _keep_or_lose_pinch(self, q_grip: float, target: float) -> None:
         """Release the weld when the gripper opens (commanded or forced) or a jaw lets go."""

@@ -121,7 +121,9 @@ class GeomSpec(_Strict):
     type: GeomType
     size: tuple[float, ...]
     part: str = Field(min_length=1)
-    part_names: tuple[str, ...] = Field(default=(), description="other names people use for this part, e.g. 'handle' for a grip")
+    part_names: tuple[str, ...] = Field(
+        default=(), description="other names people use for this part, e.g. 'handle' for a grip"
+    )
     pos: Vec3 = (0.0, 0.0, 0.0)
     euler: Vec3 = (0.0, 0.0, 0.0)
     rgba: RGBA | None = None
@@ -278,8 +280,15 @@ ROBOT_FOOTPRINT = b1_model.BODY_SIZE[:2]  # m, the B1 body's length and width (d
 
 def footprint(cx: float, cy: float, length: float, width: float, yaw: float) -> list[tuple[float, float]]:
     c, s = math.cos(yaw), math.sin(yaw)
-    return [(cx + c * dx - s * dy, cy + s * dx + c * dy)
-            for dx, dy in ((-length / 2, -width / 2), (length / 2, -width / 2), (length / 2, width / 2), (-length / 2, width / 2))]
+    return [
+        (cx + c * dx - s * dy, cy + s * dx + c * dy)
+        for dx, dy in (
+            (-length / 2, -width / 2),
+            (length / 2, -width / 2),
+            (length / 2, width / 2),
+            (-length / 2, width / 2),
+        )
+    ]
 
 
 def rectangles_overlap(a: list[tuple[float, float]], b: list[tuple[float, float]], margin: float = 1e-3) -> bool:
@@ -334,35 +343,59 @@ def _cross_check(spec: WorldSpec) -> list[tuple[tuple[Any, ...], str]]:
             problems.append((("receptacles", i, "pose"), f"({r.pose[0]}, {r.pose[1]}) is outside the bounds"))
     for i, o in enumerate(spec.objects):
         if o.template is not None and o.template not in TEMPLATES:
-            problems.append(((("objects", i, "template")), f"unknown template '{o.template}' (known: {', '.join(sorted(TEMPLATES))})"))
+            problems.append(
+                (
+                    (("objects", i, "template")),
+                    f"unknown template '{o.template}' (known: {', '.join(sorted(TEMPLATES))})",
+                )
+            )
         if o.on is not None:
             if o.on not in names:
                 problems.append((("objects", i, "on"), f"no receptacle named '{o.on}'"))
             else:
                 r = spec.receptacle(o.on)
                 if abs(o.at[0]) > r.size[0] / 2 or abs(o.at[1]) > r.size[1] / 2:
-                    problems.append((("objects", i, "at"), f"offset {o.at} is off the top of '{r.name}' (size {r.size[0]} x {r.size[1]} m)"))
+                    problems.append(
+                        (
+                            ("objects", i, "at"),
+                            f"offset {o.at} is off the top of '{r.name}' (size {r.size[0]} x {r.size[1]} m)",
+                        )
+                    )
         if o.pose is not None and not inside(o.pose[0], o.pose[1]):
             problems.append((("objects", i, "pose"), f"({o.pose[0]}, {o.pose[1]}) is outside the bounds"))
     # Objects on the same top must not start inside each other (physics would throw them apart).
-    known = [(i, o, footprint_radius(o)) for i, o in enumerate(spec.objects)
-             if o.on is not None and (o.template is None or o.template in TEMPLATES)]
+    known = [
+        (i, o, footprint_radius(o))
+        for i, o in enumerate(spec.objects)
+        if o.on is not None and (o.template is None or o.template in TEMPLATES)
+    ]
     for k, (i, a, ra) in enumerate(known):
         for j, b, rb in known[:k]:
             if a.on == b.on and math.dist(a.at, b.at) < ra + rb and (a.appear_at or 0) == (b.appear_at or 0):
-                problems.append((("objects", i, "at"), f"'{a.name}' overlaps '{b.name}' on '{a.on}' ({math.dist(a.at, b.at):.3f} m apart, need {ra + rb:.3f})"))
+                problems.append(
+                    (
+                        ("objects", i, "at"),
+                        f"'{a.name}' overlaps '{b.name}' on '{a.on}' ({math.dist(a.at, b.at):.3f} m apart, need {ra + rb:.3f})",
+                    )
+                )
     for i, p in enumerate(spec.people):
         for j, w in enumerate(p.waypoints):
             # People may come from (or leave to) just outside the floor plan, through a door.
-            if not (x0 - PERSON_MARGIN <= w[0] <= x1 + PERSON_MARGIN and y0 - PERSON_MARGIN <= w[1] <= y1 + PERSON_MARGIN):
-                problems.append((("people", i, "waypoints", j), f"waypoint {w} is more than {PERSON_MARGIN} m outside the bounds"))
+            if not (
+                x0 - PERSON_MARGIN <= w[0] <= x1 + PERSON_MARGIN and y0 - PERSON_MARGIN <= w[1] <= y1 + PERSON_MARGIN
+            ):
+                problems.append(
+                    (("people", i, "waypoints", j), f"waypoint {w} is more than {PERSON_MARGIN} m outside the bounds")
+                )
     if not inside(spec.robot_start[0], spec.robot_start[1]):
         problems.append((("robot_start",), "the robot starts outside the bounds"))
     feet = [footprint(r.pose[0], r.pose[1], r.size[0], r.size[1], math.radians(r.pose[2])) for r in spec.receptacles]
     for i in range(len(feet)):
         for j in range(i):
             if rectangles_overlap(feet[i], feet[j]):
-                problems.append((("receptacles", i, "pose"), f"'{spec.receptacles[i].name}' overlaps '{spec.receptacles[j].name}'"))
+                problems.append(
+                    (("receptacles", i, "pose"), f"'{spec.receptacles[i].name}' overlaps '{spec.receptacles[j].name}'")
+                )
     rx, ry, ryaw = spec.robot_start
     robot = footprint(rx, ry, *ROBOT_FOOTPRINT, math.radians(ryaw))
     for r, foot in zip(spec.receptacles, feet):

@@ -91,7 +91,9 @@ class BaseMove:
             self._arrived_ticks += 1  # "arrived" short of the goal may still be settling
             if self._arrived_ticks >= 10:
                 # the follower stopped where the body fits, farther than this move accepts
-                raise SkillFailure(f"stopped {self.distance_to_goal():.2f} m short of ({self.goal_xy[0]:.2f}, {self.goal_xy[1]:.2f}): the body does not fit there")
+                raise SkillFailure(
+                    f"stopped {self.distance_to_goal():.2f} m short of ({self.goal_xy[0]:.2f}, {self.goal_xy[1]:.2f}): the body does not fit there"
+                )
         if status == "blocked":
             ctx.base.stop()
             self._progress_t = now  # waiting for a new grid is not being stuck
@@ -123,7 +125,9 @@ def _stow_move(skill: Skill) -> Any:
     ctx = skill.ctx
     planners, q0, goal = ctx_planners(ctx), ctx.arm.q(), np.asarray(ctx.config.arm_stow_q, dtype=np.float64)
     T_map_base = ctx.T_map_base()
-    return ArmMove(skill, "stow arm", lambda cancel: planners.arm_to_joints(T_map_base, q0, goal, cancel), goal_tolerance=0.1)
+    return ArmMove(
+        skill, "stow arm", lambda cancel: planners.arm_to_joints(T_map_base, q0, goal, cancel), goal_tolerance=0.1
+    )
 
 
 def ctx_planners(ctx: Any) -> Any:

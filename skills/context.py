@@ -147,18 +147,32 @@ def mission_config(rate_hz: float, battery_min: float) -> SkillConfig:
     return SkillConfig(tick_period=1.0 / rate_hz, battery_low_soc=100.0 * battery_min)
 
 
-def build_context(base: Any, arm: Any, head_camera: Camera, wrist_camera: Camera | None,
-                  perception: PerceptionService, clock: Clock, T_base_arm: NDArray[np.float64],
-                  config: SkillConfig | None = None, log: RunLog | None = None,
-                  deterministic: bool = True) -> RobotContext:
+def build_context(
+    base: Any,
+    arm: Any,
+    head_camera: Camera,
+    wrist_camera: Camera | None,
+    perception: PerceptionService,
+    clock: Clock,
+    T_base_arm: NDArray[np.float64],
+    config: SkillConfig | None = None,
+    log: RunLog | None = None,
+    deterministic: bool = True,
+) -> RobotContext:
     """The one place a `RobotContext` is assembled: the project's `B1Base` and `Z1Arm` drivers
     (started) in the skills' handles, the cameras, perception and clock. `deterministic` runs
     long work inside the tick (lock-step simulation); hardware runs it in threads."""
     from skills.hardware import B1Handle, Z1Handle
 
     return RobotContext(
-        base=B1Handle(base), arm=Z1Handle(arm), head_camera=head_camera, wrist_camera=wrist_camera,
-        perception=perception, clock=clock, log=log if log is not None else discard_log,
-        config=config if config is not None else SkillConfig(), worker=Worker(deterministic=deterministic),
+        base=B1Handle(base),
+        arm=Z1Handle(arm),
+        head_camera=head_camera,
+        wrist_camera=wrist_camera,
+        perception=perception,
+        clock=clock,
+        log=log if log is not None else discard_log,
+        config=config if config is not None else SkillConfig(),
+        worker=Worker(deterministic=deterministic),
         T_base_arm=np.asarray(T_base_arm, dtype=np.float64),
     )

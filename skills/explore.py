@@ -77,7 +77,9 @@ class Explore(Skill):
                 self.log("explore_done", seen=sorted(self.seen))
                 return Status.SUCCESS
         if self.elapsed() > self.timeout:
-            return self.fail(f"explore timed out after {self.timeout:g} s; not seen: {', '.join(self._unseen()) or '-'}")
+            return self.fail(
+                f"explore timed out after {self.timeout:g} s; not seen: {', '.join(self._unseen()) or '-'}"
+            )
         if self._spin_left > 0.0:
             return self._spin()
         if self._move is not None:
@@ -160,8 +162,9 @@ STALE_AFTER_MOVING = (keys.OBJECT_CLUSTER, keys.PART_CLUSTER, keys.GRASP_PLAN)
 class ExploreParams(StepParams):
     """Frontier exploration until every text in `until` has been seen; `timeout` is its budget, s."""
 
-    until: TextList = Field(default_factory=list, max_length=16,
-                              description="texts that must be located before exploring stops")
+    until: TextList = Field(
+        default_factory=list, max_length=16, description="texts that must be located before exploring stops"
+    )
     negatives: TextList = Field(default_factory=list, max_length=16)
 
 
@@ -171,15 +174,17 @@ def _look_around(ctx: RobotContext, step: str) -> list:
     return [LookAround(ctx, angle=1.2, name=f"{step}:LookLeft"), LookAround(ctx, angle=-2.4, name=f"{step}:LookRight")]
 
 
-EXPLORE = register(SkillSpec(
-    name="explore",
-    params=ExploreParams,
-    build=lambda p, ctx: Explore(ctx, until=p.until, timeout=p.timeout or 240.0, negatives=p.negatives),
-    timeout=240.0,
-    owns_timeout=True,
-    recoveries=lambda p, ctx: _look_around(ctx, "explore"),
-    writes=(keys.SEEN_TARGETS, keys.BASE_PATH),
-    clears=STALE_AFTER_MOVING,
-    from_task=lambda task: {"until": [task.place]} if task.place else None,
-    summary="explore frontiers until every text in `until` has been seen",
-))
+EXPLORE = register(
+    SkillSpec(
+        name="explore",
+        params=ExploreParams,
+        build=lambda p, ctx: Explore(ctx, until=p.until, timeout=p.timeout or 240.0, negatives=p.negatives),
+        timeout=240.0,
+        owns_timeout=True,
+        recoveries=lambda p, ctx: _look_around(ctx, "explore"),
+        writes=(keys.SEEN_TARGETS, keys.BASE_PATH),
+        clears=STALE_AFTER_MOVING,
+        from_task=lambda task: {"until": [task.place]} if task.place else None,
+        summary="explore frontiers until every text in `until` has been seen",
+    )
+)

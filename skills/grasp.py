@@ -178,23 +178,26 @@ class Regrasp(Skill):
 
 # -- the mission step ---------------------------------------------------------------------------
 
+
 class GraspParams(StepParams):
     """Grasp what the previous steps located (the part if any, else the object)."""
 
     method: Literal["open_push_close"] = Field("open_push_close")
 
 
-GRASP = register(SkillSpec(
-    name="grasp",
-    params=GraspParams,
-    build=lambda p, ctx: OpenPushCloseGrasp(ctx),
-    timeout=90.0,
-    recoveries=lambda p, ctx: [Regrasp(ctx, name="Regrasp1"), Regrasp(ctx, name="Regrasp2")],
-    reads=(keys.GRASP_PLAN,),
-    prepare="part_query",
-    writes=(keys.GRASP_HELD,),
-    clears=(keys.OBJECT_CLUSTER, keys.PART_CLUSTER, keys.GRASP_PLAN),
-    goal=lambda p: {"grasp": True},
-    from_task=lambda task: {} if task.intent == "grasp" else None,
-    summary="open, push onto the planned part, close, lift; held only if the gripper says so",
-))
+GRASP = register(
+    SkillSpec(
+        name="grasp",
+        params=GraspParams,
+        build=lambda p, ctx: OpenPushCloseGrasp(ctx),
+        timeout=90.0,
+        recoveries=lambda p, ctx: [Regrasp(ctx, name="Regrasp1"), Regrasp(ctx, name="Regrasp2")],
+        reads=(keys.GRASP_PLAN,),
+        prepare="part_query",
+        writes=(keys.GRASP_HELD,),
+        clears=(keys.OBJECT_CLUSTER, keys.PART_CLUSTER, keys.GRASP_PLAN),
+        goal=lambda p: {"grasp": True},
+        from_task=lambda task: {} if task.intent == "grasp" else None,
+        summary="open, push onto the planned part, close, lift; held only if the gripper says so",
+    )
+)

@@ -86,6 +86,8 @@ class SafetyGuard(py_trees.behaviour.Behaviour):
         return None
 
 
-def guarded(child: py_trees.behaviour.Behaviour, ctx: RobotContext, name: str = "Guarded") -> py_trees.composites.Sequence:
+def guarded(
+    child: py_trees.behaviour.Behaviour, ctx: RobotContext, name: str = "Guarded"
+) -> py_trees.composites.Sequence:
     """`child` below a `SafetyGuard`, re-checked on every tick."""
     return py_trees.composites.Sequence(name, memory=False, children=[SafetyGuard(ctx), child])

@@ -26,7 +26,9 @@ from skills.planning import BaseGoal, GraspPlan
 from skills.worker import check_cancelled
 
 
-def look_at_pose(T_map_base: NDArray[np.float64], point: NDArray[np.float64], distance: float, elevation: float, azimuth: float) -> NDArray[np.float64]:
+def look_at_pose(
+    T_map_base: NDArray[np.float64], point: NDArray[np.float64], distance: float, elevation: float, azimuth: float
+) -> NDArray[np.float64]:
     """A `map` gripper pose `distance` m from `point`, its x (approach) axis pointing at it from
     `elevation` rad above the horizontal, `azimuth` rad around the vertical from the robot's side."""
     base_xy = T_map_base[:2, 3]
@@ -117,7 +119,9 @@ class MotionPlanners:
 
     def arm_point_camera(self, T_map_base, q0, position, point, cancel) -> JointTrajectory | None:
         direction = np.asarray(point, dtype=np.float64) - np.asarray(position, dtype=np.float64)
-        return self._point(T_map_base, q0, np.asarray(position, dtype=np.float64), direction / np.linalg.norm(direction), cancel)
+        return self._point(
+            T_map_base, q0, np.asarray(position, dtype=np.float64), direction / np.linalg.norm(direction), cancel
+        )
 
     def _point(self, T_map_base, q0, p_map, approach_map, cancel) -> JointTrajectory | None:
         """Plan to the gripper at `p_map` with its approach (x) axis along `approach_map`."""
@@ -130,7 +134,9 @@ class MotionPlanners:
         plan, ik = self.arm.plan_to_position(q0, p_arm, R_arm_map @ approach_map, self.config.arm_plan_budget, cancel)
         check_cancelled(cancel, "arm planning")
         if not plan.solved:
-            raise SkillFailure(f"no arm plan to ({p_map[0]:.2f}, {p_map[1]:.2f}, {p_map[2]:.2f}): {plan.status} {plan.detail or ik.reason}".strip())
+            raise SkillFailure(
+                f"no arm plan to ({p_map[0]:.2f}, {p_map[1]:.2f}, {p_map[2]:.2f}): {plan.status} {plan.detail or ik.reason}".strip()
+            )
         return self._timed(plan.path, None)
 
     def arm_line(self, T_map_base, q0, T_map_target, gripper, cancel) -> JointTrajectory | None:
@@ -149,7 +155,13 @@ class MotionPlanners:
 
         self._grasp_points = (np.asarray(part.points, dtype=np.float64), np.asarray(obj.points, dtype=np.float64))
         try:
-            plan = plan_grasp(part.points, obj.points, from_xy=T_map_base[:2, 3], approach=approach, lift_height=self.config.lift_height)
+            plan = plan_grasp(
+                part.points,
+                obj.points,
+                from_xy=T_map_base[:2, 3],
+                approach=approach,
+                lift_height=self.config.lift_height,
+            )
         except GraspError as error:
             raise SkillFailure(str(error)) from error
         result = GraspPlan(
@@ -211,8 +223,15 @@ class MotionPlanners:
 
         target = np.asarray(T_map_grasp[:3, 3], dtype=np.float64)
         rings = tuple(r for r in (standoff - 0.1, standoff, standoff + 0.1, standoff + 0.2, standoff + 0.3) if r > 0.3)
-        goal = select_standoff(grid, np.asarray(robot_xy), target, self.kinematics, standoffs=rings, preferred=standoff,
-                               approach=np.asarray(approach, dtype=np.float64))
+        goal = select_standoff(
+            grid,
+            np.asarray(robot_xy),
+            target,
+            self.kinematics,
+            standoffs=rings,
+            preferred=standoff,
+            approach=np.asarray(approach, dtype=np.float64),
+        )
         return None if goal is None else BaseGoal(goal.x, goal.y, goal.yaw, target)
 
     # -- base -----------------------------------------------------------------------------------
@@ -231,7 +250,9 @@ class MotionPlanners:
         # being a few decimetres shorter to walk. Farther rings only when no near one is free.
         for rings in ((standoff - 0.1, standoff), (standoff + 0.1, standoff + 0.2, standoff + 0.3)):
             rings = tuple(r for r in rings if r > 0.3)
-            goal = select_standoff(grid, np.asarray(robot_xy), target, self.kinematics, standoffs=rings, preferred=standoff)
+            goal = select_standoff(
+                grid, np.asarray(robot_xy), target, self.kinematics, standoffs=rings, preferred=standoff
+            )
             if goal is not None:
                 served = target[0] if goal.target is None else goal.target
                 return BaseGoal(goal.x, goal.y, goal.yaw, np.asarray(served, dtype=np.float64))
@@ -266,14 +287,23 @@ class MotionPlanners:
         if best is None:
             return None
         _, x, y = best
-        return BaseGoal(x, y, float(np.arctan2(target[1] - y, target[0] - x)), np.asarray(target, dtype=np.float64),
-                        within_reach=False)
+        return BaseGoal(
+            x,
+            y,
+            float(np.arctan2(target[1] - y, target[0] - x)),
+            np.asarray(target, dtype=np.float64),
+            within_reach=False,
+        )
 
     def reachable(self, T_map_base, point) -> bool:
         from motion.ik import IKOptions, reach
 
         with self._lock:
-            return bool(reach(self.kinematics, T_map_base, np.asarray(point, dtype=np.float64), options=IKOptions(max_seeds=4)).success)
+            return bool(
+                reach(
+                    self.kinematics, T_map_base, np.asarray(point, dtype=np.float64), options=IKOptions(max_seeds=4)
+                ).success
+            )
 
     def next_frontier(self, grid: SemanticGrid, robot_xy, exclude, cancel):
         from motion.exploration import next_frontier
@@ -286,7 +316,9 @@ class MotionPlanners:
 WORK_HEIGHTS = (0.15, 1.15)
 
 
-def surface_points(cluster: Cluster, column: float = 0.05, heights: tuple[float, float] = WORK_HEIGHTS) -> NDArray[np.float64]:
+def surface_points(
+    cluster: Cluster, column: float = 0.05, heights: tuple[float, float] = WORK_HEIGHTS
+) -> NDArray[np.float64]:
     """The cluster's upward surfaces the arm could work on: the highest point of each `column` m
     xy column, kept where that is within `heights`. A car's cabin roof is too high, so of a car
     only the trunk (and bonnet) remain; the sides of a body never are a column's top."""

@@ -129,7 +129,12 @@ class NavigateTo(Skill):
                 return self.fail(f"target not found: {self.target!r}")
             clusters = [hint]
         self.cluster = clusters[0]
-        self.log("target_located", text=self.target, centroid=[float(v) for v in self.cluster.centroid], score=float(self.cluster.score))
+        self.log(
+            "target_located",
+            text=self.target,
+            centroid=[float(v) for v in self.cluster.centroid],
+            score=float(self.cluster.score),
+        )
         self.phase = "standoff"
         return Status.RUNNING
 
@@ -172,8 +177,10 @@ class NavigateTo(Skill):
             self.log("standoff_blocked", distance=away)
         waited = now - self._blocked_since
         if waited >= cfg.blocked_patience:
-            return self.fail(f"no free pose within reach of {self.target!r}: the nearest free pose facing it is "
-                             f"{away:.1f} m from it (waited {waited:.0f} s for the way to clear)")
+            return self.fail(
+                f"no free pose within reach of {self.target!r}: the nearest free pose facing it is "
+                f"{away:.1f} m from it (waited {waited:.0f} s for the way to clear)"
+            )
         self.ctx.base.stop()
         self._retry_at = now + cfg.replan_period
         self.phase = "wait"
@@ -210,6 +217,7 @@ class NavigateTo(Skill):
 
 # -- the mission step ---------------------------------------------------------------------------
 
+
 class NavigateToParams(StepParams):
     """Go to a standoff pose facing the receptacle `target`, keeping off `avoid` regions."""
 
@@ -235,15 +243,17 @@ def _stale() -> tuple[str, ...]:
     return STALE_AFTER_MOVING
 
 
-NAVIGATE_TO = register(SkillSpec(
-    name="navigate_to",
-    params=NavigateToParams,
-    build=lambda p, ctx: NavigateTo(ctx, target=p.target, avoid=p.avoid, negatives=p.negatives),
-    timeout=180.0,
-    recoveries=_recoveries,
-    writes=(keys.RECEPTACLE_CLUSTER, keys.BASE_GOAL, keys.BASE_PATH),
-    clears=_stale(),
-    goal=lambda p: {"target": p.target, "avoid": tuple(p.avoid)},
-    from_task=lambda task: {"target": task.place, "avoid": list(task.avoid)} if task.place else None,
-    summary="go to a standoff facing the receptacle `target`, keeping off `avoid`",
-))
+NAVIGATE_TO = register(
+    SkillSpec(
+        name="navigate_to",
+        params=NavigateToParams,
+        build=lambda p, ctx: NavigateTo(ctx, target=p.target, avoid=p.avoid, negatives=p.negatives),
+        timeout=180.0,
+        recoveries=_recoveries,
+        writes=(keys.RECEPTACLE_CLUSTER, keys.BASE_GOAL, keys.BASE_PATH),
+        clears=_stale(),
+        goal=lambda p: {"target": p.target, "avoid": tuple(p.avoid)},
+        from_task=lambda task: {"target": task.place, "avoid": list(task.avoid)} if task.place else None,
+        summary="go to a standoff facing the receptacle `target`, keeping off `avoid`",
+    )
+)

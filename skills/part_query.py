@@ -40,7 +40,9 @@ class PartQuery(Skill):
     writes = (keys.PART_CLUSTER, keys.GRASP_PLAN, keys.BASE_PATH)
     uses_base = True
 
-    def __init__(self, ctx: RobotContext, part: str | None = None, negatives: Sequence[str] = (), name: str = "PartQuery") -> None:
+    def __init__(
+        self, ctx: RobotContext, part: str | None = None, negatives: Sequence[str] = (), name: str = "PartQuery"
+    ) -> None:
         super().__init__(name, ctx)
         self.part = part
         self.negatives = list(negatives) or None
@@ -73,7 +75,12 @@ class PartQuery(Skill):
             return self._reposition(plan, what, unreachable)
         self.write(keys.PART_CLUSTER, target)
         self.write(keys.GRASP_PLAN, plan)
-        self.log("grasp_planned", part=self.part, point=[float(v) for v in target.centroid], approach=[float(v) for v in plan.approach])
+        self.log(
+            "grasp_planned",
+            part=self.part,
+            point=[float(v) for v in target.centroid],
+            approach=[float(v) for v in plan.approach],
+        )
         return Status.SUCCESS
 
     def _work(self, cluster: Cluster):
@@ -101,7 +108,12 @@ class PartQuery(Skill):
                     why = why or str(error)
                     continue
                 unreachable = planners.grasp_reachable(T_map_base, q0, plan, cancel)
-                self.log("grasp_candidate", approach=[float(v) for v in plan.approach], pregrasp=[float(v) for v in plan.T_map_pregrasp[:3, 3]], unreachable=unreachable)
+                self.log(
+                    "grasp_candidate",
+                    approach=[float(v) for v in plan.approach],
+                    pregrasp=[float(v) for v in plan.T_map_pregrasp[:3, 3]],
+                    unreachable=unreachable,
+                )
                 if unreachable is None:
                     return target, plan, None
                 first, why = first or plan, why or unreachable
@@ -114,7 +126,9 @@ class PartQuery(Skill):
     def _reposition(self, plan, what: str, why: str) -> Status:
         xy = self.ctx.T_map_base()[:2, 3]
         grid = self.ctx.perception.grid(None)
-        goal = ctx_planners(self.ctx).grasp_standoff(grid, plan, (float(xy[0]), float(xy[1])), self.ctx.config.object_standoff, None)
+        goal = ctx_planners(self.ctx).grasp_standoff(
+            grid, plan, (float(xy[0]), float(xy[1])), self.ctx.config.object_standoff, None
+        )
         if goal is None:
             return self.fail(f"no reachable grasp on {what}: {why}; no base pose achieves its approach")
         self.log("grasp_reposition", reason=why, goal=[float(goal.x), float(goal.y), float(goal.yaw)])
@@ -124,6 +138,7 @@ class PartQuery(Skill):
 
 # -- the mission step ---------------------------------------------------------------------------
 
+
 class PartQueryParams(StepParams):
     """Conditional part query on the located object's points; plans the grasp there.
     Without `part`, plans an object-level grasp at the object's centroid."""
@@ -132,14 +147,16 @@ class PartQueryParams(StepParams):
     negatives: TextList = Field(default_factory=list, max_length=16)
 
 
-PART_QUERY = register(SkillSpec(
-    name="part_query",
-    params=PartQueryParams,
-    build=lambda p, ctx: PartQuery(ctx, part=p.part, negatives=p.negatives),
-    timeout=30.0,
-    reads=(keys.OBJECT_CLUSTER,),
-    writes=(keys.PART_CLUSTER, keys.GRASP_PLAN, keys.BASE_PATH),
-    goal=lambda p: {"part": p.part} if p.part else {},
-    from_task=lambda task: {"part": task.part} if task.intent == "grasp" and task.part else None,
-    summary="find `part` within the located object and plan the grasp there",
-))
+PART_QUERY = register(
+    SkillSpec(
+        name="part_query",
+        params=PartQueryParams,
+        build=lambda p, ctx: PartQuery(ctx, part=p.part, negatives=p.negatives),
+        timeout=30.0,
+        reads=(keys.OBJECT_CLUSTER,),
+        writes=(keys.PART_CLUSTER, keys.GRASP_PLAN, keys.BASE_PATH),
+        goal=lambda p: {"part": p.part} if p.part else {},
+        from_task=lambda task: {"part": task.part} if task.intent == "grasp" and task.part else None,
+        summary="find `part` within the located object and plan the grasp there",
+    )
+)

@@ -65,7 +65,14 @@ class Planners(Protocol):
         """A path follower to the goal (map, m, rad; yaw None: any heading)."""
         ...
 
-    def standoff_pose(self, grid: SemanticGrid, cluster: Cluster, robot_xy: tuple[float, float], standoff: float, cancel: threading.Event) -> BaseGoal | None:
+    def standoff_pose(
+        self,
+        grid: SemanticGrid,
+        cluster: Cluster,
+        robot_xy: tuple[float, float],
+        standoff: float,
+        cancel: threading.Event,
+    ) -> BaseGoal | None:
         """A free, reachable pose about `standoff` m from the receptacle, facing it."""
         ...
 
@@ -73,32 +80,82 @@ class Planners(Protocol):
         """Can the arm put the gripper at `point` (map) with the base where it is?"""
         ...
 
-    def next_frontier(self, grid: SemanticGrid, robot_xy: tuple[float, float], exclude: list[tuple[float, float]], cancel: threading.Event) -> tuple[float, float, float] | None:
+    def next_frontier(
+        self,
+        grid: SemanticGrid,
+        robot_xy: tuple[float, float],
+        exclude: list[tuple[float, float]],
+        cancel: threading.Event,
+    ) -> tuple[float, float, float] | None:
         """The next-best frontier goal (x, y, yaw), skipping goals near `exclude`; None when done."""
         ...
 
-    def arm_to_pose(self, T_map_base: NDArray[np.float64], q0: NDArray[np.float64], T_map_target: NDArray[np.float64], gripper: float, cancel: threading.Event) -> Any:
+    def arm_to_pose(
+        self,
+        T_map_base: NDArray[np.float64],
+        q0: NDArray[np.float64],
+        T_map_target: NDArray[np.float64],
+        gripper: float,
+        cancel: threading.Event,
+    ) -> Any:
         """A JointTrajectory from q0 to a gripper pose (IK + OMPL + ruckig), or None."""
         ...
 
-    def arm_to_joints(self, T_map_base: NDArray[np.float64], q0: NDArray[np.float64], q_goal: NDArray[np.float64], cancel: threading.Event) -> Any:
+    def arm_to_joints(
+        self,
+        T_map_base: NDArray[np.float64],
+        q0: NDArray[np.float64],
+        q_goal: NDArray[np.float64],
+        cancel: threading.Event,
+    ) -> Any:
         """A JointTrajectory from q0 to the joint goal (OMPL + ruckig)."""
         ...
 
-    def arm_line(self, T_map_base: NDArray[np.float64], q0: NDArray[np.float64], T_map_target: NDArray[np.float64], gripper: float, cancel: threading.Event) -> Any:
+    def arm_line(
+        self,
+        T_map_base: NDArray[np.float64],
+        q0: NDArray[np.float64],
+        T_map_target: NDArray[np.float64],
+        gripper: float,
+        cancel: threading.Event,
+    ) -> Any:
         """A JointTrajectory moving the gripper on a straight line to the target, or None."""
         ...
 
-    def arm_look_at(self, T_map_base: NDArray[np.float64], q0: NDArray[np.float64], point: NDArray[np.float64], distance: float, elevation: float, azimuth: float, cancel: threading.Event) -> Any:
+    def arm_look_at(
+        self,
+        T_map_base: NDArray[np.float64],
+        q0: NDArray[np.float64],
+        point: NDArray[np.float64],
+        distance: float,
+        elevation: float,
+        azimuth: float,
+        cancel: threading.Event,
+    ) -> Any:
         """A JointTrajectory to a pose whose approach axis points at `point` from `distance` m,
         `elevation` rad above it, `azimuth` rad around it from the robot's side; or None."""
         ...
 
-    def arm_point_camera(self, T_map_base: NDArray[np.float64], q0: NDArray[np.float64], position: NDArray[np.float64], point: NDArray[np.float64], cancel: threading.Event) -> Any:
+    def arm_point_camera(
+        self,
+        T_map_base: NDArray[np.float64],
+        q0: NDArray[np.float64],
+        position: NDArray[np.float64],
+        point: NDArray[np.float64],
+        cancel: threading.Event,
+    ) -> Any:
         """A JointTrajectory putting the gripper at `position` (map), approach axis at `point`."""
         ...
 
-    def grasp_plan(self, part: Cluster, obj: Cluster, T_map_base: NDArray[np.float64], q0: NDArray[np.float64], cancel: threading.Event, approach: NDArray[np.float64] | None = None) -> GraspPlan | None:
+    def grasp_plan(
+        self,
+        part: Cluster,
+        obj: Cluster,
+        T_map_base: NDArray[np.float64],
+        q0: NDArray[np.float64],
+        cancel: threading.Event,
+        approach: NDArray[np.float64] | None = None,
+    ) -> GraspPlan | None:
         """Open-push-close geometry for the part; `approach` (map, unit) overrides the choice."""
         ...
 

@@ -27,7 +27,14 @@ from perception.types import PerceptionError, SemanticGrid
 from skills.base import Skill
 from skills.context import RobotContext
 
-UNRECOVERABLE_PREFIXES = ("emergency stop", "base fault", "arm fault", "driver fault", "perception unreachable", "battery low")
+UNRECOVERABLE_PREFIXES = (
+    "emergency stop",
+    "base fault",
+    "arm fault",
+    "driver fault",
+    "perception unreachable",
+    "battery low",
+)
 
 
 def is_recoverable(reason: str | None) -> bool:
@@ -38,7 +45,9 @@ def is_recoverable(reason: str | None) -> bool:
 class RecoveryNode(py_trees.composites.Composite):
     """Tick `main`; on a recoverable failure, run the next recovery and retry `main`."""
 
-    def __init__(self, name: str, main: py_trees.behaviour.Behaviour, recoveries: Sequence[py_trees.behaviour.Behaviour]) -> None:
+    def __init__(
+        self, name: str, main: py_trees.behaviour.Behaviour, recoveries: Sequence[py_trees.behaviour.Behaviour]
+    ) -> None:
         super().__init__(name, [main, *recoveries])
         self.main = main
         self.recoveries = list(recoveries)
@@ -101,7 +110,9 @@ class RecoveryNode(py_trees.composites.Composite):
         super().stop(new_status)
 
 
-def with_recoveries(main: py_trees.behaviour.Behaviour, recoveries: Sequence[py_trees.behaviour.Behaviour]) -> py_trees.behaviour.Behaviour:
+def with_recoveries(
+    main: py_trees.behaviour.Behaviour, recoveries: Sequence[py_trees.behaviour.Behaviour]
+) -> py_trees.behaviour.Behaviour:
     """`main` wrapped in a `RecoveryNode`, or `main` itself when there are no recoveries."""
     if not recoveries:
         return main
@@ -194,7 +205,9 @@ class BackUp(Skill):
             # the other way, once
             self._switched, self._sign = True, -self._sign
             self._start_xy = self.ctx.T_map_base()[:2, 3].copy()
-            self.log("back_off", direction="backward" if self._sign < 0 else "forward", distance=self._goal, reason="held")
+            self.log(
+                "back_off", direction="backward" if self._sign < 0 else "forward", distance=self._goal, reason="held"
+            )
         self.ctx.base.set_velocity(self._sign * self.speed, 0.0, 0.0)
         return Status.RUNNING
 

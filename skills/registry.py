@@ -30,8 +30,14 @@ from skills.context import RobotContext
 from skills.spec import SkillSpec, StepParams
 
 ENTRY_POINT_GROUP = "geff.skills"
-BUILTIN_MODULES = ("skills.explore", "skills.navigate_to", "skills.search_object", "skills.wrist_multiview",
-                   "skills.part_query", "skills.grasp")
+BUILTIN_MODULES = (
+    "skills.explore",
+    "skills.navigate_to",
+    "skills.search_object",
+    "skills.wrist_multiview",
+    "skills.part_query",
+    "skills.grasp",
+)
 
 
 class StepError(ValueError):
@@ -58,8 +64,9 @@ def register(spec: SkillSpec) -> SkillSpec:
     return spec
 
 
-def register_skill(name: str, keys: set[str] | None = None, recoveries: Callable[..., list[Any]] | None = None,
-                   timeout: float = 60.0) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+def register_skill(
+    name: str, keys: set[str] | None = None, recoveries: Callable[..., list[Any]] | None = None, timeout: float = 60.0
+) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
     """Decorator for a factory `(params: Mapping, ctx) -> Behaviour`: the short form of
     `register(SkillSpec(...))` for a step whose keys are free-form (each optional, any value).
     Prefer a `SkillSpec` with a params model: then mission files are checked key by key."""
@@ -74,8 +81,16 @@ def register_skill(name: str, keys: set[str] | None = None, recoveries: Callable
         def recover(params: StepParams, ctx: Any) -> list[Any]:
             return recoveries(_plain(params), ctx) if recoveries else []
 
-        register(SkillSpec(name=name, params=model, build=build, timeout=timeout,
-                           recoveries=recover if recoveries else None, summary=(factory.__doc__ or "").strip()))
+        register(
+            SkillSpec(
+                name=name,
+                params=model,
+                build=build,
+                timeout=timeout,
+                recoveries=recover if recoveries else None,
+                summary=(factory.__doc__ or "").strip(),
+            )
+        )
         return factory
 
     return decorate
@@ -100,8 +115,10 @@ def _load_builtins() -> None:
         try:
             ep.load()
         except Exception as error:  # a broken plugin package must say so, not break every run
-            raise PluginError(f"skill plugin {ep.name!r} ({ep.value}) from entry point "
-                              f"'{ENTRY_POINT_GROUP}' failed to load: {type(error).__name__}: {error}") from error
+            raise PluginError(
+                f"skill plugin {ep.name!r} ({ep.value}) from entry point "
+                f"'{ENTRY_POINT_GROUP}' failed to load: {type(error).__name__}: {error}"
+            ) from error
 
 
 def load_plugins(modules: list[str] | tuple[str, ...]) -> list[str]:
@@ -155,8 +172,9 @@ def _params(spec: SkillSpec, params: Mapping[str, Any] | StepParams | None) -> S
         raise StepError(f"step {spec.name!r}: key {key!r}: {first['msg']}") from None
 
 
-def make_skill(step_name: str, params: Mapping[str, Any] | StepParams | None,
-               ctx: RobotContext) -> py_trees.behaviour.Behaviour:
+def make_skill(
+    step_name: str, params: Mapping[str, Any] | StepParams | None, ctx: RobotContext
+) -> py_trees.behaviour.Behaviour:
     """The bare skill for one mission step."""
     spec = spec_of(step_name)
     checked = _params(spec, params)
@@ -168,15 +186,17 @@ def make_skill(step_name: str, params: Mapping[str, Any] | StepParams | None,
         raise StepError(f"step {step_name!r}: {error}") from error
 
 
-def make_recoveries(step_name: str, params: Mapping[str, Any] | StepParams | None,
-                    ctx: RobotContext) -> list[py_trees.behaviour.Behaviour]:
+def make_recoveries(
+    step_name: str, params: Mapping[str, Any] | StepParams | None, ctx: RobotContext
+) -> list[py_trees.behaviour.Behaviour]:
     """The step's recovery chain, mildest first (may be empty)."""
     spec = spec_of(step_name)
     return spec.recoveries(_params(spec, params), ctx) if spec.recoveries else []
 
 
-def make_step(step_name: str, params: Mapping[str, Any] | StepParams | None, ctx: RobotContext,
-              recover: bool = True) -> py_trees.behaviour.Behaviour:
+def make_step(
+    step_name: str, params: Mapping[str, Any] | StepParams | None, ctx: RobotContext, recover: bool = True
+) -> py_trees.behaviour.Behaviour:
     """The skill wrapped in its recoveries (when `recover`)."""
     from skills.recoveries import with_recoveries
 

@@ -110,11 +110,15 @@ def near_receptacle(cluster: Cluster, receptacle: Cluster | None, radius: float)
 
 def _box_gap(a_lo: NDArray, a_hi: NDArray, b_lo: NDArray, b_hi: NDArray) -> float:
     """Euclidean gap (m) between two axis-aligned boxes in xy (0 where they overlap)."""
-    d = np.maximum(0.0, np.maximum(np.asarray(a_lo)[:2] - np.asarray(b_hi)[:2], np.asarray(b_lo)[:2] - np.asarray(a_hi)[:2]))
+    d = np.maximum(
+        0.0, np.maximum(np.asarray(a_lo)[:2] - np.asarray(b_hi)[:2], np.asarray(b_lo)[:2] - np.asarray(a_hi)[:2])
+    )
     return float(np.hypot(d[0], d[1]))
 
 
-def receptacle_footprint(seed: Cluster | None, candidates: Sequence[Cluster], gap: float = RECEPTACLE_GAP) -> Cluster | None:
+def receptacle_footprint(
+    seed: Cluster | None, candidates: Sequence[Cluster], gap: float = RECEPTACLE_GAP
+) -> Cluster | None:
     """The receptacle as one cluster: the candidate nearest `seed` (the cluster navigation went
     to; the best candidate if None) merged with every candidate whose box comes within `gap` m
     of those two, e.g. the fragments DBSCAN makes of a table top seen obliquely from
@@ -147,8 +151,15 @@ def receptacle_footprint(seed: Cluster | None, candidates: Sequence[Cluster], ga
     return Cluster(points.mean(axis=0), hi - lo, lo, hi, n, score, start.label, points)
 
 
-def hint_points(points: NDArray, scores: NDArray, receptacle: Cluster | None, radius: float,
-                min_score: float = HINT_SCORE, spread: float = HINT_RADIUS, min_points: int = HINT_MIN_POINTS) -> NDArray | None:
+def hint_points(
+    points: NDArray,
+    scores: NDArray,
+    receptacle: Cluster | None,
+    radius: float,
+    min_score: float = HINT_SCORE,
+    spread: float = HINT_RADIUS,
+    min_points: int = HINT_MIN_POINTS,
+) -> NDArray | None:
     """(N, 3) map points forming the strongest weak hint of the object near the receptacle: the
     best-scoring point at `min_score` or more over the receptacle's grown footprint, with the
     qualifying points within `spread` m of it. None if there is no such point or fewer than
@@ -168,7 +179,9 @@ def hint_points(points: NDArray, scores: NDArray, receptacle: Cluster | None, ra
     return pts[near] if len(near) >= min_points else None
 
 
-def instances(candidates: Sequence[Cluster], separation: float, min_height: float = INSTANCE_MIN_HEIGHT) -> list[Cluster]:
+def instances(
+    candidates: Sequence[Cluster], separation: float, min_height: float = INSTANCE_MIN_HEIGHT
+) -> list[Cluster]:
     """The best candidate that stands at least `min_height` m tall (else the best of all), and
     the others that look like further instances of the object, not its bleed onto the surface
     around it: at least `separation` m from every instance kept and
@@ -290,8 +303,15 @@ class SearchObject(Skill):
             return
         before = self.receptacle
         self.receptacle = merged
-        if before is None or not (np.allclose(before.lower, merged.lower, atol=0.05) and np.allclose(before.upper, merged.upper, atol=0.05)):
-            self.log("receptacle_refreshed", text=self.within, lower=[float(v) for v in merged.lower], upper=[float(v) for v in merged.upper])
+        if before is None or not (
+            np.allclose(before.lower, merged.lower, atol=0.05) and np.allclose(before.upper, merged.upper, atol=0.05)
+        ):
+            self.log(
+                "receptacle_refreshed",
+                text=self.within,
+                lower=[float(v) for v in merged.lower],
+                upper=[float(v) for v in merged.upper],
+            )
 
     def _look(self, camera, wrist: bool = False) -> list[Cluster]:
         """Integrate a frame from `camera` (None: the frames are already in), locate the object:
@@ -307,8 +327,11 @@ class SearchObject(Skill):
         clusters = self.ctx.perception.locate(self.object_text, self.negatives)
         self._last_clusters = list(clusters)
         radius = self.ctx.config.search_radius
-        return [c for c in clusters
-                if c.score >= self.ctx.config.min_cluster_score and near_receptacle(c, self.receptacle, radius)]
+        return [
+            c
+            for c in clusters
+            if c.score >= self.ctx.config.min_cluster_score and near_receptacle(c, self.receptacle, radius)
+        ]
 
     # -- a closer look at a weak hint ----------------------------------------------------------
     def _hint(self) -> Status | None:
@@ -321,7 +344,10 @@ class SearchObject(Skill):
         result = self.ctx.perception.query([self.object_text], self.negatives)
         points, scores = np.asarray(result.points), np.asarray(result.scores)
         known = [np.asarray(c.centroid) for c in self._last_clusters if c.score >= self.ctx.config.min_cluster_score]
-        for spot, clear in [*((h, HINT_SEPARATION) for h in self.hints_visited), *((k, KNOWN_CLEARANCE) for k in known)]:
+        for spot, clear in [
+            *((h, HINT_SEPARATION) for h in self.hints_visited),
+            *((k, KNOWN_CLEARANCE) for k in known),
+        ]:
             far = np.linalg.norm(points - spot, axis=1) > clear
             points, scores = points[far], scores[far]
         hint = hint_points(points, scores, self.receptacle, self.ctx.config.search_radius)
@@ -340,8 +366,13 @@ class SearchObject(Skill):
         if goal is None:
             return None
         self.looked_from.append(f"hint ({centre[0]:.2f}, {centre[1]:.2f})")
-        self.log("search_hint", text=self.object_text, centroid=[float(v) for v in centre], n_points=int(len(hint)),
-                 goal=[float(goal.x), float(goal.y), float(goal.yaw)])
+        self.log(
+            "search_hint",
+            text=self.object_text,
+            centroid=[float(v) for v in centre],
+            n_points=int(len(hint)),
+            goal=[float(goal.x), float(goal.y), float(goal.yaw)],
+        )
         self._move = BaseMove(self, (goal.x, goal.y, goal.yaw), None, tolerance=0.12)
         self.phase = "hint"
         return Status.RUNNING
@@ -385,11 +416,20 @@ class SearchObject(Skill):
             goal = self._standoff_for(cluster)
             if goal is not None:
                 self.write(keys.OBJECT_CLUSTER, cluster)
-                self.log("object_found", text=self.object_text, centroid=[float(v) for v in cluster.centroid], views=self.looked_from)
+                self.log(
+                    "object_found",
+                    text=self.object_text,
+                    centroid=[float(v) for v in cluster.centroid],
+                    views=self.looked_from,
+                )
                 return self._start_approach(cluster, goal)
         self.unreachable = candidates[0]
-        self.log("object_unreachable", text=self.object_text, centroid=[float(v) for v in candidates[0].centroid],
-                 candidates=len(candidates))
+        self.log(
+            "object_unreachable",
+            text=self.object_text,
+            centroid=[float(v) for v in candidates[0].centroid],
+            candidates=len(candidates),
+        )
         return None
 
     def _in_reach(self, T_map_base: NDArray[np.float64], cluster: Cluster) -> bool:
@@ -406,7 +446,9 @@ class SearchObject(Skill):
 
     def _success(self, cluster: Cluster) -> Status:
         self.write(keys.OBJECT_CLUSTER, cluster)
-        self.log("object_found", text=self.object_text, centroid=[float(v) for v in cluster.centroid], views=self.looked_from)
+        self.log(
+            "object_found", text=self.object_text, centroid=[float(v) for v in cluster.centroid], views=self.looked_from
+        )
         return Status.SUCCESS
 
     def _standoff_for(self, cluster: Cluster):
@@ -417,7 +459,9 @@ class SearchObject(Skill):
         T_map_base = self.ctx.T_map_base()
         xy = T_map_base[:2, 3]
         grid = self.ctx.perception.grid(None)
-        goal = planners.standoff_pose(grid, cluster, (float(xy[0]), float(xy[1])), self.ctx.config.object_standoff, None)
+        goal = planners.standoff_pose(
+            grid, cluster, (float(xy[0]), float(xy[1])), self.ctx.config.object_standoff, None
+        )
         if goal is None:
             return None
         # reached from the goal, or from where the creeps (MAX_APPROACHES - 1 of NUDGE) could
@@ -432,15 +476,21 @@ class SearchObject(Skill):
             T_goal[:2, 3] = np.array([goal.x, goal.y]) + toward * NUDGE * step
             if planners.reachable(T_goal, target):
                 return goal
-        self.log("standoff_refused", text=self.object_text, goal=[float(goal.x), float(goal.y), float(goal.yaw)],
-                 reason="the arm does not reach the object from it")
+        self.log(
+            "standoff_refused",
+            text=self.object_text,
+            goal=[float(goal.x), float(goal.y), float(goal.yaw)],
+            reason="the arm does not reach the object from it",
+        )
         return None
 
     def _start_approach(self, cluster: Cluster, goal, kind: str = "standoff") -> Status:
         """Step to `goal`, a standoff for `cluster` (out of the arm's reach from here)."""
         self.object = cluster
         self.approaches += 1
-        self.log("object_approach", goal=[float(goal.x), float(goal.y), float(goal.yaw)], attempt=self.approaches, kind=kind)
+        self.log(
+            "object_approach", goal=[float(goal.x), float(goal.y), float(goal.yaw)], attempt=self.approaches, kind=kind
+        )
         self._move = BaseMove(self, (goal.x, goal.y, goal.yaw), None, tolerance=0.12 if kind == "standoff" else 0.05)
         self._frames = 0
         self.phase = "approach"
@@ -469,11 +519,18 @@ class SearchObject(Skill):
         if float(self.object.extent[2]) < INSTANCE_MIN_HEIGHT:
             # What was approached lies flat on the top (a patch answering the query from afar);
             # from nearer, an instance that stands up is the object.
-            standing = [c for c in instances(found, self.ctx.config.same_object_radius)
-                        if float(c.extent[2]) >= INSTANCE_MIN_HEIGHT]
+            standing = [
+                c
+                for c in instances(found, self.ctx.config.same_object_radius)
+                if float(c.extent[2]) >= INSTANCE_MIN_HEIGHT
+            ]
             if standing:
-                self.log("object_switched", text=self.object_text, reason="the approached cluster is flat",
-                         centroid=[float(v) for v in standing[0].centroid])
+                self.log(
+                    "object_switched",
+                    text=self.object_text,
+                    reason="the approached cluster is flat",
+                    centroid=[float(v) for v in standing[0].centroid],
+                )
                 self.object = standing[0]
                 self.write(keys.OBJECT_CLUSTER, self.object)
         planners, T_map_base = ctx_planners(self.ctx), self.ctx.T_map_base()
@@ -492,7 +549,9 @@ class SearchObject(Skill):
             return Status.RUNNING
         if planners.reachable(T_map_base, self.object.centroid):
             return Status.SUCCESS  # without the margin, as close as the base gets: the grasp decides
-        return self.fail(f"{self.object_text!r} still out of the arm's reach after approaching it {self.approaches} times")
+        return self.fail(
+            f"{self.object_text!r} still out of the arm's reach after approaching it {self.approaches} times"
+        )
 
     def _nudge(self) -> Status:
         """Creep `NUDGE` m towards the object (turning to face it), stopping early where the map
@@ -557,9 +616,13 @@ class SearchObject(Skill):
             where = f" on/near {self.within!r}" if self.within else ""
             if self.unreachable is not None:
                 c = self.unreachable.centroid
-                return self.fail(f"{self.object_text!r} found at ({c[0]:.2f}, {c[1]:.2f}, {c[2]:.2f}){where} but no free "
-                                 f"base pose has it within the arm's reach")
-            return self.fail(f"object not found: {self.object_text!r}{where} (looked from {len(self.looked_from) + 1} viewpoints)")
+                return self.fail(
+                    f"{self.object_text!r} found at ({c[0]:.2f}, {c[1]:.2f}, {c[2]:.2f}){where} but no free "
+                    f"base pose has it within the arm's reach"
+                )
+            return self.fail(
+                f"object not found: {self.object_text!r}{where} (looked from {len(self.looked_from) + 1} viewpoints)"
+            )
         kind, offset = self.viewpoints.pop(0)
         self.looked_from.append(kind if kind == "raise" else f"turn {offset:+.2f}")
         if kind == "turn":
@@ -638,6 +701,7 @@ class SearchObject(Skill):
 
 # -- the mission step ---------------------------------------------------------------------------
 
+
 class SearchObjectParams(StepParams):
     """Locate `object` on or near the receptacle `within`."""
 
@@ -651,22 +715,29 @@ def _recoveries(p: SearchObjectParams, ctx: RobotContext) -> list:
 
     from skills.recoveries import BackUp, LookAround
 
-    return [py_trees.composites.Sequence(
-        "search_object:OtherViewpoint", memory=True,
-        children=[BackUp(ctx, distance=0.3, name="search_object:BackUp"),
-                  LookAround(ctx, angle=1.2, name="search_object:LookLeft")],
-    )]
+    return [
+        py_trees.composites.Sequence(
+            "search_object:OtherViewpoint",
+            memory=True,
+            children=[
+                BackUp(ctx, distance=0.3, name="search_object:BackUp"),
+                LookAround(ctx, angle=1.2, name="search_object:LookLeft"),
+            ],
+        )
+    ]
 
 
-SEARCH_OBJECT = register(SkillSpec(
-    name="search_object",
-    params=SearchObjectParams,
-    build=lambda p, ctx: SearchObject(ctx, object_text=p.object, within=p.within, negatives=p.negatives),
-    timeout=60.0,
-    recoveries=_recoveries,
-    writes=(keys.OBJECT_CLUSTER,),
-    clears=(keys.PART_CLUSTER, keys.GRASP_PLAN),
-    goal=lambda p: {"object": p.object, "within": p.within},
-    from_task=lambda task: {"object": task.object, "within": task.within} if task.object else None,
-    summary="locate `object` on or near the receptacle `within`",
-))
+SEARCH_OBJECT = register(
+    SkillSpec(
+        name="search_object",
+        params=SearchObjectParams,
+        build=lambda p, ctx: SearchObject(ctx, object_text=p.object, within=p.within, negatives=p.negatives),
+        timeout=60.0,
+        recoveries=_recoveries,
+        writes=(keys.OBJECT_CLUSTER,),
+        clears=(keys.PART_CLUSTER, keys.GRASP_PLAN),
+        goal=lambda p: {"object": p.object, "within": p.within},
+        from_task=lambda task: {"object": task.object, "within": task.within} if task.object else None,
+        summary="locate `object` on or near the receptacle `within`",
+    )
+)

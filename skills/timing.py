@@ -15,7 +15,9 @@ from drivers.clock import Clock
 class ClockTimeout(py_trees.decorators.Decorator):
     """FAILURE (child stopped) once the child has run `duration` s on `clock` without finishing."""
 
-    def __init__(self, child: py_trees.behaviour.Behaviour, duration: float, clock: Clock, name: str | None = None) -> None:
+    def __init__(
+        self, child: py_trees.behaviour.Behaviour, duration: float, clock: Clock, name: str | None = None
+    ) -> None:
         if not duration > 0:
             raise ValueError(f"ClockTimeout({child.name}): duration must be > 0 s, got {duration}")
         super().__init__(name=name or f"Timeout({duration:g}s)", child=child)

@@ -106,7 +106,12 @@ class WristMultiview(Skill):
         def plan(cancel: threading.Event):
             # the configured view first, then lower and farther ones the arm may reach instead
             reasons = []
-            for d, el in ((distance, elevation), (distance, 0.5 * elevation), (distance + 0.08, 0.5 * elevation), (distance + 0.08, 0.2)):
+            for d, el in (
+                (distance, elevation),
+                (distance, 0.5 * elevation),
+                (distance + 0.08, 0.5 * elevation),
+                (distance + 0.08, 0.2),
+            ):
                 try:
                     return planners.arm_look_at(T_map_base, q0, centroid, d, el, azimuth, cancel)
                 except SkillFailure as error:
@@ -119,7 +124,9 @@ class WristMultiview(Skill):
         self.write(keys.VIEWS_DONE, self.done_views)
         needed = math.ceil(self.views / 2)
         if self.done_views < needed:
-            return self.fail(f"only {self.done_views} of {self.views} wrist views reachable ({'; '.join(self.skipped)})")
+            return self.fail(
+                f"only {self.done_views} of {self.views} wrist views reachable ({'; '.join(self.skipped)})"
+            )
         self._refresh_object()
         self.log("multiview_done", views=self.done_views)
         return Status.SUCCESS
@@ -139,10 +146,13 @@ class WristMultiview(Skill):
                 best, best_d = cluster, d
         if best is not None:
             self.write(keys.OBJECT_CLUSTER, best)
-            self.log("object_refined", centroid=[float(v) for v in best.centroid], n_points=int(best.n_points), moved=best_d)
+            self.log(
+                "object_refined", centroid=[float(v) for v in best.centroid], n_points=int(best.n_points), moved=best_d
+            )
 
 
 # -- the mission step ---------------------------------------------------------------------------
+
 
 class WristMultiviewParams(StepParams):
     """View the located object with the wrist camera from `views` poses."""
@@ -150,13 +160,15 @@ class WristMultiviewParams(StepParams):
     views: int = Field(3, ge=1, le=12)
 
 
-WRIST_MULTIVIEW = register(SkillSpec(
-    name="wrist_multiview",
-    params=WristMultiviewParams,
-    build=lambda p, ctx: WristMultiview(ctx, views=p.views),
-    timeout=90.0,
-    reads=(keys.OBJECT_CLUSTER,),
-    writes=(keys.VIEWS_DONE,),
-    from_task=lambda task: {} if task.intent == "grasp" and task.part else None,
-    summary="view the located object with the wrist camera from `views` poses",
-))
+WRIST_MULTIVIEW = register(
+    SkillSpec(
+        name="wrist_multiview",
+        params=WristMultiviewParams,
+        build=lambda p, ctx: WristMultiview(ctx, views=p.views),
+        timeout=90.0,
+        reads=(keys.OBJECT_CLUSTER,),
+        writes=(keys.VIEWS_DONE,),
+        from_task=lambda task: {} if task.intent == "grasp" and task.part else None,
+        summary="view the located object with the wrist camera from `views` poses",
+    )
+)

@@ -20,8 +20,13 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-DATA = ["drivers/data/z1.urdf", "perception/geff/data/geff_small.pt", "perception/geff/data/heldout_views.npz",
-        "perception/geff/data/geff_small_loss.png", "sim/worlds/kitchen.yaml"]
+DATA = [
+    "drivers/data/z1.urdf",
+    "perception/geff/data/geff_small.pt",
+    "perception/geff/data/heldout_views.npz",
+    "perception/geff/data/geff_small_loss.png",
+    "sim/worlds/kitchen.yaml",
+]
 
 pytestmark = pytest.mark.slow
 
@@ -29,8 +34,12 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("wheel")
-    done = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
-                           "-w", str(out), str(ROOT)], capture_output=True, text=True, timeout=300)
+    done = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(out), str(ROOT)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     wheels = list(out.glob("geff_mm-*.whl"))
     assert len(wheels) == 1
@@ -52,27 +61,56 @@ def test_the_demos_first_phase_runs_from_the_wheel_in_a_fresh_venv(wheel: Path, 
     env_dir = tmp_path / "venv"
     venv.EnvBuilder(with_pip=False).create(env_dir)
     python = env_dir / "bin" / "python"
-    purelib = subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                             capture_output=True, text=True, check=True).stdout.strip()
+    purelib = subprocess.run(
+        [str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
     deps = [sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"], *site.getsitepackages()]
     # Site dirs (their own .pth files, e.g. pinocchio's cmeel prefix, run), after the wheel's own dir;
     # the editable install's finder found there comes after the path finder, so the wheel wins.
     lines = [f"import site; site.addsitedir({d!r})" for d in dict.fromkeys(deps)]
     (Path(purelib) / "zz_deps.pth").write_text("\n".join(lines) + "\n")
-    install = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", purelib,
-                              str(wheel)], capture_output=True, text=True, timeout=300)
+    install = subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", purelib, str(wheel)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert install.returncode == 0, install.stderr[-3000:]
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     env.update(HF_HUB_OFFLINE="1", TRANSFORMERS_OFFLINE="1")
-    where = subprocess.run([str(python), "-c", "import executive, sim.catalog; print(executive.__file__)"],
-                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    where = subprocess.run(
+        [str(python), "-c", "import executive, sim.catalog; print(executive.__file__)"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert where.returncode == 0, where.stderr[-3000:]
     assert where.stdout.strip().startswith(purelib), where.stdout
     report = tmp_path / "demo"
-    done = subprocess.run([str(python), "-m", "executive.cli", "task",
-                           "grasp the mug by its handle on the kitchen counter", "--report", str(report),
-                           "--max-time", "3", "-q"], cwd=tmp_path, env=env, capture_output=True, text=True,
-                          timeout=600)
+    done = subprocess.run(
+        [
+            str(python),
+            "-m",
+            "executive.cli",
+            "task",
+            "grasp the mug by its handle on the kitchen counter",
+            "--report",
+            str(report),
+            "--max-time",
+            "3",
+            "-q",
+        ],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert done.returncode == 1, done.stderr[-3000:]  # exit 1: three simulated seconds end the run
     data = json.loads((report / "report.json").read_text())
     assert data["outcome"] == "timeout" and data["phases"][0]["step"] == "explore"

@@ -47,21 +47,48 @@ def main() -> int:
     parser.add_argument("--size", default="1600,1000")
     args = parser.parse_args()
     grpc, web, devtools = 9878, 9098, 9334
-    viewer = subprocess.Popen([sys.executable, "-m", "rerun", "--serve-web", "--bind", "127.0.0.1",
-                               "--port", str(grpc), "--web-viewer-port", str(web), args.recording],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                              start_new_session=True)  # `python -m rerun` runs the viewer as a child
+    viewer = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "rerun",
+            "--serve-web",
+            "--bind",
+            "127.0.0.1",
+            "--port",
+            str(grpc),
+            "--web-viewer-port",
+            str(web),
+            args.recording,
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )  # `python -m rerun` runs the viewer as a child
     profile = tempfile.mkdtemp()
     source = urllib.parse.quote(f"rerun+http://127.0.0.1:{grpc}/proxy", safe="")
     url = f"http://127.0.0.1:{web}/?url={source}&renderer=webgl"
     browser = None
     try:
         time.sleep(3.0)
-        browser = subprocess.Popen(["chromium", "--headless", "--no-sandbox", "--use-gl=angle", "--use-angle=swiftshader",
-                                    "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist", "--hide-scrollbars",
-                                    f"--window-size={args.size}", f"--user-data-dir={profile}",
-                                    f"--remote-debugging-port={devtools}", url],
-                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        browser = subprocess.Popen(
+            [
+                "chromium",
+                "--headless",
+                "--no-sandbox",
+                "--use-gl=angle",
+                "--use-angle=swiftshader",
+                "--enable-unsafe-swiftshader",
+                "--ignore-gpu-blocklist",
+                "--hide-scrollbars",
+                f"--window-size={args.size}",
+                f"--user-data-dir={profile}",
+                f"--remote-debugging-port={devtools}",
+                url,
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         tabs = []
         for _ in range(100):
             try:

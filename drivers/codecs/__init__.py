@@ -79,7 +79,12 @@ def message_builder(cls: type[M]) -> Callable[..., M]:
         f"{stores}"
         f"    return _b_o\n"
     )
-    namespace: dict[str, Any] = {"_b_new": object.__new__, "_b_cls": cls, "_b_missing": _MISSING, "_b_wrong": wrong_count}
+    namespace: dict[str, Any] = {
+        "_b_new": object.__new__,
+        "_b_cls": cls,
+        "_b_missing": _MISSING,
+        "_b_wrong": wrong_count,
+    }
     exec(source, namespace)  # generated from the dataclass's own field names (identifiers)
     return namespace[f"build_{cls.__name__}"]  # type: ignore[no-any-return]
 

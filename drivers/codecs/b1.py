@@ -163,8 +163,6 @@ class HighState:
     encrypted_crc: bool = field(default=False, compare=False)
 
 
-
-
 _build_high_cmd = message_builder(HighCmd)
 _build_high_state = message_builder(HighState)
 _build_imu = message_builder(ImuState)
@@ -241,7 +239,11 @@ _MOTOR = struct.Struct("<" + "B7fb2I" * 20)
 _BMS = struct.Struct("<4BiH8b8b30H")
 _STATE_TAIL = struct.Struct("<4h4hBfBf3ff3ff4f12f12f40sII")
 assert (_STATE_HEAD.size, _STATE_HEAD.size + _MOTOR.size, _BMS_END - _BMS.size, _BMS_END + _STATE_TAIL.size) == (
-    _MOTORS_AT, _MOTORS_END, _MOTORS_END, HIGH_STATE_SIZE)
+    _MOTORS_AT,
+    _MOTORS_END,
+    _MOTORS_END,
+    HIGH_STATE_SIZE,
+)
 
 
 class _LastPacked:

@@ -159,8 +159,16 @@ def decode_reply(frame: bytes) -> GoReply:
 
 def is_valid_reply(frame: bytes) -> bool:
     """Cheap check for the serial frame finder's resynchronisation."""
-    return len(frame) == REPLY_SIZE and frame[:2] == REPLY_HEAD and crc16_kermit(frame[:-2]) == int.from_bytes(frame[-2:], "little")
+    return (
+        len(frame) == REPLY_SIZE
+        and frame[:2] == REPLY_HEAD
+        and crc16_kermit(frame[:-2]) == int.from_bytes(frame[-2:], "little")
+    )
 
 
 def is_valid_command(frame: bytes) -> bool:
-    return len(frame) == CMD_SIZE and frame[:2] == CMD_HEAD and crc16_kermit(frame[:-2]) == int.from_bytes(frame[-2:], "little")
+    return (
+        len(frame) == CMD_SIZE
+        and frame[:2] == CMD_HEAD
+        and crc16_kermit(frame[:-2]) == int.from_bytes(frame[-2:], "little")
+    )

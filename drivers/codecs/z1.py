@@ -208,12 +208,12 @@ def _pack(s: struct.Struct, values: list[object], what: str) -> bytes:
         raise Z1CodecError(f"{what}: cannot encode: {exc}") from exc
 
 
-
-
 def _encode_payload(payload: Payload) -> bytes:
     if isinstance(payload, JointCmds):
         if len(payload.joints) != 7:
-            raise Z1CodecError(f"SendCmd.payload.joints: need 7 JointCmd (6 joints + gripper), got {len(payload.joints)}")
+            raise Z1CodecError(
+                f"SendCmd.payload.joints: need 7 JointCmd (6 joints + gripper), got {len(payload.joints)}"
+            )
         values: list[object] = []
         for j in payload.joints:
             values += [j.t, j.w, j.pos, j.kp, j.kw]
@@ -297,7 +297,9 @@ def _motor_pair_bytes(motors: tuple[MotorStatus, ...]) -> bytes:
 def encode_recv_state(state: RecvState) -> bytes:
     """RecvState -> 208-byte frame."""
     if len(state.joints) != 7 or len(state.cartesian) != 6:
-        raise Z1CodecError(f"RecvState: need 7 joints and 6 cartesian values, got {len(state.joints)}, {len(state.cartesian)}")
+        raise Z1CodecError(
+            f"RecvState: need 7 joints and 6 cartesian values, got {len(state.joints)}, {len(state.cartesian)}"
+        )
     values: list[object] = [HEAD, int(state.state)]
     for j in state.joints:
         values += (j.t, j.w, j.acc, j.pos, _motor_pair_bytes(j.motors))

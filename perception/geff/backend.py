@@ -85,8 +85,11 @@ def _device(name: str) -> torch.device:
 def tangent_seeds(positions: torch.Tensor, normals: torch.Tensor, spacing: torch.Tensor) -> torch.Tensor:
     """(M, 9, 3) seeds on a 3 x 3 lattice of pitch spacing/3 in each latent's tangent plane."""
     dev = normals.device
-    helper = torch.where(normals[:, 2:3].abs() < 0.9, torch.tensor([0.0, 0.0, 1.0], device=dev),
-                         torch.tensor([1.0, 0.0, 0.0], device=dev))
+    helper = torch.where(
+        normals[:, 2:3].abs() < 0.9,
+        torch.tensor([0.0, 0.0, 1.0], device=dev),
+        torch.tensor([1.0, 0.0, 0.0], device=dev),
+    )
     u = torch.nn.functional.normalize(torch.cross(normals, helper, dim=-1), dim=-1)
     v = torch.cross(normals, u, dim=-1)
     a = torch.tensor([-1.0, 0.0, 1.0], device=dev)
@@ -102,7 +105,9 @@ def _newton_step(x: torch.Tensor, value: torch.Tensor, grad: torch.Tensor, max_s
     return x.detach() - step * torch.clamp(max_step[:, None] / norm.clamp_min(1e-9), max=1.0)
 
 
-def _prior_and_grad(model: GeffModel, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def _prior_and_grad(
+    model: GeffModel, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
     with torch.enable_grad():
         xg = x.detach().requires_grad_(True)
         prior = model.geometry.prior(cache, xg, idx)
@@ -110,8 +115,14 @@ def _prior_and_grad(model: GeffModel, cache: FieldCache, x: torch.Tensor, idx: t
     return prior.detach(), g
 
 
-def project_to_surface(model: GeffModel, cache: FieldCache, x: torch.Tensor, max_step: torch.Tensor,
-                       iterations: int = 2, use_prior: bool = False) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def project_to_surface(
+    model: GeffModel,
+    cache: FieldCache,
+    x: torch.Tensor,
+    max_step: torch.Tensor,
+    iterations: int = 2,
+    use_prior: bool = False,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Newton steps x <- x - s grad s / |grad s|^2 (each clamped to max_step m); returns the
     points, |s| of the full g_geo there and the neighbour indices g_sem can reuse.
 
@@ -160,8 +171,10 @@ class GeffBackend:
                 raise PerceptionError(f"perception.geff.checkpoint: {exc}") from exc
         self.model = model.to(self.device).eval()
         if self.model.config.feature_dim != dim:
-            raise PerceptionError(f"perception.geff: checkpoint {config.checkpoint} decodes "
-                                  f"{self.model.config.feature_dim}-d features but the text encoder embeds into {dim}-d")
+            raise PerceptionError(
+                f"perception.geff: checkpoint {config.checkpoint} decodes "
+                f"{self.model.config.feature_dim}-d features but the text encoder embeds into {dim}-d"
+            )
         self.dim = dim
         self.reset()
 
@@ -182,8 +195,16 @@ class GeffBackend:
         cfg = self.config
         depth = np.asarray(frame.depth, dtype=np.float32).copy()
         depth[~(depth <= cfg.max_depth)] = 0.0
-        frame = RGBDFrame(frame.rgb, depth, frame.intrinsics, frame.T_world_cam, frame.stamp, frame.frame_id,
-                          frame.camera, frame.segmentation)
+        frame = RGBDFrame(
+            frame.rgb,
+            depth,
+            frame.intrinsics,
+            frame.T_world_cam,
+            frame.stamp,
+            frame.frame_id,
+            frame.camera,
+            frame.segmentation,
+        )
         feats = teacher.features if self.model.config.aux_input else None
         ft = prepare_frame(frame, self.model.config, feats, latent_pixels_only=True).to(self.device)
         with torch.no_grad():
@@ -194,14 +215,22 @@ class GeffBackend:
             self._version += 1
             return
         n = len(new)
-        new = LatentCloud(new.positions, new.latents, new.rotations,
-                          torch.arange(self._next_order, self._next_order + n, device=self.device), new.footprint)
+        new = LatentCloud(
+            new.positions,
+            new.latents,
+            new.rotations,
+            torch.arange(self._next_order, self._next_order + n, device=self.device),
+            new.footprint,
+        )
         self._next_order += n
         size = cfg.wrist_merge_voxel if frame.camera in cfg.wrist_cameras else cfg.merge_voxel
         with torch.no_grad():
             new_parts = self.model.prepare_parts(new)
-        self._parts = new_parts if self._parts is None or not len(self.cloud) else {
-            k: None if v is None else torch.cat([self._parts[k], v]) for k, v in new_parts.items()}  # type: ignore[index]
+        self._parts = (
+            new_parts
+            if self._parts is None or not len(self.cloud)
+            else {k: None if v is None else torch.cat([self._parts[k], v]) for k, v in new_parts.items()}
+        )  # type: ignore[index]
         self.cloud = self.cloud.union(new) if len(self.cloud) else new
         # `union` numbers the new latents after the newest survivor; follow it (a counter of our
         # own drifted once carving removed the newest latents, and later frames were not decoded).
@@ -269,8 +298,9 @@ class GeffBackend:
         lo, hi = around.min(0).values - margin, around.max(0).values + margin
         inside = ((self.cloud.positions >= lo) & (self.cloud.positions <= hi)).all(1)
         sel = torch.nonzero(inside)[:, 0]
-        return self.model.cache_from_parts(self.cloud.select(sel),
-                                           {k: None if v is None else v[sel] for k, v in self._parts.items()})
+        return self.model.cache_from_parts(
+            self.cloud.select(sel), {k: None if v is None else v[sel] for k, v in self._parts.items()}
+        )
 
     def _decode_new(self, ft: FrameTensors, new: LatentCloud) -> None:
         alive = torch.as_tensor(np.isin(new.order.cpu().numpy(), self.cloud.order.cpu().numpy()), device=self.device)
@@ -284,16 +314,24 @@ class GeffBackend:
             spacing = new.footprint
         seeds = tangent_seeds(new.positions, normal, spacing).reshape(-1, 3)
         seed_spacing = spacing.repeat_interleave(9)
-        points, err, idx = project_to_surface(self.model, cache, seeds, seed_spacing,
-                                              use_prior=self.model.config.proposal)
+        points, err, idx = project_to_surface(
+            self.model, cache, seeds, seed_spacing, use_prior=self.model.config.proposal
+        )
         ok = err < self.config.surface_tol
         points, idx = points[ok], idx[ok]
         owner = new.order.repeat_interleave(9)[ok]
         res = (seed_spacing / 3.0)[ok]
         with torch.no_grad():
-            feats = torch.cat([self.model.semantics(cache, points[i:i + 4096], idx[i:i + 4096])
-                               for i in range(0, points.shape[0], 4096)]) \
-                if points.shape[0] else torch.zeros(0, self.dim, device=self.device)
+            feats = (
+                torch.cat(
+                    [
+                        self.model.semantics(cache, points[i : i + 4096], idx[i : i + 4096])
+                        for i in range(0, points.shape[0], 4096)
+                    ]
+                )
+                if points.shape[0]
+                else torch.zeros(0, self.dim, device=self.device)
+            )
         self._points = np.concatenate([self._points, points.cpu().numpy().astype(np.float32)])
         self._features = np.concatenate([self._features, feats.cpu().numpy().astype(np.float16)])
         self._resolution = np.concatenate([self._resolution, res.cpu().numpy().astype(np.float32)])

@@ -49,8 +49,9 @@ from perception.geff.model import GeffModel
 DATA = Path(__file__).with_name("data")
 
 
-def render_view_depth(model: GeffModel, ft: FrameTensors, rows: np.ndarray, cols: np.ndarray,
-                      target: FrameTensors | None = None) -> tuple[np.ndarray, np.ndarray]:
+def render_view_depth(
+    model: GeffModel, ft: FrameTensors, rows: np.ndarray, cols: np.ndarray, target: FrameTensors | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Encode a view into latents and render depth (m) and accumulated opacity at pixels (rows,
     cols) of `target` (the same camera at another resolution; default: the view itself), with
     rays bounded by the latents' depth range (`GeffModel.ray_bounds`)."""
@@ -64,15 +65,18 @@ def render_view_depth(model: GeffModel, ft: FrameTensors, rows: np.ndarray, cols
     return out.depth.numpy(), out.acc.numpy()
 
 
-def render_full_view_s(model: GeffModel, frame: RGBDFrame, features: np.ndarray | None,
-                       repeats: int = 3) -> tuple[float, float]:
+def render_full_view_s(
+    model: GeffModel, frame: RGBDFrame, features: np.ndarray | None, repeats: int = 3
+) -> tuple[float, float]:
     """Median wall and CPU time (s) to encode a frame and render depth at every pixel of the
     frame's own resolution (160 x 120 for the head camera)."""
     from dataclasses import replace
 
     ft = prepare_frame(frame, model.config, features)
-    full = prepare_frame(frame, replace(model.config, image_height=frame.depth.shape[0], image_width=frame.depth.shape[1]), None)
-    rr, cc = np.mgrid[0:full.hw[0], 0:full.hw[1]]
+    full = prepare_frame(
+        frame, replace(model.config, image_height=frame.depth.shape[0], image_width=frame.depth.shape[1]), None
+    )
+    rr, cc = np.mgrid[0 : full.hw[0], 0 : full.hw[1]]
     times, cpu = [], []
     for _ in range(repeats):
         c0 = time.process_time()
@@ -121,11 +125,18 @@ LARGE_ERROR_M = 0.5  # a ray off by more than this hit a phantom surface or miss
 def _errors(pred: np.ndarray, ref: np.ndarray) -> tuple[float, float, float]:
     """(RMSE, MAE, fraction off by > LARGE_ERROR_M), m, over predicted and reference depth."""
     e = pred - ref
-    return float(np.sqrt(np.mean(e ** 2))), float(np.mean(np.abs(e))), float(np.mean(np.abs(e) > LARGE_ERROR_M))
+    return float(np.sqrt(np.mean(e**2))), float(np.mean(np.abs(e))), float(np.mean(np.abs(e) > LARGE_ERROR_M))
 
 
-def feature_quality(model: GeffModel, ft: FrameTensors, frame: RGBDFrame, label_vectors: dict[str, np.ndarray],
-                    teacher_map: np.ndarray, pixels: int = 1024, seed: int = 0) -> tuple[float, float]:
+def feature_quality(
+    model: GeffModel,
+    ft: FrameTensors,
+    frame: RGBDFrame,
+    label_vectors: dict[str, np.ndarray],
+    teacher_map: np.ndarray,
+    pixels: int = 1024,
+    seed: int = 0,
+) -> tuple[float, float]:
     """(mean cosine rendered vs teacher feature, label accuracy) on random valid pixels."""
     assert frame.segmentation is not None
     gen = torch.Generator().manual_seed(seed)
@@ -170,14 +181,22 @@ def _latency(frames: Sequence[RGBDFrame], backend: str, text: Any, teacher: Any,
         t2 = time.perf_counter()
         integ.append(t1 - t0)
         query.append(t2 - t1)
-    return {"integrate_ms": 1e3 * statistics.median(integ), "query_ms": 1e3 * statistics.median(query),
-            "integrate_cpu_ms": 1e3 * statistics.median(cpu),
-            "frame_to_answer_s": statistics.median([a + b for a, b in zip(integ, query)]),
-            "points": len(service.backend.point_map())}
+    return {
+        "integrate_ms": 1e3 * statistics.median(integ),
+        "query_ms": 1e3 * statistics.median(query),
+        "integrate_cpu_ms": 1e3 * statistics.median(cpu),
+        "frame_to_answer_s": statistics.median([a + b for a, b in zip(integ, query)]),
+        "points": len(service.backend.point_map()),
+    }
 
 
-def evaluate_views(frames: Sequence[RGBDFrame], models: dict[str, GeffModel], teacher: Any,
-                   label_vectors: dict[str, np.ndarray], pixels: int) -> dict[str, Any]:
+def evaluate_views(
+    frames: Sequence[RGBDFrame],
+    models: dict[str, GeffModel],
+    teacher: Any,
+    label_vectors: dict[str, np.ndarray],
+    pixels: int,
+) -> dict[str, Any]:
     """Table III and feature quality on one set of held-out views. Keys: depth_l2_NAME (RMSE, m),
     depth_mae_NAME (m), depth_large_error_fraction_NAME (share of rays off by > 0.5 m) for the
     models and the nearest / bilinear baselines; feature cosine and label accuracy per model;
@@ -198,12 +217,21 @@ def evaluate_views(frames: Sequence[RGBDFrame], models: dict[str, GeffModel], te
             depth, acc = render_view_depth(model, ft, rows, cols)
             err[name].append(_errors(depth, ref[rows, cols]))
             if name == "geff":
-                c, overlap = diagnostics.classify(depth, ref[rows, cols], acc, rows, cols,
-                                                  diagnostics.ray_context(ref_ft, cfg.max_latents), LARGE_ERROR_M)
+                c, overlap = diagnostics.classify(
+                    depth,
+                    ref[rows, cols],
+                    acc,
+                    rows,
+                    cols,
+                    diagnostics.ray_context(ref_ft, cfg.max_latents),
+                    LARGE_ERROR_M,
+                )
                 causes[0].append(c), causes[1].append(overlap), causes[2].append(depth - ref[rows, cols])
             full = prepare_frame(f, model.config, tf)  # teacher map at working resolution, for scoring
             assert full.features is not None
-            feats[name].append(feature_quality(model, ft, f, label_vectors, full.features.permute(1, 2, 0).numpy(), seed=i))
+            feats[name].append(
+                feature_quality(model, ft, f, label_vectors, full.features.permute(1, 2, 0).numpy(), seed=i)
+            )
         nearest, bilinear = projection_depth(ref, cfg.max_latents)
         err["nearest"].append(_errors(nearest[rows, cols], ref[rows, cols]))
         err["bilinear"].append(_errors(bilinear[rows, cols], ref[rows, cols]))
@@ -220,27 +248,40 @@ def evaluate_views(frames: Sequence[RGBDFrame], models: dict[str, GeffModel], te
     out["feature_cosine_geff"] = mean([q[0] for q in feats["geff"]])
     out["label_accuracy_geff"] = mean([q[1] for q in feats["geff"]])
     summary = diagnostics.summarise(*causes)
-    out["depth_error_breakdown_geff"] = {"large_fraction": summary["large_fraction"], **summary["exclusive"],
-                                         "squared_error_share": summary["squared_error_share"]}
+    out["depth_error_breakdown_geff"] = {
+        "large_fraction": summary["large_fraction"],
+        **summary["exclusive"],
+        "squared_error_share": summary["squared_error_share"],
+    }
     if "geff_noaux" in models:
-        out.update({
-            "ablation_no_aux_depth_l2": mean([e[0] for e in err["geff_noaux"]]),
-            "ablation_no_aux_depth_mae": mean([e[1] for e in err["geff_noaux"]]),
-            "ablation_no_aux_depth_large_error_fraction": round(float(np.mean([e[2] for e in err["geff_noaux"]])), 5),
-            "ablation_no_aux_feature_cosine": mean([q[0] for q in feats["geff_noaux"]]),
-            "ablation_no_aux_label_accuracy": mean([q[1] for q in feats["geff_noaux"]]),
-        })
+        out.update(
+            {
+                "ablation_no_aux_depth_l2": mean([e[0] for e in err["geff_noaux"]]),
+                "ablation_no_aux_depth_mae": mean([e[1] for e in err["geff_noaux"]]),
+                "ablation_no_aux_depth_large_error_fraction": round(
+                    float(np.mean([e[2] for e in err["geff_noaux"]])), 5
+                ),
+                "ablation_no_aux_feature_cosine": mean([q[0] for q in feats["geff_noaux"]]),
+                "ablation_no_aux_label_accuracy": mean([q[1] for q in feats["geff_noaux"]]),
+            }
+        )
     return out
 
 
 def main(argv: list[str]) -> dict:
     p = argparse.ArgumentParser(prog="geff bench geff", description=__doc__.splitlines()[0])
     p.add_argument("--checkpoint", default=str(DATA / "geff_small.pt"))
-    p.add_argument("--ablation-checkpoint", default=str(DATA / "geff_small_noaux.pt"),
-                   help="model trained without the auxiliary teacher input ('' to skip)")
+    p.add_argument(
+        "--ablation-checkpoint",
+        default=str(DATA / "geff_small_noaux.pt"),
+        help="model trained without the auxiliary teacher input ('' to skip)",
+    )
     p.add_argument("--views", default=str(DATA / "heldout_views.npz"), help="held-out frames (.npz)")
-    p.add_argument("--views2", default=str(DATA / "heldout_tworoom.npz"),
-                   help="second held-out set, a world type not trained on ('' to skip); reported under 'tworoom'")
+    p.add_argument(
+        "--views2",
+        default=str(DATA / "heldout_tworoom.npz"),
+        help="second held-out set, a world type not trained on ('' to skip); reported under 'tworoom'",
+    )
     p.add_argument("--max-views", type=int, default=8)
     p.add_argument("--pixels", type=int, default=2000, help="evaluation pixels per view (0 = all)")
     p.add_argument("--no-latency", action="store_true")
@@ -257,7 +298,9 @@ def main(argv: list[str]) -> dict:
 
     def views(path: str, tag: str) -> list[RGBDFrame]:
         # Views from several walks may repeat a camera's frame ids; the service wants unique ones.
-        return [replace(f, frame_id=f"{tag}-{i}-{f.frame_id}") for i, f in enumerate(load_frames(path)[: args.max_views])]
+        return [
+            replace(f, frame_id=f"{tag}-{i}-{f.frame_id}") for i, f in enumerate(load_frames(path)[: args.max_views])
+        ]
 
     frames = views(args.views, "heldout")
     second = views(args.views2, "tworoom") if args.views2 else []
@@ -271,14 +314,18 @@ def main(argv: list[str]) -> dict:
     label_vectors = dict(zip(labels, text.encode(labels)))
 
     out: dict[str, Any] = {
-        "views_file": str(args.views), "resolution": [cfg.image_height, cfg.image_width],
+        "views_file": str(args.views),
+        "resolution": [cfg.image_height, cfg.image_width],
         "latent_points_per_view": int(np.prod(grid_shape((cfg.image_height, cfg.image_width), cfg.max_latents))),
         "eval_pixels_per_view": args.pixels,
         "paper_table3_l2": {"geff": 0.012, "nearest": 0.061, "bilinear": 0.040},
     }
     out.update(evaluate_views(frames, models, teacher, label_vectors, args.pixels))
     if second:
-        out["tworoom"] = {"views_file": str(args.views2), **evaluate_views(second, models, teacher, label_vectors, args.pixels)}
+        out["tworoom"] = {
+            "views_file": str(args.views2),
+            **evaluate_views(second, models, teacher, label_vectors, args.pixels),
+        }
     f0 = frames[0]
     wall, cpu = render_full_view_s(models["geff"], f0, teacher.features(f0).features, max(1, args.render_repeats))
     out["render_full_view_s_geff"], out["render_full_view_cpu_s_geff"] = round(wall, 3), round(cpu, 3)
@@ -286,18 +333,28 @@ def main(argv: list[str]) -> dict:
     if not args.no_latency:
         geff_lat = _latency(frames, "geff", text, teacher, {"checkpoint": args.checkpoint, "device": "cpu"})
         proj_lat = _latency(frames, "projection", text, teacher, {})
-        out.update({
-            "frame_to_answer_s": round(geff_lat["frame_to_answer_s"], 4),
-            "integrate_ms_geff": round(geff_lat["integrate_ms"], 1), "query_ms_geff": round(geff_lat["query_ms"], 2),
-            "integrate_ms_projection": round(proj_lat["integrate_ms"], 1), "query_ms_projection": round(proj_lat["query_ms"], 2),
-            # CPU time of this process (all its threads) per integrate: what wall time would be
-            # on an idle machine with one thread, since a shared CPU inflates wall time.
-            "integrate_cpu_ms_geff": round(geff_lat["integrate_cpu_ms"], 1),
-            "integrate_cpu_ms_projection": round(proj_lat["integrate_cpu_ms"], 1),
-            "frame_to_answer_s_projection": round(proj_lat["frame_to_answer_s"], 4),
-            "map_points_geff": geff_lat["points"], "map_points_projection": proj_lat["points"],
-            "frame_size": [int(frames[0].depth.shape[1]), int(frames[0].depth.shape[0])],
-        })
-    out.update({"device": "cpu", "torch_threads": torch.get_num_threads(),
-                "load_average": [round(x, 2) for x in os.getloadavg()]})
+        out.update(
+            {
+                "frame_to_answer_s": round(geff_lat["frame_to_answer_s"], 4),
+                "integrate_ms_geff": round(geff_lat["integrate_ms"], 1),
+                "query_ms_geff": round(geff_lat["query_ms"], 2),
+                "integrate_ms_projection": round(proj_lat["integrate_ms"], 1),
+                "query_ms_projection": round(proj_lat["query_ms"], 2),
+                # CPU time of this process (all its threads) per integrate: what wall time would be
+                # on an idle machine with one thread, since a shared CPU inflates wall time.
+                "integrate_cpu_ms_geff": round(geff_lat["integrate_cpu_ms"], 1),
+                "integrate_cpu_ms_projection": round(proj_lat["integrate_cpu_ms"], 1),
+                "frame_to_answer_s_projection": round(proj_lat["frame_to_answer_s"], 4),
+                "map_points_geff": geff_lat["points"],
+                "map_points_projection": proj_lat["points"],
+                "frame_size": [int(frames[0].depth.shape[1]), int(frames[0].depth.shape[0])],
+            }
+        )
+    out.update(
+        {
+            "device": "cpu",
+            "torch_threads": torch.get_num_threads(),
+            "load_average": [round(x, 2) for x in os.getloadavg()],
+        }
+    )
     return out

@@ -72,9 +72,19 @@ class GeffConfig:
     loss: LossWeights = LossWeights()
 
     def __post_init__(self) -> None:
-        for name in ("image_height", "image_width", "max_latents", "cnn_channels", "feature_dim",
-                     "hidden", "k_neighbours", "coarse_samples", "fine_samples", "bounded_samples",
-                     "bounded_fine_samples"):
+        for name in (
+            "image_height",
+            "image_width",
+            "max_latents",
+            "cnn_channels",
+            "feature_dim",
+            "hidden",
+            "k_neighbours",
+            "coarse_samples",
+            "fine_samples",
+            "bounded_samples",
+            "bounded_fine_samples",
+        ):
             if int(getattr(self, name)) <= 0:
                 raise ValueError(f"GeffConfig.{name} must be a positive integer, got {getattr(self, name)!r}")
         if not 0.0 < self.near < self.far:
@@ -116,5 +126,6 @@ class GeffConfig:
     def architecture_mismatch(self, other: "GeffConfig") -> list[str]:
         """Fields that change parameter shapes or meaning, and differ between self and other."""
         keys = ("cnn_channels", "feature_dim", "aux_input", "hidden", "k_neighbours", "edge_cut")
-        return [f"{k}: {getattr(self, k)!r} != {getattr(other, k)!r}" for k in keys
-                if getattr(self, k) != getattr(other, k)]
+        return [
+            f"{k}: {getattr(self, k)!r} != {getattr(other, k)!r}" for k in keys if getattr(self, k) != getattr(other, k)
+        ]

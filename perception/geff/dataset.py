@@ -11,8 +11,9 @@ from perception.geff.encoder import FrameTensors, prepare_frame
 from perception.teachers import Teacher
 
 
-def prepare_sequences(sequences: Iterable[Sequence[RGBDFrame]], teacher: Teacher | None,
-                      config: GeffConfig) -> list[list[FrameTensors]]:
+def prepare_sequences(
+    sequences: Iterable[Sequence[RGBDFrame]], teacher: Teacher | None, config: GeffConfig
+) -> list[list[FrameTensors]]:
     """Each frame at the working resolution, with the teacher's features (None without teacher)."""
     out = []
     for seq in sequences:
@@ -20,14 +21,17 @@ def prepare_sequences(sequences: Iterable[Sequence[RGBDFrame]], teacher: Teacher
     return out
 
 
-def synthetic_frame_sequences(n_sequences: int, frames_per_sequence: int, seed: int,
-                              width: int = 160, height: int = 120) -> list[list[RGBDFrame]]:
+def synthetic_frame_sequences(
+    n_sequences: int, frames_per_sequence: int, seed: int, width: int = 160, height: int = 120
+) -> list[list[RGBDFrame]]:
     """Orbit sequences through random analytic rooms (`perception.geff.synthetic`)."""
     from drivers.camera import CameraIntrinsics
 
     intr = CameraIntrinsics.from_hfov(width, height, 87.0)
-    return [synthetic.orbit_sequence(synthetic.random_scene(seed * 1000 + i), frames_per_sequence,
-                                     seed * 1000 + i, intr) for i in range(n_sequences)]
+    return [
+        synthetic.orbit_sequence(synthetic.random_scene(seed * 1000 + i), frames_per_sequence, seed * 1000 + i, intr)
+        for i in range(n_sequences)
+    ]
 
 
 def save_frames(path, frames: Sequence[RGBDFrame]) -> None:  # type: ignore[no-untyped-def]
@@ -39,12 +43,33 @@ def save_frames(path, frames: Sequence[RGBDFrame]) -> None:  # type: ignore[no-u
     labels = [{str(k): list(v) for k, v in (f.segmentation.labels.items() if f.segmentation else [])} for f in frames]
     np.savez_compressed(
         path,
-        rgb=np.stack([f.rgb for f in frames]), depth=np.stack([f.depth for f in frames]),
-        K=np.array([[f.intrinsics.width, f.intrinsics.height, f.intrinsics.fx, f.intrinsics.fy, f.intrinsics.cx, f.intrinsics.cy] for f in frames]),
+        rgb=np.stack([f.rgb for f in frames]),
+        depth=np.stack([f.depth for f in frames]),
+        K=np.array(
+            [
+                [
+                    f.intrinsics.width,
+                    f.intrinsics.height,
+                    f.intrinsics.fx,
+                    f.intrinsics.fy,
+                    f.intrinsics.cx,
+                    f.intrinsics.cy,
+                ]
+                for f in frames
+            ]
+        ),
         T=np.stack([f.T_world_cam for f in frames]),
         ids=np.stack([f.segmentation.ids if f.segmentation else np.full(f.depth.shape, -1, np.int32) for f in frames]),
-        meta=np.array(json.dumps({"labels": labels, "frame_ids": [f.frame_id for f in frames],
-                                  "cameras": [f.camera for f in frames], "stamps": [f.stamp for f in frames]})),
+        meta=np.array(
+            json.dumps(
+                {
+                    "labels": labels,
+                    "frame_ids": [f.frame_id for f in frames],
+                    "cameras": [f.camera for f in frames],
+                    "stamps": [f.stamp for f in frames],
+                }
+            )
+        ),
     )
 
 
@@ -70,7 +95,16 @@ def load_frames(path) -> list[RGBDFrame]:  # type: ignore[no-untyped-def]
     for i in range(len(rgb)):
         w, h, fx, fy, cx, cy = K[i]
         labels = {int(k): (v[0], v[1]) for k, v in meta["labels"][i].items()}
-        out.append(RGBDFrame(rgb[i], depth[i], CameraIntrinsics(int(w), int(h), float(fx), float(fy), float(cx), float(cy)),
-                             T[i].astype(np.float64), float(meta["stamps"][i]), meta["frame_ids"][i], meta["cameras"][i],
-                             Segmentation(ids[i].astype(np.int32), labels)))
+        out.append(
+            RGBDFrame(
+                rgb[i],
+                depth[i],
+                CameraIntrinsics(int(w), int(h), float(fx), float(fy), float(cx), float(cy)),
+                T[i].astype(np.float64),
+                float(meta["stamps"][i]),
+                meta["frame_ids"][i],
+                meta["cameras"][i],
+                Segmentation(ids[i].astype(np.int32), labels),
+            )
+        )
     return out

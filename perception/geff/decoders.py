@@ -58,12 +58,12 @@ class FieldCache:
 
     cloud: LatentCloud
     index: NeighbourIndex
-    geo_z: torch.Tensor       # (N, H) geometry latent projection
+    geo_z: torch.Tensor  # (N, H) geometry latent projection
     geo_normal: torch.Tensor  # (N, 3) unit normals, camera frame of each latent
     geo_radius: torch.Tensor  # (N,) patch radius, m
     geo_shift: torch.Tensor  # (N, 3) patch centre offset from the latent point, camera frame, m
     geo_cut: torch.Tensor | None  # (N, 4): in-plane unit edge direction (camera frame) and offset (m), or None
-    app_z: torch.Tensor       # (N, H) appearance latent projection
+    app_z: torch.Tensor  # (N, H) appearance latent projection
     sem_aux: torch.Tensor | None  # (N, D) mapped teacher features, or None without aux input
 
 
@@ -78,7 +78,9 @@ class _NeighbourMLP(nn.Module):
         self.out = nn.Linear(hidden, outputs)
         self.log_range = nn.Parameter(torch.tensor(float(np.log(0.35))))  # footprints
 
-    def forward(self, z: torch.Tensor, rel: torch.Tensor, footprint: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def forward(
+        self, z: torch.Tensor, rel: torch.Tensor, footprint: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """z (Q, k, H), rel (Q, k, 3) m, footprint (Q, k) m -> hidden, logits (Q, k), outputs."""
         relf = rel / footprint[..., None]
         h = self.body(z + self.offset(relf.clamp(-8.0, 8.0)))
@@ -161,8 +163,9 @@ class GeometryDecoder(nn.Module):
         w = torch.softmax(logits - column / (0.1 * fp), dim=-1)
         return (w * column).sum(-1)
 
-    def _columns(self, cache: FieldCache, rel: torch.Tensor, idx: torch.Tensor,
-                 correction: torch.Tensor | None) -> torch.Tensor:
+    def _columns(
+        self, cache: FieldCache, rel: torch.Tensor, idx: torch.Tensor, correction: torch.Tensor | None
+    ) -> torch.Tensor:
         """(Q, k) SDF of each neighbour's solid column behind its patch (m)."""
         n = cache.geo_normal[idx]
         plane = (n * rel).sum(-1)
@@ -198,10 +201,12 @@ class AppearanceDecoder(nn.Module):
     def prepare(self, latents: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
         aux = None
         if self.aux_map is not None:
-            aux = self.aux_map(latents[:, self.config.cnn_channels:])
+            aux = self.aux_map(latents[:, self.config.cnn_channels :])
         return self.z(latents), aux
 
-    def forward(self, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def forward(
+        self, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(colour (Q, 3), semantic hidden (Q, H), neighbour weights (Q, k))."""
         rel = relative_offsets(cache.cloud, idx, x)
         h, logits, rgb = self.mlp(cache.app_z[idx], rel, cache.cloud.footprint[idx])
@@ -217,5 +222,5 @@ class AppearanceDecoder(nn.Module):
             # One neighbour at a time: gathering all k at once built a (Q, k, D) tensor that
             # made this the slowest step of the backend's integrate.
             for j in range(idx.shape[1]):
-                out = out + w[:, j:j + 1] * cache.sem_aux.index_select(0, idx[:, j])
+                out = out + w[:, j : j + 1] * cache.sem_aux.index_select(0, idx[:, j])
         return out

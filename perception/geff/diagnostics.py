@@ -61,8 +61,16 @@ def ray_context(ft: FrameTensors, max_latents: int, jump: float = 0.25) -> RayCo
     return RayContext(disc, cos, border)
 
 
-def classify(pred: np.ndarray, ref: np.ndarray, acc: np.ndarray, rows: np.ndarray, cols: np.ndarray,
-             ctx: RayContext, threshold: float = 0.5, grazing_cos: float = 0.3) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+def classify(
+    pred: np.ndarray,
+    ref: np.ndarray,
+    acc: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    ctx: RayContext,
+    threshold: float = 0.5,
+    grazing_cos: float = 0.3,
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Cause index into CAUSES per ray (-1 where the error is within threshold), and the boolean
     mask of each cause over all rays (overlapping)."""
     err = pred - ref
@@ -89,12 +97,17 @@ def summarise(causes: list[np.ndarray], overlaps: list[dict[str, np.ndarray]], e
     cause = np.concatenate(causes)
     err = np.concatenate(errors)
     n = max(len(cause), 1)
-    sq = float(np.sum(err ** 2)) or 1.0
-    out = {"rays": int(len(cause)), "large_fraction": round(float(np.mean(cause >= 0)), 5),
-           "median_abs_error_m": round(float(np.median(np.abs(err))), 4),
-           "mean_signed_error_m": round(float(np.mean(err)), 4),
-           "mean_signed_error_small_m": round(float(np.mean(err[cause < 0])), 4) if np.any(cause < 0) else 0.0,
-           "exclusive": {}, "overlap": {}, "squared_error_share": {}}
+    sq = float(np.sum(err**2)) or 1.0
+    out = {
+        "rays": int(len(cause)),
+        "large_fraction": round(float(np.mean(cause >= 0)), 5),
+        "median_abs_error_m": round(float(np.median(np.abs(err))), 4),
+        "mean_signed_error_m": round(float(np.mean(err)), 4),
+        "mean_signed_error_small_m": round(float(np.mean(err[cause < 0])), 4) if np.any(cause < 0) else 0.0,
+        "exclusive": {},
+        "overlap": {},
+        "squared_error_share": {},
+    }
     for i, name in enumerate(CAUSES):
         out["exclusive"][name] = round(float(np.sum(cause == i)) / n, 5)
         out["overlap"][name] = round(float(sum(o[name].sum() for o in overlaps)) / n, 5)

@@ -41,13 +41,18 @@ class FrameTensors:
         return int(self.depth.shape[0]), int(self.depth.shape[1])
 
     def to(self, device: torch.device | str) -> "FrameTensors":
-        return FrameTensors(self.rgb.to(device), self.depth.to(device),
-                            None if self.features is None else self.features.to(device),
-                            self.K.to(device), self.T_world_cam.to(device))
+        return FrameTensors(
+            self.rgb.to(device),
+            self.depth.to(device),
+            None if self.features is None else self.features.to(device),
+            self.K.to(device),
+            self.T_world_cam.to(device),
+        )
 
 
-def prepare_frame(frame: RGBDFrame, config: GeffConfig,
-                  features: np.ndarray | None = None, latent_pixels_only: bool = False) -> FrameTensors:
+def prepare_frame(
+    frame: RGBDFrame, config: GeffConfig, features: np.ndarray | None = None, latent_pixels_only: bool = False
+) -> FrameTensors:
     """Resize a frame (and optional H' x W' x D teacher features) to the working resolution.
 
     Colour is area-averaged; depth takes the nearest pixel so edges do not blend into
@@ -78,15 +83,21 @@ def prepare_frame(frame: RGBDFrame, config: GeffConfig,
             r, c = grid_pixels((H, W), config.max_latents)
             # grid_sample with align_corners=False is the same bilinear map as F.interpolate's.
             grid = torch.stack([(c.float() + 0.5) / W * 2 - 1, (r.float() + 0.5) / H * 2 - 1], dim=-1)
-            feats[:, r, c] = F.grid_sample(ft, grid[None, None], mode="bilinear", padding_mode="border",
-                                           align_corners=False)[0, :, 0]
+            feats[:, r, c] = F.grid_sample(
+                ft, grid[None, None], mode="bilinear", padding_mode="border", align_corners=False
+            )[0, :, 0]
         else:
             feats = F.interpolate(ft, size=(H, W), mode="bilinear", align_corners=False)[0]
     intr = frame.intrinsics
     sx, sy = W / w, H / h
-    K = torch.tensor([[intr.fx * sx, 0.0, (intr.cx + 0.5) * sx - 0.5],
-                      [0.0, intr.fy * sy, (intr.cy + 0.5) * sy - 0.5],
-                      [0.0, 0.0, 1.0]], dtype=torch.float32)
+    K = torch.tensor(
+        [
+            [intr.fx * sx, 0.0, (intr.cx + 0.5) * sx - 0.5],
+            [0.0, intr.fy * sy, (intr.cy + 0.5) * sy - 0.5],
+            [0.0, 0.0, 1.0],
+        ],
+        dtype=torch.float32,
+    )
     T = torch.as_tensor(np.asarray(frame.T_world_cam, dtype=np.float64), dtype=torch.float32)
     return FrameTensors(rgb, depth_t, feats, K, T)
 
@@ -106,7 +117,9 @@ def grid_shape(hw: tuple[int, int], count: int) -> tuple[int, int]:
     return gh, max(1, min(gw, W, count // gh))
 
 
-def grid_pixels(hw: tuple[int, int], count: int, jitter: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+def grid_pixels(
+    hw: tuple[int, int], count: int, jitter: torch.Generator | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
     """A regular grid of at most `count` pixels covering the image with its aspect ratio.
 
     With a generator, the grid is shifted by a random sub-cell offset (training augmentation).
@@ -128,9 +141,14 @@ class FrameEncoder(nn.Module):
         self.config = config
         c = config.cnn_channels
         self.stem = nn.Sequential(nn.Conv2d(7, 32, 3, padding=1), nn.ReLU(), nn.Conv2d(32, 32, 3, padding=1), nn.ReLU())
-        self.down = nn.Sequential(nn.Conv2d(32, 64, 3, stride=2, padding=1), nn.ReLU(),
-                                  nn.Conv2d(64, 64, 3, padding=2, dilation=2), nn.ReLU(),
-                                  nn.Conv2d(64, 64, 3, padding=1), nn.ReLU())
+        self.down = nn.Sequential(
+            nn.Conv2d(32, 64, 3, stride=2, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(64, 64, 3, padding=2, dilation=2),
+            nn.ReLU(),
+            nn.Conv2d(64, 64, 3, padding=1),
+            nn.ReLU(),
+        )
         # The head runs only at the sampled pixels (a per-pixel MLP): most of the CNN's cost would
         # otherwise go to features nobody reads.
         self.head = nn.Sequential(nn.Linear(96, 64), nn.ReLU(), nn.Linear(64, c))
@@ -138,7 +156,9 @@ class FrameEncoder(nn.Module):
     def trunk(self, ft: FrameTensors) -> torch.Tensor:
         """(96, H, W) two-scale features the head reads at the latent pixels."""
         H, W = ft.hw
-        rows, cols = torch.meshgrid(torch.arange(H, device=ft.depth.device), torch.arange(W, device=ft.depth.device), indexing="ij")
+        rows, cols = torch.meshgrid(
+            torch.arange(H, device=ft.depth.device), torch.arange(W, device=ft.depth.device), indexing="ij"
+        )
         d = pixel_rays(ft.K, rows.reshape(-1), cols.reshape(-1)).reshape(H, W, 3).permute(2, 0, 1)[:2]
         valid = (ft.depth > 0).float()
         x = torch.cat([ft.rgb, (ft.depth / DEPTH_SCALE)[None], valid[None], d], dim=0)[None]
@@ -166,9 +186,13 @@ class FrameEncoder(nn.Module):
         R, t = ft.T_world_cam[:3, :3], ft.T_world_cam[:3, 3]
         positions = p_cam @ R.T + t
         n = positions.shape[0]
-        return LatentCloud(positions, latent, R.expand(n, 3, 3).contiguous(),
-                           torch.zeros(n, dtype=torch.int64, device=positions.device),
-                           self.footprint(ft, rows, cols, z))
+        return LatentCloud(
+            positions,
+            latent,
+            R.expand(n, 3, 3).contiguous(),
+            torch.zeros(n, dtype=torch.int64, device=positions.device),
+            self.footprint(ft, rows, cols, z),
+        )
 
     def footprint(self, ft: FrameTensors, rows: torch.Tensor, cols: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
         """Surface spacing (m) between neighbouring latent pixels: depth x grid stride / focal,
@@ -201,7 +225,9 @@ def depth_normals(ft: FrameTensors) -> torch.Tensor:
     """(H, W, 3) camera-frame unit normals from depth (one-sided differences, so edges keep
     their own surface's normal; zeros where depth is missing)."""
     H, W = ft.hw
-    rows, cols = torch.meshgrid(torch.arange(H, device=ft.depth.device), torch.arange(W, device=ft.depth.device), indexing="ij")
+    rows, cols = torch.meshgrid(
+        torch.arange(H, device=ft.depth.device), torch.arange(W, device=ft.depth.device), indexing="ij"
+    )
     p = pixel_rays(ft.K, rows.reshape(-1), cols.reshape(-1)).reshape(H, W, 3) * ft.depth[..., None]
     n = F.normalize(torch.cross(_one_sided(p, 1), _one_sided(p, 0), dim=-1), dim=-1)
     return torch.where((ft.depth > 0)[..., None], n, torch.zeros_like(n))

@@ -29,11 +29,15 @@ class LatentCloud:
     def __post_init__(self) -> None:
         n = self.positions.shape[0]
         if self.positions.shape != (n, 3) or self.latents.shape[0] != n or self.latents.ndim != 2:
-            raise ValueError(f"LatentCloud: positions {tuple(self.positions.shape)} and latents "
-                             f"{tuple(self.latents.shape)} must be (N, 3) and (N, C)")
+            raise ValueError(
+                f"LatentCloud: positions {tuple(self.positions.shape)} and latents "
+                f"{tuple(self.latents.shape)} must be (N, 3) and (N, C)"
+            )
         if self.rotations.shape != (n, 3, 3) or self.order.shape != (n,) or self.footprint.shape != (n,):
-            raise ValueError(f"LatentCloud: rotations {tuple(self.rotations.shape)} / order "
-                             f"{tuple(self.order.shape)} / footprint {tuple(self.footprint.shape)} must be (N, 3, 3) / (N,) / (N,)")
+            raise ValueError(
+                f"LatentCloud: rotations {tuple(self.rotations.shape)} / order "
+                f"{tuple(self.order.shape)} / footprint {tuple(self.footprint.shape)} must be (N, 3, 3) / (N,) / (N,)"
+            )
 
     def __len__(self) -> int:
         return int(self.positions.shape[0])
@@ -44,9 +48,13 @@ class LatentCloud:
 
     @classmethod
     def empty(cls, dim: int, device: torch.device | str = "cpu") -> "LatentCloud":
-        return cls(torch.zeros(0, 3, device=device), torch.zeros(0, dim, device=device),
-                   torch.zeros(0, 3, 3, device=device), torch.zeros(0, dtype=torch.int64, device=device),
-                   torch.zeros(0, device=device))
+        return cls(
+            torch.zeros(0, 3, device=device),
+            torch.zeros(0, dim, device=device),
+            torch.zeros(0, 3, 3, device=device),
+            torch.zeros(0, dtype=torch.int64, device=device),
+            torch.zeros(0, device=device),
+        )
 
     def union(self, other: "LatentCloud") -> "LatentCloud":
         """The paper's (+): concatenate; `other`'s points count as newer."""
@@ -90,13 +98,20 @@ class LatentCloud:
         return np.sort(newest_first[first])
 
     def select(self, index: torch.Tensor) -> "LatentCloud":
-        return LatentCloud(self.positions[index], self.latents[index], self.rotations[index], self.order[index],
-                           self.footprint[index])
+        return LatentCloud(
+            self.positions[index], self.latents[index], self.rotations[index], self.order[index], self.footprint[index]
+        )
 
     def detach(self) -> "LatentCloud":
-        return LatentCloud(self.positions.detach(), self.latents.detach(), self.rotations.detach(), self.order,
-                           self.footprint.detach())
+        return LatentCloud(
+            self.positions.detach(), self.latents.detach(), self.rotations.detach(), self.order, self.footprint.detach()
+        )
 
     def to(self, device: torch.device | str) -> "LatentCloud":
-        return LatentCloud(self.positions.to(device), self.latents.to(device),
-                           self.rotations.to(device), self.order.to(device), self.footprint.to(device))
+        return LatentCloud(
+            self.positions.to(device),
+            self.latents.to(device),
+            self.rotations.to(device),
+            self.order.to(device),
+            self.footprint.to(device),
+        )

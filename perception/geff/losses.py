@@ -14,8 +14,9 @@ import torch.nn.functional as F
 from perception.geff.encoder import depth_normals  # noqa: F401  (re-exported: the losses' geometry)
 
 
-def sdf_loss(sdf: torch.Tensor, t: torch.Tensor, depth: torch.Tensor, scale: torch.Tensor,
-             trunc: float = 0.1) -> torch.Tensor:
+def sdf_loss(
+    sdf: torch.Tensor, t: torch.Tensor, depth: torch.Tensor, scale: torch.Tensor, trunc: float = 0.1
+) -> torch.Tensor:
     """iSDF-style bound loss. sdf, t: (R, S); depth, scale: (R,) with scale = |d| cos(theta)."""
     b = (depth[:, None] - t) * scale[:, None]
     near = b.abs() < trunc

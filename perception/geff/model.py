@@ -61,8 +61,15 @@ class GeffModel(nn.Module):
         computes once per new latent and keeps (`perception.geff.backend`)."""
         geo_z, normal, radius, shift, cut = self.geometry.prepare(cloud.latents, cloud.footprint)
         app_z, aux = self.appearance.prepare(cloud.latents)
-        return {"geo_z": geo_z, "geo_normal": normal, "geo_radius": radius, "geo_shift": shift, "geo_cut": cut,
-                "app_z": app_z, "sem_aux": aux}
+        return {
+            "geo_z": geo_z,
+            "geo_normal": normal,
+            "geo_radius": radius,
+            "geo_shift": shift,
+            "geo_cut": cut,
+            "app_z": app_z,
+            "sem_aux": aux,
+        }
 
     def cache_from_parts(self, cloud: LatentCloud, parts: dict[str, torch.Tensor | None]) -> FieldCache:
         """A FieldCache from per-latent parts aligned with `cloud` (builds the KD-tree)."""
@@ -82,8 +89,16 @@ class GeffModel(nn.Module):
         idx = cache.index.query(x)
         return self.appearance(cache, x, idx)[0]
 
-    def render(self, cache: FieldCache, origins: torch.Tensor, dirs: torch.Tensor, t: torch.Tensor,
-               appearance: bool = True, features: bool = True, background: torch.Tensor | None = None) -> RenderResult:
+    def render(
+        self,
+        cache: FieldCache,
+        origins: torch.Tensor,
+        dirs: torch.Tensor,
+        t: torch.Tensor,
+        appearance: bool = True,
+        features: bool = True,
+        background: torch.Tensor | None = None,
+    ) -> RenderResult:
         """Volume-render rays o + t d at sorted samples t (R, S): eqs. 1, 3, 6. Opacity left at
         the end of a ray goes to `background` (R,) m, or to config.far."""
         R, S = t.shape
@@ -91,8 +106,16 @@ class GeffModel(nn.Module):
         sdf = self.sdf(cache, pts.reshape(-1, 3)).reshape(R, S)
         return self._composite(cache, t, pts, sdf, appearance, features, background)
 
-    def _composite(self, cache: FieldCache, t: torch.Tensor, pts: torch.Tensor, sdf: torch.Tensor,
-                   appearance: bool, features: bool, background: torch.Tensor | None) -> RenderResult:
+    def _composite(
+        self,
+        cache: FieldCache,
+        t: torch.Tensor,
+        pts: torch.Tensor,
+        sdf: torch.Tensor,
+        appearance: bool,
+        features: bool,
+        background: torch.Tensor | None,
+    ) -> RenderResult:
         """Eqs. 5, 6, 1, 3 from the SDF at sorted samples t (R, S) at points pts (R, S, 3)."""
         R, S = t.shape
         w = rendering.composite_weights(rendering.neus_alpha(sdf, self.sharpness))
@@ -113,8 +136,16 @@ class GeffModel(nn.Module):
                     feats = feats + dense @ cache.sem_aux
         return RenderResult(depth, colour, feats, w.sum(1), t, sdf, pts)
 
-    def _render_bounded(self, cache: FieldCache, o: torch.Tensor, d: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor,
-                        appearance: bool, features: bool) -> RenderResult:
+    def _render_bounded(
+        self,
+        cache: FieldCache,
+        o: torch.Tensor,
+        d: torch.Tensor,
+        lo: torch.Tensor,
+        hi: torch.Tensor,
+        appearance: bool,
+        features: bool,
+    ) -> RenderResult:
         """Bounded rays: the patch prior (`GeometryDecoder.prior`) at bounded_samples in [lo, hi]
         proposes where the surface is; the full g_geo is evaluated only at bounded_fine_samples
         drawn there (the proposal's weights, spread over the neighbouring intervals too, so a
@@ -134,8 +165,15 @@ class GeffModel(nn.Module):
         sdf = self.sdf(cache, fine_pts.reshape(-1, 3)).reshape(fine.shape)
         return self._composite(cache, fine, fine_pts, sdf, appearance, features, hi)
 
-    def ray_bounds(self, cache: FieldCache, K: torch.Tensor, T_world_cam: torch.Tensor, hw: tuple[int, int],
-                   rows: torch.Tensor, cols: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def ray_bounds(
+        self,
+        cache: FieldCache,
+        K: torch.Tensor,
+        T_world_cam: torch.Tensor,
+        hw: tuple[int, int],
+        rows: torch.Tensor,
+        cols: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Per-ray sampling range (lo, hi) (R,) m for pixels of a view: the depth range of the
         latent patches covering the pixel, widened by `bound_margin` (m) plus 2 % of the depth;
         [near, far] where no patch covers the pixel. See `rendering.latent_depth_bounds`."""
@@ -144,14 +182,23 @@ class GeffModel(nn.Module):
         zmin, zmax = rendering.latent_depth_bounds(cache.cloud.positions, extent, K, T_world_cam, hw)
         lo, hi = zmin[rows, cols], zmax[rows, cols]
         covered = hi > 0
-        lo = torch.where(covered, (lo - cfg.bound_margin - 0.02 * lo).clamp_min(cfg.near), torch.full_like(lo, cfg.near))
+        lo = torch.where(
+            covered, (lo - cfg.bound_margin - 0.02 * lo).clamp_min(cfg.near), torch.full_like(lo, cfg.near)
+        )
         hi = torch.where(covered, (hi + cfg.bound_margin + 0.02 * hi).clamp_max(cfg.far), torch.full_like(hi, cfg.far))
         return lo, hi
 
     @torch.no_grad()
-    def render_inference(self, cache: FieldCache, origins: torch.Tensor, dirs: torch.Tensor,
-                         appearance: bool = False, features: bool = False, chunk: int = 512,
-                         bounds: tuple[torch.Tensor, torch.Tensor] | None = None) -> RenderResult:
+    def render_inference(
+        self,
+        cache: FieldCache,
+        origins: torch.Tensor,
+        dirs: torch.Tensor,
+        appearance: bool = False,
+        features: bool = False,
+        chunk: int = 512,
+        bounds: tuple[torch.Tensor, torch.Tensor] | None = None,
+    ) -> RenderResult:
         """Coarse uniform samples, then importance samples from their weights (hierarchical).
 
         Without bounds: config.coarse_samples in [near, far], leftover opacity at far. With
@@ -165,16 +212,19 @@ class GeffModel(nn.Module):
         cfg = self.config
         parts: list[RenderResult] = []
         for s in range(0, origins.shape[0], chunk):
-            o, d = origins[s:s + chunk], dirs[s:s + chunk]
+            o, d = origins[s : s + chunk], dirs[s : s + chunk]
             if bounds is not None and cfg.proposal:
-                parts.append(self._render_bounded(cache, o, d, bounds[0][s:s + chunk], bounds[1][s:s + chunk],
-                                                  appearance, features))
+                parts.append(
+                    self._render_bounded(
+                        cache, o, d, bounds[0][s : s + chunk], bounds[1][s : s + chunk], appearance, features
+                    )
+                )
                 continue
             if bounds is None:
                 t = rendering.uniform_samples(o.shape[0], cfg.near, cfg.far, cfg.coarse_samples, o.device)
                 background = None
             else:  # bounded, full g_geo at the coarse samples too (models trained without a proposal loss)
-                lo, hi = bounds[0][s:s + chunk], bounds[1][s:s + chunk]
+                lo, hi = bounds[0][s : s + chunk], bounds[1][s : s + chunk]
                 t = rendering.uniform_between(lo, hi, cfg.bounded_samples)
                 background = hi
             pts = o[:, None, :] + t[..., None] * d[:, None, :]
@@ -188,4 +238,6 @@ class GeffModel(nn.Module):
             pts_all = torch.cat([pts, fine_pts], dim=1).gather(1, order[..., None].expand(-1, -1, 3))
             parts.append(self._composite(cache, t_all, pts_all, sdf_all, appearance, features, background))
         cat = lambda name: None if getattr(parts[0], name) is None else torch.cat([getattr(p, name) for p in parts])  # noqa: E731
-        return RenderResult(cat("depth"), cat("colour"), cat("features"), cat("acc"), cat("t"), cat("sdf"), cat("points"))
+        return RenderResult(
+            cat("depth"), cat("colour"), cat("features"), cat("acc"), cat("t"), cat("sdf"), cat("points")
+        )

@@ -43,8 +43,14 @@ def render_depth(weights: torch.Tensor, t: torch.Tensor, far: float | torch.Tens
     return (weights * mids).sum(1) + (1.0 - acc).clamp_min(0.0) * far
 
 
-def uniform_samples(n_rays: int, near: float, far: float, count: int, device: torch.device | str,
-                    generator: torch.Generator | None = None) -> torch.Tensor:
+def uniform_samples(
+    n_rays: int,
+    near: float,
+    far: float,
+    count: int,
+    device: torch.device | str,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
     """(R, count) sorted samples in [near, far]; stratified-random with a generator."""
     edges = torch.linspace(near, far, count + 1, device=device)
     lo, width = edges[:-1], edges[1:] - edges[:-1]
@@ -70,8 +76,9 @@ def sample_pdf(t: torch.Tensor, weights: torch.Tensor, count: int) -> torch.Tens
     return t0 + frac * (t1 - t0)
 
 
-def uniform_between(lo: torch.Tensor, hi: torch.Tensor, count: int,
-                    generator: torch.Generator | None = None) -> torch.Tensor:
+def uniform_between(
+    lo: torch.Tensor, hi: torch.Tensor, count: int, generator: torch.Generator | None = None
+) -> torch.Tensor:
     """(R, count) sorted samples between per-ray bounds lo, hi (R,) m; midpoints of `count`
     equal intervals, or stratified-random with a generator."""
     if generator is None:
@@ -82,8 +89,14 @@ def uniform_between(lo: torch.Tensor, hi: torch.Tensor, count: int,
     return lo[:, None] + (hi - lo)[:, None] * (u / count)
 
 
-def latent_depth_bounds(positions: torch.Tensor, extent: torch.Tensor, K: torch.Tensor, T_world_cam: torch.Tensor,
-                        hw: tuple[int, int], max_px: int = 8) -> tuple[torch.Tensor, torch.Tensor]:
+def latent_depth_bounds(
+    positions: torch.Tensor,
+    extent: torch.Tensor,
+    K: torch.Tensor,
+    T_world_cam: torch.Tensor,
+    hw: tuple[int, int],
+    max_px: int = 8,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Per pixel of a view, the z-depth range (m) of the latent patches that cover it.
 
     Each latent (world position (N, 3), patch extent (N,) m: radius plus centre shift) is

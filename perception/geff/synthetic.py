@@ -42,8 +42,9 @@ class Scene:
     size: tuple[float, float, float]
     boxes: tuple[Box, ...] = ()
     spheres: tuple[Sphere, ...] = ()
-    room_colours: dict[str, tuple[int, int, int]] = field(default_factory=lambda: {
-        "floor": (140, 120, 90), "wall": (200, 200, 190), "ceiling": (230, 230, 230)})
+    room_colours: dict[str, tuple[int, int, int]] = field(
+        default_factory=lambda: {"floor": (140, 120, 90), "wall": (200, 200, 190), "ceiling": (230, 230, 230)}
+    )
 
     def sdf(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
         """Exact signed distance (m) of (N, 3) points to the scene's surfaces, + in free space."""
@@ -68,13 +69,15 @@ def random_scene(seed: int, n_boxes: int = 5, n_spheres: int = 3) -> Scene:
     for i in range(n_boxes):
         half = rng.uniform([0.1, 0.1, 0.1], [0.5, 0.5, 0.5])
         c = (rng.uniform(0.6, 3.4), rng.uniform(0.6, 3.4), half[2])
-        boxes.append(Box(tuple(c), tuple(half), tuple(int(v) for v in rng.integers(20, 235, 3)),
-                         (names[i % len(names)],) * 2))
+        boxes.append(
+            Box(tuple(c), tuple(half), tuple(int(v) for v in rng.integers(20, 235, 3)), (names[i % len(names)],) * 2)
+        )
     for i in range(n_spheres):
         r = float(rng.uniform(0.1, 0.3))
         c = (rng.uniform(0.6, 3.4), rng.uniform(0.6, 3.4), float(rng.uniform(r, 1.2)))
-        spheres.append(Sphere(tuple(c), r, tuple(int(v) for v in rng.integers(20, 235, 3)),
-                              (balls[i % len(balls)],) * 2))
+        spheres.append(
+            Sphere(tuple(c), r, tuple(int(v) for v in rng.integers(20, 235, 3)), (balls[i % len(balls)],) * 2)
+        )
     return Scene((4.0, 4.0, 2.5), tuple(boxes), tuple(spheres))
 
 
@@ -91,8 +94,13 @@ def look_at(eye: NDArray[np.float64], target: NDArray[np.float64]) -> NDArray[np
     return T
 
 
-def render(scene: Scene, T_world_cam: NDArray[np.float64], intrinsics: CameraIntrinsics,
-           frame_id: str = "synthetic", stamp: float = 0.0) -> RGBDFrame:
+def render(
+    scene: Scene,
+    T_world_cam: NDArray[np.float64],
+    intrinsics: CameraIntrinsics,
+    frame_id: str = "synthetic",
+    stamp: float = 0.0,
+) -> RGBDFrame:
     """Exact ray cast: z-depth, Lambert-ish colour from face normals, segmentation ids."""
     H, W = intrinsics.height, intrinsics.width
     v, u = np.mgrid[0:H, 0:W].astype(np.float64)
@@ -131,7 +139,7 @@ def render(scene: Scene, T_world_cam: NDArray[np.float64], intrinsics: CameraInt
             oc = o - np.asarray(s.centre)
             a = (d * d).sum(1)
             bq = 2 * (d @ oc)
-            disc = bq * bq - 4 * a * (oc @ oc - s.radius ** 2)
+            disc = bq * bq - 4 * a * (oc @ oc - s.radius**2)
             t = (-bq - np.sqrt(np.maximum(disc, 0))) / (2 * a)
             hit = (disc > 0) & (t > 1e-6) & (t < best_t)
             best_t = np.where(hit, t, best_t)
@@ -151,8 +159,9 @@ def render(scene: Scene, T_world_cam: NDArray[np.float64], intrinsics: CameraInt
     return RGBDFrame(rgb, depth, intrinsics, T_world_cam, stamp, frame_id, "head", seg)
 
 
-def orbit_sequence(scene: Scene, n_frames: int, seed: int, intrinsics: CameraIntrinsics | None = None,
-                   step_deg: float = 6.0) -> list[RGBDFrame]:
+def orbit_sequence(
+    scene: Scene, n_frames: int, seed: int, intrinsics: CameraIntrinsics | None = None, step_deg: float = 6.0
+) -> list[RGBDFrame]:
     """A camera walking an arc inside the room, looking across it: adjacent frames overlap."""
     rng = np.random.default_rng(seed)
     intr = intrinsics or CameraIntrinsics.from_hfov(128, 96, 87.0)

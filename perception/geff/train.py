@@ -63,8 +63,9 @@ def hard_pixels(ft: FrameTensors, max_latents: int) -> torch.Tensor:
     return hard & (ft.depth > 0)
 
 
-def sample_training_rays(ft: FrameTensors, n: int, gen: torch.Generator, hard: torch.Tensor | None = None,
-                         hard_fraction: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+def sample_training_rays(
+    ft: FrameTensors, n: int, gen: torch.Generator, hard: torch.Tensor | None = None, hard_fraction: float = 0.0
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Random pixels with valid depth, (rows, cols); `hard_fraction` of them drawn from the
     `hard` mask (H, W) when it has pixels: rays where the error is."""
     valid = torch.nonzero(ft.depth > 0)
@@ -83,10 +84,15 @@ def sample_training_rays(ft: FrameTensors, n: int, gen: torch.Generator, hard: t
     return pick[:, 0], pick[:, 1]
 
 
-def training_samples(depth: torch.Tensor, config: GeffConfig, gen: torch.Generator,
-                     n_uniform: int = 16, n_surface: int = 16,
-                     bounds: tuple[torch.Tensor, torch.Tensor] | None = None,
-                     n_front: int = 2) -> tuple[torch.Tensor, torch.Tensor]:
+def training_samples(
+    depth: torch.Tensor,
+    config: GeffConfig,
+    gen: torch.Generator,
+    n_uniform: int = 16,
+    n_surface: int = 16,
+    bounds: tuple[torch.Tensor, torch.Tensor] | None = None,
+    n_front: int = 2,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Samples along training rays (R, S) and the depth leftover opacity goes to (R,).
 
     Without bounds: stratified in [near, 1.3 D + 0.3], leftover at far. With the latents'
@@ -115,9 +121,15 @@ def training_samples(depth: torch.Tensor, config: GeffConfig, gen: torch.Generat
     return torch.sort(t, dim=1).values, background
 
 
-def example_loss(model: GeffModel, ex: TrainingExample, gen: torch.Generator, n_rays: int = 256,
-                 n_eikonal: int = 256, bounded: bool = True,
-                 hard_fraction: float = 0.5) -> tuple[torch.Tensor, dict[str, float]]:
+def example_loss(
+    model: GeffModel,
+    ex: TrainingExample,
+    gen: torch.Generator,
+    n_rays: int = 256,
+    n_eikonal: int = 256,
+    bounded: bool = True,
+    hard_fraction: float = 0.5,
+) -> tuple[torch.Tensor, dict[str, float]]:
     """The weighted objective for one example and its parts (floats, for logging).
 
     bounded: sample rays as inference does, within the latents' depth range (`ray_bounds`).
@@ -142,8 +154,9 @@ def example_loss(model: GeffModel, ex: TrainingExample, gen: torch.Generator, n_
         with torch.no_grad():
             bounds = model.ray_bounds(cache, tgt.K, tgt.T_world_cam, tgt.hw, rows, cols)
     # Bounded rays need fewer uniform samples: the range is narrow except at silhouettes.
-    t, background = training_samples(gt_depth, cfg, gen, n_uniform=10 if bounded else 16,
-                                     n_surface=12 if bounded else 16, bounds=bounds)
+    t, background = training_samples(
+        gt_depth, cfg, gen, n_uniform=10 if bounded else 16, n_surface=12 if bounded else 16, bounds=bounds
+    )
     want_feat = tgt.features is not None
     out = model.render(cache, o, d, t, appearance=True, features=want_feat, background=background)
     normals = losses.depth_normals(tgt)[rows, cols]
@@ -239,8 +252,14 @@ class Trainer:
         self.model.train()
         for g in self.optimizer.param_groups:
             g["lr"] = self._lr()
-        loss, parts = example_loss(self.model, self.pool.sample(self.rng), self.gen, self.options.rays,
-                                   bounded=self.options.bounded, hard_fraction=self.options.hard_fraction)
+        loss, parts = example_loss(
+            self.model,
+            self.pool.sample(self.rng),
+            self.gen,
+            self.options.rays,
+            bounded=self.options.bounded,
+            hard_fraction=self.options.hard_fraction,
+        )
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(self.model.parameters(), 1.0)
@@ -253,14 +272,27 @@ class Trainer:
 
     def save(self, path: str | Path | None = None, half: bool = False, with_optimizer: bool = True) -> Path:
         meta = dict(self.options.meta, train_wall_s=round(self.elapsed_s, 1), seed=self.options.seed)
-        return save_checkpoint(path or self.out, self.model, step=self.step, history=self.history,
-                               optimizer=self.optimizer if with_optimizer else None, meta=meta, half=half)
+        return save_checkpoint(
+            path or self.out,
+            self.model,
+            step=self.step,
+            history=self.history,
+            optimizer=self.optimizer if with_optimizer else None,
+            meta=meta,
+            half=half,
+        )
 
     def run(self, on_step: Callable[[dict[str, float]], None] | None = None) -> list[dict[str, float]]:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-        with Progress(TextColumn("geff train"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                      TextColumn("{task.fields[info]}"), disable=not self.options.progress) as bar:
+        with Progress(
+            TextColumn("geff train"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeRemainingColumn(),
+            TextColumn("{task.fields[info]}"),
+            disable=not self.options.progress,
+        ) as bar:
             task = bar.add_task("train", total=self.options.steps, completed=self.step, info="")
             while self.step < self.options.steps and self.elapsed_s < self.options.max_wall_s:
                 t0 = time.perf_counter()
@@ -269,8 +301,11 @@ class Trainer:
                 bar.update(task, completed=self.step, info=f"loss {parts['total']:.4f} depth {parts['depth']:.4f}")
                 if on_step:
                     on_step(parts)
-                if self.step % self.options.checkpoint_every == 0 or self.step == self.options.steps \
-                        or self.elapsed_s >= self.options.max_wall_s:
+                if (
+                    self.step % self.options.checkpoint_every == 0
+                    or self.step == self.options.steps
+                    or self.elapsed_s >= self.options.max_wall_s
+                ):
                     self.save()
                     write_loss_curve(self.history, self.out.with_suffix(".png"))
         return self.history
@@ -292,7 +327,7 @@ def write_loss_curve(history: list[dict[str, float]], path: str | Path) -> Path:
             continue
         k = min(20, len(vals))
         smooth = np.convolve(np.nan_to_num(vals), np.ones(k) / k, mode="valid")
-        ax.plot(steps[k - 1:], smooth, label=key)
+        ax.plot(steps[k - 1 :], smooth, label=key)
     ax.set_yscale("log")
     ax.set_xlabel("step")
     ax.set_ylabel("loss (20-step mean)")

@@ -56,4 +56,3 @@ class LockStep:
 
     def run_for(self, seconds: float) -> None:
         self.tick(int(round(seconds / DT)))
-

@@ -22,7 +22,9 @@ def b1_standin():  # type: ignore[no-untyped-def]
 
 @pytest.fixture
 def z1_standin():  # type: ignore[no-untyped-def]
-    controller = Z1Controller.over_udp(("127.0.0.1", 0), plant=KinematicArmPlant(np.array([0, 0.5, -0.5, 0, 0, 0, 0.0]))).start()
+    controller = Z1Controller.over_udp(
+        ("127.0.0.1", 0), plant=KinematicArmPlant(np.array([0, 0.5, -0.5, 0, 0, 0, 0.0]))
+    ).start()
     yield "127.0.0.1:%d" % controller.transport.local_address[1], controller
     controller.close()
 
@@ -43,7 +45,9 @@ def test_b1_status_prints_decoded_state(capsys, b1_standin: str) -> None:  # typ
 
 
 def test_b1_walk_clamps_and_says_so(capsys, b1_standin: str) -> None:  # type: ignore[no-untyped-def]
-    code, out, err = run(capsys, "hw", "b1", "walk", "--remote", b1_standin, "--local", "0", "--vx", "3.0", "--duration", "0.5")
+    code, out, err = run(
+        capsys, "hw", "b1", "walk", "--remote", b1_standin, "--local", "0", "--vx", "3.0", "--duration", "0.5"
+    )
     assert code == 0, err
     assert "clamped" in err and "1.2" in err
     state = json.loads(out)

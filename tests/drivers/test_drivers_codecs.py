@@ -149,7 +149,10 @@ def test_b1_high_cmd_round_trips(cmd: b1.HighCmd) -> None:
     assert back == cmd and back.encrypted_crc == cmd.encrypted_crc
 
 
-@settings(max_examples=25, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow, HealthCheck.data_too_large])
+@settings(
+    max_examples=25,
+    suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow, HealthCheck.data_too_large],
+)
 @given(high_states)
 def test_b1_high_state_round_trips(state: b1.HighState) -> None:
     frame = b1.encode_high_state(state)

@@ -37,7 +37,9 @@ def high_cmds(draw: st.DrawFn) -> b1.HighCmd:
 
 @settings(max_examples=60, deadline=None)
 @given(first=high_cmds(), second=high_cmds())
-def test_a_remembered_decode_equals_a_fresh_one_and_a_new_frame_is_decoded_anew(first: b1.HighCmd, second: b1.HighCmd) -> None:
+def test_a_remembered_decode_equals_a_fresh_one_and_a_new_frame_is_decoded_anew(
+    first: b1.HighCmd, second: b1.HighCmd
+) -> None:
     decode = last_frame_memo(b1.decode_high_cmd)
     a, b = b1.encode_high_cmd(first), b1.encode_high_cmd(second)
     assert decode(a) == b1.decode_high_cmd(a) == first

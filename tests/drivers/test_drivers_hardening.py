@@ -164,8 +164,16 @@ def test_b1_refuses_non_finite_state(field: str, value: float) -> None:
 
 @pytest.mark.parametrize(
     "field,value",
-    [("position", 5.0e5), ("velocity", 40.0), ("yaw_speed", 100.0), ("body_height", 7.0), ("body_height", -0.1),
-     ("rpy", 10.0), ("gyroscope", 1000.0), ("accelerometer", 5000.0)],
+    [
+        ("position", 5.0e5),
+        ("velocity", 40.0),
+        ("yaw_speed", 100.0),
+        ("body_height", 7.0),
+        ("body_height", -0.1),
+        ("rpy", 10.0),
+        ("gyroscope", 1000.0),
+        ("accelerometer", 5000.0),
+    ],
 )
 def test_b1_refuses_impossible_state(field: str, value: float) -> None:
     a, b = memory_pair()
@@ -253,7 +261,9 @@ def test_z1_stand_in_refuses_non_finite_commands() -> None:
     plant = KinematicArmPlant(np.zeros(7))
     controller = Z1Controller(b, plant, clock)
     joints = (z1c.JointCmd(pos=SENTINEL),) + (z1c.JointCmd(),) * 6
-    frame = bytearray(z1c.encode_send_cmd(z1c.SendCmd(state=z1c.ArmFSM.JOINTCTRL, track=1, payload=z1c.JointCmds(joints))))
+    frame = bytearray(
+        z1c.encode_send_cmd(z1c.SendCmd(state=z1c.ArmFSM.JOINTCTRL, track=1, payload=z1c.JointCmds(joints)))
+    )
     fmt = "<d" if frame.find(struct.pack("<d", SENTINEL)) >= 0 else "<f"
     at = frame.find(struct.pack(fmt, SENTINEL))
     frame[at : at + struct.calcsize(fmt)] = struct.pack(fmt, math.nan)  # the Z1 protocol has no checksum

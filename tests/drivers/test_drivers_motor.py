@@ -96,7 +96,9 @@ def test_gom8010_stale_command_becomes_damping_and_silence_is_a_fault() -> None:
         motor.command(q=0.0)
 
 
-@pytest.mark.parametrize("error,kind", [(1, FaultKind.OVER_TEMPERATURE), (2, FaultKind.MOTOR_ERROR), (4, FaultKind.MOTOR_ERROR)])
+@pytest.mark.parametrize(
+    "error,kind", [(1, FaultKind.OVER_TEMPERATURE), (2, FaultKind.MOTOR_ERROR), (4, FaultKind.MOTOR_ERROR)]
+)
 def test_gom8010_error_codes_fault(error: int, kind: FaultKind) -> None:
     clock = SimClock()
     a, b = memory_pair()

@@ -45,10 +45,14 @@ def _fake_rs(width: int, height: int) -> types.ModuleType:
 
     class Profile:
         def get_device(self):  # type: ignore[no-untyped-def]
-            return types.SimpleNamespace(first_depth_sensor=lambda: types.SimpleNamespace(get_depth_scale=lambda: 0.001))
+            return types.SimpleNamespace(
+                first_depth_sensor=lambda: types.SimpleNamespace(get_depth_scale=lambda: 0.001)
+            )
 
         def get_stream(self, _):  # type: ignore[no-untyped-def]
-            return types.SimpleNamespace(as_video_stream_profile=lambda: types.SimpleNamespace(get_intrinsics=lambda: intr))
+            return types.SimpleNamespace(
+                as_video_stream_profile=lambda: types.SimpleNamespace(get_intrinsics=lambda: intr)
+            )
 
     class Pipeline:
         stopped = False

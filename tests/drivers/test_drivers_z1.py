@@ -23,7 +23,6 @@ from sim.standins import Z1Controller, Z1ControllerConfig
 Q0 = np.array([0.0, 1.0, -1.2, 0.3, 0.0, 0.0, -0.2])
 
 
-
 @pytest.fixture
 def sim_clock() -> SimClock:
     return SimClock()

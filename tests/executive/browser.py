@@ -30,9 +30,17 @@ def chromium() -> str:
 
 def _run(args: list[str], timeout: float = 60.0) -> subprocess.CompletedProcess[str]:
     with tempfile.TemporaryDirectory() as profile:  # a fresh profile: no state between tests
-        base = [chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
-                "--no-first-run", "--disable-extensions", "--disable-background-networking",
-                f"--user-data-dir={profile}"]
+        base = [
+            chromium(),
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--hide-scrollbars",
+            "--no-first-run",
+            "--disable-extensions",
+            "--disable-background-networking",
+            f"--user-data-dir={profile}",
+        ]
         return subprocess.run(base + args, capture_output=True, text=True, timeout=timeout)
 
 

@@ -48,7 +48,11 @@ class FakeBase:
     def integrate(self, dt: float) -> None:
         vx, vy, wz = self.cmd
         yaw = self.pose[2]
-        self.pose += [dt * (vx * math.cos(yaw) - vy * math.sin(yaw)), dt * (vx * math.sin(yaw) + vy * math.cos(yaw)), dt * wz]
+        self.pose += [
+            dt * (vx * math.cos(yaw) - vy * math.sin(yaw)),
+            dt * (vx * math.sin(yaw) + vy * math.cos(yaw)),
+            dt * wz,
+        ]
 
 
 class FakeArm:
@@ -86,12 +90,16 @@ class FakePerception:
         pass
 
     def query(self, positives: Any, negatives: Any = None) -> QueryResult:
-        return QueryResult(self.points, np.clip(1.0 - np.linalg.norm(self.points[:, :2] - [1.5, 0.0], axis=1) / 3, 0, 1))
+        return QueryResult(
+            self.points, np.clip(1.0 - np.linalg.norm(self.points[:, :2] - [1.5, 0.0], axis=1) / 3, 0, 1)
+        )
 
     def locate(self, text: str, negatives: Any = None, eps: Any = None, min_samples: Any = None) -> list:
         return []
 
-    def query_part(self, cluster: Any, part: str, negatives: Any = None, eps: float = 0.01, min_samples: Any = None) -> list:
+    def query_part(
+        self, cluster: Any, part: str, negatives: Any = None, eps: float = 0.01, min_samples: Any = None
+    ) -> list:
         return []
 
     def grid(self, affordances: Mapping[str, float] | None = None) -> SemanticGrid:
@@ -113,8 +121,13 @@ class FakeSession:
     def __init__(self) -> None:
         self.clock = SimClock()
         self.base = FakeBase()
-        self.ctx = RobotContext(base=self.base, arm=FakeArm(), head_camera=None,  # type: ignore[arg-type]
-                                perception=FakePerception(), clock=self.clock)
+        self.ctx = RobotContext(
+            base=self.base,
+            arm=FakeArm(),
+            head_camera=None,  # type: ignore[arg-type]
+            perception=FakePerception(),
+            clock=self.clock,
+        )
         self.description = "fake kinematic robot"
         self.closed = False
         self.stopped_with: str | None = None
@@ -195,8 +208,9 @@ class GradientCamera:
         rgb = np.zeros((48, 64, 3), np.uint8)
         rgb[..., 0] = (np.arange(64) * 4 + self.n * 7) % 256
         rgb[..., 2] = 200
-        return RGBDFrame(rgb, np.ones((48, 64), np.float32), self.intrinsics, np.eye(4), float(self.n) * 0.1,
-                         f"f{self.n}")
+        return RGBDFrame(
+            rgb, np.ones((48, 64), np.float32), self.intrinsics, np.eye(4), float(self.n) * 0.1, f"f{self.n}"
+        )
 
 
 class LookingDrive(Drive):

@@ -45,12 +45,29 @@ def test_rates_follow_the_papers_definitions() -> None:
     trials = [
         Trial("object", "kitchen", "a", 0, True, {"reached_target": True, "object_held": True}),
         Trial("object", "lab", "b", 1, False, {"reached_target": True, "object_held": False}, "4 grasp", "slipped"),
-        Trial("part:mug-handle", "kitchen", "c", 2, False, {"reached_target": False, "object_held": False,
-                                                            "part_held": False}, "2 navigate_to", "blocked"),
+        Trial(
+            "part:mug-handle",
+            "kitchen",
+            "c",
+            2,
+            False,
+            {"reached_target": False, "object_held": False, "part_held": False},
+            "2 navigate_to",
+            "blocked",
+        ),
         Trial("part:cart-bar", "lab", "d", 3, True, {"reached_target": True, "object_held": True, "part_held": True}),
         Trial("lawn", "parking_lot", "e", 4, True, {"reached_target": True}, lawn_fraction=0.02),
-        Trial("person", "lab", "f", 5, True, {"reached_target": True}, person_collisions=1, closest_person_m=0.9,
-              replans=7),
+        Trial(
+            "person",
+            "lab",
+            "f",
+            5,
+            True,
+            {"reached_target": True},
+            person_collisions=1,
+            closest_person_m=0.9,
+            replans=7,
+        ),
     ]
     summary = summarise(trials)
     assert summary["nav_success"] == 0.75
@@ -81,27 +98,38 @@ def _argument_error(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
     return capsys.readouterr().err
 
 
-@pytest.mark.parametrize(("argv", "message"), [
-    (["--ablation", "--backend", "projection"], "cannot run with --backend projection"),
-    (["--ablation", "--suite", "default", "--checkpoint", "nowhere.pt"], "--checkpoint: nowhere.pt: no such checkpoint file"),
-    (["--ablation", "--no-aux-checkpoint", "perception/geff/data/geff_small.pt"], "trained with the aux input"),
-    (["--ablation", "--checkpoint", "perception/geff/data/geff_small_noaux.pt"], "trained without the aux input"),
-    (["--checkpoint", "perception/geff/data/geff_small.pt"], "--checkpoint is for the geff backend"),
-    (["--backend", "geff", "--no-aux-checkpoint", "perception/geff/data/geff_small_noaux.pt"],
-     "--no-aux-checkpoint is only used by --ablation"),
-    (["--trials", "0"], "--trials must be >= 1"),
-    (["--jobs", "0"], "--jobs must be >= 1"),
-])
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--ablation", "--backend", "projection"], "cannot run with --backend projection"),
+        (
+            ["--ablation", "--suite", "default", "--checkpoint", "nowhere.pt"],
+            "--checkpoint: nowhere.pt: no such checkpoint file",
+        ),
+        (["--ablation", "--no-aux-checkpoint", "perception/geff/data/geff_small.pt"], "trained with the aux input"),
+        (["--ablation", "--checkpoint", "perception/geff/data/geff_small_noaux.pt"], "trained without the aux input"),
+        (["--checkpoint", "perception/geff/data/geff_small.pt"], "--checkpoint is for the geff backend"),
+        (
+            ["--backend", "geff", "--no-aux-checkpoint", "perception/geff/data/geff_small_noaux.pt"],
+            "--no-aux-checkpoint is only used by --ablation",
+        ),
+        (["--trials", "0"], "--trials must be >= 1"),
+        (["--jobs", "0"], "--jobs must be >= 1"),
+    ],
+)
 def test_bad_arguments_are_refused_with_a_message_before_any_trial(
-        capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, argv: list[str], message: str) -> None:
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, argv: list[str], message: str
+) -> None:
     monkeypatch.setattr(bench, "run_trial", lambda *a: pytest.fail("a trial ran despite bad arguments"))
     assert message in _argument_error(capsys, argv)
 
 
 def test_a_suite_without_the_table_two_worlds_cannot_ablate(
-        capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setitem(bench.SUITES, "lab_only", {"object": ("lab",), "part": (), "scene_change": 0, "lawn": 0,
-                                                   "person": 0})
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setitem(
+        bench.SUITES, "lab_only", {"object": ("lab",), "part": (), "scene_change": 0, "lawn": 0, "person": 0}
+    )
     assert "suite 'lab_only' has none" in _argument_error(capsys, ["--ablation", "--suite", "lab_only"])
 
 
@@ -113,12 +141,15 @@ def test_ablation_rates_pair_the_aux_object_trials_with_the_no_aux_reruns() -> N
         Trial(ABLATION_GROUP, "kitchen", "a [no aux]", 0, False, {"reached_target": False, "object_held": False}),
         Trial(ABLATION_GROUP, "meeting_room", "b [no aux]", 1, False, {"reached_target": True, "object_held": False}),
     ]
-    assert summarise_ablation(trials) == {"aux": {"nav_success": 1.0, "object_success": 0.5, "n": 2},
-                                          "no_aux": {"nav_success": 0.5, "object_success": 0.0, "n": 2}}
+    assert summarise_ablation(trials) == {
+        "aux": {"nav_success": 1.0, "object_success": 0.5, "n": 2},
+        "no_aux": {"nav_success": 0.5, "object_success": 0.0, "n": 2},
+    }
 
 
 def test_ablation_runs_each_table_two_trial_with_both_checkpoints_and_reports_them(
-        monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
     """The wiring of `--ablation`, with the missions replaced by a fake (full runs are the benchmark's)."""
     ran: list[tuple[str, str, int, dict]] = []  # type: ignore[type-arg]
 
@@ -137,8 +168,12 @@ def test_ablation_runs_each_table_two_trial_with_both_checkpoints_and_reports_th
     by_model = {g: sorted((w, s) for gg, w, s, _ in ran if gg == g) for g in ("object", ABLATION_GROUP)}
     assert by_model["object"] == by_model[ABLATION_GROUP]  # paired: same worlds, same seeds
     assert all(p["backend"] == "geff" for *_, p in ran)
-    assert summary["ablation"]["aux"] | {"checkpoint": None} == {"nav_success": 1.0, "object_success": 1.0, "n": 4,
-                                                                  "checkpoint": None}
+    assert summary["ablation"]["aux"] | {"checkpoint": None} == {
+        "nav_success": 1.0,
+        "object_success": 1.0,
+        "n": 4,
+        "checkpoint": None,
+    }
     assert summary["ablation"]["no_aux"]["object_success"] == 0.0
     assert summary["ablation"]["no_aux"]["checkpoint"].endswith("geff_small_noaux.pt")
     assert summary["object_success"] == 1.0 and summary["trials"] == 4  # headline rates: the aux run only
@@ -147,19 +182,33 @@ def test_ablation_runs_each_table_two_trial_with_both_checkpoints_and_reports_th
 
 
 def test_without_ablation_there_is_no_ablation_block_and_projection_is_the_default(
-        monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
-    monkeypatch.setattr(bench, "run_trial", lambda group, d, recipe, spec, seed, perception, *rest:
-                        Trial(group, recipe[1], d, seed, True, {"reached_target": True, "object_held": True,
-                                                                 "part_held": True}))
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    monkeypatch.setattr(
+        bench,
+        "run_trial",
+        lambda group, d, recipe, spec, seed, perception, *rest: Trial(
+            group, recipe[1], d, seed, True, {"reached_target": True, "object_held": True, "part_held": True}
+        ),
+    )
     monkeypatch.setattr(bench, "frame_to_answer", lambda perception, size: 0.1)
     summary = bench.main(["--suite", "quick", "--out", str(tmp_path / "r.json")])
     assert summary["backend"] == "projection" and "ablation" not in summary
-    assert {"nav_success", "object_success", "part_success", "overall_success", "scene_change_success",
-            "lawn_path_fraction", "person_collisions", "frame_to_answer_s"} <= set(summary)
+    assert {
+        "nav_success",
+        "object_success",
+        "part_success",
+        "overall_success",
+        "scene_change_success",
+        "lawn_path_fraction",
+        "person_collisions",
+        "frame_to_answer_s",
+    } <= set(summary)
 
 
 def test_only_runs_the_matching_trials_with_the_seeds_they_have_in_the_full_suite(
-        monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     ran: list[tuple[str, int]] = []
 
     def fake_trial(group, description, recipe, spec, seed, *rest):  # type: ignore[no-untyped-def]
@@ -177,7 +226,8 @@ def test_only_runs_the_matching_trials_with_the_seeds_they_have_in_the_full_suit
 
 
 def test_only_without_a_match_names_the_tasks_there_are(
-        capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
     monkeypatch.setattr(bench, "run_trial", lambda *a: pytest.fail("a trial ran despite bad arguments"))
     message = _argument_error(capsys, ["--only", "the moon"])
     assert "no trial matches" in message and "(kitchen)" in message
@@ -203,6 +253,7 @@ def test_the_person_walks_in_and_stops_on_the_robots_way_before_it_gets_there(se
 
 
 # --- belief against truth, and paraphrased queries ----------------------------------------------
+
 
 def test_belief_truth_agreement_counts_and_lists_the_successes_ground_truth_denies() -> None:
     trials = [

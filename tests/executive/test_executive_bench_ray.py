@@ -17,8 +17,10 @@ _WALL = {"wall_s", "startup_s"}
 
 def _jobs(max_time: float) -> list[tuple]:  # type: ignore[type-arg]
     plan = plan_trials("quick", trials=1, seed=0, procedural=0)[:2]
-    return [(group, description, recipe, spec, i, perception_config("projection"), None, None, max_time)
-            for i, (group, description, recipe, spec) in enumerate(plan)]
+    return [
+        (group, description, recipe, spec, i, perception_config("projection"), None, None, max_time)
+        for i, (group, description, recipe, spec) in enumerate(plan)
+    ]
 
 
 def _outcome(trial: Trial) -> dict:  # type: ignore[type-arg]
@@ -39,9 +41,11 @@ def test_two_trials_on_a_local_ray_instance_match_the_in_process_run() -> None:
 
 
 def test_timing_summary_takes_medians_and_skips_trials_that_never_ran() -> None:
-    trials = [Trial("object", "lab", "a", 0, elapsed_s=10.0, wall_s=5.0, startup_s=2.0),
-              Trial("object", "lab", "b", 1, elapsed_s=30.0, wall_s=5.0, startup_s=4.0),
-              Trial("object", "lab", "c", 2, elapsed_s=20.0, wall_s=5.0, startup_s=3.0),
-              Trial("object", "lab", "d", 3, reason="RuntimeError: broke before the first tick")]
+    trials = [
+        Trial("object", "lab", "a", 0, elapsed_s=10.0, wall_s=5.0, startup_s=2.0),
+        Trial("object", "lab", "b", 1, elapsed_s=30.0, wall_s=5.0, startup_s=4.0),
+        Trial("object", "lab", "c", 2, elapsed_s=20.0, wall_s=5.0, startup_s=3.0),
+        Trial("object", "lab", "d", 3, reason="RuntimeError: broke before the first tick"),
+    ]
     assert timing_summary(trials) == {"real_time_factor": 4.0, "startup_s": 3.0}
     assert timing_summary([]) == {"real_time_factor": None, "startup_s": None}

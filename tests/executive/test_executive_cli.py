@@ -33,7 +33,9 @@ def test_validate_prints_ok_for_good_files_and_exits_zero(tmp_path, capsys) -> N
 
 
 def test_validate_reports_every_error_of_every_file_as_file_line_field_message(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
-    bad = write(tmp_path, "bad.yaml", GOOD.replace("target: table", "targte: table").replace("grasp:", "grasp: {method: x}"))
+    bad = write(
+        tmp_path, "bad.yaml", GOOD.replace("target: table", "targte: table").replace("grasp:", "grasp: {method: x}")
+    )
     binary = tmp_path / "bin.yaml"
     binary.write_bytes(b"\x00\x01\x02")
     good = write(tmp_path, "good.yaml", GOOD)
@@ -60,7 +62,13 @@ def test_task_dry_run_prints_the_mission_yaml_it_would_run(capsys) -> None:  # t
     data = yaml.safe_load(capsys.readouterr().out)
     assert data["world"] == "kitchen"
     assert [next(iter(s)) for s in data["steps"]] == [
-        "explore", "navigate_to", "search_object", "wrist_multiview", "part_query", "grasp"]
+        "explore",
+        "navigate_to",
+        "search_object",
+        "wrist_multiview",
+        "part_query",
+        "grasp",
+    ]
     assert data["steps"][4]["part_query"]["part"] == "handle"
 
 

@@ -53,13 +53,20 @@ def test_an_invalid_mission_or_task_is_invalid_input(tmp_path: Path, capsys) -> 
 
 
 def _fake_result(outcome: str) -> RunResult:
-    return RunResult(success=outcome == "success", reason=None if outcome == "success" else outcome, elapsed=1.0,
-                     wall_s=0.1, ticks=10, phases=[PhaseResult(0, "navigate_to", "success", 1, 0.0, 1.0)],
-                     outcome=outcome)
+    return RunResult(
+        success=outcome == "success",
+        reason=None if outcome == "success" else outcome,
+        elapsed=1.0,
+        wall_s=0.1,
+        ticks=10,
+        phases=[PhaseResult(0, "navigate_to", "success", 1, 0.0, 1.0)],
+        outcome=outcome,
+    )
 
 
-@pytest.mark.parametrize("outcome,code", [("success", 0), ("failure", 1), ("timeout", 1), ("exception", 1),
-                                          ("preempted", 130)])
+@pytest.mark.parametrize(
+    "outcome,code", [("success", 0), ("failure", 1), ("timeout", 1), ("exception", 1), ("preempted", 130)]
+)
 def test_the_exit_status_says_how_the_run_ended(tmp_path: Path, monkeypatch, outcome: str, code: int) -> None:  # type: ignore[no-untyped-def]
     import executive.runner as runner
 
@@ -88,8 +95,9 @@ def test_ctrl_c_outside_a_run_exits_130(monkeypatch, capsys) -> None:  # type: i
     assert main(["validate", "x.yaml"]) == 130
 
 
-@pytest.mark.parametrize("argv,level", [([], logging.INFO), (["-q"], logging.WARNING), (["-v"], logging.DEBUG),
-                                        (["-vv"], logging.DEBUG)])
+@pytest.mark.parametrize(
+    "argv,level", [([], logging.INFO), (["-q"], logging.WARNING), (["-v"], logging.DEBUG), (["-vv"], logging.DEBUG)]
+)
 def test_v_and_q_set_the_logging_level_before_or_after_the_command(tmp_path: Path, argv, level, capsys) -> None:  # type: ignore[no-untyped-def]
     good = _mission_file(tmp_path)
     for args in (argv + ["validate", good], ["validate", good] + argv):
@@ -163,8 +171,10 @@ def test_a_tick_that_takes_long_still_gets_a_line(caplog) -> None:  # type: igno
 @pytest.mark.slow
 def test_quiet_keeps_the_text_models_loading_bar_off_stderr() -> None:
     """The sentence-transformers load draws tqdm's "Loading weights" unless geff's logging is set."""
-    code = ("from executive.logs import configure; configure(-1);"
-            "from perception.text import sentence_transformer_encoder as s; print(s().dim)")
+    code = (
+        "from executive.logs import configure; configure(-1);"
+        "from perception.text import sentence_transformer_encoder as s; print(s().dim)"
+    )
     env = {**os.environ, "PYTHONPATH": str(ROOT), "HF_HUB_OFFLINE": "1"}
     env.pop("HF_HUB_DISABLE_PROGRESS_BARS", None)
     env.pop("TQDM_DISABLE", None)

@@ -95,8 +95,11 @@ def test_ctrl_c_mid_mission_leaves_the_robot_stopped_and_the_log_whole(tmp_path:
 def test_the_missions_start_pose_places_the_robot_in_the_simulator(tmp_path: Path) -> None:
     from executive.mission_loader import parse_mission
 
-    mission = parse_mission("name: start\nworld: kitchen\nstart: {x: 3.0, y: 1.5, yaw: 57.29578}\n"
-                            "steps:\n  - explore: {until: dining table}\n", "start.yaml")
+    mission = parse_mission(
+        "name: start\nworld: kitchen\nstart: {x: 3.0, y: 1.5, yaw: 57.29578}\n"
+        "steps:\n  - explore: {until: dining table}\n",
+        "start.yaml",
+    )
     result = run_mission(mission, config(tmp_path, max_time=0.2, write_pictures=False))
     assert result.outcome == "timeout"
     x, y, yaw = result.trajectory[0]
@@ -106,8 +109,17 @@ def test_the_missions_start_pose_places_the_robot_in_the_simulator(tmp_path: Pat
 def test_the_readme_command_runs_in_the_kitchen_and_ends_with_the_reports_location(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
     from executive.cli import main
 
-    code = main(["task", "grasp the mug by its handle on the kitchen counter", "--report", str(tmp_path / "demo"),
-                 "--max-time", "1", "--quiet"])
+    code = main(
+        [
+            "task",
+            "grasp the mug by its handle on the kitchen counter",
+            "--report",
+            str(tmp_path / "demo"),
+            "--max-time",
+            "1",
+            "--quiet",
+        ]
+    )
     out = capsys.readouterr().out.strip().splitlines()
     assert code == 1  # one simulated second is not enough to grasp anything
     assert out[-1] == f"report: {tmp_path / 'demo' / 'report.json'}"

@@ -25,9 +25,17 @@ def test_a_fault_spec_parses_into_both_directions_config() -> None:
 
 @pytest.mark.parametrize(
     "text,message",
-    [("loss=2", "must be in"), ("loss=nan", "must be in"), ("delay=fast", "duration"), ("jitter=1", "unknown key"),
-     ("loss", "key=value"), ("", "no fault"), ("delay=10s", "at most"), ("loss=0.1,loss=0.2", "twice"),
-     ("delay=9-2ms", "low end")],
+    [
+        ("loss=2", "must be in"),
+        ("loss=nan", "must be in"),
+        ("delay=fast", "duration"),
+        ("jitter=1", "unknown key"),
+        ("loss", "key=value"),
+        ("", "no fault"),
+        ("delay=10s", "at most"),
+        ("loss=0.1,loss=0.2", "twice"),
+        ("delay=9-2ms", "low end"),
+    ],
 )
 def test_a_bad_fault_spec_names_the_bad_item(text: str, message: str) -> None:
     with pytest.raises(FaultSpecError, match=message):
@@ -105,7 +113,9 @@ def test_bench_missions_passes_its_faults_to_every_trial(monkeypatch: pytest.Mon
 
     monkeypatch.setattr(SimSession, "open", staticmethod(no_session))
     monkeypatch.setattr(bench, "frame_to_answer", lambda perception, size: 0.1)
-    summary = bench.main(["--suite", "quick", "--only", "parking lot", "--faults", "loss=0.1", "--out", str(tmp_path / "r.json")])
+    summary = bench.main(
+        ["--suite", "quick", "--only", "parking lot", "--faults", "loss=0.1", "--out", str(tmp_path / "r.json")]
+    )
     assert seen and set(seen) == {"loss=0.1"} and summary["faults"] == "loss=0.1"
     with pytest.raises(SystemExit):
         bench.main(["--faults", "loss=3", "--out", str(tmp_path / "r.json")])

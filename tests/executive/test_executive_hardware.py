@@ -34,8 +34,9 @@ def test_a_robot_config_gives_addresses_ports_and_camera_poses(tmp_path: Path) -
 
 def test_robot_config_errors_name_file_line_and_field(tmp_path: Path) -> None:
     path = tmp_path / "robot.yaml"
-    path.write_text(ROBOT.replace("192.168.123.220:8082", "nowhere").replace("serial:", "serail:")
-                    .replace("  head:", "  hed:"))
+    path.write_text(
+        ROBOT.replace("192.168.123.220:8082", "nowhere").replace("serial:", "serail:").replace("  head:", "  hed:")
+    )
     with pytest.raises(MissionError) as info:
         load_robot_config(path)
     text = str(info.value)

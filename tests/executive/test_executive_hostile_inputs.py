@@ -79,8 +79,10 @@ def test_validate_refuses_a_deeply_nested_world(tmp_path, capsys) -> None:  # ty
 
 def test_a_bad_world_file_is_reported_with_its_own_line(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
     world = tmp_path / "w.yaml"
-    world.write_text("name: w\nbounds: [[0, 0], [5, 5]]\nrobot_start: [1, 1, 0]\n"
-                     "receptacles:\n  - {name: t, kind: table, label: dining table, pose: [2, 2, 0], size: [1, 1]}\n")
+    world.write_text(
+        "name: w\nbounds: [[0, 0], [5, 5]]\nrobot_start: [1, 1, 0]\n"
+        "receptacles:\n  - {name: t, kind: table, label: dining table, pose: [2, 2, 0], size: [1, 1]}\n"
+    )
     code, _, err = _validate(capsys, _mission_file(tmp_path, str(world)))
     assert code == 2 and f"{world}:5: receptacles" in err
 
@@ -128,9 +130,12 @@ def test_validate_goes_on_after_a_task_too_long_for_the_mission(tmp_path, capsys
 
 @pytest.mark.parametrize(
     "extra,field",
-    [("rate_hz: 1e-300", "rate_hz"), ("timeouts: {grasp: 1e-300}", "timeouts.grasp"),
-     ("perception: {grid: {resolution: 1e-6}}", "perception.grid.resolution"),
-     ("perception: {projection: {voxel_size: 1e-9}}", "perception.projection.voxel_size")],
+    [
+        ("rate_hz: 1e-300", "rate_hz"),
+        ("timeouts: {grasp: 1e-300}", "timeouts.grasp"),
+        ("perception: {grid: {resolution: 1e-6}}", "perception.grid.resolution"),
+        ("perception: {projection: {voxel_size: 1e-9}}", "perception.projection.voxel_size"),
+    ],
 )
 def test_absurd_numbers_are_refused(extra: str, field: str) -> None:
     with pytest.raises(MissionError) as info:
@@ -156,9 +161,14 @@ def test_nan_and_inf_are_refused_as_such(value: str) -> None:
 
 @pytest.mark.parametrize(
     "flags,message",
-    [(["--rate", "-5"], "--rate -5.0"), (["--rate", "nan"], "--rate nan"), (["--seed", "-7"], "--seed -7"),
-     (["--world", "atlantis"], "unknown world 'atlantis'"), (["--max-time", "nan"], "--max-time nan"),
-     (["--max-time", "-1"], "--max-time -1.0")],
+    [
+        (["--rate", "-5"], "--rate -5.0"),
+        (["--rate", "nan"], "--rate nan"),
+        (["--seed", "-7"], "--seed -7"),
+        (["--world", "atlantis"], "unknown world 'atlantis'"),
+        (["--max-time", "nan"], "--max-time nan"),
+        (["--max-time", "-1"], "--max-time -1.0"),
+    ],
 )
 def test_run_overrides_go_through_the_same_validation(tmp_path, capsys, no_run, flags, message) -> None:  # type: ignore[no-untyped-def]
     code = main(["run", _mission_file(tmp_path, "kitchen"), *flags])
@@ -183,8 +193,9 @@ def test_max_time_is_enforced_inside_a_step() -> None:
     from executive.runner import RunConfig, run_mission
 
     mission = parse_mission("name: slow\nrate_hz: 0.1\nsteps:\n  - navigate_to: {target: table}\n", "m.yaml")
-    result = run_mission(mission, RunConfig(progress=False, max_time=2.0), session=FakeSession(),
-                         make_step=DriveSteps(distance=50.0))
+    result = run_mission(
+        mission, RunConfig(progress=False, max_time=2.0), session=FakeSession(), make_step=DriveSteps(distance=50.0)
+    )
     assert result.outcome == "timeout" and result.elapsed <= 2.0 + 0.1 + 1e-9  # 0.1 s: the fake's safe stop
 
 
@@ -193,8 +204,11 @@ def test_max_time_is_enforced_inside_a_step() -> None:
 
 @pytest.mark.parametrize(
     "text",
-    ["pick up the " + "x" * 250, "pick up the " + " ".join(["abcdefghij" * 4] * 6),
-     "go to the dining table and stay off " + " and ".join(f"area{i}" for i in range(20))],
+    [
+        "pick up the " + "x" * 250,
+        "pick up the " + " ".join(["abcdefghij" * 4] * 6),
+        "go to the dining table and stay off " + " and ".join(f"area{i}" for i in range(20)),
+    ],
 )
 def test_task_size_errors_are_task_errors(capsys, no_run, text: str) -> None:  # type: ignore[no-untyped-def]
     code = main(["task", text])
@@ -204,11 +218,13 @@ def test_task_size_errors_are_task_errors(capsys, no_run, text: str) -> None:  #
 
 @pytest.mark.parametrize(
     "text,reason",
-    [("go to the lawn and stay off the lawn", "also an area to avoid"),
-     ("fetch the banana from the dining table and stay off the dining table", "also an area to avoid"),
-     ("grasp the person by the neck", "never grasps people"),
-     ("pick up the lawn", "region of ground"),
-     ("pick up the thing", "does not say what")],
+    [
+        ("go to the lawn and stay off the lawn", "also an area to avoid"),
+        ("fetch the banana from the dining table and stay off the dining table", "also an area to avoid"),
+        ("grasp the person by the neck", "never grasps people"),
+        ("pick up the lawn", "region of ground"),
+        ("pick up the thing", "does not say what"),
+    ],
 )
 def test_nonsense_tasks_are_refused_with_the_reason(capsys, no_run, text: str, reason: str) -> None:  # type: ignore[no-untyped-def]
     code = main(["task", text, "--world", "parking_lot" if "lawn" in text else "kitchen"])
@@ -257,6 +273,7 @@ def test_a_time_limit_inside_a_cycle_still_ends_the_run() -> None:
     from executive.runner import RunConfig, run_mission
 
     mission = parse_mission("name: cycles\nrate_hz: 10\nsteps:\n  - navigate_to: {target: table}\n", "m.yaml")
-    result = run_mission(mission, RunConfig(progress=False, max_time=6.0), session=_CycleSession(),
-                         make_step=DriveSteps(distance=50.0))
+    result = run_mission(
+        mission, RunConfig(progress=False, max_time=6.0), session=_CycleSession(), make_step=DriveSteps(distance=50.0)
+    )
     assert result.outcome == "timeout" and 5.9 <= result.elapsed <= 6.2

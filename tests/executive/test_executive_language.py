@@ -13,26 +13,37 @@ from executive.mission_loader import mission_to_yaml, parse_mission
 @pytest.mark.parametrize(
     ("text", "fields"),
     [
-        ("pick up the screwdriver by its grip from the workbench",
-         {"intent": "grasp", "object": "screwdriver", "part": "grip", "receptacle": "workbench"}),
+        (
+            "pick up the screwdriver by its grip from the workbench",
+            {"intent": "grasp", "object": "screwdriver", "part": "grip", "receptacle": "workbench"},
+        ),
         ("go to the printer and stay off the lawn", {"intent": "navigate", "target": "printer", "avoid": ["lawn"]}),
         ("grasp the mug by the handle", {"intent": "grasp", "object": "mug", "part": "handle"}),
-        ("grasp the mug by its handle on the kitchen counter",
-         {"intent": "grasp", "object": "mug", "part": "handle", "receptacle": "kitchen counter"}),
+        (
+            "grasp the mug by its handle on the kitchen counter",
+            {"intent": "grasp", "object": "mug", "part": "handle", "receptacle": "kitchen counter"},
+        ),
         ("fetch the red apple from the table", {"intent": "grasp", "object": "red apple", "receptacle": "table"}),
-        ("Please pick the mug up from the table, by the handle.",
-         {"intent": "grasp", "object": "mug", "part": "handle", "receptacle": "table"}),
+        (
+            "Please pick the mug up from the table, by the handle.",
+            {"intent": "grasp", "object": "mug", "part": "handle", "receptacle": "table"},
+        ),
         ("grab the cart by its bar", {"intent": "grasp", "object": "cart", "part": "bar"}),
         ("grasp the handle of the mug", {"intent": "grasp", "object": "mug", "part": "handle"}),
         ("grasp the mug's handle", {"intent": "grasp", "object": "mug", "part": "handle"}),
         ("go to the table and pick up the mug", {"intent": "grasp", "object": "mug", "receptacle": "table"}),
-        ("navigate to the car without crossing the lawn and the road",
-         {"intent": "navigate", "target": "car", "avoid": ["lawn", "road"]}),
+        (
+            "navigate to the car without crossing the lawn and the road",
+            {"intent": "navigate", "target": "car", "avoid": ["lawn", "road"]},
+        ),
         ("avoid the lawn and go to the printer", {"intent": "navigate", "target": "printer", "avoid": ["lawn"]}),
         ("find the blue bottle on the desk", {"intent": "find", "object": "blue bottle", "receptacle": "desk"}),
         ("bring me the hand lotion", {"intent": "grasp", "object": "hand lotion"}),
         ("head over to the kitchen counter", {"intent": "navigate", "target": "kitchen counter"}),
-        ("could you please grab me the cup from the shelf", {"intent": "grasp", "object": "cup", "receptacle": "shelf"}),
+        (
+            "could you please grab me the cup from the shelf",
+            {"intent": "grasp", "object": "cup", "receptacle": "shelf"},
+        ),
         ("hand me the wrench by its handle", {"intent": "grasp", "object": "wrench", "part": "handle"}),
         ("go back to the desk, avoiding the carpet", {"intent": "navigate", "target": "desk", "avoid": ["carpet"]}),
     ],
@@ -57,7 +68,11 @@ def test_a_part_task_becomes_the_full_part_level_pipeline() -> None:
 
 def test_object_level_and_navigation_only_tasks_have_no_part_steps() -> None:
     assert mission_from_task("fetch the red apple from the table").step_names() == [
-        "explore", "navigate_to", "search_object", "grasp"]
+        "explore",
+        "navigate_to",
+        "search_object",
+        "grasp",
+    ]
     nav = mission_from_task("go to the printer and stay off the lawn")
     assert nav.step_names() == ["explore", "navigate_to"]
     assert nav.steps[1].navigate_to.avoid == ["lawn"]
@@ -82,7 +97,9 @@ def test_the_dry_run_yaml_is_a_valid_mission_file_with_the_same_steps() -> None:
     ],
 )
 def test_text_it_cannot_understand_says_what_it_understood_and_how_to_phrase_it(
-    text: str, understood: dict, why: str  # type: ignore[type-arg]
+    text: str,
+    understood: dict,
+    why: str,  # type: ignore[type-arg]
 ) -> None:
     with pytest.raises(TaskParseError) as info:
         parse_task(text)
@@ -172,8 +189,33 @@ def test_arbitrary_text_never_crashes_the_parser(text: str) -> None:
         assert parsed.mission is not None and parsed.mission.steps
 
 
-words = st.sampled_from(["grasp", "the", "mug", "by", "its", "handle", "on", "table", "and", "stay", "off",
-                         "lawn", "go", "to", "pick", "up", "from", ",", "of", "'s", "please", "avoid", "then"])
+words = st.sampled_from(
+    [
+        "grasp",
+        "the",
+        "mug",
+        "by",
+        "its",
+        "handle",
+        "on",
+        "table",
+        "and",
+        "stay",
+        "off",
+        "lawn",
+        "go",
+        "to",
+        "pick",
+        "up",
+        "from",
+        ",",
+        "of",
+        "'s",
+        "please",
+        "avoid",
+        "then",
+    ]
+)
 
 
 @settings(max_examples=300, deadline=None)

@@ -36,10 +36,13 @@ def _start_run(page: LivePage, pace_s: float, wait_for_page: bool = False) -> tu
     def run() -> None:
         session = FakeSession()
         session.ctx.head_camera = GradientCamera()
-        out["result"] = run_mission(parse_mission(MISSION, "m.yaml"),
-                                    RunConfig(progress=False, watchers=[page]), session=session,
-                                    make_step=looking_steps(failing={"grasp": "nothing to grasp"}),
-                                    on_tick=pace)
+        out["result"] = run_mission(
+            parse_mission(MISSION, "m.yaml"),
+            RunConfig(progress=False, watchers=[page]),
+            session=session,
+            make_step=looking_steps(failing={"grasp": "nothing to grasp"}),
+            on_tick=pace,
+        )
 
     thread = threading.Thread(target=run, daemon=True)
     thread.start()

@@ -89,7 +89,11 @@ def test_task_or_steps_but_not_both_nor_neither() -> None:
     [
         (["navigate_to: {target: table}", "part_query: {part: handle}"], "steps[1].part_query", "object located"),
         (["navigate_to: {target: table}", "grasp:"], "steps[1].grasp", "nothing located"),
-        (["search_object: {object: mug}", "navigate_to: {target: sink}", "grasp:"], "steps[2].grasp", "nothing located"),
+        (
+            ["search_object: {object: mug}", "navigate_to: {target: sink}", "grasp:"],
+            "steps[2].grasp",
+            "nothing located",
+        ),
         (["wrist_multiview: {views: 2}"], "steps[0].wrist_multiview", "object located"),
     ],
 )
@@ -116,8 +120,11 @@ def test_a_task_text_is_parsed_into_steps_at_load_time() -> None:
         (b"name: \xff\xfe\n", "UTF-8"),
         ("[" * 50_000, "nesting deeper"),
         ("a:\n" + "".join("  " * i + f"k{i}:\n" for i in range(1, 60)), "nesting deeper"),
-        ("a: &a [x,x,x,x,x,x,x,x,x,x]\nb: &b [*a,*a,*a,*a,*a,*a,*a,*a,*a,*a]\nc: &c [*b,*b,*b,*b,*b,*b,*b,*b,*b,*b]\n"
-         "d: &d [*c,*c,*c,*c,*c,*c,*c,*c,*c,*c]\ne: [*d,*d,*d,*d,*d,*d,*d,*d,*d,*d]\n", "alias bomb"),
+        (
+            "a: &a [x,x,x,x,x,x,x,x,x,x]\nb: &b [*a,*a,*a,*a,*a,*a,*a,*a,*a,*a]\nc: &c [*b,*b,*b,*b,*b,*b,*b,*b,*b,*b]\n"
+            "d: &d [*c,*c,*c,*c,*c,*c,*c,*c,*c,*c]\ne: [*d,*d,*d,*d,*d,*d,*d,*d,*d,*d]\n",
+            "alias bomb",
+        ),
         ("name: a\nname: b\n", "duplicate key"),
         ("x: !!python/object/apply:os.system [ls]\n", "unsupported YAML value"),
         ("name: [unclosed\n", "syntax error"),
@@ -216,13 +223,23 @@ def test_arbitrary_input_only_ever_raises_mission_error(raw) -> None:  # type: i
 
 
 yaml_scalars = st.one_of(st.none(), st.booleans(), st.integers(-5, 5), texts, st.floats(allow_nan=False, width=32))
-yaml_values = st.recursive(yaml_scalars, lambda inner: st.one_of(st.lists(inner, max_size=3),
-                                                                 st.dictionaries(texts, inner, max_size=3)), max_leaves=12)
+yaml_values = st.recursive(
+    yaml_scalars,
+    lambda inner: st.one_of(st.lists(inner, max_size=3), st.dictionaries(texts, inner, max_size=3)),
+    max_leaves=12,
+)
 
 
 @settings(max_examples=100, deadline=None)
-@given(st.dictionaries(st.sampled_from(["name", "world", "perception", "task", "steps", "retries", "timeouts",
-                                         "seed", "start", "bogus"]), yaml_values, max_size=6))
+@given(
+    st.dictionaries(
+        st.sampled_from(
+            ["name", "world", "perception", "task", "steps", "retries", "timeouts", "seed", "start", "bogus"]
+        ),
+        yaml_values,
+        max_size=6,
+    )
+)
 def test_structurally_random_missions_get_located_errors(data) -> None:  # type: ignore[no-untyped-def]
     import yaml
 

@@ -10,8 +10,15 @@ from executive.mission import step_name
 from executive.mission_loader import load_mission
 
 MISSIONS = sorted((Path(__file__).resolve().parents[2] / "missions").glob("*.yaml"))
-PAPER_EXPERIMENTS = {"fetch_banana", "mug_by_handle", "tool_by_grip", "cart_by_bar", "lawn_navigation",
-                     "scene_change", "person_walks_in"}
+PAPER_EXPERIMENTS = {
+    "fetch_banana",
+    "mug_by_handle",
+    "tool_by_grip",
+    "cart_by_bar",
+    "lawn_navigation",
+    "scene_change",
+    "person_walks_in",
+}
 
 
 def test_there_is_an_example_for_each_of_the_papers_experiments() -> None:

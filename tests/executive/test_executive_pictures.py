@@ -37,7 +37,7 @@ def test_dot_has_one_node_per_behaviour_even_with_colons_in_names() -> None:
     tree = _tree()
     names = [n.name for n in tree.root.iterate()]
     assert "explore:LookLeft" in names and "explore:LookRight" in names
-    graph, = pydot.graph_from_dot_data(tree_to_dot(tree.root))
+    (graph,) = pydot.graph_from_dot_data(tree_to_dot(tree.root))
     nodes = [n for n in graph.get_nodes() if n.get_name() not in ("node", "edge", "graph")]
     assert len(nodes) == len(names)
     labels = [n.get("label").strip('"').split(" ", 1)[-1].replace("\\n", " ") for n in nodes]
@@ -47,15 +47,23 @@ def test_dot_has_one_node_per_behaviour_even_with_colons_in_names() -> None:
 
 
 def test_dot_quotes_quotes_and_backslashes_in_names() -> None:
-    root = py_trees.composites.Sequence('say "hi" \\ now: x', memory=True,
-                                        children=[py_trees.behaviours.Success("a:b")])
-    graph, = pydot.graph_from_dot_data(tree_to_dot(root))
+    root = py_trees.composites.Sequence(
+        'say "hi" \\ now: x', memory=True, children=[py_trees.behaviours.Success("a:b")]
+    )
+    (graph,) = pydot.graph_from_dot_data(tree_to_dot(root))
     assert len([n for n in graph.get_nodes() if re.fullmatch(r"n\d+", n.get_name())]) == 2
 
 
 def test_the_status_dot_fills_each_node_by_its_status() -> None:
-    root = py_trees.composites.Sequence("root", memory=True, children=[
-        py_trees.behaviours.Success("ok"), py_trees.behaviours.Failure("bad"), py_trees.behaviours.Success("never")])
+    root = py_trees.composites.Sequence(
+        "root",
+        memory=True,
+        children=[
+            py_trees.behaviours.Success("ok"),
+            py_trees.behaviours.Failure("bad"),
+            py_trees.behaviours.Success("never"),
+        ],
+    )
     root.tick_once()
     text = status_dot(root)
     fills = dict(re.findall(r'label="([^"]+)", shape=\w+, fillcolor="(#[0-9a-f]+)"', text))
@@ -66,8 +74,9 @@ def test_the_status_dot_fills_each_node_by_its_status() -> None:
 
 def test_the_tree_svg_shows_statuses_as_fills_and_never_cuts_a_label(tmp_path: Path) -> None:
     long_name = "ThisIsAVeryLongBehaviourNameThatUsedToBeCut:WithASuffix"
-    root = py_trees.composites.Sequence("root", memory=True, children=[
-        py_trees.behaviours.Success("ok"), py_trees.behaviours.Running(long_name)])
+    root = py_trees.composites.Sequence(
+        "root", memory=True, children=[py_trees.behaviours.Success("ok"), py_trees.behaviours.Running(long_name)]
+    )
     root.tick_once()
     out = tmp_path / "t.svg"
     draw_tree_svg(root, str(out))
@@ -94,7 +103,7 @@ def _cluster(label: str, lo: list[float], hi: list[float]) -> Cluster:
 
 
 def _pixels_of(image: np.ndarray, colour: str, tol: float = 0.06) -> int:
-    rgb = np.array([int(colour[i:i + 2], 16) / 255 for i in (1, 3, 5)])
+    rgb = np.array([int(colour[i : i + 2], 16) / 255 for i in (1, 3, 5)])
     return int((np.abs(image[..., :3] - rgb).max(axis=-1) < tol).sum())
 
 
@@ -108,17 +117,39 @@ def test_the_map_has_a_legend_entry_for_every_layer_and_draws_them(tmp_path: Pat
     T = np.eye(4)
     T[:2, 3] = [3.0, 2.0]
     layers = MapLayers(
-        grid=grid, impassable=lethal, avoided=avoided, avoid_texts=["lawn"], query="mug",
-        points=np.array([[1.0, 1.0, 0.5], [1.1, 1.0, 0.5]]), scores=np.array([0.9, 0.2]),
-        driven=np.array([[0.0, 0.0, 0.0], [1.0, 0.5, 0.2], [2.0, 1.0, 0.3]]), planned=np.array([[2.0, 1.0], [3.0, 2.0]]),
-        goal=T, viewpoints=[Viewpoint("frontier", 1.0, 3.0, None, 1.0), Viewpoint("search_view", 2.5, 2.0, 0.5, 9.0)],
-        clusters={"receptacle": _cluster("table", [2.5, 2.5], [3.5, 3.0]), "object": _cluster("mug", [3.0, 2.6], [3.1, 2.7])},
-        grasp=T)
+        grid=grid,
+        impassable=lethal,
+        avoided=avoided,
+        avoid_texts=["lawn"],
+        query="mug",
+        points=np.array([[1.0, 1.0, 0.5], [1.1, 1.0, 0.5]]),
+        scores=np.array([0.9, 0.2]),
+        driven=np.array([[0.0, 0.0, 0.0], [1.0, 0.5, 0.2], [2.0, 1.0, 0.3]]),
+        planned=np.array([[2.0, 1.0], [3.0, 2.0]]),
+        goal=T,
+        viewpoints=[Viewpoint("frontier", 1.0, 3.0, None, 1.0), Viewpoint("search_view", 2.5, 2.0, 0.5, 9.0)],
+        clusters={
+            "receptacle": _cluster("table", [2.5, 2.5], [3.5, 3.0]),
+            "object": _cluster("mug", [3.0, 2.6], [3.1, 2.7]),
+        },
+        grasp=T,
+    )
     out = tmp_path / "map.png"
     labels = draw_layers(out, layers, "t")
     joined = " | ".join(labels)
-    for words in ("darker = costlier", "impassable", "avoided: lawn", "driven", "planned", "goal",
-                  "exploration viewpoints", "object-search viewpoints", "receptacle: table", "object: mug", "grasp"):
+    for words in (
+        "darker = costlier",
+        "impassable",
+        "avoided: lawn",
+        "driven",
+        "planned",
+        "goal",
+        "exploration viewpoints",
+        "object-search viewpoints",
+        "receptacle: table",
+        "object: mug",
+        "grasp",
+    ):
         assert words in joined, (words, labels)
     image = matplotlib.image.imread(out)
     assert _pixels_of(image, COLOURS["impassable"]) > 200  # the lethal band, in its own colour
@@ -129,15 +160,20 @@ def test_the_map_has_a_legend_entry_for_every_layer_and_draws_them(tmp_path: Pat
 
 def test_no_legend_entry_for_a_layer_that_is_not_there(tmp_path: Path) -> None:
     grid = _grid()
-    labels = draw_layers(tmp_path / "m.png", MapLayers(grid=grid, impassable=np.zeros(grid.shape, bool),
-                                                       avoided=np.zeros(grid.shape, bool)))
+    labels = draw_layers(
+        tmp_path / "m.png",
+        MapLayers(grid=grid, impassable=np.zeros(grid.shape, bool), avoided=np.zeros(grid.shape, bool)),
+    )
     assert not any("impassable" in label or "avoided" in label for label in labels)
 
 
 def test_viewpoints_come_from_the_skills_log_events() -> None:
-    events = [{"event": "frontier", "t": 1.0, "goal": [1.0, 2.0]},
-              {"event": "object_approach", "t": 5.0, "goal": [3.0, 1.0, 1.57], "kind": "standoff"},
-              {"event": "object_approach", "t": 6.0, "kind": "nudge"},
-              {"event": "base_goal", "t": 2.0, "goal": [4.0, 4.0, 0.0]}, {"event": "status", "t": 0.0}]
+    events = [
+        {"event": "frontier", "t": 1.0, "goal": [1.0, 2.0]},
+        {"event": "object_approach", "t": 5.0, "goal": [3.0, 1.0, 1.57], "kind": "standoff"},
+        {"event": "object_approach", "t": 6.0, "kind": "nudge"},
+        {"event": "base_goal", "t": 2.0, "goal": [4.0, 4.0, 0.0]},
+        {"event": "status", "t": 0.0},
+    ]
     kinds = [(v.kind, v.x, v.y) for v in viewpoints_from(events)]
     assert kinds == [("frontier", 1.0, 2.0), ("search_view", 3.0, 1.0), ("nav_goal", 4.0, 4.0)]

@@ -25,8 +25,14 @@ EXAMPLE = Path(__file__).resolve().parents[2] / "docs" / "examples" / "geff_face
 def _geff(args: list[str], pythonpath: Path, timeout: float = 600) -> subprocess.CompletedProcess[str]:
     path = os.pathsep.join(p for p in (str(pythonpath), os.environ.get("PYTHONPATH", "")) if p)
     env = {**os.environ, "PYTHONPATH": path, "HF_HUB_OFFLINE": "1"}
-    return subprocess.run([sys.executable, "-m", "executive.cli", *args], capture_output=True, text=True,
-                          env=env, timeout=timeout, cwd=pythonpath)
+    return subprocess.run(
+        [sys.executable, "-m", "executive.cli", *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=timeout,
+        cwd=pythonpath,
+    )
 
 
 @pytest.fixture()
@@ -48,8 +54,9 @@ def test_a_mission_naming_the_plugin_validates_and_a_bad_key_is_reported_by_line
     ok = _geff(["validate", "face_the_counter.yaml"], outside)
     assert ok.returncode == 0, ok.stderr
     bad = outside / "bad.yaml"
-    bad.write_text("name: bad\nworld: kitchen\nplugins: [geff_face_target]\nsteps:\n"
-                   "  - face_target: {txet: kitchen counter}\n")
+    bad.write_text(
+        "name: bad\nworld: kitchen\nplugins: [geff_face_target]\nsteps:\n  - face_target: {txet: kitchen counter}\n"
+    )
     out = _geff(["validate", "bad.yaml"], outside)
     assert out.returncode != 0
     assert "bad.yaml:5: steps[0].face_target.txet: unknown key" in out.stderr
@@ -93,5 +100,6 @@ def test_the_plugin_step_runs_in_simulation_and_the_judge_checks_it(outside: Pat
     report = json.loads((outside / "report" / "report.json").read_text())
     truth = report["ground_truth"]
     assert truth["checks"] == {"facing": True} and truth["task_success"] and truth["belief_agrees"]
-    assert [e["event"] for e in map(json.loads, (outside / "report" / "run.jsonl").read_text().splitlines())
-            ].count("run_end") == 1
+    assert [e["event"] for e in map(json.loads, (outside / "report" / "run.jsonl").read_text().splitlines())].count(
+        "run_end"
+    ) == 1

@@ -29,8 +29,12 @@ def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("run")
     session = FakeSession()
     session.ctx.head_camera = GradientCamera()
-    result = run_mission(parse_mission(MISSION, "m.yaml"), RunConfig(report_dir=out, progress=False),
-                         session=session, make_step=looking_steps(failing={"grasp": "nothing to grasp"}))
+    result = run_mission(
+        parse_mission(MISSION, "m.yaml"),
+        RunConfig(report_dir=out, progress=False),
+        session=session,
+        make_step=looking_steps(failing={"grasp": "nothing to grasp"}),
+    )
     assert result.outcome == "failure"
     return out
 
@@ -50,27 +54,43 @@ def test_the_page_can_be_rebuilt_from_the_directory(run_dir: Path) -> None:
 
 
 def test_status_segments_follow_the_log() -> None:
-    events = [{"event": "status", "t": 0.0, "node": "a", "from": "INVALID", "to": "RUNNING"},
-              {"event": "status", "t": 2.0, "node": "a", "from": "RUNNING", "to": "SUCCESS"},
-              {"event": "status", "t": 2.0, "node": "b", "from": "INVALID", "to": "RUNNING"},
-              {"event": "status", "t": 3.0, "node": "b", "from": "RUNNING", "to": "INVALID"},
-              {"event": "plan", "t": 3.0}]
-    assert status_segments(events, 5.0) == [("a", [(0.0, 2.0, "RUNNING"), (2.0, 5.0, "SUCCESS")]),
-                                            ("b", [(2.0, 3.0, "RUNNING")])]
+    events = [
+        {"event": "status", "t": 0.0, "node": "a", "from": "INVALID", "to": "RUNNING"},
+        {"event": "status", "t": 2.0, "node": "a", "from": "RUNNING", "to": "SUCCESS"},
+        {"event": "status", "t": 2.0, "node": "b", "from": "INVALID", "to": "RUNNING"},
+        {"event": "status", "t": 3.0, "node": "b", "from": "RUNNING", "to": "INVALID"},
+        {"event": "plan", "t": 3.0},
+    ]
+    assert status_segments(events, 5.0) == [
+        ("a", [(0.0, 2.0, "RUNNING"), (2.0, 5.0, "SUCCESS")]),
+        ("b", [(2.0, 3.0, "RUNNING")]),
+    ]
 
 
 def test_a_failure_climbing_the_tree_is_named_once_at_the_deepest_node() -> None:
-    events = [{"event": "status", "t": 1.0, "node": n, "to": "FAILURE", "reason": "no mug"} for n in ("leaf", "mid", "root")]
+    events = [
+        {"event": "status", "t": 1.0, "node": n, "to": "FAILURE", "reason": "no mug"} for n in ("leaf", "mid", "root")
+    ]
     events.append({"event": "exception", "t": 2.0, "error": "ValueError: x"})
     assert failure_lines({"reason": "3 grasp: no mug"}, events) == [
-        "run: 3 grasp: no mug", "t=1.0 s  leaf: no mug", "t=2.0 s  exception: ValueError: x"]
+        "run: 3 grasp: no mug",
+        "t=1.0 s  leaf: no mug",
+        "t=2.0 s  exception: ValueError: x",
+    ]
 
 
 def test_chromium_shows_every_section_and_the_page_is_not_blank(run_dir: Path) -> None:
     url = (run_dir / "report.html").as_uri()
     dom = dump_dom(url)
-    for element in ("id=\"outcome\"", "id=\"failures\"", "id=\"phases\"", "id=\"map\"", "id=\"tree\"",
-                    "id=\"timeline\"", "id=\"frames\""):
+    for element in (
+        'id="outcome"',
+        'id="failures"',
+        'id="phases"',
+        'id="map"',
+        'id="tree"',
+        'id="timeline"',
+        'id="frames"',
+    ):
         assert element in dom, element
     assert len(re.findall(r"<tr class=\"row-", dom)) == 3
     assert re.search(r'<div id="map"><img src="data:image/png;base64,', dom)
@@ -79,5 +99,5 @@ def test_chromium_shows_every_section_and_the_page_is_not_blank(run_dir: Path) -
     assert len(re.findall(r'<figure class="frame"><img src="data:image/png', dom)) >= 4
     image = screenshot(url, run_dir / "screenshot.png")
     assert not_blank(image)
-    failure_red = np.array([0xc0, 0x39, 0x2b]) / 255  # the outcome badge is drawn
+    failure_red = np.array([0xC0, 0x39, 0x2B]) / 255  # the outcome badge is drawn
     assert (np.abs(image[..., :3] - failure_red).max(axis=-1) < 0.05).sum() > 100

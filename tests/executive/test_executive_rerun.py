@@ -32,9 +32,12 @@ def _run(tmp_path: Path, watchers: list) -> tuple[object, Path]:  # type: ignore
     session = FakeSession()
     session.ctx.head_camera = GradientCamera()
     out = tmp_path / "run"
-    result = run_mission(parse_mission(MISSION, "m.yaml"),
-                         RunConfig(report_dir=out, progress=False, watchers=watchers, write_pictures=False),
-                         session=session, make_step=looking_steps(failing={"grasp": "nothing to grasp"}))
+    result = run_mission(
+        parse_mission(MISSION, "m.yaml"),
+        RunConfig(report_dir=out, progress=False, watchers=watchers, write_pictures=False),
+        session=session,
+        make_step=looking_steps(failing={"grasp": "nothing to grasp"}),
+    )
     return result, out
 
 
@@ -145,27 +148,31 @@ def test_the_recorder_asks_perception_only_with_texts_the_run_has_used(tmp_path:
     spy = SpyPerception(session.ctx.perception)
     session.ctx.perception = spy
     session.ctx.head_camera = GradientCamera()
-    run_mission(parse_mission(MISSION, "m.yaml"),
-                RunConfig(progress=False, watchers=[MarkEnd(spy), RerunRecorder(tmp_path / "x.rrd", map_period_s=0.1)]),
-                session=session, make_step=DriveSteps(distance=0.5))  # steps that never call perception
+    run_mission(
+        parse_mission(MISSION, "m.yaml"),
+        RunConfig(progress=False, watchers=[MarkEnd(spy), RerunRecorder(tmp_path / "x.rrd", map_period_s=0.1)]),
+        session=session,
+        make_step=DriveSteps(distance=0.5),
+    )  # steps that never call perception
     assert spy.calls and all(ended for _, ended in spy.calls), spy.calls  # only the closing map
 
 
 def test_run_texts_collects_every_text_of_the_runs_perception_calls() -> None:
     texts = RunTexts()
-    for record in [{"event": "perception", "call": "locate", "text": "mug", "negatives": ["cup"]},
-                   {"event": "perception", "call": "query", "positives": ["table"], "negatives": []},
-                   {"event": "perception", "call": "query_part", "part": "handle"},
-                   {"event": "perception", "call": "grid", "affordances": {"lawn": 100.0, "person": "inf"}},
-                   {"event": "status", "text": "not perception"}]:
+    for record in [
+        {"event": "perception", "call": "locate", "text": "mug", "negatives": ["cup"]},
+        {"event": "perception", "call": "query", "positives": ["table"], "negatives": []},
+        {"event": "perception", "call": "query_part", "part": "handle"},
+        {"event": "perception", "call": "grid", "affordances": {"lawn": 100.0, "person": "inf"}},
+        {"event": "status", "text": "not perception"},
+    ]:
         texts(record)
     assert texts.texts == {"mug", "cup", "table", "handle", "lawn", "person"}
     assert texts.allow(["mug", "lawn"]) and not texts.allow(["mug", "sofa"])
 
 
 def test_the_query_follows_the_running_step() -> None:
-    mission = parse_mission(MISSION.replace("  - grasp:\n", "  - part_query: {part: handle}\n  - grasp:\n"),
-                            "m.yaml")
+    mission = parse_mission(MISSION.replace("  - grasp:\n", "  - part_query: {part: handle}\n  - grasp:\n"), "m.yaml")
     assert [query_text(mission, i) for i in range(4)] == ["table", "mug", "handle", "mug"]
 
 
@@ -182,7 +189,7 @@ def test_geff_run_rerun_writes_into_the_report_directory_by_default(tmp_path: Pa
     mission = tmp_path / "m.yaml"
     mission.write_text(MISSION)
     assert main(["run", str(mission), "--report", str(tmp_path / "r"), "--rerun", "-q"]) == 3
-    recorder, = seen["watchers"]
+    (recorder,) = seen["watchers"]
     assert recorder.path == tmp_path / "r" / "run.rrd"
     assert main(["run", str(mission), "--rerun", str(tmp_path / "x.rrd"), "-q"]) == 3
     assert seen["watchers"][0].path == tmp_path / "x.rrd"

@@ -29,8 +29,9 @@ def mission(text: str = MISSION):  # type: ignore[no-untyped-def]
 
 def test_a_mission_runs_to_success_and_writes_its_report(tmp_path: Path) -> None:
     session = FakeSession()
-    result = run_mission(mission(), RunConfig(report_dir=tmp_path, progress=False), session=session,
-                         make_step=DriveSteps(distance=1.0))
+    result = run_mission(
+        mission(), RunConfig(report_dir=tmp_path, progress=False), session=session, make_step=DriveSteps(distance=1.0)
+    )
     assert result.success and result.outcome == "success"
     assert [p.status for p in result.phases] == ["success"] * 3
     # three steps and the object-level grasp's planning step, 1 m each, checked from the fake's state
@@ -45,8 +46,12 @@ def test_a_mission_runs_to_success_and_writes_its_report(tmp_path: Path) -> None
 
 
 def test_a_failing_phase_is_named_with_its_reason_in_the_report(tmp_path: Path) -> None:
-    result = run_mission(mission(), RunConfig(report_dir=tmp_path, progress=False), session=FakeSession(),
-                         make_step=DriveSteps(failing={"search_object": "mug not found near table"}))
+    result = run_mission(
+        mission(),
+        RunConfig(report_dir=tmp_path, progress=False),
+        session=FakeSession(),
+        make_step=DriveSteps(failing={"search_object": "mug not found near table"}),
+    )
     assert not result.success
     assert result.reason == "2 search_object: mug not found near table"
     report = json.loads((tmp_path / "report.json").read_text())
@@ -56,8 +61,9 @@ def test_a_failing_phase_is_named_with_its_reason_in_the_report(tmp_path: Path) 
 
 
 def test_the_log_has_one_event_per_status_change_and_ends_with_the_safe_stop(tmp_path: Path) -> None:
-    run_mission(mission(), RunConfig(report_dir=tmp_path, progress=False), session=FakeSession(),
-                make_step=DriveSteps())
+    run_mission(
+        mission(), RunConfig(report_dir=tmp_path, progress=False), session=FakeSession(), make_step=DriveSteps()
+    )
     events = read_log(tmp_path / "run.jsonl")
     assert events[0]["event"] == "run_start" and events[-1]["event"] == "run_end"
     assert [e["seq"] for e in events] == list(range(len(events)))
@@ -70,8 +76,12 @@ def test_the_log_has_one_event_per_status_change_and_ends_with_the_safe_stop(tmp
 
 def test_one_seed_twice_writes_the_same_log(tmp_path: Path) -> None:
     for name in ("a", "b"):
-        run_mission(mission(), RunConfig(report_dir=tmp_path / name, progress=False, write_pictures=False),
-                    session=FakeSession(), make_step=DriveSteps())
+        run_mission(
+            mission(),
+            RunConfig(report_dir=tmp_path / name, progress=False, write_pictures=False),
+            session=FakeSession(),
+            make_step=DriveSteps(),
+        )
     assert (tmp_path / "a" / "run.jsonl").read_bytes() == (tmp_path / "b" / "run.jsonl").read_bytes()
 
 
@@ -84,8 +94,13 @@ def test_ctrl_c_mid_mission_stops_the_robot_and_leaves_the_log_whole(tmp_path: P
             seen_moving.append(s.base.cmd[0] > 0)
             os.kill(os.getpid(), signal.SIGINT)
 
-    result = run_mission(mission(), RunConfig(report_dir=tmp_path, progress=False), session=session,
-                         make_step=DriveSteps(distance=5.0), on_tick=interrupt)
+    result = run_mission(
+        mission(),
+        RunConfig(report_dir=tmp_path, progress=False),
+        session=session,
+        make_step=DriveSteps(distance=5.0),
+        on_tick=interrupt,
+    )
     assert seen_moving == [True]
     assert result.outcome == "preempted" and not result.success
     assert session.base.cmd == (0.0, 0.0, 0.0)  # stopped
@@ -104,8 +119,13 @@ def test_an_exception_anywhere_stops_the_robot_and_is_reported(tmp_path: Path) -
         if tick == 5:
             raise RuntimeError("driver thread died")
 
-    result = run_mission(mission(), RunConfig(report_dir=tmp_path, progress=False), session=session,
-                         make_step=DriveSteps(distance=5.0), on_tick=explode)
+    result = run_mission(
+        mission(),
+        RunConfig(report_dir=tmp_path, progress=False),
+        session=session,
+        make_step=DriveSteps(distance=5.0),
+        on_tick=explode,
+    )
     assert result.outcome == "exception" and "driver thread died" in (result.reason or "")
     assert session.base.cmd == (0.0, 0.0, 0.0)
     kinds = [e["event"] for e in read_log(tmp_path / "run.jsonl")]
@@ -119,8 +139,13 @@ def test_a_driver_fault_is_logged_and_the_guard_ends_the_mission(tmp_path: Path)
         if tick == 4:
             s.base.fault_text = "state stale for 0.3 s"
 
-    result = run_mission(mission(), RunConfig(report_dir=tmp_path, progress=False), session=session,
-                         make_step=DriveSteps(distance=5.0), on_tick=fault)
+    result = run_mission(
+        mission(),
+        RunConfig(report_dir=tmp_path, progress=False),
+        session=session,
+        make_step=DriveSteps(distance=5.0),
+        on_tick=fault,
+    )
     assert not result.success
     assert "base fault: state stale" in (result.reason or "")
     faults = [e for e in read_log(tmp_path / "run.jsonl") if e["event"] == "driver_fault"]
@@ -129,8 +154,12 @@ def test_a_driver_fault_is_logged_and_the_guard_ends_the_mission(tmp_path: Path)
 
 
 def test_max_time_ends_a_run_that_would_go_on(tmp_path: Path) -> None:
-    result = run_mission(mission(), RunConfig(report_dir=tmp_path, progress=False, max_time=2.0),
-                         session=FakeSession(), make_step=DriveSteps(distance=50.0))
+    result = run_mission(
+        mission(),
+        RunConfig(report_dir=tmp_path, progress=False, max_time=2.0),
+        session=FakeSession(),
+        make_step=DriveSteps(distance=50.0),
+    )
     assert result.outcome == "timeout" and 2.0 <= result.elapsed <= 2.2
 
 
@@ -173,8 +202,9 @@ def test_a_step_the_skills_cannot_build_is_a_run_error_before_anything_moves() -
 
 
 def test_a_phase_that_starts_and_ends_within_one_tick_is_still_recorded(tmp_path: Path) -> None:
-    result = run_mission(mission(), RunConfig(progress=False), session=FakeSession(),
-                         make_step=DriveSteps(distance=0.0))
+    result = run_mission(
+        mission(), RunConfig(progress=False), session=FakeSession(), make_step=DriveSteps(distance=0.0)
+    )
     assert result.success
     assert [p.status for p in result.phases] == ["success"] * 3
     assert all(p.duration == 0.0 for p in result.phases)

@@ -24,8 +24,13 @@ def _mission():  # type: ignore[no-untyped-def]
 
 
 def _run(folder: Path, **kw: Any):  # type: ignore[no-untyped-def]
-    return run_mission(_mission(), RunConfig(report_dir=folder, progress=False, write_pictures=False),
-                       session=kw.pop("session", FakeSession()), make_step=kw.pop("make_step", DriveSteps()), **kw)
+    return run_mission(
+        _mission(),
+        RunConfig(report_dir=folder, progress=False, write_pictures=False),
+        session=kw.pop("session", FakeSession()),
+        make_step=kw.pop("make_step", DriveSteps()),
+        **kw,
+    )
 
 
 def test_a_run_that_fails_to_start_leaves_the_earlier_run_untouched(tmp_path: Path) -> None:

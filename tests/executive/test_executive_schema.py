@@ -21,22 +21,24 @@ from executive.mission_loader import MissionError, parse_mission
 ROOT = Path(__file__).resolve().parents[2]
 VALIDATOR = jsonschema.Draft202012Validator(mission_json_schema())
 
+
 def mission_strategy(with_errors: bool) -> st.SearchStrategy[dict[str, Any]]:
     """Missions as plain data: valid ones only, or (with_errors) now and then a value near or past a
     constraint (texts empty, blank, long; numbers out of range; wrong types; unknown keys)."""
+
     # Mostly valid values, now and then one near or past a constraint (texts empty, blank, long,
     # unicode; numbers out of range; wrong types), so both outcomes are drawn often.
     def mostly(good: st.SearchStrategy[Any], bad: st.SearchStrategy[Any]) -> st.SearchStrategy[Any]:
         return st.one_of(good, good, good, good, good, good, bad) if with_errors else good
 
-
     GOOD_TEXT = st.sampled_from(["table", "kitchen counter", "é mug", "lawn", "x" * 200])
     BAD_TEXT = st.sampled_from(["", "  ", "\t", "x" * 201])
     WRONG = st.sampled_from([True, False, None, "10", "x", [1], {"a": 1}])
     TEXT = mostly(GOOD_TEXT, st.one_of(BAD_TEXT, WRONG))
-    TEXTS = mostly(st.one_of(GOOD_TEXT, st.lists(GOOD_TEXT, max_size=3)),
-                   st.one_of(st.lists(TEXT, max_size=3), st.lists(GOOD_TEXT, min_size=17, max_size=17), WRONG))
-
+    TEXTS = mostly(
+        st.one_of(GOOD_TEXT, st.lists(GOOD_TEXT, max_size=3)),
+        st.one_of(st.lists(TEXT, max_size=3), st.lists(GOOD_TEXT, min_size=17, max_size=17), WRONG),
+    )
 
     def number(lo: float, hi: float, open_lo: bool = False) -> st.SearchStrategy[Any]:
         first = math.ceil(lo) + (1 if open_lo and lo == math.ceil(lo) else 0)
@@ -44,10 +46,8 @@ def mission_strategy(with_errors: bool) -> st.SearchStrategy[dict[str, Any]]:
         bad = st.sampled_from([lo - 1, hi + 1, lo if open_lo else hi + 0.5]) | WRONG
         return mostly(good, bad)
 
-
     def integer(lo: int, hi: int) -> st.SearchStrategy[Any]:
         return mostly(st.integers(lo, hi), st.sampled_from([lo - 1, hi + 1, 1.5]) | WRONG)
-
 
     PARAMS: dict[str, dict[str, st.SearchStrategy[Any]]] = {
         "explore": {"until": TEXTS, "negatives": TEXTS},
@@ -59,13 +59,21 @@ def mission_strategy(with_errors: bool) -> st.SearchStrategy[dict[str, Any]]:
     }
     REQUIRED = {"navigate_to": "target", "search_object": "object"}
     COMMON = {"retries": integer(0, 20), "timeout": number(0.1, 86_400)}
-    TASKS = ["grasp the mug by its handle on the kitchen counter", "go to the printer and stay off the lawn",
-             "find the apple", "make me a sandwich", ""]
+    TASKS = [
+        "grasp the mug by its handle on the kitchen counter",
+        "go to the printer and stay off the lawn",
+        "find the apple",
+        "make me a sandwich",
+        "",
+    ]
     # A step order that validate accepts, so that the structural checks decide most draws.
-    ORDERS = [["explore", "navigate_to", "search_object", "wrist_multiview", "part_query", "grasp"],
-              ["navigate_to", "search_object", "grasp"], ["explore", "navigate_to"], ["explore"],
-              ["search_object", "part_query", "grasp"]]
-
+    ORDERS = [
+        ["explore", "navigate_to", "search_object", "wrist_multiview", "part_query", "grasp"],
+        ["navigate_to", "search_object", "grasp"],
+        ["explore", "navigate_to"],
+        ["explore"],
+        ["search_object", "part_query", "grasp"],
+    ]
 
     @st.composite
     def params(draw: st.DrawFn, step: str) -> Any:
@@ -82,7 +90,6 @@ def mission_strategy(with_errors: bool) -> st.SearchStrategy[dict[str, Any]]:
             out["bogus"] = 1
         return out
 
-
     @st.composite
     def steps(draw: st.DrawFn) -> Any:
         order = list(draw(st.sampled_from(ORDERS)))
@@ -98,17 +105,18 @@ def mission_strategy(with_errors: bool) -> st.SearchStrategy[dict[str, Any]]:
             out.append({"grasp": None, "explore": None})
         return out
 
-
     PERCEPTION = st.one_of(
         mostly(st.sampled_from(["geff", "projection"]), st.sampled_from(["clip", 3, None])),
-        st.fixed_dictionaries({}, optional={
-            "backend": mostly(st.sampled_from(["geff", "projection"]), st.just("nerf")),
-            "connect": mostly(st.sampled_from(["tcp/127.0.0.1:7447", None]), st.just("http://x")),
-            "timeout": number(0.01, 100),
-            "grid": st.fixed_dictionaries({}, optional={"resolution": number(0.01, 1)}),
-        }),
+        st.fixed_dictionaries(
+            {},
+            optional={
+                "backend": mostly(st.sampled_from(["geff", "projection"]), st.just("nerf")),
+                "connect": mostly(st.sampled_from(["tcp/127.0.0.1:7447", None]), st.just("http://x")),
+                "timeout": number(0.01, 100),
+                "grid": st.fixed_dictionaries({}, optional={"resolution": number(0.01, 1)}),
+            },
+        ),
     )
-
 
     @st.composite
     def missions(draw: st.DrawFn) -> dict[str, Any]:
@@ -120,14 +128,18 @@ def mission_strategy(with_errors: bool) -> st.SearchStrategy[dict[str, Any]]:
             "seed": st.one_of(st.none(), integer(0, 2**32 - 1)),
             "battery_min": number(0, 1),
             "description": mostly(st.one_of(st.none(), st.just("a run")), st.just("x" * 2001)),
-            "timeouts": st.fixed_dictionaries({}, optional={"explore": number(0.1, 86_400),
-                                                            "mission": number(0.1, 86_400)}),
-            "start": st.fixed_dictionaries({"x": number(-1000, 1000), "y": number(-1000, 1000)},
-                                           optional={"yaw": number(-360, 360)}),
+            "timeouts": st.fixed_dictionaries(
+                {}, optional={"explore": number(0.1, 86_400), "mission": number(0.1, 86_400)}
+            ),
+            "start": st.fixed_dictionaries(
+                {"x": number(-1000, 1000), "y": number(-1000, 1000)}, optional={"yaw": number(-360, 360)}
+            ),
         }
         data = draw(st.fixed_dictionaries({}, optional=optional))
         if not with_errors or draw(st.integers(0, 19)):
-            data["name"] = draw(mostly(st.sampled_from(["fetch-apple", "m 1", "M.2"]), st.sampled_from(["-bad", "", 5])))
+            data["name"] = draw(
+                mostly(st.sampled_from(["fetch-apple", "m 1", "M.2"]), st.sampled_from(["-bad", "", 5]))
+            )
         which = draw(st.integers(0, 9)) if with_errors else draw(st.integers(1, 8))
         if which <= 6:
             data["steps"] = draw(steps()) if which else draw(WRONG)
@@ -139,7 +151,6 @@ def mission_strategy(with_errors: bool) -> st.SearchStrategy[dict[str, Any]]:
             data["colour"] = "red"
         return data
 
-
     return missions()
 
 
@@ -147,9 +158,15 @@ VALID = mission_strategy(with_errors=False)
 ANY = mission_strategy(with_errors=True)
 
 
-BEYOND_SCHEMA = ("needs an object located before it", "has nothing located to grasp",
-                 # the meaning checks (executive.meaning.check_meaning): no schema says what a word means
-                 "also an area to avoid", "does not say what to look for", "is a person", "is a region of ground")
+BEYOND_SCHEMA = (
+    "needs an object located before it",
+    "has nothing located to grasp",
+    # the meaning checks (executive.meaning.check_meaning): no schema says what a word means
+    "also an area to avoid",
+    "does not say what to look for",
+    "is a person",
+    "is a region of ground",
+)
 
 
 def _validate(data: dict[str, Any]) -> tuple[bool, bool]:
@@ -157,8 +174,9 @@ def _validate(data: dict[str, Any]) -> tuple[bool, bool]:
     try:
         parse_mission(yaml.safe_dump(data, sort_keys=False), "m.yaml")
     except MissionError as exc:
-        beyond = all(i.field == "task" and data.get("task") or any(b in i.message for b in BEYOND_SCHEMA)
-                     for i in exc.issues)
+        beyond = all(
+            i.field == "task" and data.get("task") or any(b in i.message for b in BEYOND_SCHEMA) for i in exc.issues
+        )
         return False, beyond
     return True, False
 
@@ -200,13 +218,16 @@ def test_the_shorthands_validate_and_pass_the_schema(tmp_path: Path) -> None:
     assert VALIDATOR.is_valid(yaml.safe_load(SHORTHANDS))
 
 
-@pytest.mark.parametrize("text", [
-    "name: both\ntask: find the apple\nsteps:\n  - explore:\n",
-    "name: neither\n",
-    "name: m\nsteps:\n  - grasp: {retries: true}\n",
-    "name: m\nrate_hz: '10'\nsteps:\n  - grasp:\n",
-    "name: m\nsteps:\n  - navigate_to:\n",
-])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "name: both\ntask: find the apple\nsteps:\n  - explore:\n",
+        "name: neither\n",
+        "name: m\nsteps:\n  - grasp: {retries: true}\n",
+        "name: m\nrate_hz: '10'\nsteps:\n  - grasp:\n",
+        "name: m\nsteps:\n  - navigate_to:\n",
+    ],
+)
 def test_what_validate_refuses_the_schema_refuses(text: str) -> None:
     with pytest.raises(MissionError):
         parse_mission(text, "m.yaml")

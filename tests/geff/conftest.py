@@ -18,8 +18,16 @@ DIM = 32
 
 @pytest.fixture
 def small_config() -> GeffConfig:
-    return GeffConfig(image_height=36, image_width=48, max_latents=128, cnn_channels=16, feature_dim=DIM,
-                      hidden=32, coarse_samples=32, fine_samples=16)
+    return GeffConfig(
+        image_height=36,
+        image_width=48,
+        max_latents=128,
+        cnn_channels=16,
+        feature_dim=DIM,
+        hidden=32,
+        coarse_samples=32,
+        fine_samples=16,
+    )
 
 
 @pytest.fixture

@@ -15,8 +15,23 @@ from perception.geff.dataset import load_frames, save_frames
 def test_train_command_writes_a_resumable_checkpoint_and_loss_curve(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
     out = tmp_path / "ckpt.pt"
     small = tmp_path / "small.pt"
-    args = ["perception", "train", "--out", str(out), "--data", "synthetic", "--sequences", "1", "--frames", "3",
-            "--rays", "32", "--quiet", "--max-latents", "64"]
+    args = [
+        "perception",
+        "train",
+        "--out",
+        str(out),
+        "--data",
+        "synthetic",
+        "--sequences",
+        "1",
+        "--frames",
+        "3",
+        "--rays",
+        "32",
+        "--quiet",
+        "--max-latents",
+        "64",
+    ]
     assert geff(args + ["--steps", "2", "--export", str(small)]) == 0
     assert out.exists() and out.with_suffix(".png").exists() and small.stat().st_size < out.stat().st_size
     model, payload = load_checkpoint(out)

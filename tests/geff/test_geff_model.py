@@ -44,7 +44,9 @@ def test_decoders_give_shapes_and_gradients_reach_every_part(small_config, tenso
     o, d = rendering.frame_rays(tensors[2], rows, cols)
     t = rendering.uniform_samples(3, 0.1, 5.0, 16, "cpu")
     out = model.render(cache, o, d, t)
-    assert out.depth.shape == (3,) and out.colour.shape == (3, 3) and out.features.shape == (3, small_config.feature_dim)
+    assert (
+        out.depth.shape == (3,) and out.colour.shape == (3, 3) and out.features.shape == (3, small_config.feature_dim)
+    )
     (out.depth.sum() + out.colour.sum() + out.features.sum()).backward()
     for name in ("encoder.stem.0.weight", "geometry.normal.weight", "appearance.sem_out.weight", "log_sharpness"):
         grad = dict(model.named_parameters())[name].grad
@@ -61,9 +63,13 @@ def test_sdf_is_differentiable_in_space(small_config, tensors) -> None:  # type:
 
 def _cloud(points: np.ndarray, order: np.ndarray | None = None) -> LatentCloud:
     n = len(points)
-    return LatentCloud(torch.as_tensor(points, dtype=torch.float32), torch.arange(n, dtype=torch.float32)[:, None],
-                       torch.eye(3).expand(n, 3, 3).contiguous(),
-                       torch.as_tensor(np.arange(n) if order is None else order, dtype=torch.int64), torch.full((n,), 0.05))
+    return LatentCloud(
+        torch.as_tensor(points, dtype=torch.float32),
+        torch.arange(n, dtype=torch.float32)[:, None],
+        torch.eye(3).expand(n, 3, 3).contiguous(),
+        torch.as_tensor(np.arange(n) if order is None else order, dtype=torch.int64),
+        torch.full((n,), 0.05),
+    )
 
 
 def test_union_is_incremental_and_newer_points_win_a_voxel() -> None:

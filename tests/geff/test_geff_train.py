@@ -20,7 +20,12 @@ def _loss_on(model, ex) -> float:  # type: ignore[no-untyped-def]
 def test_a_few_steps_on_one_scene_reduce_the_loss(small_config, tensors, scene, tmp_path) -> None:  # type: ignore[no-untyped-def]
     model = GeffModel(small_config)
     pool = ExamplePool([tensors])
-    trainer = Trainer(model, pool, TrainOptions(steps=15, seed=0, lr=3e-3, rays=128, progress=False, checkpoint_every=15), tmp_path / "c.pt")
+    trainer = Trainer(
+        model,
+        pool,
+        TrainOptions(steps=15, seed=0, lr=3e-3, rays=128, progress=False, checkpoint_every=15),
+        tmp_path / "c.pt",
+    )
     ex = pool.sample(np.random.default_rng(5))
     before = _loss_on(model, ex)
     trainer.run()
@@ -46,14 +51,21 @@ def test_a_few_steps_on_one_scene_reduce_the_loss(small_config, tensors, scene, 
 def test_training_is_seeded_and_resumes_where_it_stopped(small_config, tensors, tmp_path) -> None:  # type: ignore[no-untyped-def]
     def run(steps: int, out):  # type: ignore[no-untyped-def]
         torch.manual_seed(0)
-        t = Trainer(GeffModel(small_config), ExamplePool([tensors]), TrainOptions(steps=steps, seed=1, rays=64, progress=False), out)
+        t = Trainer(
+            GeffModel(small_config),
+            ExamplePool([tensors]),
+            TrainOptions(steps=steps, seed=1, rays=64, progress=False),
+            out,
+        )
         t.run()
         return t
 
     a, b = run(3, tmp_path / "a.pt"), run(3, tmp_path / "b.pt")
     # Same seed, same run (up to float summation order in multithreaded CPU kernels).
     assert [h["total"] for h in a.history] == pytest.approx([h["total"] for h in b.history], rel=1e-5)
-    resumed = Trainer.resume(tmp_path / "a.pt", ExamplePool([tensors]), TrainOptions(steps=5, seed=1, rays=64, progress=False))
+    resumed = Trainer.resume(
+        tmp_path / "a.pt", ExamplePool([tensors]), TrainOptions(steps=5, seed=1, rays=64, progress=False)
+    )
     assert resumed.step == 3
     resumed.run()
     assert resumed.step == 5 and len(resumed.history) == 5

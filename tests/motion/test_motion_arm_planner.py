@@ -152,7 +152,15 @@ def test_planning_bench_reports_the_headline_keys() -> None:
     from motion.bench import main
 
     result = main(["--quick"])
-    for key in ("astar_ms_200x200", "astar_ms_400x400", "ompl_median_ms", "ompl_success_rate", "ruckig_us", "ik_us", "ik_success_rate"):
+    for key in (
+        "astar_ms_200x200",
+        "astar_ms_400x400",
+        "ompl_median_ms",
+        "ompl_success_rate",
+        "ruckig_us",
+        "ik_us",
+        "ik_success_rate",
+    ):
         assert key in result and np.isfinite(result[key])
     assert result["ompl_searched_plans"] > 0  # the table scene really needs planning
     assert 0.0 <= result["ompl_success_rate"] <= 1.0 and 0.0 <= result["ik_success_rate"] <= 1.0

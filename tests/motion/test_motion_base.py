@@ -68,9 +68,9 @@ def center(grid: SemanticGrid, cell) -> np.ndarray:
 
 
 small_grids = st.integers(4, 12).flatmap(
-    lambda n: st.lists(
-        st.one_of(st.floats(0.0, 5.0), st.just(float("inf"))), min_size=n * n, max_size=n * n
-    ).map(lambda v: np.array(v, dtype=np.float64).reshape(n, n))
+    lambda n: st.lists(st.one_of(st.floats(0.0, 5.0), st.just(float("inf"))), min_size=n * n, max_size=n * n).map(
+        lambda v: np.array(v, dtype=np.float64).reshape(n, n)
+    )
 )
 
 

@@ -39,8 +39,9 @@ def test_a_standoff_behind_an_unseen_wall_is_refused_even_when_nothing_else_is_f
     lethal_front[:, 30:56] = True  # someone stands all along the seen side: no pose there is free
     cost = np.where((ndimage.distance_transform_edt(~occ) * RES <= 0.3) | lethal_front, np.inf, 0.0).astype(np.float32)
     grid = SemanticGrid(0.0, 0.0, RES, occ, known, np.zeros((100, 100, 0), np.float32), cost)
-    goal = select_standoff(grid, np.array([4.2, 0.5]), np.array([3.02, 2.6, 0.85]), Z1Kinematics(),
-                           GridPlanner(GridCosts(0.3, 0.5)))
+    goal = select_standoff(
+        grid, np.array([4.2, 0.5]), np.array([3.02, 2.6, 0.85]), Z1Kinematics(), GridPlanner(GridCosts(0.3, 0.5))
+    )
     assert goal is None
 
 

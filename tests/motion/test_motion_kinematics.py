@@ -114,8 +114,9 @@ def _collision_free(collision: ArmCollision, q: np.ndarray) -> bool:
 # solutions lie on another branch with joints near their limits; docs/motion.md). A randomised
 # run of 40 examples would then fail CI now and then, so these round trips use hypothesis's
 # fixed example sequence: still 40 varied configurations, the same ones every run.
-ROUND_TRIP = settings(max_examples=40, deadline=None, derandomize=True,
-                      suppress_health_check=[HealthCheck.filter_too_much])
+ROUND_TRIP = settings(
+    max_examples=40, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.filter_too_much]
+)
 
 
 @ROUND_TRIP

@@ -24,7 +24,9 @@ TRUE_BODY = BodyFootprint(margin=0.0)
 def _grid(occ: np.ndarray, x0: float = -0.5, y0: float = -0.5, inflation: float = 0.3, known=None) -> SemanticGrid:
     cost = np.where(ndimage.distance_transform_edt(~occ) * RES <= inflation, np.inf, 0.0).astype(np.float32)
     H, W = occ.shape
-    return SemanticGrid(x0, y0, RES, occ, np.ones_like(occ) if known is None else known, np.zeros((H, W, 0), np.float32), cost)
+    return SemanticGrid(
+        x0, y0, RES, occ, np.ones_like(occ) if known is None else known, np.zeros((H, W, 0), np.float32), cost
+    )
 
 
 def meeting_room(gap: float = 0.75, door_x: float = 3.0) -> SemanticGrid:
@@ -32,7 +34,10 @@ def meeting_room(gap: float = 0.75, door_x: float = 3.0) -> SemanticGrid:
     occ = np.zeros((int(6.0 / RES), int(7.0 / RES)), bool)
 
     def box(xa: float, xb: float, ya: float, yb: float) -> None:
-        occ[int(np.floor((ya - y0) / RES)):int(np.ceil((yb - y0) / RES)), int(np.floor((xa - x0) / RES)):int(np.ceil((xb - x0) / RES))] = True
+        occ[
+            int(np.floor((ya - y0) / RES)) : int(np.ceil((yb - y0) / RES)),
+            int(np.floor((xa - x0) / RES)) : int(np.ceil((xb - x0) / RES)),
+        ] = True
 
     t = 0.05
     box(-t, 6 + t, -t, t), box(-t, 6 + t, 5 - t, 5 + t), box(-t, t, -t, 5 + t), box(6 - t, 6 + t, -t, 5 + t)
@@ -49,7 +54,9 @@ def _person_grid(lo: int, hi: int) -> tuple[SemanticGrid, np.ndarray, np.ndarray
     occ[lo:hi, lo:hi] = True
     cost = np.zeros(occ.shape)
     cost[ndimage.distance_transform_edt(~occ) * RES <= 0.8] = np.inf
-    grid = SemanticGrid(0.0, 0.0, RES, occ, np.ones_like(occ), np.zeros((80, 80, 0), np.float32), cost.astype(np.float32))
+    grid = SemanticGrid(
+        0.0, 0.0, RES, occ, np.ones_like(occ), np.zeros((80, 80, 0), np.float32), cost.astype(np.float32)
+    )
     return grid, cost, occ
 
 
@@ -161,7 +168,9 @@ def test_a_lethal_area_stays_lethal_for_the_pose_path() -> None:
     path = PosePlanner().plan(grid, soft, route, (0.3, 2.0, 0.0), np.array([3.7, 2.0]))
     assert path is not None
     # the whole body, not only its centre, stays out of the zone
-    assert footprint_clear(SemanticGrid(0.0, 0.0, RES, np.isinf(soft), grid.known, grid.features, grid.cost), path.poses[1:], TRUE_BODY).all()
+    assert footprint_clear(
+        SemanticGrid(0.0, 0.0, RES, np.isinf(soft), grid.known, grid.features, grid.cost), path.poses[1:], TRUE_BODY
+    ).all()
 
 
 @settings(max_examples=25, deadline=None)
@@ -179,7 +188,11 @@ def test_configuration_space_matches_the_footprint_test(seed: int, k: int) -> No
     # the cells the body overlaps hold every point of it: never less than the sampled test
     assert np.all(blocked[exact])
     # and no more than the rounding: a blocked pose has an obstacle within 1.5 cells of the body
-    loose = ~footprint_clear(grid, np.column_stack([centres, np.full(len(centres), theta)]), BodyFootprint(margin=footprint.margin + 1.5 * RES))
+    loose = ~footprint_clear(
+        grid,
+        np.column_stack([centres, np.full(len(centres), theta)]),
+        BodyFootprint(margin=footprint.margin + 1.5 * RES),
+    )
     assert np.all(loose[blocked])
 
 
@@ -195,7 +208,6 @@ def test_frontier_goals_leave_room_for_the_body() -> None:
     assert footprint_clear(seen, np.column_stack([np.full(8, goal.x), np.full(8, goal.y), thetas])).any()
 
 
-
 def test_a_robot_a_person_walked_up_to_gets_out_of_the_zone_without_touching() -> None:
     grid, _, _ = _person_grid(38, 42)  # a person at (2, 2), 0.2 m across
     start = (1.3, 2.0, 0.0)  # 0.7 m from the person, facing them: inside the zone
@@ -209,8 +221,12 @@ def test_a_robot_a_person_walked_up_to_gets_out_of_the_zone_without_touching() -
 
 
 @settings(max_examples=25, deadline=None)
-@given(n=st.integers(20, 90), density=st.sampled_from([0.0, 0.003, 0.03, 0.15]), seed=st.integers(0, 10_000),
-       margin=st.sampled_from([0.0, 0.04, 0.1]))
+@given(
+    n=st.integers(20, 90),
+    density=st.sampled_from([0.0, 0.003, 0.03, 0.15]),
+    seed=st.integers(0, 10_000),
+    margin=st.sampled_from([0.0, 0.04, 0.1]),
+)
 def test_the_configuration_space_is_the_body_dilation_of_the_obstacles(n, density, seed, margin) -> None:
     """The FFT c-space equals a binary dilation by each heading's body cells, cell for cell."""
     from motion.pose_planner import body_cells
@@ -218,7 +234,9 @@ def test_the_configuration_space_is_the_body_dilation_of_the_obstacles(n, densit
     rng = np.random.default_rng(seed)
     res, footprint = 0.05, BodyFootprint(margin=margin)
     occ = rng.random((n, n)) < density
-    grid = SemanticGrid(0.0, 0.0, res, occ, np.ones((n, n), bool), np.zeros((n, n, 1), np.float32), np.zeros((n, n), np.float32))
+    grid = SemanticGrid(
+        0.0, 0.0, res, occ, np.ones((n, n), bool), np.zeros((n, n, 1), np.float32), np.zeros((n, n), np.float32)
+    )
     route = rng.uniform(0.1, n * res - 0.1, (3, 2))
     lattice = _Lattice(grid, route, route[0], route[-1], 0.8)
     thetas = np.arange(16) * 2 * np.pi / 16

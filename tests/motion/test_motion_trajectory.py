@@ -11,9 +11,9 @@ from drivers import z1_model
 from drivers.messages import JointTrajectory
 from motion.trajectory import TrajectoryError, TrajectoryLimits, time_parameterize
 
-configs = st.tuples(
-    *[st.floats(float(lo), float(hi)) for lo, hi in zip(z1_model.ARM_LOWER, z1_model.ARM_UPPER)]
-).map(np.array)
+configs = st.tuples(*[st.floats(float(lo), float(hi)) for lo, hi in zip(z1_model.ARM_LOWER, z1_model.ARM_UPPER)]).map(
+    np.array
+)
 paths = st.lists(configs, min_size=2, max_size=4).map(np.array)
 
 

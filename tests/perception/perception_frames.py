@@ -36,7 +36,9 @@ def synthetic_scan(scene: SyntheticScene, prefix: str = "s") -> list[RGBDFrame]:
     return frames
 
 
-def wrist_views(scene: SyntheticScene, target: np.ndarray, n: int = 5, prefix: str = "w", t0: float = 10.0) -> list[RGBDFrame]:
+def wrist_views(
+    scene: SyntheticScene, target: np.ndarray, n: int = 5, prefix: str = "w", t0: float = 10.0
+) -> list[RGBDFrame]:
     """Close wrist-camera views (about 0.27 m) around the -x side of `target`."""
     out = []
     for k, ang in enumerate(np.linspace(-0.8, 0.8, n)):
@@ -73,8 +75,13 @@ class SimScanner:
         rgba = self.world.model.geom_rgba[:, :3]
         rgb = np.where((img.geom >= 0)[..., None], rgba[np.maximum(img.geom, 0)] * 255, 0).astype(np.uint8)
         return RGBDFrame(
-            rgb=rgb, depth=depth.astype(np.float32), intrinsics=cam.intrinsics, T_world_cam=T,
-            stamp=float(self.world.time), frame_id=frame_id, camera=name,
+            rgb=rgb,
+            depth=depth.astype(np.float32),
+            intrinsics=cam.intrinsics,
+            T_world_cam=T,
+            stamp=float(self.world.time),
+            frame_id=frame_id,
+            camera=name,
             segmentation=Segmentation(ids, dict(b.segment_labels)),
         )
 
@@ -96,7 +103,8 @@ class SimScanner:
         """Mean world position of the geoms of one instance's part (ground truth)."""
         b = self.world.built
         geoms = [
-            g for g, seg in enumerate(b.geom_segment)
+            g
+            for g, seg in enumerate(b.geom_segment)
             if seg >= 0 and b.segment_instances[seg] == instance and b.segment_labels[seg][1] == part
         ]
         assert geoms, (instance, part)

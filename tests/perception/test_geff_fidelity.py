@@ -22,15 +22,27 @@ DIM = 16
 
 
 def _config(**kw) -> GeffConfig:  # type: ignore[no-untyped-def]
-    base = dict(image_height=36, image_width=48, max_latents=128, cnn_channels=8, feature_dim=DIM, hidden=16,
-                coarse_samples=24, fine_samples=8, bounded_samples=12, bounded_fine_samples=6)
+    base = dict(
+        image_height=36,
+        image_width=48,
+        max_latents=128,
+        cnn_channels=8,
+        feature_dim=DIM,
+        hidden=16,
+        coarse_samples=24,
+        fine_samples=8,
+        bounded_samples=12,
+        bounded_fine_samples=6,
+    )
     base.update(kw)
     return GeffConfig(**base)
 
 
 @pytest.fixture
 def frames():  # type: ignore[no-untyped-def]
-    return synthetic.orbit_sequence(synthetic.random_scene(5), 2, seed=5, intrinsics=CameraIntrinsics.from_hfov(64, 48, 87.0))
+    return synthetic.orbit_sequence(
+        synthetic.random_scene(5), 2, seed=5, intrinsics=CameraIntrinsics.from_hfov(64, 48, 87.0)
+    )
 
 
 @pytest.fixture
@@ -44,6 +56,7 @@ def _ft(frame, teacher, config: GeffConfig) -> FrameTensors:  # type: ignore[no-
 
 
 # -- bounded rays ---------------------------------------------------------------------------------
+
 
 @given(x=st.floats(-0.5, 0.5), y=st.floats(-0.4, 0.4), z=st.floats(0.5, 5.0), extent=st.floats(0.01, 0.2))
 @settings(max_examples=40, deadline=None)
@@ -65,7 +78,9 @@ def test_a_latent_bounds_exactly_the_pixels_of_its_splat(x: float, y: float, z: 
 
 def test_a_point_behind_the_camera_bounds_nothing() -> None:
     K = torch.tensor([[40.0, 0.0, 23.5], [0.0, 40.0, 17.5], [0.0, 0.0, 1.0]])
-    zmin, zmax = rendering.latent_depth_bounds(torch.tensor([[0.0, 0.0, -1.0]]), torch.tensor([0.1]), K, torch.eye(4), (36, 48))
+    zmin, zmax = rendering.latent_depth_bounds(
+        torch.tensor([[0.0, 0.0, -1.0]]), torch.tensor([0.1]), K, torch.eye(4), (36, 48)
+    )
     assert not bool((zmax > 0).any())
 
 
@@ -115,6 +130,7 @@ def test_leftover_opacity_goes_to_the_background_given_per_ray() -> None:
 
 # -- the edge cut and legacy checkpoints -----------------------------------------------------------
 
+
 def test_the_edge_cut_starts_without_effect(frames, teacher) -> None:  # type: ignore[no-untyped-def]
     torch.manual_seed(0)
     with_cut = GeffModel(_config(edge_cut=True)).eval()
@@ -144,6 +160,7 @@ def test_configs_without_the_new_keys_read_as_the_first_model() -> None:
 
 # -- diagnostics ------------------------------------------------------------------------------------
 
+
 def _step_view() -> FrameTensors:
     """A wall at 3 m with a box face at 1 m over the left half of the image (36 x 48)."""
     depth = torch.full((36, 48), 3.0)
@@ -172,6 +189,7 @@ def test_large_errors_are_put_down_to_their_cause() -> None:
 
 # -- training rays ------------------------------------------------------------------------------------
 
+
 def test_hard_rays_come_from_the_edges_in_the_share_asked_for() -> None:
     ft = _step_view()
     hard = hard_pixels(ft, 128)
@@ -187,8 +205,9 @@ def test_bounded_training_samples_cover_the_surface_band_and_end_at_the_bound() 
     cfg = _config()
     depth = torch.tensor([1.0, 2.5, 4.0])
     lo, hi = torch.tensor([0.9, 2.45, 1.0]), torch.tensor([1.2, 2.6, 4.5])
-    t, background = training_samples(depth, cfg, torch.Generator().manual_seed(1), n_uniform=10, n_surface=12,
-                                     bounds=(lo, hi))
+    t, background = training_samples(
+        depth, cfg, torch.Generator().manual_seed(1), n_uniform=10, n_surface=12, bounds=(lo, hi)
+    )
     assert t.shape == (3, 2 + 10 + 12) and bool(torch.all(t[:, 1:] >= t[:, :-1]))
     assert bool(torch.all(t >= cfg.near)) and bool(torch.all(t <= background[:, None] + 1e-6))
     np.testing.assert_allclose(background.numpy(), [1.2, 2.6, 4.5])
@@ -196,6 +215,7 @@ def test_bounded_training_samples_cover_the_surface_band_and_end_at_the_bound() 
 
 
 # -- fast paths -------------------------------------------------------------------------------------
+
 
 def test_teacher_features_at_latent_pixels_only_match_the_full_resize(frames, teacher) -> None:  # type: ignore[no-untyped-def]
     cfg = _config()
@@ -229,6 +249,7 @@ def test_incremental_backend_parts_match_a_fresh_prepare(frames, teacher) -> Non
 
 # -- the second held-out world type ---------------------------------------------------------------------
 
+
 def test_the_two_room_world_is_a_type_no_training_world_has() -> None:
     from executive.cli_geff import tworoom_world, world_names
     from sim.catalog import load_world
@@ -246,11 +267,29 @@ def test_the_two_room_world_is_a_type_no_training_world_has() -> None:
 
 # -- device plumbing ----------------------------------------------------------------------------------
 
+
 def test_train_runs_on_an_explicit_cpu_device_and_refuses_an_absent_one(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
     from executive.cli import main as geff
 
-    args = ["perception", "train", "--out", str(tmp_path / "c.pt"), "--data", "synthetic", "--sequences", "1",
-            "--frames", "3", "--rays", "16", "--quiet", "--max-latents", "48", "--steps", "1"]
+    args = [
+        "perception",
+        "train",
+        "--out",
+        str(tmp_path / "c.pt"),
+        "--data",
+        "synthetic",
+        "--sequences",
+        "1",
+        "--frames",
+        "3",
+        "--rays",
+        "16",
+        "--quiet",
+        "--max-latents",
+        "48",
+        "--steps",
+        "1",
+    ]
     assert geff(args + ["--device", "cpu"]) == 0
     assert '"device": "cpu"' in capsys.readouterr().out
     if not torch.cuda.is_available():
@@ -260,6 +299,7 @@ def test_train_runs_on_an_explicit_cpu_device_and_refuses_an_absent_one(tmp_path
 
 
 # -- the benchmark's figures --------------------------------------------------------------------------
+
 
 def test_evaluate_views_reports_table3_with_the_large_error_fraction_and_its_causes(frames, teacher) -> None:  # type: ignore[no-untyped-def]
     from perception.geff.bench import evaluate_views
@@ -275,7 +315,9 @@ def test_evaluate_views_reports_table3_with_the_large_error_fraction_and_its_cau
     breakdown = out["depth_error_breakdown_geff"]
     assert breakdown["large_fraction"] == pytest.approx(out["depth_large_error_fraction_geff"], abs=1e-4)
     assert sum(breakdown[c] for c in diagnostics.CAUSES) == pytest.approx(breakdown["large_fraction"], abs=1e-4)
-    assert out["depth_l2_ratio_geff_to_bilinear"] == pytest.approx(out["depth_l2_geff"] / out["depth_l2_bilinear"], rel=0.01)
+    assert out["depth_l2_ratio_geff_to_bilinear"] == pytest.approx(
+        out["depth_l2_geff"] / out["depth_l2_bilinear"], rel=0.01
+    )
     assert -1.0 <= out["feature_cosine_geff"] <= 1.0
 
 
@@ -285,7 +327,9 @@ def test_a_frame_after_its_predecessor_was_carved_away_is_still_decoded(teacher)
     frames' points were checked against the wrong ids and not decoded)."""
     from perception.geff.backend import GeffBackend, GeffBackendConfig
 
-    views = synthetic.orbit_sequence(synthetic.random_scene(6), 3, seed=6, intrinsics=CameraIntrinsics.from_hfov(64, 48, 87.0))
+    views = synthetic.orbit_sequence(
+        synthetic.random_scene(6), 3, seed=6, intrinsics=CameraIntrinsics.from_hfov(64, 48, 87.0)
+    )
     backend = GeffBackend(GeffBackendConfig(carve=False), DIM, model=GeffModel(_config()).eval())
     backend.integrate(views[0], teacher.features(views[0]))
     first = int(backend.cloud.order.max())

@@ -58,8 +58,9 @@ def _reply(server: PerceptionServer, key: str, payload: bytes = b"") -> dict:
 def guarded(tmp_path: Path):  # type: ignore[no-untyped-def]
     users = tmp_path / "users.txt"
     users.write_text("b1-exec:b1-secret\nmonitor:monitor-secret\nother-exec:other-secret\n")
-    access = AccessControl(writers={"b1": ["b1-exec"], "other": ["other-exec"]}, readers=["monitor"],
-                           users_file=str(users))
+    access = AccessControl(
+        writers={"b1": ["b1-exec"], "other": ["other-exec"]}, readers=["monitor"], users_file=str(users)
+    )
     services: dict[str, CountingService] = {}
 
     def factory() -> CountingService:
@@ -126,8 +127,9 @@ def test_the_generated_acl_denies_by_default_and_names_each_robots_writers() -> 
 
 def _server(**limits) -> PerceptionServer:  # type: ignore[no-untyped-def]
     clock = [0.0]
-    server = PerceptionServer(CountingService, listen=free_endpoint(), limits=ServerLimits(**limits),
-                              clock=lambda: clock[0])
+    server = PerceptionServer(
+        CountingService, listen=free_endpoint(), limits=ServerLimits(**limits), clock=lambda: clock[0]
+    )
     server.test_clock = clock  # type: ignore[attr-defined]
     return server
 

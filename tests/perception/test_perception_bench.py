@@ -4,8 +4,15 @@ from __future__ import annotations
 
 import json
 
-HEADLINE = ("integrate_ms_320x240", "integrate_ms_640x480", "query_ms", "locate_ms", "frame_to_answer_s",
-            "memory_mb_1000_frames", "zenoh_overhead_ms")
+HEADLINE = (
+    "integrate_ms_320x240",
+    "integrate_ms_640x480",
+    "query_ms",
+    "locate_ms",
+    "frame_to_answer_s",
+    "memory_mb_1000_frames",
+    "zenoh_overhead_ms",
+)
 
 
 def test_bench_reports_the_headline_keys(text_encoder):

@@ -17,15 +17,21 @@ arrays = st.sampled_from(DTYPES).flatmap(
     lambda dt: hnp.arrays(np.dtype(dt), hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=5))
 )
 json_values = st.recursive(
-    st.none() | st.booleans() | st.integers(-10**9, 10**9) | st.floats(allow_nan=False, allow_infinity=False) | st.text(max_size=8),
+    st.none()
+    | st.booleans()
+    | st.integers(-(10**9), 10**9)
+    | st.floats(allow_nan=False, allow_infinity=False)
+    | st.text(max_size=8),
     lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=5), inner, max_size=3),
     max_leaves=10,
 )
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.dictionaries(st.text(min_size=1, max_size=6).filter(lambda k: k != "arrays"), json_values, max_size=4),
-       st.dictionaries(st.text(min_size=1, max_size=6), arrays, max_size=4))
+@given(
+    st.dictionaries(st.text(min_size=1, max_size=6).filter(lambda k: k != "arrays"), json_values, max_size=4),
+    st.dictionaries(st.text(min_size=1, max_size=6), arrays, max_size=4),
+)
 def test_any_header_and_arrays_round_trip(header, named):
     h, a = codec.decode(codec.encode(header, named))
     assert h == header
@@ -69,20 +75,33 @@ def test_frame_round_trip_keeps_everything():
     K = CameraIntrinsics.from_hfov(8, 6, 87)
     rng = np.random.default_rng(0)
     f = RGBDFrame(
-        rgb=rng.integers(0, 255, (6, 8, 3), dtype=np.uint8), depth=rng.random((6, 8), dtype=np.float32),
-        intrinsics=K, T_world_cam=np.eye(4), stamp=1.5, frame_id="head-1", camera="head",
-        segmentation=Segmentation(rng.integers(-1, 2, (6, 8)).astype(np.int32), {0: ("mug", "handle"), 1: ("table", "top")}),
+        rgb=rng.integers(0, 255, (6, 8, 3), dtype=np.uint8),
+        depth=rng.random((6, 8), dtype=np.float32),
+        intrinsics=K,
+        T_world_cam=np.eye(4),
+        stamp=1.5,
+        frame_id="head-1",
+        camera="head",
+        segmentation=Segmentation(
+            rng.integers(-1, 2, (6, 8)).astype(np.int32), {0: ("mug", "handle"), 1: ("table", "top")}
+        ),
     )
     g = codec.frame_from_parts(*codec.decode(codec.encode(*codec.frame_parts(f))))
     assert g.intrinsics == f.intrinsics and g.frame_id == f.frame_id and g.camera == f.camera and g.stamp == f.stamp
-    assert np.array_equal(g.rgb, f.rgb) and np.array_equal(g.depth, f.depth) and np.array_equal(g.T_world_cam, f.T_world_cam)
+    assert (
+        np.array_equal(g.rgb, f.rgb)
+        and np.array_equal(g.depth, f.depth)
+        and np.array_equal(g.T_world_cam, f.T_world_cam)
+    )
     assert np.array_equal(g.segmentation.ids, f.segmentation.ids) and g.segmentation.labels == f.segmentation.labels
 
 
 def test_clusters_grid_query_and_affordances_round_trip():
     rng = np.random.default_rng(1)
     clusters = [
-        Cluster(rng.random(3), rng.random(3), rng.random(3), rng.random(3), n, 0.5 + n / 10, f"c{n}", rng.random((n, 3)))
+        Cluster(
+            rng.random(3), rng.random(3), rng.random(3), rng.random(3), n, 0.5 + n / 10, f"c{n}", rng.random((n, 3))
+        )
         for n in (1, 4)
     ]
     back = codec.clusters_from_parts(*codec.decode(codec.encode(*codec.clusters_parts(clusters))))
@@ -91,8 +110,16 @@ def test_clusters_grid_query_and_affordances_round_trip():
         for name in ("centroid", "extent", "lower", "upper", "points"):
             assert np.array_equal(getattr(a, name), getattr(b, name))
     assert codec.clusters_from_parts(*codec.decode(codec.encode(*codec.clusters_parts([])))) == []
-    grid = SemanticGrid(0.5, -1.0, 0.05, rng.random((3, 4)) > 0.5, rng.random((3, 4)) > 0.2,
-                        rng.random((3, 4, 2)).astype(np.float32), np.array([[0, np.inf, 1, 2]] * 3, np.float32), 7.0)
+    grid = SemanticGrid(
+        0.5,
+        -1.0,
+        0.05,
+        rng.random((3, 4)) > 0.5,
+        rng.random((3, 4)) > 0.2,
+        rng.random((3, 4, 2)).astype(np.float32),
+        np.array([[0, np.inf, 1, 2]] * 3, np.float32),
+        7.0,
+    )
     g = codec.grid_from_parts(*codec.decode(codec.encode(*codec.grid_parts(grid))))
     assert (g.origin_x, g.origin_y, g.resolution, g.stamp) == (0.5, -1.0, 0.05, 7.0)
     assert np.array_equal(g.cost, grid.cost) and np.array_equal(g.features, grid.features)

@@ -127,7 +127,9 @@ def test_slow_answers_time_out_as_unavailable(text_encoder):
 
 
 def test_config_is_loopback_without_multicast_and_passes_tls_through():
-    conf = zenoh_config("peer", listen=["tls/127.0.0.1:7448"], tls={"root_ca_certificate": "/etc/ca.pem", "enable_mtls": True})
+    conf = zenoh_config(
+        "peer", listen=["tls/127.0.0.1:7448"], tls={"root_ca_certificate": "/etc/ca.pem", "enable_mtls": True}
+    )
     text = str(conf)
     assert '"multicast"' in text or "multicast" in text
     assert conf.get_json("scouting/multicast/enabled") == "false"
@@ -146,7 +148,10 @@ def test_cli_serve_answers_a_client_and_stops_on_sigterm(tmp_path):
     env = dict(os.environ, HF_HUB_OFFLINE="1")
     proc = subprocess.Popen(
         [sys.executable, "-m", "executive.cli", "perception", "serve", "--listen", endpoint],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
     )
     try:
         line = proc.stdout.readline()  # printed once listening
@@ -164,7 +169,19 @@ def test_cli_serve_reports_a_bad_config_file(tmp_path):
     cfg = tmp_path / "p.yaml"
     cfg.write_text("perception:\n  projection:\n    voxel_sise: 0.1\n")
     r = subprocess.run(
-        [sys.executable, "-m", "executive.cli", "perception", "serve", "--config", str(cfg), "--listen", free_endpoint()],
-        capture_output=True, text=True, timeout=120,
+        [
+            sys.executable,
+            "-m",
+            "executive.cli",
+            "perception",
+            "serve",
+            "--config",
+            str(cfg),
+            "--listen",
+            free_endpoint(),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert r.returncode == 2 and "voxel_sise" in r.stderr and str(cfg) in r.stderr  # invalid input

@@ -76,7 +76,16 @@ def test_query_part_finds_the_handle_within_3_cm(scanned, kitchen):
 
 
 def test_query_part_outside_any_map_points_is_empty(scanned):
-    far = Cluster(np.array([50.0, 50, 1]), np.zeros(3), np.array([50.0, 50, 1]), np.array([50.0, 50, 1]), 1, 1.0, "mug", np.zeros((1, 3)))
+    far = Cluster(
+        np.array([50.0, 50, 1]),
+        np.zeros(3),
+        np.array([50.0, 50, 1]),
+        np.array([50.0, 50, 1]),
+        1,
+        1.0,
+        "mug",
+        np.zeros((1, 3)),
+    )
     assert scanned.query_part(far, "handle") == []
 
 
@@ -182,7 +191,9 @@ def test_person_who_walks_away_leaves_the_grid_within_a_few_frames(text_encoder)
     scene.replace(person, center=(3.8, 4.5, 0.85))  # ... and walks to the far side
     gone_after = None
     for i in range(6):  # the robot keeps looking the same way
-        svc.integrate(scene.render(look_at(eye, (target[0], target[1] + 0.1 * i, target[2])), HEAD_K, f"b{i}", stamp=10 + i))
+        svc.integrate(
+            scene.render(look_at(eye, (target[0], target[1] + 0.1 * i, target[2])), HEAD_K, f"b{i}", stamp=10 + i)
+        )
         g = svc.grid()
         where = _cells_near(g, 3.8, 1.2, 0.3)
         if not g.occupancy[where].any() and np.isfinite(g.cost[where]).all():
@@ -225,10 +236,16 @@ BAD_FRAMES = {
     "pose 3x3": lambda f: dataclasses.replace(f, T_world_cam=np.eye(3)),
     "unknown camera": lambda f: dataclasses.replace(f, camera="belly"),
     "empty frame id": lambda f: dataclasses.replace(f, frame_id=""),
-    "segmentation shape": lambda f: dataclasses.replace(f, segmentation=Segmentation(f.segmentation.ids[:10], f.segmentation.labels)),
-    "segmentation label": lambda f: dataclasses.replace(f, segmentation=Segmentation(f.segmentation.ids, {0: ("floor",)})),
+    "segmentation shape": lambda f: dataclasses.replace(
+        f, segmentation=Segmentation(f.segmentation.ids[:10], f.segmentation.labels)
+    ),
+    "segmentation label": lambda f: dataclasses.replace(
+        f, segmentation=Segmentation(f.segmentation.ids, {0: ("floor",)})
+    ),
     "no segmentation for the simulated teacher": lambda f: dataclasses.replace(f, segmentation=None),
-    "id missing from the label table": lambda f: dataclasses.replace(f, segmentation=Segmentation(f.segmentation.ids, {})),
+    "id missing from the label table": lambda f: dataclasses.replace(
+        f, segmentation=Segmentation(f.segmentation.ids, {})
+    ),
 }
 
 

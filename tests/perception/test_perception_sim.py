@@ -13,7 +13,9 @@ def _receptacle_center(scanner, name):  # type: ignore[no-untyped-def]
     return scanner.object_center(name)
 
 
-@pytest.mark.parametrize("text,instance", [("kitchen counter", "kitchen_counter"), ("kitchen island", "kitchen_island")])
+@pytest.mark.parametrize(
+    "text,instance", [("kitchen counter", "kitchen_counter"), ("kitchen island", "kitchen_island")]
+)
 def test_locate_receptacle_within_30_cm(sim_kitchen, text, instance):
     scanner, svc = sim_kitchen
     best = svc.locate(text)[0]
@@ -27,7 +29,8 @@ def test_locate_object_on_the_receptacle_within_10_cm(sim_kitchen):
     counter = svc.locate("kitchen counter")[0]
     # search_object: the best "cup" cluster on the located counter.
     on_counter = [
-        c for c in svc.locate("cup")
+        c
+        for c in svc.locate("cup")
         if np.all(c.centroid[:2] >= counter.lower[:2] - 0.1) and np.all(c.centroid[:2] <= counter.upper[:2] + 0.1)
     ]
     assert on_counter

@@ -115,8 +115,13 @@ def test_unknown_text_encoder_kind_is_an_error():
 def _frame(ids: np.ndarray, labels: dict, fid: str = "f") -> RGBDFrame:
     H, W = ids.shape
     return RGBDFrame(
-        np.zeros((H, W, 3), np.uint8), np.ones((H, W), np.float32), CameraIntrinsics.from_hfov(W, H, 60),
-        np.eye(4), 0.0, fid, segmentation=Segmentation(ids.astype(np.int32), labels),
+        np.zeros((H, W, 3), np.uint8),
+        np.ones((H, W), np.float32),
+        CameraIntrinsics.from_hfov(W, H, 60),
+        np.eye(4),
+        0.0,
+        fid,
+        segmentation=Segmentation(ids.astype(np.int32), labels),
     )
 
 
@@ -178,8 +183,18 @@ def test_every_pixel_maps_to_a_patch_in_order(H, W, hp, wp):
 
 
 @settings(max_examples=100, deadline=None)
-@given(st.lists(st.tuples(st.integers(-(2**19) + 1, 2**19 - 1), st.integers(-(2**19) + 1, 2**19 - 1),
-                          st.integers(-(2**19) + 1, 2**19 - 1)), min_size=1, max_size=20), st.integers(0, 3))
+@given(
+    st.lists(
+        st.tuples(
+            st.integers(-(2**19) + 1, 2**19 - 1),
+            st.integers(-(2**19) + 1, 2**19 - 1),
+            st.integers(-(2**19) + 1, 2**19 - 1),
+        ),
+        min_size=1,
+        max_size=20,
+    ),
+    st.integers(0, 3),
+)
 def test_voxel_keys_round_trip(coords, level):
     c = np.array(coords, np.int64)
     back, lv = unpack_keys(pack_keys(c, level))
@@ -187,7 +202,13 @@ def test_voxel_keys_round_trip(coords, level):
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.lists(st.tuples(st.sampled_from(["add", "remove"]), st.lists(st.integers(0, 60), min_size=1, max_size=25)), min_size=1, max_size=12))
+@given(
+    st.lists(
+        st.tuples(st.sampled_from(["add", "remove"]), st.lists(st.integers(0, 60), min_size=1, max_size=25)),
+        min_size=1,
+        max_size=12,
+    )
+)
 def test_store_index_stays_consistent_under_adds_and_removals(ops):
     store = VoxelStore(dim=2, max_voxels=1000, feature_dtype="float32")
     alive: set[int] = set()
@@ -231,8 +252,13 @@ def test_store_features_follow_new_observations_and_stay_unit():
 def _plane_frame(depth_value: float, fid: str, T: np.ndarray | None = None) -> RGBDFrame:
     K = CameraIntrinsics.from_hfov(64, 48, 60)
     return RGBDFrame(
-        np.zeros((48, 64, 3), np.uint8), np.full((48, 64), depth_value, np.float32), K,
-        np.eye(4) if T is None else T, 0.0, fid, segmentation=Segmentation(np.zeros((48, 64), np.int32), {0: ("wall", "wall")}),
+        np.zeros((48, 64, 3), np.uint8),
+        np.full((48, 64), depth_value, np.float32),
+        K,
+        np.eye(4) if T is None else T,
+        0.0,
+        fid,
+        segmentation=Segmentation(np.zeros((48, 64), np.int32), {0: ("wall", "wall")}),
     )
 
 

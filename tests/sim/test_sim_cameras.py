@@ -44,8 +44,9 @@ def test_default_head_camera_is_320x240_with_87_degrees(kitchen):
 def test_depth_of_a_wall_straight_ahead_is_its_distance():
     w = SimWorld(load_world("office"))
     _place_base(w, 2.5, 1.5, 0.0)  # facing the wall at x = 5 (inner face 4.95)
-    cam = RayCastCamera(w, "probe", w.built.base_body, w.built.T_body_head, noise=DepthNoise.none(),
-                        exclude_body=w.built.base_body)
+    cam = RayCastCamera(
+        w, "probe", w.built.base_body, w.built.T_body_head, noise=DepthNoise.none(), exclude_body=w.built.base_body
+    )
     # Look level: replace the pitched mount by a level optical frame at the same place.
     T = cam.T_world_cam()
     level = np.eye(4)
@@ -164,12 +165,17 @@ def test_a_cast_split_across_threads_equals_the_single_threaded_cast(threads):
     split = RayCastCamera(world, "head", b.head_camera_body, b.T_body_head, exclude_body=b.base_body, threads=threads)
     for wrist in (False, True):
         if wrist:  # a camera on a moving link, looking at the arm's own neighbourhood
-            single = RayCastCamera(world, "wrist", b.last_link_body, b.T_body_wrist, exclude_body=b.last_link_body, threads=1)
-            split = RayCastCamera(world, "wrist", b.last_link_body, b.T_body_wrist, exclude_body=b.last_link_body,
-                                  threads=threads)
+            single = RayCastCamera(
+                world, "wrist", b.last_link_body, b.T_body_wrist, exclude_body=b.last_link_body, threads=1
+            )
+            split = RayCastCamera(
+                world, "wrist", b.last_link_body, b.T_body_wrist, exclude_body=b.last_link_body, threads=threads
+            )
         a, c = single.cast(), split.cast()
         assert (a.geom >= 0).sum() > 1000
-        assert np.array_equal(a.geom, c.geom) and np.array_equal(a.depth, c.depth) and np.array_equal(a.normal, c.normal)
+        assert (
+            np.array_equal(a.geom, c.geom) and np.array_equal(a.depth, c.depth) and np.array_equal(a.normal, c.normal)
+        )
         # Noise too: each block of the image draws from its own stream, whoever renders it.
         f, g = single.capture(), split.capture()
         assert np.array_equal(f.rgb, g.rgb) and np.array_equal(f.depth, g.depth)

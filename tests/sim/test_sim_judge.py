@@ -41,8 +41,9 @@ def _grasp(instance: str, label: str, parts: tuple[str, ...]) -> Grasp:
     return Grasp(instance, label, parts, 1.0, parts, c, c, 175.0)
 
 
-def _verdict(judge: Judge, goal: Goal, grasp: Grasp | None, lifted: float = 0.1,
-             carpet_m: float = 0.0, path_m: float = 10.0):
+def _verdict(
+    judge: Judge, goal: Goal, grasp: Grasp | None, lifted: float = 0.1, carpet_m: float = 0.0, path_m: float = 10.0
+):
     return judge.verdict(goal, (4.0, -1.4), grasp, lifted, {"carpet": carpet_m, "floor": path_m - carpet_m}, path_m)
 
 
@@ -66,8 +67,9 @@ def test_a_tools_grip_is_its_handle_and_a_carts_bar_is_its_handle_or_push_bar(ju
     for part in ("grip", "handle", "the handle", "wooden handle"):
         goal = Goal(object="screwdriver", part=part, grasp=True)
         assert _verdict(judge, goal, _grasp("drill_driver", "screwdriver", ("grip",))).checks["part_held"], part
-    shank = _verdict(judge, Goal(object="screwdriver", part="handle", grasp=True),
-                     _grasp("drill_driver", "screwdriver", ("shank",)))
+    shank = _verdict(
+        judge, Goal(object="screwdriver", part="handle", grasp=True), _grasp("drill_driver", "screwdriver", ("shank",))
+    )
     assert shank.checks["object_held"] and not shank.checks["part_held"]
     for part in ("bar", "handle", "push bar"):
         goal = Goal(object="trolley", part=part, grasp=True)

@@ -276,8 +276,12 @@ def test_every_doorway_is_as_wide_in_the_physics_as_in_the_world_file(name: str)
         (x0, y0), (x1, y1) = wall.start, wall.end
         u = np.array([x1 - x0, y1 - y0]) / wall.length
         spans = sorted(
-            (float((m.geom_pos[g][:2] - (x0, y0)) @ u - m.geom_size[g][0]), float((m.geom_pos[g][:2] - (x0, y0)) @ u + m.geom_size[g][0]))
-            for g, label in enumerate(world.built.geom_labels) if label is not None and label.instance == f"wall{i}"
+            (
+                float((m.geom_pos[g][:2] - (x0, y0)) @ u - m.geom_size[g][0]),
+                float((m.geom_pos[g][:2] - (x0, y0)) @ u + m.geom_size[g][0]),
+            )
+            for g, label in enumerate(world.built.geom_labels)
+            if label is not None and label.instance == f"wall{i}"
         )
         gaps = [b0 - a1 for (_, a1), (b0, _) in zip(spans, spans[1:])]
         inner = [d for d in wall.doorways if d.at - d.width / 2 > 1e-3 and d.at + d.width / 2 < wall.length - 1e-3]

@@ -47,8 +47,14 @@ def _top_down(axis_yaw_deg: float) -> np.ndarray:
     return np.column_stack([x, np.cross(z, x), z])
 
 
-def _grasp_and_lift(w: SimWorld, tcp: np.ndarray, R: np.ndarray, gripper_open: float = -1.0,
-                    lift: float = 0.12, open_mid_lift: bool = False):
+def _grasp_and_lift(
+    w: SimWorld,
+    tcp: np.ndarray,
+    R: np.ndarray,
+    gripper_open: float = -1.0,
+    lift: float = 0.12,
+    open_mid_lift: bool = False,
+):
     """Pre-grasp 10 cm above, down to `tcp`, close and wait, lift. Returns (grasp at close,
     grasp after the lift, rise of the object (m), parts each jaw touched while closing)."""
     z0 = w.object_pose("thing")[2, 3]
@@ -75,11 +81,15 @@ def _grasp_and_lift(w: SimWorld, tcp: np.ndarray, R: np.ndarray, gripper_open: f
 
 # -- what must hold -----------------------------------------------------------------------------
 
-@pytest.mark.parametrize("template,point,axis_yaw,width", [
-    ("screwdriver", (-0.05, 0.0, 0.014), 90.0, 0.028),  # the grip, across its 28 mm diameter
-    ("cart", (-0.11, 0.0, 0.16), 0.0, 0.02),  # the push bar, across its 20 mm
-    ("mug", (0.068, 0.0, 0.06), 90.0, 0.016),  # the handle's bar, across its 16 mm
-])
+
+@pytest.mark.parametrize(
+    "template,point,axis_yaw,width",
+    [
+        ("screwdriver", (-0.05, 0.0, 0.014), 90.0, 0.028),  # the grip, across its 28 mm diameter
+        ("cart", (-0.11, 0.0, 0.16), 0.0, 0.02),  # the push bar, across its 20 mm
+        ("mug", (0.068, 0.0, 0.06), 90.0, 0.016),  # the handle's bar, across its 16 mm
+    ],
+)
 def test_a_clean_pinch_welds_and_the_object_lifts(template, point, axis_yaw, width):
     w = _world(template)
     T = w.object_pose("thing")
@@ -106,6 +116,7 @@ def test_a_pinch_that_opens_mid_lift_drops_the_object():
 
 
 # -- what must not ------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("template,height", [("notebook", 0.02), ("tape", 0.05), ("phone", 0.01)])
 @pytest.mark.parametrize("axis_yaw", [0.0, 90.0])
@@ -144,8 +155,12 @@ def test_one_jaw_on_a_mugs_handle_and_the_other_on_its_body_does_not_weld():
     R = _top_down(90.0)  # the jaws close along y: from the body's side onto the handle's arm
     tcp = w.object_pose("thing")[:3, 3] + np.array([0.02, -0.02, 0.06])
     at_close, held, rise, touched = _grasp_and_lift(w, tcp, R)
-    mixed = [t for t in touched if ("handle" in t[0] and "body" in t[1] and "handle" not in t[1])
-             or ("body" in t[0] and "handle" in t[1] and "handle" not in t[0])]
+    mixed = [
+        t
+        for t in touched
+        if ("handle" in t[0] and "body" in t[1] and "handle" not in t[1])
+        or ("body" in t[0] and "handle" in t[1] and "handle" not in t[0])
+    ]
     assert len(mixed) > 20  # the case under test: handle under one jaw, body under the other
     assert at_close is None and held is None
 

@@ -29,8 +29,20 @@ def _full_cast(camera, T, dirs_world):
     dirs = np.ascontiguousarray(dirs_world).reshape(-1)
     n = len(dirs) // 3
     geom, dist, normal = np.empty(n, np.int32), np.empty(n), np.empty(3 * n)
-    mujoco.mj_multiRay(m, d, np.ascontiguousarray(T[:3, 3]), dirs, None, 1, camera.exclude_body, geom, dist, normal, n,
-                       camera.noise.max_range * 2.0)
+    mujoco.mj_multiRay(
+        m,
+        d,
+        np.ascontiguousarray(T[:3, 3]),
+        dirs,
+        None,
+        1,
+        camera.exclude_body,
+        geom,
+        dist,
+        normal,
+        n,
+        camera.noise.max_range * 2.0,
+    )
     return geom, dist, normal.reshape(-1, 3)
 
 
@@ -55,8 +67,13 @@ def test_the_static_scene_holds_the_fixed_geoms_at_the_same_poses(lab):
 
 
 @settings(max_examples=12, deadline=None)
-@given(x=st.floats(0.6, 4.4), y=st.floats(0.6, 4.4), yaw=st.floats(-np.pi, np.pi),
-       q=st.lists(st.floats(-1.2, 1.2), min_size=6, max_size=6), wrist=st.booleans())
+@given(
+    x=st.floats(0.6, 4.4),
+    y=st.floats(0.6, 4.4),
+    yaw=st.floats(-np.pi, np.pi),
+    q=st.lists(st.floats(-1.2, 1.2), min_size=6, max_size=6),
+    wrist=st.booleans(),
+)
 def test_a_culled_cast_equals_a_cast_against_the_full_model(lab, x, y, yaw, q, wrist):
     """Wherever the robot stands and however its arm is posed, with a person in the room: every
     pixel off the ground is exactly what the full model gives; the ground (closed form, see
@@ -105,9 +122,12 @@ def test_the_person_and_the_arm_are_cast_against_the_full_model(lab):
 
 
 @settings(max_examples=60, deadline=None)
-@given(rotvec=st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3),
-       center=st.lists(st.floats(-4.0, 4.0), min_size=3, max_size=3), radius=st.floats(0.01, 1.0),
-       tile=st.sampled_from([1, 4, 7, 16]))
+@given(
+    rotvec=st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3),
+    center=st.lists(st.floats(-4.0, 4.0), min_size=3, max_size=3),
+    radius=st.floats(0.01, 1.0),
+    tile=st.sampled_from([1, 4, 7, 16]),
+)
 def test_a_tile_is_flagged_whenever_one_of_its_rays_meets_the_sphere(rotvec, center, radius, tile):
     """The cone test is conservative: brute force over every ray never finds a missed tile."""
     width, height = 48, 36
@@ -141,9 +161,12 @@ def test_spheres_around_the_camera_or_beyond_the_cutoff():
 def test_the_ground_plan_paints_the_last_region_on_top_and_misses_upward_rays():
     from sim.ground_rays import GroundPlan
 
-    plan = GroundPlan(plane_geom=0, region_geoms=np.array([7, 9], dtype=np.int32),
-                      region_rect=np.array([[0.0, 0.0, 4.0, 4.0], [1.0, 1.0, 2.0, 2.0]]),
-                      region_top=np.array([0.0015, 0.0025]))
+    plan = GroundPlan(
+        plane_geom=0,
+        region_geoms=np.array([7, 9], dtype=np.int32),
+        region_rect=np.array([[0.0, 0.0, 4.0, 4.0], [1.0, 1.0, 2.0, 2.0]]),
+        region_top=np.array([0.0015, 0.0025]),
+    )
     origin = np.array([0.0, 0.0, 1.0])
     targets = np.array([[-1.0, -1.0, 0.0], [3.0, 3.0, 0.0], [1.5, 1.5, 0.0]])  # plane, region 7, region 9
     dirs = targets - origin

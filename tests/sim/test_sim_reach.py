@@ -22,8 +22,12 @@ def _standoffs(world, r, local):
     half = world.built.robot.body_half_extents[0]
     (x0, y0), (x1, y1) = world.spec.bounds
     options = []
-    for dist, normal, along in ((L / 2 - local[0], (1, 0), (0, local[1])), (L / 2 + local[0], (-1, 0), (0, local[1])),
-                                (D / 2 - local[1], (0, 1), (local[0], 0)), (D / 2 + local[1], (0, -1), (local[0], 0))):
+    for dist, normal, along in (
+        (L / 2 - local[0], (1, 0), (0, local[1])),
+        (L / 2 + local[0], (-1, 0), (0, local[1])),
+        (D / 2 - local[1], (0, 1), (local[0], 0)),
+        (D / 2 + local[1], (0, -1), (local[0], 0)),
+    ):
         edge = np.array(along, float) + np.array(normal) * (np.array([L / 2, D / 2]) * np.abs(normal))
         base_local = edge + np.array(normal) * (half + GAP)
         bx = r.pose[0] + c * base_local[0] - s * base_local[1]

@@ -114,7 +114,9 @@ colour: red
 
 
 def test_on_is_a_key_not_a_boolean():
-    w = parse_world("name: t\nbounds: [[0,0],[3,3]]\nreceptacles: [{name: t, kind: table, label: table, pose: [1,1,0], size: [1,1,0.7]}]\nobjects: [{name: m, template: mug, on: t}]\n")
+    w = parse_world(
+        "name: t\nbounds: [[0,0],[3,3]]\nreceptacles: [{name: t, kind: table, label: table, pose: [1,1,0], size: [1,1,0.7]}]\nobjects: [{name: m, template: mug, on: t}]\n"
+    )
     assert w.objects[0].on == "t"
 
 
@@ -135,7 +137,7 @@ def test_corrupting_a_value_in_a_builtin_world_gives_a_located_error(which, valu
     i = targets[which % len(targets)]
     start = lines[i].index("size: [")
     end = lines[i].index("]", start)
-    lines[i] = lines[i][:start] + "size: " + value + lines[i][end + 1:]
+    lines[i] = lines[i][:start] + "size: " + value + lines[i][end + 1 :]
     try:
         parse_world("\n".join(lines), source="office.yaml")
     except WorldSpecError as exc:
@@ -161,7 +163,10 @@ def test_unknown_world_name_is_a_clear_error():
 @settings(max_examples=80, deadline=None)
 @given(
     st.lists(st.tuples(st.floats(-5, 5), st.floats(-5, 5)), min_size=1, max_size=5),
-    st.floats(0.1, 2.0), st.floats(0, 5), st.booleans(), st.floats(0, 30),
+    st.floats(0.1, 2.0),
+    st.floats(0, 5),
+    st.booleans(),
+    st.floats(0, 30),
 )
 def test_people_stay_on_their_path_and_move_at_their_speed(points, speed, start, loop, t):
     from sim.world import person_position

@@ -347,7 +347,9 @@ class ScenePerception(FakePerception):
         cost = np.ones(shape, np.float32)
         for i, j in self.lethal_cells:
             cost[i, j] = np.inf
-        return SemanticGrid(-5.0, -5.0, 0.1, cost == np.inf, np.ones(shape, bool), np.zeros((*shape, 1), np.float32), cost)
+        return SemanticGrid(
+            -5.0, -5.0, 0.1, cost == np.inf, np.ones(shape, bool), np.zeros((*shape, 1), np.float32), cost
+        )
 
 
 def scene_context(frontiers=None):

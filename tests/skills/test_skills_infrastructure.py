@@ -204,9 +204,17 @@ def test_registry_knows_the_mission_steps():
         ("fly", {}, "unknown step 'fly'"),
         ("navigate_to", {"target": "table", "speed": 3}, "unknown key 'speed'"),
         ("navigate_to", {}, "step 'navigate_to': key 'target': Field required"),
-        ("navigate_to", {"target": "table", "avoid": [1]}, "step 'navigate_to': key 'avoid.0': Input should be a valid string"),
+        (
+            "navigate_to",
+            {"target": "table", "avoid": [1]},
+            "step 'navigate_to': key 'avoid.0': Input should be a valid string",
+        ),
         ("explore", {"timeout": -1}, "step 'explore': key 'timeout': Input should be greater than or equal to 0.1"),
-        ("wrist_multiview", {"views": 0}, "step 'wrist_multiview': key 'views': Input should be greater than or equal to 1"),
+        (
+            "wrist_multiview",
+            {"views": 0},
+            "step 'wrist_multiview': key 'views': Input should be greater than or equal to 1",
+        ),
         ("grasp", {"method": "suction"}, "step 'grasp': key 'method': Input should be 'open_push_close'"),
     ],
 )

@@ -100,7 +100,9 @@ def test_navigate_to_waits_when_only_a_far_pose_is_free_and_then_fails_without_m
     run_scene(nav, ctx, clock, patience / 2)
     assert nav.status == Status.RUNNING  # still waiting for the way to clear
     assert run_scene(nav, ctx, clock, patience) == Status.FAILURE
-    assert nav.failure_reason.startswith("no free pose within reach of 'table': the nearest free pose facing it is 2.0 m")
+    assert nav.failure_reason.startswith(
+        "no free pose within reach of 'table': the nearest free pose facing it is 2.0 m"
+    )
     assert abs(ctx.base.x) < 0.05 and ctx.base.commanded_velocity() == (0.0, 0.0, 0.0)
     assert sum(1 for e, _ in events if e == "standoff_blocked") == 1
 

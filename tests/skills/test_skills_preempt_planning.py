@@ -27,7 +27,13 @@ def _wall() -> CollisionScene:
     def box(center, size):
         return Box(np.array(size, dtype=float), from_rotation_translation(np.eye(3), np.array(center, dtype=float)))
 
-    return CollisionScene(boxes=[box([1.08, 0, 0], [2.0, 0.02, 4.0]), box([-1.08, 0, 0], [2.0, 0.02, 4.0]), box([0, 0, 1.2], [0.2, 0.02, 2.0])])
+    return CollisionScene(
+        boxes=[
+            box([1.08, 0, 0], [2.0, 0.02, 4.0]),
+            box([-1.08, 0, 0], [2.0, 0.02, 4.0]),
+            box([0, 0, 1.2], [0.2, 0.02, 2.0]),
+        ]
+    )
 
 
 class MoveArm(Skill):

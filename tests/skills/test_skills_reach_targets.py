@@ -23,7 +23,9 @@ def _box_surface(x0, x1, y0, y1, z0, z1, step=0.04):
     """Points on the top and the four sides of an axis-aligned box."""
     xs, ys, zs = np.arange(x0, x1 + 1e-9, step), np.arange(y0, y1 + 1e-9, step), np.arange(z0, z1 + 1e-9, step)
     top = [(x, y, z1) for x in xs for y in ys]
-    sides = [(x, y, z) for z in zs for x in xs for y in (y0, y1)] + [(x, y, z) for z in zs for y in ys for x in (x0, x1)]
+    sides = [(x, y, z) for z in zs for x in xs for y in (y0, y1)] + [
+        (x, y, z) for z in zs for y in ys for x in (x0, x1)
+    ]
     return np.array(top + sides)
 
 

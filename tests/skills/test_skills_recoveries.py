@@ -26,8 +26,15 @@ class MapPerception:
 
     def __init__(self, inner, occupancy: np.ndarray) -> None:
         self._inner = inner
-        self._grid = SemanticGrid(-2.0, -2.0, RES, occupancy, np.ones_like(occupancy),
-                                  np.zeros((*occupancy.shape, 0), np.float32), np.zeros(occupancy.shape, np.float32))
+        self._grid = SemanticGrid(
+            -2.0,
+            -2.0,
+            RES,
+            occupancy,
+            np.ones_like(occupancy),
+            np.zeros((*occupancy.shape, 0), np.float32),
+            np.zeros(occupancy.shape, np.float32),
+        )
 
     def grid(self, affordances=None) -> SemanticGrid:
         return self._grid
@@ -39,7 +46,7 @@ class MapPerception:
 def _wall(x_from: float, x_to: float) -> np.ndarray:
     """A wall across the robot's axis between x_from and x_to (m, map; grid from -2 m)."""
     occ = np.zeros((80, 80), bool)
-    occ[:, int((x_from + 2.0) / RES):int((x_to + 2.0) / RES)] = True
+    occ[:, int((x_from + 2.0) / RES) : int((x_to + 2.0) / RES)] = True
     return occ
 
 

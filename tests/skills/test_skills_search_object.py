@@ -50,6 +50,7 @@ def box(lo, hi, label="table", score=0.9, n=40) -> Cluster:
 
 # -- the receptacle's footprint ------------------------------------------------------------------
 
+
 def test_fragments_of_a_table_top_merge_into_one_footprint():
     seed = box([1.0, 0.4, 0.7], [1.3, 0.6, 0.75])  # what navigation saw from afar
     fragments = [box([0.9, -0.8, 0.7], [1.8, 0.3, 0.75]), box([1.0, 0.35, 0.7], [1.3, 0.8, 0.75])]
@@ -79,6 +80,7 @@ def test_the_merged_footprint_holds_the_seed_and_every_fragment_it_took(specs):
 
 # -- weak hints and instances --------------------------------------------------------------------
 
+
 def test_a_hint_is_the_best_weak_point_over_the_receptacle_and_its_neighbours():
     table = box([1.0, -0.5, 0.7], [2.0, 0.5, 0.75])
     points = np.array([[1.5, 0.2, 0.8], [1.55, 0.22, 0.8], [1.9, -0.4, 0.8], [5.0, 5.0, 0.8], [1.5, 0.2, 0.1]])
@@ -90,20 +92,38 @@ def test_a_hint_is_the_best_weak_point_over_the_receptacle_and_its_neighbours():
 
 def test_a_few_points_beside_the_best_candidate_are_not_another_instance():
     mug = cluster_at(1.0, 0.0, 0.8, size=0.1, label="mug")
-    bleed = Cluster(np.array([1.3, 0.0, 0.75]), np.zeros(3), np.array([1.3, 0, 0.75]), np.array([1.3, 0, 0.75]), 6, 0.8, "mug", np.zeros((6, 3)))
+    bleed = Cluster(
+        np.array([1.3, 0.0, 0.75]),
+        np.zeros(3),
+        np.array([1.3, 0, 0.75]),
+        np.array([1.3, 0, 0.75]),
+        6,
+        0.8,
+        "mug",
+        np.zeros((6, 3)),
+    )
     second = cluster_at(2.0, 0.5, 0.8, size=0.1, label="mug")
     assert instances([mug, bleed, second], 0.25) == [mug, second]
 
 
 def test_a_flat_patch_of_the_top_that_out_scores_the_mug_does_not_lead():
-    patch = Cluster(np.array([1.3, 0.0, 0.9]), np.array([0.1, 0.08, 0.002]), np.array([1.25, -0.04, 0.899]),
-                    np.array([1.35, 0.04, 0.901]), 9, 0.9, "mug", np.zeros((9, 3)))
+    patch = Cluster(
+        np.array([1.3, 0.0, 0.9]),
+        np.array([0.1, 0.08, 0.002]),
+        np.array([1.25, -0.04, 0.899]),
+        np.array([1.35, 0.04, 0.901]),
+        9,
+        0.9,
+        "mug",
+        np.zeros((9, 3)),
+    )
     mug = cluster_at(1.0, 0.3, 0.95, size=0.1, label="mug")
     assert instances([patch, mug], 0.25) == [mug]
     assert instances([patch], 0.25) == [patch]  # nothing stands up: the best there is
 
 
 # -- the skill -----------------------------------------------------------------------------------
+
 
 def test_an_object_beside_the_fragment_navigation_went_to_is_found_on_the_whole_table():
     ctx, clock, _ = scene_context()
@@ -198,8 +218,16 @@ def test_an_object_out_of_reach_is_approached_and_looked_at_again():
 def test_a_flat_patch_approached_from_afar_gives_way_to_the_mug_that_stands_beside_it():
     ctx, clock, events = scene_context()
     set_bb(keys.RECEPTACLE_CLUSTER, box([2.0, -0.5, 0.7], [3.5, 0.5, 0.75]))
-    patch = Cluster(np.array([3.0, 0.0, 0.75]), np.array([0.08, 0.08, 0.002]), np.array([2.96, -0.04, 0.749]),
-                    np.array([3.04, 0.04, 0.751]), 9, 0.9, "mug", np.zeros((9, 3)))
+    patch = Cluster(
+        np.array([3.0, 0.0, 0.75]),
+        np.array([0.08, 0.08, 0.002]),
+        np.array([2.96, -0.04, 0.749]),
+        np.array([3.04, 0.04, 0.751]),
+        9,
+        0.9,
+        "mug",
+        np.zeros((9, 3)),
+    )
     mug = cluster_at(3.0, 0.3, 0.8, size=0.1, label="mug", score=0.8)
 
     class FromNearer(ScenePerception):
@@ -243,7 +271,9 @@ def test_an_object_just_out_of_reach_after_its_standoff_gets_a_short_straight_st
 
     goal_xy = np.array([1.95, 0.0])  # 1.05 m off: reachable only from exactly there
     ctx.planners.standoff_pose = lambda *args: BaseGoal(1.95, 0.0, 0.0, np.array([3.0, 0.0, 0.8]))
-    ctx.planners.reachable = lambda T, p: bool(np.linalg.norm(np.asarray(p)[:2] - T[:2, 3]) < 1.1 or np.allclose(T[:2, 3], goal_xy))
+    ctx.planners.reachable = lambda T, p: bool(
+        np.linalg.norm(np.asarray(p)[:2] - T[:2, 3]) < 1.1 or np.allclose(T[:2, 3], goal_xy)
+    )
     search = SearchObject(ctx, "mug")
     assert run_scene(search, ctx, clock, 60.0) == Status.SUCCESS
     kinds = [f["kind"] for e, f in events if e == "object_approach"]

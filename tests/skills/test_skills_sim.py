@@ -88,7 +88,9 @@ def test_driver_fault_mid_skill_fails_with_the_fault_and_the_base_is_stopped(gef
 
 
 @NEAR_LAB_TABLE
-@pytest.mark.parametrize("fault, reason", [("estop", "emergency stop"), ("battery", "battery low"), ("perception", "perception unreachable")])
+@pytest.mark.parametrize(
+    "fault, reason", [("estop", "emergency stop"), ("battery", "battery low"), ("perception", "perception unreachable")]
+)
 def test_guard_stops_a_turning_robot_within_one_control_cycle(geff_robot, geff_faults, tick_until, fault, reason):
     search = SearchObject(geff_robot.ctx, "teddy bear", within="lab table", raise_camera=False)
     tree = guarded(search, geff_robot.ctx)
@@ -182,7 +184,10 @@ def test_navigate_to_arrives_at_a_standoff_facing_the_table(geff_robot, tick_unt
     assert np.hypot(x - goal[0, 3], y - goal[1, 3]) <= geff_robot.ctx.config.goal_tolerance_xy
     table = _receptacle_xy(geff_robot, "lab_table")
     assert abs(math.remainder(math.atan2(table[1] - y, table[0] - x) - yaw, math.tau)) < 0.6  # faces the table
-    assert abs(math.remainder(math.atan2(nav.face_xy[1] - y, nav.face_xy[0] - x) - yaw, math.tau)) <= geff_robot.ctx.config.goal_tolerance_yaw
+    assert (
+        abs(math.remainder(math.atan2(nav.face_xy[1] - y, nav.face_xy[0] - x) - yaw, math.tau))
+        <= geff_robot.ctx.config.goal_tolerance_yaw
+    )
     # the part seen of the 1.4 x 0.7 m table: its centroid lies on the table's top
     spec = next(r for r in geff_robot.harness.world.spec.receptacles if r.name == "lab_table")
     dx, dy = np.abs(bb(keys.RECEPTACLE_CLUSTER).centroid[:2] - table)
@@ -242,11 +247,15 @@ def _screwdriver_grasp_planned(robot, tick_until):
 
 
 @AT_THE_WORKBENCH
-@pytest.mark.xfail(strict=True, reason=(
-    "honest weld: from this standoff the planner's side approach, raised clear of the bench, closes "
-    "on the lying grip above its middle; the contact normals are 147 degrees apart (< 150), so the "
-    "simulator welds nothing and the grip slides out on the lift. The grasp must change (the "
-    "manipulation issue), not the weld."))
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "honest weld: from this standoff the planner's side approach, raised clear of the bench, closes "
+        "on the lying grip above its middle; the contact normals are 147 degrees apart (< 150), so the "
+        "simulator welds nothing and the grip slides out on the lift. The grasp must change (the "
+        "manipulation issue), not the weld."
+    ),
+)
 def test_part_query_then_open_push_close_lifts_the_screwdriver_by_its_grip(geff_robot, tick_until):
     _screwdriver_grasp_planned(geff_robot, tick_until)
     grip = bb(keys.PART_CLUSTER).centroid
@@ -267,8 +276,15 @@ def test_a_grasp_that_closes_on_nothing_fails_as_slipped(geff_robot, tick_until)
     plan = bb(keys.GRASP_PLAN)
     shift = np.eye(4)
     shift[1, 3] = 0.09  # the whole grasp 9 cm to the side of the tool: the jaws close on air
-    py_trees.blackboard.Blackboard.set(keys.GRASP_PLAN, dataclasses.replace(
-        plan, T_map_pregrasp=shift @ plan.T_map_pregrasp, T_map_grasp=shift @ plan.T_map_grasp, T_map_lift=shift @ plan.T_map_lift))
+    py_trees.blackboard.Blackboard.set(
+        keys.GRASP_PLAN,
+        dataclasses.replace(
+            plan,
+            T_map_pregrasp=shift @ plan.T_map_pregrasp,
+            T_map_grasp=shift @ plan.T_map_grasp,
+            T_map_lift=shift @ plan.T_map_lift,
+        ),
+    )
     grasp = OpenPushCloseGrasp(geff_robot.ctx)
     assert tick_until(grasp, geff_robot, timeout=30.0) == Status.FAILURE
     assert grasp.failure_reason.startswith("grasp slipped after closing")

@@ -82,11 +82,13 @@ class FaceTargetParams(StepParams):
     text: Text
 
 
-FACE_TARGET = register(SkillSpec(
-    name="face_target",
-    params=FaceTargetParams,
-    build=lambda p, ctx: FaceTarget(ctx, text=p.text),
-    timeout=60.0,
-    goal=lambda p: {"face": p.text},  # the simulator judges: does the base face it at the end?
-    summary="turn in place to face the thing named by `text`",
-))
+FACE_TARGET = register(
+    SkillSpec(
+        name="face_target",
+        params=FaceTargetParams,
+        build=lambda p, ctx: FaceTarget(ctx, text=p.text),
+        timeout=60.0,
+        goal=lambda p: {"face": p.text},  # the simulator judges: does the base face it at the end?
+        summary="turn in place to face the thing named by `text`",
+    )
+)
