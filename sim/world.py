@@ -327,6 +327,19 @@ class SimWorld:
                 )
         return out
 
+    def _both_jaws_touch(self, instance: str) -> bool:
+        """Whether each jaw has a contact with `instance` now. It runs every physics step while
+        an object is held, so it stays in numpy rather than building `JawContact`s."""
+        d = self.data
+        if d.ncon == 0:
+            return False
+        geoms = d.contact.geom[: d.ncon]
+        on_object = np.isin(geoms, self._object_geoms[instance])
+        return all(
+            bool((((geoms[:, 0] == jaw) & on_object[:, 1]) | ((geoms[:, 1] == jaw) & on_object[:, 0])).any())
+            for jaw in self.built.jaw_geoms
+        )
+
     def _jaw_boxes(self) -> tuple[JawBox, JawBox]:
         d, m = self.data, self.model
         return tuple(  # type: ignore[return-value]
@@ -407,8 +420,7 @@ class SimWorld:
         if target < self._grasp_q - RELEASE_MARGIN or q_grip < self._grasp_q - RELEASE_MARGIN:
             self._unweld()
             return
-        touching = {c.jaw for c in self._jaw_contacts().get(self.grasp.instance, [])}
-        self._jaw_off = 0 if touching == {0, 1} else self._jaw_off + 1
+        self._jaw_off = 0 if self._both_jaws_touch(self.grasp.instance) else self._jaw_off + 1
         if self._jaw_off >= LOSS_STEPS:
             self._unweld()
 
