@@ -26,7 +26,7 @@ from executive.meaning import check_meaning
 from executive.mission import Mission, step_name, step_names, validate_mission
 from executive.mission_issues import MissionError, MissionIssue, format_field
 from executive.safe_yaml import LocatedData, YamlInputError, load_located, read_regular_file
-from skills.registry import PluginError, specs
+from skills.registry import PluginError, plan_steps, specs
 
 
 def _normalise_loc(loc: tuple[Any, ...]) -> tuple[Any, ...]:
@@ -95,10 +95,7 @@ def _what(key: str) -> str:
 
 def check_step_order(mission: Mission) -> list[tuple[tuple[Any, ...], str]]:
     """Problems with the order of steps, as (loc, message); empty when the order can work.
-
-    Walks the steps with the set of blackboard keys that are current: a step needs its spec's
-    `reads` (or, with `prepare`, that step's reads: the tree runs it first), then its `clears`
-    go stale and its `writes` become current."""
+    The walk over the blackboard keys is `skills.registry.plan_steps`, the tree builder's too."""
     all_specs = specs()
     writers: dict[str, list[str]] = {}
     clearers: dict[str, list[str]] = {}
@@ -108,35 +105,21 @@ def check_step_order(mission: Mission) -> list[tuple[tuple[Any, ...], str]]:
         for key in spec.clears:
             clearers.setdefault(key, []).append(name)
     problems: list[tuple[tuple[Any, ...], str]] = []
-    current: set[str] = set()
-    for index, step in enumerate(mission.steps):
-        name = step_name(step)
-        spec = all_specs[name]
-        missing = [k for k in spec.reads if k not in current]
-        if missing and spec.prepare is not None:
-            prepared = all_specs[spec.prepare]
-            if all(k in current for k in prepared.reads):
-                current |= set(prepared.writes)
-                missing = []
-            else:
-                missing = [k for k in prepared.reads if k not in current]
-                problems.append((("steps", index, name), _order_message(name, missing, writers, clearers, grasp=True)))
-                missing = []
-        if missing:
-            problems.append((("steps", index, name), _order_message(name, missing, writers, clearers)))
-        current -= set(spec.clears)
-        current |= set(spec.writes)
+    for index, plan in enumerate(plan_steps(mission.step_names())):
+        if plan.missing:
+            message = _order_message(plan.name, list(plan.missing), writers, clearers, prepared=plan.prepared_missing)
+            problems.append((("steps", index, plan.name), message))
     return problems
 
 
 def _order_message(
-    name: str, missing: list[str], writers: dict[str, list[str]], clearers: dict[str, list[str]], grasp: bool = False
+    name: str, missing: list[str], writers: dict[str, list[str]], clearers: dict[str, list[str]], prepared: bool = False
 ) -> str:
     key = missing[0]
     adds = " or ".join(writers.get(key, [])) or "a step that writes it"
     after = "/".join(sorted(set(clearers.get(key, []))))
     where = f" after the last {after}" if after else ""
-    if grasp:
+    if prepared:
         return f"{name} has nothing located to grasp (add {adds}, and part_query for a part,{where})"
     return f"{name} needs {_what(key)} before it (add a {adds} step{where})"
 

@@ -166,20 +166,19 @@ def build_tree(
 ) -> MissionTree:
     """The mission's tree. `ctx` is a `skills.context.RobotContext` (its clock times the
     timeouts unless `clock` is given); `make_step` / `guard` replace the skills' factories."""
-    from skills.registry import spec_of
+    from skills.registry import plan_steps, spec_of
 
     make = make_step or _default_make_step
     clock = clock if clock is not None else ctx.clock
     steps: list[StepNode] = []
-    current: set[str] = set()  # blackboard keys written by earlier steps and not stale since
-    for index, step in enumerate(mission.steps):
+    plans = plan_steps(mission.step_names())
+    for index, (step, plan) in enumerate(zip(mission.steps, plans)):
         name = step_name(step)
         spec = spec_of(name)
         params = skill_params(mission, step)
         behaviour = make(name, params, ctx)
-        if spec.prepare is not None and not set(spec.reads) <= current:
-            behaviour = _prepared(name, behaviour, spec.prepare, make, ctx)
-        current = (current - set(spec.clears)) | set(spec.writes)
+        if plan.prepare is not None:
+            behaviour = _prepared(name, behaviour, plan.prepare, make, ctx)
         budget = mission.timeout_for(step)
         if not spec.owns_timeout:
             behaviour = ClockTimeout(behaviour, budget, clock, name=f"Timeout({budget:g}s)")

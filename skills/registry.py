@@ -20,6 +20,7 @@ mission contract (DESIGN.md).
 from __future__ import annotations
 
 import importlib
+from dataclasses import dataclass
 from importlib.metadata import entry_points
 from typing import Any, Callable, Mapping
 
@@ -202,3 +203,39 @@ def make_step(
 
     skill = make_skill(step_name, params, ctx)
     return with_recoveries(skill, make_recoveries(step_name, params, ctx) if recover else [])
+
+
+@dataclass(frozen=True)
+class StepPlan:
+    """One step of a sequence as the blackboard sees it: the step run first for it (its spec's
+    `prepare`, when its own `reads` are missing but the prepared step's are there), and the keys
+    still missing (none when the order works; with `prepared_missing`, they are the prepared
+    step's)."""
+
+    name: str
+    prepare: str | None
+    missing: tuple[str, ...]
+    prepared_missing: bool = False
+
+
+def plan_steps(names: list[str]) -> list[StepPlan]:
+    """Walk step names with the set of current blackboard keys: a step needs its `reads` (or,
+    with `prepare`, that step's reads, and the prepared step then runs first); afterwards its
+    `clears` go stale and its `writes` become current. The one walk that the order check
+    (`geff validate`) and the tree builder both use."""
+    all_specs = specs()
+    current: set[str] = set()
+    out: list[StepPlan] = []
+    for name in names:
+        spec = all_specs[name]
+        missing = tuple(k for k in spec.reads if k not in current)
+        plan = StepPlan(name, None, missing)
+        if missing and spec.prepare is not None:
+            prepared = all_specs[spec.prepare]
+            prepared_missing = tuple(k for k in prepared.reads if k not in current)
+            plan = StepPlan(name, spec.prepare, prepared_missing, bool(prepared_missing))
+            if not prepared_missing:
+                current |= set(prepared.writes)
+        out.append(plan)
+        current = (current - set(spec.clears)) | set(spec.writes)
+    return out
