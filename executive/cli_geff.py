@@ -113,84 +113,10 @@ def world_names(spec: str) -> list[str]:
     return names
 
 
-TWOROOM_PREFIX = "tworoom:"
-
-
-def tworoom_world(seed: int):  # type: ignore[no-untyped-def]
-    """A held-out world type no training world has: two rooms side by side along y (a partition
-    wall parallel to x with one doorway), walls 2.0-3.0 m high (training: 2.4 m), and furniture
-    far from the training heights (0.5-0.92 m): low benches and coffee tables (0.30-0.45 m) and
-    tall cabinets and shelves (1.10-1.60 m), a few objects on them. Seeded, deterministic.
-    """
-
-    import numpy as np
-
-    from sim.catalog import _OBJECT_TEMPLATES  # the procedural worlds' object templates
-    from sim.world_spec import Doorway, ObjectSpec, Receptacle, Region, Wall, WorldSpec, check_world
-
-    rng = np.random.default_rng(10_000 + seed)
-    w, h = round(float(rng.uniform(5.0, 7.5)), 2), round(float(rng.uniform(6.0, 8.0)), 2)
-    wall_h = round(float(rng.uniform(2.0, 3.0)), 2)
-    split = round(float(rng.uniform(0.4, 0.6) * h), 2)
-    corners = [(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)]
-    walls = [Wall(start=corners[i], end=corners[(i + 1) % 4], height=wall_h) for i in range(4)]
-    door_at = round(float(rng.uniform(1.2, w - 1.2)), 2)
-    walls.append(Wall(start=(0.0, split), end=(w, split), height=wall_h, doorways=(Doorway(at=door_at, width=1.0),)))
-    kinds = (
-        ("bench", "bench", (1.0, 1.6), (0.35, 0.45), (0.30, 0.40)),
-        ("table", "coffee table", (0.8, 1.2), (0.5, 0.7), (0.35, 0.45)),
-        ("cabinet", "tall cabinet", (0.6, 1.0), (0.4, 0.5), (1.10, 1.40)),
-        ("shelf", "tall shelf", (0.8, 1.2), (0.3, 0.4), (1.30, 1.60)),
-    )
-    receptacles = []
-    for room, (y0, y1) in enumerate(((0.0, split), (split, h))):
-        for j, side in enumerate((0.15, 0.85)):  # one low and one tall piece per room, against the x walls
-            kind, label, lr, dr, hr = kinds[(2 * j + room + seed) % 4]
-            size = tuple(round(float(rng.uniform(*r)), 2) for r in (lr, dr, hr))
-            x = round(
-                side * w + (size[1] / 2 + 0.15 - side * w if side < 0.5 else w - size[1] / 2 - 0.15 - side * w), 2
-            )
-            y = round(float(rng.uniform(y0 + size[0] / 2 + 0.3, y1 - size[0] / 2 - 0.3)), 2)
-            receptacles.append(
-                Receptacle(
-                    name=f"{kind}_{room}_{j}",
-                    kind=kind,
-                    label=label,
-                    pose=(x, y, 90.0),
-                    size=size,
-                    rgba=tuple(round(float(v), 3) for v in rng.uniform(0.1, 0.95, 3)) + (1.0,),
-                )
-            )
-    objects = []
-    for i, r in enumerate(receptacles):
-        template = _OBJECT_TEMPLATES[int(rng.integers(len(_OBJECT_TEMPLATES)))]
-        objects.append(
-            ObjectSpec(
-                name=f"{template}_{i}",
-                template=template,
-                on=r.name,
-                at=(round(float(rng.uniform(-0.2, 0.2) * r.size[0]), 3), 0.0),
-                yaw=round(float(rng.uniform(-180, 180)), 1),
-            )
-        )
-    return check_world(
-        WorldSpec(
-            name=f"tworoom_{seed}",
-            description=f"two rooms {w} x {h} m, partition at y = {split} m, walls {wall_h} m",
-            bounds=((0.0, 0.0), (w, h)),
-            walls=tuple(walls),
-            regions=(Region(label="floor", min=(0.0, 0.0), max=(w, h)),),
-            receptacles=tuple(receptacles),
-            objects=tuple(objects),
-            robot_start=(round(w / 2, 2), round(split / 2, 2), 0.0),
-        ),
-        source=f"{TWOROOM_PREFIX}{seed}",
-    )
-
-
 def _load_world(name: str):  # type: ignore[no-untyped-def]
-    """`tworoom:SEED` (this module's held-out type) or anything `sim.catalog.load_world` takes."""
-    from sim.catalog import load_world
+    """`tworoom:SEED` (the held-out world type, `sim.catalog.tworoom_world`) or anything
+    `sim.catalog.load_world` takes."""
+    from sim.catalog import TWOROOM_PREFIX, load_world, tworoom_world
 
     if name.startswith(TWOROOM_PREFIX):
         try:
