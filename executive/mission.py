@@ -198,11 +198,6 @@ def validate_mission(data: Any) -> Mission:
     return mission_model().model_validate(data)
 
 
-def make_step_model(name: str, **params: Any) -> BaseModel:
-    """One validated step, e.g. `make_step_model("navigate_to", target="sink")`."""
-    return _step_model(specs()[name]).model_validate({name: params})
-
-
 def mission_json_schema() -> dict[str, Any]:
     """JSON Schema of mission files (for editors), with the loader's shorthands
     (`executive.mission_schema`), for the skills registered now."""

@@ -3,7 +3,8 @@
 Imports `motion`, `perception`, `drivers`; never `sim`.
 
 - `skills.registry.make_skill / make_recoveries / make_step(step_name, params, ctx)`: what the
-  executive's tree builder calls for each mission step; `register_skill` for users' own steps.
+  executive's tree builder calls for each mission step; `register(SkillSpec(...))` declares a step
+  (skills.spec), built-in or a user's.
 - `skills.context.RobotContext`, `SkillConfig`: what every skill gets (drivers, cameras,
   perception, clock, run log, worker, planners).
 - One module per skill: explore, navigate_to, search_object, wrist_multiview, part_query, grasp.

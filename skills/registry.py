@@ -22,10 +22,10 @@ from __future__ import annotations
 import importlib
 from dataclasses import dataclass
 from importlib.metadata import entry_points
-from typing import Any, Callable, Mapping
+from typing import Any, Mapping
 
 import py_trees
-from pydantic import ValidationError, create_model
+from pydantic import ValidationError
 
 from skills.context import RobotContext
 from skills.spec import SkillSpec, StepParams
@@ -63,42 +63,6 @@ def register(spec: SkillSpec) -> SkillSpec:
     _REGISTRY[spec.name] = spec
     _version += 1
     return spec
-
-
-def register_skill(
-    name: str, keys: set[str] | None = None, recoveries: Callable[..., list[Any]] | None = None, timeout: float = 60.0
-) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
-    """Decorator for a factory `(params: Mapping, ctx) -> Behaviour`: the short form of
-    `register(SkillSpec(...))` for a step whose keys are free-form (each optional, any value).
-    Prefer a `SkillSpec` with a params model: then mission files are checked key by key."""
-
-    def decorate(factory: Callable[..., Any]) -> Callable[..., Any]:
-        fields: dict[str, Any] = {k: (Any, None) for k in sorted(keys or ())}
-        model = create_model(f"{name.title().replace('_', '')}Params", __base__=StepParams, **fields)
-
-        def build(params: StepParams, ctx: Any) -> Any:
-            return factory(_plain(params), ctx)
-
-        def recover(params: StepParams, ctx: Any) -> list[Any]:
-            return recoveries(_plain(params), ctx) if recoveries else []
-
-        register(
-            SkillSpec(
-                name=name,
-                params=model,
-                build=build,
-                timeout=timeout,
-                recoveries=recover if recoveries else None,
-                summary=(factory.__doc__ or "").strip(),
-            )
-        )
-        return factory
-
-    return decorate
-
-
-def _plain(params: StepParams) -> dict[str, Any]:
-    return {k: v for k, v in params.model_dump(exclude={"retries", "timeout"}).items() if v is not None}
 
 
 _builtins_loaded = False
