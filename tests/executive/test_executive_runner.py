@@ -208,3 +208,23 @@ def test_a_phase_that_starts_and_ends_within_one_tick_is_still_recorded(tmp_path
     assert result.success
     assert [p.status for p in result.phases] == ["success"] * 3
     assert all(p.duration == 0.0 for p in result.phases)
+
+
+class _DenyingJudgeSession(FakeSession):
+    """A session whose ground truth says the task was not achieved, whatever the tree says."""
+
+    def ground_truth(self):  # type: ignore[no-untyped-def]
+        return {"checks": {"object_held": False}, "task_success": False}
+
+
+def test_a_success_ground_truth_denies_is_recorded_as_belief_against_truth(tmp_path: Path) -> None:
+    result = run_mission(
+        mission(),
+        RunConfig(report_dir=tmp_path, progress=False),
+        session=_DenyingJudgeSession(),
+        make_step=DriveSteps(distance=1.0),
+    )
+    assert result.success  # the robot believes it succeeded
+    truth = json.loads((tmp_path / "report.json").read_text())["ground_truth"]
+    assert truth["task_success"] is False and truth["robot_success"] is True
+    assert truth["robot_outcome"] == "success" and truth["belief_agrees"] is False
