@@ -145,8 +145,8 @@ class FaultInjector:
 
     def network(self, spec: str) -> list:
         """Network faults on both driver links from now on, e.g. "loss=0.1,delay=5ms,corrupt=0.01"
-        (see `executive.faults`); returns the `FaultyTransport` wrappers (their `injected`)."""
-        from executive.faults import apply_faults, parse_faults
+        (see `executive.run.faults`); returns the `FaultyTransport` wrappers (their `injected`)."""
+        from executive.run.faults import apply_faults, parse_faults
 
         return apply_faults(self.robot.harness, parse_faults(spec), self.robot.harness.seed)
 

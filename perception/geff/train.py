@@ -2,7 +2,7 @@
 
 `Trainer` runs seeded optimisation over an `ExamplePool` of frame sequences, shows a rich
 progress bar, writes resumable checkpoints and a loss-curve PNG. Data sources (simulated
-worlds, synthetic scenes) are the caller's: see `executive/cli_geff.py`.
+worlds, synthetic scenes) are the caller's: see `executive/cli/train.py`.
 """
 
 from __future__ import annotations

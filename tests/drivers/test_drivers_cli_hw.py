@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from executive.cli import main
-from executive.cli_hw import jerk_limited_trajectory, parse_joint_list
+from executive.cli.hw import jerk_limited_trajectory, parse_joint_list
 from sim.kinematic_plant import KinematicArmPlant
 from sim.standins import B1HighLevelController, Z1Controller
 

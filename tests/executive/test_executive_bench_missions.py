@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from executive.bench_missions import (
+from executive.bench.missions import (
     INDOOR_WORLDS,
     PART_TASKS,
     Trial,
@@ -87,8 +87,8 @@ from pathlib import Path  # noqa: E402
 
 import pytest  # noqa: E402
 
-import executive.bench_missions as bench  # noqa: E402
-from executive.bench_missions import ABLATION_GROUP, summarise_ablation  # noqa: E402
+import executive.bench.missions as bench  # noqa: E402
+from executive.bench.missions import ABLATION_GROUP, summarise_ablation  # noqa: E402
 
 
 def _argument_error(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
@@ -268,7 +268,7 @@ def test_belief_truth_agreement_counts_and_lists_the_successes_ground_truth_deni
 
 
 def test_at_least_half_of_the_planned_object_and_part_queries_are_paraphrased() -> None:
-    from executive.bench_missions import plan_trials
+    from executive.bench.missions import plan_trials
 
     said = asked = 0
     for seed in (0, 1, 2):
@@ -281,7 +281,7 @@ def test_at_least_half_of_the_planned_object_and_part_queries_are_paraphrased() 
 def test_a_paraphrase_is_another_name_of_the_thing_and_the_draw_follows_the_seed() -> None:
     import numpy as np
 
-    from executive.bench_missions import paraphrase
+    from executive.bench.missions import paraphrase
 
     names = ("mug", "cup", "coffee mug")
     draws = [paraphrase(names, np.random.default_rng(s)) for s in range(50)]

@@ -8,8 +8,8 @@ import pytest
 
 ray = pytest.importorskip("ray")
 
-from executive.bench_missions import Trial, _safe_trial, perception_config, plan_trials  # noqa: E402
-from executive.bench_ray import run_trials, timing_summary  # noqa: E402
+from executive.bench.missions import Trial, _safe_trial, perception_config, plan_trials  # noqa: E402
+from executive.bench.ray_trials import run_trials, timing_summary  # noqa: E402
 
 # Wall-clock fields differ between runs; everything else is the simulator's account.
 _WALL = {"wall_s", "startup_s"}

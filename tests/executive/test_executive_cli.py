@@ -73,7 +73,7 @@ def test_task_dry_run_prints_the_mission_yaml_it_would_run(capsys) -> None:  # t
 
 
 def test_task_it_cannot_understand_exits_one_with_the_reason_and_no_run(capsys, monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    import executive.cli_mission as cli_mission
+    import executive.cli.mission as cli_mission
 
     def no_motion(*args, **kwargs):  # type: ignore[no-untyped-def]
         raise AssertionError("a run was started for text that did not parse")
@@ -86,7 +86,7 @@ def test_task_it_cannot_understand_exits_one_with_the_reason_and_no_run(capsys, 
 
 
 def test_run_refuses_an_invalid_mission_before_anything_moves(tmp_path, capsys, monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    import executive.cli_mission as cli_mission
+    import executive.cli.mission as cli_mission
 
     monkeypatch.setattr(cli_mission, "_execute", lambda *a, **k: pytest.fail("ran an invalid mission"))
     bad = write(tmp_path, "bad.yaml", "name: x\nsteps:\n  - part_query: {part: handle}\n")

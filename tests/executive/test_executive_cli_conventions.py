@@ -13,9 +13,9 @@ import pytest
 from executive_fakes import DriveSteps, FakeSession
 
 from executive.cli import main
-from executive.exit_codes import Exit
-from executive.mission_loader import parse_mission
-from executive.runner import PhaseResult, RunError, RunResult
+from executive.cli.exit_codes import Exit
+from executive.missions.loader import parse_mission
+from executive.run.runner import PhaseResult, RunError, RunResult
 
 ROOT = Path(__file__).resolve().parents[2]
 GOOD = "name: m\nworld: kitchen\nsteps:\n  - navigate_to: {target: table}\n"
@@ -68,14 +68,14 @@ def _fake_result(outcome: str) -> RunResult:
     "outcome,code", [("success", 0), ("failure", 1), ("timeout", 1), ("exception", 1), ("preempted", 130)]
 )
 def test_the_exit_status_says_how_the_run_ended(tmp_path: Path, monkeypatch, outcome: str, code: int) -> None:  # type: ignore[no-untyped-def]
-    import executive.runner as runner
+    import executive.run.runner as runner
 
     monkeypatch.setattr(runner, "run_mission", lambda mission, config: _fake_result(outcome))
     assert main(["run", _mission_file(tmp_path), "-q"]) == code
 
 
 def test_a_run_that_cannot_start_exits_three(tmp_path: Path, monkeypatch, capsys) -> None:  # type: ignore[no-untyped-def]
-    import executive.runner as runner
+    import executive.run.runner as runner
 
     def cannot(mission, config):  # type: ignore[no-untyped-def]
         raise RunError("cannot start: the perception backend has no checkpoint")
@@ -86,7 +86,7 @@ def test_a_run_that_cannot_start_exits_three(tmp_path: Path, monkeypatch, capsys
 
 
 def test_ctrl_c_outside_a_run_exits_130(monkeypatch, capsys) -> None:  # type: ignore[no-untyped-def]
-    import executive.cli_mission as cli_mission
+    import executive.cli.mission as cli_mission
 
     def interrupted(args):  # type: ignore[no-untyped-def]
         raise KeyboardInterrupt
@@ -107,7 +107,7 @@ def test_v_and_q_set_the_logging_level_before_or_after_the_command(tmp_path: Pat
 
 
 def test_quiet_hides_the_phase_lines_and_keeps_the_outcome(tmp_path: Path, monkeypatch, capsys) -> None:  # type: ignore[no-untyped-def]
-    import executive.runner as runner
+    import executive.run.runner as runner
 
     monkeypatch.setattr(runner, "run_mission", lambda mission, config: _fake_result("success"))
     assert main(["run", _mission_file(tmp_path)]) == 0
@@ -119,8 +119,8 @@ def test_quiet_hides_the_phase_lines_and_keeps_the_outcome(tmp_path: Path, monke
 
 
 def test_without_a_terminal_a_long_step_still_prints_lines(caplog) -> None:  # type: ignore[no-untyped-def]
-    from executive.progress import Progress
-    from executive.tree import build_tree
+    from executive.cli.progress import Progress
+    from executive.run.tree import build_tree
 
     mission = parse_mission(GOOD, "m.yaml")
     session = FakeSession()
@@ -136,8 +136,8 @@ def test_without_a_terminal_a_long_step_still_prints_lines(caplog) -> None:  # t
 
 
 def test_a_progress_line_comes_only_after_its_interval(caplog) -> None:  # type: ignore[no-untyped-def]
-    from executive.progress import Progress
-    from executive.tree import build_tree
+    from executive.cli.progress import Progress
+    from executive.run.tree import build_tree
 
     mission = parse_mission(GOOD, "m.yaml")
     session = FakeSession()
@@ -153,8 +153,8 @@ def test_a_progress_line_comes_only_after_its_interval(caplog) -> None:  # type:
 def test_a_tick_that_takes_long_still_gets_a_line(caplog) -> None:  # type: ignore[no-untyped-def]
     import time
 
-    from executive.progress import Progress
-    from executive.tree import build_tree
+    from executive.cli.progress import Progress
+    from executive.run.tree import build_tree
 
     mission = parse_mission(GOOD, "m.yaml")
     session = FakeSession()
@@ -172,7 +172,7 @@ def test_a_tick_that_takes_long_still_gets_a_line(caplog) -> None:  # type: igno
 def test_quiet_keeps_the_text_models_loading_bar_off_stderr() -> None:
     """The sentence-transformers load draws tqdm's "Loading weights" unless geff's logging is set."""
     code = (
-        "from executive.logs import configure; configure(-1);"
+        "from executive.cli.logs import configure; configure(-1);"
         "from perception.text import sentence_transformer_encoder as s; print(s().dim)"
     )
     env = {**os.environ, "PYTHONPATH": str(ROOT), "HF_HUB_OFFLINE": "1"}

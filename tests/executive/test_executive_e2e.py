@@ -13,10 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from executive.language import mission_from_task
-from executive.mission_loader import load_mission
-from executive.runlog import read_log
-from executive.runner import RunConfig, run_mission
+from executive.language.parser import mission_from_task
+from executive.missions.loader import load_mission
+from executive.run.runlog import read_log
+from executive.run.runner import RunConfig, run_mission
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 SMALL = None  # the harness default camera images, as `geff run` uses
@@ -93,7 +93,7 @@ def test_ctrl_c_mid_mission_leaves_the_robot_stopped_and_the_log_whole(tmp_path:
 
 
 def test_the_missions_start_pose_places_the_robot_in_the_simulator(tmp_path: Path) -> None:
-    from executive.mission_loader import parse_mission
+    from executive.missions.loader import parse_mission
 
     mission = parse_mission(
         "name: start\nworld: kitchen\nstart: {x: 3.0, y: 1.5, yaw: 57.29578}\n"

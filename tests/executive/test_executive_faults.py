@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from executive.cli import main
-from executive.faults import FaultSpecError, parse_faults
-from executive.runlog import read_log
+from executive.run.faults import FaultSpecError, parse_faults
+from executive.run.runlog import read_log
 
 
 def test_a_fault_spec_parses_into_both_directions_config() -> None:
@@ -62,7 +62,7 @@ steps:
 
 
 def test_geff_run_refuses_a_bad_fault_spec_before_anything_moves(tmp_path: Path, capsys, monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    import executive.cli_mission as cli_mission
+    import executive.cli.mission as cli_mission
 
     monkeypatch.setattr(cli_mission, "_execute", lambda *a, **k: pytest.fail("a run was started"))
     mission = tmp_path / "m.yaml"
@@ -101,8 +101,8 @@ def test_the_geff_faults_fixture_puts_faulty_links_under_the_drivers(geff_robot,
 
 
 def test_bench_missions_passes_its_faults_to_every_trial(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
-    from executive import bench_missions as bench
-    from executive.sim_session import SimSession
+    from executive.bench.tick import missions as bench
+    from executive.sessions.sim import SimSession
 
     monkeypatch.delenv("GEFF_SIM_FAULTS", raising=False)  # restored after the test
     seen: list[object] = []

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from executive.hardware import load_robot_config
-from executive.mission_loader import MissionError, parse_mission
-from executive.runner import RunConfig, RunError, run_mission
+from executive.missions.loader import MissionError, parse_mission
+from executive.run.runner import RunConfig, RunError, run_mission
+from executive.sessions.hardware import load_robot_config
 
 ROBOT = """\
 name: b1-lab

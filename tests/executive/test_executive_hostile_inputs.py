@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from executive.cli import main
-from executive.mission_loader import MissionError, load_mission, parse_mission
+from executive.missions.loader import MissionError, load_mission, parse_mission
 
 GOOD = """\
 name: fetch-banana
@@ -25,7 +25,7 @@ steps:
 
 @pytest.fixture
 def no_run(monkeypatch):  # type: ignore[no-untyped-def]
-    import executive.cli_mission as cli_mission
+    import executive.cli.mission as cli_mission
 
     monkeypatch.setattr(cli_mission, "_execute", lambda *a, **k: pytest.fail("a run was started"))
 
@@ -190,7 +190,7 @@ def test_a_task_naming_a_receptacle_the_world_lacks_is_refused_before_moving(cap
 def test_max_time_is_enforced_inside_a_step() -> None:
     from executive_fakes import DriveSteps, FakeSession
 
-    from executive.runner import RunConfig, run_mission
+    from executive.run.runner import RunConfig, run_mission
 
     mission = parse_mission("name: slow\nrate_hz: 0.1\nsteps:\n  - navigate_to: {target: table}\n", "m.yaml")
     result = run_mission(
@@ -270,7 +270,7 @@ class _CycleSession:
 def test_a_time_limit_inside_a_cycle_still_ends_the_run() -> None:
     from executive_fakes import DriveSteps
 
-    from executive.runner import RunConfig, run_mission
+    from executive.run.runner import RunConfig, run_mission
 
     mission = parse_mission("name: cycles\nrate_hz: 10\nsteps:\n  - navigate_to: {target: table}\n", "m.yaml")
     result = run_mission(

@@ -6,8 +6,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from executive.language import TaskParseError, mission_from_task, parse_task
-from executive.mission_loader import mission_to_yaml, parse_mission
+from executive.language.parser import TaskParseError, mission_from_task, parse_task
+from executive.missions.loader import mission_to_yaml, parse_mission
 
 
 @pytest.mark.parametrize(

@@ -15,10 +15,10 @@ import pytest
 from browser import dump_dom, not_blank, screenshot
 from executive_fakes import FakeSession, GradientCamera, looking_steps
 
-from executive.cli_view import parse_endpoint
-from executive.live_page import LivePage
-from executive.mission_loader import parse_mission
-from executive.runner import RunConfig, run_mission
+from executive.cli.view import parse_endpoint
+from executive.missions.loader import parse_mission
+from executive.reports.live_page import LivePage
+from executive.run.runner import RunConfig, run_mission
 
 MISSION = "name: live\nsteps:\n  - navigate_to: {target: table}\n  - search_object: {object: mug}\n  - grasp:\n"
 

@@ -6,8 +6,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from executive.mission import Mission, mission_json_schema, step_name
-from executive.mission_loader import MissionError, load_mission, mission_to_yaml, parse_mission
+from executive.missions.loader import MissionError, load_mission, mission_to_yaml, parse_mission
+from executive.missions.model import Mission, mission_json_schema, step_name
 
 # The built-in steps, in the order of the paper's pipeline (the stable mission contract).
 STEP_NAMES = ("explore", "navigate_to", "search_object", "wrist_multiview", "part_query", "grasp")
@@ -204,7 +204,7 @@ def test_any_sequence_of_well_formed_steps_either_validates_or_names_the_step_th
         assert [step_name(s) for s in mission.steps] == [step_name_of(s) for s in steps]
 
 
-from executive.meaning import VAGUE_WORDS  # noqa: E402
+from executive.missions.meaning import VAGUE_WORDS  # noqa: E402
 
 
 def step_name_of(step: dict) -> str:  # type: ignore[type-arg]

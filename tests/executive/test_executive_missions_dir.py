@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from executive.mission import step_name
-from executive.mission_loader import load_mission
+from executive.missions.loader import load_mission
+from executive.missions.model import step_name
 
 MISSIONS = sorted((Path(__file__).resolve().parents[2] / "missions").glob("*.yaml"))
 PAPER_EXPERIMENTS = {

@@ -12,11 +12,11 @@ import py_trees
 import pydot
 from py_trees.common import Status
 
-from executive.mission_loader import parse_mission
-from executive.run_map import AVOIDED_ALPHA, COLOURS, MapLayers, Viewpoint, _blend, draw_layers, viewpoints_from
-from executive.tree import build_tree, display_context, tree_to_dot
-from executive.tree_picture import STATUS_FILL, draw_tree_svg
-from executive.tree_picture import tree_to_dot as status_dot
+from executive.missions.loader import parse_mission
+from executive.reports.run_map import AVOIDED_ALPHA, COLOURS, MapLayers, Viewpoint, _blend, draw_layers, viewpoints_from
+from executive.reports.tree_picture import STATUS_FILL, draw_tree_svg
+from executive.reports.tree_picture import tree_to_dot as status_dot
+from executive.run.tree import build_tree, display_context, tree_to_dot
 from perception.types import Cluster, SemanticGrid
 
 MISSION = """\

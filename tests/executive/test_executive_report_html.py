@@ -11,9 +11,9 @@ import pytest
 from browser import dump_dom, not_blank, screenshot
 from executive_fakes import FakeSession, GradientCamera, looking_steps
 
-from executive.mission_loader import parse_mission
-from executive.report_html import failure_lines, render_html, status_segments
-from executive.runner import RunConfig, run_mission
+from executive.missions.loader import parse_mission
+from executive.reports.html import failure_lines, render_html, status_segments
+from executive.run.runner import RunConfig, run_mission
 
 MISSION = """\
 name: html-test

@@ -10,14 +10,14 @@ import pytest
 from executive_fakes import FakeSession, GradientCamera, looking_steps
 
 from executive.cli import main
-from executive.mission_loader import parse_mission
-from executive.runner import RunConfig, run_mission
+from executive.missions.loader import parse_mission
+from executive.run.runner import RunConfig, run_mission
 
 rr = pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402
 
-from executive.rerun_record import RerunRecorder, entity_name, query_text  # noqa: E402
-from executive.watch import RunTexts, RunWatcher  # noqa: E402
+from executive.reports.rerun_record import RerunRecorder, entity_name, query_text  # noqa: E402
+from executive.run.watch import RunTexts, RunWatcher  # noqa: E402
 
 MISSION = """\
 name: rerun-test
@@ -177,7 +177,7 @@ def test_the_query_follows_the_running_step() -> None:
 
 
 def test_geff_run_rerun_writes_into_the_report_directory_by_default(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    import executive.runner as runner
+    import executive.run.runner as runner
 
     seen = {}
 
@@ -196,7 +196,7 @@ def test_geff_run_rerun_writes_into_the_report_directory_by_default(tmp_path: Pa
 
 
 def test_replay_opens_the_runs_recording_or_says_how_to_make_one(tmp_path: Path, monkeypatch, capsys) -> None:  # type: ignore[no-untyped-def]
-    import executive.cli_view as cli_view
+    import executive.cli.view as cli_view
 
     assert main(["replay", str(tmp_path)]) == 2
     assert "--rerun" in capsys.readouterr().err

@@ -9,9 +9,9 @@ from pathlib import Path
 
 from executive_fakes import DriveSteps, FakeSession
 
-from executive.mission_loader import parse_mission
-from executive.runlog import read_log
-from executive.runner import RunConfig, run_mission
+from executive.missions.loader import parse_mission
+from executive.run.runlog import read_log
+from executive.run.runner import RunConfig, run_mission
 
 MISSION = """\
 name: runner-test
@@ -189,7 +189,7 @@ def test_whenever_ctrl_c_comes_the_robot_ends_stopped_and_the_log_whole(interrup
 def test_a_step_the_skills_cannot_build_is_a_run_error_before_anything_moves() -> None:
     import pytest
 
-    from executive.runner import RunError
+    from executive.run.runner import RunError
 
     session = FakeSession()
 

@@ -12,9 +12,9 @@ from typing import Any
 import pytest
 from executive_fakes import DriveSteps, FakeSession
 
-from executive.mission_loader import parse_mission
-from executive.runlog import read_log
-from executive.runner import RunConfig, RunError, run_mission
+from executive.missions.loader import parse_mission
+from executive.run.runlog import read_log
+from executive.run.runner import RunConfig, RunError, run_mission
 
 MISSION = "name: kept\nrate_hz: 10\nsteps:\n  - navigate_to: {target: table}\n"
 

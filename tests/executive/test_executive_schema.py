@@ -15,8 +15,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from executive.cli import main
-from executive.mission import mission_json_schema
-from executive.mission_loader import MissionError, parse_mission
+from executive.missions.loader import MissionError, parse_mission
+from executive.missions.model import mission_json_schema
 
 ROOT = Path(__file__).resolve().parents[2]
 VALIDATOR = jsonschema.Draft202012Validator(mission_json_schema())
@@ -161,7 +161,7 @@ ANY = mission_strategy(with_errors=True)
 BEYOND_SCHEMA = (
     "needs an object located before it",
     "has nothing located to grasp",
-    # the meaning checks (executive.meaning.check_meaning): no schema says what a word means
+    # the meaning checks (executive.missions.meaning.check_meaning): no schema says what a word means
     "also an area to avoid",
     "does not say what to look for",
     "is a person",

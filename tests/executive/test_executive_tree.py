@@ -14,8 +14,8 @@ import pytest
 from py_trees.common import Status
 
 from drivers.clock import SimClock
-from executive.mission_loader import parse_mission
-from executive.tree import BoundedRetry, build_tree, skill_params
+from executive.missions.loader import parse_mission
+from executive.run.tree import BoundedRetry, build_tree, skill_params
 
 MISSION = """\
 name: tree-test

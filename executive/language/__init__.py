@@ -1,0 +1,1 @@
+"""Natural-language tasks into missions."""
