@@ -148,3 +148,21 @@ def time_parameterize(
     q = np.clip(q, z1_model.ARM_LOWER, z1_model.ARM_UPPER)
     g = None if gripper is None else np.full(len(times), float(gripper))
     return JointTrajectory(times=times, q=q, qd=qd, gripper=g)
+
+
+def rest_to_rest(
+    q0: NDArray[np.floating],
+    q1: NDArray[np.floating],
+    speed_scale: float = 1.0,
+    min_duration: float | None = None,
+    rate_hz: float = CONTROL_RATE_HZ,
+) -> JointTrajectory:
+    """One jerk-limited move from rest at `q0` to rest at `q1` (rad), lasting at least
+    `min_duration` s: the limits are slowed uniformly (v by s, a by s², j by s³ scales the
+    time by exactly 1/s) until it does."""
+    path = np.stack([np.asarray(q0, dtype=np.float64), np.asarray(q1, dtype=np.float64)])
+    trajectory = time_parameterize(path, speed_scale=speed_scale, rate_hz=rate_hz)
+    if min_duration and 0 < trajectory.duration < min_duration:
+        slower = speed_scale * trajectory.duration / float(min_duration)
+        trajectory = time_parameterize(path, speed_scale=slower * _ROUND_OFF, rate_hz=rate_hz)
+    return trajectory

@@ -20,11 +20,12 @@ from scipy.spatial import cKDTree
 from drivers.camera import RGBDFrame
 from perception.clustering import cluster_points, prefetch
 from perception.config import PerceptionConfig, parse_config
+from perception.encoders import make_teacher, make_text_encoder
 from perception.grid import GridLayers, grid_layers, semantic_grid
 from perception.pointmap import MapBackend, PointMap
 from perception.scoring import cosine_similarity, merge_prompts, softmax_relevance
-from perception.teachers import Teacher, make_teacher
-from perception.text import TextEncoder, make_text_encoder
+from perception.teachers import Teacher
+from perception.text import TextEncoder
 from perception.types import Cluster, PerceptionError, PerceptionService, QueryResult, SemanticGrid
 from perception.validation import (
     MAX_TEXT_CHARS,

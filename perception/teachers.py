@@ -182,25 +182,3 @@ class SimulatedTeacher:
         norms = np.linalg.norm(feats, axis=-1, keepdims=True)
         feats = (feats / np.maximum(norms, 1e-6)).astype(np.float32)
         return TeacherFeatures(feats, (H, W))
-
-
-def make_teacher(config, text: TextEncoder) -> Teacher:  # type: ignore[no-untyped-def]
-    """Build the configured teacher (`perception.config.TeacherConfig`) for `text`'s space."""
-    if config.kind == "simulated":
-        return SimulatedTeacher(
-            text,
-            patch_px=config.patch_px,
-            patch_rows=config.patch_rows,
-            object_weight=config.object_weight,
-            part_weight=config.part_weight,
-            noise=config.noise,
-            blur=config.blur,
-            seed=config.seed,
-        )
-    if config.kind == "maskclip":
-        from perception.clip import MaskClipTeacher
-
-        return MaskClipTeacher.from_open_clip(
-            config.model, config.weights, input_size=config.input_size, device=config.device
-        )
-    raise PerceptionError(f"perception.teacher.kind: unknown teacher {config.kind!r}")

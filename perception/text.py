@@ -316,38 +316,3 @@ def sentence_transformer_encoder(
     encoder.store = store  # type: ignore[attr-defined]
     encoder.loader = loader  # type: ignore[attr-defined]
     return encoder
-
-
-_shared: dict[tuple[str, str], TextEncoder] = {}
-_shared_lock = threading.Lock()
-
-
-def make_text_encoder(config: dict | None = None) -> TextEncoder:
-    """Build (or reuse, per process) a text encoder from config.
-
-    config keys: `kind` ("minilm" default, "sentence-transformers", "clip"), `model_path`
-    (sentence-transformers directory), and for "clip" the keys of `perception.clip.clip_text_encoder`.
-    Encoders are shared per (kind, path) so a process loads the weights once.
-    """
-    config = dict(config or {})
-    kind = str(config.pop("kind", "minilm"))
-    key = (kind, repr(sorted(config.items())))
-    with _shared_lock:
-        if key in _shared:
-            return _shared[key]
-        if kind == "minilm":
-            enc: TextEncoder = sentence_transformer_encoder(None, device=config.get("device", "cpu"))
-        elif kind == "sentence-transformers":
-            if "model_path" not in config:
-                raise PerceptionError("perception.text: kind 'sentence-transformers' needs 'model_path'")
-            enc = sentence_transformer_encoder(config["model_path"], device=config.get("device", "cpu"))
-        elif kind == "clip":
-            from perception.clip import clip_text_encoder
-
-            enc = clip_text_encoder(**config)
-        else:
-            raise PerceptionError(
-                f"perception.text.kind: unknown text encoder {kind!r} (minilm, sentence-transformers, clip)"
-            )
-        _shared[key] = enc
-        return enc

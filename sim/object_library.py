@@ -13,9 +13,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
-from sim.world_spec import RGBA, Category, GeomSpec, ObjectSpec
+from sim.geom_spec import RGBA, Category, GeomSpec
+
+if TYPE_CHECKING:  # a type only: the world format imports this library to check template names
+    from sim.world_spec import ObjectSpec
 
 
 @dataclass(frozen=True)

@@ -16,32 +16,26 @@ from pathlib import Path
 from typing import Any, Literal, Sequence
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
 from drivers import b1_model
+from sim.geom_spec import RGBA, Category, GeomSpec, Strict, Vec3
+from sim.object_library import TEMPLATES, footprint_radius
 
 GroundLabel = Literal["floor", "lawn", "road", "carpet", "tile", "sidewalk"]
 ReceptacleKind = Literal["table", "counter", "shelf", "desk", "cart", "car_trunk", "cabinet", "bench"]
-GeomType = Literal["box", "cylinder", "capsule", "sphere", "ellipsoid"]
-Category = Literal["misc", "office", "culinary", "tool", "cart", "other"]
 
 Vec2 = tuple[float, float]
-Vec3 = tuple[float, float, float]
-RGBA = tuple[float, float, float, float]
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class Doorway(_Strict):
+class Doorway(Strict):
     """A gap in a wall: its centre `at` metres from the wall's `start`, `width` metres wide."""
 
     at: float = Field(gt=0)
     width: float = Field(gt=0.3, le=5.0)
 
 
-class Wall(_Strict):
+class Wall(Strict):
     """A straight wall from `start` to `end` (m), standing on the floor."""
 
     start: Vec2
@@ -69,7 +63,7 @@ class Wall(_Strict):
         return self
 
 
-class Region(_Strict):
+class Region(Strict):
     """A labelled axis-aligned patch of ground, `min`..`max` (m). Later regions paint over earlier."""
 
     label: GroundLabel
@@ -91,7 +85,7 @@ class Region(_Strict):
         return self.min[0] <= x <= self.max[0] and self.min[1] <= y <= self.max[1]
 
 
-class Receptacle(_Strict):
+class Receptacle(Strict):
     """Furniture things rest on. `size` = (length along its x, depth along its y, top height), m."""
 
     name: str = Field(pattern=r"^[a-z][a-z0-9_]*$")
@@ -111,34 +105,7 @@ class Receptacle(_Strict):
         return v
 
 
-class GeomSpec(_Strict):
-    """One MuJoCo primitive of an object, in the object's frame (origin at its bottom centre).
-
-    `size` follows MuJoCo: box half-extents (3), cylinder/capsule (radius, half-length),
-    sphere (radius), ellipsoid (3 radii). `euler` in degrees (xyz, intrinsic as in MJCF default).
-    """
-
-    type: GeomType
-    size: tuple[float, ...]
-    part: str = Field(min_length=1)
-    part_names: tuple[str, ...] = Field(
-        default=(), description="other names people use for this part, e.g. 'handle' for a grip"
-    )
-    pos: Vec3 = (0.0, 0.0, 0.0)
-    euler: Vec3 = (0.0, 0.0, 0.0)
-    rgba: RGBA | None = None
-
-    @model_validator(mode="after")
-    def _size_arity(self) -> "GeomSpec":
-        need = {"box": 3, "cylinder": 2, "capsule": 2, "sphere": 1, "ellipsoid": 3}[self.type]
-        if len(self.size) != need:
-            raise ValueError(f"{self.type} needs {need} size values, got {len(self.size)}")
-        if min(self.size) <= 0:
-            raise ValueError("sizes must be > 0")
-        return self
-
-
-class ObjectSpec(_Strict):
+class ObjectSpec(Strict):
     """A movable object: a `template` from the library (sim/object_library.py) or explicit `geoms`.
 
     Placed on receptacle `on` at offset `at` (m, receptacle frame) or at absolute `pose`
@@ -172,7 +139,7 @@ class ObjectSpec(_Strict):
         return self
 
 
-class Person(_Strict):
+class Person(Strict):
     """Someone walking through `waypoints` (m) at `speed` (m/s), starting at `start_time` (s)."""
 
     name: str = Field(pattern=r"^[a-z][a-z0-9_]*$")
@@ -184,7 +151,7 @@ class Person(_Strict):
     radius: float = Field(default=0.22, gt=0.05, le=0.6)
 
 
-class WorldSpec(_Strict):
+class WorldSpec(Strict):
     """A whole world. `bounds` (min, max) is the floor plan's extent, m; `area_m2` is derived."""
 
     name: str = Field(pattern=r"^[a-z][a-z0-9_]*$")
@@ -321,9 +288,6 @@ def wall_pieces(wall: Wall) -> list[list[tuple[float, float]]]:
 
 def _cross_check(spec: WorldSpec) -> list[tuple[tuple[Any, ...], str]]:
     """Checks across entries that a field validator cannot see: names, references, placement."""
-    # Imported here: the library imports this module's GeomSpec.
-    from sim.object_library import TEMPLATES, footprint_radius
-
     problems: list[tuple[tuple[Any, ...], str]] = []
     (x0, y0), (x1, y1) = spec.bounds
 

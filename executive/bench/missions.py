@@ -688,7 +688,7 @@ def main(argv: list[str]) -> dict[str, Any]:
     if args.ray:
         from executive.bench.ray_trials import run_trials
 
-        trials = run_trials(jobs, args.ray, cpus=args.jobs if args.jobs > 1 else None)
+        trials = run_trials(jobs, _safe_trial, args.ray, cpus=args.jobs if args.jobs > 1 else None)
     elif args.jobs > 1:
         import concurrent.futures
         import multiprocessing
@@ -706,7 +706,7 @@ def main(argv: list[str]) -> dict[str, Any]:
             if t.group == ABLATION_GROUP and not t.success:
                 key = "[no aux] " + _why(t)[:100]
                 summary["failure_reasons"][key] = summary["failure_reasons"].get(key, 0) + 1
-    from executive.bench.ray_trials import timing_summary
+    from executive.bench.timing import timing_summary
 
     summary.update(timing_summary(trials))
     summary["frame_to_answer_s"] = frame_to_answer(perception_config(args.backend, checkpoints.get("aux")), image_size)

@@ -16,9 +16,8 @@ report folders (`--reports`) are written on the node that ran the trial.
 from __future__ import annotations
 
 import os
-import statistics
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 # Local instances stay small: the object store only carries trial descriptions and results.
 _LOCAL_OBJECT_STORE_BYTES = 256 * 1024 * 1024
@@ -29,14 +28,16 @@ def _repo_root() -> str:
     return str(Path(__file__).resolve().parents[2])
 
 
-def _run_one(job: tuple[Any, ...], total: int, index: int) -> Any:
-    from executive.bench.missions import _safe_trial
+def run_trials(
+    jobs: Sequence[tuple[Any, ...]],
+    run_one: Callable[[tuple[Any, ...], int, int], Any],
+    address: str | None = None,
+    cpus: int | None = None,
+) -> list[Any]:
+    """Run `run_one(job, len(jobs), index)` for each of `jobs` as Ray tasks; results in job order.
 
-    return _safe_trial(job, total, index)
-
-
-def run_trials(jobs: Sequence[tuple[Any, ...]], address: str | None = None, cpus: int | None = None) -> list[Any]:
-    """Run `jobs` (the tuples `bench_missions.main` builds) as Ray tasks; `Trial`s in job order.
+    `run_one` must be a module-level function (Ray ships it to the workers by reference), e.g.
+    `executive.bench.missions`' trial runner with the job tuples its `main` builds.
 
     address: None or "local" starts a local instance with `cpus` CPUs (default: all) and stops
     it afterwards; anything else is handed to `ray.init` (e.g. "auto", "ray://host:10001").
@@ -67,22 +68,9 @@ def run_trials(jobs: Sequence[tuple[Any, ...]], address: str | None = None, cpus
         else:
             ray.init(address=address, **kwargs)
     try:
-        task = ray.remote(num_cpus=1, max_calls=1)(_run_one)
+        task = ray.remote(num_cpus=1, max_calls=1)(run_one)
         refs = [task.remote(job, len(jobs), i) for i, job in enumerate(jobs)]
         return list(ray.get(refs))
     finally:
         if started_here:
             ray.shutdown()
-
-
-def timing_summary(trials: Sequence[Any]) -> dict[str, Any]:
-    """`real_time_factor`: median over trials of simulated / wall seconds of the run (from the
-    first tick); `startup_s`: median wall seconds from a trial's start (session, world,
-    perception, tree) to its first tick. None without trials that ran."""
-    ran = [t for t in trials if getattr(t, "wall_s", 0) > 0]
-    factors = [t.elapsed_s / t.wall_s for t in ran]
-    starts = [t.startup_s for t in ran if getattr(t, "startup_s", None)]
-    return {
-        "real_time_factor": round(statistics.median(factors), 3) if factors else None,
-        "startup_s": round(statistics.median(starts), 2) if starts else None,
-    }

@@ -323,42 +323,12 @@ def parse_joint_list(text: str) -> list[float]:
     return out
 
 
-def jerk_limited_trajectory(q0: Any, q1: Any, min_duration: float | None = None, dt: float = 0.002):  # type: ignore[no-untyped-def]
-    """A time-synchronised ruckig trajectory from rest at q0 to rest at q1, sampled every dt."""
-    import numpy as np
-    from ruckig import InputParameter, Result, Ruckig, Trajectory
-
-    from drivers.messages import JointTrajectory
-    from drivers.z1_model import ARM_MAX_ACCELERATION, ARM_MAX_JERK, ARM_MAX_VELOCITY
-
-    inp = InputParameter(6)
-    inp.current_position = list(map(float, q0))
-    inp.target_position = list(map(float, q1))
-    inp.current_velocity = inp.current_acceleration = [0.0] * 6
-    inp.target_velocity = inp.target_acceleration = [0.0] * 6
-    inp.max_velocity = list(ARM_MAX_VELOCITY * 0.5)  # a check tool moves at half speed
-    inp.max_acceleration = list(ARM_MAX_ACCELERATION)
-    inp.max_jerk = list(ARM_MAX_JERK)
-    if min_duration:
-        inp.minimum_duration = float(min_duration)
-    traj = Trajectory(6)
-    result = Ruckig(6).calculate(inp, traj)
-    if result not in (Result.Working, Result.Finished):
-        raise ValueError(f"ruckig could not plan the move: {result}")
-    n = max(int(np.ceil(traj.duration / dt)), 1) + 1
-    times = np.linspace(0.0, traj.duration, n) if traj.duration > 0 else np.zeros(1)
-    q, qd = np.zeros((len(times), 6)), np.zeros((len(times), 6))
-    for i, t in enumerate(times):
-        p, v, _ = traj.at_time(float(t))
-        q[i], qd[i] = p, v
-    return JointTrajectory(times, q, qd)
-
-
 def _z1_move(args: argparse.Namespace) -> int:
     import numpy as np
 
     from drivers.messages import DriverError
     from drivers.z1_model import ARM_LOWER, ARM_UPPER
+    from motion.trajectory import rest_to_rest
 
     try:
         target = np.array(parse_joint_list(args.q))
@@ -383,7 +353,8 @@ def _z1_move(args: argparse.Namespace) -> int:
             arm.joint_ctrl()
             if not _wait(arm, lambda: arm.fsm_confirmed, 2.0):
                 return _error(f"z1 move: JOINTCTRL not confirmed ({arm.fault or arm.fsm})")
-            trajectory = jerk_limited_trajectory(arm.state.q, target, args.duration)
+            # A check tool moves at half the Z1's speed.
+            trajectory = rest_to_rest(arm.state.q, target, speed_scale=0.5, min_duration=args.duration)
             arm.start()
             if args.gripper is not None:
                 arm.set_gripper(args.gripper)

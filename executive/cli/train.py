@@ -95,87 +95,17 @@ def _frame_sequences(args: argparse.Namespace):  # type: ignore[no-untyped-def]
                     f"geff perception train: --data sim: the simulator's cameras are not available ({exc})"
                 )
         else:
-            return "sim", sim_frame_sequences(args.worlds, args.sequences, args.frames, args.seed)
+            return "sim", _walks(args.worlds, args.sequences, args.frames, args.seed)
     return "synthetic", synthetic_frame_sequences(args.sequences, args.frames, args.seed)
 
 
-def world_names(spec: str) -> list[str]:
-    """'builtin+N' -> the built-in worlds plus procedural:0..N-1; else a comma list."""
-    from sim.catalog import BUILTIN_WORLDS
+def _walks(worlds: str, sequences: int, frames: int, seed: int, held_out: bool = False):  # type: ignore[no-untyped-def]
+    from sim.camera_walks import head_camera_walks
 
-    spec = spec.strip()
-    if spec.startswith("builtin"):
-        extra = int(spec.split("+", 1)[1]) if "+" in spec else 0
-        return list(BUILTIN_WORLDS) + [f"procedural:{i}" for i in range(extra)]
-    names = [n.strip() for n in spec.split(",") if n.strip()]
-    if not names:
-        raise SystemExit("geff perception train: --worlds is empty")
-    return names
-
-
-def _load_world(name: str):  # type: ignore[no-untyped-def]
-    """`tworoom:SEED` (the held-out world type, `sim.catalog.tworoom_world`) or anything
-    `sim.catalog.load_world` takes."""
-    from sim.catalog import TWOROOM_PREFIX, load_world, tworoom_world
-
-    if name.startswith(TWOROOM_PREFIX):
-        try:
-            seed = int(name[len(TWOROOM_PREFIX) :])
-        except ValueError:
-            raise SystemExit(f"geff perception: world '{name}': the tworoom seed must be an integer") from None
-        return tworoom_world(seed)
-    return load_world(name)
-
-
-def sim_frame_sequences(
-    worlds: str, n_sequences: int, frames: int, seed: int, width: int = 160, height: int = 120, held_out: bool = False
-):  # type: ignore[no-untyped-def]
-    """Head-camera walks through the MuJoCo worlds: a random free pose, then small turns and steps.
-
-    The robot base is placed directly (qpos + mj_forward): training data needs views, not motion.
-    A pose is kept when most of the frame has depth and nothing is closer than 0.3 m.
-    `held_out` draws from a different stream (for evaluation on views not trained on).
-    """
-    import math
-
-    import mujoco
-    import numpy as np
-
-    from drivers.camera import CameraIntrinsics
-    from sim.cameras import head_camera
-    from sim.world import SimWorld
-
-    rng = np.random.default_rng(seed + (7919 if held_out else 0))
-    names = world_names(worlds)
-    intr = CameraIntrinsics.from_hfov(width, height, 87.0)
-    out = []
-    cache: dict = {}
-    for s in range(n_sequences):
-        name = names[s % len(names)]
-        if name not in cache:
-            world = SimWorld(_load_world(name))
-            cache[name] = (world, head_camera(world, intr, seed=seed + s))
-        world, cam = cache[name]
-        (x0, y0), (x1, y1) = world.spec.bounds
-        qadr = world.built.base_qpos
-        for _attempt in range(200):
-            x, y, yaw = rng.uniform(x0 + 0.6, x1 - 0.6), rng.uniform(y0 + 0.6, y1 - 0.6), rng.uniform(-math.pi, math.pi)
-            world.data.qpos[qadr] = [x, y, yaw]
-            mujoco.mj_forward(world.model, world.data)
-            f = cam.capture()
-            valid = f.depth > 0
-            if valid.mean() > 0.6 and np.percentile(f.depth[valid], 2) > 0.3:
-                break
-        seq = [f]
-        step_yaw = rng.choice([-1.0, 1.0]) * math.radians(rng.uniform(5.0, 9.0))
-        for _ in range(frames - 1):
-            yaw += step_yaw
-            x, y = x + 0.04 * math.cos(yaw), y + 0.04 * math.sin(yaw)
-            world.data.qpos[qadr] = [x, y, yaw]
-            mujoco.mj_forward(world.model, world.data)
-            seq.append(cam.capture())
-        out.append(seq)
-    return out
+    try:
+        return head_camera_walks(worlds, sequences, frames, seed, held_out=held_out)
+    except ValueError as exc:
+        raise SystemExit(f"geff perception: --worlds {worlds!r}: {exc}") from None
 
 
 def _views(args: argparse.Namespace) -> int:
@@ -183,7 +113,7 @@ def _views(args: argparse.Namespace) -> int:
 
     from perception.geff.dataset import save_frames
 
-    seqs = sim_frame_sequences(args.worlds, args.views, 1, args.seed, held_out=True)
+    seqs = _walks(args.worlds, args.views, 1, args.seed, held_out=True)
     save_frames(args.out, [replace(s[0], frame_id=f"heldout-{i}-{s[0].frame_id}") for i, s in enumerate(seqs)])
     print(json.dumps({"out": args.out, "views": len(seqs), "worlds": args.worlds}))
     return 0
@@ -196,13 +126,12 @@ def _train(args: argparse.Namespace) -> int:
     import torch
 
     from perception.config import TeacherConfig
+    from perception.encoders import make_teacher, make_text_encoder
     from perception.geff.checkpoint import CheckpointError, save_checkpoint
     from perception.geff.config import GeffConfig
     from perception.geff.dataset import prepare_sequences
     from perception.geff.model import GeffModel
     from perception.geff.train import ExamplePool, Trainer, TrainOptions, write_loss_curve
-    from perception.teachers import make_teacher
-    from perception.text import make_text_encoder
 
     if args.steps < 1 or args.rays < 8 or args.frames < 1 or args.sequences < 1:
         print("geff perception train: --steps, --rays, --frames and --sequences must be positive", file=sys.stderr)

@@ -293,8 +293,7 @@ def main(argv: list[str]) -> dict:
     from dataclasses import replace
 
     from perception.config import TeacherConfig
-    from perception.teachers import make_teacher
-    from perception.text import make_text_encoder
+    from perception.encoders import make_teacher, make_text_encoder
 
     def views(path: str, tag: str) -> list[RGBDFrame]:
         # Views from several walks may repeat a camera's frame ids; the service wants unique ones.

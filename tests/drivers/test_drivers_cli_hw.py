@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from executive.cli import main
-from executive.cli.hw import jerk_limited_trajectory, parse_joint_list
+from executive.cli.hw import parse_joint_list
 from sim.kinematic_plant import KinematicArmPlant
 from sim.standins import B1HighLevelController, Z1Controller
 
@@ -90,10 +90,5 @@ def test_hw_sim_runs_for_a_duration(capsys) -> None:  # type: ignore[no-untyped-
     assert code == 0 and "listening on 127.0.0.1:" in err
 
 
-def test_jerk_limited_trajectory_respects_limits_and_ends_at_rest() -> None:
-    q0, q1 = np.zeros(6), np.array([1.0, 0.5, -0.5, 0.2, 0.0, -1.0])
-    traj = jerk_limited_trajectory(q0, q1, min_duration=2.0)
-    assert traj.duration >= 2.0 - 1e-9
-    np.testing.assert_allclose(traj.q[-1], q1, atol=1e-6)
-    np.testing.assert_allclose(traj.qd[-1], 0.0, atol=1e-6)
+def test_parse_joint_list_reads_six_numbers() -> None:
     assert parse_joint_list("1, 2,3,4,5,6") == [1, 2, 3, 4, 5, 6]

@@ -9,7 +9,8 @@ import pytest
 ray = pytest.importorskip("ray")
 
 from executive.bench.missions import Trial, _safe_trial, perception_config, plan_trials  # noqa: E402
-from executive.bench.ray_trials import run_trials, timing_summary  # noqa: E402
+from executive.bench.ray_trials import run_trials  # noqa: E402
+from executive.bench.timing import timing_summary  # noqa: E402
 
 # Wall-clock fields differ between runs; everything else is the simulator's account.
 _WALL = {"wall_s", "startup_s"}
@@ -30,7 +31,7 @@ def _outcome(trial: Trial) -> dict:  # type: ignore[type-arg]
 @pytest.mark.slow
 def test_two_trials_on_a_local_ray_instance_match_the_in_process_run() -> None:
     jobs = _jobs(max_time=2.0)
-    remote = run_trials(jobs, address=None, cpus=2)
+    remote = run_trials(jobs, _safe_trial, address=None, cpus=2)
     assert not ray.is_initialized()  # the instance started here is stopped again
     local = [_safe_trial(job, len(jobs), i) for i, job in enumerate(jobs)]
     assert [t.description for t in remote] == [j[1] for j in jobs]  # the plan's order

@@ -101,7 +101,7 @@ def test_the_geff_faults_fixture_puts_faulty_links_under_the_drivers(geff_robot,
 
 
 def test_bench_missions_passes_its_faults_to_every_trial(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
-    from executive.bench.tick import missions as bench
+    from executive.bench import missions as bench
     from executive.sessions.sim import SimSession
 
     monkeypatch.delenv("GEFF_SIM_FAULTS", raising=False)  # restored after the test

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from drivers import z1_model
 from drivers.messages import JointTrajectory
-from motion.trajectory import TrajectoryError, TrajectoryLimits, time_parameterize
+from motion.trajectory import TrajectoryError, TrajectoryLimits, rest_to_rest, time_parameterize
 
 configs = st.tuples(*[st.floats(float(lo), float(hi)) for lo, hi in zip(z1_model.ARM_LOWER, z1_model.ARM_UPPER)]).map(
     np.array
@@ -77,3 +77,21 @@ def test_bad_paths_are_rejected_with_the_waypoint() -> None:
         time_parameterize(np.zeros((2, 6)), speed_scale=1.5)
     with pytest.raises(TrajectoryError, match="exceeds"):
         time_parameterize(np.zeros((2, 6)), limits=TrajectoryLimits(max_velocity=np.full(6, 9.0)))
+
+
+@settings(max_examples=20, deadline=None)
+@given(
+    q0=configs,
+    q1=configs,
+    scale=st.sampled_from([1.0, 0.5]),
+    min_duration=st.one_of(st.none(), st.floats(0.5, 20.0)),
+)
+def test_a_rest_to_rest_move_lasts_at_least_its_minimum_and_ends_at_rest_on_the_goal(
+    q0: np.ndarray, q1: np.ndarray, scale: float, min_duration: float | None
+) -> None:
+    traj = rest_to_rest(q0, q1, speed_scale=scale, min_duration=min_duration)
+    free = time_parameterize(np.stack([q0, q1]), speed_scale=scale)
+    assert traj.duration >= (max(min_duration or 0.0, free.duration) if free.duration > 0 else 0.0) - 2e-3
+    assert np.all(np.abs(traj.qd) <= TrajectoryLimits().scaled(scale).max_velocity)
+    np.testing.assert_allclose(traj.q[-1], q1, atol=1e-9)
+    assert np.all(traj.qd[-1] == 0)

@@ -12,7 +12,7 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 @pytest.fixture(scope="session")
 def text_encoder():
-    from perception.text import make_text_encoder
+    from perception.encoders import make_text_encoder
 
     encoder = make_text_encoder()
     loader = getattr(encoder, "loader", None)

@@ -251,7 +251,7 @@ def test_incremental_backend_parts_match_a_fresh_prepare(frames, teacher) -> Non
 
 
 def test_the_two_room_world_is_a_type_no_training_world_has() -> None:
-    from executive.cli.train import world_names
+    from sim.camera_walks import world_names
     from sim.catalog import load_world, tworoom_world
 
     a, b = tworoom_world(3), tworoom_world(3)

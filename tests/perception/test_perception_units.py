@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from drivers.camera import CameraIntrinsics, RGBDFrame, Segmentation
 from perception.config import ProjectionConfig
+from perception.encoders import make_text_encoder
 from perception.projection import ProjectionBackend, VoxelStore, pack_keys, unpack_keys
 from perception.scoring import cosine_similarity, merge_prompts, softmax_relevance
 from perception.teachers import SimulatedTeacher, TeacherFeatures
@@ -16,7 +17,6 @@ from perception.text import (
     CachedTextEncoder,
     EmbeddingStore,
     cache_dir,
-    make_text_encoder,
     sentence_transformer_encoder,
 )
 from perception.types import PerceptionError
