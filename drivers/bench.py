@@ -1,10 +1,14 @@
-"""`geff bench drivers [--duration S] [--samples N]`: codec speed and the 500 Hz loop over UDP.
+"""`geff bench drivers [--duration S] [--samples N] [--realtime PRIO]`: codec speed and the 500 Hz
+loop over UDP.
 
 Prints one JSON object. Codec times are medians over `--samples` single calls, in µs.
 The loop part runs a real `B1Base` on its own thread (wall clock, 2 ms period) against a
 HighState responder thread over 127.0.0.1 for `--duration` seconds and reports the loop's
 cycle periods (p50/p99/max, ms), its jitter against the 2 ms target, cycles missed and frames
-lost in either direction.
+lost in either direction. It runs twice, back to back in this process: first on ordinary
+threads (`ordinary`, the baseline), then with the loop and the responder (which stands in for
+the B1's own controller, a real-time computer of its own) under SCHED_FIFO at `--realtime`
+where permitted (`loop_*`, `loop_realtime`; drivers/realtime.py). `--realtime 0`: ordinary only.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import numpy as np
 from drivers.b1 import B1Base, B1Config
 from drivers.clock import WallClock
 from drivers.codecs import b1, gom8010, mit, z1
+from drivers.realtime import request_realtime
 from drivers.transport import UdpTransport
 
 
@@ -64,7 +69,8 @@ def codec_timings(samples: int) -> dict[str, float]:
 class _Responder:
     """Answers every HighCmd with one HighState, on its own thread (blocking receive)."""
 
-    def __init__(self) -> None:
+    def __init__(self, realtime_priority: int | None = None) -> None:
+        self.realtime_priority = realtime_priority
         self.transport = UdpTransport(("127.0.0.1", 0), reply_to_sender=True, frame_sizes=(b1.HIGH_CMD_SIZE,))
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="bench-responder", daemon=True)
@@ -72,6 +78,8 @@ class _Responder:
         self.sent = 0
 
     def _run(self) -> None:
+        if self.realtime_priority is not None:
+            request_realtime(self.realtime_priority)
         x = 0.0
         while not self._stop.is_set():
             frame = self.transport.receive(0.05)
@@ -93,13 +101,13 @@ class _Responder:
         self.transport.close()
 
 
-def loop_timings(duration_s: float) -> dict[str, Any]:
-    responder = _Responder().start()
+def loop_timings(duration_s: float, realtime_priority: int | None = None) -> dict[str, Any]:
+    responder = _Responder(realtime_priority).start()
     period = 0.002
     record = int(duration_s / period) + 1000
     base = B1Base(UdpTransport(("127.0.0.1", 0), responder.transport.local_address), WallClock(), B1Config())
     try:
-        base.start(record_periods=record)
+        base.start(record_periods=record, realtime_priority=realtime_priority)
         t_end = time.monotonic() + duration_s
         while time.monotonic() < t_end:
             if base.fault is None:
@@ -110,17 +118,16 @@ def loop_timings(duration_s: float) -> dict[str, Any]:
         loop.stop()
         periods_ms = loop.periods() * 1000.0
         cycles = loop.cycles
-        time.sleep(0.05)  # let the last replies land
-        base.step()  # drain them (this cycle's frame is counted on both sides below)
-        time.sleep(0.05)
-        base.step()
-        sent, states = base.stats.frames_sent, base.stats.states_received
+        time.sleep(0.05)  # let the last commands and replies land
+        sent, received, answered = base.stats.frames_sent, responder.received, responder.sent
+        base.step()  # reads every reply so far (its own command's reply is not counted)
+        states = base.stats.states_received
     finally:
         base.close(stop_frames=0)
         responder.close()
     expected = int(round(duration_s / period))
-    lost_commands = sent - responder.received
-    lost_states = responder.sent - states
+    lost_commands = sent - received
+    lost_states = answered - states
     return {
         "loop_duration_s": duration_s,
         "loop_target_period_ms": period * 1000.0,
@@ -138,6 +145,8 @@ def loop_timings(duration_s: float) -> dict[str, Any]:
         "loop_commands_lost": lost_commands,
         "loop_states_lost": lost_states,
         "loop_fault": None if base.fault is None else str(base.fault),
+        "loop_realtime": loop.realtime,
+        "loop_realtime_refused": loop.realtime_refused,
     }
 
 
@@ -145,10 +154,18 @@ def main(argv: list[str]) -> dict[str, Any]:
     parser = argparse.ArgumentParser(prog="geff bench drivers")
     parser.add_argument("--duration", type=float, default=10.0, help="seconds of the 500 Hz UDP loop (default 10)")
     parser.add_argument("--samples", type=int, default=5000, help="calls per codec timing (default 5000)")
+    parser.add_argument(
+        "--realtime", type=int, default=80, help="SCHED_FIFO priority for the second loop run (1-99; 0: skip it)"
+    )
     args = parser.parse_args(argv)
-    if args.duration <= 0 or args.samples < 1:
-        parser.error("--duration must be > 0 and --samples >= 1")
+    if args.duration <= 0 or args.samples < 1 or not 0 <= args.realtime <= 99:
+        parser.error("--duration must be > 0, --samples >= 1 and --realtime in [0, 99]")
     result: dict[str, Any] = {"bench": "drivers"}
     result.update(codec_timings(args.samples))
-    result.update(loop_timings(args.duration))
+    ordinary = loop_timings(args.duration)
+    if args.realtime:
+        result.update(loop_timings(args.duration, realtime_priority=args.realtime))
+        result["ordinary"] = {k.removeprefix("loop_"): v for k, v in ordinary.items()}
+    else:
+        result.update(ordinary)
     return result

@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 from drivers.clock import Clock, SimClock
 from drivers.messages import DriverError, DriverFault, DriverFaultError, FaultKind
+from drivers.realtime import PRIORITY_RANGE, request_realtime
 from drivers.transport import Transport
 
 log = logging.getLogger(__name__)
@@ -30,6 +31,8 @@ class ControlLoop:
     restarts from now (counted in `overruns`). `on_error` receives an exception raised by `step`;
     the loop keeps running so that the driver can keep sending its stop frame.
     The last `record` cycle start times are kept for `periods()` (the benchmark reads them).
+    `realtime_priority` (1-99) runs the loop's thread under SCHED_FIFO where permitted
+    (drivers/realtime.py); `realtime` then says whether it does, `realtime_refused` why not.
     """
 
     def __init__(
@@ -41,9 +44,13 @@ class ControlLoop:
         name: str = "control-loop",
         on_error: Callable[[BaseException], None] | None = None,
         record: int = 0,
+        realtime_priority: int | None = None,
     ) -> None:
         if period_s <= 0:
             raise ValueError(f"ControlLoop: period_s must be > 0, got {period_s}")
+        lo, hi = PRIORITY_RANGE
+        if realtime_priority is not None and not lo <= realtime_priority <= hi:
+            raise ValueError(f"ControlLoop: realtime_priority must be in [{lo}, {hi}], got {realtime_priority}")
         if isinstance(clock, SimClock):
             raise DriverError("ControlLoop needs a clock that really sleeps; under a SimClock call step() in lock-step")
         self._step = step
@@ -56,6 +63,9 @@ class ControlLoop:
         self._starts = np.zeros(max(record, 0), dtype=np.float64)
         self._count = 0
         self.overruns = 0
+        self.realtime_priority = realtime_priority
+        self.realtime = False
+        self.realtime_refused: str | None = None
 
     @property
     def running(self) -> bool:
@@ -91,6 +101,11 @@ class ControlLoop:
         return np.diff(starts)
 
     def _run(self) -> None:
+        if self.realtime_priority is not None:
+            self.realtime_refused = request_realtime(self.realtime_priority)
+            self.realtime = self.realtime_refused is None
+            if self.realtime_refused:
+                log.warning("%s: runs without real-time scheduling: %s", self._name, self.realtime_refused)
         clock, period = self._clock, self.period_s
         deadline = clock.now()
         while not self._stop.is_set():
@@ -211,13 +226,15 @@ class DriverCore(abc.ABC):
                 pass
 
     # ------------------------------------------------------------------ lifecycle
-    def start(self, record_periods: int = 0):  # type: ignore[no-untyped-def]
-        """Run `step()` at the configured rate on a thread (hardware). Returns self."""
+    def start(self, record_periods: int = 0, realtime_priority: int | None = None):  # type: ignore[no-untyped-def]
+        """Run `step()` at the configured rate on a thread (hardware), under SCHED_FIFO at
+        `realtime_priority` where permitted (see `ControlLoop`). Returns self."""
         if self._closed:
             raise DriverError(f"{self.name}: start() after close()")
         if self._loop is None:
             self._loop = ControlLoop(self.step, self.period_s, self.clock, name=f"{self.name}-loop",
-                                     on_error=self._on_loop_error, record=record_periods)  # fmt: skip
+                                     on_error=self._on_loop_error, record=record_periods,
+                                     realtime_priority=realtime_priority)  # fmt: skip
         self._loop.start()
         return self
 

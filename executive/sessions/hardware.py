@@ -10,6 +10,7 @@
               intrinsics: {fx: 610, fy: 610, cx: 320, cy: 240}}      # optional: else from the device
       wrist: {driver: realsense, serial: "654321", mount: wrist, T_link_cam: {...}}
     perception: {connect: tcp/192.168.123.50:7447}                  # optional override
+    realtime_priority: 80     # SCHED_FIFO for the drivers' 500 Hz threads where permitted (null: off)
 
 The file is read with the same hostile-input-safe loader as missions and every problem is
 reported as `file:line: field: message`. `local` is optional: without it the link binds the
@@ -102,6 +103,12 @@ class RobotConfig(_Strict):
     T_base_arm: Pose = Pose()
     cameras: dict[Literal["head", "wrist"], CameraConfig]
     perception: dict[str, Any] | None = None
+    realtime_priority: int | None = Field(
+        default=80,
+        ge=1,
+        le=99,
+        description="SCHED_FIFO priority of the drivers' 500 Hz threads where permitted; null: ordinary scheduling",
+    )
 
     @field_validator("cameras")
     @classmethod
@@ -229,8 +236,8 @@ class HardwareSession:
         perception_config = dict(mission.perception.model_dump(exclude_defaults=True))
         perception_config.update(config.perception or {})
         ctx = build_context(
-            base.start(),
-            arm.start(),
+            base.start(realtime_priority=config.realtime_priority),
+            arm.start(realtime_priority=config.realtime_priority),
             cameras["head"],
             cameras.get("wrist"),
             make_perception(perception_config),

@@ -11,3 +11,16 @@ def test_bench_reports_headline_keys_briefly() -> None:
         assert key in result
     assert result["b1_encode_us"] > 0 and result["loop_cycles"] > 10
     assert result["loop_fault"] is None
+
+
+def test_bench_runs_the_ordinary_baseline_and_the_realtime_loop_back_to_back() -> None:
+    result = main(["--duration", "0.3", "--samples", "10", "--realtime", "50"])
+    assert result["ordinary"]["cycles"] > 10 and result["ordinary"]["realtime"] is False
+    # Where the machine permits SCHED_FIFO the second run used it; else it says why not.
+    assert result["loop_realtime"] == (result["loop_realtime_refused"] is None)
+    assert result["loop_cycles"] > 10 and result["loop_fault"] is None
+
+
+def test_bench_with_realtime_off_runs_the_ordinary_loop_only() -> None:
+    result = main(["--duration", "0.2", "--samples", "10", "--realtime", "0"])
+    assert "ordinary" not in result and result["loop_realtime"] is False
