@@ -28,6 +28,7 @@ collision boxes (`z1_jaws`), so the opening is the model's, not a guessed consta
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Callable
@@ -53,6 +54,18 @@ WRIST_ROLL_DOWN = 0.2
 taken only when no other roll fits."""
 MAX_SHORTFALL = 0.01
 """Furthest (m) the TCP stops short of the part's centroid to spare the palm."""
+PINCH_TILT = math.radians(25.0)
+"""Steepest (rad) the moving jaw's face may meet the part and still hold it. The Z1's moving
+jaw swings about a pivot behind the TCP and its face is square to the closing axis only when
+closed: at an opening of a rad it meets the part a rad off square, and beyond the pads'
+friction cone the squeeze pushes the part out of the jaws instead of holding it (a 50 mm
+block, met at 35-45 degrees, is squeezed out in simulation and would be on the robot). The
+simulator's pinch test allows 30 degrees (sim/pinch.py, friction 1 would allow 45); 25 keeps 5
+degrees for the part's measured width. With this the jaws hold parts up to about 45 mm thick
+near the finger tips (`max_pinch_gap`) and about 36 mm at the TCP, though they open 68 mm."""
+DEPTH_STEP = 0.004
+"""m: steps by which the grasp is made shallower (the part nearer the finger tips, where the
+swinging jaw meets it less steeply) when it meets the part too steeply at full depth."""
 
 
 class GraspError(ValueError):
@@ -116,6 +129,42 @@ class JawGeometry:
         gaps, angles = self.opening_table
         return float(np.interp(gap, gaps, angles))
 
+    @property
+    def max_pinch_gap(self) -> float:
+        """The widest part (m) the jaws pinch within `PINCH_TILT` of square: the gap at the
+        moving jaw's finger tip at that opening (the face tilts by the opening angle, and the
+        jaws open in a V, so a part is met squarest at the tips)."""
+        T_mover, half = self.mover_box
+        T = self._T_tcp_mover(-PINCH_TILT) @ T_mover
+        tip = T[:3, :3] @ np.array([half[0], 0.0, -half[2]]) + T[:3, 3]
+        return float(tip[2] - self.fixed_face)
+
+    def contact_angle(self, points_tcp: NDArray[np.float64]) -> float | None:
+        """The gripper angle (rad, <= 0) at which the closing moving jaw first meets any of
+        `points_tcp` ((N, 3), TCP frame); None if its face sweeps past all of them. The jaw's
+        face then meets the part |angle| rad off square."""
+        angle = float(self.contact_angles(points_tcp, np.zeros(1))[0])
+        return None if np.isnan(angle) else angle
+
+    def contact_angles(self, points_tcp: NDArray[np.float64], shifts: NDArray[np.float64]) -> NDArray[np.float64]:
+        """`contact_angle` (rad; NaN for none) with the points moved `shifts` m ((D,)) along
+        the approach (+x: the TCP backed off by that much), for each shift."""
+        angles, R, t = _mover_sweep(self)
+        _, half = self.mover_box
+        # each point in the moving jaw's box frame, at every opening of the sweep (open -> closed)
+        local = np.einsum("kji,knj->kni", R, points_tcp[None, :, :] - t[:, None, :])
+        step = R[:, 0, :]  # (K, 3): the approach axis in the box frame, at each opening
+        out = np.full(len(shifts), np.nan)
+        for i, shift in enumerate(shifts):
+            moved = local + shift * step[:, None, :]
+            reached = (
+                (np.abs(moved[..., 0]) <= half[0]) & (np.abs(moved[..., 1]) <= half[1]) & (moved[..., 2] >= -half[2])
+            )
+            hit = np.flatnonzero(reached.any(axis=1))
+            if len(hit):
+                out[i] = angles[hit[0]]
+        return out
+
 
 @lru_cache(maxsize=4)
 def _opening_table(jaws: JawGeometry) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -127,6 +176,16 @@ def _opening_table(jaws: JawGeometry) -> tuple[NDArray[np.float64], NDArray[np.f
         gaps.append(g)
         angles.append(float(angle))
     return np.array(gaps), np.array(angles)
+
+
+@lru_cache(maxsize=4)
+def _mover_sweep(jaws: JawGeometry) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """(angles (K,), rotations (K, 3, 3), origins (K, 3)) of the moving jaw's box in the TCP
+    frame, from fully open to closed in 0.5 degree steps."""
+    T_mover, _ = jaws.mover_box
+    angles = np.linspace(z1_model.GRIPPER_LOWER, z1_model.GRIPPER_UPPER, 181)
+    Ts = np.stack([jaws._T_tcp_mover(float(a)) @ T_mover for a in angles])
+    return angles, Ts[:, :3, :3].copy(), Ts[:, :3, 3].copy()
 
 
 def _box_half(geometry) -> NDArray[np.float64]:  # type: ignore[no-untyped-def]
@@ -264,13 +323,17 @@ def _fit(
     jaw_margin: float,
     jaws: JawGeometry,
     open_fully: bool,
+    square: bool = True,
 ) -> _Fit | str:
-    """Place the gripper with frame R on the part (points, centre `c`); the fit, or why not."""
+    """Place the gripper with frame R on the part (points, centre `c`); the fit, or why not.
+    `square=False` skips the costlier check that the moving jaw meets the part nearly square."""
     a, z = R[:, 0], R[:, 2]
     lo, hi = span((part - c) @ z)
     width = hi - lo
     if width + jaw_margin > jaws.max_gap:
         return "too wide"
+    if width > jaws.max_pinch_gap:
+        return "too wide to pinch"
     gap = min(jaws.max_gap, width + 2 * jaw_margin)
     # across: the fixed jaw's face half a margin short of the part's side
     p = c + (lo - jaw_margin / 2 - jaws.fixed_face) * z
@@ -278,6 +341,10 @@ def _fit(
     # never more than `MAX_SHORTFALL` short of it (a deep part is pushed on; the palm may touch)
     near = float(np.percentile((part - p) @ a, 2))
     p = p + max(-MAX_SHORTFALL, min(0.0, near - jaws.palm_x - PALM_CLEARANCE)) * a
+    if square:
+        p = _square_enough(p, R, part, jaws)
+        if p is None:
+            return "too wide to pinch"
     # height: no gripper box below the support; rise within the jaws' plane if one is
     opening = z1_model.GRIPPER_LOWER if open_fully else jaws.angle_for_gap(gap)
     # the gripper open, and closed onto the part (the moving jaw's sweep ends at its far side)
@@ -300,6 +367,22 @@ def _fit(
         ):
             return "below the support"
     return _Fit(R, p, width, gap, rise, opening)
+
+
+def _square_enough(
+    p: NDArray[np.float64], R: NDArray[np.float64], part: NDArray[np.float64], jaws: JawGeometry
+) -> NDArray[np.float64] | None:
+    """The TCP position, moved back along the approach (the part nearer the finger tips) in
+    `DEPTH_STEP`s until the closing moving jaw meets the part within `PINCH_TILT` of square;
+    None if it never does while the part's centre stays between the jaws."""
+    a = R[:, 0]
+    room = jaws.tip_x - PALM_CLEARANCE - float((part.mean(axis=0) - p) @ a)
+    if room < 0.0:
+        return None
+    shifts = np.arange(0.0, room + 1e-9, DEPTH_STEP)
+    angles = jaws.contact_angles((part - p) @ R, shifts)
+    ok = np.flatnonzero(-angles <= PINCH_TILT)  # NaN (never met) compares False
+    return None if len(ok) == 0 else p - shifts[ok[0]] * a
 
 
 def _without_support_bleed(part: NDArray[np.float64], support_z: float) -> NDArray[np.float64]:
@@ -355,28 +438,48 @@ def plan_grasp(
     fits: list[_Fit] = []
     narrowest, below = np.inf, False
     for R in _roll_frames(a, ROLL_STEPS):
-        fit = _fit(R, part, centre, support_z, jaw_margin, jaws, open_fully)
+        fit = _fit(R, part, centre, support_z, jaw_margin, jaws, open_fully, square=False)
         if isinstance(fit, _Fit):
             fits.append(fit)
         else:
             below = below or fit == "below the support"
             lo, hi = span((part - centre) @ R[:, 2])
             narrowest = min(narrowest, hi - lo)
-    if not fits:
-        if below:
+    # The moving jaw below the fixed one (z pointing down) needs the wrist rolled near half a
+    # turn, beyond or at the end of joint6's range: only when nothing else fits. Then the
+    # narrowest; a raised grasp holds the part off-centre, so its rise counts against it; among
+    # equals the moving jaw on top (the fixed one then slides along the part's underside). The first in that order whose
+    # moving jaw meets the part nearly square is taken (checked in order: it is the costly test).
+    ranked = sorted(
+        fits,
+        key=lambda f: (
+            f.R[2, 2] < -WRIST_ROLL_DOWN,
+            round(f.width + f.rise, 3),
+            -f.R[2, 2],
+        ),
+    )
+    best = next(
+        (
+            f
+            for f in (_fit(r.R, part, centre, support_z, jaw_margin, jaws, open_fully) for r in ranked)
+            if isinstance(f, _Fit)
+        ),
+        None,
+    )
+    if best is None:
+        if below and not fits:
             raise GraspError(
                 f"plan_grasp: the part fits between the jaws only where a jaw would go below the surface it "
                 f"stands on (z {support_z:.3f} m); approach {np.round(a, 2).tolist()}"
             )
+        narrowest = min([narrowest, *(f.width for f in fits)])
         raise GraspError(
-            f"plan_grasp: part is {narrowest:.3f} m thick across the jaws at its narrowest; the Z1 gripper "
-            f"opens to at most {jaws.max_gap - jaw_margin:.3f} m with {jaw_margin} m margin"
+            f"plan_grasp: part is {narrowest:.3f} m thick across the jaws at its narrowest; the Z1's jaws "
+            f"open {jaws.max_gap * 1000:.0f} mm, but its swinging jaw holds squarely (within "
+            f"{math.degrees(PINCH_TILT):.0f} degrees) only parts up to {jaws.max_pinch_gap:.3f} m thick at its "
+            f"finger tips and {jaws.gap_at_tcp(-PINCH_TILT):.3f} m at the TCP, and would meet this one more steeply "
+            "at every depth the fingers allow"
         )
-    # The moving jaw below the fixed one (z pointing down) needs the wrist rolled near half a
-    # turn, beyond or at the end of joint6's range: only when nothing else fits. Then the
-    # narrowest; a raised grasp holds the part off-centre, so its rise counts against it; among
-    # equals the moving jaw on top (the fixed one then slides along the part's underside).
-    best = min(fits, key=lambda f: (f.R[2, 2] < -WRIST_ROLL_DOWN, round(f.width + f.rise, 3), -f.R[2, 2]))
     T_grasp = np.eye(4)
     T_grasp[:3, :3] = best.R
     T_grasp[:3, 3] = best.p

@@ -8,7 +8,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from drivers.transforms import is_rigid
-from motion.grasp import GraspError, gripper_angle_for_gap, linear_joint_path, max_jaw_gap, plan_grasp, span, z1_jaws
+from motion.grasp import (
+    PINCH_TILT,
+    GraspError,
+    gripper_angle_for_gap,
+    linear_joint_path,
+    max_jaw_gap,
+    plan_grasp,
+    span,
+    z1_jaws,
+)
 from motion.z1_kinematics import Z1Kinematics
 
 
@@ -92,22 +101,61 @@ def test_the_opening_is_the_urdf_jaws_gap_at_the_tcp() -> None:
 
 
 def test_a_flat_object_on_a_table_is_gripped_across_its_width_from_above() -> None:
-    """A computer mouse (11 x 6 x 4 cm) on a desk: from the side the jaws would close over its
-    4 cm height only with a jaw under it, in the desk; from above they close across its 6 cm
+    """A pencil case (11 x 3 x 4 cm) on a desk: from the side the jaws would close over its
+    4 cm height only with a jaw under it, in the desk; from above they close across its 3 cm
     width, the finger tips above the desk."""
+    case = _shell([0.055, 0.015, 0.02])
+    with pytest.raises(GraspError, match="below the surface"):
+        plan_grasp(case, case, from_xy=np.array([1.0, -0.5]))  # side approach along y
+    plan = plan_grasp(case, case, approach=np.array([0.0, 0.0, -1.0]))
+    # the jaws close across the width (y), not along the length; a roll of 10-15 degrees may be
+    # chosen for less rise above the desk
+    assert abs(plan.T_map_grasp[1, 2]) > 0.95
+    assert 0.022 < plan.part_thickness <= 0.04  # the 3 cm width or a little more across a slight roll
+    assert _lowest_gripper_point(plan) >= 0.74 + 0.005 - 1e-9
+    narrow = plan_grasp(case, case, approach=np.array([0.0, 0.0, -1.0]), open_fully=False)
+    assert jaws_gap(narrow) >= narrow.part_thickness + 0.01 - 1e-6
+
+
+def _shell(radii: list[float]) -> np.ndarray:
+    """Points on an ellipsoid shell with these radii (m) standing on a desk at 0.74 m, above it."""
     rng = np.random.default_rng(3)
     u = rng.normal(size=(400, 3))
     u /= np.linalg.norm(u, axis=1, keepdims=True)
-    mouse = u * [0.055, 0.03, 0.02] + [1.0, 0.5, 0.74 + 0.02]
-    mouse = mouse[mouse[:, 2] >= 0.742]  # the part of the shell above the desk
-    with pytest.raises(GraspError, match="below the surface"):
-        plan_grasp(mouse, mouse, from_xy=np.array([1.0, -0.5]))  # side approach along y
-    plan = plan_grasp(mouse, mouse, approach=np.array([0.0, 0.0, -1.0]))
-    assert abs(plan.T_map_grasp[1, 2]) > 0.99  # the jaws close along y, across the width
-    assert 0.045 < plan.part_thickness <= 0.06  # the 6 cm width, its 5 % extremes left out
-    assert _lowest_gripper_point(plan) >= 0.74 + 0.005 - 1e-9
-    narrow = plan_grasp(mouse, mouse, approach=np.array([0.0, 0.0, -1.0]), open_fully=False)
-    assert jaws_gap(narrow) >= narrow.part_thickness + 0.01 - 1e-6
+    shell = u * radii + [1.0, 0.5, 0.74 + radii[2]]
+    return shell[shell[:, 2] >= 0.742]
+
+
+def test_a_part_wider_than_the_swinging_jaw_holds_is_refused_with_its_width() -> None:
+    """A computer mouse (11 x 6 x 4 cm): the jaws open 68 mm, but the moving jaw would meet its
+    6 cm sides about 45 degrees off square and squeeze it out; the refusal names the width."""
+    mouse = _shell([0.055, 0.03, 0.02])
+    with pytest.raises(
+        GraspError, match=r"0\.05\d m thick .* open 68 mm, but its swinging jaw holds squarely .* finger tips"
+    ):
+        plan_grasp(mouse, mouse, approach=np.array([0.0, 0.0, -1.0]))
+
+
+@settings(max_examples=15, deadline=None)
+@given(width=st.floats(0.01, 0.045), depth=st.floats(0.01, 0.04), yaw=st.floats(-np.pi, np.pi))
+def test_whenever_a_grasp_is_planned_the_moving_jaw_meets_the_part_nearly_square(
+    width: float, depth: float, yaw: float
+) -> None:
+    """Over boxes of every width the jaws might take, in any heading: a planned grasp has the
+    closing moving jaw meet the part within PINCH_TILT of square; one that cannot is refused."""
+    rng = np.random.default_rng(0)
+    local = rng.uniform(-0.5, 0.5, size=(600, 3)) * [depth, width, 0.06] + [0.0, 0.0, 0.1]
+    c, s_ = np.cos(yaw), np.sin(yaw)
+    box = local @ np.array([[c, s_, 0.0], [-s_, c, 0.0], [0.0, 0.0, 1.0]]) + [1.0, 0.5, 0.74]
+    try:
+        plan = plan_grasp(box, box, approach=np.array([0.0, 0.0, -1.0]))
+    except GraspError as error:
+        assert "thick" in str(error) or "below the surface" in str(error)
+        return
+    T = plan.T_map_grasp
+    in_tcp = (box - T[:3, 3]) @ T[:3, :3]
+    angle = z1_jaws().contact_angle(in_tcp)
+    assert angle is not None and -angle <= PINCH_TILT + 1e-9
 
 
 def jaws_gap(plan) -> float:
@@ -117,15 +165,15 @@ def jaws_gap(plan) -> float:
 
 
 def test_table_points_bled_into_the_cluster_do_not_widen_the_object() -> None:
-    """A stapler (15 x 4 x 5 cm) whose cluster also holds table-top points around it, out to
-    17 cm: gripped from above across its 4 cm; from the side the jaws would close over its
+    """A stapler (15 x 3 x 5 cm) whose cluster also holds table-top points around it, out to
+    17 cm: gripped from above across its 3 cm; from the side the jaws would close over its
     height with one under it, which the bled points still show reaches the table."""
     rng = np.random.default_rng(7)
-    stapler = rng.uniform([-0.075, -0.02, 0.0], [0.075, 0.02, 0.05], (300, 3)) + [2.0, 1.0, 0.74]
+    stapler = rng.uniform([-0.075, -0.015, 0.0], [0.075, 0.015, 0.05], (300, 3)) + [2.0, 1.0, 0.74]
     table = np.c_[rng.uniform(-0.085, 0.085, (40, 2)) + [2.0, 1.0], np.full(40, 0.74)]
     cluster = np.vstack([stapler, table])
     plan = plan_grasp(cluster, cluster, approach=np.array([0.0, 0.0, -1.0]))
-    assert 0.03 < plan.part_thickness <= 0.04  # its 4 cm (5 % trimmed each side), not 17
+    assert 0.022 < plan.part_thickness <= 0.03  # its 3 cm (5 % trimmed each side), not 17
     assert abs(plan.T_map_grasp[1, 2]) > 0.99  # across its width (y)
     assert _lowest_gripper_point(plan) >= 0.74 + 0.005 - 1e-9
     with pytest.raises(GraspError, match="below the surface"):
@@ -133,10 +181,10 @@ def test_table_points_bled_into_the_cluster_do_not_widen_the_object() -> None:
 
 
 def test_the_narrowest_cross_section_is_chosen() -> None:
-    """A bar held up in the air (no support near), 3 cm by 9 cm across the approach along x:
-    whatever the roll, the jaws close across its 3 cm side."""
+    """A slat held up in the air (no support near), 3 cm by 9 cm across the approach along x
+    and 2 cm deep: whatever the roll, the jaws close across its 3 cm side."""
     rng = np.random.default_rng(4)
-    local = rng.uniform([-0.1, -0.015, -0.045], [0.1, 0.015, 0.045], (500, 3))
+    local = rng.uniform([-0.01, -0.015, -0.045], [0.01, 0.015, 0.045], (500, 3))
     bar = local + [0.0, 0.0, 1.0]
     support = np.vstack([bar, [[0.0, 0.0, 0.5]] * 30])  # the object stands far below the bar
     plan = plan_grasp(bar, support, approach=np.array([1.0, 0.0, 0.0]))

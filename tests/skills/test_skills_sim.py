@@ -247,15 +247,6 @@ def _screwdriver_grasp_planned(robot, tick_until):
 
 
 @AT_THE_WORKBENCH
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "honest weld: from this standoff the planner's side approach, raised clear of the bench, closes "
-        "on the lying grip above its middle; the contact normals are 147 degrees apart (< 150), so the "
-        "simulator welds nothing and the grip slides out on the lift. The grasp must change (the "
-        "manipulation issue), not the weld."
-    ),
-)
 def test_part_query_then_open_push_close_lifts_the_screwdriver_by_its_grip(geff_robot, tick_until):
     _screwdriver_grasp_planned(geff_robot, tick_until)
     grip = bb(keys.PART_CLUSTER).centroid
