@@ -45,6 +45,7 @@ class GridConfig(_Strict):
     clearance: float = Field(0.08, ge=0)  # m above the floor that is still floor
     robot_height: float = Field(1.2, gt=0)  # m; points above are overhead, not obstacles
     min_points: int = Field(2, ge=1)  # occupied needs this many points in the cell
+    max_point_size: float = Field(0.04, gt=0)  # m, coarser points (the far level) stay out of the grid
     robot_radius: float = Field(0.3, ge=0, le=5.0)  # m, occupancy inflated to lethal by this
     padding: float = Field(0.5, ge=0, le=20.0)  # m around the observed points
     affordance_threshold: float = Field(0.5, ge=0, le=1)  # cell score that counts as "is X"
@@ -64,6 +65,10 @@ class ProjectionConfig(_Strict):
     max_voxels: int = Field(300_000, ge=1000, le=10_000_000)  # bound on memory; least recently seen evicted
     max_depth: float = Field(4.0, gt=0, le=50.0)  # m, farther depth ignored (noise grows with z²)
     wrist_max_depth: float = Field(0.7, gt=0)  # m, wrist views only add close-up detail
+    # The far level: head depth from max_depth to far_depth in coarse voxels, for locate only
+    # (the grid ignores points coarser than grid.max_point_size); far_depth <= max_depth: off.
+    far_depth: float = Field(8.0, ge=0, le=50.0)
+    far_voxel_size: float = Field(0.05, ge=0.01, le=1.0)
     min_depth: float = Field(0.05, ge=0)
     max_weight: float = Field(400.0, ge=1)  # running-mean window, pixels
     min_update: float = Field(0.2, ge=0, le=1)  # least step of the mean per observation

@@ -41,6 +41,7 @@ def grid_layers(pm: PointMap, config: GridConfig) -> GridLayers:
     """Bin the point map into cells (bounds snap to multiples of the resolution, so cells keep
     their place as the map grows)."""
     res = config.resolution
+    pm = _near_points(pm, config.max_point_size)
     if len(pm) == 0:
         empty = np.zeros((1, 1), bool)
         return GridLayers(0.0, 0.0, res, empty, empty.copy(), np.zeros((1, 1, pm.dim), np.float32), pm.stamp)
@@ -82,6 +83,16 @@ def grid_layers(pm: PointMap, config: GridConfig) -> GridLayers:
         features.reshape(H, W, pm.dim),
         pm.stamp,
     )
+
+
+def _near_points(pm: PointMap, max_size: float) -> PointMap:
+    """The points of voxels no coarser than `max_size` m: the projection's far level (depth
+    beyond its mapping range, noisy and sparse) is for locating things, not for the floor plan."""
+    coarse = np.asarray(pm.resolution) > max_size
+    if not coarse.any():
+        return pm
+    keep = np.flatnonzero(~coarse)
+    return PointMap(pm.points[keep], pm.features[keep], pm.resolution[keep], pm.version, pm.stamp, pm.unit_features)
 
 
 def inflate(mask: NDArray[np.bool_], radius: float, resolution: float) -> NDArray[np.bool_]:

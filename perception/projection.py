@@ -25,6 +25,10 @@ _OFFSET = 1 << (_BITS - 1)
 _MASK = (1 << _BITS) - 1
 
 
+FAR_LEVEL = 2
+"""Voxel key level of the far, coarse head-camera points (0 head, 1 wrist)."""
+
+
 def pack_keys(index: NDArray[np.int64], level: int) -> NDArray[np.int64]:
     """(N, 3) integer voxel coordinates (|c| < 2**19) and a level (0..3) -> (N,) int64 keys."""
     c = index + _OFFSET
@@ -301,9 +305,26 @@ class ProjectionBackend:
                 floor = minimum_filter(floor, size=c.carve_window, mode="nearest")
             self.store.carve(frame.T_world_cam, K, floor, c.min_depth, c.carve_max_depth, c.carve_margin, c.miss)
 
+        added = self._add_pixels(frame, teacher, valid, voxel_size, level)
+        if level == 0 and c.far_depth > max_depth:
+            # The far level: what lies beyond the mapping range in coarse voxels, so a
+            # receptacle in plain view is located before the robot is within `max_depth` of it
+            # (docs/perception.md, "Far level"). The grid leaves these points out.
+            with np.errstate(invalid="ignore"):
+                far = measured & (depth >= max_depth) & (depth < c.far_depth)
+            added = self._add_pixels(frame, teacher, far, c.far_voxel_size, FAR_LEVEL) or added
+        if added:
+            self.frames += 1
+            self.stamp = max(self.stamp, frame.stamp)
+
+    def _add_pixels(
+        self, frame: RGBDFrame, teacher: TeacherFeatures, valid: NDArray[np.bool_], voxel_size: float, level: int
+    ) -> bool:
+        """Back-project the `valid` pixels into `level` voxels of `voxel_size` m; False if none."""
+        depth, K = frame.depth, frame.intrinsics
         rows, cols = np.nonzero(valid)
         if len(rows) == 0:
-            return
+            return False
         d = depth[rows, cols].astype(np.float64)
         xr, yr = self._ray_grid(K)
         pc = np.stack([xr[rows, cols] * d, yr[rows, cols] * d, d], axis=1)
@@ -335,8 +356,7 @@ class ProjectionBackend:
         )
         feats = np.asarray(weights @ teacher.flat(), dtype=np.float32)
         self.store.add(ukeys, pos, feats, n_px, voxel_size, frame.stamp)
-        self.frames += 1
-        self.stamp = max(self.stamp, frame.stamp)
+        return True
 
     def point_map(self) -> PointMap:
         s = self.store

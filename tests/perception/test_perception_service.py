@@ -56,9 +56,14 @@ def test_locate_open_vocabulary_cup_finds_the_mug(scanned, kitchen):
     assert np.linalg.norm(best.centroid - kitchen.center_of("mug")) < 0.1
 
 
-def test_locate_orders_clusters_best_first(scanned):
-    clusters = scanned.locate("table")
-    rank = [c.score**4 * len(c.points) for c in clusters]  # the table was seen by the head only: one voxel size
+def test_locate_orders_clusters_best_first(text_encoder, kitchen_frames):
+    from perception.service import make_perception
+
+    svc = make_perception({"projection": {"far_depth": 0.0}})  # head voxels only: one voxel size
+    for f in kitchen_frames[0]:
+        svc.integrate(f)
+    clusters = svc.locate("table")
+    rank = [c.score**4 * len(c.points) for c in clusters]  # so area is proportional to the point count
     assert len(clusters) > 1 and rank == sorted(rank, reverse=True)
 
 
@@ -135,15 +140,18 @@ def test_the_grid_is_the_one_every_cell_scored_would_give(scanned):
     H, W = layers.occupancy.shape
     # The per-cell sums as first written: one (all cells x points) product.
     res = cfg.grid.resolution
-    xy = np.asarray(pm.points[:, :2], dtype=np.float64)
+    near = np.asarray(pm.resolution) <= cfg.grid.max_point_size  # the far level stays out of the grid
+    assert not near.all()
+    points, features = pm.points[near], pm.features[near]
+    xy = np.asarray(points[:, :2], dtype=np.float64)
     lo = np.floor((xy.min(axis=0) - cfg.grid.padding) / res) * res
     j = np.clip(((xy[:, 0] - lo[0]) / res).astype(np.int64), 0, W - 1)
     i = np.clip(((xy[:, 1] - lo[1]) / res).astype(np.int64), 0, H - 1)
     sums = np.zeros((H * W, pm.dim), np.float32)
-    for start in range(0, len(pm), 32768):
+    for start in range(0, len(points), 32768):
         c = (i * W + j)[start : start + 32768]
         S = scipy.sparse.csr_matrix((np.ones(len(c), np.float32), (c, np.arange(len(c)))), shape=(H * W, len(c)))
-        sums += S @ np.asarray(pm.features[start : start + 32768], dtype=np.float32)
+        sums += S @ np.asarray(features[start : start + 32768], dtype=np.float32)
     n_all = np.bincount(i * W + j, minlength=H * W)
     assert np.array_equal(layers.features.reshape(H * W, -1), sums / np.maximum(n_all, 1)[:, None].astype(np.float32))
     flat = layers.features.reshape(H * W, -1)
