@@ -50,6 +50,8 @@ class GridConfig(_Strict):
     padding: float = Field(0.5, ge=0, le=20.0)  # m around the observed points
     affordance_threshold: float = Field(0.5, ge=0, le=1)  # cell score that counts as "is X"
     lethal_inflation: float = Field(0.5, ge=0, le=5.0)  # m, extra inflation around lethal affordances
+    region_margin: float = Field(0.1, ge=0, le=2.0)  # m, finite-cost regions grown by this (blurred edges)
+    region_seed_cells: int = Field(10, ge=1)  # cells a text must find before a region's own look is used
     # Default affordances (text -> extra cost; inf = lethal) used when grid() gets none.
     affordances: dict[str, Annotated[float, Field(allow_inf_nan=True)]] = Field(
         default_factory=lambda: {"person": math.inf, "lawn": 5.0}

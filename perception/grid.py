@@ -9,7 +9,7 @@ cell's features answer the text, lethal ones inflated further.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Mapping
 
 import numpy as np
@@ -19,6 +19,7 @@ from scipy.ndimage import distance_transform_edt
 
 from perception.config import GridConfig
 from perception.pointmap import PointMap
+from perception.scoring import cosine_similarity, softmax_relevance
 from perception.types import SemanticGrid
 
 _CHUNK = 32768
@@ -35,6 +36,11 @@ class GridLayers:
     known: NDArray[np.bool_]
     features: NDArray[np.float32]
     stamp: float
+    ground_cells: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    ground_features: NDArray[np.float32] = field(default_factory=lambda: np.zeros((0, 0), np.float32))
+    """Flat indices (i * W + j) of cells holding floor-level points (z <= floor + clearance) and
+    the mean unit feature of those points alone: what the ground there is, without the
+    furniture, people or walls standing on it (`region_scores`)."""
 
 
 def grid_layers(pm: PointMap, config: GridConfig) -> GridLayers:
@@ -64,6 +70,10 @@ def grid_layers(pm: PointMap, config: GridConfig) -> GridLayers:
     # cell of a large map allocated and added a dense cells x D array per block); each of
     # those rows is summed exactly as before, so the means are bit for bit the same.
     sums = np.zeros((H * W, pm.dim), np.float32)
+    low = z <= config.floor_z + config.clearance
+    n_low = np.bincount(cell[low], minlength=H * W)
+    ground_cells = np.flatnonzero(n_low)
+    ground_sums = np.zeros((len(ground_cells), pm.dim), np.float32)
     for start in range(0, len(pm), _CHUNK):
         block = np.asarray(pm.features[start : start + _CHUNK], dtype=np.float32)
         if not pm.unit_features:
@@ -73,7 +83,15 @@ def grid_layers(pm: PointMap, config: GridConfig) -> GridLayers:
             (np.ones(len(row), np.float32), (row, np.arange(len(row)))), shape=(len(cells), len(row))
         )
         sums[cells] += S @ block
+        on_floor = np.flatnonzero(low[start : start + _CHUNK])
+        if len(on_floor):
+            g_cells, g_row = np.unique(cell[start : start + _CHUNK][on_floor], return_inverse=True)
+            G = scipy.sparse.csr_matrix(
+                (np.ones(len(g_row), np.float32), (g_row, np.arange(len(g_row)))), shape=(len(g_cells), len(g_row))
+            )
+            ground_sums[np.searchsorted(ground_cells, g_cells)] += G @ block[on_floor]
     features = sums / np.maximum(n_all, 1)[:, None].astype(np.float32)
+    ground_features = ground_sums / n_low[ground_cells][:, None].astype(np.float32)
     return GridLayers(
         float(lo[0]),
         float(lo[1]),
@@ -82,6 +100,8 @@ def grid_layers(pm: PointMap, config: GridConfig) -> GridLayers:
         (n_all > 0).reshape(H, W),
         features.reshape(H, W, pm.dim),
         pm.stamp,
+        ground_cells,
+        ground_features,
     )
 
 
@@ -100,6 +120,51 @@ def inflate(mask: NDArray[np.bool_], radius: float, resolution: float) -> NDArra
     if radius <= 0 or not mask.any():
         return mask.copy()
     return distance_transform_edt(~mask) * resolution <= radius + 1e-9
+
+
+def region_scores(
+    layers: GridLayers,
+    text: NDArray[np.float32],
+    negatives: NDArray[np.float32],
+    temperature: float,
+    threshold: float,
+    min_seed_cells: int = 10,
+) -> NDArray[np.float64]:
+    """(H*W,) how much each cell's ground is the region `text` (unit (D,) embedding) names,
+    against `negatives` ((K, D) unit rows): the larger of two relevances on the cells' floor-level
+    features (0 where a cell has none).
+
+    1. The text itself, on the ground's own features (furniture standing on a carpet does not
+       hide it).
+    2. The region's own look: the cells the text finds (>= `threshold`, at least
+       `min_seed_cells` of them) give a prototype, the mean of their features, and every ground
+       cell is scored with that prototype in the text's place. The prototype is what the teacher
+       says the region is, so a synonym ("rug" for a carpet), noise and the blur at its edges,
+       which leave part of a region under the threshold for the text, do not for its own look.
+       A prototype that does not itself answer the text is not used (seeds that are noise).
+    """
+    H, W = layers.occupancy.shape
+    out = np.zeros(H * W)
+    feats = layers.ground_features
+    if len(layers.ground_cells) == 0:
+        return out
+    by_text = softmax_relevance(
+        cosine_similarity(feats, np.vstack([text, negatives]).astype(np.float32)), 1, temperature
+    )
+    out[layers.ground_cells] = by_text
+    seeds = by_text >= threshold
+    if int(seeds.sum()) < min_seed_cells:
+        return out
+    proto = feats[seeds].mean(axis=0)
+    proto = (proto / max(float(np.linalg.norm(proto)), 1e-12)).astype(np.float32)
+    rows = np.vstack([text, negatives]).astype(np.float32)
+    if softmax_relevance(cosine_similarity(proto[None], rows, unit=True), 1, temperature)[0] < threshold:
+        return out
+    by_look = softmax_relevance(
+        cosine_similarity(feats, np.vstack([proto, negatives]).astype(np.float32)), 1, temperature
+    )
+    out[layers.ground_cells] = np.maximum(by_text, by_look)
+    return out
 
 
 def semantic_grid(
@@ -123,7 +188,9 @@ def semantic_grid(
         if math.isinf(value) and value > 0:
             lethal |= inflate(hit, config.robot_radius + config.lethal_inflation, layers.resolution)
         else:
-            cost += np.where(hit, np.float32(value) * score.astype(np.float32), np.float32(0))
+            near = inflate(hit, config.region_margin, layers.resolution) & layers.known
+            share = np.maximum(score, config.affordance_threshold).astype(np.float32)
+            cost += np.where(near, np.float32(value) * share, np.float32(0))
     cost[lethal] = np.inf
     return SemanticGrid(
         origin_x=layers.origin_x,

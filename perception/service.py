@@ -21,7 +21,7 @@ from drivers.camera import RGBDFrame
 from perception.clustering import cluster_points, prefetch
 from perception.config import PerceptionConfig, parse_config
 from perception.encoders import make_teacher, make_text_encoder
-from perception.grid import GridLayers, grid_layers, semantic_grid
+from perception.grid import GridLayers, grid_layers, region_scores, semantic_grid
 from perception.pointmap import MapBackend, PointMap
 from perception.scoring import cosine_similarity, merge_prompts, softmax_relevance
 from perception.teachers import Teacher
@@ -257,11 +257,21 @@ class MapPerceptionService:
                 pos, neg = merge_prompts([text], list(self.config.query.negatives))
                 scores[text] = np.zeros(H * W)
                 scores[text][seen] = self._relevance(flat, pos, neg)
+                if math.isfinite(costs[text]):  # a region to keep off: recognised by its ground
+                    scores[text] = np.maximum(scores[text], self._region_scores(layers, pos, neg))
             grid = semantic_grid(layers, scores, costs, self.config.grid)
             for array in (grid.occupancy, grid.known, grid.features, grid.cost):
                 array.setflags(write=False)  # shared by every caller until the map changes
             self._grid = (key, grid)
             return grid
+
+    def _region_scores(self, layers: GridLayers, pos: list[str], neg: list[str]) -> NDArray[np.float64]:
+        """`perception.grid.region_scores` for one text (docs/perception.md, "Ground regions")."""
+        vectors = self.text.encode(pos + neg)
+        g = self.config.grid
+        return region_scores(
+            layers, vectors[0], vectors[1:], self.config.query.temperature, g.affordance_threshold, g.region_seed_cells
+        )
 
     def distance(self, points: NDArray[np.float64], max_distance: float | None = None) -> NDArray[np.float64]:
         """Euclidean distance (m) to the nearest map point (inf on an empty map).

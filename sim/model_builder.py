@@ -213,6 +213,9 @@ class _Builder:
             "carpet": (0.45, 0.35, 0.5),
             "tile": (0.85, 0.85, 0.82),
             "sidewalk": (0.65, 0.65, 0.62),
+            "rug": (0.6, 0.3, 0.25),
+            "gravel": (0.55, 0.52, 0.48),
+            "flower bed": (0.45, 0.3, 0.2),
         }
         for i, r in enumerate(self.world.regions):
             rgba = list(r.rgba) if r.rgba else [*colours[r.label], 1.0]

@@ -22,6 +22,9 @@ _GROUND = {
     "carpet": "#a48fb5",
     "tile": "#ecece6",
     "sidewalk": "#b9b9b2",
+    "rug": "#994d40",
+    "gravel": "#8c857a",
+    "flower bed": "#734d33",
 }
 
 

@@ -22,7 +22,7 @@ from drivers import b1_model
 from sim.geom_spec import RGBA, Category, GeomSpec, Strict, Vec3
 from sim.object_library import TEMPLATES, footprint_radius
 
-GroundLabel = Literal["floor", "lawn", "road", "carpet", "tile", "sidewalk"]
+GroundLabel = Literal["floor", "lawn", "road", "carpet", "rug", "tile", "sidewalk", "gravel", "flower bed"]
 ReceptacleKind = Literal["table", "counter", "shelf", "desk", "cart", "car_trunk", "cabinet", "bench"]
 
 Vec2 = tuple[float, float]

@@ -159,6 +159,8 @@ def test_the_grid_is_the_one_every_cell_scored_would_give(scanned):
     for text in affordances:
         pos, neg = merge_prompts([text], list(cfg.query.negatives))
         scores[text] = scanned._relevance(flat, pos, neg)
+        if math.isfinite(affordances[text]):  # regions also by their ground (grid.region_scores)
+            scores[text] = np.maximum(scores[text], scanned._region_scores(layers, pos, neg))
     expected = semantic_grid(layers, scores, affordances, cfg.grid)
     assert np.array_equal(got.cost, expected.cost) and np.array_equal(got.features, expected.features)
     assert np.isinf(got.cost).any() and (np.isfinite(got.cost) & (got.cost > 0)).any()
