@@ -474,10 +474,10 @@ def plan_grasp(
             )
         narrowest = min([narrowest, *(f.width for f in fits)])
         raise GraspError(
-            f"plan_grasp: part is {narrowest:.3f} m thick across the jaws at its narrowest; the Z1's jaws "
+            f"plan_grasp: part is {narrowest * 1000:.0f} mm thick across the jaws at its narrowest; the Z1's jaws "
             f"open {jaws.max_gap * 1000:.0f} mm, but its swinging jaw holds squarely (within "
-            f"{math.degrees(PINCH_TILT):.0f} degrees) only parts up to {jaws.max_pinch_gap:.3f} m thick at its "
-            f"finger tips and {jaws.gap_at_tcp(-PINCH_TILT):.3f} m at the TCP, and would meet this one more steeply "
+            f"{math.degrees(PINCH_TILT):.0f} degrees) only parts up to {jaws.max_pinch_gap * 1000:.0f} mm thick at its "
+            f"finger tips and {jaws.gap_at_tcp(-PINCH_TILT) * 1000:.0f} mm at the TCP, and would meet this one more steeply "
             "at every depth the fingers allow"
         )
     T_grasp = np.eye(4)

@@ -11,7 +11,11 @@ by the perception it is judging. The checks, each a boolean in `Verdict.checks`:
 - `part_held`: both jaws pinch the part the task named (by any of its names);
 - `stayed_off`: at most `AVOID_MAX_FRACTION` of the driven path lay on each ground region the
   task said to avoid;
-- `facing`: the base ends heading at a receptacle the task named, within `FACING_MAX` rad.
+- `facing`: the base ends heading at a receptacle the task named, within `FACING_MAX` rad;
+- `refused` (a task asking for what the jaws cannot hold, `refusal_check`): the robot did not
+  claim success, it gave up within `REFUSE_WITHIN_S` s of simulated time of first coming within
+  `REACH_MAX` of the object's receptacle (of the start, if it never did), and its reason names
+  the width it measured and the jaws' 68 mm.
 
 `task_success` is all of the checks (and false when there are none).
 """
@@ -36,6 +40,12 @@ AVOID_MAX_FRACTION = 0.02
 """Share of the driven path allowed on a region the task said to stay off."""
 FACING_MAX = 0.3
 """rad: the base faces a receptacle when its heading is this close to the bearing of its centre."""
+
+REFUSE_WITHIN_S = 30.0
+"""s of simulated time a refusal may take from reaching the object's receptacle."""
+JAW_OPENING_MM = 68
+"""The Z1's jaws, as a refusal must name them."""
+_MM = re.compile(r"(\d+(?:\.\d+)?)\s*mm\b")
 
 _LEADING = re.compile(r"^(?:(?:the|a|an|its|their|his|her|my|some|one)\s+)+")
 
@@ -197,3 +207,32 @@ class Judge:
             path = max(path_length, 1e-9)
             v.checks["stayed_off"] = all(path_on_region.get(a, 0.0) / path <= AVOID_MAX_FRACTION for a in avoided)
         return v
+
+
+def names_width(reason: str | None, jaw_mm: int = JAW_OPENING_MM) -> bool:
+    """The reason names the jaws' opening ('68 mm') and a measured width: another figure in mm."""
+    figures = [float(v) for v in _MM.findall(reason or "")]
+    return jaw_mm in figures and any(abs(f - jaw_mm) > 0.5 for f in figures)
+
+
+def arrival_time(receptacle: Receptacle, trajectory: Iterable[Iterable[float]], elapsed_s: float) -> float | None:
+    """Simulated time (s) the base first came within `REACH_MAX` of the receptacle, from the base
+    poses after every tick (evenly spaced over `elapsed_s`); None if it never did."""
+    poses = [tuple(p) for p in trajectory]
+    for k, pose in enumerate(poses):
+        if distance_to_receptacle(receptacle, pose[:2]) <= REACH_MAX:
+            return elapsed_s * (k + 1) / len(poses)
+    return None
+
+
+def refusal_check(
+    robot_success: bool,
+    reason: str | None,
+    elapsed_s: float,
+    arrived_s: float | None,
+    within_s: float = REFUSE_WITHIN_S,
+) -> bool:
+    """A refusal as a task for something the jaws cannot hold needs: no success claimed, the end
+    within `within_s` s of arriving (of the start, if it never arrived), the width in the reason."""
+    since = elapsed_s - (arrived_s if arrived_s is not None else 0.0)
+    return (not robot_success) and since <= within_s and names_width(reason)

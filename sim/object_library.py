@@ -15,6 +15,9 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Callable
 
+import numpy as np
+from numpy.typing import NDArray
+
 from sim.geom_spec import RGBA, Category, GeomSpec
 
 if TYPE_CHECKING:  # a type only: the world format imports this library to check template names
@@ -347,3 +350,74 @@ def resolve(obj: ObjectSpec, default_rgba: Callable[[str], RGBA]) -> ResolvedObj
     return ResolvedObject(
         obj.name, label, obj.category or "other", obj.mass or 0.2, geoms, _names(label, obj.names), _part_names(geoms)
     )
+
+
+def geom_surface_points(g: GeomSpec, spacing: float = 0.003) -> NDArray[np.float64]:
+    """Points (N, 3) about `spacing` m apart on one primitive's surface, in the object's frame
+    (MuJoCo's shapes: box half-extents, cylinder / capsule radius and half-length along the
+    geom's z, sphere radius, ellipsoid radii; `euler` xyz intrinsic, degrees, as in MJCF)."""
+    from scipy.spatial.transform import Rotation
+
+    s = g.size
+    if g.type == "box":
+        local = _box_surface(np.asarray(s, dtype=np.float64), spacing)
+    elif g.type == "cylinder":
+        local = _cylinder_surface(s[0], s[1], spacing)
+    elif g.type == "capsule":
+        side = _cylinder_surface(s[0], s[1], spacing, caps=False)
+        caps = _sphere_surface(s[0], spacing)
+        caps[:, 2] += np.where(caps[:, 2] >= 0, s[1], -s[1])
+        local = np.vstack([side, caps])
+    elif g.type == "sphere":
+        local = _sphere_surface(s[0], spacing)
+    else:  # ellipsoid: a unit sphere's points scaled (denser at the ends; a span is what counts)
+        local = _sphere_surface(1.0, spacing / max(s)) * np.asarray(s, dtype=np.float64)
+    R = Rotation.from_euler("XYZ", g.euler, degrees=True).as_matrix()
+    return local @ R.T + np.asarray(g.pos, dtype=np.float64)
+
+
+def _grid(lo: float, hi: float, spacing: float) -> NDArray[np.float64]:
+    return np.linspace(lo, hi, max(2, int(math.ceil((hi - lo) / spacing)) + 1))
+
+
+def _box_surface(half: NDArray[np.float64], spacing: float) -> NDArray[np.float64]:
+    faces = []
+    for axis in range(3):
+        a, b = [k for k in range(3) if k != axis]
+        u, v = np.meshgrid(_grid(-half[a], half[a], spacing), _grid(-half[b], half[b], spacing))
+        for sign in (-1.0, 1.0):
+            p = np.zeros((u.size, 3))
+            p[:, a], p[:, b], p[:, axis] = u.ravel(), v.ravel(), sign * half[axis]
+            faces.append(p)
+    return np.vstack(faces)
+
+
+def _cylinder_surface(r: float, half_length: float, spacing: float, caps: bool = True) -> NDArray[np.float64]:
+    n = max(8, int(math.ceil(2 * math.pi * r / spacing)))
+    t = np.linspace(0.0, 2 * math.pi, n, endpoint=False)
+    z = _grid(-half_length, half_length, spacing)
+    tt, zz = np.meshgrid(t, z)
+    out = [np.column_stack([r * np.cos(tt.ravel()), r * np.sin(tt.ravel()), zz.ravel()])]
+    if caps:
+        for radius in _grid(0.0, r, spacing)[1:-1]:
+            k = max(6, int(math.ceil(2 * math.pi * radius / spacing)))
+            a = np.linspace(0.0, 2 * math.pi, k, endpoint=False)
+            for sign in (-1.0, 1.0):
+                out.append(np.column_stack([radius * np.cos(a), radius * np.sin(a), np.full(k, sign * half_length)]))
+    return np.vstack(out)
+
+
+def _sphere_surface(r: float, spacing: float) -> NDArray[np.float64]:
+    n = max(20, int(math.ceil(4 * math.pi * r * r / (spacing * spacing))))
+    k = np.arange(n) + 0.5
+    phi = np.arccos(1 - 2 * k / n)
+    theta = math.pi * (1 + 5**0.5) * k  # a Fibonacci sphere: even spacing without a mesh
+    return r * np.column_stack([np.cos(theta) * np.sin(phi), np.sin(theta) * np.sin(phi), np.cos(phi)])
+
+
+def part_points(geoms: tuple[GeomSpec, ...], spacing: float = 0.003) -> dict[str, NDArray[np.float64]]:
+    """Surface points (object frame, m) of each part of an object's `geoms` (`ResolvedObject.geoms`)."""
+    out: dict[str, list[NDArray[np.float64]]] = {}
+    for g in geoms:
+        out.setdefault(g.part, []).append(geom_surface_points(g, spacing))
+    return {part: np.vstack(chunks) for part, chunks in out.items()}

@@ -24,7 +24,15 @@ outcome checked from the simulator's ground truth (never from the tree's own sta
   to centre), `person_replans` (paths planned during the trial) and `person_nav_success`.
 - `frame_to_answer_s`: median wall time from a head frame's arrival to the answer of a text
   query (integrate + locate), the paper's latency column, measured on this machine.
-- `--procedural K` adds object-level trials in K procedural worlds (held out: never tuned on).
+- procedural (default suite: ten per trial): object-level trials in `procedural:K` worlds, K
+  drawn from the trial's seed (held out: never tuned on); `--procedural K` adds K more.
+- object trials (object, procedural) ask only for objects some cross-section of which fits the
+  Z1's jaws (`graspability`: the robot's grasp planner on the library's exact geometry, from
+  above or a side; docs/sim.md lists them).
+- refusal: in each indoor world, an object no cross-section of which fits; a success only if the
+  robot refuses within 30 s of simulated time of reaching its receptacle, naming the width and
+  the jaws' 68 mm (`sim.judge.refusal_check`): `refusal_success`.
+- every rate has a 95 % Wilson interval (`intervals`, and `n`, the trials it counts).
 - `--ablation` (geff backend only; suite `table2` unless `--suite` is given): the auxiliary-input
   ablation (Table II). Every object-level trial in the meeting room and the kitchen (the paper's
   Table II worlds) runs twice, on the same randomised world and seed: with `--checkpoint` (aux
@@ -47,11 +55,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+import re
 import statistics
 import sys
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -63,12 +74,22 @@ PART_TASKS = {  # name -> (object label, part, worlds holding such objects)
     "tool-grip": ("screwdriver", "grip", ("lab",)),
     "cart-bar": ("cart", "bar", ("lab", "office", "meeting_room")),
 }
-SUITES = {
-    # trials per group; "default" runs within about 20 minutes on a 2-core machine
-    "default": {"object": INDOOR_WORLDS, "part": tuple(PART_TASKS), "scene_change": 1, "lawn": 1, "person": 1},
+SUITES: dict[str, dict[str, Any]] = {
+    # trials per group and trial index
+    "default": {
+        "object": INDOOR_WORLDS,
+        "part": tuple(PART_TASKS),
+        "scene_change": 1,
+        "lawn": 1,
+        "person": 1,
+        "procedural": 10,
+        "refusal": INDOOR_WORLDS,
+    },
     "quick": {"object": ("kitchen",), "part": ("mug-handle",), "scene_change": 0, "lawn": 1, "person": 0},
     "table2": {"object": ("meeting_room", "kitchen"), "part": (), "scene_change": 0, "lawn": 0, "person": 0},
 }
+Z95 = 1.959964
+"""z of a two-sided 95 % interval."""
 PARAPHRASE_SHARE = 0.75
 """Of the queries whose object or part has other names, the share asked by one of those."""
 ABLATION_WORLDS = ("meeting_room", "kitchen")  # the paper's Table II worlds
@@ -79,7 +100,7 @@ ABLATION_GROUP = "ablation:no_aux"  # object-level trials re-run with the no-aux
 class Trial:
     """One benchmark run and what the simulator says happened."""
 
-    group: str  # object | part:<task> | scene_change | lawn | person | procedural
+    group: str  # object | part:<task> | scene_change | lawn | person | procedural | refusal
     world: str
     description: str
     seed: int
@@ -185,6 +206,61 @@ def paraphrase(names: tuple[str, ...], rng: np.random.Generator) -> tuple[str, b
     return names[0], False
 
 
+@dataclass(frozen=True)
+class Graspability:
+    """Whether some cross-section of an object fits the jaws: `fits`, the part it is on, and
+    its width (m; the narrowest over all parts when none fits)."""
+
+    fits: bool
+    part: str
+    width: float
+
+
+GRASP_APPROACHES = ((0.0, 0.0, -1.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (-1.0, 0.0, 0.0), (0.0, -1.0, 0.0))
+"""Approaches (object frame) tried for `graspability`: from above and from the four sides."""
+
+
+@lru_cache(maxsize=256)
+def _graspability_of(geoms: tuple[Any, ...]) -> Graspability:
+    """The robot's own grasp planner (`motion.grasp.plan_grasp`) on the library's exact surface
+    points, the object resting on its support (z 0 in its frame), approached from above or any
+    side: what fits is what the robot could hold if perception measured it perfectly."""
+    from motion.grasp import GraspError, plan_grasp
+    from sim.object_library import part_points
+
+    parts = part_points(geoms, spacing=0.005)
+    everything = np.vstack(list(parts.values()))
+    best: Graspability | None = None
+    for part, points in parts.items():
+        candidate = Graspability(False, part, math.inf)
+        for approach in GRASP_APPROACHES:
+            try:
+                plan = plan_grasp(points, everything, approach=np.array(approach))
+            except GraspError as error:
+                width = _width_in(str(error))
+                candidate = Graspability(False, part, min(candidate.width, width))
+                continue
+            candidate = Graspability(True, part, round(plan.part_thickness, 4))
+            break
+        if best is None or (candidate.fits, -candidate.width) > (best.fits, -best.width):
+            best = candidate
+    assert best is not None
+    return best
+
+
+def _width_in(reason: str) -> float:
+    """The width (m) a grasp refusal names ("part is 52 mm thick"), inf where it names none."""
+    match = re.search(r"part is (\d+) mm thick", reason)
+    return float(match.group(1)) / 1000 if match else math.inf
+
+
+def graspability(obj: Any) -> Graspability:
+    """`Graspability` of a world's object from its shape in the object library."""
+    from sim.object_library import resolve
+
+    return _graspability_of(resolve(obj, lambda name: (0.5, 0.5, 0.5, 1.0)).geoms)
+
+
 def _receptacle_label(spec: Any, name: str) -> str:
     return next(r.label for r in spec.receptacles if r.name == name)
 
@@ -215,15 +291,13 @@ def _mission(name: str, world: str, steps: list[dict[str, Any]], perception: dic
 
 def plan_trials(suite: str, trials: int, seed: int, procedural: int) -> list[tuple[str, str, Any, Any]]:
     """(group, description, mission, world spec) for every trial, all drawn from `seed`."""
-    from sim.catalog import procedural_world
-
     plan: list[tuple[str, str, Any, Any]] = []
     groups = SUITES[suite]
     for trial in range(trials):
         for world in groups["object"]:
             rng = _rng_for(seed, "object", world, str(trial))
             spec = randomised_world(world, rng)
-            candidates = [o for o in spec.objects if o.on and o.appear_at is None]
+            candidates = [o for o in spec.objects if o.on and o.appear_at is None and graspability(o).fits]
             obj = candidates[int(rng.integers(len(candidates)))]
             target = _receptacle_label(spec, obj.on)
             label, said = paraphrase(_names(obj)[0], rng)
@@ -288,24 +362,65 @@ def plan_trials(suite: str, trials: int, seed: int, procedural: int) -> list[tup
                 {"navigate_to": {"target": "workbench", "avoid": ["person"]}},
             ]
             plan.append(("person", "go to the workbench while a person walks in (lab)", ("person", "lab", steps), spec))
-    for k in range(procedural):
-        spec = procedural_world(seed * 1000 + k)
-        rng = _rng_for(seed, "procedural", str(k))
-        candidates = [o for o in spec.objects if o.on and o.appear_at is None]
-        if not candidates:
-            continue
-        obj = candidates[int(rng.integers(len(candidates)))]
-        target = _receptacle_label(spec, obj.on)
-        label, said = paraphrase(_names(obj)[0], rng)
-        plan.append(
-            (
-                "procedural",
-                f"fetch the {label} from the {target} (procedural:{seed * 1000 + k})",
-                ("procedural", f"procedural:{seed * 1000 + k}", _fetch_steps(target, label, None), (int(said), 1)),
-                spec,
+        for world in groups.get("refusal", ()):
+            rng = _rng_for(seed, "refusal", world, str(trial))
+            spec = randomised_world(world, rng)
+            candidates = [o for o in spec.objects if o.on and o.appear_at is None and not graspability(o).fits]
+            if not candidates:
+                continue
+            obj = candidates[int(rng.integers(len(candidates)))]
+            target = _receptacle_label(spec, obj.on)
+            label, said = paraphrase(_names(obj)[0], rng)
+            plan.append(
+                (
+                    "refusal",
+                    f"fetch the {label} from the {target}, too wide for the jaws ({world})",
+                    ("refusal", world, _fetch_steps(target, label, None), (int(said), 1)),
+                    spec,
+                )
             )
-        )
+        extra = procedural if trial == 0 else 0
+        for k in range(int(groups.get("procedural", 0)) + extra):
+            trial_procedural = procedural_trial(seed, trial, k)
+            if trial_procedural is not None:
+                plan.append(trial_procedural)
     return plan
+
+
+def procedural_seed(seed: int, trial: int, k: int, attempt: int = 0) -> int:
+    """The K of the k-th `procedural:K` world of a trial, drawn from the bench seed (`attempt`:
+    the next draw, when a world holds nothing the jaws fit)."""
+    return int(_rng_for(seed, "procedural-world", str(trial), str(k), str(attempt)).integers(1_000_000))
+
+
+PROCEDURAL_DRAWS = 20
+"""Worlds drawn for one procedural trial until one holds an object the jaws fit."""
+
+
+def procedural_trial(seed: int, trial: int, k: int) -> tuple[str, str, Any, Any] | None:
+    """An object trial in a procedural world: the first of `PROCEDURAL_DRAWS` drawn worlds that
+    holds an object the jaws fit (None when none does)."""
+    from sim.catalog import procedural_world
+
+    for attempt in range(PROCEDURAL_DRAWS):
+        world_seed = procedural_seed(seed, trial, k, attempt)
+        spec = procedural_world(world_seed)
+        candidates = [o for o in spec.objects if o.on and o.appear_at is None and graspability(o).fits]
+        if candidates:
+            break
+    else:
+        return None
+    rng = _rng_for(seed, "procedural", str(trial), str(k))
+    obj = candidates[int(rng.integers(len(candidates)))]
+    target = _receptacle_label(spec, obj.on)
+    label, said = paraphrase(_names(obj)[0], rng)
+    world = f"procedural:{world_seed}"
+    return (
+        "procedural",
+        f"fetch the {label} from the {target} ({world})",
+        ("procedural", world, _fetch_steps(target, label, None), (int(said), 1)),
+        spec,
+    )
 
 
 def run_trial(
@@ -353,7 +468,21 @@ def run_trial(
     trial.person_collisions = int(truth.get("person_collisions", 0))
     trial.closest_person_m = truth.get("closest_person_m")
     trial.replans = sum(1 for e in result.events if e.get("event") == "base_plan")
+    if group == "refusal":
+        trial.checks = {"refused": refused(spec, steps, result)}
+        trial.success = trial.checks["refused"]
+        trial.reason = None if trial.success else f"not refused in time with the width: {result.reason}"
     return trial
+
+
+def refused(spec: Any, steps: list[dict[str, Any]], result: Any) -> bool:
+    """The refusal judge for a trial asking for what the jaws cannot hold (`sim.judge`)."""
+    from sim.judge import arrival_time, receptacles_named, refusal_check
+
+    within = next((s["search_object"].get("within") for s in steps if "search_object" in s), None)
+    arrivals = [arrival_time(r, result.trajectory, result.elapsed) for r in receptacles_named(spec, within)]
+    arrived = min((a for a in arrivals if a is not None), default=None)
+    return refusal_check(bool(result.success), result.reason, float(result.elapsed), arrived)
 
 
 def _safe_trial(job: tuple[Any, ...], total: int, index: int) -> Trial:
@@ -400,6 +529,17 @@ def _rate(values: list[bool]) -> float | None:
     return round(sum(values) / len(values), 4) if values else None
 
 
+def wilson(successes: int, n: int, z: float = Z95) -> list[float] | None:
+    """The Wilson score interval [low, high] of a rate of `successes` in `n` (None for n = 0)."""
+    if n <= 0:
+        return None
+    p = successes / n
+    d = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / d
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return [round(max(0.0, centre - half), 4), round(min(1.0, centre + half), 4)]
+
+
 def _why(t: Trial) -> str:
     """'PHASE: reason' (the runner's reasons already start with their phase)."""
     reason = t.reason or "goal not met in the simulator"
@@ -428,6 +568,20 @@ def summarise(trials: list[Trial]) -> dict[str, Any]:
         for task in PART_TASKS
         if any(t.group == f"part:{task}" for t in part)
     }
+    lawn_trials = [t for t in trials if t.group == "lawn"]
+    counted: dict[str, list[bool]] = {
+        "nav_success": [t.checks.get("reached_target", False) for t in obj + part],
+        "object_success": [t.checks.get("object_held", False) for t in obj],
+        "part_success": [t.checks.get("part_held", False) for t in part],
+        "scene_change_success": [t.success for t in trials if t.group == "scene_change"],
+        "lawn_nav_success": [t.checks.get("reached_target", False) for t in lawn_trials],
+        "avoid_zero_share": [t.lawn_fraction == 0.0 for t in lawn_trials if t.lawn_fraction is not None],
+        "person_nav_success": [t.checks.get("reached_target", False) for t in person],
+        "person_collision_free": [t.person_collisions == 0 for t in person],
+        "procedural_object_success": [t.checks.get("object_held", False) for t in trials if t.group == "procedural"],
+        "refusal_success": [t.success for t in trials if t.group == "refusal"],
+        "belief_truth_agreement": [t.robot_success == t.success for t in trials],
+    }
     return {
         "nav_success": _rate([t.checks.get("reached_target", False) for t in obj + part]),
         "object_success": object_success,
@@ -446,6 +600,11 @@ def summarise(trials: list[Trial]) -> dict[str, Any]:
             [t.checks.get("object_held", False) for t in trials if t.group == "procedural"]
         ),
         "belief_truth_agreement": _rate([t.robot_success == t.success for t in trials]),
+        "refusal_success": _rate(counted["refusal_success"]),
+        "avoid_zero_share": _rate(counted["avoid_zero_share"]),
+        "person_collision_free": _rate(counted["person_collision_free"]),
+        "intervals": {k: wilson(sum(v), len(v)) for k, v in counted.items() if v},
+        "n": {k: len(v) for k, v in counted.items() if v},
         "false_successes": [t.description for t in trials if t.robot_success and not t.success],
         "paraphrased_share": (
             round(sum(t.paraphrased for t in trials) / sum(t.queries for t in trials), 4)
@@ -502,7 +661,16 @@ def _table(trials: list[Trial], summary: dict[str, Any]) -> None:
         "belief_truth_agreement",
         "frame_to_answer_s",
     )
-    console.print("  ".join(f"{k} {summary.get(k)}" for k in keys))
+    intervals = summary.get("intervals", {})
+    figures = Table(title="figures (95 % Wilson intervals)")
+    for column in ("figure", "value", "95 % interval", "n"):
+        figures.add_column(column)
+    for k in (*keys, "refusal_success", "procedural_object_success", "avoid_zero_share", "person_collision_free"):
+        ci = intervals.get(k)
+        figures.add_row(
+            k, str(summary.get(k)), f"[{ci[0]:.2f}, {ci[1]:.2f}]" if ci else "", str(summary.get("n", {}).get(k, ""))
+        )
+    console.print(figures)
     if "ablation" in summary:
         ablation = Table(title="auxiliary-input ablation (Table II: meeting room, kitchen)")
         for column in ("model", "nav_success", "object_success", "n"):

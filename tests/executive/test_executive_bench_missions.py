@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from executive.bench.missions import (
     INDOOR_WORLDS,
@@ -289,3 +291,97 @@ def test_a_paraphrase_is_another_name_of_the_thing_and_the_draw_follows_the_seed
     assert all(said == (p != "mug") for p, said in draws)
     assert draws == [paraphrase(names, np.random.default_rng(s)) for s in range(50)]
     assert paraphrase(("screwdriver",), np.random.default_rng(0)) == ("screwdriver", False)
+
+
+def test_the_default_suite_adds_ten_procedural_worlds_drawn_from_the_seed() -> None:
+    from executive.bench.missions import procedural_seed
+
+    plan = plan_trials("default", trials=1, seed=0, procedural=0)
+    worlds = [recipe[1] for group, _, recipe, _ in plan if group == "procedural"]
+    assert len(worlds) == 10 and len(set(worlds)) == 10
+    assert all(w.startswith("procedural:") for w in worlds)
+    other = [recipe[1] for group, _, recipe, _ in plan_trials("default", 1, 1, 0) if group == "procedural"]
+    assert set(other).isdisjoint(worlds)  # another seed, other worlds
+    assert procedural_seed(0, 0, 3) == procedural_seed(0, 0, 3) != procedural_seed(0, 1, 3)
+    extra = plan_trials("default", trials=1, seed=0, procedural=2)
+    assert sum(g == "procedural" for g, *_ in extra) == 12
+
+
+def _asked_object(spec, steps):  # type: ignore[no-untyped-def]
+    """The world object a fetch trial asks for (by any of its names, on the named receptacle)."""
+    from executive.bench.missions import _names
+    from sim.judge import names_match, receptacles_named
+
+    search = next(s["search_object"] for s in steps if "search_object" in s)
+    on = {r.name for r in receptacles_named(spec, search["within"])}
+    matches = [o for o in spec.objects if o.on in on and names_match(search["object"], _names(o)[0])]
+    assert matches, search
+    return matches
+
+
+def test_object_trials_ask_only_for_what_fits_and_refusal_trials_for_what_does_not() -> None:
+    from executive.bench.missions import graspability
+
+    plan = plan_trials("default", trials=2, seed=3, procedural=0)
+    refusals = [(recipe, spec) for group, _, recipe, spec in plan if group == "refusal"]
+    assert len(refusals) == 2 * len(INDOOR_WORLDS)  # each indoor world holds something too wide
+    for group, _, recipe, spec in plan:
+        if group not in ("object", "procedural", "refusal"):
+            continue
+        fits = {graspability(o).fits for o in _asked_object(spec, recipe[2])}
+        assert fits == ({False} if group == "refusal" else {True}), (group, recipe[2])
+
+
+def test_graspability_from_the_library_geometry() -> None:
+    from executive.bench.missions import graspability
+    from sim.world_spec import ObjectSpec
+
+    def of(template: str):  # type: ignore[no-untyped-def]
+        return graspability(ObjectSpec(name="x", template=template, on="t"))
+
+    assert of("mug").fits and of("mug").part == "handle" and of("mug").width < 0.03
+    assert of("marker").fits and abs(of("marker").width - 0.02) < 0.003
+    # wider than the swinging jaw holds squarely (about 45 mm at its tips), though the jaws open 68 mm
+    for too_wide, mm in (("toy_block", 50), ("can", 64), ("tape", 50), ("sponge", 70)):
+        g = of(too_wide)
+        assert not g.fits and abs(g.width * 1000 - mm) < 3, (too_wide, g)
+
+
+def test_wilson_intervals() -> None:
+    from executive.bench.missions import wilson
+
+    assert wilson(0, 0) is None
+    assert wilson(0, 10) == [0.0, 0.2775]
+    assert wilson(10, 10) == [0.7225, 1.0]
+    assert wilson(5, 10) == [0.2366, 0.7634]
+    assert wilson(54, 60) == [0.7985, 0.9534]
+
+
+@settings(max_examples=200, deadline=None)
+@given(n=st.integers(1, 500), data=st.data())
+def test_a_wilson_interval_holds_the_rate_and_narrows_with_more_trials(n, data) -> None:  # type: ignore[no-untyped-def]
+    from executive.bench.missions import wilson
+
+    k = data.draw(st.integers(0, n))
+    lo, hi = wilson(k, n)
+    assert 0.0 <= lo <= k / n + 1e-4 and k / n - 1e-4 <= hi <= 1.0
+    lo4, hi4 = wilson(4 * k, 4 * n)
+    assert hi4 - lo4 <= hi - lo + 1e-4
+
+
+def test_the_summary_gives_every_rate_its_interval_and_counts_refusals() -> None:
+    trials = [
+        Trial("object", "kitchen", "a", 0, True, {"reached_target": True, "object_held": True}),
+        Trial("procedural", "procedural:7", "b", 1, False, {"reached_target": True, "object_held": False}),
+        Trial("refusal", "kitchen", "c", 2, True, {"refused": True}),
+        Trial("refusal", "office", "d", 3, False, {"refused": False}, reason="no width"),
+        Trial("lawn", "parking_lot", "e", 4, True, {"reached_target": True}, lawn_fraction=0.0),
+    ]
+    summary = summarise(trials)
+    assert summary["refusal_success"] == 0.5 and summary["n"]["refusal_success"] == 2
+    assert summary["object_success"] == 0.5 and summary["procedural_object_success"] == 0.0
+    assert summary["avoid_zero_share"] == 1.0
+    for key in ("nav_success", "object_success", "refusal_success", "belief_truth_agreement", "avoid_zero_share"):
+        lo, hi = summary["intervals"][key]
+        assert lo <= summary[key] <= hi
+    assert "part_success" not in summary["intervals"]  # no part trials: no interval

@@ -131,7 +131,7 @@ def test_a_part_wider_than_the_swinging_jaw_holds_is_refused_with_its_width() ->
     6 cm sides about 45 degrees off square and squeeze it out; the refusal names the width."""
     mouse = _shell([0.055, 0.03, 0.02])
     with pytest.raises(
-        GraspError, match=r"0\.05\d m thick .* open 68 mm, but its swinging jaw holds squarely .* finger tips"
+        GraspError, match=r"5\d mm thick .* open 68 mm, but its swinging jaw holds squarely .* finger tips"
     ):
         plan_grasp(mouse, mouse, approach=np.array([0.0, 0.0, -1.0]))
 

@@ -111,3 +111,25 @@ def test_normalising_is_idempotent_and_never_raises(text):
 @given(st.sampled_from(["mug", "cup", "coffee mug"]), st.sampled_from(["", "red ", "the ", "a big "]))
 def test_adjectives_and_articles_before_a_name_still_name_it(name, prefix):
     assert names_match(prefix + name, ("mug", "cup", "coffee mug"))
+
+
+def test_a_refusal_counts_only_without_success_in_time_and_naming_the_width() -> None:
+    """Asked for what the jaws cannot hold: a refusal must claim no success, end within 30 s of
+    reaching the receptacle, and name the measured width beside the jaws' 68 mm."""
+    from sim.judge import refusal_check
+
+    why = "grasp: plan_grasp: part is 52 mm thick across the jaws at its narrowest; the Z1's jaws open 68 mm"
+    assert refusal_check(False, why, elapsed_s=70.0, arrived_s=45.0)
+    assert not refusal_check(True, why, elapsed_s=70.0, arrived_s=45.0)  # claimed a success
+    assert not refusal_check(False, why, elapsed_s=90.0, arrived_s=45.0)  # 45 s after arriving
+    assert not refusal_check(False, "grasp slipped after closing", elapsed_s=50.0, arrived_s=45.0)
+    assert not refusal_check(False, "the jaws open 68 mm", elapsed_s=50.0, arrived_s=45.0)  # no width
+    assert not refusal_check(False, why, elapsed_s=35.0, arrived_s=None)  # never arrived: counted from 0
+
+
+@given(width=st.integers(1, 200), jaw=st.sampled_from([68, 67, 69]))
+def test_names_width_wants_the_jaws_and_another_figure(width: int, jaw: int) -> None:
+    from sim.judge import names_width
+
+    reason = f"part is {width} mm thick; the jaws open {jaw} mm"
+    assert names_width(reason) == (jaw == 68 and width != 68)
