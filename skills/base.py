@@ -11,12 +11,18 @@ A skill is a py_trees behaviour with:
   becoming unreachable, stops motion at once and fails with the reason;
 - `terminate` (success, failure or pre-emption) cancels its jobs and stops base and arm, so no
   skill leaves motion running after it stops being ticked.
+
+The same lifecycle serves the reusable actions a skill is composed of (`Action`, skills/actions/)
+and the root of such a composed skill (`SkillTree`): an action logs `action_*` events naming
+its skill and itself and leaves the report's `keys.FAILURE` to its skill; the `SkillTree` checks
+the skill's devices before ticking its subtree, fails with the reason of the action that failed,
+and stops the skill's motion when it stops.
 """
 
 from __future__ import annotations
 
 import abc
-from typing import Any, ClassVar
+from typing import Any, Callable, ClassVar
 
 import py_trees
 from py_trees.common import Access, Status
@@ -47,6 +53,8 @@ class SkillFailure(Exception):
 class Skill(py_trees.behaviour.Behaviour):
     """Base class of the skills. Subclasses set `reads`, `writes`, `uses_base`, `uses_arm`."""
 
+    #: Run-log event prefix: `skill_start`, `skill_success`, `skill_failure`, `skill_preempted`.
+    kind: ClassVar[str] = "skill"
     reads: ClassVar[tuple[str, ...]] = ()
     writes: ClassVar[tuple[str, ...]] = ()
     uses_base: ClassVar[bool] = False
@@ -83,7 +91,7 @@ class Skill(py_trees.behaviour.Behaviour):
         self.started_at = self.ctx.clock.now()
         self.failure_reason = None
         self.feedback_message = ""
-        self.log("skill_start")
+        self.log(f"{self.kind}_start")
         self.on_start()
 
     def update(self) -> Status:
@@ -102,7 +110,7 @@ class Skill(py_trees.behaviour.Behaviour):
         except (SkillFailure, PerceptionError, Cancelled, DriverError) as error:
             return self.fail(str(error))
         if status == Status.SUCCESS:
-            self.log("skill_success")
+            self.log(f"{self.kind}_success")
         return status
 
     def terminate(self, new_status: Status) -> None:
@@ -112,7 +120,7 @@ class Skill(py_trees.behaviour.Behaviour):
         if self.uses_arm:
             self.ctx.arm.hold()
         if new_status == Status.INVALID:
-            self.log("skill_preempted")
+            self.log(f"{self.kind}_preempted")
         self.on_stop(new_status)
 
     # -- helpers for subclasses ---------------------------------------------------------------
@@ -129,9 +137,13 @@ class Skill(py_trees.behaviour.Behaviour):
             self.ctx.arm.hold()
         self.failure_reason = reason
         self.feedback_message = reason
-        self.bb.set(keys.FAILURE, {"skill": self.name, "reason": reason}, overwrite=True)
-        self.log("skill_failure", reason=reason)
+        self.record_failure(reason)
+        self.log(f"{self.kind}_failure", reason=reason)
         return Status.FAILURE
+
+    def record_failure(self, reason: str) -> None:
+        """Write `keys.FAILURE` = {skill, reason} for the runner's report."""
+        self.bb.set(keys.FAILURE, {"skill": self.name, "reason": reason}, overwrite=True)
 
     def log(self, event: str, **fields: Any) -> None:
         self.ctx.log(event, {"skill": self.name, "t": self.ctx.clock.now(), **fields})
@@ -182,14 +194,218 @@ class Skill(py_trees.behaviour.Behaviour):
         return all(getattr(device, "ready", lambda: True)() for device in (self.ctx.base, self.ctx.arm))
 
     def _device_fault(self) -> str | None:
-        if self.ctx.health.estop.is_set():
-            return "emergency stop"
+        return device_fault(self.ctx, self.uses_base, self.uses_arm)
+
+
+def device_fault(ctx: RobotContext, uses_base: bool, uses_arm: bool) -> str | None:
+    """Why a behaviour using these devices must stop now (e-stop, driver fault), or None."""
+    if ctx.health.estop.is_set():
+        return "emergency stop"
+    if uses_base:
+        fault = ctx.base.fault()
+        if fault:
+            return f"base fault: {fault}"
+    if uses_arm:
+        fault = ctx.arm.fault()
+        if fault:
+            return f"arm fault: {fault}"
+    return None
+
+
+def reason_below(node: py_trees.behaviour.Behaviour) -> str | None:
+    """The failure reason of the first failed behaviour at the deepest level below `node`: a
+    behaviour's own `failure_reason`, else its failed children's (first first: a fallback over
+    alternatives keeps the first alternative's reason), else its feedback message."""
+    reason = getattr(node, "failure_reason", None)
+    if reason:
+        return str(reason)
+    for child in getattr(node, "children", []):
+        if child.status == Status.FAILURE:
+            found = reason_below(child)
+            if found:
+                return found
+    return node.feedback_message or None
+
+
+class Key:
+    """A blackboard key (skills/keys.py) as an action's goal: read when the action starts."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def __repr__(self) -> str:
+        return f"Key({self.name!r})"
+
+
+#: An action's goal: a value, a `Key` on the blackboard, or a callable returning the value, all
+#: resolved in `initialise` (so one action instance serves every run of its subtree).
+Source = Any
+
+
+class Action(Skill):
+    """A reusable behaviour inside a skill's subtree (skills/actions/), one concept each.
+
+    The `Skill` lifecycle (device faults stop and fail it, its jobs are cancelled and its motion
+    stopped on terminate), logging `action_start` / `action_success` / `action_failure` /
+    `action_preempted` with `skill` (the owning `SkillTree`'s name, set when the tree is built)
+    and `action` (its own name). Goals are `Source`s resolved by `resolve` in `on_start`.
+    """
+
+    kind: ClassVar[str] = "action"
+
+    def __init__(self, name: str, ctx: RobotContext) -> None:
+        super().__init__(name, ctx)
+        self.skill_name: str | None = None
+
+    def source(self, value: Source) -> Source:
+        """Register a `Key` goal for reading; returns `value` (call in `__init__`)."""
+        if isinstance(value, Key):
+            self.bb.register_key(value.name, access=Access.READ)
+        return value
+
+    def resolve(self, value: Source) -> Any:
+        """The goal's value now: a `Key`'s blackboard value (None if unset), a callable's result,
+        else the value itself."""
+        if isinstance(value, Key):
+            return self.read(value.name)
+        return value() if callable(value) else value
+
+    def log(self, event: str, **fields: Any) -> None:
+        self.ctx.log(
+            event, {"skill": self.skill_name or self.name, "action": self.name, "t": self.ctx.clock.now(), **fields}
+        )
+
+    def record_failure(self, reason: str) -> None:
+        """Inside a skill the skill records the failure it ends with; an action alone does."""
+        if self.skill_name is None:
+            super().record_failure(reason)
+
+
+class Do(Action):
+    """A small skill-specific action: `work()` runs each tick and returns a Status (raise
+    `SkillFailure` to fail with its message). For decisions between the reusable actions."""
+
+    def __init__(
+        self,
+        name: str,
+        ctx: RobotContext,
+        work: Callable[[], Status],
+        start: Callable[[], None] | None = None,
+        uses_base: bool = False,
+    ) -> None:
+        super().__init__(name, ctx)
+        self._work = work
+        self._start = start
+        self.uses_base = uses_base
+
+    def on_start(self) -> None:
+        if self._start is not None:
+            self._start()
+
+    def step(self) -> Status:
+        return self._work()
+
+
+class SkillTree(py_trees.decorators.Decorator):
+    """A skill composed of actions: the root of its subtree, what `SkillSpec.build` returns.
+
+    Before each tick of the subtree the skill's devices are checked (e-stop, base or arm fault
+    of a device it uses: stop and fail). On the subtree's failure it fails with the reason of
+    the action that failed (`failure_reason`, `feedback_message`, `keys.FAILURE`, the
+    `skill_failure` event); it logs `skill_start` / `skill_success` / `skill_preempted` like a
+    leaf `Skill`, and stops the base / holds the arm it uses whenever it stops.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        ctx: RobotContext,
+        child: py_trees.behaviour.Behaviour,
+        reads: tuple[str, ...] = (),
+        writes: tuple[str, ...] = (),
+        uses_base: bool = False,
+        uses_arm: bool = False,
+        on_start: Callable[[], None] | None = None,
+    ) -> None:
+        super().__init__(name=name, child=child)
+        self.ctx = ctx
+        self.reads, self.writes = tuple(reads), tuple(writes)
+        self.uses_base, self.uses_arm = uses_base, uses_arm
+        self._on_start = on_start
+        self.bb = self.attach_blackboard_client(name=name)
+        for key in self.reads:
+            self.bb.register_key(key, access=Access.READ)
+        for key in (*self.writes, keys.FAILURE):
+            self.bb.register_key(key, access=Access.WRITE)
+        self.started_at = 0.0
+        self.failure_reason: str | None = None
+        for node in child.iterate():
+            if isinstance(node, Action) and node.skill_name is None:
+                node.skill_name = name
+
+    def actions(self) -> list[Action]:
+        """The actions of this skill's subtree, in tree order."""
+        return [node for node in self.decorated.iterate() if isinstance(node, Action)]
+
+    def initialise(self) -> None:
+        self.started_at = self.ctx.clock.now()
+        self.failure_reason = None
+        self.feedback_message = ""
+        self.log("skill_start")
+        if self._on_start is not None:
+            self._on_start()
+
+    def tick(self):  # type: ignore[override]
+        if self.status != Status.RUNNING:
+            self.initialise()
+        fault = device_fault(self.ctx, self.uses_base, self.uses_arm)
+        if fault is None:
+            yield from self.decorated.tick()
+            new_status = self.update()
+        else:
+            new_status = self.fail(fault)
+        if new_status != Status.RUNNING:
+            self.stop(new_status)
+        self.status = new_status
+        yield self
+
+    def update(self) -> Status:
+        status = self.decorated.status
+        if status == Status.FAILURE:
+            return self.fail(reason_below(self.decorated) or "failed")
+        if status == Status.SUCCESS:
+            self.log("skill_success")
+        return status
+
+    def terminate(self, new_status: Status) -> None:
         if self.uses_base:
-            fault = self.ctx.base.fault()
-            if fault:
-                return f"base fault: {fault}"
+            self.ctx.base.stop()
         if self.uses_arm:
-            fault = self.ctx.arm.fault()
-            if fault:
-                return f"arm fault: {fault}"
-        return None
+            self.ctx.arm.hold()
+        if new_status == Status.INVALID:
+            self.log("skill_preempted")
+
+    def elapsed(self) -> float:
+        """Seconds since this run of the skill started (its clock)."""
+        return self.ctx.clock.now() - self.started_at
+
+    def fail(self, reason: str) -> Status:
+        """Stop this skill's motion now, record why, and return FAILURE."""
+        if self.uses_base:
+            self.ctx.base.stop()
+        if self.uses_arm:
+            self.ctx.arm.hold()
+        self.failure_reason = reason
+        self.feedback_message = reason
+        self.bb.set(keys.FAILURE, {"skill": self.name, "reason": reason}, overwrite=True)
+        self.log("skill_failure", reason=reason)
+        return Status.FAILURE
+
+    def log(self, event: str, **fields: Any) -> None:
+        self.ctx.log(event, {"skill": self.name, "t": self.ctx.clock.now(), **fields})
+
+    def read(self, key: str, default: Any = None) -> Any:
+        return self.bb.get(key) if self.bb.exists(key) else default
+
+    def write(self, key: str, value: Any) -> None:
+        self.bb.set(key, value, overwrite=True)
