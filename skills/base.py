@@ -347,6 +347,11 @@ class SkillTree(py_trees.decorators.Decorator):
         """The actions of this skill's subtree, in tree order."""
         return [node for node in self.decorated.iterate() if isinstance(node, Action)]
 
+    def current_action(self) -> str | None:
+        """The name of the action running now (the deepest), None when none is."""
+        running = [a for a in self.actions() if a.status == Status.RUNNING]
+        return running[-1].name if running else None
+
     def initialise(self) -> None:
         self.started_at = self.ctx.clock.now()
         self.failure_reason = None

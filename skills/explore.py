@@ -14,28 +14,91 @@ from __future__ import annotations
 
 import math
 import threading
-from typing import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Sequence
 
+import py_trees
 from py_trees.common import Status
 from pydantic import Field
 
-from drivers.transforms import yaw_of
 from perception.types import Cluster
 from skills import keys
-from skills.base import Skill, SkillFailure
-from skills.base_moves import BaseMove, ctx_planners
+from skills.actions import DriveTo, Perceive, TurnTo
+from skills.actions.flow import Again, OnFailure, only_if
+from skills.base import Action, Do, SkillFailure, SkillTree
 from skills.context import RobotContext
+from skills.planning import planners_for
 from skills.registry import register
 from skills.spec import SkillSpec, StepParams, TextList
 
 SPIN_RATE = 0.5  # rad/s, turning in place to seed an empty map
+#: How close the base must get to a frontier goal, m.
+FRONTIER_TOLERANCE = 0.4
 
 
-class Explore(Skill):
-    """Frontier exploration with a simulated-time budget, s."""
+@dataclass
+class _Search:
+    """What Explore knows in this run: targets seen, frontiers left behind, what to do next."""
 
-    writes = (keys.SEEN_TARGETS, keys.BASE_PATH)
-    uses_base = True
+    seen: dict[str, Cluster] = field(default_factory=dict)
+    last_look: float = -math.inf
+    abandoned: list[tuple[float, float]] = field(default_factory=list)
+    visited: list[tuple[float, float]] = field(default_factory=list)
+    goal: tuple[float, ...] | None = None
+    spin: bool = False
+    spun: bool = False
+    covered: bool = False
+    goals_tried: int = 0
+
+
+class _WatchForTargets(Action):
+    """Every `head_frame_period`: integrate a head frame and locate (a job) each target not yet
+    seen; SUCCESS once all are (never, without targets)."""
+
+    def __init__(self, ctx: RobotContext, explore: "Explore") -> None:
+        super().__init__("WatchForTargets", ctx)
+        self.explore = explore
+
+    def on_start(self) -> None:
+        self._job: Any = None
+
+    def step(self) -> Status:
+        explore, state = self.explore, self.explore.search
+        if self._job is None:
+            now = self.ctx.clock.now()
+            if now - state.last_look < self.ctx.config.head_frame_period:
+                return Status.RUNNING
+            state.last_look = now
+            self.integrate(self.ctx.head_camera.capture())
+            perception, unseen, negatives = self.ctx.perception, explore.unseen(), explore.negatives
+
+            def locate(cancel: threading.Event) -> list[tuple[str, list[Cluster]]]:
+                return [(text, perception.locate(text, negatives)) for text in unseen]
+
+            self._job = self.start_job("locate_targets", locate)
+        outcome = self.job_result(self._job)
+        if outcome is None:
+            return Status.RUNNING
+        self._job = None
+        for text, clusters in outcome.value:
+            if clusters and clusters[0].score >= self.ctx.config.min_cluster_score:
+                state.seen[text] = clusters[0]
+                self.log("target_seen", text=text, centroid=[float(v) for v in clusters[0].centroid])
+        if explore.until and len(state.seen) == len(explore.until):
+            self.ctx.base.stop()
+            explore.write(keys.SEEN_TARGETS, dict(state.seen))
+            explore.log("explore_done", seen=sorted(state.seen))
+            return Status.SUCCESS
+        return Status.RUNNING
+
+
+class Explore(SkillTree):
+    """Frontier exploration with a simulated-time budget, s.
+
+    In parallel: watch for the targets (head frames, locate) | the budget | roam: again and
+    again, Perceive (the next frontier, a job) -> TurnTo a full circle when none is known yet,
+    else DriveTo it (a frontier it cannot reach is abandoned, not a failure).
+    """
 
     def __init__(
         self,
@@ -45,112 +108,129 @@ class Explore(Skill):
         negatives: Sequence[str] = (),
         name: str = "Explore",
     ) -> None:
-        super().__init__(name, ctx)
         if timeout <= 0:
             raise ValueError(f"{name}: timeout must be > 0 s, got {timeout}")
         self.until = list(until)
         self.timeout = timeout
         self.negatives = list(negatives) or None
-        self.seen: dict[str, Cluster] = {}
+        self.search = _Search()
+        drive = py_trees.composites.Sequence(
+            "GoToFrontier",
+            memory=True,
+            children=[
+                OnFailure(
+                    DriveTo(
+                        ctx,
+                        lambda: self.search.goal,
+                        None,
+                        tolerance=FRONTIER_TOLERANCE,
+                        publish_path=True,
+                        name="DriveToFrontier",
+                    ),
+                    self._abandon,
+                    name="DriveOrAbandon",
+                ),
+                Do("Visited", ctx, self._visited),
+            ],
+        )
+        roam = Again(
+            py_trees.composites.Sequence(
+                "NextFrontier",
+                memory=True,
+                children=[
+                    Perceive(ctx, self._frontier_work, on_result=self._frontier_found, name="PickFrontier"),
+                    only_if(
+                        lambda: self.search.spin,
+                        TurnTo(ctx, by=2.0 * math.pi, max_rate=SPIN_RATE, name="SpinInPlace"),
+                        name="IfNoFrontierYet",
+                    ),
+                    only_if(lambda: self.search.goal is not None, drive, name="IfFrontier"),
+                ],
+            ),
+            when=lambda status: status == Status.SUCCESS and not self.search.covered,
+            name="Roam",
+        )
+        parallel = py_trees.composites.Parallel(
+            "ExploreUntilSeen",
+            policy=py_trees.common.ParallelPolicy.SuccessOnOne(),
+            children=[_WatchForTargets(ctx, self), Do("Budget", ctx, self._budget), roam],
+        )
+        super().__init__(
+            name,
+            ctx,
+            parallel,
+            writes=(keys.SEEN_TARGETS, keys.BASE_PATH),
+            uses_base=True,
+            on_start=self._reset,
+        )
 
-    def on_start(self) -> None:
-        self.seen = {}
-        self._move: BaseMove | None = None
-        self._frontier_job = None
-        self._last_look = -float("inf")
-        self._goals_tried = 0
-        self._abandoned: list[tuple[float, float]] = []
-        self._visited: list[tuple[float, float]] = []
-        self._spun = False
-        self._spin_left = 0.0
-        self._last_yaw = 0.0
+    @property
+    def seen(self) -> dict[str, Cluster]:
+        """Targets seen so far in this run: text -> its best cluster."""
+        return self.search.seen
 
-    def step(self) -> Status:
-        now = self.ctx.clock.now()
-        if now - self._last_look >= self.ctx.config.head_frame_period:
-            self._last_look = now
-            self.integrate(self.ctx.head_camera.capture())
-            self._look_for_targets()
-            if self.until and len(self.seen) == len(self.until):
-                self.ctx.base.stop()
-                self.write(keys.SEEN_TARGETS, dict(self.seen))
-                self.log("explore_done", seen=sorted(self.seen))
-                return Status.SUCCESS
+    def _reset(self) -> None:
+        self.search = _Search()
+
+    def unseen(self) -> list[str]:
+        return [t for t in self.until if t not in self.search.seen]
+
+    def _budget(self) -> Status:
+        if self.until and len(self.search.seen) == len(self.until):
+            return Status.RUNNING  # seen this tick: the watch succeeds, the budget is not spent
         if self.elapsed() > self.timeout:
-            return self.fail(
-                f"explore timed out after {self.timeout:g} s; not seen: {', '.join(self._unseen()) or '-'}"
+            raise SkillFailure(
+                f"explore timed out after {self.timeout:g} s; not seen: {', '.join(self.unseen()) or '-'}"
             )
-        if self._spin_left > 0.0:
-            return self._spin()
-        if self._move is not None:
-            try:
-                reached = self._move.poll()
-            except SkillFailure as error:  # an unreachable frontier: pick another
-                self.log("frontier_abandoned", reason=str(error))
-                self._abandoned.append(self._move.goal_xy)
-                reached = True
-            if reached:
-                # A frontier still there once the robot stands at it cannot be seen from there
-                # (under the camera, behind an edge): do not pick it again.
-                self._visited.append(self._move.goal_xy)
-                self._move = None
-            return Status.RUNNING
-        return self._next_frontier()
+        return Status.RUNNING
 
-    def _next_frontier(self) -> Status:
-        if self._frontier_job is None:
-            grid = self.ctx.perception.grid(None)
-            xy = self.ctx.T_map_base()[:2, 3]
-            planners = ctx_planners(self.ctx)
+    def _frontier_work(self) -> Any:
+        """The job: motion's next frontier on a fresh grid, skipping those left behind."""
+        state = self.search
+        state.goal, state.spin = None, False
+        grid_of, planners = self.ctx.perception.grid, planners_for(self.ctx)
+        xy = self.ctx.T_map_base()[:2, 3]
+        exclude = list(state.abandoned) + list(state.visited)
 
-            exclude = list(self._abandoned) + list(self._visited)
+        def pick(cancel: threading.Event) -> Any:
+            return planners.next_frontier(grid_of(None), (float(xy[0]), float(xy[1])), exclude, cancel)
 
-            def pick(cancel: threading.Event):
-                return planners.next_frontier(grid, (float(xy[0]), float(xy[1])), exclude, cancel)
+        return pick
 
-            self._frontier_job = self.start_job("frontier", pick)
-        outcome = self.job_result(self._frontier_job)
-        if outcome is None:
-            return Status.RUNNING
-        self._frontier_job = None
-        goal = outcome.value
-        if goal is None and not self._spun:
+    def _frontier_found(self, goal: Any) -> Status:
+        """Drive to the frontier; none known yet: spin first; none left: done (or failed)."""
+        state = self.search
+        if goal is None and not state.spun:
             # nothing known to be free at the edge of the map yet (e.g. facing a wall at the
             # start): turn a full circle, integrating frames, then look for frontiers again
-            self._spun, self._spin_left, self._last_yaw = True, 2.0 * math.pi, yaw_of(self.ctx.T_map_base())
+            state.spun, state.spin = True, True
             self.log("explore_spin")
-            return Status.RUNNING
+            return Status.SUCCESS
         if goal is None:
             self.ctx.base.stop()
             if self.until:
-                return self.fail(f"explored everything reachable; not seen: {', '.join(self._unseen())}")
-            self.write(keys.SEEN_TARGETS, dict(self.seen))
+                raise SkillFailure(f"explored everything reachable; not seen: {', '.join(self.unseen())}")
+            self.write(keys.SEEN_TARGETS, dict(state.seen))
             self.log("explore_done", seen=[], covered=True)
+            state.covered = True
             return Status.SUCCESS
-        self._goals_tried += 1
+        state.goals_tried += 1
         self.log("frontier", goal=[float(goal[0]), float(goal[1])])
-        self._move = BaseMove(self, tuple(goal), None, tolerance=0.4)
-        return Status.RUNNING
+        state.goal = tuple(goal)
+        return Status.SUCCESS
 
-    def _spin(self) -> Status:
-        yaw = yaw_of(self.ctx.T_map_base())
-        self._spin_left -= abs(math.remainder(yaw - self._last_yaw, math.tau))
-        self._last_yaw = yaw
-        if self._spin_left <= 0.0:
-            self.ctx.base.stop()
-            return Status.RUNNING
-        self.ctx.base.set_velocity(0.0, 0.0, SPIN_RATE)
-        return Status.RUNNING
+    def _abandon(self, reason: str) -> None:
+        """An unreachable frontier: note it and pick another."""
+        self.log("frontier_abandoned", reason=reason)
+        assert self.search.goal is not None
+        self.search.abandoned.append((float(self.search.goal[0]), float(self.search.goal[1])))
 
-    def _look_for_targets(self) -> None:
-        for text in self._unseen():
-            clusters = self.ctx.perception.locate(text, self.negatives)
-            if clusters and clusters[0].score >= self.ctx.config.min_cluster_score:
-                self.seen[text] = clusters[0]
-                self.log("target_seen", text=text, centroid=[float(v) for v in clusters[0].centroid])
-
-    def _unseen(self) -> list[str]:
-        return [t for t in self.until if t not in self.seen]
+    def _visited(self) -> Status:
+        # A frontier still there once the robot stands at it cannot be seen from there (under
+        # the camera, behind an edge): do not pick it again.
+        assert self.search.goal is not None
+        self.search.visited.append((float(self.search.goal[0]), float(self.search.goal[1])))
+        return Status.SUCCESS
 
 
 # -- the mission step ---------------------------------------------------------------------------

@@ -14,20 +14,23 @@ Reads: GRASP_PLAN. Writes: GRASP_HELD.
 
 from __future__ import annotations
 
-import threading
 from typing import Any, Literal
 
 import numpy as np
+import py_trees
 from py_trees.common import Status
 from pydantic import Field
 
 from skills import keys
-from skills.arm_moves import ArmMove
-from skills.base import Skill, SkillFailure
-from skills.base_moves import ctx_planners
+from skills.actions import ArmTo, Gripper, Pose
+from skills.actions.flow import only_if
+from skills.base import Do, SkillFailure, SkillTree
 from skills.context import RobotContext
 from skills.registry import register
 from skills.spec import SkillSpec, StepParams
+
+#: Fractions of the plan's lift tried in order when the arm cannot go straight up that far.
+LIFT_FRACTIONS = (1.0, 0.5, 0.25)
 
 
 def held(gripper_q: float, gripper_load: float, min_opening: float, min_load: float) -> bool:
@@ -35,145 +38,102 @@ def held(gripper_q: float, gripper_load: float, min_opening: float, min_load: fl
     return gripper_q <= -min_opening and abs(gripper_load) >= min_load
 
 
-class OpenPushCloseGrasp(Skill):
-    """Grasp the planned part; success only when the gripper reading shows it held."""
+class OpenPushCloseGrasp(SkillTree):
+    """Grasp the planned part; success only when the gripper reading shows it held.
 
-    reads = (keys.GRASP_PLAN,)
-    writes = (keys.GRASP_HELD,)
-    uses_arm = True
+    Open (Gripper) -> pre-grasp (ArmTo, planned) -> push (ArmTo, straight) -> close (Gripper)
+    -> held? -> lift (ArmTo, straight, by less if need be) -> held? The moves carry the
+    *commanded* opening: the measured angle reads a hair outside the limits at a stop, and a
+    jaw held off by a touch must not be commanded to stay there; the lift keeps commanding the
+    closed gripper (commanding where the jaws stalled would end the squeeze).
+    """
 
     def __init__(self, ctx: RobotContext, name: str = "OpenPushCloseGrasp") -> None:
-        super().__init__(name, ctx)
+        children = [
+            Do("HavePlan", ctx, self._have_plan),
+            Gripper(ctx, lambda: self._opening(open_=True), name="Open"),
+            ArmTo(
+                ctx, lambda: Pose(self._plan().T_map_pregrasp, self._opening(True)), what="pre-grasp", name="PreGrasp"
+            ),
+            ArmTo(
+                ctx, lambda: Pose(self._plan().T_map_grasp, self._opening(True), line=True), what="push", name="Push"
+            ),
+            Gripper(ctx, lambda: self._opening(open_=False), name="Close"),
+            Do("HeldAfterClosing", ctx, lambda: self._verify("after closing", final=False)),
+            ArmTo(ctx, self._lift_goals, what="lift", prefix="cannot lift: ", name="Lift"),
+            Do("HeldAfterLift", ctx, lambda: self._verify("after lift", final=True)),
+        ]
+        sequence = py_trees.composites.Sequence("OpenPushClose", memory=True, children=children)
+        super().__init__(
+            name,
+            ctx,
+            sequence,
+            reads=(keys.GRASP_PLAN,),
+            writes=(keys.GRASP_HELD,),
+            uses_arm=True,
+            on_start=lambda: self.write(keys.GRASP_HELD, False),
+        )
 
-    def on_start(self) -> None:
-        self.phase = "open"
-        self._move: ArmMove | None = None
-        self._wait_until: float | None = None
-        self.write(keys.GRASP_HELD, False)
-
-    def step(self) -> Status:
+    def _plan(self) -> Any:
         plan = self.read(keys.GRASP_PLAN)
         if plan is None:
-            return self.fail("no grasp plan on the blackboard: run part_query first")
-        cfg = self.ctx.config
-        opened = plan.gripper_open if plan.gripper_open is not None else cfg.gripper_open
-        closed = plan.gripper_close if plan.gripper_close is not None else cfg.gripper_closed
-        if self.phase == "open":
-            if self._gripper_wait(opened):
-                self.phase = "pregrasp"
-                self._move = self._plan_to(plan.T_map_pregrasp, "pre-grasp", opened, line=False)
-            return Status.RUNNING
-        if self.phase in ("pregrasp", "push", "lift"):
-            assert self._move is not None
-            if not self._move.poll():
-                return Status.RUNNING
-            if self.phase == "pregrasp":
-                self.phase, self._move = "push", self._plan_to(plan.T_map_grasp, "push", opened, line=True)
-            elif self.phase == "push":
-                self.phase, self._move = "close", None
-            else:
-                return self._verify("after lift", final=True)
-            return Status.RUNNING
-        if self.phase == "close":
-            if self._gripper_wait(closed):
-                status = self._verify("after closing", final=False)
-                if status == Status.FAILURE:
-                    return status
-                self.phase, self._move = "lift", self._plan_lift(plan.T_map_lift, closed)
-            return Status.RUNNING
-        return self.fail(f"unknown phase {self.phase!r}")
+            raise SkillFailure("no grasp plan on the blackboard: run part_query first")
+        return plan
 
-    def _gripper_wait(self, target: float) -> bool:
-        """Command the gripper and wait `gripper_settle` s; True once settled."""
-        now = self.ctx.clock.now()
-        if self._wait_until is None:
-            self.ctx.arm.set_gripper(target)
-            self._wait_until = now + self.ctx.config.gripper_settle
-            return False
-        if now < self._wait_until:
-            return False
-        self._wait_until = None
-        return True
+    def _have_plan(self) -> Status:
+        self._plan()
+        return Status.SUCCESS
 
-    def _plan_to(self, T_map_target: Any, what: str, gripper: float, line: bool) -> ArmMove:
-        """Plan the move keeping the gripper at the commanded `gripper` (rad): the measured
-        angle reads a hair outside the limits at a stop, and a jaw held off by a touch must
-        not be commanded to stay there."""
-        planners = ctx_planners(self.ctx)
-        T_map_base, q0 = self.ctx.T_map_base(), self.ctx.arm.q()
+    def _opening(self, open_: bool) -> float:
+        """The plan's opening or closing command (rad), else the configured one."""
+        plan, cfg = self._plan(), self.ctx.config
+        if open_:
+            return plan.gripper_open if plan.gripper_open is not None else cfg.gripper_open
+        return plan.gripper_close if plan.gripper_close is not None else cfg.gripper_closed
 
-        def plan(cancel: threading.Event):
-            if line:
-                return planners.arm_line(T_map_base, q0, T_map_target, gripper, cancel)
-            return planners.arm_to_pose(T_map_base, q0, T_map_target, gripper, cancel)
-
-        return ArmMove(self, what, plan)
-
-    def _plan_lift(self, T_map_lift: Any, gripper: float) -> ArmMove:
-        """Straight up by the plan's lift; if the arm cannot go that far straight, by less.
-        The trajectory keeps commanding the closed gripper `gripper` (rad): commanding where the
-        jaws stalled would stop the squeeze and let the part slip out on the way up."""
-        planners = ctx_planners(self.ctx)
-        T_map_base, q0 = self.ctx.T_map_base(), self.ctx.arm.q()
-        T_now = np.asarray(T_map_lift, dtype=np.float64).copy()
-
-        def plan(cancel: threading.Event):
-            reasons = []
-            for fraction in (1.0, 0.5, 0.25):
-                T = T_now.copy()
-                T[2, 3] = T_now[2, 3] - (1.0 - fraction) * self.ctx.config.lift_height
-                try:
-                    return planners.arm_line(T_map_base, q0, T, gripper, cancel)
-                except SkillFailure as error:
-                    reasons.append(str(error))
-            raise SkillFailure(f"cannot lift: {reasons[0]}")
-
-        return ArmMove(self, "lift", plan)
+    def _lift_goals(self) -> list[Pose]:
+        """Straight up by the plan's lift, else by half or a quarter of it."""
+        T_lift = np.asarray(self._plan().T_map_lift, dtype=np.float64)
+        goals = []
+        for fraction in LIFT_FRACTIONS:
+            T = T_lift.copy()
+            T[2, 3] = T_lift[2, 3] - (1.0 - fraction) * self.ctx.config.lift_height
+            goals.append(Pose(T, self._opening(open_=False), line=True))
+        return goals
 
     def _verify(self, when: str, final: bool) -> Status:
         cfg = self.ctx.config
         q, load = self.ctx.arm.gripper()
         self.log("grasp_check", when=when, gripper_q=float(q), gripper_load=float(load))
         if not held(q, load, cfg.held_min_opening, cfg.held_min_torque):
-            return self.fail(f"grasp slipped {when}: gripper at {q:.3f} rad, load {load:.2f} N m")
+            raise SkillFailure(f"grasp slipped {when}: gripper at {q:.3f} rad, load {load:.2f} N m")
         if final:
             self.write(keys.GRASP_HELD, True)
-            return Status.SUCCESS
-        return Status.RUNNING
+        return Status.SUCCESS
 
 
-class Regrasp(Skill):
-    """Recovery: open the gripper, back off to the pre-grasp pose."""
-
-    reads = (keys.GRASP_PLAN,)
-    uses_arm = True
+class Regrasp(SkillTree):
+    """Recovery: open the gripper, back off straight to the pre-grasp pose (if there is a plan)."""
 
     def __init__(self, ctx: RobotContext, name: str = "Regrasp") -> None:
-        super().__init__(name, ctx)
+        def plan() -> Any:
+            return self.read(keys.GRASP_PLAN)
 
-    def on_start(self) -> None:
-        self._move: ArmMove | None = None
-        self._wait_until: float | None = None
-
-    def step(self) -> Status:
-        plan = self.read(keys.GRASP_PLAN)
-        now = self.ctx.clock.now()
-        if self._wait_until is None:
-            self.ctx.arm.set_gripper(self.ctx.config.gripper_open)
-            self._wait_until = now + self.ctx.config.gripper_settle
-        if now < self._wait_until:
-            return Status.RUNNING
-        if plan is None:
-            return Status.SUCCESS
-        if self._move is None:
-            planners = ctx_planners(self.ctx)
-            T_map_base, q0, gripper = self.ctx.T_map_base(), self.ctx.arm.q(), self.ctx.config.gripper_open
-
-            def back_off(cancel: threading.Event):
-                return planners.arm_line(T_map_base, q0, plan.T_map_pregrasp, gripper, cancel)
-
-            self._move = ArmMove(self, "back off", back_off)
-        return Status.SUCCESS if self._move.poll() else Status.RUNNING
+        back_off = ArmTo(
+            ctx,
+            lambda: Pose(plan().T_map_pregrasp, ctx.config.gripper_open, line=True),
+            what="back off",
+            name="BackOff",
+        )
+        sequence = py_trees.composites.Sequence(
+            "OpenAndBackOff",
+            memory=True,
+            children=[
+                Gripper(ctx, lambda: ctx.config.gripper_open, name="Open"),
+                only_if(lambda: plan() is not None, back_off, name="IfPlanned"),
+            ],
+        )
+        super().__init__(name, ctx, sequence, reads=(keys.GRASP_PLAN,), uses_arm=True)
 
 
 # -- the mission step ---------------------------------------------------------------------------

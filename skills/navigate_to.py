@@ -18,18 +18,22 @@ from __future__ import annotations
 
 import math
 import threading
-from typing import Sequence
+from dataclasses import dataclass
+from typing import Any, Sequence
 
 import numpy as np
+import py_trees
 from py_trees.common import Status
 from pydantic import Field
 
 from drivers.transforms import se2, yaw_of
 from perception.types import Cluster
 from skills import keys
-from skills.base import Skill
-from skills.base_moves import BaseMove, ctx_planners
+from skills.actions import DriveTo, Look, Perceive, TurnTo
+from skills.actions.flow import Again
+from skills.base import Do, SkillFailure, SkillTree, integrate_frame
 from skills.context import RobotContext
+from skills.planning import planners_for
 from skills.registry import register
 from skills.spec import SkillSpec, StepParams, Text, TextList
 
@@ -56,12 +60,27 @@ def facing_error(T_map_base: np.ndarray, target_xy: Sequence[float]) -> float:
     return math.remainder(math.atan2(dy, dx) - yaw_of(T_map_base), math.tau)
 
 
-class NavigateTo(Skill):
-    """Navigate to the receptacle named by `target`, staying off `avoid`."""
+@dataclass
+class _Way:
+    """What NavigateTo has decided so far in this run."""
 
-    reads = (keys.SEEN_TARGETS,)
-    writes = (keys.RECEPTACLE_CLUSTER, keys.BASE_GOAL, keys.BASE_PATH)
-    uses_base = True
+    cluster: Cluster | None = None
+    goal: tuple[float, float, float] | None = None
+    face_xy: tuple[float, float] = (0.0, 0.0)
+    blocked_since: float | None = None
+    retry_at: float | None = None
+    blocked: bool = False
+    drifted: bool = False
+
+
+class NavigateTo(SkillTree):
+    """Navigate to the receptacle named by `target`, staying off `avoid`.
+
+    Look (head) -> Perceive (locate; Explore's sighting as the fallback) -> again while the way
+    is blocked: [wait, look] -> Perceive (standoff pose) -> again while the base drifted off the
+    goal while turning: [DriveTo the standoff -> TurnTo face the receptacle's point] -> arrived
+    (checked from odometry).
+    """
 
     def __init__(
         self,
@@ -72,7 +91,6 @@ class NavigateTo(Skill):
         name: str = "NavigateTo",
         turn_rate: float = 0.5,
     ) -> None:
-        super().__init__(name, ctx)
         if not target:
             raise ValueError(f"{name}: target text is required")
         self.target = target
@@ -80,137 +98,186 @@ class NavigateTo(Skill):
         self.negatives = list(negatives) or None
         self.turn_rate = turn_rate
         self.affordances = affordance_costs(self.avoid, ctx.config.avoid_cost)
+        self.way = _Way()
+        cfg = ctx.config
+        standoff = Again(
+            py_trees.composites.Sequence(
+                "Standoff",
+                memory=True,
+                children=[
+                    Do("WaitForTheWay", ctx, self._wait_for_the_way, uses_base=True),
+                    Perceive(ctx, self._standoff_job, on_result=self._standoff_found, name="ChooseStandoff"),
+                ],
+            ),
+            when=lambda status: status == Status.FAILURE and self.way.blocked,
+            name="StandoffWhenClear",
+        )
+        arrive = Again(
+            py_trees.composites.Sequence(
+                "DriveAndFace",
+                memory=True,
+                children=[
+                    DriveTo(
+                        ctx,
+                        self._drive_goal,
+                        self.affordances,
+                        tolerance=lambda: cfg.goal_tolerance_xy,
+                        publish_path=True,
+                        name="DriveToStandoff",
+                    ),
+                    TurnTo(
+                        ctx,
+                        face=lambda: self.way.face_xy,
+                        tolerance=lambda: 0.5 * cfg.goal_tolerance_yaw,
+                        max_rate=turn_rate,
+                        timeout=600.0,
+                        hold=self._drifted,
+                        name="FaceReceptacle",
+                    ),
+                ],
+            ),
+            when=lambda status: status == Status.FAILURE and self.way.drifted,
+            name="ArriveFacing",
+        )
+        sequence = py_trees.composites.Sequence(
+            "Navigate",
+            memory=True,
+            children=[
+                Look(ctx, name="LookHead"),
+                Perceive(ctx, self._locate_job, on_result=self._located, name="LocateTarget"),
+                standoff,
+                arrive,
+                Do("Arrived", ctx, self._arrived),
+            ],
+        )
+        super().__init__(
+            name,
+            ctx,
+            sequence,
+            reads=(keys.SEEN_TARGETS,),
+            writes=(keys.RECEPTACLE_CLUSTER, keys.BASE_GOAL, keys.BASE_PATH),
+            uses_base=True,
+            on_start=self._reset,
+        )
 
-    def on_start(self) -> None:
-        self.phase = "locate"
-        self.cluster: Cluster | None = None
-        self.goal: tuple[float, float, float] | None = None
-        self.face_xy: tuple[float, float] = (0.0, 0.0)
-        self._job = None
-        self._move: BaseMove | None = None
-        self._blocked_since: float | None = None
-        self._retry_at = 0.0
+    def _reset(self) -> None:
+        self.way = _Way()
 
-    def step(self) -> Status:
-        if self.phase == "locate":
-            return self._locate()
-        if self.phase == "wait":
-            if self.ctx.clock.now() < self._retry_at:
-                return Status.RUNNING
-            self.integrate(self.ctx.head_camera.capture())  # has the way cleared?
-            self.phase = "standoff"
-        if self.phase == "standoff":
-            return self._standoff()
-        if self.phase == "drive":
-            assert self._move is not None
-            if self._move.poll():
-                self.phase = "face"
-            return Status.RUNNING
-        return self._face()
+    @property
+    def cluster(self) -> Cluster | None:
+        """The receptacle's cluster navigated to (map)."""
+        return self.way.cluster
 
-    def _locate(self) -> Status:
-        if self._job is None:
-            perception = self.ctx.perception
-            self.integrate(self.ctx.head_camera.capture())
-            target, negatives = self.target, self.negatives
+    @property
+    def goal(self) -> tuple[float, float, float] | None:
+        """The standoff (x, y m, yaw rad; map)."""
+        return self.way.goal
 
-            def locate(cancel: threading.Event) -> list[Cluster]:
-                return perception.locate(target, negatives)
+    @property
+    def face_xy(self) -> tuple[float, float]:
+        """The receptacle point the standoff faces (map xy, m)."""
+        return self.way.face_xy
 
-            self._job = self.start_job("locate", locate)
-        outcome = self.job_result(self._job)
-        if outcome is None:
-            return Status.RUNNING
-        self._job = None
-        clusters = [c for c in outcome.value if c.score >= self.ctx.config.min_cluster_score]
+    # -- locate --------------------------------------------------------------------------------
+    def _locate_job(self) -> Any:
+        perception, target, negatives = self.ctx.perception, self.target, self.negatives
+
+        def locate(cancel: threading.Event) -> list[Cluster]:
+            return perception.locate(target, negatives)
+
+        return locate
+
+    def _located(self, found: list[Cluster]) -> Status:
+        clusters = [c for c in found if c.score >= self.ctx.config.min_cluster_score]
         if not clusters:
             hint = (self.read(keys.SEEN_TARGETS) or {}).get(self.target)
             if hint is None:
-                return self.fail(f"target not found: {self.target!r}")
+                raise SkillFailure(f"target not found: {self.target!r}")
             clusters = [hint]
-        self.cluster = clusters[0]
+        self.way.cluster = clusters[0]
         self.log(
             "target_located",
             text=self.target,
-            centroid=[float(v) for v in self.cluster.centroid],
-            score=float(self.cluster.score),
+            centroid=[float(v) for v in self.way.cluster.centroid],
+            score=float(self.way.cluster.score),
         )
-        self.phase = "standoff"
-        return Status.RUNNING
+        return Status.SUCCESS
 
-    def _standoff(self) -> Status:
-        assert self.cluster is not None
-        if self._job is None:
-            grid = self.ctx.perception.grid(self.affordances)
-            xy = self.ctx.T_map_base()[:2, 3]
-            planners, cluster, standoff = ctx_planners(self.ctx), self.cluster, self.ctx.config.standoff
-
-            def choose(cancel: threading.Event):
-                return planners.standoff_pose(grid, cluster, (float(xy[0]), float(xy[1])), standoff, cancel)
-
-            self._job = self.start_job("standoff", choose)
-        outcome = self.job_result(self._job)
-        if outcome is None:
+    # -- the standoff, waiting while the way near the target is blocked -------------------------
+    def _wait_for_the_way(self) -> Status:
+        self.way.blocked = False  # only a blocked standoff, never a failure here, waits again
+        if self.way.retry_at is None:
+            return Status.SUCCESS
+        if self.ctx.clock.now() < self.way.retry_at:
             return Status.RUNNING
-        self._job = None
-        if outcome.value is None:
-            return self.fail(f"no free standoff pose near {self.target!r}")
-        goal = outcome.value
+        self.way.retry_at = None
+        integrate_frame(self, self.ctx.head_camera.capture())  # has the way cleared?
+        return Status.SUCCESS
+
+    def _standoff_job(self) -> Any:
+        assert self.way.cluster is not None
+        grid_of, affordances = self.ctx.perception.grid, self.affordances
+        xy = self.ctx.T_map_base()[:2, 3]
+        planners, cluster, standoff = planners_for(self.ctx), self.way.cluster, self.ctx.config.standoff
+
+        def choose(cancel: threading.Event) -> Any:
+            return planners.standoff_pose(grid_of(affordances), cluster, (float(xy[0]), float(xy[1])), standoff, cancel)
+
+        return choose
+
+    def _standoff_found(self, goal: Any) -> Status:
+        self.way.blocked = False
+        if goal is None:
+            raise SkillFailure(f"no free standoff pose near {self.target!r}")
         away = float(np.hypot(goal.x - goal.target[0], goal.y - goal.target[1]))
         if not goal.within_reach and away > self.ctx.config.facing_max_distance:
             return self._blocked(away)
         x, y, yaw = float(goal.x), float(goal.y), float(goal.yaw)
-        self.goal = (x, y, yaw)
-        self.face_xy = (float(goal.target[0]), float(goal.target[1]))
+        self.way.goal = (x, y, yaw)
+        self.way.face_xy = (float(goal.target[0]), float(goal.target[1]))
         self.write(keys.BASE_GOAL, se2(x, y, yaw))
-        self.log("base_goal", goal=[x, y, yaw], faces=list(self.face_xy))
-        self._move = BaseMove(self, self.goal, self.affordances, tolerance=self.ctx.config.goal_tolerance_xy)
-        self.phase = "drive"
-        return Status.RUNNING
+        self.log("base_goal", goal=[x, y, yaw], faces=list(self.way.face_xy))
+        return Status.SUCCESS
 
     def _blocked(self, away: float) -> Status:
         """The only free pose facing the target is `away` m from it: wait (stopped, looking)
         for a nearer one, then fail; stopping far off is not arriving."""
         cfg, now = self.ctx.config, self.ctx.clock.now()
-        if self._blocked_since is None:
-            self._blocked_since = now
+        if self.way.blocked_since is None:
+            self.way.blocked_since = now
             self.log("standoff_blocked", distance=away)
-        waited = now - self._blocked_since
+        waited = now - self.way.blocked_since
         if waited >= cfg.blocked_patience:
-            return self.fail(
+            raise SkillFailure(
                 f"no free pose within reach of {self.target!r}: the nearest free pose facing it is "
                 f"{away:.1f} m from it (waited {waited:.0f} s for the way to clear)"
             )
         self.ctx.base.stop()
-        self._retry_at = now + cfg.replan_period
-        self.phase = "wait"
-        return Status.RUNNING
+        self.way.retry_at = now + cfg.replan_period
+        self.way.blocked = True
+        return Status.FAILURE
 
-    def _face(self) -> Status:
-        assert self.cluster is not None and self.goal is not None
+    # -- arriving ------------------------------------------------------------------------------
+    def _drive_goal(self) -> tuple[float, float, float] | None:
+        self.way.drifted = False  # only a drift while turning, never a failed drive, drives again
+        return self.way.goal
+
+    def _drifted(self) -> str | None:
+        """Why the turn must give way to driving again: the base left the goal's tolerance."""
+        assert self.way.goal is not None
         T = self.ctx.T_map_base()
-        error = facing_error(T, self.face_xy)
-        distance = float(np.hypot(T[0, 3] - self.goal[0], T[1, 3] - self.goal[1]))
-        if distance > self.ctx.config.goal_tolerance_xy:
-            self._move = BaseMove(self, self.goal, self.affordances, tolerance=self.ctx.config.goal_tolerance_xy)
-            self.phase = "drive"
-            return Status.RUNNING
-        if abs(error) <= 0.5 * self.ctx.config.goal_tolerance_yaw:
-            self.ctx.base.stop()
-            if self.ctx.base.commanded_velocity() == (0.0, 0.0, 0.0):
-                return self._succeed(T, error, distance)
-        if self.elapsed() > 600.0:
-            return self.fail("could not face the target")
-        wz = float(np.clip(1.5 * error, -self.turn_rate, self.turn_rate))
-        if abs(wz) < 0.1:
-            wz = math.copysign(0.1, error)
-        self.ctx.base.set_velocity(0.0, 0.0, wz)
-        return Status.RUNNING
+        distance = float(np.hypot(T[0, 3] - self.way.goal[0], T[1, 3] - self.way.goal[1]))
+        self.way.drifted = distance > self.ctx.config.goal_tolerance_xy
+        return f"drifted {distance:.2f} m off the goal while turning" if self.way.drifted else None
 
-    def _succeed(self, T: np.ndarray, error: float, distance: float) -> Status:
+    def _arrived(self) -> Status:
+        assert self.way.goal is not None
+        T = self.ctx.T_map_base()
+        error = facing_error(T, self.way.face_xy)
+        distance = float(np.hypot(T[0, 3] - self.way.goal[0], T[1, 3] - self.way.goal[1]))
         if distance > self.ctx.config.goal_tolerance_xy or abs(error) > self.ctx.config.goal_tolerance_yaw:
-            return Status.RUNNING
-        self.write(keys.RECEPTACLE_CLUSTER, self.cluster)
+            raise SkillFailure(f"not at the goal: {distance:.2f} m off, facing error {error:+.2f} rad")
+        self.write(keys.RECEPTACLE_CLUSTER, self.way.cluster)
         self.log("arrived", distance=distance, facing_error=error)
         return Status.SUCCESS
 

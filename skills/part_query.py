@@ -14,86 +14,121 @@ Reads: OBJECT_CLUSTER. Writes: PART_CLUSTER, GRASP_PLAN.
 from __future__ import annotations
 
 import threading
-from typing import Sequence
+from dataclasses import dataclass
+from typing import Any, Sequence
 
 import numpy as np
+import py_trees
 from py_trees.common import Status
 from pydantic import Field
 
 from perception.types import Cluster
 from skills import keys
-from skills.base import Skill, SkillFailure
-from skills.base_moves import BaseMove, ctx_planners
+from skills.actions import DriveTo, Perceive
+from skills.actions.flow import only_if
+from skills.base import Do, SkillFailure, SkillTree
 from skills.context import RobotContext
+from skills.planning import planners_for
 from skills.registry import register
 from skills.spec import SkillSpec, StepParams, Text, TextList
 
 PART_EPS = 0.01  # m, the paper's DBSCAN eps for parts
 APPROACHES = (None, np.array([0.0, 0.0, -1.0]))  # motion's choice, then top-down
 TILTS = (0.8, 0.5)  # rad below horizontal: then from the robot's side, pitched down
+#: Tolerance of the base's step to a grasp standoff, m.
+REPOSITION_TOLERANCE = 0.12
 
 
-class PartQuery(Skill):
-    """Locate `part` on the object (or use its centroid) and plan a reachable grasp."""
+@dataclass
+class _Found:
+    """What a grasp-planning job found: the part (None: not found), the plan, why it is not
+    reachable from here (None: it is)."""
 
-    reads = (keys.OBJECT_CLUSTER,)
-    writes = (keys.PART_CLUSTER, keys.GRASP_PLAN, keys.BASE_PATH)
-    uses_base = True
+    target: Cluster | None = None
+    plan: Any = None
+    unreachable: str | None = None
+
+
+class PartQuery(SkillTree):
+    """Locate `part` on the object (or use its centroid) and plan a reachable grasp.
+
+    Perceive (part query + grasp candidates, one job) -> only if no candidate is reachable from
+    here: Perceive (a base pose achieving the first one's approach) -> DriveTo -> Perceive (plan
+    again) -> commit the plan (or fail with why it is not reachable).
+    """
 
     def __init__(
         self, ctx: RobotContext, part: str | None = None, negatives: Sequence[str] = (), name: str = "PartQuery"
     ) -> None:
-        super().__init__(name, ctx)
         self.part = part
         self.negatives = list(negatives) or None
-
-    def on_start(self) -> None:
-        self._job = None
-        self._move: BaseMove | None = None
+        self.found = _Found()
         self.repositioned = False
-
-    def step(self) -> Status:
-        cluster: Cluster | None = self.read(keys.OBJECT_CLUSTER)
-        if cluster is None:
-            return self.fail("no object cluster on the blackboard: run search_object first")
-        if self._move is not None:
-            if not self._move.poll():
-                return Status.RUNNING
-            self._move, self._job, self.repositioned = None, None, True
-        if self._job is None:
-            self._job = self.start_job("part_query", self._work(cluster))
-        outcome = self.job_result(self._job)
-        if outcome is None:
-            return Status.RUNNING
-        target, plan, unreachable = outcome.value
-        if target is None:
-            return self.fail(f"part not found: {self.part!r} on {cluster.label!r}")
-        what = f"the {self.part}" if self.part else "the object"
-        if unreachable is not None:
-            if self.repositioned:
-                return self.fail(f"no reachable grasp on {what}: {unreachable}")
-            return self._reposition(plan, what, unreachable)
-        self.write(keys.PART_CLUSTER, target)
-        self.write(keys.GRASP_PLAN, plan)
-        self.log(
-            "grasp_planned",
-            part=self.part,
-            point=[float(v) for v in target.centroid],
-            approach=[float(v) for v in plan.approach],
+        self.reposition_goal: tuple[float, float, float] | None = None
+        reposition = py_trees.composites.Sequence(
+            "Reposition",
+            memory=True,
+            children=[
+                Perceive(ctx, self._standoff_job, on_result=self._standoff_found, name="GraspStandoff"),
+                DriveTo(
+                    ctx,
+                    lambda: self.reposition_goal,
+                    tolerance=REPOSITION_TOLERANCE,
+                    publish_path=True,
+                    name="DriveToGraspStandoff",
+                ),
+                Perceive(ctx, self._plan_job, on_result=self._planned, name="PlanGraspAgain"),
+            ],
         )
+        sequence = py_trees.composites.Sequence(
+            "QueryAndPlan",
+            memory=True,
+            children=[
+                Do("HaveObject", ctx, self._have_object),
+                Perceive(ctx, self._plan_job, on_result=self._planned, name="PlanGrasp"),
+                only_if(lambda: self.found.unreachable is not None, reposition, name="IfUnreachable"),
+                Do("CommitGrasp", ctx, self._commit),
+            ],
+        )
+        super().__init__(
+            name,
+            ctx,
+            sequence,
+            reads=(keys.OBJECT_CLUSTER,),
+            writes=(keys.PART_CLUSTER, keys.GRASP_PLAN, keys.BASE_PATH),
+            uses_base=True,
+            on_start=self._reset,
+        )
+
+    def _reset(self) -> None:
+        self.found, self.repositioned, self.reposition_goal = _Found(), False, None
+
+    def _cluster(self) -> Cluster:
+        cluster = self.read(keys.OBJECT_CLUSTER)
+        if cluster is None:
+            raise SkillFailure("no object cluster on the blackboard: run search_object first")
+        return cluster
+
+    def _have_object(self) -> Status:
+        self._cluster()
         return Status.SUCCESS
 
-    def _work(self, cluster: Cluster):
-        perception, planners = self.ctx.perception, ctx_planners(self.ctx)
+    def _what(self) -> str:
+        return f"the {self.part}" if self.part else "the object"
+
+    def _plan_job(self) -> Any:
+        """The job: part query, then the grasp candidates in order; the first reachable wins."""
+        cluster = self._cluster()
+        perception, planners = self.ctx.perception, planners_for(self.ctx)
         part, negatives = self.part, self.negatives
         T_map_base, q0 = self.ctx.T_map_base(), self.ctx.arm.q()
 
-        def work(cancel: threading.Event):
+        def work(cancel: threading.Event) -> _Found:
             target = cluster
             if part:
                 parts = perception.query_part(cluster, part, negatives, eps=PART_EPS)
                 if not parts:
-                    return None, None, None
+                    return _Found()
                 target = parts[0]
             # the approach the geometry prefers (onto the part from outside the object), then
             # straight down (a tool lying on a bench cannot be pushed onto sideways)
@@ -115,25 +150,53 @@ class PartQuery(Skill):
                     unreachable=unreachable,
                 )
                 if unreachable is None:
-                    return target, plan, None
+                    return _Found(target, plan, None)
                 first, why = first or plan, why or unreachable
             if first is None:
                 raise SkillFailure(f"no grasp on {'the ' + part if part else 'the object'}: {why}")
-            return target, first, why
+            return _Found(target, first, why)
 
         return work
 
-    def _reposition(self, plan, what: str, why: str) -> Status:
-        xy = self.ctx.T_map_base()[:2, 3]
-        grid = self.ctx.perception.grid(None)
-        goal = ctx_planners(self.ctx).grasp_standoff(
-            grid, plan, (float(xy[0]), float(xy[1])), self.ctx.config.object_standoff, None
-        )
+    def _planned(self, found: _Found) -> Status:
+        if found.target is None:
+            raise SkillFailure(f"part not found: {self.part!r} on {self._cluster().label!r}")
+        self.found = found
+        return Status.SUCCESS
+
+    def _standoff_job(self) -> Any:
+        """The job: a base pose from which the arm achieves the first candidate's approach."""
+        grid_of, planners = self.ctx.perception.grid, planners_for(self.ctx)
+        xy, plan, standoff = self.ctx.T_map_base()[:2, 3], self.found.plan, self.ctx.config.object_standoff
+
+        def work(cancel: threading.Event) -> Any:
+            return planners.grasp_standoff(grid_of(None), plan, (float(xy[0]), float(xy[1])), standoff, None)
+
+        return work
+
+    def _standoff_found(self, goal: Any) -> Status:
+        why = self.found.unreachable
         if goal is None:
-            return self.fail(f"no reachable grasp on {what}: {why}; no base pose achieves its approach")
+            raise SkillFailure(f"no reachable grasp on {self._what()}: {why}; no base pose achieves its approach")
         self.log("grasp_reposition", reason=why, goal=[float(goal.x), float(goal.y), float(goal.yaw)])
-        self._move = BaseMove(self, (goal.x, goal.y, goal.yaw), None, tolerance=0.12)
-        return Status.RUNNING
+        self.reposition_goal = (goal.x, goal.y, goal.yaw)
+        self.repositioned = True
+        return Status.SUCCESS
+
+    def _commit(self) -> Status:
+        found = self.found
+        if found.unreachable is not None:
+            raise SkillFailure(f"no reachable grasp on {self._what()}: {found.unreachable}")
+        assert found.target is not None
+        self.write(keys.PART_CLUSTER, found.target)
+        self.write(keys.GRASP_PLAN, found.plan)
+        self.log(
+            "grasp_planned",
+            part=self.part,
+            point=[float(v) for v in found.target.centroid],
+            approach=[float(v) for v in found.plan.approach],
+        )
+        return Status.SUCCESS
 
 
 # -- the mission step ---------------------------------------------------------------------------

@@ -24,7 +24,8 @@ from py_trees.common import Status
 
 from drivers.transforms import yaw_of
 from perception.types import PerceptionError, SemanticGrid
-from skills.base import Skill
+from skills.actions.turn_to import TurnTo
+from skills.base import Skill, SkillTree
 from skills.context import RobotContext
 
 UNRECOVERABLE_PREFIXES = (
@@ -212,35 +213,16 @@ class BackUp(Skill):
         return Status.RUNNING
 
 
-class LookAround(Skill):
-    """Turn in place by `angle` rad (sign gives the direction), integrating head frames."""
-
-    uses_base = True
+class LookAround(SkillTree):
+    """Turn in place by `angle` rad (sign gives the direction) at `rate` rad/s, integrating
+    head frames: a `TurnTo` by the angle, failing after 3x the time it should take, plus 1 s."""
 
     def __init__(self, ctx: RobotContext, angle: float = 1.0, rate: float = 0.5, name: str = "LookAround") -> None:
-        super().__init__(name, ctx)
         if rate <= 0 or angle == 0:
             raise ValueError(f"{name}: angle must be non-zero and rate > 0, got {angle}, {rate}")
         self.angle = angle
         self.rate = rate
-
-    def on_start(self) -> None:
-        self._turned = 0.0
-        self._last_yaw = yaw_of(self.ctx.T_map_base())
-        self._last_frame = -float("inf")
-
-    def step(self) -> Status:
-        yaw = yaw_of(self.ctx.T_map_base())
-        self._turned += math.remainder(yaw - self._last_yaw, math.tau)
-        self._last_yaw = yaw
-        now = self.ctx.clock.now()
-        if now - self._last_frame >= self.ctx.config.head_frame_period:
-            self._last_frame = now
-            self.integrate(self.ctx.head_camera.capture())
-        if abs(self._turned) >= abs(self.angle):
-            self.ctx.base.stop()
-            return Status.SUCCESS
-        if self.elapsed() > 3.0 * abs(self.angle) / self.rate + 1.0:
-            return self.fail(f"could not turn: {self._turned:.2f} of {self.angle:.2f} rad")
-        self.ctx.base.set_velocity(0.0, 0.0, math.copysign(self.rate, self.angle))
-        return Status.RUNNING
+        turn = TurnTo(
+            ctx, by=angle, max_rate=rate, look=True, timeout=lambda a: 3.0 * a / rate + 1.0, name=f"{name}:Turn"
+        )
+        super().__init__(name, ctx, turn, uses_base=True)

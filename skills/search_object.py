@@ -35,9 +35,11 @@ from __future__ import annotations
 
 import math
 import threading
-from typing import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Sequence
 
 import numpy as np
+import py_trees
 from numpy.typing import NDArray
 from py_trees.common import Status
 from pydantic import Field
@@ -45,10 +47,11 @@ from pydantic import Field
 from drivers.transforms import yaw_of
 from perception.types import Cluster
 from skills import keys
-from skills.arm_moves import ArmMove
-from skills.base import Skill, SkillFailure
-from skills.base_moves import BaseMove, ctx_planners
+from skills.actions import ArmTo, DriveTo, Look, LookAt, Perceive, TurnTo
+from skills.actions.flow import Again, Choose, OnFailure, only_if
+from skills.base import Do, SkillFailure, SkillTree
 from skills.context import RobotContext
+from skills.planning import planners_for
 from skills.registry import register
 from skills.spec import SkillSpec, StepParams, Text, TextList
 
@@ -207,13 +210,43 @@ def _cluster_of(points: NDArray, label: str, score: float) -> Cluster:
     return Cluster(points.mean(axis=0), hi - lo, lo, hi, len(points), score, label, points)
 
 
-class SearchObject(Skill):
-    """Locate `object_text` on or near the receptacle, looking closer and around before giving up."""
+@dataclass
+class _Search:
+    """What SearchObject knows in this run, and what it does next (`mode`)."""
 
-    reads = (keys.RECEPTACLE_CLUSTER,)
-    writes = (keys.OBJECT_CLUSTER,)
-    uses_base = True
-    uses_arm = True
+    receptacle: Cluster | None = None
+    receptacle_seed: Cluster | None = None  # merged from afresh at every look, never grown
+    viewpoints: list[tuple[str, float]] = field(default_factory=list)
+    start_yaw: float = 0.0
+    object: Cluster | None = None
+    looked_from: list[str] = field(default_factory=list)
+    hints_visited: list[NDArray] = field(default_factory=list)
+    approaches: int = 0
+    nudge_blocked: bool = False
+    nudge_from: NDArray | None = None
+    last_clusters: list[Cluster] = field(default_factory=list)
+    unreachable: Cluster | None = None
+    #: the next thing to do: "look", "turn", "hint", "raise", "approach", "nudge", "judge"
+    mode: str = "look"
+    turn_yaw: float = 0.0
+    move_goal: tuple[float, float, float] | None = None
+    move_tolerance: float = 0.12
+    raise_views: list[LookAt] = field(default_factory=list)
+    raised: bool = False
+    done: bool = False
+
+
+class SearchObject(SkillTree):
+    """Locate `object_text` on or near the receptacle, looking closer and around before giving up.
+
+    Perceive (re-locate the receptacle; face it?) -> again until found: one of
+    look: Look (head, `LOOK_FRAMES`) -> Perceive (decide) | turn: TurnTo |
+    hint: DriveTo (the hint's standoff) | raise: ArmTo (wrist camera over the receptacle) ->
+    Look (wrist) -> Perceive (decide) | approach: DriveTo (the object's standoff) -> Look ->
+    Perceive (judge the reach) | nudge: creep towards the object | judge: Look -> Perceive.
+    Every decision (locate, query, grid, IK, standoff search) runs as a job; the decision says
+    what comes next, fails with the reason, or has found the object.
+    """
 
     def __init__(
         self,
@@ -225,7 +258,6 @@ class SearchObject(Skill):
         raise_camera: bool = True,
         approach: bool = True,
     ) -> None:
-        super().__init__(name, ctx)
         if not object_text:
             raise ValueError(f"{name}: object text is required")
         self.object_text = object_text
@@ -233,76 +265,174 @@ class SearchObject(Skill):
         self.negatives = list(negatives) or None
         self.raise_camera = raise_camera
         self.approach = approach
+        self.search = _Search()
 
-    def on_start(self) -> None:
-        self.receptacle: Cluster | None = self.read(keys.RECEPTACLE_CLUSTER)
-        self._receptacle_seed = self.receptacle  # merged from afresh at every look, never grown
+        def head_look(n: str) -> Look:
+            return Look(ctx, frames=LOOK_FRAMES, name=n)
+
+        def decide(n: str, fn) -> Perceive:
+            return Perceive(ctx, lambda: self._job(fn), on_result=self._decided, name=n)
+
+        def drive(n: str, why: str) -> OnFailure:
+            goal = DriveTo(
+                ctx, lambda: self.search.move_goal, None, tolerance=lambda: self.search.move_tolerance, name=n
+            )
+            return OnFailure(goal, lambda reason: self._move_stopped(why, reason), name=f"{n}OrStop")
+
+        def back_to_look(n: str) -> Do:
+            return Do(n, ctx, self._back_to_look)
+
+        raise_camera_views = OnFailure(
+            py_trees.composites.Sequence(
+                "Raise",
+                memory=True,
+                children=[
+                    ArmTo(ctx, lambda: self.search.raise_views, what="raise_camera", name="RaiseCamera"),
+                    Do("Raised", ctx, self._raised),
+                ],
+            ),
+            self._raise_skipped,
+            name="RaiseCameraOrSkip",
+        )
+        branches = {
+            "look": py_trees.composites.Sequence(
+                "LookHere", memory=True, children=[head_look("LookHead"), decide("DecideAfterLook", self._after_look)]
+            ),
+            "turn": py_trees.composites.Sequence(
+                "Turn",
+                memory=True,
+                children=[
+                    TurnTo(ctx, yaw=lambda: self.search.turn_yaw, name="TurnToViewpoint"),
+                    back_to_look("ThenLook"),
+                ],
+            ),
+            "hint": py_trees.composites.Sequence(
+                "CloserLook", memory=True, children=[drive("DriveToHint", "hint"), back_to_look("ThenLookAtHint")]
+            ),
+            "raise": py_trees.composites.Sequence(
+                "RaisedCamera",
+                memory=True,
+                children=[
+                    raise_camera_views,
+                    only_if(lambda: self.search.raised, Look(ctx, camera="wrist", name="LookWrist"), name="IfRaised"),
+                    decide("DecideAfterRaise", self._after_raise),
+                ],
+            ),
+            "approach": py_trees.composites.Sequence(
+                "Approach",
+                memory=True,
+                children=[
+                    drive("DriveToObject", "approach"),
+                    head_look("LookNearer"),
+                    decide("JudgeReach", self._after_approach),
+                ],
+            ),
+            "nudge": Do("Creep", ctx, self._creep, uses_base=True),
+            "judge": py_trees.composites.Sequence(
+                "LookAgain",
+                memory=True,
+                children=[head_look("LookAfterCreep"), decide("JudgeReachAgain", self._after_approach)],
+            ),
+        }
+        loop = Again(
+            Choose("Next", lambda: self.search.mode, branches),
+            when=lambda status: status == Status.SUCCESS and not self.search.done,
+            name="UntilFound",
+        )
+        sequence = py_trees.composites.Sequence(
+            "Search", memory=True, children=[decide("FaceReceptacle?", self._face_check), loop]
+        )
+        super().__init__(
+            name,
+            ctx,
+            sequence,
+            reads=(keys.RECEPTACLE_CLUSTER,),
+            writes=(keys.OBJECT_CLUSTER,),
+            uses_base=True,
+            uses_arm=True,
+            on_start=self._reset,
+        )
+
+    def _reset(self) -> None:
+        receptacle = self.read(keys.RECEPTACLE_CLUSTER)
         offsets = np.cumsum(self.ctx.config.look_around_yaws) if self.ctx.config.look_around_yaws else []
-        self.viewpoints: list[tuple[str, float]] = [("turn", float(o)) for o in offsets]
+        viewpoints: list[tuple[str, float]] = [("turn", float(o)) for o in offsets]
         if self.raise_camera and self.ctx.wrist_camera is not None:
-            self.viewpoints.append(("raise", 0.0))
-        self._start_yaw = yaw_of(self.ctx.T_map_base())
-        self.phase = "look"
-        self._frames = 0
-        self._turn_target = 0.0
-        self._arm: ArmMove | None = None
-        self._move: BaseMove | None = None
-        self.object: Cluster | None = None
-        self.looked_from: list[str] = []
-        self.hints_visited: list[NDArray] = []
-        self.approaches = 0
-        self._nudge_blocked = False
-        self._last_clusters: list[Cluster] = []
-        self._faced = False
-        self.unreachable: Cluster | None = None
+            viewpoints.append(("raise", 0.0))
+        self.search = _Search(
+            receptacle=receptacle,
+            receptacle_seed=receptacle,
+            viewpoints=viewpoints,
+            start_yaw=yaw_of(self.ctx.T_map_base()),
+        )
 
-    # -- the state machine ---------------------------------------------------------------------
-    def step(self) -> Status:
-        if self.phase == "look":
-            return self._look_step()
-        if self.phase == "turn":
-            return self._turn()
-        if self.phase == "hint":
-            return self._hint_move()
-        if self.phase == "approach":
-            return self._approach()
-        if self.phase == "nudge":
-            return self._nudge()
-        return self._raise()
+    # -- read-only views for reports and tests --------------------------------------------------
+    @property
+    def looked_from(self) -> list[str]:
+        """The viewpoints looked from after the first, in order ("turn +0.60", "raise", ...)."""
+        return self.search.looked_from
 
-    def _look_step(self) -> Status:
-        if not self._faced:
-            # a retried search may start turned away (a recovery looked elsewhere): face first
-            self._faced = True
-            self._refresh_receptacle()
-            offset = self._facing_offset()
-            if offset is not None and abs(offset) > FACING_TOLERANCE:
-                self.looked_from.append("face receptacle")
-                return self._start_turn(self._receptacle_bearing())
-        if not self._frames_gathered():
-            return Status.RUNNING
-        found = self._look(None)
-        if found:
-            chosen = self._found(found)
-            if chosen is not None:
-                return chosen
-        hint = self._hint()
-        if hint is not None:
-            return hint
-        return self._next_viewpoint()
+    @property
+    def receptacle(self) -> Cluster | None:
+        """The receptacle's merged footprint as last re-located."""
+        return self.search.receptacle
+
+    @property
+    def object(self) -> Cluster | None:
+        return self.search.object
+
+    # -- the decisions: each runs as a job on the base pose when it started --------------------
+    def _job(self, decide) -> Any:
+        T_map_base = self.ctx.T_map_base()
+
+        def work(cancel: threading.Event) -> None:
+            decide(T_map_base)
+
+        return work
+
+    def _decided(self, _: Any) -> Status:
+        if self.search.done or self.search.mode in ("approach", "hint"):
+            self.ctx.base.stop()  # looked and chose: stand still while deciding where to go
+        return Status.SUCCESS
+
+    def _face_check(self, T: NDArray[np.float64]) -> None:
+        """A retried search may start turned away (a recovery looked elsewhere): face first."""
+        self._refresh_receptacle()
+        offset = self._facing_offset(T)
+        if offset is not None and abs(offset) > FACING_TOLERANCE:
+            self.search.looked_from.append("face receptacle")
+            self._turn_to(self._receptacle_bearing(T))
+        else:
+            self.search.mode = "look"
+
+    def _after_look(self, T: NDArray[np.float64]) -> None:
+        found = self._look_objects()
+        if found and self._found(found, T):
+            return
+        if self._hint(T):
+            return
+        self._next_viewpoint(T)
+
+    def _after_raise(self, T: NDArray[np.float64]) -> None:
+        if self.search.raised:
+            found = self._look_objects()
+            if found and self._found(found, T):
+                return
+        self._next_viewpoint(T)
 
     # -- perception ----------------------------------------------------------------------------
     def _refresh_receptacle(self) -> None:
         """Re-locate the receptacle on the current map and merge its fragments (see module doc)."""
         if not self.within:
             return
+        state = self.search
         clusters = self.ctx.perception.locate(self.within, None)  # type: ignore[arg-type]
         good = [c for c in clusters if c.score >= self.ctx.config.min_cluster_score]
-        merged = receptacle_footprint(self._receptacle_seed, good)
+        merged = receptacle_footprint(state.receptacle_seed, good)
         if merged is None:
             return
-        before = self.receptacle
-        self.receptacle = merged
+        before = state.receptacle
+        state.receptacle = merged
         if before is None or not (
             np.allclose(before.lower, merged.lower, atol=0.05) and np.allclose(before.upper, merged.upper, atol=0.05)
         ):
@@ -313,59 +443,52 @@ class SearchObject(Skill):
                 upper=[float(v) for v in merged.upper],
             )
 
-    def _look(self, camera, wrist: bool = False) -> list[Cluster]:
-        """Integrate a frame from `camera` (None: the frames are already in), locate the object:
-        its passing clusters over the receptacle, best first."""
-        if camera is not None:
-            frame = camera.capture()
-            if wrist:
-                from skills.wrist_multiview import without_gripper
-
-                frame = without_gripper(frame, self.ctx.config.wrist_self_depth)
-            self.integrate(frame)
+    def _look_objects(self) -> list[Cluster]:
+        """Locate the object on the map as it is (the Look before integrated the frames): its
+        passing clusters over the receptacle, best first."""
         self._refresh_receptacle()
         clusters = self.ctx.perception.locate(self.object_text, self.negatives)
-        self._last_clusters = list(clusters)
+        self.search.last_clusters = list(clusters)
         radius = self.ctx.config.search_radius
         return [
             c
             for c in clusters
-            if c.score >= self.ctx.config.min_cluster_score and near_receptacle(c, self.receptacle, radius)
+            if c.score >= self.ctx.config.min_cluster_score and near_receptacle(c, self.search.receptacle, radius)
         ]
 
     # -- a closer look at a weak hint ----------------------------------------------------------
-    def _hint(self) -> Status | None:
-        """Start stepping to a standoff for the strongest weak hint not yet visited (None if
-        there is none, no hint looks are left, or no standoff can be found)."""
-        if len(self.hints_visited) >= MAX_HINTS or self.receptacle is None:
-            return None
-        if any(kind == "turn" for kind, _ in self.viewpoints):
-            return None  # turning costs less than a walk: the hint waits for the turns
+    def _hint(self, T_map_base: NDArray[np.float64]) -> bool:
+        """Step to a standoff for the strongest weak hint not yet visited (False if there is
+        none, no hint looks are left, or no standoff can be found)."""
+        state = self.search
+        if len(state.hints_visited) >= MAX_HINTS or state.receptacle is None:
+            return False
+        if any(kind == "turn" for kind, _ in state.viewpoints):
+            return False  # turning costs less than a walk: the hint waits for the turns
         result = self.ctx.perception.query([self.object_text], self.negatives)
         points, scores = np.asarray(result.points), np.asarray(result.scores)
-        known = [np.asarray(c.centroid) for c in self._last_clusters if c.score >= self.ctx.config.min_cluster_score]
+        known = [np.asarray(c.centroid) for c in state.last_clusters if c.score >= self.ctx.config.min_cluster_score]
         for spot, clear in [
-            *((h, HINT_SEPARATION) for h in self.hints_visited),
+            *((h, HINT_SEPARATION) for h in state.hints_visited),
             *((k, KNOWN_CLEARANCE) for k in known),
         ]:
             far = np.linalg.norm(points - spot, axis=1) > clear
             points, scores = points[far], scores[far]
-        hint = hint_points(points, scores, self.receptacle, self.ctx.config.search_radius)
+        hint = hint_points(points, scores, state.receptacle, self.ctx.config.search_radius)
         if hint is None:
-            return None
+            return False
         centre = hint.mean(axis=0)
-        self.hints_visited.append(centre)
-        planners = ctx_planners(self.ctx)
-        T_map_base = self.ctx.T_map_base()
+        state.hints_visited.append(centre)
+        planners = planners_for(self.ctx)
         if planners.reachable(T_map_base, centre):
-            return None  # as close as the base gets: the other viewpoints look from here
+            return False  # as close as the base gets: the other viewpoints look from here
         xy = T_map_base[:2, 3]
         grid = self.ctx.perception.grid(None)
         spot = _cluster_of(hint, self.object_text, HINT_SCORE)
         goal = planners.standoff_pose(grid, spot, (float(xy[0]), float(xy[1])), self.ctx.config.object_standoff, None)
         if goal is None:
-            return None
-        self.looked_from.append(f"hint ({centre[0]:.2f}, {centre[1]:.2f})")
+            return False
+        state.looked_from.append(f"hint ({centre[0]:.2f}, {centre[1]:.2f})")
         self.log(
             "search_hint",
             text=self.object_text,
@@ -373,39 +496,31 @@ class SearchObject(Skill):
             n_points=int(len(hint)),
             goal=[float(goal.x), float(goal.y), float(goal.yaw)],
         )
-        self._move = BaseMove(self, (goal.x, goal.y, goal.yaw), None, tolerance=0.12)
-        self.phase = "hint"
-        return Status.RUNNING
-
-    def _hint_move(self) -> Status:
-        assert self._move is not None
-        try:
-            if not self._move.poll():
-                return Status.RUNNING
-        except SkillFailure as error:  # the spot cannot be reached: look from here on
-            self.log("viewpoint_skipped", reason=f"hint: {error}")
-        self._move = None
-        self._faced = True  # the standoff faces the hint, which is on the receptacle
-        self.phase = "look"
-        return Status.RUNNING
-
-    def _frames_gathered(self) -> bool:
-        """Integrate one head frame this tick; True once `LOOK_FRAMES` are in (the count restarts)."""
-        self.integrate(self.ctx.head_camera.capture())
-        self._frames += 1
-        if self._frames < LOOK_FRAMES:
-            return False
-        self._frames = 0
+        self._move_to((goal.x, goal.y, goal.yaw), 0.12, "hint")
         return True
 
+    def _move_to(self, goal: tuple[float, float, float], tolerance: float, mode: str) -> None:
+        self.search.move_goal = (float(goal[0]), float(goal[1]), float(goal[2]))
+        self.search.move_tolerance = tolerance
+        self.search.mode = mode
+
+    def _move_stopped(self, why: str, reason: str) -> None:
+        """A move that cannot be finished: look (hint) or judge the reach (approach) from here."""
+        if why == "hint":
+            self.log("viewpoint_skipped", reason=f"hint: {reason}")
+        else:
+            self.log("approach_stopped", reason=reason)
+
+    def _back_to_look(self) -> Status:
+        self.search.mode = "look"
+        return Status.SUCCESS
+
     # -- found: step closer if out of reach ----------------------------------------------------
-    def _found(self, candidates: list[Cluster]) -> Status | None:
+    def _found(self, candidates: list[Cluster], T_map_base: NDArray[np.float64]) -> bool:
         """Take the best candidate the arm reaches from here; else step to a standoff from which
-        one of them is within reach (best first, `MAX_CANDIDATES` tried). None when none is
+        one of them is within reach (best first, `MAX_CANDIDATES` tried). False when none is
         reachable from anywhere free: the search goes on (another instance may turn up) and
         fails at the end with the reason."""
-        self.ctx.base.stop()
-        T_map_base = self.ctx.T_map_base()
         if not self.approach:
             return self._success(candidates[0])
         candidates = instances(candidates, self.ctx.config.same_object_radius)
@@ -413,24 +528,25 @@ class SearchObject(Skill):
             if self._in_reach(T_map_base, cluster):
                 return self._success(cluster)
         for cluster in candidates[:MAX_CANDIDATES]:
-            goal = self._standoff_for(cluster)
+            goal = self._standoff_for(cluster, T_map_base)
             if goal is not None:
                 self.write(keys.OBJECT_CLUSTER, cluster)
                 self.log(
                     "object_found",
                     text=self.object_text,
                     centroid=[float(v) for v in cluster.centroid],
-                    views=self.looked_from,
+                    views=self.search.looked_from,
                 )
-                return self._start_approach(cluster, goal)
-        self.unreachable = candidates[0]
+                self._start_approach(cluster, goal)
+                return True
+        self.search.unreachable = candidates[0]
         self.log(
             "object_unreachable",
             text=self.object_text,
             centroid=[float(v) for v in candidates[0].centroid],
             candidates=len(candidates),
         )
-        return None
+        return False
 
     def _in_reach(self, T_map_base: NDArray[np.float64], cluster: Cluster) -> bool:
         """Does the arm reach past `cluster`'s centroid by `REACH_MARGIN` (horizontally, away
@@ -442,21 +558,24 @@ class SearchObject(Skill):
         beyond = c.copy()
         if n > 1e-6:
             beyond[:2] += away / n * REACH_MARGIN
-        return bool(ctx_planners(self.ctx).reachable(T_map_base, beyond))
+        return bool(planners_for(self.ctx).reachable(T_map_base, beyond))
 
-    def _success(self, cluster: Cluster) -> Status:
+    def _success(self, cluster: Cluster) -> bool:
         self.write(keys.OBJECT_CLUSTER, cluster)
         self.log(
-            "object_found", text=self.object_text, centroid=[float(v) for v in cluster.centroid], views=self.looked_from
+            "object_found",
+            text=self.object_text,
+            centroid=[float(v) for v in cluster.centroid],
+            views=self.search.looked_from,
         )
-        return Status.SUCCESS
+        self.search.done = True
+        return True
 
-    def _standoff_for(self, cluster: Cluster):
+    def _standoff_for(self, cluster: Cluster, T_map_base: NDArray[np.float64]) -> Any:
         """A base goal from which the arm reaches `cluster`'s centroid, directly or after the
         creeps (None if motion finds no such pose: its fallback, a pose merely facing the
         object from wherever is free, is not taken)."""
-        planners = ctx_planners(self.ctx)
-        T_map_base = self.ctx.T_map_base()
+        planners = planners_for(self.ctx)
         xy = T_map_base[:2, 3]
         grid = self.ctx.perception.grid(None)
         goal = planners.standoff_pose(
@@ -484,39 +603,30 @@ class SearchObject(Skill):
         )
         return None
 
-    def _start_approach(self, cluster: Cluster, goal, kind: str = "standoff") -> Status:
+    def _start_approach(self, cluster: Cluster, goal: Any, kind: str = "standoff") -> None:
         """Step to `goal`, a standoff for `cluster` (out of the arm's reach from here)."""
-        self.object = cluster
-        self.approaches += 1
+        state = self.search
+        state.object = cluster
+        state.approaches += 1
         self.log(
-            "object_approach", goal=[float(goal.x), float(goal.y), float(goal.yaw)], attempt=self.approaches, kind=kind
+            "object_approach", goal=[float(goal.x), float(goal.y), float(goal.yaw)], attempt=state.approaches, kind=kind
         )
-        self._move = BaseMove(self, (goal.x, goal.y, goal.yaw), None, tolerance=0.12 if kind == "standoff" else 0.05)
-        self._frames = 0
-        self.phase = "approach"
-        return Status.RUNNING
+        self._move_to((goal.x, goal.y, goal.yaw), 0.12 if kind == "standoff" else 0.05, "approach")
 
-    def _approach(self) -> Status:
-        assert self.object is not None
-        if self._move is not None:
-            try:
-                if not self._move.poll():
-                    return Status.RUNNING
-            except SkillFailure as error:  # blocked or stopped short: judge the reach from here
-                self.log("approach_stopped", reason=str(error))
-            self._move = None
-        # Look again from here before judging the reach: the object's cluster gains the nearer,
-        # denser view (a few far points can put its centroid decimetres off). Keep the cluster
-        # of the object approached (nearest its centroid), not whatever now ranks first: a new
-        # false positive must not redirect the arm skills to a spot the base did not approach.
-        if not self._frames_gathered():
-            return Status.RUNNING
-        found = self._look(None)
-        same = self._same_object(self.object)
+    def _after_approach(self, T_map_base: NDArray[np.float64]) -> None:
+        """Judge the reach from where the approach (or a creep) left the base."""
+        state = self.search
+        assert state.object is not None
+        # The frames were integrated from here: the object's cluster gains the nearer, denser
+        # view (a few far points can put its centroid decimetres off). Keep the cluster of the
+        # object approached (nearest its centroid), not whatever now ranks first: a new false
+        # positive must not redirect the arm skills to a spot the base did not approach.
+        found = self._look_objects()
+        same = self._same_object(state.object)
         if same is not None:
-            self.object = same
+            state.object = same
             self.write(keys.OBJECT_CLUSTER, same)
-        if float(self.object.extent[2]) < INSTANCE_MIN_HEIGHT:
+        if float(state.object.extent[2]) < INSTANCE_MIN_HEIGHT:
             # What was approached lies flat on the top (a patch answering the query from afar);
             # from nearer, an instance that stands up is the object.
             standing = [
@@ -531,44 +641,47 @@ class SearchObject(Skill):
                     reason="the approached cluster is flat",
                     centroid=[float(v) for v in standing[0].centroid],
                 )
-                self.object = standing[0]
-                self.write(keys.OBJECT_CLUSTER, self.object)
-        planners, T_map_base = ctx_planners(self.ctx), self.ctx.T_map_base()
-        if self._in_reach(T_map_base, self.object):
-            return Status.SUCCESS
+                state.object = standing[0]
+                self.write(keys.OBJECT_CLUSTER, state.object)
+        planners = planners_for(self.ctx)
+        if self._in_reach(T_map_base, state.object):
+            state.done = True
+            return
         for cluster in found[:MAX_CANDIDATES]:  # another instance in reach from here will do
             if self._in_reach(T_map_base, cluster):
-                return self._success(cluster)
-        if self.approaches < MAX_APPROACHES and not self._nudge_blocked:
+                self._success(cluster)
+                return
+        if state.approaches < MAX_APPROACHES and not state.nudge_blocked:
             # the standoff was chosen at the edge of the arm's reach and the base stopped within
             # its tolerance of it: step the shortfall straight towards the object
-            self.approaches += 1
-            self._nudge_from = T_map_base[:2, 3].copy()
-            self.log("object_approach", attempt=self.approaches, kind="nudge", distance=NUDGE)
-            self.phase = "nudge"
-            return Status.RUNNING
-        if planners.reachable(T_map_base, self.object.centroid):
-            return Status.SUCCESS  # without the margin, as close as the base gets: the grasp decides
-        return self.fail(
-            f"{self.object_text!r} still out of the arm's reach after approaching it {self.approaches} times"
+            state.approaches += 1
+            state.nudge_from = T_map_base[:2, 3].copy()
+            self.log("object_approach", attempt=state.approaches, kind="nudge", distance=NUDGE)
+            state.mode = "nudge"
+            return
+        if planners.reachable(T_map_base, state.object.centroid):
+            state.done = True  # without the margin, as close as the base gets: the grasp decides
+            return
+        raise SkillFailure(
+            f"{self.object_text!r} still out of the arm's reach after approaching it {state.approaches} times"
         )
 
-    def _nudge(self) -> Status:
+    def _creep(self) -> Status:
         """Creep `NUDGE` m towards the object (turning to face it), stopping early where the map
         has anything within `NUDGE_CLEARANCE` of the body's front; then look and judge again."""
-        assert self.object is not None
+        state = self.search
+        assert state.object is not None and state.nudge_from is not None
         T = self.ctx.T_map_base()
         xy = T[:2, 3]
-        toward = np.asarray(self.object.centroid[:2], dtype=np.float64) - xy
+        toward = np.asarray(state.object.centroid[:2], dtype=np.float64) - xy
         heading = math.remainder(math.atan2(toward[1], toward[0]) - yaw_of(T), math.tau)
-        moved = float(np.linalg.norm(xy - self._nudge_from))
+        moved = float(np.linalg.norm(xy - state.nudge_from))
         blocked = self._front_blocked(T)
         if moved >= NUDGE or blocked:
-            self._nudge_blocked = blocked
+            state.nudge_blocked = blocked
             self.ctx.base.stop()
-            self._frames = 0
-            self.phase = "approach"
-            return Status.RUNNING
+            state.mode = "judge"
+            return Status.SUCCESS
         wz = float(np.clip(1.5 * heading, -0.4, 0.4))
         self.ctx.base.set_velocity(NUDGE_SPEED if abs(heading) < 0.3 else 0.0, 0.0, wz)
         return Status.RUNNING
@@ -588,7 +701,7 @@ class SearchObject(Skill):
         `same_object_radius` m (None if perception no longer has it there)."""
         cfg = self.ctx.config
         best, best_d = None, cfg.same_object_radius
-        for cluster in self._last_clusters:
+        for cluster in self.search.last_clusters:
             if cluster.score < cfg.min_cluster_score:
                 continue
             d = float(np.linalg.norm(np.asarray(cluster.centroid) - np.asarray(approached.centroid)))
@@ -596,64 +709,60 @@ class SearchObject(Skill):
                 best, best_d = cluster, d
         return best
 
-    # -- turns ---------------------------------------------------------------------------------
-    def _receptacle_bearing(self) -> float:
-        """Yaw (rad, map) from the base to the receptacle footprint's centre; the search's starting yaw
-        when there is no receptacle."""
-        if self.receptacle is None:
-            return self._start_yaw
-        xy = self.ctx.T_map_base()[:2, 3]
-        c = (np.asarray(self.receptacle.lower) + np.asarray(self.receptacle.upper)) / 2.0  # footprint centre
+    # -- viewpoints ----------------------------------------------------------------------------
+    def _receptacle_bearing(self, T_map_base: NDArray[np.float64]) -> float:
+        """Yaw (rad, map) from the base to the receptacle footprint's centre; the search's
+        starting yaw when there is no receptacle."""
+        receptacle = self.search.receptacle
+        if receptacle is None:
+            return self.search.start_yaw
+        xy = T_map_base[:2, 3]
+        c = (np.asarray(receptacle.lower) + np.asarray(receptacle.upper)) / 2.0  # footprint centre
         return float(math.atan2(c[1] - xy[1], c[0] - xy[0]))
 
-    def _facing_offset(self) -> float | None:
-        if self.receptacle is None:
+    def _facing_offset(self, T_map_base: NDArray[np.float64]) -> float | None:
+        if self.search.receptacle is None:
             return None
-        return math.remainder(self._receptacle_bearing() - yaw_of(self.ctx.T_map_base()), math.tau)
+        return math.remainder(self._receptacle_bearing(T_map_base) - yaw_of(T_map_base), math.tau)
 
-    def _next_viewpoint(self) -> Status:
-        if not self.viewpoints:
+    def _turn_to(self, yaw: float) -> None:
+        self.search.turn_yaw = math.remainder(yaw, math.tau)
+        self.search.mode = "turn"
+
+    def _next_viewpoint(self, T_map_base: NDArray[np.float64]) -> None:
+        state = self.search
+        if not state.viewpoints:
             where = f" on/near {self.within!r}" if self.within else ""
-            if self.unreachable is not None:
-                c = self.unreachable.centroid
-                return self.fail(
+            if state.unreachable is not None:
+                c = state.unreachable.centroid
+                raise SkillFailure(
                     f"{self.object_text!r} found at ({c[0]:.2f}, {c[1]:.2f}, {c[2]:.2f}){where} but no free "
                     f"base pose has it within the arm's reach"
                 )
-            return self.fail(
-                f"object not found: {self.object_text!r}{where} (looked from {len(self.looked_from) + 1} viewpoints)"
+            raise SkillFailure(
+                f"object not found: {self.object_text!r}{where} (looked from {len(state.looked_from) + 1} viewpoints)"
             )
-        kind, offset = self.viewpoints.pop(0)
-        self.looked_from.append(kind if kind == "raise" else f"turn {offset:+.2f}")
+        kind, offset = state.viewpoints.pop(0)
+        state.looked_from.append(kind if kind == "raise" else f"turn {offset:+.2f}")
         if kind == "turn":
-            return self._start_turn(self._receptacle_bearing() + offset)
-        self._start_raise()
-        self.phase = "raise"
-        return Status.RUNNING
-
-    def _start_turn(self, yaw: float) -> Status:
-        self._turn_target = math.remainder(yaw, math.tau)
-        self.phase = "turn"
-        return Status.RUNNING
-
-    def _turn(self) -> Status:
-        error = math.remainder(self._turn_target - yaw_of(self.ctx.T_map_base()), math.tau)
-        if abs(error) < 0.05:
-            self.ctx.base.stop()
-            self.phase = "look"
-            return Status.RUNNING
-        wz = float(np.clip(1.5 * error, -0.5, 0.5))
-        self.ctx.base.set_velocity(0.0, 0.0, wz if abs(wz) > 0.1 else math.copysign(0.1, error))
-        return Status.RUNNING
+            self._turn_to(self._receptacle_bearing(T_map_base) + offset)
+            return
+        # looking down at the receptacle from above its near half; lower, farther views when
+        # the arm cannot reach the first (the Z1 cannot point steeply down from high)
+        look_at = self.raised_target(T_map_base)
+        state.raise_views = [LookAt(look_at, distance, elevation, 0.0) for distance, elevation in RAISED_VIEWS]
+        state.raised = False
+        state.mode = "raise"
 
     # -- the raised wrist camera ---------------------------------------------------------------
-    def raised_target(self) -> NDArray[np.float64]:
+    def raised_target(self, T_map_base: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
         """Where the raised wrist camera looks (map, m): on the receptacle's top, `RAISED_INSET`
         in from its edge nearest the base, towards its centre; 0.8 m ahead without a receptacle."""
-        T_map_base = self.ctx.T_map_base()
-        if self.receptacle is None:
+        T_map_base = self.ctx.T_map_base() if T_map_base is None else T_map_base
+        receptacle = self.search.receptacle
+        if receptacle is None:
             return T_map_base[:3, 3] + T_map_base[:3, 0] * 0.8
-        lo, hi = np.asarray(self.receptacle.lower), np.asarray(self.receptacle.upper)
+        lo, hi = np.asarray(receptacle.lower), np.asarray(receptacle.upper)
         centre = (lo + hi) / 2.0
         xy = T_map_base[:2, 3]
         edge = np.clip(xy, lo[:2], hi[:2])  # the footprint's point nearest the base
@@ -662,41 +771,14 @@ class SearchObject(Skill):
         at = edge + (inward / n * min(RAISED_INSET, n) if n > 1e-6 else 0.0)
         return np.array([at[0], at[1], hi[2]])
 
-    def _start_raise(self) -> None:
-        planners = ctx_planners(self.ctx)
-        T_map_base = self.ctx.T_map_base()
-        q0 = self.ctx.arm.q()
-        look_at = self.raised_target()
+    def _raise_skipped(self, reason: str) -> None:
+        """This viewpoint is out of reach: the next one."""
+        self.log("viewpoint_skipped", reason=reason)
+        self.search.raised = False
 
-        def plan(cancel: threading.Event):
-            # looking down at the receptacle from above its near half; lower, farther views
-            # when the arm cannot reach the first (the Z1 cannot point steeply down from high)
-            reasons = []
-            for distance, elevation in RAISED_VIEWS:
-                try:
-                    return planners.arm_look_at(T_map_base, q0, look_at, distance, elevation, 0.0, cancel)
-                except SkillFailure as error:
-                    reasons.append(str(error))
-            raise SkillFailure(reasons[0])
-
-        self._arm = ArmMove(self, "raise_camera", plan)
-
-    def _raise(self) -> Status:
-        assert self._arm is not None
-        try:
-            if not self._arm.poll():
-                return Status.RUNNING
-        except SkillFailure as error:  # this viewpoint is out of reach: try the next
-            self.log("viewpoint_skipped", reason=str(error))
-            self.phase = "look"
-            return self._next_viewpoint()
-        found = self._look(self.ctx.wrist_camera, wrist=True)
-        self.phase = "look"
-        if found:
-            chosen = self._found(found)
-            if chosen is not None:
-                return chosen
-        return self._next_viewpoint()
+    def _raised(self) -> Status:
+        self.search.raised = True
+        return Status.SUCCESS
 
 
 # -- the mission step ---------------------------------------------------------------------------

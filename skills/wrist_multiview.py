@@ -13,29 +13,28 @@ Reads: OBJECT_CLUSTER. Writes: VIEWS_DONE, OBJECT_CLUSTER.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import threading
+from typing import Any
 
 import numpy as np
+import py_trees
 from py_trees.common import Status
 from pydantic import Field
 
-from drivers.camera import RGBDFrame
 from skills import keys
-from skills.arm_moves import ArmMove
-from skills.base import Skill, SkillFailure
-from skills.base_moves import ctx_planners
+from skills.actions import ArmTo, Look, LookAt, Perceive
+from skills.actions.flow import OnFailure
+from skills.actions.look import without_gripper
+from skills.base import Do, SkillFailure, SkillTree
 from skills.context import RobotContext
 from skills.registry import register
 from skills.spec import SkillSpec, StepParams
 
+__all__ = ["WristMultiview", "view_azimuths", "without_gripper"]
 
-def without_gripper(frame: RGBDFrame, min_depth: float) -> RGBDFrame:
-    """The frame with depth nearer than `min_depth` m marked invalid: in the wrist camera that
-    is the gripper's own jaws, which must not enter the map (the arm would collide with them)."""
-    depth = np.where(frame.depth < min_depth, 0.0, frame.depth).astype(np.float32)
-    return dataclasses.replace(frame, depth=depth)
+#: Seconds the arm is left to stop swinging before the wrist frame is taken.
+SETTLE = 0.2
 
 
 def view_azimuths(views: int, spread: float = 1.0) -> list[float]:
@@ -45,102 +44,109 @@ def view_azimuths(views: int, spread: float = 1.0) -> list[float]:
     return [float(a) for a in np.linspace(-spread / 2.0, spread / 2.0, views)]
 
 
-class WristMultiview(Skill):
-    """Gather `views` wrist-camera frames of the object."""
+class WristMultiview(SkillTree):
+    """Gather `views` wrist-camera frames of the object.
 
-    reads = (keys.OBJECT_CLUSTER,)
-    writes = (keys.VIEWS_DONE, keys.OBJECT_CLUSTER)
-    uses_arm = True
+    Per view: ArmTo (the configured view, then lower and farther ones: the first that plans)
+    -> Look (wrist, after settling); a view that cannot be reached or whose frame is rejected
+    is skipped. Then at least half of them must be in, and the object is re-located (Perceive).
+    """
 
     def __init__(self, ctx: RobotContext, views: int = 3, name: str = "WristMultiview") -> None:
-        super().__init__(name, ctx)
         if views < 1:
             raise ValueError(f"{name}: views must be >= 1, got {views}")
         self.views = views
-
-    def on_start(self) -> None:
-        self.azimuths = view_azimuths(self.views)
+        self.azimuths = view_azimuths(views)
         self.done_views = 0
         self.skipped: list[str] = []
-        self._move: ArmMove | None = None
-        self._settle_until: float | None = None
+        view_nodes = [self._view(ctx, k, azimuth) for k, azimuth in enumerate(self.azimuths)]
+        sequence = py_trees.composites.Sequence(
+            "Multiview",
+            memory=True,
+            children=[
+                Do("HaveObject", ctx, self._have_object),
+                py_trees.composites.Sequence("Views", memory=True, children=view_nodes),
+                Do("EnoughViews", ctx, self._enough),
+                Perceive(ctx, self._relocate, on_result=self._refine, name="RefineObject"),
+            ],
+        )
+        super().__init__(
+            name,
+            ctx,
+            sequence,
+            reads=(keys.OBJECT_CLUSTER,),
+            writes=(keys.VIEWS_DONE, keys.OBJECT_CLUSTER),
+            uses_arm=True,
+            on_start=self._reset,
+        )
 
-    def step(self) -> Status:
+    def _reset(self) -> None:
+        self.done_views = 0
+        self.skipped = []
+
+    def _view(self, ctx: RobotContext, k: int, azimuth: float) -> py_trees.behaviour.Behaviour:
+        def goals() -> list[LookAt]:
+            centroid = np.asarray(self.read(keys.OBJECT_CLUSTER).centroid, dtype=np.float64)
+            d, el = ctx.config.view_distance, ctx.config.view_elevation
+            return [
+                LookAt(centroid, dist, elev, azimuth)
+                for dist, elev in ((d, el), (d, 0.5 * el), (d + 0.08, 0.5 * el), (d + 0.08, 0.2))
+            ]
+
+        def counted() -> Status:
+            self.done_views += 1
+            self.log("wrist_view", index=self.done_views)
+            return Status.SUCCESS
+
+        view = py_trees.composites.Sequence(
+            f"View{k + 1}",
+            memory=True,
+            children=[
+                ArmTo(ctx, goals, what=f"view {math.degrees(azimuth):+.0f} deg", name=f"ArmToView{k + 1}"),
+                Look(ctx, camera="wrist", settle=SETTLE, require=True, name=f"LookWrist{k + 1}"),
+                Do(f"Count{k + 1}", ctx, counted),
+            ],
+        )
+        return OnFailure(view, self._skip, name=f"View{k + 1}OrSkip")
+
+    def _skip(self, reason: str) -> None:
+        self.skipped.append(reason)
+        self.log("view_skipped", reason=reason)
+
+    def _have_object(self) -> Status:
         if self.ctx.wrist_camera is None:
-            return self.fail("no wrist camera on this robot")
-        cluster = self.read(keys.OBJECT_CLUSTER)
-        if cluster is None:
-            return self.fail("no object cluster on the blackboard: run search_object first")
-        if self._move is None:
-            if not self.azimuths:
-                return self._finish()
-            self._start_view(np.asarray(cluster.centroid, dtype=np.float64), self.azimuths.pop(0))
-        try:
-            arrived = self._move.poll()  # type: ignore[union-attr]
-        except SkillFailure as error:
-            self.skipped.append(str(error))
-            self.log("view_skipped", reason=str(error))
-            self._move = None
-            return Status.RUNNING
-        if not arrived:
-            return Status.RUNNING
-        now = self.ctx.clock.now()
-        if self._settle_until is None:
-            self._settle_until = now + 0.2  # let the arm stop swinging before the exposure
-        if now < self._settle_until:
-            return Status.RUNNING
-        if not self.integrate(without_gripper(self.ctx.wrist_camera.capture(), self.ctx.config.wrist_self_depth)):
-            self.skipped.append("wrist frame rejected")
-            self._move, self._settle_until = None, None
-            return Status.RUNNING
-        self.done_views += 1
-        self.log("wrist_view", index=self.done_views)
-        self._move, self._settle_until = None, None
-        return Status.RUNNING
+            raise SkillFailure("no wrist camera on this robot")
+        if self.read(keys.OBJECT_CLUSTER) is None:
+            raise SkillFailure("no object cluster on the blackboard: run search_object first")
+        return Status.SUCCESS
 
-    def _start_view(self, centroid: np.ndarray, azimuth: float) -> None:
-        planners = ctx_planners(self.ctx)
-        T_map_base, q0 = self.ctx.T_map_base(), self.ctx.arm.q()
-        distance, elevation = self.ctx.config.view_distance, self.ctx.config.view_elevation
-
-        def plan(cancel: threading.Event):
-            # the configured view first, then lower and farther ones the arm may reach instead
-            reasons = []
-            for d, el in (
-                (distance, elevation),
-                (distance, 0.5 * elevation),
-                (distance + 0.08, 0.5 * elevation),
-                (distance + 0.08, 0.2),
-            ):
-                try:
-                    return planners.arm_look_at(T_map_base, q0, centroid, d, el, azimuth, cancel)
-                except SkillFailure as error:
-                    reasons.append(str(error))
-            raise SkillFailure(reasons[0])
-
-        self._move = ArmMove(self, f"view {math.degrees(azimuth):+.0f} deg", plan)
-
-    def _finish(self) -> Status:
+    def _enough(self) -> Status:
         self.write(keys.VIEWS_DONE, self.done_views)
         needed = math.ceil(self.views / 2)
         if self.done_views < needed:
-            return self.fail(
+            raise SkillFailure(
                 f"only {self.done_views} of {self.views} wrist views reachable ({'; '.join(self.skipped)})"
             )
-        self._refresh_object()
-        self.log("multiview_done", views=self.done_views)
         return Status.SUCCESS
 
-    def _refresh_object(self) -> None:
-        """Re-locate the object now that the map holds the fine wrist views: the head camera's
-        cluster (a few coarse points, perhaps half on the receptacle's top) is replaced by the
-        cluster nearest it within `same_object_radius`, if perception has one."""
-        old = self.read(keys.OBJECT_CLUSTER)
-        if old is None or not old.label:
-            return
+    def _relocate(self) -> Any:
+        """The job re-locating the object now that the map holds the fine wrist views."""
+        old, perception = self.read(keys.OBJECT_CLUSTER), self.ctx.perception
+
+        def locate(cancel: threading.Event) -> Any:
+            if old is None or not old.label:
+                return old, []
+            return old, perception.locate(old.label, None)
+
+        return locate
+
+    def _refine(self, result: Any) -> Status:
+        """The head camera's cluster (a few coarse points, perhaps half on the receptacle's top)
+        is replaced by the cluster nearest it within `same_object_radius`, if perception has one."""
+        old, clusters = result
         cfg = self.ctx.config
         best, best_d = None, cfg.same_object_radius
-        for cluster in self.ctx.perception.locate(old.label, None):
+        for cluster in clusters:
             d = float(np.linalg.norm(np.asarray(cluster.centroid) - np.asarray(old.centroid)))
             if cluster.score >= cfg.min_cluster_score and d <= best_d:
                 best, best_d = cluster, d
@@ -149,6 +155,8 @@ class WristMultiview(Skill):
             self.log(
                 "object_refined", centroid=[float(v) for v in best.centroid], n_points=int(best.n_points), moved=best_d
             )
+        self.log("multiview_done", views=self.done_views)
+        return Status.SUCCESS
 
 
 # -- the mission step ---------------------------------------------------------------------------

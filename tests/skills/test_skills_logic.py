@@ -297,7 +297,7 @@ def test_grasp_that_slips_during_the_lift_fails_and_regrasp_recovers():
     slipped = {"done": False}
 
     def slip_once():  # the object drops out when the lift starts, the first time only
-        if grasp.phase == "lift" and not slipped["done"]:
+        if grasp.current_action() == "Lift" and not slipped["done"]:
             slipped["done"] = True
             ctx.arm.gripper_q, ctx.arm.gripper_tau = 0.0, 0.0
 

@@ -14,8 +14,7 @@ from skills_fakes import MovingArm, fake_context
 from drivers.transforms import from_rotation_translation
 from motion.collision import Box, CollisionScene
 from motion.z1_kinematics import DEFAULT_T_BASE_ARM
-from skills.arm_moves import ArmMove
-from skills.base import Skill
+from skills.actions import ArmTo, Joints
 from skills.motion_planners import MotionPlanners
 from skills.worker import Cancelled, Worker
 
@@ -36,20 +35,6 @@ def _wall() -> CollisionScene:
     )
 
 
-class MoveArm(Skill):
-    uses_arm = True
-
-    def __init__(self, ctx) -> None:
-        super().__init__("MoveArm", ctx)
-
-    def on_start(self) -> None:
-        planners = self.ctx.planners
-        self.move = ArmMove(self, "to goal", lambda cancel: planners.arm_to_joints(np.eye(4), START, GOAL, cancel))
-
-    def step(self) -> Status:
-        return Status.SUCCESS if self.move.poll() else Status.RUNNING
-
-
 def test_preemption_mid_planning_cancels_ompl_and_never_moves_the_arm():
     py_trees.blackboard.Blackboard.clear()
     ctx, _, _ = fake_context()
@@ -62,11 +47,11 @@ def test_preemption_mid_planning_cancels_ompl_and_never_moves_the_arm():
     planners._scene = lambda T_map_base: None  # keep the wall instead of the perception scene
     ctx.planners = planners
 
-    skill = MoveArm(ctx)
+    skill = ArmTo(ctx, Joints(GOAL), what="to goal")
     checks_before = planners.arm.checks
     skill.tick_once()
     assert skill.status == Status.RUNNING, skill.failure_reason
-    job = skill.move._job
+    job = skill.motion._job
     while planners.arm.checks < checks_before + 200 and not job.done:  # OMPL is searching
         threading.Event().wait(0.005)
     assert not job.done
