@@ -1,7 +1,8 @@
 """Pictures of a py_trees tree: graphviz dot text, and SVG drawn with matplotlib.
 
 Both show each node's status as its fill colour (green success, red failure, blue running,
-grey not run), the node's kind by shape/symbol (→ sequence, ? selector, ⇉ parallel, ◇ decorator)
+grey not run), the node's kind by shape/symbol (→ sequence, ? selector, ⇉ parallel, ◇ decorator,
+▣ a skill, whose subtree is the actions it is composed of)
 and the full name (long names wrap over lines, never cut).
 
 Why our own dot writer: py_trees' `dot_tree` uses node names as graphviz ids unquoted when they
@@ -37,7 +38,12 @@ WRAP = 22  # characters per label line
 
 
 def kind_of(node: py_trees.behaviour.Behaviour) -> tuple[str, str]:
-    """(symbol, graphviz shape) of a node's kind."""
+    """(symbol, graphviz shape) of a node's kind: a skill (the root of the subtree of actions it
+    is composed of, skills.base.SkillTree) is drawn as a component, its actions as ellipses."""
+    from skills.base import SkillTree
+
+    if isinstance(node, SkillTree):
+        return "▣", "component"
     for cls, symbol, shape in _KIND:
         if isinstance(node, cls):
             return symbol, shape
@@ -157,7 +163,7 @@ def draw_tree_svg(root: py_trees.behaviour.Behaviour, path: str, show_status: bo
         )
     if show_status:
         handles = [Patch(fc=fill, ec="#34495e", label=text) for fill, text in STATUS_FILL.values()]
-        handles += [Patch(fc="white", ec="white", label="→ sequence  ? selector  ⇉ parallel  ◇ decorator")]
+        handles += [Patch(fc="white", ec="white", label="→ sequence  ? selector  ⇉ parallel  ◇ decorator  ▣ skill")]
         ax.legend(handles=handles, loc="lower left", fontsize=7, ncol=5, frameon=False, bbox_to_anchor=(0, -0.02))
     fig.tight_layout()
     fig.savefig(path)

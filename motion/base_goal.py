@@ -88,15 +88,20 @@ def sees_target(grid: SemanticGrid, x: float, y: float, target: NDArray[np.float
 @dataclass(frozen=True)
 class StandoffGoal:
     """A base goal: pose `x, y, yaw` in `map` (m, rad), the path to it, the IK that reaches
-    the target from it, the score it won with, and the target point (map xyz) it serves."""
+    the target from it, the score it won with, and the target point (map xyz) it serves.
+
+    The one base-goal type of the planners (motion/planners.py): `within_reach` False marks a
+    pose that only faces the target from farther out (no free pose within the arm's reach was
+    found; no path or IK then)."""
 
     x: float
     y: float
     yaw: float
-    path: GridPath
-    ik: IKResult
-    score: float
+    path: GridPath | None = None
+    ik: IKResult | None = None
+    score: float = 0.0
     target: NDArray[np.float64] | None = None
+    within_reach: bool = True
 
     def T_map_base(self, height: float = B1_STAND_HEIGHT) -> Matrix4:
         return se2(self.x, self.y, self.yaw, z=height)

@@ -28,6 +28,7 @@ import py_trees
 from py_trees.common import Access, Status
 
 from drivers.messages import DriverError, DriverFaultError
+from motion.planners import PlanningError
 from perception.types import PerceptionError, PerceptionUnavailable
 from skills import keys
 from skills.context import RobotContext
@@ -107,7 +108,7 @@ class Skill(py_trees.behaviour.Behaviour):
             return self.fail(f"perception unreachable: {error}")
         except DriverFaultError as error:
             return self.fail(f"driver fault: {error}")
-        except (SkillFailure, PerceptionError, Cancelled, DriverError) as error:
+        except (SkillFailure, PlanningError, PerceptionError, Cancelled, DriverError) as error:
             return self.fail(str(error))
         if status == Status.SUCCESS:
             self.log(f"{self.kind}_success")
@@ -179,7 +180,7 @@ class Skill(py_trees.behaviour.Behaviour):
             self._jobs.remove(job)
         outcome = job.outcome()
         if outcome.error is not None:
-            if isinstance(outcome.error, (PerceptionError, SkillFailure, Cancelled)):
+            if isinstance(outcome.error, (PerceptionError, SkillFailure, PlanningError, Cancelled)):
                 raise outcome.error
             raise SkillFailure(f"{job.name} failed: {type(outcome.error).__name__}: {outcome.error}")
         return outcome

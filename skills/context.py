@@ -128,7 +128,7 @@ class RobotContext:
     T_base_arm: NDArray[np.float64] = field(default_factory=lambda: DEFAULT_T_BASE_ARM.copy())
     #: Odometry to map (identity in simulation).
     T_map_odom: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
-    #: The motion planners (skills.planning.Planners), built on first use if left None.
+    #: The motion planners (motion.planners.Planners), built on first use if left None.
     planners: Any = None
 
     def stop_motion(self, reason: str) -> None:
@@ -140,6 +140,15 @@ class RobotContext:
     def T_map_base(self) -> NDArray[np.float64]:
         """The base's pose in `map`, 4x4."""
         return self.T_map_odom @ self.base.T_odom_base()
+
+
+def planners_for(ctx: RobotContext) -> Any:
+    """The context's planners (motion.planners.Planners), building `MotionPlanners` on first use."""
+    if ctx.planners is None:
+        from motion.planners import MotionPlanners
+
+        ctx.planners = MotionPlanners(T_base_arm=ctx.T_base_arm, perception=ctx.perception, config=ctx.config)
+    return ctx.planners
 
 
 def mission_config(rate_hz: float, battery_min: float) -> SkillConfig:

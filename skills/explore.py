@@ -26,8 +26,7 @@ from skills import keys
 from skills.actions import DriveTo, Perceive, TurnTo
 from skills.actions.flow import Again, OnFailure, only_if
 from skills.base import Action, Do, SkillFailure, SkillTree
-from skills.context import RobotContext
-from skills.planning import planners_for
+from skills.context import RobotContext, planners_for
 from skills.registry import register
 from skills.spec import SkillSpec, StepParams, TextList
 

@@ -85,11 +85,9 @@ class OpenPushCloseGrasp(SkillTree):
         return Status.SUCCESS
 
     def _opening(self, open_: bool) -> float:
-        """The plan's opening or closing command (rad), else the configured one."""
-        plan, cfg = self._plan(), self.ctx.config
-        if open_:
-            return plan.gripper_open if plan.gripper_open is not None else cfg.gripper_open
-        return plan.gripper_close if plan.gripper_close is not None else cfg.gripper_closed
+        """The plan's opening or closing command (rad; motion.grasp sizes both to the part)."""
+        plan = self._plan()
+        return plan.gripper_open if open_ else plan.gripper_close
 
     def _lift_goals(self) -> list[Pose]:
         """Straight up by the plan's lift, else by half or a quarter of it."""

@@ -32,8 +32,7 @@ from skills import keys
 from skills.actions import DriveTo, Look, Perceive, TurnTo
 from skills.actions.flow import Again
 from skills.base import Do, SkillFailure, SkillTree, integrate_frame
-from skills.context import RobotContext
-from skills.planning import planners_for
+from skills.context import RobotContext, planners_for
 from skills.registry import register
 from skills.spec import SkillSpec, StepParams, Text, TextList
 

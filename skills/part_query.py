@@ -22,13 +22,13 @@ import py_trees
 from py_trees.common import Status
 from pydantic import Field
 
+from motion.planners import PlanningError
 from perception.types import Cluster
 from skills import keys
 from skills.actions import DriveTo, Perceive
 from skills.actions.flow import only_if
 from skills.base import Do, SkillFailure, SkillTree
-from skills.context import RobotContext
-from skills.planning import planners_for
+from skills.context import RobotContext, planners_for
 from skills.registry import register
 from skills.spec import SkillSpec, StepParams, Text, TextList
 
@@ -139,7 +139,7 @@ class PartQuery(SkillTree):
             for approach in (*APPROACHES, *tilted):
                 try:
                     plan = planners.grasp_plan(target, cluster, T_map_base, q0, cancel, approach=approach)
-                except SkillFailure as error:
+                except (SkillFailure, PlanningError) as error:
                     why = why or str(error)
                     continue
                 unreachable = planners.grasp_reachable(T_map_base, q0, plan, cancel)

@@ -50,8 +50,7 @@ from skills import keys
 from skills.actions import ArmTo, DriveTo, Look, LookAt, Perceive, TurnTo
 from skills.actions.flow import Again, Choose, OnFailure, only_if
 from skills.base import Do, SkillFailure, SkillTree
-from skills.context import RobotContext
-from skills.planning import planners_for
+from skills.context import RobotContext, planners_for
 from skills.registry import register
 from skills.spec import SkillSpec, StepParams, Text, TextList
 

@@ -27,14 +27,14 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any, Callable, Generic, TypeVar
 
+from motion.planners import Cancelled, check_cancelled  # the planners' cancel check, one type
+
 T = TypeVar("T")
 
 #: A unit of long work: gets the cancel event, returns a result or raises.
 Work = Callable[[threading.Event], T]
 
-
-class Cancelled(Exception):
-    """Raised by work that noticed its cancel event was set."""
+__all__ = ["Cancelled", "Job", "JobOutcome", "Work", "Worker", "check_cancelled"]
 
 
 @dataclass
@@ -135,9 +135,3 @@ class Worker:
             job.cancel()
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
-
-
-def check_cancelled(event: threading.Event, what: str = "work") -> None:
-    """Raise `Cancelled` if `event` is set; call between the steps of long work."""
-    if event.is_set():
-        raise Cancelled(f"{what} cancelled")

@@ -25,14 +25,13 @@ from numpy.typing import NDArray
 from py_trees.common import Status
 
 from drivers.messages import JointTrajectory
-from drivers.z1_model import ARM_JOINTS, ARM_LOWER, ARM_UPPER
+from motion.planners import PlanningError, joint_range_error
 from skills.base import Action, Skill, SkillFailure, Source
 from skills.context import RobotContext
 
 Plan = Callable[[threading.Event], JointTrajectory | None]
 
-#: Slack on the joint range, rad: a goal read back from the arm at its hard stop reads a hair out.
-LIMIT_SLACK = 1e-6
+__all__ = ["ArmGoal", "ArmMotion", "ArmTo", "Joints", "LookAt", "Pose", "first_plan", "joint_range_error"]
 
 
 @dataclass(frozen=True)
@@ -68,29 +67,14 @@ class LookAt:
 ArmGoal = Joints | Pose | LookAt
 
 
-def joint_range_error(q: Sequence[float]) -> str | None:
-    """Why `q` is outside the Z1's joint range (the first joint out, its value and limit), or None."""
-    values = np.asarray(q, dtype=np.float64).reshape(-1)
-    if values.shape != (len(ARM_JOINTS),):
-        return f"joint goal must have {len(ARM_JOINTS)} values, got {values.size}"
-    for name, value, lo, hi in zip(ARM_JOINTS, values, ARM_LOWER, ARM_UPPER):
-        if not np.isfinite(value):
-            return f"joint goal {name} = {value} is not a number"
-        if value < lo - LIMIT_SLACK:
-            return f"joint goal out of range: {name} = {value:.3f} rad is below its lower limit {lo:.3f} rad"
-        if value > hi + LIMIT_SLACK:
-            return f"joint goal out of range: {name} = {value:.3f} rad is above its upper limit {hi:.3f} rad"
-    return None
-
-
 def first_plan(attempts: Sequence[Callable[[], Any]], prefix: str = "") -> Any:
-    """The first attempt that returns without `SkillFailure`; else SkillFailure with the first
+    """The first attempt that returns without `SkillFailure` / `PlanningError`; else SkillFailure with the first
     attempt's reason (the preferred one is the one worth reporting), prefixed by `prefix`."""
     reasons: list[str] = []
     for attempt in attempts:
         try:
             return attempt()
-        except SkillFailure as error:
+        except (SkillFailure, PlanningError) as error:
             reasons.append(str(error))
     raise SkillFailure(prefix + (reasons[0] if reasons else "nothing to plan"))
 
@@ -191,7 +175,7 @@ class ArmTo(Action):
         return self.what() if callable(self.what) else self.what
 
     def _plan(self, goals: list[ArmGoal]) -> Plan:
-        from skills.planning import planners_for
+        from skills.context import planners_for
 
         planners, T_map_base, q0, prefix = planners_for(self.ctx), self.ctx.T_map_base(), self.ctx.arm.q(), self.prefix
 

@@ -62,7 +62,7 @@ class DriveTo(Action):
         self.goal_xy = (0.0, 0.0)
 
     def on_start(self) -> None:
-        from skills.planning import planners_for
+        from skills.context import planners_for
 
         goal = self.resolve(self.goal)
         if goal is None:
@@ -158,7 +158,7 @@ class DriveTo(Action):
             raise SkillFailure(f"stuck: no progress for {self.stall_time:g} s")
 
     def _stow_motion(self) -> ArmMotion:
-        from skills.planning import planners_for
+        from skills.context import planners_for
 
         ctx = self.ctx
         planners, q0 = planners_for(ctx), ctx.arm.q()

@@ -159,8 +159,9 @@ def run(behaviour, ctx: RobotContext, clock: SimClock, seconds: float, dt: float
 # -- planners, perception with content, an arm that moves ---------------------------------------
 
 from drivers.messages import JointTrajectory  # noqa: E402
+from motion.base_goal import StandoffGoal  # noqa: E402
+from motion.grasp import GraspPlan  # noqa: E402
 from perception.types import Cluster, SemanticGrid  # noqa: E402
-from skills.planning import BaseGoal, GraspPlan  # noqa: E402
 
 
 def cluster_at(x: float, y: float, z: float, size: float = 0.4, label: str = "thing", score: float = 0.9) -> Cluster:
@@ -258,7 +259,7 @@ class FakePlanners:
         d = np.asarray(robot_xy) - c
         d = d / (np.linalg.norm(d) or 1.0)
         p = c + d * (standoff + cluster.extent[0] / 2)
-        return BaseGoal(float(p[0]), float(p[1]), float(math.atan2(-d[1], -d[0])), cluster.centroid.copy())
+        return StandoffGoal(float(p[0]), float(p[1]), float(math.atan2(-d[1], -d[0])), target=cluster.centroid.copy())
 
     def reachable(self, T_map_base, point):
         return bool(np.linalg.norm(np.asarray(point)[:2] - T_map_base[:2, 3]) < 1.0)
@@ -300,7 +301,16 @@ class FakePlanners:
         pre, lift = T.copy(), T.copy()
         pre[0, 3] -= 0.1
         lift[2, 3] += 0.1
-        return GraspPlan(pre, T, lift, np.array([1.0, 0, 0]), 0.1, 0.1)
+        return GraspPlan(
+            approach=np.array([1.0, 0, 0]),
+            T_map_pregrasp=pre,
+            T_map_grasp=T,
+            T_map_lift=lift,
+            push_distance=0.1,
+            gripper_open=-1.2,
+            gripper_close=0.0,
+            part_thickness=0.02,
+        )
 
 
 class ScenePerception(FakePerception):

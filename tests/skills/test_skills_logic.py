@@ -85,9 +85,11 @@ def test_navigate_to_stops_and_replans_when_a_person_blocks_the_path():
 
 def _facing_only(x, y, target):
     """What the planners return when no pose within the arm's reach is free."""
-    from skills.planning import BaseGoal
+    from motion.base_goal import StandoffGoal
 
-    return BaseGoal(x, y, math.atan2(target[1] - y, target[0] - x), np.array([*target, 0.4]), within_reach=False)
+    return StandoffGoal(
+        x, y, math.atan2(target[1] - y, target[0] - x), target=np.array([*target, 0.4]), within_reach=False
+    )
 
 
 def test_navigate_to_waits_when_only_a_far_pose_is_free_and_then_fails_without_moving():
@@ -409,5 +411,4 @@ def test_grasp_moves_carry_the_commanded_opening_not_the_measured_one():
     grasp = OpenPushCloseGrasp(ctx)
     assert run_scene(grasp, ctx, clock, 30.0) == Status.SUCCESS
     opened = bb(keys.GRASP_PLAN).gripper_open
-    expected = opened if opened is not None else ctx.config.gripper_open
-    assert grippers == {"pre-grasp": expected, "push": expected}
+    assert grippers == {"pre-grasp": opened, "push": opened}

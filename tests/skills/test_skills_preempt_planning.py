@@ -13,9 +13,9 @@ from skills_fakes import MovingArm, fake_context
 
 from drivers.transforms import from_rotation_translation
 from motion.collision import Box, CollisionScene
+from motion.planners import MotionPlanners
 from motion.z1_kinematics import DEFAULT_T_BASE_ARM
 from skills.actions import ArmTo, Joints
-from skills.motion_planners import MotionPlanners
 from skills.worker import Cancelled, Worker
 
 START = np.array([-1.2, 2.5, -1.2, -0.3, 0.0, 0.0])

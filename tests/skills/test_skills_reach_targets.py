@@ -8,9 +8,9 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from motion.planners import WORK_HEIGHTS, reach_targets, surface_points
 from perception.types import Cluster
 from skills.context import SkillConfig
-from skills.motion_planners import WORK_HEIGHTS, reach_targets, surface_points
 from skills.navigate_to import NavigateTo
 
 

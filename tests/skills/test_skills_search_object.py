@@ -267,10 +267,10 @@ def test_an_object_just_out_of_reach_after_its_standoff_gets_a_short_straight_st
     ctx, clock, events = scene_context()
     set_bb(keys.RECEPTACLE_CLUSTER, box([2.0, -0.5, 0.7], [3.5, 0.5, 0.75]))
     ctx.perception.add("mug", cluster_at(3.0, 0.0, 0.8, size=0.1, label="mug"))
-    from skills.planning import BaseGoal
+    from motion.base_goal import StandoffGoal
 
     goal_xy = np.array([1.95, 0.0])  # 1.05 m off: reachable only from exactly there
-    ctx.planners.standoff_pose = lambda *args: BaseGoal(1.95, 0.0, 0.0, np.array([3.0, 0.0, 0.8]))
+    ctx.planners.standoff_pose = lambda *args: StandoffGoal(1.95, 0.0, 0.0, target=np.array([3.0, 0.0, 0.8]))
     ctx.planners.reachable = lambda T, p: bool(
         np.linalg.norm(np.asarray(p)[:2] - T[:2, 3]) < 1.1 or np.allclose(T[:2, 3], goal_xy)
     )
@@ -286,9 +286,9 @@ def test_the_short_step_stops_short_of_whatever_is_in_front_of_the_body():
     ctx, clock, events = scene_context()
     set_bb(keys.RECEPTACLE_CLUSTER, box([2.0, -0.5, 0.7], [3.5, 0.5, 0.75]))
     ctx.perception.add("mug", cluster_at(3.0, 0.0, 0.8, size=0.1, label="mug"))
-    from skills.planning import BaseGoal
+    from motion.base_goal import StandoffGoal
 
-    ctx.planners.standoff_pose = lambda *args: BaseGoal(1.95, 0.0, 0.0, np.array([3.0, 0.0, 0.8]))
+    ctx.planners.standoff_pose = lambda *args: StandoffGoal(1.95, 0.0, 0.0, target=np.array([3.0, 0.0, 0.8]))
     ctx.planners.reachable = lambda T, p: bool(np.allclose(T[:2, 3], [1.95, 0.0]))
     ctx.perception.obstacles = [[2.5, 0.0, 0.3]]  # the table's edge, 0.05 m ahead of the front at the goal
     search = SearchObject(ctx, "mug")

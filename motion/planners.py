@@ -1,29 +1,181 @@
-"""`MotionPlanners`: the skills' `Planners` implemented with the project's `motion/` layer.
+"""The planning façade: what skills ask of `motion/`, behind one protocol.
 
-Arm: IK (motion.ik) for the goal, OMPL (motion.arm_planner.ArmPlanner, RRTConnect) against the
-perception service's distance field, ruckig time parameterisation (motion.trajectory), all in
-the arm frame computed from the base pose at planning time. Straight-line gripper moves (the
-push, the lift, backing off) are IK along interpolated poses, each seeded by the last, checked
-against limits and self-collision only: the push is meant to touch the object.
+`Planners` is the protocol skills call (a test hands a context any object with these methods);
+`MotionPlanners` implements it with this layer:
 
-Base: motion's path follower (affordance-aware search on the grid + pure pursuit, replanning on
-each new grid), standoff goal selection (`motion.base_goal`) and frontier exploration
-(`motion.exploration`). Grasps: `motion.grasp.plan_grasp` and `linear_joint_path`.
+- arm: IK (motion.ik) for the goal, OMPL (motion.arm_planner.ArmPlanner, RRTConnect) against the
+  perception service's distance field, ruckig time parameterisation (motion.trajectory), all in
+  the arm frame computed from the base pose at planning time. Straight-line gripper moves (the
+  push, the lift, backing off) are IK along interpolated poses, each seeded by the last, checked
+  against limits and self-collision only: the push is meant to touch the object. A joint goal
+  outside the Z1's range (drivers/z1_model.py) is refused naming the joint, value and limit,
+  never clipped;
+- base: motion's path follower (affordance-aware search on the grid + pure pursuit, replanning
+  on each new grid), standoff goal selection (`motion.base_goal.select_standoff`, whose
+  `StandoffGoal` is the one base-goal type) and frontier exploration (`motion.exploration`);
+- grasps: `motion.grasp.plan_grasp` (its `GraspPlan` is the one grasp type) and
+  `linear_joint_path`.
+
+Every planning call gets a cancel `threading.Event`; OMPL uses it as its termination condition,
+so a pre-empted skill stops planning at once (`Cancelled`). A plan that cannot be made raises
+`PlanningError` with the reason. Frames: `map` unless named otherwise; base poses are 4x4
+`T_map_base`; arm joint vectors are (6,) rad.
 """
 
 from __future__ import annotations
 
 import threading
-from typing import Any
+from dataclasses import replace
+from typing import Any, Protocol, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
 from drivers.messages import JointTrajectory
+from drivers.z1_model import ARM_JOINTS, ARM_LOWER, ARM_UPPER
+from motion.base_goal import StandoffGoal
+from motion.grasp import GraspPlan
 from perception.types import Cluster, PerceptionService, SemanticGrid
-from skills.base import SkillFailure
-from skills.planning import BaseGoal, GraspPlan
-from skills.worker import check_cancelled
+
+#: Slack on the joint range, rad: a goal read back from the arm at its hard stop reads a hair out.
+LIMIT_SLACK = 1e-6
+
+
+class PlanningError(Exception):
+    """No plan: the message says why (no IK at a pose, OMPL found no path, no straight path)."""
+
+
+class Cancelled(Exception):
+    """Raised by work that noticed its cancel event was set."""
+
+
+def check_cancelled(event: threading.Event, what: str = "work") -> None:
+    """Raise `Cancelled` if `event` is set; call between the steps of long work."""
+    if event.is_set():
+        raise Cancelled(f"{what} cancelled")
+
+
+def joint_range_error(q: Sequence[float]) -> str | None:
+    """Why `q` (rad, joints 1..6) is outside the Z1's joint range (the first joint out, its
+    value and limit), or None."""
+    values = np.asarray(q, dtype=np.float64).reshape(-1)
+    if values.shape != (len(ARM_JOINTS),):
+        return f"joint goal must have {len(ARM_JOINTS)} values, got {values.size}"
+    for name, value, lo, hi in zip(ARM_JOINTS, values, ARM_LOWER, ARM_UPPER):
+        if not np.isfinite(value):
+            return f"joint goal {name} = {value} is not a number"
+        if value < lo - LIMIT_SLACK:
+            return f"joint goal out of range: {name} = {value:.3f} rad is below its lower limit {lo:.3f} rad"
+        if value > hi + LIMIT_SLACK:
+            return f"joint goal out of range: {name} = {value:.3f} rad is above its upper limit {hi:.3f} rad"
+    return None
+
+
+class Follower(Protocol):
+    def update(self, grid: SemanticGrid, pose: tuple[float, float, float]) -> tuple[float, float, float, str, bool]:
+        """(vx, vy, wz, status, replanned) for this tick; status is "following", "turning",
+        "arrived" or "blocked" (no path on this grid). Replans itself on a new grid."""
+        ...
+
+
+class Planners(Protocol):
+    def follower(self, goal_xy: tuple[float, float], goal_yaw: float | None) -> Follower:
+        """A path follower to the goal (map, m, rad; yaw None: any heading)."""
+        ...
+
+    def standoff_pose(
+        self,
+        grid: SemanticGrid,
+        cluster: Cluster,
+        robot_xy: tuple[float, float],
+        standoff: float,
+        cancel: threading.Event,
+    ) -> StandoffGoal | None:
+        """A free, reachable pose about `standoff` m from the receptacle, facing it."""
+        ...
+
+    def reachable(self, T_map_base: NDArray[np.float64], point: NDArray[np.float64]) -> bool:
+        """Can the arm put the gripper at `point` (map) with the base where it is?"""
+        ...
+
+    def next_frontier(
+        self,
+        grid: SemanticGrid,
+        robot_xy: tuple[float, float],
+        exclude: list[tuple[float, float]],
+        cancel: threading.Event,
+    ) -> tuple[float, float, float] | None:
+        """The next-best frontier goal (x, y, yaw), skipping goals near `exclude`; None when done."""
+        ...
+
+    def arm_to_pose(
+        self,
+        T_map_base: NDArray[np.float64],
+        q0: NDArray[np.float64],
+        T_map_target: NDArray[np.float64],
+        gripper: float,
+        cancel: threading.Event,
+    ) -> Any:
+        """A JointTrajectory from q0 to a gripper pose (IK + OMPL + ruckig), or None."""
+        ...
+
+    def arm_to_joints(
+        self,
+        T_map_base: NDArray[np.float64],
+        q0: NDArray[np.float64],
+        q_goal: NDArray[np.float64],
+        cancel: threading.Event,
+    ) -> Any:
+        """A JointTrajectory from q0 to the joint goal (OMPL + ruckig)."""
+        ...
+
+    def arm_line(
+        self,
+        T_map_base: NDArray[np.float64],
+        q0: NDArray[np.float64],
+        T_map_target: NDArray[np.float64],
+        gripper: float,
+        cancel: threading.Event,
+    ) -> Any:
+        """A JointTrajectory moving the gripper on a straight line to the target, or None."""
+        ...
+
+    def arm_look_at(
+        self,
+        T_map_base: NDArray[np.float64],
+        q0: NDArray[np.float64],
+        point: NDArray[np.float64],
+        distance: float,
+        elevation: float,
+        azimuth: float,
+        cancel: threading.Event,
+    ) -> Any:
+        """A JointTrajectory to a pose whose approach axis points at `point` from `distance` m,
+        `elevation` rad above it, `azimuth` rad around it from the robot's side; or None."""
+        ...
+
+    def arm_point_camera(
+        self,
+        T_map_base: NDArray[np.float64],
+        q0: NDArray[np.float64],
+        position: NDArray[np.float64],
+        point: NDArray[np.float64],
+        cancel: threading.Event,
+    ) -> Any:
+        """A JointTrajectory putting the gripper at `position` (map), approach axis at `point`."""
+        ...
+
+    def grasp_plan(
+        self,
+        part: Cluster,
+        obj: Cluster,
+        T_map_base: NDArray[np.float64],
+        q0: NDArray[np.float64],
+        cancel: threading.Event,
+        approach: NDArray[np.float64] | None = None,
+    ) -> GraspPlan:
+        """Open-push-close geometry for the part; `approach` (map, unit) overrides the choice."""
+        ...
 
 
 def look_at_pose(
@@ -94,23 +246,30 @@ class MotionPlanners:
             T_arm = self.kinematics.T_arm_target(T_map_base, T_map_target)
             ik = solve_pose(self.kinematics, T_arm, q0, is_valid=self.arm.is_valid)
             if not ik.success or ik.q is None:
-                raise SkillFailure(f"no IK for the gripper at {np.round(T_map_target[:3, 3], 2).tolist()}: {ik.reason}")
+                raise PlanningError(
+                    f"no IK for the gripper at {np.round(T_map_target[:3, 3], 2).tolist()}: {ik.reason}"
+                )
             check_cancelled(cancel, "arm planning")
         plan = self.arm.plan(q0, ik.q, self.config.arm_plan_budget, cancel)
         check_cancelled(cancel, "arm planning")
         if not plan.solved:
-            raise SkillFailure(f"no arm plan: {plan.status} {plan.detail}".strip())
+            raise PlanningError(f"no arm plan: {plan.status} {plan.detail}".strip())
         return self._timed(plan.path, gripper)
 
     def arm_to_joints(self, T_map_base, q0, q_goal, cancel) -> JointTrajectory:
         q0 = self._start(q0)
-        goal = np.clip(np.asarray(q_goal, dtype=np.float64), self.kinematics.lower, self.kinematics.upper)
+        why = joint_range_error(q_goal)
+        if why is not None:
+            raise PlanningError(why)
+        goal = np.clip(
+            np.asarray(q_goal, dtype=np.float64), self.kinematics.lower, self.kinematics.upper
+        )  # within LIMIT_SLACK
         with self._lock:
             self._scene(T_map_base)
         plan = self.arm.plan(q0, goal, self.config.arm_plan_budget, cancel)
         check_cancelled(cancel, "arm planning")
         if not plan.solved:
-            raise SkillFailure(f"no arm plan to the joint goal: {plan.status} {plan.detail}".strip())
+            raise PlanningError(f"no arm plan to the joint goal: {plan.status} {plan.detail}".strip())
         return self._timed(plan.path, None)
 
     def arm_look_at(self, T_map_base, q0, point, distance, elevation, azimuth, cancel) -> JointTrajectory | None:
@@ -134,7 +293,7 @@ class MotionPlanners:
         plan, ik = self.arm.plan_to_position(q0, p_arm, R_arm_map @ approach_map, self.config.arm_plan_budget, cancel)
         check_cancelled(cancel, "arm planning")
         if not plan.solved:
-            raise SkillFailure(
+            raise PlanningError(
                 f"no arm plan to ({p_map[0]:.2f}, {p_map[1]:.2f}, {p_map[2]:.2f}): {plan.status} {plan.detail or ik.reason}".strip()
             )
         return self._timed(plan.path, None)
@@ -147,10 +306,10 @@ class MotionPlanners:
         with self._lock:
             path = linear_joint_path(self.kinematics, q0, self.kinematics.T_arm_target(T_map_base, T_map_target))
         if path is None:
-            raise SkillFailure(f"no straight gripper path to {np.round(T_map_target[:3, 3], 3).tolist()}")
+            raise PlanningError(f"no straight gripper path to {np.round(T_map_target[:3, 3], 3).tolist()}")
         return self._timed(path, gripper)
 
-    def grasp_plan(self, part: Cluster, obj: Cluster, T_map_base, q0, cancel, approach=None) -> GraspPlan | None:
+    def grasp_plan(self, part: Cluster, obj: Cluster, T_map_base, q0, cancel, approach=None) -> GraspPlan:
         from motion.grasp import GraspError, plan_grasp
 
         self._grasp_points = (np.asarray(part.points, dtype=np.float64), np.asarray(obj.points, dtype=np.float64))
@@ -163,27 +322,16 @@ class MotionPlanners:
                 lift_height=self.config.lift_height,
             )
         except GraspError as error:
-            raise SkillFailure(str(error)) from error
-        result = GraspPlan(
-            T_map_pregrasp=plan.T_map_pregrasp,
-            T_map_grasp=plan.T_map_grasp,
-            T_map_lift=plan.T_map_lift,
-            approach=plan.approach,
-            push=plan.push_distance,
-            lift=self.config.lift_height,
-            gripper_open=plan.gripper_open,
-            gripper_close=plan.gripper_close,
-            detail=plan,
-        )
+            raise PlanningError(str(error)) from error
         check_cancelled(cancel, "grasp planning")
-        return result
+        return plan
 
     def grasp_reachable(self, T_map_base, q0, plan: GraspPlan, cancel) -> str | None:
         """None if the pre-grasp can be planned to and the push from there is a straight line
         the arm can follow (what the grasp will run); else why not."""
         try:
             trajectory = self.arm_to_pose(T_map_base, q0, plan.T_map_pregrasp, plan.gripper_open, cancel)
-        except SkillFailure as error:
+        except PlanningError as error:
             return str(error)
         from motion.grasp import linear_joint_path
 
@@ -192,7 +340,9 @@ class MotionPlanners:
             push = linear_joint_path(self.kinematics, q_pre, self.kinematics.T_arm_target(T_map_base, plan.T_map_grasp))
         return None if push is not None else "no straight push from the pre-grasp to the grasp pose"
 
-    def grasp_standoff(self, grid: SemanticGrid, plan: GraspPlan, robot_xy, standoff: float, cancel) -> BaseGoal | None:
+    def grasp_standoff(
+        self, grid: SemanticGrid, plan: GraspPlan, robot_xy, standoff: float, cancel
+    ) -> StandoffGoal | None:
         """A base pose achieving the plan's approach at its grasp point; failing that (a top-down
         grasp beyond the arm's reach from anywhere beside a desk), one achieving the same part's
         grasp pitched down `STANDOFF_TILTS` rad from the robot's side, as the grasp is planned
@@ -218,7 +368,9 @@ class MotionPlanners:
                 return goal
         return None
 
-    def _standoff_for(self, grid: SemanticGrid, T_map_grasp, approach, robot_xy, standoff: float) -> BaseGoal | None:
+    def _standoff_for(
+        self, grid: SemanticGrid, T_map_grasp, approach, robot_xy, standoff: float
+    ) -> StandoffGoal | None:
         from motion.base_goal import select_standoff
 
         target = np.asarray(T_map_grasp[:3, 3], dtype=np.float64)
@@ -232,7 +384,7 @@ class MotionPlanners:
             preferred=standoff,
             approach=np.asarray(approach, dtype=np.float64),
         )
-        return None if goal is None else BaseGoal(goal.x, goal.y, goal.yaw, target)
+        return None if goal is None else replace(goal, target=target)
 
     # -- base -----------------------------------------------------------------------------------
 
@@ -241,7 +393,9 @@ class MotionPlanners:
 
         return _Follower(PathFollower(), goal_xy, goal_yaw)
 
-    def standoff_pose(self, grid: SemanticGrid, cluster: Cluster, robot_xy, standoff: float, cancel) -> BaseGoal | None:
+    def standoff_pose(
+        self, grid: SemanticGrid, cluster: Cluster, robot_xy, standoff: float, cancel
+    ) -> StandoffGoal | None:
         from motion.base_goal import select_standoff
 
         target = reach_targets(cluster, robot_xy)
@@ -255,13 +409,13 @@ class MotionPlanners:
             )
             if goal is not None:
                 served = target[0] if goal.target is None else goal.target
-                return BaseGoal(goal.x, goal.y, goal.yaw, np.asarray(served, dtype=np.float64))
+                return replace(goal, target=np.asarray(served, dtype=np.float64))
         target = target[0]
         # nowhere the arm reaches it from (a car's trunk, a tall shelf): still go and face it,
         # from the cheapest free cell on wider rings; the arm skills that follow will say so
         return self._facing_pose(grid, robot_xy, target, [standoff + 0.1 * k for k in range(2, 16)])
 
-    def _facing_pose(self, grid: SemanticGrid, robot_xy, target, radii) -> BaseGoal | None:
+    def _facing_pose(self, grid: SemanticGrid, robot_xy, target, radii) -> StandoffGoal | None:
         from motion.grid_planner import GridPlanner
 
         planner = GridPlanner()
@@ -287,11 +441,12 @@ class MotionPlanners:
         if best is None:
             return None
         _, x, y = best
-        return BaseGoal(
+        return StandoffGoal(
             x,
             y,
             float(np.arctan2(target[1] - y, target[0] - x)),
-            np.asarray(target, dtype=np.float64),
+            score=best[0],
+            target=np.asarray(target, dtype=np.float64),
             within_reach=False,
         )
 
