@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import py_trees
 
-from executive.mission_loader import parse_mission
-from executive.tree import build_tree, display_context, render_tree, tree_to_dot
-from executive.tree_picture import kind_of
+from executive.missions.loader import parse_mission
+from executive.reports.tree_picture import kind_of
+from executive.run.tree import build_tree, display_context, render_tree, tree_to_dot
 from skills.base import Action, SkillTree
 
 MISSION = """\
