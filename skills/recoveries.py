@@ -1,10 +1,11 @@
 """Recoveries in the Nav2 manner: bounded and escalating.
 
-`RecoveryNode(main, recoveries)` ticks `main`; when it fails with a recoverable reason, it runs
-the next recovery in the list (each one more drastic than the last: replan, back up and retry,
-re-explore, ...), then retries `main` from scratch. It fails when `main` fails and no recovery is
-left, or when a failure is not recoverable (safety: e-stop, driver fault, perception down), so a
-mission never loops for ever and never "recovers" from a fault by moving again.
+`RecoveryNode(main, recoveries, retries)` is a mission step's one retry layer: it ticks `main`;
+when that fails with a recoverable reason and a retry is left, it runs the next recovery in the
+list (each one more drastic than the last: replan, back up and retry, re-explore, ...), then
+retries `main` from scratch. It fails when `main` fails with no retry left, when a failure is
+not recoverable (safety: e-stop, driver fault, perception down), or when the last recovery
+fails, so a mission never loops for ever and never "recovers" from a fault by moving again.
 
 Recovery actions are skills (they stop their motion on terminate like any other):
 `RefreshMap` (integrate fresh head frames, so the retry replans on a new grid), `BackUp`
@@ -43,23 +44,65 @@ def is_recoverable(reason: str | None) -> bool:
     return not (reason or "").startswith(UNRECOVERABLE_PREFIXES)
 
 
+def failure_reason(node: py_trees.behaviour.Behaviour) -> str | None:
+    """The deepest failure reason below `node` (skills set `failure_reason`), else its feedback."""
+    reason = getattr(node, "failure_reason", None)
+    if reason:
+        return str(reason)
+    for child in getattr(node, "children", []):
+        if child.status == Status.FAILURE:
+            found = failure_reason(child)
+            if found:
+                return found
+    return node.feedback_message or None
+
+
 class RecoveryNode(py_trees.composites.Composite):
-    """Tick `main`; on a recoverable failure, run the next recovery and retry `main`."""
+    """A mission step's one retry layer: `main` runs at most `retries + 1` times; before each
+    retry after a recoverable failure, the next recovery runs (mildest first).
+
+    retries: extra attempts of `main`; None: one after each recovery (at least one). Retries
+    beyond the recoveries' count run `main` again directly. A recovery that fails escalates to
+    the next one; with none left the node fails ("recoveries exhausted"). A failure that is not
+    recoverable (safety) is never retried. `attempt` is the attempt of `main` (1, 2, ...),
+    `recovered_with` the recoveries run, `failure_reason` the last failure's reason.
+    """
 
     def __init__(
-        self, name: str, main: py_trees.behaviour.Behaviour, recoveries: Sequence[py_trees.behaviour.Behaviour]
+        self,
+        name: str,
+        main: py_trees.behaviour.Behaviour,
+        recoveries: Sequence[py_trees.behaviour.Behaviour],
+        retries: int | None = None,
     ) -> None:
         super().__init__(name, [main, *recoveries])
+        if retries is not None and retries < 0:
+            raise ValueError(f"{name}: retries must be >= 0, got {retries}")
         self.main = main
         self.recoveries = list(recoveries)
+        self.retries = max(1, len(self.recoveries)) if retries is None else retries
         self._next_recovery = 0
         self._active: py_trees.behaviour.Behaviour = main
-        self.attempts: list[str] = []
+        self.attempt = 0
+        self.recovered_with: list[str] = []
+        self.failure_reason: str | None = None
 
     def initialise(self) -> None:
         self._next_recovery = 0
         self._active = self.main
-        self.attempts = []
+        self.attempt = 1
+        self.recovered_with = []
+        self.failure_reason = None
+
+    def _finish(self, status: Status, message: str) -> Status:
+        self.feedback_message = message
+        self.stop(status)
+        return status
+
+    def _recover_with_next(self) -> None:
+        self._active = self.recoveries[self._next_recovery]
+        self._next_recovery += 1
+        self.recovered_with.append(self._active.name)
 
     def tick(self):  # type: ignore[override]
         if self.status != Status.RUNNING:
@@ -78,46 +121,57 @@ class RecoveryNode(py_trees.composites.Composite):
                 return
             if child is self.main:
                 if child.status == Status.SUCCESS:
-                    self.stop(Status.SUCCESS)
+                    self.failure_reason = None
+                    self._finish(Status.SUCCESS, f"succeeded on attempt {self.attempt}")
                     yield self
                     return
-                reason = getattr(child, "failure_reason", None) or child.feedback_message
-                if not is_recoverable(reason) or self._next_recovery >= len(self.recoveries):
-                    self.feedback_message = reason or "failed"
-                    self.stop(Status.FAILURE)
+                reason = failure_reason(child) or "failed"
+                self.failure_reason = reason
+                if not is_recoverable(reason) or self.attempt > self.retries:
+                    self._finish(Status.FAILURE, f"failed after {self.attempt} attempt(s): {reason}")
                     yield self
                     return
-                self._active = self.recoveries[self._next_recovery]
-                self._next_recovery += 1
-                self.attempts.append(self._active.name)
-                self.feedback_message = f"recovering from '{reason}' with {self._active.name}"
-                continue
+                self.attempt += 1
+                child.stop(Status.INVALID)  # retried from scratch
+                if self._next_recovery < len(self.recoveries):
+                    self._recover_with_next()
+                    self.feedback_message = f"recovering from '{reason}' with {self._active.name}"
+                    continue
+                self.feedback_message = f"attempt {self.attempt} of {self.retries + 1} after: {reason}"
+                self.status = Status.RUNNING  # main again on the next tick
+                yield self
+                return
             # a recovery finished: retry main on success, escalate on failure
             if child.status == Status.SUCCESS:
                 self._active = self.main  # retried from scratch on the next tick
+                self.feedback_message = f"attempt {self.attempt} of {self.retries + 1} after {child.name}"
                 self.status = Status.RUNNING
                 yield self
                 return
             if self._next_recovery >= len(self.recoveries):
-                self.feedback_message = f"recoveries exhausted ({', '.join(self.attempts)})"
-                self.stop(Status.FAILURE)
+                self._finish(
+                    Status.FAILURE,
+                    f"recoveries exhausted ({', '.join(self.recovered_with)}) after: {self.failure_reason}",
+                )
                 yield self
                 return
-            self._active = self.recoveries[self._next_recovery]
-            self._next_recovery += 1
-            self.attempts.append(self._active.name)
+            self._recover_with_next()
 
     def stop(self, new_status: Status = Status.INVALID) -> None:
         super().stop(new_status)
 
 
 def with_recoveries(
-    main: py_trees.behaviour.Behaviour, recoveries: Sequence[py_trees.behaviour.Behaviour]
+    main: py_trees.behaviour.Behaviour,
+    recoveries: Sequence[py_trees.behaviour.Behaviour],
+    retries: int | None = None,
+    name: str | None = None,
 ) -> py_trees.behaviour.Behaviour:
-    """`main` wrapped in a `RecoveryNode`, or `main` itself when there are no recoveries."""
-    if not recoveries:
+    """`main` in a `RecoveryNode` (named `name`, else MAINWithRecoveries), or `main` itself when
+    there is nothing to retry (no recoveries and `retries` None or 0)."""
+    if not recoveries and not retries:
         return main
-    return RecoveryNode(f"{main.name}WithRecoveries", main, recoveries)
+    return RecoveryNode(name or f"{main.name}WithRecoveries", main, recoveries, retries)
 
 
 class RefreshMap(Skill):

@@ -96,7 +96,12 @@ class Mission(_Strict):
         description="Python modules to import before the steps are read: they register skills",
     )
     steps: list[Any] = Field(default_factory=list, max_length=32)
-    retries: int = Field(1, ge=0, le=20, description="default extra attempts per step")
+    retries: int | None = Field(
+        None,
+        ge=0,
+        le=20,
+        description="extra attempts per step; default: one after each of the step's recoveries (at least one)",
+    )
     timeouts: Any = None
     rate_hz: float = Field(10.0, ge=0.1, le=1000, description="tree tick rate on the run's clock, Hz")
     seed: int | None = Field(None, ge=0, le=2**32 - 1)
@@ -132,7 +137,9 @@ class Mission(_Strict):
             raise ValueError("a mission needs 'task' (text) or 'steps' (a list)")
         return self
 
-    def retries_for(self, step: BaseModel) -> int:
+    def retries_for(self, step: BaseModel) -> int | None:
+        """The step's extra attempts: its own, else the mission's, else None (the step's
+        RecoveryNode then gives one after each of its recoveries, at least one)."""
         own = step_params(step).retries
         return self.retries if own is None else own
 

@@ -5,8 +5,8 @@ simulation) and `event`, plus the event's fields. No wall-clock time is written,
 run twice with one seed in simulation writes the same bytes; a crash leaves every line written
 so far readable (each is flushed and ends in a newline).
 
-Events: `run_start`, `status` (a tree node changed status), `skill_*` and `stop_motion` (from the
-skills), `perception` (a call to the perception service), `plan` (a new base path or goal),
+Events: `run_start`, `status` (a tree node changed status; an action's names its `skill`),
+`skill_*`, `action_*` (with `skill` and `action`) and `stop_motion` (from the skills), `perception` (a call to the perception service), `plan` (a new base path or goal),
 `driver_fault` (a fault appeared or cleared), `preempted`, `exception`, `safe_stop`,
 `interrupt_ignored` (Ctrl-C pressed during the safe stop), `run_end`.
 

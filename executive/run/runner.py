@@ -5,7 +5,8 @@
 Lifecycle of one run:
 1. open a session (simulation unless `robot_config`), build the tree, write `run_start`;
 2. tick at `mission.rate_hz` on the session's clock: tick the tree, log every node's status
-   change, new plans and driver faults, then `session.advance(period)`;
+   change (an action's with the skill it belongs to), new plans and driver faults, then
+   `session.advance(period)`;
 3. end on SUCCESS/FAILURE of the root, on Ctrl-C (SIGINT: the tree is stopped, which terminates
    the running skill and its motion), on `max_time`, or on any exception;
 4. always: stop the tree, `session.safe_stop` (base zero, arm hold), log `safe_stop` and
@@ -35,10 +36,12 @@ from py_trees.common import Status
 
 from executive.missions.model import Mission
 from executive.run.runlog import RunLog
-from executive.run.tree import MakeStep, MissionTree, build_tree, failure_reason
+from executive.run.tree import MakeStep, MissionTree, build_tree
 from executive.run.watch import guarded
 from executive.sessions.session import RunError, Session
 from perception.types import PerceptionError
+from skills.base import Action
+from skills.recoveries import failure_reason
 
 
 @dataclass
@@ -165,6 +168,8 @@ class _Observer:
             if node.status != previous:
                 self.statuses[id(node)] = node.status
                 fields: dict[str, Any] = {"node": node.name, "from": previous.name, "to": node.status.name}
+                if isinstance(node, Action) and node.skill_name is not None:
+                    fields["skill"] = node.skill_name  # the action's skill: which step is doing what
                 if node.status == Status.FAILURE:
                     fields["reason"] = failure_reason(node)
                 self.log.write("status", t=now, **fields)

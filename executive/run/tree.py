@@ -4,16 +4,19 @@
     ├── SafetyGuard                     e-stop, driver faults, battery, perception reachable
     └── MissionTimeout                  ClockTimeout(timeouts.mission)
         └── Steps                       Sequence with memory: one step after the other
-            ├── 1 explore               BoundedRetry(retries)
-            │   └── ...Recoveries       skills.recoveries.RecoveryNode(skill, recoveries)
-            │       ├── Explore         the skill (skills.registry.make_skill), its own budget
-            │       └── ...             its recoveries, mildest first
-            └── 2 navigate_to           BoundedRetry(retries)
-                └── Timeout(180s)       ClockTimeout per attempt
-                    └── ...
+            ├── 1 explore               skills.recoveries.RecoveryNode(skill, recoveries, retries)
+            │   ├── Explore             the skill (skills.registry.make_skill), its own budget
+            │   └── explore:LookLeft …  its recoveries, mildest first
+            └── 2 navigate_to           RecoveryNode(...)
+                ├── Timeout(180s)       ClockTimeout per attempt
+                │   └── NavigateTo
+                └── Replan, …
 
-Skills come from `skills.registry.make_step(step_name, params, ctx)`; tests may pass their own
-`make_step` (a placeholder factory) to test the structure alone. The guard comes from
+Each step has one retry layer, its `RecoveryNode`: `retries` (the step's, else the mission's,
+else one after each recovery) bounds the attempts, and the recoveries run between them. Skills
+come from `skills.registry.make_skill(step_name, params, ctx)` and their recoveries from
+`make_recoveries`; tests may pass their own `make_step` (a placeholder factory; recoveries then
+only from their own `make_recoveries`) to test the structure alone. The guard comes from
 `skills.guards.SafetyGuard`; tests may pass `guard=` likewise. What the tree does around a step
 comes from its spec (`skills.spec.SkillSpec`): a skill that `owns_timeout` (explore) gets the
 step's budget as its own and no second timeout above it; a step with `prepare` (grasp) whose
@@ -30,59 +33,11 @@ import py_trees
 from py_trees.common import Status
 
 from executive.missions.model import Mission, step_name, step_params
-from skills.recoveries import is_recoverable
+from skills.recoveries import RecoveryNode
 from skills.timing import ClockTimeout
 
 MakeStep = Callable[[str, Mapping[str, Any], Any], py_trees.behaviour.Behaviour]
-
-
-def failure_reason(node: py_trees.behaviour.Behaviour) -> str | None:
-    """The deepest failure reason below `node` (skills set `failure_reason`), else its feedback."""
-    reason = getattr(node, "failure_reason", None)
-    if reason:
-        return str(reason)
-    for child in getattr(node, "children", []):
-        if child.status == Status.FAILURE:
-            found = failure_reason(child)
-            if found:
-                return found
-    return node.feedback_message or None
-
-
-class BoundedRetry(py_trees.decorators.Decorator):
-    """Run the child up to `retries + 1` times; a safety failure (e-stop, fault) is not retried.
-
-    Unlike `py_trees.decorators.Retry`, it keeps the last failure's reason (`failure_reason`)
-    and never retries a failure that `skills.recoveries.is_recoverable` calls unrecoverable.
-    """
-
-    def __init__(self, name: str, child: py_trees.behaviour.Behaviour, retries: int) -> None:
-        super().__init__(name=name, child=child)
-        if retries < 0:
-            raise ValueError(f"{name}: retries must be >= 0, got {retries}")
-        self.retries = retries
-        self.attempt = 0
-        self.failure_reason: str | None = None
-
-    def initialise(self) -> None:
-        self.attempt = 1
-        self.failure_reason = None
-
-    def update(self) -> Status:
-        status = self.decorated.status
-        if status == Status.FAILURE:
-            self.failure_reason = failure_reason(self.decorated) or "failed"
-            if self.attempt > self.retries or not is_recoverable(self.failure_reason):
-                self.feedback_message = f"failed after {self.attempt} attempt(s): {self.failure_reason}"
-                return Status.FAILURE
-            self.attempt += 1
-            self.feedback_message = f"attempt {self.attempt} of {self.retries + 1} after: {self.failure_reason}"
-            self.decorated.stop(Status.INVALID)  # restart the child from scratch next tick
-            return Status.RUNNING
-        if status == Status.SUCCESS:
-            self.failure_reason = None
-            self.feedback_message = f"succeeded on attempt {self.attempt}"
-        return status
+MakeRecoveries = Callable[[str, Mapping[str, Any], Any], list[py_trees.behaviour.Behaviour]]
 
 
 def skill_params(mission: Mission, step: Any) -> dict[str, Any]:
@@ -103,7 +58,7 @@ def skill_params(mission: Mission, step: Any) -> dict[str, Any]:
 
 @dataclass
 class StepNode:
-    """One mission step in the tree: `node` is its outermost wrapper (the BoundedRetry)."""
+    """One mission step in the tree: `node` is its outermost wrapper (its RecoveryNode)."""
 
     index: int
     name: str
@@ -146,9 +101,19 @@ def _prepared(
 
 
 def _default_make_step(step: str, params: Mapping[str, Any], ctx: Any) -> py_trees.behaviour.Behaviour:
-    from skills.registry import make_step
+    from skills.registry import make_skill
 
-    return make_step(step, params, ctx)
+    return make_skill(step, params, ctx)
+
+
+def _default_make_recoveries(step: str, params: Mapping[str, Any], ctx: Any) -> list[py_trees.behaviour.Behaviour]:
+    from skills.registry import make_recoveries
+
+    return make_recoveries(step, params, ctx)
+
+
+def _no_recoveries(step: str, params: Mapping[str, Any], ctx: Any) -> list[py_trees.behaviour.Behaviour]:
+    return []
 
 
 def _default_guard(ctx: Any) -> py_trees.behaviour.Behaviour:
@@ -163,12 +128,15 @@ def build_tree(
     clock: Any | None = None,
     make_step: MakeStep | None = None,
     guard: Callable[[Any], py_trees.behaviour.Behaviour] | None = None,
+    make_recoveries: MakeRecoveries | None = None,
 ) -> MissionTree:
     """The mission's tree. `ctx` is a `skills.context.RobotContext` (its clock times the
-    timeouts unless `clock` is given); `make_step` / `guard` replace the skills' factories."""
+    timeouts unless `clock` is given); `make_step` / `guard` / `make_recoveries` replace the
+    skills' factories (a `make_step` alone: steps without recoveries)."""
     from skills.registry import plan_steps, spec_of
 
     make = make_step or _default_make_step
+    recover = make_recoveries or (_default_make_recoveries if make_step is None else _no_recoveries)
     clock = clock if clock is not None else ctx.clock
     steps: list[StepNode] = []
     plans = plan_steps(mission.step_names())
@@ -182,7 +150,8 @@ def build_tree(
         budget = mission.timeout_for(step)
         if not spec.owns_timeout:
             behaviour = ClockTimeout(behaviour, budget, clock, name=f"Timeout({budget:g}s)")
-        node = BoundedRetry(f"{index + 1} {name}", behaviour, retries=mission.retries_for(step))
+        recoveries = recover(name, params, ctx)
+        node = RecoveryNode(f"{index + 1} {name}", behaviour, recoveries, retries=mission.retries_for(step))
         steps.append(StepNode(index, name, params, node))
     sequence = py_trees.composites.Sequence("Steps", memory=True, children=[s.node for s in steps])
     timed_mission = ClockTimeout(sequence, mission.timeouts.mission, clock, name="MissionTimeout")

@@ -1,4 +1,4 @@
-"""The tree builder: skills in order, each in its retries and timeout, the guard above.
+"""The tree builder: skills in order, each in its one retry layer and timeout, the guard above.
 
 Skills here are placeholder behaviours defined in this test (the real ones are the skills
 layer's); the structure and its semantics are what is under test.
@@ -15,7 +15,8 @@ from py_trees.common import Status
 
 from drivers.clock import SimClock
 from executive.missions.loader import parse_mission
-from executive.run.tree import BoundedRetry, build_tree, skill_params
+from executive.run.tree import build_tree, skill_params
+from skills.recoveries import RecoveryNode
 
 MISSION = """\
 name: tree-test
@@ -84,7 +85,9 @@ class Ctx:
     clock: SimClock
 
 
-def build(script: Script, text: str = MISSION):  # type: ignore[no-untyped-def]
+def build(script: Script, text: str = MISSION, recoveries: dict[str, int] | None = None):  # type: ignore[no-untyped-def]
+    """The tree with placeholder steps; `recoveries`: how many placeholder recoveries
+    (`Recover:STEP:k`, succeeding at once) a step gets."""
     mission = parse_mission(text, "t.yaml")
     clock = SimClock()
 
@@ -92,8 +95,13 @@ def build(script: Script, text: str = MISSION):  # type: ignore[no-untyped-def]
         script.params[name] = params
         return Placeholder(name, script)
 
+    def make_recoveries(name: str, params: Mapping[str, Any], ctx: Any) -> list[py_trees.behaviour.Behaviour]:
+        return [Placeholder(f"Recover:{name}:{k}", script) for k in range((recoveries or {}).get(name, 0))]
+
     guard = FlagGuard()
-    tree = build_tree(mission, Ctx(clock), make_step=make_step, guard=lambda ctx: guard)
+    tree = build_tree(
+        mission, Ctx(clock), make_step=make_step, guard=lambda ctx: guard, make_recoveries=make_recoveries
+    )
     return tree, clock, guard
 
 
@@ -114,7 +122,7 @@ def test_steps_are_in_mission_order_under_the_guard_each_in_retry_and_timeout() 
     steps = root.children[1].children[0]
     assert [c.name for c in steps.children] == ["1 explore", "2 navigate_to", "3 search_object", "4 grasp"]
     for child in steps.children:
-        assert isinstance(child, BoundedRetry)
+        assert isinstance(child, RecoveryNode)
     # Explore spends its budget itself: one timeout, its own, not a second one above it.
     assert isinstance(steps.children[0].children[0], Placeholder)
     for child in steps.children[1:]:
@@ -212,15 +220,79 @@ def test_the_mission_timeout_bounds_the_whole_run() -> None:
 
 
 @pytest.mark.parametrize("retries", [0, 1, 3])
-def test_bounded_retry_runs_the_child_exactly_retries_plus_one_times(retries: int) -> None:
+def test_the_step_node_runs_the_child_exactly_retries_plus_one_times(retries: int) -> None:
     script = Script(failures={"x": ["nope"] * 10})
-    node = BoundedRetry("r", Placeholder("x", script), retries=retries)
+    node = RecoveryNode("r", Placeholder("x", script), [], retries=retries)
     for _ in range(20):
         node.tick_once()
         if node.status != Status.RUNNING:
             break
     assert node.status == Status.FAILURE
     assert [e for e, _ in script.log].count("start") == retries + 1
+    assert node.attempt == retries + 1 and node.failure_reason == "nope"
+
+
+def _starts(script: Script) -> list[str]:
+    return [step for event, step in script.log if event == "start"]
+
+
+def test_one_retry_layer_the_recoveries_run_between_the_attempts_and_retries_bound_them() -> None:
+    script = Script(failures={"navigate_to": ["path blocked"] * 10})
+    tree, clock, _ = build(script, MISSION.replace("retries: 1", "retries: 2"), recoveries={"navigate_to": 3})
+    step = tree.steps[1].node
+    assert step.children[0].name == "Timeout(180s)"
+    assert not any(isinstance(n, RecoveryNode) for n in step.children[0].iterate())  # no second retry layer
+    assert run(tree, clock) == Status.FAILURE
+    assert _starts(script)[1:] == [
+        "navigate_to",
+        "Recover:navigate_to:0",
+        "navigate_to",
+        "Recover:navigate_to:1",
+        "navigate_to",
+    ]  # retries: 2 -> three attempts, the third recovery never needed
+    assert step.attempt == 3 and step.failure_reason == "path blocked"
+    assert step.recovered_with == ["FakeRecover:navigate_to:0", "FakeRecover:navigate_to:1"]
+
+
+def test_without_retries_given_a_step_gets_one_attempt_after_each_recovery() -> None:
+    script = Script(failures={"navigate_to": ["path blocked"] * 10, "search_object": ["not seen"] * 10})
+    text = MISSION.replace("retries: 1\n", "")
+    tree, clock, _ = build(script, text, recoveries={"navigate_to": 3})
+    assert run(tree, clock) == Status.FAILURE
+    assert _starts(script).count("navigate_to") == 4  # the first try and one after each recovery
+    script = Script(failures={"search_object": ["not seen"] * 10})
+    tree, clock, _ = build(script, text)
+    assert run(tree, clock) == Status.FAILURE
+    assert _starts(script).count("search_object") == 2  # no recoveries: one retry
+
+
+def test_a_failed_recovery_escalates_and_the_last_one_failing_ends_the_step() -> None:
+    script = Script(failures={"navigate_to": ["path blocked"] * 10, "Recover:navigate_to:1": ["no room"]})
+    tree, clock, _ = build(script, MISSION.replace("retries: 1", "retries: 5"), recoveries={"navigate_to": 3})
+    assert run(tree, clock) == Status.FAILURE
+    assert _starts(script)[1:] == [
+        "navigate_to",
+        "Recover:navigate_to:0",
+        "navigate_to",
+        "Recover:navigate_to:1",
+        "Recover:navigate_to:2",
+        "navigate_to",
+        *["navigate_to"] * 3,
+    ]  # the failed second recovery escalates to the third; past the recoveries, retries run directly
+    script = Script(failures={"navigate_to": ["path blocked"] * 10, "Recover:navigate_to:1": ["no room"]})
+    tree, clock, _ = build(script, MISSION.replace("retries: 1", "retries: 5"), recoveries={"navigate_to": 2})
+    assert run(tree, clock) == Status.FAILURE
+    step = tree.steps[1].node
+    assert step.feedback_message == (
+        "recoveries exhausted (FakeRecover:navigate_to:0, FakeRecover:navigate_to:1) after: path blocked"
+    )
+
+
+def test_a_safety_failure_runs_no_recovery() -> None:
+    script = Script(failures={"navigate_to": ["emergency stop: pressed"]})
+    tree, clock, _ = build(script, recoveries={"navigate_to": 2})
+    assert run(tree, clock) == Status.FAILURE
+    assert _starts(script) == ["explore", "navigate_to"]
 
 
 def test_skill_params_leave_out_the_executives_wrappers() -> None:

@@ -2,12 +2,19 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
 import py_trees
+from executive_fakes import FakeSession
+from py_trees.common import Status
 
 from executive.missions.loader import parse_mission
 from executive.reports.tree_picture import kind_of
+from executive.run.runlog import read_log
+from executive.run.runner import RunConfig, run_mission
 from executive.run.tree import build_tree, display_context, render_tree, tree_to_dot
-from skills.base import Action, SkillTree
+from skills.base import Action, Do, SkillTree
 
 MISSION = """\
 name: actions-drawn
@@ -70,3 +77,44 @@ def test_the_picture_marks_skills_and_actions_apart() -> None:
     action = next(a for a in skill.actions() if isinstance(a, Action))
     assert kind_of(skill) != kind_of(action)
     assert kind_of(skill)[1] == "component"
+
+
+class _TwoActionSteps:
+    """make_step: every step a SkillTree of two actions, Face (3 ticks) then Reach (2 ticks)."""
+
+    def __call__(self, step: str, params: Mapping[str, Any], ctx: Any) -> py_trees.behaviour.Behaviour:
+        def ticks(n: int) -> Callable[[], Status]:
+            count = {"n": 0}
+
+            def work() -> Status:
+                count["n"] += 1
+                return Status.SUCCESS if count["n"] % n == 0 else Status.RUNNING
+
+            return work
+
+        actions = [Do("Face", ctx, ticks(3)), Do("Reach", ctx, ticks(2))]
+        subtree = py_trees.composites.Sequence(f"{step} actions", memory=True, children=actions)
+        return SkillTree(f"Skill:{step}", ctx, subtree)
+
+
+def test_the_run_log_names_the_running_action_and_its_skill(tmp_path: Path) -> None:
+    text = "name: logged\nsteps:\n  - navigate_to: {target: table}\n  - search_object: {object: mug}\n"
+    result = run_mission(
+        parse_mission(text, "m.yaml"),
+        RunConfig(report_dir=tmp_path, progress=False),
+        session=FakeSession(),
+        make_step=_TwoActionSteps(),
+    )
+    assert result.success
+    events = read_log(tmp_path / "run.jsonl")
+    running = [
+        (e["skill"], e["node"]) for e in events if e["event"] == "status" and e["to"] == "RUNNING" and "skill" in e
+    ]
+    assert running == [
+        ("Skill:navigate_to", "Face"),
+        ("Skill:navigate_to", "Reach"),
+        ("Skill:search_object", "Face"),
+        ("Skill:search_object", "Reach"),
+    ]
+    started = [(e["skill"], e["action"]) for e in events if e["event"] == "action_start"]
+    assert started == running

@@ -152,7 +152,7 @@ def test_recoveries_escalate_in_order_and_are_bounded():
     main = FailsWith(ctx, ["blocked"] * 5)
     node = RecoveryNode("r", main, [BackUp(ctx, 0.2, name="B1"), LookAround(ctx, 0.5, name="L1")])
     assert run(node, ctx, clock, 30.0) == Status.FAILURE
-    assert node.attempts == ["B1", "L1"]
+    assert node.recovered_with == ["B1", "L1"]
     assert main.runs == 3  # first try + one retry per recovery
     assert ctx.base.commanded_velocity() == (0.0, 0.0, 0.0)
 
@@ -162,7 +162,7 @@ def test_recovery_retries_main_until_it_succeeds():
     main = FailsWith(ctx, ["not found"])
     node = RecoveryNode("r", main, [LookAround(ctx, 0.5), BackUp(ctx, 0.2)])
     assert run(node, ctx, clock, 30.0) == Status.SUCCESS
-    assert node.attempts == ["LookAround"]
+    assert node.recovered_with == ["LookAround"]
     assert ctx.base.yaw == pytest.approx(0.5, abs=0.06)
 
 
@@ -171,7 +171,7 @@ def test_safety_failures_are_not_recovered():
     main = FailsWith(ctx, ["base fault: damping"])
     node = RecoveryNode("r", main, [BackUp(ctx, 0.2)])
     assert run(node, ctx, clock, 10.0) == Status.FAILURE
-    assert node.attempts == [] and main.runs == 1
+    assert node.recovered_with == [] and main.runs == 1
     assert not is_recoverable("emergency stop") and is_recoverable("target not found")
 
 

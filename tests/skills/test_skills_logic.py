@@ -312,7 +312,7 @@ def test_grasp_that_slips_during_the_lift_fails_and_regrasp_recovers():
         if node.status != Status.RUNNING:
             break
     assert node.status == Status.SUCCESS
-    assert node.attempts == ["Regrasp"]
+    assert node.recovered_with == ["Regrasp"]
     assert any(e == "skill_failure" and f["reason"].startswith("grasp slipped after lift") for e, f in events)
 
 
