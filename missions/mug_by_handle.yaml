@@ -2,7 +2,6 @@
 name: mug-by-handle
 description: grasp the mug by its handle on the kitchen counter
 world: kitchen
-retries: 1
 steps:
   - explore: {until: [kitchen counter], timeout: 240}
   - navigate_to: {target: kitchen counter}

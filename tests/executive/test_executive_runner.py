@@ -56,7 +56,7 @@ def test_a_failing_phase_is_named_with_its_reason_in_the_report(tmp_path: Path) 
     assert result.reason == "2 search_object: mug not found near table"
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["failed_phase"] == "2 search_object"
-    assert report["phases"][1]["attempts"] == 2  # retries: 1 by default
+    assert report["phases"][1]["attempts"] == 2  # no recoveries: one retry by default
     assert report["phases"][2]["status"] == "not_run"
 
 
