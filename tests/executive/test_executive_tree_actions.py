@@ -118,3 +118,22 @@ def test_the_run_log_names_the_running_action_and_its_skill(tmp_path: Path) -> N
     ]
     started = [(e["skill"], e["action"]) for e in events if e["event"] == "action_start"]
     assert started == running
+
+
+def test_explore_has_one_timeout_its_own_and_each_step_one_retry_layer() -> None:
+    from skills.explore import Explore
+    from skills.recoveries import RecoveryNode
+    from skills.timing import ClockTimeout
+
+    tree = build_tree(parse_mission(MISSION, "m.yaml"), display_context())
+    explore_step = tree.steps[0].node
+    assert isinstance(explore_step, RecoveryNode)
+    explore = explore_step.main
+    assert isinstance(explore, Explore) and explore.timeout == 20
+    assert [c.name for c in explore_step.recoveries] == ["explore:LookLeft", "explore:LookRight"]
+    assert explore_step.retries == 2  # none given: one attempt after each recovery
+    for step in tree.steps:
+        below = [n for n in step.node.iterate() if n is not step.node]
+        assert not any(isinstance(n, RecoveryNode) for n in below), step.name  # no second retry layer
+        timeouts = [n for n in below if isinstance(n, ClockTimeout)]
+        assert len(timeouts) == (0 if step.name == "explore" else 1), step.name
