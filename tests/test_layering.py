@@ -85,16 +85,10 @@ def import_graph() -> dict[str, set[str]]:
     return graph
 
 
-# The skills' planning façade moves into motion/ (issue 15); until it has, its lazy factory edge.
-_CIRCLES_BEING_REMOVED = {("skills.planning", "skills.motion_planners")}
-
-
 def test_no_module_imports_itself_through_others() -> None:
     """No import circles, between packages or inside one: each module can be read, tested and
     replaced after the ones it imports. A lazy import inside a function is still an edge."""
     graph = import_graph()
-    for module, target in _CIRCLES_BEING_REMOVED:
-        graph[module].discard(target)
     try:
         graphlib.TopologicalSorter(graph).prepare()
     except graphlib.CycleError as error:

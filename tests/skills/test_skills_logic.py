@@ -85,9 +85,11 @@ def test_navigate_to_stops_and_replans_when_a_person_blocks_the_path():
 
 def _facing_only(x, y, target):
     """What the planners return when no pose within the arm's reach is free."""
-    from skills.planning import BaseGoal
+    from motion.base_goal import StandoffGoal
 
-    return BaseGoal(x, y, math.atan2(target[1] - y, target[0] - x), np.array([*target, 0.4]), within_reach=False)
+    return StandoffGoal(
+        x, y, math.atan2(target[1] - y, target[0] - x), target=np.array([*target, 0.4]), within_reach=False
+    )
 
 
 def test_navigate_to_waits_when_only_a_far_pose_is_free_and_then_fails_without_moving():
@@ -297,7 +299,7 @@ def test_grasp_that_slips_during_the_lift_fails_and_regrasp_recovers():
     slipped = {"done": False}
 
     def slip_once():  # the object drops out when the lift starts, the first time only
-        if grasp.phase == "lift" and not slipped["done"]:
+        if grasp.current_action() == "Lift" and not slipped["done"]:
             slipped["done"] = True
             ctx.arm.gripper_q, ctx.arm.gripper_tau = 0.0, 0.0
 
@@ -310,7 +312,7 @@ def test_grasp_that_slips_during_the_lift_fails_and_regrasp_recovers():
         if node.status != Status.RUNNING:
             break
     assert node.status == Status.SUCCESS
-    assert node.attempts == ["Regrasp"]
+    assert node.recovered_with == ["Regrasp"]
     assert any(e == "skill_failure" and f["reason"].startswith("grasp slipped after lift") for e, f in events)
 
 
@@ -409,5 +411,4 @@ def test_grasp_moves_carry_the_commanded_opening_not_the_measured_one():
     grasp = OpenPushCloseGrasp(ctx)
     assert run_scene(grasp, ctx, clock, 30.0) == Status.SUCCESS
     opened = bb(keys.GRASP_PLAN).gripper_open
-    expected = opened if opened is not None else ctx.config.gripper_open
-    assert grippers == {"pre-grasp": expected, "push": expected}
+    assert grippers == {"pre-grasp": opened, "push": opened}
