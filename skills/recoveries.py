@@ -39,9 +39,23 @@ UNRECOVERABLE_PREFIXES = (
 )
 
 
+FINAL_MARKERS = (
+    "explored everything reachable",
+    "thick across the jaws at its narrowest",
+)
+"""Failures no retry can change: exploration has covered all it can reach and not seen the
+target, or the part measured is too wide for the jaws. A retry (re-exploring, re-viewing)
+would repeat work already done, so the step ends at once with the reason."""
+
+
 def is_recoverable(reason: str | None) -> bool:
     """False for safety failures, which must stop the mission rather than be retried."""
     return not (reason or "").startswith(UNRECOVERABLE_PREFIXES)
+
+
+def is_final(reason: str | None) -> bool:
+    """True for a failure no retry can change (`FINAL_MARKERS`, anywhere in the reason)."""
+    return any(marker in (reason or "") for marker in FINAL_MARKERS)
 
 
 def failure_reason(node: py_trees.behaviour.Behaviour) -> str | None:
@@ -64,7 +78,7 @@ class RecoveryNode(py_trees.composites.Composite):
     retries: extra attempts of `main`; None: one after each recovery (at least one). Retries
     beyond the recoveries' count run `main` again directly. A recovery that fails escalates to
     the next one; with none left the node fails ("recoveries exhausted"). A failure that is not
-    recoverable (safety) is never retried. `attempt` is the attempt of `main` (1, 2, ...),
+    recoverable (safety) or final (`is_final`) is never retried. `attempt` is the attempt of `main` (1, 2, ...),
     `recovered_with` the recoveries run, `failure_reason` the last failure's reason.
     """
 
@@ -127,7 +141,7 @@ class RecoveryNode(py_trees.composites.Composite):
                     return
                 reason = failure_reason(child) or "failed"
                 self.failure_reason = reason
-                if not is_recoverable(reason) or self.attempt > self.retries:
+                if not is_recoverable(reason) or is_final(reason) or self.attempt > self.retries:
                     self._finish(Status.FAILURE, f"failed after {self.attempt} attempt(s): {reason}")
                     yield self
                     return

@@ -175,6 +175,24 @@ def test_safety_failures_are_not_recovered():
     assert not is_recoverable("emergency stop") and is_recoverable("target not found")
 
 
+@pytest.mark.parametrize(
+    "reason",
+    [
+        "explored everything reachable; not seen: unicorn",
+        "no grasp on the handle: plan_grasp: part is 52 mm thick across the jaws at its narrowest; ...",
+    ],
+)
+def test_a_failure_no_retry_can_change_ends_the_step_at_once(reason: str) -> None:
+    """Exploration that covered everything, or a part too wide for the jaws: no recovery, no
+    second attempt (a retry would only repeat the search or the measurement)."""
+    ctx, clock, _ = fake_context()
+    main = FailsWith(ctx, [reason] * 3)
+    node = RecoveryNode("r", main, [BackUp(ctx, 0.2), LookAround(ctx, 0.5)])
+    assert run(node, ctx, clock, 30.0) == Status.FAILURE
+    assert node.recovered_with == [] and main.runs == 1
+    assert node.failure_reason == reason
+
+
 def test_back_up_fails_when_blocked():
     ctx, clock, _ = fake_context()
     ctx.base.blocked = True
