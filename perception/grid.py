@@ -141,7 +141,9 @@ def region_scores(
        cell is scored with that prototype in the text's place. The prototype is what the teacher
        says the region is, so a synonym ("rug" for a carpet), noise and the blur at its edges,
        which leave part of a region under the threshold for the text, do not for its own look.
-       A prototype that does not itself answer the text is not used (seeds that are noise).
+       A prototype that does not itself answer the text is not used (seeds that are noise), and
+       the look is scored against the look of the ground clearly not the region (by its name, under
+       half the threshold) as well as the negatives.
     """
     H, W = layers.occupancy.shape
     out = np.zeros(H * W)
@@ -160,8 +162,14 @@ def region_scores(
     rows = np.vstack([text, negatives]).astype(np.float32)
     if softmax_relevance(cosine_similarity(proto[None], rows, unit=True), 1, temperature)[0] < threshold:
         return out
+    # Against the look of the rest of the ground too: without it, ground that is merely ground
+    # (a road beside a lawn) can be nearer the region's prototype than any generic negative,
+    # and the whole floor would be the region.
+    other = by_text < threshold / 2  # clearly not the region by its name
+    rest = feats[other].mean(axis=0) if int(other.sum()) >= min_seed_cells else None
+    contrast = negatives if rest is None else np.vstack([rest / max(float(np.linalg.norm(rest)), 1e-12), negatives])
     by_look = softmax_relevance(
-        cosine_similarity(feats, np.vstack([proto, negatives]).astype(np.float32)), 1, temperature
+        cosine_similarity(feats, np.vstack([proto, contrast]).astype(np.float32)), 1, temperature
     )
     out[layers.ground_cells] = np.maximum(by_text, by_look)
     return out
