@@ -5,10 +5,10 @@ self-collision + no scene collision (`motion.collision.ArmCollision`). Motions a
 at `motion_resolution` rad along each straight joint-space segment; with the default 0.015 rad a
 link point moves at most about 0.04 m between checks (lever arms sum to < 2.8 m), so every pose in
 between lies within about 0.02 m of a checked one: the 0.02 m `scene_margin` covers it. The planner (RRTConnect by
-default, any of `PLANNERS` by name) runs until it solves, until `time_budget` s pass, or until
-a `threading.Event` is set: the event is polled by OMPL's PlannerTerminationCondition, so a
-pre-empted skill that sets it stops the planner at once. Solutions are shortened by OMPL's
-PathSimplifier and then re-checked segment by segment before they are returned.
+default, any of `PLANNERS` by name) runs until it solves, until its budget of validity checks
+is spent (see Determinism), or until a `threading.Event` is set: the event is polled by OMPL's
+PlannerTerminationCondition, so a pre-empted skill that sets it stops the planner at once. Solutions are shortened by OMPL's
+PathSimplifier (vertex reduction, rope shortcut, vertex reduction) and then re-checked segment by segment before they are returned.
 
 A start that touches the scene (the arm left against a counter by a push, or resting within
 `scene_margin` of a perceived surface) is not refused: with `escape_start` (default) the
@@ -18,9 +18,13 @@ the plan's first stretch can only move out of contact, never deeper; beyond that
 check applies. A start more than `escape_depth` m inside the scene (a model that is wrong, not a
 touch), outside the limits or in self-collision is still "invalid_start".
 
-Determinism: with `seed` set (default 1) each plan re-seeds OMPL before building its planner,
-so the same request gives the same path (what the simulator's same-seed-same-log promise
-needs); simplification normally converges well inside `simplify_time`, keeping it repeatable.
+Determinism: a plan depends on the request, the scene and `seed` alone, never on the machine's
+load (the simulator promises the same log for the same seed). With `seed` set (default 1) each
+plan re-seeds OMPL before building its planner. The search stops after a budget of validity
+checks, `time_budget * check_rate` (what `time_budget` seconds give on a quiet core), not after
+wall seconds, and the simplification's steps are bounded (they need no budget). A wall-clock cap of
+`wall_cap_factor` times the budget is only a safety net: when it fires the plan says so in its detail and a warning is logged, since that
+plan may then differ from run to run.
 
 An `ArmPlanner` owns its own kinematics and collision data, so it may be used from a worker
 thread; one `plan()` at a time per instance (a lock enforces it).
@@ -28,6 +32,7 @@ thread; one `plan()` at a time per instance (a lock enforces it).
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from dataclasses import dataclass, field
@@ -45,6 +50,7 @@ from motion.ik import IKOptions, IKResult, solve_position
 from motion.z1_kinematics import Z1Kinematics
 
 ou.setLogLevel(ou.LOG_WARN)
+_log = logging.getLogger(__name__)
 
 PLANNERS: dict[str, Callable[[ob.SpaceInformation], ob.Planner]] = {
     "RRTConnect": og.RRTConnect,
@@ -73,6 +79,38 @@ def _reseed(seed: int) -> None:
         ou.RNG.setSeed(int(seed))
     finally:
         ou.setLogLevel(level)
+
+
+class _Budget:
+    """OMPL termination condition: the cancel event, a budget of validity checks (counted by
+    `planner.checks`) and a wall-clock safety cap (s)."""
+
+    def __init__(self, cancel: threading.Event, planner: "ArmPlanner", checks: int, wall_cap: float) -> None:
+        self.cancel, self.planner = cancel, planner
+        self.limit = planner.checks + checks
+        self.deadline = time.perf_counter() + wall_cap
+        self.wall_cap = wall_cap
+        self.exhausted = False
+        self.capped = False
+
+    def __call__(self) -> bool:
+        if self.cancel.is_set():
+            return True
+        if self.planner.checks >= self.limit:
+            self.exhausted = True
+            return True
+        if time.perf_counter() > self.deadline:
+            self.capped = True
+            return True
+        return False
+
+    def wall_note(self) -> str:
+        """'' unless the wall-clock cap stopped the search (then also logged as a warning)."""
+        if not self.capped:
+            return ""
+        note = f"search stopped by the {self.wall_cap:.1f} s wall-clock safety cap (a load-dependent result)"
+        _log.warning("ArmPlanner: %s", note)
+        return note
 
 
 class ArmPlanningError(ValueError):
@@ -107,14 +145,19 @@ def _as_q(q: NDArray[np.floating], where: str) -> NDArray[np.float64]:
 
 @dataclass
 class ArmPlanner:
-    """OMPL joint-space planner for the Z1 against a `CollisionScene`."""
+    """OMPL joint-space planner for the Z1 against a `CollisionScene`.
+
+    `check_rate`: validity checks granted per second of `time_budget` (a plan's search stops
+    after `time_budget * check_rate` of them; about what a quiet core does in that time).
+    `wall_cap_factor`: the search's wall-clock safety net, in multiples of `time_budget`."""
 
     kinematics: Z1Kinematics = field(default_factory=Z1Kinematics)
     planner: str = "RRTConnect"
     motion_resolution: float = 0.015
     scene_margin: float = 0.02
-    simplify_time: float = 1.0
     seed: int | None = 1
+    check_rate: float = 25_000.0
+    wall_cap_factor: float = 10.0
     escape_start: bool = True
     escape_radius: float = 0.3
     escape_depth: float = 0.03
@@ -138,6 +181,10 @@ class ArmPlanner:
         self.space.setBounds(bounds)
         self.space.setup()
         self.checks = 0
+        if not self.check_rate > 0 or not self.wall_cap_factor > 0:
+            raise ArmPlanningError(
+                f"ArmPlanner.check_rate, .wall_cap_factor: need > 0, got {self.check_rate}, {self.wall_cap_factor}"
+            )
 
     def set_scene(self, scene: CollisionScene, T_map_arm: Matrix4 | None = None) -> None:
         """Plan against `scene` (in `map`) with the arm at `T_map_arm` (default: map = arm)."""
@@ -146,21 +193,40 @@ class ArmPlanner:
 
     def is_valid(self, q: NDArray[np.floating]) -> bool:
         """Limits + self-collision + scene collision at `q` (rad)."""
-        self.checks += 1
         if not self.kinematics.within_limits(q):
+            self.checks += 1
             return False
+        return self._free(np.asarray(q, dtype=np.float64))
+
+    def _free(self, q: NDArray[np.float64]) -> bool:
+        """`is_valid` for a `q` known to be inside the limits (counts as one check)."""
+        self.checks += 1
         start, radius = self._escape
-        if radius > 0 and np.max(np.abs(np.asarray(q) - start)) < radius:
+        if radius > 0 and np.max(np.abs(q - start)) < radius:
             return not self.collision.self_collision(q)
         start, floor, radius = self._clearance_floor
-        if radius > 0 and np.max(np.abs(np.asarray(q) - start)) < radius:
+        if radius > 0 and np.max(np.abs(q - start)) < radius:
             return not self.collision.self_collision(q) and self.collision.scene_clearance(q) >= floor
-        return not self.collision.in_collision(q)
+        full = np.empty(7)
+        full[:6], full[6] = q, self.kinematics.gripper
+        return not self.collision.in_collision_full(full)
+
+    def _state_valid(self, s: ob.State) -> bool:
+        """`is_valid` for an OMPL state (the planner's callback, once per state it checks)."""
+        if not self.space.satisfiesBounds(s):
+            self.checks += 1
+            return False
+        return self._free(np.array([s[0], s[1], s[2], s[3], s[4], s[5]]))
 
     def segment_valid(self, q0: NDArray[np.floating], q1: NDArray[np.floating]) -> bool:
-        """Every configuration along the straight segment q0 -> q1, at `motion_resolution`."""
-        n = max(1, int(np.ceil(np.max(np.abs(np.asarray(q1) - q0)) / self.motion_resolution)))
-        return all(self.is_valid(q0 + (q1 - q0) * (k / n)) for k in range(n + 1))
+        """Every configuration along the straight segment q0 -> q1, at `motion_resolution`.
+        (The limits are a box: a segment between two configurations inside is inside.)"""
+        a, b = np.asarray(q0, dtype=np.float64), np.asarray(q1, dtype=np.float64)
+        if not (self.kinematics.within_limits(a) and self.kinematics.within_limits(b)):
+            self.checks += 1
+            return False
+        n = max(1, int(np.ceil(np.max(np.abs(b - a)) / self.motion_resolution)))
+        return all(self._free(a + (b - a) * (k / n)) for k in range(n + 1))
 
     def _state(self, q: NDArray[np.float64]) -> ob.State:
         s = self.space.allocState()
@@ -223,39 +289,37 @@ class ArmPlanner:
         if self.seed is not None:
             _reseed(self.seed)
         setup = og.SimpleSetup(self.space)
-        setup.setStateValidityChecker(lambda s: self.is_valid(np.array([s[i] for i in range(6)])))
+        setup.setStateValidityChecker(self._state_valid)
         si = setup.getSpaceInformation()
         si.setStateValidityCheckingResolution(self.motion_resolution / self.space.getMaximumExtent())
         setup.setStartAndGoalStates(self._state(q0), self._state(q1))
         setup.setPlanner(PLANNERS[self.planner](si))
         setup.setup()
-        ptc = ob.plannerOrTerminationCondition(
-            ob.timedPlannerTerminationCondition(budget),
-            ob.PlannerTerminationCondition(cancel.is_set),
-        )
-        status = setup.solve(ptc)
+        search = _Budget(cancel, self, int(np.ceil(budget * self.check_rate)), self.wall_cap_factor * budget)
+        status = setup.solve(ob.PlannerTerminationCondition(search))
         if cancel.is_set():
             return done("cancelled")
+        capped = search.wall_note()
         if status.getStatus() != ob.PlannerStatus.EXACT_SOLUTION or not setup.haveExactSolutionPath():
-            elapsed = time.perf_counter() - t0
-            return done("timeout" if elapsed >= budget else "failed", detail=status.asString())
+            timed_out = search.exhausted or bool(capped)
+            return done("timeout" if timed_out else "failed", detail=capped or status.asString())
         path = setup.getSolutionPath()
         raw = self._waypoints(path, q0, q1)
         simplifier = og.PathSimplifier(si)
-        simplifier.simplify(
-            path,
-            ob.plannerOrTerminationCondition(
-                ob.timedPlannerTerminationCondition(self.simplify_time),
-                ob.PlannerTerminationCondition(cancel.is_set),
-            ),
-        )
-        if cancel.is_set():
-            return done("cancelled")
+        # Drop waypoints, pull the path taut, drop the waypoints that made redundant: measured
+        # on `geff bench planning`, a fifth of the checks of OMPL's full `simplify` (which adds
+        # B-spline smoothing and repeats every step) for shorter paths (L-inf length 2.18
+        # against 2.44 rad) with as few waypoints. Each step is bounded, so no budget is needed.
+        for step in (simplifier.reduceVertices, simplifier.ropeShortcutPath, simplifier.reduceVertices):
+            if cancel.is_set():
+                return done("cancelled")
+            step(path)
+        notes = "; ".join(n for n in (escaping, capped) if n)
         # OMPL checks its own interpolation points; ours may fall between them. A simplified
         # path that fails ours gives way to the planner's raw path, if that passes.
         for waypoints in (self._waypoints(path, q0, q1), raw):
             if all(self.segment_valid(a, b) for a, b in zip(waypoints[:-1], waypoints[1:])):
-                return done("solved", waypoints, escaping)
+                return done("solved", waypoints, notes)
         return done("failed", detail="the path failed the re-check")
 
     @staticmethod

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 
@@ -256,3 +257,80 @@ def test_a_bounded_distance_field_decides_every_check_as_the_full_one_does() -> 
         assert b.in_collision(q) == answers[-1] and b.scene_collision(q) == a.scene_collision(q)
     assert any(answers) and not all(answers)
     assert bounds and max(bounds) < 0.1  # a few cm: the spheres' radius plus the margin
+
+
+def _table_problem() -> tuple[ArmPlanner, np.ndarray, np.ndarray]:
+    """The planning benchmark's cluttered table and a move across it that needs a search."""
+    from motion.bench import table_scene
+    from motion.ik import IKOptions, solve_position
+
+    rng = np.random.default_rng(3)
+    planner = ArmPlanner()
+    planner.set_scene(table_scene(rng))
+    ends = []
+    for side in (1.0, -1.0):
+        while True:
+            p = rng.uniform([0.3, 0.15, 0.05], [0.7, 0.45, 0.25]) * [1.0, side, 1.0]
+            ik = solve_position(
+                planner.kinematics, p, None, options=IKOptions(max_seeds=4), rng=rng, is_valid=planner.is_valid
+            )
+            if ik.success and ik.q is not None:
+                ends.append(ik.q)
+                break
+    assert not planner.segment_valid(*ends)
+    return planner, ends[0], ends[1]
+
+
+def test_a_plan_is_the_same_on_a_busy_machine() -> None:
+    """Planned twice, the second time while other threads burn the CPU (and hold the GIL half
+    the time): the same status and the same path, bit for bit. A budget in wall seconds fails
+    this (the search and the simplifier get less done under load); the budget is in checks."""
+    planner, start, goal = _table_problem()
+    planner.wall_cap_factor = 1e4  # the safety net out of the way: the GIL makes these burners harsh
+    checks = planner.checks
+    quiet = planner.plan(start, goal, time_budget=0.06)
+    needed = planner.checks - checks
+    assert quiet.solved and quiet.detail != "straight segment is free"
+    stop, burnt = threading.Event(), [0, 0, 0]
+
+    def burn(k: int) -> None:
+        while not stop.is_set():
+            sum(i * i for i in range(2000))
+            burnt[k] += 1
+
+    burners = [threading.Thread(target=burn, args=(k,), daemon=True) for k in range(3)]
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-4)  # hand the GIL over often: the planner's callbacks wait for it
+    for t in burners:
+        t.start()
+    try:
+        checks, burnt_before = planner.checks, list(burnt)
+        busy = planner.plan(start, goal, time_budget=0.06)
+        during = [b - a for a, b in zip(burnt_before, burnt)]
+    finally:
+        stop.set()
+        for t in burners:
+            t.join()
+        sys.setswitchinterval(interval)
+    assert sum(during) > 0  # the burners really ran while it planned
+    assert busy.status == quiet.status and planner.checks - checks == needed, (busy, busy.planning_time)
+    assert np.array_equal(busy.path, quiet.path)
+
+
+def test_the_check_budget_ends_a_hopeless_search_and_the_wall_cap_is_only_a_logged_net(caplog) -> None:
+    planner = ArmPlanner(check_rate=2_000.0)
+    planner.set_scene(_wall_scene())
+    start = np.array([-1.2, 2.5, -1.2, -0.3, 0.0, 0.0])
+    goal = start * [-1, 1, 1, 1, 1, 1]
+    checks = planner.checks
+    plan = planner.plan(start, goal, time_budget=0.5)  # 1000 checks
+    assert plan.status == "timeout" and "wall-clock" not in plan.detail
+    assert 1000 <= planner.checks - checks < 1300  # stops within an iteration of the budget
+    capped = ArmPlanner(wall_cap_factor=1e-6)
+    capped.set_scene(_wall_scene())
+    with caplog.at_level("WARNING", logger="motion.arm_planner"):
+        plan = capped.plan(start, goal, time_budget=0.5)
+    assert plan.status == "timeout" and "wall-clock safety cap" in plan.detail
+    assert any("wall-clock safety cap" in r.getMessage() for r in caplog.records)
+    with pytest.raises(ArmPlanningError, match="check_rate"):
+        ArmPlanner(check_rate=0.0)
