@@ -104,11 +104,27 @@ def main(argv: list[str]) -> dict:
         svc.integrate(f)
     result["map_points"] = len(svc.point_map())
     svc.locate("cup")  # embeddings cached, as in steady state
-    result["query_ms"] = round(_median_ms(lambda: svc.query(["mug"]), args.repeat), 2)
-    result["locate_ms"] = round(_median_ms(lambda: svc.locate("cup"), args.repeat), 2)
+    # query_ms / locate_ms score the whole map (the relevance cache emptied first, as a map
+    # nothing was asked of yet); *_unchanged: asked again, nothing changed.
+    cold = svc._relevance_cache.clear
+    result["query_ms"] = round(_median_ms(lambda: (cold(), svc.query(["mug"])), args.repeat), 2)
+    result["locate_ms"] = round(_median_ms(lambda: (cold(), svc.locate("cup")), args.repeat), 2)
+    result["query_ms_unchanged"] = round(_median_ms(lambda: svc.query(["mug"]), args.repeat), 2)
+    result["locate_ms_unchanged"] = round(_median_ms(lambda: svc.locate("cup"), args.repeat), 2)
     mug = svc.locate("mug")
     if mug:
         result["query_part_ms"] = round(_median_ms(lambda: svc.query_part(mug[0], "handle"), args.repeat), 2)
+    # After one new frame each (what a mission sees): only the rows the frame changed are
+    # scored again (perception.scoring.RelevanceCache); the figures above are a map unchanged
+    # since the same texts were last asked.
+    query_after, locate_after = [], []
+    for i, f in enumerate(frames(scene, K, 2 * args.repeat, "r", seed=5)):
+        svc.integrate(f)
+        t = time.perf_counter()
+        svc.query(["mug"]) if i % 2 == 0 else svc.locate("cup")
+        (query_after if i % 2 == 0 else locate_after).append(time.perf_counter() - t)
+    result["query_ms_after_frame"] = round(1000 * statistics.median(query_after), 2)
+    result["locate_ms_after_frame"] = round(1000 * statistics.median(locate_after), 2)
     svc.grid()
     result["grid_ms_cached"] = round(_median_ms(lambda: svc.grid(), args.repeat), 2)
     extra = frames(scene, K, args.repeat, "g", seed=7)

@@ -24,7 +24,8 @@ class PointMap:
 
     points: (N, 3) float32/64, m in `map`. features: (N, D) float16/32, not necessarily unit
     length (consumers normalise). resolution: (N,) float32, the size (m) each point stands for
-    (voxel edge; finer for wrist views). version: changes whenever the map changes. The arrays
+    (voxel edge; finer for wrist views). version: changes whenever the map changes (it only
+    grows, also across a reset). The arrays
     may be views into the backend's storage: valid until the next `integrate`/`reset`.
     """
 
@@ -34,6 +35,10 @@ class PointMap:
     version: int
     stamp: float = 0.0
     unit_features: bool = False  # rows already L2-normalised (consumers may skip norms)
+    changed: NDArray[np.int64] | None = None
+    """(N,) the map version at which each row last changed (its feature, or the point that
+    occupies it); rows not newer than version v are what they were at v. None: unknown (a
+    consumer's per-row cache must then be rebuilt whenever `version` changes)."""
 
     def __len__(self) -> int:
         return int(self.points.shape[0])

@@ -87,11 +87,14 @@ class VoxelStore:
         self.evidence = np.empty(capacity, np.float32)
         self.size = np.empty(capacity, np.float32)
         self.last_seen = np.empty(capacity, np.float64)
+        # The version at which each row's content last changed: queries recompute only rows
+        # newer than the version they last saw (perception.service's relevance cache).
+        self.changed = np.empty(capacity, np.int64)
         self._sorted_keys = np.zeros(0, np.int64)
         self._sorted_rows = np.zeros(0, np.int64)
 
     def _arrays(self) -> list[str]:
-        return ["key", "pos", "feat", "weight", "evidence", "size", "last_seen"]
+        return ["key", "pos", "feat", "weight", "evidence", "size", "last_seen", "changed"]
 
     def memory_bytes(self) -> int:
         """Bytes of the rows in use plus the index (what the map holds, not the reservation)."""
@@ -142,6 +145,7 @@ class VoxelStore:
             self._sorted_rows[at] = holes
         self.n = keep_n
         self.version += 1
+        self.changed[holes] = self.version  # another voxel lives there now
         return k
 
     # -- updates -------------------------------------------------------------------------------
@@ -182,6 +186,7 @@ class VoxelStore:
             self.weight[old] = np.minimum(w + w_new, self.max_weight)
             self.evidence[old] = np.minimum(self.evidence[old] + 1.0, self.evidence_cap)
             self.last_seen[old] = stamp
+            self.changed[old] = self.version + 1
 
         new = ~found
         new_keys = keys[new]
@@ -207,6 +212,7 @@ class VoxelStore:
         self.n = end
         self._index_insert(new_keys, np.arange(start, end, dtype=np.int64))
         self.version += 1
+        self.changed[start:end] = self.version
 
     def carve(
         self,
@@ -341,7 +347,9 @@ class ProjectionBackend:
     def point_map(self) -> PointMap:
         s = self.store
         n = s.n
-        return PointMap(s.pos[:n], s.feat[:n], s.size[:n], s.version, self.stamp, unit_features=True)
+        return PointMap(
+            s.pos[:n], s.feat[:n], s.size[:n], s.version, self.stamp, unit_features=True, changed=s.changed[:n]
+        )
 
     def reset(self) -> None:
         self.store.reset()

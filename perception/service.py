@@ -22,7 +22,7 @@ from perception.clustering import cluster_points, prefetch
 from perception.config import PerceptionConfig, parse_config
 from perception.grid import GridLayers, grid_layers, semantic_grid
 from perception.pointmap import MapBackend, PointMap
-from perception.scoring import cosine_similarity, merge_prompts, softmax_relevance
+from perception.scoring import RelevanceCache, cosine_similarity, merge_prompts, softmax_relevance
 from perception.teachers import Teacher, make_teacher
 from perception.text import TextEncoder, make_text_encoder
 from perception.types import Cluster, PerceptionError, PerceptionService, QueryResult, SemanticGrid
@@ -61,6 +61,7 @@ class MapPerceptionService:
         self._tree: tuple[int, cKDTree | None] | None = None
         self._layers: tuple[int, GridLayers] | None = None
         self._grid: tuple[tuple, SemanticGrid] | None = None  # last answer, per (version, affordances)
+        self._relevance_cache = RelevanceCache()  # query/locate scores, per text set
         prefetch()  # scikit-learn's import, off the start-up's critical path
 
     # -- mapping ---------------------------------------------------------------------------------
@@ -80,6 +81,7 @@ class MapPerceptionService:
             self._tree = None
             self._layers = None
             self._grid = None
+            self._relevance_cache.clear()
 
     def point_map(self) -> PointMap:
         """The backend's current point map (views; valid until the next integrate)."""
@@ -109,11 +111,18 @@ class MapPerceptionService:
         sims = cosine_similarity(features, text, unit=unit)
         return softmax_relevance(sims, len(pos), self.config.query.temperature)
 
+    def _map_relevance(self, pm: PointMap, pos: list[str], neg: list[str]) -> NDArray[np.float64]:
+        """`_relevance` over the whole map, rows unchanged since the last call for these texts
+        answered from `RelevanceCache`."""
+        temperature = self.config.query.temperature
+        key = (tuple(pos), tuple(neg), temperature)
+        return self._relevance_cache.scores(pm, key, self.text.encode(pos + neg), len(pos), temperature)
+
     def query(self, positives: Sequence[str], negatives: Sequence[str] | None = None) -> QueryResult:
         with self._lock:
             pos, neg = self._prompts(positives, negatives, "query")
             pm = self.backend.point_map()
-            scores = self._relevance(pm.features, pos, neg, pm.unit_features)
+            scores = self._map_relevance(pm, pos, neg)
             return QueryResult(np.array(pm.points, dtype=np.float64), scores)
 
     def locate(
@@ -135,7 +144,7 @@ class MapPerceptionService:
         with self._lock:
             pos, neg = self._prompts([text], negatives, "locate")
             pm = self.backend.point_map()
-            scores = self._relevance(pm.features, pos, neg, pm.unit_features)
+            scores = self._map_relevance(pm, pos, neg)
             return cluster_points(
                 pm.points,
                 scores,

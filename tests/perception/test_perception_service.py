@@ -327,3 +327,64 @@ def test_teacher_and_text_spaces_must_match(text_encoder):
     with pytest.raises(PerceptionError, match="384"):
         MapPerceptionService(ProjectionBackend(8), text_encoder, Other())  # type: ignore[arg-type]
     assert SimulatedTeacher(text_encoder).dim == text_encoder.dim
+
+
+def test_incremental_relevance_is_the_fresh_computation_within_1e_5(text_encoder, kitchen_frames):
+    """Queries and locates answer from per-text scores kept between calls, re-scoring only the
+    rows the map changed (frames added, voxels carved away and their rows refilled, a reset):
+    every answer is within 1e-5 of scoring the whole map afresh (a cosine may differ in its last
+    float32 bit where BLAS takes another kernel for a block of rows; the softmax's 1/temperature
+    magnifies that to ~1e-6), and only changed rows are scored again."""
+    from perception.scoring import cosine_similarity, softmax_relevance
+    from perception.synthetic import kitchen_scene
+
+    scene = kitchen_scene()
+    person = [p.object_label for p in scene.primitives].index("person")
+    svc = make_perception({})
+    head, _ = kitchen_frames
+    cache = svc._relevance_cache
+
+    def fresh(texts: list[str]) -> np.ndarray:
+        pos, neg = svc._prompts(texts, None, "test")
+        pm = svc.point_map()
+        sims = cosine_similarity(pm.features, text_encoder.encode(pos + neg), unit=pm.unit_features)
+        return softmax_relevance(sims, len(pos), svc.config.query.temperature)
+
+    def check(texts: list[str]) -> None:
+        got = svc.query(texts).scores
+        np.testing.assert_allclose(got, fresh(texts), rtol=0, atol=1e-5)
+        got[:] = -1  # a copy: the cache is not the caller's array
+        np.testing.assert_allclose(svc.query(texts).scores, fresh(texts), rtol=0, atol=1e-5)
+
+    for f in head[:4]:
+        svc.integrate(f)
+    check(["mug"])
+    check(["counter", "table"])
+    eye, target = (1.2, 1.5, 1.0), (3.8, 1.2, 0.9)
+    for i in range(3):
+        svc.integrate(scene.render(look_at(eye, target), HEAD_K, f"p{i}", stamp=5 + i))
+        check(["mug"])
+    scored = cache.rows_scored
+    svc.query(["mug"])
+    assert cache.rows_scored == scored  # same map, same texts: nothing scored
+    scene.replace(person, center=(3.8, 4.5, 0.85))  # the person leaves: carving removes rows
+    n_before = len(svc.point_map())
+    for i in range(4):
+        svc.integrate(scene.render(look_at(eye, target), HEAD_K, f"q{i}", stamp=10 + i))
+        scored = cache.rows_scored
+        check(["mug"])
+        assert cache.rows_scored - scored < len(svc.point_map())  # only the changed rows
+    assert len(svc.point_map()) != n_before
+    check(["counter", "table"])  # an older entry catches up over several changes
+    store = svc.backend.store  # rows removed from the middle: the last rows move into the holes
+    store.remove(np.random.default_rng(0).choice(store.n - 500, 300, replace=False))
+    check(["mug"])
+    for k in range(10):  # more text sets than the cache keeps
+        svc.query([f"thing {k}"])
+    check(["mug"])
+    cups = svc.locate("cup")
+    svc._relevance_cache.clear()
+    assert [c.points.shape for c in svc.locate("cup")] == [c.points.shape for c in cups]
+    svc.reset()
+    svc.integrate(head[5])
+    check(["mug"])
