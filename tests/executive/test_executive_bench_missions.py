@@ -206,6 +206,28 @@ def test_without_ablation_there_is_no_ablation_block_and_projection_is_the_defau
     } <= set(summary)
 
 
+def test_the_summary_reports_the_median_real_time_factor_and_start_up_over_the_trials(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """`real_time_factor` = median of simulated / wall seconds per trial, `startup_s` = median
+    start-up; both in the printed summary and in the results file."""
+    timings = iter([(10.0, 5.0, 2.0), (30.0, 5.0, 4.0), (20.0, 5.0, 3.0)])  # simulated s, wall s, start-up s
+
+    def fake_trial(group, d, recipe, spec, seed, perception, *rest):  # type: ignore[no-untyped-def]
+        simulated, wall, startup = next(timings)
+        checks = {"reached_target": True, "object_held": True, "part_held": True}
+        return Trial(group, recipe[1], d, seed, True, checks, elapsed_s=simulated, wall_s=wall, startup_s=startup)
+
+    monkeypatch.setattr(bench, "run_trial", fake_trial)
+    monkeypatch.setattr(bench, "frame_to_answer", lambda perception, size: 0.1)
+    out = tmp_path / "r.json"
+    summary = bench.main(["--suite", "quick", "--out", str(out)])
+    assert summary["trials"] == 3
+    assert summary["real_time_factor"] == 4.0 and summary["startup_s"] == 3.0  # factors 2, 6, 4
+    saved = json.loads(out.read_text())["summary"]
+    assert (saved["real_time_factor"], saved["startup_s"]) == (4.0, 3.0)
+
+
 def test_only_runs_the_matching_trials_with_the_seeds_they_have_in_the_full_suite(
     monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
