@@ -67,6 +67,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 INDOOR_WORLDS = ("lab", "meeting_room", "kitchen", "office")
 PART_TASKS = {  # name -> (object label, part, worlds holding such objects)
@@ -209,11 +210,14 @@ def paraphrase(names: tuple[str, ...], rng: np.random.Generator) -> tuple[str, b
 @dataclass(frozen=True)
 class Graspability:
     """Whether some cross-section of an object fits the jaws: `fits`, the part it is on, and
-    its width (m; the narrowest over all parts when none fits)."""
+    its width (m; the narrowest over all parts when none fits); `whole_fits`: the jaws close on
+    the object as a whole (what an object-level fetch, naming no part, plans on: a mug fits by
+    its handle, but not as a whole)."""
 
     fits: bool
     part: str
     width: float
+    whole_fits: bool = False
 
 
 GRASP_APPROACHES = ((0.0, 0.0, -1.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (-1.0, 0.0, 0.0), (0.0, -1.0, 0.0))
@@ -225,27 +229,34 @@ def _graspability_of(geoms: tuple[Any, ...]) -> Graspability:
     """The robot's own grasp planner (`motion.grasp.plan_grasp`) on the library's exact surface
     points, the object resting on its support (z 0 in its frame), approached from above or any
     side: what fits is what the robot could hold if perception measured it perfectly."""
-    from motion.grasp import GraspError, plan_grasp
     from sim.object_library import part_points
 
     parts = part_points(geoms, spacing=0.005)
     everything = np.vstack(list(parts.values()))
     best: Graspability | None = None
     for part, points in parts.items():
-        candidate = Graspability(False, part, math.inf)
-        for approach in GRASP_APPROACHES:
-            try:
-                plan = plan_grasp(points, everything, approach=np.array(approach))
-            except GraspError as error:
-                width = _width_in(str(error))
-                candidate = Graspability(False, part, min(candidate.width, width))
-                continue
-            candidate = Graspability(True, part, round(plan.part_thickness, 4))
-            break
+        fits, width = _fits(points, everything)
+        candidate = Graspability(fits, part, width)
         if best is None or (candidate.fits, -candidate.width) > (best.fits, -best.width):
             best = candidate
     assert best is not None
-    return best
+    whole = len(parts) == 1 and best.fits or _fits(everything, everything)[0]
+    return Graspability(best.fits, best.part, best.width, whole)
+
+
+def _fits(points: NDArray[np.float64], everything: NDArray[np.float64]) -> tuple[bool, float]:
+    """(the grasp planner plans on `points` from some approach, the width it measured (m))."""
+    from motion.grasp import GraspError, plan_grasp
+
+    width = math.inf
+    for approach in GRASP_APPROACHES:
+        try:
+            plan = plan_grasp(points, everything, approach=np.array(approach))
+        except GraspError as error:
+            width = min(width, _width_in(str(error)))
+            continue
+        return True, round(plan.part_thickness, 4)
+    return False, width
 
 
 def _width_in(reason: str) -> float:
@@ -297,7 +308,7 @@ def plan_trials(suite: str, trials: int, seed: int, procedural: int) -> list[tup
         for world in groups["object"]:
             rng = _rng_for(seed, "object", world, str(trial))
             spec = randomised_world(world, rng)
-            candidates = [o for o in spec.objects if o.on and o.appear_at is None and graspability(o).fits]
+            candidates = [o for o in spec.objects if o.on and o.appear_at is None and graspability(o).whole_fits]
             obj = candidates[int(rng.integers(len(candidates)))]
             target = _receptacle_label(spec, obj.on)
             label, said = paraphrase(_names(obj)[0], rng)
@@ -405,7 +416,7 @@ def procedural_trial(seed: int, trial: int, k: int) -> tuple[str, str, Any, Any]
     for attempt in range(PROCEDURAL_DRAWS):
         world_seed = procedural_seed(seed, trial, k, attempt)
         spec = procedural_world(world_seed)
-        candidates = [o for o in spec.objects if o.on and o.appear_at is None and graspability(o).fits]
+        candidates = [o for o in spec.objects if o.on and o.appear_at is None and graspability(o).whole_fits]
         if candidates:
             break
     else:

@@ -328,8 +328,11 @@ def test_object_trials_ask_only_for_what_fits_and_refusal_trials_for_what_does_n
     for group, _, recipe, spec in plan:
         if group not in ("object", "procedural", "refusal"):
             continue
-        fits = {graspability(o).fits for o in _asked_object(spec, recipe[2])}
-        assert fits == ({False} if group == "refusal" else {True}), (group, recipe[2])
+        asked = [graspability(o) for o in _asked_object(spec, recipe[2])]
+        if group == "refusal":  # no part of it fits
+            assert not any(g.fits for g in asked), recipe[2]
+        else:  # an object-level fetch plans on the whole object, so the whole must fit
+            assert all(g.whole_fits for g in asked), (group, recipe[2])
 
 
 def test_graspability_from_the_library_geometry() -> None:
@@ -340,6 +343,8 @@ def test_graspability_from_the_library_geometry() -> None:
         return graspability(ObjectSpec(name="x", template=template, on="t"))
 
     assert of("mug").fits and of("mug").part == "handle" and of("mug").width < 0.03
+    assert not of("mug").whole_fits  # by its handle, not as a whole
+    assert of("marker").whole_fits
     assert of("marker").fits and abs(of("marker").width - 0.02) < 0.003
     # wider than the swinging jaw holds squarely (about 45 mm at its tips), though the jaws open 68 mm
     for too_wide, mm in (("toy_block", 50), ("can", 64), ("tape", 50), ("sponge", 70)):
