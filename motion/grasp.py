@@ -436,13 +436,14 @@ def plan_grasp(
     centre = above.mean(axis=0) if len(above) >= 3 else part.mean(axis=0)
     part = _without_support_bleed(part, support_z)
     fits: list[_Fit] = []
-    narrowest, below = np.inf, False
+    narrowest, below = np.inf, False  # narrowest: over the rolls that failed for width alone
     for R in _roll_frames(a, ROLL_STEPS):
         fit = _fit(R, part, centre, support_z, jaw_margin, jaws, open_fully, square=False)
         if isinstance(fit, _Fit):
             fits.append(fit)
+        elif fit == "below the support":
+            below = True
         else:
-            below = below or fit == "below the support"
             lo, hi = span((part - centre) @ R[:, 2])
             narrowest = min(narrowest, hi - lo)
     # The moving jaw below the fixed one (z pointing down) needs the wrist rolled near half a
@@ -470,7 +471,9 @@ def plan_grasp(
         if below and not fits:
             raise GraspError(
                 f"plan_grasp: the part fits between the jaws only where a jaw would go below the surface it "
-                f"stands on (z {support_z:.3f} m); approach {np.round(a, 2).tolist()}"
+                f"stands on (z {support_z:.3f} m); approach {np.round(a, 2).tolist()}; elsewhere it is "
+                f"{narrowest * 1000:.0f} mm across the jaws or more, and the Z1's jaws open "
+                f"{jaws.max_gap * 1000:.0f} mm (squarely up to {jaws.max_pinch_gap * 1000:.0f} mm at the tips)"
             )
         narrowest = min([narrowest, *(f.width for f in fits)])
         raise GraspError(

@@ -271,3 +271,15 @@ def test_straight_line_refuses_invalid_waypoints() -> None:
     T1[:3, 3] += np.array([0.0, 0.0, -0.05])
     assert linear_joint_path(kin, q0, T1) is not None
     assert linear_joint_path(kin, q0, T1, is_valid=lambda q: kin.fk(q)[2, 3] > T1[2, 3] + 0.02) is None
+
+
+def test_a_part_that_fits_only_with_a_jaw_under_it_is_refused_naming_its_width() -> None:
+    """A notebook (20 x 15 x 2 cm) flat on a desk, approached from the side: its 2 cm fits only
+    with a jaw under it, in the desk; the refusal says so and names its width elsewhere and the
+    jaws' 68 mm (a user, and the bench's refusal judge, learn why from the reason)."""
+    from sim.judge import names_width
+
+    notebook = _shell([0.1, 0.075, 0.01])
+    with pytest.raises(GraspError, match="below the surface") as refusal:
+        plan_grasp(notebook, notebook, from_xy=np.array([1.0, -0.5]))
+    assert names_width(str(refusal.value)), str(refusal.value)
