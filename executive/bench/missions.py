@@ -240,7 +240,7 @@ def _graspability_of(geoms: tuple[Any, ...]) -> Graspability:
         if best is None or (candidate.fits, -candidate.width) > (best.fits, -best.width):
             best = candidate
     assert best is not None
-    whole = len(parts) == 1 and best.fits or _fits(everything, everything)[0]
+    whole = best.fits if len(parts) == 1 else _fits(everything, everything)[0]
     return Graspability(best.fits, best.part, best.width, whole)
 
 
@@ -309,17 +309,7 @@ def plan_trials(suite: str, trials: int, seed: int, procedural: int) -> list[tup
             rng = _rng_for(seed, "object", world, str(trial))
             spec = randomised_world(world, rng)
             candidates = [o for o in spec.objects if o.on and o.appear_at is None and graspability(o).whole_fits]
-            obj = candidates[int(rng.integers(len(candidates)))]
-            target = _receptacle_label(spec, obj.on)
-            label, said = paraphrase(_names(obj)[0], rng)
-            plan.append(
-                (
-                    "object",
-                    f"fetch the {label} from the {target} ({world})",
-                    ("object", world, _fetch_steps(target, label, None), (int(said), 1)),
-                    spec,
-                )
-            )
+            plan.append(_fetch_trial("object", world, spec, candidates, rng))
         for task in groups["part"]:
             label, part, worlds = PART_TASKS[task]
             rng = _rng_for(seed, "part", task, str(trial))
@@ -377,19 +367,8 @@ def plan_trials(suite: str, trials: int, seed: int, procedural: int) -> list[tup
             rng = _rng_for(seed, "refusal", world, str(trial))
             spec = randomised_world(world, rng)
             candidates = [o for o in spec.objects if o.on and o.appear_at is None and not graspability(o).fits]
-            if not candidates:
-                continue
-            obj = candidates[int(rng.integers(len(candidates)))]
-            target = _receptacle_label(spec, obj.on)
-            label, said = paraphrase(_names(obj)[0], rng)
-            plan.append(
-                (
-                    "refusal",
-                    f"fetch the {label} from the {target}, too wide for the jaws ({world})",
-                    ("refusal", world, _fetch_steps(target, label, None), (int(said), 1)),
-                    spec,
-                )
-            )
+            if candidates:
+                plan.append(_fetch_trial("refusal", world, spec, candidates, rng, ", too wide for the jaws"))
         extra = procedural if trial == 0 else 0
         for k in range(int(groups.get("procedural", 0)) + extra):
             trial_procedural = procedural_trial(seed, trial, k)
@@ -422,14 +401,21 @@ def procedural_trial(seed: int, trial: int, k: int) -> tuple[str, str, Any, Any]
     else:
         return None
     rng = _rng_for(seed, "procedural", str(trial), str(k))
+    return _fetch_trial("procedural", f"procedural:{world_seed}", spec, candidates, rng)
+
+
+def _fetch_trial(
+    group: str, world: str, spec: Any, candidates: list[Any], rng: np.random.Generator, note: str = ""
+) -> tuple[str, str, Any, Any]:
+    """An object-level fetch trial of one of `candidates`, drawn from `rng`, asked for by a name
+    that may be a paraphrase; `note` is added to the description."""
     obj = candidates[int(rng.integers(len(candidates)))]
     target = _receptacle_label(spec, obj.on)
     label, said = paraphrase(_names(obj)[0], rng)
-    world = f"procedural:{world_seed}"
     return (
-        "procedural",
-        f"fetch the {label} from the {target} ({world})",
-        ("procedural", world, _fetch_steps(target, label, None), (int(said), 1)),
+        group,
+        f"fetch the {label} from the {target}{note} ({world})",
+        (group, world, _fetch_steps(target, label, None), (int(said), 1)),
         spec,
     )
 
