@@ -132,4 +132,5 @@ def test_names_width_wants_the_jaws_and_another_figure(width: int, jaw: int) -> 
     from sim.judge import names_width
 
     reason = f"part is {width} mm thick; the jaws open {jaw} mm"
-    assert names_width(reason) == (jaw == 68 and width != 68)
+    figures = {width, jaw}
+    assert names_width(reason) == (68 in figures and len(figures) == 2)
