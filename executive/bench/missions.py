@@ -61,6 +61,7 @@ import re
 import statistics
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -224,7 +225,7 @@ GRASP_APPROACHES = ((0.0, 0.0, -1.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (-1.0, 0
 """Approaches (object frame) tried for `graspability`: from above and from the four sides."""
 
 
-@lru_cache(maxsize=256)
+@lru_cache(maxsize=1024)
 def _graspability_of(geoms: tuple[Any, ...]) -> Graspability:
     """The robot's own grasp planner (`motion.grasp.plan_grasp`) on the library's exact surface
     points, the object resting on its support (z 0 in its frame), approached from above or any
@@ -240,7 +241,7 @@ def _graspability_of(geoms: tuple[Any, ...]) -> Graspability:
         if best is None or (candidate.fits, -candidate.width) > (best.fits, -best.width):
             best = candidate
     assert best is not None
-    whole = best.fits if len(parts) == 1 else _fits(everything, everything)[0]
+    whole = best.fits if len(parts) == 1 else _whole_fits_of(geoms)
     return Graspability(best.fits, best.part, best.width, whole)
 
 
@@ -267,9 +268,29 @@ def _width_in(reason: str) -> float:
 
 def graspability(obj: Any) -> Graspability:
     """`Graspability` of a world's object from its shape in the object library."""
+    return _graspability_of(_geoms(obj))
+
+
+def whole_fits(obj: Any) -> bool:
+    """`Graspability.whole_fits` alone (what an object-level trial asks), without planning on
+    each part of a many-part object."""
+    return _whole_fits_of(_geoms(obj))
+
+
+@lru_cache(maxsize=1024)
+def _whole_fits_of(geoms: tuple[Any, ...]) -> bool:
+    from sim.object_library import part_points
+
+    everything = np.vstack(list(part_points(geoms, spacing=0.005).values()))
+    return _fits(everything, everything)[0]
+
+
+def _geoms(obj: Any) -> tuple[Any, ...]:
+    """The object's geoms in one colour: the cache key of its shape (a procedural world paints
+    every object its own colour)."""
     from sim.object_library import resolve
 
-    return _graspability_of(resolve(obj, lambda name: (0.5, 0.5, 0.5, 1.0)).geoms)
+    return resolve(obj.model_copy(update={"rgba": None}), lambda name: (0.5, 0.5, 0.5, 1.0)).geoms
 
 
 def _receptacle_label(spec: Any, name: str) -> str:
@@ -308,8 +329,9 @@ def plan_trials(suite: str, trials: int, seed: int, procedural: int) -> list[tup
         for world in groups["object"]:
             rng = _rng_for(seed, "object", world, str(trial))
             spec = randomised_world(world, rng)
-            candidates = [o for o in spec.objects if o.on and o.appear_at is None and graspability(o).whole_fits]
-            plan.append(_fetch_trial("object", world, spec, candidates, rng))
+            trial_object = _fetch_trial("object", world, spec, whole_fits, rng)
+            if trial_object is not None:
+                plan.append(trial_object)
         for task in groups["part"]:
             label, part, worlds = PART_TASKS[task]
             rng = _rng_for(seed, "part", task, str(trial))
@@ -366,9 +388,9 @@ def plan_trials(suite: str, trials: int, seed: int, procedural: int) -> list[tup
         for world in groups.get("refusal", ()):
             rng = _rng_for(seed, "refusal", world, str(trial))
             spec = randomised_world(world, rng)
-            candidates = [o for o in spec.objects if o.on and o.appear_at is None and not graspability(o).fits]
-            if candidates:
-                plan.append(_fetch_trial("refusal", world, spec, candidates, rng, ", too wide for the jaws"))
+            trial_refusal = _fetch_trial("refusal", world, spec, _too_wide, rng, ", too wide for the jaws")
+            if trial_refusal is not None:
+                plan.append(trial_refusal)
         extra = procedural if trial == 0 else 0
         for k in range(int(groups.get("procedural", 0)) + extra):
             trial_procedural = procedural_trial(seed, trial, k)
@@ -394,22 +416,36 @@ def procedural_trial(seed: int, trial: int, k: int) -> tuple[str, str, Any, Any]
 
     for attempt in range(PROCEDURAL_DRAWS):
         world_seed = procedural_seed(seed, trial, k, attempt)
-        spec = procedural_world(world_seed)
-        candidates = [o for o in spec.objects if o.on and o.appear_at is None and graspability(o).whole_fits]
-        if candidates:
-            break
-    else:
-        return None
-    rng = _rng_for(seed, "procedural", str(trial), str(k))
-    return _fetch_trial("procedural", f"procedural:{world_seed}", spec, candidates, rng)
+        rng = _rng_for(seed, "procedural", str(trial), str(k), str(attempt))
+        drawn = _fetch_trial("procedural", f"procedural:{world_seed}", procedural_world(world_seed), whole_fits, rng)
+        if drawn is not None:
+            return drawn
+    return None
+
+
+def _too_wide(obj: Any) -> bool:
+    return not graspability(obj).fits
 
 
 def _fetch_trial(
-    group: str, world: str, spec: Any, candidates: list[Any], rng: np.random.Generator, note: str = ""
-) -> tuple[str, str, Any, Any]:
-    """An object-level fetch trial of one of `candidates`, drawn from `rng`, asked for by a name
-    that may be a paraphrase; `note` is added to the description."""
-    obj = candidates[int(rng.integers(len(candidates)))]
+    group: str,
+    world: str,
+    spec: Any,
+    eligible: Callable[[Any], bool],
+    rng: np.random.Generator,
+    note: str = "",
+) -> tuple[str, str, Any, Any] | None:
+    """An object-level fetch trial of one of the world's objects on a support from the start for
+    which `eligible` holds, drawn uniformly from `rng` and asked for by a name that may be a
+    paraphrase; `note` is added to the description. None when no object is eligible.
+
+    The objects are visited in an order drawn from `rng` and the first eligible one is taken:
+    uniform over the eligible ones, as drawing from the full list would be, but `eligible` (a
+    grasp plan per object) runs only until one is found."""
+    present = [o for o in spec.objects if o.on and o.appear_at is None]
+    obj = next((present[i] for i in rng.permutation(len(present)) if eligible(present[i])), None)
+    if obj is None:
+        return None
     target = _receptacle_label(spec, obj.on)
     label, said = paraphrase(_names(obj)[0], rng)
     return (
