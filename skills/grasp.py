@@ -151,7 +151,7 @@ GRASP = register(
         timeout=90.0,
         recoveries=lambda p, ctx: [Regrasp(ctx, name="Regrasp1"), Regrasp(ctx, name="Regrasp2")],
         reads=(keys.GRASP_PLAN,),
-        prepare="part_query",
+        prepare=("wrist_multiview", "part_query"),
         writes=(keys.GRASP_HELD,),
         clears=(keys.OBJECT_CLUSTER, keys.PART_CLUSTER, keys.GRASP_PLAN),
         goal=lambda p: {"grasp": True},

@@ -171,13 +171,13 @@ def make_step(
 
 @dataclass(frozen=True)
 class StepPlan:
-    """One step of a sequence as the blackboard sees it: the step run first for it (its spec's
-    `prepare`, when its own `reads` are missing but the prepared step's are there), and the keys
-    still missing (none when the order works; with `prepared_missing`, they are the prepared
-    step's)."""
+    """One step of a sequence as the blackboard sees it: the steps run first for it (of its
+    spec's `prepare`, when its own `reads` are missing: each in order, except one whose
+    `writes` are all current already), and the keys still missing (none when the order works;
+    with `prepared_missing`, they are the prepared steps')."""
 
     name: str
-    prepare: str | None
+    prepare: tuple[str, ...]
     missing: tuple[str, ...]
     prepared_missing: bool = False
 
@@ -193,13 +193,20 @@ def plan_steps(names: list[str]) -> list[StepPlan]:
     for name in names:
         spec = all_specs[name]
         missing = tuple(k for k in spec.reads if k not in current)
-        plan = StepPlan(name, None, missing)
-        if missing and spec.prepare is not None:
-            prepared = all_specs[spec.prepare]
-            prepared_missing = tuple(k for k in prepared.reads if k not in current)
-            plan = StepPlan(name, spec.prepare, prepared_missing, bool(prepared_missing))
-            if not prepared_missing:
-                current |= set(prepared.writes)
+        plan = StepPlan(name, (), missing)
+        if missing and spec.prepare:
+            run: list[str] = []
+            prepared_missing: tuple[str, ...] = ()
+            for prepare in spec.prepare:
+                prepared = all_specs[prepare]
+                if prepared.writes and all(k in current for k in prepared.writes):
+                    continue  # done already (the mission's own wrist_multiview)
+                prepared_missing = tuple(k for k in prepared.reads if k not in current)
+                if prepared_missing:
+                    break
+                run.append(prepare)
+                current = (current - set(prepared.clears)) | set(prepared.writes)
+            plan = StepPlan(name, tuple(run), prepared_missing, bool(prepared_missing))
         out.append(plan)
         current = (current - set(spec.clears)) | set(spec.writes)
     return out

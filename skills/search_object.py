@@ -17,10 +17,18 @@ Viewpoints, in order, until the object is seen:
    `HINT_SCORE` or more but too few or too weak to make a cluster (a thin screwdriver seen at a
    grazing angle covers less than one teacher patch from the standoff): the base steps to a
    standoff for that spot and looks again (at most `MAX_HINTS` spots, each once);
-4. the wrist camera raised over the receptacle's near half, looking down at it (motion's
-   `arm_look_at`, several distances and elevations tried).
+4. the wrist camera raised over the receptacle, looking down at it (motion's `arm_look_at`,
+   several distances and elevations tried): a sweep of its top in cells `SWEEP_SPACING` m wide
+   (the cells its located points cover), nearest first, each cell the arm can look at from
+   where the base stands (within `SWEEP_RANGE`); then, for the cells left (a long bench), the
+   base walks to a standoff facing the nearest one and looks there, head first
+   (`MAX_SWEEP_WALKS` walks). The wrist camera's 5 mm voxels see what the head camera's 3 cm
+   ones miss: a marker or a screwdriver lying flat.
 
-Then it fails with "object not found". A found object out of the arm's reach from where the
+Then, if the map holds another receptacle that answers `within` (three carts in a room: the
+one navigation chose may not be the one the object is on), the base walks to a standoff for
+the nearest one not yet searched and the viewpoints start again there (`MAX_RECEPTACLES` in
+all). Then it fails with "object not found". A found object out of the arm's reach from where the
 base stands makes the base step to a standoff for the object itself (one from which the arm
 reaches it; among several instances the best one in reach from here is taken first); there it
 looks again (the cluster gains the nearer, denser view) and checks the reach with the refreshed
@@ -95,9 +103,23 @@ RECEPTACLE_GAP = 0.3
 #: The turn to face the receptacle is skipped when it is within this of straight ahead, rad.
 FACING_TOLERANCE = 0.3
 #: The wrist camera's look down at the receptacle: (distance m, elevation rad) tried in order.
-RAISED_VIEWS = ((0.45, 0.9), (0.40, 0.7), (0.50, 0.5), (0.35, 0.5))
-#: How far in from the receptacle's near edge the raised camera looks, m.
-RAISED_INSET = 0.25
+RAISED_VIEWS = ((0.45, 0.9), (0.40, 0.7), (0.50, 0.5), (0.35, 0.5), (0.45, 0.3), (0.35, 0.2))
+#: The raised camera's sweep: the width of a cell of the receptacle's top it looks at (m; its
+#: view at 0.45 m spans about 0.6 m), and how far from the base a cell may be for the arm to
+#: try the look from there (m, horizontal, from `base_link`).
+SWEEP_SPACING = 0.4
+SWEEP_RANGE = 1.3
+#: Walks along the receptacle to look at cells out of the arm's range, per search.
+MAX_SWEEP_WALKS = 2
+#: A receptacle point within this of its top counts as the top (m).
+TOP_LAYER = 0.08
+#: Receptacles answering `within` searched per search (the first one, then others located).
+MAX_RECEPTACLES = 3
+#: What a cluster needs to be another receptacle worth walking to rather than the bleed of a
+#: label onto the floor or a wall: a top this high (m), this wide both ways (m), this many points.
+OTHER_MIN_TOP = 0.15
+OTHER_MIN_WIDTH = 0.15
+OTHER_MIN_POINTS = 20
 
 
 def near_receptacle(cluster: Cluster, receptacle: Cluster | None, radius: float) -> bool:
@@ -225,13 +247,16 @@ class _Search:
     nudge_from: NDArray | None = None
     last_clusters: list[Cluster] = field(default_factory=list)
     unreachable: Cluster | None = None
-    #: the next thing to do: "look", "turn", "hint", "raise", "approach", "nudge", "judge"
+    #: the next thing to do: "look", "turn", "hint", "raise", "walk", "approach", "nudge", "judge"
     mode: str = "look"
     turn_yaw: float = 0.0
     move_goal: tuple[float, float, float] | None = None
     move_tolerance: float = 0.12
     raise_views: list[LookAt] = field(default_factory=list)
     raised: bool = False
+    sweep: list[NDArray] | None = None  # the top's cells not yet looked at (None: not started)
+    sweep_walks: int = 0
+    searched: list[Cluster] = field(default_factory=list)  # receptacles searched before this one
     done: bool = False
 
 
@@ -308,6 +333,11 @@ class SearchObject(SkillTree):
             "hint": py_trees.composites.Sequence(
                 "CloserLook", memory=True, children=[drive("DriveToHint", "hint"), back_to_look("ThenLookAtHint")]
             ),
+            "walk": py_trees.composites.Sequence(
+                "AlongReceptacle",
+                memory=True,
+                children=[drive("DriveAlong", "walk"), back_to_look("ThenLookThere")],
+            ),
             "raise": py_trees.composites.Sequence(
                 "RaisedCamera",
                 memory=True,
@@ -354,14 +384,10 @@ class SearchObject(SkillTree):
 
     def _reset(self) -> None:
         receptacle = self.read(keys.RECEPTACLE_CLUSTER)
-        offsets = np.cumsum(self.ctx.config.look_around_yaws) if self.ctx.config.look_around_yaws else []
-        viewpoints: list[tuple[str, float]] = [("turn", float(o)) for o in offsets]
-        if self.raise_camera and self.ctx.wrist_camera is not None:
-            viewpoints.append(("raise", 0.0))
         self.search = _Search(
             receptacle=receptacle,
             receptacle_seed=receptacle,
-            viewpoints=viewpoints,
+            viewpoints=self._fresh_viewpoints(),
             start_yaw=yaw_of(self.ctx.T_map_base()),
         )
 
@@ -390,7 +416,7 @@ class SearchObject(SkillTree):
         return work
 
     def _decided(self, _: Any) -> Status:
-        if self.search.done or self.search.mode in ("approach", "hint"):
+        if self.search.done or self.search.mode in ("approach", "hint", "walk"):
             self.ctx.base.stop()  # looked and chose: stand still while deciding where to go
         return Status.SUCCESS
 
@@ -505,8 +531,8 @@ class SearchObject(SkillTree):
 
     def _move_stopped(self, why: str, reason: str) -> None:
         """A move that cannot be finished: look (hint) or judge the reach (approach) from here."""
-        if why == "hint":
-            self.log("viewpoint_skipped", reason=f"hint: {reason}")
+        if why in ("hint", "walk"):
+            self.log("viewpoint_skipped", reason=f"{why}: {reason}")
         else:
             self.log("approach_stopped", reason=reason)
 
@@ -730,6 +756,10 @@ class SearchObject(SkillTree):
 
     def _next_viewpoint(self, T_map_base: NDArray[np.float64]) -> None:
         state = self.search
+        if state.sweep and self._next_sweep(T_map_base):
+            return
+        if not state.viewpoints and self._next_receptacle(T_map_base):
+            return
         if not state.viewpoints:
             where = f" on/near {self.within!r}" if self.within else ""
             if state.unreachable is not None:
@@ -742,33 +772,126 @@ class SearchObject(SkillTree):
                 f"object not found: {self.object_text!r}{where} (looked from {len(state.looked_from) + 1} viewpoints)"
             )
         kind, offset = state.viewpoints.pop(0)
-        state.looked_from.append(kind if kind == "raise" else f"turn {offset:+.2f}")
         if kind == "turn":
+            state.looked_from.append(f"turn {offset:+.2f}")
             self._turn_to(self._receptacle_bearing(T_map_base) + offset)
             return
-        # looking down at the receptacle from above its near half; lower, farther views when
-        # the arm cannot reach the first (the Z1 cannot point steeply down from high)
-        look_at = self.raised_target(T_map_base)
-        state.raise_views = [LookAt(look_at, distance, elevation, 0.0) for distance, elevation in RAISED_VIEWS]
-        state.raised = False
-        state.mode = "raise"
+        state.sweep = self.sweep_targets(T_map_base)
+        self._next_viewpoint(T_map_base)
+
+    def _fresh_viewpoints(self) -> list[tuple[str, float]]:
+        offsets = np.cumsum(self.ctx.config.look_around_yaws) if self.ctx.config.look_around_yaws else []
+        viewpoints: list[tuple[str, float]] = [("turn", float(o)) for o in offsets]
+        if self.raise_camera and self.ctx.wrist_camera is not None:
+            viewpoints.append(("raise", 0.0))
+        return viewpoints
+
+    def _next_receptacle(self, T_map_base: NDArray[np.float64]) -> bool:
+        """Walk to the nearest receptacle answering `within` that is not one searched already
+        and search it from the first viewpoint (False when there is none, or `MAX_RECEPTACLES`
+        have been searched)."""
+        state = self.search
+        if not self.within or state.receptacle is None or len(state.searched) + 1 >= MAX_RECEPTACLES:
+            return False
+        searched = [*state.searched, state.receptacle]
+        clusters = self.ctx.perception.locate(self.within, None)  # type: ignore[arg-type]
+        others = [
+            c
+            for c in clusters
+            if c.score >= self.ctx.config.min_cluster_score
+            and float(c.upper[2]) >= OTHER_MIN_TOP
+            and float(min(c.extent[0], c.extent[1])) >= OTHER_MIN_WIDTH
+            and c.n_points >= OTHER_MIN_POINTS
+            and all(_box_gap(c.lower, c.upper, s.lower, s.upper) > RECEPTACLE_GAP for s in searched)
+        ]
+        xy = T_map_base[:2, 3]
+        others.sort(key=lambda c: float(np.linalg.norm(np.asarray(c.centroid)[:2] - xy)))
+        planners = planners_for(self.ctx)
+        grid = self.ctx.perception.grid(None)
+        for other in others:
+            goal = planners.standoff_pose(
+                grid, other, (float(xy[0]), float(xy[1])), self.ctx.config.object_standoff, None
+            )
+            if goal is None:
+                continue
+            state.searched = searched
+            state.receptacle = state.receptacle_seed = other
+            state.viewpoints = self._fresh_viewpoints()
+            state.sweep, state.sweep_walks, state.hints_visited = None, 0, []
+            c = other.centroid
+            state.looked_from.append(f"another {self.within} ({c[0]:.2f}, {c[1]:.2f})")
+            self.log(
+                "search_next_receptacle",
+                text=self.within,
+                centroid=[float(v) for v in c],
+                goal=[goal.x, goal.y, goal.yaw],
+            )
+            self._move_to((goal.x, goal.y, goal.yaw), 0.12, "walk")
+            return True
+        return False
 
     # -- the raised wrist camera ---------------------------------------------------------------
-    def raised_target(self, T_map_base: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-        """Where the raised wrist camera looks (map, m): on the receptacle's top, `RAISED_INSET`
-        in from its edge nearest the base, towards its centre; 0.8 m ahead without a receptacle."""
+    def sweep_targets(self, T_map_base: NDArray[np.float64] | None = None) -> list[NDArray[np.float64]]:
+        """Where the raised wrist camera looks (map, m), nearest the base first: the centre of
+        each `SWEEP_SPACING` cell of the receptacle's footprint that its top-layer points cover
+        (every cell when none does: a footprint given without points), at the top's height;
+        0.8 m ahead without a receptacle."""
         T_map_base = self.ctx.T_map_base() if T_map_base is None else T_map_base
         receptacle = self.search.receptacle
         if receptacle is None:
-            return T_map_base[:3, 3] + T_map_base[:3, 0] * 0.8
-        lo, hi = np.asarray(receptacle.lower), np.asarray(receptacle.upper)
-        centre = (lo + hi) / 2.0
+            return [T_map_base[:3, 3] + T_map_base[:3, 0] * 0.8]
+        lo, hi = np.asarray(receptacle.lower, dtype=np.float64), np.asarray(receptacle.upper, dtype=np.float64)
+        counts = np.maximum(1, np.ceil((hi[:2] - lo[:2]) / SWEEP_SPACING - 1e-9)).astype(int)
+        pitch = (hi[:2] - lo[:2]) / counts
+        cells = {(i, j) for i in range(counts[0]) for j in range(counts[1])}
+        points = np.asarray(receptacle.points, dtype=np.float64).reshape(-1, 3)
+        top = points[
+            (points[:, 2] >= hi[2] - TOP_LAYER) & np.all((points[:, :2] >= lo[:2]) & (points[:, :2] <= hi[:2]), axis=1)
+        ]
+        if len(top):
+            idx = np.minimum(((top[:, :2] - lo[:2]) / np.maximum(pitch, 1e-9)).astype(int), counts - 1)
+            covered = {(int(i), int(j)) for i, j in idx} & cells
+            cells = covered or cells
         xy = T_map_base[:2, 3]
-        edge = np.clip(xy, lo[:2], hi[:2])  # the footprint's point nearest the base
-        inward = centre[:2] - edge
-        n = float(np.linalg.norm(inward))
-        at = edge + (inward / n * min(RAISED_INSET, n) if n > 1e-6 else 0.0)
-        return np.array([at[0], at[1], hi[2]])
+        targets = [np.array([lo[0] + (i + 0.5) * pitch[0], lo[1] + (j + 0.5) * pitch[1], hi[2]]) for i, j in cells]
+        return sorted(targets, key=lambda t: (float(np.linalg.norm(t[:2] - xy)), tuple(t)))
+
+    def _next_sweep(self, T_map_base: NDArray[np.float64]) -> bool:
+        """Look at the nearest cell left within the arm's range, else walk towards the nearest
+        one left (False when the sweep is over)."""
+        state = self.search
+        assert state.sweep is not None
+        xy = T_map_base[:2, 3]
+        state.sweep.sort(key=lambda t: float(np.linalg.norm(t[:2] - xy)))
+        if float(np.linalg.norm(state.sweep[0][:2] - xy)) <= SWEEP_RANGE:
+            target = state.sweep.pop(0)
+            state.looked_from.append(f"raise ({target[0]:.2f}, {target[1]:.2f})")
+            # lower, farther views when the arm cannot reach the first (the Z1 cannot point
+            # steeply down from high)
+            state.raise_views = [LookAt(target, distance, elevation, 0.0) for distance, elevation in RAISED_VIEWS]
+            state.raised = False
+            state.mode = "raise"
+            return True
+        planners = planners_for(self.ctx)
+        while state.sweep and state.sweep_walks < MAX_SWEEP_WALKS:
+            target = state.sweep[0]
+            state.sweep_walks += 1
+            grid = self.ctx.perception.grid(None)
+            spot = _cluster_of(target[None, :], self.within or self.object_text, HINT_SCORE)
+            goal = planners.standoff_pose(
+                grid, spot, (float(xy[0]), float(xy[1])), self.ctx.config.object_standoff, None
+            )
+            if goal is None:
+                state.sweep.pop(0)
+                continue
+            state.looked_from.append(f"walk ({target[0]:.2f}, {target[1]:.2f})")
+            self.log(
+                "search_walk", text=self.object_text, toward=[float(v) for v in target], goal=[goal.x, goal.y, goal.yaw]
+            )
+            self._move_to((goal.x, goal.y, goal.yaw), 0.12, "walk")
+            return True
+        state.sweep = []
+        return False
 
     def _raise_skipped(self, reason: str) -> None:
         """This viewpoint is out of reach: the next one."""
@@ -813,10 +936,10 @@ SEARCH_OBJECT = register(
         name="search_object",
         params=SearchObjectParams,
         build=lambda p, ctx: SearchObject(ctx, object_text=p.object, within=p.within, negatives=p.negatives),
-        timeout=60.0,
+        timeout=120.0,
         recoveries=_recoveries,
         writes=(keys.OBJECT_CLUSTER,),
-        clears=(keys.PART_CLUSTER, keys.GRASP_PLAN),
+        clears=(keys.PART_CLUSTER, keys.GRASP_PLAN, keys.VIEWS_DONE),
         goal=lambda p: {"object": p.object, "within": p.within},
         from_task=lambda task: {"object": task.object, "within": task.within} if task.object else None,
         summary="locate `object` on or near the receptacle `within`",

@@ -73,9 +73,10 @@ class SkillSpec:
     object_text, part, avoid), or None when the parser should not produce this step.
     summary: one line for `geff schema` and the docs. owns_timeout: the skill spends its budget
     itself (explore: its `timeout` is how long to explore), so the tree hands it the budget and
-    adds no timeout of its own above it. prepare: a step the tree runs first, with no params,
-    when this one's `reads` are missing but the other's are there (an object-level grasp gets
-    its plan from `part_query` without a part).
+    adds no timeout of its own above it. prepare: steps the tree runs first, in order, with no
+    params, when this one's `reads` are missing (an object-level grasp measures the object with
+    `wrist_multiview`, unless the mission did, and gets its plan from `part_query` without a
+    part).
     """
 
     name: str
@@ -90,7 +91,7 @@ class SkillSpec:
     from_task: Callable[[Any], Mapping[str, Any] | None] | None = None
     summary: str = ""
     owns_timeout: bool = False
-    prepare: str | None = None
+    prepare: tuple[str, ...] = ()
 
     @property
     def params_optional(self) -> bool:

@@ -88,16 +88,24 @@ class MissionTree:
         return None
 
 
+#: Names of the steps a grasp prepares, in the tree.
+_GRASP_PREPARED = {"wrist_multiview": "ObjectViews", "part_query": "ObjectGraspPlan"}
+
+
 def _prepared(
-    name: str, behaviour: py_trees.behaviour.Behaviour, prepare: str, make: MakeStep, ctx: Any
+    name: str, behaviour: py_trees.behaviour.Behaviour, prepare: tuple[str, ...], make: MakeStep, ctx: Any
 ) -> py_trees.behaviour.Behaviour:
-    """Run step `prepare` (no params) before `behaviour`: an object-level grasp (no part named)
-    is planned at the located object by a part query without a part, the paper's object-level
-    open-push-close. The mission file stays as the user wrote it."""
-    first = make(prepare, {}, ctx)
-    first.name = "ObjectGraspPlan" if name == "grasp" else f"{prepare}(for {name})"
+    """Run steps `prepare` (no params) before `behaviour`: an object-level grasp (no part named)
+    first measures the object with the wrist camera (unless the mission did), then is planned at
+    the object by a part query without a part, the paper's object-level open-push-close. The
+    mission file stays as the user wrote it."""
+    first = []
+    for prepared in prepare:
+        node = make(prepared, {}, ctx)
+        node.name = _GRASP_PREPARED.get(prepared, prepared) if name == "grasp" else f"{prepared}(for {name})"
+        first.append(node)
     label = "ObjectLevelGrasp" if name == "grasp" else f"Prepared {name}"
-    return py_trees.composites.Sequence(label, memory=True, children=[first, behaviour])
+    return py_trees.composites.Sequence(label, memory=True, children=[*first, behaviour])
 
 
 def _default_make_step(step: str, params: Mapping[str, Any], ctx: Any) -> py_trees.behaviour.Behaviour:
@@ -145,7 +153,7 @@ def build_tree(
         spec = spec_of(name)
         params = skill_params(mission, step)
         behaviour = make(name, params, ctx)
-        if plan.prepare is not None:
+        if plan.prepare:
             behaviour = _prepared(name, behaviour, plan.prepare, make, ctx)
         budget = mission.timeout_for(step)
         if not spec.owns_timeout:

@@ -135,10 +135,19 @@ def test_an_object_level_grasp_plans_at_the_object_before_grasping() -> None:
     tree, clock, _ = build(script)
     grasp = tree.steps[3].node.children[0].children[0]
     assert grasp.name == "ObjectLevelGrasp"
+    assert [c.name for c in grasp.children] == ["ObjectViews", "ObjectGraspPlan", "Fakegrasp"]
+    assert run(tree, clock) == Status.SUCCESS
+    assert [s for e, s in script.log if e == "start"][-3:] == ["wrist_multiview", "part_query", "grasp"]
+    assert script.params["part_query"] == {}  # no part: the object's centroid
+
+
+def test_an_object_level_grasp_after_the_missions_own_wrist_views_does_not_view_again() -> None:
+    script = Script()
+    tree, clock, _ = build(script, MISSION.replace("  - grasp:\n", "  - wrist_multiview:\n  - grasp:\n"))
+    grasp = tree.steps[4].node.children[0].children[0]
     assert [c.name for c in grasp.children] == ["ObjectGraspPlan", "Fakegrasp"]
     assert run(tree, clock) == Status.SUCCESS
-    assert [s for e, s in script.log if e == "start"][-2:] == ["part_query", "grasp"]
-    assert script.params["part_query"] == {}  # no part: the object's centroid
+    assert [s for e, s in script.log if e == "start"].count("wrist_multiview") == 1
 
 
 def test_a_part_level_grasp_uses_the_missions_own_part_query() -> None:
@@ -162,7 +171,7 @@ def test_skills_run_one_after_the_other_to_success() -> None:
     tree, clock, _ = build(script)
     assert run(tree, clock) == Status.SUCCESS
     starts = [step for event, step in script.log if event == "start"]
-    assert starts == ["explore", "navigate_to", "search_object", "part_query", "grasp"]
+    assert starts == ["explore", "navigate_to", "search_object", "wrist_multiview", "part_query", "grasp"]
 
 
 def test_a_failing_skill_is_retried_up_to_its_retries_then_the_mission_fails_with_its_reason() -> None:

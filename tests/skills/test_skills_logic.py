@@ -197,9 +197,11 @@ def test_search_object_ignores_matches_far_from_the_receptacle_and_looks_around_
     assert run_scene(search, ctx, clock, 60.0) == Status.FAILURE
     assert search.failure_reason.startswith("object not found: 'mug' on/near 'table'")
     # turns measured from the direction facing the receptacle: +0.6, then 1.2 back to -0.6
-    assert search.looked_from == ["turn +0.60", "turn -0.60", "raise"]
+    assert search.looked_from[:2] == ["turn +0.60", "turn -0.60"]
+    raised = search.looked_from[2:]  # then the wrist camera over each cell of the table's top in reach
+    assert raised and all(v.startswith("raise (") for v in raised) and len(set(raised)) == len(raised)
     assert ctx.base.yaw == pytest.approx(-0.6, abs=0.1)
-    assert ctx.wrist_camera.count == 1
+    assert ctx.wrist_camera.count == len(raised)
     assert ctx.base.commanded_velocity() == (0.0, 0.0, 0.0) and not ctx.arm.is_moving()
 
 

@@ -42,9 +42,9 @@ def set_bb(key, value):
     py_trees.blackboard.Blackboard.set(key, value)
 
 
-def box(lo, hi, label="table", score=0.9, n=40) -> Cluster:
+def box(lo, hi, label="table", score=0.9, n=40, points=None) -> Cluster:
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    pts = np.random.default_rng(1).uniform(lo, hi, (n, 3))
+    pts = np.random.default_rng(1).uniform(lo, hi, (n, 3)) if points is None else np.asarray(points, float)
     return Cluster((lo + hi) / 2, hi - lo, lo, hi, n, score, label, pts)
 
 
@@ -252,15 +252,43 @@ def test_an_object_no_free_pose_reaches_fails_after_the_other_viewpoints_with_th
     search = SearchObject(ctx, "mug")
     assert run_scene(search, ctx, clock, 60.0) == Status.FAILURE
     assert "no free base pose has it within the arm's reach" in search.failure_reason
-    assert search.looked_from[-1] == "raise" and "object_approach" not in [e for e, _ in events]
+    assert search.looked_from[:2] == ["turn +0.60", "turn -0.60"] and "object_approach" not in [e for e, _ in events]
 
 
-def test_the_raised_wrist_camera_looks_down_at_the_near_half_of_the_receptacle():
+def test_the_raised_wrist_camera_sweeps_the_receptacles_top_in_cells_nearest_first():
     ctx, clock, _ = scene_context()
-    set_bb(keys.RECEPTACLE_CLUSTER, box([1.0, -0.5, 0.7], [2.0, 0.5, 0.75]))
+    set_bb(keys.RECEPTACLE_CLUSTER, box([1.0, -0.5, 0.7], [2.0, 0.5, 0.75], n=400))
     search = SearchObject(ctx, "mug")
     search.tick_once()
-    assert search.raised_target() == pytest.approx([1.25, 0.0, 0.75])
+    targets = search.sweep_targets()
+    # 1.0 x 1.0 m in 3 x 3 cells of a third of a metre, at the top's height
+    assert len(targets) == 9 and all(t[2] == pytest.approx(0.75) for t in targets)
+    assert targets[0] == pytest.approx([1 + 1 / 6, 0.0, 0.75])  # the near edge's middle cell
+    distances = [round(float(np.hypot(t[0], t[1])), 9) for t in targets]
+    assert distances == sorted(distances)
+
+
+def test_the_sweep_looks_only_where_the_receptacles_top_points_are():
+    ctx, clock, _ = scene_context()
+    top = np.array([[1.1, 0.4, 0.74], [1.9, 0.4, 0.75], [1.5, 0.0, 0.1]])  # two top corners, a leg's foot
+    set_bb(keys.RECEPTACLE_CLUSTER, box([1.0, -0.5, 0.0], [2.0, 0.5, 0.75], points=top))
+    search = SearchObject(ctx, "mug")
+    search.tick_once()
+    cells = {(round(t[0], 2), round(t[1], 2)) for t in search.sweep_targets()}
+    assert cells == {(1.17, 0.33), (1.83, 0.33)}
+
+
+def test_a_receptacle_longer_than_the_arm_reaches_is_swept_by_walking_along_it():
+    ctx, clock, events = scene_context()
+    set_bb(keys.RECEPTACLE_CLUSTER, box([0.8, -0.3, 0.7], [1.4, 2.9, 0.75]))  # a 3.2 m bench beside the robot
+    ctx.perception.add("marker", cluster_at(1.1, 2.7, 0.77, size=0.02, label="marker"), visible_after=10**6)
+    search = SearchObject(ctx, "marker")
+    assert run_scene(search, ctx, clock, 120.0) == Status.FAILURE
+    walks = [v for v in search.looked_from if v.startswith("walk")]
+    assert len(walks) == 2  # MAX_SWEEP_WALKS
+    raised = [v for v in search.looked_from if v.startswith("raise")]
+    assert len(raised) > 2 and len(set(raised)) == len(raised)  # every cell looked at once
+    assert "search_walk" in [e for e, _ in events]
 
 
 def test_an_object_just_out_of_reach_after_its_standoff_gets_a_short_straight_step():
@@ -307,3 +335,41 @@ def test_an_approach_stopped_short_is_judged_from_where_the_base_stopped():
     assert "approach_stopped" in [e for e, _ in events]
     assert "still out of the arm's reach" in search.failure_reason
     assert ctx.base.commanded_velocity() == (0.0, 0.0, 0.0)
+
+
+def test_an_object_on_another_receptacle_of_the_same_name_is_searched_for_there():
+    ctx, clock, events = scene_context()
+    near_cart = box([0.8, -0.3, 0.0], [1.3, 0.3, 0.8], label="cart")
+    far_cart = box([0.8, 3.7, 0.0], [1.3, 4.3, 0.8], label="cart")
+    set_bb(keys.RECEPTACLE_CLUSTER, near_cart)  # the cart navigation chose
+    screwdriver = cluster_at(1.0, 4.0, 0.82, size=0.05, label="screwdriver")
+
+    class TwoCarts(ScenePerception):
+        def locate(self, text, negatives=None, eps=None, min_samples=None):
+            if text == "cart":
+                return [near_cart, far_cart]
+            return [screwdriver] if text == "screwdriver" and ctx.base.y > 2.5 else []
+
+    ctx.perception = TwoCarts()
+    search = SearchObject(ctx, "screwdriver", within="cart")
+    assert run_scene(search, ctx, clock, 120.0) == Status.SUCCESS
+    assert bb(keys.OBJECT_CLUSTER) is screwdriver
+    first_other = next(i for i, v in enumerate(search.looked_from) if v.startswith("another cart"))
+    assert any(v.startswith("raise") for v in search.looked_from[:first_other])  # the first cart swept first
+    assert [e for e, _ in events].count("search_next_receptacle") == 1
+
+
+def test_a_search_gives_up_after_the_receptacles_it_may_search():
+    ctx, clock, events = scene_context()
+    carts = [box([0.8, y - 0.3, 0.0], [1.3, y + 0.3, 0.8], label="cart") for y in (0.0, 2.0, 4.0, 6.0)]
+    set_bb(keys.RECEPTACLE_CLUSTER, carts[0])
+
+    class FourCarts(ScenePerception):
+        def locate(self, text, negatives=None, eps=None, min_samples=None):
+            return list(carts) if text == "cart" else []
+
+    ctx.perception = FourCarts()
+    search = SearchObject(ctx, "unicorn", within="cart")
+    assert run_scene(search, ctx, clock, 400.0) == Status.FAILURE
+    assert search.failure_reason.startswith("object not found: 'unicorn' on/near 'cart'")
+    assert [e for e, _ in events].count("search_next_receptacle") == 2  # MAX_RECEPTACLES - 1
