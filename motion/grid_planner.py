@@ -8,11 +8,16 @@ observed. Moving between 8-connected neighbours costs step length (m) x (1 + mea
 so a cost of 1 doubles the price of a metre.
 
 Search: Dijkstra in scipy's compiled `scipy.sparse.csgraph` over the 8-connected grid graph,
-i.e. A* with a zero heuristic. We use it rather than writing A* because it is a well-kept,
-exact, compiled implementation: a Python heapq A* would expand fewer cells but pays ~100x per
-expansion, and the grid packages on PyPI either charge diagonal steps like straight ones or
-are not maintained. One search from the robot gives the cost to every cell, which goal selection
-and frontier exploration reuse (`GridSearch`). Cost: ~10^2 ms on 400 x 400 (see motion.bench).
+i.e. A* with a zero heuristic. One search from the robot gives the cost to every cell, which goal
+selection and frontier exploration reuse (`GridSearch`). The graph is directed, eight entries per
+cell in a layout fixed by the grid's shape (cached, so a replan on a grid of the same shape only
+writes the weights); scipy's undirected mode would transpose it on every call. We measured the
+libraries that offer a compiled grid search on this machine's 400 x 400 bench grids (search
+alone, full Dijkstra): scipy 35-60 ms; scikit-image's `MCP_Geometric` 84 ms (its edge rule is ours
+but it cannot forbid a diagonal step beside a lethal cell); libtcod (`tcod.path`, 8 per-direction
+cost arrays) 143 ms, its A* to the goal 66 ms, and integer costs with 32-bit distances (1e-5
+relative error); networkit 60 ms after a 200 ms graph build. None is adopted. A plan is ~10^2 ms
+on 400 x 400 (see motion.bench).
 
 Smoothing: greedy line-of-sight shortcutting (galloping + bisection for the farthest shortcut
 from each waypoint) that only accepts a straight segment whose
@@ -23,6 +28,7 @@ a lethal cell to save length).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,10 +38,13 @@ from scipy.sparse.csgraph import dijkstra
 
 from perception.types import SemanticGrid
 
-# The other four follow by symmetry. In ascending order of the column offset (+1, W-1, W, W+1),
-# which is CSR's order within a row.
-_HALF_OFFSETS = ((0, 1), (1, -1), (1, 0), (1, 1))
-_NUDGES = np.array([[-0.07, -0.07], [-0.07, 0.07], [0.07, -0.07], [0.07, 0.07]])
+# The eight neighbours in ascending order of the column offset (-W-1, -W, -W+1, -1, +1, W-1, W,
+# W+1), CSR's order within a row; offsets k and 7 - k are opposite.
+_OFFSETS = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
+# Edges that never exist (off the grid, into or beside a lethal cell) weigh inf; a finite limit keeps
+# scipy from queueing their far ends at an infinite distance.
+_LIMIT = float(np.finfo(np.float64).max)
+_NUDGE = 0.07  # cell; see segment_cost
 
 
 class GridPlanningError(ValueError):
@@ -126,18 +135,29 @@ class GridPath:
 
 
 class GridSearch:
-    """All-destination costs from one start cell on a cost map (one Dijkstra run)."""
+    """Costs from one start cell on a cost map: to every cell (one Dijkstra run), or, given a
+    `goal`, to the goal and the cells no dearer than it (a bounded run; `distance` is inf beyond)."""
 
-    def __init__(self, cell_cost: NDArray[np.float64], resolution: float, start: tuple[int, int]) -> None:
+    def __init__(
+        self,
+        cell_cost: NDArray[np.float64],
+        resolution: float,
+        start: tuple[int, int],
+        goal: tuple[int, int] | None = None,
+    ) -> None:
         self.cell_cost = cell_cost
         self.resolution = float(resolution)
         H, W = cell_cost.shape
-        if not (0 <= start[0] < H and 0 <= start[1] < W):
-            raise GridPlanningError(f"GridSearch: start cell {start} is outside the {H}x{W} grid")
+        for name, cell in (("start", start), ("goal", goal)):
+            if cell is not None and not (0 <= cell[0] < H and 0 <= cell[1] < W):
+                raise GridPlanningError(f"GridSearch: {name} cell {cell} is outside the {H}x{W} grid")
         self.start = start
         graph = _grid_graph(cell_cost, self.resolution)
         idx = start[0] * W + start[1]
-        dist, pred = dijkstra(graph, directed=False, indices=idx, return_predecessors=True)
+        if goal is None:
+            dist, pred = dijkstra(graph, directed=True, indices=idx, return_predecessors=True, limit=_LIMIT)
+        else:
+            dist, pred = _bounded_search(graph, cell_cost, self.resolution, start, goal)
         self.distance = dist.reshape(H, W)
         self._pred = pred
 
@@ -159,31 +179,78 @@ class GridSearch:
         return np.stack(np.divmod(np.array(chain, dtype=np.int64), W), axis=1)
 
 
-def _grid_graph(cell_cost: NDArray[np.float64], resolution: float) -> csr_matrix:
-    """Undirected 8-connected graph over non-lethal cells; edge = length x (1 + mean cost);
-    diagonal steps between two lethal side cells are not edges.
-
-    Each cell holds its (up to) four edges to later cells, written straight into CSR arrays in
-    ascending column order: the very matrix `coo_matrix(...).tocsr()` used to give (so the search,
-    ties included, is unchanged), without its sort, in about half the time."""
-    H, W = cell_cost.shape
+@lru_cache(maxsize=4)
+def _grid_structure(H: int, W: int) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
+    """CSR `indptr` and `indices` of the directed 8-neighbour graph on an H x W grid: eight entries
+    per cell in `_OFFSETS` order, an off-grid neighbour pointing back at the cell (its weight is
+    always inf). Depends on the shape only, so replans on grids of one shape share it."""
     N = H * W
-    weights = np.full((H, W, len(_HALF_OFFSETS)), np.inf)
-    for k, (di, dj) in enumerate(_HALF_OFFSETS):
-        r0, r1 = 0, H - di
-        c0, c1 = max(0, -dj), W - max(0, dj)
-        ca, cb = cell_cost[r0:r1, c0:c1], cell_cost[r0 + di : r1 + di, c0 + dj : c1 + dj]
-        w = np.hypot(di, dj) * resolution * (1.0 + 0.5 * (ca + cb))
-        if di and dj:  # no corner cutting: a diagonal step needs both side cells passable
-            side = cell_cost[r0 + di : r1 + di, c0:c1] + cell_cost[r0:r1, c0 + dj : c1 + dj]
-            w = np.where(np.isfinite(side), w, np.inf)
-        weights[r0:r1, c0:c1, k] = w
-    weights = weights.reshape(N, len(_HALF_OFFSETS))
-    ok = np.isfinite(weights)
-    step = np.array([di * W + dj for di, dj in _HALF_OFFSETS])
-    cols = (np.arange(N)[:, None] + step[None, :])[ok]
-    indptr = np.concatenate([[0], np.cumsum(ok.sum(axis=1))])
-    return csr_matrix((weights[ok], cols, indptr), shape=(N, N))
+    ii, jj = np.divmod(np.arange(N, dtype=np.int64), W)
+    cols = np.empty((N, len(_OFFSETS)), np.int32)
+    for k, (di, dj) in enumerate(_OFFSETS):
+        ni, nj = ii + di, jj + dj
+        on = (ni >= 0) & (ni < H) & (nj >= 0) & (nj < W)
+        cols[:, k] = np.where(on, ni * W + nj, np.arange(N))
+    indptr = np.arange(0, len(_OFFSETS) * N + 1, len(_OFFSETS), dtype=np.int32)
+    indices = cols.reshape(-1)
+    indptr.setflags(write=False)  # shared by every graph of this shape
+    indices.setflags(write=False)
+    return indptr, indices
+
+
+def _grid_graph(cell_cost: NDArray[np.float64], resolution: float) -> csr_matrix:
+    """Directed 8-connected graph over the grid; edge = length x (1 + mean cost) (m), inf into a
+    lethal cell and for a diagonal step beside one (no corner cutting: both side cells must be
+    passable). Each edge's weight is computed once, for the step to the later cell, and written
+    for both directions."""
+    H, W = cell_cost.shape
+    indptr, indices = _grid_structure(H, W)
+    weights = np.full((H, W, len(_OFFSETS)), np.inf)
+    passable = np.isfinite(cell_cost)
+    for k in range(4, 8):  # (0, 1), (1, -1), (1, 0), (1, 1); 7 - k is the way back
+        di, dj = _OFFSETS[k]
+        r1, c0, c1 = H - di, max(0, -dj), W - max(0, dj)
+        w = cell_cost[0:r1, c0:c1] + cell_cost[di : r1 + di, c0 + dj : c1 + dj]
+        w *= 0.5
+        w += 1.0
+        w *= np.hypot(di, dj) * resolution
+        if di and dj:
+            w[~(passable[di : r1 + di, c0:c1] & passable[0:r1, c0 + dj : c1 + dj])] = np.inf
+        weights[0:r1, c0:c1, k] = w
+        weights[di : r1 + di, c0 + dj : c1 + dj, 7 - k] = w
+    N = H * W
+    return csr_matrix((weights.reshape(-1), indices, indptr), shape=(N, N))
+
+
+def _bounded_search(
+    graph: csr_matrix, cell_cost: NDArray[np.float64], resolution: float, start: tuple[int, int], goal: tuple[int, int]
+) -> tuple[NDArray[np.float64], NDArray[np.int32]]:
+    """Dijkstra from `start` that settles only the cells within a cost limit, raised until the
+    goal is settled or the start's component is exhausted (goal unreachable). Exact: every cell
+    on a cheapest path to the goal costs no more than the goal. The first limit is 1.5 x the
+    octile distance (a lower bound: a step costs at least its length) + 0.5; each retry doubles
+    it, so the retries cost at most about a third more than the last run."""
+    H, W = cell_cost.shape
+    di, dj = abs(goal[0] - start[0]), abs(goal[1] - start[1])
+    octile = resolution * (max(di, dj) + (np.sqrt(2.0) - 1.0) * min(di, dj))
+    limit = 1.5 * octile + 0.5
+    passable = np.isfinite(cell_cost)
+    idx, goal_idx = start[0] * W + start[1], goal[0] * W + goal[1]
+    while True:
+        dist, pred = dijkstra(graph, directed=True, indices=idx, return_predecessors=True, limit=limit)
+        if np.isfinite(dist[goal_idx]) or limit >= _LIMIT:
+            return dist, pred
+        reached = np.isfinite(dist).reshape(H, W)
+        # Any passable cell beside a reached one lies past the limit; none: all reached (the
+        # 8-connected moves allowed never leave the 4-connected component).
+        border = np.zeros_like(reached)
+        border[1:] |= reached[:-1]
+        border[:-1] |= reached[1:]
+        border[:, 1:] |= reached[:, :-1]
+        border[:, :-1] |= reached[:, 1:]
+        if not np.any(border & passable & ~reached):
+            return dist, pred
+        limit = min(2.0 * limit, _LIMIT)
 
 
 def segment_cost(
@@ -195,19 +262,26 @@ def segment_cost(
     d = b - a
     n = max(1, int(np.ceil(np.max(np.abs(d)) * 8)))
     t = np.concatenate([[0.0], (np.arange(n) + 0.5) / n, [1.0]])
-    pts = a + t[:, None] * d
+    pi = a[0] + t * d[0]
+    pj = a[1] + t * d[1]
     H, W = cell_cost.shape
+    flat = cell_cost.reshape(-1)
     # Samples are 1/8 cell apart; nudging each by +-0.07 cell per axis reaches every cell the
     # segment touches, including both side cells where it passes a corner (no cutting between
     # two lethal cells), at the price of treating a 0.07-cell graze as a touch.
-    nudged = (pts[None, :, :] + _NUDGES[:, None, :] + 0.5).astype(np.int64).reshape(-1, 2)
-    np.minimum(np.maximum(nudged, 0), (H - 1, W - 1), out=nudged)
-    if not np.all(np.isfinite(cell_cost[nudged[:, 0], nudged[:, 1]])):
+    rows = np.empty((2, 1, len(t)), np.int64)
+    cols = np.empty((1, 2, len(t)), np.int64)
+    rows[0, 0], rows[1, 0] = (pi - _NUDGE) + 0.5, (pi + _NUDGE) + 0.5  # truncates
+    cols[0, 0], cols[0, 1] = (pj - _NUDGE) + 0.5, (pj + _NUDGE) + 0.5
+    np.minimum(np.maximum(rows, 0, out=rows), H - 1, out=rows)
+    np.minimum(np.maximum(cols, 0, out=cols), W - 1, out=cols)
+    rows *= W
+    touched = flat.take(rows + cols)
+    if not np.all(np.isfinite(touched)):
         return float("inf")
-    ij = (pts + 0.5).astype(np.int64)
-    c = cell_cost[ij[:, 0], ij[:, 1]]
+    c = flat.take((pi[1:-1] + 0.5).astype(np.int64) * W + (pj[1:-1] + 0.5).astype(np.int64))
     step = np.linalg.norm(d) * resolution / n
-    return float(np.sum(step * (1.0 + c[1:-1])))
+    return float(np.sum(step * (1.0 + c)))
 
 
 def _path_cost(cell_cost: NDArray[np.float64], resolution: float, cells: NDArray[np.int64]) -> NDArray[np.float64]:
@@ -321,18 +395,23 @@ class GridPlanner:
         return int(ii[k] + i0), int(jj[k] + j0)
 
     def search_from(
-        self, grid: SemanticGrid, start_xy: NDArray[np.floating], cost: NDArray[np.float64] | None = None
+        self,
+        grid: SemanticGrid,
+        start_xy: NDArray[np.floating],
+        cost: NDArray[np.float64] | None = None,
+        goal: tuple[int, int] | None = None,
     ) -> GridSearch | None:
         """One search from the robot's position; None if the robot is boxed in by lethal cells.
         A start inside the inflated footprint moves to the nearest free cell (to escape it).
-        The start must lie on `grid` (see `cover`)."""
+        The start must lie on `grid` (see `cover`). `goal` (a cell): search only as far as it
+        (see `GridSearch`)."""
         cost = self.cost_map(grid) if cost is None else cost
         start = self.cell(grid, start_xy, "GridPlanner.start")
         escape = int(np.ceil(self.costs.inflation_radius / grid.resolution))
         free = self.nearest_free(cost, start, escape)
         if free is None:
             return None
-        return GridSearch(cost, grid.resolution, free)
+        return GridSearch(cost, grid.resolution, free, goal)
 
     def plan(
         self,
@@ -355,7 +434,7 @@ class GridPlanner:
         goal_free = self.nearest_free(cost, goal, int(np.floor(goal_tolerance / grid.resolution)))
         if goal_free is None:
             return None
-        search = self.search_from(grid, start_xy, cost)
+        search = self.search_from(grid, start_xy, cost, goal_free)
         if search is None:
             return None
         return self.path_from_search(grid, search, goal_free)

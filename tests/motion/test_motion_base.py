@@ -35,11 +35,12 @@ def make_grid(cost, occupancy=None, known=None, resolution=0.1, stamp=0.0) -> Se
     )
 
 
-def brute_force_dijkstra(cost: np.ndarray, res: float, start, goal) -> float:
+def reference_distances(cost: np.ndarray, res: float, start) -> np.ndarray:
     """Textbook heapq Dijkstra with the planner's edge rule (length x (1 + mean cell cost),
-    no corner cutting)."""
+    no corner cutting): the cost (H, W) from `start` to every cell, inf where unreachable."""
     H, W = cost.shape
-    dist = {start: 0.0}
+    dist = np.full((H, W), np.inf)
+    dist[start] = 0.0
     heap = [(0.0, start)]
     done = set()
     while heap:
@@ -47,8 +48,6 @@ def brute_force_dijkstra(cost: np.ndarray, res: float, start, goal) -> float:
         if (i, j) in done:
             continue
         done.add((i, j))
-        if (i, j) == goal:
-            return d
         for di in (-1, 0, 1):
             for dj in (-1, 0, 1):
                 n = (i + di, j + dj)
@@ -57,10 +56,29 @@ def brute_force_dijkstra(cost: np.ndarray, res: float, start, goal) -> float:
                 w = np.hypot(di, dj) * res * (1 + 0.5 * (cost[i, j] + cost[n]))
                 if di and dj and not (np.isfinite(cost[i + di, j]) and np.isfinite(cost[i, j + dj])):
                     continue  # no squeezing diagonally between two lethal cells
-                if np.isfinite(w) and d + w < dist.get(n, np.inf):
+                if np.isfinite(w) and d + w < dist[n]:
                     dist[n] = d + w
                     heapq.heappush(heap, (d + w, n))
-    return np.inf
+    return dist
+
+
+def brute_force_dijkstra(cost: np.ndarray, res: float, start, goal) -> float:
+    return float(reference_distances(cost, res, start)[goal])
+
+
+def assert_valid_path(cost: np.ndarray, res: float, cells: np.ndarray, start, goal, total: float) -> None:
+    """A grid path: from start to goal in 8-connected steps, never on a lethal cell, no diagonal
+    step beside one, and `total` its cost by the edge rule."""
+    assert tuple(cells[0]) == tuple(start) and tuple(cells[-1]) == tuple(goal)
+    assert all(np.isfinite(cost[i, j]) for i, j in cells)
+    steps = np.diff(cells, axis=0)
+    assert np.all(np.abs(steps).max(axis=1) == 1)  # contiguous, 8-connected, no standing still
+    price = 0.0
+    for (i, j), (di, dj) in zip(cells[:-1], steps):
+        if di and dj:
+            assert np.isfinite(cost[i + di, j]) and np.isfinite(cost[i, j + dj])  # no corner cut
+        price += np.hypot(di, dj) * res * (1 + 0.5 * (cost[i, j] + cost[i + di, j + dj]))
+    assert total == pytest.approx(price, rel=1e-12)
 
 
 def center(grid: SemanticGrid, cell) -> np.ndarray:
@@ -116,8 +134,9 @@ def _reference_search(cost: np.ndarray, res: float, start: tuple[int, int]):  # 
 @settings(max_examples=40, deadline=None)
 @given(cost=small_grids, wide=st.integers(1, 3))
 def test_the_search_is_the_reference_search_ties_included(cost: np.ndarray, wide: int) -> None:
-    """Same distances and the same predecessor on every cell (equal-cost ties broken alike), so
-    paths, and every mission's log, stay what they were."""
+    """Same distances and the same predecessor on every cell (equal-cost ties broken alike), in
+    the full search and in a plan's search bounded by its goal, so paths, and every mission's
+    log, stay what they were."""
     from motion.grid_planner import GridSearch
 
     cost = np.tile(cost, (1, wide))[:, : cost.shape[1] + wide]  # non-square grids too
@@ -133,6 +152,79 @@ def test_the_search_is_the_reference_search_ties_included(cost: np.ndarray, wide
             continue
         for (i, j), (pi, pj) in zip(cells[1:], cells[:-1]):
             assert pred[i * W + j] == pi * W + pj
+        toward = GridSearch(cost, 0.1, (0, 0), goal=cell).cells_to(cell)  # a plan's bounded search
+        assert toward is not None and np.array_equal(toward, cells)
+
+
+@st.composite
+def grids_with_ends(draw: st.DrawFn) -> tuple[np.ndarray, tuple[int, int], tuple[int, int]]:
+    """A random H x W cost map (0-5, a share of lethal cells) and two passable cells."""
+    H, W = draw(st.integers(2, 14)), draw(st.integers(2, 14))
+    lethal = draw(st.floats(0.0, 0.45))
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    cost = rng.uniform(0.0, 5.0, (H, W))
+    cost[rng.uniform(size=(H, W)) < lethal] = np.inf
+    start = (draw(st.integers(0, H - 1)), draw(st.integers(0, W - 1)))
+    goal = (draw(st.integers(0, H - 1)), draw(st.integers(0, W - 1)))
+    cost[start] = draw(st.floats(0.0, 5.0))
+    cost[goal] = draw(st.floats(0.0, 5.0))
+    return cost, start, goal
+
+
+@settings(max_examples=150, deadline=None)
+@given(case=grids_with_ends())
+def test_plans_are_optimal_and_valid_on_random_grids(case) -> None:  # type: ignore[no-untyped-def]
+    """Against a textbook Dijkstra: the same optimal cost (paths may differ on ties), or no plan
+    exactly when the goal is unreachable; the path is a valid grid path of that cost."""
+    cost, start, goal = case
+    grid = make_grid(cost)
+    cost = grid.cost.astype(np.float64)  # the grid stores float32
+    expected = reference_distances(cost, 0.1, start)
+    path = GridPlanner(NO_INFLATION, smoothing=False).plan(grid, center(grid, start), center(grid, goal))
+    if not np.isfinite(expected[goal]):
+        assert path is None
+        return
+    assert path is not None and path.cost == pytest.approx(expected[goal], rel=1e-9)
+    assert_valid_path(cost, 0.1, path.cells, start, goal, path.cost)
+
+
+@settings(max_examples=60, deadline=None)
+@given(case=grids_with_ends())
+def test_the_search_from_the_robot_prices_every_cell_optimally(case) -> None:  # type: ignore[no-untyped-def]
+    """`search_from` (goal selection, frontiers): the cheapest cost to every cell, and a valid path
+    of that cost to each reachable one."""
+    cost, start, _ = case
+    grid = make_grid(cost)
+    cost = grid.cost.astype(np.float64)
+    search = GridPlanner(NO_INFLATION).search_from(grid, center(grid, start), cost)
+    assert search is not None
+    expected = reference_distances(cost, 0.1, start)
+    assert np.array_equal(np.isfinite(search.distance), np.isfinite(expected))
+    reached = np.isfinite(expected)
+    np.testing.assert_allclose(search.distance[reached], expected[reached], rtol=1e-9)
+    for cell in map(tuple, np.argwhere(reached)):
+        cells = search.cells_to(cell)
+        assert cells is not None
+        assert_valid_path(cost, 0.1, cells, start, cell, float(search.distance[cell]))
+
+
+def test_a_plan_searches_only_as_far_as_its_goal() -> None:
+    """A near goal on a big map settles a fraction of the cells a full search does, with the same
+    costs there; a goal walled off ends the search once the robot's side is exhausted."""
+    from motion.grid_planner import GridSearch
+
+    rng = np.random.default_rng(3)
+    cost = rng.uniform(0.0, 1.0, (120, 120))
+    full = GridSearch(cost, 0.1, (60, 60))
+    near = GridSearch(cost, 0.1, (60, 60), goal=(66, 63))
+    settled = np.isfinite(near.distance)
+    assert settled.sum() < 0.25 * np.isfinite(full.distance).sum()
+    assert np.array_equal(near.distance[settled], full.distance[settled])
+    assert np.array_equal(near.cells_to((66, 63)), full.cells_to((66, 63)))
+    cost[:, 90] = np.inf  # a lethal wall: the far side cannot be reached
+    walled = GridSearch(cost, 0.1, (60, 60), goal=(60, 100))
+    assert walled.cells_to((60, 100)) is None
+    assert np.all(np.isfinite(walled.distance[:, :90]))  # the near side was searched out
 
 
 @settings(max_examples=40, deadline=None)
