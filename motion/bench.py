@@ -3,6 +3,9 @@
 - astar_ms_200x200 / astar_ms_400x400: median ms of `GridPlanner.plan` (cost map with
   inflation + search + smoothing) corner to corner on 0.05 m grids with random walls, boxes and
   lawn patches (no unknown margin, so the searched grid is exactly that size).
+- astar_replan_ms_400x400: median ms of the replan after the robot moved 10 cells on along that
+  path and a person (lethal 0.5 m square) stepped onto its middle: what the follower does on a
+  new grid, where the search reuses the graph of the last plan and rewrites the changed cells'.
 - ompl_median_ms / ompl_success_rate: `--ompl-plans` (100) RRTConnect plans (2 s budget) from a random collision-free
   configuration with the TCP low over the table's left side to one over its right side, past
   clutter, two tall bottles in the middle and under a shelf board.
@@ -51,6 +54,30 @@ def bench_grid(n: int, repeats: int, rng: np.random.Generator) -> tuple[float, f
         times.append(time.perf_counter() - t0)
         found += path is not None
     return float(np.median(times) * 1e3), found / repeats
+
+
+def bench_replan(n: int, repeats: int, rng: np.random.Generator) -> float:
+    """Median ms of a replan as the follower makes it: the robot 10 cells on along its path, a
+    person (lethal, 0.5 m square) stepped onto the path's middle; cost map, search, smoothing."""
+    from motion.grid_planner import GridCosts, GridPlanner
+
+    planner = GridPlanner(GridCosts(robot_radius=0.15, inflation_radius=0.4, unknown_margin=0.0))
+    times = []
+    for _ in range(repeats):
+        grid = _grid(n, rng)
+        goal = np.array(grid.center_of(n - 4, n - 4))
+        first = planner.plan(grid, np.array(grid.center_of(3, 3)), goal)
+        if first is None:
+            continue
+        cells = planner.search_from(grid, first.points[0], goal=(n - 4, n - 4)).cells_to((n - 4, n - 4))
+        i, j = cells[len(cells) // 2]
+        cost = np.array(grid.cost)
+        cost[max(0, i - 5) : i + 5, max(0, j - 5) : j + 5] = np.inf
+        moved = SemanticGrid(0.0, 0.0, grid.resolution, grid.occupancy, grid.known, grid.features, cost, stamp=1.0)
+        t0 = time.perf_counter()
+        planner.plan(moved, np.array(grid.center_of(*cells[10])), goal)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times) * 1e3) if times else float("nan")
 
 
 def table_scene(rng: np.random.Generator):
@@ -149,6 +176,7 @@ def main(argv: list[str]) -> dict:
     reps = 3 if args.quick else 9
     a200, f200 = bench_grid(200, reps, rng)
     a400, f400 = bench_grid(400, reps, rng)
+    replan400 = bench_replan(400, reps, rng)
     # At least 100 plans: a 99 % success rate cannot be told from 100 % with fewer.
     ompl_ms, ompl_rate, searched = bench_ompl(5 if args.quick else args.ompl_plans, rng, args.ompl_budget)
     ik_us, ik_rate = bench_ik(50 if args.quick else 300, rng)
@@ -156,6 +184,7 @@ def main(argv: list[str]) -> dict:
         "astar_ms_200x200": round(a200, 2),
         "astar_ms_400x400": round(a400, 2),
         "astar_found_rate": round((f200 + f400) / 2, 3),
+        "astar_replan_ms_400x400": round(replan400, 2),
         "ompl_median_ms": round(ompl_ms, 2),
         "ompl_success_rate": round(ompl_rate, 3),
         "ompl_searched_plans": searched,

@@ -27,6 +27,7 @@ a lethal cell to save length).
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -152,12 +153,13 @@ class GridSearch:
             if cell is not None and not (0 <= cell[0] < H and 0 <= cell[1] < W):
                 raise GridPlanningError(f"GridSearch: {name} cell {cell} is outside the {H}x{W} grid")
         self.start = start
-        graph = _grid_graph(cell_cost, self.resolution)
         idx = start[0] * W + start[1]
-        if goal is None:
-            dist, pred = dijkstra(graph, directed=True, indices=idx, return_predecessors=True, limit=_LIMIT)
-        else:
-            dist, pred = _bounded_search(graph, cell_cost, self.resolution, start, goal)
+        with _GRAPHS.lock:  # the graph's weights are the cache's, updated in place by the next search
+            graph = _GRAPHS.graph(cell_cost, self.resolution)
+            if goal is None:
+                dist, pred = dijkstra(graph, directed=True, indices=idx, return_predecessors=True, limit=_LIMIT)
+            else:
+                dist, pred = _bounded_search(graph, cell_cost, self.resolution, start, goal)
         self.distance = dist.reshape(H, W)
         self._pred = pred
 
@@ -198,14 +200,13 @@ def _grid_structure(H: int, W: int) -> tuple[NDArray[np.int32], NDArray[np.int32
     return indptr, indices
 
 
-def _grid_graph(cell_cost: NDArray[np.float64], resolution: float) -> csr_matrix:
-    """Directed 8-connected graph over the grid; edge = length x (1 + mean cost) (m), inf into a
-    lethal cell and for a diagonal step beside one (no corner cutting: both side cells must be
-    passable). Each edge's weight is computed once, for the step to the later cell, and written
-    for both directions."""
+def _fill_weights(cell_cost: NDArray[np.float64], resolution: float, weights: NDArray[np.float64]) -> None:
+    """Write into `weights` (H, W, 8) the cost (m) of each cell's step in each of `_OFFSETS`:
+    length x (1 + mean cost), inf off the grid, into a lethal cell and for a diagonal step beside
+    one (no corner cutting: both side cells must be passable). Each edge is computed once, for
+    the step to the later cell, and written for both directions."""
     H, W = cell_cost.shape
-    indptr, indices = _grid_structure(H, W)
-    weights = np.full((H, W, len(_OFFSETS)), np.inf)
+    weights.fill(np.inf)
     passable = np.isfinite(cell_cost)
     for k in range(4, 8):  # (0, 1), (1, -1), (1, 0), (1, 1); 7 - k is the way back
         di, dj = _OFFSETS[k]
@@ -218,8 +219,63 @@ def _grid_graph(cell_cost: NDArray[np.float64], resolution: float) -> csr_matrix
             w[~(passable[di : r1 + di, c0:c1] & passable[0:r1, c0 + dj : c1 + dj])] = np.inf
         weights[0:r1, c0:c1, k] = w
         weights[di : r1 + di, c0 + dj : c1 + dj, 7 - k] = w
-    N = H * W
-    return csr_matrix((weights.reshape(-1), indices, indptr), shape=(N, N))
+
+
+class _GraphCache:
+    """The last search's graph and the cost map it was built from. A replan on a cost map of the
+    same shape and resolution (the follower's, on each new grid) rewrites only the weights of
+    the cells within one cell of a change: around each changed cell when there are few, over
+    their bounding box otherwise, everywhere when that box covers a quarter of the map; an
+    unchanged map reuses the graph as it is. Hold `lock` while the graph is in use."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self._key: tuple[int, int, float] | None = None
+        self._cost = np.zeros((0, 0))
+        self._weights = np.zeros((0, 0, len(_OFFSETS)))
+        self.rewritten = 0
+        """Cells whose weights the last `graph` call wrote (H * W for a full build)."""
+
+    def graph(self, cell_cost: NDArray[np.float64], resolution: float) -> csr_matrix:
+        H, W = cell_cost.shape
+        key = (H, W, float(resolution))
+        cell_cost = np.asarray(cell_cost, dtype=np.float64)
+        if key != self._key:
+            self._key, self._cost = key, cell_cost.copy()
+            self._weights = np.empty((H, W, len(_OFFSETS)))
+            _fill_weights(self._cost, resolution, self._weights)
+            self.rewritten = H * W
+        else:
+            changed = np.argwhere(cell_cost != self._cost)  # inf == inf: a lethal cell stays unchanged
+            self.rewritten = 0
+            if len(changed):
+                self._cost[...] = cell_cost
+                (r0, c0), (r1, c1) = changed.min(axis=0), changed.max(axis=0) + 1
+                if (r1 - r0) * (c1 - c0) * 4 > H * W and len(changed) > _FEW_CHANGES:
+                    _fill_weights(self._cost, resolution, self._weights)
+                    self.rewritten = H * W
+                elif len(changed) > _FEW_CHANGES:
+                    self.rewritten = self._rewrite(resolution, r0, r1, c0, c1)
+                else:  # a person stepped in, a few cells flipped: around each cell
+                    self.rewritten = sum(self._rewrite(resolution, i, i + 1, j, j + 1) for i, j in changed)
+        indptr, indices = _grid_structure(H, W)
+        return csr_matrix((self._weights.reshape(-1), indices, indptr), shape=(H * W, H * W))
+
+    def _rewrite(self, resolution: float, r0: int, r1: int, c0: int, c1: int) -> int:
+        """Rewrite the weights of the cells within one of rows r0:r1, columns c0:c1 (a cell's steps
+        depend on its neighbours' costs only), from a window one wider so that their neighbours
+        lie in it; returns how many cells were rewritten."""
+        H, W = self._cost.shape
+        a0, a1, b0, b1 = max(0, r0 - 2), min(H, r1 + 2), max(0, c0 - 2), min(W, c1 + 2)
+        p0, p1, q0, q1 = max(0, r0 - 1), min(H, r1 + 1), max(0, c0 - 1), min(W, c1 + 1)
+        local = np.empty((a1 - a0, b1 - b0, len(_OFFSETS)))
+        _fill_weights(self._cost[a0:a1, b0:b1], resolution, local)
+        self._weights[p0:p1, q0:q1] = local[p0 - a0 : p1 - a0, q0 - b0 : q1 - b0]
+        return (p1 - p0) * (q1 - q0)
+
+
+_FEW_CHANGES = 16  # changed cells patched one by one (a 5 x 5 window each)
+_GRAPHS = _GraphCache()
 
 
 def _bounded_search(

@@ -156,6 +156,7 @@ def test_planning_bench_reports_the_headline_keys() -> None:
     for key in (
         "astar_ms_200x200",
         "astar_ms_400x400",
+        "astar_replan_ms_400x400",
         "ompl_median_ms",
         "ompl_success_rate",
         "ruckig_us",

@@ -208,6 +208,46 @@ def test_the_search_from_the_robot_prices_every_cell_optimally(case) -> None:  #
         assert_valid_path(cost, 0.1, cells, start, cell, float(search.distance[cell]))
 
 
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_replans_on_a_changed_map_search_the_changed_map(seed: int) -> None:
+    """Replans reuse the last graph and rewrite only what changed: after each change (a few
+    cells, a block at the edge, most of the map, another shape or resolution) the search is the
+    one built from scratch."""
+    from motion import grid_planner
+    from motion.grid_planner import GridSearch
+
+    rng = np.random.default_rng(seed)
+    cost = rng.uniform(0.0, 3.0, (17, 23))
+    res, start = 0.1, (0, 0)
+    cost[start] = 0.0
+    GridSearch(cost, res, start)  # the map before the changes
+    for step in range(12):
+        kind = rng.integers(0, 6)
+        H, W = cost.shape
+        if kind == 0:  # a few cells anywhere: lethal, cheaper, dearer
+            for _ in range(rng.integers(1, 4)):
+                cost[rng.integers(0, H), rng.integers(0, W)] = rng.choice([np.inf, 0.0, rng.uniform(0, 5)])
+        elif kind == 1:  # a person at the map's edge or corner
+            i, j = rng.choice([0, H - 3]), rng.integers(0, W - 3)
+            cost[i : i + 3, j : j + 3] = np.inf
+        elif kind == 2:  # most of the map
+            cost = np.where(rng.uniform(size=cost.shape) < 0.6, rng.uniform(0, 3, cost.shape), cost)
+        elif kind == 3:  # another shape
+            cost = rng.uniform(0.0, 3.0, (rng.integers(5, 20), rng.integers(5, 20)))
+        elif kind == 4:  # another resolution
+            res = float(rng.choice([0.05, 0.1]))
+        # kind 5: unchanged
+        cost[start] = 0.0
+        search = GridSearch(cost, res, start)
+        dist, pred = _reference_search(cost, res, start)
+        assert np.array_equal(search.distance.ravel(), dist), (step, kind)
+        if kind == 5:
+            assert grid_planner._GRAPHS.rewritten == 0  # the same map: the same graph
+        if kind == 0:
+            assert grid_planner._GRAPHS.rewritten <= 3 * 9 + 1  # around the changed cells only
+
+
 def test_a_plan_searches_only_as_far_as_its_goal() -> None:
     """A near goal on a big map settles a fraction of the cells a full search does, with the same
     costs there; a goal walled off ends the search once the robot's side is exhausted."""
