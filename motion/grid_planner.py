@@ -10,14 +10,15 @@ so a cost of 1 doubles the price of a metre.
 Search: Dijkstra in scipy's compiled `scipy.sparse.csgraph` over the 8-connected grid graph,
 i.e. A* with a zero heuristic. One search from the robot gives the cost to every cell, which goal
 selection and frontier exploration reuse (`GridSearch`). The graph is directed, eight entries per
-cell in a layout fixed by the grid's shape (cached, so a replan on a grid of the same shape only
-writes the weights); scipy's undirected mode would transpose it on every call. We measured the
+cell in a layout fixed by the grid's shape (cached per shape, so a search writes only the
+weights); scipy's undirected mode would transpose it on every call. We measured the
 libraries that offer a compiled grid search on this machine's 400 x 400 bench grids (search
 alone, full Dijkstra): scipy 35-60 ms; scikit-image's `MCP_Geometric` 84 ms (its edge rule is ours
 but it cannot forbid a diagonal step beside a lethal cell); libtcod (`tcod.path`, 8 per-direction
 cost arrays) 143 ms, its A* to the goal 66 ms, and integer costs with 32-bit distances (1e-5
-relative error); networkit 60 ms after a 200 ms graph build. None is adopted. A plan is ~10^2 ms
-on 400 x 400 (see motion.bench).
+relative error); networkit 60 ms after a 200 ms graph build. None is adopted. A plan's search stops at
+its goal's cost (`_bounded_search`) and replans reuse the last graph (`_GraphCache`); a plan is
+still 70-180 ms on 400 x 400 at load 2.5-3.6 (see motion.bench).
 
 Smoothing: greedy line-of-sight shortcutting (galloping + bisection for the farthest shortcut
 from each waypoint) that only accepts a straight segment whose
