@@ -22,7 +22,7 @@ from scipy.ndimage import minimum_filter
 
 from drivers.camera import RGBDFrame
 from perception.geff.checkpoint import CheckpointError, load_checkpoint
-from perception.geff.decoders import FieldCache
+from perception.geff.decoders import FieldCache, relative_offsets
 from perception.geff.encoder import FrameTensors, prepare_frame
 from perception.geff.latents import LatentCloud
 from perception.geff.model import GeffModel
@@ -108,11 +108,8 @@ def _newton_step(x: torch.Tensor, value: torch.Tensor, grad: torch.Tensor, max_s
 def _prior_and_grad(
     model: GeffModel, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    with torch.enable_grad():
-        xg = x.detach().requires_grad_(True)
-        prior = model.geometry.prior(cache, xg, idx)
-        (g,) = torch.autograd.grad(prior.sum(), xg)
-    return prior.detach(), g
+    with torch.no_grad():
+        return model.geometry.prior_and_grad(cache, x, idx)
 
 
 def project_to_surface(
@@ -122,9 +119,10 @@ def project_to_surface(
     max_step: torch.Tensor,
     iterations: int = 2,
     use_prior: bool = False,
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """Newton steps x <- x - s grad s / |grad s|^2 (each clamped to max_step m); returns the
-    points, |s| of the full g_geo there and the neighbour indices g_sem can reuse.
+    points, |s| of the full g_geo there, and the neighbour indices (Q, k) and offsets (Q, k, 3)
+    g_sem can reuse.
 
     use_prior (models trained with the proposal loss): two steps whose directions come from the
     patch prior's gradient (`GeometryDecoder.prior`: no MLP, cheap to differentiate); the first
@@ -142,8 +140,9 @@ def project_to_surface(
         x = _newton_step(x, s, g, max_step)
         idx = cache.index.query(x)  # reusing the last neighbours let a few seeds pass at 8 cm
         with torch.no_grad():
-            s = model.geometry(cache, x, idx)
-        return x, s.abs(), idx
+            rel = relative_offsets(cache.cloud, idx, x)
+            s = model.geometry(cache, x, idx, rel)
+        return x, s.abs(), idx, rel
     for _ in range(iterations):
         with torch.enable_grad():
             xg = x.detach().requires_grad_(True)
@@ -152,8 +151,20 @@ def project_to_surface(
         x = _newton_step(x, s.detach(), g, max_step)
     with torch.no_grad():
         idx = cache.index.query(x)
-        s = model.geometry(cache, x, idx)
-    return x, s.abs(), idx
+        rel = relative_offsets(cache.cloud, idx, x)
+        s = model.geometry(cache, x, idx, rel)
+    return x, s.abs(), idx, rel
+
+
+def _members(values: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """np.isin(values, ids) for non-negative integer ids (latent order numbers), by a lookup
+    table: linear time, where isin sorts (a tenth of integrate's time once the map held 30 000
+    points)."""
+    if len(ids) == 0 or len(values) == 0:
+        return np.zeros(len(values), bool)
+    table = np.zeros(int(max(values.max(), ids.max())) + 1, bool)
+    table[ids] = True
+    return table[values]
 
 
 class GeffBackend:
@@ -262,7 +273,7 @@ class GeffBackend:
         if self._parts is not None:
             self._parts = {k: None if v is None else v[sel] for k, v in self._parts.items()}
         self._merge_size = self._merge_size[index]
-        live = np.isin(self._owner, self.cloud.order.cpu().numpy())
+        live = _members(self._owner, self.cloud.order.cpu().numpy())
         self._points, self._features = self._points[live], self._features[live]
         self._resolution, self._owner = self._resolution[live], self._owner[live]
 
@@ -303,7 +314,7 @@ class GeffBackend:
         )
 
     def _decode_new(self, ft: FrameTensors, new: LatentCloud) -> None:
-        alive = torch.as_tensor(np.isin(new.order.cpu().numpy(), self.cloud.order.cpu().numpy()), device=self.device)
+        alive = torch.as_tensor(_members(new.order.cpu().numpy(), self.cloud.order.cpu().numpy()), device=self.device)
         new = new.select(torch.nonzero(alive)[:, 0])
         if len(new) == 0:
             return
@@ -314,21 +325,16 @@ class GeffBackend:
             spacing = new.footprint
         seeds = tangent_seeds(new.positions, normal, spacing).reshape(-1, 3)
         seed_spacing = spacing.repeat_interleave(9)
-        points, err, idx = project_to_surface(
+        points, err, idx, rel = project_to_surface(
             self.model, cache, seeds, seed_spacing, use_prior=self.model.config.proposal
         )
         ok = err < self.config.surface_tol
-        points, idx = points[ok], idx[ok]
+        points, idx, rel = points[ok], idx[ok], rel[ok]
         owner = new.order.repeat_interleave(9)[ok]
         res = (seed_spacing / 3.0)[ok]
         with torch.no_grad():
             feats = (
-                torch.cat(
-                    [
-                        self.model.semantics(cache, points[i : i + 4096], idx[i : i + 4096])
-                        for i in range(0, points.shape[0], 4096)
-                    ]
-                )
+                self.model.semantics(cache, points, idx, rel)
                 if points.shape[0]
                 else torch.zeros(0, self.dim, device=self.device)
             )

@@ -81,17 +81,36 @@ class _NeighbourMLP(nn.Module):
     def forward(
         self, z: torch.Tensor, rel: torch.Tensor, footprint: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """z (Q, k, H), rel (Q, k, 3) m, footprint (Q, k) m -> hidden, logits (Q, k), outputs."""
+        """z (Q, k, H), rel (Q, k, 3) m, footprint (Q, k) m -> hidden, logits (Q, k), outputs.
+
+        `body(z + offset(relf))` written as fused ops (one addmm with z as its input, in-place
+        ReLUs, the logit and output heads as one matrix): each pass over the (Q k, H)
+        activations costs as much as a small matmul on the CPU. Autograd-safe: addmm does not
+        keep its output, so the in-place ReLUs overwrite nothing backward needs."""
         relf = rel / footprint[..., None]
-        h = self.body(z + self.offset(relf.clamp(-8.0, 8.0)))
-        logits = self.logit(h)[..., 0] - relf.norm(dim=-1) / self.log_range.exp()
-        return h, logits, self.out(h)
+        H = z.shape[-1]
+        lin = self.body[1]
+        h = torch.addmm(
+            (z + self.offset.bias).reshape(-1, H), relf.clamp(-8.0, 8.0).reshape(-1, 3), self.offset.weight.t()
+        )
+        h = F.linear(h.relu_(), lin.weight, lin.bias).relu_()
+        heads = F.linear(
+            h, torch.cat([self.logit.weight, self.out.weight]), torch.cat([self.logit.bias, self.out.bias])
+        ).reshape(*z.shape[:-1], -1)
+        logits = heads[..., 0] - relf.norm(dim=-1) / self.log_range.exp()
+        return h.reshape(*z.shape), logits, heads[..., 1:]
+
+
+def gather(rows: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """rows[idx] for a (Q, k) index: (Q, k, ...). `index_select` on the flat index: on the CPU
+    about 4x faster than advanced indexing, which made gathers a sixth of the backend's time."""
+    return rows.index_select(0, idx.reshape(-1)).reshape(*idx.shape, *rows.shape[1:])
 
 
 def relative_offsets(cloud: LatentCloud, idx: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
     """(Q, k, 3) offsets x - p_j in the camera frame of latent j."""
-    d = x[:, None, :] - cloud.positions[idx]
-    return torch.einsum("qkji,qkj->qki", cloud.rotations[idx], d)
+    d = x[:, None, :] - gather(cloud.positions, idx)
+    return torch.einsum("qkji,qkj->qki", gather(cloud.rotations, idx), d)
 
 
 class GeometryDecoder(nn.Module):
@@ -142,10 +161,14 @@ class GeometryDecoder(nn.Module):
             cut = torch.cat([F.normalize(e, dim=-1), (2.0 * footprint * torch.sigmoid(raw[:, 3]))[:, None]], dim=1)
         return self.z(latents), normal, radius, shift, cut
 
-    def forward(self, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
-        rel = relative_offsets(cache.cloud, idx, x)
-        fp = cache.cloud.footprint[idx]
-        _, logits, corr = self.mlp(cache.geo_z[idx], rel, fp)
+    def forward(
+        self, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor, rel: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """SDF (Q,) m at x (Q, 3) from neighbours idx (Q, k); rel: `relative_offsets(cache.cloud,
+        idx, x)` if the caller has it (g_sem at the same points can share it)."""
+        rel = relative_offsets(cache.cloud, idx, x) if rel is None else rel
+        fp = gather(cache.cloud.footprint, idx)
+        _, logits, corr = self.mlp(gather(cache.geo_z, idx), rel, fp)
         column = self._columns(cache, rel, idx, 0.3 * fp * corr[..., 0])
         # Soft union of the columns: the attention also prefers the smallest distance, so a point
         # inside any neighbour's column is inside (a plain mean would let outside neighbours win).
@@ -157,25 +180,66 @@ class GeometryDecoder(nn.Module):
         attention by distance only). About 10x cheaper; rendering uses it to propose where the
         surface is before evaluating the full g_geo there."""
         rel = relative_offsets(cache.cloud, idx, x)
-        fp = cache.cloud.footprint[idx]
+        fp = gather(cache.cloud.footprint, idx)
         column = self._columns(cache, rel, idx, None)
         logits = -(rel / fp[..., None]).norm(dim=-1) / self.mlp.log_range.exp()
         w = torch.softmax(logits - column / (0.1 * fp), dim=-1)
         return (w * column).sum(-1)
 
+    def prior_and_grad(
+        self, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """`prior` (Q,) m and its gradient in x (Q, 3), in closed form, without autograd.
+
+        The prior is a softmax-weighted sum P = sum_j w_j c_j of column SDFs c_j with logits
+        l_j = -|x - p_j| / (f_j range) - c_j / (0.1 f_j), so dP/dx = sum_j w_j dc_j/dx +
+        sum_j w_j (c_j - P) dl_j/dx, and dc_j/dx is the gradient of the column's active face (the
+        plane's normal, the tangential direction away from the patch centre, or the cut's
+        direction). Computed in the world frame (each latent's normal, shift and cut rotated
+        once), so no per-neighbour rotation is needed. The backend's Newton steps use it: autograd
+        through `prior` cost 5x as much. Equal to autograd's gradient up to float rounding (and
+        at ties between faces, a set of measure zero, where autograd splits the gradient).
+        """
+        rot = cache.cloud.rotations
+        n_w = torch.einsum("nij,nj->ni", rot, cache.geo_normal)
+        shift_w = torch.einsum("nij,nj->ni", rot, cache.geo_shift)
+        d = x[:, None, :] - gather(cache.cloud.positions, idx)  # (Q, k, 3) world frame
+        fp = gather(cache.cloud.footprint, idx)
+        n = gather(n_w, idx)
+        plane = (n * d).sum(-1)
+        centred = d - gather(shift_w, idx)
+        tv = centred - (n * centred).sum(-1, keepdim=True) * n
+        tang = tv.norm(dim=-1)
+        side = tang - gather(cache.geo_radius, idx)
+        column = torch.maximum(plane, side)
+        g_col = torch.where((side > plane)[..., None], tv / tang.clamp_min(1e-12)[..., None], n)
+        if cache.geo_cut is not None:
+            cut = gather(cache.geo_cut, idx)
+            e = gather(torch.einsum("nij,nj->ni", rot, cache.geo_cut[:, :3]), idx)
+            edge = (d * e).sum(-1) - cut[..., 3]
+            g_col = torch.where((edge > column)[..., None], e, g_col)
+            column = torch.maximum(column, edge)
+        dist = d.norm(dim=-1)
+        scale = self.mlp.log_range.exp()
+        w = torch.softmax(-dist / (fp * scale) - column / (0.1 * fp), dim=-1)
+        prior = (w * column).sum(-1)
+        g_logit = -d / (dist.clamp_min(1e-12) * fp * scale)[..., None] - g_col / (0.1 * fp)[..., None]
+        grad = (w[..., None] * g_col).sum(1) + ((w * (column - prior[:, None]))[..., None] * g_logit).sum(1)
+        return prior, grad
+
     def _columns(
         self, cache: FieldCache, rel: torch.Tensor, idx: torch.Tensor, correction: torch.Tensor | None
     ) -> torch.Tensor:
         """(Q, k) SDF of each neighbour's solid column behind its patch (m)."""
-        n = cache.geo_normal[idx]
+        n = gather(cache.geo_normal, idx)
         plane = (n * rel).sum(-1)
         if correction is not None:
             plane = plane + correction
-        centred = rel - cache.geo_shift[idx]
+        centred = rel - gather(cache.geo_shift, idx)
         tangential = (centred - (n * centred).sum(-1, keepdim=True) * n).norm(dim=-1)
-        column = torch.maximum(plane, tangential - cache.geo_radius[idx])
+        column = torch.maximum(plane, tangential - gather(cache.geo_radius, idx))
         if cache.geo_cut is not None:
-            cut = cache.geo_cut[idx]
+            cut = gather(cache.geo_cut, idx)
             column = torch.maximum(column, (rel * cut[..., :3]).sum(-1) - cut[..., 3])
         return column
 
@@ -205,11 +269,11 @@ class AppearanceDecoder(nn.Module):
         return self.z(latents), aux
 
     def forward(
-        self, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor
+        self, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor, rel: torch.Tensor | None = None
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """(colour (Q, 3), semantic hidden (Q, H), neighbour weights (Q, k))."""
-        rel = relative_offsets(cache.cloud, idx, x)
-        h, logits, rgb = self.mlp(cache.app_z[idx], rel, cache.cloud.footprint[idx])
+        """(colour (Q, 3), semantic hidden (Q, H), neighbour weights (Q, k)); rel as for g_geo."""
+        rel = relative_offsets(cache.cloud, idx, x) if rel is None else rel
+        h, logits, rgb = self.mlp(gather(cache.app_z, idx), rel, gather(cache.cloud.footprint, idx))
         w = torch.softmax(logits, dim=-1)
         colour = (w[..., None] * torch.sigmoid(rgb)).sum(1)
         hidden = (w[..., None] * h).sum(1)
@@ -219,8 +283,20 @@ class AppearanceDecoder(nn.Module):
         """g_sem at the query points from `forward`'s hidden and weights, (Q, D)."""
         out = self.sem_out(hidden)
         if cache.sem_aux is not None:
-            # One neighbour at a time: gathering all k at once built a (Q, k, D) tensor that
-            # made this the slowest step of the backend's integrate.
-            for j in range(idx.shape[1]):
-                out = out + w[:, j : j + 1] * cache.sem_aux.index_select(0, idx[:, j])
+            out = out + neighbour_sum(w, idx, cache.sem_aux)
         return out
+
+
+def neighbour_sum(w: torch.Tensor, idx: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+    """sum_j w[q, j] rows[idx[q, j]] for weights w (Q, k) and rows (N, D): (Q, D).
+
+    A sparse (Q x N) matrix with k entries a row, times rows: gathering a (Q, k, D) tensor was
+    the slowest step of the backend's integrate, and even one neighbour at a time 5x slower
+    than this. Without gradients only (the backend's decoding); under autograd the gather form.
+    """
+    if torch.is_grad_enabled() and (w.requires_grad or rows.requires_grad):
+        return (w[..., None] * gather(rows, idx)).sum(1)
+    Q, k = idx.shape
+    crow = torch.arange(0, Q * k + 1, k, device=idx.device)
+    m = torch.sparse_csr_tensor(crow, idx.reshape(-1), w.reshape(-1).to(rows.dtype), (Q, rows.shape[0]))
+    return m @ rows

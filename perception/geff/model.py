@@ -79,10 +79,13 @@ class GeffModel(nn.Module):
         """g_geo at world points (Q, 3) -> (Q,) m."""
         return self.geometry(cache, x, cache.index.query(x))
 
-    def semantics(self, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor | None = None) -> torch.Tensor:
-        """g_sem at world points (Q, 3) -> (Q, D); `idx` (Q, k): their neighbours, if known."""
+    def semantics(
+        self, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor | None = None, rel: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """g_sem at world points (Q, 3) -> (Q, D); `idx` (Q, k): their neighbours, and `rel`
+        (Q, k, 3) their offsets (`decoders.relative_offsets`), if known."""
         idx = cache.index.query(x) if idx is None else idx
-        _, hidden, w = self.appearance(cache, x, idx)
+        _, hidden, w = self.appearance(cache, x, idx, rel)
         return self.appearance.semantics(cache, hidden, w, idx)
 
     def colour(self, cache: FieldCache, x: torch.Tensor) -> torch.Tensor:

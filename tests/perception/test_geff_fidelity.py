@@ -229,6 +229,31 @@ def test_teacher_features_at_latent_pixels_only_match_the_full_resize(frames, te
         torch.testing.assert_close(model.encode(sparse).latents, model.encode(full).latents, atol=1e-4, rtol=0)
 
 
+def test_the_closed_form_prior_gradient_is_autograds(frames, teacher) -> None:  # type: ignore[no-untyped-def]
+    """`GeometryDecoder.prior_and_grad` (the backend's Newton steps) gives `prior` and the gradient
+    autograd takes through it, near and away from the surfaces, with and without the edge cut."""
+    for edge_cut in (True, False):
+        model = GeffModel(_config(edge_cut=edge_cut)).eval()
+        with torch.no_grad():  # patches of varied shape, as after training
+            for p in (model.geometry.normal, model.geometry.radius, model.geometry.shift):
+                p.weight.normal_(0.0, 0.3)
+            if model.geometry.cut is not None:
+                model.geometry.cut.weight.normal_(0.0, 0.3)
+                model.geometry.cut.bias[3] = 0.0
+            cache = model.prepare(model.encode(_ft(frames[0], teacher, _config(edge_cut=edge_cut))))
+        gen = torch.Generator().manual_seed(0)
+        x = cache.cloud.positions.repeat_interleave(4, 0)
+        x = x + cache.cloud.footprint.repeat_interleave(4)[:, None] * torch.randn(x.shape, generator=gen)
+        idx = cache.index.query(x)
+        xg = x.clone().requires_grad_(True)
+        prior = model.geometry.prior(cache, xg, idx)
+        (grad,) = torch.autograd.grad(prior.sum(), xg)
+        with torch.no_grad():
+            fast, fast_grad = model.geometry.prior_and_grad(cache, x, idx)
+        torch.testing.assert_close(fast, prior.detach(), atol=1e-5, rtol=0)
+        torch.testing.assert_close(fast_grad, grad, atol=1e-4, rtol=1e-4)
+
+
 def test_incremental_backend_parts_match_a_fresh_prepare(frames, teacher) -> None:  # type: ignore[no-untyped-def]
     from perception.geff.backend import GeffBackend, GeffBackendConfig
 
