@@ -178,12 +178,10 @@ class GeometryDecoder(nn.Module):
     def prior(self, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
         """The patch prior alone (m): `forward` without the per-neighbour MLP (no correction,
         attention by distance only). About 10x cheaper; rendering uses it to propose where the
-        surface is before evaluating the full g_geo there."""
-        rel = relative_offsets(cache.cloud, idx, x)
-        fp = gather(cache.cloud.footprint, idx)
-        column = self._columns(cache, rel, idx, None)
-        logits = -(rel / fp[..., None]).norm(dim=-1) / self.mlp.log_range.exp()
-        w = torch.softmax(logits - column / (0.1 * fp), dim=-1)
+        surface is before evaluating the full g_geo there. Computed in the world frame (see
+        `_world_columns`); differentiable (training's proposal loss)."""
+        d, dist, fp, column, _ = self._world_columns(cache, x, idx, face_grad=False)
+        w = torch.softmax(-dist / (fp * self.mlp.log_range.exp()) - column / (0.1 * fp), dim=-1)
         return (w * column).sum(-1)
 
     def prior_and_grad(
@@ -195,37 +193,45 @@ class GeometryDecoder(nn.Module):
         l_j = -|x - p_j| / (f_j range) - c_j / (0.1 f_j), so dP/dx = sum_j w_j dc_j/dx +
         sum_j w_j (c_j - P) dl_j/dx, and dc_j/dx is the gradient of the column's active face (the
         plane's normal, the tangential direction away from the patch centre, or the cut's
-        direction). Computed in the world frame (each latent's normal, shift and cut rotated
-        once), so no per-neighbour rotation is needed. The backend's Newton steps use it: autograd
-        through `prior` cost 5x as much. Equal to autograd's gradient up to float rounding (and
-        at ties between faces, a set of measure zero, where autograd splits the gradient).
+        direction). The backend's Newton steps use it: autograd through `prior` cost 5x as much.
+        Equal to autograd's gradient up to float rounding (and at ties between faces, a set of
+        measure zero, where autograd splits the gradient).
         """
-        rot = cache.cloud.rotations
-        n_w = torch.einsum("nij,nj->ni", rot, cache.geo_normal)
-        shift_w = torch.einsum("nij,nj->ni", rot, cache.geo_shift)
-        d = x[:, None, :] - gather(cache.cloud.positions, idx)  # (Q, k, 3) world frame
-        fp = gather(cache.cloud.footprint, idx)
-        n = gather(n_w, idx)
-        plane = (n * d).sum(-1)
-        centred = d - gather(shift_w, idx)
-        tv = centred - (n * centred).sum(-1, keepdim=True) * n
-        tang = tv.norm(dim=-1)
-        side = tang - gather(cache.geo_radius, idx)
-        column = torch.maximum(plane, side)
-        g_col = torch.where((side > plane)[..., None], tv / tang.clamp_min(1e-12)[..., None], n)
-        if cache.geo_cut is not None:
-            cut = gather(cache.geo_cut, idx)
-            e = gather(torch.einsum("nij,nj->ni", rot, cache.geo_cut[:, :3]), idx)
-            edge = (d * e).sum(-1) - cut[..., 3]
-            g_col = torch.where((edge > column)[..., None], e, g_col)
-            column = torch.maximum(column, edge)
-        dist = d.norm(dim=-1)
+        d, dist, fp, column, g_col = self._world_columns(cache, x, idx, face_grad=True)
+        assert g_col is not None
         scale = self.mlp.log_range.exp()
         w = torch.softmax(-dist / (fp * scale) - column / (0.1 * fp), dim=-1)
         prior = (w * column).sum(-1)
         g_logit = -d / (dist.clamp_min(1e-12) * fp * scale)[..., None] - g_col / (0.1 * fp)[..., None]
         grad = (w[..., None] * g_col).sum(1) + ((w * (column - prior[:, None]))[..., None] * g_logit).sum(1)
         return prior, grad
+
+    def _world_columns(
+        self, cache: FieldCache, x: torch.Tensor, idx: torch.Tensor, face_grad: bool
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """`_columns` without correction, in the world frame: each latent's normal, shift and cut
+        direction are rotated once (N rotations) instead of every offset into its camera frame
+        (Q k rotations, a fifth of the prior's cost). Returns the offsets x - p_j (Q, k, 3),
+        their lengths (Q, k) m, footprints (Q, k) m, column SDFs (Q, k) m and, with face_grad,
+        each column's gradient in x (Q, k, 3) (its active face's direction)."""
+        rot = cache.cloud.rotations
+        d = x[:, None, :] - gather(cache.cloud.positions, idx)
+        fp = gather(cache.cloud.footprint, idx)
+        n = gather(torch.einsum("nij,nj->ni", rot, cache.geo_normal), idx)
+        plane = (n * d).sum(-1)
+        centred = d - gather(torch.einsum("nij,nj->ni", rot, cache.geo_shift), idx)
+        tv = centred - (n * centred).sum(-1, keepdim=True) * n
+        tang = tv.norm(dim=-1)
+        side = tang - gather(cache.geo_radius, idx)
+        column = torch.maximum(plane, side)
+        g_col = torch.where((side > plane)[..., None], tv / tang.clamp_min(1e-12)[..., None], n) if face_grad else None
+        if cache.geo_cut is not None:
+            e = gather(torch.einsum("nij,nj->ni", rot, cache.geo_cut[:, :3]), idx)
+            edge = (d * e).sum(-1) - gather(cache.geo_cut[:, 3], idx)
+            if g_col is not None:
+                g_col = torch.where((edge > column)[..., None], e, g_col)
+            column = torch.maximum(column, edge)
+        return d, d.norm(dim=-1), fp, column, g_col
 
     def _columns(
         self, cache: FieldCache, rel: torch.Tensor, idx: torch.Tensor, correction: torch.Tensor | None
