@@ -8,7 +8,9 @@ method (`--pixels 0` for all: same expectation, 3.5x the render time). `depth_l2
 `depth_mae_*` the mean absolute error (m) is given too, because the paper does not say which
 L2 it reports; `depth_large_error_fraction_*` the share of rays off by more than 0.5 m, and
 `depth_error_breakdown_geff` those rays by cause (`perception.geff.diagnostics`). GeFF renders
-rays bounded by its latents' depth range (`GeffModel.ray_bounds`). The same figures for a second
+rays bounded by its latents' depth range (`GeffModel.ray_bounds`); at depth jumps between the
+covering patches, only around the depth of the latent nearest the pixel in the image
+(`--soft-silhouettes`: the whole range, as before). The same figures for a second
 held-out set from a world type no training world has (two rooms split along y, furniture far
 lower and taller than in training; `geff perception views --worlds tworoom:0,...`) are under
 `tworoom`. `render_full_view_s_geff` encodes one view and renders depth at all its 160 x 120
@@ -50,23 +52,29 @@ DATA = Path(__file__).with_name("data")
 
 
 def render_view_depth(
-    model: GeffModel, ft: FrameTensors, rows: np.ndarray, cols: np.ndarray, target: FrameTensors | None = None
+    model: GeffModel,
+    ft: FrameTensors,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    target: FrameTensors | None = None,
+    hard_silhouettes: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Encode a view into latents and render depth (m) and accumulated opacity at pixels (rows,
     cols) of `target` (the same camera at another resolution; default: the view itself), with
-    rays bounded by the latents' depth range (`GeffModel.ray_bounds`)."""
+    rays bounded by the latents' depth range (`GeffModel.ray_bounds`; hard_silhouettes: at depth
+    jumps, around the depth of the latent nearest in the image)."""
     target = target or ft
     with torch.no_grad():
         cache = model.prepare(model.encode(ft))
         r, c = torch.as_tensor(rows), torch.as_tensor(cols)
         o, d = rendering.frame_rays(target, r, c)
-        bounds = model.ray_bounds(cache, target.K, target.T_world_cam, target.hw, r, c)
+        bounds = model.ray_bounds(cache, target.K, target.T_world_cam, target.hw, r, c, hard_silhouettes)
         out = model.render_inference(cache, o, d, appearance=False, features=False, bounds=bounds)
     return out.depth.numpy(), out.acc.numpy()
 
 
 def render_full_view_s(
-    model: GeffModel, frame: RGBDFrame, features: np.ndarray | None, repeats: int = 3
+    model: GeffModel, frame: RGBDFrame, features: np.ndarray | None, repeats: int = 3, hard_silhouettes: bool = True
 ) -> tuple[float, float]:
     """Median wall and CPU time (s) to encode a frame and render depth at every pixel of the
     frame's own resolution (160 x 120 for the head camera)."""
@@ -81,7 +89,7 @@ def render_full_view_s(
     for _ in range(repeats):
         c0 = time.process_time()
         t0 = time.perf_counter()
-        render_view_depth(model, ft, rr.ravel(), cc.ravel(), target=full)
+        render_view_depth(model, ft, rr.ravel(), cc.ravel(), target=full, hard_silhouettes=hard_silhouettes)
         times.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
     return statistics.median(times), statistics.median(cpu)
@@ -196,6 +204,7 @@ def evaluate_views(
     teacher: Any,
     label_vectors: dict[str, np.ndarray],
     pixels: int,
+    hard_silhouettes: bool = True,
 ) -> dict[str, Any]:
     """Table III and feature quality on one set of held-out views. Keys: depth_l2_NAME (RMSE, m),
     depth_mae_NAME (m), depth_large_error_fraction_NAME (share of rays off by > 0.5 m) for the
@@ -214,7 +223,7 @@ def evaluate_views(
         rows, cols = eval_pixels(ref, pixels, seed=i)
         for name, model in models.items():
             ft = prepare_frame(f, model.config, tf if model.config.aux_input else None)
-            depth, acc = render_view_depth(model, ft, rows, cols)
+            depth, acc = render_view_depth(model, ft, rows, cols, hard_silhouettes=hard_silhouettes)
             err[name].append(_errors(depth, ref[rows, cols]))
             if name == "geff":
                 c, overlap = diagnostics.classify(
@@ -286,6 +295,11 @@ def main(argv: list[str]) -> dict:
     p.add_argument("--pixels", type=int, default=2000, help="evaluation pixels per view (0 = all)")
     p.add_argument("--no-latency", action="store_true")
     p.add_argument("--render-repeats", type=int, default=3, help="timed full-view renders (median)")
+    p.add_argument(
+        "--soft-silhouettes",
+        action="store_true",
+        help="render with the latents' full depth range at edges (the renderer before the hard choice)",
+    )
     args = p.parse_args(argv)
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     torch.set_grad_enabled(False)
@@ -319,14 +333,16 @@ def main(argv: list[str]) -> dict:
         "eval_pixels_per_view": args.pixels,
         "paper_table3_l2": {"geff": 0.012, "nearest": 0.061, "bilinear": 0.040},
     }
-    out.update(evaluate_views(frames, models, teacher, label_vectors, args.pixels))
+    hard = not args.soft_silhouettes
+    out["silhouettes"] = "hard" if hard else "soft"
+    out.update(evaluate_views(frames, models, teacher, label_vectors, args.pixels, hard))
     if second:
         out["tworoom"] = {
             "views_file": str(args.views2),
-            **evaluate_views(second, models, teacher, label_vectors, args.pixels),
+            **evaluate_views(second, models, teacher, label_vectors, args.pixels, hard),
         }
     f0 = frames[0]
-    wall, cpu = render_full_view_s(models["geff"], f0, teacher.features(f0).features, max(1, args.render_repeats))
+    wall, cpu = render_full_view_s(models["geff"], f0, teacher.features(f0).features, max(1, args.render_repeats), hard)
     out["render_full_view_s_geff"], out["render_full_view_cpu_s_geff"] = round(wall, 3), round(cpu, 3)
     out["render_full_view_size"] = [int(f0.depth.shape[1]), int(f0.depth.shape[0])]
     if not args.no_latency:

@@ -20,6 +20,7 @@ the small hidden vector and the neighbour weights, then mapping to the D-dim spa
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -304,5 +305,7 @@ def neighbour_sum(w: torch.Tensor, idx: torch.Tensor, rows: torch.Tensor) -> tor
         return (w[..., None] * gather(rows, idx)).sum(1)
     Q, k = idx.shape
     crow = torch.arange(0, Q * k + 1, k, device=idx.device)
-    m = torch.sparse_csr_tensor(crow, idx.reshape(-1), w.reshape(-1).to(rows.dtype), (Q, rows.shape[0]))
+    with warnings.catch_warnings():  # torch calls CSR support "beta"; CSR x dense is all that is used
+        warnings.simplefilter("ignore", UserWarning)
+        m = torch.sparse_csr_tensor(crow, idx.reshape(-1), w.reshape(-1).to(rows.dtype), (Q, rows.shape[0]))
     return m @ rows

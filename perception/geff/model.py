@@ -176,19 +176,36 @@ class GeffModel(nn.Module):
         hw: tuple[int, int],
         rows: torch.Tensor,
         cols: torch.Tensor,
+        hard_silhouettes: bool = False,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Per-ray sampling range (lo, hi) (R,) m for pixels of a view: the depth range of the
         latent patches covering the pixel, widened by `bound_margin` (m) plus 2 % of the depth;
-        [near, far] where no patch covers the pixel. See `rendering.latent_depth_bounds`."""
+        [near, far] where no patch covers the pixel. See `rendering.latent_depth_bounds`.
+
+        hard_silhouettes (inference only; training samples the soft range): where the covering
+        patches span a depth jump (more than 0.25 m and 10 % of the nearest, the diagnostics'
+        discontinuity), the ray samples only within `bound_margin` + 2 % of the depth of the
+        latent whose projected centre is nearest the pixel (`rendering.nearest_latent_depth`):
+        a hard choice of the surface at an edge, where the soft union let a dilated foreground
+        patch win (or a hole let the background through). It assumes that latent is visible
+        in the rendered view: true for the view the latents came from (Table III) and views
+        near it; not validated for views where occlusion changes."""
         cfg = self.config
         extent = cache.geo_radius + cache.geo_shift.norm(dim=-1)
         zmin, zmax = rendering.latent_depth_bounds(cache.cloud.positions, extent, K, T_world_cam, hw)
         lo, hi = zmin[rows, cols], zmax[rows, cols]
         covered = hi > 0
+        jump = covered & (hi - lo > torch.clamp(0.1 * lo, min=0.25))
+        if hard_silhouettes and bool(jump.any()):
+            zn = rendering.nearest_latent_depth(cache.cloud.positions, extent, K, T_world_cam, hw)[rows, cols]
         lo = torch.where(
             covered, (lo - cfg.bound_margin - 0.02 * lo).clamp_min(cfg.near), torch.full_like(lo, cfg.near)
         )
         hi = torch.where(covered, (hi + cfg.bound_margin + 0.02 * hi).clamp_max(cfg.far), torch.full_like(hi, cfg.far))
+        if hard_silhouettes and bool(jump.any()):
+            margin = cfg.bound_margin + 0.02 * zn
+            lo = torch.where(jump, torch.maximum(lo, zn - margin), lo)
+            hi = torch.where(jump, torch.minimum(hi, zn + margin), hi)
         return lo, hi
 
     @torch.no_grad()

@@ -89,22 +89,16 @@ def uniform_between(
     return lo[:, None] + (hi - lo)[:, None] * (u / count)
 
 
-def latent_depth_bounds(
+def _splats(
     positions: torch.Tensor,
     extent: torch.Tensor,
     K: torch.Tensor,
     T_world_cam: torch.Tensor,
     hw: tuple[int, int],
-    max_px: int = 8,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Per pixel of a view, the z-depth range (m) of the latent patches that cover it.
-
-    Each latent (world position (N, 3), patch extent (N,) m: radius plus centre shift) is
-    projected into the camera (K at the view's resolution hw, T_world_cam 4x4) and splatted as
-    a square of half-size extent * f / z pixels (at most max_px). Returns (zmin, zmax), each
-    (H, W); pixels no patch covers get zmin = +inf, zmax = 0. Rendering samples only inside this
-    range: the field can only have surfaces where latents are.
-    """
+    max_px: int,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Every (latent, covered pixel) pair of the splats: flat pixel index, the latent's z-depth
+    (m) and the pixel's distance (px) from the latent's projected centre, each (pairs,)."""
     H, W = hw
     dev = positions.device
     R, t = T_world_cam[:3, :3], T_world_cam[:3, 3]
@@ -125,8 +119,49 @@ def latent_depth_bounds(
     keep &= (cu >= 0) & (cu < W) & (cv >= 0) & (cv < H)
     flat = (cv * W + cu)[keep].long()
     zz = z[:, None].expand_as(keep)[keep]
-    zmin = torch.full((H * W,), float("inf"), device=dev, dtype=z.dtype)
-    zmax = torch.zeros(H * W, device=dev, dtype=z.dtype)
+    dist = torch.hypot(cu - u[:, None], cv - v[:, None])[keep]
+    return flat, zz, dist
+
+
+def latent_depth_bounds(
+    positions: torch.Tensor,
+    extent: torch.Tensor,
+    K: torch.Tensor,
+    T_world_cam: torch.Tensor,
+    hw: tuple[int, int],
+    max_px: int = 8,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per pixel of a view, the z-depth range (m) of the latent patches that cover it.
+
+    Each latent (world position (N, 3), patch extent (N,) m: radius plus centre shift) is
+    projected into the camera (K at the view's resolution hw, T_world_cam 4x4) and splatted as
+    a square of half-size extent * f / z pixels (at most max_px). Returns (zmin, zmax), each
+    (H, W); pixels no patch covers get zmin = +inf, zmax = 0. Rendering samples only inside this
+    range: the field can only have surfaces where latents are.
+    """
+    H, W = hw
+    flat, zz, _ = _splats(positions, extent, K, T_world_cam, hw, max_px)
+    zmin = torch.full((H * W,), float("inf"), device=positions.device, dtype=positions.dtype)
+    zmax = torch.zeros(H * W, device=positions.device, dtype=positions.dtype)
     zmin.scatter_reduce_(0, flat, zz, reduce="amin")
     zmax.scatter_reduce_(0, flat, zz, reduce="amax")
     return zmin.reshape(H, W), zmax.reshape(H, W)
+
+
+def nearest_latent_depth(
+    positions: torch.Tensor,
+    extent: torch.Tensor,
+    K: torch.Tensor,
+    T_world_cam: torch.Tensor,
+    hw: tuple[int, int],
+    max_px: int = 8,
+) -> torch.Tensor:
+    """Per pixel, the z-depth (m) of the covering latent whose projected centre is nearest the
+    pixel (the nearer one at a tie); +inf where no patch covers it. Splats as
+    `latent_depth_bounds`. (H, W)."""
+    H, W = hw
+    flat, zz, dist = _splats(positions, extent, K, T_world_cam, hw, max_px)
+    inf = torch.full((H * W,), float("inf"), device=positions.device, dtype=positions.dtype)
+    dmin = inf.clone().scatter_reduce_(0, flat, dist, reduce="amin")
+    win = dist <= dmin[flat]
+    return inf.scatter_reduce_(0, flat[win], zz[win], reduce="amin").reshape(H, W)

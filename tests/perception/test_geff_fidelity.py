@@ -105,6 +105,52 @@ def test_ray_bounds_hold_the_measured_depth_almost_everywhere(frames, teacher) -
     assert float(lo_b) == pytest.approx(cfg.near) and float(hi_b) == pytest.approx(cfg.far)
 
 
+@given(u0=st.floats(10.0, 30.0), du=st.floats(1.0, 6.0), dv=st.floats(-2.0, 2.0))
+@settings(max_examples=30, deadline=None)
+def test_each_pixel_takes_the_depth_of_the_latent_nearest_in_the_image(u0: float, du: float, dv: float) -> None:
+    K = torch.tensor([[40.0, 0.0, 23.5], [0.0, 40.0, 17.5], [0.0, 0.0, 1.0]])
+    z = torch.tensor([1.0, 3.0])
+    uv = torch.tensor([[u0, 17.0], [u0 + du, 17.0 + dv]])
+    pos = torch.stack([(uv[:, 0] - 23.5) * z / 40.0, (uv[:, 1] - 17.5) * z / 40.0, z], dim=1)
+    near = rendering.nearest_latent_depth(pos, torch.tensor([0.2, 0.6]), K, torch.eye(4), (36, 48))
+    zmin, zmax = rendering.latent_depth_bounds(pos, torch.tensor([0.2, 0.6]), K, torch.eye(4), (36, 48))
+    covered = zmax > 0
+    assert bool(torch.equal(torch.isfinite(near), covered))
+    rr, cc = np.mgrid[0:36, 0:48]
+    p = uv.numpy().astype(np.float32)
+    d0 = np.hypot(cc - p[0, 0], rr - p[0, 1])
+    d1 = np.hypot(cc - p[1, 0], rr - p[1, 1])
+    both = covered.numpy() & (zmin < zmax).numpy()  # pixels both splats cover
+    clear = both & (np.abs(d0 - d1) > 1e-3)
+    expect = np.where(d0 < d1, 1.0, 3.0)
+    np.testing.assert_allclose(near.numpy()[clear], expect[clear], rtol=1e-6)
+
+
+def test_hard_silhouettes_sample_one_side_of_a_depth_jump_only(frames, teacher) -> None:  # type: ignore[no-untyped-def]
+    """Where the covering patches span a jump, a ray samples around the depth of the latent nearest
+    its pixel; elsewhere the range is the soft one."""
+    cfg = _config()
+    model = GeffModel(cfg).eval()
+    ft = _ft(frames[0], teacher, cfg)
+    with torch.no_grad():
+        cache = model.prepare(model.encode(ft))
+        rows, cols = torch.nonzero(ft.depth > 0).T
+        soft = model.ray_bounds(cache, ft.K, ft.T_world_cam, ft.hw, rows, cols)
+        hard = model.ray_bounds(cache, ft.K, ft.T_world_cam, ft.hw, rows, cols, hard_silhouettes=True)
+        extent = cache.geo_radius + cache.geo_shift.norm(dim=-1)
+        near = rendering.nearest_latent_depth(cache.cloud.positions, extent, ft.K, ft.T_world_cam, ft.hw)[rows, cols]
+    changed = (hard[0] != soft[0]) | (hard[1] != soft[1])
+    assert 0 < int(changed.sum()) < len(rows)  # the scene has edges, and most pixels are not on one
+    margin = cfg.bound_margin + 0.02 * near[changed]
+    assert bool(torch.all(hard[0][changed] >= near[changed] - margin - 1e-5))
+    assert bool(torch.all(hard[1][changed] <= near[changed] + margin + 1e-5))
+    assert (
+        bool(torch.all(hard[0] >= soft[0]))
+        and bool(torch.all(hard[1] <= soft[1]))
+        and bool(torch.all(hard[0] < hard[1]))
+    )
+
+
 @pytest.mark.parametrize("proposal", [True, False])
 def test_bounded_rendering_stays_inside_the_bounds(frames, teacher, proposal: bool) -> None:  # type: ignore[no-untyped-def]
     cfg = _config(proposal=proposal)
