@@ -339,7 +339,8 @@ class GeffBackend:
                 else torch.zeros(0, self.dim, device=self.device)
             )
         self._points = np.concatenate([self._points, points.cpu().numpy().astype(np.float32)])
-        self._features = np.concatenate([self._features, feats.cpu().numpy().astype(np.float16)])
+        # float16 in torch: numpy's scalar float32 -> float16 conversion took ~13 ms a frame here.
+        self._features = np.concatenate([self._features, feats.to(torch.float16).cpu().numpy()])
         self._resolution = np.concatenate([self._resolution, res.cpu().numpy().astype(np.float32)])
         self._owner = np.concatenate([self._owner, owner.cpu().numpy()])
 
