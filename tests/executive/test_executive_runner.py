@@ -34,9 +34,10 @@ def test_a_mission_runs_to_success_and_writes_its_report(tmp_path: Path) -> None
     )
     assert result.success and result.outcome == "success"
     assert [p.status for p in result.phases] == ["success"] * 3
-    # three steps and the object-level grasp's planning step, 1 m each, checked from the fake's state
-    assert abs(session.base.pose[0] - 4.0) < 0.2
-    assert 7.5 <= result.elapsed <= 9.0  # 4 m at 0.5 m/s on the run clock
+    # three steps and the object-level grasp's two preparing steps (wrist views, grasp plan),
+    # 1 m each, checked from the fake's state
+    assert abs(session.base.pose[0] - 5.0) < 0.2
+    assert 9.5 <= result.elapsed <= 11.0  # 5 m at 0.5 m/s on the run clock
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["success"] is True and report["failed_phase"] is None
     assert report["phase_success"] == {"1_navigate_to": True, "2_search_object": True, "3_grasp": True}
