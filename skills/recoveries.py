@@ -42,10 +42,12 @@ UNRECOVERABLE_PREFIXES = (
 FINAL_MARKERS = (
     "explored everything reachable",
     "thick across the jaws at its narrowest",
+    "only where a jaw would go below the surface",
 )
 """Failures no retry can change: exploration has covered all it can reach and not seen the
-target, or the part measured is too wide for the jaws. A retry (re-exploring, re-viewing)
-would repeat work already done, so the step ends at once with the reason."""
+target, or the part measured (by the wrist views before the plan) is too wide for the jaws, or
+fits them only with a jaw below its support (a notebook lying flat). A retry (re-exploring,
+re-viewing) would repeat work already done, so the step ends at once with the reason."""
 
 
 def is_recoverable(reason: str | None) -> bool:

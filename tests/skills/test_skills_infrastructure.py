@@ -180,6 +180,8 @@ def test_safety_failures_are_not_recovered():
     [
         "explored everything reachable; not seen: unicorn",
         "no grasp on the handle: plan_grasp: part is 52 mm thick across the jaws at its narrowest; ...",
+        "no reachable grasp on the object: plan_grasp: the part fits between the jaws only where a jaw would go "
+        "below the surface it stands on (z 0.750 m); ... elsewhere it is 48 mm across the jaws or more",
     ],
 )
 def test_a_failure_no_retry_can_change_ends_the_step_at_once(reason: str) -> None:
