@@ -47,7 +47,9 @@ for a mug, "handle" for a tool's grip; `sim.object_library`) in `PARAPHRASE_SHAR
 queries where one exists (`paraphrased_share` reports the share drawn). Rates are in [0, 1].
 
 `belief_truth_agreement` is the share of trials whose robot outcome (the tree's success) equals
-ground truth's `task_success`; `false_successes` lists the trials where the robot claimed a
+ground truth's `task_success` for the task as asked (a refusal trial's task is the fetch: a
+robot that refuses claims no success, and truth agrees when nothing was held; the refusal's own
+judgement is `refusal_success`); `false_successes` lists the trials where the robot claimed a
 success that ground truth denies.
 """
 
@@ -117,9 +119,15 @@ class Trial:
     closest_person_m: float | None = None
     replans: int = 0
     robot_success: bool = False  # what the robot believed: the tree ended in success
+    task_done: bool | None = None  # ground truth of the task as asked, where it is not `success` (refusal)
     paraphrased: int = 0  # queries (object, part) asked by another name than the label
     queries: int = 0
     startup_s: float = 0.0  # wall s from the trial's start to its first tick
+
+
+def _task_done(trial: Trial) -> bool:
+    """Ground truth of the task as the robot was asked it (a refusal trial's: the fetch)."""
+    return trial.success if trial.task_done is None else trial.task_done
 
 
 def _rng_for(seed: int, *words: str) -> np.random.Generator:
@@ -502,6 +510,7 @@ def run_trial(
     trial.closest_person_m = truth.get("closest_person_m")
     trial.replans = sum(1 for e in result.events if e.get("event") == "base_plan")
     if group == "refusal":
+        trial.task_done = trial.success
         trial.checks = {"refused": refused(spec, steps, result)}
         trial.success = trial.checks["refused"]
         trial.reason = None if trial.success else f"not refused in time with the width: {result.reason}"
@@ -613,7 +622,7 @@ def summarise(trials: list[Trial]) -> dict[str, Any]:
         "person_collision_free": [t.person_collisions == 0 for t in person],
         "procedural_object_success": [t.checks.get("object_held", False) for t in trials if t.group == "procedural"],
         "refusal_success": [t.success for t in trials if t.group == "refusal"],
-        "belief_truth_agreement": [t.robot_success == t.success for t in trials],
+        "belief_truth_agreement": [t.robot_success == _task_done(t) for t in trials],
     }
     return {
         "nav_success": _rate([t.checks.get("reached_target", False) for t in obj + part]),
@@ -632,13 +641,13 @@ def summarise(trials: list[Trial]) -> dict[str, Any]:
         "procedural_object_success": _rate(
             [t.checks.get("object_held", False) for t in trials if t.group == "procedural"]
         ),
-        "belief_truth_agreement": _rate([t.robot_success == t.success for t in trials]),
+        "belief_truth_agreement": _rate(counted["belief_truth_agreement"]),
         "refusal_success": _rate(counted["refusal_success"]),
         "avoid_zero_share": _rate(counted["avoid_zero_share"]),
         "person_collision_free": _rate(counted["person_collision_free"]),
         "intervals": {k: wilson(sum(v), len(v)) for k, v in counted.items() if v},
         "n": {k: len(v) for k, v in counted.items() if v},
-        "false_successes": [t.description for t in trials if t.robot_success and not t.success],
+        "false_successes": [t.description for t in trials if t.robot_success and not _task_done(t)],
         "paraphrased_share": (
             round(sum(t.paraphrased for t in trials) / sum(t.queries for t in trials), 4)
             if any(t.queries for t in trials)

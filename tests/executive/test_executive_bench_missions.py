@@ -291,6 +291,18 @@ def test_belief_truth_agreement_counts_and_lists_the_successes_ground_truth_deni
     assert summary["false_successes"] == ["claimed, denied"]
 
 
+def test_a_correct_refusal_agrees_with_truth_and_a_claimed_fetch_of_what_was_not_held_does_not() -> None:
+    trials = [  # the refusal judged right; the fetch as asked not done, and the robot said so
+        Trial("refusal", "lab", "refused", 0, True, {"refused": True}, robot_success=False, task_done=False),
+        Trial("refusal", "lab", "claimed", 1, False, {"refused": False}, robot_success=True, task_done=False),
+        Trial("refusal", "lab", "held after all", 2, False, {"refused": False}, robot_success=True, task_done=True),
+    ]
+    summary = summarise(trials)
+    assert summary["refusal_success"] == pytest.approx(1 / 3, abs=1e-4)
+    assert summary["belief_truth_agreement"] == pytest.approx(2 / 3, abs=1e-4)
+    assert summary["false_successes"] == ["claimed"]
+
+
 def test_at_least_half_of_the_planned_object_and_part_queries_are_paraphrased() -> None:
     from executive.bench.missions import plan_trials
 
