@@ -132,6 +132,8 @@ class PartQuery(SkillTree):
                 target = parts[0]
             # the approach the geometry prefers (onto the part from outside the object), then
             # straight down (a tool lying on a bench cannot be pushed onto sideways)
+            # why: the first approach's geometry failure while no plan exists; once one does,
+            # the first plan's unreachability (a reach failure must not read as a geometric one)
             first, why = None, None
             toward = np.asarray(target.centroid[:2], dtype=np.float64) - T_map_base[:2, 3]
             toward = toward / (np.linalg.norm(toward) or 1.0)
@@ -140,7 +142,7 @@ class PartQuery(SkillTree):
                 try:
                     plan = planners.grasp_plan(target, cluster, T_map_base, q0, cancel, approach=approach)
                 except (SkillFailure, PlanningError) as error:
-                    why = why or str(error)
+                    why = why if why is not None else str(error)
                     continue
                 unreachable = planners.grasp_reachable(T_map_base, q0, plan, cancel)
                 self.log(
@@ -151,7 +153,8 @@ class PartQuery(SkillTree):
                 )
                 if unreachable is None:
                     return _Found(target, plan, None)
-                first, why = first or plan, why or unreachable
+                if first is None:
+                    first, why = plan, unreachable
             if first is None:
                 raise SkillFailure(f"no grasp on {'the ' + part if part else 'the object'}: {why}")
             return _Found(target, first, why)

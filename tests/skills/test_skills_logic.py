@@ -263,6 +263,29 @@ def test_part_query_without_a_part_grasps_the_centroid():
     assert np.allclose(bb(keys.GRASP_PLAN).T_map_grasp[:3, 3], [1.0, 0.0, 0.85])
 
 
+def test_a_grasp_out_of_reach_fails_for_its_reach_not_for_an_approach_the_geometry_refused():
+    from motion.planners import PlanningError
+    from skills.recoveries import is_final
+
+    ctx, clock, _ = scene_context()
+    set_bb(keys.OBJECT_CLUSTER, cluster_at(1.0, 0.0, 0.85, size=0.1, label="marker"))
+    plan_from_above = ctx.planners.grasp_plan
+
+    def grasp_plan(part, obj, T_map_base, q0, cancel, approach=None):
+        if approach is None:  # the side the geometry prefers: a flat marker, jaws below the table
+            raise PlanningError(
+                "plan_grasp: the part fits between the jaws only where a jaw would go below the surface"
+            )
+        return plan_from_above(part, obj, T_map_base, q0, cancel, approach)
+
+    ctx.planners.grasp_plan = grasp_plan
+    ctx.planners.arm_reachable = False  # and no base pose achieves the top-down approach
+    query = PartQuery(ctx, None)
+    assert run_scene(query, ctx, clock, 5.0) == Status.FAILURE
+    assert query.failure_reason == "no reachable grasp on the object: out of reach; no base pose achieves its approach"
+    assert not is_final(query.failure_reason)  # a retry from elsewhere may reach it
+
+
 def _grasp_ready(ctx):
     set_bb(keys.OBJECT_CLUSTER, cluster_at(1.0, 0.0, 0.85, size=0.1, label="mug"))
     ctx.perception.parts["handle"] = cluster_at(1.05, 0.05, 0.85, size=0.02)
