@@ -192,17 +192,19 @@ class GeffModel(nn.Module):
         near it; not validated for views where occlusion changes."""
         cfg = self.config
         extent = cache.geo_radius + cache.geo_shift.norm(dim=-1)
-        zmin, zmax = rendering.latent_depth_bounds(cache.cloud.positions, extent, K, T_world_cam, hw)
+        splats = rendering.latent_splats(cache.cloud.positions, extent, K, T_world_cam, hw)
+        zmin, zmax = rendering.depth_range_of(splats, hw)
         lo, hi = zmin[rows, cols], zmax[rows, cols]
         covered = hi > 0
         jump = covered & (hi - lo > torch.clamp(0.1 * lo, min=0.25))
-        if hard_silhouettes and bool(jump.any()):
-            zn = rendering.nearest_latent_depth(cache.cloud.positions, extent, K, T_world_cam, hw)[rows, cols]
+        hard = hard_silhouettes and bool(jump.any())
+        if hard:
+            zn = rendering.nearest_depth_of(splats, hw)[rows, cols]
         lo = torch.where(
             covered, (lo - cfg.bound_margin - 0.02 * lo).clamp_min(cfg.near), torch.full_like(lo, cfg.near)
         )
         hi = torch.where(covered, (hi + cfg.bound_margin + 0.02 * hi).clamp_max(cfg.far), torch.full_like(hi, cfg.far))
-        if hard_silhouettes and bool(jump.any()):
+        if hard:
             margin = cfg.bound_margin + 0.02 * zn
             lo = torch.where(jump, torch.maximum(lo, zn - margin), lo)
             hi = torch.where(jump, torch.minimum(hi, zn + margin), hi)

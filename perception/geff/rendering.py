@@ -89,13 +89,13 @@ def uniform_between(
     return lo[:, None] + (hi - lo)[:, None] * (u / count)
 
 
-def _splats(
+def latent_splats(
     positions: torch.Tensor,
     extent: torch.Tensor,
     K: torch.Tensor,
     T_world_cam: torch.Tensor,
     hw: tuple[int, int],
-    max_px: int,
+    max_px: int = 8,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Every (latent, covered pixel) pair of the splats: flat pixel index, the latent's z-depth
     (m) and the pixel's distance (px) from the latent's projected centre, each (pairs,)."""
@@ -139,10 +139,17 @@ def latent_depth_bounds(
     (H, W); pixels no patch covers get zmin = +inf, zmax = 0. Rendering samples only inside this
     range: the field can only have surfaces where latents are.
     """
+    return depth_range_of(latent_splats(positions, extent, K, T_world_cam, hw, max_px), hw)
+
+
+def depth_range_of(
+    splats: tuple[torch.Tensor, torch.Tensor, torch.Tensor], hw: tuple[int, int]
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(zmin, zmax) of `latent_depth_bounds` from splats already computed (`latent_splats`)."""
     H, W = hw
-    flat, zz, _ = _splats(positions, extent, K, T_world_cam, hw, max_px)
-    zmin = torch.full((H * W,), float("inf"), device=positions.device, dtype=positions.dtype)
-    zmax = torch.zeros(H * W, device=positions.device, dtype=positions.dtype)
+    flat, zz, _ = splats
+    zmin = torch.full((H * W,), float("inf"), device=zz.device, dtype=zz.dtype)
+    zmax = torch.zeros(H * W, device=zz.device, dtype=zz.dtype)
     zmin.scatter_reduce_(0, flat, zz, reduce="amin")
     zmax.scatter_reduce_(0, flat, zz, reduce="amax")
     return zmin.reshape(H, W), zmax.reshape(H, W)
@@ -159,9 +166,14 @@ def nearest_latent_depth(
     """Per pixel, the z-depth (m) of the covering latent whose projected centre is nearest the
     pixel (the nearer one at a tie); +inf where no patch covers it. Splats as
     `latent_depth_bounds`. (H, W)."""
+    return nearest_depth_of(latent_splats(positions, extent, K, T_world_cam, hw, max_px), hw)
+
+
+def nearest_depth_of(splats: tuple[torch.Tensor, torch.Tensor, torch.Tensor], hw: tuple[int, int]) -> torch.Tensor:
+    """`nearest_latent_depth` from splats already computed (`latent_splats`)."""
     H, W = hw
-    flat, zz, dist = _splats(positions, extent, K, T_world_cam, hw, max_px)
-    inf = torch.full((H * W,), float("inf"), device=positions.device, dtype=positions.dtype)
+    flat, zz, dist = splats
+    inf = torch.full((H * W,), float("inf"), device=zz.device, dtype=zz.dtype)
     dmin = inf.clone().scatter_reduce_(0, flat, dist, reduce="amin")
     win = dist <= dmin[flat]
     return inf.scatter_reduce_(0, flat[win], zz[win], reduce="amin").reshape(H, W)
