@@ -873,10 +873,10 @@ class SearchObject(SkillTree):
             state.mode = "raise"
             return True
         planners = planners_for(self.ctx)
+        grid = self.ctx.perception.grid(None) if state.sweep_walks < MAX_SWEEP_WALKS else None
         while state.sweep and state.sweep_walks < MAX_SWEEP_WALKS:
             target = state.sweep[0]
             state.sweep_walks += 1
-            grid = self.ctx.perception.grid(None)
             spot = _cluster_of(target[None, :], self.within or self.object_text, HINT_SCORE)
             goal = planners.standoff_pose(
                 grid, spot, (float(xy[0]), float(xy[1])), self.ctx.config.object_standoff, None
