@@ -15,7 +15,8 @@ outcome checked from the simulator's ground truth (never from the tree's own sta
 - part-level (Table I, right): mug-handle, tool-grip, cart-bar, each on an object of that kind
   chosen from the seed; `part_success`: held by that part.
 - `overall_success` = mean(object_success, part_success), as the paper averages them.
-- scene change (Table III): the lab's apple appears after the initial scan; `scene_change_success`.
+- scene change (Table IV): an object the jaws fit, in one of the indoor worlds, is put on its
+  receptacle after the initial scan (`scene_change_trial`); `scene_change_success`.
 - semantic navigation near a lawn (Fig. 1(e)): `lawn_path_fraction`, the share of the path
   length driven on the lawn (target 0), and `lawn_time_to_goal_s`.
 - a person walking in (Fig. 1(a)): the person walks in through the door and stops in the robot's
@@ -364,16 +365,10 @@ def plan_trials(suite: str, trials: int, seed: int, procedural: int) -> list[tup
                     spec,
                 )
             )
-        for _ in range(groups["scene_change"]):
-            spec = randomised_world("lab", _rng_for(seed, "scene", str(trial)))
-            plan.append(
-                (
-                    "scene_change",
-                    "fetch the apple put on the lab table after the scan (lab)",
-                    ("scene-change", "lab", _fetch_steps("lab table", "apple", None)),
-                    spec,
-                )
-            )
+        for k in range(groups["scene_change"]):
+            trial_scene = scene_change_trial(seed, trial, k)
+            if trial_scene is not None:
+                plan.append(trial_scene)
         for _ in range(groups["lawn"]):
             spec = randomised_world("parking_lot", _rng_for(seed, "lawn", str(trial)))
             steps = [{"explore": {"until": ["car trunk"]}}, {"navigate_to": {"target": "car trunk", "avoid": ["lawn"]}}]
@@ -431,6 +426,37 @@ def procedural_trial(seed: int, trial: int, k: int) -> tuple[str, str, Any, Any]
     return None
 
 
+SCENE_CHANGE_APPEAR_S = (10.0, 25.0)
+"""Simulated s (drawn uniformly) at which a scene-change trial's object is put on its receptacle:
+after the head camera's first frames of the room, before the robot has searched there."""
+
+
+def scene_change_trial(seed: int, trial: int, k: int) -> tuple[str, str, Any, Any] | None:
+    """The paper's scene change (Table IV): an object the jaws fit is put on its receptacle after
+    the initial scan. The world is the first of the indoor scenes, in an order drawn from the
+    seed, holding such an object; the object is drawn as an object trial's is, and then appears
+    at a time drawn from `SCENE_CHANGE_APPEAR_S` (it is absent from the map the robot began)."""
+    rng = _rng_for(seed, "scene", str(trial), str(k))
+    for i in rng.permutation(len(INDOOR_WORLDS)):
+        world = INDOOR_WORLDS[int(i)]
+        spec = randomised_world(world, rng)
+        obj = _eligible_object(spec, whole_fits, rng)
+        if obj is None:
+            continue
+        appear_at = round(float(rng.uniform(*SCENE_CHANGE_APPEAR_S)), 1)
+        late = obj.model_copy(update={"appear_at": appear_at})
+        spec = spec.model_copy(update={"objects": tuple(late if o is obj else o for o in spec.objects)})
+        target = _receptacle_label(spec, obj.on)
+        label, said = paraphrase(_names(obj)[0], rng)
+        return (
+            "scene_change",
+            f"fetch the {label} put on the {target} after the scan, at {appear_at:.0f} s ({world})",
+            ("scene-change", world, _fetch_steps(target, label, None), (int(said), 1)),
+            spec,
+        )
+    return None
+
+
 def _too_wide(obj: Any) -> bool:
     return not graspability(obj).fits
 
@@ -450,8 +476,7 @@ def _fetch_trial(
     The objects are visited in an order drawn from `rng` and the first eligible one is taken:
     uniform over the eligible ones, as drawing from the full list would be, but `eligible` (a
     grasp plan per object) runs only until one is found."""
-    present = [o for o in spec.objects if o.on and o.appear_at is None]
-    obj = next((present[i] for i in rng.permutation(len(present)) if eligible(present[i])), None)
+    obj = _eligible_object(spec, eligible, rng)
     if obj is None:
         return None
     target = _receptacle_label(spec, obj.on)
@@ -462,6 +487,13 @@ def _fetch_trial(
         (group, world, _fetch_steps(target, label, None), (int(said), 1)),
         spec,
     )
+
+
+def _eligible_object(spec: Any, eligible: Callable[[Any], bool], rng: np.random.Generator) -> Any | None:
+    """A world's object on a support from the start for which `eligible` holds, uniform over
+    those (visited in an order drawn from `rng`, `eligible` run only until one holds)."""
+    present = [o for o in spec.objects if o.on and o.appear_at is None]
+    return next((present[i] for i in rng.permutation(len(present)) if eligible(present[i])), None)
 
 
 def run_trial(

@@ -369,6 +369,20 @@ def test_object_trials_ask_only_for_what_fits_and_refusal_trials_for_what_does_n
             assert all(g.whole_fits for g in asked), (group, recipe[2])
 
 
+def test_a_scene_change_trial_asks_for_an_object_that_fits_and_appears_after_the_scan() -> None:
+    from executive.bench.missions import SCENE_CHANGE_APPEAR_S, graspability
+
+    worlds = set()
+    for seed in range(6):
+        [(_, description, recipe, spec)] = [t for t in plan_trials("default", 1, seed, 0) if t[0] == "scene_change"]
+        [asked] = _asked_object(spec, recipe[2])
+        assert graspability(asked).whole_fits, description  # a refusal would test something else
+        assert asked.appear_at is not None and SCENE_CHANGE_APPEAR_S[0] <= asked.appear_at <= SCENE_CHANGE_APPEAR_S[1]
+        assert f"at {asked.appear_at:.0f} s" in description
+        worlds.add(recipe[1])
+    assert len(worlds) > 1  # drawn from the seed, not always the lab
+
+
 def test_graspability_from_the_library_geometry() -> None:
     from executive.bench.missions import graspability
     from sim.world_spec import ObjectSpec
