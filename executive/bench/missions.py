@@ -426,9 +426,11 @@ def procedural_trial(seed: int, trial: int, k: int) -> tuple[str, str, Any, Any]
     return None
 
 
-SCENE_CHANGE_APPEAR_S = (10.0, 25.0)
+SCENE_CHANGE_APPEAR_S = (2.0, 6.0)
 """Simulated s (drawn uniformly) at which a scene-change trial's object is put on its receptacle:
-after the head camera's first frames of the room, before the robot has searched there."""
+after the head camera's first frames from the start pose (the map then holds the receptacle
+without it), before the robot can have driven there and searched (a search ended at 18 s, an
+object put there at 17 s: later times test the clock, not the map's update)."""
 
 
 def scene_change_trial(seed: int, trial: int, k: int) -> tuple[str, str, Any, Any] | None:
