@@ -31,6 +31,8 @@ from skills.spec import SkillSpec, StepParams
 
 #: Fractions of the plan's lift tried in order when the arm cannot go straight up that far.
 LIFT_FRACTIONS = (1.0, 0.5, 0.25)
+#: Least rise (m) of the pre-grasp over the grasp for backing out along the push to count as a lift.
+RETRACE_MIN_RISE = 0.03
 
 
 def held(gripper_q: float, gripper_load: float, min_opening: float, min_load: float) -> bool:
@@ -42,7 +44,7 @@ class OpenPushCloseGrasp(SkillTree):
     """Grasp the planned part; success only when the gripper reading shows it held.
 
     Open (Gripper) -> pre-grasp (ArmTo, planned) -> push (ArmTo, straight) -> close (Gripper)
-    -> held? -> lift (ArmTo, straight, by less if need be) -> held? The moves carry the
+    -> held? -> lift (ArmTo, straight, by less if need be, else back along the push) -> held? The moves carry the
     *commanded* opening: the measured angle reads a hair outside the limits at a stop, and a
     jaw held off by a touch must not be commanded to stay there; the lift keeps commanding the
     closed gripper (commanding where the jaws stalled would end the squeeze).
@@ -90,13 +92,25 @@ class OpenPushCloseGrasp(SkillTree):
         return plan.gripper_open if open_ else plan.gripper_close
 
     def _lift_goals(self) -> list[Pose]:
-        """Straight up by the plan's lift, else by half or a quarter of it."""
-        T_lift = np.asarray(self._plan().T_map_lift, dtype=np.float64)
+        """Straight up by the plan's lift, else by half or a quarter of it, else back out along
+        the push to the pre-grasp pose, if that is higher.
+
+        Why the last: near the edge of the arm's workspace (a tilted approach over a far table)
+        no straight vertical line may exist while the push's own line, just followed, does;
+        retracing it raises the part by the push's drop (`push_distance` times the approach's
+        downward share). Without it a part held fast was let go again (Regrasp opens the jaws),
+        often knocked aside for the next attempt."""
+        plan = self._plan()
+        T_lift = np.asarray(plan.T_map_lift, dtype=np.float64)
+        closed = self._opening(open_=False)
         goals = []
         for fraction in LIFT_FRACTIONS:
             T = T_lift.copy()
             T[2, 3] = T_lift[2, 3] - (1.0 - fraction) * self.ctx.config.lift_height
-            goals.append(Pose(T, self._opening(open_=False), line=True))
+            goals.append(Pose(T, closed, line=True))
+        T_pre = np.asarray(plan.T_map_pregrasp, dtype=np.float64)
+        if T_pre[2, 3] > float(plan.T_map_grasp[2, 3]) + RETRACE_MIN_RISE:
+            goals.append(Pose(T_pre, closed, line=True))
         return goals
 
     def _verify(self, when: str, final: bool) -> Status:

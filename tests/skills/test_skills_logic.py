@@ -7,6 +7,7 @@ reach: target not found, blocked path, slipped grasp, faults, pre-emption.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import py_trees
@@ -14,6 +15,7 @@ import pytest
 from py_trees.common import Status
 from skills_fakes import cluster_at, run_scene, scene_context
 
+from motion.planners import PlanningError
 from skills import keys
 from skills.explore import Explore
 from skills.grasp import OpenPushCloseGrasp, Regrasp
@@ -303,6 +305,35 @@ def test_grasp_succeeds_only_when_the_gripper_holds_something():
     assert bb(keys.GRASP_HELD) is True
     checks = [f for e, f in events if e == "grasp_check"]
     assert [c["when"] for c in checks] == ["after closing", "after lift"]
+
+
+def test_a_grasp_with_no_straight_line_up_lifts_by_backing_out_along_its_push():
+    ctx, clock, _ = scene_context()
+    _grasp_ready(ctx)
+    ctx.arm.object_q = -0.4
+    plain = ctx.planners.grasp_plan
+
+    def tilted_plan(part, obj, T_map_base, q0, cancel, approach=None):  # pushed down onto the part
+        plan = plain(part, obj, T_map_base, q0, cancel, approach)
+        pre = plan.T_map_grasp.copy()
+        pre[:3, 3] += np.array([-0.07, 0.0, 0.07])
+        return replace(plan, T_map_pregrasp=pre)
+
+    line, lines = ctx.planners.arm_line, []
+
+    def arm_line(T_map_base, q0, T, gripper, cancel):  # no straight vertical line from the grasp
+        lines.append(np.asarray(T[:3, 3]).round(3).tolist())
+        if gripper == 0.0 and abs(T[0, 3] - 1.05) < 1e-6:
+            raise PlanningError("no straight gripper path")
+        return line(T_map_base, q0, T, gripper, cancel)
+
+    ctx.planners.grasp_plan, ctx.planners.arm_line = tilted_plan, arm_line
+    _grasp_ready(ctx)
+    grasp = OpenPushCloseGrasp(ctx)
+    assert run_scene(grasp, ctx, clock, 30.0) == Status.SUCCESS
+    assert bb(keys.GRASP_HELD) is True
+    assert lines[-1] == [0.98, 0.05, 0.92]  # the pre-grasp, after the three vertical lifts failed
+    assert len([p for p in lines if p[0] == 1.05 and p[2] > 0.85]) == 3
 
 
 def test_grasp_on_empty_air_fails_as_slipped():
