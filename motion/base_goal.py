@@ -14,6 +14,7 @@ observed ground come first; among them the cheapest by path cost + `standoff_wei
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -124,11 +125,16 @@ def select_standoff(
     footprint_margin: float = 0.05,
     target_weight: float = 1.0,
     max_targets: int = 24,
+    accept: Callable[[NDArray[np.float64]], bool] | None = None,
+    max_accepts: int = 6,
 ) -> StandoffGoal | None:
     """The best standoff pose for working at `target` (map xyz, m), or None if none fits.
     `target` may also be (N, 3) candidate points (e.g. a receptacle's top surface), first the
     preferred one: the arm must reach one of them, each other point costing `target_weight`
-    per metre from the first. `approach` (map, unit) is the TCP approach the arm must achieve."""
+    per metre from the first. `approach` (map, unit) is the TCP approach the arm must achieve.
+    `accept(T_map_base)`: a costlier check of a pose that passed the position-and-approach IK
+    (e.g. the full grasp pose and an arm plan to the pre-grasp), asked of the best
+    `max_accepts` such poses in order; the first it accepts wins."""
     planner = planner or GridPlanner()
     targets = np.asarray(target, dtype=np.float64)
     targets = targets.reshape(1, 3) if targets.shape == (3,) else targets
@@ -180,6 +186,12 @@ def select_standoff(
         path = planner.path_from_search(grid, search, cell)
         if path is None:
             continue
+        if accept is not None:
+            if max_accepts <= 0:
+                return None
+            max_accepts -= 1
+            if not accept(se2(x, y, yaw, z=base_height)):
+                continue
         return StandoffGoal(x, y, yaw, path, ik, score, p.copy())
     return None
 

@@ -349,7 +349,7 @@ class MotionPlanners:
         again once the base is there."""
         from motion.grasp import GraspError, plan_grasp
 
-        goal = self._standoff_for(grid, plan.T_map_grasp, plan.approach, robot_xy, standoff)
+        goal = self._standoff_for(grid, plan, robot_xy, standoff, cancel)
         if goal is not None or self._grasp_points is None:
             return goal
         part, obj = self._grasp_points
@@ -363,16 +363,22 @@ class MotionPlanners:
                 continue
             if cancel is not None:
                 check_cancelled(cancel, "grasp standoff")
-            goal = self._standoff_for(grid, alt.T_map_grasp, alt.approach, robot_xy, standoff)
+            goal = self._standoff_for(grid, alt, robot_xy, standoff, cancel)
             if goal is not None:
                 return goal
         return None
 
     def _standoff_for(
-        self, grid: SemanticGrid, T_map_grasp, approach, robot_xy, standoff: float
+        self, grid: SemanticGrid, plan: GraspPlan, robot_xy, standoff: float, cancel
     ) -> StandoffGoal | None:
+        """A base pose achieving the plan's approach at its grasp point from which, with the arm
+        folded as for driving, the grasp itself is reachable (`grasp_reachable`: IK of the full
+        pre-grasp pose, the jaws' roll included, an arm plan there and a straight push); the
+        position-and-approach IK alone let the base drive where the pre-grasp had no IK."""
         from motion.base_goal import select_standoff
 
+        folded = np.zeros(6)  # skills' arm_stow_q: the arm as DriveTo leaves it
+        T_map_grasp, approach = plan.T_map_grasp, plan.approach
         target = np.asarray(T_map_grasp[:3, 3], dtype=np.float64)
         rings = tuple(r for r in (standoff - 0.1, standoff, standoff + 0.1, standoff + 0.2, standoff + 0.3) if r > 0.3)
         goal = select_standoff(
@@ -383,6 +389,7 @@ class MotionPlanners:
             standoffs=rings,
             preferred=standoff,
             approach=np.asarray(approach, dtype=np.float64),
+            accept=lambda T_map_base: self.grasp_reachable(T_map_base, folded, plan, cancel) is None,
         )
         return None if goal is None else replace(goal, target=target)
 

@@ -173,7 +173,7 @@ class PartQuery(SkillTree):
         xy, plan, standoff = self.ctx.T_map_base()[:2, 3], self.found.plan, self.ctx.config.object_standoff
 
         def work(cancel: threading.Event) -> Any:
-            return planners.grasp_standoff(grid_of(None), plan, (float(xy[0]), float(xy[1])), standoff, None)
+            return planners.grasp_standoff(grid_of(None), plan, (float(xy[0]), float(xy[1])), standoff, cancel)
 
         return work
 

@@ -57,3 +57,40 @@ def test_sees_target_follows_the_segment_to_the_first_occupied_cell() -> None:
     assert sees_target(grid, 1.2, 1.5, target)  # in front: seen floor, then the table
     assert sees_target(grid, 0.3, 1.5, target)  # the unseen first 0.5 m under the robot do not count
     assert not sees_target(grid, 2.2, 2.9, target)  # from the side nobody has looked at
+
+
+def _sideboard_grid() -> SemanticGrid:
+    occ = np.zeros((100, 100), bool)
+    occ[40:64, 56:65] = True  # the sideboard, x = 2.8 .. 3.25
+    known = np.ones((100, 100), bool)
+    cost = np.where(ndimage.distance_transform_edt(~occ) * RES <= 0.3, np.inf, 0.0).astype(np.float32)
+    return SemanticGrid(0.0, 0.0, RES, occ, known, np.zeros((100, 100, 0), np.float32), cost)
+
+
+def test_a_standoff_the_costlier_check_refuses_gives_way_to_the_next_best_one() -> None:
+    """`accept` (the grasp's full pose and arm plan, in the planners) has the last word: the
+    pose position-and-approach IK liked best is skipped when it refuses it."""
+    grid, target, kin = _sideboard_grid(), np.array([3.02, 2.6, 0.85]), Z1Kinematics()
+    best = select_standoff(grid, np.array([1.0, 2.6]), target, kin, GridPlanner(GridCosts(0.3, 0.5)))
+    assert best is not None
+    asked: list[tuple[float, float]] = []
+
+    def accept(T_map_base: np.ndarray) -> bool:
+        asked.append((float(T_map_base[0, 3]), float(T_map_base[1, 3])))
+        return len(asked) > 1  # refuse the first pose asked about
+
+    goal = select_standoff(grid, np.array([1.0, 2.6]), target, kin, GridPlanner(GridCosts(0.3, 0.5)), accept=accept)
+    assert goal is not None and asked[0] == (best.x, best.y) and (goal.x, goal.y) == asked[1] != asked[0]
+
+
+def test_a_standoff_search_asks_the_costlier_check_at_most_max_accepts_times() -> None:
+    grid, target, kin = _sideboard_grid(), np.array([3.02, 2.6, 0.85]), Z1Kinematics()
+    asked: list[int] = []
+
+    def never(T_map_base: np.ndarray) -> bool:
+        asked.append(1)
+        return False
+
+    planner = GridPlanner(GridCosts(0.3, 0.5))
+    assert select_standoff(grid, np.array([1.0, 2.6]), target, kin, planner, accept=never, max_accepts=3) is None
+    assert len(asked) == 3
