@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from motion.grid_planner import GridPath, GridPlanner, segment_cost
-from motion.pose_planner import PosePath, PosePlanner, soften_disc_inflation
+from motion.pose_planner import PosePath, PosePlanner, footprint_clear, soften_disc_inflation
 from perception.types import SemanticGrid
 
 B1_FORWARD = (-0.8, 1.2)
@@ -263,7 +263,7 @@ class PathFollower:
             return VelocityCommand.stop("idle")
         xy = np.array(pose[:2], dtype=np.float64)
         if np.hypot(self.goal[0] - xy[0], self.goal[1] - xy[1]) <= self.config.goal_tolerance:
-            return pursuit_command(np.array([self.goal]), pose, self.config, self.goal_yaw)
+            return pursuit_command(np.array([self.goal]), pose, self.config, self._final_yaw(grid))
         replanned = False
         if self.path is None or grid is not self._grid or grid.stamp != self._stamp:
             # A new grid may block the path (a person walked in) or open a cheaper one.
@@ -298,7 +298,9 @@ class PathFollower:
                     return VelocityCommand.stop("arrived" if near_enough else "blocked", replanned)
                 return VelocityCommand(cmd.vx, cmd.vy, cmd.wz, cmd.status, replanned)
             poses[-1, :2] = self.goal  # end on the exact goal (the lattice cell is within 7 cm)
-            cmd, self._index = track_command(poses, pose, self.config, self.goal_yaw, self._index, self._turn_weight())
+            cmd, self._index = track_command(
+                poses, pose, self.config, self._final_yaw(grid), self._index, self._turn_weight()
+            )
             return VelocityCommand(cmd.vx, cmd.vy, cmd.wz, cmd.status, replanned)
         points = self.path.points.copy()
         points[-1] = self.goal  # the cell centre is within half a cell; end on the exact goal
@@ -307,6 +309,17 @@ class PathFollower:
         config = replace(self.config, lookahead=self._visible_lookahead(self._work, points, xy))
         cmd = pursuit_command(points, pose, config, self.goal_yaw)
         return VelocityCommand(cmd.vx, cmd.vy, cmd.wz, cmd.status, replanned)
+
+    def _final_yaw(self, grid: SemanticGrid) -> float | None:
+        """The goal heading, or None (stay as the path ends) where the bare body does not fit at
+        the goal at that heading on `grid`. The pose path already ends at the nearest heading
+        that fits; turning on to the asked one regardless jammed the body across a 1.1 m lobby
+        between two walls (a frontier's view heading), from where no path could start."""
+        if self.goal_yaw is None or self.goal is None or self.pose_planner is None:
+            return self.goal_yaw
+        bare = replace(self.pose_planner.footprint, margin=0.0)
+        fits = footprint_clear(grid, np.array([[self.goal[0], self.goal[1], self.goal_yaw]]), bare)[0]
+        return self.goal_yaw if fits else None
 
     def _turn_weight(self) -> float:
         return self.pose_planner.turn_weight if self.pose_planner is not None else 0.3

@@ -247,3 +247,37 @@ def test_the_configuration_space_is_the_body_dilation_of_the_obstacles(n, densit
         hit = ndimage.binary_dilation(padded, structure=body_cells(footprint, theta, res, reach))
         expected = hit[lattice.cells[:, 0] + reach, lattice.cells[:, 1] + reach]
         assert np.array_equal(got[:, k], expected)
+
+
+def _perceived_lobby(grid: SemanticGrid) -> SemanticGrid:
+    """The lobby as the head camera maps it: its walls a cell thicker, 1.1 m free between them
+    (the bare body turning across it needs 1.12 m)."""
+    occ = np.array(grid.occupancy, copy=True)
+    lobby = slice(*[grid.cell_of(1.0, y)[0] for y in (0.0, 1.3)])
+    rows = np.flatnonzero(occ[lobby, grid.cell_of(1.0, 0.0)[1]]) + lobby.start
+    for r in rows:
+        occ[r + 1 if r < grid.cell_of(0, 0.65)[0] else r - 1, :] |= occ[r, :]
+    cost = np.where(ndimage.distance_transform_edt(~occ) * RES <= 0.35, np.inf, 0.0).astype(np.float32)
+    return SemanticGrid(grid.origin_x, grid.origin_y, RES, occ, grid.known, grid.features, cost)
+
+
+def test_a_goal_heading_the_body_cannot_take_there_is_not_turned_to() -> None:
+    """A frontier's view heading across the 1.2 m lobby: turned to, the body would jam between
+    its two walls (and no path could start from there); the follower stops as the path ends."""
+    grid = _perceived_lobby(meeting_room())
+    follower = PathFollower()
+    follower.set_goal(4.7, 0.65, -2.03)
+    cmd, trace = drive(follower, grid, (3.6, 0.65, 0.0))
+    assert cmd.status == "arrived"
+    assert np.hypot(trace[-1, 0] - 4.7, trace[-1, 1] - 0.65) <= 0.1
+    assert footprint_clear(grid, trace, TRUE_BODY).all()
+    assert abs(trace[-1, 2]) < 0.3  # still along the lobby
+
+
+def test_a_goal_heading_the_body_can_take_there_is_still_reached() -> None:
+    grid = meeting_room()
+    follower = PathFollower()
+    follower.set_goal(4.7, 0.65, np.pi)  # turned round within the lobby's length: it fits
+    cmd, trace = drive(follower, grid, (3.6, 0.65, 0.0))
+    assert cmd.status == "arrived" and abs(abs(trace[-1, 2]) - np.pi) < 0.1
+    assert footprint_clear(grid, trace, TRUE_BODY).all()
