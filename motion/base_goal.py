@@ -126,7 +126,7 @@ def select_standoff(
     target_weight: float = 1.0,
     max_targets: int = 24,
     accept: Callable[[NDArray[np.float64]], bool] | None = None,
-    max_accepts: int = 6,
+    max_accepts: int = 8,
 ) -> StandoffGoal | None:
     """The best standoff pose for working at `target` (map xyz, m), or None if none fits.
     `target` may also be (N, 3) candidate points (e.g. a receptacle's top surface), first the
@@ -134,7 +134,8 @@ def select_standoff(
     per metre from the first. `approach` (map, unit) is the TCP approach the arm must achieve.
     `accept(T_map_base)`: a costlier check of a pose that passed the position-and-approach IK
     (e.g. the full grasp pose and an arm plan to the pre-grasp), asked of the best
-    `max_accepts` such poses in order; the first it accepts wins."""
+    `max_accepts` such poses in order, skipping poses near one it refused
+    (`ACCEPT_SEPARATION`); the first it accepts wins."""
     planner = planner or GridPlanner()
     targets = np.asarray(target, dtype=np.float64)
     targets = targets.reshape(1, 3) if targets.shape == (3,) else targets
@@ -171,7 +172,10 @@ def select_standoff(
     # (beyond the room, reached round the outside through the planner's unknown margin).
     known = np.asarray(grid.known, dtype=bool)
     collision = ArmCollision(kinematics.copy())
+    refused: list[tuple[float, float, float]] = []
     for score, n, x, y, yaw, cell in sorted(candidates, key=lambda c: (not known[c[5]], c[0], c[1])):
+        if _near_any(refused, x, y, yaw):
+            continue  # what `accept` refused a step away fails there too: try elsewhere
         p = targets[n]
         ik = reach(
             kinematics,
@@ -191,9 +195,23 @@ def select_standoff(
                 return None
             max_accepts -= 1
             if not accept(se2(x, y, yaw, z=base_height)):
+                refused.append((x, y, yaw))
                 continue
         return StandoffGoal(x, y, yaw, path, ik, score, p.copy())
     return None
+
+
+ACCEPT_SEPARATION = (0.3, 0.5)
+"""m, rad: a candidate pose this close in position and heading to one `accept` refused is skipped
+(the best-scored poses crowd together; the arm's limits differ only farther round the target)."""
+
+
+def _near_any(poses: list[tuple[float, float, float]], x: float, y: float, yaw: float) -> bool:
+    d, a = ACCEPT_SEPARATION
+    return any(
+        np.hypot(x - px, y - py) < d and abs(np.arctan2(np.sin(yaw - pyaw), np.cos(yaw - pyaw))) < a
+        for px, py, pyaw in poses
+    )
 
 
 def _spread(points: NDArray[np.float64], k: int) -> NDArray[np.float64]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from motion.base_goal import select_standoff
+from motion.base_goal import ACCEPT_SEPARATION, select_standoff
 from motion.grid_planner import GridCosts, GridPlanner
 from motion.z1_kinematics import Z1Kinematics
 from perception.types import SemanticGrid
@@ -80,7 +80,10 @@ def test_a_standoff_the_costlier_check_refuses_gives_way_to_the_next_best_one() 
         return len(asked) > 1  # refuse the first pose asked about
 
     goal = select_standoff(grid, np.array([1.0, 2.6]), target, kin, GridPlanner(GridCosts(0.3, 0.5)), accept=accept)
-    assert goal is not None and asked[0] == (best.x, best.y) and (goal.x, goal.y) == asked[1] != asked[0]
+    assert goal is not None and asked[0] == (best.x, best.y) and (goal.x, goal.y) == asked[1]
+    # the next pose asked about is another spot or heading, not the refused one's neighbour
+    d_yaw = abs(np.arctan2(np.sin(goal.yaw - best.yaw), np.cos(goal.yaw - best.yaw)))
+    assert np.hypot(goal.x - best.x, goal.y - best.y) >= ACCEPT_SEPARATION[0] or d_yaw >= ACCEPT_SEPARATION[1]
 
 
 def test_a_standoff_search_asks_the_costlier_check_at_most_max_accepts_times() -> None:
