@@ -14,23 +14,45 @@ Reads: GRASP_PLAN. Writes: GRASP_HELD.
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from functools import lru_cache
+from typing import Any, Callable, Literal
 
 import numpy as np
 import py_trees
 from py_trees.common import Status
 from pydantic import Field
 
+from motion.grasp import z1_jaws
 from skills import keys
-from skills.actions import ArmTo, Gripper, Pose
+from skills.actions import ArmTo, Gripper, Perceive, Pose
 from skills.actions.flow import only_if
 from skills.base import Do, SkillFailure, SkillTree
 from skills.context import RobotContext
+from skills.hold_check import (
+    MIN_VIEW_AREA,
+    JawsView,
+    jaw_gaps,
+    jaws_view,
+    risen_support_z,
+    support_below_tcp,
+    width_disagreement,
+)
 from skills.registry import register
 from skills.spec import SkillSpec, StepParams
 
 #: Fractions of the plan's lift tried in order when the arm cannot go straight up that far.
 LIFT_FRACTIONS = (1.0, 0.5, 0.25)
+#: s: wait after the lift before the wrist look (an arm that just stopped still swings, and so
+#: does what hangs from the jaws).
+LOOK_SETTLE = 0.3
+
+
+@lru_cache(maxsize=1)
+def _kinematics() -> Any:
+    """The Z1's kinematics (the TCP in `link00`), loaded once."""
+    from motion.z1_kinematics import Z1Kinematics
+
+    return Z1Kinematics()
 
 
 def held(gripper_q: float, gripper_load: float, min_opening: float, min_load: float) -> bool:
@@ -59,9 +81,11 @@ class OpenPushCloseGrasp(SkillTree):
                 ctx, lambda: Pose(self._plan().T_map_grasp, self._opening(True), line=True), what="push", name="Push"
             ),
             Gripper(ctx, lambda: self._opening(open_=False), name="Close"),
-            Do("HeldAfterClosing", ctx, lambda: self._verify("after closing", final=False)),
+            Do("HeldAfterClosing", ctx, lambda: self._verify("after closing")),
             ArmTo(ctx, self._lift_goals, what="lift", prefix="cannot lift: ", name="Lift"),
-            Do("HeldAfterLift", ctx, lambda: self._verify("after lift", final=True)),
+            Do("HeldAfterLift", ctx, lambda: self._verify("after lift")),
+            Do("Settle", ctx, self._settled, start=self._start_settle),
+            Perceive(ctx, self._look_at_jaws, on_result=self._judge_look, name="LookAtJaws"),
         ]
         sequence = py_trees.composites.Sequence("OpenPushClose", memory=True, children=children)
         super().__init__(
@@ -99,14 +123,67 @@ class OpenPushCloseGrasp(SkillTree):
             goals.append(Pose(T, self._opening(open_=False), line=True))
         return goals
 
-    def _verify(self, when: str, final: bool) -> Status:
-        cfg = self.ctx.config
+    def _verify(self, when: str) -> Status:
+        """The gripper's reading: stopped on something with load, at a gap that fits the part."""
+        cfg, plan = self.ctx.config, self._plan()
         q, load = self.ctx.arm.gripper()
-        self.log("grasp_check", when=when, gripper_q=float(q), gripper_load=float(load))
+        gaps = jaw_gaps(z1_jaws(), float(q))
+        width = float(plan.part_thickness)
+        self.log(
+            "grasp_check",
+            when=when,
+            gripper_q=float(q),
+            gripper_load=float(load),
+            gap_palm_mm=round(gaps.palm * 1000, 1),
+            gap_tcp_mm=round(gaps.tcp * 1000, 1),
+            gap_tip_mm=round(gaps.tip * 1000, 1),
+            part_mm=round(width * 1000, 1),
+        )
         if not held(q, load, cfg.held_min_opening, cfg.held_min_torque):
             raise SkillFailure(f"grasp slipped {when}: gripper at {q:.3f} rad, load {load:.2f} N m")
-        if final:
-            self.write(keys.GRASP_HELD, True)
+        why = width_disagreement(gaps, width)
+        if why is not None:
+            raise SkillFailure(
+                f"grasp check {when}: jaws at {gaps.tcp * 1000:.0f} mm ({gaps.palm * 1000:.0f} at the palm to "
+                f"{gaps.tip * 1000:.0f} at the tips), the part measured {width * 1000:.0f} mm: {why}"
+            )
+        return Status.SUCCESS
+
+    def _start_settle(self) -> None:
+        self._look_at = self.ctx.clock.now() + LOOK_SETTLE
+
+    def _settled(self) -> Status:
+        return Status.SUCCESS if self.ctx.clock.now() >= self._look_at else Status.RUNNING
+
+    def _look_at_jaws(self) -> Callable[[Any], JawsView]:
+        """A wrist frame and the poses it was taken at, now; the job counts what is near the jaws."""
+        camera = self.ctx.wrist_camera
+        if camera is None:
+            raise SkillFailure("grasp check after lift: no wrist camera to look at the jaws")
+        jaws, plan = z1_jaws(), self._plan()
+        q, _ = self.ctx.arm.gripper()
+        T_map_tcp = self.ctx.T_map_base() @ self.ctx.T_base_arm @ _kinematics().fk(self.ctx.arm.q())
+        frame = camera.capture()
+        min_z = risen_support_z(float(T_map_tcp[2, 3]), support_below_tcp(jaws, plan.T_map_grasp, plan.gripper_open))
+        return lambda cancel: jaws_view(frame, T_map_tcp, jaws, float(q), min_z)
+
+    def _judge_look(self, view: JawsView) -> Status:
+        """Held only if enough of what the wrist camera sees near the jaws came up with them."""
+        self.log(
+            "grasp_look",
+            points=view.points,
+            area_mm2=round(view.area * 1e6, 1),
+            min_area_mm2=round(MIN_VIEW_AREA * 1e6, 1),
+            hidden=view.hidden,
+            low=view.low,
+        )
+        if view.area < MIN_VIEW_AREA:
+            raise SkillFailure(
+                f"grasp check after lift: the wrist camera sees {view.area * 1e6:.0f} mm^2 near the jaws above the "
+                f"support (needs {MIN_VIEW_AREA * 1e6:.0f}; {view.points} points, {view.low} lower): nothing came up "
+                "with them"
+            )
+        self.write(keys.GRASP_HELD, True)
         return Status.SUCCESS
 
 

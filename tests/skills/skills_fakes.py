@@ -367,8 +367,7 @@ def scene_context(frontiers=None):
     ctx.perception = ScenePerception()  # type: ignore[assignment]
     ctx.planners = FakePlanners(frontiers)
     ctx.arm = MovingArm()  # type: ignore[assignment]
-    ctx.wrist_camera = FakeCamera(clock)
-    ctx.wrist_camera.name = "wrist"
+    ctx.wrist_camera = ArmWristCamera(ctx)  # type: ignore[assignment]
     return ctx, clock, events
 
 
@@ -383,3 +382,86 @@ def run_scene(behaviour, ctx, clock, seconds: float, dt: float = 0.1):
         if behaviour.status != Status.RUNNING:
             break
     return behaviour.status
+
+
+# -- a wrist camera on the arm, and what it sees near the jaws ----------------------------------
+
+#: The wrist camera's optical frame in the TCP frame, as mounted (drivers.b1_model: under the
+#: fixed jaw, looking along the fingers): optical x = -y, y = -z, z = +x of the TCP.
+T_TCP_WRIST = np.array([[0.0, 0.0, 1.0, -0.05], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, -0.04], [0.0, 0.0, 0.0, 1.0]])
+WRIST_K = CameraIntrinsics.from_hfov(160, 120, 87.0)
+
+
+def box_surface(centre, half, step: float = 0.0005) -> np.ndarray:
+    """(N, 3) points on the surface of an axis-aligned box (centre, half sizes; m) every `step`."""
+    c, h = np.asarray(centre, dtype=float), np.asarray(half, dtype=float)
+    out = []
+    for axis in range(3):
+        a, b = [i for i in range(3) if i != axis]
+        ua = np.arange(-h[a], h[a] + 1e-12, step)
+        ub = np.arange(-h[b], h[b] + 1e-12, step)
+        A, B = np.meshgrid(ua, ub, indexing="ij")
+        for sign in (-1.0, 1.0):
+            p = np.zeros((A.size, 3))
+            p[:, a], p[:, b], p[:, axis] = A.ravel(), B.ravel(), sign * h[axis]
+            out.append(p + c)
+    return np.vstack(out)
+
+
+def splat_frame(points_map, T_map_cam, k: CameraIntrinsics = WRIST_K, background: float = 0.0, stamp: float = 0.0):
+    """A depth frame of `points_map` ((N, 3), dense enough to cover the pixels) seen from
+    `T_map_cam` (optical), nearest point per pixel, 7 cm minimum range like the wrist camera's;
+    pixels seeing none read `background` m (0: invalid)."""
+    T = np.asarray(T_map_cam, dtype=float)
+    p = (np.asarray(points_map, dtype=float) - T[:3, 3]) @ T[:3, :3]
+    p = p[p[:, 2] >= 0.07]
+    u = np.round(k.fx * p[:, 0] / p[:, 2] + k.cx).astype(int)
+    v = np.round(k.fy * p[:, 1] / p[:, 2] + k.cy).astype(int)
+    ok = (u >= 0) & (u < k.width) & (v >= 0) & (v < k.height)
+    depth = np.full((k.height, k.width), np.inf)
+    np.minimum.at(depth, (v[ok], u[ok]), p[ok, 2])
+    depth[np.isinf(depth)] = background
+    return RGBDFrame(
+        rgb=np.zeros((k.height, k.width, 3), np.uint8),
+        depth=depth.astype(np.float32),
+        intrinsics=k,
+        T_world_cam=T,
+        stamp=stamp,
+        frame_id="wrist-splat",
+        camera="wrist",
+    )
+
+
+#: A held part as the fakes show it, in the TCP frame: a bar across the jaws (z) that sticks out
+#: 2 cm beside them on either side (y) and reaches 1 cm past the finger tips (x).
+HELD_BAR = ((0.02, 0.0, 0.005), (0.02, 0.0375, 0.009))
+
+
+class ArmWristCamera:
+    """The wrist camera riding on the fake arm: its pose from the base, the mount and the arm's
+    forward kinematics; it shows `HELD_BAR` in the jaws while `arm.object_q` says they closed
+    on something (and it did not slip), and only far background otherwise."""
+
+    name = "wrist"
+    intrinsics = WRIST_K
+
+    def __init__(self, ctx: RobotContext) -> None:
+        from motion.z1_kinematics import Z1Kinematics
+
+        self.ctx = ctx
+        self.kin = Z1Kinematics()
+        self.shows_part = True
+        self.count = 0
+
+    def capture(self) -> RGBDFrame:
+        self.count += 1
+        ctx = self.ctx
+        T_map_tcp = ctx.T_map_base() @ ctx.T_base_arm @ self.kin.fk(ctx.arm.q())
+        arm = ctx.arm
+        holding = getattr(arm, "object_q", None) is not None and not getattr(arm, "slips", False)
+        holding = holding and abs(arm.gripper()[1]) > 0 and self.shows_part
+        points = np.zeros((0, 3))
+        if holding:
+            local = box_surface(*HELD_BAR)
+            points = local @ T_map_tcp[:3, :3].T + T_map_tcp[:3, 3]
+        return splat_frame(points, T_map_tcp @ T_TCP_WRIST, background=1.5, stamp=ctx.clock.now())

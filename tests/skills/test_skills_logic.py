@@ -297,7 +297,7 @@ def _grasp_ready(ctx):
 def test_grasp_succeeds_only_when_the_gripper_holds_something():
     ctx, clock, events = scene_context()
     _grasp_ready(ctx)
-    ctx.arm.object_q = -0.4
+    ctx.arm.object_q = -0.15  # the jaws stop 20 mm apart at the TCP: the fake plan's part
     grasp = OpenPushCloseGrasp(ctx)
     assert run_scene(grasp, ctx, clock, 30.0) == Status.SUCCESS
     assert bb(keys.GRASP_HELD) is True
@@ -318,7 +318,7 @@ def test_grasp_on_empty_air_fails_as_slipped():
 def test_grasp_that_slips_during_the_lift_fails_and_regrasp_recovers():
     ctx, clock, events = scene_context()
     _grasp_ready(ctx)
-    ctx.arm.object_q = -0.4
+    ctx.arm.object_q = -0.15  # the jaws stop 20 mm apart at the TCP: the fake plan's part
     grasp = OpenPushCloseGrasp(ctx)
     node = RecoveryNode("grasp", grasp, [Regrasp(ctx)])
     slipped = {"done": False}
@@ -417,7 +417,7 @@ def test_grasp_moves_carry_the_commanded_opening_not_the_measured_one():
     refused for a gripper value outside the limits."""
     ctx, clock, _ = scene_context()
     _grasp_ready(ctx)
-    ctx.arm.object_q = -0.4
+    ctx.arm.object_q = -0.15  # the jaws stop 20 mm apart at the TCP: the fake plan's part
     planners = ctx.planners
     grippers: dict[str, float] = {}
     arm_to_pose, arm_line = planners.arm_to_pose, planners.arm_line

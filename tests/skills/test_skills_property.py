@@ -25,7 +25,7 @@ def _world(ctx):
     ctx.perception.add("table", cluster_at(2.0, 1.0, 0.4, size=0.8, label="table"), visible_after=3)
     ctx.perception.add("mug", cluster_at(2.0, 1.0, 0.85, size=0.1, label="mug"), visible_after=6)
     ctx.perception.parts["handle"] = cluster_at(2.05, 1.0, 0.85, size=0.02)
-    ctx.arm.object_q = -0.4
+    ctx.arm.object_q = -0.15  # the jaws stop 20 mm apart at the TCP: the fake plan's part
     bb.set(keys.RECEPTACLE_CLUSTER, cluster_at(2.0, 1.0, 0.4, size=0.8, label="table"))
     bb.set(keys.OBJECT_CLUSTER, cluster_at(2.0, 1.0, 0.85, size=0.1, label="mug"))
     PartQuery(ctx, "handle").tick_once()
