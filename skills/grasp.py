@@ -1,10 +1,28 @@
-"""OpenPushCloseGrasp: the paper's open, push, close grasp, with success checked from the arm.
+"""OpenPushCloseGrasp: the paper's open, push, close grasp, with success checked from the arm
+and the wrist camera.
 
 open the gripper → plan (OMPL) and move to the pre-grasp pose → push along the approach to the
-grasp pose → close → lift. Held only if, after closing and again after lifting, the gripper
-stopped short of fully closed (something between the jaws: `q <= -held_min_opening`) and its
-load is at least `held_min_torque` (the Z1 reports the gripper motor's torque; the simulator's
-report of the jaws' contact comes through the same reading). Anything else is "grasp slipped".
+grasp pose → close → lift. Held only if all of these pass (skills/hold_check.py has the
+geometry and why each tolerance is what it is):
+
+- after closing and again after lifting (`grasp_check` events, with the figures): the gripper
+  stopped short of fully closed (something between the jaws: `q <= -held_min_opening`) and its
+  load is at least `held_min_torque` (the Z1 reports the gripper motor's torque; the
+  simulator's report of the jaws' contact comes through the same reading), else "grasp slipped
+  ..."; and the gap that angle leaves between the jaws agrees with the part's measured width
+  (`GraspPlan.part_thickness`): the finger tips' gap at most 12 mm narrower, the TCP's at most
+  10 mm wider, else "grasp check after ...: jaws at 14 mm (12 at the palm to 14 at the tips),
+  the part measured 40 mm: narrower than it by ...";
+- after the lift and `LOOK_SETTLE` s (a `grasp_look` event): a wrist frame shows at least
+  `MIN_VIEW_AREA` of points near the jaws, past the gripper's own boxes and above where the
+  support would be had it come up with them, else "grasp check after lift: the wrist camera
+  sees 0 mm^2 near the jaws ...: nothing came up with them". The camera under the fixed jaw
+  cannot see between the finger faces (the jaw's plate is in the way, and most of the fingers
+  are inside its 7 cm minimum range): what it sees is the held thing sticking out beside and
+  beyond them.
+
+The frame is captured when the look starts and counted in a job (`Perceive`), not in a tick.
+A failure of any check fails the attempt; the step's recoveries regrasp.
 
 `Regrasp` (a recovery): open the gripper and back off along the approach to the pre-grasp pose,
 so that the retried grasp starts clear of the object.
@@ -22,7 +40,7 @@ import py_trees
 from py_trees.common import Status
 from pydantic import Field
 
-from motion.grasp import z1_jaws
+from motion.grasp import SUPPORT_CLEARANCE, z1_jaws
 from skills import keys
 from skills.actions import ArmTo, Gripper, Perceive, Pose
 from skills.actions.flow import only_if
@@ -35,6 +53,7 @@ from skills.hold_check import (
     jaws_view,
     risen_support_z,
     support_below_tcp,
+    width_between_fingers,
     width_disagreement,
 )
 from skills.registry import register
@@ -61,10 +80,11 @@ def held(gripper_q: float, gripper_load: float, min_opening: float, min_load: fl
 
 
 class OpenPushCloseGrasp(SkillTree):
-    """Grasp the planned part; success only when the gripper reading shows it held.
+    """Grasp the planned part; success only when the gripper and the wrist camera show it held.
 
     Open (Gripper) -> pre-grasp (ArmTo, planned) -> push (ArmTo, straight) -> close (Gripper)
-    -> held? -> lift (ArmTo, straight, by less if need be) -> held? The moves carry the
+    -> held at the part's width? -> lift (ArmTo, straight, by less if need be) -> held at the
+    part's width? -> settle -> look at the jaws (Perceive: a wrist frame). The moves carry the
     *commanded* opening: the measured angle reads a hair outside the limits at a stop, and a
     jaw held off by a touch must not be commanded to stay there; the lift keeps commanding the
     closed gripper (commanding where the jaws stalled would end the squeeze).
@@ -92,11 +112,15 @@ class OpenPushCloseGrasp(SkillTree):
             name,
             ctx,
             sequence,
-            reads=(keys.GRASP_PLAN,),
+            reads=(keys.GRASP_PLAN, keys.PART_CLUSTER),
             writes=(keys.GRASP_HELD,),
             uses_arm=True,
-            on_start=lambda: self.write(keys.GRASP_HELD, False),
+            on_start=self._start,
         )
+
+    def _start(self) -> None:
+        self.write(keys.GRASP_HELD, False)
+        self._width: tuple[float, float | None] | None = None
 
     def _plan(self) -> Any:
         plan = self.read(keys.GRASP_PLAN)
@@ -123,12 +147,27 @@ class OpenPushCloseGrasp(SkillTree):
             goals.append(Pose(T, self._opening(open_=False), line=True))
         return goals
 
+    def _part_width(self) -> tuple[float, float | None]:
+        """(the plan's width across the part, its width between the fingers or None), m: the
+        second from the part's points (PART_CLUSTER, what the plan was made from) where the
+        fingers close at the grasp pose, above the support (bounded by the plan's clearance)."""
+        if self._width is None:
+            plan, cluster, jaws = self._plan(), self.read(keys.PART_CLUSTER), z1_jaws()
+            between = None
+            if cluster is not None:
+                T = np.asarray(plan.T_map_grasp, dtype=np.float64)
+                floor = float(T[2, 3]) - support_below_tcp(jaws, T, plan.gripper_open) + SUPPORT_CLEARANCE
+                between = width_between_fingers(cluster.points, T, jaws, floor)
+            self._width = (float(plan.part_thickness), between)
+        return self._width
+
     def _verify(self, when: str) -> Status:
         """The gripper's reading: stopped on something with load, at a gap that fits the part."""
-        cfg, plan = self.ctx.config, self._plan()
+        cfg = self.ctx.config
         q, load = self.ctx.arm.gripper()
         gaps = jaw_gaps(z1_jaws(), float(q))
-        width = float(plan.part_thickness)
+        across, between = self._part_width()
+        width = across if between is None else between
         self.log(
             "grasp_check",
             when=when,
@@ -137,15 +176,19 @@ class OpenPushCloseGrasp(SkillTree):
             gap_palm_mm=round(gaps.palm * 1000, 1),
             gap_tcp_mm=round(gaps.tcp * 1000, 1),
             gap_tip_mm=round(gaps.tip * 1000, 1),
-            part_mm=round(width * 1000, 1),
+            part_mm=round(across * 1000, 1),
+            between_fingers_mm=None if between is None else round(between * 1000, 1),
         )
         if not held(q, load, cfg.held_min_opening, cfg.held_min_torque):
             raise SkillFailure(f"grasp slipped {when}: gripper at {q:.3f} rad, load {load:.2f} N m")
         why = width_disagreement(gaps, width)
         if why is not None:
+            measured = f"{width * 1000:.0f} mm" + (
+                "" if between is None else f" between the fingers ({across * 1000:.0f} mm across it)"
+            )
             raise SkillFailure(
                 f"grasp check {when}: jaws at {gaps.tcp * 1000:.0f} mm ({gaps.palm * 1000:.0f} at the palm to "
-                f"{gaps.tip * 1000:.0f} at the tips), the part measured {width * 1000:.0f} mm: {why}"
+                f"{gaps.tip * 1000:.0f} at the tips), the part measured {measured}: {why}"
             )
         return Status.SUCCESS
 
@@ -233,6 +276,7 @@ GRASP = register(
         clears=(keys.OBJECT_CLUSTER, keys.PART_CLUSTER, keys.GRASP_PLAN),
         goal=lambda p: {"grasp": True},
         from_task=lambda task: {} if task.intent == "grasp" else None,
-        summary="open, push onto the planned part, close, lift; held only if the gripper says so",
+        summary="open, push onto the planned part, close, lift; held only if the gripper's reading, its width "
+        "and a wrist look agree",
     )
 )

@@ -4,30 +4,33 @@ Two checks beside the gripper's own reading (`skills.grasp.held`: stopped short 
 load), each a pure function of measurements:
 
 - `jaw_gaps` / `width_disagreement`: the gap the measured gripper angle leaves between the jaws
-  must agree with the width the grasp plan measured across them (`GraspPlan.part_thickness`).
+  must agree with the part's measured width: its points' span along the jaw axis where the
+  fingers close on it (`width_between_fingers`), else the plan's span across the whole part
+  (`GraspPlan.part_thickness`).
   The Z1's moving jaw swings about a pivot behind the palm, so the jaws open in a V: at an
   angle the gap is narrowest at the palm and widest at the finger tips. `motion.grasp` puts the
   part's centre at the TCP or nearer the tips, so a held part is as wide as some gap between the
   TCP's and the tips'. Agreement: the tips' gap at most `NARROWER_TOLERANCE` narrower than the
   measured width (narrower: the jaws closed on an edge, a corner, or beside the part) and the
   TCP's at most `WIDER_TOLERANCE` wider (wider: something else is between them).
-- `jaws_view`: depth points of a wrist frame in the jaws' closing slab (TCP frame: between the
-  fixed jaw's face and the moving jaw's face, along the fingers and a little beside and beyond
-  them, where a held part sticks out), seen past the gripper's own geometry and above the
-  support. Enough of them (`MIN_VIEW_AREA`, an area so the threshold does not depend on the
-  image size) says something moved up with the jaws.
+- `jaws_view`: depth points of a wrist frame near the jaws (TCP frame: from the palm to
+  `VIEW_REACH` past the finger tips, beside and outside the jaws, not inside a gripper box),
+  seen past the gripper's own geometry and higher than the support would be had it risen with
+  the jaws (`risen_support_z`, `support_below_tcp`). Enough of them (`MIN_VIEW_AREA`, an area
+  so the threshold does not depend on the image size) says something came up with the jaws.
 
-What the wrist camera can see between the jaws (drivers.b1_model.WRIST_CAMERA_POS): it sits
-under the fixed jaw, 5 cm behind the TCP and 4 cm below it along the jaw axis, looking along the
-fingers. Between the finger faces it sees nothing on the robot: the fixed jaw's plate (1.2 cm
-thick, as wide as the jaws) lies across every line of sight from there into the space between
-the faces, and the fingers' first 6 of 7 cm are nearer than the depth camera's 7 cm minimum
-range. What it can see is a held part where it sticks out of the jaws: beside them (the jaws
-are 35 mm wide; handles, grips, a banana are longer) within the last centimetre of the fingers,
-and beyond the finger tips. The simulated camera ignores the body it is mounted on (the fixed
-jaw and housing), so it would see through the jaw; `jaws_view` drops every point whose line of
-sight crosses a gripper box (`hidden`), so the simulator's verdict is the one the robot's
-camera would give. A part that sits wholly inside the fingers cannot be confirmed this way.
+What the wrist camera can see (drivers.b1_model.WRIST_CAMERA_POS): it sits under the fixed jaw,
+5 cm behind the TCP and 4 cm below it along the jaw axis, looking along the fingers. Between the
+finger faces it sees nothing on the robot: the fixed jaw's plate (1.2 cm thick, as wide as the
+jaws) lies across every line of sight from there into the space between the faces, and the
+fingers' first 6 of 7 cm are nearer than the depth camera's 7 cm minimum range. So the look is
+not "between the jaws" but "near them": a held part where it sticks out beside the jaws (they
+are 35 mm wide; handles, grips, a banana are longer) or past the tips, and the object it belongs
+to hanging just past the tips (a mug's body). The simulated camera ignores the body it is
+mounted on (the fixed jaw and housing), so it would see through the jaw; `jaws_view` drops every
+point whose line of sight crosses a gripper box (`hidden`), so the simulator's verdict is the
+one the robot's camera would give. A part that sits wholly inside the fingers cannot be
+confirmed this way (it fails the look).
 """
 
 from __future__ import annotations
@@ -38,17 +41,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from drivers.camera import RGBDFrame
-from motion.grasp import SUPPORT_CLEARANCE, JawGeometry
+from motion.grasp import SUPPORT_CLEARANCE, JawGeometry, span
 
 NARROWER_TOLERANCE = 0.012
-"""m: how much narrower than the measured part width the jaws' widest gap (at the finger tips)
-may be. The width is the span of fused wrist points (perception's 5 mm voxels, `motion.grasp.
-span` without the 5 % extremes): each side is a voxel centre up to half a voxel outside the
-surface, and the views' depth noise and pose error spread it by about another half, so a
-convex part reads up to 2 voxels (10 mm) wide; the jaw pads sink in about 1 mm (the simulator's
-stiff jaw contacts, rubber pads on the robot); 12 mm covers both. A part whose cluster is wider
-than what the jaws close on (a mug handle's arms beside its bar) reads wider still: the
-simulated mug handle measured 29 mm across the jaws and was held at 20 mm at the tips."""
+"""m: how much narrower than the part's measured width the jaws' widest gap (at the finger tips)
+may be. The width is a span of fused wrist points (perception's 5 mm voxels, `motion.grasp.span`
+without the 5 % extremes), where the fingers close (`width_between_fingers`) or else across the
+whole part (`GraspPlan.part_thickness`): each side is a voxel centre up to half a voxel outside
+the surface, and the views' depth noise and pose error spread it by about another half, so a
+convex part reads up to 2 voxels (10 mm) too wide; the jaw pads sink in about 1 mm (the
+simulator's stiff jaw contacts, rubber pads on the robot); 12 mm covers both. In simulation the
+mug handle's 16 mm bar read 18 mm between the fingers and was held at 13-20 mm (palm to tips)."""
 WIDER_TOLERANCE = 0.010
 """m: how much wider than the measured width the gap at the TCP may be (the part's centre is at
 the TCP or nearer the tips, where the V is wider still): sparse points understate a span by up
@@ -63,11 +66,12 @@ LIFT_MARGIN = 0.01
 """m: a lifted thing's points are at least the lift above the support; this much less allows
 the support's depth noise and a part swinging a little in the grasp."""
 MIN_VIEW_AREA = 5e-6
-"""m^2: the least image-plane area (pixel footprints at their depth, 5 mm^2) of points in the
-slab for something to count as held. The simulated mug held by its handle showed 17 mm^2 there,
-a screwdriver's grip 120 mm^2; empty jaws show none (after a lift the support is at least 3 cm
-below the slab). At 320x240 and 8 cm depth a pixel covers 0.2 mm^2: 5 mm^2 is about 25 pixels,
-more than a few noisy or mixed pixels at a jaw's edge."""
+"""m^2: the least image-plane area (each pixel's footprint at its depth; 5 mm^2) of counted
+points for something to have come up with the jaws. Measured in simulation: the screwdriver
+lifted by its grip 14 mm^2 at 160x120 (most of it hidden behind the fixed jaw), the mug by its
+handle 2800 mm^2 (its body just past the tips); jaws with nothing in them 0 (after the lift
+nothing else is near them). At 8 cm a pixel covers 0.7 mm^2 at 160x120 and 0.2 mm^2 at 320x240:
+5 mm^2 is 7 to 25 pixels, more than a few noisy or mixed pixels at a jaw's edge."""
 
 
 @dataclass(frozen=True)
@@ -104,6 +108,36 @@ def jaw_gaps(jaws: JawGeometry, angle: float) -> JawGaps:
     z = _face_z(jaws, angle, np.array([jaws.palm_x, 0.0, jaws.tip_x]))
     palm, tcp, tip = (float(v - jaws.fixed_face) for v in z)
     return JawGaps(palm=palm, tcp=tcp, tip=tip)
+
+
+MIN_WIDTH_POINTS = 10
+"""Fewest part points between the fingers for `width_between_fingers` to measure a width (a
+5 mm-voxel part 15 mm across and 35 mm along the jaws has about 20 there)."""
+
+
+def width_between_fingers(
+    points_map: NDArray[np.float64], T_map_grasp: NDArray[np.float64], jaws: JawGeometry, floor_z: float
+) -> float | None:
+    """The part's width (m) along the jaw axis where the fingers close on it: the span
+    (`motion.grasp.span`, without the 5 % extremes) of its points ((N, 3), `map`) that lie within
+    the fingers' length and width at the grasp pose `T_map_grasp` and above `floor_z` (m; lower
+    are the support bled into the part). `GraspPlan.part_thickness` is the span of the whole part
+    across the jaws, which for a part wider elsewhere than where it is held (a mug handle's arms
+    beside its bar: 29-31 mm against a 16 mm bar in simulation) is not what the jaws close on.
+    None with fewer than `MIN_WIDTH_POINTS` there."""
+    T = np.asarray(T_map_grasp, dtype=np.float64)
+    pts = np.asarray(points_map, dtype=np.float64).reshape(-1, 3)
+    local = (pts - T[:3, 3]) @ T[:3, :3]
+    inside = (
+        (local[:, 0] >= jaws.palm_x)
+        & (local[:, 0] <= jaws.tip_x)
+        & (np.abs(local[:, 1]) <= jaws.half_width)
+        & (pts[:, 2] >= floor_z)
+    )
+    if int(inside.sum()) < MIN_WIDTH_POINTS:
+        return None
+    lo, hi = span(local[inside, 2])
+    return hi - lo
 
 
 def width_disagreement(

@@ -30,6 +30,7 @@ from skills.hold_check import (
     mover_pose,
     risen_support_z,
     support_below_tcp,
+    width_between_fingers,
     width_disagreement,
 )
 from skills.part_query import PartQuery
@@ -198,6 +199,7 @@ def test_the_gripper_reading_held_at_a_width_far_off_the_plans_fails_the_grasp()
     _grasp_ready(ctx, object_q=-0.03)  # the jaws stop 14 mm apart, with load
     plan = bb(keys.GRASP_PLAN)
     py_trees.blackboard.Blackboard.set(keys.GRASP_PLAN, dataclasses.replace(plan, part_thickness=0.04))
+    py_trees.blackboard.Blackboard.set(keys.PART_CLUSTER, None)  # no points: the plan's width decides
     grasp = OpenPushCloseGrasp(ctx)
     assert run_scene(grasp, ctx, clock, 30.0) == Status.FAILURE
     assert grasp.failure_reason.startswith(
@@ -206,6 +208,31 @@ def test_the_gripper_reading_held_at_a_width_far_off_the_plans_fails_the_grasp()
     assert "the part measured 40 mm: narrower than it by more than 12 mm" in grasp.failure_reason
     assert bb(keys.GRASP_HELD) is False
     assert not [e for e, _ in events if e == "grasp_look"]  # it never got to lift
+
+
+def test_the_width_between_the_fingers_is_what_the_jaws_are_held_to():
+    py_trees.blackboard.Blackboard.clear()
+    ctx, clock, events = scene_context()
+    _grasp_ready(ctx, object_q=-0.03)  # 14 mm: fits the plan's 20 mm part ...
+    part = cluster_at(1.05, 0.05, 0.85, size=0.045)  # ... but between the fingers it is 43 mm
+    py_trees.blackboard.Blackboard.set(keys.PART_CLUSTER, part)
+    grasp = OpenPushCloseGrasp(ctx)
+    assert run_scene(grasp, ctx, clock, 30.0) == Status.FAILURE
+    (check,) = [f for e, f in events if e == "grasp_check"]
+    assert check["part_mm"] == 20.0 and 38.0 < check["between_fingers_mm"] < 45.0
+    assert "mm between the fingers (20 mm across it): narrower than it" in grasp.failure_reason
+
+
+def test_a_part_width_is_measured_from_its_points_between_the_fingers_only():
+    T = _pose([0.0, 0.0, 0.0], [1.0, 0.0, 1.0])
+    bar = box_surface((0.0, 0.0, 0.002), (0.006, 0.03, 0.008), step=0.002)  # 16 mm across the jaws
+    arms = box_surface((0.0, 0.027, 0.02), (0.005, 0.003, 0.016), step=0.002)  # wider, beside the fingers
+    pts = np.vstack([bar, arms, [[0.5, 0.0, 0.0]]]) + T[:3, 3]
+    width = width_between_fingers(pts, T, JAWS, floor_z=0.0)
+    assert width == pytest.approx(0.016, abs=0.002)
+    assert width_between_fingers(pts[:5], T, JAWS, floor_z=0.0) is None  # too few to tell
+    below = width_between_fingers(pts, T, JAWS, floor_z=1.0 + 0.004)  # the lower half is the support's
+    assert below < 0.008
 
 
 def test_jaws_the_gripper_calls_held_with_nothing_near_them_fail_the_grasp():
