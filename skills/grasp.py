@@ -10,9 +10,10 @@ geometry and why each tolerance is what it is):
   load is at least `held_min_torque` (the Z1 reports the gripper motor's torque; the
   simulator's report of the jaws' contact comes through the same reading), else "grasp slipped
   ..."; and the gap that angle leaves between the jaws agrees with the part's measured width
-  (`GraspPlan.part_thickness`): the finger tips' gap at most 12 mm narrower, the TCP's at most
-  10 mm wider, else "grasp check after ...: jaws at 14 mm (12 at the palm to 14 at the tips),
-  the part measured 40 mm: narrower than it by ...";
+  (between its points' span where the fingers close and the plan's `part_thickness` across the
+  whole part): the finger tips' gap at most 12 mm narrower than the lesser, the TCP's at most
+  10 mm wider than the greater, else "grasp check after ...: jaws at 14 mm (12 at the palm to
+  14 at the tips), the part measured 40 mm: narrower than it by ...";
 - after the lift and `LOOK_SETTLE` s (a `grasp_look` event): a wrist frame shows at least
   `MIN_VIEW_AREA` of points near the jaws, past the gripper's own boxes and above where the
   support would be had it come up with them, else "grasp check after lift: the wrist camera
@@ -150,7 +151,8 @@ class OpenPushCloseGrasp(SkillTree):
     def _part_width(self) -> tuple[float, float | None]:
         """(the plan's width across the part, its width between the fingers or None), m: the
         second from the part's points (PART_CLUSTER, what the plan was made from) where the
-        fingers close at the grasp pose, above the support (bounded by the plan's clearance)."""
+        fingers close at the grasp pose, above the support (bounded by the plan's clearance).
+        The jaws must agree with some width between the two (`width_disagreement`)."""
         if self._width is None:
             plan, cluster, jaws = self._plan(), self.read(keys.PART_CLUSTER), z1_jaws()
             between = None
@@ -167,7 +169,6 @@ class OpenPushCloseGrasp(SkillTree):
         q, load = self.ctx.arm.gripper()
         gaps = jaw_gaps(z1_jaws(), float(q))
         across, between = self._part_width()
-        width = across if between is None else between
         self.log(
             "grasp_check",
             when=when,
@@ -181,10 +182,11 @@ class OpenPushCloseGrasp(SkillTree):
         )
         if not held(q, load, cfg.held_min_opening, cfg.held_min_torque):
             raise SkillFailure(f"grasp slipped {when}: gripper at {q:.3f} rad, load {load:.2f} N m")
-        why = width_disagreement(gaps, width)
+        widths = (across, across) if between is None else (min(across, between), max(across, between))
+        why = width_disagreement(gaps, *widths)
         if why is not None:
-            measured = f"{width * 1000:.0f} mm" + (
-                "" if between is None else f" between the fingers ({across * 1000:.0f} mm across it)"
+            measured = f"{across * 1000:.0f} mm" + (
+                "" if between is None else f" across it, {between * 1000:.0f} mm between the fingers"
             )
             raise SkillFailure(
                 f"grasp check {when}: jaws at {gaps.tcp * 1000:.0f} mm ({gaps.palm * 1000:.0f} at the palm to "

@@ -4,15 +4,17 @@ Two checks beside the gripper's own reading (`skills.grasp.held`: stopped short 
 load), each a pure function of measurements:
 
 - `jaw_gaps` / `width_disagreement`: the gap the measured gripper angle leaves between the jaws
-  must agree with the part's measured width: its points' span along the jaw axis where the
-  fingers close on it (`width_between_fingers`), else the plan's span across the whole part
-  (`GraspPlan.part_thickness`).
+  must agree with the part's measured width. Two measures bracket it: the plan's span across
+  the whole part (`GraspPlan.part_thickness`), too wide where the part is wider elsewhere than
+  where it is held (a mug handle's arms beside its bar: 29-31 mm against the bar's 17 mm in
+  simulation), and its points' span where the fingers close (`width_between_fingers`), too
+  narrow where its far side was never seen (a banana seen from above: 17 mm of its 36).
   The Z1's moving jaw swings about a pivot behind the palm, so the jaws open in a V: at an
   angle the gap is narrowest at the palm and widest at the finger tips. `motion.grasp` puts the
   part's centre at the TCP or nearer the tips, so a held part is as wide as some gap between the
   TCP's and the tips'. Agreement: the tips' gap at most `NARROWER_TOLERANCE` narrower than the
-  measured width (narrower: the jaws closed on an edge, a corner, or beside the part) and the
-  TCP's at most `WIDER_TOLERANCE` wider (wider: something else is between them).
+  lesser measure (narrower: the jaws closed on an edge, a corner, or beside the part) and the
+  TCP's at most `WIDER_TOLERANCE` wider than the greater (wider: something else is between them).
 - `jaws_view`: depth points of a wrist frame near the jaws (TCP frame: from the palm to
   `VIEW_REACH` past the finger tips, beside and outside the jaws, not inside a gripper box),
   seen past the gripper's own geometry and higher than the support would be had it risen with
@@ -142,15 +144,18 @@ def width_between_fingers(
 
 def width_disagreement(
     gaps: JawGaps,
-    part_width: float,
+    least: float,
+    most: float | None = None,
     narrower: float = NARROWER_TOLERANCE,
     wider: float = WIDER_TOLERANCE,
 ) -> str | None:
-    """Why the jaws' gaps do not fit a part measured `part_width` m across them, or None when
-    they do: the tips' gap more than `narrower` below it, or the TCP's more than `wider` above."""
-    if gaps.tip < part_width - narrower:
+    """Why the jaws' gaps do not fit a part measured between `least` and `most` m across them
+    (`most` None: `least`), or None when they do: the tips' gap more than `narrower` below
+    `least`, or the TCP's more than `wider` above `most`."""
+    most = least if most is None else most
+    if gaps.tip < least - narrower:
         return f"narrower than it by more than {narrower * 1000:.0f} mm even at the finger tips"
-    if gaps.tcp > part_width + wider:
+    if gaps.tcp > most + wider:
         return f"wider than it by more than {wider * 1000:.0f} mm at the TCP: something else is between them"
     return None
 

@@ -94,6 +94,14 @@ def test_width_agreement_is_the_tips_not_too_narrow_and_the_tcp_not_too_wide(ang
         assert why is not None and "something else is between them" in why
 
 
+@given(OPEN_ANGLES, st.floats(min_value=0.0, max_value=0.07), st.floats(min_value=0.0, max_value=0.03))
+@settings(max_examples=100, deadline=None)
+def test_jaws_that_fit_either_measure_of_the_part_fit_the_two_together(angle, least, extra):
+    gaps = jaw_gaps(JAWS, angle)
+    if width_disagreement(gaps, least) is None or width_disagreement(gaps, least + extra) is None:
+        assert width_disagreement(gaps, least, least + extra) is None
+
+
 def test_nearly_closed_jaws_disagree_with_a_28_mm_part_and_jaws_40_mm_apart_with_a_15_mm_part():
     assert width_disagreement(jaw_gaps(JAWS, -0.02), 0.028).startswith("narrower than it by more than 12 mm")
     assert "something else is between them" in width_disagreement(jaw_gaps(JAWS, -0.5), 0.015)
@@ -210,17 +218,28 @@ def test_the_gripper_reading_held_at_a_width_far_off_the_plans_fails_the_grasp()
     assert not [e for e, _ in events if e == "grasp_look"]  # it never got to lift
 
 
-def test_the_width_between_the_fingers_is_what_the_jaws_are_held_to():
+def test_jaws_held_open_far_wider_than_the_part_fail_the_grasp_as_something_else_between_them():
     py_trees.blackboard.Blackboard.clear()
     ctx, clock, events = scene_context()
-    _grasp_ready(ctx, object_q=-0.03)  # 14 mm: fits the plan's 20 mm part ...
-    part = cluster_at(1.05, 0.05, 0.85, size=0.045)  # ... but between the fingers it is 43 mm
-    py_trees.blackboard.Blackboard.set(keys.PART_CLUSTER, part)
+    _grasp_ready(ctx, object_q=-0.5)  # 41 mm at the TCP; the plan's part is 20 mm, 2 cm of points
     grasp = OpenPushCloseGrasp(ctx)
     assert run_scene(grasp, ctx, clock, 30.0) == Status.FAILURE
     (check,) = [f for e, f in events if e == "grasp_check"]
-    assert check["part_mm"] == 20.0 and 38.0 < check["between_fingers_mm"] < 45.0
-    assert "mm between the fingers (20 mm across it): narrower than it" in grasp.failure_reason
+    assert check["part_mm"] == 20.0 and 15.0 < check["between_fingers_mm"] < 21.0
+    assert grasp.failure_reason.startswith("grasp check after closing: jaws at 41 mm")
+    assert "the part measured 20 mm across it, " in grasp.failure_reason
+    assert grasp.failure_reason.endswith("wider than it by more than 10 mm at the TCP: something else is between them")
+
+
+def test_a_handle_held_at_its_bar_agrees_though_the_plan_measured_it_across_its_arms():
+    py_trees.blackboard.Blackboard.clear()
+    ctx, clock, events = scene_context()
+    _grasp_ready(ctx, object_q=-0.06)  # 15 mm at the TCP, 17 at the tips: the bar
+    plan = bb(keys.GRASP_PLAN)
+    py_trees.blackboard.Blackboard.set(keys.GRASP_PLAN, dataclasses.replace(plan, part_thickness=0.031))
+    assert run_scene(OpenPushCloseGrasp(ctx), ctx, clock, 30.0) == Status.SUCCESS
+    # without the points between the fingers, the plan's 31 mm alone would have refused it
+    assert width_disagreement(jaw_gaps(JAWS, -0.06), 0.031) is not None
 
 
 def test_a_part_width_is_measured_from_its_points_between_the_fingers_only():
