@@ -62,6 +62,8 @@ from skills.spec import SkillSpec, StepParams
 
 #: Fractions of the plan's lift tried in order when the arm cannot go straight up that far.
 LIFT_FRACTIONS = (1.0, 0.5, 0.25)
+#: Least rise (m) of the pre-grasp over the grasp for backing out along the push to count as a lift.
+RETRACE_MIN_RISE = 0.03
 #: s: wait after the lift before the wrist look (an arm that just stopped still swings, and so
 #: does what hangs from the jaws).
 LOOK_SETTLE = 0.3
@@ -84,8 +86,9 @@ class OpenPushCloseGrasp(SkillTree):
     """Grasp the planned part; success only when the gripper and the wrist camera show it held.
 
     Open (Gripper) -> pre-grasp (ArmTo, planned) -> push (ArmTo, straight) -> close (Gripper)
-    -> held at the part's width? -> lift (ArmTo, straight, by less if need be) -> held at the
-    part's width? -> settle -> look at the jaws (Perceive: a wrist frame). The moves carry the
+    -> held at the part's width? -> lift (ArmTo, straight, by less if need be, else back along
+    the push) -> held at the part's width? -> settle -> look at the jaws (Perceive: a wrist
+    frame). The moves carry the
     *commanded* opening: the measured angle reads a hair outside the limits at a stop, and a
     jaw held off by a touch must not be commanded to stay there; the lift keeps commanding the
     closed gripper (commanding where the jaws stalled would end the squeeze).
@@ -139,13 +142,25 @@ class OpenPushCloseGrasp(SkillTree):
         return plan.gripper_open if open_ else plan.gripper_close
 
     def _lift_goals(self) -> list[Pose]:
-        """Straight up by the plan's lift, else by half or a quarter of it."""
-        T_lift = np.asarray(self._plan().T_map_lift, dtype=np.float64)
+        """Straight up by the plan's lift, else by half or a quarter of it, else back out along
+        the push to the pre-grasp pose, if that is higher.
+
+        Why the last: near the edge of the arm's workspace (a tilted approach over a far table)
+        no straight vertical line may exist while the push's own line, just followed, does;
+        retracing it raises the part by the push's drop (`push_distance` times the approach's
+        downward share). Without it a part held fast was let go again (Regrasp opens the jaws),
+        often knocked aside for the next attempt."""
+        plan = self._plan()
+        T_lift = np.asarray(plan.T_map_lift, dtype=np.float64)
+        closed = self._opening(open_=False)
         goals = []
         for fraction in LIFT_FRACTIONS:
             T = T_lift.copy()
             T[2, 3] = T_lift[2, 3] - (1.0 - fraction) * self.ctx.config.lift_height
-            goals.append(Pose(T, self._opening(open_=False), line=True))
+            goals.append(Pose(T, closed, line=True))
+        T_pre = np.asarray(plan.T_map_pregrasp, dtype=np.float64)
+        if T_pre[2, 3] > float(plan.T_map_grasp[2, 3]) + RETRACE_MIN_RISE:
+            goals.append(Pose(T_pre, closed, line=True))
         return goals
 
     def _part_width(self) -> tuple[float, float | None]:
