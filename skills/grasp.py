@@ -1,10 +1,29 @@
-"""OpenPushCloseGrasp: the paper's open, push, close grasp, with success checked from the arm.
+"""OpenPushCloseGrasp: the paper's open, push, close grasp, with success checked from the arm
+and the wrist camera.
 
 open the gripper → plan (OMPL) and move to the pre-grasp pose → push along the approach to the
-grasp pose → close → lift. Held only if, after closing and again after lifting, the gripper
-stopped short of fully closed (something between the jaws: `q <= -held_min_opening`) and its
-load is at least `held_min_torque` (the Z1 reports the gripper motor's torque; the simulator's
-report of the jaws' contact comes through the same reading). Anything else is "grasp slipped".
+grasp pose → close → lift. Held only if all of these pass (skills/hold_check.py has the
+geometry and why each tolerance is what it is):
+
+- after closing and again after lifting (`grasp_check` events, with the figures): the gripper
+  stopped short of fully closed (something between the jaws: `q <= -held_min_opening`) and its
+  load is at least `held_min_torque` (the Z1 reports the gripper motor's torque; the
+  simulator's report of the jaws' contact comes through the same reading), else "grasp slipped
+  ..."; and the gap that angle leaves between the jaws agrees with the part's measured width
+  (between its points' span where the fingers close and the plan's `part_thickness` across the
+  whole part): the finger tips' gap at most 12 mm narrower than the lesser, the TCP's at most
+  10 mm wider than the greater, else "grasp check after ...: jaws at 14 mm (12 at the palm to
+  14 at the tips), the part measured 40 mm: narrower than it by ...";
+- after the lift and `LOOK_SETTLE` s (a `grasp_look` event): a wrist frame shows at least
+  `MIN_VIEW_AREA` of points near the jaws, past the gripper's own boxes and above where the
+  support would be had it come up with them, else "grasp check after lift: the wrist camera
+  sees 0 mm^2 near the jaws ...: nothing came up with them". The camera under the fixed jaw
+  cannot see between the finger faces (the jaw's plate is in the way, and most of the fingers
+  are inside its 7 cm minimum range): what it sees is the held thing sticking out beside and
+  beyond them.
+
+The frame is captured when the look starts and counted in a job (`Perceive`), not in a tick.
+A failure of any check fails the attempt; the step's recoveries regrasp.
 
 `Regrasp` (a recovery): open the gripper and back off along the approach to the pre-grasp pose,
 so that the retried grasp starts clear of the object.
@@ -14,18 +33,30 @@ Reads: GRASP_PLAN. Writes: GRASP_HELD.
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from functools import lru_cache
+from typing import Any, Callable, Literal
 
 import numpy as np
 import py_trees
 from py_trees.common import Status
 from pydantic import Field
 
+from motion.grasp import SUPPORT_CLEARANCE, z1_jaws
 from skills import keys
-from skills.actions import ArmTo, Gripper, Pose
+from skills.actions import ArmTo, Gripper, Perceive, Pose
 from skills.actions.flow import only_if
 from skills.base import Do, SkillFailure, SkillTree
 from skills.context import RobotContext
+from skills.hold_check import (
+    MIN_VIEW_AREA,
+    JawsView,
+    jaw_gaps,
+    jaws_view,
+    risen_support_z,
+    support_below_tcp,
+    width_between_fingers,
+    width_disagreement,
+)
 from skills.registry import register
 from skills.spec import SkillSpec, StepParams
 
@@ -33,6 +64,17 @@ from skills.spec import SkillSpec, StepParams
 LIFT_FRACTIONS = (1.0, 0.5, 0.25)
 #: Least rise (m) of the pre-grasp over the grasp for backing out along the push to count as a lift.
 RETRACE_MIN_RISE = 0.03
+#: s: wait after the lift before the wrist look (an arm that just stopped still swings, and so
+#: does what hangs from the jaws).
+LOOK_SETTLE = 0.3
+
+
+@lru_cache(maxsize=1)
+def _kinematics() -> Any:
+    """The Z1's kinematics (the TCP in `link00`), loaded once."""
+    from motion.z1_kinematics import Z1Kinematics
+
+    return Z1Kinematics()
 
 
 def held(gripper_q: float, gripper_load: float, min_opening: float, min_load: float) -> bool:
@@ -41,10 +83,12 @@ def held(gripper_q: float, gripper_load: float, min_opening: float, min_load: fl
 
 
 class OpenPushCloseGrasp(SkillTree):
-    """Grasp the planned part; success only when the gripper reading shows it held.
+    """Grasp the planned part; success only when the gripper and the wrist camera show it held.
 
     Open (Gripper) -> pre-grasp (ArmTo, planned) -> push (ArmTo, straight) -> close (Gripper)
-    -> held? -> lift (ArmTo, straight, by less if need be, else back along the push) -> held? The moves carry the
+    -> held at the part's width? -> lift (ArmTo, straight, by less if need be, else back along
+    the push) -> held at the part's width? -> settle -> look at the jaws (Perceive: a wrist
+    frame). The moves carry the
     *commanded* opening: the measured angle reads a hair outside the limits at a stop, and a
     jaw held off by a touch must not be commanded to stay there; the lift keeps commanding the
     closed gripper (commanding where the jaws stalled would end the squeeze).
@@ -61,20 +105,26 @@ class OpenPushCloseGrasp(SkillTree):
                 ctx, lambda: Pose(self._plan().T_map_grasp, self._opening(True), line=True), what="push", name="Push"
             ),
             Gripper(ctx, lambda: self._opening(open_=False), name="Close"),
-            Do("HeldAfterClosing", ctx, lambda: self._verify("after closing", final=False)),
+            Do("HeldAfterClosing", ctx, lambda: self._verify("after closing")),
             ArmTo(ctx, self._lift_goals, what="lift", prefix="cannot lift: ", name="Lift"),
-            Do("HeldAfterLift", ctx, lambda: self._verify("after lift", final=True)),
+            Do("HeldAfterLift", ctx, lambda: self._verify("after lift")),
+            Do("Settle", ctx, self._settled, start=self._start_settle),
+            Perceive(ctx, self._look_at_jaws, on_result=self._judge_look, name="LookAtJaws"),
         ]
         sequence = py_trees.composites.Sequence("OpenPushClose", memory=True, children=children)
         super().__init__(
             name,
             ctx,
             sequence,
-            reads=(keys.GRASP_PLAN,),
+            reads=(keys.GRASP_PLAN, keys.PART_CLUSTER),
             writes=(keys.GRASP_HELD,),
             uses_arm=True,
-            on_start=lambda: self.write(keys.GRASP_HELD, False),
+            on_start=self._start,
         )
+
+    def _start(self) -> None:
+        self.write(keys.GRASP_HELD, False)
+        self._width: tuple[float, float | None] | None = None
 
     def _plan(self) -> Any:
         plan = self.read(keys.GRASP_PLAN)
@@ -113,14 +163,87 @@ class OpenPushCloseGrasp(SkillTree):
             goals.append(Pose(T_pre, closed, line=True))
         return goals
 
-    def _verify(self, when: str, final: bool) -> Status:
+    def _part_width(self) -> tuple[float, float | None]:
+        """(the plan's width across the part, its width between the fingers or None), m: the
+        second from the part's points (PART_CLUSTER, what the plan was made from) where the
+        fingers close at the grasp pose, above the support (bounded by the plan's clearance).
+        The jaws must agree with some width between the two (`width_disagreement`)."""
+        if self._width is None:
+            plan, cluster, jaws = self._plan(), self.read(keys.PART_CLUSTER), z1_jaws()
+            between = None
+            if cluster is not None:
+                T = np.asarray(plan.T_map_grasp, dtype=np.float64)
+                floor = float(T[2, 3]) - support_below_tcp(jaws, T, plan.gripper_open) + SUPPORT_CLEARANCE
+                between = width_between_fingers(cluster.points, T, jaws, floor)
+            self._width = (float(plan.part_thickness), between)
+        return self._width
+
+    def _verify(self, when: str) -> Status:
+        """The gripper's reading: stopped on something with load, at a gap that fits the part."""
         cfg = self.ctx.config
         q, load = self.ctx.arm.gripper()
-        self.log("grasp_check", when=when, gripper_q=float(q), gripper_load=float(load))
+        gaps = jaw_gaps(z1_jaws(), float(q))
+        across, between = self._part_width()
+        self.log(
+            "grasp_check",
+            when=when,
+            gripper_q=float(q),
+            gripper_load=float(load),
+            gap_palm_mm=round(gaps.palm * 1000, 1),
+            gap_tcp_mm=round(gaps.tcp * 1000, 1),
+            gap_tip_mm=round(gaps.tip * 1000, 1),
+            part_mm=round(across * 1000, 1),
+            between_fingers_mm=None if between is None else round(between * 1000, 1),
+        )
         if not held(q, load, cfg.held_min_opening, cfg.held_min_torque):
             raise SkillFailure(f"grasp slipped {when}: gripper at {q:.3f} rad, load {load:.2f} N m")
-        if final:
-            self.write(keys.GRASP_HELD, True)
+        widths = (across, across) if between is None else (min(across, between), max(across, between))
+        why = width_disagreement(gaps, *widths)
+        if why is not None:
+            measured = f"{across * 1000:.0f} mm" + (
+                "" if between is None else f" across it, {between * 1000:.0f} mm between the fingers"
+            )
+            raise SkillFailure(
+                f"grasp check {when}: jaws at {gaps.tcp * 1000:.0f} mm ({gaps.palm * 1000:.0f} at the palm to "
+                f"{gaps.tip * 1000:.0f} at the tips), the part measured {measured}: {why}"
+            )
+        return Status.SUCCESS
+
+    def _start_settle(self) -> None:
+        self._look_at = self.ctx.clock.now() + LOOK_SETTLE
+
+    def _settled(self) -> Status:
+        return Status.SUCCESS if self.ctx.clock.now() >= self._look_at else Status.RUNNING
+
+    def _look_at_jaws(self) -> Callable[[Any], JawsView]:
+        """A wrist frame and the poses it was taken at, now; the job counts what is near the jaws."""
+        camera = self.ctx.wrist_camera
+        if camera is None:
+            raise SkillFailure("grasp check after lift: no wrist camera to look at the jaws")
+        jaws, plan = z1_jaws(), self._plan()
+        q, _ = self.ctx.arm.gripper()
+        T_map_tcp = self.ctx.T_map_base() @ self.ctx.T_base_arm @ _kinematics().fk(self.ctx.arm.q())
+        frame = camera.capture()
+        min_z = risen_support_z(float(T_map_tcp[2, 3]), support_below_tcp(jaws, plan.T_map_grasp, plan.gripper_open))
+        return lambda cancel: jaws_view(frame, T_map_tcp, jaws, float(q), min_z)
+
+    def _judge_look(self, view: JawsView) -> Status:
+        """Held only if enough of what the wrist camera sees near the jaws came up with them."""
+        self.log(
+            "grasp_look",
+            points=view.points,
+            area_mm2=round(view.area * 1e6, 1),
+            min_area_mm2=round(MIN_VIEW_AREA * 1e6, 1),
+            hidden=view.hidden,
+            low=view.low,
+        )
+        if view.area < MIN_VIEW_AREA:
+            raise SkillFailure(
+                f"grasp check after lift: the wrist camera sees {view.area * 1e6:.0f} mm^2 near the jaws above the "
+                f"support (needs {MIN_VIEW_AREA * 1e6:.0f}; {view.points} points, {view.low} lower): nothing came up "
+                "with them"
+            )
+        self.write(keys.GRASP_HELD, True)
         return Status.SUCCESS
 
 
@@ -170,6 +293,7 @@ GRASP = register(
         clears=(keys.OBJECT_CLUSTER, keys.PART_CLUSTER, keys.GRASP_PLAN),
         goal=lambda p: {"grasp": True},
         from_task=lambda task: {} if task.intent == "grasp" else None,
-        summary="open, push onto the planned part, close, lift; held only if the gripper says so",
+        summary="open, push onto the planned part, close, lift; held only if the gripper's reading, its width "
+        "and a wrist look agree",
     )
 )
