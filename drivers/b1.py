@@ -97,31 +97,44 @@ def _finite(what: str, **values: float) -> None:
 _MODES = frozenset(int(m) for m in B1Mode)
 
 
+def _largest(values: tuple[float, ...]) -> float:
+    """max(|v|) over a short tuple (NaN-free: the caller checked finiteness first)."""
+    return max(max(values), -min(values))
+
+
 def plausible_high_state(msg: HighState, bounds: B1Plausible) -> str | None:
-    """None if `msg` could come from a B1, else what is wrong with it (for the log)."""
+    """None if `msg` could come from a B1, else what is wrong with it (for the log).
+
+    Runs on every state frame (500 Hz): one plain sum for finiteness, then the first failing
+    bound, checked in the order the log names them."""
     if msg.mode not in _MODES:
         return f"unknown mode {msg.mode}"
     imu = msg.imu
-    floats = (*msg.position, *msg.velocity, msg.yaw_speed, msg.body_height, msg.progress, msg.foot_raise_height,
-              *imu.rpy, *imu.quaternion, *imu.gyroscope, *imu.accelerometer)  # fmt: skip
     # One sum: any NaN or inf makes it non-finite; float32 wire values cannot overflow it.
-    if not math.isfinite(math.fsum(floats)):
+    if not math.isfinite(sum(msg.position) + sum(msg.velocity) + msg.yaw_speed + msg.body_height + msg.progress
+                         + msg.foot_raise_height + sum(imu.rpy) + sum(imu.quaternion) + sum(imu.gyroscope)
+                         + sum(imu.accelerometer)):  # fmt: skip
         return "non-finite value"
-    checks = (
-        ("position", max(map(abs, msg.position)) <= bounds.position),
-        ("velocity", max(map(abs, msg.velocity)) <= bounds.velocity),
-        ("yaw_speed", abs(msg.yaw_speed) <= bounds.yaw_speed),
-        ("body_height", bounds.body_height[0] <= msg.body_height <= bounds.body_height[1]),
-        ("foot_raise_height", abs(msg.foot_raise_height) <= bounds.foot_raise_height),
-        ("rpy", max(map(abs, imu.rpy)) <= bounds.angle),
-        ("quaternion", max(map(abs, imu.quaternion)) <= bounds.quaternion),
-        ("gyroscope", max(map(abs, imu.gyroscope)) <= bounds.gyroscope),
-        ("accelerometer", max(map(abs, imu.accelerometer)) <= bounds.accelerometer),
-        ("soc", 0 <= msg.bms.soc <= 100),
-    )
-    for name, ok in checks:
-        if not ok:
-            return f"{name} out of range"
+    if _largest(msg.position) > bounds.position:
+        return "position out of range"
+    if _largest(msg.velocity) > bounds.velocity:
+        return "velocity out of range"
+    if abs(msg.yaw_speed) > bounds.yaw_speed:
+        return "yaw_speed out of range"
+    if not bounds.body_height[0] <= msg.body_height <= bounds.body_height[1]:
+        return "body_height out of range"
+    if abs(msg.foot_raise_height) > bounds.foot_raise_height:
+        return "foot_raise_height out of range"
+    if _largest(imu.rpy) > bounds.angle:
+        return "rpy out of range"
+    if _largest(imu.quaternion) > bounds.quaternion:
+        return "quaternion out of range"
+    if _largest(imu.gyroscope) > bounds.gyroscope:
+        return "gyroscope out of range"
+    if _largest(imu.accelerometer) > bounds.accelerometer:
+        return "accelerometer out of range"
+    if not 0 <= msg.bms.soc <= 100:
+        return "soc out of range"
     return None
 
 

@@ -77,6 +77,9 @@ class SimHarness:
         self.clock = SimClock()
         self.world = SimWorld(spec, robot)
         self._link00 = self.world.model.body(Z1_PREFIX + "link00").id
+        self._tcp_body = int(self.world.built.tcp_body)
+        # MjData's pose arrays as views, taken once (each attribute read builds a new array).
+        self._xmat, self._xpos = self.world.data.xmat, self.world.data.xpos
         self.ground_truth = GroundTruth(self.world)
         self.base_plant = MujocoBasePlant(self.world)
         self.arm_plant = MujocoArmPlant(self.world)
@@ -121,18 +124,21 @@ class SimHarness:
         the few products it needs in plain Python on MuJoCo's body poses (numpy's per-call
         overhead dominates 3x3 work), rather than 4x4 inverses or scipy.
         """
-        d, b = self.world.data, self.world.built
-        a = d.xmat[self._link00].tolist()  # row-major R_world_link00
-        t = d.xmat[b.tcp_body].tolist()  # row-major R_world_tcp
-        dp = (d.xpos[b.tcp_body] - d.xpos[self._link00]).tolist()
-
-        def r(i: int, j: int) -> float:  # (R_world_link00^T R_world_tcp)[i, j]
-            return a[i] * t[j] + a[3 + i] * t[3 + j] + a[6 + i] * t[6 + j]
-
-        roll = math.atan2(r(2, 1), r(2, 2))
-        pitch = -math.asin(max(-1.0, min(1.0, r(2, 0))))
-        yaw = math.atan2(r(1, 0), r(0, 0))
-        p = [a[i] * dp[0] + a[3 + i] * dp[1] + a[6 + i] * dp[2] for i in range(3)]
+        xmat, xpos, link, tcp = self._xmat, self._xpos, self._link00, self._tcp_body
+        a = xmat[link].tolist()  # row-major R_world_link00
+        t = xmat[tcp].tolist()  # row-major R_world_tcp
+        o, e = xpos[link].tolist(), xpos[tcp].tolist()
+        dx, dy, dz = e[0] - o[0], e[1] - o[1], e[2] - o[2]
+        # (R_world_link00^T R_world_tcp)[i, j] = a[i] t[j] + a[3 + i] t[3 + j] + a[6 + i] t[6 + j]
+        r00 = a[0] * t[0] + a[3] * t[3] + a[6] * t[6]
+        r10 = a[1] * t[0] + a[4] * t[3] + a[7] * t[6]
+        r20 = a[2] * t[0] + a[5] * t[3] + a[8] * t[6]
+        r21 = a[2] * t[1] + a[5] * t[4] + a[8] * t[7]
+        r22 = a[2] * t[2] + a[5] * t[5] + a[8] * t[8]
+        roll = math.atan2(r21, r22)
+        pitch = -math.asin(max(-1.0, min(1.0, r20)))
+        yaw = math.atan2(r10, r00)
+        p = [a[0] * dx + a[3] * dy + a[6] * dz, a[1] * dx + a[4] * dy + a[7] * dz, a[2] * dx + a[5] * dy + a[8] * dz]
         return (roll, pitch, yaw, p[0], p[1], p[2])
 
     # -- stepping --------------------------------------------------------------------------

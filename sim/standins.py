@@ -158,6 +158,7 @@ class B1HighLevelController(_Threaded):
         self._frame_counter = 0
         # A held command arrives as the same bytes every cycle: decode it once.
         self._decode = last_frame_memo(b1c.decode_high_cmd)
+        self._finite_command: b1c.HighCmd | None = None  # the last command found all finite
 
     @classmethod
     def over_udp(cls, listen: Address, plant: BasePlant | None = None, clock: Clock | None = None,
@@ -180,9 +181,12 @@ class B1HighLevelController(_Threaded):
                 continue
             if self.faults.ignore_commands:
                 continue
-            if not _b1_command_finite(cmd):
+            # A held command is the same frozen object every cycle (the decode is remembered):
+            # it was found finite when it first came.
+            if cmd is not self._finite_command and not _b1_command_finite(cmd):
                 self.commands_rejected += 1
                 continue
+            self._finite_command = cmd
             self.commands_received += 1
             self.last_command = cmd
             self._last_command_time = now
@@ -336,6 +340,7 @@ class Z1Controller(_Threaded):
         self._target: list[float] = q.tolist()
         self._target_dq: list[float] = [0.0] * 7
         self._decode = last_frame_memo(z1c.decode_send_cmd)  # a held command repeats its bytes
+        self._finite_command: z1c.SendCmd | None = None  # the last command found all finite
         self._nominal_pair = (z1c.motor_status(self.config.temperature_c, 0, 0),) * 2
         self._move_goal: NDArray[np.float64] | None = None
         self._move_speed = 0.0
@@ -392,9 +397,10 @@ class Z1Controller(_Threaded):
                 continue
             if self.faults.ignore_commands:
                 continue
-            if not _z1_command_finite(cmd):
+            if cmd is not self._finite_command and not _z1_command_finite(cmd):  # see the B1's
                 self.commands_rejected += 1
                 continue
+            self._finite_command = cmd
             self.commands_received += 1
             self.last_command = cmd
             self._last_command_time = now

@@ -153,6 +153,12 @@ class SimWorld:
             _as_slice(b.arm_dof),
             _as_slice(b.arm_actuators),
         )
+        self._base_act = _as_slice(b.base_actuators)
+        # The MjData arrays as numpy views, taken once: each attribute read of `self.data` builds
+        # a new array object (about a microsecond), and the step reads them every 2 ms. MjData
+        # never reallocates them (`reset` resets in place), so the views stay valid.
+        self._qpos, self._qvel, self._ctrl = self.data.qpos, self.data.qvel, self.data.ctrl
+        self._actuator_force, self._qfrc_gravcomp = self.data.actuator_force, self.data.qfrc_gravcomp
         self._index_geoms()
         self.reset()
 
@@ -231,13 +237,13 @@ class SimWorld:
             self._physics_step()
 
     def _physics_step(self) -> None:
-        b, m, d = self.built, self.model, self.data
-        yaw = d.qpos[b.base_qpos[2]]
+        ctrl = self._ctrl
+        yaw = float(self._qpos[self._base_yaw])
         c, s = math.cos(yaw), math.sin(yaw)
-        vx, vy, wz = self._base_cmd
-        d.ctrl[b.base_actuators] = (c * vx - s * vy, s * vx + c * vy, wz)
-        d.ctrl[b.arm_actuators] = self._arm_target
-        mujoco.mj_step(m, d)
+        vx, vy, wz = self._base_cmd.tolist()  # plain floats: the same IEEE products, no numpy scalars
+        ctrl[self._base_act] = (c * vx - s * vy, s * vx + c * vy, wz)
+        ctrl[self._arm_act] = self._arm_target
+        mujoco.mj_step(self.model, self.data)
         self.time += self.timestep
         self._move_people()
         self._scene_changes()
@@ -495,26 +501,25 @@ class SimWorld:
 
     # -- state -----------------------------------------------------------------------------
     def base_pose(self) -> tuple[float, float, float]:
-        x, y, yaw = self.data.qpos[self._base_q].tolist()
+        x, y, yaw = self._qpos[self._base_q].tolist()
         return x, y, math.atan2(math.sin(yaw), math.cos(yaw))
 
     def base_velocity(self) -> tuple[float, float, float]:
         """Body-frame (vx, vy, wz) achieved, m/s, m/s, rad/s."""
-        vxw, vyw, wz = self.data.qvel[self._base_v].tolist()
-        yaw = float(self.data.qpos[self._base_yaw])
+        vxw, vyw, wz = self._qvel[self._base_v].tolist()
+        yaw = float(self._qpos[self._base_yaw])
         c, s = math.cos(yaw), math.sin(yaw)
         return c * vxw + s * vyw, -s * vxw + c * vyw, wz
 
     def arm_q(self) -> NDArray[np.float64]:
-        return self.data.qpos[self._arm_q].copy()
+        return self._qpos[self._arm_q].copy()
 
     def arm_dq(self) -> NDArray[np.float64]:
-        return self.data.qvel[self._arm_v].copy()
+        return self._qvel[self._arm_v].copy()
 
     def arm_tau(self) -> NDArray[np.float64]:
         """Motor torques, N m (joints 1..6 then the gripper): servo force + gravity compensation."""
-        d = self.data
-        return d.actuator_force[self._arm_act] + d.qfrc_gravcomp[self._arm_v]
+        return self._actuator_force[self._arm_act] + self._qfrc_gravcomp[self._arm_v]
 
     def static_scene(self) -> StaticScene:
         """The world's fixed geometry as a model of its own (built on first use, then kept)."""

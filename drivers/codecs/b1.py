@@ -16,7 +16,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any, Callable
 
 from drivers.codecs import B1CodecError, all_finite, message_builder
-from drivers.codecs.crc import unitree_crc32, unitree_crc32_encrypted
+from drivers.codecs.crc import LastCrc, unitree_crc32_encrypted
 
 HEAD = b"\xfe\xef"
 LEVEL_HIGH = 0xEE
@@ -180,7 +180,7 @@ def _check_frame(frame: bytes, size: int, what: str, cover: int, crc_at: int) ->
     if frame[2] != LEVEL_HIGH:
         raise B1CodecError(f"{what}: levelFlag {frame[2]:#04x}, expected {LEVEL_HIGH:#04x} (high level)")
     stored = int.from_bytes(frame[crc_at : crc_at + 4], "little")
-    plain = unitree_crc32(bytes(frame[:cover]))
+    plain = _CRCS[size](bytes(frame[:cover]))
     if stored == plain:
         return False
     if stored == unitree_crc32_encrypted(plain):
@@ -195,8 +195,13 @@ def _pack(s: struct.Struct, values: list[object], what: str) -> bytes:
         raise B1CodecError(f"{what}: cannot encode: {exc}") from exc
 
 
+# One remembered CRC per frame type, shared by encode and decode: in lock-step the stand-in's
+# HighState is checked by the driver right after it was encoded (same bytes, same CRC).
+_CRCS = {HIGH_CMD_SIZE: LastCrc(), HIGH_STATE_SIZE: LastCrc()}
+
+
 def _finish(buf: bytes, cover: int, crc_at: int, encrypted: bool) -> bytes:
-    crc = unitree_crc32(buf[:cover])
+    crc = _CRCS[len(buf)](buf[:cover])
     if encrypted:
         crc = unitree_crc32_encrypted(crc)
     return buf[:crc_at] + crc.to_bytes(4, "little") + buf[crc_at + 4 :]

@@ -51,6 +51,30 @@ def unitree_crc32(data: bytes) -> int:
     return _bitrev32(reflected)
 
 
+class LastCrc:
+    """`unitree_crc32` that remembers its last input and answer; one per frame type.
+
+    In lock-step simulation the stand-in computes a frame's CRC to send it and the driver
+    computes it again over the same bytes a few microseconds later to check it: comparing two
+    1 kB byte strings is a `memcmp` (tens of ns), the CRC several microseconds. Sound because
+    the CRC is a pure function of the bytes; only `bytes` are remembered (a bytearray could
+    change after the call), and the slot is swapped as one tuple, so concurrent callers at
+    worst miss it. Over UDP the two sides live in different processes and it simply misses.
+    """
+
+    def __init__(self) -> None:
+        self._slot: tuple[bytes, int] = (b"", unitree_crc32(b""))
+
+    def __call__(self, data: bytes) -> int:
+        last, crc = self._slot
+        if data == last:
+            return crc
+        crc = unitree_crc32(data)
+        if type(data) is bytes:
+            self._slot = (data, crc)
+        return crc
+
+
 def unitree_crc32_reference(data: bytes) -> int:
     """The textbook bitwise-table form of `unitree_crc32` (slow; the tests compare both)."""
     n = len(data) // 4

@@ -14,9 +14,10 @@ from drivers_lockstep import LockStep, RecordingTransport
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from drivers.b1 import B1Base
+from drivers.b1 import B1Base, B1Plausible, plausible_high_state
 from drivers.clock import SimClock
 from drivers.codecs import B1CodecError, Z1CodecError, b1, last_frame_memo, message_builder, z1
+from drivers.codecs.crc import LastCrc, unitree_crc32
 from drivers.messages import FaultKind
 from drivers.transport import memory_pair
 from drivers.z1 import Z1Arm, clip_float
@@ -294,3 +295,79 @@ def test_memory_close_wakes_a_waiting_receiver() -> None:
     b.close()
     thread.join(timeout=10.0)
     assert got == [None] and not thread.is_alive()
+
+
+# ------------------------------------------------------------------ remembered CRC
+
+
+@settings(max_examples=80, deadline=None)
+@given(first=st.binary(max_size=1200), second=st.binary(max_size=1200))
+def test_a_remembered_crc_equals_a_fresh_one_for_any_bytes(first: bytes, second: bytes) -> None:
+    crc = LastCrc()
+    for data in (first, first, second, first, bytes(bytearray(second))):
+        assert crc(data) == unitree_crc32(data)
+    assert crc(bytearray(first)) == unitree_crc32(first)  # a bytearray is answered, not remembered
+
+
+def test_a_high_state_checked_after_its_encode_still_rejects_a_flipped_bit() -> None:
+    frame = b1.encode_high_state(b1.HighState(body_height=0.58, reserve=7))
+    assert b1.decode_high_state(frame).reserve == 7  # its CRC was remembered by the encode
+    bad = bytearray(frame)
+    bad[600] ^= 0x10
+    with pytest.raises(B1CodecError):
+        b1.decode_high_state(bytes(bad))
+    assert b1.decode_high_state(frame).body_height == pytest.approx(0.58)
+
+
+# ------------------------------------------------------------------ plausibility, per cycle
+
+_bounds = B1Plausible()
+wide = st.floats(-400.0, 400.0, allow_nan=False, width=32)
+oddities = st.sampled_from([math.nan, math.inf, -math.inf, 0.0, 5.0, -5.0001, 3.2, -3.2001, 1.5, 1.5001])
+value = st.one_of(wide, oddities)
+
+
+def _spec_problem(msg: b1.HighState) -> str | None:
+    """The plausibility rule as specified: first the mode, then finiteness of every float,
+    then each bound in this order."""
+    imu = msg.imu
+    floats = (*msg.position, *msg.velocity, msg.yaw_speed, msg.body_height, msg.progress, msg.foot_raise_height,
+              *imu.rpy, *imu.quaternion, *imu.gyroscope, *imu.accelerometer)  # fmt: skip
+    if msg.mode not in {int(m) for m in b1.B1Mode}:
+        return f"unknown mode {msg.mode}"
+    if not all(math.isfinite(v) for v in floats):
+        return "non-finite value"
+    peak = lambda vs: max(abs(v) for v in vs)  # noqa: E731
+    for name, ok in (
+        ("position", peak(msg.position) <= _bounds.position),
+        ("velocity", peak(msg.velocity) <= _bounds.velocity),
+        ("yaw_speed", abs(msg.yaw_speed) <= _bounds.yaw_speed),
+        ("body_height", _bounds.body_height[0] <= msg.body_height <= _bounds.body_height[1]),
+        ("foot_raise_height", abs(msg.foot_raise_height) <= _bounds.foot_raise_height),
+        ("rpy", peak(imu.rpy) <= _bounds.angle),
+        ("quaternion", peak(imu.quaternion) <= _bounds.quaternion),
+        ("gyroscope", peak(imu.gyroscope) <= _bounds.gyroscope),
+        ("accelerometer", peak(imu.accelerometer) <= _bounds.accelerometer),
+        ("soc", 0 <= msg.bms.soc <= 100),
+    ):
+        if not ok:
+            return f"{name} out of range"
+    return None
+
+
+@st.composite
+def high_states(draw: st.DrawFn) -> b1.HighState:
+    three = st.tuples(value, value, value)
+    imu = b1.ImuState(quaternion=draw(st.tuples(value, value, value, value)), gyroscope=draw(three),
+                      accelerometer=draw(three), rpy=draw(three))  # fmt: skip
+    return b1.HighState(imu=imu, bms=b1.BmsState(soc=draw(st.sampled_from([0, 80, 100, 101, 250]))),
+                        mode=draw(st.sampled_from([0, 2, 3, 9, 11])), position=draw(three), velocity=draw(three),
+                        yaw_speed=draw(value), body_height=draw(st.one_of(value, st.just(0.58))),
+                        foot_raise_height=draw(value), progress=draw(value))  # fmt: skip
+
+
+@settings(max_examples=300, deadline=None)
+@given(msg=high_states())
+@example(msg=b1.HighState(body_height=0.58, bms=b1.BmsState(soc=80)))  # a plausible one, every run
+def test_plausibility_names_the_first_broken_rule_as_specified(msg: b1.HighState) -> None:
+    assert plausible_high_state(msg, _bounds) == _spec_problem(msg)
