@@ -119,6 +119,16 @@ class VoxelStore:
         found = self._sorted_keys[at] == keys
         return self._sorted_rows[at], found
 
+    def known_first(self, keys: NDArray[np.int64]) -> tuple[NDArray[np.int64], int]:
+        """An order of `keys` for `add`: those already mapped first, by their row (so the
+        update's gathers and scatters walk the arrays forward), then the new ones in their
+        given order; and how many are mapped. `add` takes keys in any order and gives the same
+        map; in this one it reads the mapped keys' observations as views instead of copies."""
+        rows, found = self.lookup(keys)
+        known = np.nonzero(found)[0]
+        known = known[np.argsort(rows[known], kind="stable")]
+        return np.concatenate([known, np.nonzero(~found)[0]]), len(known)
+
     def _index_insert(self, keys: NDArray[np.int64], rows: NDArray[np.int64]) -> None:
         order = np.argsort(keys)
         keys, rows = keys[order], rows[order]
@@ -172,18 +182,25 @@ class VoxelStore:
         what the map shows follows the latest views: a person's features fade from the floor
         they stood on); evidence + 1 (capped).
         New voxels: appended; past `max_voxels` the least recently seen are evicted first.
+        `features` may be overwritten. Keys in the order `known_first` gives are read faster.
         """
         rows, found = self.lookup(keys)
-        old = rows[found]
+        n_known = int(np.count_nonzero(found))
+        # Mapped keys first (`known_first`): their observations are slices (views), not copies.
+        known: "slice | NDArray[np.bool_]" = found
+        new: "slice | NDArray[np.bool_]" = ~found
+        if found[:n_known].all():
+            known, new = slice(0, n_known), slice(n_known, len(keys))
+        old = rows[known]
         if len(old):
             w = self.weight[old]
-            w_new = weight[found]
+            w_new = weight[known]
             a = np.maximum(w_new / (w + w_new), self.min_update)[:, None]
-            self.pos[old] += (positions[found].astype(np.float32) - self.pos[old]) * a
-            # f_old * (1 - a) + f_new * a, in place on the two gathered copies.
+            self.pos[old] += (positions[known].astype(np.float32) - self.pos[old]) * a
+            # f_old * (1 - a) + f_new * a, in place on the gathered copy and the observations.
             f = self.feat[old].astype(np.float32, copy=False)
             f *= 1.0 - a
-            f_new = features[found]
+            f_new = features[known]
             f_new *= a
             f += f_new
             self.feat[old] = _unit_rows(f)
@@ -192,7 +209,6 @@ class VoxelStore:
             self.last_seen[old] = stamp
             self.changed[old] = self.version + 1
 
-        new = ~found
         new_keys = keys[new]
         if len(new_keys) == 0:
             self.version += 1
@@ -347,17 +363,21 @@ class ProjectionBackend:
         n_px = np.bincount(inverse, minlength=m).astype(np.float64)
         pos = np.stack([np.bincount(inverse, weights=pw[:, k], minlength=m) for k in range(3)], axis=1)
         pos /= n_px[:, None]
+        # The store's preferred order (mapped voxels first, by row): the voxels' features are
+        # then made in that order and the update reads them in place. Same map in any order.
+        order, _ = self.store.known_first(ukeys)
+        rank = np.empty(m, np.int64)
+        rank[order] = np.arange(m)
+        ukeys, n_px, pos = ukeys[order], n_px[order], pos[order]
 
         # Per-voxel mean teacher feature without materialising per-pixel features: count
         # (voxel, patch) pairs, then one sparse (voxels x patches) @ (patches x D) product.
         patches = teacher.patch_index(rows, cols)
         n_patches = teacher.grid_shape[0] * teacher.grid_shape[1]
         pairs, counts = np.unique(inverse * n_patches + patches, return_counts=True)
+        voxel = rank[pairs // n_patches]
         weights = scipy.sparse.csr_matrix(
-            (
-                counts.astype(np.float32) / n_px[pairs // n_patches].astype(np.float32),
-                (pairs // n_patches, pairs % n_patches),
-            ),
+            (counts.astype(np.float32) / n_px[voxel].astype(np.float32), (voxel, pairs % n_patches)),
             shape=(m, n_patches),
         )
         feats = np.asarray(weights @ teacher.flat(), dtype=np.float32)

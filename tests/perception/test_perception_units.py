@@ -228,6 +228,34 @@ def test_store_index_stays_consistent_under_adds_and_removals(ops):
         assert found.all() and np.array_equal(rows, np.arange(store.n))
 
 
+def _store_state(store: VoxelStore) -> list[bytes]:
+    n = store.n
+    return [np.ascontiguousarray(getattr(store, a)[:n]).tobytes() for a in store._arrays()]  # noqa: SLF001
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.lists(st.lists(st.integers(0, 40), min_size=1, max_size=30, unique=True), min_size=1, max_size=6),
+    st.integers(0, 2**32 - 1),
+)
+def test_store_gives_the_same_map_in_known_first_order_as_in_any_order(frames, seed):
+    rng = np.random.default_rng(seed)
+    given_order = VoxelStore(dim=5, max_voxels=30, feature_dtype="float32", min_update=0.2)
+    preferred = VoxelStore(dim=5, max_voxels=30, feature_dtype="float32", min_update=0.2)
+    for t, ids in enumerate(frames):
+        keys = np.array(ids, np.int64)
+        n = len(keys)
+        pos, feat = rng.normal(size=(n, 3)), rng.normal(size=(n, 5)).astype(np.float32)
+        weight = rng.integers(1, 40, n).astype(np.float64)
+        given_order.add(keys, pos, feat.copy(), weight, 0.03, float(t))
+        order, n_known = preferred.known_first(keys)
+        assert sorted(order.tolist()) == list(range(n))
+        _, found = preferred.lookup(keys[order])
+        assert found[:n_known].all() and not found[n_known:].any()
+        preferred.add(keys[order], pos[order], feat[order], weight[order], 0.03, float(t))
+        assert _store_state(preferred) == _store_state(given_order)  # bit for bit, rows included
+
+
 def test_store_is_bounded_and_evicts_the_least_recently_seen():
     store = VoxelStore(dim=2, max_voxels=1000, feature_dtype="float32")
     for t in range(5):
