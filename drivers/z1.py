@@ -14,6 +14,7 @@ import math
 import operator
 import struct
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,6 +22,13 @@ from numpy.typing import NDArray
 from drivers.clock import Clock
 from drivers.codecs import CodecError, last_frame_memo, message_builder
 from drivers.codecs.z1 import (
+    RECV_ACC,
+    RECV_CARTESIAN,
+    RECV_MOTORS,
+    RECV_POS,
+    RECV_STATE,
+    RECV_T,
+    RECV_W,
     ArmFSM,
     Connection,
     JointCmd,
@@ -33,6 +41,8 @@ from drivers.codecs.z1 import (
     TrajType,
     decode_recv_state,
     encode_send_cmd,
+    motor_pair,
+    unpack_recv_state,
 )
 from drivers.control_loop import DriverCore
 from drivers.messages import FaultKind, JointTrajectory, LimitError, ModeError, Z1State
@@ -148,16 +158,18 @@ def state_from_recv(msg: RecvState, stamp: float) -> Z1State:
     """The driver-level view of a RecvState frame."""
     joints = msg.joints
     arrays = _motor_arrays_cached(tuple(m for j in joints for m in j.motors))
-    return _z1_state(msg, [j.pos for j in joints], [j.w for j in joints], [j.t for j in joints], arrays, stamp)
+    return _z1_state(msg.state, [j.pos for j in joints], [j.w for j in joints], [j.t for j in joints],
+                     msg.cartesian, arrays, stamp)  # fmt: skip
 
 
-def _z1_state(msg: RecvState, pos: list[float], w: list[float], t: list[float],
-              motor_arrays: tuple[NDArray[np.int64], ...], stamp: float) -> Z1State:  # fmt: skip
-    """`Z1State` from the joints' values already read out of `msg` (7 each, gripper last)."""
+def _z1_state(state: int, pos: "Sequence[float]", w: "Sequence[float]", t: "Sequence[float]",
+              cartesian: "Sequence[float]", motor_arrays: tuple[NDArray[np.int64], ...], stamp: float) -> Z1State:  # fmt: skip
+    """`Z1State` from a frame's values: FSM state, the joints' position, velocity and torque
+    (7 each, gripper last), the cartesian state and the motor arrays."""
     q, dq, tau = np.array(pos), np.array(w), np.array(t)
     temperatures, errors, connection = motor_arrays
-    return _build_z1_state(stamp, int(msg.state), q[:6], dq[:6], tau[:6], float(pos[6]), float(w[6]),
-                           float(t[6]), temperatures, errors, connection, tuple(msg.cartesian))  # fmt: skip
+    return _build_z1_state(stamp, int(state), q[:6], dq[:6], tau[:6], float(pos[6]), float(w[6]),
+                           float(t[6]), temperatures, errors, connection, tuple(cartesian))  # fmt: skip
 
 
 class Z1Arm(DriverCore):
@@ -183,7 +195,7 @@ class Z1Arm(DriverCore):
         ranges = [*zip(cfg.lower, cfg.upper), cfg.gripper_range]
         self._plausible_lo = [lo - margin for lo, _ in ranges]
         self._plausible_hi = [hi + margin for _, hi in ranges]
-        self._decode = last_frame_memo(decode_recv_state)
+        self._decode = last_frame_memo(decode_recv_state)  # for `raw_state`, on demand
         self._state: Z1State | None = None
         self._fsm: ArmFSM | None = None  # the reported FSM state, as ArmFSM (INVALID if unknown)
         self._measured7: list[float] | None = None  # the reported q, joints then gripper
@@ -191,7 +203,7 @@ class Z1Arm(DriverCore):
         self._motor_info: tuple[tuple[NDArray[np.int64], ...], bool] | None = None  # ... as arrays, and suspect?
         self._stream_cmd: tuple[bytes, SendCmd] | None = None  # the last streamed frame, by its values
         self._encoded: tuple[SendCmd | None, bytes] = (None, b"")  # the last frame sent, encoded
-        self._raw_state: RecvState | None = None
+        self._raw_frame: bytes | None = None  # the latest accepted state frame (`raw_state` decodes it)
         self._state_time: float | None = None
         self._watch_from: float | None = None
         self._requested_fsm: ArmFSM | None = None
@@ -221,7 +233,10 @@ class Z1Arm(DriverCore):
 
     @property
     def raw_state(self) -> RecvState | None:
-        return self._raw_state
+        """The latest accepted RecvState exactly as decoded (every wire field). Decoded when
+        asked: the cycle reads the frame's values without building the message."""
+        frame = self._raw_frame
+        return None if frame is None else self._decode(frame)
 
     def state_age(self) -> float:
         return math.inf if self._state_time is None else self.clock.now() - self._state_time
@@ -432,46 +447,49 @@ class Z1Arm(DriverCore):
     def _read_states(self, now: float) -> None:
         while (frame := self.transport.receive(0.0)) is not None:
             try:
-                msg = self._decode(frame)
+                v = unpack_recv_state(frame)
             except CodecError:
                 self.stats.frames_rejected += 1
                 continue
-            joints = msg.joints
-            pos, w, t = [j.pos for j in joints], [j.w for j in joints], [j.t for j in joints]
-            if not self._plausible(msg, pos, w, t):
+            state, cartesian = v[RECV_STATE], v[RECV_CARTESIAN]
+            pos, w, t = v[RECV_POS], v[RECV_W], v[RECV_T]
+            if not self._plausible(state, pos, w, t, v[RECV_ACC], cartesian):  # type: ignore[arg-type]
                 self.stats.frames_rejected += 1
                 continue
             self.stats.states_received += 1
-            self._raw_state = msg
-            self._state = _z1_state(msg, pos, w, t, self._motor_arrays(msg), now)
-            self._fsm = _FSM_BY_VALUE.get(msg.state, ArmFSM.INVALID)
-            self._measured7 = pos
-            if self._requested_fsm is not None and msg.state == self._requested_fsm:
+            self._raw_frame = bytes(frame)
+            pairs = tuple(map(motor_pair, v[RECV_MOTORS]))  # type: ignore[arg-type]
+            self._state = _z1_state(state, pos, w, t, cartesian, self._motor_arrays(pairs), now)  # type: ignore[arg-type]
+            self._fsm = _FSM_BY_VALUE.get(state, ArmFSM.INVALID)  # type: ignore[arg-type]
+            self._measured7 = list(pos)  # type: ignore[arg-type]
+            if self._requested_fsm is not None and state == self._requested_fsm:
                 self._fsm_request_time = None  # confirmed: the FSM watchdog is done with it
             self._state_time = now
-            if msg.state in (ArmFSM.MOVEJ, ArmFSM.MOVEL, ArmFSM.MOVEC):
+            if state in (ArmFSM.MOVEJ, ArmFSM.MOVEL, ArmFSM.MOVEC):
                 self._move_seen = True
 
-    def _plausible(self, msg: RecvState, pos: list[float], w: list[float], t: list[float]) -> bool:
+    def _plausible(self, state: int, pos: "Sequence[float]", w: "Sequence[float]", t: "Sequence[float]",
+                   acc: "Sequence[float]", cartesian: "Sequence[float]") -> bool:  # fmt: skip
         """Sanity filter standing in for the checksum the Z1 protocol lacks: a frame with an unknown
         FSM state, non-finite values or positions far outside the joint ranges is corrupt.
-        `pos`, `w`, `t`: the joints' values read out of `msg`. Plain Python on purpose: it runs
-        every cycle on 7 joints, where numpy's overhead dominates."""
-        if msg.state not in _FSM_BY_VALUE:
+        The frame's values: FSM state, the joints' position, velocity, torque and acceleration
+        (7 each) and the cartesian state. Plain Python on purpose: it runs every cycle on 7
+        joints, where numpy's overhead dominates."""
+        if state not in _FSM_BY_VALUE:
             return False
         # A NaN or inf in any term makes the sum one; float32 wire values cannot overflow it.
-        if not math.isfinite(sum(pos) + sum(w) + sum(t) + sum([j.acc for j in msg.joints])):
+        if not math.isfinite(sum(pos) + sum(w) + sum(t) + sum(acc)):
             return False
         if max(map(abs, w)) >= 100.0 or max(map(abs, t)) >= 1000.0:
             return False
         if not all(map(operator.le, self._plausible_lo, pos)) or not all(map(operator.le, pos, self._plausible_hi)):
             return False
-        return all(map(math.isfinite, msg.cartesian))
+        return all(map(math.isfinite, cartesian))
 
-    def _motor_arrays(self, msg: RecvState) -> tuple[NDArray[np.int64], ...]:
-        """The motor statuses as (7, 2) arrays, and whether any needs `_check_motors`, reused
-        while a frame repeats the last one's statuses (the codec shares equal ones)."""
-        pairs = tuple([j.motors for j in msg.joints])
+    def _motor_arrays(self, pairs: tuple[tuple[MotorStatus, ...], ...]) -> tuple[NDArray[np.int64], ...]:
+        """The motor statuses (7 joints' pairs) as (7, 2) arrays, and whether any needs
+        `_check_motors`, reused while a frame repeats the last one's statuses (the codec shares
+        equal ones)."""
         if pairs != self._motor_pairs or self._motor_info is None:
             limit = self.config.max_temperature_c
             suspect = any(m.error or m.connection_bits & 0xC0 or m.temperature > limit for pair in pairs for m in pair)
@@ -487,8 +505,8 @@ class Z1Arm(DriverCore):
             self.stats.state_timeouts += 1 if self._fault is None else 0
             age = "never received" if self._state_time is None else f"{(now - self._state_time) * 1000:.0f} ms old"
             self._raise_fault(FaultKind.STATE_TIMEOUT, f"Z1 state {age} (limit {cfg.state_timeout_s * 1000:.0f} ms)")
-        s, raw = self._state, self._raw_state
-        if s is not None and raw is not None and self._state_time == now:
+        s = self._state
+        if s is not None and self._raw_frame is not None and self._state_time == now:
             if self._suspect_any or (self._motor_info is not None and self._motor_info[1]):
                 self._check_motors(s)
         if (

@@ -42,7 +42,7 @@ NOMINAL_BODY_HEIGHT_M = 0.58
 _LEG_MOTORS = (b1c.MotorState(temperature=30),) * 20  # leg joints are not simulated by the stand-in
 _build_imu = message_builder(b1c.ImuState)
 _build_high_state = message_builder(b1c.HighState)
-_ZERO4, _ZERO12, _NO_REMOTE = (0.0,) * 4, (0.0,) * 12, bytes(40)
+_ZERO4, _ZERO7, _ZERO12, _NO_REMOTE = (0.0,) * 4, (0.0,) * 7, (0.0,) * 12, bytes(40)
 
 
 class _Threaded(abc.ABC):
@@ -463,21 +463,33 @@ class Z1Controller(_Threaded):
         dq = [d / dt for d in step[:6]] if dt > 0 else [0.0] * 6
         self.plant.command_joints(np.array(q_cmd[:6]), np.array(dq), q_cmd[6])
 
-    def state_message(self) -> z1c.RecvState:
-        """The RecvState this controller would report now."""
+    def _state_fields(self) -> tuple[int, list[float], list[float], list[float], list[tuple[z1c.MotorStatus, ...]],
+                                     tuple[float, ...]]:  # fmt: skip
+        """(FSM state, torques, velocities, positions, motor-state pairs, cartesian) reported now."""
         q_arr = self.plant.joint_positions()
         q, dq, tau = q_arr.tolist(), self.plant.joint_velocities().tolist(), self.plant.joint_torques().tolist()
         f = self.faults
-        build, healthy = _build_joint_state, self._nominal_pair
+        healthy = self._nominal_pair
         if f.temperature or f.motor_error or f.connection:
             nominal = healthy[1]
             pairs = [(z1c.motor_status(f.temperature.get(i, self.config.temperature_c), f.motor_error.get(i, 0),
                                        (f.connection.get(i, 0) & 0x3) << 6), nominal) for i in range(7)]  # fmt: skip
         else:
             pairs = [healthy] * 7
-        joints = [build(tau[i], dq[i], 0.0, q[i], pairs[i]) for i in range(7)]
         cart = tuple(self.config.q_to_posture(q_arr[:6])) if self.config.q_to_posture else (0.0,) * 6
-        return _build_recv_state(int(self.fsm), tuple(joints), cart)
+        return int(self.fsm), tau, dq, q, pairs, cart
+
+    def state_message(self) -> z1c.RecvState:
+        """The RecvState this controller would report now."""
+        fsm, tau, dq, q, pairs, cart = self._state_fields()
+        build = _build_joint_state
+        joints = [build(tau[i], dq[i], 0.0, q[i], pairs[i]) for i in range(7)]
+        return _build_recv_state(fsm, tuple(joints), cart)
+
+    def _state_frame(self) -> bytes:
+        """`encode_recv_state(self.state_message())`, packed straight from the values (every cycle)."""
+        fsm, tau, dq, q, pairs, cart = self._state_fields()
+        return z1c.encode_recv_fields(fsm, tau, dq, _ZERO7, q, pairs, cart)
 
     def _send_state(self) -> None:
         if self.faults.silent:
@@ -488,5 +500,5 @@ class Z1Controller(_Threaded):
             frame = self._frozen_frame
         else:
             self._frozen_frame = None
-            frame = z1c.encode_recv_state(self.state_message())
+            frame = self._state_frame()
         self.transport.send(frame)

@@ -154,6 +154,7 @@ class SimWorld:
             _as_slice(b.arm_actuators),
         )
         self._base_act = _as_slice(b.base_actuators)
+        self._grip_q, self._grip_v = int(b.arm_qpos[6]), int(b.arm_dof[6])
         # The MjData arrays as numpy views, taken once: each attribute read of `self.data` builds
         # a new array object (about a microsecond), and the step reads them every 2 ms. MjData
         # never reallocates them (`reset` resets in place), so the views stay valid.
@@ -381,8 +382,7 @@ class SimWorld:
         return out
 
     def _update_grasp(self) -> None:
-        b, d = self.built, self.data
-        q_grip = float(d.qpos[b.arm_qpos[6]])
+        q_grip = float(self._qpos[self._grip_q])
         target = float(self._arm_target[6])
         if self.grasp is not None:
             self._keep_or_lose_pinch(q_grip, target)
@@ -391,7 +391,7 @@ class SimWorld:
             if target < self._grasp_q - RELEASE_MARGIN:
                 self._end_slip()
             return
-        squeezing = target - q_grip >= CLOSING_MARGIN and abs(float(d.qvel[b.arm_dof[6]])) <= STALL_SPEED
+        squeezing = target - q_grip >= CLOSING_MARGIN and abs(float(self._qvel[self._grip_v])) <= STALL_SPEED
         pinches = self.pinches() if squeezing else {}
         # A pinch must hold, squeezed, for SQUEEZE_STEPS in a row: a brush in passing is no grasp.
         self._squeeze = {i: self._squeeze.get(i, 0) + 1 for i in pinches}

@@ -15,7 +15,7 @@ import enum
 import functools
 import struct
 from dataclasses import dataclass
-from typing import Literal, Union
+from typing import Literal, Sequence, Union
 
 from drivers.codecs import Z1CodecError, all_finite, message_builder
 
@@ -31,7 +31,7 @@ _TRAJ = struct.Struct("<i6d6ddddi")
 _RECV = struct.Struct("<2si" + "4fbBBbBB" * 7 + "6d")
 assert _SEND_HDR.size + UNION_SIZE == SEND_CMD_SIZE and _RECV.size == RECV_STATE_SIZE
 assert _JOINT_CMDS.size == UNION_SIZE and _TRAJ.size <= UNION_SIZE
-# RecvState with each joint's two motor states as one 6-byte field (`_motor_pair`, `_motor_pair_bytes`).
+# RecvState with each joint's two motor states as one 6-byte field (`motor_pair`, `_motor_pair_bytes`).
 _RECV_KEYED = struct.Struct("<2si" + "4f6s" * 7 + "6d")
 _MOTOR_PAIR = struct.Struct("<bBBbBB")
 assert _RECV_KEYED.size == RECV_STATE_SIZE
@@ -296,14 +296,34 @@ def _motor_pair_bytes(motors: tuple[MotorStatus, ...]) -> bytes:
 
 def encode_recv_state(state: RecvState) -> bytes:
     """RecvState -> 208-byte frame."""
-    if len(state.joints) != 7 or len(state.cartesian) != 6:
+    joints = state.joints
+    if len(joints) != 7 or len(state.cartesian) != 6:
         raise Z1CodecError(
             f"RecvState: need 7 joints and 6 cartesian values, got {len(state.joints)}, {len(state.cartesian)}"
         )
-    values: list[object] = [HEAD, int(state.state)]
-    for j in state.joints:
-        values += (j.t, j.w, j.acc, j.pos, _motor_pair_bytes(j.motors))
-    values += state.cartesian
+    return encode_recv_fields(state.state, [j.t for j in joints], [j.w for j in joints], [j.acc for j in joints],
+                              [j.pos for j in joints], [j.motors for j in joints], state.cartesian)  # fmt: skip
+
+
+def encode_recv_fields(
+    state: int,
+    t: Sequence[float],
+    w: Sequence[float],
+    acc: Sequence[float],
+    pos: Sequence[float],
+    motors: Sequence[tuple[MotorStatus, ...]],
+    cartesian: Sequence[float],
+) -> bytes:
+    """The frame of `RecvState(state, joints, cartesian)` from the joints' values, 7 of each
+    (torque N m, velocity rad/s, acceleration rad/s^2, position rad, the two motor states):
+    what a controller sends every 2 ms, without building the seven `JointState`s first."""
+    if not (len(t) == len(w) == len(acc) == len(pos) == len(motors) == 7) or len(cartesian) != 6:
+        raise Z1CodecError("RecvState: need 7 values of each joint field and 6 cartesian values")
+    pair = _motor_pair_bytes
+    values: list[object] = [HEAD, int(state)]
+    for i in range(7):
+        values += (t[i], w[i], acc[i], pos[i], pair(motors[i]))
+    values += cartesian
     return _pack(_RECV_KEYED, values, "RecvState")
 
 
@@ -317,7 +337,7 @@ def motor_status(temperature: int, error: int, connection_bits: int) -> MotorSta
 _MOTOR_PAIRS: dict[bytes, tuple[MotorStatus, MotorStatus]] = {}
 
 
-def _motor_pair(raw: bytes) -> tuple[MotorStatus, MotorStatus]:
+def motor_pair(raw: bytes) -> tuple[MotorStatus, MotorStatus]:
     """The two `MotorStatus` of one joint from its 6 wire bytes, shared like `motor_status`."""
     pair = _MOTOR_PAIRS.get(raw)
     if pair is None:
@@ -328,11 +348,24 @@ def _motor_pair(raw: bytes) -> tuple[MotorStatus, MotorStatus]:
     return pair
 
 
+RECV_T, RECV_W, RECV_ACC, RECV_POS, RECV_MOTORS = (slice(k, 37, 5) for k in range(2, 7))
+"""Where each joint field lies in `unpack_recv_state`'s tuple (7 values each, gripper last)."""
+RECV_STATE, RECV_CARTESIAN = 1, slice(37, 43)
+
+
+def unpack_recv_state(frame: bytes) -> tuple[object, ...]:
+    """208-byte frame -> its fields as one flat tuple, without building messages (a driver
+    reads one every 2 ms): index `RECV_STATE` the FSM state, slices `RECV_T`, `RECV_W`,
+    `RECV_ACC`, `RECV_POS` the joints' torque, velocity, acceleration and position, `RECV_MOTORS`
+    each joint's two motor states as 6 raw bytes (`motor_pair`), `RECV_CARTESIAN` the six
+    cartesian values. Raises Z1CodecError as `decode_recv_state` does."""
+    return _RECV_KEYED.unpack(_check(frame, RECV_STATE_SIZE, "RecvState"))
+
+
 def decode_recv_state(frame: bytes) -> RecvState:
     """208-byte frame -> RecvState; raises Z1CodecError on wrong length or head."""
-    frame = _check(frame, RECV_STATE_SIZE, "RecvState")
-    v = _RECV_KEYED.unpack(frame)
-    build, pair = _build_joint_state, _motor_pair
+    v = unpack_recv_state(frame)
+    build, pair = _build_joint_state, motor_pair
     joints = (
         build(v[2], v[3], v[4], v[5], pair(v[6])), build(v[7], v[8], v[9], v[10], pair(v[11])),
         build(v[12], v[13], v[14], v[15], pair(v[16])), build(v[17], v[18], v[19], v[20], pair(v[21])),

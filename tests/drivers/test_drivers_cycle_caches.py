@@ -371,3 +371,55 @@ def high_states(draw: st.DrawFn) -> b1.HighState:
 @example(msg=b1.HighState(body_height=0.58, bms=b1.BmsState(soc=80)))  # a plausible one, every run
 def test_plausibility_names_the_first_broken_rule_as_specified(msg: b1.HighState) -> None:
     assert plausible_high_state(msg, _bounds) == _spec_problem(msg)
+
+
+# ------------------------------------------------------------------ Z1 state frames from values
+
+seven = st.lists(st.floats(-50.0, 50.0, allow_nan=False, width=32), min_size=7, max_size=7)
+statuses = st.builds(z1.MotorStatus, st.integers(-128, 127), st.integers(0, 255), st.integers(0, 255))
+
+
+@st.composite
+def recv_states(draw: st.DrawFn) -> z1.RecvState:
+    t, w, acc, pos = draw(seven), draw(seven), draw(seven), draw(seven)
+    pairs = [(draw(statuses), draw(statuses)) for _ in range(7)]
+    joints = tuple(z1.JointState(t[i], w[i], acc[i], pos[i], pairs[i]) for i in range(7))
+    cart = tuple(draw(st.lists(st.floats(-4.0, 4.0, allow_nan=False), min_size=6, max_size=6)))
+    return z1.RecvState(draw(st.sampled_from(list(z1.ArmFSM))), joints, cart)
+
+
+@settings(max_examples=80, deadline=None)
+@given(msg=recv_states())
+def test_a_recv_state_packed_from_its_values_is_the_encoded_message_and_unpacks_to_them(msg: z1.RecvState) -> None:
+    j = msg.joints
+    frame = z1.encode_recv_fields(msg.state, [x.t for x in j], [x.w for x in j], [x.acc for x in j],
+                                  [x.pos for x in j], [x.motors for x in j], msg.cartesian)  # fmt: skip
+    assert frame == z1.encode_recv_state(msg)
+    v = z1.unpack_recv_state(frame)
+    back = z1.decode_recv_state(frame)
+    assert v[z1.RECV_STATE] == back.state == msg.state
+    assert v[z1.RECV_POS] == tuple(x.pos for x in back.joints)
+    assert v[z1.RECV_T] == tuple(x.t for x in back.joints) and v[z1.RECV_W] == tuple(x.w for x in back.joints)
+    assert v[z1.RECV_ACC] == tuple(x.acc for x in back.joints) and v[z1.RECV_CARTESIAN] == back.cartesian
+    assert tuple(map(z1.motor_pair, v[z1.RECV_MOTORS])) == tuple(x.motors for x in back.joints)
+
+
+def test_recv_fields_refuse_a_joint_too_few() -> None:
+    with pytest.raises(Z1CodecError):
+        z1.encode_recv_fields(2, [0.0] * 6, [0.0] * 7, [0.0] * 7, [0.0] * 7, [(z1.MotorStatus(),) * 2] * 7, (0.0,) * 6)
+
+
+def test_the_z1_stand_in_sends_its_state_message_and_the_driver_keeps_it_raw() -> None:
+    rig = z1_rig(SimClock())
+    rig.driver.joint_ctrl()
+    rig.run_for(0.1)
+    rig.controller.faults.temperature[2] = 55  # a non-nominal motor pair too
+    rig.tick()
+    controller_end = rig.controller.transport
+    sent: list[bytes] = []
+    real_send = controller_end.send
+    controller_end.send = lambda frame: (sent.append(frame), real_send(frame))  # type: ignore[method-assign]
+    rig.tick()
+    assert sent[-1] == z1.encode_recv_state(rig.controller.state_message())  # nothing moved since
+    assert rig.driver.raw_state == z1.decode_recv_state(sent[-1])
+    assert rig.driver.state is not None and rig.driver.state.temperatures[2, 0] == 55
