@@ -47,7 +47,10 @@ def grid_layers(pm: PointMap, config: GridConfig) -> GridLayers:
     """Bin the point map into cells (bounds snap to multiples of the resolution, so cells keep
     their place as the map grows)."""
     res = config.resolution
-    pm = _near_points(pm, config.max_point_size)
+    near = _near_rows(pm, config.max_point_size)  # rows of the points the grid uses (None: all)
+    full = pm
+    if near is not None:
+        pm = PointMap(pm.points[near], pm.features[:0], pm.resolution[near], pm.version, pm.stamp, pm.unit_features)
     if len(pm) == 0:
         empty = np.zeros((1, 1), bool)
         return GridLayers(0.0, 0.0, res, empty, empty.copy(), np.zeros((1, 1, pm.dim), np.float32), pm.stamp)
@@ -75,22 +78,19 @@ def grid_layers(pm: PointMap, config: GridConfig) -> GridLayers:
     ground_cells = np.flatnonzero(n_low)
     ground_sums = np.zeros((len(ground_cells), pm.dim), np.float32)
     for start in range(0, len(pm), _CHUNK):
-        block = np.asarray(pm.features[start : start + _CHUNK], dtype=np.float32)
-        if not pm.unit_features:
-            block = block / np.maximum(np.sqrt(np.einsum("ij,ij->i", block, block)), 1e-12)[:, None]
+        block, col = _feature_block(full, near, start, min(start + _CHUNK, len(pm)))
         cells, row = np.unique(cell[start : start + _CHUNK], return_inverse=True)
-        S = scipy.sparse.csr_matrix(
-            (np.ones(len(row), np.float32), (row, np.arange(len(row)))), shape=(len(cells), len(row))
-        )
+        S = scipy.sparse.csr_matrix((np.ones(len(row), np.float32), (row, col)), shape=(len(cells), len(block)))
         sums[cells] += S @ block
         on_floor = np.flatnonzero(low[start : start + _CHUNK])
         if len(on_floor):
             g_cells, g_row = np.unique(cell[start : start + _CHUNK][on_floor], return_inverse=True)
             G = scipy.sparse.csr_matrix(
-                (np.ones(len(g_row), np.float32), (g_row, np.arange(len(g_row)))), shape=(len(g_cells), len(g_row))
+                (np.ones(len(g_row), np.float32), (g_row, col[on_floor])), shape=(len(g_cells), len(block))
             )
-            ground_sums[np.searchsorted(ground_cells, g_cells)] += G @ block[on_floor]
-    features = sums / np.maximum(n_all, 1)[:, None].astype(np.float32)
+            ground_sums[np.searchsorted(ground_cells, g_cells)] += G @ block
+    features = sums  # the means in place: a large map's grid is tens of MB
+    features /= np.maximum(n_all, 1)[:, None].astype(np.float32)
     ground_features = ground_sums / n_low[ground_cells][:, None].astype(np.float32)
     return GridLayers(
         float(lo[0]),
@@ -105,14 +105,36 @@ def grid_layers(pm: PointMap, config: GridConfig) -> GridLayers:
     )
 
 
-def _near_points(pm: PointMap, max_size: float) -> PointMap:
-    """The points of voxels no coarser than `max_size` m: the projection's far level (depth
-    beyond its mapping range, noisy and sparse) is for locating things, not for the floor plan."""
+def _near_rows(pm: PointMap, max_size: float) -> NDArray[np.int64] | None:
+    """The rows of voxels no coarser than `max_size` m (None: every row): the projection's far
+    level (depth beyond its mapping range, noisy and sparse) is for locating things, not for
+    the floor plan."""
     coarse = np.asarray(pm.resolution) > max_size
     if not coarse.any():
-        return pm
-    keep = np.flatnonzero(~coarse)
-    return PointMap(pm.points[keep], pm.features[keep], pm.resolution[keep], pm.version, pm.stamp, pm.unit_features)
+        return None
+    return np.flatnonzero(~coarse)
+
+
+def _feature_block(
+    pm: PointMap, near: NDArray[np.int64] | None, start: int, end: int
+) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
+    """Unit features for the grid's points [start, end) (indices among the `near` rows) as
+    (block, col): point k's feature is block[col[k - start]], col increasing.
+
+    Unit float32 features are read in place: the block is the map's own rows from the first of
+    these points to the last (the coarse rows between them are simply never referenced), so a
+    large map's features are not copied (a sparse product then reads the same values in the
+    same order: the sums are bit for bit those of a gathered copy). Otherwise they are gathered
+    and normalised."""
+    rows = np.arange(start, end) if near is None else near[start:end]
+    features = pm.features
+    if pm.unit_features and features.dtype == np.float32:
+        first = int(rows[0])
+        return features[first : int(rows[-1]) + 1], rows - first
+    block = np.asarray(features[rows], dtype=np.float32)
+    if not pm.unit_features:
+        block = block / np.maximum(np.sqrt(np.einsum("ij,ij->i", block, block)), 1e-12)[:, None]
+    return block, np.arange(len(rows))
 
 
 def inflate(mask: NDArray[np.bool_], radius: float, resolution: float) -> NDArray[np.bool_]:

@@ -398,3 +398,27 @@ def test_incremental_relevance_is_the_fresh_computation_within_1e_5(text_encoder
     svc.reset()
     svc.integrate(head[5])
     check(["mug"])
+
+
+@pytest.mark.parametrize("unit", [True, False])
+def test_the_grid_of_a_map_with_a_far_level_is_the_grid_of_its_near_points(unit):
+    """Far (coarse) points interleaved with near ones change nothing in the grid, bit for bit,
+    whether the features are read in place (unit float32) or gathered and normalised."""
+    from perception.config import GridConfig
+    from perception.grid import grid_layers
+    from perception.pointmap import PointMap
+
+    rng = np.random.default_rng(3)
+    n = 70_000  # more than one block of points
+    points = np.column_stack([rng.uniform(0, 6, n), rng.uniform(0, 5, n), rng.uniform(-0.1, 1.5, n)]).astype(np.float32)
+    features = rng.normal(size=(n, 8)).astype(np.float32)
+    if unit:
+        features /= np.linalg.norm(features, axis=1, keepdims=True)
+    cfg = GridConfig()
+    resolution = np.where(rng.random(n) < 0.1, 0.05, 0.03).astype(np.float32)
+    assert (resolution > cfg.max_point_size).any() and (resolution <= cfg.max_point_size).any()
+    near = resolution <= cfg.max_point_size
+    mixed = grid_layers(PointMap(points, features, resolution, 1, 0.0, unit), cfg)
+    alone = grid_layers(PointMap(points[near], features[near], resolution[near], 1, 0.0, unit), cfg)
+    for name in ("occupancy", "known", "features", "ground_cells", "ground_features"):
+        assert np.array_equal(getattr(mixed, name), getattr(alone, name)), name
