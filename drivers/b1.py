@@ -10,15 +10,39 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 from drivers.clock import Clock
 from drivers.codecs import CodecError, last_frame_memo, message_builder
-from drivers.codecs.b1 import B1Mode, GaitType, HighCmd, HighState, SpeedLevel, decode_high_state, encode_high_cmd
+from drivers.codecs.b1 import (
+    HEAD_ACCELEROMETER,
+    HEAD_GYROSCOPE,
+    HEAD_QUATERNION,
+    HEAD_RPY,
+    TAIL_BODY_HEIGHT,
+    TAIL_FOOT_FORCE,
+    TAIL_FOOT_RAISE_HEIGHT,
+    TAIL_GAIT_TYPE,
+    TAIL_MODE,
+    TAIL_POSITION,
+    TAIL_PROGRESS,
+    TAIL_VELOCITY,
+    TAIL_YAW_SPEED,
+    B1Mode,
+    GaitType,
+    HighCmd,
+    HighState,
+    SpeedLevel,
+    decode_high_state,
+    encode_high_cmd,
+    unpack_high_state,
+)
 from drivers.control_loop import DriverCore
 from drivers.messages import B1State, FaultKind, LimitError, ModeError, VelocityCommand
 from drivers.transport import Transport
 
 Range = tuple[float, float]
+F = tuple[float, ...]
 
 HIGH_LEVEL_ADDRESS = ("192.168.123.220", 8082)
 """Where the B1's high-level controller listens (UDP)."""
@@ -103,37 +127,43 @@ def _largest(values: tuple[float, ...]) -> float:
 
 
 def plausible_high_state(msg: HighState, bounds: B1Plausible) -> str | None:
-    """None if `msg` could come from a B1, else what is wrong with it (for the log).
-
-    Runs on every state frame (500 Hz): one plain sum for finiteness, then the first failing
-    bound, checked in the order the log names them."""
-    if msg.mode not in _MODES:
-        return f"unknown mode {msg.mode}"
+    """None if `msg` could come from a B1, else what is wrong with it (for the log)."""
     imu = msg.imu
+    return _implausible(msg.mode, msg.position, msg.velocity, msg.yaw_speed, msg.body_height, msg.progress,
+                        msg.foot_raise_height, imu.rpy, imu.quaternion, imu.gyroscope, imu.accelerometer,
+                        msg.bms.soc, bounds)  # fmt: skip
+
+
+def _implausible(mode: int, position: F, velocity: F, yaw_speed: float, body_height: float, progress: float,
+                 foot_raise_height: float, rpy: F, quaternion: F, gyroscope: F, accelerometer: F, soc: int,
+                 bounds: B1Plausible) -> str | None:  # fmt: skip
+    """`plausible_high_state` on a frame's values. Runs on every state frame (500 Hz): one plain
+    sum for finiteness, then the first failing bound, in the order the log names them."""
+    if mode not in _MODES:
+        return f"unknown mode {mode}"
     # One sum: any NaN or inf makes it non-finite; float32 wire values cannot overflow it.
-    if not math.isfinite(sum(msg.position) + sum(msg.velocity) + msg.yaw_speed + msg.body_height + msg.progress
-                         + msg.foot_raise_height + sum(imu.rpy) + sum(imu.quaternion) + sum(imu.gyroscope)
-                         + sum(imu.accelerometer)):  # fmt: skip
+    if not math.isfinite(sum(position) + sum(velocity) + yaw_speed + body_height + progress + foot_raise_height
+                         + sum(rpy) + sum(quaternion) + sum(gyroscope) + sum(accelerometer)):  # fmt: skip
         return "non-finite value"
-    if _largest(msg.position) > bounds.position:
+    if _largest(position) > bounds.position:
         return "position out of range"
-    if _largest(msg.velocity) > bounds.velocity:
+    if _largest(velocity) > bounds.velocity:
         return "velocity out of range"
-    if abs(msg.yaw_speed) > bounds.yaw_speed:
+    if abs(yaw_speed) > bounds.yaw_speed:
         return "yaw_speed out of range"
-    if not bounds.body_height[0] <= msg.body_height <= bounds.body_height[1]:
+    if not bounds.body_height[0] <= body_height <= bounds.body_height[1]:
         return "body_height out of range"
-    if abs(msg.foot_raise_height) > bounds.foot_raise_height:
+    if abs(foot_raise_height) > bounds.foot_raise_height:
         return "foot_raise_height out of range"
-    if _largest(imu.rpy) > bounds.angle:
+    if _largest(rpy) > bounds.angle:
         return "rpy out of range"
-    if _largest(imu.quaternion) > bounds.quaternion:
+    if _largest(quaternion) > bounds.quaternion:
         return "quaternion out of range"
-    if _largest(imu.gyroscope) > bounds.gyroscope:
+    if _largest(gyroscope) > bounds.gyroscope:
         return "gyroscope out of range"
-    if _largest(imu.accelerometer) > bounds.accelerometer:
+    if _largest(accelerometer) > bounds.accelerometer:
         return "accelerometer out of range"
-    if not 0 <= msg.bms.soc <= 100:
+    if not 0 <= soc <= 100:
         return "soc out of range"
     return None
 
@@ -152,6 +182,16 @@ def state_from_high_state(msg: HighState, stamp: float) -> B1State:
     )  # fmt: skip
 
 
+def _state_from_values(head: tuple[Any, ...], tail: tuple[Any, ...], soc: int, stamp: float) -> B1State:
+    """`state_from_high_state` on `unpack_high_state`'s values (the wire's floats and ints)."""
+    position, velocity, rpy = tail[TAIL_POSITION], tail[TAIL_VELOCITY], head[HEAD_RPY]
+    return _build_b1_state(
+        stamp, tail[TAIL_MODE], position[0], position[1], rpy[2], velocity[0], velocity[1], tail[TAIL_YAW_SPEED],
+        tail[TAIL_BODY_HEIGHT], soc, rpy, head[HEAD_QUATERNION], head[HEAD_GYROSCOPE], head[HEAD_ACCELEROMETER],
+        tail[TAIL_FOOT_FORCE], tail[TAIL_GAIT_TYPE], tail[TAIL_PROGRESS],
+    )  # fmt: skip
+
+
 class B1Base(DriverCore):
     """The B1 base. Construct with a transport (UDP to 192.168.123.220:8082 on the robot), a clock
     and a `B1Config`; call `step()` in lock-step or `start()` for the 500 Hz thread.
@@ -167,7 +207,7 @@ class B1Base(DriverCore):
         self._velocity_stamp: float | None = None
         self._velocity_stale = False
         self._state: B1State | None = None
-        self._raw_state: HighState | None = None
+        self._raw_frame: bytes | None = None  # the latest state frame with new content (`raw_state`)
         self._state_time: float | None = None
         self._last_frame: bytes | None = None  # the last accepted state frame, to spot repeats
         self._content_time: float | None = None  # when its content first arrived
@@ -175,7 +215,7 @@ class B1Base(DriverCore):
         self.last_rejection: str | None = None  # why the latest implausible frame was refused
         self._first_step_time: float | None = None
         self.last_command: HighCmd | None = None
-        self._decode = last_frame_memo(decode_high_state)  # a robot standing still repeats its state
+        self._decode = last_frame_memo(decode_high_state)  # for `raw_state`, on demand
         self._encoded: tuple[HighCmd | None, bytes] = (None, b"")  # the last command sent, encoded
 
     # ------------------------------------------------------------------ commands
@@ -271,8 +311,10 @@ class B1Base(DriverCore):
 
     @property
     def raw_state(self) -> HighState | None:
-        """The latest HighState exactly as decoded (every wire field)."""
-        return self._raw_state
+        """The latest HighState exactly as decoded (every wire field). Decoded when asked: the
+        cycle reads the frame's values without building the message."""
+        frame = self._raw_frame
+        return None if frame is None else self._decode(frame)
 
     def state_age(self) -> float:
         """Seconds since the latest valid state frame (inf before the first)."""
@@ -295,11 +337,14 @@ class B1Base(DriverCore):
     def _read_states(self, now: float) -> None:
         while (frame := self.transport.receive(0.0)) is not None:
             try:
-                msg = self._decode(frame)
+                head, tail, soc = unpack_high_state(frame)
             except CodecError:
                 self.stats.frames_rejected += 1
                 continue
-            problem = plausible_high_state(msg, self.config.plausible)
+            problem = _implausible(tail[TAIL_MODE], tail[TAIL_POSITION], tail[TAIL_VELOCITY], tail[TAIL_YAW_SPEED],
+                                   tail[TAIL_BODY_HEIGHT], tail[TAIL_PROGRESS], tail[TAIL_FOOT_RAISE_HEIGHT],
+                                   head[HEAD_RPY], head[HEAD_QUATERNION], head[HEAD_GYROSCOPE],
+                                   head[HEAD_ACCELEROMETER], soc, self.config.plausible)  # fmt: skip
             if problem is not None:
                 # Counts as missing: the state watchdog keeps running from the last good frame.
                 self.stats.frames_rejected += 1
@@ -309,8 +354,8 @@ class B1Base(DriverCore):
             self._repeat_time = now
             if frame != self._last_frame:
                 self._last_frame, self._content_time = frame, now
-                self._raw_state = msg
-                self._state = state_from_high_state(msg, now)
+                self._raw_frame = bytes(frame)
+                self._state = _state_from_values(head, tail, soc, now)
             # A repeat is no news: the state ages from when its content first arrived.
             self._state_time = self._content_time
 

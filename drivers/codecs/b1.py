@@ -325,6 +325,29 @@ def _decode_bms(raw: bytes) -> BmsState:
     return BmsState(b[0], b[1], b[2], b[3], b[4], b[5], b[6:14], b[14:22], b[22:52])
 
 
+# Where `unpack_high_state`'s values lie: in the head tuple (IMU) ...
+HEAD_QUATERNION, HEAD_GYROSCOPE, HEAD_ACCELEROMETER, HEAD_RPY = (
+    slice(8, 12),
+    slice(12, 15),
+    slice(15, 18),
+    slice(18, 21),
+)
+# ... and in the tail tuple (everything after the battery block).
+TAIL_FOOT_FORCE, TAIL_MODE, TAIL_PROGRESS, TAIL_GAIT_TYPE, TAIL_FOOT_RAISE_HEIGHT = slice(0, 4), 8, 9, 10, 11
+TAIL_POSITION, TAIL_BODY_HEIGHT, TAIL_VELOCITY, TAIL_YAW_SPEED = slice(12, 15), 15, slice(16, 19), 19
+_SOC_AT = _MOTORS_END + 3  # BmsState.soc: the battery block's fourth byte
+
+
+def unpack_high_state(frame: bytes) -> tuple[tuple[Any, ...], tuple[Any, ...], int]:
+    """1139-byte frame -> (head, tail, soc) without building messages (a driver reads one every
+    2 ms): head holds the IMU (`HEAD_QUATERNION`, `HEAD_GYROSCOPE`, `HEAD_ACCELEROMETER`,
+    `HEAD_RPY`), tail the rest after the battery block (`TAIL_MODE`, `TAIL_POSITION`, ...), soc
+    the battery's %. The leg motors and the rest of the battery block are left packed
+    (`decode_high_state` reads every field). Raises B1CodecError as `decode_high_state` does."""
+    _check_frame(frame, HIGH_STATE_SIZE, "HighState", _STATE_CRC_COVER, _STATE_CRC_AT)
+    return _STATE_HEAD.unpack_from(frame), _STATE_TAIL.unpack_from(frame, _BMS_END), frame[_SOC_AT]
+
+
 def decode_high_state(frame: bytes) -> HighState:
     """1139-byte frame -> HighState; raises B1CodecError on wrong length, head, level or CRC."""
     encrypted = _check_frame(frame, HIGH_STATE_SIZE, "HighState", _STATE_CRC_COVER, _STATE_CRC_AT)

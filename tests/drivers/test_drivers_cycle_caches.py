@@ -4,6 +4,7 @@ and the drivers still send one frame per cycle that follows every new command.""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import struct
 import threading
@@ -14,7 +15,7 @@ from drivers_lockstep import LockStep, RecordingTransport
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from drivers.b1 import B1Base, B1Plausible, plausible_high_state
+from drivers.b1 import B1Base, B1Plausible, plausible_high_state, state_from_high_state
 from drivers.clock import SimClock
 from drivers.codecs import B1CodecError, Z1CodecError, b1, last_frame_memo, message_builder, z1
 from drivers.codecs.crc import LastCrc, unitree_crc32
@@ -423,3 +424,25 @@ def test_the_z1_stand_in_sends_its_state_message_and_the_driver_keeps_it_raw() -
     assert sent[-1] == z1.encode_recv_state(rig.controller.state_message())  # nothing moved since
     assert rig.driver.raw_state == z1.decode_recv_state(sent[-1])
     assert rig.driver.state is not None and rig.driver.state.temperatures[2, 0] == 55
+
+
+@settings(max_examples=150, deadline=None)
+@given(msg=high_states(), counter=st.integers(0, 2**32 - 1))
+@example(msg=b1.HighState(body_height=0.58, bms=b1.BmsState(soc=80)), counter=1)
+def test_the_b1_driver_reads_a_state_frame_as_its_decoded_message_says(msg: b1.HighState, counter: int) -> None:
+    """The driver reads the frame's values without decoding the message: what it keeps, and
+    why it refuses a frame, are what the decoded message gives."""
+    frame = b1.encode_high_state(dataclasses.replace(msg, reserve=counter))
+    decoded = b1.decode_high_state(frame)
+    driver_end, robot_end = memory_pair()
+    clock = SimClock()
+    base = B1Base(driver_end, clock)
+    clock.advance(0.002)
+    robot_end.send(frame)
+    base.step()
+    problem = plausible_high_state(decoded, base.config.plausible)
+    if problem is None:
+        assert base.state == state_from_high_state(decoded, clock.now())
+        assert base.raw_state == decoded and base.stats.frames_rejected == 0
+    else:
+        assert base.state is None and base.raw_state is None and base.last_rejection == problem
