@@ -121,11 +121,6 @@ def _finite(what: str, **values: float) -> None:
 _MODES = frozenset(int(m) for m in B1Mode)
 
 
-def _largest(values: tuple[float, ...]) -> float:
-    """max(|v|) over a short tuple (NaN-free: the caller checked finiteness first)."""
-    return max(max(values), -min(values))
-
-
 def plausible_high_state(msg: HighState, bounds: B1Plausible) -> str | None:
     """None if `msg` could come from a B1, else what is wrong with it (for the log)."""
     imu = msg.imu
@@ -145,9 +140,12 @@ def _implausible(mode: int, position: F, velocity: F, yaw_speed: float, body_hei
     if not math.isfinite(sum(position) + sum(velocity) + yaw_speed + body_height + progress + foot_raise_height
                          + sum(rpy) + sum(quaternion) + sum(gyroscope) + sum(accelerometer)):  # fmt: skip
         return "non-finite value"
-    if _largest(position) > bounds.position:
+    # max(|v|) > bound as max(v) > bound or -min(v) > bound: NaN-free here, and no call per tuple.
+    lim = bounds.position
+    if max(position) > lim or -min(position) > lim:
         return "position out of range"
-    if _largest(velocity) > bounds.velocity:
+    lim = bounds.velocity
+    if max(velocity) > lim or -min(velocity) > lim:
         return "velocity out of range"
     if abs(yaw_speed) > bounds.yaw_speed:
         return "yaw_speed out of range"
@@ -155,13 +153,17 @@ def _implausible(mode: int, position: F, velocity: F, yaw_speed: float, body_hei
         return "body_height out of range"
     if abs(foot_raise_height) > bounds.foot_raise_height:
         return "foot_raise_height out of range"
-    if _largest(rpy) > bounds.angle:
+    lim = bounds.angle
+    if max(rpy) > lim or -min(rpy) > lim:
         return "rpy out of range"
-    if _largest(quaternion) > bounds.quaternion:
+    lim = bounds.quaternion
+    if max(quaternion) > lim or -min(quaternion) > lim:
         return "quaternion out of range"
-    if _largest(gyroscope) > bounds.gyroscope:
+    lim = bounds.gyroscope
+    if max(gyroscope) > lim or -min(gyroscope) > lim:
         return "gyroscope out of range"
-    if _largest(accelerometer) > bounds.accelerometer:
+    lim = bounds.accelerometer
+    if max(accelerometer) > lim or -min(accelerometer) > lim:
         return "accelerometer out of range"
     if not 0 <= soc <= 100:
         return "soc out of range"

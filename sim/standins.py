@@ -241,6 +241,25 @@ class B1HighLevelController(_Threaded):
             (vx, vy, 0.0), wz, _ZERO4, _ZERO12, _ZERO12, _NO_REMOTE, self._frame_counter, 0, (0, 0), (0, 0), 0, self.config.encrypted_crc,
         )  # fmt: skip
 
+    def _state_frame(self) -> bytes:
+        """`encode_high_state(self.state_message())`, packed straight from the values (every
+        cycle): the same fields in the wire's order (`b1c.pack_high_state`)."""
+        x, y, yaw = self.plant.pose()
+        vx, vy, wz = self.plant.velocity()
+        mode = self.mode
+        height = (
+            0.2 if mode in (b1c.B1Mode.STAND_DOWN, b1c.B1Mode.DAMPING) else NOMINAL_BODY_HEIGHT_M + self._body_height
+        )
+        half = yaw / 2.0
+        cmd = self.last_command
+        gait = cmd.gait_type if cmd is not None and mode == b1c.B1Mode.WALK else 0
+        f = self._foot_force
+        head = [b1c.HEAD, b1c.LEVEL_HIGH, 0, 0, 0, 0, 0, 0, math.cos(half), 0.0, 0.0, math.sin(half), 0.0, 0.0, wz,
+                0.0, 0.0, 9.81, 0.0, 0.0, yaw, 30]  # fmt: skip
+        tail = [*f, *f, int(mode), 0.0, gait, 0.0, x, y, 0.0, height, vx, vy, 0.0, wz, *_ZERO4, *_ZERO12, *_ZERO12,
+                _NO_REMOTE, self._frame_counter, 0]  # fmt: skip
+        return b1c.pack_high_state(head, _LEG_MOTORS, self._bms, tail, self.config.encrypted_crc)
+
     def _send_state(self) -> None:
         if self.faults.silent:
             return
@@ -251,7 +270,7 @@ class B1HighLevelController(_Threaded):
         else:
             self._frozen_frame = None
             self._frame_counter = (self._frame_counter + 1) & 0xFFFFFFFF
-            frame = b1c.encode_high_state(self.state_message())
+            frame = self._state_frame()
         self.transport.send(frame)
 
 

@@ -13,7 +13,7 @@ import enum
 import functools
 import struct
 from dataclasses import dataclass, field, fields
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 from drivers.codecs import B1CodecError, all_finite, message_builder
 from drivers.codecs.crc import LastCrc, unitree_crc32_encrypted
@@ -188,7 +188,7 @@ def _check_frame(frame: bytes, size: int, what: str, cover: int, crc_at: int) ->
     raise B1CodecError(f"{what}: CRC mismatch (frame {stored:#010x}, computed {plain:#010x})")
 
 
-def _pack(s: struct.Struct, values: list[object], what: str) -> bytes:
+def _pack(s: struct.Struct, values: Sequence[object], what: str) -> bytes:
     try:
         return s.pack(*values)
     except (struct.error, OverflowError, TypeError) as exc:
@@ -296,15 +296,34 @@ def encode_high_state(state: HighState) -> bytes:
     if len(state.wireless_remote) != 40:
         raise B1CodecError(f"HighState.wireless_remote: need 40 bytes, got {len(state.wireless_remote)}")
     imu = state.imu
-    head = _pack(_STATE_HEAD, [HEAD, LEVEL_HIGH, state.frame_reserve, *state.sn, *state.version, state.band_width,
-                               *imu.quaternion, *imu.gyroscope, *imu.accelerometer, *imu.rpy, imu.temperature],
-                 "HighState")  # fmt: skip
-    tail = _pack(_STATE_TAIL, [*state.foot_force, *state.foot_force_est, int(state.mode), state.progress,
-                               int(state.gait_type), state.foot_raise_height, *state.position, state.body_height,
-                               *state.velocity, state.yaw_speed, *state.range_obstacle, *state.foot_position_2_body,
-                               *state.foot_speed_2_body, state.wireless_remote, state.reserve, 0], "HighState")  # fmt: skip
-    body = b"".join((head, _packed_motors(state.motor_state), _packed_bms(state.bms), tail))
-    return _finish(body, _STATE_CRC_COVER, _STATE_CRC_AT, state.encrypted_crc)
+    head = [HEAD, LEVEL_HIGH, state.frame_reserve, *state.sn, *state.version, state.band_width, *imu.quaternion,
+            *imu.gyroscope, *imu.accelerometer, *imu.rpy, imu.temperature]  # fmt: skip
+    tail = [*state.foot_force, *state.foot_force_est, int(state.mode), state.progress, int(state.gait_type),
+            state.foot_raise_height, *state.position, state.body_height, *state.velocity, state.yaw_speed,
+            *state.range_obstacle, *state.foot_position_2_body, *state.foot_speed_2_body, state.wireless_remote,
+            state.reserve, 0]  # fmt: skip
+    return pack_high_state(head, state.motor_state, state.bms, tail, state.encrypted_crc)
+
+
+def pack_high_state(
+    head: Sequence[Any], motors: tuple[MotorState, ...], bms: BmsState, tail: Sequence[Any], encrypted: bool
+) -> bytes:
+    """The inverse of `unpack_high_state`: the frame from the head and tail values in its layout
+    (head from the ``FE EF`` head to the IMU's temperature, tail from the foot forces to the
+    CRC slot, whose value is ignored), the 20 leg motors and the battery; the CRC computed
+    (the encrypted form if `encrypted`). For a sender that has the values at hand (the
+    simulator's stand-in, every 2 ms): no messages to build and read back."""
+    if len(motors) != 20:
+        raise B1CodecError(f"HighState.motor_state: need 20 motors, got {len(motors)}")
+    if len(tail) != _TAIL_VALUES:
+        raise B1CodecError(f"HighState: need {_TAIL_VALUES} tail values, got {len(tail)}")
+    remote = tail[TAIL_WIRELESS_REMOTE]
+    if not isinstance(remote, bytes) or len(remote) != 40:  # struct would pad or cut it silently
+        raise B1CodecError(f"HighState.wireless_remote: need 40 bytes, got {remote!r}")
+    packed_head = _pack(_STATE_HEAD, head, "HighState")
+    packed_tail = _pack(_STATE_TAIL, tail, "HighState")
+    body = b"".join((packed_head, _packed_motors(motors), _packed_bms(bms), packed_tail))
+    return _finish(body, _STATE_CRC_COVER, _STATE_CRC_AT, encrypted)
 
 
 @functools.lru_cache(maxsize=8)
@@ -335,6 +354,8 @@ HEAD_QUATERNION, HEAD_GYROSCOPE, HEAD_ACCELEROMETER, HEAD_RPY = (
 # ... and in the tail tuple (everything after the battery block).
 TAIL_FOOT_FORCE, TAIL_MODE, TAIL_PROGRESS, TAIL_GAIT_TYPE, TAIL_FOOT_RAISE_HEIGHT = slice(0, 4), 8, 9, 10, 11
 TAIL_POSITION, TAIL_BODY_HEIGHT, TAIL_VELOCITY, TAIL_YAW_SPEED = slice(12, 15), 15, slice(16, 19), 19
+TAIL_WIRELESS_REMOTE = 48
+_TAIL_VALUES = len(_STATE_TAIL.unpack(bytes(_STATE_TAIL.size)))  # 51, the CRC slot last
 _SOC_AT = _MOTORS_END + 3  # BmsState.soc: the battery block's fourth byte
 
 

@@ -446,3 +446,40 @@ def test_the_b1_driver_reads_a_state_frame_as_its_decoded_message_says(msg: b1.H
         assert base.raw_state == decoded and base.stats.frames_rejected == 0
     else:
         assert base.state is None and base.raw_state is None and base.last_rejection == problem
+
+
+@settings(max_examples=80, deadline=None)
+@given(msg=high_states(), encrypted=st.booleans())
+def test_a_high_state_packed_from_its_unpacked_values_is_the_same_frame(msg: b1.HighState, encrypted: bool) -> None:
+    frame = b1.encode_high_state(dataclasses.replace(msg, encrypted_crc=encrypted))
+    head, tail, soc = b1.unpack_high_state(frame)
+    assert soc == msg.bms.soc
+    assert b1.pack_high_state(head, msg.motor_state, msg.bms, tail, encrypted) == frame
+
+
+def test_pack_high_state_refuses_a_short_remote_and_a_missing_value() -> None:
+    head, tail, _ = b1.unpack_high_state(b1.encode_high_state(b1.HighState()))
+    short = list(tail)
+    short[b1.TAIL_WIRELESS_REMOTE] = bytes(39)
+    with pytest.raises(B1CodecError):
+        b1.pack_high_state(head, b1.HighState().motor_state, b1.BmsState(), short, False)
+    with pytest.raises(B1CodecError):
+        b1.pack_high_state(head, b1.HighState().motor_state, b1.BmsState(), tail[:-1], False)
+
+
+@pytest.mark.parametrize("mode", ["walk", "stand_down", "force_stand"])
+def test_the_b1_stand_in_sends_its_state_message(mode: str) -> None:
+    rig = b1_rig(SimClock())
+    if mode == "walk":
+        rig.driver.set_velocity(0.4, 0.1, 0.3)
+    elif mode == "stand_down":
+        rig.driver.stand_down()
+    else:
+        rig.driver.set_body_pose(0.05, 0.1, 0.0, 0.2)
+    rig.run_for(0.3)
+    controller_end = rig.controller.transport
+    sent: list[bytes] = []
+    real_send = controller_end.send
+    controller_end.send = lambda frame: (sent.append(frame), real_send(frame))  # type: ignore[method-assign]
+    rig.controller.step()  # the plant does not move between this frame and the message below
+    assert sent[-1] == b1.encode_high_state(rig.controller.state_message())
