@@ -166,9 +166,9 @@ def _z1_state(state: int, pos: "Sequence[float]", w: "Sequence[float]", t: "Sequ
               cartesian: "Sequence[float]", motor_arrays: tuple[NDArray[np.int64], ...], stamp: float) -> Z1State:  # fmt: skip
     """`Z1State` from a frame's values: FSM state, the joints' position, velocity and torque
     (7 each, gripper last), the cartesian state and the motor arrays."""
-    q, dq, tau = np.array(pos), np.array(w), np.array(t)
+    values = np.array([*pos, *w, *t])  # one array, three views: q, dq, tau of the six joints
     temperatures, errors, connection = motor_arrays
-    return _build_z1_state(stamp, int(state), q[:6], dq[:6], tau[:6], float(pos[6]), float(w[6]),
+    return _build_z1_state(stamp, int(state), values[0:6], values[7:13], values[14:20], float(pos[6]), float(w[6]),
                            float(t[6]), temperatures, errors, connection, tuple(cartesian))  # fmt: skip
 
 
