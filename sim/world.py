@@ -135,7 +135,7 @@ class SimWorld:
         self.model = self.built.model
         self.data = mujoco.MjData(self.model)
         self.timestep = float(self.model.opt.timestep)
-        self._base_cmd = np.zeros(3)
+        self._base_cmd = (0.0, 0.0, 0.0)  # plain floats: set and read every 2 ms cycle
         self._arm_target = np.zeros(7)
         self._slipping: str | None = None
         jnt = self.model.dof_jntid[self.built.arm_dof]
@@ -196,7 +196,7 @@ class SimWorld:
         d.qpos[b.arm_qpos] = rest
         self._arm_target = rest.copy()
         d.ctrl[b.arm_actuators] = rest
-        self._base_cmd[:] = 0
+        self._base_cmd = (0.0, 0.0, 0.0)
         m.eq_active0[:] = 0
         d.eq_active[:] = 0
         m.jnt_range[self._gripper_joint] = self._arm_range[6]
@@ -223,7 +223,7 @@ class SimWorld:
     # -- commands (used by the plants) -----------------------------------------------------
     def command_base(self, vx: float, vy: float, wz: float) -> None:
         """Body-frame velocity target, m/s, m/s, rad/s."""
-        self._base_cmd[:] = (vx, vy, wz)
+        self._base_cmd = (float(vx), float(vy), float(wz))
 
     def command_arm(self, q: NDArray[np.float64]) -> None:
         """Position targets: joints 1..6 then the gripper, rad (clipped to the joint ranges)."""
@@ -241,7 +241,7 @@ class SimWorld:
         ctrl = self._ctrl
         yaw = float(self._qpos[self._base_yaw])
         c, s = math.cos(yaw), math.sin(yaw)
-        vx, vy, wz = self._base_cmd.tolist()  # plain floats: the same IEEE products, no numpy scalars
+        vx, vy, wz = self._base_cmd
         ctrl[self._base_act] = (c * vx - s * vy, s * vx + c * vy, wz)
         ctrl[self._arm_act] = self._arm_target
         mujoco.mj_step(self.model, self.data)
