@@ -453,15 +453,15 @@ class Z1Arm(DriverCore):
                 continue
             state, cartesian = v[RECV_STATE], v[RECV_CARTESIAN]
             pos, w, t = v[RECV_POS], v[RECV_W], v[RECV_T]
-            if not self._plausible(state, pos, w, t, v[RECV_ACC], cartesian):  # type: ignore[arg-type]
+            if not self._plausible(state, pos, w, t, v[RECV_ACC], cartesian):
                 self.stats.frames_rejected += 1
                 continue
             self.stats.states_received += 1
             self._raw_frame = bytes(frame)
-            pairs = tuple(map(motor_pair, v[RECV_MOTORS]))  # type: ignore[arg-type]
-            self._state = _z1_state(state, pos, w, t, cartesian, self._motor_arrays(pairs), now)  # type: ignore[arg-type]
-            self._fsm = _FSM_BY_VALUE.get(state, ArmFSM.INVALID)  # type: ignore[arg-type]
-            self._measured7 = list(pos)  # type: ignore[arg-type]
+            pairs = tuple(map(motor_pair, v[RECV_MOTORS]))
+            self._state = _z1_state(state, pos, w, t, cartesian, self._motor_arrays(pairs), now)
+            self._fsm = _FSM_BY_VALUE.get(state, ArmFSM.INVALID)
+            self._measured7 = list(pos)
             if self._requested_fsm is not None and state == self._requested_fsm:
                 self._fsm_request_time = None  # confirmed: the FSM watchdog is done with it
             self._state_time = now

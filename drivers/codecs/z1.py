@@ -15,7 +15,7 @@ import enum
 import functools
 import struct
 from dataclasses import dataclass
-from typing import Literal, Sequence, Union
+from typing import Any, Literal, Sequence, Union
 
 from drivers.codecs import Z1CodecError, all_finite, message_builder
 
@@ -353,7 +353,7 @@ RECV_T, RECV_W, RECV_ACC, RECV_POS, RECV_MOTORS = (slice(k, 37, 5) for k in rang
 RECV_STATE, RECV_CARTESIAN = 1, slice(37, 43)
 
 
-def unpack_recv_state(frame: bytes) -> tuple[object, ...]:
+def unpack_recv_state(frame: bytes) -> tuple[Any, ...]:
     """208-byte frame -> its fields as one flat tuple, without building messages (a driver
     reads one every 2 ms): index `RECV_STATE` the FSM state, slices `RECV_T`, `RECV_W`,
     `RECV_ACC`, `RECV_POS` the joints' torque, velocity, acceleration and position, `RECV_MOTORS`
