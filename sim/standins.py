@@ -42,7 +42,7 @@ NOMINAL_BODY_HEIGHT_M = 0.58
 _LEG_MOTORS = (b1c.MotorState(temperature=30),) * 20  # leg joints are not simulated by the stand-in
 _build_imu = message_builder(b1c.ImuState)
 _build_high_state = message_builder(b1c.HighState)
-_ZERO4, _ZERO12, _NO_REMOTE = (0.0,) * 4, (0.0,) * 12, bytes(40)
+_ZERO4, _ZERO7, _ZERO12, _NO_REMOTE = (0.0,) * 4, (0.0,) * 7, (0.0,) * 12, bytes(40)
 
 
 class _Threaded(abc.ABC):
@@ -158,6 +158,7 @@ class B1HighLevelController(_Threaded):
         self._frame_counter = 0
         # A held command arrives as the same bytes every cycle: decode it once.
         self._decode = last_frame_memo(b1c.decode_high_cmd)
+        self._finite_command: b1c.HighCmd | None = None  # the last command found all finite
 
     @classmethod
     def over_udp(cls, listen: Address, plant: BasePlant | None = None, clock: Clock | None = None,
@@ -180,9 +181,12 @@ class B1HighLevelController(_Threaded):
                 continue
             if self.faults.ignore_commands:
                 continue
-            if not _b1_command_finite(cmd):
+            # A held command is the same frozen object every cycle (the decode is remembered):
+            # it was found finite when it first came.
+            if cmd is not self._finite_command and not _b1_command_finite(cmd):
                 self.commands_rejected += 1
                 continue
+            self._finite_command = cmd
             self.commands_received += 1
             self.last_command = cmd
             self._last_command_time = now
@@ -237,6 +241,25 @@ class B1HighLevelController(_Threaded):
             (vx, vy, 0.0), wz, _ZERO4, _ZERO12, _ZERO12, _NO_REMOTE, self._frame_counter, 0, (0, 0), (0, 0), 0, self.config.encrypted_crc,
         )  # fmt: skip
 
+    def _state_frame(self) -> bytes:
+        """`encode_high_state(self.state_message())`, packed straight from the values (every
+        cycle): the same fields in the wire's order (`b1c.pack_high_state`)."""
+        x, y, yaw = self.plant.pose()
+        vx, vy, wz = self.plant.velocity()
+        mode = self.mode
+        height = (
+            0.2 if mode in (b1c.B1Mode.STAND_DOWN, b1c.B1Mode.DAMPING) else NOMINAL_BODY_HEIGHT_M + self._body_height
+        )
+        half = yaw / 2.0
+        cmd = self.last_command
+        gait = cmd.gait_type if cmd is not None and mode == b1c.B1Mode.WALK else 0
+        f = self._foot_force
+        head = [b1c.HEAD, b1c.LEVEL_HIGH, 0, 0, 0, 0, 0, 0, math.cos(half), 0.0, 0.0, math.sin(half), 0.0, 0.0, wz,
+                0.0, 0.0, 9.81, 0.0, 0.0, yaw, 30]  # fmt: skip
+        tail = [*f, *f, int(mode), 0.0, gait, 0.0, x, y, 0.0, height, vx, vy, 0.0, wz, *_ZERO4, *_ZERO12, *_ZERO12,
+                _NO_REMOTE, self._frame_counter, 0]  # fmt: skip
+        return b1c.pack_high_state(head, _LEG_MOTORS, self._bms, tail, self.config.encrypted_crc)
+
     def _send_state(self) -> None:
         if self.faults.silent:
             return
@@ -247,7 +270,7 @@ class B1HighLevelController(_Threaded):
         else:
             self._frozen_frame = None
             self._frame_counter = (self._frame_counter + 1) & 0xFFFFFFFF
-            frame = b1c.encode_high_state(self.state_message())
+            frame = self._state_frame()
         self.transport.send(frame)
 
 
@@ -336,6 +359,7 @@ class Z1Controller(_Threaded):
         self._target: list[float] = q.tolist()
         self._target_dq: list[float] = [0.0] * 7
         self._decode = last_frame_memo(z1c.decode_send_cmd)  # a held command repeats its bytes
+        self._finite_command: z1c.SendCmd | None = None  # the last command found all finite
         self._nominal_pair = (z1c.motor_status(self.config.temperature_c, 0, 0),) * 2
         self._move_goal: NDArray[np.float64] | None = None
         self._move_speed = 0.0
@@ -392,9 +416,10 @@ class Z1Controller(_Threaded):
                 continue
             if self.faults.ignore_commands:
                 continue
-            if not _z1_command_finite(cmd):
+            if cmd is not self._finite_command and not _z1_command_finite(cmd):  # see the B1's
                 self.commands_rejected += 1
                 continue
+            self._finite_command = cmd
             self.commands_received += 1
             self.last_command = cmd
             self._last_command_time = now
@@ -457,21 +482,33 @@ class Z1Controller(_Threaded):
         dq = [d / dt for d in step[:6]] if dt > 0 else [0.0] * 6
         self.plant.command_joints(np.array(q_cmd[:6]), np.array(dq), q_cmd[6])
 
-    def state_message(self) -> z1c.RecvState:
-        """The RecvState this controller would report now."""
+    def _state_fields(self) -> tuple[int, list[float], list[float], list[float], list[tuple[z1c.MotorStatus, ...]],
+                                     tuple[float, ...]]:  # fmt: skip
+        """(FSM state, torques, velocities, positions, motor-state pairs, cartesian) reported now."""
         q_arr = self.plant.joint_positions()
         q, dq, tau = q_arr.tolist(), self.plant.joint_velocities().tolist(), self.plant.joint_torques().tolist()
         f = self.faults
-        build, healthy = _build_joint_state, self._nominal_pair
+        healthy = self._nominal_pair
         if f.temperature or f.motor_error or f.connection:
             nominal = healthy[1]
             pairs = [(z1c.motor_status(f.temperature.get(i, self.config.temperature_c), f.motor_error.get(i, 0),
                                        (f.connection.get(i, 0) & 0x3) << 6), nominal) for i in range(7)]  # fmt: skip
         else:
             pairs = [healthy] * 7
-        joints = [build(tau[i], dq[i], 0.0, q[i], pairs[i]) for i in range(7)]
         cart = tuple(self.config.q_to_posture(q_arr[:6])) if self.config.q_to_posture else (0.0,) * 6
-        return _build_recv_state(int(self.fsm), tuple(joints), cart)
+        return int(self.fsm), tau, dq, q, pairs, cart
+
+    def state_message(self) -> z1c.RecvState:
+        """The RecvState this controller would report now."""
+        fsm, tau, dq, q, pairs, cart = self._state_fields()
+        build = _build_joint_state
+        joints = [build(tau[i], dq[i], 0.0, q[i], pairs[i]) for i in range(7)]
+        return _build_recv_state(fsm, tuple(joints), cart)
+
+    def _state_frame(self) -> bytes:
+        """`encode_recv_state(self.state_message())`, packed straight from the values (every cycle)."""
+        fsm, tau, dq, q, pairs, cart = self._state_fields()
+        return z1c.encode_recv_fields(fsm, tau, dq, _ZERO7, q, pairs, cart)
 
     def _send_state(self) -> None:
         if self.faults.silent:
@@ -482,5 +519,5 @@ class Z1Controller(_Threaded):
             frame = self._frozen_frame
         else:
             self._frozen_frame = None
-            frame = z1c.encode_recv_state(self.state_message())
+            frame = self._state_frame()
         self.transport.send(frame)

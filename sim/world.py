@@ -135,7 +135,7 @@ class SimWorld:
         self.model = self.built.model
         self.data = mujoco.MjData(self.model)
         self.timestep = float(self.model.opt.timestep)
-        self._base_cmd = np.zeros(3)
+        self._base_cmd = (0.0, 0.0, 0.0)  # plain floats: set and read every 2 ms cycle
         self._arm_target = np.zeros(7)
         self._slipping: str | None = None
         jnt = self.model.dof_jntid[self.built.arm_dof]
@@ -153,6 +153,13 @@ class SimWorld:
             _as_slice(b.arm_dof),
             _as_slice(b.arm_actuators),
         )
+        self._base_act = _as_slice(b.base_actuators)
+        self._grip_q, self._grip_v = int(b.arm_qpos[6]), int(b.arm_dof[6])
+        # The MjData arrays as numpy views, taken once: each attribute read of `self.data` builds
+        # a new array object (about a microsecond), and the step reads them every 2 ms. MjData
+        # never reallocates them (`reset` resets in place), so the views stay valid.
+        self._qpos, self._qvel, self._ctrl = self.data.qpos, self.data.qvel, self.data.ctrl
+        self._actuator_force, self._qfrc_gravcomp = self.data.actuator_force, self.data.qfrc_gravcomp
         self._index_geoms()
         self.reset()
 
@@ -189,7 +196,7 @@ class SimWorld:
         d.qpos[b.arm_qpos] = rest
         self._arm_target = rest.copy()
         d.ctrl[b.arm_actuators] = rest
-        self._base_cmd[:] = 0
+        self._base_cmd = (0.0, 0.0, 0.0)
         m.eq_active0[:] = 0
         d.eq_active[:] = 0
         m.jnt_range[self._gripper_joint] = self._arm_range[6]
@@ -216,7 +223,7 @@ class SimWorld:
     # -- commands (used by the plants) -----------------------------------------------------
     def command_base(self, vx: float, vy: float, wz: float) -> None:
         """Body-frame velocity target, m/s, m/s, rad/s."""
-        self._base_cmd[:] = (vx, vy, wz)
+        self._base_cmd = (float(vx), float(vy), float(wz))
 
     def command_arm(self, q: NDArray[np.float64]) -> None:
         """Position targets: joints 1..6 then the gripper, rad (clipped to the joint ranges)."""
@@ -231,13 +238,13 @@ class SimWorld:
             self._physics_step()
 
     def _physics_step(self) -> None:
-        b, m, d = self.built, self.model, self.data
-        yaw = d.qpos[b.base_qpos[2]]
+        ctrl = self._ctrl
+        yaw = float(self._qpos[self._base_yaw])
         c, s = math.cos(yaw), math.sin(yaw)
         vx, vy, wz = self._base_cmd
-        d.ctrl[b.base_actuators] = (c * vx - s * vy, s * vx + c * vy, wz)
-        d.ctrl[b.arm_actuators] = self._arm_target
-        mujoco.mj_step(m, d)
+        ctrl[self._base_act] = (c * vx - s * vy, s * vx + c * vy, wz)
+        ctrl[self._arm_act] = self._arm_target
+        mujoco.mj_step(self.model, self.data)
         self.time += self.timestep
         self._move_people()
         self._scene_changes()
@@ -375,8 +382,7 @@ class SimWorld:
         return out
 
     def _update_grasp(self) -> None:
-        b, d = self.built, self.data
-        q_grip = float(d.qpos[b.arm_qpos[6]])
+        q_grip = float(self._qpos[self._grip_q])
         target = float(self._arm_target[6])
         if self.grasp is not None:
             self._keep_or_lose_pinch(q_grip, target)
@@ -385,7 +391,7 @@ class SimWorld:
             if target < self._grasp_q - RELEASE_MARGIN:
                 self._end_slip()
             return
-        squeezing = target - q_grip >= CLOSING_MARGIN and abs(float(d.qvel[b.arm_dof[6]])) <= STALL_SPEED
+        squeezing = target - q_grip >= CLOSING_MARGIN and abs(float(self._qvel[self._grip_v])) <= STALL_SPEED
         pinches = self.pinches() if squeezing else {}
         # A pinch must hold, squeezed, for SQUEEZE_STEPS in a row: a brush in passing is no grasp.
         self._squeeze = {i: self._squeeze.get(i, 0) + 1 for i in pinches}
@@ -495,26 +501,25 @@ class SimWorld:
 
     # -- state -----------------------------------------------------------------------------
     def base_pose(self) -> tuple[float, float, float]:
-        x, y, yaw = self.data.qpos[self._base_q].tolist()
+        x, y, yaw = self._qpos[self._base_q].tolist()
         return x, y, math.atan2(math.sin(yaw), math.cos(yaw))
 
     def base_velocity(self) -> tuple[float, float, float]:
         """Body-frame (vx, vy, wz) achieved, m/s, m/s, rad/s."""
-        vxw, vyw, wz = self.data.qvel[self._base_v].tolist()
-        yaw = float(self.data.qpos[self._base_yaw])
+        vxw, vyw, wz = self._qvel[self._base_v].tolist()
+        yaw = float(self._qpos[self._base_yaw])
         c, s = math.cos(yaw), math.sin(yaw)
         return c * vxw + s * vyw, -s * vxw + c * vyw, wz
 
     def arm_q(self) -> NDArray[np.float64]:
-        return self.data.qpos[self._arm_q].copy()
+        return self._qpos[self._arm_q].copy()
 
     def arm_dq(self) -> NDArray[np.float64]:
-        return self.data.qvel[self._arm_v].copy()
+        return self._qvel[self._arm_v].copy()
 
     def arm_tau(self) -> NDArray[np.float64]:
         """Motor torques, N m (joints 1..6 then the gripper): servo force + gravity compensation."""
-        d = self.data
-        return d.actuator_force[self._arm_act] + d.qfrc_gravcomp[self._arm_v]
+        return self._actuator_force[self._arm_act] + self._qfrc_gravcomp[self._arm_v]
 
     def static_scene(self) -> StaticScene:
         """The world's fixed geometry as a model of its own (built on first use, then kept)."""

@@ -13,10 +13,10 @@ import enum
 import functools
 import struct
 from dataclasses import dataclass, field, fields
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 from drivers.codecs import B1CodecError, all_finite, message_builder
-from drivers.codecs.crc import unitree_crc32, unitree_crc32_encrypted
+from drivers.codecs.crc import LastCrc, unitree_crc32_encrypted
 
 HEAD = b"\xfe\xef"
 LEVEL_HIGH = 0xEE
@@ -180,7 +180,7 @@ def _check_frame(frame: bytes, size: int, what: str, cover: int, crc_at: int) ->
     if frame[2] != LEVEL_HIGH:
         raise B1CodecError(f"{what}: levelFlag {frame[2]:#04x}, expected {LEVEL_HIGH:#04x} (high level)")
     stored = int.from_bytes(frame[crc_at : crc_at + 4], "little")
-    plain = unitree_crc32(bytes(frame[:cover]))
+    plain = _CRCS[size](bytes(frame[:cover]))
     if stored == plain:
         return False
     if stored == unitree_crc32_encrypted(plain):
@@ -188,15 +188,20 @@ def _check_frame(frame: bytes, size: int, what: str, cover: int, crc_at: int) ->
     raise B1CodecError(f"{what}: CRC mismatch (frame {stored:#010x}, computed {plain:#010x})")
 
 
-def _pack(s: struct.Struct, values: list[object], what: str) -> bytes:
+def _pack(s: struct.Struct, values: Sequence[object], what: str) -> bytes:
     try:
         return s.pack(*values)
     except (struct.error, OverflowError, TypeError) as exc:
         raise B1CodecError(f"{what}: cannot encode: {exc}") from exc
 
 
+# One remembered CRC per frame type, shared by encode and decode: in lock-step the stand-in's
+# HighState is checked by the driver right after it was encoded (same bytes, same CRC).
+_CRCS = {HIGH_CMD_SIZE: LastCrc(), HIGH_STATE_SIZE: LastCrc()}
+
+
 def _finish(buf: bytes, cover: int, crc_at: int, encrypted: bool) -> bytes:
-    crc = unitree_crc32(buf[:cover])
+    crc = _CRCS[len(buf)](buf[:cover])
     if encrypted:
         crc = unitree_crc32_encrypted(crc)
     return buf[:crc_at] + crc.to_bytes(4, "little") + buf[crc_at + 4 :]
@@ -291,15 +296,34 @@ def encode_high_state(state: HighState) -> bytes:
     if len(state.wireless_remote) != 40:
         raise B1CodecError(f"HighState.wireless_remote: need 40 bytes, got {len(state.wireless_remote)}")
     imu = state.imu
-    head = _pack(_STATE_HEAD, [HEAD, LEVEL_HIGH, state.frame_reserve, *state.sn, *state.version, state.band_width,
-                               *imu.quaternion, *imu.gyroscope, *imu.accelerometer, *imu.rpy, imu.temperature],
-                 "HighState")  # fmt: skip
-    tail = _pack(_STATE_TAIL, [*state.foot_force, *state.foot_force_est, int(state.mode), state.progress,
-                               int(state.gait_type), state.foot_raise_height, *state.position, state.body_height,
-                               *state.velocity, state.yaw_speed, *state.range_obstacle, *state.foot_position_2_body,
-                               *state.foot_speed_2_body, state.wireless_remote, state.reserve, 0], "HighState")  # fmt: skip
-    body = b"".join((head, _packed_motors(state.motor_state), _packed_bms(state.bms), tail))
-    return _finish(body, _STATE_CRC_COVER, _STATE_CRC_AT, state.encrypted_crc)
+    head = [HEAD, LEVEL_HIGH, state.frame_reserve, *state.sn, *state.version, state.band_width, *imu.quaternion,
+            *imu.gyroscope, *imu.accelerometer, *imu.rpy, imu.temperature]  # fmt: skip
+    tail = [*state.foot_force, *state.foot_force_est, int(state.mode), state.progress, int(state.gait_type),
+            state.foot_raise_height, *state.position, state.body_height, *state.velocity, state.yaw_speed,
+            *state.range_obstacle, *state.foot_position_2_body, *state.foot_speed_2_body, state.wireless_remote,
+            state.reserve, 0]  # fmt: skip
+    return pack_high_state(head, state.motor_state, state.bms, tail, state.encrypted_crc)
+
+
+def pack_high_state(
+    head: Sequence[Any], motors: tuple[MotorState, ...], bms: BmsState, tail: Sequence[Any], encrypted: bool
+) -> bytes:
+    """The inverse of `unpack_high_state`: the frame from the head and tail values in its layout
+    (head from the ``FE EF`` head to the IMU's temperature, tail from the foot forces to the
+    CRC slot, whose value is ignored), the 20 leg motors and the battery; the CRC computed
+    (the encrypted form if `encrypted`). For a sender that has the values at hand (the
+    simulator's stand-in, every 2 ms): no messages to build and read back."""
+    if len(motors) != 20:
+        raise B1CodecError(f"HighState.motor_state: need 20 motors, got {len(motors)}")
+    if len(tail) != _TAIL_VALUES:
+        raise B1CodecError(f"HighState: need {_TAIL_VALUES} tail values, got {len(tail)}")
+    remote = tail[TAIL_WIRELESS_REMOTE]
+    if not isinstance(remote, bytes) or len(remote) != 40:  # struct would pad or cut it silently
+        raise B1CodecError(f"HighState.wireless_remote: need 40 bytes, got {remote!r}")
+    packed_head = _pack(_STATE_HEAD, head, "HighState")
+    packed_tail = _pack(_STATE_TAIL, tail, "HighState")
+    body = b"".join((packed_head, _packed_motors(motors), _packed_bms(bms), packed_tail))
+    return _finish(body, _STATE_CRC_COVER, _STATE_CRC_AT, encrypted)
 
 
 @functools.lru_cache(maxsize=8)
@@ -318,6 +342,31 @@ def _decode_motors(raw: bytes) -> tuple[MotorState, ...]:
 def _decode_bms(raw: bytes) -> BmsState:
     b = _BMS.unpack(raw)
     return BmsState(b[0], b[1], b[2], b[3], b[4], b[5], b[6:14], b[14:22], b[22:52])
+
+
+# Where `unpack_high_state`'s values lie: in the head tuple (IMU) ...
+HEAD_QUATERNION, HEAD_GYROSCOPE, HEAD_ACCELEROMETER, HEAD_RPY = (
+    slice(8, 12),
+    slice(12, 15),
+    slice(15, 18),
+    slice(18, 21),
+)
+# ... and in the tail tuple (everything after the battery block).
+TAIL_FOOT_FORCE, TAIL_MODE, TAIL_PROGRESS, TAIL_GAIT_TYPE, TAIL_FOOT_RAISE_HEIGHT = slice(0, 4), 8, 9, 10, 11
+TAIL_POSITION, TAIL_BODY_HEIGHT, TAIL_VELOCITY, TAIL_YAW_SPEED = slice(12, 15), 15, slice(16, 19), 19
+TAIL_WIRELESS_REMOTE = 48
+_TAIL_VALUES = len(_STATE_TAIL.unpack(bytes(_STATE_TAIL.size)))  # 51, the CRC slot last
+_SOC_AT = _MOTORS_END + 3  # BmsState.soc: the battery block's fourth byte
+
+
+def unpack_high_state(frame: bytes) -> tuple[tuple[Any, ...], tuple[Any, ...], int]:
+    """1139-byte frame -> (head, tail, soc) without building messages (a driver reads one every
+    2 ms): head holds the IMU (`HEAD_QUATERNION`, `HEAD_GYROSCOPE`, `HEAD_ACCELEROMETER`,
+    `HEAD_RPY`), tail the rest after the battery block (`TAIL_MODE`, `TAIL_POSITION`, ...), soc
+    the battery's %. The leg motors and the rest of the battery block are left packed
+    (`decode_high_state` reads every field). Raises B1CodecError as `decode_high_state` does."""
+    _check_frame(frame, HIGH_STATE_SIZE, "HighState", _STATE_CRC_COVER, _STATE_CRC_AT)
+    return _STATE_HEAD.unpack_from(frame), _STATE_TAIL.unpack_from(frame, _BMS_END), frame[_SOC_AT]
 
 
 def decode_high_state(frame: bytes) -> HighState:

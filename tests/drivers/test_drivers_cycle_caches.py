@@ -4,6 +4,7 @@ and the drivers still send one frame per cycle that follows every new command.""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import struct
 import threading
@@ -14,9 +15,10 @@ from drivers_lockstep import LockStep, RecordingTransport
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from drivers.b1 import B1Base
+from drivers.b1 import B1Base, B1Plausible, plausible_high_state, state_from_high_state
 from drivers.clock import SimClock
 from drivers.codecs import B1CodecError, Z1CodecError, b1, last_frame_memo, message_builder, z1
+from drivers.codecs.crc import LastCrc, unitree_crc32
 from drivers.messages import FaultKind
 from drivers.transport import memory_pair
 from drivers.z1 import Z1Arm, clip_float
@@ -294,3 +296,190 @@ def test_memory_close_wakes_a_waiting_receiver() -> None:
     b.close()
     thread.join(timeout=10.0)
     assert got == [None] and not thread.is_alive()
+
+
+# ------------------------------------------------------------------ remembered CRC
+
+
+@settings(max_examples=80, deadline=None)
+@given(first=st.binary(max_size=1200), second=st.binary(max_size=1200))
+def test_a_remembered_crc_equals_a_fresh_one_for_any_bytes(first: bytes, second: bytes) -> None:
+    crc = LastCrc()
+    for data in (first, first, second, first, bytes(bytearray(second))):
+        assert crc(data) == unitree_crc32(data)
+    assert crc(bytearray(first)) == unitree_crc32(first)  # a bytearray is answered, not remembered
+
+
+def test_a_high_state_checked_after_its_encode_still_rejects_a_flipped_bit() -> None:
+    frame = b1.encode_high_state(b1.HighState(body_height=0.58, reserve=7))
+    assert b1.decode_high_state(frame).reserve == 7  # its CRC was remembered by the encode
+    bad = bytearray(frame)
+    bad[600] ^= 0x10
+    with pytest.raises(B1CodecError):
+        b1.decode_high_state(bytes(bad))
+    assert b1.decode_high_state(frame).body_height == pytest.approx(0.58)
+
+
+# ------------------------------------------------------------------ plausibility, per cycle
+
+_bounds = B1Plausible()
+wide = st.floats(-400.0, 400.0, allow_nan=False, width=32)
+oddities = st.sampled_from([math.nan, math.inf, -math.inf, 0.0, 5.0, -5.0001, 3.2, -3.2001, 1.5, 1.5001])
+value = st.one_of(wide, oddities)
+
+
+def _spec_problem(msg: b1.HighState) -> str | None:
+    """The plausibility rule as specified: first the mode, then finiteness of every float,
+    then each bound in this order."""
+    imu = msg.imu
+    floats = (*msg.position, *msg.velocity, msg.yaw_speed, msg.body_height, msg.progress, msg.foot_raise_height,
+              *imu.rpy, *imu.quaternion, *imu.gyroscope, *imu.accelerometer)  # fmt: skip
+    if msg.mode not in {int(m) for m in b1.B1Mode}:
+        return f"unknown mode {msg.mode}"
+    if not all(math.isfinite(v) for v in floats):
+        return "non-finite value"
+    peak = lambda vs: max(abs(v) for v in vs)  # noqa: E731
+    for name, ok in (
+        ("position", peak(msg.position) <= _bounds.position),
+        ("velocity", peak(msg.velocity) <= _bounds.velocity),
+        ("yaw_speed", abs(msg.yaw_speed) <= _bounds.yaw_speed),
+        ("body_height", _bounds.body_height[0] <= msg.body_height <= _bounds.body_height[1]),
+        ("foot_raise_height", abs(msg.foot_raise_height) <= _bounds.foot_raise_height),
+        ("rpy", peak(imu.rpy) <= _bounds.angle),
+        ("quaternion", peak(imu.quaternion) <= _bounds.quaternion),
+        ("gyroscope", peak(imu.gyroscope) <= _bounds.gyroscope),
+        ("accelerometer", peak(imu.accelerometer) <= _bounds.accelerometer),
+        ("soc", 0 <= msg.bms.soc <= 100),
+    ):
+        if not ok:
+            return f"{name} out of range"
+    return None
+
+
+@st.composite
+def high_states(draw: st.DrawFn) -> b1.HighState:
+    three = st.tuples(value, value, value)
+    imu = b1.ImuState(quaternion=draw(st.tuples(value, value, value, value)), gyroscope=draw(three),
+                      accelerometer=draw(three), rpy=draw(three))  # fmt: skip
+    return b1.HighState(imu=imu, bms=b1.BmsState(soc=draw(st.sampled_from([0, 80, 100, 101, 250]))),
+                        mode=draw(st.sampled_from([0, 2, 3, 9, 11])), position=draw(three), velocity=draw(three),
+                        yaw_speed=draw(value), body_height=draw(st.one_of(value, st.just(0.58))),
+                        foot_raise_height=draw(value), progress=draw(value))  # fmt: skip
+
+
+@settings(max_examples=300, deadline=None)
+@given(msg=high_states())
+@example(msg=b1.HighState(body_height=0.58, bms=b1.BmsState(soc=80)))  # a plausible one, every run
+def test_plausibility_names_the_first_broken_rule_as_specified(msg: b1.HighState) -> None:
+    assert plausible_high_state(msg, _bounds) == _spec_problem(msg)
+
+
+# ------------------------------------------------------------------ Z1 state frames from values
+
+seven = st.lists(st.floats(-50.0, 50.0, allow_nan=False, width=32), min_size=7, max_size=7)
+statuses = st.builds(z1.MotorStatus, st.integers(-128, 127), st.integers(0, 255), st.integers(0, 255))
+
+
+@st.composite
+def recv_states(draw: st.DrawFn) -> z1.RecvState:
+    t, w, acc, pos = draw(seven), draw(seven), draw(seven), draw(seven)
+    pairs = [(draw(statuses), draw(statuses)) for _ in range(7)]
+    joints = tuple(z1.JointState(t[i], w[i], acc[i], pos[i], pairs[i]) for i in range(7))
+    cart = tuple(draw(st.lists(st.floats(-4.0, 4.0, allow_nan=False), min_size=6, max_size=6)))
+    return z1.RecvState(draw(st.sampled_from(list(z1.ArmFSM))), joints, cart)
+
+
+@settings(max_examples=80, deadline=None)
+@given(msg=recv_states())
+def test_a_recv_state_packed_from_its_values_is_the_encoded_message_and_unpacks_to_them(msg: z1.RecvState) -> None:
+    j = msg.joints
+    frame = z1.encode_recv_fields(msg.state, [x.t for x in j], [x.w for x in j], [x.acc for x in j],
+                                  [x.pos for x in j], [x.motors for x in j], msg.cartesian)  # fmt: skip
+    assert frame == z1.encode_recv_state(msg)
+    v = z1.unpack_recv_state(frame)
+    back = z1.decode_recv_state(frame)
+    assert v[z1.RECV_STATE] == back.state == msg.state
+    assert v[z1.RECV_POS] == tuple(x.pos for x in back.joints)
+    assert v[z1.RECV_T] == tuple(x.t for x in back.joints) and v[z1.RECV_W] == tuple(x.w for x in back.joints)
+    assert v[z1.RECV_ACC] == tuple(x.acc for x in back.joints) and v[z1.RECV_CARTESIAN] == back.cartesian
+    assert tuple(map(z1.motor_pair, v[z1.RECV_MOTORS])) == tuple(x.motors for x in back.joints)
+
+
+def test_recv_fields_refuse_a_joint_too_few() -> None:
+    with pytest.raises(Z1CodecError):
+        z1.encode_recv_fields(2, [0.0] * 6, [0.0] * 7, [0.0] * 7, [0.0] * 7, [(z1.MotorStatus(),) * 2] * 7, (0.0,) * 6)
+
+
+def test_the_z1_stand_in_sends_its_state_message_and_the_driver_keeps_it_raw() -> None:
+    rig = z1_rig(SimClock())
+    rig.driver.joint_ctrl()
+    rig.run_for(0.1)
+    rig.controller.faults.temperature[2] = 55  # a non-nominal motor pair too
+    rig.tick()
+    controller_end = rig.controller.transport
+    sent: list[bytes] = []
+    real_send = controller_end.send
+    controller_end.send = lambda frame: (sent.append(frame), real_send(frame))  # type: ignore[method-assign]
+    rig.tick()
+    assert sent[-1] == z1.encode_recv_state(rig.controller.state_message())  # nothing moved since
+    assert rig.driver.raw_state == z1.decode_recv_state(sent[-1])
+    assert rig.driver.state is not None and rig.driver.state.temperatures[2, 0] == 55
+
+
+@settings(max_examples=150, deadline=None)
+@given(msg=high_states(), counter=st.integers(0, 2**32 - 1))
+@example(msg=b1.HighState(body_height=0.58, bms=b1.BmsState(soc=80)), counter=1)
+def test_the_b1_driver_reads_a_state_frame_as_its_decoded_message_says(msg: b1.HighState, counter: int) -> None:
+    """The driver reads the frame's values without decoding the message: what it keeps, and
+    why it refuses a frame, are what the decoded message gives."""
+    frame = b1.encode_high_state(dataclasses.replace(msg, reserve=counter))
+    decoded = b1.decode_high_state(frame)
+    driver_end, robot_end = memory_pair()
+    clock = SimClock()
+    base = B1Base(driver_end, clock)
+    clock.advance(0.002)
+    robot_end.send(frame)
+    base.step()
+    problem = plausible_high_state(decoded, base.config.plausible)
+    if problem is None:
+        assert base.state == state_from_high_state(decoded, clock.now())
+        assert base.raw_state == decoded and base.stats.frames_rejected == 0
+    else:
+        assert base.state is None and base.raw_state is None and base.last_rejection == problem
+
+
+@settings(max_examples=80, deadline=None)
+@given(msg=high_states(), encrypted=st.booleans())
+def test_a_high_state_packed_from_its_unpacked_values_is_the_same_frame(msg: b1.HighState, encrypted: bool) -> None:
+    frame = b1.encode_high_state(dataclasses.replace(msg, encrypted_crc=encrypted))
+    head, tail, soc = b1.unpack_high_state(frame)
+    assert soc == msg.bms.soc
+    assert b1.pack_high_state(head, msg.motor_state, msg.bms, tail, encrypted) == frame
+
+
+def test_pack_high_state_refuses_a_short_remote_and_a_missing_value() -> None:
+    head, tail, _ = b1.unpack_high_state(b1.encode_high_state(b1.HighState()))
+    short = list(tail)
+    short[b1.TAIL_WIRELESS_REMOTE] = bytes(39)
+    with pytest.raises(B1CodecError):
+        b1.pack_high_state(head, b1.HighState().motor_state, b1.BmsState(), short, False)
+    with pytest.raises(B1CodecError):
+        b1.pack_high_state(head, b1.HighState().motor_state, b1.BmsState(), tail[:-1], False)
+
+
+@pytest.mark.parametrize("mode", ["walk", "stand_down", "force_stand"])
+def test_the_b1_stand_in_sends_its_state_message(mode: str) -> None:
+    rig = b1_rig(SimClock())
+    if mode == "walk":
+        rig.driver.set_velocity(0.4, 0.1, 0.3)
+    elif mode == "stand_down":
+        rig.driver.stand_down()
+    else:
+        rig.driver.set_body_pose(0.05, 0.1, 0.0, 0.2)
+    rig.run_for(0.3)
+    controller_end = rig.controller.transport
+    sent: list[bytes] = []
+    real_send = controller_end.send
+    controller_end.send = lambda frame: (sent.append(frame), real_send(frame))  # type: ignore[method-assign]
+    rig.controller.step()  # the plant does not move between this frame and the message below
+    assert sent[-1] == b1.encode_high_state(rig.controller.state_message())
