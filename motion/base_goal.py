@@ -15,7 +15,7 @@ observed ground come first; among them the cheapest by path cost + `standoff_wei
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -93,7 +93,7 @@ class StandoffGoal:
 
     The one base-goal type of the planners (motion/planners.py): `within_reach` False marks a
     pose that only faces the target from farther out (no free pose within the arm's reach was
-    found; no path or IK then)."""
+    found; no path or IK then); `accepted` what `select_standoff`'s costlier check said."""
 
     x: float
     y: float
@@ -103,6 +103,7 @@ class StandoffGoal:
     score: float = 0.0
     target: NDArray[np.float64] | None = None
     within_reach: bool = True
+    accepted: bool | None = None  # select_standoff's `accept` said so (None: not asked)
 
     def T_map_base(self, height: float = B1_STAND_HEIGHT) -> Matrix4:
         return se2(self.x, self.y, self.yaw, z=height)
@@ -135,7 +136,10 @@ def select_standoff(
     `accept(T_map_base)`: a costlier check of a pose that passed the position-and-approach IK
     (e.g. the full grasp pose and an arm plan to the pre-grasp), asked of the best
     `max_accepts` such poses in order, skipping poses near one it refused
-    (`ACCEPT_SEPARATION`); the first it accepts wins."""
+    (`ACCEPT_SEPARATION`); the first it accepts wins. If it accepts none, the best pose the IK
+    allowed is returned with `accepted` False: the check is made with the arm folded and the
+    object as seen from here, and a grasp planned again once there (closer, the arm elsewhere)
+    has succeeded from such a pose, so a refusal orders the poses and does not forbid them."""
     planner = planner or GridPlanner()
     targets = np.asarray(target, dtype=np.float64)
     targets = targets.reshape(1, 3) if targets.shape == (3,) else targets
@@ -173,6 +177,7 @@ def select_standoff(
     known = np.asarray(grid.known, dtype=bool)
     collision = ArmCollision(kinematics.copy())
     refused: list[tuple[float, float, float]] = []
+    fallback: StandoffGoal | None = None
     for score, n, x, y, yaw, cell in sorted(candidates, key=lambda c: (not known[c[5]], c[0], c[1])):
         if _near_any(refused, x, y, yaw):
             continue  # what `accept` refused a step away fails there too: try elsewhere
@@ -190,15 +195,18 @@ def select_standoff(
         path = planner.path_from_search(grid, search, cell)
         if path is None:
             continue
+        goal = StandoffGoal(x, y, yaw, path, ik, score, p.copy())
         if accept is not None:
             if max_accepts <= 0:
-                return None
+                break
             max_accepts -= 1
-            if not accept(se2(x, y, yaw, z=base_height)):
+            if not accept(goal.T_map_base(base_height)):
                 refused.append((x, y, yaw))
+                fallback = fallback or replace(goal, accepted=False)
                 continue
-        return StandoffGoal(x, y, yaw, path, ik, score, p.copy())
-    return None
+            goal = replace(goal, accepted=True)
+        return goal
+    return fallback
 
 
 ACCEPT_SEPARATION = (0.3, 0.5)

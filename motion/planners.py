@@ -197,6 +197,8 @@ def look_at_pose(
     return T
 
 
+STANDOFF_CHECKS = 6
+"""Base poses a grasp standoff search checks with `_grasp_from` (each up to four arm plans)."""
 STANDOFF_TILTS = (0.8, 0.5)
 """Approach pitches (rad below horizontal) tried for a grasp standoff when the plan's own approach
 is achievable from no base pose (the pitches skills.part_query plans with from the robot's side)."""
@@ -372,12 +374,10 @@ class MotionPlanners:
         self, grid: SemanticGrid, plan: GraspPlan, robot_xy, standoff: float, cancel
     ) -> StandoffGoal | None:
         """A base pose achieving the plan's approach at its grasp point from which, with the arm
-        folded as for driving, the grasp itself is reachable (`grasp_reachable`: IK of the full
-        pre-grasp pose, the jaws' roll included, an arm plan there and a straight push); the
+        folded as for driving, a grasp of the part is reachable (`_grasp_from`); the
         position-and-approach IK alone let the base drive where the pre-grasp had no IK."""
         from motion.base_goal import select_standoff
 
-        folded = np.zeros(6)  # skills' arm_stow_q: the arm as DriveTo leaves it
         T_map_grasp, approach = plan.T_map_grasp, plan.approach
         target = np.asarray(T_map_grasp[:3, 3], dtype=np.float64)
         rings = tuple(r for r in (standoff - 0.1, standoff, standoff + 0.1, standoff + 0.2, standoff + 0.3) if r > 0.3)
@@ -389,9 +389,39 @@ class MotionPlanners:
             standoffs=rings,
             preferred=standoff,
             approach=np.asarray(approach, dtype=np.float64),
-            accept=lambda T_map_base: self.grasp_reachable(T_map_base, folded, plan, cancel) is None,
+            accept=lambda T_map_base: self._grasp_from(T_map_base, plan, cancel),
+            max_accepts=STANDOFF_CHECKS,
         )
         return None if goal is None else replace(goal, target=target)
+
+    def _grasp_from(self, T_map_base, plan: GraspPlan, cancel) -> bool:
+        """Whether, with the base at `T_map_base` and the arm folded as DriveTo leaves it, some
+        grasp of the part is reachable (`grasp_reachable`: IK of the full pre-grasp pose with
+        the jaws' roll, an arm plan there, the straight push): `plan`'s own, else the part
+        planned again as part_query will plan it from there (top-down, then pitched down
+        `STANDOFF_TILTS` from that pose's side). Checking `plan` alone refused the pose from
+        which the kitchen's banana was then grasped with a grasp planned there."""
+        from motion.grasp import GraspError, plan_grasp
+
+        folded = np.zeros(6)  # skills' arm_stow_q
+        if self.grasp_reachable(T_map_base, folded, plan, cancel) is None:
+            return True
+        if self._grasp_points is None:
+            return False
+        part, obj = self._grasp_points
+        toward = part.mean(axis=0)[:2] - np.asarray(T_map_base[:2, 3], dtype=np.float64)
+        toward = toward / (np.linalg.norm(toward) or 1.0)
+        approaches = [np.array([0.0, 0.0, -1.0])] + [
+            np.array([toward[0] * np.cos(t), toward[1] * np.cos(t), -np.sin(t)]) for t in STANDOFF_TILTS
+        ]
+        for approach in approaches:
+            try:
+                alt = plan_grasp(part, obj, approach=approach, lift_height=self.config.lift_height)
+            except GraspError:
+                continue
+            if self.grasp_reachable(T_map_base, folded, alt, cancel) is None:
+                return True
+        return False
 
     # -- base -----------------------------------------------------------------------------------
 

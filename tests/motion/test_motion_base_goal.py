@@ -80,13 +80,15 @@ def test_a_standoff_the_costlier_check_refuses_gives_way_to_the_next_best_one() 
         return len(asked) > 1  # refuse the first pose asked about
 
     goal = select_standoff(grid, np.array([1.0, 2.6]), target, kin, GridPlanner(GridCosts(0.3, 0.5)), accept=accept)
-    assert goal is not None and asked[0] == (best.x, best.y) and (goal.x, goal.y) == asked[1]
+    assert goal is not None and asked[0] == (best.x, best.y) and (goal.x, goal.y) == asked[1] and goal.accepted
     # the next pose asked about is another spot or heading, not the refused one's neighbour
     d_yaw = abs(np.arctan2(np.sin(goal.yaw - best.yaw), np.cos(goal.yaw - best.yaw)))
     assert np.hypot(goal.x - best.x, goal.y - best.y) >= ACCEPT_SEPARATION[0] or d_yaw >= ACCEPT_SEPARATION[1]
 
 
-def test_a_standoff_search_asks_the_costlier_check_at_most_max_accepts_times() -> None:
+def test_a_standoff_search_asks_the_costlier_check_at_most_max_accepts_times_then_gives_the_best_pose() -> None:
+    """A refusal orders the poses, it does not forbid them: the check is made with the arm
+    folded and the object as seen from afar; a grasp planned again once there may reach."""
     grid, target, kin = _sideboard_grid(), np.array([3.02, 2.6, 0.85]), Z1Kinematics()
     asked: list[int] = []
 
@@ -95,5 +97,8 @@ def test_a_standoff_search_asks_the_costlier_check_at_most_max_accepts_times() -
         return False
 
     planner = GridPlanner(GridCosts(0.3, 0.5))
-    assert select_standoff(grid, np.array([1.0, 2.6]), target, kin, planner, accept=never, max_accepts=3) is None
+    best = select_standoff(grid, np.array([1.0, 2.6]), target, kin, planner)
+    goal = select_standoff(grid, np.array([1.0, 2.6]), target, kin, planner, accept=never, max_accepts=3)
     assert len(asked) == 3
+    assert best is not None and goal is not None and (goal.x, goal.y) == (best.x, best.y)
+    assert goal.accepted is False and best.accepted is None
