@@ -1,7 +1,8 @@
 """Explore: frontier exploration until the mission's targets are seen, or the area is covered.
 
 Each `head_frame_period` the head frame is integrated and every target not yet seen is located;
-a target counts as seen when its best cluster scores at least `min_cluster_score`. Meanwhile the
+a target counts as seen when its best cluster scores at least `min_cluster_score` (or where a
+`pick` given to it says so: SearchObject's recovery wants a receptacle other than those searched). Meanwhile the
 base drives to the next-best frontier of the grid (motion's frontier exploration), replanning as
 the map grows; when no frontier is known yet (facing a wall at the start) it first turns a full
 circle in place. SUCCESS when all targets are seen (or, with no targets, when no frontier is left);
@@ -15,7 +16,7 @@ from __future__ import annotations
 import math
 import threading
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import py_trees
 from py_trees.common import Status
@@ -80,9 +81,10 @@ class _WatchForTargets(Action):
             return Status.RUNNING
         self._job = None
         for text, clusters in outcome.value:
-            if clusters and clusters[0].score >= self.ctx.config.min_cluster_score:
-                state.seen[text] = clusters[0]
-                self.log("target_seen", text=text, centroid=[float(v) for v in clusters[0].centroid])
+            found = explore.pick(text, clusters)
+            if found is not None:
+                state.seen[text] = found
+                self.log("target_seen", text=text, centroid=[float(v) for v in found.centroid])
         if explore.until and len(state.seen) == len(explore.until):
             self.ctx.base.stop()
             explore.write(keys.SEEN_TARGETS, dict(state.seen))
@@ -106,10 +108,12 @@ class Explore(SkillTree):
         timeout: float = 120.0,
         negatives: Sequence[str] = (),
         name: str = "Explore",
+        pick: Callable[[str, list[Cluster]], Cluster | None] | None = None,
     ) -> None:
         if timeout <= 0:
             raise ValueError(f"{name}: timeout must be > 0 s, got {timeout}")
         self.until = list(until)
+        self._pick = pick
         self.timeout = timeout
         self.negatives = list(negatives) or None
         self.search = _Search()
@@ -170,6 +174,16 @@ class Explore(SkillTree):
 
     def _reset(self) -> None:
         self.search = _Search()
+
+    def pick(self, text: str, clusters: list[Cluster]) -> Cluster | None:
+        """The cluster that makes `text` seen (the best, if it scores `min_cluster_score`), or
+        None; `pick` given to the constructor decides instead (e.g. only one away from those
+        searched already)."""
+        if self._pick is not None:
+            return self._pick(text, clusters)
+        if clusters and clusters[0].score >= self.ctx.config.min_cluster_score:
+            return clusters[0]
+        return None
 
     def unseen(self) -> list[str]:
         return [t for t in self.until if t not in self.search.seen]

@@ -14,6 +14,7 @@ constructor; `py_trees.display.unicode_blackboard()` shows who uses what.
 | GRASP_PLAN | motion grasp plan (pre-grasp, approach, push, lift) | part_query | grasp |
 | GRASP_HELD | bool | grasp | reports |
 | SEEN_TARGETS | dict text -> Cluster | explore | navigate_to (hint) |
+| SEARCHED_RECEPTACLES | list[Cluster], where a search found nothing | search_object | its AnotherReceptacle recovery |
 | VIEWS_DONE | int, wrist views integrated | wrist_multiview | reports |
 | FAILURE | dict(skill=..., reason=...) | any skill, guards | the runner's report |
 """
@@ -28,5 +29,6 @@ PART_CLUSTER = "/geff/part_cluster"
 GRASP_PLAN = "/geff/grasp_plan"
 GRASP_HELD = "/geff/grasp_held"
 SEEN_TARGETS = "/geff/seen_targets"
+SEARCHED_RECEPTACLES = "/geff/searched_receptacles"
 VIEWS_DONE = "/geff/views_done"
 FAILURE = "/geff/failure"

@@ -28,7 +28,9 @@ Viewpoints, in order, until the object is seen:
 Then, if the map holds another receptacle that answers `within` (three carts in a room: the
 one navigation chose may not be the one the object is on), the base walks to a standoff for
 the nearest one not yet searched and the viewpoints start again there (`MAX_RECEPTACLES` in
-all). Then it fails with "object not found". A found object out of the arm's reach from where the
+all). Then it fails with "object not found", leaving the receptacles searched in
+`SEARCHED_RECEPTACLES` for the step's `AnotherReceptacle` recovery (explore until one nobody has
+searched shows up; the retried search starts there, walking to it first). A found object out of the arm's reach from where the
 base stands makes the base step to a standoff for the object itself (one from which the arm
 reaches it; among several instances the best one in reach from here is taken first); there it
 looks again (the cluster gains the nearer, denser view) and checks the reach with the refreshed
@@ -36,7 +38,7 @@ cluster, creeping `NUDGE` straight towards the object while it is still just out
 and nothing is in front of the body (`REACH_MARGIN` past its centroid is what counts as in
 reach; where the base can get no closer, reach of the centroid itself does).
 
-Reads: RECEPTACLE_CLUSTER. Writes: OBJECT_CLUSTER.
+Reads: RECEPTACLE_CLUSTER. Writes: OBJECT_CLUSTER, SEARCHED_RECEPTACLES.
 """
 
 from __future__ import annotations
@@ -115,6 +117,10 @@ MAX_SWEEP_WALKS = 2
 TOP_LAYER = 0.08
 #: Receptacles answering `within` searched per search (the first one, then others located).
 MAX_RECEPTACLES = 3
+#: A receptacle farther than this from the base (its box, in xy) is walked to before looking, m.
+FAR = 1.5
+#: The AnotherReceptacle recovery's exploration budget, s (simulated).
+ANOTHER_EXPLORE_S = 45.0
 #: What a cluster needs to be another receptacle worth walking to rather than the bleed of a
 #: label onto the floor or a wall: a top this high (m), this wide both ways (m), this many points.
 OTHER_MIN_TOP = 0.15
@@ -224,6 +230,21 @@ def instances(
         if all(np.linalg.norm(np.asarray(c.centroid) - np.asarray(k.centroid)) >= separation for k in kept):
             kept.append(c)
     return kept
+
+
+def other_receptacles(clusters: Sequence[Cluster], searched: Sequence[Cluster], min_score: float) -> list[Cluster]:
+    """The `clusters` that are another receptacle worth walking to: scoring `min_score`, with a
+    top, a width and points enough (`OTHER_MIN_*`; not a label's bleed onto the floor or a
+    wall), and more than `RECEPTACLE_GAP` m from every one `searched`."""
+    return [
+        c
+        for c in clusters
+        if c.score >= min_score
+        and float(c.upper[2]) >= OTHER_MIN_TOP
+        and float(min(c.extent[0], c.extent[1])) >= OTHER_MIN_WIDTH
+        and c.n_points >= OTHER_MIN_POINTS
+        and all(_box_gap(c.lower, c.upper, s.lower, s.upper) > RECEPTACLE_GAP for s in searched)
+    ]
 
 
 def _cluster_of(points: NDArray, label: str, score: float) -> Cluster:
@@ -376,7 +397,7 @@ class SearchObject(SkillTree):
             ctx,
             sequence,
             reads=(keys.RECEPTACLE_CLUSTER,),
-            writes=(keys.OBJECT_CLUSTER,),
+            writes=(keys.OBJECT_CLUSTER, keys.SEARCHED_RECEPTACLES),
             uses_base=True,
             uses_arm=True,
             on_start=self._reset,
@@ -384,6 +405,7 @@ class SearchObject(SkillTree):
 
     def _reset(self) -> None:
         receptacle = self.read(keys.RECEPTACLE_CLUSTER)
+        self.write(keys.SEARCHED_RECEPTACLES, [])
         self.search = _Search(
             receptacle=receptacle,
             receptacle_seed=receptacle,
@@ -421,14 +443,37 @@ class SearchObject(SkillTree):
         return Status.SUCCESS
 
     def _face_check(self, T: NDArray[np.float64]) -> None:
-        """A retried search may start turned away (a recovery looked elsewhere): face first."""
+        """A retried search may start turned away (a recovery looked elsewhere): face first; or
+        far from the receptacle (a recovery explored until it saw another one): walk there."""
         self._refresh_receptacle()
+        if self._walk_if_far(T):
+            return
         offset = self._facing_offset(T)
         if offset is not None and abs(offset) > FACING_TOLERANCE:
             self.search.looked_from.append("face receptacle")
             self._turn_to(self._receptacle_bearing(T))
         else:
             self.search.mode = "look"
+
+    def _walk_if_far(self, T_map_base: NDArray[np.float64]) -> bool:
+        """Walk to a standoff for the receptacle when it is more than `FAR` m away (its box, in
+        xy): looks from there would not resolve what lies on it. False when near or no
+        standoff is free (the viewpoints then start from here)."""
+        receptacle, xy = self.search.receptacle, T_map_base[:2, 3]
+        if receptacle is None:
+            return False
+        if _box_gap(receptacle.lower, receptacle.upper, xy, xy) <= FAR:
+            return False
+        grid = self.ctx.perception.grid(None)
+        goal = planners_for(self.ctx).standoff_pose(
+            grid, receptacle, (float(xy[0]), float(xy[1])), self.ctx.config.object_standoff, None
+        )
+        if goal is None:
+            return False
+        c = receptacle.centroid
+        self.search.looked_from.append(f"walk to {self.within or 'the receptacle'} ({c[0]:.2f}, {c[1]:.2f})")
+        self._move_to((goal.x, goal.y, goal.yaw), 0.12, "walk")
+        return True
 
     def _after_look(self, T: NDArray[np.float64]) -> None:
         found = self._look_objects()
@@ -768,6 +813,8 @@ class SearchObject(SkillTree):
                     f"{self.object_text!r} found at ({c[0]:.2f}, {c[1]:.2f}, {c[2]:.2f}){where} but no free "
                     f"base pose has it within the arm's reach"
                 )
+            if self.within and state.receptacle is not None:
+                self.write(keys.SEARCHED_RECEPTACLES, [*state.searched, state.receptacle])
             raise SkillFailure(
                 f"object not found: {self.object_text!r}{where} (looked from {len(state.looked_from) + 1} viewpoints)"
             )
@@ -795,15 +842,7 @@ class SearchObject(SkillTree):
             return False
         searched = [*state.searched, state.receptacle]
         clusters = self.ctx.perception.locate(self.within, None)  # type: ignore[arg-type]
-        others = [
-            c
-            for c in clusters
-            if c.score >= self.ctx.config.min_cluster_score
-            and float(c.upper[2]) >= OTHER_MIN_TOP
-            and float(min(c.extent[0], c.extent[1])) >= OTHER_MIN_WIDTH
-            and c.n_points >= OTHER_MIN_POINTS
-            and all(_box_gap(c.lower, c.upper, s.lower, s.upper) > RECEPTACLE_GAP for s in searched)
-        ]
+        others = other_receptacles(clusters, searched, self.ctx.config.min_cluster_score)
         xy = T_map_base[:2, 3]
         others.sort(key=lambda c: float(np.linalg.norm(np.asarray(c.centroid)[:2] - xy)))
         planners = planners_for(self.ctx)
@@ -914,21 +953,69 @@ class SearchObjectParams(StepParams):
     negatives: TextList = Field(default_factory=list, max_length=16)
 
 
-def _recoveries(p: SearchObjectParams, ctx: RobotContext) -> list:
-    import py_trees
+class AnotherReceptacle(SkillTree):
+    """Recovery: explore until a receptacle answering `within` shows up away from every one the
+    failed search looked at (`keys.SEARCHED_RECEPTACLES`, `other_receptacles`), and make it the
+    one the retried search starts at (`keys.RECEPTACLE_CLUSTER`; the search walks there).
 
+    "From the cart" in a room with three carts: exploration stopped at the first cart it saw,
+    and the object is on one nobody has seen yet. Fails at once when the search found nothing
+    to look past (it failed for another reason), and with "explored everything reachable"
+    when no frontier is left."""
+
+    def __init__(self, ctx: RobotContext, within: str, timeout: float = ANOTHER_EXPLORE_S, name: str = "") -> None:
+        from skills.explore import Explore
+
+        name = name or f"Another{within.title().replace(' ', '')}"
+        self.within = within
+        self.explore = Explore(ctx, until=[within], timeout=timeout, pick=self._pick, name=f"{name}:Explore")
+        sequence = py_trees.composites.Sequence(
+            name,
+            memory=True,
+            children=[Do("Searched?", ctx, self._check), self.explore, Do("SearchThere", ctx, self._hand_over)],
+        )
+        super().__init__(
+            name,
+            ctx,
+            sequence,
+            reads=(keys.SEARCHED_RECEPTACLES,),
+            writes=(keys.RECEPTACLE_CLUSTER,),
+            uses_base=True,
+        )
+
+    def _searched(self) -> list[Cluster]:
+        return list(self.read(keys.SEARCHED_RECEPTACLES) or [])
+
+    def _check(self) -> Status:
+        if not self._searched():
+            raise SkillFailure(f"no {self.within!r} searched in full: nothing to look past")
+        return Status.SUCCESS
+
+    def _pick(self, text: str, clusters: list[Cluster]) -> Cluster | None:
+        others = other_receptacles(clusters, self._searched(), self.ctx.config.min_cluster_score)
+        return others[0] if others else None
+
+    def _hand_over(self) -> Status:
+        found = self.explore.seen[self.within]
+        self.write(keys.RECEPTACLE_CLUSTER, found)
+        self.log("another_receptacle", text=self.within, centroid=[float(v) for v in found.centroid])
+        return Status.SUCCESS
+
+
+def _recoveries(p: SearchObjectParams, ctx: RobotContext) -> list:
     from skills.recoveries import BackUp, LookAround
 
-    return [
-        py_trees.composites.Sequence(
-            "search_object:OtherViewpoint",
-            memory=True,
-            children=[
-                BackUp(ctx, distance=0.3, name="search_object:BackUp"),
-                LookAround(ctx, angle=1.2, name="search_object:LookLeft"),
-            ],
-        )
-    ]
+    other_viewpoint = py_trees.composites.Sequence(
+        "search_object:OtherViewpoint",
+        memory=True,
+        children=[
+            BackUp(ctx, distance=0.3, name="search_object:BackUp"),
+            LookAround(ctx, angle=1.2, name="search_object:LookLeft"),
+        ],
+    )
+    if not p.within:
+        return [other_viewpoint]
+    return [other_viewpoint, AnotherReceptacle(ctx, p.within, name="search_object:AnotherReceptacle")]
 
 
 SEARCH_OBJECT = register(

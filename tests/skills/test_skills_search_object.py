@@ -373,3 +373,53 @@ def test_a_search_gives_up_after_the_receptacles_it_may_search():
     assert run_scene(search, ctx, clock, 400.0) == Status.FAILURE
     assert search.failure_reason.startswith("object not found: 'unicorn' on/near 'cart'")
     assert [e for e, _ in events].count("search_next_receptacle") == 2  # MAX_RECEPTACLES - 1
+
+
+# -- a receptacle nobody has seen yet -------------------------------------------------------------
+
+
+def _carts_and_one_out_of_sight(ctx, hidden_seen_south_of: float | None):
+    """Two carts in view of the start; a third at y = -4 m, located once the base is south of
+    `hidden_seen_south_of` (never, if None); the screwdriver on the third, seen from near it."""
+    seen = [box([0.8, -0.3, 0.0], [1.3, 0.3, 0.8], label="cart"), box([0.8, 1.7, 0.0], [1.3, 2.3, 0.8], label="cart")]
+    hidden = box([0.8, -4.3, 0.0], [1.3, -3.7, 0.8], label="cart")
+    screwdriver = cluster_at(1.0, -4.0, 0.82, size=0.05, label="screwdriver")
+
+    class ThreeCarts(ScenePerception):
+        def locate(self, text, negatives=None, eps=None, min_samples=None):
+            out_of_sight = hidden_seen_south_of is None or ctx.base.y > hidden_seen_south_of
+            if text == "cart":
+                return list(seen) if out_of_sight else [*seen, hidden]
+            return [screwdriver] if text == "screwdriver" and ctx.base.y < -2.5 else []
+
+    ctx.perception = ThreeCarts()
+    set_bb(keys.RECEPTACLE_CLUSTER, seen[0])  # the cart navigation chose
+    return screwdriver
+
+
+def test_a_search_that_found_nothing_on_the_carts_in_view_explores_for_another_and_searches_it():
+    from skills.registry import make_step
+
+    ctx, clock, events = scene_context(frontiers=[(1.0, -2.5)])
+    screwdriver = _carts_and_one_out_of_sight(ctx, hidden_seen_south_of=-1.5)
+    step = make_step("search_object", {"object": "screwdriver", "within": "cart"}, ctx)
+    assert run_scene(step, ctx, clock, 400.0) == Status.SUCCESS
+    assert bb(keys.OBJECT_CLUSTER) is screwdriver
+    names = [e for e, _ in events]
+    assert names.count("another_receptacle") == 1
+    handed = next(f for e, f in events if e == "another_receptacle")
+    assert handed["centroid"][1] == pytest.approx(-4.0)  # the cart nobody had searched, not a searched one
+
+
+def test_when_exploration_shows_no_other_cart_the_search_fails_without_searching_the_same_carts_again():
+    from skills.registry import make_step
+
+    ctx, clock, events = scene_context(frontiers=[])
+    _carts_and_one_out_of_sight(ctx, hidden_seen_south_of=None)
+    step = make_step("search_object", {"object": "screwdriver", "within": "cart"}, ctx)
+    assert run_scene(step, ctx, clock, 400.0) == Status.FAILURE
+    assert "object not found: 'screwdriver' on/near 'cart'" in step.feedback_message
+    failures = [f["reason"] for e, f in events if e == "skill_failure"]
+    assert any("explored everything reachable" in r for r in failures)
+    assert [e for e, f in events if e == "skill_start" and f["skill"] == "SearchObject"] == ["skill_start"] * 2
+    assert ctx.base.commanded_velocity() == (0.0, 0.0, 0.0)
