@@ -453,9 +453,14 @@ class MotionPlanners:
         return self._facing_pose(grid, robot_xy, target, [standoff + 0.1 * k for k in range(2, 16)])
 
     def _facing_pose(self, grid: SemanticGrid, robot_xy, target, radii) -> StandoffGoal | None:
-        from motion.grid_planner import GridPlanner
+        """The cheapest reachable free cell on the first of `radii` (m) round `target` that has
+        one, facing it (`within_reach` False). The grid is grown to cover the robot first: at
+        the start it stands on floor the head camera has not seen (about 1 m round the body),
+        off the grid, and the search from there found nothing."""
+        from motion.grid_planner import GridPlanner, cover
 
         planner = GridPlanner()
+        grid = cover(grid, np.asarray(robot_xy, dtype=np.float64).reshape(1, 2))
         cost = planner.cost_map(grid)
         try:
             search = planner.search_from(grid, np.asarray(robot_xy, dtype=np.float64), cost)

@@ -37,3 +37,28 @@ def test_joint_range_error_names_each_joint(k: int) -> None:
     assert joint_range_error(q).startswith(f"joint goal out of range: joint{k + 1} = 10.000 rad is above")
     q[k] = float("nan")
     assert joint_range_error(q) == f"joint goal joint{k + 1} = nan is not a number"
+
+
+def test_a_receptacle_seen_from_outside_the_mapped_area_still_gets_a_pose_facing_it() -> None:
+    """The head camera does not see the floor within about 1 m of the body, so at the start the
+    robot stands outside its own grid; a low cart seen 3 m off, which no standoff reaches, must
+    still get a free pose facing it (NavigateTo goes there), not "no free standoff pose"."""
+    from scipy import ndimage
+
+    from perception.types import Cluster, SemanticGrid
+
+    res, H, W = 0.05, 60, 100  # x 2.0 .. 7.0, y 0 .. 3.0: mapped; the robot at x 1.1, off the grid
+    occ = np.zeros((H, W), bool)
+    occ[10:22, 40:50] = True  # the cart, x 4.0 .. 4.5, y 0.5 .. 1.1
+    known = np.ones((H, W), bool)
+    cost = np.where(ndimage.distance_transform_edt(~occ) * res <= 0.3, np.inf, 0.0).astype(np.float32)
+    grid = SemanticGrid(2.0, 0.0, res, occ, known, np.zeros((H, W, 0), np.float32), cost)
+    lo, hi = np.array([4.0, 0.5, 0.05]), np.array([4.5, 1.1, 0.2])  # only its lower shelf seen: no IK reaches
+    pts = np.random.default_rng(0).uniform(lo, hi, (50, 3))
+    cart = Cluster((lo + hi) / 2, hi - lo, lo, hi, 50, 0.9, "cart", pts)
+    planners = MotionPlanners(DEFAULT_T_BASE_ARM, _NoScene(), _Config())
+    goal = planners.standoff_pose(grid, cart, (1.1, 2.5), 0.7, threading.Event())
+    assert goal is not None
+    assert np.hypot(goal.x - cart.centroid[0], goal.y - cart.centroid[1]) <= 1.2 + 0.3  # close enough to arrive
+    i, j = grid.cell_of(goal.x, goal.y)
+    assert np.isfinite(cost[i, j])
