@@ -347,7 +347,11 @@ class SearchObject(SkillTree):
                 "Turn",
                 memory=True,
                 children=[
-                    TurnTo(ctx, yaw=lambda: self.search.turn_yaw, name="TurnToViewpoint"),
+                    OnFailure(
+                        TurnTo(ctx, yaw=lambda: self.search.turn_yaw, name="TurnToViewpoint"),
+                        self._turn_skipped,
+                        name="TurnOrSkip",
+                    ),
                     back_to_look("ThenLook"),
                 ],
             ),
@@ -931,6 +935,10 @@ class SearchObject(SkillTree):
             return True
         state.sweep = []
         return False
+
+    def _turn_skipped(self, reason: str) -> None:
+        """The turn to this viewpoint is refused (a person beside the body): look from here."""
+        self.log("viewpoint_skipped", reason=reason)
 
     def _raise_skipped(self, reason: str) -> None:
         """This viewpoint is out of reach: the next one."""

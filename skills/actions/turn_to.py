@@ -14,6 +14,12 @@ viewpoints, Explore's first look around, the LookAround recovery):
 a turn that does not get there ("could not turn"); `hold` is called every tick and a returned
 reason fails the turn (NavigateTo: the base drifted off its goal while turning). Goals are
 `Source`s resolved when the turn starts.
+
+A turn in place sweeps the 1.0 x 0.5 m body through a disc of radius 0.56 m, which the path
+planner's checks never see. Before turning, the map's points that answer "person" are looked
+up (`person_in_sweep`); one within `TURN_CLEARANCE` of the base's centre refuses the turn
+("a person 0.62 m from the base: not turning in place"). The evaluation's robot turned its
+look-around into a visitor standing beside it in the lab (four contacts in one trial).
 """
 
 from __future__ import annotations
@@ -27,6 +33,37 @@ from py_trees.common import Status
 from drivers.transforms import yaw_of
 from skills.base import Action, Source
 from skills.context import RobotContext
+
+#: m: a person's map point nearer the base's centre than this (horizontally) refuses a turn in
+#: place: the body's swept radius, hypot(0.5, 0.25) = 0.56 m, and 0.2 m to spare.
+TURN_CLEARANCE = 0.76
+#: The texts that are people (NavigateTo's always-lethal ones), the score a point needs, and how
+#: many such points make a person rather than a stray voxel.
+PERSON_TEXTS = ("person",)
+PERSON_SCORE = 0.5
+PERSON_MIN_POINTS = 5
+#: m above the floor: points in this band are bodies, not the floor or the ceiling.
+PERSON_BAND = (0.1, 2.0)
+
+
+def person_in_sweep(
+    points: np.ndarray,
+    scores: np.ndarray,
+    xy: tuple[float, float],
+    clearance: float = TURN_CLEARANCE,
+    min_score: float = PERSON_SCORE,
+    min_points: int = PERSON_MIN_POINTS,
+) -> float | None:
+    """The horizontal distance (m) from `xy` to the nearest of the map `points` (N, 3) scoring
+    `min_score` or more within `clearance`, when at least `min_points` such points are there;
+    else None (no person in the way of a turn in place)."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    s = np.asarray(scores, dtype=np.float64).reshape(-1)
+    if len(pts) == 0:
+        return None
+    d = np.hypot(pts[:, 0] - xy[0], pts[:, 1] - xy[1])
+    near = (s >= min_score) & (d <= clearance) & (pts[:, 2] >= PERSON_BAND[0]) & (pts[:, 2] <= PERSON_BAND[1])
+    return float(d[near].min()) if int(near.sum()) >= min_points else None
 
 
 def heading_error(yaw_goal: float, yaw: float) -> float:
@@ -59,6 +96,7 @@ class TurnTo(Action):
         timeout: float | Callable[[float], float] | None = None,
         hold: Callable[[], str | None] | None = None,
         name: str = "TurnTo",
+        check_people: bool = True,
     ) -> None:
         super().__init__(name, ctx)
         if sum(v is not None for v in (yaw, face, by)) != 1:
@@ -69,6 +107,7 @@ class TurnTo(Action):
         self.tolerance_source = tolerance
         self.max_rate, self.min_rate, self.gain = max_rate, min_rate, gain
         self.look, self.timeout, self.hold = look, timeout, hold
+        self.check_people = check_people
 
     def on_start(self) -> None:
         self.tolerance = float(self.resolve(self.tolerance_source))
@@ -86,8 +125,21 @@ class TurnTo(Action):
         self._last_yaw = yaw_of(self.ctx.T_map_base())
         self._last_frame = -math.inf
         self.error = 0.0
+        self.refused = self._person_in_the_way() if self.check_people else None
+
+    def _person_in_the_way(self) -> str | None:
+        """Why the turn must not start (a person within the swept disc), or None."""
+        T = self.ctx.T_map_base()
+        found = self.ctx.perception.query(list(PERSON_TEXTS))
+        d = person_in_sweep(found.points, found.scores, (float(T[0, 3]), float(T[1, 3])))
+        if d is None:
+            return None
+        self.log("turn_refused", person_m=round(d, 2))
+        return f"a person {d:.2f} m from the base: not turning in place (the body sweeps {TURN_CLEARANCE:.2f} m)"
 
     def step(self) -> Status:
+        if self.refused:
+            return self.fail(self.refused)
         if self.hold is not None:
             why = self.hold()
             if why:

@@ -126,6 +126,14 @@ class FakePerception:
             raise PerceptionUnavailable("fake service down")
         return []
 
+    def query(self, positives, negatives=None):
+        """An empty map: nothing answers anything."""
+        from perception.types import QueryResult
+
+        if self.down:
+            raise PerceptionUnavailable("fake service down")
+        return QueryResult(np.zeros((0, 3)), np.zeros(0))
+
 
 def fake_context(deterministic: bool = True) -> tuple[RobotContext, SimClock, list[tuple[str, dict]]]:
     clock = SimClock()

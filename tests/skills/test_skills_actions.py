@@ -10,6 +10,8 @@ import threading
 import numpy as np
 import py_trees
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from py_trees.common import Status
 from skills_fakes import cluster_at, run_scene, scene_context
 
@@ -48,6 +50,48 @@ def test_turn_to_face_a_point_and_by_an_angle():
     assert run_scene(TurnTo(ctx, by=-1.0, look=True), ctx, clock, 20.0) == Status.SUCCESS
     assert ctx.base.yaw == pytest.approx(math.pi / 2 - 1.0, abs=0.06)
     assert ctx.perception.frames, "look=True integrates head frames while turning"
+
+
+def _person_at(ctx, x: float, y: float) -> None:
+    """A standing person (a 0.4 m wide column of points answering "person") at (x, y)."""
+    rng = np.random.default_rng(0)
+    theta, z = rng.uniform(0, math.tau, 200), rng.uniform(0.2, 1.7, 200)
+    points = np.column_stack([x + 0.2 * np.cos(theta), y + 0.2 * np.sin(theta), z])
+    ctx.perception.hints["person"] = (points, np.full(200, 0.9))
+
+
+def test_a_turn_in_place_is_refused_with_a_person_inside_the_bodys_sweep_and_nothing_moves():
+    ctx, clock, events = scene_context()
+    _person_at(ctx, 0.0, 0.62)  # beside the body: the lab visitor's 0.62 m, centre to centre
+    turn = TurnTo(ctx, yaw=1.5)
+    assert run_scene(turn, ctx, clock, 5.0) == Status.FAILURE
+    assert turn.failure_reason.startswith("a person 0.42 m from the base: not turning in place")
+    assert ctx.base.commands == [] or set(ctx.base.commands) == {(0.0, 0.0, 0.0)}
+    assert ctx.base.yaw == 0.0 and "turn_refused" in [e for e, _ in events]
+
+
+def test_a_turn_in_place_goes_ahead_when_the_person_stands_clear_of_the_sweep():
+    ctx, clock, _ = scene_context()
+    _person_at(ctx, 0.0, 1.2)
+    assert run_scene(TurnTo(ctx, yaw=1.5), ctx, clock, 20.0) == Status.SUCCESS
+    assert abs(math.remainder(ctx.base.yaw - 1.5, math.tau)) <= 0.05
+
+
+@given(st.floats(-3, 3), st.floats(-3, 3), st.floats(0.0, 2.5), st.integers(0, 12), st.floats(0.0, 1.0))
+def test_person_in_sweep_names_the_nearest_qualifying_point_or_nothing(x, y, z, n, score):
+    from skills.actions.turn_to import PERSON_BAND, PERSON_MIN_POINTS, PERSON_SCORE, TURN_CLEARANCE, person_in_sweep
+
+    points = np.tile([x, y, z], (n, 1))
+    d = person_in_sweep(points, np.full(n, score), (0.0, 0.0))
+    counts = (
+        n >= PERSON_MIN_POINTS
+        and score >= PERSON_SCORE
+        and math.hypot(x, y) <= TURN_CLEARANCE
+        and PERSON_BAND[0] <= z <= PERSON_BAND[1]
+    )
+    assert (d is not None) == counts
+    if d is not None:
+        assert d == pytest.approx(math.hypot(x, y))
 
 
 def test_turn_to_reads_its_goal_when_it_starts():
