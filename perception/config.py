@@ -30,6 +30,8 @@ class QueryConfig(_Strict):
     eps: float = Field(0.06, ge=1e-3, le=1.0)  # m, DBSCAN radius for objects and receptacles
     min_samples: int = Field(5, ge=1)
     max_cluster_points: int = Field(20000, ge=100, le=1_000_000)  # DBSCAN input cap (highest scores kept)
+    # locate: a text that locates nothing is tried as its WordNet synonyms (perception.lexicon).
+    synonyms: bool = True
     # query_part: region around the object cluster searched for the part, m.
     part_margin: float = Field(0.03, ge=0)
     part_threshold: float = Field(0.5, ge=0, le=1)

@@ -22,6 +22,7 @@ from perception.clustering import cluster_points, prefetch
 from perception.config import PerceptionConfig, parse_config
 from perception.encoders import make_teacher, make_text_encoder
 from perception.grid import GridLayers, grid_layers, region_scores, semantic_grid
+from perception.lexicon import synonyms
 from perception.pointmap import MapBackend, PointMap
 from perception.scoring import RelevanceCache, cosine_similarity, merge_prompts, softmax_relevance
 from perception.teachers import Teacher
@@ -62,7 +63,9 @@ class MapPerceptionService:
         self._tree: tuple[int, cKDTree | None] | None = None
         self._layers: tuple[int, GridLayers] | None = None
         self._grid: tuple[tuple, SemanticGrid] | None = None  # last answer, per (version, affordances)
-        self._relevance_cache = RelevanceCache()  # query/locate scores, per text set
+        # query/locate scores, per text set: a search keeps the object, the receptacle, hints,
+        # "person" (turns) and a few synonyms live at once
+        self._relevance_cache = RelevanceCache(size=12)
         prefetch()  # scikit-learn's import, off the start-up's critical path
 
     # -- mapping ---------------------------------------------------------------------------------
@@ -143,19 +146,32 @@ class MapPerceptionService:
             q.min_samples if min_samples is None else int(check_positive(min_samples, "locate: min_samples", True))
         )
         with self._lock:
-            pos, neg = self._prompts([text], negatives, "locate")
-            pm = self.backend.point_map()
-            scores = self._map_relevance(pm, pos, neg)
-            return cluster_points(
-                pm.points,
-                scores,
-                text.strip(),
-                eps,
-                min_samples,
-                scores >= q.threshold,
-                q.max_cluster_points,
-                weights=np.square(pm.resolution, dtype=np.float64),
-            )
+            clusters = self._locate_text(text.strip(), negatives, eps, min_samples)
+            if clusters or not q.synonyms:
+                return clusters
+            # Another name for the same thing (lexicon: "spanner" -> "wrench"), labelled with
+            # the word that located it, so later queries on the cluster use what works.
+            for other in synonyms(text):
+                clusters = self._locate_text(other, negatives, eps, min_samples)
+                if clusters:
+                    return clusters
+            return []
+
+    def _locate_text(self, text: str, negatives: Sequence[str] | None, eps: float, min_samples: int) -> list[Cluster]:
+        q = self.config.query
+        pos, neg = self._prompts([text], negatives, "locate")
+        pm = self.backend.point_map()
+        scores = self._map_relevance(pm, pos, neg)
+        return cluster_points(
+            pm.points,
+            scores,
+            text,
+            eps,
+            min_samples,
+            scores >= q.threshold,
+            q.max_cluster_points,
+            weights=np.square(pm.resolution, dtype=np.float64),
+        )
 
     def query_part(
         self,
