@@ -31,13 +31,14 @@ from perception.types import Cluster
 from skills import keys
 from skills.actions import DriveTo, Look, Perceive, TurnTo
 from skills.actions.flow import Again
+from skills.actions.turn_to import PERSON_TEXTS
 from skills.base import Do, SkillFailure, SkillTree, integrate_frame
 from skills.context import RobotContext, planners_for
 from skills.registry import register
 from skills.spec import SkillSpec, StepParams, Text, TextList
 
-#: Texts that are always lethal to the base planner.
-ALWAYS_AVOID = ("person",)
+#: Texts that are always lethal to the base planner (the people TurnTo keeps clear of).
+ALWAYS_AVOID = PERSON_TEXTS
 
 
 def affordance_costs(avoid: Sequence[str], avoid_cost: float) -> dict[str, float]:

@@ -25,6 +25,7 @@ look-around into a visitor standing beside it in the lab (four contacts in one t
 from __future__ import annotations
 
 import math
+import threading
 from typing import Callable
 
 import numpy as np
@@ -33,6 +34,7 @@ from py_trees.common import Status
 from drivers.transforms import yaw_of
 from skills.base import Action, Source
 from skills.context import RobotContext
+from skills.worker import Work
 
 #: m: a person's map point nearer the base's centre than this (horizontally) refuses a turn in
 #: place: the body's swept radius, hypot(0.5, 0.25) = 0.56 m, and 0.2 m to spare.
@@ -125,21 +127,31 @@ class TurnTo(Action):
         self._last_yaw = yaw_of(self.ctx.T_map_base())
         self._last_frame = -math.inf
         self.error = 0.0
-        self.refused = self._person_in_the_way() if self.check_people else None
+        self._people = self.start_job("people_near", self._people_near()) if self.check_people else None
 
-    def _person_in_the_way(self) -> str | None:
-        """Why the turn must not start (a person within the swept disc), or None."""
-        T = self.ctx.T_map_base()
-        found = self.ctx.perception.query(list(PERSON_TEXTS))
-        d = person_in_sweep(found.points, found.scores, (float(T[0, 3]), float(T[1, 3])))
-        if d is None:
-            return None
-        self.log("turn_refused", person_m=round(d, 2))
-        return f"a person {d:.2f} m from the base: not turning in place (the body sweeps {TURN_CLEARANCE:.2f} m)"
+    def _people_near(self) -> Work[float | None]:
+        """The job: how near the base (m) a person's map points are, if inside the swept disc."""
+        T, perception = self.ctx.T_map_base(), self.ctx.perception
+        xy = (float(T[0, 3]), float(T[1, 3]))
+
+        def work(cancel: threading.Event) -> float | None:
+            found = perception.query(list(PERSON_TEXTS))
+            return person_in_sweep(found.points, found.scores, xy)
+
+        return work
 
     def step(self) -> Status:
-        if self.refused:
-            return self.fail(self.refused)
+        if self._people is not None:
+            outcome = self.job_result(self._people)
+            if outcome is None:
+                return Status.RUNNING  # nothing commanded until the way round is known clear
+            self._people = None
+            if outcome.value is not None:
+                self.log("turn_refused", person_m=round(outcome.value, 2))
+                return self.fail(
+                    f"a person {outcome.value:.2f} m from the base: not turning in place "
+                    f"(the body sweeps {TURN_CLEARANCE:.2f} m)"
+                )
         if self.hold is not None:
             why = self.hold()
             if why:

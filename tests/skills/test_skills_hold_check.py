@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from py_trees.common import Status
 from scipy.spatial.transform import Rotation
 from skills_fakes import HELD_BAR, T_TCP_WRIST, box_surface, cluster_at, run_scene, scene_context, splat_frame
+from skills_sim_steps import AT_THE_WORKBENCH, screwdriver_grasp_planned
 
 from drivers import z1_model
 from motion.grasp import z1_jaws
@@ -278,21 +279,10 @@ def test_without_a_wrist_camera_the_grasp_cannot_be_confirmed():
 
 # -- on the simulated robot ----------------------------------------------------------------------
 
-AT_THE_WORKBENCH = pytest.mark.geff_start(3.7, 1.2, 0)  # facing the workbench; a screwdriver on it
-
-
-def _screwdriver_grasp_planned(robot, tick_until):
-    from skills.search_object import SearchObject
-    from skills.wrist_multiview import WristMultiview
-
-    assert tick_until(SearchObject(robot.ctx, "screwdriver", within="workbench"), robot, timeout=20.0) == Status.SUCCESS
-    assert tick_until(WristMultiview(robot.ctx, views=3), robot, timeout=30.0) == Status.SUCCESS
-    assert tick_until(PartQuery(robot.ctx, "grip"), robot, timeout=20.0) == Status.SUCCESS
-
 
 @AT_THE_WORKBENCH
 def test_a_real_grasp_of_the_screwdriver_passes_the_width_check_and_the_wrist_look(geff_robot, tick_until):
-    _screwdriver_grasp_planned(geff_robot, tick_until)
+    screwdriver_grasp_planned(geff_robot, tick_until)
     grasp = OpenPushCloseGrasp(geff_robot.ctx)
     assert tick_until(grasp, geff_robot, timeout=30.0) == Status.SUCCESS, grasp.failure_reason
     held = geff_robot.truth.held()
@@ -324,7 +314,7 @@ class _WithoutObject:
 
 @AT_THE_WORKBENCH
 def test_a_wrist_frame_with_nothing_near_the_jaws_fails_the_grasp(geff_robot, tick_until):
-    _screwdriver_grasp_planned(geff_robot, tick_until)
+    screwdriver_grasp_planned(geff_robot, tick_until)
     geff_robot.ctx.wrist_camera = _WithoutObject(geff_robot.ctx.wrist_camera, "screwdriver")
     grasp = OpenPushCloseGrasp(geff_robot.ctx)
     assert tick_until(grasp, geff_robot, timeout=30.0) == Status.FAILURE

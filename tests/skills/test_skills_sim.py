@@ -11,13 +11,13 @@ import numpy as np
 import py_trees
 import pytest
 from py_trees.common import Status
+from skills_sim_steps import AT_THE_WORKBENCH, screwdriver_grasp_planned
 
 from skills import keys
 from skills.explore import Explore
 from skills.grasp import OpenPushCloseGrasp
 from skills.guards import guarded
 from skills.navigate_to import NavigateTo
-from skills.part_query import PartQuery
 from skills.search_object import SearchObject
 from skills.wrist_multiview import WristMultiview
 
@@ -237,18 +237,9 @@ def test_explore_fails_on_its_time_budget(geff_robot, tick_until):
     assert geff_robot.clock.now() < 4.0
 
 
-AT_THE_WORKBENCH = pytest.mark.geff_start(3.7, 1.2, 0)  # facing the workbench; a screwdriver on it
-
-
-def _screwdriver_grasp_planned(robot, tick_until):
-    assert tick_until(SearchObject(robot.ctx, "screwdriver", within="workbench"), robot, timeout=20.0) == Status.SUCCESS
-    assert tick_until(WristMultiview(robot.ctx, views=3), robot, timeout=30.0) == Status.SUCCESS
-    assert tick_until(PartQuery(robot.ctx, "grip"), robot, timeout=20.0) == Status.SUCCESS
-
-
 @AT_THE_WORKBENCH
 def test_part_query_then_open_push_close_lifts_the_screwdriver_by_its_grip(geff_robot, tick_until):
-    _screwdriver_grasp_planned(geff_robot, tick_until)
+    screwdriver_grasp_planned(geff_robot, tick_until)
     grip = bb(keys.PART_CLUSTER).centroid
     truth = geff_robot.truth.object_pose("screwdriver")[:3, 3]
     assert np.linalg.norm(grip - truth) < 0.12  # on the tool (the grip is one end of it)
@@ -263,7 +254,7 @@ def test_part_query_then_open_push_close_lifts_the_screwdriver_by_its_grip(geff_
 
 @AT_THE_WORKBENCH
 def test_a_grasp_that_closes_on_nothing_fails_as_slipped(geff_robot, tick_until):
-    _screwdriver_grasp_planned(geff_robot, tick_until)
+    screwdriver_grasp_planned(geff_robot, tick_until)
     plan = bb(keys.GRASP_PLAN)
     shift = np.eye(4)
     shift[1, 3] = 0.09  # the whole grasp 9 cm to the side of the tool: the jaws close on air
