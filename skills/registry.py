@@ -39,6 +39,8 @@ BUILTIN_MODULES = (
     "skills.part_query",
     "skills.grasp",
 )
+BUILTIN_STEPS = tuple(module.rsplit(".", 1)[-1] for module in BUILTIN_MODULES)
+"""The built-in steps, in pipeline order (each built-in module registers the step it is named for)."""
 
 
 class StepError(ValueError):
@@ -100,9 +102,15 @@ def load_plugins(modules: list[str] | tuple[str, ...]) -> list[str]:
 
 
 def specs() -> dict[str, SkillSpec]:
-    """Every registered step, built-ins first in pipeline order, then the others as registered."""
+    """Every registered step, built-ins first in pipeline order, then the others as registered.
+
+    The order is fixed here, not by import order: a module that imports `skills.grasp` before
+    the registry is first asked registers grasp first, and the parser's steps (`from_task`, in
+    this order) would then put grasp before the search that locates its object."""
     _load_builtins()
-    return dict(_REGISTRY)
+    ordered = {name: _REGISTRY[name] for name in BUILTIN_STEPS if name in _REGISTRY}
+    ordered.update(_REGISTRY)  # keeps the built-ins' places; the others follow as registered
+    return ordered
 
 
 def registry_version() -> int:

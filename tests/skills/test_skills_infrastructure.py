@@ -218,6 +218,18 @@ def test_registry_knows_the_mission_steps():
     assert set(step_names()) >= {"explore", "navigate_to", "search_object", "wrist_multiview", "part_query", "grasp"}
 
 
+def test_registry_lists_the_builtins_in_pipeline_order_whatever_the_import_order(monkeypatch):
+    # A test module that imports skills.grasp before the registry is first asked registers
+    # grasp first; the parser's steps follow specs()' order, so it must not depend on that.
+    from skills import registry
+
+    specs = registry.specs()
+    monkeypatch.setattr(registry, "_REGISTRY", dict(reversed(list(specs.items()))))
+    names = list(registry.specs())
+    assert names[: len(registry.BUILTIN_STEPS)] == list(registry.BUILTIN_STEPS)
+    assert set(names) == set(specs)
+
+
 @pytest.mark.parametrize(
     "step, params, message",
     [
