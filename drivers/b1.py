@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from drivers import b1_model
 from drivers.clock import Clock
 from drivers.codecs import CodecError, last_frame_memo, message_builder
 from drivers.codecs.b1 import (
@@ -57,7 +58,7 @@ class B1Limits:
     vx: Range = (-0.8, 1.2)
     vy: Range = (-0.25, 0.25)
     wz: Range = (-0.75, 0.75)
-    body_height: Range = (-0.16, 0.16)
+    body_height: Range = b1_model.BODY_HEIGHT_RANGE
     foot_raise_height: Range = (-0.10, 0.15)
     roll: Range = (-0.3, 0.3)
     pitch: Range = (-0.3, 0.3)
@@ -222,7 +223,8 @@ class B1Base(DriverCore):
 
     # ------------------------------------------------------------------ commands
     def set_velocity(self, vx: float, vy: float, wz: float) -> VelocityCommand:
-        """Walk with body-frame velocity (m/s, m/s, rad/s), clamped to the B1 ranges.
+        """Walk with body-frame velocity (m/s, m/s, rad/s), clamped to the B1 ranges, at the
+        nominal body height (a `set_body_pose` height is left).
 
         Switches to WALK mode (refused with ModeError while commanded to lie down or damp: a
         lying robot is made to stand explicitly). Must be repeated faster than `command_timeout_s`, or the watchdog
@@ -238,8 +240,9 @@ class B1Base(DriverCore):
                                 "stand_up() first")  # fmt: skip
             if out.clamped:
                 self.stats.clamped += 1
+            # The body walks at its nominal height: a raised or lowered body is a standing posture.
             self._cmd = replace(self._cmd, mode=B1Mode.WALK, gait_type=self.config.gait_type,
-                                velocity=(out.vx, out.vy), yaw_speed=out.wz)  # fmt: skip
+                                velocity=(out.vx, out.vy), yaw_speed=out.wz, body_height=0.0)  # fmt: skip
             self._velocity_stamp = self.clock.now()
             self._velocity_stale = False
         return out

@@ -22,6 +22,10 @@ LEGS_HALF: tuple[float, float, float] = (0.42, 0.24, 0.23)
 """The legs' envelope below the body (half extents), for collisions in the simulator."""
 STAND_HEIGHT = 0.58
 """Height of `base_link` above the floor when the B1 stands (HighCmd bodyHeight 0)."""
+BODY_HEIGHT_RANGE: tuple[float, float] = (-0.16, 0.16)
+"""HighCmd bodyHeight (m from `STAND_HEIGHT`) the B1 accepts in force-stand (mode 1)."""
+BODY_HEIGHT_RATE = 0.2
+"""How fast the body rises or sinks to a new bodyHeight, m/s (about a second for the range)."""
 ARM_MOUNT: tuple[float, float, float] = (0.20, 0.0, 0.12)
 """The Z1's base (`link00`) in `base_link`: on the body's top face, 0.20 m ahead of its centre."""
 HEAD_CAMERA_POS: tuple[float, float, float] = (0.45, 0.0, 0.45)

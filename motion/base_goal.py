@@ -7,7 +7,8 @@ directions; each faces its target (base x axis towards it, so the forward-mounte
 is kept if the B1's rectangular footprint there is clear (`footprint_free`), its cell is
 not lethal in the traversal cost map, its way to the target is seen ground (`sees_target`), the base can drive there from the
 robot (one Dijkstra search from the robot serves all candidates), and IK reaches the target
-from it (`motion.ik.reach`) free of self-collision and of the robot's body. Candidates on
+from it (`motion.ik.reach`, the body in the target's stance: `motion.stance`) free of
+self-collision and of the robot's body. Candidates on
 observed ground come first; among them the cheapest by path cost + `standoff_weight` x
 |radius - preferred| wins.
 """
@@ -25,6 +26,7 @@ from drivers.transforms import Matrix4, se2
 from motion.collision import ArmCollision
 from motion.grid_planner import GridPath, GridPlanner
 from motion.ik import IKOptions, IKResult, reach
+from motion.stance import base_height_for
 from motion.z1_kinematics import Z1Kinematics
 from perception.types import SemanticGrid
 
@@ -104,9 +106,11 @@ class StandoffGoal:
     target: NDArray[np.float64] | None = None
     within_reach: bool = True
     accepted: bool | None = None  # select_standoff's `accept` said so (None: not asked)
+    body_height: float = 0.0  # the stance the reach was checked in, m from the nominal stand
 
-    def T_map_base(self, height: float = B1_STAND_HEIGHT) -> Matrix4:
-        return se2(self.x, self.y, self.yaw, z=height)
+    def T_map_base(self, height: float | None = None) -> Matrix4:
+        """The pose, `base_link` at `height` m above the floor (default: in its stance)."""
+        return se2(self.x, self.y, self.yaw, z=B1_STAND_HEIGHT + self.body_height if height is None else height)
 
 
 def select_standoff(
@@ -119,7 +123,7 @@ def select_standoff(
     preferred: float = 0.7,
     n_headings: int = 24,
     approach: NDArray[np.floating] | None = None,
-    base_height: float = B1_STAND_HEIGHT,
+    base_height: float | None = None,
     standoff_weight: float = 2.0,
     ik_options: IKOptions = IKOptions(max_seeds=4),
     footprint_half: tuple[float, float] = B1_FOOTPRINT_HALF,
@@ -139,7 +143,9 @@ def select_standoff(
     (`ACCEPT_SEPARATION`); the first it accepts wins. If it accepts none, the best pose the IK
     allowed is returned with `accepted` False: the check is made with the arm folded and the
     object as seen from here, and a grasp planned again once there (closer, the arm elsewhere)
-    has succeeded from such a pose, so a refusal orders the poses and does not forbid them."""
+    has succeeded from such a pose, so a refusal orders the poses and does not forbid them.
+    `base_height` (m above the floor) fixes the body's height; by default each target point is
+    checked in its stance (`motion.stance.base_height_for`), which the goal records."""
     planner = planner or GridPlanner()
     targets = np.asarray(target, dtype=np.float64)
     targets = targets.reshape(1, 3) if targets.shape == (3,) else targets
@@ -182,9 +188,10 @@ def select_standoff(
         if _near_any(refused, x, y, yaw):
             continue  # what `accept` refused a step away fails there too: try elsewhere
         p = targets[n]
+        height = base_height_for(float(p[2])) if base_height is None else base_height
         ik = reach(
             kinematics,
-            se2(x, y, yaw, z=base_height),
+            se2(x, y, yaw, z=height),
             p,
             approach,
             options=ik_options,
@@ -195,12 +202,12 @@ def select_standoff(
         path = planner.path_from_search(grid, search, cell)
         if path is None:
             continue
-        goal = StandoffGoal(x, y, yaw, path, ik, score, p.copy())
+        goal = StandoffGoal(x, y, yaw, path, ik, score, p.copy(), body_height=height - B1_STAND_HEIGHT)
         if accept is not None:
             if max_accepts <= 0:
                 break
             max_accepts -= 1
-            if not accept(goal.T_map_base(base_height)):
+            if not accept(goal.T_map_base()):
                 refused.append((x, y, yaw))
                 fallback = fallback or replace(goal, accepted=False)
                 continue

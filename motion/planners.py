@@ -95,7 +95,8 @@ class Planners(Protocol):
         ...
 
     def reachable(self, T_map_base: NDArray[np.float64], point: NDArray[np.float64]) -> bool:
-        """Can the arm put the gripper at `point` (map) with the base where it is?"""
+        """Can the arm put the gripper at `point` (map) with the base where it is, its body in
+        the stance for that point (`motion.stance`)?"""
         ...
 
     def next_frontier(
@@ -494,13 +495,13 @@ class MotionPlanners:
 
     def reachable(self, T_map_base, point) -> bool:
         from motion.ik import IKOptions, reach
+        from motion.stance import base_height_for
 
+        point = np.asarray(point, dtype=np.float64)
+        T = np.array(T_map_base, dtype=np.float64)
+        T[2, 3] = base_height_for(float(point[2]))  # where the arm will work from: in its stance
         with self._lock:
-            return bool(
-                reach(
-                    self.kinematics, T_map_base, np.asarray(point, dtype=np.float64), options=IKOptions(max_seeds=4)
-                ).success
-            )
+            return bool(reach(self.kinematics, T, point, options=IKOptions(max_seeds=4)).success)
 
     def next_frontier(self, grid: SemanticGrid, robot_xy, exclude, cancel):
         from motion.exploration import next_frontier

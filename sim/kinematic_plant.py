@@ -15,11 +15,19 @@ from numpy.typing import NDArray
 
 
 class KinematicBasePlant:
-    """A planar body integrating body-frame velocity in `odom` (exact for constant twist)."""
+    """A planar body integrating body-frame velocity in `odom` (exact for constant twist); its
+    height is whatever was last commanded."""
 
     def __init__(self, x: float = 0.0, y: float = 0.0, yaw: float = 0.0) -> None:
         self._pose = [float(x), float(y), float(yaw)]
         self._cmd = (0.0, 0.0, 0.0)
+        self._height = 0.0
+
+    def command_body_height(self, dz: float) -> None:
+        self._height = float(dz)  # the controller stand-in already rate-limits it
+
+    def body_height(self) -> float:
+        return self._height
 
     def command_velocity(self, vx: float, vy: float, wz: float) -> None:
         self._cmd = (float(vx), float(vy), float(wz))

@@ -1,13 +1,14 @@
 """Build the MuJoCo model of a world and the robot (B1 base + Z1 arm) with `mujoco.MjSpec`.
 
-The B1 is a planar body (slide x, slide y, hinge yaw) held at standing height and driven by
-velocity actuators; its body box collides with walls, furniture, objects and people. The Z1 is
+The B1 is a planar body (slide x, slide y, hinge yaw) driven by velocity actuators, with a
+vertical slide (`base_lift`) that a stiff position servo holds at the commanded body height
+(the B1's force-stand posture); its body box collides with walls, furniture, objects and people. The Z1 is
 the project's URDF (`drivers/data/z1.urdf`, read through `drivers.z1_model.urdf_path`) attached
 on top of the body at `RobotConfig.T_base_arm`, with gravity-compensated, position-controlled
 joints. Every geom carries a label (instance, object label, part label) for segmentation.
 
 Collision groups (contype / conaffinity bits): what collides with what is one table here, so
-the floor holds objects but not the base (the base has no vertical degree of freedom).
+the floor holds objects but not the base (the lift servo, not the floor, carries the body).
 """
 
 from __future__ import annotations
@@ -67,6 +68,9 @@ class RobotConfig:
     base_force_limit: float = 1500.0
     base_yaw_kv: float = 600.0
     base_yaw_torque_limit: float = 400.0
+    # Position servo of the body height (N/m, N s/m): sags ~1 mm under the robot's 55 kg.
+    base_lift_kp: float = 5.0e5
+    base_lift_kv: float = 1.2e4
     # Position servos of the arm joints 1..6 and the gripper (N m / rad, N m s / rad).
     arm_kp: tuple[float, ...] = (300.0, 300.0, 300.0, 100.0, 100.0, 100.0, 40.0)
     arm_kv: tuple[float, ...] = (20.0, 20.0, 20.0, 6.0, 6.0, 6.0, 2.0)
@@ -112,6 +116,9 @@ class BuiltModel:
     base_qpos: NDArray[np.int64]  # qpos addresses of x, y, yaw
     base_dof: NDArray[np.int64]
     base_actuators: NDArray[np.int64]
+    lift_qpos: int  # qpos address of the body height (m from standing height)
+    lift_dof: int
+    lift_actuator: int
     base_geoms: NDArray[np.int64]
     arm_qpos: NDArray[np.int64]  # joints 1..6 then gripper
     arm_dof: NDArray[np.int64]
@@ -402,14 +409,21 @@ class _Builder:
     def robot_body(self) -> None:
         rc = self.robot
         base = self.spec.worldbody.add_body(name="base_link", pos=[0, 0, rc.standing_height])
+        base.gravcomp = 1.0  # the legs carry the body: the lift servo only moves it
         for name, jtype, axis in (
             ("base_x", mujoco.mjtJoint.mjJNT_SLIDE, [1, 0, 0]),
             ("base_y", mujoco.mjtJoint.mjJNT_SLIDE, [0, 1, 0]),
             ("base_yaw", mujoco.mjtJoint.mjJNT_HINGE, [0, 0, 1]),
         ):
             base.add_joint(name=name, type=jtype, axis=axis)
+        lo, hi = b1_model.BODY_HEIGHT_RANGE
+        base.add_joint(name="base_lift", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1], range=[lo, hi],
+                       limited=True)  # fmt: skip
         bh, lh = rc.body_half_extents, rc.legs_half_extents
-        legs_z = -rc.standing_height + 0.04 + lh[2]
+        # The legs' box reaches down to 4 cm above the floor at the tallest stance (and below the
+        # floor, which the base does not touch, at lower ones): the legs stretch, they do not float.
+        lh = (lh[0], lh[1], lh[2] + hi / 2)
+        legs_z = -rc.standing_height + 0.04 + lh[2] - hi
         self.geom(
             base,
             GeomLabel("robot", "robot", "body", "robot"),
@@ -440,6 +454,8 @@ class _Builder:
             a.set_to_velocity(kv=kv)
             a.forcelimited = True
             a.forcerange = [-limit, limit]
+        lift = self.spec.add_actuator(name="base_lift", target="base_lift", trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        lift.set_to_position(kp=rc.base_lift_kp, kv=rc.base_lift_kv)
 
         z1 = mujoco.MjSpec.from_file(str(z1_model.urdf_path()))
         for g in list(z1.geoms):
@@ -565,6 +581,9 @@ class _Builder:
             base_qpos=np.array([m.jnt_qposadr[jid(n)] for n in ("base_x", "base_y", "base_yaw")]),
             base_dof=np.array([m.jnt_dofadr[jid(n)] for n in ("base_x", "base_y", "base_yaw")]),
             base_actuators=np.array([aid(n) for n in ("base_vx", "base_vy", "base_wz")]),
+            lift_qpos=int(m.jnt_qposadr[jid("base_lift")]),
+            lift_dof=int(m.jnt_dofadr[jid("base_lift")]),
+            lift_actuator=aid("base_lift"),
             base_geoms=np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] == base]),
             arm_qpos=np.array([m.jnt_qposadr[j] for j in arm_joint_ids]),
             arm_dof=np.array([m.jnt_dofadr[j] for j in arm_joint_ids]),

@@ -26,6 +26,12 @@ class MujocoBasePlant:
     def velocity(self) -> tuple[float, float, float]:
         return self.world.base_velocity()
 
+    def command_body_height(self, dz: float) -> None:
+        self.world.command_body_height(float(dz))
+
+    def body_height(self) -> float:
+        return self.world.body_height()
+
     def advance(self, dt: float) -> None:
         return None
 

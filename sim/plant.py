@@ -27,6 +27,14 @@ class BasePlant(Protocol):
         """Body-frame (vx m/s, vy m/s, wz rad/s) as actually achieved (collisions included)."""
         ...
 
+    def command_body_height(self, dz: float) -> None:
+        """Body height target, m from the standing height, already limited and rate-limited."""
+        ...
+
+    def body_height(self) -> float:
+        """The body's height as achieved, m from the standing height."""
+        ...
+
     def advance(self, dt: float) -> None:
         """Integrate `dt` s. The MuJoCo plant makes this a no-op: the world steps physics."""
         ...

@@ -26,6 +26,7 @@ from typing import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from drivers import b1_model
 from drivers.b1 import B1Limits
 from drivers.clock import Clock, WallClock
 from drivers.codecs import CodecError, all_finite, last_frame_memo, message_builder
@@ -38,7 +39,7 @@ from drivers.z1_model import ARM_LOWER, ARM_MAX_VELOCITY, ARM_UPPER, GRIPPER_LOW
 from sim.kinematic_plant import KinematicArmPlant, KinematicBasePlant
 from sim.plant import ArmPlant, BasePlant
 
-NOMINAL_BODY_HEIGHT_M = 0.58
+NOMINAL_BODY_HEIGHT_M = b1_model.STAND_HEIGHT
 _LEG_MOTORS = (b1c.MotorState(temperature=30),) * 20  # leg joints are not simulated by the stand-in
 _build_imu = message_builder(b1c.ImuState)
 _build_high_state = message_builder(b1c.HighState)
@@ -213,20 +214,30 @@ class B1HighLevelController(_Threaded):
         alpha = 1.0 - math.exp(-dt / self.config.lag_s) if self.config.lag_s > 0 else 1.0
         vx, vy, wz = self._velocity
         self._velocity = (vx + (tx - vx) * alpha, vy + (ty - vy) * alpha, wz + (tz - wz) * alpha)
-        if self.mode == b1c.B1Mode.FORCE_STAND and self.last_command is not None:
-            lo, hi = self.config.limits.body_height
-            self._body_height = min(max(self.last_command.body_height, lo), hi)
-        elif self.mode in (b1c.B1Mode.IDLE, b1c.B1Mode.WALK, b1c.B1Mode.STAND_UP, b1c.B1Mode.RECOVERY):
-            self._body_height = 0.0
+        self._track_body_height(dt)
         self.plant.command_velocity(*self._velocity)
         self._send_state()
+
+    def _track_body_height(self, dt: float) -> None:
+        """Force-stand holds the commanded body height; the other standing modes (walking too)
+        the nominal one; lying keeps what it had. The body moves there at `BODY_HEIGHT_RATE`."""
+        target = self._body_height
+        if self.mode == b1c.B1Mode.FORCE_STAND and self.last_command is not None:
+            lo, hi = self.config.limits.body_height
+            target = min(max(self.last_command.body_height, lo), hi)
+        elif self.mode in (b1c.B1Mode.IDLE, b1c.B1Mode.WALK, b1c.B1Mode.STAND_UP, b1c.B1Mode.RECOVERY):
+            target = 0.0
+        if target != self._body_height:
+            step = b1_model.BODY_HEIGHT_RATE * dt
+            self._body_height += min(max(target - self._body_height, -step), step)
+            self.plant.command_body_height(self._body_height)
 
     def state_message(self) -> b1c.HighState:
         """The HighState this controller would report now."""
         x, y, yaw = self.plant.pose()
         vx, vy, wz = self.plant.velocity()
         lying = self.mode in (b1c.B1Mode.STAND_DOWN, b1c.B1Mode.DAMPING)
-        height = 0.2 if lying else NOMINAL_BODY_HEIGHT_M + self._body_height
+        height = 0.2 if lying else NOMINAL_BODY_HEIGHT_M + self.plant.body_height()
         force = self._foot_force
         half = yaw / 2.0
         cmd = self.last_command
@@ -248,7 +259,9 @@ class B1HighLevelController(_Threaded):
         vx, vy, wz = self.plant.velocity()
         mode = self.mode
         height = (
-            0.2 if mode in (b1c.B1Mode.STAND_DOWN, b1c.B1Mode.DAMPING) else NOMINAL_BODY_HEIGHT_M + self._body_height
+            0.2
+            if mode in (b1c.B1Mode.STAND_DOWN, b1c.B1Mode.DAMPING)
+            else NOMINAL_BODY_HEIGHT_M + self.plant.body_height()
         )
         half = yaw / 2.0
         cmd = self.last_command

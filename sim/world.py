@@ -136,6 +136,7 @@ class SimWorld:
         self.data = mujoco.MjData(self.model)
         self.timestep = float(self.model.opt.timestep)
         self._base_cmd = (0.0, 0.0, 0.0)  # plain floats: set and read every 2 ms cycle
+        self._lift_cmd = 0.0  # body height target, m from standing height
         self._arm_target = np.zeros(7)
         self._slipping: str | None = None
         jnt = self.model.dof_jntid[self.built.arm_dof]
@@ -154,6 +155,7 @@ class SimWorld:
             _as_slice(b.arm_actuators),
         )
         self._base_act = _as_slice(b.base_actuators)
+        self._lift_q, self._lift_act = b.lift_qpos, b.lift_actuator
         self._grip_q, self._grip_v = int(b.arm_qpos[6]), int(b.arm_dof[6])
         # The MjData arrays as numpy views, taken once: each attribute read of `self.data` builds
         # a new array object (about a microsecond), and the step reads them every 2 ms. MjData
@@ -197,6 +199,7 @@ class SimWorld:
         self._arm_target = rest.copy()
         d.ctrl[b.arm_actuators] = rest
         self._base_cmd = (0.0, 0.0, 0.0)
+        self._lift_cmd = 0.0
         m.eq_active0[:] = 0
         d.eq_active[:] = 0
         m.jnt_range[self._gripper_joint] = self._arm_range[6]
@@ -225,6 +228,11 @@ class SimWorld:
         """Body-frame velocity target, m/s, m/s, rad/s."""
         self._base_cmd = (float(vx), float(vy), float(wz))
 
+    def command_body_height(self, dz: float) -> None:
+        """Body height target, m from standing height (clipped to the lift joint's range)."""
+        lo, hi = self.model.jnt_range[self.model.actuator_trnid[self._lift_act, 0]]
+        self._lift_cmd = min(max(float(dz), float(lo)), float(hi))
+
     def command_arm(self, q: NDArray[np.float64]) -> None:
         """Position targets: joints 1..6 then the gripper, rad (clipped to the joint ranges)."""
         lo, hi = self._arm_range[:, 0], self._arm_range[:, 1]
@@ -243,6 +251,7 @@ class SimWorld:
         c, s = math.cos(yaw), math.sin(yaw)
         vx, vy, wz = self._base_cmd
         ctrl[self._base_act] = (c * vx - s * vy, s * vx + c * vy, wz)
+        ctrl[self._lift_act] = self._lift_cmd
         ctrl[self._arm_act] = self._arm_target
         mujoco.mj_step(self.model, self.data)
         self.time += self.timestep
@@ -503,6 +512,10 @@ class SimWorld:
     def base_pose(self) -> tuple[float, float, float]:
         x, y, yaw = self._qpos[self._base_q].tolist()
         return x, y, math.atan2(math.sin(yaw), math.cos(yaw))
+
+    def body_height(self) -> float:
+        """The body's height, m from standing height (what the lift servo achieved)."""
+        return float(self._qpos[self._lift_q])
 
     def base_velocity(self) -> tuple[float, float, float]:
         """Body-frame (vx, vy, wz) achieved, m/s, m/s, rad/s."""

@@ -43,7 +43,7 @@ from pydantic import Field
 
 from motion.grasp import SUPPORT_CLEARANCE, z1_jaws
 from skills import keys
-from skills.actions import ArmTo, Gripper, Perceive, Pose
+from skills.actions import ArmTo, Gripper, Perceive, Pose, Stand, stance_for
 from skills.actions.flow import only_if
 from skills.base import Do, SkillFailure, SkillTree
 from skills.context import RobotContext
@@ -85,11 +85,10 @@ def held(gripper_q: float, gripper_load: float, min_opening: float, min_load: fl
 class OpenPushCloseGrasp(SkillTree):
     """Grasp the planned part; success only when the gripper and the wrist camera show it held.
 
-    Open (Gripper) -> pre-grasp (ArmTo, planned) -> push (ArmTo, straight) -> close (Gripper)
-    -> held at the part's width? -> lift (ArmTo, straight, by less if need be, else back along
-    the push) -> held at the part's width? -> settle -> look at the jaws (Perceive: a wrist
-    frame). The moves carry the
-    *commanded* opening: the measured angle reads a hair outside the limits at a stop, and a
+    Stand (the object's stance) -> open (Gripper) -> pre-grasp (ArmTo, planned) -> push (ArmTo,
+    straight) -> close (Gripper) -> held at the part's width? -> lift (ArmTo, straight, by less
+    if need be, else back along the push) -> held at the part's width? -> settle -> look at the
+    jaws (Perceive: a wrist frame). The moves carry the *commanded* opening: the measured angle reads a hair outside the limits at a stop, and a
     jaw held off by a touch must not be commanded to stay there; the lift keeps commanding the
     closed gripper (commanding where the jaws stalled would end the squeeze).
     """
@@ -97,6 +96,7 @@ class OpenPushCloseGrasp(SkillTree):
     def __init__(self, ctx: RobotContext, name: str = "OpenPushCloseGrasp") -> None:
         children = [
             Do("HavePlan", ctx, self._have_plan),
+            Stand(ctx, self._stance, name="StandForObject"),
             Gripper(ctx, lambda: self._opening(open_=True), name="Open"),
             ArmTo(
                 ctx, lambda: Pose(self._plan().T_map_pregrasp, self._opening(True)), what="pre-grasp", name="PreGrasp"
@@ -116,7 +116,7 @@ class OpenPushCloseGrasp(SkillTree):
             name,
             ctx,
             sequence,
-            reads=(keys.GRASP_PLAN, keys.PART_CLUSTER),
+            reads=(keys.GRASP_PLAN, keys.PART_CLUSTER, keys.OBJECT_CLUSTER),
             writes=(keys.GRASP_HELD,),
             uses_arm=True,
             on_start=self._start,
@@ -131,6 +131,11 @@ class OpenPushCloseGrasp(SkillTree):
         if plan is None:
             raise SkillFailure("no grasp plan on the blackboard: run part_query first")
         return plan
+
+    def _stance(self) -> float:
+        """The object's stance, as PartQuery planned from (the grasp point's without one)."""
+        cluster = self.read(keys.OBJECT_CLUSTER)
+        return stance_for(cluster if cluster is not None else self._plan().T_map_grasp[:3, 3])
 
     def _have_plan(self) -> Status:
         self._plan()

@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from drivers import b1_model
+from drivers.codecs.b1 import B1Mode
 from drivers.messages import DriverFaultError, JointTrajectory
 from drivers.transforms import se2
 
@@ -35,8 +37,20 @@ class B1Handle:
             pass  # the driver stops itself; fault() says why
 
     def stop(self) -> None:
-        if self.driver.fault is None:
+        # A force-stand is already still, and walking (even at zero speed) would drop a raised
+        # body under an arm that works over a table.
+        if self.driver.fault is None and self.driver.commanded_mode != B1Mode.FORCE_STAND:
             self.set_velocity(0.0, 0.0, 0.0)
+
+    def set_body_height(self, dz: float) -> float:
+        try:
+            return float(self.driver.set_body_pose(body_height=dz)[0])
+        except DriverFaultError:
+            return self.body_height()  # the driver stops itself; fault() says why
+
+    def body_height(self) -> float:
+        state = self.driver.state
+        return 0.0 if state is None else float(state.body_height) - b1_model.STAND_HEIGHT
 
     def commanded_velocity(self) -> tuple[float, float, float]:
         cmd = self.driver.last_command

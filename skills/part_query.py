@@ -25,7 +25,7 @@ from pydantic import Field
 from motion.planners import PlanningError
 from perception.types import Cluster
 from skills import keys
-from skills.actions import DriveTo, Perceive
+from skills.actions import DriveTo, Perceive, Stand, stance_for
 from skills.actions.flow import only_if
 from skills.base import Do, SkillFailure, SkillTree
 from skills.context import RobotContext, planners_for
@@ -77,6 +77,7 @@ class PartQuery(SkillTree):
                     publish_path=True,
                     name="DriveToGraspStandoff",
                 ),
+                Stand(ctx, lambda: stance_for(self._cluster()), name="StandAgain"),
                 Perceive(ctx, self._plan_job, on_result=self._planned, name="PlanGraspAgain"),
             ],
         )
@@ -85,6 +86,7 @@ class PartQuery(SkillTree):
             memory=True,
             children=[
                 Do("HaveObject", ctx, self._have_object),
+                Stand(ctx, lambda: stance_for(self._cluster()), name="StandForObject"),
                 Perceive(ctx, self._plan_job, on_result=self._planned, name="PlanGrasp"),
                 only_if(lambda: self.found.unreachable is not None, reposition, name="IfUnreachable"),
                 Do("CommitGrasp", ctx, self._commit),

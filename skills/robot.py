@@ -25,11 +25,21 @@ class BaseHandle(Protocol):
         ...
 
     def stop(self) -> None:
-        """Zero velocity now (the next control frame carries it)."""
+        """Zero velocity now (the next control frame carries it); a standing posture stays."""
         ...
 
     def commanded_velocity(self) -> tuple[float, float, float]:
         """The velocity the driver is sending now, after clamping and watchdog."""
+        ...
+
+    def set_body_height(self, dz: float) -> float:
+        """Stand still with the body `dz` m above (below, negative) its nominal standing height;
+        the driver clamps to the B1's range. Walking returns it to nominal. Returns what is
+        commanded, m."""
+        ...
+
+    def body_height(self) -> float:
+        """The body's reported height, m from its nominal standing height."""
         ...
 
     def T_odom_base(self) -> NDArray[np.float64]:

@@ -57,7 +57,7 @@ from pydantic import Field
 from drivers.transforms import yaw_of
 from perception.types import Cluster
 from skills import keys
-from skills.actions import ArmTo, DriveTo, Look, LookAt, Perceive, TurnTo
+from skills.actions import ArmTo, DriveTo, Look, LookAt, Perceive, Stand, TurnTo, stance_for
 from skills.actions.flow import Again, Choose, OnFailure, only_if
 from skills.base import Do, SkillFailure, SkillTree
 from skills.context import RobotContext, planners_for
@@ -332,6 +332,7 @@ class SearchObject(SkillTree):
                 "Raise",
                 memory=True,
                 children=[
+                    Stand(ctx, lambda: stance_for(self.search.raise_views[0].point), name="StandToRaise"),
                     ArmTo(ctx, lambda: self.search.raise_views, what="raise_camera", name="RaiseCamera"),
                     Do("Raised", ctx, self._raised),
                 ],

@@ -23,7 +23,7 @@ from py_trees.common import Status
 from pydantic import Field
 
 from skills import keys
-from skills.actions import ArmTo, Look, LookAt, Perceive
+from skills.actions import ArmTo, Look, LookAt, Perceive, Stand, stance_for
 from skills.actions.flow import OnFailure
 from skills.actions.look import without_gripper
 from skills.base import Do, SkillFailure, SkillTree
@@ -47,7 +47,8 @@ def view_azimuths(views: int, spread: float = 1.0) -> list[float]:
 class WristMultiview(SkillTree):
     """Gather `views` wrist-camera frames of the object.
 
-    Per view: ArmTo (the configured view, then lower and farther ones: the first that plans)
+    Stand (the body at the object's stance), then per view: ArmTo (the configured view, then
+    lower and farther ones: the first that plans)
     -> Look (wrist, after settling); a view that cannot be reached or whose frame is rejected
     is skipped. Then at least half of them must be in, and the object is re-located (Perceive).
     """
@@ -65,6 +66,7 @@ class WristMultiview(SkillTree):
             memory=True,
             children=[
                 Do("HaveObject", ctx, self._have_object),
+                Stand(ctx, lambda: stance_for(self.read(keys.OBJECT_CLUSTER)), name="StandForObject"),
                 py_trees.composites.Sequence("Views", memory=True, children=view_nodes),
                 Do("EnoughViews", ctx, self._enough),
                 Perceive(ctx, self._relocate, on_result=self._refine, name="RefineObject"),

@@ -41,6 +41,12 @@ class _StandingBase:
     def commanded_velocity(self) -> tuple[float, float, float]:
         return (0.0, 0.0, 0.0)
 
+    def set_body_height(self, dz: float) -> float:
+        return 0.0
+
+    def body_height(self) -> float:
+        return 0.0
+
     def T_odom_base(self) -> np.ndarray:
         return np.eye(4)
 

@@ -7,6 +7,7 @@
 | `ArmTo` (arm_to.py) | move the Z1 to a joint goal / gripper pose / camera view, planned in a job | rad; map 4x4 |
 | `Look` (look.py) | integrate head or wrist frames | - |
 | `Gripper` (gripper.py) | open/close to a value and wait until settled | rad |
+| `Stand` (stand.py) | raise or lower the body for the arm's work (`stance_for` a cluster or point) | m from nominal |
 | `Perceive` (perceive.py) | a perception call or long computation as a job, result to the blackboard or a callback | - |
 
 Each is a `skills.base.Action`: non-blocking (`update` only polls; long work runs in jobs on
@@ -19,6 +20,7 @@ from skills.actions.drive_to import DriveTo
 from skills.actions.gripper import Gripper
 from skills.actions.look import Look, without_gripper
 from skills.actions.perceive import Perceive
+from skills.actions.stand import Stand, stance_for
 from skills.actions.turn_to import TurnTo
 
 __all__ = [
@@ -30,8 +32,10 @@ __all__ = [
     "LookAt",
     "Perceive",
     "Pose",
+    "Stand",
     "TurnTo",
     "first_plan",
     "joint_range_error",
+    "stance_for",
     "without_gripper",
 ]

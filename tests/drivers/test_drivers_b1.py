@@ -99,7 +99,21 @@ def test_modes_and_body_pose_are_confirmed_from_state(sim_clock: SimClock) -> No
     rig.tick(2)
     cmd = decode_high_cmd(rig.wire.sent[-1][1])
     assert cmd.mode == B1Mode.FORCE_STAND and cmd.euler == pytest.approx((0.1, -0.2, 0.3))
+    assert 0.58 - 0.16 < rig.driver.state.body_height < 0.58  # the body sinks at 0.2 m/s, not at once
+    rig.tick(450)  # 0.9 s
     assert rig.driver.state.body_height == pytest.approx(0.58 - 0.16)
+
+
+def test_walking_returns_a_raised_body_to_its_nominal_height(sim_clock: SimClock) -> None:
+    rig = make(sim_clock)
+    rig.driver.set_body_pose(body_height=0.16)
+    rig.tick(450)
+    assert rig.driver.state.body_height == pytest.approx(0.58 + 0.16)
+    rig.driver.set_velocity(0.2, 0.0, 0.0)
+    rig.tick(2)
+    assert decode_high_cmd(rig.wire.sent[-1][1]).body_height == 0.0
+    rig.tick(450)
+    assert rig.driver.state.body_height == pytest.approx(0.58)
 
 
 def test_stale_command_becomes_zero_velocity_within_two_cycles(sim_clock: SimClock) -> None:

@@ -22,6 +22,7 @@ class FakeBase:
         self.pose = np.array([0.0, 0.0, 0.0])
         self.cmd = (0.0, 0.0, 0.0)
         self.fault_text: str | None = None
+        self.height = 0.0  # body height, m from nominal
 
     def set_velocity(self, vx: float, vy: float, wz: float) -> None:
         self.cmd = (vx, vy, wz)
@@ -31,6 +32,13 @@ class FakeBase:
 
     def commanded_velocity(self) -> tuple[float, float, float]:
         return self.cmd
+
+    def set_body_height(self, dz: float) -> float:
+        self.height = max(-0.16, min(0.16, float(dz)))  # reached at once
+        return self.height
+
+    def body_height(self) -> float:
+        return self.height
 
     def T_odom_base(self) -> np.ndarray:
         x, y, yaw = self.pose

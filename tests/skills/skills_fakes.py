@@ -29,16 +29,27 @@ class FakeBase:
         self.fault_reason: str | None = None
         self.soc: float | None = 90.0
         self.blocked = False
+        self.height = self.height_target = 0.0  # body height, m from nominal
+        self.body_stuck = False
 
     def set_velocity(self, vx: float, vy: float, wz: float) -> None:
         self.cmd = (vx, vy, wz)
         self.commands.append(self.cmd)
+        self.height_target = 0.0  # the B1 walks at its nominal height
 
     def stop(self) -> None:
-        self.set_velocity(0.0, 0.0, 0.0)
+        self.cmd = (0.0, 0.0, 0.0)  # a standing posture stays, as B1Handle.stop keeps it
+        self.commands.append(self.cmd)
 
     def commanded_velocity(self) -> tuple[float, float, float]:
         return self.cmd
+
+    def set_body_height(self, dz: float) -> float:
+        self.height_target = max(-0.16, min(0.16, float(dz)))
+        return self.height_target
+
+    def body_height(self) -> float:
+        return self.height
 
     def T_odom_base(self) -> np.ndarray:
         return se2(self.x, self.y, self.yaw)
@@ -50,6 +61,8 @@ class FakeBase:
         return self.soc
 
     def advance(self, dt: float) -> None:
+        if not self.body_stuck:  # the B1 moves its body at 0.2 m/s
+            self.height += max(-0.2 * dt, min(0.2 * dt, self.height_target - self.height))
         vx, vy, wz = self.cmd
         if not self.blocked:
             c, s = math.cos(self.yaw), math.sin(self.yaw)

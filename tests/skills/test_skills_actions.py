@@ -17,7 +17,20 @@ from skills_fakes import cluster_at, run_scene, scene_context
 
 from drivers.z1_model import ARM_UPPER
 from skills import keys
-from skills.actions import ArmTo, DriveTo, Gripper, Joints, Look, LookAt, Perceive, Pose, TurnTo, joint_range_error
+from skills.actions import (
+    ArmTo,
+    DriveTo,
+    Gripper,
+    Joints,
+    Look,
+    LookAt,
+    Perceive,
+    Pose,
+    Stand,
+    TurnTo,
+    joint_range_error,
+    stance_for,
+)
 from skills.base import Do, Key, SkillFailure, SkillTree
 from skills.worker import Cancelled, Worker
 
@@ -363,3 +376,30 @@ def test_a_skill_tree_stops_on_a_fault_of_its_devices_before_ticking_its_actions
     n = len(ticks)
     assert run_scene(skill, ctx, clock, 1.0) == Status.FAILURE
     assert skill.failure_reason == "emergency stop" and len(ticks) == n and stopped(ctx)
+
+
+# -- Stand -------------------------------------------------------------------------------------
+
+
+def test_stand_raises_the_body_and_succeeds_once_the_reported_height_is_there():
+    ctx, clock, events = scene_context()
+    stand = Stand(ctx, 0.16)
+    assert run_scene(stand, ctx, clock, 5.0) == Status.SUCCESS
+    assert ctx.base.body_height() == pytest.approx(0.16, abs=0.005)
+    assert clock.now() == pytest.approx(0.8, abs=0.15)  # the body rises at 0.2 m/s: it was waited for
+    assert any(e == "stand" and f["height"] == 0.16 for e, f in events)
+
+
+def test_a_body_that_does_not_move_fails_stand_with_both_heights_and_no_wait_beyond_its_timeout():
+    ctx, clock, _ = scene_context()
+    ctx.base.body_stuck = True
+    stand = Stand(ctx, -0.16, timeout=2.0)
+    assert run_scene(stand, ctx, clock, 10.0) == Status.FAILURE
+    assert "body at +0.000 m" in stand.failure_reason and "commanded -0.160 m" in stand.failure_reason
+    assert clock.now() <= 2.3
+
+
+def test_stance_for_a_cluster_is_that_of_its_centroid():
+    high, low = cluster_at(1.0, 0.0, 0.95), cluster_at(1.0, 0.0, 0.35)
+    assert stance_for(high) == 0.16 and stance_for(low) == -0.16
+    assert stance_for(np.array([1.0, 0.0, 0.62])) == 0.0

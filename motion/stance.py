@@ -1,0 +1,49 @@
+"""The stance: how high the B1 holds its body while the Z1 works at a point.
+
+The Z1 sits on the body's top (its shoulder 0.70 m above the floor at the nominal 0.58 m stand),
+and its wrist's pitch limit (1.52 rad) ends a top-down approach close to the body when the work
+point is far above or below the shoulder: a standing B1 reaches a table top 0.87 m high only
+0.60 m ahead of its centre, and one at 0.95 m not at all, while facing a table stops its centre
+0.55 m from the edge. The B1's force-stand takes a body height of +-0.16 m (HighCmd bodyHeight),
+so the arm's reach is the whole body's: raised, the same top is reached 0.74 m ahead and the
+0.95 m one 0.70 m ahead; lowered, a 0.35 m low table becomes reachable at all.
+
+`body_height_for(z)` is the one place that decides it. Every reach check that imagines the arm at
+work (standoff selection, `MotionPlanners.reachable`) assumes this stance, and the skills
+stand at it (`skills.actions.Stand`) before they plan arm motion from the reported height.
+"""
+
+from __future__ import annotations
+
+from drivers import b1_model
+
+BODY_HEIGHT_RANGE = b1_model.BODY_HEIGHT_RANGE
+"""m from the nominal standing height: what the B1's force-stand accepts."""
+
+STANCES: tuple[tuple[float, float], ...] = (
+    (0.475, -0.16),
+    (0.575, -0.08),
+    (0.675, 0.0),
+    (0.775, 0.08),
+)
+"""(below this work height, m above the floor; body height, m from nominal), in order; higher
+points get the tallest stance. Measured with `motion.ik.reach` (8 seeds) at work heights 0.30 to
+0.85 m every 5 cm, straight ahead, for each body height -0.16, -0.08, 0, 0.08, 0.16 m: the
+farthest reach ahead of the body's centre top-down, then pitched 0.8 rad down. Each height takes
+the stance that reaches farthest (the least raised or lowered on a tie); the bands' edges are
+midway between measured heights. Top-down, 0.76 m is the arm's most at any stance."""
+
+TALLEST = BODY_HEIGHT_RANGE[1]
+
+
+def body_height_for(z: float) -> float:
+    """Body height (m from the nominal stand) for the arm to work at map height `z` (m)."""
+    for below, height in STANCES:
+        if z < below:
+            return height
+    return TALLEST
+
+
+def base_height_for(z: float) -> float:
+    """Height of `base_link` above the floor (m) in the stance for work at height `z` (m)."""
+    return b1_model.STAND_HEIGHT + body_height_for(z)
