@@ -5,7 +5,8 @@ wrench's feature answers "spanner" at 0.08 (the locate threshold is 0.6), so the
 not find a thing asked for by a name people use for it. `MapPerceptionService.locate` therefore
 tries the lemmas of the text's most frequent noun sense in WordNet (Princeton WordNet 3.0, its
 database files as Debian's `wordnet-base` installs them under /usr/share/wordnet) when the text
-itself locates nothing. Only that first sense: WordNet lists a word's senses by frequency, and
+itself locates nothing. A name of several words that WordNet lacks is read as short for the
+lemma that starts and ends with its first and last words ("felt pen" for "felt-tip pen"). Only that first sense: WordNet lists a word's senses by frequency, and
 later ones ("mug" as a face, "cup" as a trophy) would send the search elsewhere. Without the
 database nothing is added (`available()` says so).
 
@@ -19,6 +20,7 @@ files directly is a few lines.
 from __future__ import annotations
 
 import os
+import re
 from functools import lru_cache
 from pathlib import Path
 
@@ -54,7 +56,8 @@ def synonyms(text: str) -> tuple[str, ...]:
 
 @lru_cache(maxsize=4096)
 def _synonyms(key: str, root: str) -> tuple[str, ...]:
-    offsets = _index(Path(root)).get(key.replace(" ", "_"))
+    index = _index(Path(root))
+    offsets = index.get(key.replace(" ", "_")) or index.get(_compound(key, Path(root)) or "")
     if not offsets:
         return ()
     words = _synset_words(Path(root) / "data.noun", offsets[0])
@@ -78,6 +81,40 @@ def _index(root: Path) -> dict[str, tuple[int, ...]]:
             if len(offsets) == n_synsets and all(o.isdigit() for o in offsets):
                 index[fields[0]] = tuple(int(o) for o in offsets)
     return index
+
+
+def _compound(key: str, root: Path) -> str | None:
+    """The WordNet lemma a multi-word name WordNet lacks is short for: the one that starts with
+    its first word, ends with its last (the head noun) and holds its words in order, with the
+    fewest other words (ties: the first in the index's order). "felt pen" -> "felt-tip_pen", whose
+    synset holds "magic marker": the encoder answers a marker's feature at 0.84 for that and at
+    0.47 for "felt pen". None for one word or no such lemma."""
+    words = key.split()
+    if len(words) < 2:
+        return None
+    best: tuple[int, str] | None = None
+    for lemma, parts in _by_head(root).get(words[-1], ()):
+        if parts[0] != words[0] or len(parts) <= len(words) or not _in_order(words, parts):
+            continue
+        if best is None or len(parts) < best[0]:
+            best = (len(parts), lemma)
+    return None if best is None else best[1]
+
+
+def _in_order(words: list[str], parts: tuple[str, ...]) -> bool:
+    it = iter(parts)
+    return all(w in it for w in words)
+
+
+@lru_cache(maxsize=2)
+def _by_head(root: Path) -> dict[str, list[tuple[str, tuple[str, ...]]]]:
+    """Multi-word lemmas by their last word: (lemma, its words split at "_" and "-")."""
+    heads: dict[str, list[tuple[str, tuple[str, ...]]]] = {}
+    for lemma in _index(root):
+        parts = tuple(p for p in re.split(r"[_-]", lemma) if p)
+        if len(parts) > 1:
+            heads.setdefault(parts[-1], []).append((lemma, parts))
+    return heads
 
 
 def _synset_words(data: Path, offset: int) -> list[str]:

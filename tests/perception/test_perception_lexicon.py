@@ -17,6 +17,8 @@ SYNSETS = (
     ("zorblat", "mug", "drinking_mug"),
     ("sprocket_key", "hex_key"),
     ("mug", "mugful"),  # a later sense of "mug": must not be used
+    ("florn-tip_wand", "florn-tipped_wand", "magic_wand"),
+    ("florn-tipped_long_wand",),  # more words between: not the one "florn wand" is short for
 )
 
 
@@ -53,6 +55,14 @@ def test_the_other_lemmas_of_the_first_sense_are_the_synonyms(wordnet):
     assert lexicon.synonyms("zorblat") == ("mug", "drinking mug")
     assert lexicon.synonyms("Sprocket  Key") == ("hex key",)  # case and spacing do not matter
     assert lexicon.synonyms("mug") == ("zorblat", "drinking mug")  # its first sense, not "mugful"
+
+
+def test_a_name_wordnet_lacks_is_read_as_short_for_the_compound_with_its_first_and_last_words(wordnet):
+    # like "felt pen" for WordNet's "felt-tip pen", whose synset holds "magic marker"
+    assert lexicon.synonyms("florn wand") == ("florn-tip wand", "florn-tipped wand", "magic wand")
+    assert lexicon.synonyms("wand florn") == ()  # the head noun is the last word
+    assert lexicon.synonyms("long wand") == ()  # it must start with the first word too
+    assert lexicon.synonyms("blue mug") == ()  # no lemma ends "..._mug" starting with "blue"
 
 
 def test_words_it_does_not_know_and_a_missing_database_give_nothing(wordnet, monkeypatch, tmp_path):
