@@ -71,6 +71,7 @@ class RobotConfig:
     # Position servo of the body height (N/m, N s/m): sags ~1 mm under the robot's 55 kg.
     base_lift_kp: float = 5.0e5
     base_lift_kv: float = 1.2e4
+    base_lift_force_limit: float = 3000.0  # N: the damping at the stand-in's 0.2 m/s is 2400 N
     # Position servos of the arm joints 1..6 and the gripper (N m / rad, N m s / rad).
     arm_kp: tuple[float, ...] = (300.0, 300.0, 300.0, 100.0, 100.0, 100.0, 40.0)
     arm_kv: tuple[float, ...] = (20.0, 20.0, 20.0, 6.0, 6.0, 6.0, 2.0)
@@ -456,6 +457,8 @@ class _Builder:
             a.forcerange = [-limit, limit]
         lift = self.spec.add_actuator(name="base_lift", target="base_lift", trntype=mujoco.mjtTrn.mjTRN_JOINT)
         lift.set_to_position(kp=rc.base_lift_kp, kv=rc.base_lift_kv)
+        lift.forcelimited = True  # a body lifted into a table top presses on it with at most this
+        lift.forcerange = [-rc.base_lift_force_limit, rc.base_lift_force_limit]
 
         z1 = mujoco.MjSpec.from_file(str(z1_model.urdf_path()))
         for g in list(z1.geoms):

@@ -1,15 +1,19 @@
 """`Stand`: raise or lower the B1's body for the arm's work, and wait until it got there.
 
 The height (m from the nominal standing height, a `Source` resolved when the action starts;
-`motion.stance.body_height_for` gives the one for a work point) is commanded on the first tick
-as a force-stand (`BaseHandle.set_body_height`, which the driver clamps to the B1's +-0.16 m);
-SUCCESS once the reported height is within `tolerance` of what was commanded, FAILURE after
-`timeout` s without. Walking (any `TurnTo`, `DriveTo`) returns the body to nominal, so a skill
-stands before it plans arm motion, which plans from the reported height (`T_map_base`).
+`stance_for` gives the one for a work point) is commanded on the first tick as a force-stand
+(`BaseHandle.set_body_height`, which the driver clamps to the B1's +-0.16 m); SUCCESS once the
+reported height is within `tolerance` of what was commanded. A body that stops short (it met
+something: a table top it stands under) is settled `BACK_OFF` below where it stopped, so it
+does not press on, and the action succeeds there, logging `stance_blocked`: the arm plans from
+the reported height, and says so if the work is then out of its reach. FAILURE only when even
+that height is not reached within `timeout` s. Walking (any `TurnTo`, `DriveTo`) returns the
+body to nominal, so a skill stands before it plans arm motion.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -21,6 +25,10 @@ from skills.context import RobotContext
 
 #: s: the B1 moves its body about 0.2 m/s, so the full 0.32 m range takes under 2 s.
 STAND_TIMEOUT = 4.0
+#: (s, m): a body that moved less than this in that long, short of its target, has stopped.
+STALL = (0.4, 0.002)
+#: m: how far below (above, sinking) the point where it stopped a blocked body settles.
+BACK_OFF = 0.01
 
 
 def stance_for(target: Any) -> float:
@@ -32,7 +40,8 @@ def stance_for(target: Any) -> float:
 
 
 class Stand(Action):
-    """Stand with the body at `height` m from nominal (within `tolerance` m)."""
+    """Stand with the body at `height` m from nominal (within `tolerance` m), or as near as
+    the space above (below) the body allows."""
 
     uses_base = True
 
@@ -49,24 +58,40 @@ class Stand(Action):
         self.tolerance = tolerance
         self.timeout = timeout
         self.commanded: float | None = None
+        self.blocked = False
 
     def on_start(self) -> None:
         self._since: float | None = None
+        self._mark: tuple[float, float] = (-math.inf, 0.0)  # (time, height) progress is measured from
+        self.blocked = False
 
     def step(self) -> Status:
         now = self.ctx.clock.now()
+        reported = self.ctx.base.body_height()
         if self._since is None:
             height = self.resolve(self.height)
             if height is None:
                 return self.fail(f"{self.name}: no body height")
             self.commanded = self.ctx.base.set_body_height(float(height))
-            self._since = now
+            self._since, self._mark = now, (now, reported)
             self.log("stand", height=round(self.commanded, 3))
-        reported = self.ctx.base.body_height()
+        assert self.commanded is not None
         if abs(reported - self.commanded) <= self.tolerance:
             return Status.SUCCESS
         if now - self._since > self.timeout:
             return self.fail(
                 f"body at {reported:+.3f} m from nominal after {self.timeout:.0f} s, commanded {self.commanded:+.3f} m"
             )
+        if abs(reported - self._mark[1]) > STALL[1]:
+            self._mark = (now, reported)
+        elif now - self._mark[0] >= STALL[0] and not self.blocked:
+            self._settle_short(reported)
         return Status.RUNNING
+
+    def _settle_short(self, reported: float) -> None:
+        assert self.commanded is not None
+        direction = 1.0 if self.commanded > reported else -1.0
+        wanted = self.commanded
+        self.commanded = self.ctx.base.set_body_height(reported - direction * BACK_OFF)
+        self.blocked = True
+        self.log("stance_blocked", wanted=round(wanted, 3), stopped=round(reported, 3), height=round(self.commanded, 3))

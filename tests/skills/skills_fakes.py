@@ -31,6 +31,7 @@ class FakeBase:
         self.blocked = False
         self.height = self.height_target = 0.0  # body height, m from nominal
         self.body_stuck = False
+        self.body_ceiling = float("inf")  # a table top over the body stops it rising past this
 
     def set_velocity(self, vx: float, vy: float, wz: float) -> None:
         self.cmd = (vx, vy, wz)
@@ -63,6 +64,7 @@ class FakeBase:
     def advance(self, dt: float) -> None:
         if not self.body_stuck:  # the B1 moves its body at 0.2 m/s
             self.height += max(-0.2 * dt, min(0.2 * dt, self.height_target - self.height))
+            self.height = min(self.height, self.body_ceiling)
         vx, vy, wz = self.cmd
         if not self.blocked:
             c, s = math.cos(self.yaw), math.sin(self.yaw)

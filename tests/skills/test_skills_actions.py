@@ -390,12 +390,22 @@ def test_stand_raises_the_body_and_succeeds_once_the_reported_height_is_there():
     assert any(e == "stand" and f["height"] == 0.16 for e, f in events)
 
 
-def test_a_body_that_does_not_move_fails_stand_with_both_heights_and_no_wait_beyond_its_timeout():
+def test_a_body_stopped_by_a_table_top_settles_just_below_it_and_stand_succeeds_there():
+    ctx, clock, events = scene_context()
+    ctx.base.body_ceiling = 0.05
+    stand = Stand(ctx, 0.16)
+    assert run_scene(stand, ctx, clock, 5.0) == Status.SUCCESS and stand.blocked
+    assert ctx.base.body_height() == pytest.approx(0.04, abs=0.005)  # off the table, not pressing on
+    blocked = [f for e, f in events if e == "stance_blocked"]
+    assert blocked and blocked[0]["wanted"] == 0.16 and blocked[0]["stopped"] == pytest.approx(0.05, abs=0.003)
+
+
+def test_a_body_that_does_not_move_at_all_fails_stand_with_both_heights_within_its_timeout():
     ctx, clock, _ = scene_context()
     ctx.base.body_stuck = True
     stand = Stand(ctx, -0.16, timeout=2.0)
     assert run_scene(stand, ctx, clock, 10.0) == Status.FAILURE
-    assert "body at +0.000 m" in stand.failure_reason and "commanded -0.160 m" in stand.failure_reason
+    assert "body at +0.000 m" in stand.failure_reason and "commanded +0.010 m" in stand.failure_reason
     assert clock.now() <= 2.3
 
 

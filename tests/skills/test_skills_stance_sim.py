@@ -39,3 +39,17 @@ def test_a_raised_body_stays_raised_while_the_arm_works_and_walking_lowers_it(ge
     drive = DriveTo(ctx, (x - 0.5, y, None), tolerance=0.2)
     tick_until(drive, geff_robot, timeout=20.0)
     assert ctx.base.body_height() == pytest.approx(0.0, abs=0.005)
+
+
+def test_a_body_under_a_table_top_stops_at_it_and_settles_off_it(tick_until):
+    from executive.testing import build_mock_robot
+
+    # the kitchen's dining table: top 0.72-0.75 m over x 7.55-8.45; the body's nose 0.2 m under it
+    robot = build_mock_robot("kitchen", start=(7.25, 4.0, 0.0))
+    stand = Stand(robot.ctx, 0.16)
+    assert tick_until(stand, robot, timeout=6.0) == Status.SUCCESS and stand.blocked
+    robot.step(0.5)
+    top = 0.58 + robot.harness.world.body_height() + 0.12  # the body box's top face, m
+    assert 0.70 < top < 0.72 - 0.004  # it rose, met the top and came off it
+    assert "dining_table" in robot.truth.collided_with("base")  # it did touch: the simulator saw it
+    assert robot.ctx.base.body_height() == pytest.approx(robot.harness.world.body_height(), abs=0.002)
