@@ -377,10 +377,14 @@ class MotionPlanners:
         """A base pose achieving the plan's approach at its grasp point from which, with the arm
         folded as for driving, a grasp of the part is reachable (`_grasp_from`); the
         position-and-approach IK alone let the base drive where the pre-grasp had no IK."""
-        from motion.base_goal import select_standoff
+        from motion.base_goal import B1_STAND_HEIGHT, select_standoff
+        from motion.stance import object_body_height
 
         T_map_grasp, approach = plan.T_map_grasp, plan.approach
         target = np.asarray(T_map_grasp[:3, 3], dtype=np.float64)
+        # the stance the skills will grasp from: the object's (its centroid's, as they see it)
+        centroid_z = float(self._grasp_points[1][:, 2].mean()) if self._grasp_points is not None else target[2]
+        height = B1_STAND_HEIGHT + object_body_height(centroid_z)
         rings = tuple(r for r in (standoff - 0.1, standoff, standoff + 0.1, standoff + 0.2, standoff + 0.3) if r > 0.3)
         goal = select_standoff(
             grid,
@@ -392,6 +396,7 @@ class MotionPlanners:
             approach=np.asarray(approach, dtype=np.float64),
             accept=lambda T_map_base: self._grasp_from(T_map_base, plan, cancel),
             max_accepts=STANDOFF_CHECKS,
+            base_height=height,
         )
         return None if goal is None else replace(goal, target=target)
 

@@ -36,6 +36,18 @@ midway between measured heights. Top-down, 0.76 m is the arm's most at any stanc
 TALLEST = BODY_HEIGHT_RANGE[1]
 
 
+OBJECT_WORK_RISE = 0.10
+"""m: the arm works at an object from above its centroid: the pre-grasp lies about 0.12 m over
+a top-down grasp point (the finger tips 8 cm clear of the part) and the wrist views higher
+still, and the higher end is where a raised arm runs out of reach first."""
+
+
+def object_body_height(centroid_z: float) -> float:
+    """The stance for working at an object whose centroid is at map height `centroid_z` (m):
+    that of the point `OBJECT_WORK_RISE` above it (wrist views, part query and grasp alike)."""
+    return body_height_for(centroid_z + OBJECT_WORK_RISE)
+
+
 def body_height_for(z: float) -> float:
     """Body height (m from the nominal stand) for the arm to work at map height `z` (m)."""
     for below, height in STANCES:

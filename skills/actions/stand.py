@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
-from motion.stance import body_height_for
+from motion.stance import body_height_for, object_body_height
 from skills.base import Action, Source
 from skills.context import RobotContext
 
@@ -32,11 +32,14 @@ BACK_OFF = 0.01
 
 
 def stance_for(target: Any) -> float:
-    """The body height (m from nominal) for working at `target`: a cluster (its centroid) or a
-    map point (m). Every arm skill at one object stands at its centroid's, so what PartQuery
-    planned the grasp from is what the grasp runs from."""
-    point = getattr(target, "centroid", target)
-    return body_height_for(float(np.asarray(point, dtype=np.float64)[2]))
+    """The body height (m from nominal) for working at `target`: an object's cluster
+    (`motion.stance.object_body_height` of its centroid) or a map point (m). Every arm skill at
+    one object stands at its cluster's, so what PartQuery planned the grasp from is what the
+    grasp runs from."""
+    centroid = getattr(target, "centroid", None)
+    if centroid is not None:
+        return object_body_height(float(np.asarray(centroid, dtype=np.float64)[2]))
+    return body_height_for(float(np.asarray(target, dtype=np.float64)[2]))
 
 
 class Stand(Action):

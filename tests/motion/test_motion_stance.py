@@ -66,3 +66,12 @@ def test_a_standoff_for_a_high_top_is_found_in_its_stance_and_records_it() -> No
     T = goal.T_map_base() @ kin.T_base_arm @ kin.fk(goal.ik.q)
     np.testing.assert_allclose(T[:3, 3], target, atol=1e-3)  # the IK holds at the recorded stance
     assert goal.T_map_base()[2, 3] == pytest.approx(B1_STAND_HEIGHT + 0.16)
+
+
+def test_an_object_is_worked_at_in_the_stance_of_a_point_above_it_where_the_pregrasp_is() -> None:
+    from motion.stance import OBJECT_WORK_RISE, object_body_height
+
+    # a marker on a 0.74 m meeting table: its pre-grasp 0.87 m high was out of reach at the
+    # stance for the marker's own centroid (+0.08 m)
+    assert body_height_for(0.75) == 0.08 and object_body_height(0.75) == 0.16
+    assert object_body_height(0.3) == body_height_for(0.3 + OBJECT_WORK_RISE)
