@@ -226,7 +226,9 @@ def z1_jaws() -> JawGeometry:
 
 @dataclass(frozen=True)
 class GraspPlan:
-    """TCP poses in `map` (4x4), approach (3,) unit, distances m, gripper angles rad."""
+    """TCP poses in `map` (4x4), approach (3,) unit, distances m, gripper angles rad;
+    `body_height`: the stance (m from the B1's nominal standing height) the plan was found
+    reachable from, which the grasp stands at (`motion.stance`)."""
 
     approach: NDArray[np.float64]
     T_map_pregrasp: Matrix4
@@ -236,6 +238,7 @@ class GraspPlan:
     gripper_open: float
     gripper_close: float
     part_thickness: float
+    body_height: float = 0.0
 
 
 def _unit(v: NDArray[np.float64]) -> NDArray[np.float64] | None:

@@ -48,6 +48,16 @@ def object_body_height(centroid_z: float) -> float:
     return body_height_for(centroid_z + OBJECT_WORK_RISE)
 
 
+def stances_to_try(current: float, centroid_z: float) -> tuple[float, ...]:
+    """Body heights (m from nominal) to check an arm's work at an object from, least motion
+    first: where the body is, the object's stance, then midway (on the 0.08 m steps). The table
+    above holds for top-down and steep approaches; a side approach near the work height wants
+    the body low, so the stance is where the arm goes when the nearer heights do not reach."""
+    wanted = object_body_height(centroid_z)
+    middle = round((current + wanted) / 2 / 0.08) * 0.08
+    return tuple(dict.fromkeys(round(h, 3) for h in (current, wanted, middle)))
+
+
 def body_height_for(z: float) -> float:
     """Body height (m from the nominal stand) for the arm to work at map height `z` (m)."""
     for below, height in STANCES:

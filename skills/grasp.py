@@ -43,7 +43,7 @@ from pydantic import Field
 
 from motion.grasp import SUPPORT_CLEARANCE, z1_jaws
 from skills import keys
-from skills.actions import ArmTo, Gripper, Perceive, Pose, Stand, stance_for
+from skills.actions import ArmTo, Gripper, Perceive, Pose, Stand
 from skills.actions.flow import only_if
 from skills.base import Do, SkillFailure, SkillTree
 from skills.context import RobotContext
@@ -85,7 +85,7 @@ def held(gripper_q: float, gripper_load: float, min_opening: float, min_load: fl
 class OpenPushCloseGrasp(SkillTree):
     """Grasp the planned part; success only when the gripper and the wrist camera show it held.
 
-    Stand (the object's stance) -> open (Gripper) -> pre-grasp (ArmTo, planned) -> push (ArmTo,
+    Stand (the plan's stance) -> open (Gripper) -> pre-grasp (ArmTo, planned) -> push (ArmTo,
     straight) -> close (Gripper) -> held at the part's width? -> lift (ArmTo, straight, by less
     if need be, else back along the push) -> held at the part's width? -> settle -> look at the
     jaws (Perceive: a wrist frame). The moves carry the *commanded* opening: the measured angle reads a hair outside the limits at a stop, and a
@@ -116,7 +116,7 @@ class OpenPushCloseGrasp(SkillTree):
             name,
             ctx,
             sequence,
-            reads=(keys.GRASP_PLAN, keys.PART_CLUSTER, keys.OBJECT_CLUSTER),
+            reads=(keys.GRASP_PLAN, keys.PART_CLUSTER),
             writes=(keys.GRASP_HELD,),
             uses_arm=True,
             on_start=self._start,
@@ -133,9 +133,8 @@ class OpenPushCloseGrasp(SkillTree):
         return plan
 
     def _stance(self) -> float:
-        """The object's stance, as PartQuery planned from (the grasp point's without one)."""
-        cluster = self.read(keys.OBJECT_CLUSTER)
-        return stance_for(cluster if cluster is not None else self._plan().T_map_grasp[:3, 3])
+        """The stance PartQuery found the plan reachable from (m from nominal)."""
+        return float(self._plan().body_height)
 
     def _have_plan(self) -> Status:
         self._plan()

@@ -14,7 +14,7 @@ Reads: OBJECT_CLUSTER. Writes: PART_CLUSTER, GRASP_PLAN.
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Sequence
 
 import numpy as np
@@ -23,9 +23,10 @@ from py_trees.common import Status
 from pydantic import Field
 
 from motion.planners import PlanningError
+from motion.stance import stances_to_try
 from perception.types import Cluster
 from skills import keys
-from skills.actions import DriveTo, Perceive, Stand, stance_for
+from skills.actions import DriveTo, Perceive
 from skills.actions.flow import only_if
 from skills.base import Do, SkillFailure, SkillTree
 from skills.context import RobotContext, planners_for
@@ -77,7 +78,6 @@ class PartQuery(SkillTree):
                     publish_path=True,
                     name="DriveToGraspStandoff",
                 ),
-                Stand(ctx, lambda: stance_for(self._cluster()), name="StandAgain"),
                 Perceive(ctx, self._plan_job, on_result=self._planned, name="PlanGraspAgain"),
             ],
         )
@@ -86,7 +86,6 @@ class PartQuery(SkillTree):
             memory=True,
             children=[
                 Do("HaveObject", ctx, self._have_object),
-                Stand(ctx, lambda: stance_for(self._cluster()), name="StandForObject"),
                 Perceive(ctx, self._plan_job, on_result=self._planned, name="PlanGrasp"),
                 only_if(lambda: self.found.unreachable is not None, reposition, name="IfUnreachable"),
                 Do("CommitGrasp", ctx, self._commit),
@@ -119,11 +118,15 @@ class PartQuery(SkillTree):
         return f"the {self.part}" if self.part else "the object"
 
     def _plan_job(self) -> Any:
-        """The job: part query, then the grasp candidates in order; the first reachable wins."""
+        """The job: part query, then the grasp candidates in order, each checked from the body
+        where it stands, then raised or lowered (`motion.stance.stances_to_try`): the first
+        reachable wins, and the plan keeps the stance for the grasp to stand at."""
         cluster = self._cluster()
         perception, planners = self.ctx.perception, planners_for(self.ctx)
         part, negatives = self.part, self.negatives
         T_map_base, q0 = self.ctx.T_map_base(), self.ctx.arm.q()
+        current = self.ctx.base.body_height()
+        stances = stances_to_try(current, float(cluster.centroid[2]))
 
         def work(cancel: threading.Event) -> _Found:
             target = cluster
@@ -140,23 +143,29 @@ class PartQuery(SkillTree):
             toward = np.asarray(target.centroid[:2], dtype=np.float64) - T_map_base[:2, 3]
             toward = toward / (np.linalg.norm(toward) or 1.0)
             tilted = [np.array([toward[0] * np.cos(a), toward[1] * np.cos(a), -np.sin(a)]) for a in TILTS]
+            plans = []
             for approach in (*APPROACHES, *tilted):
                 try:
-                    plan = planners.grasp_plan(target, cluster, T_map_base, q0, cancel, approach=approach)
+                    plans.append(planners.grasp_plan(target, cluster, T_map_base, q0, cancel, approach=approach))
                 except (SkillFailure, PlanningError) as error:
                     why = why if why is not None else str(error)
-                    continue
-                unreachable = planners.grasp_reachable(T_map_base, q0, plan, cancel)
-                self.log(
-                    "grasp_candidate",
-                    approach=[float(v) for v in plan.approach],
-                    pregrasp=[float(v) for v in plan.T_map_pregrasp[:3, 3]],
-                    unreachable=unreachable,
-                )
-                if unreachable is None:
-                    return _Found(target, plan, None)
-                if first is None:
-                    first, why = plan, unreachable
+            # least body motion first: every candidate from where the body is, then the others
+            for height in stances:
+                T = T_map_base.copy()
+                T[2, 3] += height - current
+                for plan in plans:
+                    unreachable = planners.grasp_reachable(T, q0, plan, cancel)
+                    self.log(
+                        "grasp_candidate",
+                        approach=[float(v) for v in plan.approach],
+                        pregrasp=[float(v) for v in plan.T_map_pregrasp[:3, 3]],
+                        body_height=height,
+                        unreachable=unreachable,
+                    )
+                    if unreachable is None:
+                        return _Found(target, replace(plan, body_height=height), None)
+                    if first is None:
+                        first, why = plan, unreachable
             if first is None:
                 raise SkillFailure(f"no grasp on {'the ' + part if part else 'the object'}: {why}")
             return _Found(target, first, why)

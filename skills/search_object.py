@@ -276,6 +276,7 @@ class _Search:
     move_tolerance: float = 0.12
     raise_views: list[LookAt] = field(default_factory=list)
     raised: bool = False
+    restand: bool = False  # the raise failed where the body stands: again from the stance
     sweep: list[NDArray] | None = None  # the top's cells not yet looked at (None: not started)
     sweep_walks: int = 0
     searched: list[Cluster] = field(default_factory=list)  # receptacles searched before this one
@@ -333,8 +334,23 @@ class SearchObject(SkillTree):
                 "Raise",
                 memory=True,
                 children=[
-                    Stand(ctx, lambda: stance_for(self.search.raise_views[0].point), name="StandToRaise"),
-                    ArmTo(ctx, lambda: self.search.raise_views, what="raise_camera", name="RaiseCamera"),
+                    OnFailure(
+                        ArmTo(ctx, lambda: self.search.raise_views, what="raise_camera", name="RaiseCamera"),
+                        self._raise_again,
+                        name="RaiseCameraOrStand",
+                    ),
+                    only_if(
+                        lambda: self.search.restand,
+                        py_trees.composites.Sequence(
+                            "RaiseFromTheStance",
+                            memory=True,
+                            children=[
+                                Stand(ctx, lambda: stance_for(self.search.raise_views[0].point), name="StandToRaise"),
+                                ArmTo(ctx, lambda: self.search.raise_views, what="raise_camera", name="RaiseAgain"),
+                            ],
+                        ),
+                        name="IfRaiseFailed",
+                    ),
                     Do("Raised", ctx, self._raised),
                 ],
             ),
@@ -921,7 +937,7 @@ class SearchObject(SkillTree):
             # lower, farther views when the arm cannot reach the first (the Z1 cannot point
             # steeply down from high)
             state.raise_views = [LookAt(target, distance, elevation, 0.0) for distance, elevation in RAISED_VIEWS]
-            state.raised = False
+            state.raised = state.restand = False
             state.mode = "raise"
             return True
         planners = planners_for(self.ctx)
@@ -948,6 +964,15 @@ class SearchObject(SkillTree):
     def _turn_skipped(self, reason: str) -> None:
         """The turn to this viewpoint is refused (a person beside the body): look from here."""
         self.log("viewpoint_skipped", reason=reason)
+
+    def _raise_again(self, reason: str) -> Status:
+        """The raise did not plan from the body's height: again from the look's stance, if
+        that is another height; else this viewpoint fails."""
+        wanted = stance_for(self.search.raise_views[0].point)
+        if abs(wanted - self.ctx.base.body_height()) <= 0.02:
+            return Status.FAILURE
+        self.search.restand = True
+        return Status.SUCCESS
 
     def _raise_skipped(self, reason: str) -> None:
         """This viewpoint is out of reach: the next one."""

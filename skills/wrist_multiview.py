@@ -24,7 +24,7 @@ from pydantic import Field
 
 from skills import keys
 from skills.actions import ArmTo, Look, LookAt, Perceive, Stand, stance_for
-from skills.actions.flow import OnFailure
+from skills.actions.flow import OnFailure, only_if
 from skills.actions.look import without_gripper
 from skills.base import Do, SkillFailure, SkillTree
 from skills.context import RobotContext
@@ -47,10 +47,11 @@ def view_azimuths(views: int, spread: float = 1.0) -> list[float]:
 class WristMultiview(SkillTree):
     """Gather `views` wrist-camera frames of the object.
 
-    Stand (the body at the object's stance), then per view: ArmTo (the configured view, then
-    lower and farther ones: the first that plans)
+    Per view: ArmTo (the configured view, then lower and farther ones: the first that plans)
     -> Look (wrist, after settling); a view that cannot be reached or whose frame is rejected
-    is skipped. Then at least half of them must be in, and the object is re-located (Perceive).
+    is skipped. Skipped views are tried again with the body at the object's stance (Stand),
+    when that is another height. Then at least half of them must be in, and the object is
+    re-located (Perceive).
     """
 
     def __init__(self, ctx: RobotContext, views: int = 3, name: str = "WristMultiview") -> None:
@@ -59,15 +60,29 @@ class WristMultiview(SkillTree):
         self.views = views
         self.azimuths = view_azimuths(views)
         self.done_views = 0
-        self.skipped: list[str] = []
+        self.skipped: dict[int, str] = {}  # view index -> why it was skipped
         view_nodes = [self._view(ctx, k, azimuth) for k, azimuth in enumerate(self.azimuths)]
+        retry_nodes = [
+            only_if(lambda k=k: k in self.skipped, self._view(ctx, k, azimuth, again=True), name=f"IfSkipped{k + 1}")
+            for k, azimuth in enumerate(self.azimuths)
+        ]
+        # least body motion first: the views from where the body stands, the ones the arm did
+        # not reach again from the object's stance (a counter top above the shoulder)
+        restand = py_trees.composites.Sequence(
+            "FromTheStance",
+            memory=True,
+            children=[
+                Stand(ctx, lambda: stance_for(self.read(keys.OBJECT_CLUSTER)), name="StandForObject"),
+                py_trees.composites.Sequence("ViewsAgain", memory=True, children=retry_nodes),
+            ],
+        )
         sequence = py_trees.composites.Sequence(
             "Multiview",
             memory=True,
             children=[
                 Do("HaveObject", ctx, self._have_object),
-                Stand(ctx, lambda: stance_for(self.read(keys.OBJECT_CLUSTER)), name="StandForObject"),
                 py_trees.composites.Sequence("Views", memory=True, children=view_nodes),
+                only_if(self._stance_would_help, restand, name="IfViewsSkipped"),
                 Do("EnoughViews", ctx, self._enough),
                 Perceive(ctx, self._relocate, on_result=self._refine, name="RefineObject"),
             ],
@@ -84,9 +99,16 @@ class WristMultiview(SkillTree):
 
     def _reset(self) -> None:
         self.done_views = 0
-        self.skipped = []
+        self.skipped = {}
 
-    def _view(self, ctx: RobotContext, k: int, azimuth: float) -> py_trees.behaviour.Behaviour:
+    def _stance_would_help(self) -> bool:
+        """Some view was skipped and the object's stance is another body height."""
+        cluster = self.read(keys.OBJECT_CLUSTER)
+        if not self.skipped or cluster is None:
+            return False
+        return abs(stance_for(cluster) - self.ctx.base.body_height()) > 0.02
+
+    def _view(self, ctx: RobotContext, k: int, azimuth: float, again: bool = False) -> py_trees.behaviour.Behaviour:
         def goals() -> list[LookAt]:
             centroid = np.asarray(self.read(keys.OBJECT_CLUSTER).centroid, dtype=np.float64)
             d, el = ctx.config.view_distance, ctx.config.view_elevation
@@ -97,22 +119,24 @@ class WristMultiview(SkillTree):
 
         def counted() -> Status:
             self.done_views += 1
+            self.skipped.pop(k, None)
             self.log("wrist_view", index=self.done_views)
             return Status.SUCCESS
 
+        tag = f"{k + 1}Again" if again else f"{k + 1}"
         view = py_trees.composites.Sequence(
-            f"View{k + 1}",
+            f"View{tag}",
             memory=True,
             children=[
-                ArmTo(ctx, goals, what=f"view {math.degrees(azimuth):+.0f} deg", name=f"ArmToView{k + 1}"),
-                Look(ctx, camera="wrist", settle=SETTLE, require=True, name=f"LookWrist{k + 1}"),
-                Do(f"Count{k + 1}", ctx, counted),
+                ArmTo(ctx, goals, what=f"view {math.degrees(azimuth):+.0f} deg", name=f"ArmToView{tag}"),
+                Look(ctx, camera="wrist", settle=SETTLE, require=True, name=f"LookWrist{tag}"),
+                Do(f"Count{tag}", ctx, counted),
             ],
         )
-        return OnFailure(view, self._skip, name=f"View{k + 1}OrSkip")
+        return OnFailure(view, lambda reason: self._skip(k, reason), name=f"View{tag}OrSkip")
 
-    def _skip(self, reason: str) -> None:
-        self.skipped.append(reason)
+    def _skip(self, k: int, reason: str) -> None:
+        self.skipped[k] = reason
         self.log("view_skipped", reason=reason)
 
     def _have_object(self) -> Status:
@@ -127,7 +151,7 @@ class WristMultiview(SkillTree):
         needed = math.ceil(self.views / 2)
         if self.done_views < needed:
             raise SkillFailure(
-                f"only {self.done_views} of {self.views} wrist views reachable ({'; '.join(self.skipped)})"
+                f"only {self.done_views} of {self.views} wrist views reachable ({'; '.join(self.skipped.values())})"
             )
         return Status.SUCCESS
 

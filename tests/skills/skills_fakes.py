@@ -53,7 +53,7 @@ class FakeBase:
         return self.height
 
     def T_odom_base(self) -> np.ndarray:
-        return se2(self.x, self.y, self.yaw)
+        return se2(self.x, self.y, self.yaw, z=self.height)  # base_link rises with the body
 
     def fault(self) -> str | None:
         return self.fault_reason

@@ -241,6 +241,32 @@ def test_wrist_multiview_needs_an_object_first():
     assert "run search_object first" in view.failure_reason
 
 
+def test_wrist_views_out_of_reach_where_the_body_stands_are_taken_again_from_the_objects_stance():
+    ctx, clock, events = scene_context()
+    set_bb(keys.OBJECT_CLUSTER, cluster_at(1.0, 0.0, 0.95, size=0.1, label="mug"))  # a high counter
+    standing_z = float(ctx.T_map_base()[2, 3])
+    look_at = ctx.planners.arm_look_at
+
+    def high_look_at(T_map_base, q0, point, distance, elevation, azimuth, cancel):
+        if T_map_base[2, 3] < standing_z + 0.1:
+            raise PlanningError("no arm plan: no IK")
+        return look_at(T_map_base, q0, point, distance, elevation, azimuth, cancel)
+
+    ctx.planners.arm_look_at = high_look_at
+    view = WristMultiview(ctx, views=3)
+    assert run_scene(view, ctx, clock, 60.0) == Status.SUCCESS, view.failure_reason
+    names = [e for e, _ in events if e in ("view_skipped", "stand", "wrist_view")]
+    assert names == ["view_skipped"] * 3 + ["stand"] + ["wrist_view"] * 3
+    assert bb(keys.VIEWS_DONE) == 3 and not view.skipped
+
+
+def test_wrist_views_do_not_move_the_body_when_they_reach_from_where_it_stands():
+    ctx, clock, events = scene_context()
+    set_bb(keys.OBJECT_CLUSTER, cluster_at(1.0, 0.0, 0.95, size=0.1, label="mug"))
+    assert run_scene(WristMultiview(ctx, views=3), ctx, clock, 60.0) == Status.SUCCESS
+    assert "stand" not in [e for e, _ in events]
+
+
 def test_part_query_writes_the_grasp_on_the_part():
     ctx, clock, _ = scene_context()
     set_bb(keys.OBJECT_CLUSTER, cluster_at(1.0, 0.0, 0.85, size=0.1, label="mug"))
@@ -286,6 +312,42 @@ def test_a_grasp_out_of_reach_fails_for_its_reach_not_for_an_approach_the_geomet
     assert run_scene(query, ctx, clock, 5.0) == Status.FAILURE
     assert query.failure_reason == "no reachable grasp on the object: out of reach; no base pose achieves its approach"
     assert not is_final(query.failure_reason)  # a retry from elsewhere may reach it
+
+
+def test_part_query_keeps_the_body_where_it_stands_when_a_grasp_reaches_from_there():
+    ctx, clock, events = scene_context()
+    set_bb(keys.OBJECT_CLUSTER, cluster_at(1.0, 0.0, 0.85, size=0.1, label="mug"))
+    assert run_scene(PartQuery(ctx, None), ctx, clock, 1.0) == Status.SUCCESS
+    assert bb(keys.GRASP_PLAN).body_height == 0.0
+    assert {f["body_height"] for e, f in events if e == "grasp_candidate"} == {0.0}
+
+
+def test_part_query_plans_from_the_objects_stance_when_nothing_reaches_from_where_the_body_stands():
+    ctx, clock, events = scene_context()
+    set_bb(keys.OBJECT_CLUSTER, cluster_at(1.0, 0.0, 0.85, size=0.1, label="mug"))
+    standing_z = float(ctx.T_map_base()[2, 3])
+
+    def grasp_reachable(T_map_base, q0, plan, cancel):  # a counter top only a raised body reaches
+        return None if T_map_base[2, 3] > standing_z + 0.1 else "no IK for the gripper"
+
+    ctx.planners.grasp_reachable = grasp_reachable
+    assert run_scene(PartQuery(ctx, None), ctx, clock, 1.0) == Status.SUCCESS
+    assert bb(keys.GRASP_PLAN).body_height == pytest.approx(0.16)  # the object's stance
+    tried = [f["body_height"] for e, f in events if e == "grasp_candidate"]
+    assert tried[0] == 0.0 and tried[-1] == pytest.approx(0.16)  # from where it stands first
+    assert ctx.base.height_target == 0.0  # planning moved nothing: the grasp stands
+
+
+def test_the_grasp_stands_at_its_plans_stance_before_the_arm_moves():
+    ctx, clock, events = scene_context()
+    _grasp_ready(ctx)
+    set_bb(keys.GRASP_PLAN, replace(bb(keys.GRASP_PLAN), body_height=0.16))
+    ctx.arm.object_q = -0.15
+    grasp = OpenPushCloseGrasp(ctx)
+    assert run_scene(grasp, ctx, clock, 30.0) == Status.SUCCESS
+    names = [e for e, _ in events]
+    assert names.index("stand") < names.index("arm_follow")
+    assert ctx.base.body_height() == pytest.approx(0.16, abs=0.005)
 
 
 def _grasp_ready(ctx):

@@ -130,7 +130,7 @@ def test_wrist_multiview_streams_the_arm_to_each_view_and_integrates_wrist_frame
     _find_ball(geff_robot, tick_until)
     view = WristMultiview(geff_robot.ctx, views=3)
     assert tick_until(view, geff_robot, timeout=30.0) == Status.SUCCESS
-    assert bb(keys.VIEWS_DONE) == 3 and view.skipped == []
+    assert bb(keys.VIEWS_DONE) == 3 and not view.skipped
     follows = [f for e, f in geff_robot.events if e == "arm_follow"]
     assert len(follows) == 3
     # the wrist camera ended up close to the ball and looking at it
