@@ -95,8 +95,8 @@ class Planners(Protocol):
         ...
 
     def reachable(self, T_map_base: NDArray[np.float64], point: NDArray[np.float64]) -> bool:
-        """Can the arm put the gripper at `point` (map) with the base where it is, its body in
-        the stance for that point (`motion.stance`)?"""
+        """Can the arm put the gripper at `point` (map) with the base where it is, its body at
+        the nominal standing height or in the stance for that point (`motion.stance`)?"""
         ...
 
     def next_frontier(
@@ -386,18 +386,22 @@ class MotionPlanners:
         centroid_z = float(self._grasp_points[1][:, 2].mean()) if self._grasp_points is not None else target[2]
         height = B1_STAND_HEIGHT + object_body_height(centroid_z)
         rings = tuple(r for r in (standoff - 0.1, standoff, standoff + 0.1, standoff + 0.2, standoff + 0.3) if r > 0.3)
-        goal = select_standoff(
-            grid,
-            np.asarray(robot_xy),
-            target,
-            self.kinematics,
-            standoffs=rings,
-            preferred=standoff,
-            approach=np.asarray(approach, dtype=np.float64),
-            accept=lambda T_map_base: self._grasp_from(T_map_base, plan, cancel),
-            max_accepts=STANDOFF_CHECKS,
-            base_height=height,
-        )
+        goal = None
+        for base_height in dict.fromkeys((B1_STAND_HEIGHT, height)):  # least body motion first
+            goal = select_standoff(
+                grid,
+                np.asarray(robot_xy),
+                target,
+                self.kinematics,
+                standoffs=rings,
+                preferred=standoff,
+                approach=np.asarray(approach, dtype=np.float64),
+                accept=lambda T_map_base: self._grasp_from(T_map_base, plan, cancel),
+                max_accepts=STANDOFF_CHECKS,
+                base_height=base_height,
+            )
+            if goal is not None and goal.accepted is not False:
+                break
         return None if goal is None else replace(goal, target=target)
 
     def _grasp_from(self, T_map_base, plan: GraspPlan, cancel) -> bool:
@@ -439,20 +443,29 @@ class MotionPlanners:
     def standoff_pose(
         self, grid: SemanticGrid, cluster: Cluster, robot_xy, standoff: float, cancel
     ) -> StandoffGoal | None:
-        from motion.base_goal import select_standoff
+        from motion.base_goal import B1_STAND_HEIGHT, select_standoff
 
         target = reach_targets(cluster, robot_xy)
         # Nearer rings first: position-only IK still "reaches" from the far rings with the arm
         # stretched out, where no grasp orientation fits, and the path term would pick them for
         # being a few decimetres shorter to walk. Farther rings only when no near one is free.
+        # On each, the nominal stand first, then each point's stance (`motion.stance`): the
+        # stance's longer reach alone picked poses farther off, from which no grasp then fitted.
         for rings in ((standoff - 0.1, standoff), (standoff + 0.1, standoff + 0.2, standoff + 0.3)):
             rings = tuple(r for r in rings if r > 0.3)
-            goal = select_standoff(
-                grid, np.asarray(robot_xy), target, self.kinematics, standoffs=rings, preferred=standoff
-            )
-            if goal is not None:
-                served = target[0] if goal.target is None else goal.target
-                return replace(goal, target=np.asarray(served, dtype=np.float64))
+            for height in (B1_STAND_HEIGHT, None):
+                goal = select_standoff(
+                    grid,
+                    np.asarray(robot_xy),
+                    target,
+                    self.kinematics,
+                    standoffs=rings,
+                    preferred=standoff,
+                    base_height=height,
+                )
+                if goal is not None:
+                    served = target[0] if goal.target is None else goal.target
+                    return replace(goal, target=np.asarray(served, dtype=np.float64))
         target = target[0]
         # nowhere the arm reaches it from (a car's trunk, a tall shelf): still go and face it,
         # from the cheapest free cell on wider rings; the arm skills that follow will say so
@@ -499,14 +512,18 @@ class MotionPlanners:
         )
 
     def reachable(self, T_map_base, point) -> bool:
+        from motion.base_goal import B1_STAND_HEIGHT
         from motion.ik import IKOptions, reach
         from motion.stance import base_height_for
 
         point = np.asarray(point, dtype=np.float64)
         T = np.array(T_map_base, dtype=np.float64)
-        T[2, 3] = base_height_for(float(point[2]))  # where the arm will work from: in its stance
-        with self._lock:
-            return bool(reach(self.kinematics, T, point, options=IKOptions(max_seeds=4)).success)
+        for height in dict.fromkeys((B1_STAND_HEIGHT, base_height_for(float(point[2])))):
+            T[2, 3] = height  # standing as it does when it walks, else in the point's stance
+            with self._lock:
+                if reach(self.kinematics, T, point, options=IKOptions(max_seeds=4)).success:
+                    return True
+        return False
 
     def next_frontier(self, grid: SemanticGrid, robot_xy, exclude, cancel):
         from motion.exploration import next_frontier
