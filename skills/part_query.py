@@ -28,6 +28,7 @@ from perception.types import Cluster
 from skills import keys
 from skills.actions import DriveTo, Perceive
 from skills.actions.flow import only_if
+from skills.actions.stand import headroom
 from skills.base import Do, SkillFailure, SkillTree
 from skills.context import RobotContext, planners_for
 from skills.registry import register
@@ -149,8 +150,9 @@ class PartQuery(SkillTree):
                     plans.append(planners.grasp_plan(target, cluster, T_map_base, q0, cancel, approach=approach))
                 except (SkillFailure, PlanningError) as error:
                     why = why if why is not None else str(error)
-            # least body motion first: every candidate from where the body is, then the others
-            for height in stances:
+            # least body motion first: every candidate from where the body is, then the others,
+            # each as high as the map leaves room for (a table top over the body's nose)
+            for height in dict.fromkeys(headroom(perception, T_map_base, current, h) for h in stances):
                 T = T_map_base.copy()
                 T[2, 3] += height - current
                 for plan in plans:

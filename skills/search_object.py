@@ -55,7 +55,6 @@ from py_trees.common import Status
 from pydantic import Field
 
 from drivers.transforms import yaw_of
-from motion.stance import base_height_for
 from perception.types import Cluster
 from skills import keys
 from skills.actions import ArmTo, DriveTo, Look, LookAt, Perceive, Stand, TurnTo, stance_for
@@ -781,16 +780,9 @@ class SearchObject(SkillTree):
     def _front_blocked(self, T_map_base: NDArray[np.float64]) -> bool:
         """Anything in the map within `NUDGE_CLEARANCE` of the body's front face? Probed across
         it (`base_link` x = `BODY_FRONT`) from 0.15 m above the floor to `BODY_TOP` above
-        `base_link` as it will stand to work at the object (its stance), the folded arm
-        included, at most `NUDGE_CLEARANCE` apart: probes 0.24 m apart let the body creep under
-        a table top that lay between two of them, and the stance then lifted it into the top."""
-        state = self.search
-        top = float(T_map_base[2, 3])
-        if state.object is not None:
-            top = max(top, base_height_for(float(state.object.centroid[2])))
-        top += BODY_TOP
+        `base_link` (which sits at the standing height), the folded arm included."""
         ys = np.linspace(-BODY_HALF_WIDTH, BODY_HALF_WIDTH, 5)
-        zs = np.linspace(0.15, top, max(2, math.ceil((top - 0.15) / NUDGE_CLEARANCE) + 1))
+        zs = np.linspace(0.15, float(T_map_base[2, 3]) + BODY_TOP, 4)
         front = [(T_map_base @ np.array([BODY_FRONT, y, 0.0, 1.0]))[:2] for y in ys]
         points = np.array([[p[0], p[1], z] for p in front for z in zs])
         return bool(np.min(self.ctx.perception.distance(points)) < NUDGE_CLEARANCE)

@@ -116,7 +116,7 @@ class FakePerception:
         cost = np.where(occ, np.inf, 1.0).astype(np.float32)
         return SemanticGrid(-2.0, -2.0, 0.1, occ, np.ones_like(occ), np.zeros((40, 40, 4), np.float32), cost)
 
-    def distance(self, points: Any) -> Any:
+    def distance(self, points: Any, max_distance: Any = None) -> Any:
         return np.ones(len(points))
 
     def reset(self) -> None:

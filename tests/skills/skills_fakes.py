@@ -365,7 +365,7 @@ class ScenePerception(FakePerception):
         points, scores = self.hints.get(positives[0], (np.zeros((0, 3)), np.zeros(0)))
         return QueryResult(np.asarray(points, dtype=float), np.asarray(scores, dtype=float))
 
-    def distance(self, points):
+    def distance(self, points, max_distance=None):
         """Distance to the nearest of `obstacles` ((N, 3) points; none: infinitely far)."""
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
         if not len(self.obstacles):

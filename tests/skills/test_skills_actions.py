@@ -31,6 +31,7 @@ from skills.actions import (
     joint_range_error,
     stance_for,
 )
+from skills.actions.stand import headroom
 from skills.base import Do, Key, SkillFailure, SkillTree
 from skills.worker import Cancelled, Worker
 
@@ -413,3 +414,22 @@ def test_stance_for_a_cluster_is_that_of_its_centroid():
     high, low = cluster_at(1.0, 0.0, 0.95), cluster_at(1.0, 0.0, 0.35)
     assert stance_for(high) == 0.16 and stance_for(low) == -0.16
     assert stance_for(np.array([1.0, 0.0, 0.62])) == 0.0
+
+
+def test_stand_rises_only_as_far_as_the_map_leaves_headroom_over_the_body():
+    ctx, clock, events = scene_context()
+    # a table top 0.105 m over the body's top face (base_link at z 0 here), over its nose
+    xs, ys = np.meshgrid(np.arange(0.3, 0.55, 0.02), np.arange(-0.3, 0.31, 0.02))
+    ctx.perception.obstacles = np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, 0.12 + 0.105)], axis=1)
+    stand = Stand(ctx, 0.16)
+    assert run_scene(stand, ctx, clock, 5.0) == Status.SUCCESS and not stand.blocked
+    assert ctx.base.body_height() == pytest.approx(0.06, abs=0.005)  # 4.5 cm under the top
+    limited = [f for e, f in events if e == "stance_limited"]
+    assert limited == [{**limited[0], "wanted": 0.16, "height": 0.06}]
+
+
+def test_headroom_never_limits_a_body_that_sinks_and_a_clear_map_leaves_the_height_wanted():
+    ctx, _, _ = scene_context()
+    T = ctx.T_map_base()
+    assert headroom(ctx.perception, T, 0.0, -0.16) == -0.16
+    assert headroom(ctx.perception, T, 0.0, 0.16) == pytest.approx(0.16)
