@@ -207,6 +207,26 @@ def test_search_object_ignores_matches_far_from_the_receptacle_and_looks_around_
     assert ctx.base.commanded_velocity() == (0.0, 0.0, 0.0) and not ctx.arm.is_moving()
 
 
+def test_the_raised_look_out_of_reach_where_the_body_stands_is_taken_from_its_stance():
+    ctx, clock, events = scene_context()
+    set_bb(keys.RECEPTACLE_CLUSTER, cluster_at(1.0, 0.0, 0.8, size=0.4, label="counter"))  # top ~1 m
+    standing_z = float(ctx.T_map_base()[2, 3])
+    look_at = ctx.planners.arm_look_at
+
+    def high_look_at(T_map_base, q0, point, distance, elevation, azimuth, cancel):
+        if T_map_base[2, 3] < standing_z + 0.1:
+            raise PlanningError("no arm plan: no IK")
+        return look_at(T_map_base, q0, point, distance, elevation, azimuth, cancel)
+
+    ctx.planners.arm_look_at = high_look_at
+    search = SearchObject(ctx, "mug", within="counter")
+    assert run_scene(search, ctx, clock, 60.0) == Status.FAILURE  # nothing there
+    assert any(v.startswith("raise (") for v in search.looked_from)
+    heights = [f["height"] for e, f in events if e == "stand"]
+    assert heights and heights[0] == pytest.approx(0.16)  # stood up for the look over the counter
+    assert ctx.wrist_camera.count >= 1  # and looked from there
+
+
 def test_search_object_finds_an_object_seen_only_after_turning():
     ctx, clock, _ = scene_context()
     set_bb(keys.RECEPTACLE_CLUSTER, cluster_at(1.0, 0.0, 0.4, size=0.8))
