@@ -45,11 +45,14 @@ HEADROOM_STEP = 0.02
 ARM_FOOTPRINT = ((0.20, 0.15), (0.0, 0.12))
 
 
-def top_face(T_map_base: NDArray[np.float64], spacing: float = 0.1) -> NDArray[np.float64]:
-    """Points (map, m) on the body's top face as it stands in `T_map_base` (the arm's
-    footprint left out), `spacing` m apart."""
+def top_face(T_map_base: NDArray[np.float64], spacing: float = 0.1, inset: float = HEADROOM) -> NDArray[np.float64]:
+    """Points (map, m) on the body's top face as it stands in `T_map_base`, `inset` m in from
+    its rim and the arm's footprint left out, at most `spacing` m apart. The inset keeps a
+    receptacle's edge that stands beside the nose (not over it) from counting: probes on the
+    rim itself found a cart's edge 3.8 cm off the nose's corner and kept the body down."""
     hx, hy, hz = b1_model.BODY_HALF
-    xs, ys = np.meshgrid(np.arange(-hx, hx + 1e-9, spacing), np.arange(-hy, hy + 1e-9, spacing))
+    nx, ny = (math.ceil(2 * (h - inset) / spacing) + 1 for h in (hx, hy))
+    xs, ys = np.meshgrid(np.linspace(-hx + inset, hx - inset, nx), np.linspace(-hy + inset, hy - inset, ny))
     (ax, rx), (ay, ry) = ARM_FOOTPRINT
     keep = ~((np.abs(xs - ax) <= rx) & (np.abs(ys - ay) <= ry))
     local = np.stack([xs[keep], ys[keep], np.full(int(keep.sum()), hz), np.ones(int(keep.sum()))])

@@ -433,3 +433,11 @@ def test_headroom_never_limits_a_body_that_sinks_and_a_clear_map_leaves_the_heig
     T = ctx.T_map_base()
     assert headroom(ctx.perception, T, 0.0, -0.16) == -0.16
     assert headroom(ctx.perception, T, 0.0, 0.16) == pytest.approx(0.16)
+
+
+def test_a_receptacle_edge_beside_the_nose_does_not_keep_the_body_down():
+    ctx, _, _ = scene_context()
+    # a cart's top edge 3.5 cm ahead of the nose, at the height of the raised top face
+    ys = np.arange(-0.4, 0.41, 0.02)
+    ctx.perception.obstacles = np.stack([np.full(ys.size, 0.535), ys, np.full(ys.size, 0.12 + 0.06)], axis=1)
+    assert headroom(ctx.perception, ctx.T_map_base(), 0.0, 0.16) == pytest.approx(0.16)
