@@ -55,7 +55,7 @@ def stances_to_try(current: float, centroid_z: float) -> tuple[float, ...]:
     the body low, so the stance is where the arm goes when the nearer heights do not reach."""
     wanted = object_body_height(centroid_z)
     middle = round((current + wanted) / 2 / 0.08) * 0.08
-    return tuple(dict.fromkeys(round(h, 3) for h in (current, wanted, middle)))
+    return tuple(dict.fromkeys(round(h, 3) + 0.0 for h in (current, wanted, middle)))  # + 0.0: no -0.0
 
 
 def body_height_for(z: float) -> float:
