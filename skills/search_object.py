@@ -57,7 +57,7 @@ from pydantic import Field
 from drivers.transforms import yaw_of
 from perception.types import Cluster
 from skills import keys
-from skills.actions import ArmTo, DriveTo, Look, LookAt, Perceive, Stand, TurnTo, stance_for
+from skills.actions import ArmTo, DriveTo, Look, LookAt, Perceive, Stand, TurnTo, stance_for, would_move
 from skills.actions.flow import Again, Choose, OnFailure, only_if
 from skills.base import Do, SkillFailure, SkillTree
 from skills.context import RobotContext, planners_for
@@ -960,8 +960,7 @@ class SearchObject(SkillTree):
     def _raise_again(self, reason: str) -> Status:
         """The raise did not plan from the body's height: again from the look's stance, if
         that is another height; else this viewpoint fails."""
-        wanted = stance_for(self.search.raise_views[0].point)
-        if abs(wanted - self.ctx.base.body_height()) <= 0.02:
+        if not would_move(self.ctx, stance_for(self.search.raise_views[0].point)):
             return Status.FAILURE
         self.search.restand = True
         return Status.SUCCESS

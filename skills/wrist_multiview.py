@@ -23,7 +23,7 @@ from py_trees.common import Status
 from pydantic import Field
 
 from skills import keys
-from skills.actions import ArmTo, Look, LookAt, Perceive, Stand, stance_for
+from skills.actions import ArmTo, Look, LookAt, Perceive, Stand, stance_for, would_move
 from skills.actions.flow import OnFailure, only_if
 from skills.actions.look import without_gripper
 from skills.base import Do, SkillFailure, SkillTree
@@ -106,7 +106,7 @@ class WristMultiview(SkillTree):
         cluster = self.read(keys.OBJECT_CLUSTER)
         if not self.skipped or cluster is None:
             return False
-        return abs(stance_for(cluster) - self.ctx.base.body_height()) > 0.02
+        return would_move(self.ctx, stance_for(cluster))
 
     def _view(self, ctx: RobotContext, k: int, azimuth: float, again: bool = False) -> py_trees.behaviour.Behaviour:
         def goals() -> list[LookAt]:

@@ -20,7 +20,7 @@ from skills.actions.drive_to import DriveTo
 from skills.actions.gripper import Gripper
 from skills.actions.look import Look, without_gripper
 from skills.actions.perceive import Perceive
-from skills.actions.stand import Stand, stance_for
+from skills.actions.stand import Stand, stance_for, would_move
 from skills.actions.turn_to import TurnTo
 
 __all__ = [
@@ -37,5 +37,6 @@ __all__ = [
     "first_plan",
     "joint_range_error",
     "stance_for",
+    "would_move",
     "without_gripper",
 ]

@@ -76,6 +76,15 @@ def headroom(perception: Any, T_map_base: NDArray[np.float64], current: float, w
     return float(levels[blocked[0] - 1]) if blocked[0] > 0 else float(current)
 
 
+#: m: a stance nearer than this to where the body stands is not worth standing for.
+STANCE_STEP = 0.02
+
+
+def would_move(ctx: RobotContext, height: float) -> bool:
+    """Whether standing at `height` (m from nominal) would move the body from where it is."""
+    return abs(height - ctx.base.body_height()) > STANCE_STEP
+
+
 def stance_for(target: Any) -> float:
     """The body height (m from nominal) for working at `target`: an object's cluster
     (`motion.stance.object_body_height` of its centroid) or a map point (m). Every arm skill at
@@ -125,7 +134,7 @@ class Stand(Action):
         now = self.ctx.clock.now()
         reported = self.ctx.base.body_height()
         if self._since is None:
-            if self._wanted is None or self._room is None:
+            if self._room is None:
                 return self.fail(f"{self.name}: no body height")
             outcome = self.job_result(self._room)
             if outcome is None:

@@ -12,6 +12,7 @@ import numpy as np
 import py_trees
 from py_trees.common import Status
 
+from drivers import b1_model
 from drivers.clock import SimClock
 from perception.types import QueryResult, SemanticGrid
 from skills.context import RobotContext
@@ -34,7 +35,8 @@ class FakeBase:
         return self.cmd
 
     def set_body_height(self, dz: float) -> float:
-        self.height = max(-0.16, min(0.16, float(dz)))  # reached at once
+        lo, hi = b1_model.BODY_HEIGHT_RANGE
+        self.height = max(lo, min(hi, float(dz)))  # reached at once
         return self.height
 
     def body_height(self) -> float:

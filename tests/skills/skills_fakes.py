@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from drivers import b1_model
 from drivers.camera import CameraIntrinsics, RGBDFrame
 from drivers.clock import SimClock
 from drivers.transforms import se2
@@ -46,7 +47,8 @@ class FakeBase:
         return self.cmd
 
     def set_body_height(self, dz: float) -> float:
-        self.height_target = max(-0.16, min(0.16, float(dz)))
+        lo, hi = b1_model.BODY_HEIGHT_RANGE
+        self.height_target = max(lo, min(hi, float(dz)))
         return self.height_target
 
     def body_height(self) -> float:
@@ -62,8 +64,9 @@ class FakeBase:
         return self.soc
 
     def advance(self, dt: float) -> None:
-        if not self.body_stuck:  # the B1 moves its body at 0.2 m/s
-            self.height += max(-0.2 * dt, min(0.2 * dt, self.height_target - self.height))
+        if not self.body_stuck:  # the B1 moves its body at BODY_HEIGHT_RATE
+            step = b1_model.BODY_HEIGHT_RATE * dt
+            self.height += max(-step, min(step, self.height_target - self.height))
             self.height = min(self.height, self.body_ceiling)
         vx, vy, wz = self.cmd
         if not self.blocked:

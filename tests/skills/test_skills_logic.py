@@ -207,9 +207,8 @@ def test_search_object_ignores_matches_far_from_the_receptacle_and_looks_around_
     assert ctx.base.commanded_velocity() == (0.0, 0.0, 0.0) and not ctx.arm.is_moving()
 
 
-def test_the_raised_look_out_of_reach_where_the_body_stands_is_taken_from_its_stance():
-    ctx, clock, events = scene_context()
-    set_bb(keys.RECEPTACLE_CLUSTER, cluster_at(1.0, 0.0, 0.8, size=0.4, label="counter"))  # top ~1 m
+def _looks_only_from_a_raised_body(ctx) -> None:
+    """The arm plans a camera look only with the body raised more than 0.1 m (a high counter)."""
     standing_z = float(ctx.T_map_base()[2, 3])
     look_at = ctx.planners.arm_look_at
 
@@ -219,6 +218,12 @@ def test_the_raised_look_out_of_reach_where_the_body_stands_is_taken_from_its_st
         return look_at(T_map_base, q0, point, distance, elevation, azimuth, cancel)
 
     ctx.planners.arm_look_at = high_look_at
+
+
+def test_the_raised_look_out_of_reach_where_the_body_stands_is_taken_from_its_stance():
+    ctx, clock, events = scene_context()
+    set_bb(keys.RECEPTACLE_CLUSTER, cluster_at(1.0, 0.0, 0.8, size=0.4, label="counter"))  # top ~1 m
+    _looks_only_from_a_raised_body(ctx)
     search = SearchObject(ctx, "mug", within="counter")
     assert run_scene(search, ctx, clock, 60.0) == Status.FAILURE  # nothing there
     assert any(v.startswith("raise (") for v in search.looked_from)
@@ -264,15 +269,7 @@ def test_wrist_multiview_needs_an_object_first():
 def test_wrist_views_out_of_reach_where_the_body_stands_are_taken_again_from_the_objects_stance():
     ctx, clock, events = scene_context()
     set_bb(keys.OBJECT_CLUSTER, cluster_at(1.0, 0.0, 0.95, size=0.1, label="mug"))  # a high counter
-    standing_z = float(ctx.T_map_base()[2, 3])
-    look_at = ctx.planners.arm_look_at
-
-    def high_look_at(T_map_base, q0, point, distance, elevation, azimuth, cancel):
-        if T_map_base[2, 3] < standing_z + 0.1:
-            raise PlanningError("no arm plan: no IK")
-        return look_at(T_map_base, q0, point, distance, elevation, azimuth, cancel)
-
-    ctx.planners.arm_look_at = high_look_at
+    _looks_only_from_a_raised_body(ctx)
     view = WristMultiview(ctx, views=3)
     assert run_scene(view, ctx, clock, 60.0) == Status.SUCCESS, view.failure_reason
     names = [e for e, _ in events if e in ("view_skipped", "stand", "wrist_view")]
