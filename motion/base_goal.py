@@ -107,6 +107,7 @@ class StandoffGoal:
     within_reach: bool = True
     accepted: bool | None = None  # select_standoff's `accept` said so (None: not asked)
     body_height: float = 0.0  # the stance the reach was checked in, m from the nominal stand
+    approach: NDArray[np.float64] | None = None  # the TCP approach (map, unit) it was chosen for
 
     def T_map_base(self, height: float | None = None) -> Matrix4:
         """The pose, `base_link` at `height` m above the floor (default: in its stance)."""
@@ -132,6 +133,7 @@ def select_standoff(
     max_targets: int = 24,
     accept: Callable[[NDArray[np.float64]], bool] | None = None,
     max_accepts: int = 8,
+    approach_window: float | None = None,
 ) -> StandoffGoal | None:
     """The best standoff pose for working at `target` (map xyz, m), or None if none fits.
     `target` may also be (N, 3) candidate points (e.g. a receptacle's top surface), first the
@@ -145,7 +147,10 @@ def select_standoff(
     object as seen from here, and a grasp planned again once there (closer, the arm elsewhere)
     has succeeded from such a pose, so a refusal orders the poses and does not forbid them.
     `base_height` (m above the floor) fixes the body's height; by default each target point is
-    checked in its stance (`motion.stance.base_height_for`), which the goal records."""
+    checked in its stance (`motion.stance.base_height_for`), which the goal records.
+    `approach_window` (rad): with an `approach` that travels sideways, keep only the poses
+    whose heading (towards the target) is within this of the approach's azimuth, so the
+    gripper moves away from the base; the IK would refuse most of the others, one call each."""
     planner = planner or GridPlanner()
     targets = np.asarray(target, dtype=np.float64)
     targets = targets.reshape(1, 3) if targets.shape == (3,) else targets
@@ -158,6 +163,7 @@ def select_standoff(
     if search is None:
         return None
     H, W = grid.shape
+    window = _approach_window(approach, approach_window)
     candidates = []
     for n, p in enumerate(targets):
         extra = target_weight * float(np.linalg.norm(p[:2] - targets[0, :2]))
@@ -173,6 +179,8 @@ def select_standoff(
                 if not sees_target(grid, x, y, p):
                     continue
                 yaw = float(np.arctan2(p[1] - y, p[0] - x))
+                if window is not None and abs(np.arctan2(np.sin(yaw - window[0]), np.cos(yaw - window[0]))) > window[1]:
+                    continue
                 if not footprint_free(grid, x, y, yaw, footprint_half, footprint_margin):
                     continue
                 score = float(search.distance[i, j]) + standoff_weight * abs(r - preferred) + extra
@@ -214,6 +222,17 @@ def select_standoff(
             goal = replace(goal, accepted=True)
         return goal
     return fallback
+
+
+def _approach_window(approach: NDArray[np.floating] | None, window: float | None) -> tuple[float, float] | None:
+    """(azimuth, half width) rad of the headings a sideways `approach` allows, or None (no
+    window asked, no approach, or one too steep to have a useful azimuth)."""
+    if window is None or approach is None:
+        return None
+    a = np.asarray(approach, dtype=np.float64)
+    if float(np.hypot(a[0], a[1])) < 0.3:
+        return None
+    return float(np.arctan2(a[1], a[0])), float(window)
 
 
 ACCEPT_SEPARATION = (0.3, 0.5)

@@ -273,6 +273,30 @@ def approach_direction(
     return np.array([0.0, 0.0, -1.0])
 
 
+SIDE_TILTS = (0.8, 0.5)
+"""Pitches (rad below horizontal) of the side approaches tried when top-down does not fit or
+reach: steep enough for the housing behind the jaws to clear the support, shallow enough to
+reach far onto a table."""
+STEEP_TILTS = (1.2, 1.0)
+"""Pitches (rad below horizontal) of the near-top-down approaches: the jaws stand almost upright,
+so they fit what lies flat as top-down does, and the wrist pitches 0.4-0.6 rad less, which is
+what ends the Z1's top-down reach. Measured with the IK (motion.ik.reach, pre-grasp 0.1 m back
+along the approach, straight ahead of a standing body): at a 0.71 m work height top-down
+reaches 0.68 m ahead of base_link, 1.2 rad 0.84 m, 1.0 rad 0.92 m; at 0.9 m with the body
+raised 0.16 m, 0.64, 0.82 and 0.92 m."""
+
+
+def side_approach(azimuth: float, tilt: float) -> NDArray[np.float64]:
+    """The unit TCP approach (map) that travels along `azimuth` (rad, map, about +z) pitched
+    `tilt` rad below the horizontal."""
+    return np.array([math.cos(tilt) * math.cos(azimuth), math.cos(tilt) * math.sin(azimuth), -math.sin(tilt)])
+
+
+def azimuth_of(direction: NDArray[np.floating]) -> float:
+    """The azimuth (rad, map) of `direction`'s horizontal part (0 for a vertical one)."""
+    return math.atan2(float(direction[1]), float(direction[0]))
+
+
 def gripper_angle_for_gap(gap: float) -> float:
     """Gripper angle (rad, negative = open) that leaves `gap` m between the jaws at the TCP
     (closed for gaps up to the closed jaws' own gap, fully over the TCP at `max_jaw_gap()`)."""

@@ -200,9 +200,16 @@ def look_at_pose(
 
 STANDOFF_CHECKS = 6
 """Base poses a grasp standoff search checks with `_grasp_from` (each up to four arm plans)."""
-STANDOFF_TILTS = (0.8, 0.5)
-"""Approach pitches (rad below horizontal) tried for a grasp standoff when the plan's own approach
-is achievable from no base pose (the pitches skills.part_query plans with from the robot's side)."""
+STANDOFF_AZIMUTHS = (np.pi / 4, -np.pi / 4, np.pi / 2, -np.pi / 2, 3 * np.pi / 4, -3 * np.pi / 4, np.pi)
+"""rad off the robot's bearing to the part: the azimuths of the side approaches a grasp standoff
+search tries round the part, nearest the robot's side first, when nothing from that side is
+achievable from any base pose. A tool lying across the robot's view fits the jaws across its
+handle only when approached along it, from one of its ends."""
+STANDOFF_WINDOW = np.pi / 3
+"""rad: `select_standoff`'s `approach_window` in the search round the part."""
+AROUND_CHECKS = 2
+"""Poses the costlier check (`_grasp_from`) is asked about per approach in the search round the
+part (up to 28 approaches; `STANDOFF_CHECKS` each would be minutes of arm planning)."""
 
 
 class MotionPlanners:
@@ -348,31 +355,65 @@ class MotionPlanners:
     ) -> StandoffGoal | None:
         """A base pose achieving the plan's approach at its grasp point; failing that (a top-down
         grasp beyond the arm's reach from anywhere beside a desk), one achieving the same part's
-        grasp pitched down `STANDOFF_TILTS` rad from the robot's side, as the grasp is planned
-        again once the base is there."""
-        from motion.grasp import GraspError, plan_grasp
+        grasp from the robot's side pitched down `SIDE_TILTS`, then `STEEP_TILTS` rad, as the
+        grasp is planned again once the base is there; failing that, one for a side or steep
+        approach from elsewhere round the part (`STANDOFF_AZIMUTHS`). A pose the costlier check
+        accepts wins over one it refused (the first of those is the fallback). The goal names
+        the approach it was chosen for."""
+        from motion.grasp import SIDE_TILTS, STEEP_TILTS, azimuth_of
 
         goal = self._standoff_for(grid, plan, robot_xy, standoff, cancel)
         if goal is not None or self._grasp_points is None:
             return goal
-        part, obj = self._grasp_points
-        toward = part.mean(axis=0)[:2] - np.asarray(robot_xy, dtype=np.float64)
-        toward = toward / (np.linalg.norm(toward) or 1.0)
-        for tilt in STANDOFF_TILTS:
-            approach = np.array([toward[0] * np.cos(tilt), toward[1] * np.cos(tilt), -np.sin(tilt)])
-            try:
-                alt = plan_grasp(part, obj, approach=approach, lift_height=self.config.lift_height)
-            except GraspError:
-                continue
-            if cancel is not None:
-                check_cancelled(cancel, "grasp standoff")
-            goal = self._standoff_for(grid, alt, robot_xy, standoff, cancel)
-            if goal is not None:
+        part = self._grasp_points[0]
+        bearing = azimuth_of(part.mean(axis=0)[:2] - np.asarray(robot_xy, dtype=np.float64))
+        fallback = None
+        searches = [(bearing, t, None, STANDOFF_CHECKS) for t in (*SIDE_TILTS, *STEEP_TILTS)] + [
+            (bearing + offset, t, STANDOFF_WINDOW, AROUND_CHECKS)
+            for offset in STANDOFF_AZIMUTHS
+            for t in (*STEEP_TILTS, *SIDE_TILTS)
+        ]
+        for azimuth, tilt, window, checks in searches:
+            goal = self._side_standoff(grid, azimuth, tilt, robot_xy, standoff, cancel, window, checks)
+            if goal is not None and goal.accepted is not False:
                 return goal
-        return None
+            fallback = fallback or goal
+        return fallback
+
+    def _side_standoff(
+        self,
+        grid: SemanticGrid,
+        azimuth: float,
+        tilt: float,
+        robot_xy,
+        standoff: float,
+        cancel,
+        window: float | None = None,
+        checks: int = STANDOFF_CHECKS,
+    ) -> StandoffGoal | None:
+        """`_standoff_for` the part's grasp along `side_approach(azimuth, tilt)`; None where
+        the part does not fit the jaws that way."""
+        from motion.grasp import GraspError, plan_grasp, side_approach
+
+        assert self._grasp_points is not None
+        part, obj = self._grasp_points
+        try:
+            alt = plan_grasp(part, obj, approach=side_approach(azimuth, tilt), lift_height=self.config.lift_height)
+        except GraspError:
+            return None
+        if cancel is not None:
+            check_cancelled(cancel, "grasp standoff")
+        return self._standoff_for(grid, alt, robot_xy, standoff, cancel, window, checks)
 
     def _standoff_for(
-        self, grid: SemanticGrid, plan: GraspPlan, robot_xy, standoff: float, cancel
+        self,
+        grid: SemanticGrid,
+        plan: GraspPlan,
+        robot_xy,
+        standoff: float,
+        cancel,
+        window: float | None = None,
+        checks: int = STANDOFF_CHECKS,
     ) -> StandoffGoal | None:
         """A base pose achieving the plan's approach at its grasp point from which, with the arm
         folded as for driving, a grasp of the part is reachable (`_grasp_from`); the
@@ -397,21 +438,22 @@ class MotionPlanners:
                 preferred=standoff,
                 approach=np.asarray(approach, dtype=np.float64),
                 accept=lambda T_map_base: self._grasp_from(T_map_base, plan, cancel),
-                max_accepts=STANDOFF_CHECKS,
+                max_accepts=checks,
                 base_height=base_height,
+                approach_window=window,
             )
             if goal is not None and goal.accepted is not False:
                 break
-        return None if goal is None else replace(goal, target=target)
+        return None if goal is None else replace(goal, target=target, approach=np.asarray(approach, dtype=np.float64))
 
     def _grasp_from(self, T_map_base, plan: GraspPlan, cancel) -> bool:
         """Whether, with the base at `T_map_base` and the arm folded as DriveTo leaves it, some
         grasp of the part is reachable (`grasp_reachable`: IK of the full pre-grasp pose with
         the jaws' roll, an arm plan there, the straight push): `plan`'s own, else the part
         planned again as part_query will plan it from there (top-down, then pitched down
-        `STANDOFF_TILTS` from that pose's side). Checking `plan` alone refused the pose from
+        `SIDE_TILTS` and `STEEP_TILTS` from that pose's side). Checking `plan` alone refused the pose from
         which the kitchen's banana was then grasped with a grasp planned there."""
-        from motion.grasp import GraspError, plan_grasp
+        from motion.grasp import SIDE_TILTS, STEEP_TILTS, GraspError, azimuth_of, plan_grasp, side_approach
 
         folded = np.zeros(6)  # skills' arm_stow_q
         if self.grasp_reachable(T_map_base, folded, plan, cancel) is None:
@@ -419,11 +461,8 @@ class MotionPlanners:
         if self._grasp_points is None:
             return False
         part, obj = self._grasp_points
-        toward = part.mean(axis=0)[:2] - np.asarray(T_map_base[:2, 3], dtype=np.float64)
-        toward = toward / (np.linalg.norm(toward) or 1.0)
-        approaches = [np.array([0.0, 0.0, -1.0])] + [
-            np.array([toward[0] * np.cos(t), toward[1] * np.cos(t), -np.sin(t)]) for t in STANDOFF_TILTS
-        ]
+        bearing = azimuth_of(part.mean(axis=0)[:2] - np.asarray(T_map_base[:2, 3], dtype=np.float64))
+        approaches = [np.array([0.0, 0.0, -1.0])] + [side_approach(bearing, t) for t in (*SIDE_TILTS, *STEEP_TILTS)]
         for approach in approaches:
             try:
                 alt = plan_grasp(part, obj, approach=approach, lift_height=self.config.lift_height)

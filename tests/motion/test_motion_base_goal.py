@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from scipy import ndimage
 
 from motion.base_goal import ACCEPT_SEPARATION, select_standoff
@@ -102,3 +105,37 @@ def test_a_standoff_search_asks_the_costlier_check_at_most_max_accepts_times_the
     assert len(asked) == 3
     assert best is not None and goal is not None and (goal.x, goal.y) == (best.x, best.y)
     assert goal.accepted is False and best.accepted is None
+
+
+def test_a_sideways_approach_with_a_window_is_served_only_from_behind_it() -> None:
+    """`approach_window`: the gripper travels away from the base, so a pose whose heading is
+    more than the window off the approach's azimuth is never chosen."""
+    from motion.grasp import side_approach
+
+    grid, target, kin = _sideboard_grid(), np.array([3.02, 2.15, 0.85]), Z1Kinematics()  # by its south end
+    approach = side_approach(np.pi / 2, 0.8)  # travelling north, pitched down
+    goal = select_standoff(
+        grid,
+        np.array([1.0, 2.6]),
+        target,
+        kin,
+        GridPlanner(GridCosts(0.3, 0.5)),
+        approach=approach,
+        approach_window=0.6,
+    )
+    assert goal is not None
+    assert abs(np.arctan2(np.sin(goal.yaw - np.pi / 2), np.cos(goal.yaw - np.pi / 2))) <= 0.6
+    assert goal.y < target[1]  # south of the target, facing north
+
+
+@given(st.floats(-10.0, 10.0), st.floats(0.0, 1.5))
+def test_a_side_approach_is_a_unit_vector_along_its_azimuth_pitched_down_by_its_tilt(
+    azimuth: float, tilt: float
+) -> None:
+    from motion.grasp import azimuth_of, side_approach
+
+    a = side_approach(azimuth, tilt)
+    assert np.linalg.norm(a) == pytest.approx(1.0)
+    assert np.arcsin(-a[2]) == pytest.approx(tilt, abs=1e-9)
+    if tilt < 1.5:
+        assert np.cos(azimuth_of(a) - azimuth) == pytest.approx(1.0)
