@@ -22,6 +22,7 @@ import py_trees
 from py_trees.common import Status
 from pydantic import Field
 
+from motion.grasp import SIDE_TILTS, STEEP_TILTS, azimuth_of, side_approach
 from motion.planners import PlanningError
 from motion.stance import stances_to_try
 from perception.types import Cluster
@@ -36,7 +37,9 @@ from skills.spec import SkillSpec, StepParams, Text, TextList
 
 PART_EPS = 0.01  # m, the paper's DBSCAN eps for parts
 APPROACHES = (None, np.array([0.0, 0.0, -1.0]))  # motion's choice, then top-down
-TILTS = (0.8, 0.5)  # rad below horizontal: then from the robot's side, pitched down
+AZIMUTH_OFFSETS = (0.5, -0.5, 1.0, -1.0)
+"""rad: side approaches turned this far off the robot's bearing to the part, tried from where the
+base stands once nothing from straight ahead is reachable."""
 #: Tolerance of the base's step to a grasp standoff, m.
 REPOSITION_TOLERANCE = 0.12
 
@@ -67,6 +70,7 @@ class PartQuery(SkillTree):
         self.found = _Found()
         self.repositioned = False
         self.reposition_goal: tuple[float, float, float] | None = None
+        self.reposition_approach: np.ndarray | None = None  # what the grasp standoff was chosen for
         reposition = py_trees.composites.Sequence(
             "Reposition",
             memory=True,
@@ -104,6 +108,7 @@ class PartQuery(SkillTree):
 
     def _reset(self) -> None:
         self.found, self.repositioned, self.reposition_goal = _Found(), False, None
+        self.reposition_approach = None
 
     def _cluster(self) -> Cluster:
         cluster = self.read(keys.OBJECT_CLUSTER)
@@ -119,15 +124,20 @@ class PartQuery(SkillTree):
         return f"the {self.part}" if self.part else "the object"
 
     def _plan_job(self) -> Any:
-        """The job: part query, then the grasp candidates in order, each checked from the body
-        where it stands, then raised or lowered (`motion.stance.stances_to_try`): the first
-        reachable wins, and the plan keeps the stance for the grasp to stand at."""
+        """The job: part query, then the grasp candidates in two passes, each candidate checked
+        from the body where it stands, then raised or lowered (`motion.stance.stances_to_try`):
+        first motion's choice, top-down and the side approaches from the robot's side; then the
+        approach a grasp standoff was chosen for, the steep ones from the robot's side (nearly
+        top-down, reaching farther), and steep and side approaches turned `AZIMUTH_OFFSETS`
+        off the robot's side. The first reachable wins, and the plan keeps the stance for the
+        grasp to stand at."""
         cluster = self._cluster()
         perception, planners = self.ctx.perception, planners_for(self.ctx)
         part, negatives = self.part, self.negatives
         T_map_base, q0 = self.ctx.T_map_base(), self.ctx.arm.q()
         current = self.ctx.base.body_height()
         stances = stances_to_try(current, float(cluster.centroid[2]))
+        chosen_for = self.reposition_approach
 
         def work(cancel: threading.Event) -> _Found:
             target = cluster
@@ -136,43 +146,55 @@ class PartQuery(SkillTree):
                 if not parts:
                     return _Found()
                 target = parts[0]
+            bearing = azimuth_of(np.asarray(target.centroid[:2], dtype=np.float64) - T_map_base[:2, 3])
             # the approach the geometry prefers (onto the part from outside the object), then
-            # straight down (a tool lying on a bench cannot be pushed onto sideways)
+            # straight down (a tool lying on a bench cannot be pushed onto sideways), then from
+            # the robot's side, pitched down; then turned off that side, where a tool lying
+            # across the view fits the jaws only along it (the arm's yaw may still reach)
+            near = [*APPROACHES, *(side_approach(bearing, t) for t in SIDE_TILTS)]
+            turned = [side_approach(bearing, t) for t in STEEP_TILTS] + [
+                side_approach(bearing + o, t) for o in AZIMUTH_OFFSETS for t in (*STEEP_TILTS, *SIDE_TILTS)
+            ]
+            heights = _distinct([headroom(perception, T_map_base, current, h) for h in stances])
             # why: the first approach's geometry failure while no plan exists; once one does,
             # the first plan's unreachability (a reach failure must not read as a geometric one)
             first, why = None, None
-            toward = np.asarray(target.centroid[:2], dtype=np.float64) - T_map_base[:2, 3]
-            toward = toward / (np.linalg.norm(toward) or 1.0)
-            tilted = [np.array([toward[0] * np.cos(a), toward[1] * np.cos(a), -np.sin(a)]) for a in TILTS]
-            plans = []
-            for approach in (*APPROACHES, *tilted):
-                try:
-                    plans.append(planners.grasp_plan(target, cluster, T_map_base, q0, cancel, approach=approach))
-                except (SkillFailure, PlanningError) as error:
-                    why = why if why is not None else str(error)
-            # least body motion first: every candidate from where the body is, then the others,
-            # each as high as the map leaves room for (a table top over the body's nose)
-            for height in dict.fromkeys(headroom(perception, T_map_base, current, h) for h in stances):
-                T = T_map_base.copy()
-                T[2, 3] += height - current
-                for plan in plans:
-                    unreachable = planners.grasp_reachable(T, q0, plan, cancel)
-                    self.log(
-                        "grasp_candidate",
-                        approach=[float(v) for v in plan.approach],
-                        pregrasp=[float(v) for v in plan.T_map_pregrasp[:3, 3]],
-                        body_height=height,
-                        unreachable=unreachable,
-                    )
-                    if unreachable is None:
-                        return _Found(target, replace(plan, body_height=height), None)
-                    if first is None:
-                        first, why = plan, unreachable
+            for approaches in (near, [chosen_for, *turned] if chosen_for is not None else turned):
+                plans, refusal = self._plans(planners, target, cluster, T_map_base, q0, cancel, approaches)
+                why = why if why is not None or first is not None else refusal
+                for height in heights:
+                    T = T_map_base.copy()
+                    T[2, 3] += height - current
+                    for plan in plans:
+                        unreachable = planners.grasp_reachable(T, q0, plan, cancel)
+                        self.log(
+                            "grasp_candidate",
+                            approach=[float(v) for v in plan.approach],
+                            pregrasp=[float(v) for v in plan.T_map_pregrasp[:3, 3]],
+                            body_height=height,
+                            unreachable=unreachable,
+                        )
+                        if unreachable is None:
+                            return _Found(target, replace(plan, body_height=height), None)
+                        if first is None:
+                            first, why = plan, unreachable
             if first is None:
                 raise SkillFailure(f"no grasp on {'the ' + part if part else 'the object'}: {why}")
             return _Found(target, first, why)
 
         return work
+
+    def _plans(self, planners, target, cluster, T_map_base, q0, cancel, approaches) -> tuple[list, str | None]:
+        """The grasp plans for `approaches` that the part's geometry allows (each refusal in
+        the run log), and the first refusal's reason."""
+        plans, why = [], None
+        for approach in approaches:
+            try:
+                plans.append(planners.grasp_plan(target, cluster, T_map_base, q0, cancel, approach=approach))
+            except (SkillFailure, PlanningError) as error:
+                why = why if why is not None else str(error)
+                self.log("grasp_refused", approach=_approach_field(approach), reason=str(error))
+        return plans, why
 
     def _planned(self, found: _Found) -> Status:
         if found.target is None:
@@ -194,8 +216,15 @@ class PartQuery(SkillTree):
         why = self.found.unreachable
         if goal is None:
             raise SkillFailure(f"no reachable grasp on {self._what()}: {why}; no base pose achieves its approach")
-        self.log("grasp_reposition", reason=why, goal=[float(goal.x), float(goal.y), float(goal.yaw)])
+        approach = getattr(goal, "approach", None)
+        self.log(
+            "grasp_reposition",
+            reason=why,
+            goal=[float(goal.x), float(goal.y), float(goal.yaw)],
+            approach=None if approach is None else [round(float(v), 4) for v in approach],
+        )
         self.reposition_goal = (goal.x, goal.y, goal.yaw)
+        self.reposition_approach = getattr(goal, "approach", None)
         self.repositioned = True
         return Status.SUCCESS
 
@@ -213,6 +242,21 @@ class PartQuery(SkillTree):
             approach=[float(v) for v in found.plan.approach],
         )
         return Status.SUCCESS
+
+
+def _distinct(heights: list[float], within: float = 0.005) -> list[float]:
+    """`heights` (m) in order without those within `within` of an earlier one: the measured
+    height where the body stands and the nominal one it was asked for are one stance."""
+    out: list[float] = []
+    for h in heights:
+        if all(abs(h - k) >= within for k in out):
+            out.append(h)
+    return out
+
+
+def _approach_field(approach: Any) -> list[float] | str:
+    """An approach for the run log: the unit vector (map), or "geometry's choice" for None."""
+    return "geometry's choice" if approach is None else [round(float(v), 4) for v in approach]
 
 
 # -- the mission step ---------------------------------------------------------------------------

@@ -331,6 +331,70 @@ def test_a_grasp_out_of_reach_fails_for_its_reach_not_for_an_approach_the_geomet
     assert not is_final(query.failure_reason)  # a retry from elsewhere may reach it
 
 
+def _fits_only_along(ctx, azimuth_ok):
+    """The fake planners' grasp geometry for a tool whose grip the jaws fit from above or
+    along the side approaches `azimuth_ok(azimuth)` allows (a tool lying across the view)."""
+    from motion.grasp import azimuth_of
+    from motion.planners import PlanningError
+
+    plain = ctx.planners.grasp_plan
+
+    def grasp_plan(part, obj, T_map_base, q0, cancel, approach=None):
+        if approach is None or (approach[2] > -0.99 and not azimuth_ok(azimuth_of(approach))):
+            raise PlanningError(
+                "plan_grasp: the part fits between the jaws only where a jaw would go below the surface"
+            )
+        return replace(plain(part, obj, T_map_base, q0, cancel, approach), approach=np.asarray(approach))
+
+    ctx.planners.grasp_plan = grasp_plan
+
+
+def test_a_tool_across_the_view_is_grasped_along_its_grip_from_where_the_base_stands():
+    """Straight ahead, the jaws fit nowhere; turned off the robot's side (the arm's yaw), they
+    do, and that is tried before the base is asked to move."""
+    ctx, clock, events = scene_context()
+    set_bb(keys.OBJECT_CLUSTER, cluster_at(1.0, 0.0, 0.85, size=0.1, label="spanner"))
+    _fits_only_along(ctx, lambda azimuth: abs(azimuth) > 0.9)  # the robot looks along +x
+
+    def grasp_reachable(T_map_base, q0, plan, cancel):  # top-down is out of reach: a high cart
+        return "no IK for the gripper" if plan.approach[2] < -0.99 else None
+
+    ctx.planners.grasp_reachable = grasp_reachable
+    assert run_scene(PartQuery(ctx, None), ctx, clock, 1.0) == Status.SUCCESS
+    approach = bb(keys.GRASP_PLAN).approach
+    assert abs(np.arctan2(approach[1], approach[0])) == pytest.approx(1.0)
+    refused = [f["approach"] for e, f in events if e == "grasp_refused"]
+    assert refused[0] == "geometry's choice" and len(refused) >= 4  # the near approaches, each with why
+    assert "grasp_reposition" not in [e for e, _ in events]
+
+
+def test_after_a_reposition_the_approach_the_standoff_was_chosen_for_is_planned_again():
+    from motion.base_goal import StandoffGoal
+    from motion.grasp import side_approach
+
+    ctx, clock, events = scene_context()
+    set_bb(keys.OBJECT_CLUSTER, cluster_at(1.0, 0.0, 0.85, size=0.1, label="spanner"))
+    # along the grip from the tool's south end, a little off the standoff's heading: neither
+    # straight ahead from there nor turned by one of the offsets part_query tries
+    chosen = side_approach(np.pi / 2 + 0.25, 0.8)
+    _fits_only_along(ctx, lambda azimuth: abs(azimuth - (np.pi / 2 + 0.25)) < 0.05)
+    moved = []
+
+    def grasp_standoff(grid, plan, robot_xy, standoff, cancel):
+        moved.append(1)
+        return StandoffGoal(1.0, -0.7, np.pi / 2, approach=chosen)
+
+    def grasp_reachable(T_map_base, q0, plan, cancel):  # sideways, from the standoff only
+        return None if T_map_base[1, 3] < -0.5 and plan.approach[2] > -0.99 else "no IK for the gripper"
+
+    ctx.planners.grasp_standoff, ctx.planners.grasp_reachable = grasp_standoff, grasp_reachable
+    query = PartQuery(ctx, None)
+    assert run_scene(query, ctx, clock, 30.0) == Status.SUCCESS, query.failure_reason
+    assert moved and np.allclose(bb(keys.GRASP_PLAN).approach, chosen)
+    reposition = next(f for e, f in events if e == "grasp_reposition")
+    assert np.allclose(reposition["approach"], chosen, atol=1e-3)
+
+
 def test_part_query_keeps_the_body_where_it_stands_when_a_grasp_reaches_from_there():
     ctx, clock, events = scene_context()
     set_bb(keys.OBJECT_CLUSTER, cluster_at(1.0, 0.0, 0.85, size=0.1, label="mug"))
