@@ -20,9 +20,12 @@ geometry and why each tolerance is what it is):
   sees 0 mm^2 near the jaws ...: nothing came up with them". The camera under the fixed jaw
   cannot see between the finger faces (the jaw's plate is in the way, and most of the fingers
   are inside its 7 cm minimum range): what it sees is the held thing sticking out beside and
-  beyond them.
+  beyond them. Where that is too little (a tool held across its grip by a side approach: the
+  grip's ends lie within the camera's minimum range or behind the jaw), the head camera's
+  frame of the same instant is the second witness: at least `HEAD_MIN_POINTS` of its pixels
+  near the lifted jaws (`HEAD_VIEW_MARGIN` off the gripper's boxes) above the risen support.
 
-The frame is captured when the look starts and counted in a job (`Perceive`), not in a tick.
+The frames are captured when the look starts and counted in a job (`Perceive`), not in a tick.
 A failure of any check fails the attempt; the step's recoveries regrasp.
 
 `Regrasp` (a recovery): open the gripper and back off along the approach to the pre-grasp pose,
@@ -33,6 +36,7 @@ Reads: GRASP_PLAN. Writes: GRASP_HELD.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any, Callable, Literal
 
@@ -48,6 +52,8 @@ from skills.actions.flow import only_if
 from skills.base import Do, SkillFailure, SkillTree
 from skills.context import RobotContext
 from skills.hold_check import (
+    HEAD_MIN_POINTS,
+    HEAD_VIEW_MARGIN,
     MIN_VIEW_AREA,
     JawsView,
     jaw_gaps,
@@ -219,20 +225,30 @@ class OpenPushCloseGrasp(SkillTree):
     def _settled(self) -> Status:
         return Status.SUCCESS if self.ctx.clock.now() >= self._look_at else Status.RUNNING
 
-    def _look_at_jaws(self) -> Callable[[Any], JawsView]:
-        """A wrist frame and the poses it was taken at, now; the job counts what is near the jaws."""
+    def _look_at_jaws(self) -> Callable[[Any], "JawsLook"]:
+        """The wrist and head frames and the poses they were taken at, now; the job counts
+        what each shows near the jaws (the head's only if the wrist's is too little)."""
         camera = self.ctx.wrist_camera
         if camera is None:
             raise SkillFailure("grasp check after lift: no wrist camera to look at the jaws")
         jaws, plan = z1_jaws(), self._plan()
         q, _ = self.ctx.arm.gripper()
         T_map_tcp = self.ctx.T_map_base() @ self.ctx.T_base_arm @ _kinematics().fk(self.ctx.arm.q())
-        frame = camera.capture()
+        wrist, head = camera.capture(), self.ctx.head_camera.capture()
         min_z = risen_support_z(float(T_map_tcp[2, 3]), support_below_tcp(jaws, plan.T_map_grasp, plan.gripper_open))
-        return lambda cancel: jaws_view(frame, T_map_tcp, jaws, float(q), min_z)
 
-    def _judge_look(self, view: JawsView) -> Status:
-        """Held only if enough of what the wrist camera sees near the jaws came up with them."""
+        def count(cancel: Any) -> JawsLook:
+            seen = jaws_view(wrist, T_map_tcp, jaws, float(q), min_z)
+            if seen.area >= MIN_VIEW_AREA:
+                return JawsLook(seen, None)
+            return JawsLook(seen, jaws_view(head, T_map_tcp, jaws, float(q), min_z, margin=HEAD_VIEW_MARGIN))
+
+        return count
+
+    def _judge_look(self, look: "JawsLook") -> Status:
+        """Held only if enough of what the wrist camera sees near the jaws came up with them,
+        or, where it sees too little, enough of what the head camera sees."""
+        view, head = look.wrist, look.head
         self.log(
             "grasp_look",
             points=view.points,
@@ -240,15 +256,28 @@ class OpenPushCloseGrasp(SkillTree):
             min_area_mm2=round(MIN_VIEW_AREA * 1e6, 1),
             hidden=view.hidden,
             low=view.low,
+            head_points=None if head is None else head.points,
+            head_low=None if head is None else head.low,
+            head_min_points=HEAD_MIN_POINTS,
         )
-        if view.area < MIN_VIEW_AREA:
+        if view.area < MIN_VIEW_AREA and (head is None or head.points < HEAD_MIN_POINTS):
             raise SkillFailure(
                 f"grasp check after lift: the wrist camera sees {view.area * 1e6:.0f} mm^2 near the jaws above the "
-                f"support (needs {MIN_VIEW_AREA * 1e6:.0f}; {view.points} points, {view.low} lower): nothing came up "
+                f"support (needs {MIN_VIEW_AREA * 1e6:.0f}; {view.points} points, {view.low} lower) and the head "
+                f"camera {0 if head is None else head.points} pixels (needs {HEAD_MIN_POINTS}): nothing came up "
                 "with them"
             )
         self.write(keys.GRASP_HELD, True)
         return Status.SUCCESS
+
+
+@dataclass(frozen=True)
+class JawsLook:
+    """What the look after the lift counted: the wrist frame's view, and the head frame's
+    (None when the wrist's was enough)."""
+
+    wrist: JawsView
+    head: JawsView | None
 
 
 class Regrasp(SkillTree):

@@ -76,6 +76,15 @@ nothing else is near them). At 8 cm a pixel covers 0.7 mm^2 at 160x120 and 0.2 m
 5 mm^2 is 7 to 25 pixels, more than a few noisy or mixed pixels at a jaw's edge."""
 
 
+HEAD_VIEW_MARGIN = 0.01
+"""m: the head camera's points this close to a gripper box belong to it: at 0.5-1 m its depth
+noise and a pixel's footprint (3-6 mm) are several times the wrist camera's."""
+HEAD_MIN_POINTS = 5
+"""Fewest head-camera pixels near the lifted jaws, above the risen support, for something to
+have come up with them. Measured in simulation (lab, screwdriver lifted 12 cm by side grasps
+pitched 0.5 and 0.8 rad): 19-20 pixels held, 0 once the jaws let it go at the same pose."""
+
+
 @dataclass(frozen=True)
 class JawGaps:
     """Gaps (m) between the fixed jaw's face and the moving jaw's face along the fingers: at the
@@ -228,13 +237,15 @@ def jaws_view(
     jaws: JawGeometry,
     angle: float,
     min_z: float,
+    margin: float = VIEW_MARGIN,
 ) -> JawsView:
     """The points of `frame` (its `T_world_cam` in `map`) near the jaws at `T_map_tcp` (4x4,
     `map`) with the gripper at `angle` rad that are higher than `min_z` (m, `map`; see
     `risen_support_z`). Near the jaws, in the TCP frame: x from the palm to `VIEW_REACH`
     beyond the finger tips, y within `VIEW_REACH` beside the jaws, z from `VIEW_REACH` outside
     the fixed jaw's face to `VIEW_REACH` outside the moving jaw's, not inside a gripper box
-    (grown by `VIEW_MARGIN`). Counted when seen past the gripper and higher than `min_z`."""
+    (grown by `margin`, m: the camera's depth noise there). Counted when seen past the gripper
+    and higher than `min_z`."""
     k = frame.intrinsics
     depth = np.asarray(frame.depth, dtype=np.float64)
     v, u = np.nonzero(np.isfinite(depth) & (depth > 0.0))
@@ -252,7 +263,7 @@ def jaws_view(
         & (p[:, 2] <= _face_z(jaws, angle, p[:, 0]) + VIEW_REACH)
     )
     for T_box, half in boxes:
-        near &= ~_inside_box(p, np.asarray(T_box), np.asarray(half), VIEW_MARGIN)
+        near &= ~_inside_box(p, np.asarray(T_box), np.asarray(half), margin)
     idx = np.flatnonzero(near)
     hidden = np.zeros(len(idx), dtype=bool)
     for T_box, half in boxes:

@@ -313,11 +313,28 @@ class _WithoutObject:
 
 
 @AT_THE_WORKBENCH
-def test_a_wrist_frame_with_nothing_near_the_jaws_fails_the_grasp(geff_robot, tick_until):
+def test_frames_with_nothing_near_the_jaws_fail_the_grasp(geff_robot, tick_until):
+    screwdriver_grasp_planned(geff_robot, tick_until)
+    ctx = geff_robot.ctx
+    ctx.wrist_camera = _WithoutObject(ctx.wrist_camera, "screwdriver")
+    ctx.head_camera = _WithoutObject(ctx.head_camera, "screwdriver")
+    grasp = OpenPushCloseGrasp(ctx)
+    assert tick_until(grasp, geff_robot, timeout=30.0) == Status.FAILURE
+    assert grasp.failure_reason.startswith("grasp check after lift: the wrist camera sees 0 mm^2 near the jaws")
+    assert "and the head camera 0 pixels (needs 5): nothing came up with them" in grasp.failure_reason
+    assert [f["when"] for e, f in geff_robot.events if e == "grasp_check"] == ["after closing", "after lift"]
+    assert bb(keys.GRASP_HELD) is False
+
+
+@AT_THE_WORKBENCH
+def test_the_head_camera_confirms_a_held_tool_the_wrist_camera_cannot_see(geff_robot, tick_until):
+    """The second witness: a part held where the wrist camera sees too little of it (blinded
+    here) is confirmed by the head camera's pixels near the lifted jaws."""
     screwdriver_grasp_planned(geff_robot, tick_until)
     geff_robot.ctx.wrist_camera = _WithoutObject(geff_robot.ctx.wrist_camera, "screwdriver")
     grasp = OpenPushCloseGrasp(geff_robot.ctx)
-    assert tick_until(grasp, geff_robot, timeout=30.0) == Status.FAILURE
-    assert grasp.failure_reason.startswith("grasp check after lift: the wrist camera sees 0 mm^2 near the jaws")
-    assert [f["when"] for e, f in geff_robot.events if e == "grasp_check"] == ["after closing", "after lift"]
-    assert bb(keys.GRASP_HELD) is False
+    assert tick_until(grasp, geff_robot, timeout=30.0) == Status.SUCCESS, grasp.failure_reason
+    (look,) = [f for e, f in geff_robot.events if e == "grasp_look"]
+    assert look["area_mm2"] < look["min_area_mm2"] and look["head_points"] >= look["head_min_points"]
+    held = geff_robot.truth.held()
+    assert held is not None and held.instance == "screwdriver" and bb(keys.GRASP_HELD) is True
