@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from drivers import b1_model
 from drivers.transforms import Matrix4, se2
 from motion.collision import ArmCollision
-from motion.grid_planner import GridPath, GridPlanner
+from motion.grid_planner import GridPath, GridPlanner, GridSearch
 from motion.ik import IKOptions, IKResult, reach
 from motion.stance import base_height_for
 from motion.z1_kinematics import Z1Kinematics
@@ -114,6 +114,29 @@ class StandoffGoal:
         return se2(self.x, self.y, self.yaw, z=B1_STAND_HEIGHT + self.body_height if height is None else height)
 
 
+@dataclass(frozen=True)
+class StandoffSearch:
+    """What every standoff search from one robot position on one grid shares: the planner, its
+    working grid, the traversal cost and one Dijkstra search from the robot (None: boxed in).
+    A grasp standoff search asks `select_standoff` up to 64 times (approaches x stances); each
+    built these anew, most of its cost where no pose served."""
+
+    planner: GridPlanner
+    grid: SemanticGrid
+    cost: NDArray[np.float64]
+    search: GridSearch | None
+
+
+def standoff_search(
+    grid: SemanticGrid, robot_xy: NDArray[np.floating], planner: GridPlanner | None = None
+) -> StandoffSearch:
+    """The shared part of standoff searches from `robot_xy` (map, m) on `grid`."""
+    planner = planner or GridPlanner()
+    working = planner.working_grid(grid, np.asarray(robot_xy, dtype=np.float64).reshape(1, 2))
+    cost = planner.cost_map(working)
+    return StandoffSearch(planner, working, cost, planner.search_from(working, robot_xy, cost))
+
+
 def select_standoff(
     grid: SemanticGrid,
     robot_xy: NDArray[np.floating],
@@ -134,6 +157,7 @@ def select_standoff(
     accept: Callable[[NDArray[np.float64]], bool] | None = None,
     max_accepts: int = 8,
     approach_window: float | None = None,
+    prepared: StandoffSearch | None = None,
 ) -> StandoffGoal | None:
     """The best standoff pose for working at `target` (map xyz, m), or None if none fits.
     `target` may also be (N, 3) candidate points (e.g. a receptacle's top surface), first the
@@ -150,16 +174,15 @@ def select_standoff(
     checked in its stance (`motion.stance.base_height_for`), which the goal records.
     `approach_window` (rad): with an `approach` that travels sideways, keep only the poses
     whose heading (towards the target) is within this of the approach's azimuth, so the
-    gripper moves away from the base; the IK would refuse most of the others, one call each."""
-    planner = planner or GridPlanner()
+    gripper moves away from the base; the IK would refuse most of the others, one call each.
+    `prepared`: `standoff_search(grid, robot_xy, planner)` made once for several searches."""
     targets = np.asarray(target, dtype=np.float64)
     targets = targets.reshape(1, 3) if targets.shape == (3,) else targets
     if targets.ndim != 2 or targets.shape[1] != 3 or len(targets) == 0 or not np.all(np.isfinite(targets)):
         raise ValueError(f"select_standoff.target: need finite (x, y, z) or (N, 3) m, got shape {np.shape(target)}")
     targets = _spread(targets, max_targets)
-    grid = planner.working_grid(grid, np.asarray(robot_xy, dtype=np.float64).reshape(1, 2))
-    cost = planner.cost_map(grid)
-    search = planner.search_from(grid, robot_xy, cost)
+    shared = prepared or standoff_search(grid, robot_xy, planner)
+    planner, grid, cost, search = shared.planner, shared.grid, shared.cost, shared.search
     if search is None:
         return None
     H, W = grid.shape

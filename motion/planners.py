@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 
 from drivers.messages import JointTrajectory
 from drivers.z1_model import ARM_JOINTS, ARM_LOWER, ARM_UPPER
-from motion.base_goal import StandoffGoal
+from motion.base_goal import StandoffGoal, StandoffSearch
 from motion.grasp import GraspPlan
 from perception.types import Cluster, PerceptionService, SemanticGrid
 
@@ -360,9 +360,11 @@ class MotionPlanners:
         approach from elsewhere round the part (`STANDOFF_AZIMUTHS`). A pose the costlier check
         accepts wins over one it refused (the first of those is the fallback). The goal names
         the approach it was chosen for."""
+        from motion.base_goal import standoff_search
         from motion.grasp import SIDE_TILTS, STEEP_TILTS, azimuth_of
 
-        goal = self._standoff_for(grid, plan, robot_xy, standoff, cancel)
+        prepared = standoff_search(grid, np.asarray(robot_xy, dtype=np.float64))
+        goal = self._standoff_for(grid, plan, robot_xy, standoff, cancel, prepared=prepared)
         if goal is not None or self._grasp_points is None:
             return goal
         part = self._grasp_points[0]
@@ -374,7 +376,7 @@ class MotionPlanners:
             for t in (*STEEP_TILTS, *SIDE_TILTS)
         ]
         for azimuth, tilt, window, checks in searches:
-            goal = self._side_standoff(grid, azimuth, tilt, robot_xy, standoff, cancel, window, checks)
+            goal = self._side_standoff(grid, azimuth, tilt, robot_xy, standoff, cancel, window, checks, prepared)
             if goal is not None and goal.accepted is not False:
                 return goal
             fallback = fallback or goal
@@ -390,6 +392,7 @@ class MotionPlanners:
         cancel,
         window: float | None = None,
         checks: int = STANDOFF_CHECKS,
+        prepared: StandoffSearch | None = None,
     ) -> StandoffGoal | None:
         """`_standoff_for` the part's grasp along `side_approach(azimuth, tilt)`; None where
         the part does not fit the jaws that way."""
@@ -403,7 +406,7 @@ class MotionPlanners:
             return None
         if cancel is not None:
             check_cancelled(cancel, "grasp standoff")
-        return self._standoff_for(grid, alt, robot_xy, standoff, cancel, window, checks)
+        return self._standoff_for(grid, alt, robot_xy, standoff, cancel, window, checks, prepared)
 
     def _standoff_for(
         self,
@@ -414,6 +417,7 @@ class MotionPlanners:
         cancel,
         window: float | None = None,
         checks: int = STANDOFF_CHECKS,
+        prepared: StandoffSearch | None = None,
     ) -> StandoffGoal | None:
         """A base pose achieving the plan's approach at its grasp point from which, with the arm
         folded as for driving, a grasp of the part is reachable (`_grasp_from`); the
@@ -441,6 +445,7 @@ class MotionPlanners:
                 max_accepts=checks,
                 base_height=base_height,
                 approach_window=window,
+                prepared=prepared,
             )
             if goal is not None and goal.accepted is not False:
                 break
