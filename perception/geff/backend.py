@@ -271,9 +271,11 @@ class GeffBackend:
         sel = torch.as_tensor(index, device=self.device)
         self.cloud = self.cloud.select(sel)
         if self._parts is not None:
-            self._parts = {k: None if v is None else v[sel] for k, v in self._parts.items()}
+            self._parts = {k: None if v is None else v.index_select(0, sel) for k, v in self._parts.items()}
         self._merge_size = self._merge_size[index]
         live = _members(self._owner, self.cloud.order.cpu().numpy())
+        if live.all():  # e.g. the dropped latents were this frame's, not decoded yet: no 24 MB copy
+            return
         self._points, self._features = self._points[live], self._features[live]
         self._resolution, self._owner = self._resolution[live], self._owner[live]
 
@@ -310,18 +312,19 @@ class GeffBackend:
         inside = ((self.cloud.positions >= lo) & (self.cloud.positions <= hi)).all(1)
         sel = torch.nonzero(inside)[:, 0]
         return self.model.cache_from_parts(
-            self.cloud.select(sel), {k: None if v is None else v[sel] for k, v in self._parts.items()}
+            self.cloud.select(sel), {k: None if v is None else v.index_select(0, sel) for k, v in self._parts.items()}
         )
 
     def _decode_new(self, ft: FrameTensors, new: LatentCloud) -> None:
-        alive = torch.as_tensor(_members(new.order.cpu().numpy(), self.cloud.order.cpu().numpy()), device=self.device)
-        new = new.select(torch.nonzero(alive)[:, 0])
-        if len(new) == 0:
+        # The frame's latents that survived merging: `union` numbered them after every older one.
+        rows = torch.nonzero(self.cloud.order >= new.order.min())[:, 0]
+        if len(rows) == 0:
             return
+        new = self.cloud.select(rows)
+        assert self._parts is not None and self._parts["geo_normal"] is not None
         cache = self._local_cache(new.positions)
-        with torch.no_grad():
-            normal_cam = self.model.geometry.prepare(new.latents, new.footprint)[1]
-            normal = torch.einsum("nij,nj->ni", new.rotations, normal_cam)
+        with torch.no_grad():  # normals from the kept parts, not a second run of the decoder's prepare
+            normal = torch.einsum("nij,nj->ni", new.rotations, self._parts["geo_normal"][rows])
             spacing = new.footprint
         seeds = tangent_seeds(new.positions, normal, spacing).reshape(-1, 3)
         seed_spacing = spacing.repeat_interleave(9)

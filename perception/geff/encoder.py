@@ -27,7 +27,9 @@ class FrameTensors:
     """A frame at the model's working resolution, as tensors.
 
     rgb (3, H, W) in [0, 1]; depth (H, W) m, 0 where invalid; features (D, H, W) teacher
-    features or None; K (3, 3) intrinsics at this resolution; T_world_cam (4, 4).
+    features or None; K (3, 3) intrinsics at this resolution; T_world_cam (4, 4);
+    grid_features (G, D): the teacher features at the unjittered latent grid pixels only
+    (`grid_pixels` order), or None (`prepare_frame(..., latent_pixels_only=True)`).
     """
 
     rgb: torch.Tensor
@@ -35,6 +37,7 @@ class FrameTensors:
     features: torch.Tensor | None
     K: torch.Tensor
     T_world_cam: torch.Tensor
+    grid_features: torch.Tensor | None = None
 
     @property
     def hw(self) -> tuple[int, int]:
@@ -47,6 +50,7 @@ class FrameTensors:
             None if self.features is None else self.features.to(device),
             self.K.to(device),
             self.T_world_cam.to(device),
+            None if self.grid_features is None else self.grid_features.to(device),
         )
 
 
@@ -58,8 +62,9 @@ def prepare_frame(
     Colour is area-averaged; depth takes the nearest pixel so edges do not blend into
     phantom surfaces; NaN / non-positive depth becomes 0 (invalid). Teacher features are
     bilinear; with `latent_pixels_only` they are computed only at the (unjittered) latent grid
-    pixels, the only ones `FrameEncoder` reads, and are 0 elsewhere (the backend: resizing
-    all 384 channels was a third of its integrate time).
+    pixels, the only ones `FrameEncoder` reads, and returned as `grid_features` (G, D) with
+    `features` None (the backend: resizing all 384 channels was a third of its integrate time,
+    and filling, writing and reading a dense (D, H, W) tensor for 494 pixels another 7 ms).
     """
     H, W = config.image_height, config.image_width
     h, w = frame.depth.shape
@@ -72,20 +77,19 @@ def prepare_frame(
     rows = np.minimum(((np.arange(H) + 0.5) * h / H).astype(np.int64), h - 1)
     cols = np.minimum(((np.arange(W) + 0.5) * w / W).astype(np.int64), w - 1)
     depth_t = torch.as_tensor(depth[np.ix_(rows, cols)])
-    feats = None
+    feats = grid_feats = None
     if features is not None:
         f = np.asarray(features, dtype=np.float32)
         if f.ndim != 3 or f.shape[2] != config.feature_dim:
             raise ValueError(f"frame {frame.frame_id}: teacher features {f.shape} must be H x W x {config.feature_dim}")
         ft = torch.as_tensor(f).permute(2, 0, 1)[None]
         if latent_pixels_only:
-            feats = torch.zeros(config.feature_dim, H, W)
             r, c = grid_pixels((H, W), config.max_latents)
             # grid_sample with align_corners=False is the same bilinear map as F.interpolate's.
             grid = torch.stack([(c.float() + 0.5) / W * 2 - 1, (r.float() + 0.5) / H * 2 - 1], dim=-1)
-            feats[:, r, c] = F.grid_sample(
+            grid_feats = F.grid_sample(
                 ft, grid[None, None], mode="bilinear", padding_mode="border", align_corners=False
-            )[0, :, 0]
+            )[0, :, 0].T
         else:
             feats = F.interpolate(ft, size=(H, W), mode="bilinear", align_corners=False)[0]
     intr = frame.intrinsics
@@ -99,7 +103,7 @@ def prepare_frame(
         dtype=torch.float32,
     )
     T = torch.as_tensor(np.asarray(frame.T_world_cam, dtype=np.float64), dtype=torch.float32)
-    return FrameTensors(rgb, depth_t, feats, K, T)
+    return FrameTensors(rgb, depth_t, feats, K, T, grid_feats)
 
 
 def pixel_rays(K: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor) -> torch.Tensor:
@@ -179,9 +183,16 @@ class FrameEncoder(nn.Module):
         rows, cols, z = rows[ok], cols[ok], z[ok]
         latent = self.head(self.trunk(ft)[:, rows, cols].T)
         if self.config.aux_input:
-            if ft.features is None:
-                raise ValueError("FrameEncoder: aux_input is on but the frame has no teacher features")
-            latent = torch.cat([latent, ft.features[:, rows, cols].T], dim=1)
+            if ft.features is not None:
+                aux = ft.features[:, rows, cols].T
+            elif ft.grid_features is not None and jitter is None:  # same grid, same order
+                aux = ft.grid_features[ok]
+            else:
+                raise ValueError(
+                    "FrameEncoder: aux_input is on but the frame has no teacher features"
+                    + (" (only at the unjittered grid)" if ft.grid_features is not None else "")
+                )
+            latent = torch.cat([latent, aux], dim=1)
         p_cam = pixel_rays(ft.K, rows, cols) * z[:, None]
         R, t = ft.T_world_cam[:3, :3], ft.T_world_cam[:3, 3]
         positions = p_cam @ R.T + t

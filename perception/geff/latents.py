@@ -98,8 +98,16 @@ class LatentCloud:
         return np.sort(newest_first[first])
 
     def select(self, index: torch.Tensor) -> "LatentCloud":
+        """The points at `index` (integer indices or a boolean mask), in that order.
+        `index_select`: on the CPU several times faster than advanced indexing (the backend
+        selects from clouds of tens of thousands of ~400-d latents every frame)."""
+        index = torch.as_tensor(index, device=self.positions.device)
+        index = torch.nonzero(index)[:, 0] if index.dtype == torch.bool else index.long().reshape(-1)
         return LatentCloud(
-            self.positions[index], self.latents[index], self.rotations[index], self.order[index], self.footprint[index]
+            *(
+                t.index_select(0, index)
+                for t in (self.positions, self.latents, self.rotations, self.order, self.footprint)
+            )
         )
 
     def detach(self) -> "LatentCloud":

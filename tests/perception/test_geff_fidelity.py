@@ -269,10 +269,13 @@ def test_teacher_features_at_latent_pixels_only_match_the_full_resize(frames, te
     full = prepare_frame(frames[0], cfg, feats)
     sparse = prepare_frame(frames[0], cfg, feats, latent_pixels_only=True)
     r, c = grid_pixels(full.hw, cfg.max_latents)
-    torch.testing.assert_close(sparse.features[:, r, c], full.features[:, r, c], atol=1e-4, rtol=0)
+    assert sparse.features is None and sparse.grid_features is not None
+    torch.testing.assert_close(sparse.grid_features, full.features[:, r, c].T, atol=1e-4, rtol=0)
     model = GeffModel(cfg).eval()
     with torch.no_grad():
         torch.testing.assert_close(model.encode(sparse).latents, model.encode(full).latents, atol=1e-4, rtol=0)
+        with pytest.raises(ValueError, match="unjittered"):  # a jittered grid reads other pixels
+            model.encode(sparse, jitter=torch.Generator().manual_seed(0))
 
 
 def test_the_closed_form_prior_gradient_is_autograds(frames, teacher) -> None:  # type: ignore[no-untyped-def]
