@@ -5,8 +5,9 @@ auxiliary input), carves away older latents the new view sees through (moved or 
 adds the new ones (the paper's incremental (+)) and merges them per voxel to bound memory. The
 map handed to queries, clustering, the grid and distances is *decoded* from the latents, as in the
 paper: around each new latent a 3 x 3 patch of seeds in its tangent plane is projected onto the
-zero level set of g_geo (two Newton steps along grad s), seeds that do not converge are dropped,
-and g_sem gives each surviving point its feature. Everything downstream is the same code as the
+zero level set of g_geo (Newton steps along the patch prior's gradient, the full g_geo evaluated
+once per seed; `project_to_surface`), seeds that do not converge are dropped, and g_sem gives
+each surviving point its feature. Everything downstream is the same code as the
 projection backend (`perception.service.MapPerceptionService`).
 """
 
@@ -119,17 +120,50 @@ def project_to_surface(
     max_step: torch.Tensor,
     iterations: int = 2,
     use_prior: bool = False,
+    tol: float | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """Newton steps x <- x - s grad s / |grad s|^2 (each clamped to max_step m); returns the
-    points, |s| of the full g_geo there, and the neighbour indices (Q, k) and offsets (Q, k, 3)
-    g_sem can reuse.
+    points, |s| (m) of the full g_geo where it was last evaluated, and the neighbour indices
+    (Q, k) and offsets (Q, k, 3) at the returned points for g_sem.
 
-    use_prior (models trained with the proposal loss): two steps whose directions come from the
-    patch prior's gradient (`GeometryDecoder.prior`: no MLP, cheap to differentiate); the first
-    step's length from the prior, the second's from the full g_geo, which also makes the final
-    test. The full decoder then runs twice, forward only (the general path: 3 forward and 2
-    backward passes).
+    use_prior (models trained with the proposal loss): the step directions come from the patch
+    prior's gradient (`GeometryDecoder.prior`: no MLP, closed form). Without tol (the exact
+    path, issue 17 round 2): the first step's length from the prior, the second's from the full
+    g_geo, which is evaluated again at the end for the test (two full passes).
+
+    With tol (m, the caller's acceptance test |s| < tol; round 3): both steps take their length
+    from the prior (the second with the seeds' own neighbours: the prior only proposes the step,
+    and a KD query of every seed costs as much as the prior), then the full g_geo is evaluated
+    once, with fresh neighbours. Seeds within tol there take one last Newton step on that value
+    (direction: the prior's gradient at the step before), which is not evaluated again: its
+    residual is second order in a value already below tol. Seeds the prior's steps left at
+    |s| >= tol (about 14 % on the held-out views: where the MLP's correction moves the surface)
+    take that step and are evaluated and tested again, as the exact path tests every seed. One
+    full pass over all seeds instead of two, two KD queries instead of three; the decoded map
+    differs from the exact path's within what the test allows (docs/geff.md, round 3).
     """
+    if use_prior and tol is not None:
+        idx = cache.index.query(x)
+        prior, g = _prior_and_grad(model, cache, x, idx)
+        x = _newton_step(x, prior, g, max_step)
+        prior, g = _prior_and_grad(model, cache, x, idx)
+        x = _newton_step(x, prior, g, max_step)
+        idx = cache.index.query(x)
+        with torch.no_grad():
+            s = model.geometry(cache, x, idx, relative_offsets(cache.cloud, idx, x))
+        err = s.abs()
+        out = _newton_step(x, s, g, max_step)
+        retry = torch.nonzero(err >= tol)[:, 0]
+        if len(retry):
+            xr = out.index_select(0, retry)
+            ir = cache.index.query(xr)
+            with torch.no_grad():
+                sr = model.geometry(cache, xr, ir)
+            idx = idx.index_copy(0, retry, ir)
+            err = err.index_copy(0, retry, sr.abs())
+        # Offsets at the returned points: the accepted seeds moved by less than tol since their
+        # neighbours were found, so the neighbours are kept (a KD query of all seeds saved).
+        return out, err, idx, relative_offsets(cache.cloud, idx, out)
     if use_prior:
         prior, g = _prior_and_grad(model, cache, x, cache.index.query(x))
         x = _newton_step(x, prior, g, max_step)
@@ -329,7 +363,7 @@ class GeffBackend:
         seeds = tangent_seeds(new.positions, normal, spacing).reshape(-1, 3)
         seed_spacing = spacing.repeat_interleave(9)
         points, err, idx, rel = project_to_surface(
-            self.model, cache, seeds, seed_spacing, use_prior=self.model.config.proposal
+            self.model, cache, seeds, seed_spacing, use_prior=self.model.config.proposal, tol=self.config.surface_tol
         )
         ok = err < self.config.surface_tol
         points, idx, rel = points[ok], idx[ok], rel[ok]
