@@ -22,7 +22,8 @@ class LossWeights:
 
 
 # Values a stored config without these keys was trained with (the first shipped checkpoints).
-LEGACY: dict[str, Any] = {"edge_cut": False, "proposal": False}
+# bounded_samples / bounded_fine_samples: what such configs rendered with before round 3's 8 + 6.
+LEGACY: dict[str, Any] = {"edge_cut": False, "proposal": False, "bounded_samples": 16, "bounded_fine_samples": 8}
 
 
 @dataclass(frozen=True)
@@ -61,8 +62,8 @@ class GeffConfig:
     far: float = 8.0
     coarse_samples: int = 48
     fine_samples: int = 24
-    bounded_samples: int = 16
-    bounded_fine_samples: int = 8
+    bounded_samples: int = 8  # 16 + 8 before issue 17 round 3: 8 + 6 was no worse on validation views, 0.62x the time
+    bounded_fine_samples: int = 6
     bound_margin: float = 0.05
     proposal: bool = True
     init_sharpness: float = 300.0

@@ -198,6 +198,8 @@ def test_configs_without_the_new_keys_read_as_the_first_model() -> None:
         old.pop(key)
     cfg = GeffConfig.from_dict(old)
     assert cfg.edge_cut is False and cfg.proposal is False and cfg.radius_floor == 0.75
+    assert (cfg.bounded_samples, cfg.bounded_fine_samples) == (16, 8)  # as rendered before round 3
+    assert (GeffConfig().bounded_samples, GeffConfig().bounded_fine_samples) == (8, 6)
     assert GeffConfig().edge_cut is True and GeffConfig().proposal is True
     assert "edge_cut" in " ".join(cfg.architecture_mismatch(GeffConfig()))
     with pytest.raises(ValueError, match="radius_floor"):
