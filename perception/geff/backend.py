@@ -5,8 +5,9 @@ auxiliary input), carves away older latents the new view sees through (moved or 
 adds the new ones (the paper's incremental (+)) and merges them per voxel to bound memory. The
 map handed to queries, clustering, the grid and distances is *decoded* from the latents, as in the
 paper: around each new latent a 3 x 3 patch of seeds in its tangent plane is projected onto the
-zero level set of g_geo (two Newton steps along grad s), seeds that do not converge are dropped,
-and g_sem gives each surviving point its feature. Everything downstream is the same code as the
+zero level set of g_geo (Newton steps along the patch prior's gradient, the full g_geo evaluated
+once per seed; `project_to_surface`), seeds that do not converge are dropped, and g_sem gives
+each surviving point its feature. Everything downstream is the same code as the
 projection backend (`perception.service.MapPerceptionService`).
 """
 
@@ -119,17 +120,50 @@ def project_to_surface(
     max_step: torch.Tensor,
     iterations: int = 2,
     use_prior: bool = False,
+    tol: float | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """Newton steps x <- x - s grad s / |grad s|^2 (each clamped to max_step m); returns the
-    points, |s| of the full g_geo there, and the neighbour indices (Q, k) and offsets (Q, k, 3)
-    g_sem can reuse.
+    points, |s| (m) of the full g_geo where it was last evaluated, and the neighbour indices
+    (Q, k) and offsets (Q, k, 3) at the returned points for g_sem.
 
-    use_prior (models trained with the proposal loss): two steps whose directions come from the
-    patch prior's gradient (`GeometryDecoder.prior`: no MLP, cheap to differentiate); the first
-    step's length from the prior, the second's from the full g_geo, which also makes the final
-    test. The full decoder then runs twice, forward only (the general path: 3 forward and 2
-    backward passes).
+    use_prior (models trained with the proposal loss): the step directions come from the patch
+    prior's gradient (`GeometryDecoder.prior`: no MLP, closed form). Without tol (the exact
+    path, issue 17 round 2): the first step's length from the prior, the second's from the full
+    g_geo, which is evaluated again at the end for the test (two full passes).
+
+    With tol (m, the caller's acceptance test |s| < tol; round 3): both steps take their length
+    from the prior (the second with the seeds' own neighbours: the prior only proposes the step,
+    and a KD query of every seed costs as much as the prior), then the full g_geo is evaluated
+    once, with fresh neighbours. Seeds within tol there take one last Newton step on that value
+    (direction: the prior's gradient at the step before), which is not evaluated again: its
+    residual is second order in a value already below tol. Seeds the prior's steps left at
+    |s| >= tol (about 14 % on the held-out views: where the MLP's correction moves the surface)
+    take that step and are evaluated and tested again, as the exact path tests every seed. One
+    full pass over all seeds instead of two, two KD queries instead of three; the decoded map
+    differs from the exact path's within what the test allows (docs/geff.md, round 3).
     """
+    if use_prior and tol is not None:
+        idx = cache.index.query(x)
+        prior, g = _prior_and_grad(model, cache, x, idx)
+        x = _newton_step(x, prior, g, max_step)
+        prior, g = _prior_and_grad(model, cache, x, idx)
+        x = _newton_step(x, prior, g, max_step)
+        idx = cache.index.query(x)
+        with torch.no_grad():
+            s = model.geometry(cache, x, idx, relative_offsets(cache.cloud, idx, x))
+        err = s.abs()
+        out = _newton_step(x, s, g, max_step)
+        retry = torch.nonzero(err >= tol)[:, 0]
+        if len(retry):
+            xr = out.index_select(0, retry)
+            ir = cache.index.query(xr)
+            with torch.no_grad():
+                sr = model.geometry(cache, xr, ir)
+            idx = idx.index_copy(0, retry, ir)
+            err = err.index_copy(0, retry, sr.abs())
+        # Offsets at the returned points: the accepted seeds moved by less than tol since their
+        # neighbours were found, so the neighbours are kept (a KD query of all seeds saved).
+        return out, err, idx, relative_offsets(cache.cloud, idx, out)
     if use_prior:
         prior, g = _prior_and_grad(model, cache, x, cache.index.query(x))
         x = _newton_step(x, prior, g, max_step)
@@ -271,9 +305,11 @@ class GeffBackend:
         sel = torch.as_tensor(index, device=self.device)
         self.cloud = self.cloud.select(sel)
         if self._parts is not None:
-            self._parts = {k: None if v is None else v[sel] for k, v in self._parts.items()}
+            self._parts = {k: None if v is None else v.index_select(0, sel) for k, v in self._parts.items()}
         self._merge_size = self._merge_size[index]
         live = _members(self._owner, self.cloud.order.cpu().numpy())
+        if live.all():  # e.g. the dropped latents were this frame's, not decoded yet: no 24 MB copy
+            return
         self._points, self._features = self._points[live], self._features[live]
         self._resolution, self._owner = self._resolution[live], self._owner[live]
 
@@ -310,23 +346,24 @@ class GeffBackend:
         inside = ((self.cloud.positions >= lo) & (self.cloud.positions <= hi)).all(1)
         sel = torch.nonzero(inside)[:, 0]
         return self.model.cache_from_parts(
-            self.cloud.select(sel), {k: None if v is None else v[sel] for k, v in self._parts.items()}
+            self.cloud.select(sel), {k: None if v is None else v.index_select(0, sel) for k, v in self._parts.items()}
         )
 
     def _decode_new(self, ft: FrameTensors, new: LatentCloud) -> None:
-        alive = torch.as_tensor(_members(new.order.cpu().numpy(), self.cloud.order.cpu().numpy()), device=self.device)
-        new = new.select(torch.nonzero(alive)[:, 0])
-        if len(new) == 0:
+        # The frame's latents that survived merging: `union` numbered them after every older one.
+        rows = torch.nonzero(self.cloud.order >= new.order.min())[:, 0]
+        if len(rows) == 0:
             return
+        new = self.cloud.select(rows)
+        assert self._parts is not None and self._parts["geo_normal"] is not None
         cache = self._local_cache(new.positions)
-        with torch.no_grad():
-            normal_cam = self.model.geometry.prepare(new.latents, new.footprint)[1]
-            normal = torch.einsum("nij,nj->ni", new.rotations, normal_cam)
+        with torch.no_grad():  # normals from the kept parts, not a second run of the decoder's prepare
+            normal = torch.einsum("nij,nj->ni", new.rotations, self._parts["geo_normal"][rows])
             spacing = new.footprint
         seeds = tangent_seeds(new.positions, normal, spacing).reshape(-1, 3)
         seed_spacing = spacing.repeat_interleave(9)
         points, err, idx, rel = project_to_surface(
-            self.model, cache, seeds, seed_spacing, use_prior=self.model.config.proposal
+            self.model, cache, seeds, seed_spacing, use_prior=self.model.config.proposal, tol=self.config.surface_tol
         )
         ok = err < self.config.surface_tol
         points, idx, rel = points[ok], idx[ok], rel[ok]
