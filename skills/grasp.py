@@ -225,7 +225,7 @@ class OpenPushCloseGrasp(SkillTree):
     def _settled(self) -> Status:
         return Status.SUCCESS if self.ctx.clock.now() >= self._look_at else Status.RUNNING
 
-    def _look_at_jaws(self) -> Callable[[Any], "JawsLook"]:
+    def _look_at_jaws(self) -> Callable[[Any], JawsLook]:
         """The wrist and head frames and the poses they were taken at, now; the job counts
         what each shows near the jaws (the head's only if the wrist's is too little)."""
         camera = self.ctx.wrist_camera
@@ -245,7 +245,7 @@ class OpenPushCloseGrasp(SkillTree):
 
         return count
 
-    def _judge_look(self, look: "JawsLook") -> Status:
+    def _judge_look(self, look: JawsLook) -> Status:
         """Held only if enough of what the wrist camera sees near the jaws came up with them,
         or, where it sees too little, enough of what the head camera sees."""
         view, head = look.wrist, look.head

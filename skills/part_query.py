@@ -184,7 +184,16 @@ class PartQuery(SkillTree):
 
         return work
 
-    def _plans(self, planners, target, cluster, T_map_base, q0, cancel, approaches) -> tuple[list, str | None]:
+    def _plans(
+        self,
+        planners: Any,
+        target: Cluster,
+        cluster: Cluster,
+        T_map_base: np.ndarray,
+        q0: np.ndarray,
+        cancel: threading.Event,
+        approaches: Sequence[np.ndarray | None],
+    ) -> tuple[list[Any], str | None]:
         """The grasp plans for `approaches` that the part's geometry allows (each refusal in
         the run log), and the first refusal's reason."""
         plans, why = [], None
