@@ -130,7 +130,10 @@ class PartQuery(SkillTree):
         approach a grasp standoff was chosen for, the steep ones from the robot's side (nearly
         top-down, reaching farther), and steep and side approaches turned `AZIMUTH_OFFSETS`
         off the robot's side. The first reachable wins, and the plan keeps the stance for the
-        grasp to stand at."""
+        grasp to stand at. The second pass is for reach: when the part fits none of the first
+        pass's approaches, that is the answer (the width the jaws cannot close on), since a
+        skewed look at a cloud too wide for the jaws can find a thinner section that is not
+        there (the teddy bear, 57-63 mm, was grasped at once and refused only after a slip)."""
         cluster = self._cluster()
         perception, planners = self.ctx.perception, planners_for(self.ctx)
         part, negatives = self.part, self.negatives
@@ -160,6 +163,8 @@ class PartQuery(SkillTree):
             # the first plan's unreachability (a reach failure must not read as a geometric one)
             first, why = None, None
             for approaches in (near, [chosen_for, *turned] if chosen_for is not None else turned):
+                if approaches is not near and first is None:
+                    break  # the part fits no near approach: a width to refuse, not a reach to extend
                 plans, refusal = self._plans(planners, target, cluster, T_map_base, q0, cancel, approaches)
                 why = why if why is not None or first is not None else refusal
                 for height in heights:

@@ -368,6 +368,30 @@ def test_a_tool_across_the_view_is_grasped_along_its_grip_from_where_the_base_st
     assert "grasp_reposition" not in [e for e, _ in events]
 
 
+def test_a_part_too_wide_for_every_near_approach_is_refused_without_trying_skewed_ones():
+    """The second pass extends reach; it does not re-measure a width: a skewed look at a cloud
+    too wide for the jaws can find a thinner section that is not there."""
+    from motion.planners import PlanningError
+
+    ctx, clock, events = scene_context()
+    set_bb(keys.OBJECT_CLUSTER, cluster_at(1.0, 0.0, 0.85, size=0.1, label="teddy bear"))
+    plain = ctx.planners.grasp_plan
+
+    def grasp_plan(part, obj, T_map_base, q0, cancel, approach=None):
+        if approach is None or approach[2] < -0.99 or abs(np.arctan2(approach[1], approach[0])) < 0.1:
+            raise PlanningError("plan_grasp: part is 63 mm thick across the jaws at its narrowest")
+        return plain(part, obj, T_map_base, q0, cancel, approach)  # a skewed approach "fits"
+
+    ctx.planners.grasp_plan = grasp_plan
+    query = PartQuery(ctx, None)
+    assert run_scene(query, ctx, clock, 5.0) == Status.FAILURE
+    assert (
+        query.failure_reason
+        == "no grasp on the object: plan_grasp: part is 63 mm thick across the jaws at its narrowest"
+    )
+    assert "grasp_candidate" not in [e for e, _ in events]
+
+
 def test_after_a_reposition_the_approach_the_standoff_was_chosen_for_is_planned_again():
     from motion.base_goal import StandoffGoal
     from motion.grasp import side_approach
