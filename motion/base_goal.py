@@ -15,6 +15,7 @@ observed ground come first; among them the cheapest by path cost + `standoff_wei
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
@@ -202,7 +203,7 @@ def select_standoff(
                 if not sees_target(grid, x, y, p):
                     continue
                 yaw = float(np.arctan2(p[1] - y, p[0] - x))
-                if window is not None and abs(np.arctan2(np.sin(yaw - window[0]), np.cos(yaw - window[0]))) > window[1]:
+                if window is not None and abs(math.remainder(yaw - window[0], math.tau)) > window[1]:
                     continue
                 if not footprint_free(grid, x, y, yaw, footprint_half, footprint_margin):
                     continue

@@ -166,7 +166,8 @@ class PartQuery(SkillTree):
                 if approaches is not near and first is None:
                     break  # the part fits no near approach: a width to refuse, not a reach to extend
                 plans, refusal = self._plans(planners, target, cluster, T_map_base, q0, cancel, approaches)
-                why = why if why is not None or first is not None else refusal
+                if first is None:  # the first pass: no plan yet, so a geometric refusal is why
+                    why = refusal
                 for height in heights:
                     T = T_map_base.copy()
                     T[2, 3] += height - current
