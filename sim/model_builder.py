@@ -40,6 +40,11 @@ _AFFINITY = {
 GROUP_WORLD, GROUP_OBJECT, GROUP_ROBOT, GROUP_PERSON = 0, 1, 2, 3
 
 GRIPPER_SOLREF = (0.004, 1.0)  # contact time constant (s, two physics steps) and damping ratio
+WELD_SOLREF = (0.004, 1.0)
+"""The grasp weld's time constant (s) and damping ratio: as stiff as the 2 ms step allows
+(MuJoCo's least stable time constant is two steps). Under the default 20 ms a held object sags
+about g * 0.02^2 = 4 mm in the weld, off the upper jaw of a grip across a tilted approach (a
+screwdriver's grip, 1 mm off its upper jaw 0.7 s into the lift); at 4 ms, 0.2 mm."""
 GRIPPER_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)  # MuJoCo's impedance: stiff from 1 mm in
 PARK_X = 1000.0  # m: where objects wait before they appear (far beyond every camera's range)
 Z1_PREFIX = "z1/"
@@ -376,6 +381,7 @@ class _Builder:
                 name1=f"{Z1_PREFIX}gripperStator",
                 name2=f"obj/{obj.name}",
             )
+            eq.solref = list(WELD_SOLREF)
             eq.active = False
             out[obj.name] = (obj, pos, quat, spec_obj.appear_at)
         return out

@@ -6,8 +6,9 @@ waypoints, and brings in objects whose time has come; after it, it updates the g
 
 Grasping (documented deviation from pure contact physics): MuJoCo's soft contacts let a
 friction-only pinch slowly slip, so a held object is carried by a weld constraint between the
-gripper and the object at their relative pose. The weld is switched on only for a real pinch
-(`sim.pinch`): while the gripper is commanded closed beyond where it stands and has stopped
+gripper and the object at their relative pose, as stiff as the 2 ms step allows
+(`sim.model_builder.WELD_SOLREF`: a softer one let a held part sag off its upper jaw). The weld
+is switched on only for a real pinch (`sim.pinch`): while the gripper is commanded closed beyond where it stands and has stopped
 closing (it squeezes), each jaw presses the object with its gripping face, the two contact
 normals oppose along the jaws' closing axis, and the object lies between the faces; and all of
 that holds for `SQUEEZE_STEPS` physics steps in a row. A jaw tip on a top face, one jaw on a
@@ -15,8 +16,8 @@ handle and the other on the body, a face brushed in passing: none of these is we
 weld is on, the gripper joint's closing limit is moved to where the jaws met the object (a
 one-sided joint limit; opening stays free), so the servo's torque shows the squeeze. The pinch
 is lost, the weld released and the object dropped, when the gripper is commanded open past the
-position where it grasped, opens by itself past it, or a jaw loses contact with the object for
-`LOSS_STEPS` steps. Each jaw's contact at the weld (part, point, normal) and the pinch angle
+position where it grasped, opens by itself past it, or a jaw is more than `LOSS_DISTANCE` off
+the object for `LOSS_STEPS` steps. Each jaw's contact at the weld (part, point, normal) and the pinch angle
 are recorded in `Grasp`.
 
 Joint torques (`arm_tau`) are what the Z1's motors deliver: the servo's actuator force plus the
@@ -48,6 +49,13 @@ RELEASE_MARGIN = 0.08  # rad: opening this far past the grasp position releases 
 STALL_SPEED = 0.15  # rad/s: a gripper closing slower than this has stopped on what it holds
 SQUEEZE_STEPS = 10  # physics steps (20 ms) a pinch must hold while squeezing before it welds
 LOSS_STEPS = 10  # physics steps (20 ms) a jaw may be off a held object before the pinch is lost
+LOSS_DISTANCE = 0.001
+"""m: a jaw farther than this from the held object is off it; nearer, it is on it, touching or
+not. Once welded, the servo's squeeze goes into the moved closing limit and the object's weight
+into the weld, so the contacts carry little and their penetration can relax to zero and flicker
+(0.00-0.05 mm off) while the jaws stay on the object. A real gripper's pads, squeezed by its
+servo, follow the object by about a millimetre; a part that really leaves a jaw (pulled out,
+pushed by a collision) goes far past it (tests/sim/test_sim_physics.py tries both)."""
 CONTACT_LOG_EVERY = 5  # physics steps between looks at the robot's contacts (10 ms)
 
 
@@ -343,18 +351,22 @@ class SimWorld:
                 )
         return out
 
-    def _both_jaws_touch(self, instance: str) -> bool:
-        """Whether each jaw has a contact with `instance` now. It runs every physics step while
-        an object is held, so it stays in numpy rather than building `JawContact`s."""
-        d = self.data
-        if d.ncon == 0:
-            return False
+    def _both_jaws_on(self, instance: str) -> bool:
+        """Whether each jaw is within `LOSS_DISTANCE` of `instance` now: touching it, or else
+        no farther (MuJoCo's geom distance). It runs every physics step while an object is
+        held, so it stays in numpy and asks for distances only of a jaw without a contact."""
+        d, m = self.data, self.model
         geoms = d.contact.geom[: d.ncon]
-        on_object = np.isin(geoms, self._object_geoms[instance])
-        return all(
-            bool((((geoms[:, 0] == jaw) & on_object[:, 1]) | ((geoms[:, 1] == jaw) & on_object[:, 0])).any())
-            for jaw in self.built.jaw_geoms
-        )
+        object_geoms = self._object_geoms[instance]
+        on_object = np.isin(geoms, object_geoms)
+        for jaw in self.built.jaw_geoms:
+            if bool((((geoms[:, 0] == jaw) & on_object[:, 1]) | ((geoms[:, 1] == jaw) & on_object[:, 0])).any()):
+                continue
+            # distances beyond distmax come back as distmax: ask for twice the limit
+            near = min(mujoco.mj_geomDistance(m, d, int(jaw), int(g), 2 * LOSS_DISTANCE, None) for g in object_geoms)
+            if near > LOSS_DISTANCE:
+                return False
+        return True
 
     def _jaw_boxes(self) -> tuple[JawBox, JawBox]:
         d, m = self.data, self.model
@@ -435,7 +447,7 @@ class SimWorld:
         if target < self._grasp_q - RELEASE_MARGIN or q_grip < self._grasp_q - RELEASE_MARGIN:
             self._unweld()
             return
-        self._jaw_off = 0 if self._both_jaws_touch(self.grasp.instance) else self._jaw_off + 1
+        self._jaw_off = 0 if self._both_jaws_on(self.grasp.instance) else self._jaw_off + 1
         if self._jaw_off >= LOSS_STEPS:
             self._unweld()
 

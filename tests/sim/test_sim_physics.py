@@ -231,19 +231,53 @@ def test_a_held_object_keeps_the_jaws_open_and_loaded_while_the_pinch_holds(tabl
     assert w.arm_q()[6] == pytest.approx(0.0, abs=0.02)
 
 
-def test_a_jaw_that_loses_its_contact_loses_the_pinch_and_the_object_drops(table_world):
+def _shift_held(w: SimWorld, instance: str, shift_tcp: tuple[float, float, float]) -> None:
+    """Move where the weld holds `instance` by `shift_tcp` (m, TCP frame: x along the fingers,
+    z from the fixed jaw towards the moving one)."""
+    eq = w.built.object_weld[instance]
+    R_world_gripper = w.data.xmat[w.built.gripper_body].reshape(3, 3)
+    R_world_tcp = w.data.xmat[w.built.tcp_body].reshape(3, 3)
+    w.model.eq_data[eq, 3:6] += R_world_gripper.T @ R_world_tcp @ np.asarray(shift_tcp)
+
+
+def test_a_held_object_a_hair_off_one_jaw_is_still_held(table_world):
+    # Once welded, the soft contacts relax and flicker at hundredths of a mm: still a pinch.
     w = SimWorld(table_world)
     w.step(0.3)
     rest = w.object_pose("block")[:3, 3].copy()
-    grasp, q_up = _side_grasp(w, rest + [0, 0, 0.015], 0.018)
+    grasp, _ = _side_grasp(w, rest + [0, 0, 0.015], 0.018)
+    assert grasp is not None
+    _shift_held(w, "block", (0.0, 0.0, 0.0005))  # half a mm off the fixed jaw
+    w.step(0.3)
+    assert w.grasp is not None and w.object_pose("block")[2, 3] > rest[2] + 0.1
+
+
+def test_a_held_object_does_not_sag_in_the_jaws(table_world):
+    # A squeezed part stays where the jaws met it; a soft weld let it sink off the upper jaw.
+    w = SimWorld(table_world)
+    w.step(0.3)
+    rest = w.object_pose("block")[:3, 3].copy()
+    grasp, _ = _side_grasp(w, rest + [0, 0, 0.015], 0.018)
+    assert grasp is not None
+
+    def in_gripper() -> np.ndarray:
+        R = w.data.xmat[w.built.gripper_body].reshape(3, 3)
+        return R.T @ (w.object_pose("block")[:3, 3] - w.data.xpos[w.built.gripper_body])
+
+    before = in_gripper()
+    w.step(1.0)
+    assert np.linalg.norm(in_gripper() - before) < 0.0005
+
+
+def test_a_jaw_that_comes_off_a_held_object_loses_the_pinch_and_the_object_drops(table_world):
+    w = SimWorld(table_world)
+    w.step(0.3)
+    rest = w.object_pose("block")[:3, 3].copy()
+    grasp, _ = _side_grasp(w, rest + [0, 0, 0.015], 0.018)
     assert grasp is not None and w.object_pose("block")[2, 3] > rest[2] + 0.1
-    geoms = w._object_geoms["block"]
-    saved = w.model.geom_contype[geoms].copy(), w.model.geom_conaffinity[geoms].copy()
-    w.model.geom_contype[geoms] = 0  # nothing touches the block any more: neither jaw holds it
-    w.model.geom_conaffinity[geoms] = 0
+    _shift_held(w, "block", (0.1, 0.0, 0.0))  # pulled out past the finger tips
     w.step(0.1)
     assert w.grasp is None
-    w.model.geom_contype[geoms], w.model.geom_conaffinity[geoms] = saved
     w.step(1.0)
     assert w.object_pose("block")[2, 3] < rest[2] + 0.05
 
