@@ -253,24 +253,56 @@ def _points(p: NDArray[np.floating], name: str, min_points: int = 3) -> NDArray[
     return a
 
 
+IN_LINE_ELONGATION = 2.0
+"""A part at least this many times longer (its major axis) than wide (its second) is elongated."""
+IN_LINE_COS = math.cos(math.radians(45.0))
+"""An elongated part whose major axis is within 45 degrees of the outward direction lies in line
+with it (a tool's grip, which continues into its shank)."""
+
+
+def _major_axis(points: NDArray[np.float64]) -> tuple[NDArray[np.float64], float, float]:
+    """(unit major axis, its extent, the second axis's extent) of `points` (m): the principal
+    axes of the centred points, extents as `span`s (without the 5 % extremes)."""
+    centred = points - points.mean(axis=0)
+    _, _, axes = np.linalg.svd(centred, full_matrices=False)
+    (lo0, hi0), (lo1, hi1) = (span(centred @ axis) for axis in axes[:2])
+    return axes[0], hi0 - lo0, hi1 - lo1
+
+
+def in_line_with(part: NDArray[np.float64], outward: NDArray[np.float64]) -> bool:
+    """Whether `part` is elongated along `outward` (map, horizontal): pushed onto along it, the
+    jaws would slide over its end and close on a few centimetres of a long lever."""
+    u = _unit(np.asarray(outward, dtype=np.float64))
+    if u is None or len(part) < 3:
+        return False
+    axis, major, second = _major_axis(part)
+    return major >= IN_LINE_ELONGATION * max(second, 1e-6) and abs(float(axis @ u)) >= IN_LINE_COS
+
+
 def approach_direction(
     part: NDArray[np.float64], obj: NDArray[np.float64], from_xy: NDArray[np.floating] | None = None
 ) -> NDArray[np.float64]:
-    """Unit direction the TCP travels during the push (map)."""
+    """Unit direction the TCP travels during the push (map): onto the part from outside the
+    object; a part at the object's centre from the robot's side (`from_xy`), or from above when
+    that is unknown; and from above, across its length, a part that lies in line with the
+    horizontal direction chosen (`in_line_with`: a tool's grip, which continues into its shank).
+
+    Why not along a grip: the jaws would hold its end only, where in simulation a lifted
+    screwdriver held that way hid wholly behind the fixed jaw from the wrist camera, so the
+    hold check could not see it; from above it sticks out beside the jaws."""
     c_part, c_obj = part.mean(axis=0), obj.mean(axis=0)
     outward = c_part - c_obj
     outward[2] = 0.0
     scale = float(np.max(np.ptp(obj, axis=0)))
     if np.linalg.norm(outward) > 0.1 * max(scale, 1e-3):
         a = _unit(-outward)
-        assert a is not None
-        return a
-    if from_xy is not None:
-        towards = np.array([c_part[0] - from_xy[0], c_part[1] - from_xy[1], 0.0])
-        a = _unit(towards)
-        if a is not None:
-            return a
-    return np.array([0.0, 0.0, -1.0])
+    elif from_xy is not None:
+        a = _unit(np.array([c_part[0] - from_xy[0], c_part[1] - from_xy[1], 0.0]))
+    else:
+        a = None
+    if a is None or in_line_with(part, a):
+        return np.array([0.0, 0.0, -1.0])
+    return a
 
 
 SIDE_TILTS = (0.8, 0.5)

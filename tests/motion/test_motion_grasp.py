@@ -11,6 +11,7 @@ from drivers.transforms import is_rigid
 from motion.grasp import (
     PINCH_TILT,
     GraspError,
+    approach_direction,
     gripper_angle_for_gap,
     linear_joint_path,
     max_jaw_gap,
@@ -78,11 +79,38 @@ def test_handle_is_approached_from_outside_with_jaws_across_its_thin_side() -> N
 
 def test_centred_part_is_approached_from_the_robot_side() -> None:
     rng = np.random.default_rng(1)
-    obj = rng.uniform([-0.03, -0.008, 0], [0.03, 0.008, 0.1], (300, 3))  # a thin plate
+    obj = rng.uniform([-0.008, -0.03, 0], [0.008, 0.03, 0.1], (300, 3))  # a thin plate across the view
     part = obj[obj[:, 2] > 0.08]
     plan = plan_grasp(part, obj, from_xy=np.array([-1.0, 0.0]), approach_pitch=0.0)
     np.testing.assert_allclose(plan.approach, [1.0, 0.0, 0.0], atol=0.05)
     assert plan_grasp(part, obj).approach[2] == pytest.approx(-1.0)  # no robot side: from above
+
+
+def _lying_tool(rng: np.random.Generator, yaw: float) -> tuple[np.ndarray, np.ndarray]:
+    """A 28 mm grip (its upper half, as a camera sees it) and a thin shank lying on a bench at
+    z 0.8, the grip on the -x side of the tool, the tool turned `yaw` rad: (grip, tool)."""
+    theta = rng.uniform(0, np.pi, 300)
+    grip = np.c_[rng.uniform(-0.1, 0.0, 300), 0.014 * np.cos(theta), 0.014 + 0.014 * np.sin(theta)]
+    shank = rng.uniform([0.0, -0.004, 0.01], [0.1, 0.004, 0.018], (100, 3))
+    c, s = np.cos(yaw), np.sin(yaw)
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    at = np.array([2.0, 1.0, 0.8])
+    return grip @ R.T + at, np.vstack([grip, shank]) @ R.T + at
+
+
+@settings(max_examples=20, deadline=None)
+@given(yaw=st.floats(-np.pi, np.pi))
+def test_a_grip_in_line_with_the_approach_is_taken_from_above_not_by_its_end(yaw: float) -> None:
+    # Pushed onto along its length the jaws would close on its end, a lever the wrist camera
+    # cannot see behind the fixed jaw; from above they close across it, its length beside them.
+    grip, tool = _lying_tool(np.random.default_rng(7), yaw)
+    outward_plan = plan_grasp(grip, tool)  # the grip sticks out of the tool along its axis
+    assert outward_plan.approach[2] == pytest.approx(-1.0)
+    behind = grip.mean(axis=0)[:2] - 1.0 * np.array([np.cos(yaw), np.sin(yaw)])
+    assert plan_grasp(tool, tool, from_xy=behind).approach[2] == pytest.approx(-1.0)  # seen end-on
+    across = grip.mean(axis=0)[:2] - 1.0 * np.array([-np.sin(yaw), np.cos(yaw)])
+    side = approach_direction(tool, tool, from_xy=across)  # seen across: from the robot's side
+    np.testing.assert_allclose(side, [-np.sin(yaw), np.cos(yaw), 0.0], atol=0.05)
 
 
 def test_the_opening_is_the_urdf_jaws_gap_at_the_tcp() -> None:
