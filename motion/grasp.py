@@ -256,8 +256,8 @@ def _points(p: NDArray[np.floating], name: str, min_points: int = 3) -> NDArray[
 IN_LINE_ELONGATION = 2.0
 """A part at least this many times longer (its major axis) than wide (its second) is elongated."""
 IN_LINE_COS = math.cos(math.radians(45.0))
-"""An elongated part whose major axis is within 45 degrees of the outward direction lies in line
-with it (a tool's grip, which continues into its shank)."""
+"""An elongated part whose major axis is within 45 degrees of an approach lies in line with it
+(a tool's grip approached end-on, or along the shank it continues into)."""
 
 
 def _major_axis(points: NDArray[np.float64]) -> tuple[NDArray[np.float64], float, float]:
@@ -269,14 +269,21 @@ def _major_axis(points: NDArray[np.float64]) -> tuple[NDArray[np.float64], float
     return axes[0], hi0 - lo0, hi1 - lo1
 
 
-def in_line_with(part: NDArray[np.float64], outward: NDArray[np.float64]) -> bool:
-    """Whether `part` is elongated along `outward` (map, horizontal): pushed onto along it, the
-    jaws would slide over its end and close on a few centimetres of a long lever."""
-    u = _unit(np.asarray(outward, dtype=np.float64))
+def in_line_with(part: NDArray[np.float64], direction: NDArray[np.floating]) -> bool:
+    """Whether `part` ((N, 3) points, m) is elongated within 45 degrees of `direction` (map):
+    pushed onto along it, the jaws would slide over its end and close on a few centimetres of a
+    long lever, the rest of it ahead of the fingers and behind the palm, where the wrist camera
+    cannot see it past the fixed jaw (in simulation: a screwdriver held by its grip's end from a
+    0.5 rad side approach, lifted, 1 pixel seen). Only a lying part (its length within 45
+    degrees of horizontal) is: a standing one taken from above hangs below the finger tips, its
+    weight along the fingers. Steep approaches along a lying one (1.0 rad and more below the
+    horizontal) are not in line either: the part lies beside the upright jaws."""
+    u = _unit(np.asarray(direction, dtype=np.float64))
     if u is None or len(part) < 3:
         return False
     axis, major, second = _major_axis(part)
-    return major >= IN_LINE_ELONGATION * max(second, 1e-6) and abs(float(axis @ u)) >= IN_LINE_COS
+    lying = abs(float(axis[2])) <= math.sin(math.radians(45.0))
+    return lying and major >= IN_LINE_ELONGATION * max(second, 1e-6) and abs(float(axis @ u)) >= IN_LINE_COS
 
 
 def approach_direction(
@@ -473,7 +480,8 @@ def plan_grasp(
 ) -> GraspPlan:
     """The open-push-close grasp of a part (points in `map`); `approach` overrides the choice.
     A chosen sideways approach is tilted down by `approach_pitch` rad, so the gripper housing
-    behind the jaws rides above the surface the object stands on. Raises GraspError when no
+    behind the jaws rides above the surface the object stands on. Raises GraspError when the
+    approach runs along an elongated part (`in_line_with`), or when no
     roll of the jaws about the approach fits the part (too wide everywhere, or fitting only
     where a jaw would have to go below the support). `open_fully`: open the moving jaw all the
     way (it then sweeps the whole jaw region as it closes, catching a part that perception put a
@@ -488,6 +496,11 @@ def plan_grasp(
         a = approach_direction(part, obj, from_xy)
         if abs(a[2]) < 1e-9 and approach_pitch:
             a = np.cos(approach_pitch) * a + np.sin(approach_pitch) * np.array([0.0, 0.0, -1.0])
+    if in_line_with(part, a):
+        raise GraspError(
+            f"plan_grasp: approach {np.round(a, 2).tolist()} runs along the part (within "
+            f"{math.degrees(math.acos(IN_LINE_COS)):.0f} degrees of its length): the jaws would close on its end"
+        )
     jaws = z1_jaws()
     support_z = float(np.percentile(obj[:, 2], 2))
     # the centre of what stands above the support: the bleed would pull the grasp down

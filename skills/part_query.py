@@ -202,10 +202,14 @@ class PartQuery(SkillTree):
     ) -> tuple[list[Any], str | None]:
         """The grasp plans for `approaches` that the part's geometry allows (each refusal in
         the run log), and the first refusal's reason."""
-        plans, why = [], None
+        plans: list[Any] = []
+        why = None
         for approach in approaches:
             try:
-                plans.append(planners.grasp_plan(target, cluster, T_map_base, q0, cancel, approach=approach))
+                plan = planners.grasp_plan(target, cluster, T_map_base, q0, cancel, approach=approach)
+                # motion's choice may be one of the fixed approaches (top-down): check it once
+                if not any(np.allclose(plan.approach, p.approach, atol=1e-6) for p in plans):
+                    plans.append(plan)
             except (SkillFailure, PlanningError) as error:
                 why = why if why is not None else str(error)
                 self.log("grasp_refused", approach=_approach_field(approach), reason=str(error))

@@ -111,6 +111,12 @@ def test_a_grip_in_line_with_the_approach_is_taken_from_above_not_by_its_end(yaw
     across = grip.mean(axis=0)[:2] - 1.0 * np.array([-np.sin(yaw), np.cos(yaw)])
     side = approach_direction(tool, tool, from_xy=across)  # seen across: from the robot's side
     np.testing.assert_allclose(side, [-np.sin(yaw), np.cos(yaw), 0.0], atol=0.05)
+    along = np.array([np.cos(yaw) * np.cos(0.5), np.sin(yaw) * np.cos(0.5), -np.sin(0.5)])
+    with pytest.raises(GraspError, match="runs along the part"):  # asked for: refused, with why
+        plan_grasp(grip, tool, approach=along)
+    steep = np.array([np.cos(yaw) * np.cos(1.0), np.sin(yaw) * np.cos(1.0), -np.sin(1.0)])
+    jaw_axis = plan_grasp(grip, tool, approach=steep).T_map_grasp[:3, 2]  # the jaws close across the grip
+    assert abs(float(jaw_axis @ [-np.sin(yaw), np.cos(yaw), 0.0])) > 0.9
 
 
 def test_the_opening_is_the_urdf_jaws_gap_at_the_tcp() -> None:
@@ -257,7 +263,7 @@ def test_any_planned_grasp_fits_the_jaws_and_stays_above_the_support(size, yaw, 
     try:
         plan = plan_grasp(box, box, approach=approach, open_fully=open_fully)
     except GraspError as error:
-        assert "thick" in str(error) or "below the surface" in str(error)
+        assert any(why in str(error) for why in ("thick", "below the surface", "runs along the part"))
         return
     assert plan.part_thickness + 0.01 <= max_jaw_gap() + 1e-9
     assert -np.pi / 2 <= plan.gripper_open <= 0.0
