@@ -54,6 +54,10 @@ class GridConfig(_Strict):
     lethal_inflation: float = Field(0.5, ge=0, le=5.0)  # m, extra inflation around lethal affordances
     region_margin: float = Field(0.1, ge=0, le=2.0)  # m, finite-cost regions grown by this (blurred edges)
     region_seed_cells: int = Field(10, ge=1)  # cells a text must find before a region's own look is used
+    # Things that move: a map point answering one of these texts (at `affordance_threshold`) is
+    # forgotten once no view has seen it for `transient_memory` s (docs/perception.md, "People").
+    transient: tuple[str, ...] = ("person",)
+    transient_memory: float = Field(8.0, ge=0, le=3600)  # s
     # Default affordances (text -> extra cost; inf = lethal) used when grid() gets none.
     affordances: dict[str, Annotated[float, Field(allow_inf_nan=True)]] = Field(
         default_factory=lambda: {"person": math.inf, "lawn": 5.0}

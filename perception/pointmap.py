@@ -39,6 +39,8 @@ class PointMap:
     """(N,) the map version at which each row last changed (its feature, or the point that
     occupies it); rows not newer than version v are what they were at v. None: unknown (a
     consumer's per-row cache must then be rebuilt whenever `version` changes)."""
+    last_seen: NDArray[np.float64] | None = None
+    """(N,) the stamp (s) of the latest frame that observed each row; None: not kept."""
 
     def __len__(self) -> int:
         return int(self.points.shape[0])
@@ -70,4 +72,13 @@ class MapBackend(Protocol):
 
     def memory_bytes(self) -> int:
         """Bytes held by the map (for the bench and for bounding memory)."""
+        ...
+
+
+class ForgettingBackend(MapBackend, Protocol):
+    """A backend whose point map carries `last_seen` and whose rows can be dropped: the
+    service forgets what moves (people) once no view has seen it for a while."""
+
+    def forget(self, rows: NDArray[np.int64]) -> None:
+        """Drop these rows of the current point map (the map's version changes)."""
         ...

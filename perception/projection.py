@@ -388,8 +388,19 @@ class ProjectionBackend:
         s = self.store
         n = s.n
         return PointMap(
-            s.pos[:n], s.feat[:n], s.size[:n], s.version, self.stamp, unit_features=True, changed=s.changed[:n]
+            s.pos[:n],
+            s.feat[:n],
+            s.size[:n],
+            s.version,
+            self.stamp,
+            unit_features=True,
+            changed=s.changed[:n],
+            last_seen=s.last_seen[:n],
         )
+
+    def forget(self, rows: NDArray[np.int64]) -> None:
+        """Drop these rows of the current point map (`perception.pointmap.ForgettingBackend`)."""
+        self.store.remove(rows)
 
     def reset(self) -> None:
         self.store.reset()

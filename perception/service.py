@@ -38,6 +38,10 @@ from perception.validation import (
     check_texts,
 )
 
+TRANSIENT_FRINGE = 0.25
+"""m, horizontally: how near a forgotten transient row (a person's) an aged row above the floor
+must be to be forgotten with it (half a person's width: their outline, whatever it scores)."""
+
 
 class MapPerceptionService:
     """`PerceptionService` over a `MapBackend`; thread-safe (one lock around every call)."""
@@ -66,6 +70,7 @@ class MapPerceptionService:
         # query/locate scores, per text set: a search keeps the object, the receptacle, hints,
         # "person" (turns) and a few synonyms live at once
         self._relevance_cache = RelevanceCache(size=12)
+        self._transient_checked = -math.inf  # rows last seen before this stamp were checked
         prefetch()  # scikit-learn's import, off the start-up's critical path
 
     # -- mapping ---------------------------------------------------------------------------------
@@ -77,6 +82,44 @@ class MapPerceptionService:
             features = self.teacher.features(frame)
             self.backend.integrate(frame, features)
             self._frame_ids.add(frame.frame_id)
+            self._forget_transient(float(frame.stamp))
+
+    def _forget_transient(self, now: float) -> None:
+        """Forget the map rows that answer a `grid.transient` text (people) and that no view has
+        seen for `grid.transient_memory` s before `now` (s). Each row is judged once, when it
+        passes that age (a row seen again is judged again later), so a frame scores the few
+        rows that just aged, not the map.
+
+        Why: carving removes what a view sees through, but a person who walked on leaves voxels
+        no later view sees through: seen against an open doorway (no depth returns past it),
+        or from where the robot no longer looks. People are lethal and inflated, so in the lab
+        such a trail closed the way to the workbench for the rest of the trial. A person who
+        stands still out of view is forgotten too, and mapped again when seen."""
+        g = self.config.grid
+        forget = getattr(self.backend, "forget", None)
+        cutoff = now - g.transient_memory
+        if not g.transient or forget is None or cutoff <= self._transient_checked:
+            return
+        pm = self.backend.point_map()
+        if pm.last_seen is None:
+            return
+        rows = np.flatnonzero((pm.last_seen < cutoff) & (pm.last_seen >= self._transient_checked))
+        self._transient_checked = cutoff
+        if len(rows) == 0:
+            return
+        pos, neg = merge_prompts(list(g.transient), list(self.config.query.negatives))
+        scores = self._relevance(pm.features[rows], pos, neg, unit=pm.unit_features)
+        doomed = rows[scores >= g.affordance_threshold]
+        if len(doomed) == 0:
+            return
+        # The person's outline: voxels whose features blend them with what is behind them (a
+        # side seen edge-on) score too low to be "person" but are their body all the same.
+        # Aged rows above the floor within `TRANSIENT_FRINGE` (horizontally) of a forgotten one
+        # go with it; a table beside them, unseen as long, loses its near edge until seen again.
+        points = np.asarray(pm.points, dtype=np.float64)
+        aged = np.flatnonzero((pm.last_seen < cutoff) & (points[:, 2] > g.floor_z + g.clearance))
+        distance, _ = cKDTree(points[doomed, :2]).query(points[aged, :2], distance_upper_bound=TRANSIENT_FRINGE)
+        forget(np.union1d(doomed, aged[np.isfinite(distance)]))
 
     def reset(self) -> None:
         with self._lock:
@@ -86,6 +129,7 @@ class MapPerceptionService:
             self._layers = None
             self._grid = None
             self._relevance_cache.clear()
+            self._transient_checked = -math.inf
 
     def point_map(self) -> PointMap:
         """The backend's current point map (views; valid until the next integrate)."""

@@ -42,7 +42,9 @@ def scanned(text_encoder, kitchen_frames):
     Shared by read-only tests; tests that change the map build their own service."""
     from perception.service import make_perception
 
-    svc = make_perception({})
+    # a map as of its frames: the person seen early in the scan stays (forgetting what moves
+    # once unseen has its own tests)
+    svc = make_perception({"grid": {"transient": []}})
     head, wrist = kitchen_frames
     for f in head + wrist:
         svc.integrate(f)

@@ -214,6 +214,42 @@ def test_person_who_walks_away_leaves_the_grid_within_a_few_frames(text_encoder)
     assert not np.any((np.linalg.norm(p[:, :2] - [3.8, 1.2], axis=1) < 0.3) & (p[:, 2] > 0.1))  # body carved
 
 
+def test_a_person_no_longer_seen_is_forgotten_and_the_furniture_seen_as_long_ago_stays(text_encoder):
+    # Nothing sees through where the person stood (the robot looks away): only their age can
+    # clear them from the grid, where they are lethal.
+    from perception.synthetic import kitchen_scene
+
+    scene = kitchen_scene()
+    svc = make_perception({})
+    eye = (1.2, 1.5, 1.0)
+    for i in range(3):  # the person, and the table beside them
+        svc.integrate(scene.render(look_at(eye, (3.4, 1.5 + 0.1 * i, 0.8)), HEAD_K, f"a{i}", stamp=i))
+    g = svc.grid()
+    assert np.isinf(g.cost[_cells_near(g, 3.8, 1.2, 0.2)]).all()
+    table_before = int(svc.query(["table"]).scores.__ge__(0.5).sum())
+    memory = svc.config.grid.transient_memory
+    for i in range(3):  # the robot turns away, towards the lawn by the door
+        stamp = 2 + memory * (i + 1) / 2
+        svc.integrate(scene.render(look_at(eye, (0.5, 4.2, 0.0)), HEAD_K, f"b{i}", stamp=stamp))
+    g = svc.grid()
+    assert np.isfinite(g.cost[_cells_near(g, 3.8, 1.2, 0.2)]).all()  # forgotten
+    p = np.asarray(svc.point_map().points)
+    assert not np.any((np.linalg.norm(p[:, :2] - [3.8, 1.2], axis=1) < 0.2) & (p[:, 2] > 0.3))
+    assert int(svc.query(["table"]).scores.__ge__(0.5).sum()) >= 0.9 * table_before  # still mapped
+
+
+def test_a_person_in_view_stays_mapped_however_long_they_stand_there(text_encoder):
+    from perception.synthetic import kitchen_scene
+
+    scene = kitchen_scene()
+    svc = make_perception({})
+    eye = (1.2, 1.5, 1.0)
+    for i in range(6):
+        svc.integrate(scene.render(look_at(eye, (3.8, 1.2 + 0.02 * i, 0.9)), HEAD_K, f"a{i}", stamp=3.0 * i))
+    g = svc.grid()
+    assert np.isinf(g.cost[_cells_near(g, 3.8, 1.2, 0.2)]).all()
+
+
 def test_static_scene_is_not_carved_away(text_encoder, kitchen):
     svc = make_perception({})
     eye = (1.5, 2.5, 1.0)
