@@ -227,7 +227,7 @@ def z1_jaws() -> JawGeometry:
 @dataclass(frozen=True)
 class GraspPlan:
     """TCP poses in `map` (4x4), approach (3,) unit, distances m, gripper angles rad;
-    `body_height`: the stance (m from the B1's nominal standing height) the plan was found
+    `support_z`: where the object stood (m, `map`); `body_height`: the stance (m from the B1's nominal standing height) the plan was found
     reachable from, which the grasp stands at (`motion.stance`)."""
 
     approach: NDArray[np.float64]
@@ -239,6 +239,8 @@ class GraspPlan:
     gripper_close: float
     part_thickness: float
     body_height: float = 0.0
+    support_z: float | None = None
+    """`map` z (m) of the surface the object stands on (its points' 2nd percentile height)."""
 
 
 def _unit(v: NDArray[np.float64]) -> NDArray[np.float64] | None:
@@ -572,6 +574,7 @@ def plan_grasp(
         gripper_open=best.opening,
         gripper_close=GRIPPER_CLOSED,
         part_thickness=best.width,
+        support_z=support_z,
     )
 
 

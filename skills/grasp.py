@@ -60,6 +60,7 @@ from skills.hold_check import (
     jaws_view,
     risen_support_z,
     support_below_tcp,
+    support_depth,
     width_between_fingers,
     width_disagreement,
 )
@@ -235,7 +236,8 @@ class OpenPushCloseGrasp(SkillTree):
         q, _ = self.ctx.arm.gripper()
         T_map_tcp = self.ctx.T_map_base() @ self.ctx.T_base_arm @ _kinematics().fk(self.ctx.arm.q())
         wrist, head = camera.capture(), self.ctx.head_camera.capture()
-        min_z = risen_support_z(float(T_map_tcp[2, 3]), support_below_tcp(jaws, plan.T_map_grasp, plan.gripper_open))
+        below = support_depth(jaws, plan.T_map_grasp, plan.gripper_open, getattr(plan, "support_z", None))
+        min_z = risen_support_z(float(T_map_tcp[2, 3]), below)
 
         def count(cancel: Any) -> JawsLook:
             seen = jaws_view(wrist, T_map_tcp, jaws, float(q), min_z)

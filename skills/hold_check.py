@@ -18,7 +18,8 @@ load), each a pure function of measurements:
 - `jaws_view`: depth points of a wrist frame near the jaws (TCP frame: from the palm to
   `VIEW_REACH` past the finger tips, beside and outside the jaws, not inside a gripper box),
   seen past the gripper's own geometry and higher than the support would be had it risen with
-  the jaws (`risen_support_z`, `support_below_tcp`). Enough of them (`MIN_VIEW_AREA`, an area
+  the jaws (`risen_support_z`; `support_depth`: where the plan found the support, else no
+  nearer than the open gripper's lowest box, `support_below_tcp`). Enough of them (`MIN_VIEW_AREA`, an area
   so the threshold does not depend on the image size) says something came up with the jaws.
 
 What the wrist camera can see (drivers.b1_model.WRIST_CAMERA_POS): it sits under the fixed jaw,
@@ -216,6 +217,22 @@ def support_below_tcp(jaws: JawGeometry, T_map_grasp: NDArray[np.float64], openi
     T = np.asarray(T_map_grasp, dtype=np.float64)
     lowest = float(np.min(jaws.corners(opening) @ T[2, :3]))  # relative to the TCP's height
     return -lowest + SUPPORT_CLEARANCE
+
+
+def support_depth(
+    jaws: JawGeometry, T_map_grasp: NDArray[np.float64], opening: float, support_z: float | None
+) -> float:
+    """How far (m) below the grasp pose's TCP the object's support was: where the plan found it
+    (`support_z`, m, `map`; `GraspPlan.support_z`), else `support_below_tcp`'s bound.
+
+    Why the plan's: a tall thing gripped high hangs far below the jaws, and against the bound
+    its lifted lower part reads as still on the support. A glue stick (10 cm) held at mid-height
+    from a side approach and lifted 10 cm: the wrist camera saw 377 pixels of it below the jaws,
+    all counted as lower, and the robot let go of it (procedural:754420, seed 0)."""
+    bound = support_below_tcp(jaws, T_map_grasp, opening)
+    if support_z is None:
+        return bound
+    return max(bound, float(np.asarray(T_map_grasp)[2, 3]) - float(support_z))
 
 
 def risen_support_z(z_tcp: float, support_below_tcp: float) -> float:

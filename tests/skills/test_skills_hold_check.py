@@ -31,6 +31,7 @@ from skills.hold_check import (
     mover_pose,
     risen_support_z,
     support_below_tcp,
+    support_depth,
     width_between_fingers,
     width_disagreement,
 )
@@ -166,6 +167,25 @@ def test_what_lies_lower_than_the_support_would_have_risen_to_does_not_count():
     assert anywhere.area >= MIN_VIEW_AREA  # near the jaws, but ...
     lower = jaws_view(frame, T_map_tcp, JAWS, ANGLE, min_z)
     assert lower.points == 0 and lower.low == anywhere.points  # ... lower than a lifted thing could be
+
+
+def test_a_tall_thing_lifted_by_its_top_counts_where_it_hangs_below_the_jaws():
+    # A bottle gripped from above by its neck, 10 cm above the shelf; lifted 10 cm. Its shoulder
+    # hangs 5-7 cm below the TCP: below where the jaws' bound puts the support, above where the
+    # support that the plan found would be now.
+    T_grasp = _pose([0.0, math.pi / 2, 0.0], [1.0, 0.0, 0.9])
+    T_lifted = _pose([0.0, math.pi / 2, 0.0], [1.0, 0.0, 1.0])
+    shoulder = ((0.06, 0.0, 0.006), (0.01, 0.03, 0.032))  # TCP frame: x down, past the tips
+    frame = _frame_of([shoulder], T_lifted)
+    bound = support_depth(JAWS, T_grasp, -1.2, None)
+    assert bound == pytest.approx(support_below_tcp(JAWS, T_grasp, -1.2))
+    guessed = jaws_view(frame, T_lifted, JAWS, ANGLE, risen_support_z(1.0, bound))
+    assert guessed.area < MIN_VIEW_AREA and guessed.low > 0  # "still on the support"
+    found = support_depth(JAWS, T_grasp, -1.2, 0.8)
+    assert found == pytest.approx(0.1)
+    held = jaws_view(frame, T_lifted, JAWS, ANGLE, risen_support_z(1.0, found))
+    assert held.area >= MIN_VIEW_AREA
+    assert support_depth(JAWS, T_grasp, -1.2, 0.89) == pytest.approx(bound)  # never nearer than the bound
 
 
 def test_the_support_is_at_least_as_far_below_the_tcp_as_the_open_jaws_reach():
