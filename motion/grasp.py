@@ -293,12 +293,16 @@ def approach_direction(
 ) -> NDArray[np.float64]:
     """Unit direction the TCP travels during the push (map): onto the part from outside the
     object; a part at the object's centre from the robot's side (`from_xy`), or from above when
-    that is unknown; and from above, across its length, a part that lies in line with the
-    horizontal direction chosen (`in_line_with`: a tool's grip, which continues into its shank).
+    that is unknown; and from above, across its length, a part of an object that lies in line
+    with the horizontal direction chosen (`in_line_with`: a tool's grip, which continues into
+    its shank). A whole object keeps the direction chosen.
 
     Why not along a grip: the jaws would hold its end only, where in simulation a lifted
     screwdriver held that way hid wholly behind the fixed jaw from the wrist camera, so the
-    hold check could not see it; from above it sticks out beside the jaws."""
+    hold check could not see it; from above it sticks out beside the jaws. Why a whole object
+    may be taken along its length: refused that way, a banana (36 mm, 47 mm as its points read
+    across) and a lying glue stick fitted no other approach, while end-on they were held and
+    seen (seeds 0-2: two object-level successes lost when the rule applied to them too)."""
     c_part, c_obj = part.mean(axis=0), obj.mean(axis=0)
     outward = c_part - c_obj
     outward[2] = 0.0
@@ -309,9 +313,14 @@ def approach_direction(
         a = _unit(np.array([c_part[0] - from_xy[0], c_part[1] - from_xy[1], 0.0]))
     else:
         a = None
-    if a is None or in_line_with(part, a):
+    if a is None or (not _whole(part, obj) and in_line_with(part, a)):
         return np.array([0.0, 0.0, -1.0])
     return a
+
+
+def _whole(part: NDArray[np.float64], obj: NDArray[np.float64]) -> bool:
+    """Whether the part is the whole object (an object-level grasp at its centroid)."""
+    return part.shape == obj.shape and bool(np.array_equal(part, obj))
 
 
 SIDE_TILTS = (0.8, 0.5)
@@ -483,7 +492,7 @@ def plan_grasp(
     """The open-push-close grasp of a part (points in `map`); `approach` overrides the choice.
     A chosen sideways approach is tilted down by `approach_pitch` rad, so the gripper housing
     behind the jaws rides above the surface the object stands on. Raises GraspError when the
-    approach runs along an elongated part (`in_line_with`), or when no
+    approach runs along an elongated part of the object (`in_line_with`), or when no
     roll of the jaws about the approach fits the part (too wide everywhere, or fitting only
     where a jaw would have to go below the support). `open_fully`: open the moving jaw all the
     way (it then sweeps the whole jaw region as it closes, catching a part that perception put a
@@ -498,7 +507,7 @@ def plan_grasp(
         a = approach_direction(part, obj, from_xy)
         if abs(a[2]) < 1e-9 and approach_pitch:
             a = np.cos(approach_pitch) * a + np.sin(approach_pitch) * np.array([0.0, 0.0, -1.0])
-    if in_line_with(part, a):
+    if not _whole(part, obj) and in_line_with(part, a):
         raise GraspError(
             f"plan_grasp: approach {np.round(a, 2).tolist()} runs along the part (within "
             f"{math.degrees(math.acos(IN_LINE_COS)):.0f} degrees of its length): the jaws would close on its end"

@@ -107,7 +107,13 @@ def test_a_grip_in_line_with_the_approach_is_taken_from_above_not_by_its_end(yaw
     outward_plan = plan_grasp(grip, tool)  # the grip sticks out of the tool along its axis
     assert outward_plan.approach[2] == pytest.approx(-1.0)
     behind = grip.mean(axis=0)[:2] - 1.0 * np.array([np.cos(yaw), np.sin(yaw)])
-    assert plan_grasp(tool, tool, from_xy=behind).approach[2] == pytest.approx(-1.0)  # seen end-on
+    centred = grip[np.abs((grip - grip.mean(axis=0)) @ [np.cos(yaw), np.sin(yaw), 0.0]) < 0.03]
+    end_on = approach_direction(grip, np.vstack([centred, grip]), from_xy=behind)  # the part at its centre
+    assert end_on[2] == pytest.approx(-1.0)  # seen end-on: from above
+    # a whole object keeps the robot's side, end-on or across (a banana fits no other way)
+    np.testing.assert_allclose(
+        approach_direction(tool, tool, from_xy=behind)[:2], [np.cos(yaw), np.sin(yaw)], atol=0.05
+    )
     across = grip.mean(axis=0)[:2] - 1.0 * np.array([-np.sin(yaw), np.cos(yaw)])
     side = approach_direction(tool, tool, from_xy=across)  # seen across: from the robot's side
     np.testing.assert_allclose(side, [-np.sin(yaw), np.cos(yaw), 0.0], atol=0.05)
