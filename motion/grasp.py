@@ -227,8 +227,9 @@ def z1_jaws() -> JawGeometry:
 @dataclass(frozen=True)
 class GraspPlan:
     """TCP poses in `map` (4x4), approach (3,) unit, distances m, gripper angles rad;
-    `support_z`: where the object stood (m, `map`); `body_height`: the stance (m from the B1's nominal standing height) the plan was found
-    reachable from, which the grasp stands at (`motion.stance`)."""
+    `support_z`: where the object stood (m, `map`); `body_height`: the stance (m from the
+    B1's nominal standing height) the plan was found reachable from, which the grasp stands at
+    (`motion.stance`)."""
 
     approach: NDArray[np.float64]
     T_map_pregrasp: Matrix4

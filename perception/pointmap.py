@@ -9,7 +9,7 @@ all backends.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -75,6 +75,7 @@ class MapBackend(Protocol):
         ...
 
 
+@runtime_checkable
 class ForgettingBackend(MapBackend, Protocol):
     """A backend whose point map carries `last_seen` and whose rows can be dropped: the
     service forgets what moves (people) once no view has seen it for a while."""

@@ -23,7 +23,7 @@ from perception.config import PerceptionConfig, parse_config
 from perception.encoders import make_teacher, make_text_encoder
 from perception.grid import GridLayers, grid_layers, region_scores, semantic_grid
 from perception.lexicon import synonyms
-from perception.pointmap import MapBackend, PointMap
+from perception.pointmap import ForgettingBackend, MapBackend, PointMap
 from perception.scoring import RelevanceCache, cosine_similarity, merge_prompts, softmax_relevance
 from perception.teachers import Teacher
 from perception.text import TextEncoder
@@ -96,11 +96,11 @@ class MapPerceptionService:
         such a trail closed the way to the workbench for the rest of the trial. A person who
         stands still out of view is forgotten too, and mapped again when seen."""
         g = self.config.grid
-        forget = getattr(self.backend, "forget", None)
         cutoff = now - g.transient_memory
-        if not g.transient or forget is None or cutoff <= self._transient_checked:
+        backend = self.backend
+        if not g.transient or not isinstance(backend, ForgettingBackend) or cutoff <= self._transient_checked:
             return
-        pm = self.backend.point_map()
+        pm = backend.point_map()
         if pm.last_seen is None:
             return
         rows = np.flatnonzero((pm.last_seen < cutoff) & (pm.last_seen >= self._transient_checked))
@@ -119,7 +119,7 @@ class MapPerceptionService:
         points = np.asarray(pm.points, dtype=np.float64)
         aged = np.flatnonzero((pm.last_seen < cutoff) & (points[:, 2] > g.floor_z + g.clearance))
         distance, _ = cKDTree(points[doomed, :2]).query(points[aged, :2], distance_upper_bound=TRANSIENT_FRINGE)
-        forget(np.union1d(doomed, aged[np.isfinite(distance)]))
+        backend.forget(np.union1d(doomed, aged[np.isfinite(distance)]))
 
     def reset(self) -> None:
         with self._lock:

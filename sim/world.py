@@ -8,17 +8,17 @@ Grasping (documented deviation from pure contact physics): MuJoCo's soft contact
 friction-only pinch slowly slip, so a held object is carried by a weld constraint between the
 gripper and the object at their relative pose, as stiff as the 2 ms step allows
 (`sim.model_builder.WELD_SOLREF`: a softer one let a held part sag off its upper jaw). The weld
-is switched on only for a real pinch (`sim.pinch`): while the gripper is commanded closed beyond where it stands and has stopped
-closing (it squeezes), each jaw presses the object with its gripping face, the two contact
-normals oppose along the jaws' closing axis, and the object lies between the faces; and all of
-that holds for `SQUEEZE_STEPS` physics steps in a row. A jaw tip on a top face, one jaw on a
-handle and the other on the body, a face brushed in passing: none of these is welded. While the
-weld is on, the gripper joint's closing limit is moved to where the jaws met the object (a
+is switched on only for a real pinch (`sim.pinch`): while the gripper is commanded closed
+beyond where it stands and has stopped closing (it squeezes), each jaw presses the object with
+its gripping face, the two contact normals oppose along the jaws' closing axis, and the object
+lies between the faces; and all of that holds for `SQUEEZE_STEPS` physics steps in a row. A jaw
+tip on a top face, one jaw on a handle and the other on the body, a face brushed in passing:
+none of these is welded. While the weld is on, the gripper joint's closing limit is moved to where the jaws met the object (a
 one-sided joint limit; opening stays free), so the servo's torque shows the squeeze. The pinch
 is lost, the weld released and the object dropped, when the gripper is commanded open past the
 position where it grasped, opens by itself past it, or a jaw is more than `LOSS_DISTANCE` off
-the object for `LOSS_STEPS` steps. Each jaw's contact at the weld (part, point, normal) and the pinch angle
-are recorded in `Grasp`.
+the object for `LOSS_STEPS` steps. Each jaw's contact at the weld (part, point, normal) and the
+pinch angle are recorded in `Grasp`.
 
 Joint torques (`arm_tau`) are what the Z1's motors deliver: the servo's actuator force plus the
 gravity compensation the real controller adds (MuJoCo's `qfrc_gravcomp` on the arm's bodies), so

@@ -236,7 +236,7 @@ class OpenPushCloseGrasp(SkillTree):
         q, _ = self.ctx.arm.gripper()
         T_map_tcp = self.ctx.T_map_base() @ self.ctx.T_base_arm @ _kinematics().fk(self.ctx.arm.q())
         wrist, head = camera.capture(), self.ctx.head_camera.capture()
-        below = support_depth(jaws, plan.T_map_grasp, plan.gripper_open, getattr(plan, "support_z", None))
+        below = support_depth(jaws, plan.T_map_grasp, plan.gripper_open, plan.support_z)
         min_z = risen_support_z(float(T_map_tcp[2, 3]), below)
 
         def count(cancel: Any) -> JawsLook:

@@ -79,11 +79,17 @@ def _side_grasp(w: SimWorld, point: np.ndarray, stator_side_offset: float):
     return grasp, q_up
 
 
-def test_closing_both_jaws_on_an_object_grasps_it_and_it_stays_while_lifted(table_world):
+def _block_side_grasp(table_world):
+    """A fresh world, the block's rest position, and `_side_grasp` of it: (world, rest, grasp, q_up)."""
     w = SimWorld(table_world)
     w.step(0.3)
     rest = w.object_pose("block")[:3, 3].copy()
     grasp, q_up = _side_grasp(w, rest + [0, 0, 0.015], 0.018)
+    return w, rest, grasp, q_up
+
+
+def test_closing_both_jaws_on_an_object_grasps_it_and_it_stays_while_lifted(table_world):
+    w, rest, grasp, q_up = _block_side_grasp(table_world)
     assert grasp is not None and grasp.instance == "block" and grasp.parts == ("block",)
     assert w.object_pose("block")[2, 3] > rest[2] + 0.1  # lifted with the gripper
     assert w.arm_q()[6] < -0.03  # the gripper stalls on the block, it does not close fully
@@ -167,10 +173,7 @@ def test_a_slipping_grasp_drops_the_object(table_world):
 
 
 def test_release_grasp_drops_a_held_object(table_world):
-    w = SimWorld(table_world)
-    w.step(0.3)
-    rest = w.object_pose("block")[:3, 3].copy()
-    grasp, _ = _side_grasp(w, rest + [0, 0, 0.015], 0.018)
+    w, rest, grasp, _ = _block_side_grasp(table_world)
     assert grasp is not None
     assert w.release_grasp() == grasp and w.grasp is None
     w.step(1.0)
@@ -214,10 +217,7 @@ people: [{name: bystander, waypoints: [[4.0, 2.0]]}]
 
 
 def test_a_held_object_keeps_the_jaws_open_and_loaded_while_the_pinch_holds(table_world):
-    w = SimWorld(table_world)
-    w.step(0.3)
-    rest = w.object_pose("block")[:3, 3].copy()
-    grasp, q_up = _side_grasp(w, rest + [0, 0, 0.015], 0.018)
+    w, rest, grasp, q_up = _block_side_grasp(table_world)
     assert grasp is not None
     q_held = w.arm_q()[6]
     move_arm(w, q_up, 0.0, 0.5)
@@ -242,10 +242,7 @@ def _shift_held(w: SimWorld, instance: str, shift_tcp: tuple[float, float, float
 
 def test_a_held_object_a_hair_off_one_jaw_is_still_held(table_world):
     # Once welded, the soft contacts relax and flicker at hundredths of a mm: still a pinch.
-    w = SimWorld(table_world)
-    w.step(0.3)
-    rest = w.object_pose("block")[:3, 3].copy()
-    grasp, _ = _side_grasp(w, rest + [0, 0, 0.015], 0.018)
+    w, rest, grasp, _ = _block_side_grasp(table_world)
     assert grasp is not None
     _shift_held(w, "block", (0.0, 0.0, 0.0005))  # half a mm off the fixed jaw
     w.step(0.3)
@@ -254,10 +251,7 @@ def test_a_held_object_a_hair_off_one_jaw_is_still_held(table_world):
 
 def test_a_held_object_does_not_sag_in_the_jaws(table_world):
     # A squeezed part stays where the jaws met it; a soft weld let it sink off the upper jaw.
-    w = SimWorld(table_world)
-    w.step(0.3)
-    rest = w.object_pose("block")[:3, 3].copy()
-    grasp, _ = _side_grasp(w, rest + [0, 0, 0.015], 0.018)
+    w, rest, grasp, _ = _block_side_grasp(table_world)
     assert grasp is not None
 
     def in_gripper() -> np.ndarray:
@@ -270,10 +264,7 @@ def test_a_held_object_does_not_sag_in_the_jaws(table_world):
 
 
 def test_a_jaw_that_comes_off_a_held_object_loses_the_pinch_and_the_object_drops(table_world):
-    w = SimWorld(table_world)
-    w.step(0.3)
-    rest = w.object_pose("block")[:3, 3].copy()
-    grasp, _ = _side_grasp(w, rest + [0, 0, 0.015], 0.018)
+    w, rest, grasp, _ = _block_side_grasp(table_world)
     assert grasp is not None and w.object_pose("block")[2, 3] > rest[2] + 0.1
     _shift_held(w, "block", (0.1, 0.0, 0.0))  # pulled out past the finger tips
     w.step(0.1)
