@@ -4,8 +4,10 @@ Each `head_frame_period` the head frame is integrated and every target not yet s
 a target counts as seen when its best cluster scores at least `min_cluster_score` (or where a
 `pick` given to it says so: SearchObject's recovery wants a receptacle other than those searched). Meanwhile the
 base drives to the next-best frontier of the grid (motion's frontier exploration), replanning as
-the map grows; when no frontier is known yet (facing a wall at the start) it first turns a full
-circle in place. SUCCESS when all targets are seen (or, with no targets, when no frontier is left);
+the map grows. Before the first frontier it turns a full circle in place when it has targets to
+find (a camera looking ahead makes the room's door the best frontier, while what is asked for
+may stand behind it) or when no frontier is known yet (facing a wall at the start); a turn
+refused beside a person is skipped. SUCCESS when all targets are seen (or, with no targets, when no frontier is left);
 FAILURE when the time budget runs out or no frontier is left with targets still unseen.
 
 Reads: –. Writes: SEEN_TARGETS (text -> Cluster), BASE_PATH.
@@ -97,8 +99,8 @@ class Explore(SkillTree):
     """Frontier exploration with a simulated-time budget, s.
 
     In parallel: watch for the targets (head frames, locate) | the budget | roam: again and
-    again, Perceive (the next frontier, a job) -> TurnTo a full circle when none is known yet,
-    else DriveTo it (a frontier it cannot reach is abandoned, not a failure).
+    again, Perceive (the next frontier, a job) -> TurnTo a full circle the first time, when there
+    are targets or no frontier is known yet -> DriveTo it (a frontier it cannot reach is abandoned, not a failure).
     """
 
     def __init__(
@@ -144,8 +146,11 @@ class Explore(SkillTree):
                     Perceive(ctx, self._frontier_work, on_result=self._frontier_found, name="PickFrontier"),
                     only_if(
                         lambda: self.search.spin,
-                        TurnTo(ctx, by=2.0 * math.pi, max_rate=SPIN_RATE, name="SpinInPlace"),
-                        name="IfNoFrontierYet",
+                        # a turn refused (a person beside the body) leaves the frontiers to find it
+                        py_trees.decorators.FailureIsSuccess(
+                            "SpinOrGoOn", TurnTo(ctx, by=2.0 * math.pi, max_rate=SPIN_RATE, name="SpinInPlace")
+                        ),
+                        name="IfLookRound",
                     ),
                     only_if(lambda: self.search.goal is not None, drive, name="IfFrontier"),
                 ],
@@ -211,13 +216,19 @@ class Explore(SkillTree):
         return pick
 
     def _frontier_found(self, goal: Any) -> Status:
-        """Drive to the frontier; none known yet: spin first; none left: done (or failed)."""
+        """Drive to the frontier; first, with targets to find or no frontier known yet, look
+        round in place; none left: done (or failed)."""
         state = self.search
-        if goal is None and not state.spun:
-            # nothing known to be free at the edge of the map yet (e.g. facing a wall at the
-            # start): turn a full circle, integrating frames, then look for frontiers again
+        if not state.spun and (goal is None or self.until):
+            # Look round before driving anywhere. With nothing known free at the edge of the
+            # map (facing a wall at the start) there is nowhere to drive to. With targets to
+            # find, the frontier that wins on one frame's map is most often the room's door:
+            # a camera looking ahead sees the room's far side as known and the opening onto
+            # unseen floor beyond the door as the largest frontier, while the furniture asked
+            # for stands beside or behind the robot. The robot then explored the floor outside
+            # for its whole budget (three of the procedural trials at seeds 0-2).
             state.spun, state.spin = True, True
-            self.log("explore_spin")
+            self.log("explore_spin", reason="no frontier known yet" if goal is None else "look round first")
             return Status.SUCCESS
         if goal is None:
             self.ctx.base.stop()

@@ -291,7 +291,12 @@ class FakePlanners:
         return bool(np.linalg.norm(np.asarray(point)[:2] - T_map_base[:2, 3]) < 1.0)
 
     def next_frontier(self, grid, robot_xy, exclude, cancel):
-        return (*self.frontiers.pop(0), 0.0) if self.frontiers else None
+        """The first of the scene's frontiers not within 0.5 m of one visited or abandoned
+        (`exclude`), as motion's frontier search skips them."""
+        for x, y in self.frontiers:
+            if all(math.hypot(x - ex, y - ey) >= 0.5 for ex, ey in exclude):
+                return (x, y, 0.0)
+        return None
 
     def _move(self, q0, seed: float):
         self.calls.append("arm")

@@ -158,14 +158,25 @@ def test_perception_unreachable_fails_and_marks_health():
     assert ctx.health.perception_error
 
 
-def test_explore_drives_to_frontiers_until_the_targets_are_seen():
+def test_explore_looks_round_then_drives_to_frontiers_until_the_targets_are_seen():
     ctx, clock, events = scene_context(frontiers=[(1.0, 0.0), (1.0, 1.0), (0.0, 1.0)])
-    ctx.perception.add("table", cluster_at(3.0, 1.0, 0.4), visible_after=8)
+    ctx.perception.add("table", cluster_at(3.0, 1.0, 0.4), visible_after=40)  # not from the start pose
     explore = Explore(ctx, until=["table"], timeout=60.0)
     assert run_scene(explore, ctx, clock, 60.0) == Status.SUCCESS
     assert "table" in bb(keys.SEEN_TARGETS)
-    assert any(e == "frontier" for e, _ in events)
+    names = [e for e, _ in events]
+    assert "explore_spin" in names and "frontier" in names
+    assert names.index("explore_spin") < names.index("frontier")
     assert ctx.base.commanded_velocity() == (0.0, 0.0, 0.0)
+
+
+def test_explore_that_sees_its_target_while_looking_round_drives_nowhere():
+    ctx, clock, events = scene_context(frontiers=[(1.0, 0.0)])
+    ctx.perception.add("table", cluster_at(-2.0, 0.0, 0.4), visible_after=5)  # behind the robot
+    explore = Explore(ctx, until=["table"], timeout=60.0)
+    assert run_scene(explore, ctx, clock, 60.0) == Status.SUCCESS
+    names = [e for e, _ in events]
+    assert "explore_spin" in names and "frontier" not in names
 
 
 def test_explore_fails_when_frontiers_run_out_before_the_target_is_seen():

@@ -220,10 +220,12 @@ def test_navigate_to_keeps_clear_of_a_person_walking_into_the_room(geff_robot, t
     assert min(closest) > 0.6
 
 
-def test_explore_drives_to_frontiers_until_the_shelf_is_seen(geff_robot, tick_until):
+def test_explore_looks_round_before_driving_and_sees_the_shelf(geff_robot, tick_until):
     explore = Explore(geff_robot.ctx, until=["shelf"], timeout=60.0)
     assert tick_until(explore, geff_robot, timeout=60.0) == Status.SUCCESS
-    assert any(e == "frontier" for e, _ in geff_robot.events)
+    names = geff_robot.event_names()
+    assert "explore_spin" in names
+    assert "frontier" not in names  # seen while turning: no drive needed
     seen = bb(keys.SEEN_TARGETS)["shelf"]
     assert np.linalg.norm(seen.centroid[:2] - _receptacle_xy(geff_robot, "lab_shelf")) < 0.5
     geff_robot.step(CYCLE)
