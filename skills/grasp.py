@@ -68,9 +68,12 @@ from skills.registry import register
 from skills.spec import SkillSpec, StepParams
 
 #: Fractions of the plan's lift tried in order when the arm cannot go straight up that far.
-LIFT_FRACTIONS = (1.0, 0.5, 0.25)
-#: Least rise (m) of the pre-grasp over the grasp for backing out along the push to count as a lift.
-RETRACE_MIN_RISE = 0.03
+LIFT_FRACTIONS = (1.0, 0.5, 0.4)
+MIN_LIFT = 0.04
+"""Least rise (m) of the TCP above the grasp pose that counts as a lift: clear of the support
+by more than its surface's bumps and the part's settling in the jaws. A quarter of the 12 cm
+`lift_height` (3 cm, the last fallback before) brought a banana up 2.2 cm (it turned in the
+jaws), and the robot called that a fetch."""
 #: s: wait after the lift before the wrist look (an arm that just stopped still swings, and so
 #: does what hangs from the jaws).
 LOOK_SETTLE = 0.3
@@ -95,7 +98,8 @@ class OpenPushCloseGrasp(SkillTree):
     Stand (the plan's stance) -> open (Gripper) -> pre-grasp (ArmTo, planned) -> push (ArmTo,
     straight) -> close (Gripper) -> held at the part's width? -> lift (ArmTo, straight, by less
     if need be, else back along the push) -> held at the part's width? -> settle -> look at the
-    jaws (Perceive: a wrist frame). The moves carry the *commanded* opening: the measured angle reads a hair outside the limits at a stop, and a
+    jaws (Perceive: a wrist frame). Every lift tried raises the jaws at least `MIN_LIFT`. The
+    moves carry the *commanded* opening: the measured angle reads a hair outside the limits at a stop, and a
     jaw held off by a touch must not be commanded to stay there; the lift keeps commanding the
     closed gripper (commanding where the jaws stalled would end the squeeze).
     """
@@ -153,8 +157,8 @@ class OpenPushCloseGrasp(SkillTree):
         return plan.gripper_open if open_ else plan.gripper_close
 
     def _lift_goals(self) -> list[Pose]:
-        """Straight up by the plan's lift, else by half or a quarter of it, else back out along
-        the push to the pre-grasp pose, if that is higher.
+        """Straight up by the plan's lift, else by half or 40 % of it, else back out along the
+        push to the pre-grasp pose, if that is `MIN_LIFT` higher.
 
         Why the last: near the edge of the arm's workspace (a tilted approach over a far table)
         no straight vertical line may exist while the push's own line, just followed, does;
@@ -165,12 +169,14 @@ class OpenPushCloseGrasp(SkillTree):
         T_lift = np.asarray(plan.T_map_lift, dtype=np.float64)
         closed = self._opening(open_=False)
         goals = []
+        grasp_z = float(plan.T_map_grasp[2, 3])
         for fraction in LIFT_FRACTIONS:
             T = T_lift.copy()
             T[2, 3] = T_lift[2, 3] - (1.0 - fraction) * self.ctx.config.lift_height
-            goals.append(Pose(T, closed, line=True))
+            if T[2, 3] >= grasp_z + MIN_LIFT - 1e-9:
+                goals.append(Pose(T, closed, line=True))
         T_pre = np.asarray(plan.T_map_pregrasp, dtype=np.float64)
-        if T_pre[2, 3] > float(plan.T_map_grasp[2, 3]) + RETRACE_MIN_RISE:
+        if T_pre[2, 3] >= grasp_z + MIN_LIFT - 1e-9:
             goals.append(Pose(T_pre, closed, line=True))
         return goals
 

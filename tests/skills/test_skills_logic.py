@@ -510,8 +510,43 @@ def test_a_grasp_with_no_straight_line_up_lifts_by_backing_out_along_its_push():
     grasp = OpenPushCloseGrasp(ctx)
     assert run_scene(grasp, ctx, clock, 30.0) == Status.SUCCESS
     assert bb(keys.GRASP_HELD) is True
-    assert lines[-1] == [0.98, 0.05, 0.92]  # the pre-grasp, after the three vertical lifts failed
-    assert len([p for p in lines if p[0] == 1.05 and p[2] > 0.85]) == 3
+    assert lines[-1] == [0.98, 0.05, 0.92]  # the pre-grasp, after the vertical lifts failed
+    # the fake plan lifts 10 cm: by all of it and by 10 - 6 cm; 10 - 7.2 cm is under MIN_LIFT
+    assert len([p for p in lines if p[0] == 1.05 and p[2] > 0.85]) == 2
+
+
+def test_no_lift_tried_rises_less_than_min_lift():
+    from skills.grasp import MIN_LIFT
+
+    ctx, clock, _ = scene_context()
+    ctx.config = replace(ctx.config, lift_height=0.08)  # 40 % of it would be 3.2 cm
+    ctx.arm.object_q = -0.15
+    plain = ctx.planners.grasp_plan
+
+    def plan_lifting_8_cm(part, obj, T_map_base, q0, cancel, approach=None):
+        plan = plain(part, obj, T_map_base, q0, cancel, approach)
+        lift = plan.T_map_grasp.copy()
+        lift[2, 3] += 0.08
+        return replace(plan, T_map_lift=lift)
+
+    ctx.planners.grasp_plan = plan_lifting_8_cm
+    line, lifts = ctx.planners.arm_line, []
+
+    def arm_line(T_map_base, q0, T, gripper, cancel):  # no straight line up at all
+        if gripper == 0.0:
+            lifts.append(float(T[2, 3]))
+            raise PlanningError("no straight gripper path")
+        return line(T_map_base, q0, T, gripper, cancel)
+
+    ctx.planners.arm_line = arm_line
+    _grasp_ready(ctx)
+    grasp = OpenPushCloseGrasp(ctx)
+    assert run_scene(grasp, ctx, clock, 30.0) == Status.FAILURE
+    assert grasp.failure_reason.startswith("cannot lift")
+    grasp_z = 0.85  # the fake plan's grasp, at the part's centroid
+    assert [round(z - grasp_z, 3) for z in lifts] == [0.08, 0.04]  # not 3.2 cm; no back-out: level
+    assert all(z - grasp_z >= MIN_LIFT - 1e-9 for z in lifts)
+    assert bb(keys.GRASP_HELD) is False
 
 
 def test_grasp_on_empty_air_fails_as_slipped():
