@@ -3,8 +3,13 @@
 A frontier cell is a known, unoccupied cell with an unknown 8-neighbour. Frontier cells are
 grouped into 8-connected clusters (scipy.ndimage.label); clusters smaller than `min_cells` are
 noise. Each cluster's goal is its reachable cell nearest the cluster centroid; the next-best
-frontier maximises size / (path cost + `cost_offset`) (information per effort, the classic
-trade-off), with path costs from one Dijkstra search from the robot. The goal heading faces the
+frontier maximises min(size, `size_cap`) / (path cost + `cost_offset` + `home_weight` x the
+goal's distance from `home`, where the exploring began), with path costs from one Dijkstra
+search from the robot. Size over cost is the classic information-per-effort trade-off; the cap
+and the pull home keep it in the rooms it started in. Uncapped, the open floor seen through an
+outer door is the largest frontier of all, and every step out onto it opens a larger one: in
+procedural worlds the robot left its room and explored the floor outside for its whole budget
+while the furniture it was sent for stood in the next room, through an inner door. The goal heading faces the
 cluster's unknown side, so the head camera looks into it. A goal must leave room for the B1's
 rectangular body (at some heading), not only for the planner's disc.
 
@@ -25,6 +30,13 @@ from motion.pose_planner import footprint_clear
 from perception.types import SemanticGrid
 
 _EIGHT = np.ones((3, 3), dtype=bool)
+SIZE_CAP = 40
+"""Frontier cells (2 m of frontier at the 5 cm grid: twice a doorway's width) beyond which a
+larger frontier counts no more: a doorway into the next room and the open floor beyond an
+outer door then weigh alike, and the nearer wins."""
+HOME_WEIGHT = 1.0
+"""Cost (per m) of a frontier goal's distance from where the exploring began, beside its path
+cost from the robot: each step out through a door is then paid for twice."""
 
 
 @dataclass(frozen=True)
@@ -79,10 +91,13 @@ def next_frontier(
     cost_offset: float = 1.0,
     exclude: list[tuple[float, float]] | None = None,
     exclude_radius: float = 0.5,
+    home: NDArray[np.floating] | None = None,
+    home_weight: float = HOME_WEIGHT,
+    size_cap: int = SIZE_CAP,
 ) -> FrontierGoal | None:
     """The next-best reachable frontier goal, or None if none is left (area covered or the
     rest unreachable). `exclude`: map xy of goals already tried (e.g. failed), skipped within
-    `exclude_radius` m."""
+    `exclude_radius` m. `home`: map xy where the exploring began (None: no pull home)."""
     planner = planner or GridPlanner()
     # Only cover the robot (not the planner's unknown margin): padding every side with unknown
     # ground would put a frontier along the whole map edge and exploration would never end.
@@ -112,7 +127,8 @@ def next_frontier(
         x, y = grid.center_of(*cell)
         if exclude and any(np.hypot(x - ex, y - ey) < exclude_radius for ex, ey in exclude):
             continue
-        utility = len(ii) / (float(search.distance[cell]) + cost_offset)
+        away = 0.0 if home is None else float(np.hypot(x - float(home[0]), y - float(home[1])))
+        utility = min(len(ii), size_cap) / (float(search.distance[cell]) + cost_offset + home_weight * away)
         # Face the unknown cells around the frontier.
         i0, i1 = max(0, cell[0] - 5), cell[0] + 6
         j0, j1 = max(0, cell[1] - 5), cell[1] + 6

@@ -105,8 +105,10 @@ class Planners(Protocol):
         robot_xy: tuple[float, float],
         exclude: list[tuple[float, float]],
         cancel: threading.Event,
+        home: tuple[float, float] | None = None,
     ) -> tuple[float, float, float] | None:
-        """The next-best frontier goal (x, y, yaw), skipping goals near `exclude`; None when done."""
+        """The next-best frontier goal (x, y, yaw), skipping goals near `exclude`, nearer `home`
+        (map xy where the exploring began) preferred; None when done."""
         ...
 
     def arm_to_pose(
@@ -569,10 +571,12 @@ class MotionPlanners:
                     return True
         return False
 
-    def next_frontier(self, grid: SemanticGrid, robot_xy, exclude, cancel):
+    def next_frontier(self, grid: SemanticGrid, robot_xy, exclude, cancel, home=None):
         from motion.exploration import next_frontier
 
-        goal = next_frontier(grid, np.asarray(robot_xy), exclude=list(exclude))
+        goal = next_frontier(
+            grid, np.asarray(robot_xy), exclude=list(exclude), home=None if home is None else np.asarray(home)
+        )
         return None if goal is None else (goal.x, goal.y, goal.yaw)
 
 

@@ -47,6 +47,7 @@ class _Search:
     abandoned: list[tuple[float, float]] = field(default_factory=list)
     visited: list[tuple[float, float]] = field(default_factory=list)
     goal: tuple[float, ...] | None = None
+    home: tuple[float, float] | None = None  # map xy where the exploring began
     spin: bool = False
     spun: bool = False
     covered: bool = False
@@ -208,10 +209,12 @@ class Explore(SkillTree):
         state.goal, state.spin = None, False
         grid_of, planners = self.ctx.perception.grid, planners_for(self.ctx)
         xy = self.ctx.T_map_base()[:2, 3]
-        exclude = list(state.abandoned) + list(state.visited)
+        if state.home is None:
+            state.home = (float(xy[0]), float(xy[1]))
+        exclude, home = list(state.abandoned) + list(state.visited), state.home
 
         def pick(cancel: threading.Event) -> Any:
-            return planners.next_frontier(grid_of(None), (float(xy[0]), float(xy[1])), exclude, cancel)
+            return planners.next_frontier(grid_of(None), (float(xy[0]), float(xy[1])), exclude, cancel, home)
 
         return pick
 

@@ -430,6 +430,20 @@ def test_frontier_exploration_picks_a_reachable_frontier_until_covered() -> None
     assert next_frontier(done, np.array([0.5, 2.5])) is None and coverage(done) == 1.0
 
 
+def test_frontier_exploration_finishes_the_room_before_the_open_floor_beyond_it() -> None:
+    # 6 x 6 m at 5 cm: a 0.5 m unseen pocket 1.5 m from the robot (where it began), and unseen
+    # open floor along the far edge, 4.5 m off: the larger frontier by far
+    known = np.ones((120, 120), bool)
+    known[50:60, 50:60] = False  # the pocket, about (2.75, 2.75)
+    known[:, 119] = False  # the open floor, x = 5.95
+    grid = make_grid(np.zeros((120, 120)), known=known, resolution=0.05)
+    here = np.array([1.5, 3.0])
+    goal = next_frontier(grid, here, GridPlanner(NO_INFLATION), home=here)
+    assert goal is not None and goal.x < 3.5  # the pocket
+    greedy = next_frontier(grid, here, GridPlanner(NO_INFLATION), size_cap=10**9)
+    assert greedy is not None and greedy.x > 5.5  # size per cost alone: out onto the open floor
+
+
 def test_robot_off_the_mapped_area_still_gets_a_path() -> None:
     grid = make_grid(np.zeros((30, 30)))  # maps x, y in [0, 3) m
     path = GridPlanner(NO_INFLATION).plan(grid, np.array([4.0, -1.0]), np.array([1.0, 1.0]))

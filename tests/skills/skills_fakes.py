@@ -273,6 +273,7 @@ class FakePlanners:
 
     def __init__(self, frontiers: list[tuple[float, float]] | None = None) -> None:
         self.frontiers = list(frontiers or [])
+        self.homes: list[tuple[float, float] | None] = []
         self.calls: list[str] = []
         self.arm_reachable = True
 
@@ -290,9 +291,10 @@ class FakePlanners:
     def reachable(self, T_map_base, point):
         return bool(np.linalg.norm(np.asarray(point)[:2] - T_map_base[:2, 3]) < 1.0)
 
-    def next_frontier(self, grid, robot_xy, exclude, cancel):
+    def next_frontier(self, grid, robot_xy, exclude, cancel, home=None):
         """The first of the scene's frontiers not within 0.5 m of one visited or abandoned
-        (`exclude`), as motion's frontier search skips them."""
+        (`exclude`), as motion's frontier search skips them; `home` is kept in `homes`."""
+        self.homes.append(home)
         for x, y in self.frontiers:
             if all(math.hypot(x - ex, y - ey) >= 0.5 for ex, ey in exclude):
                 return (x, y, 0.0)

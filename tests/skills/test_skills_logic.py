@@ -167,6 +167,7 @@ def test_explore_looks_round_then_drives_to_frontiers_until_the_targets_are_seen
     names = [e for e, _ in events]
     assert "explore_spin" in names and "frontier" in names
     assert names.index("explore_spin") < names.index("frontier")
+    assert set(ctx.planners.homes) == {(0.0, 0.0)}  # every frontier ranked from where it began
     assert ctx.base.commanded_velocity() == (0.0, 0.0, 0.0)
 
 
