@@ -7,8 +7,10 @@ base drives to the next-best frontier of the grid (motion's frontier exploration
 the map grows. Before the first frontier it turns a full circle in place when it has targets to
 find (a camera looking ahead makes the room's door the best frontier, while what is asked for
 may stand behind it) or when no frontier is known yet (facing a wall at the start); a turn
-refused beside a person is skipped. SUCCESS when all targets are seen (or, with no targets, when no frontier is left);
-FAILURE when the time budget runs out or no frontier is left with targets still unseen.
+refused beside a person is skipped. Frontiers abandoned for a blocked path (a person in a
+doorway) are tried again, after `RETRY_WAIT` s, up to `ABANDONED_RETRIES` times, before no
+frontier is left. SUCCESS when all targets are seen (or, with no targets, when no frontier is
+left); FAILURE when the time budget runs out or no frontier is left with targets still unseen.
 
 Reads: –. Writes: SEEN_TARGETS (text -> Cluster), BASE_PATH.
 """
@@ -36,6 +38,14 @@ from skills.spec import SkillSpec, StepParams, TextList
 SPIN_RATE = 0.5  # rad/s, turning in place to seed an empty map
 #: How close the base must get to a frontier goal, m.
 FRONTIER_TOLERANCE = 0.4
+ABANDONED_RETRIES = 2
+"""Times the frontiers abandoned for a blocked path are tried again before exploration says it
+has covered all it can reach (a FINAL failure: no recovery explores again)."""
+RETRY_WAIT = 3.0
+"""s waited before trying the abandoned frontiers again. Why: a person standing in a doorway is
+lethal in the map while there; the path through it was blocked, the frontiers beyond were all
+abandoned, and the robot said it had explored everything reachable 40 s into a trial whose
+table stood in the next room (seed 1, `procedural:83863`)."""
 
 
 @dataclass
@@ -51,6 +61,8 @@ class _Search:
     spin: bool = False
     spun: bool = False
     covered: bool = False
+    retries: int = 0  # times the abandoned frontiers were tried again
+    wait_until: float = -math.inf  # run-clock s before which the next frontier is not picked
     goals_tried: int = 0
 
 
@@ -144,6 +156,7 @@ class Explore(SkillTree):
                 "NextFrontier",
                 memory=True,
                 children=[
+                    Do("WaitToRetry", ctx, self._waited),
                     Perceive(ctx, self._frontier_work, on_result=self._frontier_found, name="PickFrontier"),
                     only_if(
                         lambda: self.search.spin,
@@ -233,6 +246,14 @@ class Explore(SkillTree):
             state.spun, state.spin = True, True
             self.log("explore_spin", reason="no frontier known yet" if goal is None else "look round first")
             return Status.SUCCESS
+        if goal is None and state.abandoned and state.retries < ABANDONED_RETRIES:
+            state.retries += 1
+            self.log("frontier_retry", abandoned=len(state.abandoned), wait_s=RETRY_WAIT)
+            state.visited = [v for v in state.visited if v not in state.abandoned]  # Visited follows an abandon
+            state.abandoned.clear()
+            state.wait_until = self.ctx.clock.now() + RETRY_WAIT
+            self.ctx.base.stop()
+            return Status.SUCCESS
         if goal is None:
             self.ctx.base.stop()
             if self.until:
@@ -245,6 +266,10 @@ class Explore(SkillTree):
         self.log("frontier", goal=[float(goal[0]), float(goal[1])])
         state.goal = tuple(goal)
         return Status.SUCCESS
+
+    def _waited(self) -> Status:
+        """RUNNING until the wait before trying abandoned frontiers again is over."""
+        return Status.SUCCESS if self.ctx.clock.now() >= self.search.wait_until else Status.RUNNING
 
     def _abandon(self, reason: str) -> None:
         """An unreachable frontier: note it and pick another."""

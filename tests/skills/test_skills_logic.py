@@ -187,6 +187,39 @@ def test_explore_fails_when_frontiers_run_out_before_the_target_is_seen():
     assert "not seen: piano" in explore.failure_reason
 
 
+def test_explore_tries_a_frontier_blocked_by_someone_passing_again_before_giving_up():
+    from skills_fakes import ScenePerception
+
+    class NextRoom(ScenePerception):  # the table is seen only from beyond the doorway
+        def locate(self, text, negatives=None, eps=None, min_samples=None):
+            return [cluster_at(3.0, 0.0, 0.4)] if text == "table" and ctx.base.x > 1.5 else []
+
+    ctx, clock, events = scene_context(frontiers=[(2.0, 0.0)])
+    ctx.perception = NextRoom()
+    grid = ctx.perception.grid()
+    doorway = {grid.cell_of(1.0, y) for y in np.arange(-0.3, 0.31, 0.1)}
+    ctx.perception.lethal_cells |= doorway  # a person stands in the doorway
+    explore = Explore(ctx, until=["table"], timeout=90.0)
+    run_scene(explore, ctx, clock, 20.0)  # the look round (12.6 s), then the blocked drive
+    assert explore.status == Status.RUNNING
+    assert any(e == "frontier_retry" for e, _ in events)
+    ctx.perception.lethal_cells -= doorway  # ... and walks on
+    assert run_scene(explore, ctx, clock, 60.0) == Status.SUCCESS
+    assert [e for e, _ in events].count("frontier_abandoned") >= 1
+
+
+def test_explore_gives_up_on_a_frontier_that_stays_blocked():
+    from skills.explore import ABANDONED_RETRIES
+
+    ctx, clock, events = scene_context(frontiers=[(2.0, 0.0)])
+    grid = ctx.perception.grid()
+    ctx.perception.lethal_cells |= {grid.cell_of(1.0, y) for y in np.arange(-0.3, 0.31, 0.1)}
+    explore = Explore(ctx, until=["table"], timeout=90.0)
+    assert run_scene(explore, ctx, clock, 90.0) == Status.FAILURE
+    assert "explored everything reachable" in explore.failure_reason
+    assert [e for e, _ in events].count("frontier_retry") == ABANDONED_RETRIES
+
+
 def test_explore_times_out_on_the_run_clock():
     ctx, clock, _ = scene_context(frontiers=[(40.0, 0.0)])
     explore = Explore(ctx, until=["piano"], timeout=5.0)
