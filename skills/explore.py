@@ -235,6 +235,8 @@ class Explore(SkillTree):
         """Drive to the frontier; first, with targets to find or no frontier known yet, look
         round in place; none left: done (or failed)."""
         state = self.search
+        if self.until and not self.unseen():
+            return Status.SUCCESS  # seen this tick: the watch ends the exploring
         if not state.spun and (goal is None or self.until):
             # Look round before driving anywhere. With nothing known free at the edge of the
             # map (facing a wall at the start) there is nowhere to drive to. With targets to

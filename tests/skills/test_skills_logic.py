@@ -180,6 +180,15 @@ def test_explore_that_sees_its_target_while_looking_round_drives_nowhere():
     assert "explore_spin" in names and "frontier" not in names
 
 
+def test_explore_that_sees_its_target_at_once_neither_turns_nor_drives():
+    ctx, clock, events = scene_context(frontiers=[(1.0, 0.0)])
+    ctx.perception.add("table", cluster_at(2.0, 0.0, 0.4))
+    explore = Explore(ctx, until=["table"], timeout=60.0)
+    assert run_scene(explore, ctx, clock, 60.0) == Status.SUCCESS
+    names = [e for e, _ in events]
+    assert "explore_done" in names and "explore_spin" not in names and "frontier" not in names
+
+
 def test_explore_fails_when_frontiers_run_out_before_the_target_is_seen():
     ctx, clock, _ = scene_context(frontiers=[(0.5, 0.0)])
     explore = Explore(ctx, until=["piano"], timeout=60.0)
