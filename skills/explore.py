@@ -7,9 +7,9 @@ base drives to the next-best frontier of the grid (motion's frontier exploration
 the map grows. Before the first frontier it turns a full circle in place when it has targets to
 find (a camera looking ahead makes the room's door the best frontier, while what is asked for
 may stand behind it) or when no frontier is known yet (facing a wall at the start); a turn
-refused beside a person is skipped. Frontiers abandoned for a blocked path (a person in a
-doorway) are tried again, after `RETRY_WAIT` s, up to `ABANDONED_RETRIES` times, before no
-frontier is left. SUCCESS when all targets are seen (or, with no targets, when no frontier is
+refused beside a person is skipped. When no frontier is left it waits `RETRY_WAIT` s and
+looks again, abandoned ones included (a person in a doorway blocks the way only while there),
+up to `FRONTIER_RETRIES` times, before no frontier is left. SUCCESS when all targets are seen (or, with no targets, when no frontier is
 left); FAILURE when the time budget runs out or no frontier is left with targets still unseen.
 
 Reads: –. Writes: SEEN_TARGETS (text -> Cluster), BASE_PATH.
@@ -38,14 +38,14 @@ from skills.spec import SkillSpec, StepParams, TextList
 SPIN_RATE = 0.5  # rad/s, turning in place to seed an empty map
 #: How close the base must get to a frontier goal, m.
 FRONTIER_TOLERANCE = 0.4
-ABANDONED_RETRIES = 2
-"""Times the frontiers abandoned for a blocked path are tried again before exploration says it
-has covered all it can reach (a FINAL failure: no recovery explores again)."""
+FRONTIER_RETRIES = 3
+"""Times exploration looks for frontiers again, abandoned ones included, when none is left,
+before it says it has covered all it can reach (a FINAL failure: no recovery explores again)."""
 RETRY_WAIT = 3.0
-"""s waited before trying the abandoned frontiers again. Why: a person standing in a doorway is
-lethal in the map while there; the path through it was blocked, the frontiers beyond were all
-abandoned, and the robot said it had explored everything reachable 40 s into a trial whose
-table stood in the next room (seed 1, `procedural:83863`)."""
+"""s waited before looking again. Why: a person standing in a doorway is lethal in the map while
+there; the path through it was blocked, the frontiers beyond were abandoned or out of the
+search's reach, and the robot said it had explored everything reachable 40 s into a trial
+whose table stood in the next room (seed 1, `procedural:83863`)."""
 
 
 @dataclass
@@ -248,7 +248,7 @@ class Explore(SkillTree):
             state.spun, state.spin = True, True
             self.log("explore_spin", reason="no frontier known yet" if goal is None else "look round first")
             return Status.SUCCESS
-        if goal is None and state.abandoned and state.retries < ABANDONED_RETRIES:
+        if goal is None and state.retries < FRONTIER_RETRIES:
             state.retries += 1
             self.log("frontier_retry", abandoned=len(state.abandoned), wait_s=RETRY_WAIT)
             state.visited = [v for v in state.visited if v not in state.abandoned]  # Visited follows an abandon

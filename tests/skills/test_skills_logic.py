@@ -218,7 +218,7 @@ def test_explore_tries_a_frontier_blocked_by_someone_passing_again_before_giving
 
 
 def test_explore_gives_up_on_a_frontier_that_stays_blocked():
-    from skills.explore import ABANDONED_RETRIES
+    from skills.explore import FRONTIER_RETRIES
 
     ctx, clock, events = scene_context(frontiers=[(2.0, 0.0)])
     grid = ctx.perception.grid()
@@ -226,7 +226,7 @@ def test_explore_gives_up_on_a_frontier_that_stays_blocked():
     explore = Explore(ctx, until=["table"], timeout=90.0)
     assert run_scene(explore, ctx, clock, 90.0) == Status.FAILURE
     assert "explored everything reachable" in explore.failure_reason
-    assert [e for e, _ in events].count("frontier_retry") == ABANDONED_RETRIES
+    assert [e for e, _ in events].count("frontier_retry") == FRONTIER_RETRIES
 
 
 def test_explore_times_out_on_the_run_clock():
