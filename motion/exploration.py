@@ -9,8 +9,8 @@ search from the robot. Size over cost is the classic information-per-effort trad
 and the pull home keep it in the rooms it started in. Uncapped, the open floor seen through an
 outer door is the largest frontier of all, and every step out onto it opens a larger one: in
 procedural worlds the robot left its room and explored the floor outside for its whole budget
-while the furniture it was sent for stood in the next room, through an inner door. The goal heading faces the
-cluster's unknown side, so the head camera looks into it. A goal must leave room for the B1's
+while the furniture it was sent for stood in the next room, through an inner door. The goal
+heading faces the cluster's unknown side, so the head camera looks into it. A goal must leave room for the B1's
 rectangular body (at some heading), not only for the planner's disc.
 
 The exploring skill calls `next_frontier` until its targets are seen or it returns None

@@ -9,8 +9,9 @@ find (a camera looking ahead makes the room's door the best frontier, while what
 may stand behind it) or when no frontier is known yet (facing a wall at the start); a turn
 refused beside a person is skipped. When no frontier is left it waits `RETRY_WAIT` s and
 looks again, abandoned ones included (a person in a doorway blocks the way only while there),
-up to `FRONTIER_RETRIES` times, before no frontier is left. SUCCESS when all targets are seen (or, with no targets, when no frontier is
-left); FAILURE when the time budget runs out or no frontier is left with targets still unseen.
+up to `FRONTIER_RETRIES` times. SUCCESS when all targets are seen (or, with no targets, when no
+frontier is left); FAILURE when the time budget runs out or no frontier is left with targets
+still unseen.
 
 Reads: –. Writes: SEEN_TARGETS (text -> Cluster), BASE_PATH.
 """
@@ -61,7 +62,7 @@ class _Search:
     spin: bool = False
     spun: bool = False
     covered: bool = False
-    retries: int = 0  # times the abandoned frontiers were tried again
+    retries: int = 0  # times it looked for frontiers again, none being left
     wait_until: float = -math.inf  # run-clock s before which the next frontier is not picked
     goals_tried: int = 0
 
@@ -112,8 +113,9 @@ class Explore(SkillTree):
     """Frontier exploration with a simulated-time budget, s.
 
     In parallel: watch for the targets (head frames, locate) | the budget | roam: again and
-    again, Perceive (the next frontier, a job) -> TurnTo a full circle the first time, when there
-    are targets or no frontier is known yet -> DriveTo it (a frontier it cannot reach is abandoned, not a failure).
+    again, wait (before looking again for frontiers) -> Perceive (the next frontier, a job) ->
+    TurnTo a full circle the first time, when there are targets or no frontier is known yet ->
+    DriveTo it (a frontier it cannot reach is abandoned, not a failure).
     """
 
     def __init__(
@@ -270,7 +272,7 @@ class Explore(SkillTree):
         return Status.SUCCESS
 
     def _waited(self) -> Status:
-        """RUNNING until the wait before trying abandoned frontiers again is over."""
+        """RUNNING until the wait before looking for frontiers again is over."""
         return Status.SUCCESS if self.ctx.clock.now() >= self.search.wait_until else Status.RUNNING
 
     def _abandon(self, reason: str) -> None:
