@@ -13,8 +13,9 @@ beyond where it stands and has stopped closing (it squeezes), each jaw presses t
 its gripping face, the two contact normals oppose along the jaws' closing axis, and the object
 lies between the faces; and all of that holds for `SQUEEZE_STEPS` physics steps in a row. A jaw
 tip on a top face, one jaw on a handle and the other on the body, a face brushed in passing:
-none of these is welded. While the weld is on, the gripper joint's closing limit is moved to where the jaws met the object (a
-one-sided joint limit; opening stays free), so the servo's torque shows the squeeze. The pinch
+none of these is welded. While the weld is on, the gripper joint's closing limit is moved to
+where the jaws met the object (a one-sided joint limit; opening stays free), so the servo's
+torque shows the squeeze. The pinch
 is lost, the weld released and the object dropped, when the gripper is commanded open past the
 position where it grasped, opens by itself past it, or a jaw is more than `LOSS_DISTANCE` off
 the object for `LOSS_STEPS` steps. Each jaw's contact at the weld (part, point, normal) and the

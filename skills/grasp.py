@@ -99,9 +99,9 @@ class OpenPushCloseGrasp(SkillTree):
     straight) -> close (Gripper) -> held at the part's width? -> lift (ArmTo, straight, by less
     if need be, else back along the push) -> held at the part's width? -> settle -> look at the
     jaws (Perceive: a wrist frame). Every lift tried raises the jaws at least `MIN_LIFT`. The
-    moves carry the *commanded* opening: the measured angle reads a hair outside the limits at a stop, and a
-    jaw held off by a touch must not be commanded to stay there; the lift keeps commanding the
-    closed gripper (commanding where the jaws stalled would end the squeeze).
+    moves carry the *commanded* opening: the measured angle reads a hair outside the limits at
+    a stop, and a jaw held off by a touch must not be commanded to stay there; the lift keeps
+    commanding the closed gripper (commanding where the jaws stalled would end the squeeze).
     """
 
     def __init__(self, ctx: RobotContext, name: str = "OpenPushCloseGrasp") -> None:
@@ -168,17 +168,14 @@ class OpenPushCloseGrasp(SkillTree):
         plan = self._plan()
         T_lift = np.asarray(plan.T_map_lift, dtype=np.float64)
         closed = self._opening(open_=False)
-        goals = []
-        grasp_z = float(plan.T_map_grasp[2, 3])
+        candidates = []
         for fraction in LIFT_FRACTIONS:
             T = T_lift.copy()
             T[2, 3] = T_lift[2, 3] - (1.0 - fraction) * self.ctx.config.lift_height
-            if T[2, 3] >= grasp_z + MIN_LIFT - 1e-9:
-                goals.append(Pose(T, closed, line=True))
-        T_pre = np.asarray(plan.T_map_pregrasp, dtype=np.float64)
-        if T_pre[2, 3] >= grasp_z + MIN_LIFT - 1e-9:
-            goals.append(Pose(T_pre, closed, line=True))
-        return goals
+            candidates.append(T)
+        candidates.append(np.asarray(plan.T_map_pregrasp, dtype=np.float64))
+        lowest = float(plan.T_map_grasp[2, 3]) + MIN_LIFT - 1e-9
+        return [Pose(T, closed, line=True) for T in candidates if T[2, 3] >= lowest]
 
     def _part_width(self) -> tuple[float, float | None]:
         """(the plan's width across the part, its width between the fingers or None), m: the

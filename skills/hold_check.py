@@ -19,8 +19,9 @@ load), each a pure function of measurements:
   `VIEW_REACH` past the finger tips, beside and outside the jaws, not inside a gripper box),
   seen past the gripper's own geometry and higher than the support would be had it risen with
   the jaws (`risen_support_z`; `support_depth`: where the plan found the support, else no
-  nearer than the open gripper's lowest box, `support_below_tcp`). Enough of them (`MIN_VIEW_AREA`, an area
-  so the threshold does not depend on the image size) says something came up with the jaws.
+  nearer than the open gripper's lowest box, `support_below_tcp`). Enough of them
+  (`MIN_VIEW_AREA`, an area so the threshold does not depend on the image size) says something
+  came up with the jaws.
 
 What the wrist camera can see (drivers.b1_model.WRIST_CAMERA_POS): it sits under the fixed jaw,
 5 cm behind the TCP and 4 cm below it along the jaw axis, looking along the fingers. Between the

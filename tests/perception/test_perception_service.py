@@ -226,7 +226,7 @@ def test_a_person_no_longer_seen_is_forgotten_and_the_furniture_seen_as_long_ago
         svc.integrate(scene.render(look_at(eye, (3.4, 1.5 + 0.1 * i, 0.8)), HEAD_K, f"a{i}", stamp=i))
     g = svc.grid()
     assert np.isinf(g.cost[_cells_near(g, 3.8, 1.2, 0.2)]).all()
-    table_before = int(svc.query(["table"]).scores.__ge__(0.5).sum())
+    table_before = int((svc.query(["table"]).scores >= 0.5).sum())
     memory = svc.config.grid.transient_memory
     for i in range(3):  # the robot turns away, towards the lawn by the door
         stamp = 2 + memory * (i + 1) / 2
@@ -235,7 +235,7 @@ def test_a_person_no_longer_seen_is_forgotten_and_the_furniture_seen_as_long_ago
     assert np.isfinite(g.cost[_cells_near(g, 3.8, 1.2, 0.2)]).all()  # forgotten
     p = np.asarray(svc.point_map().points)
     assert not np.any((np.linalg.norm(p[:, :2] - [3.8, 1.2], axis=1) < 0.2) & (p[:, 2] > 0.3))
-    assert int(svc.query(["table"]).scores.__ge__(0.5).sum()) >= 0.9 * table_before  # still mapped
+    assert int((svc.query(["table"]).scores >= 0.5).sum()) >= 0.9 * table_before  # still mapped
 
 
 def test_a_person_in_view_stays_mapped_however_long_they_stand_there(text_encoder):
